@@ -1,0 +1,288 @@
+"""Typed configuration shared by the core, the engine, the ROS nodes and the analysis.
+
+Every field carries its documentation and its allowed range in ``field(metadata=...)``; the
+string literal under each field is the same text, for readers of the source. ``from_mapping``
+builds a config from a YAML mapping, refusing unknown keys and out-of-range values with a
+one-line :class:`~ccrl_ros.errors.ConfigError` naming the key and the range.
+
+Choices the paper leaves open (see ``docs/choices.md``) are fields here, with the default that
+reproduces the paper best.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from ccrl_ros.errors import ConfigError
+
+METHODS = ('autonomous', 'ccrl', 'ia', 'combined')
+VIEWS = ('full', 'limited')
+
+
+def _num(doc: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+         hi_open: bool = False, integer: bool = False, inf_ok: bool = False) -> dict:
+    return {'doc': doc, 'kind': 'int' if integer else 'float', 'lo': lo, 'hi': hi,
+            'lo_open': lo_open, 'hi_open': hi_open, 'inf_ok': inf_ok}
+
+
+def _choice(doc: str, choices: tuple[str, ...]) -> dict:
+    return {'doc': doc, 'kind': 'choice', 'choices': choices}
+
+
+def _flag(doc: str) -> dict:
+    return {'doc': doc, 'kind': 'bool'}
+
+
+def _text(doc: str) -> dict:
+    return {'doc': doc, 'kind': 'str'}
+
+
+def describe_range(meta: Mapping[str, Any]) -> str:
+    """Human text for the allowed values of a field, e.g. ``(0, 1]`` or ``one of a, b``."""
+    kind = meta['kind']
+    if kind == 'choice':
+        return 'one of ' + ', '.join(meta['choices'])
+    if kind == 'bool':
+        return 'true or false'
+    if kind == 'str':
+        return 'a string'
+    lo, hi = meta['lo'], meta['hi']
+    left = '(' if meta['lo_open'] or lo is None else '['
+    right = ')' if meta['hi_open'] or hi is None else ']'
+    lo_s = '-inf' if lo is None else f'{lo:g}'
+    hi_s = 'inf' if hi is None else f'{hi:g}'
+    text = f'{"an integer" if kind == "int" else "a number"} in {left}{lo_s}, {hi_s}{right}'
+    if meta.get('inf_ok'):
+        text += ' or inf'
+    return text
+
+
+def check_value(name: str, value: Any, meta: Mapping[str, Any], source: str = '') -> Any:
+    """Return ``value`` coerced to the field's type, or raise ConfigError naming the range."""
+    kind = meta['kind']
+    bad = ConfigError(name, f'got {value!r}, allowed {describe_range(meta)}', source)
+    if kind == 'choice':
+        if not isinstance(value, str) or value not in meta['choices']:
+            raise bad
+        return value
+    if kind == 'bool':
+        if not isinstance(value, bool):
+            raise bad
+        return value
+    if kind == 'str':
+        if not isinstance(value, str):
+            raise bad
+        return value
+    if isinstance(value, str) and meta.get('inf_ok') and value.strip().lower() in ('inf', '.inf'):
+        value = math.inf
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise bad
+    if kind == 'int':
+        if isinstance(value, float) and not value.is_integer():
+            raise bad
+        value = int(value)
+    else:
+        value = float(value)
+        if math.isnan(value):
+            raise bad
+        if math.isinf(value):
+            if meta.get('inf_ok') and value > 0:
+                return value
+            raise bad
+    lo, hi = meta['lo'], meta['hi']
+    if lo is not None and (value < lo or (meta['lo_open'] and value == lo)):
+        raise bad
+    if hi is not None and (value > hi or (meta['hi_open'] and value == hi)):
+        raise bad
+    return value
+
+
+class _Checked:
+    """Mixin: validate every field on construction, build from mappings."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            meta = f.metadata
+            if 'kind' in meta:
+                object.__setattr__(self, f.name, check_value(f.name, getattr(self, f.name), meta))
+
+    @classmethod
+    def field_docs(cls) -> dict[str, str]:
+        """Field name → documentation, for parameter descriptors and ``--help``."""
+        return {f.name: f.metadata.get('doc', '') for f in dataclasses.fields(cls)}
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any] | None, source: str = '', prefix: str = ''):
+        """Build from a mapping, refusing unknown keys; nested configs are sub-mappings."""
+        data = dict(data or {})
+        if not isinstance(data, dict):
+            raise ConfigError(prefix or cls.__name__, 'expected a mapping', source)
+        kwargs: dict[str, Any] = {}
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        for key, value in data.items():
+            if key not in fields:
+                raise ConfigError(prefix + str(key), 'unknown key, allowed: '
+                                  + ', '.join(sorted(fields)), source)
+            f = fields[key]
+            sub = f.metadata.get('config')
+            if sub is not None:
+                if not isinstance(value, dict):
+                    raise ConfigError(prefix + key, 'expected a mapping', source)
+                kwargs[key] = sub.from_mapping(value, source, prefix + key + '.')
+            else:
+                kwargs[key] = check_value(prefix + key, value, f.metadata, source)
+        try:
+            return cls(**kwargs)
+        except ConfigError as err:
+            raise ConfigError(prefix + err.field, str(err).split(': ', 1)[-1], source) from None
+
+    def to_mapping(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            value = getattr(self, f.name)
+            out[f.name] = value.to_mapping() if isinstance(value, _Checked) else value
+        return out
+
+
+@dataclass(frozen=True)
+class EnvConfig(_Checked):
+    """The grid-world dynamics (paper III.D) and the rules the paper leaves open."""
+
+    collision: str = field(default='restart', metadata=_choice(
+        'What a collision does: restart = the robot goes back to the start and the episode '
+        'goes on (reproduces the paper); terminate = the episode ends.', ('restart', 'terminate')))
+    """What a collision does: restart (paper-reproducing default) or terminate."""
+    wall: str = field(default='stay', metadata=_choice(
+        'What a move off the grid does: stay = the robot stays put (a plain step); '
+        'collide = it counts as a collision.', ('stay', 'collide')))
+    """What a move off the grid does: stay (default) or collide."""
+    max_steps: int = field(default=200, metadata=_num(
+        'Steps allowed per episode (paper: 200).', 1, 100000, integer=True))
+    """Steps allowed per episode (paper: 200)."""
+    reward_goal: float = field(default=1.5, metadata=_num('Reward for reaching the goal.'))
+    """Reward for reaching the goal (paper: +1.5)."""
+    reward_collision: float = field(default=-1.0, metadata=_num('Reward for a collision.'))
+    """Reward for a collision (paper: -1.0)."""
+    reward_step: float = field(default=-0.1, metadata=_num('Reward for any other step.'))
+    """Reward for any other step (paper: -0.1)."""
+
+
+@dataclass(frozen=True)
+class LearnerConfig(_Checked):
+    """Q-learning with Boltzmann exploration T = 1/n^beta (paper eq. 7)."""
+
+    alpha: float = field(default=1.0, metadata=_num(
+        'Q-learning step size (paper: not given; 1 fits the paper best).', 0.0, 1.0,
+        lo_open=True))
+    """Q-learning step size (not in the paper; 1 fits its numbers best)."""
+    gamma: float = field(default=0.9, metadata=_num(
+        'Discount factor (paper: not given).', 0.0, 1.0))
+    """Discount factor (not in the paper)."""
+    beta: float = field(default=1.3, metadata=_num(
+        'Temperature decay: T = 1/n^beta at episode n (paper: 1.3 world I, 0.7 world II).',
+        0.0, 100.0, lo_open=True))
+    """Temperature decay exponent (paper's best: 1.3 world I, 0.7 world II)."""
+
+
+@dataclass(frozen=True)
+class AdvisorConfig(_Checked):
+    """The simulated advisor: softmax over the optimal Q table at temperature tau (eq. 6)."""
+
+    tau: float = field(default=0.01, metadata=_num(
+        'Advisor skill: softmax temperature over Q* (0.01 expert ... 1 random).', 0.0, 1000.0,
+        lo_open=True))
+    """Advisor skill as softmax temperature over Q* (0.01 expert, 1 random)."""
+    view: str = field(default='full', metadata=_choice(
+        'full = the advisor answers everywhere; limited = only inside the field of view.',
+        VIEWS))
+    """full, or limited to the world's field of view."""
+    gamma: float = field(default=0.9, metadata=_num(
+        'Discount used by value iteration for the advisor\'s Q* table.', 0.0, 1.0))
+    """Discount of the value iteration that gives the advisor's Q*."""
+
+
+@dataclass(frozen=True)
+class MethodConfig(_Checked):
+    """Which method asks for advice, and the thresholds of its self-tests (eqs. 1-5)."""
+
+    method: str = field(default='ccrl', metadata=_choice(
+        'autonomous (never ask), ccrl (eqs. 1-4), ia (eq. 5), combined (both tests).', METHODS))
+    """autonomous, ccrl, ia or combined."""
+    lam: float = field(default=0.05, metadata=_num(
+        'Lambda, the desired improvement rate: ask when IR < Lambda (eq. 2).', 0.0, 1.0,
+        lo_open=True))
+    """Lambda: request advice for the episode when IR < Lambda (eq. 2)."""
+    omega: float = field(default=1.0, metadata=_num(
+        'Omega, the misleads tolerated: refuse advice when ML > Omega (eq. 4); inf = no '
+        'advice assessment.', 0.0, None, inf_ok=True))
+    """Omega: refuse advice for good once ML > Omega (eq. 4); inf disables assessment."""
+    psi: float = field(default=1.0, metadata=_num(
+        'Psi, the IA width: ask when max Q - min Q < Psi in the current state (eq. 5).',
+        0.0, None))
+    """Psi: IA asks in a state whose Q range is narrower than Psi (eq. 5)."""
+    k: int = field(default=5, metadata=_num(
+        'K, the moving-average window of eqs. 1 and 3 (paper: 5).', 1, 1000, integer=True))
+    """K: window of the moving averages in eqs. (1) and (3) (paper: 5)."""
+    warmup: str = field(default='autonomous', metadata=_choice(
+        'What the first 2K episodes do, before IR is defined: autonomous or guided.',
+        ('autonomous', 'guided')))
+    """Mode of the first 2K episodes, when IR is undefined."""
+    convergence: str = field(default='goal', metadata=_choice(
+        'The convergence rule: goal = stop asking after 2K identical results that all reached '
+        'the goal; literal = after any 2K identical results; off = never.',
+        ('goal', 'literal', 'off')))
+    """When the convergence rule fires (goal-reaching identical results by default)."""
+    convergence_sticky: bool = field(default=True, metadata=_flag(
+        'true = a converged learner never asks again; false = it may ask once its results '
+        'change.'))
+    """Whether convergence ends asking for the rest of the session."""
+    mislead_needs_help: bool = field(default=True, metadata=_flag(
+        'Count a mislead (eq. 3) only for guided episodes in which advice was actually '
+        'executed at least once (matters for the limited view and combined).'))
+    """Judge only guided episodes in which at least one step was advised."""
+    failed_cost: str = field(default='max_steps', metadata=_choice(
+        'T_i of an episode that missed the goal: max_steps (the step limit) or steps (the '
+        'steps it took; differs only with collision=terminate).', ('max_steps', 'steps')))
+    """T_i of an episode that did not reach the goal."""
+
+
+@dataclass(frozen=True)
+class SessionConfig(_Checked):
+    """One learning session: a world, a learner, an advisor and a method, from one seed."""
+
+    world: str = field(default='I', metadata=_text(
+        'World name (I, II) or path to a world YAML file.'))
+    """World name (I, II) or the path of a world file."""
+    episodes: int = field(default=200, metadata=_num(
+        'Learning episodes per session (paper: 200).', 1, 1000000, integer=True))
+    """Learning episodes per session (paper: 200)."""
+    seed: int = field(default=0, metadata=_num(
+        'Session seed; every random stream derives from it.', 0, 2 ** 63 - 1, integer=True))
+    """The session seed: learner and advisor streams derive from it."""
+    sp_definition: str = field(default='final_episode', metadata=_choice(
+        'What counts as a success for SP: final_episode = the last episode took the optimal '
+        'number of steps; greedy = the final greedy policy walks an optimal path.',
+        ('final_episode', 'greedy')))
+    """SP success: last episode optimal, or final greedy path optimal."""
+    env: EnvConfig = field(default_factory=EnvConfig, metadata={
+        'doc': 'Grid-world dynamics.', 'config': EnvConfig})
+    """Grid-world dynamics."""
+    learner: LearnerConfig = field(default_factory=LearnerConfig, metadata={
+        'doc': 'The Q-learner.', 'config': LearnerConfig})
+    """The Q-learner."""
+    advisor: AdvisorConfig = field(default_factory=AdvisorConfig, metadata={
+        'doc': 'The simulated advisor.', 'config': AdvisorConfig})
+    """The simulated advisor."""
+    method: MethodConfig = field(default_factory=MethodConfig, metadata={
+        'doc': 'The advice-request method.', 'config': MethodConfig})
+    """The advice-request method and its thresholds."""
+
+    def replace(self, **changes: Any) -> 'SessionConfig':
+        return dataclasses.replace(self, **changes)
+
+
+def paper_beta(world: str) -> float:
+    """The paper's best autonomous temperature decay for a world (III.F)."""
+    return {'I': 1.3, 'II': 0.7}.get(world, 1.3)

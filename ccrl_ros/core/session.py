@@ -1,0 +1,192 @@
+"""The reference implementation of one learning session, for all four methods.
+
+This readable loop *is* the specification of ccrl_ros: the numba engine and the ROS node system
+are tested to reproduce its sessions exactly for the same seed.
+
+    for episode n = 1 .. episodes:
+        decision = supervisor.decide()                 # CCRL tests (ccrl, combined)
+        s = start; for step t = 0 .. max_steps-1:
+            ask = method == ia       and width(Q[s]) < Psi
+                  method == ccrl     and decision is guided
+                  method == combined and decision is guided and width(Q[s]) < Psi
+            a = advisor.advise(s, n, t) if ask else None   # None outside a limited view
+            if a is None: a = softmax(Q[s], 1/T = n^beta, u = learner draw (n, t))
+            s', r = world[s, a];  Q-learning backup;  stop at the goal (or a terminating
+            collision); otherwise s = s'
+        supervisor.record(steps, reached goal, helped steps)
+
+Guided steps execute the advised move and update Q as if the learner had chosen it (paper II.A).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core import rng
+from ccrl_ros.core.advisor import SimulatedAdvisor
+from ccrl_ros.core.learner import (greedy_action, inverse_temperature, q_update, row_width,
+                                   softmax_choice)
+from ccrl_ros.core.selftests import MODE_GUIDED, Supervisor
+from ccrl_ros.core.world import EVENT_GOAL, GridWorld, Transitions, load_world
+
+
+@dataclass
+class EpisodeRecord:
+    """What one episode did."""
+
+    episode: int
+    steps: int
+    reached: bool
+    mode: int
+    helped: int
+    """Steps executed on advice."""
+    requests: int
+    """Steps on which the learner asked (answered or not)."""
+    unavailable: int
+    """Requests the advisor could not answer (outside the field of view)."""
+    ir: float
+    t_c: float
+    t_p: float
+    ml: int
+    """ML after this episode."""
+
+
+@dataclass
+class SessionResult:
+    """A finished session: per-episode records, the final Q table and the measures."""
+
+    config: SessionConfig
+    optimal_length: int
+    episodes: list[EpisodeRecord]
+    q: np.ndarray
+    rejected_at: int
+    converged_at: int
+    greedy_length: int
+    """Steps of the final greedy policy from the start to the goal; -1 if it never arrives."""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def steps(self) -> list[int]:
+        return [e.steps for e in self.episodes]
+
+    @property
+    def hs(self) -> int:
+        """Helped steps: steps executed on advice during the session."""
+        return sum(e.helped for e in self.episodes)
+
+    @property
+    def ar(self) -> int:
+        """Advice requests: episodes the learner spent in guided mode (CCRL's request unit);
+        for IA, the episodes in which it asked at least once."""
+        if self.config.method.method == 'ia':
+            return sum(1 for e in self.episodes if e.requests > 0)
+        return sum(1 for e in self.episodes if e.mode == MODE_GUIDED)
+
+    @property
+    def requests(self) -> int:
+        return sum(e.requests for e in self.episodes)
+
+    @property
+    def final_steps(self) -> int:
+        return self.episodes[-1].steps
+
+    @property
+    def sp_final(self) -> bool:
+        last = self.episodes[-1]
+        return last.reached and last.steps == self.optimal_length
+
+    @property
+    def sp_greedy(self) -> bool:
+        return self.greedy_length == self.optimal_length
+
+    @property
+    def success(self) -> bool:
+        """Success for SP under the configured definition."""
+        return self.sp_greedy if self.config.sp_definition == 'greedy' else self.sp_final
+
+
+def greedy_path_length(q: np.ndarray, trans: Transitions) -> int:
+    """Follow argmax Q from the start; the steps to the goal, or -1 within the step limit."""
+    s = trans.start
+    for t in range(trans.max_steps):
+        a = greedy_action(q[s])
+        if trans.event[s, a] == EVENT_GOAL:
+            return t + 1
+        if trans.terminal[s, a]:
+            return -1
+        s = int(trans.next_state[s, a])
+    return -1
+
+
+def prepare(cfg: SessionConfig, world: GridWorld | None = None
+            ) -> tuple[GridWorld, Transitions, np.ndarray]:
+    """Load and compile the world, and compute the advisor's Q* once."""
+    from ccrl_ros.core.world import optimal_q
+    world = world or load_world(cfg.world)
+    trans = world.compile(cfg.env)
+    return world, trans, optimal_q(trans, cfg.advisor.gamma)
+
+
+def run_session(cfg: SessionConfig, world: GridWorld | None = None,
+                trans: Transitions | None = None, q_star: np.ndarray | None = None
+                ) -> SessionResult:
+    """Run one session with the reference loop."""
+    if trans is None or q_star is None:
+        world, trans, q_star = prepare(cfg, world)
+    assert world is not None
+    method = cfg.method.method
+    learner_key = rng.stream_key(cfg.seed, rng.STREAM_LEARNER)
+    advisor = SimulatedAdvisor.build(trans, cfg.advisor, cfg.seed, q_star=q_star)
+    supervisor = Supervisor(cfg.method, trans.max_steps)
+    alpha, gamma, beta = cfg.learner.alpha, cfg.learner.gamma, cfg.learner.beta
+    psi = cfg.method.psi
+    q = np.zeros(trans.reward.shape, dtype=np.float64)
+    next_state, reward, terminal, event = (trans.next_state, trans.reward, trans.terminal,
+                                           trans.event)
+    records: list[EpisodeRecord] = []
+    for n in range(1, cfg.episodes + 1):
+        decision = supervisor.decide()
+        guided = decision.mode == MODE_GUIDED
+        inv_temp = inverse_temperature(n, beta)
+        s = trans.start
+        steps = helped = requests = unavailable = 0
+        reached = False
+        for t in range(trans.max_steps):
+            if method == 'ia':
+                ask = row_width(q[s]) < psi
+            elif method == 'ccrl':
+                ask = guided
+            elif method == 'combined':
+                ask = guided and row_width(q[s]) < psi
+            else:
+                ask = False
+            a = None
+            if ask:
+                requests += 1
+                a = advisor.advise(s, n, t)
+                if a is None:
+                    unavailable += 1
+                else:
+                    helped += 1
+            if a is None:
+                a = softmax_choice(q[s], inv_temp, rng.uniform(learner_key, n, t))
+            s2 = int(next_state[s, a])
+            done = bool(terminal[s, a])
+            q_update(q, s, a, float(reward[s, a]), s2, done, alpha, gamma)
+            steps = t + 1
+            if event[s, a] == EVENT_GOAL:
+                reached = True
+            if done:
+                break
+            s = s2
+        supervisor.record(steps, reached, helped)
+        records.append(EpisodeRecord(
+            episode=n, steps=steps, reached=reached, mode=decision.mode, helped=helped,
+            requests=requests, unavailable=unavailable, ir=decision.ir, t_c=decision.t_c,
+            t_p=decision.t_p, ml=supervisor.ml))
+    return SessionResult(config=cfg, optimal_length=world.optimal_length, episodes=records,
+                         q=q, rejected_at=supervisor.rejected_at,
+                         converged_at=supervisor.converged_at,
+                         greedy_length=greedy_path_length(q, trans))

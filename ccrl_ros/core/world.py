@@ -1,0 +1,287 @@
+"""The 3-D grid world of the paper (III.D), loaded from a world file and compiled once.
+
+A world is a ``size`` x ``size`` x ``size`` grid (10 in the paper) with obstacle cells, a start
+cell and a goal cell. The robot occupies one free cell; the state is its cell. Six moves:
+
+    0 +x (forward)   1 -x (backward)   2 +y (left)   3 -y (right)   4 +z (up)   5 -z (down)
+
+A move into a free cell is a plain step (reward ``reward_step``, -0.1). A move into the goal
+ends the episode (``reward_goal``, +1.5). A move into an obstacle is a collision
+(``reward_collision``, -1.0): with ``collision: restart`` (default) the robot is put back on
+the start cell and the episode goes on; with ``terminate`` the episode ends. A move off the
+grid leaves the robot where it is (``wall: stay``, a plain step) or counts as a collision
+(``wall: collide``). An episode also ends after ``max_steps`` steps.
+
+States are numbered ``(x * size + y) * size + z``. ``compile`` turns a world and its rules into
+transition arrays ``next_state[s, a]``, ``reward[s, a]`` and ``event[s, a]`` (see ``EVENT_*``),
+which the reference loop, the numba kernels and the simulator node all use, so the dynamics
+exist in exactly one place.
+
+World file (YAML) keys: ``name``, ``size``, ``start``, ``goal``, ``obstacles`` (list of
+``[x, y, z]``), ``optimal_length`` (BFS shortest path, checked on load), ``field_of_view``
+(``{min: [x, y, z], max: [x, y, z]}``, an inclusive axis-aligned box where a remote advisor
+can see the robot) and ``generator`` (how the layout was made: free-form mapping).
+"""
+from __future__ import annotations
+
+import os
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+import yaml
+
+from ccrl_ros.config import EnvConfig
+from ccrl_ros.errors import WorldError
+from ccrl_ros.resources import config_path
+
+N_ACTIONS = 6
+MOVES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
+                 dtype=np.int64)
+ACTION_NAMES = ('forward', 'backward', 'left', 'right', 'up', 'down')
+
+EVENT_STEP = 0
+"""A plain step into a free cell (or staying put at a wall)."""
+EVENT_GOAL = 1
+"""The move reached the goal: the episode ends."""
+EVENT_COLLISION = 2
+"""The move hit an obstacle (or a wall with ``wall: collide``)."""
+
+
+
+@dataclass(frozen=True)
+class Transitions:
+    """A world compiled under a set of rules: arrays indexed [state, action]."""
+
+    next_state: np.ndarray
+    """int64 [S, 6]: the state after the move (the start after a restart collision)."""
+    reward: np.ndarray
+    """float64 [S, 6]: the reward of the move."""
+    event: np.ndarray
+    """int64 [S, 6]: EVENT_STEP, EVENT_GOAL or EVENT_COLLISION."""
+    terminal: np.ndarray
+    """bool [S, 6]: the move ends the episode (goal, or collision with terminate)."""
+    in_view: np.ndarray
+    """bool [S]: the cell lies inside the field of view."""
+    start: int
+    """Start state index."""
+    goal: int
+    """Goal state index."""
+    max_steps: int
+    """Step limit per episode."""
+
+
+@dataclass(frozen=True)
+class GridWorld:
+    """A validated world layout. Build with :func:`load_world` or :meth:`from_mapping`."""
+
+    name: str
+    size: int
+    start: tuple[int, int, int]
+    goal: tuple[int, int, int]
+    obstacles: frozenset
+    optimal_length: int
+    fov_min: tuple[int, int, int]
+    fov_max: tuple[int, int, int]
+    generator: Mapping[str, Any] = field(default_factory=dict)
+    source: str = ''
+
+    @property
+    def n_states(self) -> int:
+        return self.size ** 3
+
+    def index(self, cell: Iterable[int]) -> int:
+        x, y, z = (int(c) for c in cell)
+        return (x * self.size + y) * self.size + z
+
+    def cell(self, state: int) -> tuple[int, int, int]:
+        z = state % self.size
+        y = (state // self.size) % self.size
+        x = state // (self.size * self.size)
+        return (x, y, z)
+
+    def inside(self, cell: Iterable[int]) -> bool:
+        return all(0 <= int(c) < self.size for c in cell)
+
+    def in_view(self, cell: Iterable[int]) -> bool:
+        return all(lo <= int(c) <= hi for c, lo, hi in zip(cell, self.fov_min, self.fov_max))
+
+    @classmethod
+    def from_mapping(cls, data: Any, source: str = '', check_optimal: bool = True
+                     ) -> 'GridWorld':
+        """Validate a world mapping; raise WorldError naming the first bad field."""
+        if not isinstance(data, dict):
+            raise WorldError('world', 'expected a mapping with size, start, goal, obstacles, '
+                             'optimal_length, field_of_view', source)
+        known = {'name', 'size', 'start', 'goal', 'obstacles', 'optimal_length',
+                 'field_of_view', 'generator', 'calibration'}
+        for key in data:
+            if key not in known:
+                raise WorldError(str(key), 'unknown key, allowed: ' + ', '.join(sorted(known)),
+                                 source)
+        for key in ('size', 'start', 'goal', 'obstacles', 'optimal_length', 'field_of_view'):
+            if key not in data:
+                raise WorldError(key, 'missing', source)
+        size = data['size']
+        if isinstance(size, bool) or not isinstance(size, int) or not 2 <= size <= 64:
+            raise WorldError('size', f'got {size!r}, allowed an integer in [2, 64]', source)
+
+        def cell_of(name: str, value: Any) -> tuple[int, int, int]:
+            if (not isinstance(value, (list, tuple)) or len(value) != 3
+                    or any(isinstance(c, bool) or not isinstance(c, int) for c in value)):
+                raise WorldError(name, f'got {value!r}, expected [x, y, z] integers', source)
+            if not all(0 <= c < size for c in value):
+                raise WorldError(name, f'cell {list(value)} is outside the grid, allowed '
+                                 f'coordinates in [0, {size - 1}]', source)
+            return (int(value[0]), int(value[1]), int(value[2]))
+
+        start = cell_of('start', data['start'])
+        goal = cell_of('goal', data['goal'])
+        if start == goal:
+            raise WorldError('goal', 'must differ from start', source)
+        raw_obstacles = data['obstacles']
+        if not isinstance(raw_obstacles, list):
+            raise WorldError('obstacles', 'expected a list of [x, y, z]', source)
+        obstacles: set[tuple[int, int, int]] = set()
+        for i, value in enumerate(raw_obstacles):
+            c = cell_of(f'obstacles[{i}]', value)
+            if c in obstacles:
+                raise WorldError(f'obstacles[{i}]', f'cell {list(c)} is listed twice', source)
+            if c == start:
+                raise WorldError(f'obstacles[{i}]', 'the start cell must be free', source)
+            if c == goal:
+                raise WorldError(f'obstacles[{i}]', 'the goal cell must be free', source)
+            obstacles.add(c)
+        fov = data['field_of_view']
+        if not isinstance(fov, dict) or set(fov) != {'min', 'max'}:
+            raise WorldError('field_of_view', 'expected {min: [x, y, z], max: [x, y, z]}',
+                             source)
+        fov_min = cell_of('field_of_view.min', fov['min'])
+        fov_max = cell_of('field_of_view.max', fov['max'])
+        if any(lo > hi for lo, hi in zip(fov_min, fov_max)):
+            raise WorldError('field_of_view', f'min {list(fov_min)} exceeds max {list(fov_max)}'
+                             ' on some axis', source)
+        optimal = data['optimal_length']
+        if isinstance(optimal, bool) or not isinstance(optimal, int) or optimal < 1:
+            raise WorldError('optimal_length', f'got {optimal!r}, allowed a positive integer',
+                             source)
+        name = data.get('name', os.path.splitext(os.path.basename(source))[0] or 'world')
+        generator = data.get('generator') or {}
+        if not isinstance(generator, dict):
+            raise WorldError('generator', 'expected a mapping', source)
+        world = cls(name=str(name), size=size, start=start, goal=goal,
+                    obstacles=frozenset(obstacles), optimal_length=optimal, fov_min=fov_min,
+                    fov_max=fov_max, generator=dict(generator), source=source)
+        dist = world.shortest_path_length()
+        if dist is None:
+            raise WorldError('goal', 'is not reachable from the start', source)
+        if check_optimal and dist != optimal:
+            raise WorldError('optimal_length', f'is {optimal} but the shortest path (BFS) is '
+                             f'{dist}', source)
+        return world
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {
+            'name': self.name, 'size': self.size, 'start': list(self.start),
+            'goal': list(self.goal), 'optimal_length': self.optimal_length,
+            'field_of_view': {'min': list(self.fov_min), 'max': list(self.fov_max)},
+            'obstacles': [list(c) for c in sorted(self.obstacles)],
+            'generator': dict(self.generator),
+        }
+
+    def distances_to_goal(self) -> np.ndarray:
+        """BFS distance (in moves) from every free cell to the goal; -1 where unreachable."""
+        dist = np.full(self.n_states, -1, dtype=np.int64)
+        dist[self.index(self.goal)] = 0
+        queue = deque([self.goal])
+        while queue:
+            c = queue.popleft()
+            d = dist[self.index(c)]
+            for m in MOVES:
+                n = (c[0] + int(m[0]), c[1] + int(m[1]), c[2] + int(m[2]))
+                if self.inside(n) and n not in self.obstacles and dist[self.index(n)] < 0:
+                    dist[self.index(n)] = d + 1
+                    queue.append(n)
+        return dist
+
+    def shortest_path_length(self) -> int | None:
+        d = int(self.distances_to_goal()[self.index(self.start)])
+        return None if d < 0 else d
+
+    def compile(self, env: EnvConfig) -> Transitions:
+        """Transition arrays for these rules (see the module docstring)."""
+        n = self.n_states
+        next_state = np.zeros((n, N_ACTIONS), dtype=np.int64)
+        reward = np.zeros((n, N_ACTIONS), dtype=np.float64)
+        event = np.zeros((n, N_ACTIONS), dtype=np.int64)
+        in_view = np.zeros(n, dtype=bool)
+        start = self.index(self.start)
+        goal = self.index(self.goal)
+        for s in range(n):
+            c = self.cell(s)
+            in_view[s] = self.in_view(c)
+            for a in range(N_ACTIONS):
+                t = (c[0] + int(MOVES[a, 0]), c[1] + int(MOVES[a, 1]), c[2] + int(MOVES[a, 2]))
+                collides = t in self.obstacles or (not self.inside(t) and env.wall == 'collide')
+                if collides:
+                    event[s, a] = EVENT_COLLISION
+                    reward[s, a] = env.reward_collision
+                    next_state[s, a] = start if env.collision == 'restart' else s
+                elif not self.inside(t):
+                    reward[s, a] = env.reward_step
+                    next_state[s, a] = s
+                elif t == self.goal:
+                    event[s, a] = EVENT_GOAL
+                    reward[s, a] = env.reward_goal
+                    next_state[s, a] = goal
+                else:
+                    reward[s, a] = env.reward_step
+                    next_state[s, a] = self.index(t)
+        terminal = (event == EVENT_GOAL) | ((event == EVENT_COLLISION)
+                                            & (env.collision == 'terminate'))
+        return Transitions(next_state=next_state, reward=reward, event=event,
+                           terminal=terminal, in_view=in_view, start=start, goal=goal,
+                           max_steps=env.max_steps)
+
+
+def optimal_q(trans: Transitions, gamma: float, tol: float = 1e-12,
+              max_iter: int = 100000) -> np.ndarray:
+    """Q* by value iteration on the compiled world (the simulated advisor's knowledge).
+
+    Q*(s, a) = r(s, a) + gamma * max_b Q*(s', b), with no bootstrap on terminal moves. The
+    step limit is ignored (an infinite-horizon model of the task).
+    """
+    q = np.zeros(trans.reward.shape, dtype=np.float64)
+    cont = (~trans.terminal).astype(np.float64)
+    for _ in range(max_iter):
+        v = q.max(axis=1)
+        new = trans.reward + gamma * cont * v[trans.next_state]
+        if np.max(np.abs(new - q)) <= tol:
+            return new
+        q = new
+    return q
+
+
+def load_world(name_or_path: str, check_optimal: bool = True) -> GridWorld:
+    """Load a world by name (``I``, ``II``: the packaged files) or by file path."""
+    path = name_or_path
+    if os.path.sep not in name_or_path and not name_or_path.endswith(('.yaml', '.yml')):
+        worlds_dir = config_path('worlds')
+        path = os.path.join(worlds_dir, f'world_{name_or_path}.yaml')
+        if not os.path.exists(path):
+            known = sorted(f[6:-5] for f in os.listdir(worlds_dir)
+                           if f.startswith('world_') and f.endswith('.yaml'))
+            raise WorldError('world', f'unknown world {name_or_path!r}, allowed: '
+                             + ', '.join(known) + ' or a path to a world file')
+    try:
+        with open(path, encoding='utf-8') as fh:
+            data = yaml.safe_load(fh)
+    except FileNotFoundError:
+        raise WorldError('world', f'no world file at {path}') from None
+    except yaml.YAMLError as err:
+        mark = getattr(err, 'problem_mark', None)
+        where = f' at line {mark.line + 1}' if mark is not None else ''
+        raise WorldError('world', f'malformed YAML{where}: '
+                         f'{getattr(err, "problem", None) or err}', path) from None
+    return GridWorld.from_mapping(data, source=path, check_optimal=check_optimal)

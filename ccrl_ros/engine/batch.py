@@ -1,0 +1,140 @@
+"""Run many sessions at once and collect their results as arrays.
+
+``run_batch(configs, engine=...)`` is the one entry point the sweeps, the benchmarks and the
+tests use. ``engine='reference'`` runs the readable core loop (:mod:`ccrl_ros.core.session`)
+session by session; ``engine='numba'`` runs the compiled kernels of
+:mod:`ccrl_ros.engine.kernels`, which are tested to give identical sessions.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core.session import run_session
+from ccrl_ros.core.world import GridWorld, Transitions, load_world, optimal_q
+
+ENGINES = ('numba', 'reference')
+
+
+@dataclass
+class BatchResult:
+    """Per-session, per-episode arrays of a batch of sessions (B sessions, E episodes)."""
+
+    configs: list[SessionConfig]
+    steps: np.ndarray
+    """int32 [B, E]: steps of each episode."""
+    reached: np.ndarray
+    """bool [B, E]: the episode reached the goal."""
+    mode: np.ndarray
+    """int8 [B, E]: the supervisor's mode (ccrl_ros.core.selftests.MODE_*)."""
+    helped: np.ndarray
+    """int32 [B, E]: steps executed on advice."""
+    requests: np.ndarray
+    """int32 [B, E]: steps on which the learner asked."""
+    unavailable: np.ndarray
+    """int32 [B, E]: requests the advisor could not answer."""
+    ml: np.ndarray
+    """int32 [B, E]: ML after each episode."""
+    rejected_at: np.ndarray
+    """int32 [B]: first episode with advice refused (0: never)."""
+    converged_at: np.ndarray
+    """int32 [B]: first episode after the convergence rule fired (0: never)."""
+    greedy_length: np.ndarray
+    """int32 [B]: final greedy path length (-1: does not reach the goal)."""
+    optimal_length: np.ndarray
+    """int32 [B]: the world's shortest path."""
+    q: np.ndarray | None = None
+    """float64 [B, S, 6]: final Q tables, when asked for."""
+
+    def __len__(self) -> int:
+        return len(self.configs)
+
+
+def empty_result(configs: Sequence[SessionConfig], n_episodes: int, n_states: int,
+                 keep_q: bool) -> BatchResult:
+    b = len(configs)
+    return BatchResult(
+        configs=list(configs),
+        steps=np.zeros((b, n_episodes), dtype=np.int32),
+        reached=np.zeros((b, n_episodes), dtype=bool),
+        mode=np.zeros((b, n_episodes), dtype=np.int8),
+        helped=np.zeros((b, n_episodes), dtype=np.int32),
+        requests=np.zeros((b, n_episodes), dtype=np.int32),
+        unavailable=np.zeros((b, n_episodes), dtype=np.int32),
+        ml=np.zeros((b, n_episodes), dtype=np.int32),
+        rejected_at=np.zeros(b, dtype=np.int32),
+        converged_at=np.zeros(b, dtype=np.int32),
+        greedy_length=np.zeros(b, dtype=np.int32),
+        optimal_length=np.zeros(b, dtype=np.int32),
+        q=np.zeros((b, n_states, 6), dtype=np.float64) if keep_q else None,
+    )
+
+
+class WorldCache:
+    """Loaded worlds, compiled transitions and Q* tables, computed once per key."""
+
+    def __init__(self) -> None:
+        self._worlds: dict[str, GridWorld] = {}
+        self._trans: dict[tuple, Transitions] = {}
+        self._qstar: dict[tuple, np.ndarray] = {}
+
+    def world(self, name: str) -> GridWorld:
+        if name not in self._worlds:
+            self._worlds[name] = load_world(name)
+        return self._worlds[name]
+
+    def transitions(self, cfg: SessionConfig) -> Transitions:
+        key = (cfg.world, cfg.env)
+        if key not in self._trans:
+            self._trans[key] = self.world(cfg.world).compile(cfg.env)
+        return self._trans[key]
+
+    def q_star(self, cfg: SessionConfig) -> np.ndarray:
+        key = (cfg.world, cfg.env, cfg.advisor.gamma)
+        if key not in self._qstar:
+            self._qstar[key] = optimal_q(self.transitions(cfg), cfg.advisor.gamma)
+        return self._qstar[key]
+
+
+_CACHE = WorldCache()
+
+
+def run_batch(configs: Sequence[SessionConfig], engine: str = 'numba', keep_q: bool = False,
+              cache: WorldCache | None = None) -> BatchResult:
+    """Run every session in ``configs`` (all with the same number of episodes)."""
+    if engine not in ENGINES:
+        raise ValueError(f'engine: got {engine!r}, allowed one of {", ".join(ENGINES)}')
+    configs = list(configs)
+    if not configs:
+        raise ValueError('run_batch: no sessions')
+    n_episodes = configs[0].episodes
+    if any(c.episodes != n_episodes for c in configs):
+        raise ValueError('run_batch: all sessions of a batch need the same episodes')
+    cache = cache or _CACHE
+    n_states = cache.world(configs[0].world).n_states
+    out = empty_result(configs, n_episodes, n_states, keep_q)
+    if engine == 'numba':
+        from ccrl_ros.engine.kernels import run_into
+        run_into(out, cache)
+        return out
+    for i, cfg in enumerate(configs):
+        res = run_session(cfg, cache.world(cfg.world), cache.transitions(cfg),
+                          cache.q_star(cfg))
+        for j, e in enumerate(res.episodes):
+            out.steps[i, j] = e.steps
+            out.reached[i, j] = e.reached
+            out.mode[i, j] = e.mode
+            out.helped[i, j] = e.helped
+            out.requests[i, j] = e.requests
+            out.unavailable[i, j] = e.unavailable
+            out.ml[i, j] = e.ml
+        out.rejected_at[i] = res.rejected_at
+        out.converged_at[i] = res.converged_at
+        out.greedy_length[i] = res.greedy_length
+        out.optimal_length[i] = res.optimal_length
+        if out.q is not None:
+            out.q[i] = res.q
+    return out

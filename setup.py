@@ -1,0 +1,53 @@
+"""ccrl_ros: an ament_python package that also installs with pip."""
+import os
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'ccrl_ros'
+
+
+def tree(src, dest):
+    """data_files entries installing every file below ``src`` under ``dest``."""
+    out = []
+    for root, _dirs, files in os.walk(src):
+        if files:
+            rel = os.path.relpath(root, src)
+            target = dest if rel == '.' else os.path.join(dest, rel)
+            out.append((target, [os.path.join(root, f) for f in sorted(files)]))
+    return out
+
+
+data_files = [
+    ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+    ('share/' + package_name, ['package.xml']),
+    ('share/' + package_name + '/launch', glob('launch/*.py')),
+    ('share/' + package_name + '/msg_docs', glob('msg_docs/*.md')),
+] + tree('config', 'share/' + package_name + '/config')
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=data_files,
+    python_requires='>=3.10',
+    install_requires=[
+        'setuptools', 'numpy', 'scipy', 'statsmodels', 'matplotlib', 'PyYAML', 'numba',
+        'rosbags', 'tqdm', 'pyarrow',
+    ],
+    extras_require={
+        'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
+        'test': ['pytest', 'hypothesis', 'flake8'],
+    },
+    zip_safe=False,
+    maintainer='ccrl_ros developers',
+    maintainer_email='dev@ccrl.invalid',
+    description='Cognitive Collaborative Reinforcement Learning for ROS 2',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'ccrl = ccrl_ros.cli:main',
+        ],
+    },
+)
