@@ -1,0 +1,60 @@
+"""The ``ccrl`` command line: one entry point, one sub-command per job.
+
+Each sub-command lives in its own module exposing ``add_arguments(parser)`` and
+``run_cli(args) -> int``; they are imported only when used, so ``ccrl sweep`` never imports
+rclpy and ``ccrl launch`` is the only one that starts ROS.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from ccrl_ros.errors import CcrlError
+
+COMMANDS = (
+    ('run', 'ccrl_ros.engine.single', 'run one learning session and print its measures'),
+    ('demo', 'ccrl_ros.demo', 'the embedded default: a short end-to-end run with results'),
+    ('sweep', 'ccrl_ros.engine.sweep', 'run a parameter sweep from a YAML file'),
+    ('tables', 'ccrl_ros.analysis.tables', 'tables and plots from a sweep directory'),
+    ('launch', 'ccrl_ros.launcher', 'start the ROS 2 node system as separate processes'),
+    ('analyze', 'ccrl_ros.analysis.bag_report', 'measures, plots and a report from bags'),
+    ('audit', 'ccrl_ros.analysis.audit', 'check a recorded run against the algorithm'),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='ccrl', description='Cognitive Collaborative Reinforcement Learning (CCRL).')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    for name, module_name, help_text in COMMANDS:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as err:
+            if err.name and err.name.startswith('ccrl_ros'):
+                continue  # a sub-command whose module is not part of this build
+            raise
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run_cli)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, '_run', None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except CcrlError as err:
+        print(f'ccrl {args.command}: error: {err}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f'ccrl {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""Calibrate the generated world layouts against the paper's autonomous baseline.
+
+The paper publishes neither layout, only their obstacle counts (60, 100), shortest paths (13,
+16) and the autonomous learner's success at its best beta (SP 63 % at beta = 1.3 in world I,
+37 % at beta = 0.7 in world II). For generator seeds 0, 1, 2, ... we generate a layout
+(:func:`ccrl_ros.core.worldgen.generate_layout`), run ``sessions`` autonomous sessions at the
+paper's beta, and keep the first layout whose SP lies within ``tolerance`` points of the
+paper's. The world file records the seed, the candidates tried and the measured SP.
+
+    python -m ccrl_ros.engine.calibrate I --out config/worlds/world_I.yaml
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ccrl_ros.config import LearnerConfig, MethodConfig, SessionConfig
+from ccrl_ros.core import rng
+from ccrl_ros.core.world import GridWorld
+from ccrl_ros.core.worldgen import generate_layout
+from ccrl_ros.engine.batch import WorldCache, run_batch
+
+PAPER = {
+    'I': {'obstacles': 60, 'path_length': 13, 'beta': 1.3, 'sp': 63.0},
+    'II': {'obstacles': 100, 'path_length': 16, 'beta': 0.7, 'sp': 37.0},
+}
+
+
+class _FixedWorldCache(WorldCache):
+    """A cache that serves one in-memory world under its name."""
+
+    def __init__(self, world: GridWorld) -> None:
+        super().__init__()
+        self._worlds[world.name] = world
+
+
+def autonomous_sp(world: GridWorld, beta: float, sessions: int, seed: int = 0,
+                  engine: str = 'numba') -> float:
+    """SP (%) of the autonomous learner over ``sessions`` sessions in ``world``."""
+    base = SessionConfig(world=world.name, learner=LearnerConfig(beta=beta),
+                         method=MethodConfig(method='autonomous'))
+    cfgs = [base.replace(seed=rng.session_seed(seed, 0, i)) for i in range(sessions)]
+    res = run_batch(cfgs, engine=engine, cache=_FixedWorldCache(world))
+    last = res.steps[:, -1]
+    return 100.0 * float(np.mean(res.reached[:, -1] & (last == res.optimal_length)))
+
+
+def calibrate(name: str, sessions: int = 500, tolerance: float = 2.0, max_seeds: int = 60,
+              engine: str = 'numba', log=print) -> tuple[GridWorld, dict[str, Any]]:
+    spec = PAPER[name]
+    tried = []
+    for seed in range(max_seeds):
+        world = generate_layout(seed, spec['obstacles'], spec['path_length'], name=name)
+        sp = autonomous_sp(world, spec['beta'], sessions, engine=engine)
+        tried.append({'seed': seed, 'sp': round(sp, 2)})
+        log(f'world {name} generator seed {seed}: autonomous SP {sp:.1f} % '
+            f'(paper {spec["sp"]:.0f} %)')
+        if abs(sp - spec['sp']) <= tolerance:
+            calib = {'target_sp': spec['sp'], 'measured_sp': round(sp, 2),
+                     'beta': spec['beta'], 'sessions': sessions, 'tolerance': tolerance,
+                     'session_seeds': 'ccrl_ros.core.rng.session_seed(0, 0, i)',
+                     'candidates': tried,
+                     'rules': 'EnvConfig and LearnerConfig defaults (collision restart, '
+                              'wall stay, alpha 1, gamma 0.9)'}
+            return world, calib
+    raise RuntimeError(f'no layout of world {name} within {tolerance} points in '
+                       f'{max_seeds} seeds')
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('world', choices=sorted(PAPER))
+    parser.add_argument('--out', required=True, help='world file to write')
+    parser.add_argument('--sessions', type=int, default=500)
+    parser.add_argument('--tolerance', type=float, default=2.0)
+    parser.add_argument('--engine', default='numba', choices=('numba', 'reference'))
+    args = parser.parse_args(argv)
+    world, calib = calibrate(args.world, args.sessions, args.tolerance, engine=args.engine)
+    data = world.to_mapping()
+    data['calibration'] = calib
+    header = (f'# World {args.world} of the paper: generated and calibrated by\n'
+              f'#   python -m ccrl_ros.engine.calibrate {args.world} --out {args.out}\n'
+              f'# (see ccrl_ros/core/worldgen.py and ccrl_ros/engine/calibrate.py).\n')
+    with open(args.out, 'w', encoding='utf-8') as fh:
+        fh.write(header)
+        yaml.safe_dump(data, fh, sort_keys=False, default_flow_style=None)
+    print(f'wrote {args.out}: seed {world.generator["seed"]}, SP {calib["measured_sp"]} %')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

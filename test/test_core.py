@@ -1,0 +1,339 @@
+"""The pure core: every equation on hand-worked sequences, the world, the advisor, determinism."""
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ccrl_ros.config import (AdvisorConfig, EnvConfig, LearnerConfig, MethodConfig,
+                             SessionConfig)
+from ccrl_ros.core import rng
+from ccrl_ros.core.learner import q_update, row_width, softmax_choice
+from ccrl_ros.core.selftests import (MODE_AUTONOMOUS, MODE_CONVERGED, MODE_GUIDED,
+                                     MODE_REJECTED, MODE_WARMUP, Supervisor,
+                                     improvement_rate, recent_mean)
+from ccrl_ros.core.session import run_session
+from ccrl_ros.core.world import (EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, GridWorld,
+                                 load_world, optimal_q)
+from ccrl_ros.errors import ConfigError, WorldError
+
+
+def tiny_world(**over):
+    data = {'name': 'tiny', 'size': 3, 'start': [0, 0, 0], 'goal': [2, 0, 0],
+            'obstacles': [[1, 0, 0]], 'optimal_length': 4,
+            'field_of_view': {'min': [1, 0, 0], 'max': [2, 2, 2]}}
+    data.update(over)
+    return GridWorld.from_mapping(data, source='tiny.yaml')
+
+
+# --- equation (1): improvement rate ---------------------------------------------------------
+
+def test_improvement_rate_hand_worked():
+    costs = [200.0] * 5 + [100.0, 100.0, 100.0, 50.0, 150.0]
+    ir, t_c, t_p = improvement_rate(costs, 5)
+    assert (t_p, t_c) == (200.0, 100.0)
+    assert ir == pytest.approx(0.5)
+    # Only the last 2K episodes count.
+    ir2, _, _ = improvement_rate([13.0] + costs, 5)
+    assert ir2 == ir
+
+
+def test_improvement_rate_undefined_before_2k():
+    ir, t_c, t_p = improvement_rate([200.0] * 9, 5)
+    assert math.isnan(ir) and math.isnan(t_c) and math.isnan(t_p)
+
+
+def test_improvement_rate_negative_when_worse():
+    ir, _, _ = improvement_rate([20.0, 20.0, 40.0, 40.0], 2)
+    assert ir == pytest.approx(-1.0)
+
+
+# --- equations (2)-(4): the supervisor --------------------------------------------------------
+
+def feed(sup, results):
+    """Run decide/record over (steps, reached, helped) triples; return the modes."""
+    modes = []
+    for steps, reached, helped in results:
+        d = sup.decide()
+        modes.append(d.mode)
+        sup.record(steps, reached, helped if d.guided else 0)
+    return modes
+
+
+def test_request_test_warmup_then_ir_below_lambda():
+    sup = Supervisor(MethodConfig(method='ccrl', lam=0.2, k=2), max_steps=200)
+    # Episodes 1-4 warm-up (IR undefined); episode 5: T_p=200, T_c=200 -> IR 0 < 0.2 -> ask.
+    modes = feed(sup, [(200, False, 0)] * 4 + [(50, True, 50)])
+    assert modes == [MODE_WARMUP] * 4 + [MODE_GUIDED]
+    # Episode 6: T_p = mean(200, 200) = 200, T_c = mean(200, 50) = 125 -> IR 0.375 >= 0.2.
+    d = sup.decide()
+    assert d.mode == MODE_AUTONOMOUS and d.ir == pytest.approx(0.375)
+    assert (d.t_c, d.t_p) == (125.0, 200.0)
+
+
+def test_warmup_guided_option():
+    sup = Supervisor(MethodConfig(method='ccrl', k=2, warmup='guided'), max_steps=200)
+    assert sup.decide().mode == MODE_GUIDED
+
+
+def test_mislead_count_and_rejection():
+    # K = 2, Omega = 1: the second guided episode worse than the recent mean rejects advice.
+    sup = Supervisor(MethodConfig(method='ccrl', lam=0.9, omega=1, k=2), max_steps=200)
+    feed(sup, [(100, True, 0), (110, True, 0)] * 2)   # warm-up
+    modes = feed(sup, [(150, True, 150)])              # guided, 150 > mean(100, 110) -> ML 1
+    assert modes == [MODE_GUIDED] and sup.ml == 1 and not sup.rejected_at
+    modes = feed(sup, [(90, True, 90)])                # 90 < mean(110, 150): no mislead
+    assert modes == [MODE_GUIDED] and sup.ml == 1
+    modes = feed(sup, [(200, False, 200)])             # 200 > mean(150, 90) -> ML 2 > 1
+    assert sup.ml == 2 and sup.rejected_at == 8
+    assert sup.decide().mode == MODE_REJECTED
+
+
+def test_omega_infinite_never_rejects():
+    sup = Supervisor(MethodConfig(method='ccrl', lam=0.9, omega=math.inf, k=2), max_steps=200)
+    # Each guided episode is worse than the mean of the two before it.
+    feed(sup, [(100, True, 0), (110, True, 0)] * 2 + [(120 + 5 * i, True, 1) for i in range(30)])
+    assert sup.ml == 30 and sup.rejected_at == 0
+
+
+def test_mislead_needs_help():
+    cfg = MethodConfig(method='ccrl', lam=0.9, omega=0, k=2)
+    sup = Supervisor(cfg, max_steps=200)
+    feed(sup, [(100, True, 0), (110, True, 0)] * 2)
+    feed(sup, [(200, False, 0)])       # guided but the advisor never answered: not judged
+    assert sup.ml == 0
+    sup2 = Supervisor(cfg.__class__(**{**cfg.to_mapping(), 'mislead_needs_help': False}), 200)
+    feed(sup2, [(100, True, 0), (110, True, 0)] * 2)
+    d = sup2.decide()
+    sup2.record(200, False, 0)
+    assert d.guided and sup2.ml == 1 and sup2.rejected_at == 6
+
+
+def test_convergence_goal_rule_needs_goal():
+    sup = Supervisor(MethodConfig(method='ccrl', lam=0.9, k=2), max_steps=200)
+    modes = feed(sup, [(200, False, 0)] * 4 + [(200, False, 200)] * 3)
+    assert MODE_CONVERGED not in modes            # identical time-outs are not an optimum
+    modes = feed(sup, [(13, True, 13)] * 4)
+    assert sup.decide().mode == MODE_CONVERGED and sup.converged_at == 12
+    # Sticky by default: a later change of result does not bring asking back.
+    sup.record(40, True, 0)
+    assert sup.decide().mode == MODE_CONVERGED
+
+
+def test_convergence_literal_fires_on_timeouts():
+    sup = Supervisor(MethodConfig(method='ccrl', lam=0.9, k=2, convergence='literal'), 200)
+    modes = feed(sup, [(200, False, 0)] * 4)
+    assert sup.decide().mode == MODE_CONVERGED and sup.converged_at == 5
+    assert modes == [MODE_WARMUP] * 4
+
+
+def test_convergence_not_sticky_can_ask_again():
+    cfg = MethodConfig(method='ccrl', lam=0.9, k=2, convergence_sticky=False)
+    sup = Supervisor(cfg, 200)
+    feed(sup, [(13, True, 0)] * 4)
+    assert sup.decide().mode == MODE_CONVERGED
+    sup.record(40, True, 0)
+    assert sup.decide().mode == MODE_GUIDED
+
+
+def test_failed_cost_choices():
+    assert Supervisor(MethodConfig(), 200).cost(7, False) == 200.0
+    assert Supervisor(MethodConfig(failed_cost='steps'), 200).cost(7, False) == 7.0
+    assert Supervisor(MethodConfig(), 200).cost(13, True) == 13.0
+
+
+def test_autonomous_and_ia_never_guided_by_supervisor():
+    for method in ('autonomous', 'ia'):
+        sup = Supervisor(MethodConfig(method=method, lam=1.0, k=1), 200)
+        assert feed(sup, [(200, False, 0)] * 5) == [MODE_AUTONOMOUS] * 5
+
+
+def test_recent_mean():
+    assert recent_mean([1.0, 2.0, 3.0, 5.0], 2) == 4.0
+    assert math.isnan(recent_mean([1.0], 2))
+
+
+# --- equation (5): IA width, softmax and Q-learning -----------------------------------------
+
+def test_row_width():
+    assert row_width([0.0] * 6) == 0.0
+    assert row_width([0.5, -1.0, 0.0, 0.2, 0.1, 0.0]) == 1.5
+
+
+def test_softmax_choice_probabilities():
+    q = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    draws = np.linspace(0.0, 1.0, 20001)[:-1]
+    picks = np.array([softmax_choice(q, 1.0, u) for u in draws])
+    p0 = math.e / (math.e + 5)
+    assert np.mean(picks == 0) == pytest.approx(p0, abs=1e-3)
+    # Very cold: always the greedy action; exp underflow gives exact zeros, never a NaN.
+    assert {softmax_choice(q, 1e6, u) for u in draws[::100]} == {0}
+
+
+def test_q_update_terminal_and_bootstrap():
+    q = np.zeros((2, 6))
+    q[1] = [0.0, 0.5, 0.0, 0.0, 0.0, 0.0]
+    q_update(q, 0, 2, -0.1, 1, False, 1.0, 0.9)
+    assert q[0, 2] == pytest.approx(-0.1 + 0.9 * 0.5)
+    q_update(q, 0, 3, 1.5, 1, True, 0.5, 0.9)
+    assert q[0, 3] == pytest.approx(0.75)
+
+
+# --- random streams -------------------------------------------------------------------------
+
+def test_rng_is_a_pure_function_and_uniform():
+    key = rng.stream_key(42, rng.STREAM_LEARNER)
+    a = [rng.uniform(key, e, s) for e in range(1, 50) for s in range(40)]
+    b = [rng.uniform(key, e, s) for e in range(1, 50) for s in range(40)]
+    assert a == b
+    assert 0.0 <= min(a) and max(a) < 1.0
+    assert np.mean(a) == pytest.approx(0.5, abs=0.02)
+    assert rng.stream_key(42, rng.STREAM_LEARNER) != rng.stream_key(42, rng.STREAM_ADVISOR)
+    assert rng.session_seed(0, 0, 1) != rng.session_seed(0, 1, 0)
+
+
+# --- the world ------------------------------------------------------------------------------
+
+def test_transitions_restart_and_stay():
+    w = tiny_world()
+    t = w.compile(EnvConfig())
+    s0 = w.index((0, 0, 0))
+    assert t.event[s0, 0] == EVENT_COLLISION and t.next_state[s0, 0] == s0 == t.start
+    assert t.reward[s0, 0] == -1.0 and not t.terminal[s0, 0]
+    assert t.event[s0, 1] == EVENT_STEP and t.next_state[s0, 1] == s0   # wall: stay
+    s = w.index((2, 1, 0))
+    assert t.event[s, 3] == EVENT_GOAL and t.reward[s, 3] == 1.5 and t.terminal[s, 3]
+    t2 = w.compile(EnvConfig(collision='terminate', wall='collide'))
+    assert t2.terminal[s0, 0] and t2.event[s0, 1] == EVENT_COLLISION
+    assert t.in_view[w.index((2, 2, 2))] and not t.in_view[s0]
+
+
+@pytest.mark.parametrize('over,field', [
+    ({'size': 1}, 'size'),
+    ({'start': [0, 0, 3]}, 'start'),
+    ({'goal': [0, 0]}, 'goal'),
+    ({'goal': [0, 0, 0]}, 'goal'),
+    ({'obstacles': [[1, 0, 0], [1, 0, 0]]}, 'obstacles[1]'),
+    ({'obstacles': [[0, 0, 0]]}, 'obstacles[0]'),
+    ({'optimal_length': 3}, 'optimal_length'),
+    ({'field_of_view': {'min': [2, 0, 0], 'max': [1, 2, 2]}}, 'field_of_view'),
+    ({'colour': 'red'}, 'colour'),
+])
+def test_world_validation_names_field(over, field):
+    with pytest.raises(WorldError) as err:
+        tiny_world(**over)
+    assert str(err.value).startswith(f'tiny.yaml: {field}:')
+    assert '\n' not in str(err.value)
+
+
+def test_unreachable_goal_refused():
+    walls = [[1, y, z] for y in range(3) for z in range(3)]
+    with pytest.raises(WorldError, match='goal: is not reachable'):
+        tiny_world(obstacles=walls)
+
+
+def test_packaged_worlds_match_the_paper():
+    for name, n_obs, length in (('I', 60, 13), ('II', 100, 16)):
+        w = load_world(name)
+        assert len(w.obstacles) == n_obs and w.optimal_length == length
+        assert w.shortest_path_length() == length
+
+
+def test_unknown_world_and_malformed_yaml(tmp_path):
+    with pytest.raises(WorldError, match='unknown world'):
+        load_world('III')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('size: [1, 2\n')
+    with pytest.raises(WorldError, match='malformed YAML at line'):
+        load_world(str(bad))
+
+
+def test_optimal_q_greedy_walks_shortest_path():
+    w = load_world('I')
+    t = w.compile(EnvConfig())
+    q = optimal_q(t, 0.9)
+    s, steps = t.start, 0
+    while True:
+        a = int(np.argmax(q[s]))
+        steps += 1
+        if t.event[s, a] == EVENT_GOAL:
+            break
+        s = int(t.next_state[s, a])
+        assert steps < 100
+    assert steps == w.optimal_length
+
+
+# --- config validation ----------------------------------------------------------------------
+
+@pytest.mark.parametrize('section,key,value,needle', [
+    ('method', 'lam', 0.0, 'method.lam: got 0.0, allowed a number in (0, 1]'),
+    ('method', 'omega', -1, 'method.omega: got -1, allowed a number in [0, inf) or inf'),
+    ('method', 'psi', -0.1, 'method.psi'),
+    ('advisor', 'tau', 0, 'advisor.tau'),
+    ('learner', 'beta', 0, 'learner.beta'),
+    ('method', 'method', 'random', 'one of autonomous, ccrl, ia, combined'),
+    ('method', 'lam', float('nan'), 'method.lam'),
+])
+def test_config_out_of_range(section, key, value, needle):
+    with pytest.raises(ConfigError) as err:
+        SessionConfig.from_mapping({section: {key: value}}, source='x.yaml')
+    assert needle in str(err.value) and str(err.value).startswith('x.yaml: ')
+
+
+def test_config_unknown_key_and_inf():
+    with pytest.raises(ConfigError, match='method.lamda: unknown key'):
+        SessionConfig.from_mapping({'method': {'lamda': 0.1}})
+    cfg = SessionConfig.from_mapping({'method': {'omega': 'inf'}})
+    assert math.isinf(cfg.method.omega)
+
+
+# --- sessions -------------------------------------------------------------------------------
+
+def short(method='ccrl', **kw):
+    m = {'method': method, **{k: v for k, v in kw.items() if k in ('lam', 'omega', 'psi')}}
+    a = {k: v for k, v in kw.items() if k in ('tau', 'view')}
+    return SessionConfig(episodes=kw.get('episodes', 60), seed=kw.get('seed', 3),
+                         method=MethodConfig(**m), advisor=AdvisorConfig(**a),
+                         learner=LearnerConfig(beta=1.3))
+
+
+def test_same_seed_same_session_and_different_seed_differs():
+    a, b = run_session(short()), run_session(short())
+    assert a.steps == b.steps and np.array_equal(a.q, b.q)
+    assert [e.mode for e in a.episodes] == [e.mode for e in b.episodes]
+    c = run_session(short(seed=4))
+    assert c.steps != a.steps
+
+
+def test_guided_episode_is_fully_helped_in_full_view():
+    r = run_session(short(tau=0.01, lam=0.9))
+    guided = [e for e in r.episodes if e.mode == MODE_GUIDED]
+    assert guided, 'with lambda 0.9 the learner must ask'
+    assert all(e.helped == e.steps == e.requests for e in guided)
+    # An expert walks the shortest path.
+    assert all(e.steps == 13 for e in guided)
+
+
+def test_limited_view_answers_only_inside():
+    r = run_session(short(tau=0.01, lam=0.9, view='limited'))
+    guided = [e for e in r.episodes if e.mode == MODE_GUIDED]
+    assert guided and all(e.unavailable > 0 for e in guided)
+    assert all(e.helped + e.unavailable == e.requests for e in r.episodes)
+
+
+def test_ia_asks_only_when_unsure():
+    r = run_session(short('ia', tau=0.01, psi=0.5))
+    assert r.episodes[0].requests == r.episodes[0].steps      # all Q rows are 0 at first
+    assert r.requests < sum(r.steps)
+
+
+def test_core_imports_without_rclpy():
+    code = ('import sys; sys.modules["rclpy"] = None\n'
+            'import ccrl_ros.core.session, ccrl_ros.core.worldgen, ccrl_ros.engine.batch\n'
+            'import ccrl_ros.config, ccrl_ros.cli\n'
+            'assert not any(m.startswith("rclpy") and sys.modules[m] is not None '
+            'for m in sys.modules)\n')
+    env = dict(os.environ)
+    subprocess.run([sys.executable, '-c', code], check=True, env=env)
