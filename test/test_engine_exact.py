@@ -1,0 +1,160 @@
+"""The numba engine gives exactly the reference's sessions (ccrl_ros.core.session.run_session).
+
+For every method, both views and a range of rule and parameter settings, each session run by
+the kernels must match the reference for the same seed: every episode's steps, result, mode,
+helped steps, requests, unavailable answers and ML, the rejection and convergence episodes, the
+greedy path and the final Q table bit for bit. The reference runs ~200k steps/s, so sessions are
+short (60-80 episodes) and few seeds are used; the settings are chosen so that the interesting
+branches (rejection, convergence, unanswered requests, terminating collisions) actually occur,
+which ``test_branches_are_exercised`` checks.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ccrl_ros.config import (AdvisorConfig, EnvConfig, LearnerConfig, METHODS, MethodConfig,
+                             SessionConfig, VIEWS)
+from ccrl_ros.core.session import SessionResult, run_session
+from ccrl_ros.engine.batch import BatchResult, WorldCache, run_batch
+
+CACHE = WorldCache()
+SEEDS = (3, 11, 2024)
+
+# name -> (episodes, SessionConfig overrides); each entry is run for every method and view.
+SETTINGS: dict[str, tuple[int, dict[str, Any]]] = {
+    'default': (60, {}),
+    'omega_inf': (60, {'method': {'omega': math.inf}}),
+    'warmup_guided': (60, {'method': {'warmup': 'guided'}}),
+    'convergence_literal': (60, {'method': {'convergence': 'literal', 'k': 3}}),
+    'convergence_off': (60, {'method': {'convergence': 'off'}}),
+    'not_sticky': (80, {'learner': {'beta': 0.7},
+                        'method': {'convergence_sticky': False, 'k': 2, 'lam': 0.2}}),
+    'collision_terminate': (60, {'env': {'collision': 'terminate'}}),
+    'wall_collide': (60, {'env': {'wall': 'collide'}}),
+    'failed_cost_steps': (60, {'env': {'collision': 'terminate', 'max_steps': 120},
+                               'method': {'failed_cost': 'steps'}}),
+    'mislead_any_guided': (60, {'method': {'mislead_needs_help': False, 'psi': 0.3}}),
+    'bad_advisor': (60, {'advisor': {'tau': 1.0}, 'method': {'omega': 0.0, 'lam': 0.3}}),
+    'world_II': (60, {'world': 'II', 'learner': {'beta': 0.7}, 'advisor': {'tau': 0.1}}),
+    'learner_params': (60, {'learner': {'alpha': 0.5, 'gamma': 0.95, 'beta': 1.0},
+                            'advisor': {'tau': 0.3, 'gamma': 0.95},
+                            'method': {'k': 3, 'lam': 0.2, 'psi': 0.5, 'omega': 2.0}}),
+}
+
+
+def make_config(episodes: int, overrides: dict[str, Any], method: str, view: str,
+                seed: int) -> SessionConfig:
+    """A SessionConfig from nested overrides plus the method, view and seed."""
+    parts = {key: dict(value) for key, value in overrides.items() if isinstance(value, dict)}
+    top = {key: value for key, value in overrides.items() if not isinstance(value, dict)}
+    parts.setdefault('method', {})['method'] = method
+    parts.setdefault('advisor', {})['view'] = view
+    return SessionConfig(
+        episodes=episodes, seed=seed, env=EnvConfig(**parts.get('env', {})),
+        learner=LearnerConfig(**parts.get('learner', {})),
+        advisor=AdvisorConfig(**parts['advisor']), method=MethodConfig(**parts['method']),
+        **top)
+
+
+def reference(cfg: SessionConfig) -> SessionResult:
+    return run_session(cfg, CACHE.world(cfg.world), CACHE.transitions(cfg), CACHE.q_star(cfg))
+
+
+def assert_same_session(batch: BatchResult, i: int, ref: SessionResult) -> None:
+    """Row ``i`` of the batch equals the reference session, field by field, Q bit for bit."""
+    cfg = ref.config
+    tag = f'{cfg.method.method}/{cfg.advisor.view}/seed {cfg.seed}'
+    for name in ('steps', 'reached', 'mode', 'helped', 'requests', 'unavailable', 'ml'):
+        want = np.array([getattr(e, name) for e in ref.episodes])
+        got = getattr(batch, name)[i]
+        if not np.array_equal(got, want):
+            first = int(np.flatnonzero(got != want)[0])
+            raise AssertionError(f'{tag}: {name} differs first at episode {first + 1}: '
+                                 f'engine {got[first]}, reference {want[first]}')
+    assert batch.rejected_at[i] == ref.rejected_at, tag
+    assert batch.converged_at[i] == ref.converged_at, tag
+    assert batch.greedy_length[i] == ref.greedy_length, tag
+    assert batch.optimal_length[i] == ref.optimal_length, tag
+    assert batch.q is not None
+    # Compare the bits, so -0.0 against 0.0 (or a NaN) would count as a difference.
+    assert np.array_equal(batch.q[i].view(np.uint64), ref.q.view(np.uint64)), f'{tag}: Q'
+
+
+_SEEN: dict[str, int] = {'rejected': 0, 'converged': 0, 'unavailable': 0, 'collision_end': 0,
+                         'unconverged_after': 0}
+
+
+@pytest.mark.parametrize('setting', sorted(SETTINGS))
+def test_engine_matches_reference(setting: str) -> None:
+    episodes, overrides = SETTINGS[setting]
+    configs = [make_config(episodes, overrides, method, view, seed)
+               for method in METHODS for view in VIEWS for seed in SEEDS]
+    batch = run_batch(configs, engine='numba', keep_q=True, cache=CACHE)
+    for i, cfg in enumerate(configs):
+        ref = reference(cfg)
+        assert_same_session(batch, i, ref)
+        _SEEN['rejected'] += ref.rejected_at > 0
+        _SEEN['converged'] += ref.converged_at > 0
+        _SEEN['unavailable'] += sum(e.unavailable for e in ref.episodes) > 0
+        _SEEN['collision_end'] += any(not e.reached and e.steps < cfg.env.max_steps
+                                      for e in ref.episodes)
+        modes = [e.mode for e in ref.episodes]
+        if ref.converged_at and not cfg.method.convergence_sticky:
+            _SEEN['unconverged_after'] += any(m != 3 for m in modes[ref.converged_at:])
+
+
+def test_branches_are_exercised() -> None:
+    """The settings above really reach rejection, convergence, the limited view and so on."""
+    if not all(_SEEN.values()):  # run alone or in part: replay the sessions that show them
+        for setting in ('bad_advisor', 'not_sticky', 'collision_terminate', 'default'):
+            test_engine_matches_reference(setting)
+    for name, count in _SEEN.items():
+        assert count > 0, f'no session showed {name}'
+
+
+def test_mixed_batch_groups_and_orders() -> None:
+    """One batch mixing worlds, rules, taus and betas: every row is its own session."""
+    rng = np.random.default_rng(7)
+    configs = []
+    for j in range(24):
+        method = METHODS[j % 4]
+        configs.append(SessionConfig(
+            world=('I', 'II')[int(rng.integers(2))], episodes=40, seed=int(rng.integers(1000)),
+            env=EnvConfig(collision=('restart', 'terminate')[int(rng.integers(2))]),
+            learner=LearnerConfig(beta=float(rng.choice([0.7, 1.3]))),
+            advisor=AdvisorConfig(tau=float(rng.choice([0.01, 0.3])),
+                                  view=VIEWS[int(rng.integers(2))]),
+            method=MethodConfig(method=method, lam=float(rng.choice([0.05, 0.2])))))
+    batch = run_batch(configs, engine='numba', keep_q=True, cache=CACHE)
+    for i, cfg in enumerate(configs):
+        assert_same_session(batch, i, reference(cfg))
+
+
+def _arrays(res: BatchResult) -> dict[str, np.ndarray]:
+    names = ('steps', 'reached', 'mode', 'helped', 'requests', 'unavailable', 'ml',
+             'rejected_at', 'converged_at', 'greedy_length', 'optimal_length', 'q')
+    return {name: getattr(res, name) for name in names}
+
+
+def test_batch_is_deterministic_and_paths_agree() -> None:
+    """Same seeds twice give identical arrays; run_batch's two engines agree array for array."""
+    configs = [SessionConfig(episodes=50, seed=seed, method=MethodConfig(method=method),
+                             advisor=AdvisorConfig(view=view))
+               for method in METHODS for view in VIEWS for seed in (1, 2)]
+    first = _arrays(run_batch(configs, engine='numba', keep_q=True, cache=CACHE))
+    second = _arrays(run_batch(configs, engine='numba', keep_q=True, cache=CACHE))
+    ref = _arrays(run_batch(configs, engine='reference', keep_q=True, cache=CACHE))
+    for name, value in first.items():
+        assert value.dtype == ref[name].dtype, name
+        assert value.shape == ref[name].shape, name
+        assert np.array_equal(value, second[name]), name
+        assert np.array_equal(value, ref[name]), name
+    assert np.array_equal(first['q'].view(np.uint64), ref['q'].view(np.uint64))
+    without_q = run_batch(configs, engine='numba', cache=CACHE)
+    assert without_q.q is None
+    assert np.array_equal(without_q.steps, first['steps'])
+    assert np.array_equal(without_q.greedy_length, first['greedy_length'])
