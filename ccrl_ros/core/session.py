@@ -24,10 +24,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ccrl_ros.config import SessionConfig
-from ccrl_ros.core import rng
 from ccrl_ros.core.advisor import SimulatedAdvisor
-from ccrl_ros.core.learner import (greedy_action, inverse_temperature, q_update, row_width,
-                                   softmax_choice)
+from ccrl_ros.core.agent import GridSimulator, Learner
+from ccrl_ros.core.learner import greedy_action
 from ccrl_ros.core.selftests import MODE_GUIDED, Supervisor
 from ccrl_ros.core.world import EVENT_GOAL, GridWorld, Transitions, load_world
 
@@ -136,56 +135,35 @@ def run_session(cfg: SessionConfig, world: GridWorld | None = None,
     if trans is None or q_star is None:
         world, trans, q_star = prepare(cfg, world)
     assert world is not None
-    method = cfg.method.method
-    learner_key = rng.stream_key(cfg.seed, rng.STREAM_LEARNER)
     advisor = SimulatedAdvisor.build(trans, cfg.advisor, cfg.seed, q_star=q_star)
     supervisor = Supervisor(cfg.method, trans.max_steps)
-    alpha, gamma, beta = cfg.learner.alpha, cfg.learner.gamma, cfg.learner.beta
-    psi = cfg.method.psi
-    q = np.zeros(trans.reward.shape, dtype=np.float64)
-    next_state, reward, terminal, event = (trans.next_state, trans.reward, trans.terminal,
-                                           trans.event)
+    learner = Learner(cfg, trans.reward.shape[0])
+    world_side = GridSimulator(trans)
     records: list[EpisodeRecord] = []
     for n in range(1, cfg.episodes + 1):
         decision = supervisor.decide()
-        guided = decision.mode == MODE_GUIDED
-        inv_temp = inverse_temperature(n, beta)
-        s = trans.start
-        steps = helped = requests = unavailable = 0
+        learner.begin_episode(n, decision.mode == MODE_GUIDED)
+        s = world_side.reset(n)
         reached = False
-        for t in range(trans.max_steps):
-            if method == 'ia':
-                ask = row_width(q[s]) < psi
-            elif method == 'ccrl':
-                ask = guided
-            elif method == 'combined':
-                ask = guided and row_width(q[s]) < psi
-            else:
-                ask = False
-            a = None
-            if ask:
-                requests += 1
-                a = advisor.advise(s, n, t)
-                if a is None:
-                    unavailable += 1
-                else:
-                    helped += 1
-            if a is None:
-                a = softmax_choice(q[s], inv_temp, rng.uniform(learner_key, n, t))
-            s2 = int(next_state[s, a])
-            done = bool(terminal[s, a])
-            q_update(q, s, a, float(reward[s, a]), s2, done, alpha, gamma)
-            steps = t + 1
-            if event[s, a] == EVENT_GOAL:
-                reached = True
-            if done:
+        while True:
+            t = world_side.step_count
+            asked = learner.wants_advice(s)
+            advice = advisor.advise(s, n, t) if asked else None
+            a = learner.act(s, t, asked, advice)
+            outcome = world_side.step(a)
+            learner.learn(s, a, outcome)
+            reached = Learner.reached(outcome)
+            if outcome.done:
                 break
-            s = s2
-        supervisor.record(steps, reached, helped)
+            s = outcome.state
+        steps = world_side.step_count
+        supervisor.record(steps, reached, learner.helped)
         records.append(EpisodeRecord(
-            episode=n, steps=steps, reached=reached, mode=decision.mode, helped=helped,
-            requests=requests, unavailable=unavailable, ir=decision.ir, t_c=decision.t_c,
+            episode=n, steps=steps, reached=reached, mode=decision.mode,
+            helped=learner.helped, requests=learner.requests,
+            unavailable=learner.unavailable, ir=decision.ir, t_c=decision.t_c,
             t_p=decision.t_p, ml=supervisor.ml))
+    q = learner.q
     return SessionResult(config=cfg, optimal_length=world.optimal_length, episodes=records,
                          q=q, rejected_at=supervisor.rejected_at,
                          converged_at=supervisor.converged_at,

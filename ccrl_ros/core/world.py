@@ -49,7 +49,6 @@ EVENT_COLLISION = 2
 """The move hit an obstacle (or a wall with ``wall: collide``)."""
 
 
-
 @dataclass(frozen=True)
 class Transitions:
     """A world compiled under a set of rules: arrays indexed [state, action]."""
