@@ -1,0 +1,50 @@
+"""The packaged worlds: regenerated from their generator seed, calibrated as they claim."""
+import numpy as np
+import pytest
+
+from ccrl_ros.core.world import load_world
+from ccrl_ros.core.worldgen import generate_layout
+from ccrl_ros.engine.calibrate import PAPER, autonomous_sp
+
+
+@pytest.mark.parametrize('name', ['I', 'II'])
+def test_world_regenerates_from_its_seed(name):
+    world = load_world(name)
+    spec = PAPER[name]
+    again = generate_layout(world.generator['seed'], spec['obstacles'], spec['path_length'],
+                            name=name)
+    assert again.obstacles == world.obstacles
+    assert (again.start, again.goal) == (world.start, world.goal)
+    assert (again.fov_min, again.fov_max) == (world.fov_min, world.fov_max)
+
+
+@pytest.mark.parametrize('name', ['I', 'II'])
+def test_world_calibration_holds(name):
+    """The autonomous baseline at the paper's beta lands within 5 points of the paper's SP,
+    and the figure recorded in the world file is what a fresh run measures."""
+    world = load_world(name)
+    import yaml
+    with open(world.source) as fh:
+        calib = yaml.safe_load(fh)['calibration']
+    sp = autonomous_sp(world, PAPER[name]['beta'], calib['sessions'])
+    assert sp == pytest.approx(calib['measured_sp'], abs=1e-9)
+    assert abs(sp - PAPER[name]['sp']) <= 5.0
+
+
+def test_field_of_view_covers_only_part_of_the_path():
+    """As in the paper's limited view, the advisor sees the goal end of the optimal path but
+    not the start."""
+    from ccrl_ros.config import EnvConfig
+    from ccrl_ros.core.world import optimal_q, EVENT_GOAL
+    for name in ('I', 'II'):
+        world = load_world(name)
+        t = world.compile(EnvConfig())
+        q = optimal_q(t, 0.9)
+        s, seen = t.start, []
+        while True:
+            seen.append(bool(t.in_view[s]))
+            a = int(np.argmax(q[s]))
+            if t.event[s, a] == EVENT_GOAL:
+                break
+            s = int(t.next_state[s, a])
+        assert not seen[0] and any(seen) and not all(seen)
