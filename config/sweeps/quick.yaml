@@ -1,0 +1,22 @@
+# A quick look at every method: ~2 minutes on a 2-core machine with the numba engine.
+#
+#   ccrl sweep config/sweeps/quick.yaml --out out/quick
+#
+# 170 combinations x 5 replications x 50 sessions = 42,500 sessions of 200 episodes,
+# about 0.67 G agent steps (measured mean: ~15.7 k steps per session over this grid),
+# i.e. 35-70 s of simulation at 10-20 M steps/s, plus JIT compilation and the report.
+description: >-
+  All four methods on both worlds and views; expert, limited and random advisors; advice
+  assessment on (Omega = 1) and off (Omega = inf); half the paper's sessions per replication.
+methods: [autonomous, ccrl, ia, combined]
+worlds: [I, II]
+views: [full, limited]
+tau: [0.01, 0.3, 1]
+lam: [0.05, 0.3]
+omega: [1, inf]
+psi: [0.3, 1.0]
+beta: paper
+replications: 5
+sessions: 50
+episodes: 200
+seed: 2012
