@@ -1,0 +1,194 @@
+"""The simulator node: the grid world's side of the lockstep, and its pictures.
+
+It owns a :class:`~ccrl_ros.core.agent.GridSimulator` for the world file of parameter ``world``
+under the rules ``env.*``. Every ``action`` [episode, step, move] gets exactly one
+``observation`` back: move -1 resets the world for that episode (the reply is the start cell,
+step 0); a move 0..5 is applied (the reply is the new cell, its reward, event, terminal and
+done flags). An action that does not fit the world's state (another episode, a step already
+taken, a move after the episode ended, a move outside 0..5) is refused with a log line and no
+reply: the learner is the only one who may step the world, in order.
+
+Published latched for viewers and bags: ``world`` (the world and rules as YAML) and
+``world_markers`` (obstacles, start, goal, field of view in frame ``grid``, one cell = 1 m);
+``robot_marker`` follows the robot at most every ``robot_marker_period`` seconds, so drawing
+never slows the lockstep.
+"""
+from __future__ import annotations
+
+import sys
+
+import yaml
+from builtin_interfaces.msg import Duration as DurationMsg
+from geometry_msgs.msg import Point
+from std_msgs.msg import ColorRGBA, Float64MultiArray, Int32MultiArray, MultiArrayDimension
+from std_msgs.msg import MultiArrayLayout, String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ccrl_ros.core.agent import GridSimulator
+from ccrl_ros.core.world import GridWorld, load_world
+from ccrl_ros.nodes import common
+
+SECTIONS = ('world', 'env')
+EXTRAS = {
+    'robot_marker_period': (0.1, common.number(
+        'Seconds between robot_marker updates (0 = one per step, slows the lockstep).',
+        0.0, 3600.0)),
+}
+
+
+def observation_layout() -> MultiArrayLayout:
+    return MultiArrayLayout(dim=[MultiArrayDimension(
+        label=','.join(common.OBSERVATION_FIELDS), size=len(common.OBSERVATION_FIELDS),
+        stride=len(common.OBSERVATION_FIELDS))], data_offset=0)
+
+
+def _color(r: float, g: float, b: float, a: float) -> ColorRGBA:
+    return ColorRGBA(r=r, g=g, b=b, a=a)
+
+
+def _cell_point(cell) -> Point:
+    # Cell (x, y, z) is drawn as the unit cube centred on (x + 0.5, y + 0.5, z + 0.5).
+    return Point(x=cell[0] + 0.5, y=cell[1] + 0.5, z=cell[2] + 0.5)
+
+
+def world_markers(world: GridWorld, stamp) -> MarkerArray:
+    """Obstacles, start, goal, field of view and the grid's bounding box."""
+    def marker(mid: int, ns: str, mtype: int, color: ColorRGBA) -> Marker:
+        m = Marker(type=mtype, action=Marker.ADD, id=mid, ns=ns, color=color,
+                   lifetime=DurationMsg(sec=0, nanosec=0), frame_locked=False)
+        m.header.frame_id = common.FRAME
+        m.header.stamp = stamp
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = m.scale.z = 1.0
+        return m
+
+    obstacles = marker(0, 'obstacles', Marker.CUBE_LIST, _color(0.45, 0.45, 0.5, 0.85))
+    obstacles.points = [_cell_point(c) for c in sorted(world.obstacles)]
+    start = marker(1, 'start', Marker.CUBE, _color(0.1, 0.8, 0.2, 0.9))
+    start.pose.position = _cell_point(world.start)
+    goal = marker(2, 'goal', Marker.CUBE, _color(1.0, 0.75, 0.0, 0.95))
+    goal.pose.position = _cell_point(world.goal)
+    fov = marker(3, 'field_of_view', Marker.CUBE, _color(0.2, 0.5, 1.0, 0.15))
+    lo, hi = world.fov_min, world.fov_max
+    fov.pose.position = Point(x=(lo[0] + hi[0] + 1) / 2, y=(lo[1] + hi[1] + 1) / 2,
+                              z=(lo[2] + hi[2] + 1) / 2)
+    fov.scale.x, fov.scale.y, fov.scale.z = (float(h - low + 1) for low, h in zip(lo, hi))
+    box = marker(4, 'bounds', Marker.LINE_LIST, _color(0.8, 0.8, 0.8, 0.6))
+    box.scale.x = 0.03
+    n = float(world.size)
+    corners = [(x, y, z) for x in (0.0, n) for y in (0.0, n) for z in (0.0, n)]
+    for i, a in enumerate(corners):
+        for b in corners[i + 1:]:
+            if sum(p != q for p, q in zip(a, b)) == 1:
+                box.points += [Point(x=a[0], y=a[1], z=a[2]), Point(x=b[0], y=b[1], z=b[2])]
+    return MarkerArray(markers=[obstacles, start, goal, fov, box])
+
+
+class SimulatorNode(common.CcrlNode):
+    def __init__(self) -> None:
+        super().__init__('simulator')
+        cfg = common.declare_session(self, SECTIONS)
+        extras = common.declare_extras(self, EXTRAS)
+        self.world = load_world(cfg.world)
+        self.sim = GridSimulator(self.world.compile(cfg.env))
+        self.size = self.world.size
+        self.cells = [self.world.cell(s) for s in range(self.world.n_states)]
+        self.episode_done = True
+        self.steps = 0
+
+        self.obs_pub = self.create_publisher(Float64MultiArray, common.OBSERVATION,
+                                             common.LOCKSTEP)
+        self.world_pub = self.create_publisher(String, common.WORLD, common.LATCHED)
+        self.markers_pub = self.create_publisher(MarkerArray, common.WORLD_MARKERS,
+                                                 common.LATCHED)
+        self.robot_pub = self.create_publisher(Marker, common.ROBOT_MARKER, common.MARKER)
+        self.flush_publishers = [self.obs_pub, self.robot_pub]
+        self.create_subscription(Int32MultiArray, common.ACTION, self.on_action,
+                                 common.LOCKSTEP)
+        self.obs = Float64MultiArray(layout=observation_layout(), data=[0.0] * 9)
+
+        doc = {'world': self.world.to_mapping(), 'env': cfg.env.to_mapping(),
+               'frame_id': common.FRAME,
+               'state_index': '(x * size + y) * size + z',
+               'moves': ['+x forward', '-x backward', '+y left', '-y right', '+z up',
+                         '-z down']}
+        self.world_pub.publish(String(data=yaml.safe_dump(doc, sort_keys=False)))
+        self.markers_pub.publish(world_markers(self.world, self.get_clock().now().to_msg()))
+
+        self.robot = Marker(type=Marker.SPHERE, action=Marker.ADD, id=0, ns='robot',
+                            color=_color(0.9, 0.1, 0.1, 1.0))
+        self.robot.header.frame_id = common.FRAME
+        self.robot.pose.orientation.w = 1.0
+        self.robot.scale.x = self.robot.scale.y = self.robot.scale.z = 0.8
+        self.robot_dirty = False
+        period = extras['robot_marker_period']
+        self.marker_every_step = period == 0.0
+        if not self.marker_every_step:
+            self.create_timer(period, self.publish_robot)
+        self.get_logger().info(
+            f'simulator ready: world {self.world.name} ({self.size}^3, '
+            f'{len(self.world.obstacles)} obstacles), collision={cfg.env.collision}, '
+            f'max_steps={cfg.env.max_steps}')
+
+    def publish_robot(self) -> None:
+        if not self.robot_dirty:
+            return
+        self.robot_dirty = False
+        x, y, z = self.cells[self.sim.state]
+        self.robot.pose.position = Point(x=x + 0.5, y=y + 0.5, z=z + 0.5)
+        self.robot.header.stamp = self.get_clock().now().to_msg()
+        self.robot_pub.publish(self.robot)
+
+    def refuse(self, why: str) -> None:
+        self.get_logger().error(f'action refused: {why}', throttle_duration_sec=1.0)
+
+    def on_action(self, msg: Int32MultiArray) -> None:
+        data = msg.data
+        if len(data) != 3:
+            self.refuse(f'expected [episode, step, move], got {list(data)}')
+            return
+        episode, step, move = int(data[0]), int(data[1]), int(data[2])
+        d = self.obs.data
+        if move == common.RESET:
+            if episode < 1 or step != 0:
+                self.refuse(f'reset needs episode >= 1 and step 0, got {list(data)}')
+                return
+            state = self.sim.reset(episode)
+            self.episode_done = False
+            x, y, z = self.cells[state]
+            d[0], d[1], d[2], d[3], d[4] = float(episode), 0.0, float(x), float(y), float(z)
+            d[5] = d[6] = d[7] = d[8] = 0.0
+        else:
+            if self.episode_done or episode != self.sim.episode:
+                self.refuse(f'episode {episode} is not running (current {self.sim.episode}, '
+                            f'{"ended" if self.episode_done else "running"})')
+                return
+            if step != self.sim.step_count:
+                self.refuse(f'step {step} out of order, expected {self.sim.step_count}')
+                return
+            if not 0 <= move < 6:
+                self.refuse(f'move {move} outside 0..5')
+                return
+            out = self.sim.step(move)
+            self.steps += 1
+            self.episode_done = out.done
+            x, y, z = self.cells[out.state]
+            d[0], d[1], d[2], d[3], d[4] = (float(episode), float(out.step), float(x),
+                                            float(y), float(z))
+            d[5], d[6] = out.reward, float(out.event)
+            d[7], d[8] = float(out.terminal), float(out.done)
+        self.obs_pub.publish(self.obs)
+        self.robot_dirty = True
+        if self.marker_every_step:
+            self.publish_robot()
+
+    def on_exit(self) -> None:
+        self.publish_robot()
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(common.run_node('simulator', SimulatorNode, args))
+
+
+if __name__ == '__main__':
+    main()

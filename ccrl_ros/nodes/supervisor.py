@@ -1,0 +1,133 @@
+"""The supervisor node: CCRL's self-tests (eqs. 1-4) deciding each episode's mode.
+
+It holds a :class:`~ccrl_ros.core.selftests.Supervisor`. At start it decides episode 1 and
+publishes that decision on ``mode`` (transient-local, so a learner that subscribes later still
+gets it); each ``episode_summary`` of episode n is recorded (steps, reached, helped steps) and
+the decision for episode n+1 published, until ``episodes``. Every decision also goes to
+``/diagnostics`` (DiagnosticArray: OK while advice is taken or not needed, WARN once advice
+has been refused), and ``self_test`` (diagnostic_msgs/srv/SelfTest) reports the current state
+and checks it (summaries in order, the decision pending matches the next episode).
+
+A summary for another episode than the one decided, or a malformed one, is refused with a log
+line and changes nothing.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.srv import SelfTest
+
+from ccrl_ros.core.selftests import MODE_REJECTED, Decision, Supervisor
+from ccrl_ros.nodes import common
+
+SECTIONS = ('episodes', 'method', 'env.max_steps')
+
+
+class SupervisorNode(common.CcrlNode):
+    def __init__(self) -> None:
+        super().__init__('supervisor')
+        self.cfg = common.declare_session(self, SECTIONS)
+        self.core = Supervisor(self.cfg.method, self.cfg.env.max_steps)
+        self.mode_pub = self.create_publisher(DiagnosticStatus, common.MODE, common.DECISIONS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                              common.DIAGNOSTICS)
+        self.flush_publishers = [self.mode_pub, self.diag_pub]
+        self.create_subscription(DiagnosticStatus, common.EPISODE_SUMMARY, self.on_summary,
+                                 common.LOCKSTEP)
+        self.create_service(SelfTest, common.SELF_TEST, self.on_self_test)
+        self.refused = 0
+        self.last: Decision | None = None
+        self.get_logger().info(
+            f'supervisor ready: method {self.cfg.method.method}, Lambda={self.cfg.method.lam:g},'
+            f' Omega={self.cfg.method.omega:g}, K={self.cfg.method.k}, '
+            f'{self.cfg.episodes} episodes')
+        self.publish(self.core.decide())
+
+    def status(self, decision: Decision | None) -> DiagnosticStatus:
+        core = self.core
+        values: dict[str, Any] = {}
+        if decision is not None:
+            values.update({'episode': decision.episode, 'mode': decision.mode,
+                           'mode_name': decision.mode_name, 'ir': decision.ir,
+                           't_c': decision.t_c, 't_p': decision.t_p, 'ml': decision.ml})
+        values.update({'rejected_at': core.rejected_at, 'converged_at': core.converged_at,
+                       'episodes_done': len(core.costs)})
+        level = DiagnosticStatus.WARN if core.rejected_at else DiagnosticStatus.OK
+        if decision is None:
+            message = f'session over after {len(core.costs)} episodes, ML={core.ml}'
+        else:
+            ir = 'undefined' if math.isnan(decision.ir) else f'{decision.ir:.3f}'
+            message = f'episode {decision.episode}: {decision.mode_name} (IR {ir}, ' \
+                      f'ML {decision.ml})'
+        return DiagnosticStatus(level=level, name='ccrl supervisor: mode', message=message,
+                                hardware_id=self.get_namespace(),
+                                values=common.key_values(values))
+
+    def publish(self, decision: Decision | None) -> None:
+        status = self.status(decision)
+        if decision is not None:
+            self.last = decision
+            self.mode_pub.publish(status)
+            if decision.mode == MODE_REJECTED and decision.episode == self.core.rejected_at:
+                self.get_logger().warning(f'advice refused from episode {decision.episode} on '
+                                          f'(ML={decision.ml} > Omega)')
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(array)
+
+    def on_summary(self, msg: DiagnosticStatus) -> None:
+        values = common.kv_dict(msg.values)
+        try:
+            episode = int(values['episode'])
+            steps = int(values['steps'])
+            reached = common.kv_bool(values['reached'])
+            helped = int(values['helped'])
+        except (KeyError, ValueError):
+            self.refused += 1
+            self.get_logger().error(f'malformed episode summary refused: {values}')
+            return
+        pending = self.core.pending
+        if pending is None or episode != pending.episode or steps < 1 or helped < 0:
+            self.refused += 1
+            expected = pending.episode if pending is not None else 'none'
+            self.get_logger().error(f'episode summary for episode {episode} refused '
+                                    f'(expected {expected}, steps {steps}, helped {helped})')
+            return
+        self.core.record(steps, reached, helped)
+        if episode < self.cfg.episodes:
+            self.publish(self.core.decide())
+        else:
+            self.publish(None)
+            self.get_logger().info(
+                f'session over: ML={self.core.ml}, rejected_at={self.core.rejected_at}, '
+                f'converged_at={self.core.converged_at}')
+
+    def on_self_test(self, _request: Any, response: Any) -> Any:
+        core = self.core
+        checks = []
+        ok_pending = core.pending is None or core.pending.episode == len(core.costs) + 1
+        checks.append(('decision pending matches the next episode', ok_pending))
+        checks.append(('one result per decided episode', len(core.costs) == len(core.reached)))
+        checks.append(('no refused summaries', self.refused == 0))
+        passed = all(ok for _, ok in checks)
+        status = self.status(core.pending)
+        status.values += common.key_values({name: ok for name, ok in checks})
+        status.values += common.key_values({'ml_now': core.ml, 'refused_summaries':
+                                            self.refused, 'method': self.cfg.method.method})
+        status.name = 'ccrl supervisor: self test'
+        status.level = DiagnosticStatus.OK if passed else DiagnosticStatus.ERROR
+        response.id = self.get_fully_qualified_name()
+        response.passed = 1 if passed else 0
+        response.status = [status]
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(common.run_node('supervisor', SupervisorNode, args))
+
+
+if __name__ == '__main__':
+    main()

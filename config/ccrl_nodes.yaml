@@ -1,0 +1,48 @@
+# Parameters of the ccrl_ros nodes (ros2 run ccrl_ros <node> --ros-args --params-file this).
+# Keyed /** so every node of the system reads the same session: each node declares only the
+# fields it uses (SessionConfig names, nested sections dotted) and ignores the rest.
+# Doubles must be written with a decimal point (YAML reads 1 as an integer: refused).
+/**:
+  ros__parameters:
+    world: I                  # I, II or a world file path
+    episodes: 40
+    seed: 0
+    sp_definition: final_episode
+    env:
+      collision: restart      # restart | terminate
+      wall: stay              # stay | collide
+      max_steps: 200
+      reward_goal: 1.5
+      reward_collision: -1.0
+      reward_step: -0.1
+    learner:
+      alpha: 1.0
+      gamma: 0.9
+      beta: 1.3               # paper: 1.3 world I, 0.7 world II
+    advisor:
+      tau: 0.01               # expert
+      view: full              # full | limited
+      gamma: 0.9
+    method:
+      method: ccrl            # autonomous | ccrl | ia | combined
+      lam: 0.05
+      omega: 1.0              # .inf = never refuse advice
+      psi: 1.0
+      k: 5
+      warmup: autonomous
+      convergence: goal
+      convergence_sticky: true
+      mislead_needs_help: true
+      failed_cost: max_steps
+
+# Node-only parameters (defaults shown).
+learner:
+  ros__parameters:
+    wait_for_start: false
+    peer_timeout: 60.0
+    advice_timeout: 60.0
+    results_path: ''
+    log_every: 25
+simulator:
+  ros__parameters:
+    robot_marker_period: 0.1
