@@ -35,14 +35,21 @@
       mislead_needs_help: true
       failed_cost: max_steps
 
-# Node-only parameters (defaults shown).
-learner:
+# Node-only parameters (defaults shown); "/**/name" matches the node in any namespace.
+/**/learner:
   ros__parameters:
     wait_for_start: false
     peer_timeout: 60.0
     advice_timeout: 60.0
     results_path: ''
     log_every: 25
-simulator:
+/**/simulator:
   ros__parameters:
     robot_marker_period: 0.1
+/**/teleop_advisor:
+  ros__parameters:
+    cmd_topic: cmd_vel
+    twist_type: twist         # twist | stamped | both (stamped on <cmd_topic>_stamped)
+    timeout: 30.0
+    deadband: 0.05
+    threads: 4

@@ -1,0 +1,29 @@
+# The default system of `ccrl launch`: world I, CCRL, an expert simulated advisor, a short
+# session. Every key is optional; `ccrl launch --help` lists the flags that override them.
+session:                  # SessionConfig fields, as in `ccrl run --config`
+  world: I
+  episodes: 40
+  seed: 0
+  learner:
+    beta: 1.3             # the paper's best decay for world I
+  advisor:
+    tau: 0.01             # expert
+    view: full
+  method:
+    method: ccrl
+    lam: 0.05
+    omega: 1.0
+seeds: 1                  # sessions seed, seed+1, ...: one set of processes and one bag each
+advisor: simulated        # simulated (advisor node) | teleop (teleop_advisor: a person)
+record: true              # start the recorder: <out_dir>/<session>/bag
+out_dir: ccrl_runs        # one folder per session: bag/, results.json, params.yaml, logs/
+namespace: /ccrl
+ready_timeout: 60.0       # seconds for every node to come up and the recorder to subscribe
+session_timeout: .inf     # seconds for a whole session
+nodes:                    # node-only parameters (see config/ccrl_nodes.yaml)
+  simulator:
+    robot_marker_period: 0.1
+  teleop_advisor:
+    cmd_topic: cmd_vel
+    twist_type: twist
+    timeout: 30.0
