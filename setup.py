@@ -1,5 +1,6 @@
 """ccrl_ros: an ament_python package that also installs with pip."""
 import os
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -25,6 +26,16 @@ data_files = [
     ('share/' + package_name + '/msg_docs', glob('msg_docs/*.md')),
 ] + tree('config', 'share/' + package_name + '/config')
 
+# The ROS nodes: console scripts, and `ros2 run ccrl_ros <node>` looks in <prefix>/lib/ccrl_ros.
+NODES = ('simulator', 'learner', 'advisor', 'teleop_advisor', 'supervisor', 'recorder')
+# colcon (setup.py install/develop) honours setup.cfg and puts the console scripts themselves
+# in lib/ccrl_ros; pip (a wheel, also for -e) ignores that and puts them in <prefix>/bin, so
+# only then add small sh wrappers in lib/ccrl_ros that exec them (a data_files script keeps its
+# shebang, which would pick a python without rclpy). Adding them under colcon would collide
+# with the console scripts of the same names. `pip install -e` installs no data_files at all.
+if any(cmd in sys.argv for cmd in ('bdist_wheel', 'editable_wheel')):
+    data_files.append(('lib/' + package_name, ['scripts/' + n for n in NODES]))
+
 setup(
     name=package_name,
     version='0.1.0',
@@ -48,6 +59,6 @@ setup(
     entry_points={
         'console_scripts': [
             'ccrl = ccrl_ros.cli:main',
-        ],
+        ] + [f'{n} = ccrl_ros.nodes.{n}:main' for n in NODES],
     },
 )
