@@ -1,0 +1,128 @@
+"""Fixtures for the tests that start real ROS processes.
+
+* Every ROS process a test starts runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
+  ``ROS_DOMAIN_ID`` of its own test: ``ros_domain`` claims one of 120-199 (this suite's range;
+  other suites use others) with an flock'ed file, so parallel pytest runs never share one.
+* ``ros_env`` is that environment plus a token unique to the test. At teardown every process
+  whose environment carries the token is stopped (SIGINT, then SIGKILL): this reaches the
+  grandchildren a launcher starts in sessions of their own, and nothing anybody else started.
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from typing import Iterator
+
+import pytest
+
+DOMAIN_RANGE = range(120, 200)
+LOCK_DIR = os.path.join('/tmp', 'ccrl_ros_test_domains')
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PYTHON = sys.executable
+
+
+def _claim_domain() -> tuple[int, int]:
+    os.makedirs(LOCK_DIR, exist_ok=True)
+    start = (os.getpid() * 7 + int(time.time() * 1000)) % len(DOMAIN_RANGE)
+    for i in range(len(DOMAIN_RANGE)):
+        domain = DOMAIN_RANGE[(start + i) % len(DOMAIN_RANGE)]
+        fd = os.open(os.path.join(LOCK_DIR, f'{domain}.lock'), os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        return domain, fd
+    raise RuntimeError('no free ROS domain id in 120-199')
+
+
+def processes_with_token(token: str) -> list[int]:
+    """Pids of live processes whose environment holds CCRL_TEST_TOKEN=token."""
+    needle = f'CCRL_TEST_TOKEN={token}'.encode()
+    pids = []
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit() or int(entry) == os.getpid():
+            continue
+        try:
+            with open(f'/proc/{entry}/environ', 'rb') as fh:
+                if needle in fh.read().split(b'\0'):
+                    pids.append(int(entry))
+        except OSError:
+            continue
+    return pids
+
+
+def kill_token(token: str, grace: float = 3.0) -> list[int]:
+    """Stop every process carrying the token; return those that were still running."""
+    found = processes_with_token(token)
+    for sig, wait in ((signal.SIGINT, grace), (signal.SIGKILL, 1.0)):
+        left = processes_with_token(token)
+        if not left:
+            break
+        for pid in left:
+            try:
+                os.kill(pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline and processes_with_token(token):
+            time.sleep(0.05)
+    return found
+
+
+@pytest.fixture
+def ros_domain() -> Iterator[int]:
+    domain, fd = _claim_domain()
+    try:
+        yield domain
+    finally:
+        os.close(fd)
+
+
+@pytest.fixture
+def ros_env(ros_domain: int) -> Iterator[dict[str, str]]:
+    token = uuid.uuid4().hex
+    env = dict(os.environ)
+    env.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': str(ros_domain),
+                'CCRL_TEST_TOKEN': token, 'PYTHONUNBUFFERED': '1',
+                'PYTHONPATH': os.pathsep.join([REPO] + [p for p in env.get(
+                    'PYTHONPATH', '').split(os.pathsep) if p])})
+    try:
+        yield env
+    finally:
+        kill_token(token)
+
+
+@pytest.fixture
+def rclpy_context(ros_domain: int, monkeypatch: pytest.MonkeyPatch):
+    """An rclpy context of this test's domain inside the test process (loopback only)."""
+    rclpy = pytest.importorskip('rclpy')
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(ros_domain))
+    from rclpy.signals import SignalHandlerOptions
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain,
+               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def node_cmd(name: str, *ros_args: str, params: str | None = None) -> list[str]:
+    """The command line of one ccrl_ros node, as ccrl launch starts it."""
+    cmd = [PYTHON, '-m', f'ccrl_ros.nodes.{name}', '--ros-args']
+    if params:
+        cmd += ['--params-file', params]
+    return cmd + list(ros_args)
+
+
+def start(cmd: list[str], env: dict[str, str], log: str | None = None) -> subprocess.Popen:
+    out = open(log, 'w') if log else subprocess.PIPE
+    return subprocess.Popen(cmd, env=env, cwd=REPO, stdin=subprocess.DEVNULL, stdout=out,
+                            stderr=subprocess.STDOUT if log else subprocess.PIPE, text=True)
