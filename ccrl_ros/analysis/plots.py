@@ -205,7 +205,9 @@ def load_curves(out_dir: str) -> dict[tuple, dict[str, np.ndarray]]:
     path = os.path.join(out_dir, 'curves.npz')
     if not os.path.exists(path):
         return {}
-    data = np.load(path)
+    # NpzFile decompresses an array on every item access: read each one exactly once.
+    with np.load(path) as npz:
+        data = {name: npz[name] for name in npz.files}
     out = {}
     for i in range(len(data['method'])):
         key = _curve_key(data['method'][i], data['world'][i], data['view'][i] or None,

@@ -31,7 +31,8 @@ Sweep file keys (every grid key takes one value or a list of values):
     omega         Omega, eq. 4; ``inf`` = no assessment (default: MethodConfig.omega)
     psi           Psi, eq. 5                             (default: MethodConfig.psi)
     beta          learner decay, eq. 7: a number, a list, ``paper`` (1.3 world I, 0.7 world
-                  II) or a mapping world -> number or list (default: paper)
+                  II, 1.3 for a world file) or a mapping world -> number, list or ``paper``
+                  (default: paper)
     replications  replications per combination (default 5)
     sessions      sessions per replication (default 100)
     episodes      episodes per session (default 200)
@@ -567,6 +568,8 @@ def run_sweep(plan: SweepPlan, out_dir: str, engine: str = 'numba', chunk: int |
     if chunk is not None and chunk < 1:
         raise ConfigError('chunk', f'got {chunk!r}, allowed an integer in [1, inf)')
     size = chunk or (4096 if engine == 'numba' else 32)
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise ConfigError('out', f'{out_dir} exists and is not a directory')
     os.makedirs(out_dir, exist_ok=True)
     if not force and os.path.exists(os.path.join(out_dir, 'sessions.parquet')):
         raise ConfigError('out', f'{out_dir} already holds sessions.parquet; use --force to '
@@ -611,7 +614,10 @@ def run_sweep(plan: SweepPlan, out_dir: str, engine: str = 'numba', chunk: int |
                            run_seconds=run_seconds)
     _write_run_json(plan, summary)
     if plan.source and os.path.isfile(plan.source):
-        shutil.copyfile(plan.source, os.path.join(out_dir, 'sweep.yaml'))
+        try:
+            shutil.copyfile(plan.source, os.path.join(out_dir, 'sweep.yaml'))
+        except shutil.SameFileError:
+            pass  # the sweep was run from DIR/sweep.yaml itself
     if report:
         t0 = time.perf_counter()
         from ccrl_ros.analysis import tables
@@ -640,8 +646,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``ccrl sweep``."""
     parser.add_argument('config', metavar='CONFIG.yaml', help='the sweep file (see '
                         'config/sweeps/*.yaml)')
-    parser.add_argument('--out', metavar='DIR', required=True,
-                        help='directory for sessions.parquet/.csv, curves.npz, tables, plots')
+    parser.add_argument('--out', metavar='DIR',
+                        help='directory for sessions.parquet/.csv, curves.npz, tables, plots '
+                        '(required unless --dry-run)')
     parser.add_argument('--engine', choices=ENGINES, default='numba',
                         help='numba (compiled, default) or reference (the readable core loop, '
                         'slow)')
@@ -665,6 +672,8 @@ def run_cli(args: argparse.Namespace) -> int:
                   f'{plan.replications} replications x {plan.sessions} sessions = '
                   f'{plan.n_sessions} sessions of {plan.episodes} episodes')
             return 0
+        if not args.out:
+            raise ConfigError('out', 'missing: give --out DIR for the results')
         summary = run_sweep(plan, args.out, engine=args.engine, chunk=args.chunk,
                             progress=not args.quiet, report=not args.no_report,
                             force=args.force)

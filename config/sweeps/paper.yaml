@@ -4,7 +4,9 @@
 #   ccrl sweep config/sweeps/paper.yaml --out out/paper
 #
 # 9,102 combinations (CCRL 280, IA 35, Combined 1,960 per world and view; autonomous 2),
-# 4.55 M sessions, about 70 G agent steps: roughly 1-2 hours at 10-20 M steps/s.
+# 4.55 M sessions, about 80 G agent steps (17.7 k per session, measured on a 2 x 2 session
+# subsample of this grid): about 2 hours at the 11 M steps/s measured on a 2-core machine.
+# The result is ~4.5 M rows: sessions.parquet ~40 MB, sessions.csv ~450 MB.
 description: >-
   Lambda 0.01-0.9, Omega 1-7 and inf (no advice assessment, Figs. 3-4), Psi 0.1-1.5,
   tau 0.01 (expert), 0.1 (moderately expert), 0.3 (limited), 0.9 (novice), 1 (random);

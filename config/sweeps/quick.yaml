@@ -3,8 +3,9 @@
 #   ccrl sweep config/sweeps/quick.yaml --out out/quick
 #
 # 170 combinations x 5 replications x 50 sessions = 42,500 sessions of 200 episodes,
-# about 0.67 G agent steps (measured mean: ~15.7 k steps per session over this grid),
-# i.e. 35-70 s of simulation at 10-20 M steps/s, plus JIT compilation and the report.
+# about 0.7 G agent steps (~16 k per session). Measured on a busy 2-core machine: 60-66 s of
+# simulation (10-12 M steps/s, JIT compilation included) and 10-15 s for the tables and
+# plots, 75-90 s in all.
 description: >-
   All four methods on both worlds and views; expert, limited and random advisors; advice
   assessment on (Omega = 1) and off (Omega = inf); half the paper's sessions per replication.
