@@ -158,3 +158,26 @@ def test_batch_is_deterministic_and_paths_agree() -> None:
     assert without_q.q is None
     assert np.array_equal(without_q.steps, first['steps'])
     assert np.array_equal(without_q.greedy_length, first['greedy_length'])
+
+
+def test_exp_underflow_shortcut_is_exact() -> None:
+    """The kernels skip exp where it is exactly 0.0 and 1.0; this platform's libm agrees."""
+    from ccrl_ros.engine.kernels import EXP_UNDERFLOW
+    for x in (EXP_UNDERFLOW, EXP_UNDERFLOW - 1e-9, -746.0, -800.0, -1e4, -1e300, -math.inf):
+        assert math.exp(x) == 0.0, x
+    assert math.exp(0.0) == 1.0 and math.exp(-0.0) == 1.0
+
+
+@pytest.mark.parametrize('lanes, threads', [(1, 1), (3, 2), (8, 1)])
+def test_lanes_and_threads_change_nothing(lanes: int, threads: int) -> None:
+    """Interleaving sessions on a thread, and the split over threads, are invisible."""
+    from ccrl_ros.engine.batch import empty_result
+    from ccrl_ros.engine.kernels import run_into
+    configs = [SessionConfig(episodes=40, seed=seed, method=MethodConfig(method=method),
+                             advisor=AdvisorConfig(view=VIEWS[seed % 2]))
+               for method in METHODS for seed in range(5)]
+    want = _arrays(run_batch(configs, engine='numba', keep_q=True, cache=CACHE))
+    out = empty_result(configs, 40, want['q'].shape[1], keep_q=True)
+    run_into(out, CACHE, lanes=lanes, threads=threads)
+    for name, value in _arrays(out).items():
+        assert np.array_equal(value, want[name]), name

@@ -18,13 +18,16 @@ table bit for bit. The rules that make this hold:
 
 :func:`run_into` is the entry point of :func:`ccrl_ros.engine.batch.run_batch`: it groups the
 batch's sessions by compiled world (world, env rules, advisor gamma), packs the per-session
-parameters into arrays and makes one parallel kernel call per group (``prange`` over sessions).
+parameters into arrays and makes one parallel kernel call per group: ``prange`` over chunks of
+sessions, one per thread, each thread interleaving a few sessions ("lanes") step by step so the
+core overlaps their dependency chains. Performance notes: ``docs/performance.md``.
 """
 from __future__ import annotations
 
 import math
 from typing import TYPE_CHECKING, Sequence
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -33,7 +36,7 @@ from ccrl_ros.core import rng
 from ccrl_ros.core.learner import inverse_temperature
 from ccrl_ros.core.selftests import (MODE_AUTONOMOUS, MODE_CONVERGED, MODE_GUIDED,
                                      MODE_REJECTED, MODE_WARMUP)
-from ccrl_ros.core.world import EVENT_GOAL, Transitions
+from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, Transitions
 
 if TYPE_CHECKING:  # pragma: no cover - imported for annotations only (avoids an import cycle)
     from ccrl_ros.engine.batch import BatchResult, WorldCache
@@ -53,12 +56,22 @@ I_METHOD, I_K, I_WARMUP_GUIDED, I_CONVERGENCE, I_STICKY, I_MISLEAD_NEEDS_HELP, \
 # Columns of the per-session float parameter array.
 F_LAM, F_OMEGA, F_PSI, F_ALPHA, F_GAMMA, N_FPAR = range(6)
 
-# Bits of the packed per-move flags.
+# The packed per-move flags: bit 0 terminal, bits 1-2 the world's EVENT_* code.
 FLAG_TERMINAL = 1
-FLAG_GOAL = 2
+FLAG_EVENT_SHIFT = 1
 
-# exp(x) rounds to exactly 0.0 for x < ln(2**-1075) = -745.1332...; skipping the call there
-# keeps the weights bit-identical and saves most exp calls once the temperature is low.
+# What a lane does about advice during an episode.
+ASK_NEVER = 0
+ASK_ALWAYS = 1
+"""CCRL in a guided episode: every step."""
+ASK_UNSURE = 2
+"""IA, or combined in a guided episode: when the Q row is narrower than Psi (eq. 5)."""
+
+DEFAULT_LANES = 4
+"""Sessions interleaved per thread (see _run_chunk)."""
+
+# exp(x) rounds to exactly 0.0 for x < ln(2**-1075) = -745.1332... (the test suite checks the
+# platform's libm), so skipping the call there keeps the weights bit-identical.
 EXP_UNDERFLOW = -745.2
 
 # SplitMix64 constants as uint64, so numba keeps the arithmetic in 64-bit unsigned words.
@@ -85,25 +98,33 @@ def _uniform(key: np.uint64, episode: int, step: int) -> float:
 
 
 @njit(inline='always')
-def _weight(d: float, inv_temp: float) -> float:
-    """exp(d * inv_temp), the softmax weight, without calling exp where it is exactly 0 or 1."""
-    x = d * inv_temp
-    if x < EXP_UNDERFLOW:
-        return 0.0
-    if x == 0.0:
-        return 1.0
-    return math.exp(x)
+def _ix(i: int) -> np.uint64:
+    """An index known to be >= 0, as uint64: numba then skips its negative-index wraparound
+    code (a shift, a mask and an add per access) on the hot loads."""
+    return np.uint64(i)
 
 
 @njit(inline='always')
-def _softmax(q: np.ndarray, b: int, inv_temp: float, u: float) -> int:
-    """learner.softmax_choice on the row q[b:b+6], unrolled (same operations, same order)."""
-    q0 = q[b]
-    q1 = q[b + 1]
-    q2 = q[b + 2]
-    q3 = q[b + 3]
-    q4 = q[b + 4]
-    q5 = q[b + 5]
+def _softmax(q: np.ndarray, b: int, inv_temp: float, u: float, xs: np.ndarray, w: np.ndarray,
+             idx: np.ndarray, o: int) -> int:
+    """learner.softmax_choice on the row q[b:b+6]: the same weights, sums and comparisons.
+
+    ``xs``, ``w`` and ``idx`` are the lane's scratch (from offset ``o``). Two shortcuts keep
+    every weight and the choice bit-identical while calling exp less and branching less:
+
+    * exp(x) is exactly 1.0 for x == 0 (the maximum and its ties) and exactly 0.0 below
+      EXP_UNDERFLOW, so exp is called only for the other arguments, in one compact loop
+      (six data-dependent branches would mispredict often);
+    * the running sums are nondecreasing, so the first a with u * total < sum_a is the number
+      of sums <= u * total, counted without branches. The test u * total < total guards the
+      reference's fallback (u * total rounded up to the total), which is then taken literally.
+    """
+    q0 = q[_ix(b)]
+    q1 = q[_ix(b + 1)]
+    q2 = q[_ix(b + 2)]
+    q3 = q[_ix(b + 3)]
+    q4 = q[_ix(b + 4)]
+    q5 = q[_ix(b + 5)]
     m = q0
     if q1 > m:
         m = q1
@@ -115,12 +136,49 @@ def _softmax(q: np.ndarray, b: int, inv_temp: float, u: float) -> int:
         m = q4
     if q5 > m:
         m = q5
-    w0 = _weight(q0 - m, inv_temp)
-    w1 = _weight(q1 - m, inv_temp)
-    w2 = _weight(q2 - m, inv_temp)
-    w3 = _weight(q3 - m, inv_temp)
-    w4 = _weight(q4 - m, inv_temp)
-    w5 = _weight(q5 - m, inv_temp)
+    x0 = (q0 - m) * inv_temp
+    x1 = (q1 - m) * inv_temp
+    x2 = (q2 - m) * inv_temp
+    x3 = (q3 - m) * inv_temp
+    x4 = (q4 - m) * inv_temp
+    x5 = (q5 - m) * inv_temp
+    xs[_ix(o)] = x0
+    xs[_ix(o + 1)] = x1
+    xs[_ix(o + 2)] = x2
+    xs[_ix(o + 3)] = x3
+    xs[_ix(o + 4)] = x4
+    xs[_ix(o + 5)] = x5
+    # Default weights (1 at zero, 0 elsewhere) and the list of arguments exp must see: each
+    # action is written at the list's end, which advances only if it needs exp. A NaN
+    # argument goes to exp, as in the reference.
+    n = 0
+    w[_ix(o)] = 1.0 if x0 == 0.0 else 0.0
+    idx[_ix(o)] = 0
+    n += (x0 != 0.0) & (not (x0 < EXP_UNDERFLOW))
+    w[_ix(o + 1)] = 1.0 if x1 == 0.0 else 0.0
+    idx[_ix(o + n)] = 1
+    n += (x1 != 0.0) & (not (x1 < EXP_UNDERFLOW))
+    w[_ix(o + 2)] = 1.0 if x2 == 0.0 else 0.0
+    idx[_ix(o + n)] = 2
+    n += (x2 != 0.0) & (not (x2 < EXP_UNDERFLOW))
+    w[_ix(o + 3)] = 1.0 if x3 == 0.0 else 0.0
+    idx[_ix(o + n)] = 3
+    n += (x3 != 0.0) & (not (x3 < EXP_UNDERFLOW))
+    w[_ix(o + 4)] = 1.0 if x4 == 0.0 else 0.0
+    idx[_ix(o + n)] = 4
+    n += (x4 != 0.0) & (not (x4 < EXP_UNDERFLOW))
+    w[_ix(o + 5)] = 1.0 if x5 == 0.0 else 0.0
+    idx[_ix(o + n)] = 5
+    n += (x5 != 0.0) & (not (x5 < EXP_UNDERFLOW))
+    for i in range(n):
+        a = idx[_ix(o + i)]
+        w[_ix(o + a)] = math.exp(xs[_ix(o + a)])
+    w0 = w[_ix(o)]
+    w1 = w[_ix(o + 1)]
+    w2 = w[_ix(o + 2)]
+    w3 = w[_ix(o + 3)]
+    w4 = w[_ix(o + 4)]
+    w5 = w[_ix(o + 5)]
     # The reference starts its sums from 0.0; 0.0 + w0 == w0 exactly for w0 >= 0.
     a1 = w0 + w1
     a2 = a1 + w2
@@ -128,6 +186,11 @@ def _softmax(q: np.ndarray, b: int, inv_temp: float, u: float) -> int:
     a4 = a3 + w4
     a5 = a4 + w5
     x = u * a5
+    if x < a5:
+        return (np.int64(w0 <= x) + np.int64(a1 <= x) + np.int64(a2 <= x)
+                + np.int64(a3 <= x) + np.int64(a4 <= x))
+    # The reference's loop when no running sum exceeds u * total before the last one (or a
+    # NaN): the first a with x < sum_a, else the last action of nonzero weight.
     if x < w0:
         return 0
     if x < a1:
@@ -138,9 +201,6 @@ def _softmax(q: np.ndarray, b: int, inv_temp: float, u: float) -> int:
         return 3
     if x < a4:
         return 4
-    if x < a5:
-        return 5
-    # u * total rounded up to total: the reference returns the last action of nonzero weight.
     if w5 > 0.0:
         return 5
     if w4 > 0.0:
@@ -193,10 +253,10 @@ def _advise(cum: np.ndarray, last: np.ndarray, ti: int, s: int, u: float) -> int
 @njit(inline='always')
 def _row_width(q: np.ndarray, b: int) -> float:
     """learner.row_width on q[b:b+6]."""
-    lo = q[b]
-    hi = q[b]
+    lo = q[_ix(b)]
+    hi = lo
     for a in range(1, N_ACTIONS):
-        v = q[b + a]
+        v = q[_ix(b + a)]
         if v > hi:
             hi = v
         if v < lo:
@@ -206,15 +266,276 @@ def _row_width(q: np.ndarray, b: int) -> float:
 
 @njit(inline='always')
 def _row_max(q: np.ndarray, b: int) -> float:
-    m = q[b]
+    """learner.row_max on q[b:b+6] (same comparison order)."""
+    m = q[_ix(b)]
     for a in range(1, N_ACTIONS):
-        if q[b + a] > m:
-            m = q[b + a]
+        v = q[_ix(b + a)]
+        if v > m:
+            m = v
     return m
 
 
+@njit(inline='always')
+def _decide(n: int, asks_tests: bool, rejected_at: int, converged_at: int, sticky: bool,
+            conv_rule: int, run_equal: int, run_reached: int, k: int, warmup_guided: bool,
+            lam: float, costs: np.ndarray, co: int) -> tuple[int, int]:
+    """Supervisor.decide() for episode n: (mode, converged_at after the decision).
+
+    ``costs[co + e]`` is T of episode e + 1. The trailing runs of equal costs and of
+    goal-reaching episodes stand for the last-2K-window test of Supervisor._converged: the last
+    2K costs are all equal (all reached) exactly when the run is at least 2K long.
+    """
+    done_eps = n - 1
+    window = 2 * k
+    if not asks_tests:
+        return MODE_AUTONOMOUS, converged_at
+    if rejected_at != 0:
+        return MODE_REJECTED, converged_at
+    if converged_at != 0 and sticky:
+        return MODE_CONVERGED, converged_at
+    if (conv_rule != C_OFF and done_eps >= window and run_equal >= window
+            and (conv_rule == C_LITERAL or run_reached >= window)):
+        # decide() records the first detection, sticky or not.
+        return MODE_CONVERGED, converged_at if converged_at != 0 else n
+    if done_eps < window:
+        return (MODE_GUIDED if warmup_guided else MODE_WARMUP), converged_at
+    # improvement_rate: both sums in episode order, then divided by K (eq. 1).
+    t_c = 0.0
+    for e in range(done_eps - k, done_eps):
+        t_c += costs[co + e]
+    t_c = t_c / k
+    t_p = 0.0
+    for e in range(done_eps - window, done_eps - k):
+        t_p += costs[co + e]
+    t_p = t_p / k
+    ir = (t_p - t_c) / t_p
+    return (MODE_GUIDED if ir < lam else MODE_AUTONOMOUS), converged_at
+
+
+@njit(cache=True, error_model='numpy')
+def _run_chunk(c: int, n_chunks: int, lanes: int,
+               nxt: np.ndarray, flags: np.ndarray, rew_event: np.ndarray, in_view: np.ndarray,
+               start: int, max_steps: int, n_episodes: int,
+               adv_cum: np.ndarray, adv_last: np.ndarray, inv_temps: np.ndarray,
+               ipar: np.ndarray, fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray,
+               rows: np.ndarray,
+               out_steps: np.ndarray, out_reached: np.ndarray, out_mode: np.ndarray,
+               out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
+               out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
+               out_greedy: np.ndarray, out_q: np.ndarray, keep_q: bool) -> None:
+    """Run the sessions at positions c, c + n_chunks, ... of the group on one thread.
+
+    The per-step work of one session is a chain of dependent latencies (Q row, softmax, exp,
+    next state, next Q row), so one session alone leaves the core mostly idle. ``lanes``
+    sessions are therefore advanced in turn, one step each, and the core overlaps their
+    chains; a lane whose session ends takes the chunk's next session. Sessions never interact,
+    so the interleaving changes no result.
+    """
+    n_groups = rows.shape[0]
+    n_cells = nxt.shape[0]
+    lanes = max(1, lanes)
+    q = np.zeros(lanes * n_cells, dtype=np.float64)
+    costs = np.zeros(lanes * n_episodes, dtype=np.float64)
+    xs = np.zeros(lanes * 8, dtype=np.float64)
+    w = np.zeros(lanes * 8, dtype=np.float64)
+    idx = np.zeros(lanes * 8, dtype=np.int64)
+    # Lane state, hot (read every step) first.
+    l_j = np.full(lanes, -1, dtype=np.int64)
+    l_s = np.zeros(lanes, dtype=np.int64)
+    l_t = np.zeros(lanes, dtype=np.int64)
+    l_n = np.zeros(lanes, dtype=np.int64)
+    l_ask = np.zeros(lanes, dtype=np.int64)
+    l_help = np.zeros(lanes, dtype=np.int64)
+    l_req = np.zeros(lanes, dtype=np.int64)
+    l_unav = np.zeros(lanes, dtype=np.int64)
+    l_inv = np.zeros(lanes, dtype=np.float64)
+    l_alpha = np.zeros(lanes, dtype=np.float64)
+    l_gamma = np.zeros(lanes, dtype=np.float64)
+    l_psi = np.zeros(lanes, dtype=np.float64)
+    l_lim = np.zeros(lanes, dtype=np.bool_)
+    l_ti = np.zeros(lanes, dtype=np.int64)
+    l_lk = np.zeros(lanes, dtype=np.uint64)
+    l_ak = np.zeros(lanes, dtype=np.uint64)
+    # Supervisor state.
+    l_mode = np.zeros(lanes, dtype=np.int64)
+    l_ml = np.zeros(lanes, dtype=np.int64)
+    l_rej = np.zeros(lanes, dtype=np.int64)
+    l_conv = np.zeros(lanes, dtype=np.int64)
+    l_run_eq = np.zeros(lanes, dtype=np.int64)
+    l_run_re = np.zeros(lanes, dtype=np.int64)
+
+    next_pos = c
+    active = 0
+    for lane in range(lanes):
+        if next_pos < n_groups:
+            l_j[lane] = next_pos
+            l_n[lane] = 0
+            next_pos += n_chunks
+            active += 1
+    # A lane with l_n == 0 starts its session at the top of the loop (lane set-up below).
+    while active > 0:
+        for lane in range(lanes):
+            j = l_j[lane]
+            if j < 0:
+                continue
+            qo = lane * n_cells
+            if l_n[lane] == 0:
+                # --- a new session in this lane
+                q[qo:qo + n_cells] = 0.0
+                l_alpha[lane] = fpar[j, F_ALPHA]
+                l_gamma[lane] = fpar[j, F_GAMMA]
+                l_psi[lane] = fpar[j, F_PSI]
+                l_lim[lane] = ipar[j, I_LIMITED] != 0
+                l_ti[lane] = ipar[j, I_TAU]
+                l_lk[lane] = lkey[j]
+                l_ak[lane] = akey[j]
+                l_ml[lane] = 0
+                l_rej[lane] = 0
+                l_conv[lane] = 0
+                l_run_eq[lane] = 0
+                l_run_re[lane] = 0
+                l_n[lane] = 1
+                l_t[lane] = -1  # marks "episode not started" for the block below
+            if l_t[lane] < 0:
+                # --- Supervisor.decide() and the episode set-up
+                n = l_n[lane]
+                method = ipar[j, I_METHOD]
+                mode, conv = _decide(
+                    n, method == M_CCRL or method == M_COMBINED, l_rej[lane], l_conv[lane],
+                    ipar[j, I_STICKY] != 0, ipar[j, I_CONVERGENCE], l_run_eq[lane],
+                    l_run_re[lane], ipar[j, I_K], ipar[j, I_WARMUP_GUIDED] != 0,
+                    fpar[j, F_LAM], costs, lane * n_episodes)
+                l_mode[lane] = mode
+                l_conv[lane] = conv
+                guided = mode == MODE_GUIDED
+                if method == M_IA or (method == M_COMBINED and guided):
+                    l_ask[lane] = ASK_UNSURE
+                elif method == M_CCRL and guided:
+                    l_ask[lane] = ASK_ALWAYS
+                else:
+                    l_ask[lane] = ASK_NEVER
+                l_inv[lane] = inv_temps[ipar[j, I_BETA], n]
+                l_s[lane] = start
+                l_t[lane] = 0
+                l_help[lane] = 0
+                l_req[lane] = 0
+                l_unav[lane] = 0
+            # --- one step of the episode (the hot path)
+            s = l_s[lane]
+            t = l_t[lane]
+            n = l_n[lane]
+            b = qo + s * N_ACTIONS
+            ask_kind = l_ask[lane]
+            ask = ask_kind == ASK_ALWAYS
+            if ask_kind == ASK_UNSURE:
+                ask = _row_width(q, b) < l_psi[lane]
+            a = -1
+            if ask:
+                l_req[lane] += 1
+                if l_lim[lane] and not in_view[s]:
+                    l_unav[lane] += 1
+                else:
+                    a = _advise(adv_cum, adv_last, l_ti[lane], s, _uniform(l_ak[lane], n, t))
+                    l_help[lane] += 1
+            if a < 0:
+                a = _softmax(q, b, l_inv[lane], _uniform(l_lk[lane], n, t), xs, w, idx,
+                             lane * 8)
+            m = s * N_ACTIONS + a
+            s2 = nxt[_ix(m)]
+            f = flags[_ix(m)]
+            r = rew_event[f >> FLAG_EVENT_SHIFT]
+            done = (f & FLAG_TERMINAL) != 0
+            if done:
+                target = r
+            else:
+                target = r + l_gamma[lane] * _row_max(q, qo + s2 * N_ACTIONS)
+            qa = _ix(b + a)
+            q[qa] = q[qa] + l_alpha[lane] * (target - q[qa])
+            if not done and t + 1 < max_steps:
+                l_s[lane] = s2
+                l_t[lane] = t + 1
+                continue
+            # --- the episode is over: Supervisor.record()
+            steps = t + 1
+            reached = (f >> FLAG_EVENT_SHIFT) == EVENT_GOAL
+            e = n - 1
+            co = lane * n_episodes
+            if reached or ipar[j, I_FAILED_STEPS] != 0:
+                cost = float(steps)
+            else:
+                cost = float(max_steps)
+            k = ipar[j, I_K]
+            helped = l_help[lane]
+            if (l_mode[lane] == MODE_GUIDED and e >= k
+                    and (helped > 0 or ipar[j, I_MISLEAD_NEEDS_HELP] == 0)):
+                # recent_mean: mean of the last K costs, summed in order (eq. 3).
+                ref = 0.0
+                for p in range(e - k, e):
+                    ref += costs[co + p]
+                ref = ref / k
+                if cost > ref:
+                    l_ml[lane] += 1
+                    if l_ml[lane] > fpar[j, F_OMEGA] and l_rej[lane] == 0:
+                        l_rej[lane] = n + 1
+            if e > 0 and cost == costs[co + e - 1]:
+                l_run_eq[lane] += 1
+            else:
+                l_run_eq[lane] = 1
+            l_run_re[lane] = l_run_re[lane] + 1 if reached else 0
+            costs[co + e] = cost
+            i = rows[j]
+            out_steps[i, e] = steps
+            out_reached[i, e] = reached
+            out_mode[i, e] = l_mode[lane]
+            out_helped[i, e] = helped
+            out_requests[i, e] = l_req[lane]
+            out_unavailable[i, e] = l_unav[lane]
+            out_ml[i, e] = l_ml[lane]
+            if n < n_episodes:
+                l_n[lane] = n + 1
+                l_t[lane] = -1
+                continue
+            # --- the session is over
+            out_rejected[i] = l_rej[lane]
+            out_converged[i] = l_conv[lane]
+            out_greedy[i] = _greedy_length(q, qo, nxt, flags, start, max_steps)
+            if keep_q:
+                qi = out_q[i]
+                for st in range(n_cells // N_ACTIONS):
+                    for act in range(N_ACTIONS):
+                        qi[st, act] = q[qo + st * N_ACTIONS + act]
+            if next_pos < n_groups:
+                l_j[lane] = next_pos
+                l_n[lane] = 0
+                next_pos += n_chunks
+            else:
+                l_j[lane] = -1
+                active -= 1
+
+
+@njit(inline='always')
+def _greedy_length(q: np.ndarray, qo: int, nxt: np.ndarray, flags: np.ndarray, start: int,
+                   max_steps: int) -> int:
+    """session.greedy_path_length: argmax (ties to the lowest action) from the start."""
+    s = start
+    for t in range(max_steps):
+        b = qo + s * N_ACTIONS
+        best = 0
+        for a in range(1, N_ACTIONS):
+            if q[b + a] > q[b + best]:
+                best = a
+        f = flags[s * N_ACTIONS + best]
+        if (f >> FLAG_EVENT_SHIFT) == EVENT_GOAL:
+            return t + 1
+        if (f & FLAG_TERMINAL) != 0:
+            return -1
+        s = nxt[s * N_ACTIONS + best]
+    return -1
+
+
 @njit(parallel=True, cache=True, error_model='numpy')
-def run_group(nxt: np.ndarray, rew: np.ndarray, flags: np.ndarray, in_view: np.ndarray,
+def run_group(n_chunks: int, lanes: int,
+              nxt: np.ndarray, flags: np.ndarray, rew_event: np.ndarray, in_view: np.ndarray,
               start: int, max_steps: int, n_episodes: int,
               adv_cum: np.ndarray, adv_last: np.ndarray, inv_temps: np.ndarray,
               ipar: np.ndarray, fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray,
@@ -223,176 +544,48 @@ def run_group(nxt: np.ndarray, rew: np.ndarray, flags: np.ndarray, in_view: np.n
               out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
               out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
               out_greedy: np.ndarray, out_q: np.ndarray, keep_q: bool) -> None:
-    """Run the sessions of one compiled world, one per ``prange`` iteration.
+    """Run the sessions of one compiled world: ``n_chunks`` chunks in parallel (``prange``).
 
-    Transitions are flat [S * 6] arrays: ``nxt`` (int32 next state), ``rew`` (float64) and
-    ``flags`` (uint8, FLAG_TERMINAL | FLAG_GOAL). Session ``j`` writes row ``rows[j]`` of the
-    ``out_*`` arrays (the BatchResult's). ``inv_temps[beta index, n] = float(n) ** beta``;
-    ``adv_cum/adv_last[tau index]`` are the advisor's tables.
+    Chunk c takes the sessions at positions c, c + n_chunks, ..., so a batch ordered by method
+    or parameter still gives every thread a similar mix of long and short sessions. Session
+    position j writes row ``rows[j]`` of the ``out_*`` arrays (the BatchResult's).
+
+    Transitions are flat [S * 6] arrays: ``nxt`` (int32 next state) and ``flags`` (uint8: the
+    event << FLAG_EVENT_SHIFT | FLAG_TERMINAL); the reward of a move is ``rew_event[event]``.
+    ``inv_temps[beta index, n] = float(n) ** beta``; ``adv_cum/adv_last[tau index]`` are the
+    advisor's tables.
     """
-    n_cells = nxt.shape[0]
-    for j in prange(rows.shape[0]):
-        i = rows[j]
-        method = ipar[j, I_METHOD]
-        k = ipar[j, I_K]
-        warmup_guided = ipar[j, I_WARMUP_GUIDED] != 0
-        conv_rule = ipar[j, I_CONVERGENCE]
-        sticky = ipar[j, I_STICKY] != 0
-        needs_help = ipar[j, I_MISLEAD_NEEDS_HELP] != 0
-        failed_steps = ipar[j, I_FAILED_STEPS] != 0
-        limited = ipar[j, I_LIMITED] != 0
-        ti = ipar[j, I_TAU]
-        bi = ipar[j, I_BETA]
-        lam = fpar[j, F_LAM]
-        omega = fpar[j, F_OMEGA]
-        psi = fpar[j, F_PSI]
-        alpha = fpar[j, F_ALPHA]
-        gamma = fpar[j, F_GAMMA]
-        lk = lkey[j]
-        ak = akey[j]
-        asks_tests = method == M_CCRL or method == M_COMBINED
-        if keep_q:
-            q = out_q[i].reshape(n_cells)
-            q[:] = 0.0
-        else:
-            q = np.zeros(n_cells, dtype=np.float64)
-        costs = np.empty(n_episodes, dtype=np.float64)
-        ml = 0
-        rejected_at = 0
-        converged_at = 0
-        # Lengths of the trailing runs of equal costs and of goal-reaching episodes: the last
-        # 2K costs are all equal (all reached) exactly when the run is at least 2K long.
-        run_equal = 0
-        run_reached = 0
-        window = 2 * k
-        for n in range(1, n_episodes + 1):
-            done_eps = n - 1
-            # --- Supervisor.decide()
-            if not asks_tests:
-                mode = MODE_AUTONOMOUS
-            elif rejected_at != 0:
-                mode = MODE_REJECTED
-            elif converged_at != 0 and sticky:
-                mode = MODE_CONVERGED
-            elif (conv_rule != C_OFF and done_eps >= window and run_equal >= window
-                  and (conv_rule == C_LITERAL or run_reached >= window)):
-                mode = MODE_CONVERGED
-                if converged_at == 0:
-                    converged_at = n
-            elif done_eps < window:
-                mode = MODE_GUIDED if warmup_guided else MODE_WARMUP
-            else:
-                t_c = 0.0
-                for e in range(done_eps - k, done_eps):
-                    t_c += costs[e]
-                t_c = t_c / k
-                t_p = 0.0
-                for e in range(done_eps - window, done_eps - k):
-                    t_p += costs[e]
-                t_p = t_p / k
-                ir = (t_p - t_c) / t_p
-                mode = MODE_GUIDED if ir < lam else MODE_AUTONOMOUS
-            guided = mode == MODE_GUIDED
-            # --- the episode
-            inv_temp = inv_temps[bi, n]
-            s = start
-            steps = 0
-            helped = 0
-            requests = 0
-            unavailable = 0
-            reached = False
-            for t in range(max_steps):
-                b = s * N_ACTIONS
-                if method == M_AUTONOMOUS:
-                    ask = False
-                elif method == M_CCRL:
-                    ask = guided
-                elif method == M_IA:
-                    ask = _row_width(q, b) < psi
-                else:
-                    ask = guided and _row_width(q, b) < psi
-                a = -1
-                if ask:
-                    requests += 1
-                    if limited and not in_view[s]:
-                        unavailable += 1
-                    else:
-                        a = _advise(adv_cum, adv_last, ti, s, _uniform(ak, n, t))
-                        helped += 1
-                if a < 0:
-                    a = _softmax(q, b, inv_temp, _uniform(lk, n, t))
-                c = b + a
-                s2 = nxt[c]
-                f = flags[c]
-                done = (f & FLAG_TERMINAL) != 0
-                if done:
-                    target = rew[c]
-                else:
-                    target = rew[c] + gamma * _row_max(q, s2 * N_ACTIONS)
-                q[c] = q[c] + alpha * (target - q[c])
-                steps = t + 1
-                if (f & FLAG_GOAL) != 0:
-                    reached = True
-                if done:
-                    break
-                s = s2
-            # --- Supervisor.record()
-            if reached or failed_steps:
-                cost = float(steps)
-            else:
-                cost = float(max_steps)
-            if guided and (helped > 0 or not needs_help) and done_eps >= k:
-                ref = 0.0
-                for e in range(done_eps - k, done_eps):
-                    ref += costs[e]
-                ref = ref / k
-                if cost > ref:
-                    ml += 1
-                    if ml > omega and rejected_at == 0:
-                        rejected_at = n + 1
-            if done_eps > 0 and cost == costs[done_eps - 1]:
-                run_equal += 1
-            else:
-                run_equal = 1
-            run_reached = run_reached + 1 if reached else 0
-            costs[done_eps] = cost
-            out_steps[i, done_eps] = steps
-            out_reached[i, done_eps] = reached
-            out_mode[i, done_eps] = mode
-            out_helped[i, done_eps] = helped
-            out_requests[i, done_eps] = requests
-            out_unavailable[i, done_eps] = unavailable
-            out_ml[i, done_eps] = ml
-        out_rejected[i] = rejected_at
-        out_converged[i] = converged_at
-        # --- session.greedy_path_length
-        g = -1
-        s = start
-        for t in range(max_steps):
-            b = s * N_ACTIONS
-            best = 0
-            for a in range(1, N_ACTIONS):
-                if q[b + a] > q[b + best]:
-                    best = a
-            f = flags[b + best]
-            if (f & FLAG_GOAL) != 0:
-                g = t + 1
-                break
-            if (f & FLAG_TERMINAL) != 0:
-                break
-            s = nxt[b + best]
-        out_greedy[i] = g
+    for c in prange(n_chunks):
+        _run_chunk(c, n_chunks, lanes, nxt, flags, rew_event, in_view, start, max_steps,
+                   n_episodes, adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, rows,
+                   out_steps, out_reached, out_mode, out_helped, out_requests,
+                   out_unavailable, out_ml, out_rejected, out_converged, out_greedy, out_q,
+                   keep_q)
 
 
 def pack_transitions(trans: Transitions) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                   np.ndarray]:
-    """Flat kernel arrays (next state, reward, flags, in view) of a compiled world."""
+    """Flat kernel arrays of a compiled world: (next state, flags, reward by event, in view).
+
+    The reward of a move depends only on its event (step, goal, collision), so the kernels
+    look it up in a 3-entry table instead of an [S * 6] float array (less cache traffic).
+    """
     nxt = np.ascontiguousarray(trans.next_state.reshape(-1), dtype=np.int32)
-    rew = np.ascontiguousarray(trans.reward.reshape(-1), dtype=np.float64)
-    flags = (trans.terminal.reshape(-1).astype(np.uint8) * FLAG_TERMINAL
-             + (trans.event.reshape(-1) == EVENT_GOAL).astype(np.uint8) * FLAG_GOAL)
+    event = trans.event.reshape(-1).astype(np.int64)
+    reward = trans.reward.reshape(-1)
+    n_events = max(EVENT_GOAL, EVENT_COLLISION, EVENT_STEP) + 1
+    rew_event = np.zeros(n_events, dtype=np.float64)
+    for code in range(n_events):
+        values = np.unique(reward[event == code])
+        if values.size > 1:
+            raise ValueError(f'compiled world: event {code} has several rewards {values}; '
+                             'the kernels assume one reward per event')
+        if values.size:
+            rew_event[code] = values[0]
+    flags = (trans.terminal.reshape(-1).astype(np.int64) * FLAG_TERMINAL
+             | event << FLAG_EVENT_SHIFT).astype(np.uint8)
     in_view = np.ascontiguousarray(trans.in_view, dtype=np.bool_)
-    return nxt, rew, flags.astype(np.uint8), in_view
+    return nxt, flags, rew_event, in_view
 
 
 def _index_of(values: list, value: object) -> int:
@@ -451,8 +644,13 @@ def group_sessions(configs: Sequence[SessionConfig]) -> dict[tuple, list[int]]:
     return groups
 
 
-def run_into(out: 'BatchResult', cache: 'WorldCache') -> None:
-    """Run the batch ``out.configs`` with the kernels, filling every array of ``out``."""
+def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES,
+             threads: int | None = None) -> None:
+    """Run the batch ``out.configs`` with the kernels, filling every array of ``out``.
+
+    ``lanes`` sessions are interleaved per thread; ``threads`` (default: numba's thread count)
+    sets how many chunks run in parallel.
+    """
     configs = out.configs
     n_episodes = out.steps.shape[1]
     keep_q = out.q is not None
@@ -472,10 +670,14 @@ def run_into(out: 'BatchResult', cache: 'WorldCache') -> None:
         for ti, tau in enumerate(taus):
             # The reference's 1/tau (SimulatedAdvisor.build).
             adv_cum[ti], adv_last[ti] = advisor_tables(q_star, 1.0 / tau)
-        nxt, rew, flags, in_view = pack_transitions(trans)
+        nxt, flags, rew_event, in_view = pack_transitions(trans)
         rows = np.asarray(indices, dtype=np.int64)
         q_out = out.q if keep_q else np.zeros((1, 1, N_ACTIONS), dtype=np.float64)
-        run_group(nxt, rew, flags, in_view, trans.start, trans.max_steps, n_episodes,
+        n_threads = threads or numba.get_num_threads()
+        # No more chunks than needed to fill every lane of every thread.
+        n_chunks = max(1, min(n_threads, -(-len(indices) // max(1, lanes))))
+        run_group(n_chunks, lanes, nxt, flags, rew_event, in_view, trans.start,
+                  trans.max_steps, n_episodes,
                   adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, rows,
                   out.steps, out.reached, out.mode, out.helped, out.requests,
                   out.unavailable, out.ml, out.rejected_at, out.converged_at,
