@@ -192,17 +192,17 @@ def descriptor(name: str, meta: Mapping[str, Any], default: Any) -> ParameterDes
 
 def _refusal(node: Node, name: str, meta: Mapping[str, Any], err: Exception) -> ConfigError:
     """A one-line ConfigError for a parameter ROS itself refused (type or range)."""
+    from rclpy.parameter import Parameter
     given = getattr(node, '_parameter_overrides', {}).get(name)
     if given is not None:
-        kinds = {ParameterType.PARAMETER_INTEGER: 'an integer',
-                 ParameterType.PARAMETER_DOUBLE: 'a double', ParameterType.PARAMETER_BOOL:
-                 'a bool', ParameterType.PARAMETER_STRING: 'a string'}
+        kinds = {Parameter.Type.INTEGER: 'an integer', Parameter.Type.DOUBLE: 'a double',
+                 Parameter.Type.BOOL: 'a bool', Parameter.Type.STRING: 'a string'}
         got = f'got {given.value!r} ({kinds.get(given.type_, given.type_.name.lower())})'
         hint = ''
-        if meta['kind'] == 'float' and given.type_ == ParameterType.PARAMETER_INTEGER:
+        if meta['kind'] == 'float' and given.type_ == Parameter.Type.INTEGER:
             hint = f' (write {float(given.value)!r}: YAML reads {given.value} as an integer)'
-        return ConfigError(name, f'{got}, allowed {describe_range(meta)}{hint}', 'parameter')
-    return ConfigError(name, f'{type(err).__name__}: {err}', 'parameter')
+        return ConfigError(name, f'{got}, allowed {describe_range(meta)}{hint}')
+    return ConfigError(name, f'{type(err).__name__}: {err}')
 
 
 def declare(node: Node, name: str, default: Any, meta: Mapping[str, Any]) -> Any:
@@ -213,7 +213,7 @@ def declare(node: Node, name: str, default: Any, meta: Mapping[str, Any]) -> Any
         value = node.declare_parameter(name, default, descriptor(name, meta, default)).value
     except ParameterException as err:
         raise _refusal(node, name, meta, err) from None
-    return check_value(name, value, meta, 'parameter')
+    return check_value(name, value, meta)
 
 
 def declare_session(node: Node, sections: Iterable[str]) -> SessionConfig:
@@ -229,7 +229,7 @@ def declare_session(node: Node, sections: Iterable[str]) -> SessionConfig:
             data.setdefault(head, {})[leaf] = value
         else:
             data[head] = value
-    return SessionConfig.from_mapping(data, source='parameter')
+    return SessionConfig.from_mapping(data)
 
 
 def declare_extras(node: Node, extras: Mapping[str, tuple[Any, Mapping[str, Any]]]
@@ -318,6 +318,32 @@ def refuse(prog: str, err: BaseException) -> int:
     return 2
 
 
+def check_params_files(argv: Sequence[str]) -> str:
+    """Why a ``--params-file`` argument is unusable ('' if none is): checked before rcl sees
+    it, because rcl reports it in several log lines of its own."""
+    import yaml
+    for i, arg in enumerate(argv):
+        if arg != '--params-file':
+            continue
+        if i + 1 >= len(argv):
+            return '--params-file: missing the file name'
+        path = argv[i + 1]
+        try:
+            with open(path, encoding='utf-8') as fh:
+                data = yaml.safe_load(fh)
+        except OSError as err:
+            return f'--params-file: cannot read {path}: {err.strerror}'
+        except yaml.YAMLError as err:
+            mark = getattr(err, 'problem_mark', None)
+            where = f' at line {mark.line + 1}' if mark is not None else ''
+            return f'--params-file: malformed YAML in {path}{where}'
+        if not isinstance(data, dict) or not all(
+                isinstance(v, dict) and 'ros__parameters' in v for v in data.values()):
+            return (f'--params-file: {path} is not a ROS parameter file (expected '
+                    '<node or /**>: {ros__parameters: {...}})')
+    return ''
+
+
 def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None = None,
              spin_period: float = 0.1) -> int:
     """Init rclpy, build the node, spin until it finishes or a signal arrives; the exit code.
@@ -325,8 +351,12 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
     Exit codes: 0 done or stopped by a signal, 1 the node failed (``exit_code``), 2 refused
     configuration (bad parameter, parameter file or world file).
     """
+    argv = sys.argv if args is None else args
+    bad = check_params_files(argv)
+    if bad:
+        return refuse(prog, bad)
     try:
-        rclpy.init(args=sys.argv if args is None else args,
+        rclpy.init(args=argv,
                    signal_handler_options=SignalHandlerOptions.NO)
     except Exception as err:  # noqa: BLE001 - rcl reports a bad --params-file as RCLError
         rclpy.try_shutdown()

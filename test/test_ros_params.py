@@ -1,0 +1,77 @@
+"""Every node refuses bad parameters with a one-line reason and exit code 2, no traceback;
+and the packaged parameter file is accepted by every node.
+"""
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import time
+
+import pytest
+
+from conftest import REPO, node_cmd, start
+
+pytest.importorskip('rclpy')
+
+PARAMS = os.path.join(REPO, 'config', 'ccrl_nodes.yaml')
+
+# node -> (ros args, text the one-line reason must contain)
+BAD = [
+    ('simulator', ['-p', 'env.max_steps:=0'], 'env.max_steps'),
+    ('simulator', ['-p', 'world:=no_such_world'], 'no_such_world'),
+    ('simulator', ['-p', 'robot_marker_period:=-1.0'], 'robot_marker_period'),
+    ('learner', ['-p', 'learner.alpha:=1.5'], 'learner.alpha'),
+    ('learner', ['-p', 'learner.alpha:=0.0'], '(0, 1]'),
+    ('learner', ['-p', 'learner.alpha:=1'], 'write 1.0'),
+    ('learner', ['-p', 'method.method:=magic'], 'method.method'),
+    ('learner', ['-p', 'advice_timeout:=0.0'], 'advice_timeout'),
+    ('advisor', ['-p', 'advisor.tau:=0.0'], 'advisor.tau'),
+    ('advisor', ['-p', 'advisor.view:=sideways'], 'advisor.view'),
+    ('supervisor', ['-p', 'method.lam:=nan'], 'method.lam'),
+    ('supervisor', ['-p', 'method.k:=0'], 'method.k'),
+    ('supervisor', ['-p', 'method.omega:=-1.0'], 'method.omega'),
+    ('teleop_advisor', ['-p', 'twist_type:=joystick'], 'twist_type'),
+    ('teleop_advisor', ['-p', 'timeout:=0.0'], 'timeout'),
+    ('learner', ['--params-file', '/nonexistent/params.yaml'], 'params'),
+]
+if importlib.util.find_spec('ccrl_ros.nodes.recorder') is not None:
+    BAD.append(('recorder', [], 'bag_path'))
+
+
+def test_every_node_refuses_bad_parameters(ros_env):
+    procs = []
+    for name, args, _needle in BAD:
+        cmd = node_cmd(name, '-r', f'__ns:=/bad{len(procs)}', *args)
+        procs.append(start(cmd, ros_env))
+    for (name, args, needle), proc in zip(BAD, procs):
+        out, err = proc.communicate(timeout=60)
+        text = (out + err).strip()
+        assert proc.returncode == 2, (name, args, text)
+        assert 'Traceback' not in text, (name, args, text)
+        lines = [line for line in err.strip().splitlines() if line.strip()]
+        assert len(lines) == 1, (name, args, err)
+        assert lines[0].startswith(f'{name}: error:'), lines[0]
+        assert needle in lines[0], (name, args, lines[0])
+
+
+def test_every_node_accepts_the_packaged_parameter_file(ros_env):
+    names = ['simulator', 'advisor', 'supervisor', 'teleop_advisor', 'learner']
+    procs = [start(node_cmd(n, '-r', '__ns:=/good', params=PARAMS), ros_env) for n in names]
+    try:
+        time.sleep(6.0)
+        for name, proc in zip(names, procs):
+            # The learner may already have run the file's whole session (and exited 0).
+            if name != 'learner' or proc.poll() not in (0, None):
+                assert proc.poll() is None, (name, proc.communicate()[1])
+    finally:
+        for proc in procs:
+            proc.send_signal(2)
+        for name, proc in zip(names, procs):
+            try:
+                out, err = proc.communicate(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                out, err = proc.communicate()
+            assert proc.returncode == 0, (name, err)
+            assert 'Traceback' not in out + err, (name, err)
