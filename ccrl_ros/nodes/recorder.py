@@ -1,0 +1,396 @@
+"""The recorder node: every topic of the running system, raw, into one rosbag2 MCAP bag.
+
+Parameters
+    ``bag_path`` (string, required): the bag folder to create; an existing non-empty folder
+    is refused. ``topics`` (string array, default empty = every topic discovered): names to
+    record, resolved against the node's namespace. ``flush_period`` (seconds, default 1.0):
+    the longest time a message stays only in memory. ``flush_on`` (string array, default
+    ``[episode_summary]``): topics after each of whose messages the bag is flushed (a
+    relative name matches any namespace), so a ``kill -9`` loses at most the episode in
+    progress. ``discovery_period`` (seconds, default 0.5). ``fsync`` (bool, default false):
+    also ``fsync(2)`` on each flush, only useful against power loss.
+
+Behaviour
+    * Topics are discovered at run time (``get_topic_names_and_types`` every
+      ``discovery_period``) and subscribed with ``raw=True``: the CDR bytes go to the bag
+      untouched, and no message is deserialized. A topic carrying several types gets one
+      subscription and one bag connection per type.
+    * QoS follows the publishers: reliable unless some publisher is best-effort; transient
+      local (so a latched message published before the recorder started is still received)
+      when every publisher is transient-local; reliable subscriptions keep all, so lockstep
+      topics are lossless while the recorder keeps up, and their publishers are slowed down
+      by the reliable protocol if it does not. If a publisher appears later that this QoS
+      cannot match, the topic is resubscribed with the weaker QoS.
+    * Service introspection topics (``*/_service_event``) are topics like any other.
+    * Timestamps are the receive time (``time.time_ns()``), like ``ros2 bag record``.
+    * ``recorder/status`` (``std_srvs/srv/Trigger``, relative name): ``success`` is true while
+      the bag is open; ``message`` lists, one per line, the topics whose subscriptions are
+      matched with every publisher currently known for them. A topic on that list receives
+      everything its current publishers send from now on, which is what a launcher waits
+      for before starting the session.
+    * SIGINT / SIGTERM: stop discovering, take the messages still queued (until 0.2 s pass
+      without one, at most 2 s), close the bag (MCAP summary, ``metadata.yaml``), exit 0.
+      A second signal skips the draining. After ``kill -9`` the bag holds everything up to
+      the last flush; ``ccrl bag-repair`` or ``ccrl_ros.bag.reader`` recover it.
+"""
+from __future__ import annotations
+
+import importlib
+import re
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
+from rclpy.topic_endpoint_info import TopicEndpointInfo
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
+from std_srvs.srv import Trigger
+
+from ccrl_ros.bag.writer import BagWriter, check_new_bag_path
+from ccrl_ros.errors import CcrlError, ConfigError
+
+DRAIN_QUIET = 0.2      # s without a message that ends the draining after a stop signal
+DRAIN_MAX = 2.0        # s of draining at most
+SUBSCRIPTION_DEPTH = 1000   # for best-effort topics, which cannot be lossless anyway
+TAKE_BATCH = 64        # messages taken per callback at most, see _Sink
+EXECUTORS = ('events', 'single_threaded')
+
+
+def import_type(msgtype: str) -> Any:
+    """The Python class of ``pkg/msg/Name`` or ``pkg/srv/Name_{Request,Response,Event}``."""
+    pkg, kind, name = msgtype.split('/')
+    module = importlib.import_module(f'{pkg}.{kind}')
+    if kind == 'srv':
+        match = re.match(r'(.*)_(Request|Response|Event)$', name)
+        if match is None:
+            raise ImportError(f'{msgtype} is a service, not a message type')
+        return getattr(getattr(module, match.group(1)), match.group(2))
+    return getattr(module, name)
+
+
+@dataclass(frozen=True)
+class QosChoice:
+    reliable: bool
+    latched: bool
+
+    @classmethod
+    def for_publishers(cls, pubs: list[TopicEndpointInfo]) -> QosChoice:
+        # A subscription's request must not exceed any publisher's offer, or they never
+        # match: reliable only if all are reliable, transient-local only if all are.
+        return cls(
+            reliable=all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                         for p in pubs),
+            latched=all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                        for p in pubs))
+
+    def covers(self, other: QosChoice) -> bool:
+        """True if a subscription with this QoS also matches publishers needing ``other``."""
+        return (other.reliable or not self.reliable) and (other.latched or not self.latched)
+
+    def profile(self) -> QoSProfile:
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_ALL if self.reliable else HistoryPolicy.KEEP_LAST,
+            depth=SUBSCRIPTION_DEPTH,
+            reliability=(ReliabilityPolicy.RELIABLE if self.reliable
+                         else ReliabilityPolicy.BEST_EFFORT),
+            durability=(DurabilityPolicy.TRANSIENT_LOCAL if self.latched
+                        else DurabilityPolicy.VOLATILE))
+
+    def describe(self) -> str:
+        return (f'{"reliable keep-all" if self.reliable else "best-effort"}, '
+                f'{"transient-local" if self.latched else "volatile"}')
+
+
+def _qos_time(duration: Any) -> QosTime:
+    # rmw's split of a duration; "infinite" (2**63-1 ns) becomes 9223372036 s 854775807 ns,
+    # the same numbers ros2 bag writes.
+    sec, nsec = divmod(int(duration.nanoseconds), 10**9)
+    return QosTime(sec, nsec)
+
+
+def offered_qos(pub: TopicEndpointInfo) -> Qos:
+    """A publisher's QoS in rosbags' form, stored in the bag for ``ros2 bag play``."""
+    q = pub.qos_profile
+
+    def enum(cls: Any, value: Any) -> Any:
+        try:
+            return cls(int(value))
+        except ValueError:
+            return cls.UNKNOWN
+    return Qos(enum(QosHistory, q.history), int(q.depth), enum(QosReliability, q.reliability),
+               enum(QosDurability, q.durability), _qos_time(q.deadline), _qos_time(q.lifespan),
+               enum(QosLiveliness, q.liveliness), _qos_time(q.liveliness_lease_duration),
+               bool(q.avoid_ros_namespace_conventions))
+
+
+class _Sink:
+    """The raw callback of one subscription: writes the message, then takes and writes what
+    else is already queued on that subscription (up to ``TAKE_BATCH``).
+
+    Why: the executor costs a few hundred microseconds per callback (it rebuilds its wait
+    set), which capped the recorder at about 3,400 messages/s; taking the queued messages
+    directly from the subscription handle raises that to about 16,000/s on this machine.
+    The batch is bounded so that one busy topic does not starve the others or the timers.
+    """
+
+    def __init__(self, node: Recorder, conn: Any, flush: bool) -> None:
+        self.node = node
+        self.conn = conn
+        self.flush = flush
+        self.subscription: Subscription | None = None
+        self._write = node.writer.write
+
+    def __call__(self, data: bytes) -> None:
+        write, conn, clock = self._write, self.conn, time.time_ns
+        write(conn, clock(), data)
+        sub = self.subscription
+        if sub is not None:
+            with sub.handle:
+                for _ in range(TAKE_BATCH):
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    write(conn, clock(), taken[0])
+        if self.flush:
+            self.node.writer.flush()
+        self.node.last_message = time.monotonic()
+
+
+@dataclass
+class Recording:
+    topic: str
+    msgtype: str
+    qos: QosChoice
+    subscription: Subscription
+    conn: Any
+
+
+class Recorder(Node):
+    """See the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('recorder', **kwargs)
+        bag_path = self._param('bag_path', '', 'the rosbag2 folder to create (must not exist '
+                               'or be empty)')
+        topics = self._string_array('topics', 'topics to record; empty: every topic')
+        flush_period = self._param('flush_period', 1.0, 'seconds between flushes at most',
+                                   (0.01, 3600.0))
+        self.flush_on = self._string_array('flush_on', 'flush after each message of these '
+                                           'topics (relative: any namespace)',
+                                           ['episode_summary'])
+        discovery = self._param('discovery_period', 0.5, 'seconds between topic discoveries',
+                                (0.05, 60.0))
+        fsync = self._param('fsync', False, 'fsync the bag on every flush (power-loss safety)')
+        self.executor_kind = self._param('executor', 'events', 'events (default, light on CPU) '
+                                         'or single_threaded')
+        if self.executor_kind not in EXECUTORS:
+            raise ConfigError('executor', f'got {self.executor_kind!r}, allowed '
+                              f'{" or ".join(EXECUTORS)}')
+        if not bag_path:
+            raise ConfigError('bag_path', 'required (the rosbag2 folder to create)')
+        self.selected = {self.resolve_topic_name(t) for t in topics} if topics else None
+        self.writer = BagWriter(check_new_bag_path(bag_path), flush_period=flush_period,
+                                fsync=fsync)
+        self.writer.open()
+        self.recordings: dict[tuple[str, str], Recording] = {}
+        self._skipped: set[tuple[str, str]] = set()
+        self.last_message = time.monotonic()
+        self.create_service(Trigger, 'recorder/status', self._on_status)
+        self._discovery_timer = self.create_timer(discovery, self.discover)
+        self._flush_timer = self.create_timer(flush_period, self.writer.maybe_flush)
+        self.get_logger().info(f'recording into {bag_path}')
+        self.discover()
+
+    # -- parameters ----------------------------------------------------------------------
+
+    def _param(self, name: str, default: Any, description: str,
+               bounds: tuple[float, float] | None = None) -> Any:
+        descriptor = ParameterDescriptor(description=description)
+        if bounds is not None:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=bounds[0], to_value=bounds[1], step=0.0)]
+        return self.declare_parameter(name, default, descriptor).value
+
+    def _string_array(self, name: str, description: str,
+                      default: list[str] | None = None) -> list[str]:
+        # A literal [] default would be typed BYTE_ARRAY by rclpy; declare the type instead.
+        self.declare_parameter(name, Parameter.Type.STRING_ARRAY,
+                               ParameterDescriptor(description=description))
+        try:
+            value = self.get_parameter(name).value
+        except ParameterUninitializedException:
+            return list(default or [])
+        return [str(v) for v in value if str(v)]
+
+    # -- discovery -------------------------------------------------------------------------
+
+    def _wanted(self, topic: str) -> bool:
+        return self.selected is None or topic in self.selected
+
+    def _flushes(self, topic: str) -> bool:
+        for name in self.flush_on:
+            if name.startswith('/'):
+                if topic == name:
+                    return True
+            elif topic == '/' + name.strip('/') or topic.endswith('/' + name.strip('/')):
+                return True
+        return False
+
+    def discover(self) -> None:
+        if not self.writer.is_open:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if not self._wanted(topic):
+                continue
+            pubs = self.get_publishers_info_by_topic(topic)
+            for msgtype in types:
+                mine = [p for p in pubs if p.topic_type == msgtype]
+                if mine:
+                    self._ensure(topic, msgtype, mine)
+
+    def _ensure(self, topic: str, msgtype: str, pubs: list[TopicEndpointInfo]) -> None:
+        key = (topic, msgtype)
+        if key in self._skipped:
+            return
+        want = QosChoice.for_publishers(pubs)
+        rec = self.recordings.get(key)
+        if rec is not None and rec.qos.covers(want):
+            return
+        try:
+            cls = import_type(msgtype)
+            conn = rec.conn if rec else self.writer.add_connection(
+                topic, msgtype, qos=[offered_qos(p) for p in pubs])
+        except (ImportError, AttributeError, ValueError, CcrlError) as err:
+            self._skipped.add(key)
+            self.get_logger().warning(f'cannot record {topic} [{msgtype}]: {err}')
+            return
+        # The new subscription exists before the old one goes, so nothing falls between
+        # them; at worst a message in flight is recorded twice.
+        sink = _Sink(self, conn, flush=self._flushes(topic))
+        sub = self.create_subscription(cls, topic, sink, want.profile(), raw=True)
+        sink.subscription = sub
+        if rec is not None:
+            self.destroy_subscription(rec.subscription)
+            self.get_logger().warning(
+                f'{topic}: a publisher needs weaker QoS, resubscribed {want.describe()}')
+        else:
+            self.get_logger().info(f'recording {topic} [{msgtype}] {want.describe()}')
+        self.recordings[key] = Recording(topic, msgtype, want, sub, conn)
+
+    # -- status ------------------------------------------------------------------------------
+
+    def ready_topics(self) -> list[str]:
+        """Topics whose subscriptions are matched with every known publisher."""
+        by_topic: dict[str, bool] = {}
+        pubs_cache: dict[str, list[TopicEndpointInfo]] = {}
+        for (topic, msgtype), rec in self.recordings.items():
+            if topic not in pubs_cache:
+                pubs_cache[topic] = self.get_publishers_info_by_topic(topic)
+            known = sum(1 for p in pubs_cache[topic] if p.topic_type == msgtype)
+            matched = rec.subscription.get_publisher_count() >= max(known, 1)
+            by_topic[topic] = by_topic.get(topic, True) and matched
+        return sorted(t for t, ok in by_topic.items() if ok)
+
+    def _on_status(self, _request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        response.success = self.writer.is_open
+        response.message = '\n'.join(self.ready_topics())
+        return response
+
+    # -- stopping ----------------------------------------------------------------------------
+
+    def stop_discovery(self) -> None:
+        self._discovery_timer.cancel()
+
+    def close_bag(self) -> str:
+        writer = self.writer
+        was_open = writer.is_open
+        writer.close()
+        if not was_open:
+            return ''
+        return (f'closed {writer.path}: {writer.message_count} messages on '
+                f'{len(writer.counts)} topics')
+
+
+def make_executor(kind: str) -> Any:
+    """The executor for the recorder's single node.
+
+    ``events`` (rclpy's experimental C++ EventsExecutor) is the default because it costs a
+    fifth of the CPU time of the SingleThreadedExecutor here: 8 % instead of 41 % of a core
+    at 2,000 messages/s, which matters on a 2-core machine that also runs the simulator and
+    the learner. ``single_threaded`` is the fallback if it is missing or misbehaves.
+    """
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            return SingleThreadedExecutor()
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+class _Stop:
+    """Signal handlers that only set a flag: raising from a handler could interrupt a write
+    half-way and corrupt the bag that is about to be closed."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def __call__(self, signum: int, _frame: Any) -> None:
+        self.count += 1
+
+    def install(self) -> None:
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, self)
+
+
+def main(args: list[str] | None = None) -> int:
+    stop = _Stop()
+    stop.install()
+    # Our own handlers, not rclpy's: rclpy's shut the context down at once, and the bag
+    # must still be written after the signal.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    executor = None
+    try:
+        try:
+            node = Recorder()
+        except (ParameterException, CcrlError) as err:
+            print(f'recorder: error: {err}', file=sys.stderr)
+            return 2
+        executor = make_executor(node.executor_kind)
+        executor.add_node(node)
+        while not stop.count and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        node.stop_discovery()
+        deadline = time.monotonic() + DRAIN_MAX
+        node.last_message = time.monotonic()
+        while (stop.count < 2 and rclpy.ok() and time.monotonic() < deadline
+               and time.monotonic() - node.last_message < DRAIN_QUIET):
+            executor.spin_once(timeout_sec=0.02)
+        summary = node.close_bag()
+        if summary:
+            print(f'recorder: {summary}', file=sys.stderr, flush=True)
+        return 0
+    finally:
+        if node is not None:
+            node.close_bag()  # a no-op unless an exception skipped the normal close
+            if executor is not None:
+                executor.shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv))
