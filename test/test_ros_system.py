@@ -26,20 +26,32 @@ from ccrl_ros.core.session import run_session  # noqa: E402
 
 HAVE_RECORDER = importlib.util.find_spec('ccrl_ros.nodes.recorder') is not None
 
-# name -> session; each chosen so that its branch actually happens in a short session.
+# name -> (session without seed, what the session must exercise). The seed is the first one
+# for which the reference session does exercise it, so the cases keep their point when a
+# world file is recalibrated.
 CASES = {
-    # CCRL with a random advisor (tau 1): guided episodes mislead, advice refused at 20.
-    'ccrl_full_rejects': {'world': 'I', 'episodes': 30, 'seed': 3,
-                          'advisor': {'tau': 1.0, 'view': 'full'},
-                          'method': {'method': 'ccrl', 'k': 3}},
-    # CCRL, limited view: most requests unanswered (outside the view), refused at 16.
-    'ccrl_limited': {'world': 'I', 'episodes': 30, 'seed': 3,
-                     'advisor': {'tau': 0.3, 'view': 'limited'},
-                     'method': {'method': 'ccrl', 'k': 5}},
+    # CCRL with a random advisor (tau 1): guided episodes mislead, advice refused mid-session.
+    'ccrl_full_rejects': ({'world': 'I', 'episodes': 30,
+                           'advisor': {'tau': 1.0, 'view': 'full'},
+                           'method': {'method': 'ccrl', 'k': 3}},
+                          lambda r: 5 <= r.rejected_at <= 27),
+    # CCRL, limited view: requests outside the view go unanswered; advice refused.
+    'ccrl_limited': ({'world': 'I', 'episodes': 30, 'advisor': {'tau': 0.3, 'view': 'limited'},
+                      'method': {'method': 'ccrl', 'k': 3}},
+                     lambda r: 0 < r.rejected_at <= 27
+                     and sum(e.unavailable for e in r.episodes) > 0 and r.hs > 0),
     # IA with an expert: asks on every step where its Q row is still flat.
-    'ia_full': {'world': 'I', 'episodes': 20, 'seed': 0, 'advisor': {'tau': 0.01},
-                'method': {'method': 'ia'}},
+    'ia_full': ({'world': 'I', 'episodes': 20, 'advisor': {'tau': 0.01},
+                 'method': {'method': 'ia'}}, lambda r: r.hs > 0),
 }
+
+
+def pick_seed(session: dict, wanted) -> dict:
+    for seed in range(200):
+        cfg = SessionConfig.from_mapping(dict(session, seed=seed, learner={'beta': 1.3}))
+        if wanted(run_session(cfg)):
+            return dict(session, seed=seed)
+    raise AssertionError(f'no seed below 200 exercises {session}')
 
 
 def launch(tmp: Path, env: dict[str, str], session: dict, record: bool, timeout: float = 120,
@@ -75,7 +87,7 @@ def bag_counts(bag: Path) -> dict:
 
 @pytest.mark.parametrize('case', sorted(CASES))
 def test_system_reproduces_the_reference_session(case, tmp_path, ros_env):
-    session = CASES[case]
+    session = pick_seed(*CASES[case])
     proc, run_dir = launch(tmp_path, ros_env, session, record=HAVE_RECORDER)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     got = json.loads((run_dir / 'results.json').read_text())
@@ -100,10 +112,9 @@ def test_system_reproduces_the_reference_session(case, tmp_path, ros_env):
     assert got['helped'] == batch.helped[0].tolist()
     assert got['rejected_at'] == int(batch.rejected_at[0])
 
-    if case == 'ccrl_full_rejects':
-        assert ref.rejected_at and MODE_REJECTED in got['modes']
-    if case == 'ccrl_limited':
-        assert sum(e.unavailable for e in ref.episodes) > 0
+    assert CASES[case][1](ref)
+    if ref.rejected_at:
+        assert got['modes'][ref.rejected_at - 1] == MODE_REJECTED
     if not HAVE_RECORDER:
         return
     counts = bag_counts(run_dir / 'bag')

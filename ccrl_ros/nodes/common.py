@@ -302,6 +302,9 @@ class CcrlNode(Node):
     def on_exit(self) -> None:
         """Hook run in ``finally`` with the context still valid."""
 
+    def after_spin(self) -> None:
+        """Hook run after every ``spin_once`` of the main loop."""
+
 
 _STOP: list[int] = []
 """Signals received; the main loop ends within one spin period of the first."""
@@ -374,6 +377,7 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
         executor.add_node(node)
         while rclpy.ok() and not node.finished and not _STOP:
             executor.spin_once(timeout_sec=spin_period)
+            node.after_spin()
         if _STOP and not node.finished:
             node.get_logger().info(f'stopping on signal {signal.Signals(_STOP[0]).name}')
         return node.exit_code

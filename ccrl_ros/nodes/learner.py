@@ -264,7 +264,13 @@ class LearnerNode(common.CcrlNode):
         future = self.client.call_async(request)
         self.pending = (rid, future, time.monotonic() + self.opts['advice_timeout'])
         self.phase = WAIT_ADVICE
-        future.add_done_callback(lambda f, rid=rid: self.on_advice(rid, f))
+
+    def after_spin(self) -> None:
+        # The reply is picked up here, right after the spin that received it, rather than by a
+        # done-callback: that would be one more executor task per request (measured slower).
+        pending = self.pending
+        if pending is not None and pending[1].done():
+            self.on_advice(pending[0], pending[1])
 
     def on_advice(self, rid: int, future: Any) -> None:
         if self.phase != WAIT_ADVICE or self.pending is None or self.pending[0] != rid:
