@@ -211,3 +211,21 @@ def test_bag_info(tmp_path):
     assert info['topics']['/ccrl/action'] == {'type': INT_ARRAY, 'count': 5}
     assert info['message_count'] == 6 and info['warnings'] == []
     assert info['start_time'] == T0
+
+
+def test_closed_bag_with_a_damaged_summary_is_read_from_its_data(tmp_path):
+    write_bag(tmp_path / 'b', n=50)
+    mcap = tmp_path / 'b' / 'b.mcap'
+    data = bytearray(mcap.read_bytes())
+    footer = len(data) - 37
+    data[footer + 9:footer + 17] = (len(data) + 100).to_bytes(8, 'little')  # summary_start
+    mcap.write_bytes(bytes(data))
+    with pytest.warns(BagWarning, match='unreadable .*recovered 55 messages'):
+        assert read_actions(tmp_path / 'b') == list(range(50))
+
+
+def test_a_single_topic_may_be_given_as_a_string(tmp_path):
+    write_bag(tmp_path / 'b', n=3)
+    assert [t for t, _s, _m in iter_messages(tmp_path / 'b', 'log')] == ['/ccrl/log']
+    with open_bag(tmp_path / 'b', topics='action') as bag:
+        assert len(list(bag.messages('action'))) == 3

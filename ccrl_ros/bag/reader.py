@@ -108,6 +108,8 @@ class Bag:
         if ``topics`` is a mapping ``{name: type}``)."""
         if topics is None:
             return
+        if isinstance(topics, str):
+            topics = [topics]
         have = self.topics
         if isinstance(topics, Mapping):
             for name, msgtype in topics.items():
@@ -170,6 +172,8 @@ class Bag:
 def resolve_topics(path: Path | str, have: Mapping[str, str] | Iterable[str],
                    names: Iterable[str]) -> list[str]:
     """Full names in ``have`` matching ``names`` (exact if absolute, else by suffix)."""
+    if isinstance(names, str):
+        names = [names]  # one topic, not its characters
     available = sorted(have)
     out: list[str] = []
     missing = []
@@ -241,17 +245,19 @@ def open_bag(path: Path | str, *, topics: TopicSpec = None, repair: bool = True)
         assert meta is not None
         try:
             result = _open_reader(path, bag, meta, [], None, None)
-        except BagError:
+        except BagError as err:
             if meta.get('storage_identifier') != 'mcap' or not repair:
                 raise
             # A footer but damaged inside (e.g. a torn summary): the data section may
             # still be good, so salvage it like an unclosed bag.
-            result = _open_salvaged(path, bag, meta)
+            reason = str(err).split(': ', 1)[-1]
+            result = _open_salvaged(path, bag, f'unreadable ({reason})')
     elif not repair:
         raise BagError(f'{bag}: the bag was not closed (recorder killed?); '
                        f'`ccrl bag-repair {bag}` repairs it')
     else:
-        result = _open_salvaged(path, bag, meta)
+        result = _open_salvaged(path, bag, 'not closed (recorder killed or still running)'
+                                if meta is None else 'damaged (truncated .mcap)')
     try:
         result.check(topics)
     except BaseException:
@@ -262,13 +268,11 @@ def open_bag(path: Path | str, *, topics: TopicSpec = None, repair: bool = True)
     return result
 
 
-def _open_salvaged(path: Path, bag: Path, meta: dict[str, Any] | None) -> Bag:
+def _open_salvaged(path: Path, bag: Path, reason: str) -> Bag:
     tmpdir = tempfile.TemporaryDirectory(prefix='ccrl-bag-')
     try:
         copy = Path(tmpdir.name) / bag.name
         report = salvage_to(bag, copy)
-        reason = ('not closed (recorder killed or still running)' if meta is None
-                  else 'damaged (truncated .mcap)')
         text = (f'{bag}: bag {reason}; reading a salvaged copy: {report.summary()}; '
                 f'`ccrl bag-repair {bag}` repairs it on disk')
         copy_meta = _read_metadata(copy)
@@ -297,7 +301,7 @@ def iter_messages(path: Path | str, topics: Iterable[str] | None = None, *,
 
     Missing topics raise ``BagError`` before the first message; warnings as in open_bag.
     """
-    names = None if topics is None else list(topics)
+    names = None if topics is None else [topics] if isinstance(topics, str) else list(topics)
     with open_bag(path, topics=names) as bag:
         yield from bag.messages(names, start=start, stop=stop)
 

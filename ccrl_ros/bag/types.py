@@ -120,9 +120,16 @@ def _find(shares: list[Path], pkg: str, kind: str, name: str, ext: str) -> Path 
     return None
 
 
+_VERBATIM = re.compile(r'@verbatim\s*\((?:[^()"]|"(?:[^"\\]|\\.)*")*\)\s*')
+
+
 def _clean_idl(text: str) -> str:
-    # rosbags' IDL grammar has no preprocessor and no line comments.
-    return re.sub(r'^\s*(//|#include).*\n', '', text, flags=re.M)
+    # rosbags' IDL grammar has no preprocessor and no line comments. The @verbatim comment
+    # annotations go too: they are not part of the type (nor of its hash), and rosbags' IDL
+    # parser spends most of its time on them (a reader parses every msgdef on each open).
+    text = re.sub(r'^\s*(//|#include).*\n', '', text, flags=re.M)
+    text = _VERBATIM.sub('', text)
+    return re.sub(r'\n\s*\n+', '\n', text)
 
 
 def _event_struct(pkg: str, base: str) -> str:
