@@ -27,8 +27,10 @@ def test_world_calibration_holds(name):
     with open(world.source) as fh:
         calib = yaml.safe_load(fh)['calibration']
     sp = autonomous_sp(world, PAPER[name]['beta'], calib['sessions'])
-    assert sp == pytest.approx(calib['measured_sp'], abs=1e-9)
-    assert abs(sp - PAPER[name]['sp']) <= 5.0
+    assert round(sp, 2) == calib['measured_sp']
+    assert abs(sp - PAPER[name]['sp']) <= calib['tolerance']
+    # The paper's 500 sessions land within 5 points (sampling noise alone is about 2 points).
+    assert abs(autonomous_sp(world, PAPER[name]['beta'], 500) - PAPER[name]['sp']) <= 5.0
 
 
 def test_field_of_view_covers_only_part_of_the_path():

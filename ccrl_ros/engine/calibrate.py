@@ -5,7 +5,10 @@ The paper publishes neither layout, only their obstacle counts (60, 100), shorte
 37 % at beta = 0.7 in world II). For generator seeds 0, 1, 2, ... we generate a layout
 (:func:`ccrl_ros.core.worldgen.generate_layout`), run ``sessions`` autonomous sessions at the
 paper's beta, and keep the first layout whose SP lies within ``tolerance`` points of the
-paper's. The world file records the seed, the candidates tried and the measured SP.
+paper's. ``sessions`` defaults to 2000 rather than the paper's 500: SP differs a lot between
+layouts, and picking the first of many candidates that happens to land near the target on 500
+sessions (standard error about 2 points) would favour lucky estimates. The world file records
+the seed, the candidates tried and the measured SP.
 
     python -m ccrl_ros.engine.calibrate I --out config/worlds/world_I.yaml
 """
@@ -49,7 +52,7 @@ def autonomous_sp(world: GridWorld, beta: float, sessions: int, seed: int = 0,
     return 100.0 * float(np.mean(res.reached[:, -1] & (last == res.optimal_length)))
 
 
-def calibrate(name: str, sessions: int = 500, tolerance: float = 2.0, max_seeds: int = 60,
+def calibrate(name: str, sessions: int = 4000, tolerance: float = 2.0, max_seeds: int = 60,
               engine: str = 'numba', log=print) -> tuple[GridWorld, dict[str, Any]]:
     spec = PAPER[name]
     tried = []
@@ -75,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('world', choices=sorted(PAPER))
     parser.add_argument('--out', required=True, help='world file to write')
-    parser.add_argument('--sessions', type=int, default=500)
+    parser.add_argument('--sessions', type=int, default=4000)
     parser.add_argument('--tolerance', type=float, default=2.0)
     parser.add_argument('--engine', default='numba', choices=('numba', 'reference'))
     args = parser.parse_args(argv)

@@ -74,12 +74,12 @@ generator: {seed: 0, attempt: 5, n_obstacles: 60, path_length: 13, fov_fraction:
   method: ccrl_ros.core.worldgen.generate_layout}
 calibration:
   target_sp: 63.0
-  measured_sp: 64.0
+  measured_sp: 64.75
   beta: 1.3
-  sessions: 500
+  sessions: 4000
   tolerance: 2.0
   session_seeds: ccrl_ros.core.rng.session_seed(0, 0, i)
   candidates:
-  - {seed: 0, sp: 64.0}
+  - {seed: 0, sp: 64.75}
   rules: EnvConfig and LearnerConfig defaults (collision restart, wall stay, alpha
     1, gamma 0.9)
