@@ -312,6 +312,59 @@ def _decide(n: int, asks_tests: bool, rejected_at: int, converged_at: int, stick
     return (MODE_GUIDED if ir < lam else MODE_AUTONOMOUS), converged_at
 
 
+# Columns of a lane's integer state (li) and float state (lf); keys are in lkeys[lane, 0/1].
+L_J, L_S, L_T, L_N, L_ASK, L_HELP, L_REQ, L_UNAV, L_LIM, L_TI, L_MODE, L_ML, L_REJ, L_CONV, \
+    L_RUN_EQ, L_RUN_RE, N_LI = range(17)
+L_INV, L_ALPHA, L_GAMMA, L_PSI, N_LF = range(5)
+
+
+@njit(inline='never')
+def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
+                   lkeys: np.ndarray, q: np.ndarray, costs: np.ndarray, n_cells: int,
+                   n_episodes: int, start: int, inv_temps: np.ndarray, ipar: np.ndarray,
+                   fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray) -> None:
+    """Set a lane up for its next episode: Supervisor.decide() and the episode's advice rule;
+    first, for a new session (li[lane, L_J] already set), a zero Q table and fresh state."""
+    j = li[lane, L_J]
+    if new_session:
+        q[lane * n_cells:(lane + 1) * n_cells] = 0.0
+        lf[lane, L_ALPHA] = fpar[j, F_ALPHA]
+        lf[lane, L_GAMMA] = fpar[j, F_GAMMA]
+        lf[lane, L_PSI] = fpar[j, F_PSI]
+        li[lane, L_LIM] = ipar[j, I_LIMITED]
+        li[lane, L_TI] = ipar[j, I_TAU]
+        lkeys[lane, 0] = lkey[j]
+        lkeys[lane, 1] = akey[j]
+        li[lane, L_ML] = 0
+        li[lane, L_REJ] = 0
+        li[lane, L_CONV] = 0
+        li[lane, L_RUN_EQ] = 0
+        li[lane, L_RUN_RE] = 0
+        li[lane, L_N] = 1
+    n = li[lane, L_N]
+    method = ipar[j, I_METHOD]
+    mode, conv = _decide(
+        n, method == M_CCRL or method == M_COMBINED, li[lane, L_REJ], li[lane, L_CONV],
+        ipar[j, I_STICKY] != 0, ipar[j, I_CONVERGENCE], li[lane, L_RUN_EQ],
+        li[lane, L_RUN_RE], ipar[j, I_K], ipar[j, I_WARMUP_GUIDED] != 0, fpar[j, F_LAM],
+        costs, lane * n_episodes)
+    li[lane, L_MODE] = mode
+    li[lane, L_CONV] = conv
+    guided = mode == MODE_GUIDED
+    if method == M_IA or (method == M_COMBINED and guided):
+        li[lane, L_ASK] = ASK_UNSURE
+    elif method == M_CCRL and guided:
+        li[lane, L_ASK] = ASK_ALWAYS
+    else:
+        li[lane, L_ASK] = ASK_NEVER
+    lf[lane, L_INV] = inv_temps[ipar[j, I_BETA], n]
+    li[lane, L_S] = start
+    li[lane, L_T] = 0
+    li[lane, L_HELP] = 0
+    li[lane, L_REQ] = 0
+    li[lane, L_UNAV] = 0
+
+
 @njit(cache=True, error_model='numpy')
 def _run_chunk(c: int, n_chunks: int, lanes: int,
                nxt: np.ndarray, flags: np.ndarray, rew_event: np.ndarray, in_view: np.ndarray,
@@ -325,11 +378,12 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                out_greedy: np.ndarray, out_q: np.ndarray, keep_q: bool) -> None:
     """Run the sessions at positions c, c + n_chunks, ... of the group on one thread.
 
-    The per-step work of one session is a chain of dependent latencies (Q row, softmax, exp,
-    next state, next Q row), so one session alone leaves the core mostly idle. ``lanes``
-    sessions are therefore advanced in turn, one step each, and the core overlaps their
-    chains; a lane whose session ends takes the chunk's next session. Sessions never interact,
-    so the interleaving changes no result.
+    The per-step work of one session is a chain of dependent latencies (Q row, max, exp,
+    running sums, next state, next Q row), so one session alone leaves the core mostly idle.
+    ``lanes`` sessions are therefore advanced in turn, one step each, and the core overlaps
+    their chains; a lane whose session ends takes the chunk's next session. Sessions never
+    interact, so the interleaving changes no result. A lane's state lives in a row of ``li``
+    (integers) and ``lf`` (floats), so the hot loop keeps few base pointers.
     """
     n_groups = rows.shape[0]
     n_cells = nxt.shape[0]
@@ -339,106 +393,45 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
     xs = np.zeros(lanes * 8, dtype=np.float64)
     w = np.zeros(lanes * 8, dtype=np.float64)
     idx = np.zeros(lanes * 8, dtype=np.int64)
-    # Lane state, hot (read every step) first.
-    l_j = np.full(lanes, -1, dtype=np.int64)
-    l_s = np.zeros(lanes, dtype=np.int64)
-    l_t = np.zeros(lanes, dtype=np.int64)
-    l_n = np.zeros(lanes, dtype=np.int64)
-    l_ask = np.zeros(lanes, dtype=np.int64)
-    l_help = np.zeros(lanes, dtype=np.int64)
-    l_req = np.zeros(lanes, dtype=np.int64)
-    l_unav = np.zeros(lanes, dtype=np.int64)
-    l_inv = np.zeros(lanes, dtype=np.float64)
-    l_alpha = np.zeros(lanes, dtype=np.float64)
-    l_gamma = np.zeros(lanes, dtype=np.float64)
-    l_psi = np.zeros(lanes, dtype=np.float64)
-    l_lim = np.zeros(lanes, dtype=np.bool_)
-    l_ti = np.zeros(lanes, dtype=np.int64)
-    l_lk = np.zeros(lanes, dtype=np.uint64)
-    l_ak = np.zeros(lanes, dtype=np.uint64)
-    # Supervisor state.
-    l_mode = np.zeros(lanes, dtype=np.int64)
-    l_ml = np.zeros(lanes, dtype=np.int64)
-    l_rej = np.zeros(lanes, dtype=np.int64)
-    l_conv = np.zeros(lanes, dtype=np.int64)
-    l_run_eq = np.zeros(lanes, dtype=np.int64)
-    l_run_re = np.zeros(lanes, dtype=np.int64)
-
+    li = np.zeros((lanes, N_LI), dtype=np.int64)
+    lf = np.zeros((lanes, N_LF), dtype=np.float64)
+    lkeys = np.zeros((lanes, 2), dtype=np.uint64)
     next_pos = c
     active = 0
     for lane in range(lanes):
+        li[lane, L_J] = -1
         if next_pos < n_groups:
-            l_j[lane] = next_pos
-            l_n[lane] = 0
+            li[lane, L_J] = next_pos
             next_pos += n_chunks
             active += 1
-    # A lane with l_n == 0 starts its session at the top of the loop (lane set-up below).
+            _begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes, start,
+                           inv_temps, ipar, fpar, lkey, akey)
     while active > 0:
         for lane in range(lanes):
-            j = l_j[lane]
+            j = li[lane, L_J]
             if j < 0:
                 continue
-            qo = lane * n_cells
-            if l_n[lane] == 0:
-                # --- a new session in this lane
-                q[qo:qo + n_cells] = 0.0
-                l_alpha[lane] = fpar[j, F_ALPHA]
-                l_gamma[lane] = fpar[j, F_GAMMA]
-                l_psi[lane] = fpar[j, F_PSI]
-                l_lim[lane] = ipar[j, I_LIMITED] != 0
-                l_ti[lane] = ipar[j, I_TAU]
-                l_lk[lane] = lkey[j]
-                l_ak[lane] = akey[j]
-                l_ml[lane] = 0
-                l_rej[lane] = 0
-                l_conv[lane] = 0
-                l_run_eq[lane] = 0
-                l_run_re[lane] = 0
-                l_n[lane] = 1
-                l_t[lane] = -1  # marks "episode not started" for the block below
-            if l_t[lane] < 0:
-                # --- Supervisor.decide() and the episode set-up
-                n = l_n[lane]
-                method = ipar[j, I_METHOD]
-                mode, conv = _decide(
-                    n, method == M_CCRL or method == M_COMBINED, l_rej[lane], l_conv[lane],
-                    ipar[j, I_STICKY] != 0, ipar[j, I_CONVERGENCE], l_run_eq[lane],
-                    l_run_re[lane], ipar[j, I_K], ipar[j, I_WARMUP_GUIDED] != 0,
-                    fpar[j, F_LAM], costs, lane * n_episodes)
-                l_mode[lane] = mode
-                l_conv[lane] = conv
-                guided = mode == MODE_GUIDED
-                if method == M_IA or (method == M_COMBINED and guided):
-                    l_ask[lane] = ASK_UNSURE
-                elif method == M_CCRL and guided:
-                    l_ask[lane] = ASK_ALWAYS
-                else:
-                    l_ask[lane] = ASK_NEVER
-                l_inv[lane] = inv_temps[ipar[j, I_BETA], n]
-                l_s[lane] = start
-                l_t[lane] = 0
-                l_help[lane] = 0
-                l_req[lane] = 0
-                l_unav[lane] = 0
             # --- one step of the episode (the hot path)
-            s = l_s[lane]
-            t = l_t[lane]
-            n = l_n[lane]
+            qo = lane * n_cells
+            s = li[lane, L_S]
+            t = li[lane, L_T]
+            n = li[lane, L_N]
             b = qo + s * N_ACTIONS
-            ask_kind = l_ask[lane]
+            ask_kind = li[lane, L_ASK]
             ask = ask_kind == ASK_ALWAYS
             if ask_kind == ASK_UNSURE:
-                ask = _row_width(q, b) < l_psi[lane]
+                ask = _row_width(q, b) < lf[lane, L_PSI]
             a = -1
             if ask:
-                l_req[lane] += 1
-                if l_lim[lane] and not in_view[s]:
-                    l_unav[lane] += 1
+                li[lane, L_REQ] += 1
+                if li[lane, L_LIM] != 0 and not in_view[s]:
+                    li[lane, L_UNAV] += 1
                 else:
-                    a = _advise(adv_cum, adv_last, l_ti[lane], s, _uniform(l_ak[lane], n, t))
-                    l_help[lane] += 1
+                    a = _advise(adv_cum, adv_last, li[lane, L_TI], s,
+                                _uniform(lkeys[lane, 1], n, t))
+                    li[lane, L_HELP] += 1
             if a < 0:
-                a = _softmax(q, b, l_inv[lane], _uniform(l_lk[lane], n, t), xs, w, idx,
+                a = _softmax(q, b, lf[lane, L_INV], _uniform(lkeys[lane, 0], n, t), xs, w, idx,
                              lane * 8)
             m = s * N_ACTIONS + a
             s2 = nxt[_ix(m)]
@@ -448,12 +441,12 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
             if done:
                 target = r
             else:
-                target = r + l_gamma[lane] * _row_max(q, qo + s2 * N_ACTIONS)
+                target = r + lf[lane, L_GAMMA] * _row_max(q, qo + s2 * N_ACTIONS)
             qa = _ix(b + a)
-            q[qa] = q[qa] + l_alpha[lane] * (target - q[qa])
+            q[qa] = q[qa] + lf[lane, L_ALPHA] * (target - q[qa])
             if not done and t + 1 < max_steps:
-                l_s[lane] = s2
-                l_t[lane] = t + 1
+                li[lane, L_S] = s2
+                li[lane, L_T] = t + 1
                 continue
             # --- the episode is over: Supervisor.record()
             steps = t + 1
@@ -465,39 +458,40 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
             else:
                 cost = float(max_steps)
             k = ipar[j, I_K]
-            helped = l_help[lane]
-            if (l_mode[lane] == MODE_GUIDED and e >= k
+            helped = li[lane, L_HELP]
+            if (li[lane, L_MODE] == MODE_GUIDED and e >= k
                     and (helped > 0 or ipar[j, I_MISLEAD_NEEDS_HELP] == 0)):
-                # recent_mean: mean of the last K costs, summed in order (eq. 3).
+                # recent_mean: the mean of the last K costs, summed in order (eq. 3).
                 ref = 0.0
                 for p in range(e - k, e):
                     ref += costs[co + p]
                 ref = ref / k
                 if cost > ref:
-                    l_ml[lane] += 1
-                    if l_ml[lane] > fpar[j, F_OMEGA] and l_rej[lane] == 0:
-                        l_rej[lane] = n + 1
+                    li[lane, L_ML] += 1
+                    if li[lane, L_ML] > fpar[j, F_OMEGA] and li[lane, L_REJ] == 0:
+                        li[lane, L_REJ] = n + 1
             if e > 0 and cost == costs[co + e - 1]:
-                l_run_eq[lane] += 1
+                li[lane, L_RUN_EQ] += 1
             else:
-                l_run_eq[lane] = 1
-            l_run_re[lane] = l_run_re[lane] + 1 if reached else 0
+                li[lane, L_RUN_EQ] = 1
+            li[lane, L_RUN_RE] = li[lane, L_RUN_RE] + 1 if reached else 0
             costs[co + e] = cost
             i = rows[j]
             out_steps[i, e] = steps
             out_reached[i, e] = reached
-            out_mode[i, e] = l_mode[lane]
+            out_mode[i, e] = li[lane, L_MODE]
             out_helped[i, e] = helped
-            out_requests[i, e] = l_req[lane]
-            out_unavailable[i, e] = l_unav[lane]
-            out_ml[i, e] = l_ml[lane]
+            out_requests[i, e] = li[lane, L_REQ]
+            out_unavailable[i, e] = li[lane, L_UNAV]
+            out_ml[i, e] = li[lane, L_ML]
             if n < n_episodes:
-                l_n[lane] = n + 1
-                l_t[lane] = -1
+                li[lane, L_N] = n + 1
+                _begin_episode(lane, False, li, lf, lkeys, q, costs, n_cells, n_episodes,
+                               start, inv_temps, ipar, fpar, lkey, akey)
                 continue
             # --- the session is over
-            out_rejected[i] = l_rej[lane]
-            out_converged[i] = l_conv[lane]
+            out_rejected[i] = li[lane, L_REJ]
+            out_converged[i] = li[lane, L_CONV]
             out_greedy[i] = _greedy_length(q, qo, nxt, flags, start, max_steps)
             if keep_q:
                 qi = out_q[i]
@@ -505,11 +499,12 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                     for act in range(N_ACTIONS):
                         qi[st, act] = q[qo + st * N_ACTIONS + act]
             if next_pos < n_groups:
-                l_j[lane] = next_pos
-                l_n[lane] = 0
+                li[lane, L_J] = next_pos
                 next_pos += n_chunks
+                _begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes,
+                               start, inv_temps, ipar, fpar, lkey, akey)
             else:
-                l_j[lane] = -1
+                li[lane, L_J] = -1
                 active -= 1
 
 
