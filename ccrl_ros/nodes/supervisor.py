@@ -9,7 +9,9 @@ has been refused), and ``self_test`` (diagnostic_msgs/srv/SelfTest) reports the 
 and checks it (summaries in order, the decision pending matches the next episode).
 
 A summary for another episode than the one decided, or a malformed one, is refused with a log
-line and changes nothing.
+line and changes nothing. The learner's latched ``session_config`` is compared with this node's
+parameters: a different method, episode count or step limit is reported (log, ERROR on
+``/diagnostics``, a failed self test).
 """
 from __future__ import annotations
 
@@ -17,10 +19,16 @@ import math
 import sys
 from typing import Any
 
+import yaml
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from diagnostic_msgs.srv import SelfTest
+from std_msgs.msg import String
+
+from ccrl_ros.config import SessionConfig
 
 from ccrl_ros.core.selftests import MODE_REJECTED, Decision, Supervisor
+from ccrl_ros.errors import CcrlError
 from ccrl_ros.nodes import common
 
 SECTIONS = ('episodes', 'method', 'env.max_steps')
@@ -38,6 +46,9 @@ class SupervisorNode(common.CcrlNode):
         self.create_subscription(DiagnosticStatus, common.EPISODE_SUMMARY, self.on_summary,
                                  common.LOCKSTEP)
         self.create_service(SelfTest, common.SELF_TEST, self.on_self_test)
+        self.create_subscription(String, common.SESSION_CONFIG, self.on_session_config,
+                                 common.LATCHED)
+        self.mismatch = ''
         self.refused = 0
         self.last: Decision | None = None
         self.get_logger().info(
@@ -78,6 +89,29 @@ class SupervisorNode(common.CcrlNode):
         array.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(array)
 
+    def on_session_config(self, msg: String) -> None:
+        """Warn when the learner runs another session than the one this supervisor judges
+        (two parameter files): the decisions would then not be the algorithm's."""
+        try:
+            theirs = SessionConfig.from_mapping(yaml.safe_load(msg.data))
+        except (CcrlError, yaml.YAMLError, TypeError) as err:
+            self.mismatch = f'unreadable session_config: {err}'
+        else:
+            diffs = [name for name, a, b in (
+                ('method', theirs.method, self.cfg.method),
+                ('episodes', theirs.episodes, self.cfg.episodes),
+                ('env.max_steps', theirs.env.max_steps, self.cfg.env.max_steps)) if a != b]
+            self.mismatch = ('the learner\'s session differs in ' + ', '.join(diffs)
+                             if diffs else '')
+        if self.mismatch:
+            self.get_logger().error(self.mismatch)
+            status = DiagnosticStatus(level=DiagnosticStatus.ERROR,
+                                      name='ccrl supervisor: configuration',
+                                      message=self.mismatch, hardware_id=self.get_namespace())
+            array = DiagnosticArray(status=[status])
+            array.header.stamp = self.get_clock().now().to_msg()
+            self.diag_pub.publish(array)
+
     def on_summary(self, msg: DiagnosticStatus) -> None:
         values = common.kv_dict(msg.values)
         try:
@@ -112,6 +146,7 @@ class SupervisorNode(common.CcrlNode):
         checks.append(('decision pending matches the next episode', ok_pending))
         checks.append(('one result per decided episode', len(core.costs) == len(core.reached)))
         checks.append(('no refused summaries', self.refused == 0))
+        checks.append(('same session as the learner', not self.mismatch))
         passed = all(ok for _, ok in checks)
         status = self.status(core.pending)
         status.values += common.key_values({name: ok for name, ok in checks})
@@ -120,7 +155,7 @@ class SupervisorNode(common.CcrlNode):
         status.name = 'ccrl supervisor: self test'
         status.level = DiagnosticStatus.OK if passed else DiagnosticStatus.ERROR
         response.id = self.get_fully_qualified_name()
-        response.passed = 1 if passed else 0
+        response.passed = b'\x01' if passed else b'\x00'  # a byte field: bytes, not int
         response.status = [status]
         return response
 
