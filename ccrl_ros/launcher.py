@@ -436,6 +436,10 @@ def run_cli(args: argparse.Namespace) -> int:
         for i in range(system.seeds):
             cfg = system.session.replace(seed=system.session.seed + i)
             session_dir = os.path.abspath(os.path.join(system.out_dir, session_name(cfg)))
+            base, n = session_dir, 1
+            while os.path.exists(session_dir):  # the same seed again within a second
+                n += 1
+                session_dir = f'{base}-{n}'
             launch = Launch(system, cfg, session_dir, domain_id, say)
             say(f'session {i + 1}/{system.seeds}: seed {cfg.seed}, {cfg.episodes} episodes, '
                 f'{cfg.method.method}, domain {domain_id} -> {session_dir}')
