@@ -1,0 +1,477 @@
+"""``ccrl audit BAG``: does the recorded run follow the algorithm? (rosbags only, no rclpy)
+
+The audit re-executes the session from what the bag recorded and compares, in the order the
+run happened, every recorded fact with what the algorithm gives:
+
+1. **configuration** -- the rules the simulator published on ``world`` equal the learner's
+   ``session_config`` (``env``); with ``--world FILE`` the recorded world equals that file.
+2. **supervisor decisions** (``mode``, one per episode) -- a fresh
+   :class:`ccrl_ros.core.selftests.Supervisor` (the very class the supervisor node runs) is fed
+   the *recorded* episode results and must give the recorded mode, IR, T_c, T_p and ML:
+   IR against Lambda (eqs. 1, 2), the warm-up and convergence rules, ML against Omega
+   (eqs. 3, 4), rejection for good.
+3. **protocol** -- each episode starts with a reset, moves come in step order, every action has
+   exactly one observation and nothing follows the move that ended the episode.
+4. **learner** (per move) -- whether it asked for advice (CCRL: every step of a guided
+   episode; IA: max Q - min Q < Psi in the current state, eq. 5, with Q replayed from the
+   recorded transitions; combined: both), that a move received as advice was executed, and
+   that every move it chose itself is the Boltzmann choice (eqs. 6, 7: T = 1/n^beta, the
+   learner's random stream of the session seed). Needs the advice service events; without
+   them the steps on which the learner may have asked are not checked (a note says so).
+5. **simulator transitions** (per move) -- the observation's cell, reward, event, terminal and
+   done flags equal the compiled world (``core.world``: the recorded world, or ``--world``).
+6. **episode summaries** -- steps, reached, mode, helped steps, requests and unavailable
+   requests equal what the recorded moves and advice calls add up to.
+7. the supervisor's final status (``/diagnostics``, if recorded): rejected_at, converged_at.
+
+The first departure is reported with its place (episode, step) and the exit status is 1; ``--all``
+lists up to ``--max`` departures. A conforming run exits 0. Bags that cannot be read are a
+one-line error (exit 2); a truncated bag is audited up to its last complete episode, with a
+warning. The answers of the advisor are not part of the algorithm (it may be a person); the
+audit only notes whether they are those of the simulated advisor of the session's tau.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ccrl_ros.analysis.bag_episodes import RESET, Episode, RecordedRun, load_run
+from ccrl_ros.core import rng
+from ccrl_ros.core.learner import inverse_temperature, q_update, row_width, softmax_choice
+from ccrl_ros.core.selftests import (MODE_CONVERGED, MODE_GUIDED, MODE_NAMES, MODE_REJECTED,
+                                     MODE_WARMUP, Decision, Supervisor)
+from ccrl_ros.core.world import EVENT_GOAL, GridWorld, load_world
+
+CHECKS = ('configuration', 'supervisor decision', 'protocol', 'learner', 'simulator transition',
+          'episode summary', 'final status')
+
+
+@dataclass
+class Departure:
+    """One place where the recording departs from the algorithm."""
+
+    check: str
+    """One of CHECKS."""
+    message: str
+    episode: int = 0
+    step: int | None = None
+
+    @property
+    def where(self) -> str:
+        if not self.episode:
+            return 'the recording'
+        if self.step is None:
+            return f'episode {self.episode}'
+        return f'episode {self.episode}, step {self.step}'
+
+    def text(self) -> str:
+        return f'{self.where} ({self.check}): {self.message}'
+
+
+@dataclass
+class AuditResult:
+    path: Path
+    departures: list[Departure] = field(default_factory=list)
+    counts: dict[str, int] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    episodes: int = 0
+    of_episodes: int = 0
+
+    @property
+    def conforms(self) -> bool:
+        return not self.departures
+
+    def summary(self) -> str:
+        """One line: the verdict."""
+        if self.conforms:
+            return f'{self.path}: conforms to the algorithm ({self.episodes} episodes checked)'
+        first = self.departures[0]
+        return f'{self.path}: departs from the algorithm at {first.text()}'
+
+    def report(self) -> str:
+        lines = [self.summary()]
+        for d in self.departures[1:]:
+            lines.append(f'  also at {d.text()}')
+        c = self.counts
+        lines.append(
+            f'  checked: {c.get("decisions", 0)} supervisor decisions, '
+            f'{c.get("transitions", 0)} simulator transitions, {c.get("own_moves", 0)} own '
+            f'moves and {c.get("advised_moves", 0)} advised moves of the learner, '
+            f'{c.get("asks", 0)} advice-request tests, {c.get("summaries", 0)} episode '
+            'summaries')
+        lines += [f'  note: {n}' for n in self.notes]
+        lines += [f'  warning: {w}' for w in self.warnings]
+        return '\n'.join(lines)
+
+
+def _same(a: float, b: float) -> bool:
+    return (math.isnan(a) and math.isnan(b)) or a == b
+
+
+def _f(values: dict[str, str], key: str) -> float:
+    try:
+        return float(values[key])
+    except (KeyError, ValueError):
+        return math.nan
+
+
+def _i(values: dict[str, str], key: str) -> int | None:
+    try:
+        return int(values[key])
+    except (KeyError, ValueError):
+        return None
+
+
+def _num(x: float) -> str:
+    return 'undefined' if math.isnan(x) else repr(x)
+
+
+def explain(decision: Decision, sup: Supervisor) -> str:
+    """Why the rules give ``decision`` (for the departure message)."""
+    cfg = sup.cfg
+    if not sup.asks:
+        return f'method {cfg.method} never asks per episode'
+    if decision.mode == MODE_REJECTED:
+        return f'advice refused since episode {sup.rejected_at} (ML {decision.ml} > ' \
+               f'Omega {cfg.omega:g}, eq. 4)'
+    if decision.mode == MODE_CONVERGED:
+        return f'convergence rule ({cfg.convergence}): the last {2 * cfg.k} results are ' \
+               f'equal{" and reached the goal" if cfg.convergence == "goal" else ""}'
+    if decision.mode == MODE_WARMUP or math.isnan(decision.ir):
+        return f'fewer than 2K = {2 * cfg.k} results, IR undefined (warmup: {cfg.warmup})'
+    rel = '<' if decision.ir < cfg.lam else '>='
+    return f'IR = {decision.ir!r} {rel} Lambda {cfg.lam:g} (eq. 2; T_c {decision.t_c!r}, ' \
+           f'T_p {decision.t_p!r})'
+
+
+class _Audit:
+    def __init__(self, run: RecordedRun, world: GridWorld, limit: int) -> None:
+        self.run = run
+        self.cfg = run.config
+        self.world = world
+        self.trans = world.compile(run.env)
+        self.limit = limit
+        self.result = AuditResult(path=run.path, episodes=len(run.episodes),
+                                  of_episodes=run.config.episodes,
+                                  warnings=list(run.warnings))
+        self.counts = self.result.counts
+        for key in ('decisions', 'transitions', 'own_moves', 'advised_moves', 'asks',
+                    'summaries'):
+            self.counts[key] = 0
+        self.q = np.zeros((world.n_states, 6), dtype=np.float64)
+        self.key = rng.stream_key(self.cfg.seed, rng.STREAM_LEARNER)
+        self.unchecked_moves = 0
+
+    def depart(self, check: str, message: str, episode: int = 0,
+               step: int | None = None) -> bool:
+        """Record a departure; True when the audit should stop."""
+        self.result.departures.append(Departure(check, message, episode, step))
+        return len(self.result.departures) >= self.limit
+
+    # -- the run ---------------------------------------------------------------------------
+
+    def run_all(self) -> AuditResult:
+        if self.check_configuration():
+            return self.result
+        sup = Supervisor(self.cfg.method, self.run.env.max_steps)
+        for ep in self.run.episodes:
+            if self.check_episode(ep, sup):
+                return self.result
+        self.check_final(sup)
+        self.add_notes()
+        return self.result
+
+    def check_configuration(self) -> bool:
+        run = self.run
+        if run.env != self.cfg.env:
+            diff = ', '.join(f'{k} {getattr(run.env, k)!r} vs {getattr(self.cfg.env, k)!r}'
+                             for k in run.env.to_mapping()
+                             if getattr(run.env, k) != getattr(self.cfg.env, k))
+            if self.depart('configuration', 'the simulator ran other rules than the '
+                           f'session_config (world message vs session_config: {diff})'):
+                return True
+        if self.world is not run.world:
+            mine, theirs = self.world.to_mapping(), run.world.to_mapping()
+            keys = [k for k in mine if k not in ('name', 'generator') and mine[k] != theirs[k]]
+            if keys and self.depart('configuration', 'the recorded world differs from '
+                                    f'{self.world.source or self.world.name} in '
+                                    f'{", ".join(keys)}'):
+                return True
+        return False
+
+    def check_episode(self, ep: Episode, sup: Supervisor) -> bool:
+        n = ep.episode
+        recorded = self.run.decisions.get(n, [])
+        expected = sup.decide()
+        self.counts['decisions'] += 1
+        if len({tuple(sorted(d.items())) for d in recorded}) > 1:
+            if self.depart('supervisor decision', f'{len(recorded)} different decisions '
+                           'recorded for this episode', n):
+                return True
+        rec = ep.decision or {}
+        got_mode = _i(rec, 'mode')
+        if got_mode != expected.mode:
+            name = MODE_NAMES[got_mode] if got_mode is not None and 0 <= got_mode < len(
+                MODE_NAMES) else repr(rec.get('mode'))
+            if self.depart('supervisor decision', f'recorded mode {name}, but the rules give '
+                           f'{expected.mode_name}: {explain(expected, sup)}', n):
+                return True
+        else:
+            for key, want in (('ir', expected.ir), ('t_c', expected.t_c),
+                              ('t_p', expected.t_p)):
+                if not _same(_f(rec, key), want):
+                    if self.depart('supervisor decision', f'recorded {key.upper()} '
+                                   f'{rec.get(key)}, but eq. 1 over the recorded results gives'
+                                   f' {_num(want)}', n):
+                        return True
+            if _i(rec, 'ml') != expected.ml:
+                if self.depart('supervisor decision', f'recorded ML {rec.get("ml")}, but '
+                               f'eq. 3 over the recorded results gives {expected.ml}', n):
+                    return True
+        guided = got_mode == MODE_GUIDED   # the learner runs the decision it received
+        stop, tally = self.check_moves(ep, guided)
+        if stop:
+            return True
+        if self.check_summary(ep, tally, got_mode):
+            return True
+        s = ep.summary or {}
+        sup.record(_i(s, 'steps') or 0, s.get('reached', '').lower() == 'true',
+                   _i(s, 'helped') or 0)
+        return False
+
+    def check_moves(self, ep: Episode, guided: bool) -> tuple[bool, dict[str, Any]]:
+        n = ep.episode
+        tally: dict[str, Any] = {'steps': 0, 'reached': False, 'helped': 0, 'requests': 0,
+                                 'unavailable': 0}
+        actions, observations = ep.actions, ep.observations
+        if len(actions) != len(observations):
+            if self.depart('protocol', f'{len(actions)} actions but {len(observations)} '
+                           'observations (the simulator answers each action once)', n):
+                return True, tally
+        trans, world = self.trans, self.world
+        method, psi = self.cfg.method.method, self.cfg.method.psi
+        alpha, gamma = self.cfg.learner.alpha, self.cfg.learner.gamma
+        inv_temp = inverse_temperature(n, self.cfg.learner.beta)
+        events = self.run.has_advice_events
+        state = trans.start
+        ended = False
+        for i, (act, obs) in enumerate(zip(actions, observations)):
+            if i == 0:
+                want = (n, 0, RESET)
+                if act != want:
+                    if self.depart('protocol', f'the episode starts with action {list(act)}'
+                                   f', not the reset {list(want)}', n, 0):
+                        return True, tally
+                start = (float(n), 0.0) + tuple(float(c) for c in world.start) + (0.0,) * 4
+                if tuple(obs) != start:
+                    if self.depart('simulator transition', f'the reset observation is '
+                                   f'{_obs_text(obs)}, but the start cell is '
+                                   f'{list(world.start)} (expected {_obs_text(start)})', n, 0):
+                        return True, tally
+                state = world.index(world.start)
+                continue
+            t = i - 1
+            if ended:
+                if self.depart('protocol', f'action {list(act)} after the move that ended the '
+                               'episode', n, t):
+                    return True, tally
+                break
+            if act[1] != t or act[0] != n:
+                if self.depart('protocol', f'action {list(act)} out of order (expected episode '
+                               f'{n}, step {t})', n, t):
+                    return True, tally
+            a = act[2]
+            if not 0 <= a < 6:
+                if self.depart('learner', f'move {a} is not one of the six moves', n, t):
+                    return True, tally
+                break
+            # -- the learner: did it ask, and is the move the advice or its own choice?
+            call = ep.calls.get(t)
+            width = row_width(self.q[state])
+            if method == 'ia':
+                should_ask, why = width < psi, f'max Q - min Q = {width!r} vs Psi {psi:g}'
+            elif method == 'ccrl':
+                should_ask, why = guided, 'guided episode' if guided else 'not guided'
+            elif method == 'combined':
+                should_ask = guided and width < psi
+                why = (f'guided, max Q - min Q = {width!r} vs Psi {psi:g}' if guided
+                       else 'not guided')
+            else:
+                should_ask, why = False, 'method autonomous'
+            own = softmax_choice(self.q[state], inv_temp, rng.uniform(self.key, n, t))
+            if events:
+                self.counts['asks'] += 1
+                asked = call is not None
+                if asked != should_ask:
+                    verb = 'asked for advice' if asked else 'did not ask for advice'
+                    if self.depart('learner', f'the learner {verb}, but its test says '
+                                   f'{"ask" if should_ask else "do not ask"} ({why})', n, t):
+                        return True, tally
+                if call is not None:
+                    tally['requests'] += 1
+                    if call.cell != world.cell(state):
+                        if self.depart('learner', f'advice requested for cell '
+                                       f'{list(call.cell)}, but the robot is at '
+                                       f'{list(world.cell(state))}', n, t):
+                            return True, tally
+                advice = call.move if call is not None else None
+                if advice is not None and a == advice:
+                    tally['helped'] += 1
+                    self.counts['advised_moves'] += 1
+                else:
+                    if call is not None:
+                        tally['unavailable'] += 1
+                    self.counts['own_moves'] += 1
+                    if a != own:
+                        text = (f'the advice was {advice}, and ' if advice is not None else '')
+                        if self.depart('learner', f'move {a}: {text}the learner\'s own '
+                                       f'Boltzmann choice (eqs. 6-7, T = 1/{n}^beta, the '
+                                       f'seed\'s draw) is {own}', n, t):
+                            return True, tally
+            elif should_ask:
+                self.unchecked_moves += 1
+            else:
+                self.counts['own_moves'] += 1
+                if a != own:
+                    if self.depart('learner', f'move {a}, but the learner\'s own Boltzmann '
+                                   f'choice (eqs. 6-7) is {own}', n, t):
+                        return True, tally
+            # -- the simulator: the world's answer to (state, a)
+            s2 = int(trans.next_state[state, a])
+            terminal = bool(trans.terminal[state, a])
+            want_obs = ((float(n), float(t + 1)) + tuple(float(c) for c in world.cell(s2))
+                        + (float(trans.reward[state, a]), float(trans.event[state, a]),
+                           float(terminal), float(terminal or t + 1 >= trans.max_steps)))
+            self.counts['transitions'] += 1
+            if tuple(obs) != want_obs:
+                if self.depart('simulator transition', f'move {a} from '
+                               f'{list(world.cell(state))}: the observation is '
+                               f'{_obs_text(obs)}, but the world gives '
+                               f'{_obs_text(want_obs)}', n, t):
+                    return True, tally
+            # -- the learner's Q update, from what it observed
+            size = world.size
+            s_obs = (int(obs[2]) * size + int(obs[3])) * size + int(obs[4])
+            q_update(self.q, state, a, float(obs[5]), s_obs, obs[7] != 0.0, alpha, gamma)
+            tally['steps'] = t + 1
+            tally['reached'] = int(obs[6]) == EVENT_GOAL
+            ended = obs[8] != 0.0
+            state = s_obs
+        return False, tally
+
+    def check_summary(self, ep: Episode, tally: dict[str, Any], mode: int | None) -> bool:
+        n = ep.episode
+        s = ep.summary or {}
+        self.counts['summaries'] += 1
+        if len({tuple(sorted(x.items())) for x in self.run.summaries.get(n, [])}) > 1:
+            if self.depart('episode summary', 'several different summaries recorded', n):
+                return True
+        got = {'steps': _i(s, 'steps'), 'reached': s.get('reached', '').lower() == 'true',
+               'mode': _i(s, 'mode'), 'helped': _i(s, 'helped'),
+               'requests': _i(s, 'requests'), 'unavailable': _i(s, 'unavailable')}
+        want: dict[str, Any] = {'steps': tally['steps'], 'reached': tally['reached'],
+                                'mode': mode}
+        if self.run.has_advice_events:
+            want.update(helped=tally['helped'], requests=tally['requests'],
+                        unavailable=tally['unavailable'])
+        bad = [f'{k} {got[k]!r} (recorded moves give {v!r})' for k, v in want.items()
+               if got[k] != v]
+        if got['helped'] is not None and got['requests'] is not None and \
+                got['unavailable'] is not None and \
+                got['helped'] + got['unavailable'] != got['requests']:
+            bad.append('helped + unavailable != requests')
+        return bool(bad) and self.depart('episode summary', 'the summary says '
+                                         + '; '.join(bad), n)
+
+    def check_final(self, sup: Supervisor) -> None:
+        status = self.run.final_status
+        if status is None or not self.run.complete:
+            return
+        for key, want in (('rejected_at', sup.rejected_at), ('converged_at', sup.converged_at)):
+            got = _i(status, key)
+            if got is not None and got != want:
+                if self.depart('final status', f'the supervisor reports {key} {got}, the rules '
+                               f'give {want}'):
+                    return
+
+    def add_notes(self) -> None:
+        notes = self.result.notes
+        run = self.run
+        if self.world is run.world:
+            notes.append(f'transitions computed from the world recorded in the bag '
+                         f'({run.world.name})')
+        if not run.has_advice_events:
+            notes.append('no request_advice/_service_event topic: advice requests not '
+                         f'checked; {self.unchecked_moves} moves on which the learner may '
+                         'have asked were not checked')
+        elif self.cfg.method.method != 'autonomous':
+            notes.append(self.advisor_note())
+        if not run.complete:
+            notes.append(f'audited the {len(run.episodes)} complete episodes of '
+                         f'{self.cfg.episodes}')
+
+    def advisor_note(self) -> str:
+        from ccrl_ros.core.advisor import SimulatedAdvisor
+        answers = [c for ep in self.run.episodes for c in ep.calls.values() if c.replied]
+        if not answers:
+            return 'no advice was asked for'
+        advisor = SimulatedAdvisor.build(self.trans, self.cfg.advisor, self.cfg.seed)
+        same = sum(1 for c in answers
+                   if advisor.advise(self.world.index(c.cell), c.episode, c.step) == c.move)
+        who = f'the simulated advisor (tau {self.cfg.advisor.tau:g}, ' \
+              f'{self.cfg.advisor.view} view)'
+        if same == len(answers):
+            return f'all {len(answers)} advice replies are those of {who}'
+        return f'{len(answers) - same} of {len(answers)} advice replies differ from {who} ' \
+               '(a person or another advisor; the advisor is not part of the audit)'
+
+
+def _obs_text(obs: Any) -> str:
+    o = [float(x) for x in obs]
+    return (f'cell [{o[2]:g}, {o[3]:g}, {o[4]:g}], step {o[1]:g}, reward {o[5]!r}, event '
+            f'{o[6]:g}, terminal {o[7]:g}, done {o[8]:g}')
+
+
+def audit_run(run: RecordedRun, world: GridWorld | None = None, limit: int = 1) -> AuditResult:
+    """Audit a loaded run; stop after ``limit`` departures."""
+    return _Audit(run, world or run.world, max(1, limit)).run_all()
+
+
+def audit(path: Path | str, world: str | None = None, namespace: str | None = None,
+          limit: int = 1) -> AuditResult:
+    """Load the bag at ``path`` and audit it (``world``: a world name or file instead of the
+    world recorded in the bag)."""
+    run = load_run(path, namespace=namespace)
+    grid = load_world(world) if world else None
+    return audit_run(run, grid, limit)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('bag', help='rosbag2 folder (or its .mcap) recorded by ccrl launch')
+    p.add_argument('--world', help='check the transitions against this world (name or file) '
+                   'instead of the world recorded in the bag')
+    p.add_argument('--namespace', help='the run to audit in a bag of several (e.g. /robot_1)')
+    p.add_argument('--all', action='store_true', help='list every departure, not the first')
+    p.add_argument('--max', type=int, default=20, help='with --all: at most this many')
+    p.add_argument('--quiet', action='store_true', help='print only the verdict line')
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    result = audit(args.bag, world=args.world, namespace=args.namespace,
+                   limit=args.max if args.all else 1)
+    for w in result.warnings:
+        print(f'ccrl audit: warning: {w}', file=sys.stderr)
+    text = result.summary() if args.quiet else result.report()
+    if args.quiet:
+        print(text)
+    else:
+        lines = text.split('\n')
+        print('\n'.join(ln for ln in lines if not ln.startswith('  warning: ')))
+    return 0 if result.conforms else 1

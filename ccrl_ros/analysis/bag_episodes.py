@@ -1,0 +1,557 @@
+"""The per-episode record of a run, extracted from its bag (rosbags only, no rclpy).
+
+:func:`load_run` reads one ROS run recorded by ``ccrl launch`` (or any recorder of the same
+topics) and returns a :class:`RecordedRun`: the session's configuration (``session_config``),
+the world and the rules the simulator ran (``world``), every supervisor decision (``mode``),
+every episode summary (``episode_summary``), every move with its observation (``action`` /
+``observation``) and every advice call (``request_advice/_service_event``, when recorded).
+
+What the bag must hold (``msg_docs/``): ``session_config`` and ``world`` (std_msgs/String
+YAML), ``mode`` and ``episode_summary`` (diagnostic_msgs/DiagnosticStatus), ``action``
+(std_msgs/Int32MultiArray) and ``observation`` (std_msgs/Float64MultiArray), all under one
+namespace (``/ccrl`` by default; ``namespace=`` picks one run of a fleet bag). The advice
+events and ``/diagnostics`` are optional. Anything else is a one-line ``BagError``.
+
+Episodes are *complete* when the bag holds their decision, their summary and every move up
+to the one that ended them (``done``). A bag whose recorder was killed (salvaged by the
+reader) or whose session was interrupted is read up to its last complete episode, and
+``run.warnings`` says how much is missing.
+
+Per episode (:class:`EpisodeRow`, the columns of ``episodes.csv``): the episode's steps,
+whether it reached the goal, its mode (the supervisor's decision, as the learner ran it),
+helped steps, requests, advice answered / unavailable / ignored, whether advice was refused
+(mode ``rejected``), and the decision's IR, T_c, T_p and ML. Column meanings:
+
+``advice_answered``
+    replies that carried a move (from the service events; empty when they were not recorded)
+``advice_unavailable``
+    requests the learner had to act on alone (outside the view, declined, timed out, ...)
+``advice_ignored``
+    answered moves the learner did not execute (a late reply after its advice timeout, or
+    one with another request id): ``advice_answered - helped``
+``advice_rejected``
+    1 if the episode ran with advice refused for good (ML > Omega, eq. 4), else 0
+``ml`` / ``ml_after``
+    the mislead count ML before the episode (what the decision used) and after it
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+import yaml
+
+from ccrl_ros.config import EnvConfig, SessionConfig
+from ccrl_ros.core.learner import greedy_action, q_update
+from ccrl_ros.core.selftests import MODE_GUIDED, MODE_NAMES, MODE_REJECTED
+from ccrl_ros.core.world import EVENT_GOAL, GridWorld, Transitions
+from ccrl_ros.errors import BagError, CcrlError
+
+STRING = 'std_msgs/msg/String'
+STATUS = 'diagnostic_msgs/msg/DiagnosticStatus'
+INT_ARRAY = 'std_msgs/msg/Int32MultiArray'
+FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
+ADVICE_EVENT = 'rcl_interfaces/srv/SetParameters_Event'
+DIAG_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+
+REQUIRED = {'session_config': STRING, 'world': STRING, 'mode': STATUS,
+            'episode_summary': STATUS, 'action': INT_ARRAY, 'observation': FLOAT_ARRAY}
+"""Relative topic -> type that every analysable bag holds."""
+OPTIONAL = {'request_advice/_service_event': ADVICE_EVENT}
+RESET = -1
+Cell = tuple[int, int, int]
+
+CSV_COLUMNS = ('episode', 'steps', 'reached', 'mode', 'mode_name', 'guided', 'helped',
+               'requests', 'advice_answered', 'advice_unavailable', 'advice_ignored',
+               'advice_rejected', 'ir', 't_c', 't_p', 'ml', 'ml_after')
+
+
+@dataclass
+class Move:
+    """One recorded move: the action and the observation that answered it."""
+
+    step: int
+    """Index of the move in its episode (0 for the first), as in the action."""
+    state: int
+    """The robot's state before the move."""
+    action: int
+    obs: tuple[float, ...]
+    """The observation's nine values (episode, step, x, y, z, reward, event, terminal, done)."""
+    next_state: int
+    """The state the observation reports."""
+
+    @property
+    def reward(self) -> float:
+        return float(self.obs[5])
+
+    @property
+    def event(self) -> int:
+        return int(self.obs[6])
+
+    @property
+    def terminal(self) -> bool:
+        return self.obs[7] != 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.obs[8] != 0.0
+
+
+@dataclass
+class AdviceCall:
+    """One request_advice call as the introspection events recorded it."""
+
+    request_id: int
+    episode: int
+    step: int
+    cell: tuple[int, int, int]
+    replied: bool = False
+    successful: bool = False
+    reason: str = ''
+    move: int | None = None
+    """The move the reply carried (None: no advice, a bad reply, or no reply recorded)."""
+
+
+@dataclass
+class Episode:
+    """Everything recorded about one episode."""
+
+    episode: int
+    decision: dict[str, str] | None = None
+    summary: dict[str, str] | None = None
+    actions: list[tuple[int, int, int]] = field(default_factory=list)
+    observations: list[tuple[float, ...]] = field(default_factory=list)
+    moves: list[Move] = field(default_factory=list)
+    calls: dict[int, AdviceCall] = field(default_factory=dict)
+    """Advice calls of this episode by step."""
+
+    def missing(self) -> str:
+        """Why this episode is not complete ('' if it is)."""
+        if self.decision is None:
+            return 'no decision on mode'
+        if not self.observations or not self.actions:
+            return 'no reset recorded'
+        if not self.moves or not self.moves[-1].done:
+            return f'{len(self.moves)} moves recorded, the episode did not end'
+        if len(self.actions) != len(self.observations):
+            return f'{len(self.actions)} actions but {len(self.observations)} observations'
+        if self.summary is None:
+            return 'no episode_summary'
+        return ''
+
+
+@dataclass
+class EpisodeRow:
+    """One line of ``episodes.csv`` (see the module docstring)."""
+
+    episode: int
+    steps: int
+    reached: bool
+    mode: int
+    helped: int
+    requests: int
+    advice_answered: int | None
+    advice_unavailable: int
+    advice_ignored: int | None
+    ir: float
+    t_c: float
+    t_p: float
+    ml: int
+    ml_after: int | None
+
+    @property
+    def mode_name(self) -> str:
+        return MODE_NAMES[self.mode] if 0 <= self.mode < len(MODE_NAMES) else str(self.mode)
+
+    @property
+    def guided(self) -> bool:
+        return self.mode == MODE_GUIDED
+
+    @property
+    def advice_rejected(self) -> bool:
+        return self.mode == MODE_REJECTED
+
+    def as_dict(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in CSV_COLUMNS}
+
+
+@dataclass
+class RecordedRun:
+    """A run read from a bag; ``episodes`` are the complete ones, in order from 1."""
+
+    path: Path
+    namespace: str
+    config: SessionConfig
+    world: GridWorld
+    env: EnvConfig
+    """The rules the simulator published (the audit compares them with ``config.env``)."""
+    world_doc: dict[str, Any]
+    episodes: list[Episode]
+    partial: Episode | None
+    """The first episode that is not complete, if the bag holds any of it."""
+    warnings: list[str]
+    has_advice_events: bool
+    final_status: dict[str, str] | None
+    """The supervisor's last /diagnostics status ('session over ...'), if recorded."""
+    decisions: dict[int, list[dict[str, str]]] = field(default_factory=dict)
+    """Every recorded decision by episode (several if the supervisor repeated one)."""
+    summaries: dict[int, list[dict[str, str]]] = field(default_factory=dict)
+    message_counts: dict[str, int] = field(default_factory=dict)
+
+    # -- derived ---------------------------------------------------------------------------
+
+    @property
+    def label(self) -> str:
+        """A short name: the bag folder, or its parent for launcher bags named ``bag``."""
+        p = self.path.resolve()
+        if p.suffix == '.mcap':
+            p = p.parent
+        return p.parent.name if p.name == 'bag' and p.parent.name else p.name
+
+    @property
+    def complete(self) -> bool:
+        return len(self.episodes) == self.config.episodes
+
+    def transitions(self) -> Transitions:
+        return self.world.compile(self.env)
+
+    def rows(self) -> list[EpisodeRow]:
+        rows = []
+        for i, ep in enumerate(self.episodes):
+            s, d = ep.summary or {}, ep.decision or {}
+            helped = _int(s, 'helped')
+            answered = (sum(1 for c in ep.calls.values() if c.move is not None)
+                        if self.has_advice_events else None)
+            if i + 1 < len(self.episodes):
+                ml_after: int | None = _int(self.episodes[i + 1].decision or {}, 'ml')
+            else:
+                ml_after = self.final_ml()
+            rows.append(EpisodeRow(
+                episode=ep.episode, steps=_int(s, 'steps'), reached=_bool(s, 'reached'),
+                mode=_int(s, 'mode'), helped=helped, requests=_int(s, 'requests'),
+                advice_answered=answered, advice_unavailable=_int(s, 'unavailable'),
+                advice_ignored=None if answered is None else max(answered - helped, 0),
+                ir=_float(d, 'ir'), t_c=_float(d, 't_c'), t_p=_float(d, 't_p'),
+                ml=_int(d, 'ml'), ml_after=ml_after))
+        return rows
+
+    def final_ml(self) -> int | None:
+        """ML after the last complete episode: the next recorded decision's, else the final
+        status's (its message ends ``ML=m``), else unknown."""
+        n = len(self.episodes)
+        nxt = self.decisions.get(n + 1)
+        if nxt:
+            return _int(nxt[0], 'ml')
+        if self.final_status is not None and self.complete:
+            if 'ml' in self.final_status:
+                return _int(self.final_status, 'ml')
+            msg = self.final_status.get('__message__', '')
+            if 'ML=' in msg:
+                try:
+                    return int(msg.rsplit('ML=', 1)[1].split()[0].rstrip(','))
+                except ValueError:
+                    return None
+        return None
+
+    def replay_q(self) -> np.ndarray:
+        """The learner's Q table after the complete episodes: every recorded transition
+        replayed through the core's Q-learning update with the session's alpha and gamma."""
+        q = np.zeros((self.world.n_states, 6), dtype=np.float64)
+        alpha, gamma = self.config.learner.alpha, self.config.learner.gamma
+        for ep in self.episodes:
+            for m in ep.moves:
+                q_update(q, m.state, m.action, m.reward, m.next_state, m.terminal, alpha, gamma)
+        return q
+
+    def greedy_path(self, q: np.ndarray | None = None) -> tuple[list[Cell], int]:
+        """Cells of the final greedy path (argmax Q from the start, ties to the lowest move)
+        and its length in steps (-1 if it does not reach the goal within the step limit)."""
+        q = self.replay_q() if q is None else q
+        trans = self.transitions()
+        s = trans.start
+        cells = [self.world.cell(s)]
+        seen = {s}
+        for t in range(trans.max_steps):
+            a = greedy_action(q[s])
+            s2 = int(trans.next_state[s, a])
+            if trans.event[s, a] == EVENT_GOAL:
+                cells.append(self.world.cell(s2))
+                return cells, t + 1
+            if trans.terminal[s, a]:
+                return cells, -1
+            cells.append(self.world.cell(s2))
+            if s2 in seen:       # a loop: the greedy policy never arrives
+                return cells, -1
+            seen.add(s2)
+            s = s2
+        return cells, -1
+
+
+# -- reading ---------------------------------------------------------------------------------
+
+def _int(values: dict[str, str], key: str) -> int:
+    try:
+        return int(values[key])
+    except (KeyError, ValueError):
+        return 0
+
+
+def _float(values: dict[str, str], key: str) -> float:
+    try:
+        return float(values[key])
+    except (KeyError, ValueError):
+        return math.nan
+
+
+def _bool(values: dict[str, str], key: str) -> bool:
+    return values.get(key, '').strip().lower() in ('true', '1', 'yes')
+
+
+def _kv(msg: Any) -> dict[str, str]:
+    out = {str(p.key): str(p.value) for p in msg.values}
+    out['__message__'] = str(msg.message)
+    return out
+
+
+def parse_reply(successful: bool, reason: str) -> tuple[int | None, int | None]:
+    """(request id, move or None) of a request_advice reply ``reason`` (msg_docs)."""
+    head, _, rest = reason.partition(' ')
+    rid: int | None = None
+    if head.startswith('request_id='):
+        try:
+            rid = int(head.split('=', 1)[1])
+        except ValueError:
+            rid = None
+    if not successful:
+        return rid, None
+    key, _, value = rest.partition('=')
+    if key != 'action':
+        return rid, None
+    try:
+        move = int(value)
+    except ValueError:
+        return rid, None
+    return rid, move if 0 <= move < 6 else None
+
+
+def _params(request: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for p in request.parameters:
+        v = p.value
+        out[str(p.name)] = v.string_value if int(v.type) == 4 else int(v.integer_value)
+    return out
+
+
+def pick_namespace(path: Path, topics: Iterable[str], namespace: str | None) -> str:
+    """The namespace of the run to read: ``namespace`` if given, else the only one whose
+    topics include every required one."""
+    have = set(topics)
+    if namespace is not None:
+        ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+        missing = [t for t in REQUIRED if f'{ns}/{t}' not in have]
+        if missing:
+            raise BagError(f'{path}: no run under namespace {ns or "/"} (missing '
+                           f'{", ".join(f"{ns}/{t}" for t in missing)})')
+        return ns
+    candidates = sorted(t[:-len('/action')] for t in have if t.endswith('/action'))
+    full = [ns for ns in candidates if all(f'{ns}/{t}' in have for t in REQUIRED)]
+    if len(full) > 1:
+        raise BagError(f'{path}: the bag holds {len(full)} runs (namespaces '
+                       f'{", ".join(n or "/" for n in full)}); choose one with --namespace')
+    if not full:
+        missing = sorted({t for t in REQUIRED if not any(x == '/' + t or x.endswith('/' + t)
+                                                         for x in have)})
+        if missing:
+            raise BagError(f'{path}: not a ccrl_ros run: missing topic(s) '
+                           f'{", ".join(missing)} (the bag has: {", ".join(sorted(have))})')
+        raise BagError(f'{path}: not a ccrl_ros run: no namespace holds all of '
+                       f'{", ".join(REQUIRED)}')
+    return full[0]
+
+
+def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
+    """Read the run in the bag at ``path`` (see the module docstring); ``BagError`` lines for
+    what cannot be analysed, warnings for what is missing."""
+    import warnings as _warnings
+
+    from ccrl_ros.bag.reader import BagWarning, open_bag
+    path = Path(path)
+    with _warnings.catch_warnings():
+        _warnings.simplefilter('ignore', BagWarning)  # collected in run.warnings instead
+        bag = open_bag(path)
+    with bag:
+        ns = pick_namespace(path, bag.topics, namespace)
+        wanted = {f'{ns}/{t}': ty for t, ty in REQUIRED.items()}
+        for t, ty in OPTIONAL.items():
+            if f'{ns}/{t}' in bag.topics:
+                wanted[f'{ns}/{t}'] = ty
+        if bag.topics.get('/diagnostics') == DIAG_ARRAY:
+            wanted['/diagnostics'] = DIAG_ARRAY
+        bag.check(wanted)
+        reader = _Collector(path, ns)
+        for topic, _stamp, msg in bag.messages(list(wanted)):
+            reader.take(topic[len(ns):] if topic != '/diagnostics' else topic, msg)
+        warnings = list(bag.warnings)
+        counts = {t: bag.counts.get(t, 0) for t in wanted}
+    return reader.finish(warnings, f'{ns}/request_advice/_service_event' in wanted, counts)
+
+
+class _Collector:
+    """Builds a RecordedRun from the messages of one pass over the bag."""
+
+    def __init__(self, path: Path, ns: str) -> None:
+        self.path = path
+        self.ns = ns
+        self.config_text: str | None = None
+        self.world_text: str | None = None
+        self.decisions: dict[int, list[dict[str, str]]] = {}
+        self.summaries: dict[int, list[dict[str, str]]] = {}
+        self.actions: dict[int, list[tuple[int, int, int]]] = {}
+        self.observations: dict[int, list[tuple[float, ...]]] = {}
+        self.requests: dict[int, AdviceCall] = {}
+        self.server_requests: dict[int, AdviceCall] = {}
+        self.replies: dict[int, tuple[bool, str]] = {}
+        self.server_replies: dict[int, tuple[bool, str]] = {}
+        self.final_status: dict[str, str] | None = None
+
+    def take(self, topic: str, msg: Any) -> None:
+        if topic == '/action':
+            d = msg.data
+            if len(d) == 3:
+                self.actions.setdefault(int(d[0]), []).append((int(d[0]), int(d[1]), int(d[2])))
+        elif topic == '/observation':
+            d = msg.data
+            if len(d) == 9:
+                self.observations.setdefault(int(d[0]), []).append(tuple(float(x) for x in d))
+        elif topic == '/request_advice/_service_event':
+            self.take_event(msg)
+        elif topic == '/mode':
+            values = _kv(msg)
+            if 'episode' in values:
+                self.decisions.setdefault(_int(values, 'episode'), []).append(values)
+        elif topic == '/episode_summary':
+            values = _kv(msg)
+            if 'episode' in values:
+                self.summaries.setdefault(_int(values, 'episode'), []).append(values)
+        elif topic == '/session_config':
+            self.config_text = str(msg.data)
+        elif topic == '/world':
+            self.world_text = str(msg.data)
+        elif topic == '/diagnostics':
+            for status in msg.status:
+                if str(status.hardware_id) in (self.ns, self.ns or '/'):
+                    values = _kv(status)
+                    if 'episode' not in values and 'episodes_done' in values:
+                        self.final_status = values
+
+    def take_event(self, msg: Any) -> None:
+        kind = int(msg.info.event_type)
+        if kind in (0, 1) and msg.request:
+            p = _params(msg.request[0])
+            try:
+                call = AdviceCall(request_id=int(p['request_id']), episode=int(p['episode']),
+                                  step=int(p['step']),
+                                  cell=(int(p['x']), int(p['y']), int(p['z'])))
+            except (KeyError, TypeError, ValueError):
+                return
+            (self.requests if kind == 0 else self.server_requests).setdefault(
+                call.request_id, call)
+        elif kind in (2, 3) and msg.response and msg.response[0].results:
+            result = msg.response[0].results[0]
+            rid, _move = parse_reply(bool(result.successful), str(result.reason))
+            if rid is not None:
+                (self.replies if kind == 3 else self.server_replies).setdefault(
+                    rid, (bool(result.successful), str(result.reason)))
+
+    def _load_config(self) -> SessionConfig:
+        if self.config_text is None:
+            raise BagError(f'{self.path}: no session_config message: the run\'s configuration '
+                           'is unknown')
+        try:
+            data = yaml.safe_load(self.config_text)
+            return SessionConfig.from_mapping(data, source='session_config')
+        except (yaml.YAMLError, CcrlError, TypeError, ValueError) as err:
+            raise BagError(f'{self.path}: unreadable session_config: '
+                           f'{" ".join(str(err).split())}') from None
+
+    def _load_world(self) -> tuple[dict[str, Any], GridWorld, EnvConfig]:
+        if self.world_text is None:
+            raise BagError(f'{self.path}: no world message: the world the run used is unknown')
+        try:
+            doc = yaml.safe_load(self.world_text)
+            if not isinstance(doc, dict) or 'world' not in doc:
+                raise ValueError('expected a mapping with world and env')
+            world = GridWorld.from_mapping(doc['world'], source='world message')
+            env = EnvConfig.from_mapping(doc.get('env') or {}, source='world message',
+                                         prefix='env.')
+        except (yaml.YAMLError, CcrlError, TypeError, ValueError) as err:
+            raise BagError(f'{self.path}: unreadable world message: '
+                           f'{" ".join(str(err).split())}') from None
+        return doc, world, env
+
+    def finish(self, warnings: list[str], has_events: bool,
+               counts: dict[str, int]) -> RecordedRun:
+        config = self._load_config()
+        doc, world, env = self._load_world()
+        calls: dict[int, AdviceCall] = {}
+        for rid in set(self.requests) | set(self.server_requests):
+            call = self.requests.get(rid) or self.server_requests[rid]
+            reply = self.replies.get(rid) or self.server_replies.get(rid)
+            if reply is not None:
+                call.replied = True
+                call.successful, call.reason = reply
+                call.move = parse_reply(*reply)[1]
+            calls[rid] = call
+        by_step: dict[tuple[int, int], AdviceCall] = {}
+        for rid in sorted(calls):
+            c = calls[rid]
+            by_step.setdefault((c.episode, c.step), c)
+
+        episodes: list[Episode] = []
+        partial: Episode | None = None
+        size = world.size
+        last = max([0] + list(self.decisions) + list(self.summaries) + list(self.actions))
+        for n in range(1, min(last, config.episodes) + 1):
+            ep = Episode(episode=n)
+            if self.decisions.get(n):
+                ep.decision = self.decisions[n][0]
+            if self.summaries.get(n):
+                ep.summary = self.summaries[n][0]
+            ep.actions = self.actions.get(n, [])
+            ep.observations = self.observations.get(n, [])
+            state = None
+            for act, obs in zip(ep.actions, ep.observations):
+                s2 = (int(obs[2]) * size + int(obs[3])) * size + int(obs[4])
+                if act[2] != RESET and state is not None:
+                    ep.moves.append(Move(step=act[1], state=state, action=act[2], obs=obs,
+                                         next_state=s2))
+                state = s2
+            ep.calls = {step: c for (e, step), c in by_step.items() if e == n}
+            why = ep.missing()
+            if why:
+                if n <= config.episodes and (ep.actions or ep.decision or ep.summary):
+                    partial = ep
+                break
+            episodes.append(ep)
+        done = len(episodes)
+        if not done:
+            raise BagError(f'{self.path}: no complete episode recorded'
+                           + (f' (episode 1: {partial.missing()})' if partial else ''))
+        if done < config.episodes:
+            text = f'{self.path}: analysed episodes 1-{done} of {config.episodes}'
+            if partial is not None:
+                text += (f'; episode {partial.episode} is incomplete ({partial.missing()})')
+                lost = config.episodes - partial.episode
+            else:
+                lost = config.episodes - done
+            if lost:
+                text += f'; {lost} more episode{"s" if lost != 1 else ""} not in the bag'
+            warnings.append(text)
+        return RecordedRun(path=self.path, namespace=self.ns, config=config, world=world,
+                           env=env, world_doc=doc, episodes=episodes, partial=partial,
+                           warnings=warnings, has_advice_events=has_events,
+                           final_status=self.final_status, decisions=self.decisions,
+                           summaries=self.summaries, message_counts=counts)
