@@ -55,7 +55,31 @@ def test_every_node_refuses_bad_parameters(ros_env):
         assert needle in lines[0], (name, args, lines[0])
 
 
-def test_every_node_accepts_the_packaged_parameter_file(ros_env):
+def check_descriptors(context) -> None:
+    """The parameters carry the config's documentation and ranges (ros2 param describe)."""
+    import rclpy
+    from rcl_interfaces.srv import DescribeParameters
+    from rclpy.executors import SingleThreadedExecutor
+    node = rclpy.create_node('describer', context=context)
+    try:
+        client = node.create_client(DescribeParameters, '/good/supervisor/describe_parameters')
+        assert client.wait_for_service(timeout_sec=20)
+        future = client.call_async(DescribeParameters.Request(
+            names=['method.lam', 'method.k', 'method.method']))
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.spin_until_future_complete(future, timeout_sec=20)
+        executor.shutdown()
+        lam, k, method = future.result().descriptors
+        assert 'Lambda' in lam.description and lam.additional_constraints == \
+            'allowed: a number in (0, 1]'
+        assert k.integer_range[0].from_value == 1 and k.integer_range[0].to_value == 1000
+        assert 'one of autonomous, ccrl, ia, combined' in method.additional_constraints
+    finally:
+        node.destroy_node()
+
+
+def test_every_node_accepts_the_packaged_parameter_file(ros_env, rclpy_context):
     names = ['simulator', 'advisor', 'supervisor', 'teleop_advisor', 'learner']
     procs = [start(node_cmd(n, '-r', '__ns:=/good', params=PARAMS), ros_env) for n in names]
     try:
@@ -64,6 +88,7 @@ def test_every_node_accepts_the_packaged_parameter_file(ros_env):
             # The learner may already have run the file's whole session (and exited 0).
             if name != 'learner' or proc.poll() not in (0, None):
                 assert proc.poll() is None, (name, proc.communicate()[1])
+        check_descriptors(rclpy_context)
     finally:
         for proc in procs:
             proc.send_signal(2)
