@@ -205,11 +205,7 @@ class RecordedRun:
 
     @property
     def label(self) -> str:
-        """A short name: the bag folder, or its parent for launcher bags named ``bag``."""
-        p = self.path.resolve()
-        if p.suffix == '.mcap':
-            p = p.parent
-        return p.parent.name if p.name == 'bag' and p.parent.name else p.name
+        return run_label(self.path)
 
     @property
     def complete(self) -> bool:
@@ -291,6 +287,15 @@ class RecordedRun:
 
 
 # -- reading ---------------------------------------------------------------------------------
+
+def run_label(path: Path | str) -> str:
+    """A short name for a bag: its folder, or the session folder for launcher bags (whose
+    folder is called ``bag``)."""
+    p = Path(path).resolve()
+    if p.suffix == '.mcap':
+        p = p.parent
+    return (p.parent.name if p.name == 'bag' and p.parent.name else p.name) or 'bag'
+
 
 def _int(values: dict[str, str], key: str) -> int:
     try:

@@ -1,0 +1,301 @@
+"""``ccrl analyze BAG [BAG ...] --out DIR``: measures, plots and a report from recorded runs.
+
+Reads rosbag2 (MCAP) folders with rosbags only -- no rclpy, no ROS installation -- and writes
+
+``DIR/episodes.csv``
+    one line per episode (columns: :mod:`ccrl_ros.analysis.bag_episodes`): steps, reached,
+    mode, guided, helped steps, requests, advice answered / unavailable / ignored / rejected,
+    IR, T_c, T_p, ML (before the episode) and ML after it. Floats are exact (``repr``).
+``DIR/measures.json``
+    the session measures of the paper (III.E): AR, HS, SP (under the session's
+    ``sp_definition``; both variants too), the final greedy path length (the Q table
+    replayed from the recorded transitions through ``core.learner.q_update``, argmax from
+    the start), requests, rejection and convergence episodes, and the audit's verdict.
+``DIR/*.png``
+    the plots of :mod:`ccrl_ros.analysis.bag_plots`.
+``DIR/report.html``
+    one self-contained page (:mod:`ccrl_ros.analysis.report_html`).
+
+With several bags each run's files go to ``DIR/<run>/`` (``<run>``: the bag folder's name,
+or the session folder's for launcher bags named ``bag``), and ``DIR/runs.csv`` lists the
+runs with their measures, ``DIR/comparison.csv`` the combinations (runs of equal
+configuration but different seeds form one) with SP in %, mean HS and AR and the Score of
+eq. (8) (``--w1``; normalised over all collaborative runs, or per world, view and tau with
+``--group paper`` as in the sweep tables). One bag alone also gets ``DIR/runs.csv``.
+
+Bad input is one line on stderr and exit status 2: not a bag, a bag of a newer rosbag2, a bag
+without the run's topics (or with other types), no complete episode. A truncated bag (the
+recorder was killed) or an interrupted session is analysed up to its last complete episode,
+with a warning on stderr saying how much is missing.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+
+from ccrl_ros.analysis import measures as paper_measures
+from ccrl_ros.analysis.audit import AuditResult, audit_run
+from ccrl_ros.analysis.bag_episodes import (CSV_COLUMNS, Cell, EpisodeRow, RecordedRun,
+                                            load_run, run_label)
+from ccrl_ros.core.selftests import MODE_CONVERGED, MODE_GUIDED, MODE_REJECTED
+from ccrl_ros.core.session import greedy_path_length
+from ccrl_ros.errors import ConfigError
+
+GROUPS = ('all', 'paper')
+
+
+@dataclass
+class BagAnalysis:
+    """One analysed run: its records, measures, greedy path, audit and output files."""
+
+    run: RecordedRun
+    rows: list[EpisodeRow]
+    measures: dict[str, Any]
+    greedy_cells: list[Cell]
+    audit: AuditResult | None
+    out_dir: Path
+    plots: list[str] = field(default_factory=list)
+
+
+def session_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length: int
+                     ) -> dict[str, Any]:
+    """AR, HS, SP and friends of one session, defined as in ``core.session.SessionResult``."""
+    cfg = run.config
+    optimal = run.world.optimal_length
+    last = rows[-1]
+    if cfg.method.method == 'ia':
+        ar = sum(1 for r in rows if r.requests > 0)
+    else:
+        ar = sum(1 for r in rows if r.mode == MODE_GUIDED)
+    sp_final = bool(last.reached and last.steps == optimal)
+    sp_greedy = greedy_length == optimal
+    rejected = next((r.episode for r in rows if r.mode == MODE_REJECTED), 0)
+    converged = next((r.episode for r in rows if r.mode == MODE_CONVERGED), 0)
+    return {
+        'episodes': len(rows), 'of_episodes': cfg.episodes, 'complete': run.complete,
+        'ar': ar, 'hs': sum(r.helped for r in rows), 'requests': sum(r.requests for r in rows),
+        'sp': sp_greedy if cfg.sp_definition == 'greedy' else sp_final,
+        'sp_definition': cfg.sp_definition, 'sp_final': sp_final, 'sp_greedy': sp_greedy,
+        'greedy_length': greedy_length, 'optimal_length': optimal,
+        'final_steps': last.steps, 'rejected_at': rejected, 'converged_at': converged,
+        'total_steps': sum(r.steps for r in rows),
+        'unavailable': sum(r.advice_unavailable for r in rows),
+    }
+
+
+def _csv_value(v: Any) -> str:
+    if v is None:
+        return ''
+    if isinstance(v, bool):
+        return 'true' if v else 'false'
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def write_episodes_csv(rows: Sequence[EpisodeRow], path: Path) -> None:
+    with open(path, 'w', newline='', encoding='utf-8') as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS)
+        for r in rows:
+            d = r.as_dict()
+            w.writerow([_csv_value(d[c]) for c in CSV_COLUMNS])
+
+
+def read_episodes_csv(path: Path | str) -> pd.DataFrame:
+    """``episodes.csv`` back as a DataFrame (booleans as bool, empty cells as NaN)."""
+    df = pd.read_csv(path)
+    for col in ('reached', 'guided', 'advice_rejected'):
+        df[col] = df[col].astype(str).str.lower() == 'true'
+    return df
+
+
+def analyze_bag(path: Path | str, out_dir: Path | str, namespace: str | None = None,
+                plots: bool = True, audit: bool = True) -> BagAnalysis:
+    """Everything ``ccrl analyze`` writes for one bag, into ``out_dir``."""
+    run = load_run(path, namespace=namespace)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = run.rows()
+    q = run.replay_q()
+    cells, length = run.greedy_path(q)
+    core_length = greedy_path_length(q, run.transitions())
+    assert core_length == length, (core_length, length)  # one definition of the greedy path
+    m = session_measures(run, rows, length)
+    result = audit_run(run) if audit else None
+    if result is not None:
+        m['audit'] = 'conforms' if result.conforms else result.departures[0].text()
+    write_episodes_csv(rows, out / 'episodes.csv')
+    doc = {'bag': str(run.path), 'namespace': run.namespace, 'label': run.label,
+           'config': run.config.to_mapping(), 'world': run.world.name, 'measures': m,
+           'greedy_path': [list(c) for c in cells], 'warnings': run.warnings}
+    (out / 'measures.json').write_text(json.dumps(doc, indent=1, default=_json_default) + '\n')
+    analysis = BagAnalysis(run=run, rows=rows, measures=m, greedy_cells=cells, audit=result,
+                           out_dir=out)
+    if plots:
+        from ccrl_ros.analysis.bag_plots import write_plots
+        analysis.plots = write_plots(run, rows, cells, length, str(out))
+    return analysis
+
+
+def _json_default(v: Any) -> Any:
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.floating,)):
+        return float(v)
+    return str(v)
+
+
+# -- several runs ----------------------------------------------------------------------------
+
+def combo_of(run: RecordedRun) -> dict[str, Any]:
+    """The parameters that identify a combination (NaN where the method has none), as in
+    ``analysis.measures.COMBO_COLUMNS``."""
+    cfg = run.config
+    method = cfg.method.method
+    nan = math.nan
+    asks = method != 'autonomous'
+    return {
+        'method': method, 'world': run.world.name,
+        'view': cfg.advisor.view if asks else '', 'tau': cfg.advisor.tau if asks else nan,
+        'lam': cfg.method.lam if method in ('ccrl', 'combined') else nan,
+        'omega': cfg.method.omega if method in ('ccrl', 'combined') else nan,
+        'psi': cfg.method.psi if method in ('ia', 'combined') else nan,
+        'beta': cfg.learner.beta,
+    }
+
+
+def runs_table(analyses: Sequence[BagAnalysis]) -> pd.DataFrame:
+    rows = []
+    for a in analyses:
+        m = a.measures
+        rows.append({'label': a.run.label, 'bag': str(a.run.path), **combo_of(a.run),
+                     'seed': a.run.config.seed, 'episodes': m['episodes'],
+                     'of_episodes': m['of_episodes'], 'ar': m['ar'], 'hs': m['hs'],
+                     'requests': m['requests'], 'sp': m['sp'], 'sp_final': m['sp_final'],
+                     'sp_greedy': m['sp_greedy'], 'greedy_length': m['greedy_length'],
+                     'optimal_length': m['optimal_length'], 'final_steps': m['final_steps'],
+                     'rejected_at': m['rejected_at'], 'converged_at': m['converged_at'],
+                     'audit': m.get('audit', '')})
+    return pd.DataFrame(rows)
+
+
+def _params_text(r: pd.Series) -> str:
+    from ccrl_ros.analysis.tables import params_text
+    return params_text(r, show_beta=True)
+
+
+def comparison_table(runs: pd.DataFrame, w1: float = 0.5, group: str = 'all') -> pd.DataFrame:
+    """Combinations of the runs with SP %, HS, AR and the Score of eq. (8)."""
+    w1 = paper_measures.check_weight(w1)
+    if group not in GROUPS:
+        raise ConfigError('group', f'got {group!r}, allowed one of {", ".join(GROUPS)}')
+    keys = list(paper_measures.COMBO_COLUMNS)
+    frame = runs.copy()
+    frame['sp'] = frame['sp'].astype(np.float64) * 100.0
+    combos = frame.groupby(keys, dropna=False, sort=False).agg(
+        sp=('sp', 'mean'), hs=('hs', 'mean'), ar=('ar', 'mean'),
+        sessions=('sp', 'size'), runs=('label', lambda s: ', '.join(s))).reset_index()
+    combos['parameters'] = combos.apply(_params_text, axis=1)
+    collab = combos['method'].isin(paper_measures.COLLABORATIVE)
+    combos['score'] = np.nan
+    if collab.any():
+        c = combos[collab]
+        if group == 'all':
+            bounds = {'sp_min': c['sp'].min(), 'sp_max': c['sp'].max(),
+                      'hs_min': c['hs'].min(), 'hs_max': c['hs'].max()}
+            lo_hi = {k: np.full(len(c), v) for k, v in bounds.items()}
+        else:
+            g = c.groupby(list(paper_measures.GROUP_COLUMNS), dropna=False)
+            lo_hi = {'sp_min': g['sp'].transform('min'), 'sp_max': g['sp'].transform('max'),
+                     'hs_min': g['hs'].transform('min'), 'hs_max': g['hs'].transform('max')}
+        combos.loc[collab, 'score'] = paper_measures.score(
+            c['sp'], c['hs'], lo_hi['sp_min'], lo_hi['sp_max'], lo_hi['hs_min'],
+            lo_hi['hs_max'], w1)
+    return combos
+
+
+def _labels(paths: Sequence[str]) -> list[str]:
+    seen: dict[str, int] = {}
+    out = []
+    for p in paths:
+        base = run_label(p)
+        k = seen.get(base, 0) + 1
+        seen[base] = k
+        out.append(base if k == 1 else f'{base}_{k}')
+    return out
+
+
+def analyze(bags: Sequence[str], out_dir: str, namespace: str | None = None, w1: float = 0.5,
+            group: str = 'all', plots: bool = True, audit: bool = True,
+            html: bool = True) -> tuple[list[BagAnalysis], pd.DataFrame | None]:
+    """Analyse every bag into ``out_dir`` (see the module docstring)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError('out', f'{out} exists and is not a folder')
+    w1 = paper_measures.check_weight(w1)
+    labels = _labels(bags)
+    analyses = []
+    for bag, label in zip(bags, labels):
+        target = out if len(bags) == 1 else out / label
+        analyses.append(analyze_bag(bag, target, namespace=namespace, plots=plots or html,
+                                    audit=audit))
+    runs = runs_table(analyses)
+    runs.to_csv(out / 'runs.csv', index=False)
+    comparison = None
+    if len(analyses) > 1:
+        comparison = comparison_table(runs, w1, group)
+        comparison.to_csv(out / 'comparison.csv', index=False)
+    if html:
+        from ccrl_ros.analysis.report_html import render
+        (out / 'report.html').write_text(render(analyses, comparison, runs, w1, group),
+                                         encoding='utf-8')
+    return analyses, comparison
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('bags', nargs='+', metavar='BAG',
+                   help='rosbag2 folders (or their .mcap files) recorded by ccrl launch')
+    p.add_argument('--out', required=True, help='output folder (created)')
+    p.add_argument('--namespace', help='the run to read in bags of several (e.g. /robot_1)')
+    p.add_argument('--w1', type=float, default=0.5,
+                   help='weight of SP in the Score of eq. 8 (W2 = 1 - W1; default 0.5)')
+    p.add_argument('--group', choices=GROUPS, default='all',
+                   help='Score normalisation: over all runs given (default), or per world, '
+                   'view and tau as in the paper\'s tables')
+    p.add_argument('--no-audit', action='store_true', help='skip the audit of each run')
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    import warnings as _warnings
+    with _warnings.catch_warnings():
+        _warnings.simplefilter('ignore')   # bag warnings are printed below, once
+        analyses, comparison = analyze(args.bags, args.out, namespace=args.namespace,
+                                       w1=args.w1, group=args.group,
+                                       audit=not args.no_audit)
+    for a in analyses:
+        for w in a.run.warnings:
+            print(f'ccrl analyze: warning: {w}', file=sys.stderr)
+        m = a.measures
+        gl = m['greedy_length']
+        print(f'{a.run.label}: {m["episodes"]} episodes, AR {m["ar"]}, HS {m["hs"]}, SP '
+              f'{"yes" if m["sp"] else "no"} ({m["sp_definition"]}), final greedy path '
+              f'{gl if gl > 0 else "does not reach the goal"} (optimal {m["optimal_length"]})'
+              + (f', audit: {m["audit"]}' if 'audit' in m else '') + f' -> {a.out_dir}')
+    if comparison is not None:
+        for _, r in comparison.iterrows():
+            score = '—' if math.isnan(r['score']) else f'{r["score"]:.3f}'
+            print(f'  {r["method"]} {r["parameters"]}: {int(r["sessions"])} session(s), '
+                  f'SP {r["sp"]:.0f} %, HS {r["hs"]:.1f}, Score {score}')
+    print(f'report: {os.path.join(args.out, "report.html")}')
+    return 0
