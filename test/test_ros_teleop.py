@@ -126,6 +126,18 @@ def test_teleop_advisor_serves_requests_from_cmd_vel(tmp_path, ros_env, rclpy_co
         assert spin_until(future.done, 6)
         assert not future.result().results[0].successful
 
+        # Asked again (the learner gave up on the first): the command answers the newest.
+        first, r1 = ask()
+        spin_until(lambda: False, 0.2)
+        second, r2 = ask()
+        assert spin_until(first.done, 5)
+        res = first.result().results[0]
+        assert not res.successful and f'superseded by request {r2}' in res.reason
+        spin_until(lambda: False, 0.2)
+        twist.publish(lin(z=-1.0))
+        assert spin_until(second.done, 5)
+        assert second.result().results[0].reason == f'request_id={r2} action=5'
+
         # A malformed request gets a failure reply, and the node lives on.
         future, r = ask(cell=(99, 0, 0))
         assert spin_until(future.done, 5)

@@ -12,6 +12,8 @@ answers "no advice" at once. Each request is logged with what the robot sees (it
 neighbours are free, blocked or a wall, where the goal lies, whether it is in the field of
 view), then waits for a *fresh* command, one received after the request arrived (a
 TwistStamped must also be stamped after it); after ``timeout`` seconds it answers "no advice".
+A new request from the same requester supersedes its older ones (answered "no advice"): the
+learner gave up on them, so the operator's next command answers the question now asked.
 
 Why threads: an rclpy service must return its response from the callback (it cannot defer a
 reply), and an ``async`` callback awaiting a future is re-run by the executor on every spin
@@ -105,6 +107,7 @@ class Pending:
         self.event = threading.Event()
         self.move: int | None = None
         self.why = ''
+        self.requester = ''
 
 
 class TeleopAdvisorNode(common.CcrlNode):
@@ -179,7 +182,14 @@ class TeleopAdvisorNode(common.CcrlNode):
                 reason=common.advice_reason(request_id_of(request), f'bad request: {err}'))]
             return response
         slot = Pending(self.get_clock().now())
+        slot.requester = str(f.get('requester', ''))
         with self.lock:
+            # A learner that asks again has given up on its earlier request (its own advice
+            # timeout): the operator's next command is for the newest question.
+            for old in self.pending:
+                if old.requester == slot.requester and not old.event.is_set():
+                    old.why = f'no advice: superseded by request {f["request_id"]}'
+                    old.event.set()
             self.pending.append(slot)
         timeout = self.opts['timeout']
         self.get_logger().info(
@@ -216,6 +226,14 @@ class TeleopAdvisorNode(common.CcrlNode):
 
     def on_exit(self) -> None:
         self.closing = True
+        # Let the requests still waiting answer "no advice" before the node goes away.
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            with self.lock:
+                if not any(not slot.event.is_set() for slot in self.pending):
+                    break
+            time.sleep(0.05)
+        time.sleep(0.1)  # their replies are sent when the callbacks return
         self.get_logger().info(f'teleop advisor done: {self.answered} advised, '
                                f'{self.no_advice} declined, {self.timeouts} timed out')
 
