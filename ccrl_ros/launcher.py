@@ -382,42 +382,19 @@ def summarize(results_path: str) -> dict[str, Any]:
             'final_steps': doc['steps'][-1] if doc['steps'] else 0}
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('system', nargs='?', default=None,
-                   help='system YAML file (default: the packaged config/system.yaml)')
-    p.add_argument('--out-dir', default=None, help='where session folders (bag, results, '
-                   'logs) go (default: the system file\'s out_dir)')
-    p.add_argument('--seed', type=int, default=None, help='first session seed')
-    p.add_argument('--seeds', type=int, default=None, help='number of sessions')
-    p.add_argument('--episodes', type=int, default=None)
-    p.add_argument('--world', default=None)
-    p.add_argument('--method', default=None)
-    p.add_argument('--advisor', choices=sorted(ADVISORS), default=None)
-    p.add_argument('--no-record', dest='record', action='store_false', default=None,
-                   help='do not start the recorder (no bag)')
-    p.add_argument('--domain-id', type=int, default=None,
-                   help='ROS_DOMAIN_ID of the system (default: the environment\'s, else one '
-                   'derived from the pid)')
-    p.add_argument('--quiet', action='store_true', help='print only the final summary')
+def run_system(system: SystemConfig, domain_id: int, say=lambda text: None
+               ) -> tuple[int, list[dict[str, Any]]]:
+    """Run every session of ``system``; (exit code, one summary per finished session).
 
-
-def run_cli(args: argparse.Namespace) -> int:
-    overrides = {'seed': args.seed, 'episodes': args.episodes, 'world': args.world,
-                 'method': args.method, 'seeds': args.seeds, 'advisor': args.advisor,
-                 'record': args.record, 'out_dir': args.out_dir}
-    system = load_system(args.system, overrides)
-    domain_id = args.domain_id if args.domain_id is not None else default_domain_id()
-    if not 0 <= domain_id <= 232:
-        raise ConfigError('domain-id', f'got {domain_id}, allowed an integer in [0, 232]')
+    Each summary has ``seed``, ``episodes``, ``total_steps``, ``steps_per_s``, ``guided``,
+    ``helped``, ``rejected_at``, ``final_steps``, ``dir`` (the session folder) and ``bag``
+    (its rosbag2 folder, '' without recording). Sets this process's ROS environment
+    (LOCALHOST discovery, ``domain_id``) for the launcher's own node.
+    """
     if system.record and importlib.util.find_spec(NODE_MODULES['recorder']) is None:
         print('ccrl launch: warning: no recorder in this build, running without a bag',
               file=sys.stderr)
         system.record = False
-
-    def say(text: str) -> None:
-        if not args.quiet:
-            print(f'ccrl launch: {text}', flush=True)
-
     # The launcher's own node (readiness, ~/start) lives on the same domain and loopback.
     os.environ.update(ros_env(domain_id))
     import rclpy
@@ -479,6 +456,42 @@ def run_cli(args: argparse.Namespace) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
         signal.signal(signal.SIGTERM, old_term)
+    return rc, summaries
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('system', nargs='?', default=None,
+                   help='system YAML file (default: the packaged config/system.yaml)')
+    p.add_argument('--out-dir', default=None, help='where session folders (bag, results, '
+                   'logs) go (default: the system file\'s out_dir)')
+    p.add_argument('--seed', type=int, default=None, help='first session seed')
+    p.add_argument('--seeds', type=int, default=None, help='number of sessions')
+    p.add_argument('--episodes', type=int, default=None)
+    p.add_argument('--world', default=None)
+    p.add_argument('--method', default=None)
+    p.add_argument('--advisor', choices=sorted(ADVISORS), default=None)
+    p.add_argument('--no-record', dest='record', action='store_false', default=None,
+                   help='do not start the recorder (no bag)')
+    p.add_argument('--domain-id', type=int, default=None,
+                   help='ROS_DOMAIN_ID of the system (default: the environment\'s, else one '
+                   'derived from the pid)')
+    p.add_argument('--quiet', action='store_true', help='print only the final summary')
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    overrides = {'seed': args.seed, 'episodes': args.episodes, 'world': args.world,
+                 'method': args.method, 'seeds': args.seeds, 'advisor': args.advisor,
+                 'record': args.record, 'out_dir': args.out_dir}
+    system = load_system(args.system, overrides)
+    domain_id = args.domain_id if args.domain_id is not None else default_domain_id()
+    if not 0 <= domain_id <= 232:
+        raise ConfigError('domain-id', f'got {domain_id}, allowed an integer in [0, 232]')
+
+    def say(text: str) -> None:
+        if not args.quiet:
+            print(f'ccrl launch: {text}', flush=True)
+
+    rc, summaries = run_system(system, domain_id, say)
     for s in summaries:
         where = s['bag'] or s['dir']
         print(f'seed {s["seed"]}: {s["total_steps"]} steps, {s["guided"]} guided episodes, '
