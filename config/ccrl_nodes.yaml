@@ -36,6 +36,9 @@
       failed_cost: max_steps
 
 # Node-only parameters (defaults shown); "/**/name" matches the node in any namespace.
+# rcl gives these node-specific entries precedence over a command-line `-p name:=value` (which
+# applies to every node): to change one from the command line, drop it here or pass a second
+# --params-file with the same "/**/name" key (the later file wins).
 /**/learner:
   ros__parameters:
     wait_for_start: false
