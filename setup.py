@@ -44,7 +44,7 @@ setup(
     python_requires='>=3.10',
     install_requires=[
         'setuptools', 'numpy', 'scipy', 'statsmodels', 'matplotlib', 'PyYAML', 'numba',
-        'rosbags', 'tqdm', 'pyarrow',
+        'rosbags', 'tqdm', 'pyarrow', 'pandas', 'gymnasium',
     ],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
