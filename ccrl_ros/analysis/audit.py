@@ -171,7 +171,10 @@ class _Audit:
 
     def depart(self, check: str, message: str, episode: int = 0,
                step: int | None = None) -> bool:
-        """Record a departure; True when the audit should stop."""
+        """Record a departure; True when the audit should stop. Past the first, one per
+        episode and kind of check (a departure tends to repeat on every later step)."""
+        if any(d.check == check and d.episode == episode for d in self.result.departures):
+            return False
         self.result.departures.append(Departure(check, message, episode, step))
         return len(self.result.departures) >= self.limit
 
@@ -381,14 +384,14 @@ class _Audit:
         if self.run.has_advice_events:
             want.update(helped=tally['helped'], requests=tally['requests'],
                         unavailable=tally['unavailable'])
-        bad = [f'{k} {got[k]!r} (recorded moves give {v!r})' for k, v in want.items()
-               if got[k] != v]
+        bad = [f'{k} {got[k]!r}, expected {v!r}' for k, v in want.items() if got[k] != v]
         if got['helped'] is not None and got['requests'] is not None and \
                 got['unavailable'] is not None and \
                 got['helped'] + got['unavailable'] != got['requests']:
             bad.append('helped + unavailable != requests')
         return bool(bad) and self.depart('episode summary', 'the summary says '
-                                         + '; '.join(bad), n)
+                                         + '; '.join(bad) + ' (from the recorded decision, '
+                                         'moves and advice calls)', n)
 
     def check_final(self, sup: Supervisor) -> None:
         status = self.run.final_status
