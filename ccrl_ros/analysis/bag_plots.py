@@ -66,6 +66,18 @@ def _mark_events(ax, run: RecordedRun, rows: Sequence[EpisodeRow]) -> None:
                    label=f'converged from episode {converged}')
 
 
+def _legend(fig, *axes) -> None:
+    """One legend below the axes (outside the data), in three columns."""
+    handles, labels = [], []
+    for ax in axes:
+        h, lab = ax.get_legend_handles_labels()
+        handles += h
+        labels += lab
+    if handles:
+        fig.legend(handles, labels, loc='outside lower center', ncols=3, fontsize=7,
+                   frameon=False)
+
+
 def _title(run: RecordedRun, what: str) -> str:
     cfg = run.config
     name = METHOD_STYLE.get(cfg.method.method, (cfg.method.method, ''))[0]
@@ -73,7 +85,7 @@ def _title(run: RecordedRun, what: str) -> str:
 
 
 def plot_learning_curve(run: RecordedRun, rows: Sequence[EpisodeRow], path: str) -> str:
-    fig = _figure(7.2, 4.2)
+    fig = _figure(7.2, 4.6)
     ax = fig.add_subplot()
     ep = _episodes(rows)
     steps = np.array([r.steps for r in rows])
@@ -92,12 +104,12 @@ def plot_learning_curve(run: RecordedRun, rows: Sequence[EpisodeRow], path: str)
     ax.set_xlabel('episode')
     ax.set_ylabel('steps')
     ax.set_title(_title(run, 'Learning curve'), fontsize=10)
-    ax.legend(fontsize=7, loc='upper right', framealpha=0.85)
+    _legend(fig, ax)
     return _save(fig, path)
 
 
 def plot_improvement_rate(run: RecordedRun, rows: Sequence[EpisodeRow], path: str) -> str:
-    fig = _figure(7.2, 3.6)
+    fig = _figure(7.2, 4.0)
     ax = fig.add_subplot()
     ep = _episodes(rows)
     ir = np.array([r.ir for r in rows], dtype=np.float64)
@@ -118,12 +130,12 @@ def plot_improvement_rate(run: RecordedRun, rows: Sequence[EpisodeRow], path: st
     ax.set_xlabel('episode')
     ax.set_ylabel('improvement rate IR (eq. 1)')
     ax.set_title(_title(run, 'IR before each episode'), fontsize=10)
-    ax.legend(fontsize=7, loc='best', framealpha=0.85)
+    _legend(fig, ax)
     return _save(fig, path)
 
 
 def plot_mislead_count(run: RecordedRun, rows: Sequence[EpisodeRow], path: str) -> str:
-    fig = _figure(7.2, 3.6)
+    fig = _figure(7.2, 4.0)
     ax = fig.add_subplot()
     ep = _episodes(rows)
     ml = np.array([r.ml for r in rows], dtype=np.float64)
@@ -143,12 +155,12 @@ def plot_mislead_count(run: RecordedRun, rows: Sequence[EpisodeRow], path: str) 
     ax.set_xlabel('episode')
     ax.set_ylabel('mislead count ML (eq. 3)')
     ax.set_title(_title(run, 'ML before each episode'), fontsize=10)
-    ax.legend(fontsize=7, loc='upper left', framealpha=0.85)
+    _legend(fig, ax)
     return _save(fig, path)
 
 
 def plot_advice(run: RecordedRun, rows: Sequence[EpisodeRow], path: str) -> str:
-    fig = _figure(7.2, 3.8)
+    fig = _figure(7.2, 4.2)
     ax = fig.add_subplot()
     ep = _episodes(rows)
     helped = np.array([r.helped for r in rows], dtype=np.float64)
@@ -164,6 +176,7 @@ def plot_advice(run: RecordedRun, rows: Sequence[EpisodeRow], path: str) -> str:
                label='answers not executed')
     _mark_events(ax, run, rows)
     ax.set_xlim(0.5, max(len(rows), 1) + 0.5)
+    ax.set_ylim(0, max(float((helped + unavailable + ignored).max(initial=0)), 1.0) * 1.05)
     ax.set_xlabel('episode')
     ax.set_ylabel('steps')
     ax2 = ax.twinx()
@@ -176,9 +189,7 @@ def plot_advice(run: RecordedRun, rows: Sequence[EpisodeRow], path: str) -> str:
     if not requests.any():
         ax.text(0.5, 0.5, 'no advice was requested in this run', transform=ax.transAxes,
                 ha='center')
-    h1, l1 = ax.get_legend_handles_labels()
-    h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, fontsize=7, loc='upper right', framealpha=0.85)
+    _legend(fig, ax, ax2)
     ax.set_title(_title(run, 'Advice over time'), fontsize=10)
     return _save(fig, path)
 
