@@ -177,3 +177,32 @@ def test_several_bags_get_a_comparison_with_the_score(good_bag, tmp_path, capsys
         assert (tmp_path / 'o' / label / 'episodes.csv').is_file()
         assert (tmp_path / 'o' / label / 'learning_curve.png').is_file()
     assert 'Score' in out and 'comparison' in (tmp_path / 'o' / 'report.html').read_text()
+
+
+def test_comparison_score_groups():
+    import pandas as pd
+
+    from ccrl_ros.analysis.bag_report import comparison_table
+    nan = float('nan')
+    base = {'world': 'I', 'view': 'full', 'omega': 1.0, 'psi': nan, 'beta': 1.3,
+            'method': 'ccrl', 'lam': 0.05}
+    runs = pd.DataFrame([
+        dict(base, label='a', tau=0.01, sp=True, hs=100, ar=5),
+        dict(base, label='b', tau=0.01, sp=False, hs=300, ar=9),     # same combo as a
+        dict(base, label='c', tau=0.01, lam=0.3, sp=True, hs=50, ar=3),
+        dict(base, label='d', tau=1.0, sp=False, hs=400, ar=12),
+        dict(base, label='e', tau=nan, view='', method='autonomous', lam=nan, omega=nan,
+             sp=True, hs=0, ar=0),
+    ])
+    every = comparison_table(runs, 0.5, 'all').set_index('runs')
+    assert every.loc['a, b', 'sp'] == 50.0 and every.loc['a, b', 'hs'] == 200.0
+    assert every.loc['a, b', 'sessions'] == 2
+    # Over all collaborative combos: SP in [0, 100], HS in [50, 400].
+    assert np.isclose(every.loc['c', 'score'], 1.0)
+    assert np.isclose(every.loc['d', 'score'], 0.0)
+    assert np.isclose(every.loc['a, b', 'score'], 0.5 * 0.5 + 0.5 * (400 - 200) / 350)
+    assert np.isnan(every.loc['e', 'score'])
+    paper = comparison_table(runs, 0.5, 'paper').set_index('runs')
+    assert np.isclose(paper.loc['d', 'score'], 1.0)      # alone at tau 1
+    assert np.isclose(paper.loc['c', 'score'], 1.0)
+    assert np.isclose(paper.loc['a, b', 'score'], 0.0)
