@@ -18,6 +18,7 @@ import numpy as np
 from ccrl_ros.config import AdvisorConfig, LearnerConfig, MethodConfig, SessionConfig
 from ccrl_ros.core import rng
 from ccrl_ros.engine.batch import run_batch
+from ccrl_ros.engine.sweep import session_measures
 
 CASES = (
     ('autonomous', 'autonomous', {}, 0.01),
@@ -40,18 +41,50 @@ def engine_part(sessions: int, seed: int) -> None:
         t0 = time.perf_counter()
         res = run_batch(cfgs)
         dt = time.perf_counter() - t0
-        ok = res.reached[:, -1] & (res.steps[:, -1] == res.optimal_length)
-        ar = (res.mode == 1).sum(axis=1)
-        refused = int(np.sum(res.rejected_at > 0))
-        print(f'{label:<28} {100 * ok.mean():6.1f} {res.helped.sum(axis=1).mean():8.1f} '
-              f'{ar.mean():6.1f} {refused:>8} {res.steps.sum() / dt:10.3g}')
+        m = session_measures(res)
+        refused = int(np.sum(m['rejected_at'] > 0))
+        print(f'{label:<28} {100 * m["sp"].mean():6.1f} {m["hs"].mean():8.1f} '
+              f'{m["ar"].mean():6.1f} {refused:>8} {res.steps.sum() / dt:10.3g}')
 
 
 def ros_part(args: argparse.Namespace) -> int:
+    """Run the default node system, then check it against the engine from the bag alone."""
     from ccrl_ros import launcher
-    ns = argparse.Namespace(**{**vars(launcher.default_args()), 'out': args.out})
-    print('\n== ROS 2 system: separate node processes, recorded to MCAP')
-    return int(launcher.run_cli(ns) or 0)
+    system = launcher.load_system(None, {'out_dir': args.out})
+    cfg = system.session
+    print(f'\n== ROS 2 system: {system.source}: world {cfg.world}, {cfg.method.method}, '
+          f'tau {cfg.advisor.tau:g}, {cfg.episodes} episodes, seed {cfg.seed}; simulator, '
+          'learner, advisor, supervisor and recorder as separate processes')
+    rc, summaries = launcher.run_system(system, launcher.default_domain_id(), say=print)
+    if rc != 0 or not summaries:
+        print(f'ccrl demo: the ROS 2 run failed (exit {rc}); logs are under {args.out}')
+        return rc or 1
+    bag = summaries[0]['bag']
+    print(f'\nbag: {bag}')
+    return report_bag(bag, cfg)
+
+
+def report_bag(bag: str, cfg: SessionConfig) -> int:
+    """The session's measures computed from the bag alone, beside the engine's for the seed."""
+    from ccrl_ros.analysis.bag_episodes import load_run
+    run = load_run(bag)
+    for warning in run.warnings:
+        print(f'warning: {warning}')
+    rows = run.rows()
+    steps = [e.steps for e in rows]
+    helped = sum(e.helped for e in rows)
+    guided = sum(1 for e in rows if e.guided)
+    optimal = run.world.optimal_length
+    print(f'from the bag: {len(rows)} episodes, {sum(steps)} agent steps, HS {helped}, '
+          f'AR {guided}, final path {steps[-1]} (optimal {optimal}), '
+          f'SP {"yes" if steps[-1] == optimal and rows[-1].reached else "no"}')
+    print('steps per episode:', ' '.join(map(str, steps)))
+    engine = run_batch([cfg])
+    same = (steps == [int(x) for x in engine.steps[0]]
+            and helped == int(engine.helped[0].sum()))
+    print('the numba engine, same seed: '
+          + ('identical session' if same else 'DIFFERENT session (a bug: see ccrl audit)'))
+    return 0 if same else 1
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

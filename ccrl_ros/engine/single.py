@@ -10,13 +10,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-import numpy as np
 import yaml
 
 from ccrl_ros.config import SessionConfig, paper_beta
 from ccrl_ros.core.selftests import MODE_NAMES
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.engine.batch import ENGINES, run_batch
+from ccrl_ros.engine.sweep import session_measures
 
 FLAGS = (
     # flag, section, field
@@ -86,13 +86,11 @@ def run_cli(args: argparse.Namespace) -> int:
           f'{cfg.learner.beta:g}, {cfg.episodes} episodes, engine {args.engine}')
     print(f'{"seed":>6} {"SP":>3} {"greedy":>6} {"final":>5} {"HS":>6} {"AR":>4} '
           f'{"rejected":>8} {"converged":>9}')
+    m = session_measures(res)
     for i, c in enumerate(cfgs):
-        last = int(res.steps[i, -1])
-        ok = bool(res.reached[i, -1]) and last == int(res.optimal_length[i])
-        guided = int(np.sum(res.mode[i] == 1))
-        print(f'{c.seed:>6} {"yes" if ok else "no":>3} {int(res.greedy_length[i]):>6} '
-              f'{last:>5} {int(res.helped[i].sum()):>6} {guided:>4} '
-              f'{int(res.rejected_at[i]):>8} {int(res.converged_at[i]):>9}')
+        print(f'{c.seed:>6} {"yes" if m["sp"][i] else "no":>3} {m["greedy_length"][i]:>6} '
+              f'{m["final_steps"][i]:>5} {m["hs"][i]:>6} {m["ar"][i]:>4} '
+              f'{m["rejected_at"][i]:>8} {m["converged_at"][i]:>9}')
     if args.seeds == 1:
         curve = ' '.join(str(int(s)) for s in res.steps[0][:40])
         modes = ''.join(MODE_NAMES[int(x)][0] for x in res.mode[0][:40])
