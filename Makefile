@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed-stamp
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 100 + 101 )))
 
-.PHONY: venv demo test lint bench clean
+.PHONY: venv demo test lint bench clean browser
 
 $(STAMP): setup.py package.xml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -20,7 +20,14 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/ccrl demo
 
-test: $(STAMP)
+# The report test renders report.html in a real headless Chromium (Debian's package). As root
+# it is installed when missing; otherwise that one test says why it skipped.
+browser:
+	@command -v chromium >/dev/null 2>&1 || [ "$$(id -u)" != 0 ] || \
+	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium \
+	    >/dev/null; } || echo 'warning: could not install chromium; the report test will skip'
+
+test: $(STAMP) browser
 	$(PY) -m flake8 ccrl_ros test benchmarks setup.py
 	$(PY) -m pytest -q
 
