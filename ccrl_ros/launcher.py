@@ -54,14 +54,22 @@ NODE_MODULES = {
     'supervisor': 'ccrl_ros.nodes.supervisor',
     'recorder': 'ccrl_ros.nodes.recorder',
 }
-ADVISORS = {'simulated': 'advisor', 'teleop': 'teleop_advisor'}
+ADVISORS = {'simulated': 'advisor', 'teleop': 'teleop_advisor', 'external': ''}
 SYSTEM_KEYS = {'session', 'seeds', 'advisor', 'record', 'out_dir', 'namespace', 'nodes',
-               'ready_timeout', 'session_timeout'}
+               'ready_timeout', 'session_timeout', 'robots', 'advisor_service', 'restart',
+               'max_restarts'}
 # The learner starts only once the recorder has matched these (relative names).
 RECORDED_TOPICS = ('action', 'observation', 'mode', 'episode_summary', 'session_config',
                    'world', 'world_markers', 'robot_marker', '/diagnostics')
-ADVICE_EVENTS = 'request_advice/_service_event'
+ADVICE_EVENTS = '_service_event'
 STOP_ORDER = ('learner', 'supervisor', 'advisor', 'teleop_advisor', 'simulator', 'recorder')
+RESTARTABLE = ('advisor', 'teleop_advisor', 'supervisor', 'learner')
+"""Nodes the launcher restarts when they die mid-session (the learner with --resume); a dead
+simulator or recorder ends the session (exit 1)."""
+FLEET_NAMESPACE = '/fleet'
+CALL_RETRY = 1.0
+"""Seconds before an unanswered ~/start or recorder/status call is sent again."""
+"""Namespace of a fleet's shared advisor and of its recorder."""
 
 
 @dataclass
@@ -77,12 +85,39 @@ class SystemConfig:
     nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
     ready_timeout: float = 60.0
     session_timeout: float = math.inf
+    robots: int = 1
+    advisor_service: str = ''
+    restart: bool = True
+    max_restarts: int = 3
     source: str = ''
+
+    def namespaces(self) -> list[str]:
+        """One namespace per robot: the system's for one robot, /robot_1.. for a fleet."""
+        if self.robots == 1:
+            return [self.namespace]
+        return [f'/robot_{i}' for i in range(1, self.robots + 1)]
+
+    def service(self) -> str:
+        """The absolute name of the advice service the learners call."""
+        if self.advisor_service:
+            return self.advisor_service
+        if self.robots == 1:
+            return resolve(self.namespace, 'request_advice')
+        return FLEET_NAMESPACE + '/request_advice'
+
+    def shared_namespace(self) -> str:
+        """Where the recorder (and a shared advisor) run."""
+        return self.namespace if self.robots == 1 else FLEET_NAMESPACE
 
 
 def _check(cond: bool, key: str, message: str, source: str) -> None:
     if not cond:
         raise ConfigError(key, message, source)
+
+
+def _is_ros_name(name: str) -> bool:
+    return name.startswith('/') and all(p.isidentifier() for p in name.strip('/').split('/')
+                                        if p) and '//' not in name
 
 
 def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) -> SystemConfig:
@@ -93,15 +128,17 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
     for key in data:
         _check(key in SYSTEM_KEYS, str(key), 'unknown key, allowed: '
                + ', '.join(sorted(SYSTEM_KEYS)), source)
+    _check(isinstance(data.get('session', {}) or {}, dict), 'session', 'expected a mapping',
+           source)
     session = dict(data.get('session') or {})
-    _check(isinstance(data.get('session', {}), dict), 'session', 'expected a mapping', source)
     for key, value in (overrides or {}).items():
         if value is None:
             continue
         if key in ('seed', 'episodes', 'world'):
             session[key] = value
         elif key == 'method':
-            session.setdefault('method', {})['method'] = value
+            method = session.get('method')
+            session['method'] = dict(method if isinstance(method, dict) else {}, method=value)
         else:
             data[key] = value
     learner = session.get('learner') or {}
@@ -109,22 +146,35 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
         # Same default as ``ccrl run``: the paper's best decay for the world.
         session['learner'] = dict(learner, beta=paper_beta(str(session.get('world', 'I'))))
     cfg = SessionConfig.from_mapping(session, source, prefix='session.')
-    seeds = data.get('seeds', 1)
-    _check(isinstance(seeds, int) and not isinstance(seeds, bool) and 1 <= seeds <= 10000,
-           'seeds', f'got {seeds!r}, allowed an integer in [1, 10000]', source)
+
+    def integer(key: str, default: int, lo: int, hi: int) -> int:
+        value = data.get(key, default)
+        _check(isinstance(value, int) and not isinstance(value, bool) and lo <= value <= hi,
+               key, f'got {value!r}, allowed an integer in [{lo}, {hi}]', source)
+        return value
+
+    seeds = integer('seeds', 1, 1, 10000)
+    robots = integer('robots', 1, 1, 64)
+    max_restarts = integer('max_restarts', 3, 0, 100)
     advisor = data.get('advisor', 'simulated')
-    _check(advisor in ADVISORS, 'advisor', f'got {advisor!r}, allowed one of '
-           + ', '.join(ADVISORS), source)
-    record = data.get('record', True)
-    _check(isinstance(record, bool), 'record', f'got {record!r}, allowed true or false', source)
+    _check(isinstance(advisor, str) and advisor in ADVISORS, 'advisor',
+           f'got {advisor!r}, allowed one of ' + ', '.join(ADVISORS), source)
+    for key in ('record', 'restart'):
+        value = data.get(key, True)
+        _check(isinstance(value, bool), key, f'got {value!r}, allowed true or false', source)
     out_dir = data.get('out_dir', 'ccrl_runs')
     _check(isinstance(out_dir, str) and out_dir != '', 'out_dir', 'expected a folder path',
            source)
     namespace = data.get('namespace', '/ccrl')
-    _check(isinstance(namespace, str) and namespace.startswith('/')
-           and all(p.isidentifier() for p in namespace.strip('/').split('/') if p),
+    _check(isinstance(namespace, str) and (namespace == '/' or _is_ros_name(namespace)),
            'namespace', f'got {namespace!r}, expected an absolute ROS namespace like /ccrl',
            source)
+    service = data.get('advisor_service', '') or ''
+    _check(isinstance(service, str) and (service == '' or _is_ros_name(service)),
+           'advisor_service', f'got {service!r}, expected an absolute service name like '
+           '/fleet/request_advice', source)
+    _check(advisor != 'external' or service != '', 'advisor_service',
+           'required with advisor: external (the service someone else serves)', source)
     nodes = data.get('nodes') or {}
     _check(isinstance(nodes, dict), 'nodes', 'expected a mapping node -> parameters', source)
     for name, params in nodes.items():
@@ -137,25 +187,32 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
         value = data.get(key, default)
         if isinstance(value, str) and value.strip().lower() in ('inf', '.inf'):
             value = math.inf
-        _check(isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0,
-               key, f'got {value!r}, allowed a number of seconds > 0 or inf', source)
+        _check(isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
+               and not math.isnan(value), key,
+               f'got {value!r}, allowed a number of seconds > 0 or inf', source)
         timeouts[key] = float(value)
-    return SystemConfig(session=cfg, seeds=seeds, advisor=advisor, record=record,
-                        out_dir=out_dir, namespace=namespace.rstrip('/') or '/',
-                        nodes={k: dict(v) for k, v in nodes.items()}, source=source,
-                        **timeouts)
+    return SystemConfig(session=cfg, seeds=seeds, advisor=advisor, record=data.get(
+        'record', True), out_dir=out_dir, namespace=namespace.rstrip('/') or '/',
+        nodes={k: dict(v) for k, v in nodes.items()}, source=source, robots=robots,
+        advisor_service=service.rstrip('/'), restart=data.get('restart', True),
+        max_restarts=max_restarts, **timeouts)
 
 
 def node_params(system: SystemConfig, cfg: SessionConfig, session_dir: str) -> dict[str, Any]:
-    """The parameter file of one session: the session for every node, then per-node extras."""
+    """The parameter file of one robot's session: the session for every node, then per-node
+    extras. ``session_dir`` is the robot's folder (results.json, checkpoint.npz)."""
     doc: dict[str, Any] = {'/**': {'ros__parameters': cfg.to_mapping()}}
     extras = {name: dict(params) for name, params in system.nodes.items()}
     learner = extras.setdefault('learner', {})
     learner.setdefault('wait_for_start', True)
     learner['results_path'] = os.path.join(session_dir, 'results.json')
+    learner.setdefault('checkpoint_path', os.path.join(session_dir, 'checkpoint.npz'))
     if system.advisor == 'teleop':
         teleop_timeout = float(extras.get('teleop_advisor', {}).get('timeout', 30.0))
         learner.setdefault('advice_timeout', teleop_timeout + 10.0)
+    else:
+        # A simulated advisor answers in milliseconds: a few seconds means it is gone or hung.
+        learner.setdefault('advice_timeout', 5.0)
     for name, params in extras.items():
         if name == 'recorder':
             continue  # given on its command line: bag_path must not come from a shared file
@@ -191,18 +248,32 @@ def ros_env(domain_id: int) -> dict[str, str]:
 
 
 class Proc:
-    """One node process with its log file."""
+    """One node process with its log file; ``restart`` starts it again with the same log."""
 
-    def __init__(self, name: str, argv: list[str], env: dict[str, str], log_path: str | None
-                 ) -> None:
-        self.name = name
+    def __init__(self, name: str, kind: str, argv: list[str], env: dict[str, str],
+                 log_path: str | None, robot: str = '') -> None:
+        self.name, self.kind, self.robot = name, kind, robot
+        self.argv, self.env = argv, env
         self.log_path = log_path
-        self.log = open(log_path, 'w', encoding='utf-8') if log_path else None
+        self.log = None
+        self.restarts = 0
+        self.popen = self._spawn(argv, 'w')
+
+    def _spawn(self, argv: list[str], mode: str) -> subprocess.Popen:
+        if self.log_path:
+            self.log = open(self.log_path, mode, encoding='utf-8')
         # A session of its own: Ctrl-C in the terminal reaches only the launcher, which then
         # stops the nodes in order (recorder last) instead of all at once.
-        self.popen = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
-                                      stdout=self.log, stderr=subprocess.STDOUT if self.log
-                                      else None, start_new_session=True)
+        return subprocess.Popen(argv, env=self.env, stdin=subprocess.DEVNULL,
+                                stdout=self.log, stderr=subprocess.STDOUT if self.log
+                                else None, start_new_session=True)
+
+    def restart(self, extra: list[str] | None = None) -> None:
+        if self.log:
+            self.log.close()
+        self.restarts += 1
+        argv = self.argv[:3] + (extra or []) + self.argv[3:]
+        self.popen = self._spawn(argv, 'a')
 
     @property
     def pid(self) -> int:
@@ -221,24 +292,43 @@ class Proc:
             return ''
         return ' | '.join(text[-lines:])
 
-    def stop(self, grace: float = 3.0) -> int | None:
-        """SIGINT, then SIGTERM, then SIGKILL, each after ``grace`` seconds at most."""
-        for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, grace),
-                          (signal.SIGKILL, grace)):
-            if self.popen.poll() is not None:
-                break
+    def signal(self, sig: int) -> None:
+        if self.popen.poll() is None:
             try:
                 self.popen.send_signal(sig)
             except ProcessLookupError:
-                break
-            try:
-                self.popen.wait(timeout=wait)
-            except subprocess.TimeoutExpired:
-                continue
+                pass
+
+    def close(self) -> None:
         if self.log:
             self.log.close()
             self.log = None
-        return self.popen.poll()
+
+    def stop(self, grace: float = 3.0) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL, each after ``grace`` seconds at most."""
+        return stop_all([self], grace)[self.name]
+
+
+def stop_all(procs: list[Proc], grace: float) -> dict[str, int | None]:
+    """Stop ``procs`` together: SIGINT to all, then SIGTERM, then SIGKILL to those left, each
+    after ``grace`` seconds at most (a fleet's eight learners stop in one grace, not eight)."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        left = [p for p in procs if p.poll() is None]
+        if not left:
+            break
+        for p in left:
+            p.signal(sig)
+        deadline = time.monotonic() + grace
+        for p in left:
+            try:
+                p.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+    codes = {}
+    for p in procs:
+        p.close()
+        codes[p.name] = p.poll()
+    return codes
 
 
 def node_argv(name: str, params_file: str, namespace: str, extra: list[str] | None = None
@@ -253,8 +343,24 @@ def resolve(namespace: str, name: str) -> str:
     return (namespace.rstrip('/') + '/' + name) if namespace != '/' else '/' + name
 
 
+@dataclass
+class Robot:
+    """One robot of a session: its namespace, session and folder."""
+
+    index: int
+    namespace: str
+    cfg: SessionConfig
+    dir: str
+    params: str = ''
+
+    @property
+    def label(self) -> str:
+        return f'robot_{self.index}'
+
+
 class Launch:
-    """One session's processes and the launcher's own ROS node that watches them."""
+    """One session's processes (one robot, or a fleet sharing an advisor) and the
+    launcher's own ROS node that watches them."""
 
     def __init__(self, system: SystemConfig, cfg: SessionConfig, session_dir: str,
                  domain_id: int, say) -> None:
@@ -264,100 +370,205 @@ class Launch:
         self.record = system.record
         self.advisor = ADVISORS[system.advisor]
         self.asks = cfg.method.method != 'autonomous'
+        self.fleet = system.robots > 1
+        self.robots = []
+        for i, ns in enumerate(system.namespaces(), start=1):
+            robot_cfg = cfg.replace(seed=cfg.seed + i - 1)
+            folder = os.path.join(session_dir, f'robot_{i}') if self.fleet else session_dir
+            self.robots.append(Robot(i, ns, robot_cfg, folder))
+        self.service = system.service()
+        self.restarted: list[Proc] = []
+
+    def proc_name(self, robot: Robot | None, name: str) -> str:
+        return f'{robot.label}/{name}' if robot is not None and self.fleet else name
 
     def start(self, node: Any) -> None:
         os.makedirs(os.path.join(self.dir, 'logs'), exist_ok=True)
-        params = os.path.join(self.dir, 'params.yaml')
-        with open(params, 'w', encoding='utf-8') as fh:
-            yaml.safe_dump(node_params(self.system, self.cfg, self.dir), fh, sort_keys=False)
         env = ros_env(self.domain_id)
-        ns = self.system.namespace
-        names = []
+        remap = ['-r', f'request_advice:={self.service}']
+        for robot in self.robots:
+            os.makedirs(robot.dir, exist_ok=True)
+            robot.params = os.path.join(robot.dir, 'params.yaml')
+            with open(robot.params, 'w', encoding='utf-8') as fh:
+                yaml.safe_dump(node_params(self.system, robot.cfg, robot.dir), fh,
+                               sort_keys=False)
+        shared = self.system.shared_namespace()
+        first = self.robots[0]
         if self.record:
-            names.append('recorder')
-        names += ['simulator', 'supervisor', self.advisor, 'learner']
-        for name in names:
-            extra = []
-            if name == 'recorder':
-                extra = ['-p', f'bag_path:={os.path.join(self.dir, "bag")}']
-            # The teleop advisor talks to a person: its log goes to the terminal too.
-            log = None if name == 'teleop_advisor' else os.path.join(self.dir, 'logs',
-                                                                     name + '.log')
-            self.procs[name] = Proc(name, node_argv(name, params, ns, extra), env, log)
+            self.add('recorder', None, node_argv('recorder', first.params, shared, [
+                '-p', f'bag_path:={os.path.join(self.dir, "bag")}']), env)
+        for robot in self.robots:
+            for name in ('simulator', 'supervisor'):
+                self.add(name, robot, node_argv(name, robot.params, robot.namespace), env)
+        if self.advisor:
+            # The advisor serves the one service every learner calls: in the robot's
+            # namespace for one robot, at /fleet/request_advice for a fleet.
+            self.add(self.advisor, None, node_argv(self.advisor, first.params, shared,
+                                                   remap), env,
+                     log=self.advisor != 'teleop_advisor')
+        for robot in self.robots:
+            self.add('learner', robot, node_argv('learner', robot.params, robot.namespace,
+                                                 remap), env)
 
-    def check_alive(self, allow_learner_exit: bool = False) -> None:
-        for name, proc in self.procs.items():
+    def add(self, name: str, robot: Robot | None, argv: list[str], env: dict[str, str],
+            log: bool = True) -> None:
+        key = self.proc_name(robot, name)
+        # The teleop advisor talks to a person: its log goes to the terminal too.
+        path = os.path.join(self.dir, 'logs', key.replace('/', '_') + '.log') if log else None
+        self.procs[key] = Proc(key, name, argv, env, path,
+                               robot=robot.namespace if robot is not None else '')
+
+    def learners(self) -> list[Proc]:
+        return [p for p in self.procs.values() if p.kind == 'learner']
+
+    def recover(self, proc: Proc, rc: int) -> bool:
+        """Restart a dead restartable node; False if it may not be restarted."""
+        system = self.system
+        if not system.restart or proc.kind not in RESTARTABLE \
+                or proc.restarts >= system.max_restarts or rc == 2:
+            return False  # exit 2: a refused configuration, the same again on a restart
+        extra = ['--resume'] if proc.kind == 'learner' else []
+        print(f'ccrl launch: warning: {proc.name} exited with code {rc}; restarting it '
+              f'({proc.restarts + 1}/{system.max_restarts}'
+              f'{", resuming from its checkpoint" if extra else ""})', file=sys.stderr,
+              flush=True)
+        proc.restart(extra)
+        if proc.kind == 'learner':
+            self.restarted.append(proc)
+        return True
+
+    def check_alive(self, running: bool = False) -> None:
+        """Raise NodeFailed for a dead node; once the session is ``running``, a learner that
+        finished is fine and a restartable node is restarted instead."""
+        for proc in self.procs.values():
             rc = proc.poll()
-            if rc is None or (allow_learner_exit and name == 'learner' and rc == 0):
+            if rc is None or (running and proc.kind == 'learner' and rc == 0):
                 continue
-            detail = proc.tail()
-            raise NodeFailed(name, rc, detail)
+            if running and self.recover(proc, rc):
+                continue
+            raise NodeFailed(proc.name, rc, proc.tail())
 
-    def wait_ready(self, node: Any) -> None:
-        """Nodes up, the recorder matched on every topic, then the learner's ~/start."""
+    def wanted_topics(self) -> list[str]:
+        wanted = [resolve(r.namespace, t) for r in self.robots for t in RECORDED_TOPICS]
+        return sorted(set(wanted))
+
+    def events_topic(self) -> str:
+        return self.service + '/' + ADVICE_EVENTS
+
+    def events_needed(self) -> int:
+        """Introspection publishers on the advice events topic: each learner's client and the
+        advisor's server (an external advisor may have none)."""
+        return len(self.robots) + (1 if self.advisor else 0)
+
+    def wait_ready(self, node: Any, learners: list[Proc] | None = None) -> None:
+        """Nodes up, the recorder matched on every topic, then each learner's ~/start
+        (``learners``: only these, restarted while the session runs)."""
         import rclpy
         from std_srvs.srv import Trigger
-        ns = self.system.namespace
-        deadline = time.monotonic() + self.system.ready_timeout
-        start_cli = node.create_client(Trigger, resolve(ns, 'learner/start'))
-        status_cli = node.create_client(Trigger, resolve(ns, 'recorder/status'))
-        wanted = [resolve(ns, t) for t in RECORDED_TOPICS]
+        running = learners is not None
+        learners = learners if learners is not None else self.learners()
+        timeout = self.system.ready_timeout
+        deadline = time.monotonic() + timeout
+        status_cli = node.create_client(Trigger, resolve(self.system.shared_namespace(),
+                                                         'recorder/status'))
+        start_clis = {p.name: node.create_client(Trigger, resolve(p.robot, 'learner/start'))
+                      for p in learners}
+        wanted = self.wanted_topics()
         if self.asks:
-            wanted.append(resolve(ns, ADVICE_EVENTS))
+            wanted.append(self.events_topic())
         last_missing = ''
         phase = 'recorder' if self.record else 'learner'
-        future = None
-        while True:
-            self.check_alive()
-            if time.monotonic() > deadline:
-                raise ProtocolError(f'not ready after {self.system.ready_timeout:g} s: '
-                                    f'{last_missing or phase}')
-            rclpy.spin_once(node, timeout_sec=0.05)
-            if future is not None and not future.done():
-                continue
-            if future is not None:
-                reply = future.result()
-                future = None
+        waiting = set(start_clis)
+        futures: dict[str, Any] = {}
+        try:
+            while True:
+                self.check_alive(running)
+                if time.monotonic() > deadline:
+                    raise ProtocolError(f'not ready after {timeout:g} s: '
+                                        f'{last_missing or phase}')
+                rclpy.spin_once(node, timeout_sec=0.05)
+                # A call is sent again if unanswered for CALL_RETRY s: the first one may have
+                # gone to the ghost of a killed process (its endpoints outlive it until their
+                # DDS lease expires) before the new server existed.
+                for key, (future, sent, cli) in list(futures.items()):
+                    if not future.done() and time.monotonic() - sent > CALL_RETRY:
+                        cli.remove_pending_request(future)
+                        del futures[key]
                 if phase == 'recorder':
+                    reply = self._reply(futures, 'recorder', status_cli)
+                    if reply is None:
+                        continue
                     have = set(reply.message.split('\n')) if reply.success else set()
                     missing = [t for t in wanted if t not in have]
                     if self.asks:
-                        # The learner's client and the advisor's server each publish events:
-                        # wait until both publishers exist, so "matched" covers both.
-                        events = node.count_publishers(resolve(ns, ADVICE_EVENTS))
-                        if events < 2:
-                            missing.append(f'{ADVICE_EVENTS} publishers ({events}/2)')
+                        # The learners' clients and the advisor's server each publish events:
+                        # wait until all those publishers exist, so "matched" covers them.
+                        events = node.count_publishers(self.events_topic())
+                        if events < self.events_needed():
+                            missing.append(f'{self.events_topic()} publishers '
+                                           f'({events}/{self.events_needed()})')
                     if not missing:
                         phase = 'learner'
                         self.say('recorder subscribed to every topic')
                     else:
-                        last_missing = 'recorder waiting for ' + ', '.join(missing)
-                else:
+                        last_missing = 'recorder waiting for ' + ', '.join(missing[:4]) + (
+                            f' and {len(missing) - 4} more' if len(missing) > 4 else '')
+                        time.sleep(0.1)
+                    continue
+                for name in sorted(waiting):
+                    reply = self._reply(futures, name, start_clis[name])
+                    if reply is None:
+                        continue
                     if reply.success:
-                        return
-                    last_missing = 'learner: ' + reply.message
-                time.sleep(0.1)
-            cli = status_cli if phase == 'recorder' else start_cli
-            if cli.service_is_ready():
-                future = cli.call_async(Trigger.Request())
+                        waiting.discard(name)
+                    else:
+                        last_missing = f'{name}: {reply.message}'
+                if not waiting:
+                    return
+                time.sleep(0.05)
+        finally:
+            node.destroy_client(status_cli)
+            for cli in start_clis.values():
+                node.destroy_client(cli)
 
-    def wait_done(self) -> int:
+    @staticmethod
+    def _reply(futures: dict[str, Any], key: str, cli: Any) -> Any:
+        """The reply of the call ``key`` if it came (a new call is sent if none is under way);
+        None while waiting."""
+        from std_srvs.srv import Trigger
+        entry = futures.get(key)
+        if entry is None:
+            if cli.service_is_ready():
+                futures[key] = (cli.call_async(Trigger.Request()), time.monotonic(), cli)
+            return None
+        if not entry[0].done():
+            return None
+        del futures[key]
+        return entry[0].result()
+
+    def wait_done(self, node: Any) -> int:
         timeout = self.system.session_timeout
         deadline = time.monotonic() + timeout if math.isfinite(timeout) else math.inf
-        learner = self.procs['learner']
-        while learner.poll() is None:
-            self.check_alive()
+        while any(p.poll() != 0 for p in self.learners()):
+            self.check_alive(running=True)
+            while self.restarted:
+                # A resumed learner waits for ~/start like the first: the recorder must have
+                # matched its publishers before it goes on.
+                restarted, self.restarted = self.restarted, []
+                self.wait_ready(node, restarted)
+                for proc in restarted:
+                    self.say(f'{proc.name} resumed')
             if time.monotonic() > deadline:
                 raise ProtocolError(f'session not finished after {timeout:g} s')
             time.sleep(0.05)
-        return learner.poll() or 0
+        return 0
 
     def stop(self) -> dict[str, int | None]:
-        codes = {}
-        for name in STOP_ORDER:
-            proc = self.procs.get(name)
-            if proc is not None:
-                codes[name] = proc.stop(grace=5.0 if name == 'recorder' else 3.0)
+        codes: dict[str, int | None] = {}
+        for kind in STOP_ORDER:
+            group = [p for p in self.procs.values() if p.kind == kind]
+            if group:
+                codes.update(stop_all(group, grace=5.0 if kind == 'recorder' else 3.0))
         return codes
 
 
@@ -367,29 +578,38 @@ class NodeFailed(ProtocolError):
         super().__init__(f'{name} exited with code {rc}' + (f': {detail}' if detail else ''))
 
 
-def session_name(cfg: SessionConfig) -> str:
+def session_name(cfg: SessionConfig, robots: int = 1) -> str:
     world = os.path.splitext(os.path.basename(cfg.world))[0]
-    return f'{world}_{cfg.method.method}_seed{cfg.seed}_{time.strftime("%Y%m%d-%H%M%S")}'
+    fleet = f'fleet{robots}_' if robots > 1 else ''
+    return f'{fleet}{world}_{cfg.method.method}_seed{cfg.seed}_{time.strftime("%Y%m%d-%H%M%S")}'
 
 
 def summarize(results_path: str) -> dict[str, Any]:
     with open(results_path, encoding='utf-8') as fh:
         doc = json.load(fh)
     modes = doc['modes']
+    faults = doc.get('advice_faults') or {}
     return {'episodes': len(doc['steps']), 'total_steps': doc['total_steps'],
             'steps_per_s': doc.get('steps_per_s'), 'guided': sum(1 for m in modes if m == 1),
             'helped': sum(doc['helped']), 'rejected_at': doc['rejected_at'],
-            'final_steps': doc['steps'][-1] if doc['steps'] else 0}
+            'final_steps': doc['steps'][-1] if doc['steps'] else 0,
+            'requests': sum(e.get('requests', 0) for e in doc['episodes']),
+            'unavailable': sum(e.get('unavailable', 0) for e in doc['episodes']),
+            'advice_faults': sum(faults.values()),
+            'fallback_episodes': doc.get('fallback_episodes', 0),
+            'resumed_from': doc.get('resumed_from', 0)}
 
 
 def run_system(system: SystemConfig, domain_id: int, say=lambda text: None
                ) -> tuple[int, list[dict[str, Any]]]:
-    """Run every session of ``system``; (exit code, one summary per finished session).
+    """Run every session of ``system``; (exit code, one summary per finished robot session).
 
-    Each summary has ``seed``, ``episodes``, ``total_steps``, ``steps_per_s``, ``guided``,
-    ``helped``, ``rejected_at``, ``final_steps``, ``dir`` (the session folder) and ``bag``
-    (its rosbag2 folder, '' without recording). Sets this process's ROS environment
-    (LOCALHOST discovery, ``domain_id``) for the launcher's own node.
+    Each summary has ``seed``, ``robot`` (its namespace), ``episodes``, ``total_steps``,
+    ``steps_per_s``, ``guided``, ``helped``, ``requests``, ``unavailable``,
+    ``advice_faults``, ``fallback_episodes``, ``resumed_from``, ``rejected_at``,
+    ``final_steps``, ``dir`` (the robot's folder) and ``bag`` (the session's rosbag2 folder,
+    '' without recording). Sets this process's ROS environment (LOCALHOST discovery,
+    ``domain_id``) for the launcher's own node.
     """
     if system.record and importlib.util.find_spec(NODE_MODULES['recorder']) is None:
         print('ccrl launch: warning: no recorder in this build, running without a bag',
@@ -405,51 +625,60 @@ def run_system(system: SystemConfig, domain_id: int, say=lambda text: None
 
     old_term = signal.signal(signal.SIGTERM, on_term)
     rclpy.init(args=['ccrl_launch'], signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node('ccrl_launch', namespace=system.namespace,
+    node = rclpy.create_node('ccrl_launch', namespace=system.shared_namespace(),
                              start_parameter_services=False)
     summaries = []
     rc = 0
+    launch = None
     try:
         for i in range(system.seeds):
-            cfg = system.session.replace(seed=system.session.seed + i)
-            session_dir = os.path.abspath(os.path.join(system.out_dir, session_name(cfg)))
+            cfg = system.session.replace(seed=system.session.seed + i * system.robots)
+            session_dir = os.path.abspath(os.path.join(system.out_dir,
+                                                       session_name(cfg, system.robots)))
             base, n = session_dir, 1
             while os.path.exists(session_dir):  # the same seed again within a second
                 n += 1
                 session_dir = f'{base}-{n}'
             launch = Launch(system, cfg, session_dir, domain_id, say)
-            say(f'session {i + 1}/{system.seeds}: seed {cfg.seed}, {cfg.episodes} episodes, '
-                f'{cfg.method.method}, domain {domain_id} -> {session_dir}')
+            fleet = (f', {system.robots} robots (seeds {cfg.seed}..'
+                     f'{cfg.seed + system.robots - 1})' if system.robots > 1 else '')
+            say(f'session {i + 1}/{system.seeds}: seed {cfg.seed}{fleet}, {cfg.episodes} '
+                f'episodes, {cfg.method.method}, domain {domain_id} -> {session_dir}')
             t0 = time.monotonic()
             try:
                 launch.start(node)
                 launch.wait_ready(node)
                 say(f'all nodes ready after {time.monotonic() - t0:.1f} s; session running')
-                learner_rc = launch.wait_done()
-                if learner_rc != 0:
-                    raise NodeFailed('learner', learner_rc, launch.procs['learner'].tail())
+                launch.wait_done(node)
             except ProtocolError as err:
                 print(f'ccrl launch: error: {err}', file=sys.stderr, flush=True)
                 rc = 2 if isinstance(err, NodeFailed) and err.rc == 2 else 1
             finally:
                 codes = launch.stop()
-            bad = {n: c for n, c in codes.items() if c not in (0, None) and n != 'learner'}
+            bad = {n: c for n, c in codes.items() if c not in (0, None)
+                   and not n.endswith('learner')}
             if bad and rc == 0:
                 print(f'ccrl launch: warning: nodes exited with {bad}', file=sys.stderr)
             if rc:
                 break
-            summary = summarize(os.path.join(session_dir, 'results.json'))
-            summary.update(seed=cfg.seed, dir=session_dir,
-                           bag=os.path.join(session_dir, 'bag') if system.record else '')
-            summaries.append(summary)
-            rate = summary['steps_per_s'] or 0.0
-            say(f'seed {cfg.seed}: {summary["episodes"]} episodes, {summary["total_steps"]} '
-                f'steps ({rate:.0f} steps/s), {summary["guided"]} guided, '
-                f'{summary["helped"]} helped steps, rejected at {summary["rejected_at"] or "-"}'
-                f', final episode {summary["final_steps"]} steps')
+            for robot in launch.robots:
+                summary = summarize(os.path.join(robot.dir, 'results.json'))
+                summary.update(seed=robot.cfg.seed, robot=robot.namespace, dir=robot.dir,
+                               bag=os.path.join(session_dir, 'bag') if system.record else '')
+                summaries.append(summary)
+                rate = summary['steps_per_s'] or 0.0
+                who = f'{robot.namespace} ' if launch.fleet else ''
+                say(f'{who}seed {robot.cfg.seed}: {summary["episodes"]} episodes, '
+                    f'{summary["total_steps"]} steps ({rate:.0f} steps/s), {summary["guided"]} '
+                    f'guided, {summary["helped"]} helped steps, rejected at '
+                    f'{summary["rejected_at"] or "-"}, final episode {summary["final_steps"]} '
+                    'steps' + (f', {summary["advice_faults"]} advice faults'
+                               if summary['advice_faults'] else '')
+                    + (f', {summary["fallback_episodes"]} episodes without supervisor'
+                       if summary['fallback_episodes'] else ''))
     except KeyboardInterrupt:
         print('ccrl launch: interrupted, stopping the nodes', file=sys.stderr, flush=True)
-        if 'launch' in locals():
+        if launch is not None:
             launch.stop()
         rc = 130
     finally:
@@ -470,6 +699,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--world', default=None)
     p.add_argument('--method', default=None)
     p.add_argument('--advisor', choices=sorted(ADVISORS), default=None)
+    p.add_argument('--robots', type=int, default=None, help='N robots (namespaces /robot_1 .. '
+                   '/robot_N, each with its simulator, learner and supervisor) sharing one '
+                   'advisor at /fleet/request_advice and one recorder')
+    p.add_argument('--no-restart', dest='restart', action='store_false', default=None,
+                   help='end the session when any node dies (default: restart a dead advisor '
+                   'or supervisor, resume a dead learner from its checkpoint)')
     p.add_argument('--no-record', dest='record', action='store_false', default=None,
                    help='do not start the recorder (no bag)')
     p.add_argument('--domain-id', type=int, default=None,
@@ -481,7 +716,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run_cli(args: argparse.Namespace) -> int:
     overrides = {'seed': args.seed, 'episodes': args.episodes, 'world': args.world,
                  'method': args.method, 'seeds': args.seeds, 'advisor': args.advisor,
-                 'record': args.record, 'out_dir': args.out_dir}
+                 'record': args.record, 'out_dir': args.out_dir, 'robots': args.robots,
+                 'restart': args.restart}
     system = load_system(args.system, overrides)
     domain_id = args.domain_id if args.domain_id is not None else default_domain_id()
     if not 0 <= domain_id <= 232:
@@ -494,6 +730,7 @@ def run_cli(args: argparse.Namespace) -> int:
     rc, summaries = run_system(system, domain_id, say)
     for s in summaries:
         where = s['bag'] or s['dir']
-        print(f'seed {s["seed"]}: {s["total_steps"]} steps, {s["guided"]} guided episodes, '
+        who = f'{s["robot"]} ' if system.robots > 1 else ''
+        print(f'{who}seed {s["seed"]}: {s["total_steps"]} steps, {s["guided"]} guided episodes, '
               f'{s["helped"]} helped steps -> {where}')
     return rc

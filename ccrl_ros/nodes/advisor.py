@@ -6,7 +6,10 @@ answer is a pure function of (seed, episode, step, cell), so it gives exactly th
 session's advice whatever the timing.
 
 Service ``request_advice`` (rcl_interfaces/srv/SetParameters, see msg_docs/request_advice.md):
-the request's named parameters are episode, step, x, y, z, requester and request_id; the reply
+the request's named parameters are episode, step, x, y, z, requester, request_id and, optional,
+seed (the requesting learner's session seed: a fleet of robots with seeds of their own shares
+one advisor, and each still gets its reference session's advice; without it the node's
+``seed`` parameter is used); the reply
 holds one SetParametersResult, ``successful`` true with reason ``request_id=<id> action=<k>``,
 or false with reason ``request_id=<id> <why>`` (outside the field of view, or a malformed
 request: a missing or mistyped field, a cell outside the grid). A bad request never kills the
@@ -15,6 +18,7 @@ node. Introspection is on, so every request and reply lands in the bag as
 """
 from __future__ import annotations
 
+import dataclasses
 import sys
 from typing import Any
 
@@ -23,12 +27,17 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import parameter_value_to_python
 from rclpy.service_introspection import ServiceIntrospectionState
 
+from ccrl_ros.core import rng
 from ccrl_ros.core.advisor import SimulatedAdvisor
 from ccrl_ros.core.world import GridWorld, load_world, optimal_q
 from ccrl_ros.errors import AdviceError
 from ccrl_ros.nodes import common
 
 SECTIONS = ('world', 'seed', 'env', 'advisor')
+MAX_NAME = 256
+"""Longest requester name accepted."""
+SEED_CACHE = 4096
+"""Advisors kept for request seeds (one per robot of a fleet)."""
 
 
 def parse_request(request: Any, world: GridWorld) -> dict[str, Any]:
@@ -53,6 +62,14 @@ def parse_request(request: Any, world: GridWorld) -> dict[str, Any]:
     if isinstance(rid, bool) or not isinstance(rid, int):
         raise AdviceError(f'request_id: got {rid!r}, expected an integer')
     fields['request_id'] = rid
+    requester = fields.get('requester', '')
+    if not isinstance(requester, str) or len(requester) > MAX_NAME:
+        raise AdviceError(f'requester: got {str(requester)[:40]!r}, expected a name of at most '
+                          f'{MAX_NAME} characters')
+    seed = fields.get('seed')
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
+                             or not 0 <= seed < 2 ** 63):
+        raise AdviceError(f'seed: got {seed!r}, expected an integer in [0, 2^63)')
     fields['state'] = world.index(cell)
     return fields
 
@@ -81,6 +98,8 @@ class AdvisorNode(common.CcrlNode):
         self.srv.configure_introspection(self.get_clock(), common.INTROSPECTION,
                                          ServiceIntrospectionState.CONTENTS)
         self.answered = self.refused = 0
+        self.advisor_seed = cfg.seed
+        self.by_seed: dict[int, SimulatedAdvisor] = {cfg.seed: self.advisor}
         self.get_logger().info(f'advisor ready: tau={cfg.advisor.tau:g}, view={cfg.advisor.view}'
                                f', seed {cfg.seed}, world {self.world.name}')
 
@@ -95,7 +114,7 @@ class AdvisorNode(common.CcrlNode):
                 successful=False, reason=common.advice_reason(request_id_of(request),
                                                               f'bad request: {err}'))]
             return response
-        move = self.advisor.advise(f['state'], f['episode'], f['step'])
+        move = self.advisor_for(f.get('seed')).advise(f['state'], f['episode'], f['step'])
         if move is None:
             response.results = [SetParametersResult(
                 successful=False, reason=common.advice_reason(
@@ -106,6 +125,18 @@ class AdvisorNode(common.CcrlNode):
                 successful=True, reason=common.advice_reason(f['request_id'],
                                                              f'action={move}'))]
         return response
+
+    def advisor_for(self, seed: int | None) -> SimulatedAdvisor:
+        if seed is None:
+            return self.advisor
+        advisor = self.by_seed.get(seed)
+        if advisor is None:
+            if len(self.by_seed) >= SEED_CACHE:
+                self.by_seed = {self.advisor_seed: self.advisor}
+            advisor = dataclasses.replace(self.advisor,
+                                          key=rng.stream_key(seed, rng.STREAM_ADVISOR))
+            self.by_seed[seed] = advisor
+        return advisor
 
     def on_exit(self) -> None:
         self.get_logger().info(f'advisor done: {self.answered} answers, {self.refused} bad '

@@ -94,8 +94,9 @@ RESET = -1
 ACTION_FIELDS = ('episode', 'step', 'move')
 OBSERVATION_FIELDS = ('episode', 'step', 'x', 'y', 'z', 'reward', 'event', 'terminal', 'done')
 
-REQUEST_FIELDS = ('episode', 'step', 'x', 'y', 'z', 'requester', 'request_id')
-"""Named parameters of a request_advice request, in this order."""
+REQUEST_FIELDS = ('episode', 'step', 'x', 'y', 'z', 'requester', 'request_id', 'seed')
+"""Named parameters of a request_advice request, in this order (``seed`` is optional for an
+advisor: the requesting learner's session seed)."""
 
 
 def advice_reason(request_id: int, text: str) -> str:
@@ -270,6 +271,13 @@ class CcrlNode(Node):
 
     finished = False
     exit_code = 0
+    drain_timeout = 1.0
+    """Seconds to wait at exit for reliable readers to acknowledge what was published."""
+    linger = 0.25
+    """Seconds to keep the node (and so its DDS writers) alive after the drain: a reader that
+    acknowledged samples but has not taken them yet (a recorder busy with a fleet's other
+    robots) loses them when the writer disappears (measured: the last ~200 actions of a
+    learner that finished first)."""
 
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
@@ -387,7 +395,9 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
         if node is not None:
             try:
                 node.on_exit()
-                node.drain()
+                node.drain(node.drain_timeout)
+                if node.exit_code == 0 and node.linger > 0:
+                    time.sleep(node.linger)
             except (KeyboardInterrupt, ExternalShutdownException):
                 pass
             if executor is not None:

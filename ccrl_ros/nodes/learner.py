@@ -9,19 +9,42 @@ test) and runs it from messages, the same calls in the same order as the referen
         per step t: wants_advice(s)? -> request_advice (call_async; the reply, a failure or the
                     advice timeout continue the step) -> act(s, t, asked, advice)
                     action [n, t, a]     -> observation of step t+1 -> learn(s, a, outcome)
-        at done: publish episode_summary (the supervisor decides episode n+1 from it)
+        at done: checkpoint, then publish episode_summary (the supervisor decides n+1 from it)
 
 Nothing here blocks: every stage continues from a callback (observation, mode, the advice
-future's done-callback, a 20 Hz timer for readiness and the advice timeout), and the main loop
-only spins. The learner publishes the whole SessionConfig latched on ``session_config`` so a
-bag is a complete record, and exits (code 0) after the last episode, having waited (bounded)
-until its last messages were acknowledged.
+future polled after each spin, a 20 Hz timer for readiness and the timeouts), and the main
+loop only spins. The learner publishes the whole SessionConfig latched on ``session_config``
+so a bag is a complete record, and exits (code 0) after the last episode, having waited
+(bounded) until its last messages were acknowledged.
 
 Start. The learner first waits until its peers are there (the simulator and supervisor matched
 on the lockstep topics, the advisor's service when the method asks); with ``wait_for_start``
 it then also waits for a call of its ``~/start`` (std_srvs/Trigger) service, which is how
 ``ccrl launch`` holds it until the recorder has subscribed to every topic. ``~/start`` answers
 success only once the session is under way; otherwise its message says what is missing.
+
+Faults (docs/reliability.md has the table, test/test_faults_*.py the proofs):
+
+* Advisor gone, hung, slow or answering garbage: a request with no advisor matched, no reply
+  within ``advice_timeout``, or a reply that is not a move 0..5 for *this* request id is
+  "advice unavailable": the learner acts alone on that step and goes on. Each is counted in
+  the episode summary (``advice_timeouts``, ``advice_bad_replies``, ``advice_no_service``),
+  logged, and reported on ``/diagnostics`` (``ccrl learner: advice``, WARN). A restarted
+  advisor is used again as soon as its service is matched.
+* Supervisor gone: a learner that waited ``supervisor_timeout`` seconds for the decision of
+  the next episode runs it *autonomously* (mode 0, ``fallback: true`` in its summary and
+  results), says so on ``/diagnostics`` (``ccrl learner: supervisor``, WARN) and waits for the
+  supervisor again before each following episode. A (re)started supervisor that has fewer
+  episodes than the learner (its decisions carry ``episodes_done``) gets the missing
+  summaries republished (``replay: true``), rebuilds its state from them and decides the next
+  episode; from then on the learner follows it again (OK on ``/diagnostics``).
+* Learner killed: with ``checkpoint_path`` set, the Q table and the session state are written
+  after every episode (temporary file, fsync, rename: the file is always a complete
+  checkpoint), *before* the summary is published. ``--resume`` (or ``resume:=true``) continues
+  from the last completed episode; since every random draw is a function of (seed, episode,
+  step), the completed session equals an uninterrupted one.
+* Simulator gone: no observation within ``step_timeout`` seconds of an action ends the node
+  with an error line and exit code 1.
 """
 from __future__ import annotations
 
@@ -32,17 +55,20 @@ import sys
 import time
 from typing import Any
 
+import numpy as np
 import yaml
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.service_introspection import ServiceIntrospectionState
 from std_msgs.msg import Float64MultiArray, Int32MultiArray, String
 from std_srvs.srv import Trigger
 
+from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.agent import Learner, StepOutcome
-from ccrl_ros.core.selftests import MODE_GUIDED, MODE_NAMES
-from ccrl_ros.core.world import EVENT_GOAL, load_world
+from ccrl_ros.core.selftests import MODE_AUTONOMOUS, MODE_GUIDED, MODE_NAMES
+from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, load_world
+from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros.nodes import common
 
 SECTIONS = ('world', 'episodes', 'seed', 'sp_definition', 'env', 'learner', 'advisor',
@@ -58,6 +84,19 @@ EXTRAS = {
         'Seconds to wait for an advice reply; then the step is taken alone and counted as '
         'advice unavailable. Keep it above the teleop advisor\'s timeout.', 0.0, 86400.0,
         lo_open=True)),
+    'step_timeout': (10.0, common.number(
+        'Seconds to wait for the observation of an action; then the simulator is taken for '
+        'gone and the node exits 1.', 0.0, 86400.0, lo_open=True)),
+    'supervisor_timeout': (5.0, common.number(
+        'Seconds to wait for the supervisor\'s decision of the next episode; then the episode '
+        'is learned autonomously (fallback, reported on /diagnostics).', 0.0, 86400.0,
+        lo_open=True)),
+    'checkpoint_path': ('', common.text(
+        'If set, write the Q table and session state to this file after every episode '
+        '(atomic: temporary file + rename), for --resume.')),
+    'resume': (False, common.flag(
+        'Continue the session of checkpoint_path from its last completed episode (the same '
+        'as --resume on the command line); without a checkpoint the session starts anew.')),
     'results_path': ('', common.text(
         'If set, write the per-episode results of the session to this JSON file at the end.')),
     'requester': ('', common.text(
@@ -68,6 +107,14 @@ EXTRAS = {
 }
 
 CONNECTING, WAIT_MODE, WAIT_RESET, WAIT_OBS, WAIT_ADVICE, DONE = range(6)
+CHECKPOINT_VERSION = 1
+FAULTS = ('advice_timeouts', 'advice_bad_replies', 'advice_no_service')
+"""Per-episode counts of advice that was unavailable because of a fault (not a refusal)."""
+REPLAY_GRACE = 1.0
+"""Seconds a supervisor may lack summaries before they are republished (and between two
+republications)."""
+REPLAY_TRIES = 3
+"""Republications to one supervisor without progress before it is taken for gone."""
 
 
 def action_layout():
@@ -76,8 +123,54 @@ def action_layout():
         label=','.join(common.ACTION_FIELDS), size=3, stride=3)], data_offset=0)
 
 
+def resume_flag(argv: list[str]) -> tuple[list[str], bool]:
+    """``argv`` without a ``--resume`` before ``--ros-args``, and whether it was there."""
+    end = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    head = argv[:end]
+    if '--resume' not in head:
+        return argv, False
+    return [a for a in head if a != '--resume'] + argv[end:], True
+
+
+def check_observation(d: Any, size: int) -> str:
+    """Why an observation is malformed ('' if it is not)."""
+    if len(d) != len(common.OBSERVATION_FIELDS):
+        return f'expected {len(common.OBSERVATION_FIELDS)} values, got {len(d)}'
+    values = [float(v) for v in d]
+    for name, v in zip(common.OBSERVATION_FIELDS, values):
+        if not math.isfinite(v):
+            return f'{name} is {v!r}'
+        if name != 'reward' and v != int(v):
+            return f'{name} is {v!r}, expected an integer'
+    episode, step, x, y, z, _r, event, terminal, done = values
+    if episode < 1 or step < 0:
+        return f'episode {episode:g}, step {step:g}'
+    if not all(0 <= c < size for c in (x, y, z)):
+        return f'cell [{x:g}, {y:g}, {z:g}] outside the grid [0, {size - 1}]^3'
+    if event not in (EVENT_STEP, EVENT_GOAL, EVENT_COLLISION):
+        return f'unknown event {event:g}'
+    if terminal not in (0.0, 1.0) or done not in (0.0, 1.0):
+        return 'terminal and done must be 0 or 1'
+    return ''
+
+
+def parse_decision(values: dict[str, str]) -> tuple[int, int, int, str]:
+    """(episode, mode, episodes_done, instance) of a mode message; ValueError if malformed."""
+    episode = int(values['episode'])
+    mode = int(values['mode'])
+    if not 0 <= mode < len(MODE_NAMES):
+        raise ValueError(f'mode {mode} outside 0..{len(MODE_NAMES) - 1}')
+    done = int(values.get('episodes_done', episode - 1))
+    if done != episode - 1:
+        raise ValueError(f'episodes_done {done} does not precede episode {episode}')
+    return episode, mode, done, values.get('instance', '')
+
+
 class LearnerNode(common.CcrlNode):
-    def __init__(self) -> None:
+    drain_timeout = 3.0
+    linger = 1.0
+
+    def __init__(self, resume: bool = False) -> None:
         super().__init__('learner')
         self.cfg = common.declare_session(self, SECTIONS)
         self.opts = common.declare_extras(self, EXTRAS)
@@ -92,7 +185,10 @@ class LearnerNode(common.CcrlNode):
         self.summary_pub = self.create_publisher(DiagnosticStatus, common.EPISODE_SUMMARY,
                                                  common.LOCKSTEP)
         self.config_pub = self.create_publisher(String, common.SESSION_CONFIG, common.LATCHED)
-        self.flush_publishers = [self.action_pub, self.summary_pub, self.config_pub]
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                              common.DIAGNOSTICS)
+        self.flush_publishers = [self.action_pub, self.summary_pub, self.config_pub,
+                                 self.diag_pub]
         self.obs_sub = self.create_subscription(Float64MultiArray, common.OBSERVATION,
                                                 self.on_observation, common.LOCKSTEP)
         self.mode_sub = self.create_subscription(DiagnosticStatus, common.MODE, self.on_mode,
@@ -102,8 +198,6 @@ class LearnerNode(common.CcrlNode):
                                             ServiceIntrospectionState.CONTENTS)
         if self.opts['wait_for_start']:
             self.create_service(Trigger, '~/start', self.on_start)
-        self.config_pub.publish(String(data=yaml.safe_dump(self.cfg.to_mapping(),
-                                                           sort_keys=False)))
 
         self.phase = CONNECTING
         self.start_requested = not self.opts['wait_for_start']
@@ -118,12 +212,88 @@ class LearnerNode(common.CcrlNode):
         self.pending: tuple[int, Any, float] | None = None
         self.rows: list[dict[str, Any]] = []
         self.total_steps = 0
+        self.elapsed_before = 0.0
         self.t_start = 0.0
+        self.sent_at = 0.0
+        self.mode_wait_since = 0.0
+        self.faults = dict.fromkeys(FAULTS, 0)
+        self.fallback = False
+        self.fallback_episodes = 0
+        self.supervisors: dict[str, int] = {}
+        """Supervisor instance -> the most episodes it said it has (from its decisions)."""
+        self.sup_current = ''
+        self.behind_since = 0.0
+        self.replay_key: tuple[str, int] = ('', 0)
+        self.replays = 0
+        self.resumed_from = 0
         self.action_msg = Int32MultiArray(layout=action_layout(), data=[0, 0, 0])
+        if resume or self.opts['resume']:
+            self.load_checkpoint()
+        self.config_pub.publish(String(data=yaml.safe_dump(self.cfg.to_mapping(),
+                                                           sort_keys=False)))
         self.create_timer(0.05, self.tick)
+        where = f'resuming after episode {self.episode}' if self.resumed_from else \
+            'waiting for peers'
         self.get_logger().info(
             f'learner ready: world {self.world.name}, method {self.cfg.method.method}, '
-            f'{self.cfg.episodes} episodes, seed {self.cfg.seed}; waiting for peers')
+            f'{self.cfg.episodes} episodes, seed {self.cfg.seed}; {where}')
+
+    # --- checkpoints -------------------------------------------------------------------------
+
+    def save_checkpoint(self) -> None:
+        path = self.opts['checkpoint_path']
+        if not path:
+            return
+        state = {'version': CHECKPOINT_VERSION, 'config': self.cfg.to_mapping(),
+                 'episode': self.episode, 'rows': self.rows, 'total_steps': self.total_steps,
+                 'elapsed_s': self.elapsed(), 'next_request_id': self.next_request_id}
+        blob = np.frombuffer(json.dumps(state, default=str).encode(), dtype=np.uint8)
+        if os.path.dirname(path):
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+        tmp = f'{path}.tmp{os.getpid()}'
+        with open(tmp, 'wb') as fh:
+            np.savez(fh, q=self.core.q, state=blob)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+
+    def load_checkpoint(self) -> None:
+        path = self.opts['checkpoint_path']
+        if not path:
+            raise ConfigError('resume', 'needs checkpoint_path (the file to resume from)')
+        if not os.path.exists(path):
+            self.get_logger().warning(f'--resume: no checkpoint at {path} yet; the session '
+                                      'starts at episode 1')
+            return
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                q = np.array(data['q'], dtype=np.float64)
+                state = json.loads(bytes(data['state']).decode())
+            theirs = SessionConfig.from_mapping(state['config'])
+            episode = int(state['episode'])
+            rows = list(state['rows'])
+        except (OSError, ValueError, KeyError, TypeError, CcrlError) as err:
+            raise ConfigError('checkpoint_path', f'{path} is not a readable checkpoint '
+                              f'({type(err).__name__}: {err})') from None
+        if state.get('version') != CHECKPOINT_VERSION:
+            raise ConfigError('checkpoint_path', f'{path}: checkpoint version '
+                              f'{state.get("version")!r}, expected {CHECKPOINT_VERSION}')
+        if theirs != self.cfg:
+            mine, other = self.cfg.to_mapping(), theirs.to_mapping()
+            diffs = sorted(k for k in mine if mine[k] != other.get(k))
+            raise ConfigError('checkpoint_path', f'{path} is a checkpoint of another session '
+                              f'(differs in {", ".join(diffs)})')
+        if q.shape != self.core.q.shape or len(rows) != episode:
+            raise ConfigError('checkpoint_path', f'{path}: inconsistent checkpoint (Q table '
+                              f'{q.shape}, {len(rows)} rows for {episode} episodes)')
+        self.core.q[:] = q
+        self.episode = episode
+        self.rows = rows
+        self.total_steps = int(state['total_steps'])
+        self.elapsed_before = float(state['elapsed_s'])
+        self.next_request_id = int(state['next_request_id'])
+        self.fallback_episodes = sum(1 for r in rows if r.get('fallback'))
+        self.resumed_from = episode
 
     # --- start -----------------------------------------------------------------------------
 
@@ -144,7 +314,12 @@ class LearnerNode(common.CcrlNode):
     def begin_session(self) -> None:
         self.phase = WAIT_MODE
         self.t_start = time.monotonic()
-        self.get_logger().info('session started')
+        self.mode_wait_since = self.t_start
+        self.get_logger().info('session started' if not self.resumed_from else
+                               f'session resumed at episode {self.episode + 1}')
+        if self.episode >= self.cfg.episodes:
+            self.finish()
+            return
         self.try_begin_episode()
 
     def on_start(self, _request: Trigger.Request, response: Trigger.Response
@@ -162,61 +337,133 @@ class LearnerNode(common.CcrlNode):
         response.success, response.message = True, 'session started'
         return response
 
+    def fail(self, message: str) -> None:
+        self.get_logger().error(message)
+        self.report('ccrl learner: session', DiagnosticStatus.ERROR, message)
+        self.exit_code, self.finished = 1, True
+        self.phase = DONE
+
     def tick(self) -> None:
         now = time.monotonic()
-        if self.phase == CONNECTING:
+        phase = self.phase
+        if phase == CONNECTING:
             missing = self.missing_peers()
             if not missing and self.start_requested:
                 self.begin_session()
             elif now - self.created > self.opts['peer_timeout']:
                 what = ', '.join(missing) if missing else 'a ~/start call'
-                self.get_logger().error(f'gave up after {self.opts["peer_timeout"]:g} s '
-                                        f'waiting for {what}')
-                self.exit_code, self.finished = 1, True
-        elif self.phase == WAIT_ADVICE and self.pending is not None and now > self.pending[2]:
+                self.fail(f'gave up after {self.opts["peer_timeout"]:g} s waiting for {what}')
+            return
+        if phase == DONE:
+            return
+        self.replay_summaries(now)
+        if phase == WAIT_ADVICE and self.pending is not None and now > self.pending[2]:
             rid, future, _ = self.pending
             self.client.remove_pending_request(future)
-            self.get_logger().warning(
-                f'no reply to advice request {rid} within {self.opts["advice_timeout"]:g} s: '
-                'acting alone')
+            self.advice_fault('advice_timeouts', f'no reply to advice request {rid} within '
+                              f'{self.opts["advice_timeout"]:g} s: acting alone')
             self.pending = None
             self.execute(self.core.act(self.state, self.t, True, None))
+        elif phase in (WAIT_RESET, WAIT_OBS) and now - self.sent_at > self.opts['step_timeout']:
+            gone = self.obs_sub.get_publisher_count() < 1
+            self.fail(f'no observation for episode {self.episode} step '
+                      f'{0 if phase == WAIT_RESET else self.t + 1} within '
+                      f'{self.opts["step_timeout"]:g} s: the simulator '
+                      f'{"is gone" if gone else "does not answer"}; giving up')
+        elif phase == WAIT_MODE and now - self.mode_wait_since > self.opts['supervisor_timeout']:
+            self.begin_fallback_episode()
 
     # --- episodes --------------------------------------------------------------------------
 
     def on_mode(self, msg: DiagnosticStatus) -> None:
         values = common.kv_dict(msg.values)
         try:
-            episode = int(values['episode'])
-            int(values['mode'])
-        except (KeyError, ValueError):
-            self.get_logger().error(f'malformed mode message ignored: {values}')
+            episode, mode, done, instance = parse_decision(values)
+        except (KeyError, ValueError, OverflowError) as err:
+            self.get_logger().error(f'malformed mode message ignored ({err}): {values}',
+                                    throttle_duration_sec=1.0)
             return
-        if episode < max(self.episode, 1) or episode > self.cfg.episodes:
-            return  # history of a transient-local publisher, or past the session
+        if not 1 <= episode <= self.cfg.episodes:
+            self.get_logger().error(f'mode message for episode {episode} ignored: outside '
+                                    f'1..{self.cfg.episodes}', throttle_duration_sec=1.0)
+            return
+        if instance:
+            self.sup_current = instance
+            self.supervisors[instance] = max(self.supervisors.get(instance, 0), done)
+        if episode < max(self.episode, 1):
+            return  # history of a transient-local publisher, or a replay's decisions
         self.decisions[episode] = values
         if self.phase == WAIT_MODE:
             self.try_begin_episode()
+
+    def replay_summaries(self, now: float) -> None:
+        """Republish the summaries the current supervisor lacks, once it has lacked them for
+        REPLAY_GRACE seconds (a summary in flight is answered in milliseconds), and again
+        every REPLAY_GRACE while it stays behind (a republished summary can be lost if the
+        supervisor's subscription was not matched yet; duplicates are ignored there)."""
+        have = len(self.rows)
+        done = self.supervisors.get(self.sup_current, have)
+        if (self.sup_current, done) != self.replay_key:
+            self.replay_key, self.replays = (self.sup_current, done), 0
+        if done >= have:
+            self.behind_since = 0.0
+            return
+        if not self.behind_since:
+            self.behind_since = now
+            return
+        if now - self.behind_since < REPLAY_GRACE or self.replays >= REPLAY_TRIES:
+            return  # in flight, or a supervisor that is gone: its successor starts anew
+        self.behind_since = now
+        self.replays += 1
+        self.get_logger().info(f'supervisor {self.sup_current} has {done} of {have} episodes: '
+                               f'republishing the summaries of {done + 1}..{have}')
+        for row in self.rows[done:]:
+            self.publish_summary(row, replay=True)
 
     def try_begin_episode(self) -> None:
         n = self.episode + 1
         decision = self.decisions.pop(n, None)
         if decision is None:
             return
+        if self.fallback:
+            self.fallback = False
+            self.get_logger().info(f'supervisor back: episode {n} follows its decision again')
+            self.report('ccrl learner: supervisor', DiagnosticStatus.OK,
+                        f'following the supervisor again from episode {n}')
+        self.start_episode(n, decision)
+
+    def begin_fallback_episode(self) -> None:
+        n = self.episode + 1
+        waited = time.monotonic() - self.mode_wait_since
+        if not self.fallback:
+            self.fallback = True
+            text = (f'no decision of the supervisor for episode {n} within {waited:.1f} s: '
+                    'learning autonomously until it is back')
+            self.get_logger().warning(text)
+            self.report('ccrl learner: supervisor', DiagnosticStatus.WARN, text)
+        self.fallback_episodes += 1
+        self.start_episode(n, {'episode': str(n), 'mode': str(MODE_AUTONOMOUS),
+                               'fallback': 'true', 'ir': 'nan', 'ml': '0'})
+
+    def start_episode(self, n: int, decision: dict[str, str]) -> None:
         self.decision = decision
         self.core.begin_episode(n, int(decision['mode']) == MODE_GUIDED)
+        self.faults = dict.fromkeys(FAULTS, 0)
         self.episode, self.t = n, 0
         self.phase = WAIT_RESET
         self.publish_action(common.RESET)
 
     def publish_action(self, move: int) -> None:
         self.action_msg.data = [self.episode, self.t, move]
+        self.sent_at = time.monotonic()
         self.action_pub.publish(self.action_msg)
 
     def on_observation(self, msg: Float64MultiArray) -> None:
         d = msg.data
-        if len(d) != len(common.OBSERVATION_FIELDS):
-            self.get_logger().error(f'malformed observation ignored: {list(d)}')
+        why = check_observation(d, self.size)
+        if why:
+            self.get_logger().error(f'malformed observation ignored: {why}',
+                                    throttle_duration_sec=1.0)
             return
         episode, step = int(d[0]), int(d[1])
         expected = 0 if self.phase == WAIT_RESET else self.t + 1
@@ -253,11 +500,20 @@ class LearnerNode(common.CcrlNode):
 
     # --- advice ----------------------------------------------------------------------------
 
+    def advice_fault(self, kind: str, text: str) -> None:
+        self.faults[kind] += 1
+        self.get_logger().warning(text, throttle_duration_sec=1.0)
+
     def ask(self) -> None:
         rid = self.next_request_id
         self.next_request_id += 1
+        if not self.client.service_is_ready():
+            self.advice_fault('advice_no_service', f'advice request {rid}: no advisor serves '
+                              f'{self.client.srv_name}: acting alone')
+            self.execute(self.core.act(self.state, self.t, True, None))
+            return
         x, y, z = self.world.cell(self.state)
-        values = (self.episode, self.t, x, y, z, self.requester, rid)
+        values = (self.episode, self.t, x, y, z, self.requester, rid, self.cfg.seed)
         request = SetParameters.Request(parameters=[
             Parameter(name, value=value).to_parameter_msg()
             for name, value in zip(common.REQUEST_FIELDS, values)])
@@ -280,20 +536,42 @@ class LearnerNode(common.CcrlNode):
         try:
             results = future.result().results
         except Exception as err:  # noqa: BLE001 - a failed call is "no advice", not a crash
-            self.get_logger().warning(f'advice request {rid} failed: {err}')
-            results = []
-        if results:
+            self.advice_fault('advice_bad_replies', f'advice request {rid} failed: {err}')
+            results = None
+        if results is not None and len(results) != 1:
+            self.advice_fault('advice_bad_replies', f'reply to advice request {rid} holds '
+                              f'{len(results)} results, expected 1: acting alone')
+        elif results is not None:
             mine, advice, why = common.parse_advice_reply(results[0].successful,
                                                           results[0].reason, rid)
             if not mine:
-                self.get_logger().warning(f'reply to request {rid} carries another request id '
-                                          f'({results[0].reason!r}): ignored')
+                self.advice_fault('advice_bad_replies', f'reply to request {rid} carries '
+                                  f'another request id ({results[0].reason[:80]!r}): ignored')
                 advice = None
-        elif future.exception() is None:
-            self.get_logger().warning(f'empty reply to advice request {rid}')
+            elif advice is None and results[0].successful:
+                self.advice_fault('advice_bad_replies', f'reply to request {rid}: {why}: '
+                                  'acting alone')
         self.execute(self.core.act(self.state, self.t, True, advice))
 
     # --- end of an episode -----------------------------------------------------------------
+
+    def publish_summary(self, row: dict[str, Any], replay: bool = False) -> None:
+        mode = row['mode']
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name='learner: episode',
+                                  hardware_id=self.requester,
+                                  message=f'episode {row["episode"]}: {row["steps"]} steps, '
+                                  f'{"goal" if row["reached"] else "no goal"}, '
+                                  f'{MODE_NAMES[mode]}'
+                                  + (' (fallback)' if row.get('fallback') else '')
+                                  + (' (replay)' if replay else ''))
+        values = {k: row[k] for k in ('episode', 'steps', 'reached', 'mode', 'helped',
+                                      'requests', 'unavailable')}
+        values.update({k: row.get(k, 0) for k in FAULTS})
+        values['fallback'] = bool(row.get('fallback'))
+        if replay:
+            values['replay'] = True
+        status.values = common.key_values(values)
+        self.summary_pub.publish(status)
 
     def end_episode(self, steps: int, reached: bool) -> None:
         n = self.episode
@@ -304,17 +582,19 @@ class LearnerNode(common.CcrlNode):
                'helped': core.helped, 'requests': core.requests,
                'unavailable': core.unavailable,
                'ir': float(self.decision.get('ir', 'nan')),
-               'ml_before': int(self.decision.get('ml', '0'))}
+               'ml_before': int(self.decision.get('ml', '0')),
+               'fallback': self.decision.get('fallback') == 'true'}
+        row.update(self.faults)
         self.rows.append(row)
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name='learner: episode',
-                                  hardware_id=self.requester,
-                                  message=f'episode {n}: {steps} steps, '
-                                  f'{"goal" if reached else "no goal"}, {MODE_NAMES[mode]}')
-        status.values = common.key_values({
-            'episode': n, 'steps': steps, 'reached': reached, 'mode': mode,
-            'helped': core.helped, 'requests': core.requests,
-            'unavailable': core.unavailable})
-        self.summary_pub.publish(status)
+        # Checkpoint first: a supervisor never knows of an episode the checkpoint lacks.
+        self.save_checkpoint()
+        self.publish_summary(row)
+        faults = sum(self.faults.values())
+        if faults:
+            self.report('ccrl learner: advice', DiagnosticStatus.WARN,
+                        f'episode {n}: {faults} of {core.requests} advice requests unavailable '
+                        'through a fault (' + ', '.join(f'{k} {v}' for k, v in
+                                                        self.faults.items() if v) + ')')
         every = self.opts['log_every']
         if every and n % every == 0:
             self.get_logger().info(f'episode {n}/{self.cfg.episodes}: {steps} steps, '
@@ -323,19 +603,35 @@ class LearnerNode(common.CcrlNode):
             self.finish()
         else:
             self.phase = WAIT_MODE
+            self.mode_wait_since = time.monotonic()
             self.try_begin_episode()
 
+    def report(self, name: str, level: int, message: str) -> None:
+        status = DiagnosticStatus(level=level, name=name, message=message,
+                                  hardware_id=self.requester)
+        status.values = common.key_values({
+            'episode': self.episode, 'fallback': self.fallback,
+            'fallback_episodes': self.fallback_episodes})
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(array)
+
+    def elapsed(self) -> float:
+        return self.elapsed_before + (time.monotonic() - self.t_start if self.t_start else 0.0)
+
     def rate(self) -> float:
-        elapsed = time.monotonic() - self.t_start
+        elapsed = self.elapsed()
         return self.total_steps / elapsed if elapsed > 0 else math.nan
 
     def finish(self) -> None:
         self.phase = DONE
-        elapsed = time.monotonic() - self.t_start
+        elapsed = self.elapsed()
+        extra = (f', {self.fallback_episodes} episodes learned without the supervisor'
+                 if self.fallback_episodes else '')
         self.get_logger().info(
             f'session done: {self.cfg.episodes} episodes, {self.total_steps} steps in '
             f'{elapsed:.2f} s ({self.rate():.0f} steps/s), '
-            f'{sum(r["helped"] for r in self.rows)} helped steps')
+            f'{sum(r["helped"] for r in self.rows)} helped steps{extra}')
         if self.opts['results_path']:
             self.write_results(elapsed)
         self.finished = True
@@ -349,7 +645,10 @@ class LearnerNode(common.CcrlNode):
                'helped': [r['helped'] for r in self.rows],
                'rejected_at': rejected[0] if rejected else 0,
                'total_steps': self.total_steps, 'elapsed_s': elapsed,
-               'steps_per_s': self.total_steps / elapsed if elapsed > 0 else None}
+               'steps_per_s': self.total_steps / elapsed if elapsed > 0 else None,
+               'resumed_from': self.resumed_from,
+               'fallback_episodes': self.fallback_episodes,
+               'advice_faults': {k: sum(r.get(k, 0) for r in self.rows) for k in FAULTS}}
         if os.path.dirname(path):
             os.makedirs(os.path.dirname(path), exist_ok=True)
         tmp = path + '.tmp'
@@ -359,7 +658,9 @@ class LearnerNode(common.CcrlNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(common.run_node('learner', LearnerNode, args, spin_period=0.05))
+    argv, resume = resume_flag(list(sys.argv if args is None else args))
+    sys.exit(common.run_node('learner', lambda: LearnerNode(resume=resume), argv,
+                             spin_period=0.05))
 
 
 if __name__ == '__main__':

@@ -8,15 +8,30 @@ the decision for episode n+1 published, until ``episodes``. Every decision also 
 has been refused), and ``self_test`` (diagnostic_msgs/srv/SelfTest) reports the current state
 and checks it (summaries in order, the decision pending matches the next episode).
 
-A summary for another episode than the one decided, or a malformed one, is refused with a log
-line and changes nothing. The learner's latched ``session_config`` is compared with this node's
-parameters: a different method, episode count or step limit is reported (log, ERROR on
+A summary for another episode than the one decided, or a malformed one (missing or
+unreadable values, steps outside 1..max_steps, helped outside 0..steps), is refused with a log
+line and changes nothing.
+
+Restarts. Every decision carries ``episodes_done`` and ``instance`` (random per process): a
+learner that has run more episodes than a (re)started supervisor has republishes the missing
+summaries (``replay: true``), and the supervisor rebuilds its state from them, deciding each
+following episode as the first supervisor did. A summary of an episode already recorded is a
+duplicate: ignored if it is the same result, refused otherwise. A summary flagged
+``fallback: true`` (mode 0) is an episode the learner ran autonomously while no supervisor
+answered: it is recorded as it ran (mode autonomous, so it is never judged for ML), whatever
+this supervisor would have decided; the session stays a pure function of the seed and of which
+episodes fell back (docs/reliability.md).
+
+The learner's latched ``session_config`` is compared with this node's parameters: a different
+method, episode count or step limit is reported (log, ERROR on
 ``/diagnostics``, a failed self test).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
+import uuid
 from typing import Any
 
 import yaml
@@ -27,7 +42,7 @@ from std_msgs.msg import String
 
 from ccrl_ros.config import SessionConfig
 
-from ccrl_ros.core.selftests import MODE_REJECTED, Decision, Supervisor
+from ccrl_ros.core.selftests import MODE_AUTONOMOUS, MODE_REJECTED, Decision, Supervisor
 from ccrl_ros.errors import CcrlError
 from ccrl_ros.nodes import common
 
@@ -50,6 +65,9 @@ class SupervisorNode(common.CcrlNode):
                                  common.LATCHED)
         self.mismatch = ''
         self.refused = 0
+        self.duplicates = 0
+        self.fallbacks = 0
+        self.instance = uuid.uuid4().hex[:8]
         self.last: Decision | None = None
         self.get_logger().info(
             f'supervisor ready: method {self.cfg.method.method}, Lambda={self.cfg.method.lam:g},'
@@ -65,7 +83,7 @@ class SupervisorNode(common.CcrlNode):
                            'mode_name': decision.mode_name, 'ir': decision.ir,
                            't_c': decision.t_c, 't_p': decision.t_p, 'ml': decision.ml})
         values.update({'rejected_at': core.rejected_at, 'converged_at': core.converged_at,
-                       'episodes_done': len(core.costs)})
+                       'episodes_done': len(core.costs), 'instance': self.instance})
         level = DiagnosticStatus.WARN if core.rejected_at else DiagnosticStatus.OK
         if decision is None:
             message = f'session over after {len(core.costs)} episodes, ML={core.ml}'
@@ -93,9 +111,12 @@ class SupervisorNode(common.CcrlNode):
         """Warn when the learner runs another session than the one this supervisor judges
         (two parameter files): the decisions would then not be the algorithm's."""
         try:
-            theirs = SessionConfig.from_mapping(yaml.safe_load(msg.data))
-        except (CcrlError, yaml.YAMLError, TypeError) as err:
-            self.mismatch = f'unreadable session_config: {err}'
+            data = yaml.safe_load(msg.data)
+            if not isinstance(data, dict):
+                raise TypeError(f'expected a mapping, got {type(data).__name__}')
+            theirs = SessionConfig.from_mapping(data)
+        except (CcrlError, yaml.YAMLError, TypeError, ValueError, AttributeError) as err:
+            self.mismatch = 'unreadable session_config: ' + ' '.join(str(err).split())[:200]
         else:
             diffs = [name for name, a, b in (
                 ('method', theirs.method, self.cfg.method),
@@ -112,32 +133,61 @@ class SupervisorNode(common.CcrlNode):
             array.header.stamp = self.get_clock().now().to_msg()
             self.diag_pub.publish(array)
 
+    def refuse(self, text: str) -> None:
+        self.refused += 1
+        self.get_logger().error(text, throttle_duration_sec=1.0)
+
     def on_summary(self, msg: DiagnosticStatus) -> None:
         values = common.kv_dict(msg.values)
         try:
             episode = int(values['episode'])
             steps = int(values['steps'])
-            reached = common.kv_bool(values['reached'])
+            reached = values['reached'].strip().lower()
+            if reached not in ('true', 'false', '1', '0'):
+                raise ValueError(f'reached {values["reached"]!r}')
+            reached_b = reached in ('true', '1')
             helped = int(values['helped'])
-        except (KeyError, ValueError):
-            self.refused += 1
-            self.get_logger().error(f'malformed episode summary refused: {values}')
+            mode = int(values['mode']) if 'mode' in values else None
+            fallback = common.kv_bool(values.get('fallback', 'false'))
+        except (KeyError, ValueError, AttributeError) as err:
+            self.refuse(f'malformed episode summary refused ({err}): {values}')
             return
-        pending = self.core.pending
-        if pending is None or episode != pending.episode or steps < 1 or helped < 0:
-            self.refused += 1
+        max_steps = self.cfg.env.max_steps
+        if not 1 <= steps <= max_steps or not 0 <= helped <= steps \
+                or (fallback and mode != MODE_AUTONOMOUS):
+            self.refuse(f'episode summary refused: episode {episode}, steps {steps} (allowed '
+                        f'1..{max_steps}), helped {helped} (allowed 0..steps), mode {mode}, '
+                        f'fallback {fallback}')
+            return
+        core = self.core
+        if 1 <= episode <= len(core.costs):
+            if core.cost(steps, reached_b) == core.costs[episode - 1] \
+                    and reached_b == core.reached[episode - 1]:
+                self.duplicates += 1  # a learner republishing what it is not sure we have
+                return
+            self.refuse(f'episode summary for episode {episode} refused: it differs from the '
+                        'one recorded')
+            return
+        pending = core.pending
+        if pending is None or episode != pending.episode:
             expected = pending.episode if pending is not None else 'none'
-            self.get_logger().error(f'episode summary for episode {episode} refused '
-                                    f'(expected {expected}, steps {steps}, helped {helped})')
+            self.refuse(f'episode summary for episode {episode} refused (expected {expected})')
             return
-        self.core.record(steps, reached, helped)
+        if fallback and pending.mode != MODE_AUTONOMOUS:
+            # The learner ran this episode alone while no supervisor answered: record it as
+            # it ran, or ML would judge a guided episode that never was.
+            self.fallbacks += 1
+            self.get_logger().warning(f'episode {episode} was learned autonomously (learner '
+                                      f'fallback), not {pending.mode_name}: recorded as run')
+            core.pending = dataclasses.replace(pending, mode=MODE_AUTONOMOUS)
+        core.record(steps, reached_b, helped)
         if episode < self.cfg.episodes:
-            self.publish(self.core.decide())
+            self.publish(core.decide())
         else:
             self.publish(None)
             self.get_logger().info(
-                f'session over: ML={self.core.ml}, rejected_at={self.core.rejected_at}, '
-                f'converged_at={self.core.converged_at}')
+                f'session over: ML={core.ml}, rejected_at={core.rejected_at}, '
+                f'converged_at={core.converged_at}')
 
     def on_self_test(self, _request: Any, response: Any) -> Any:
         core = self.core
@@ -151,7 +201,9 @@ class SupervisorNode(common.CcrlNode):
         status = self.status(core.pending)
         status.values += common.key_values({name: ok for name, ok in checks})
         status.values += common.key_values({'ml_now': core.ml, 'refused_summaries':
-                                            self.refused, 'method': self.cfg.method.method})
+                                            self.refused, 'duplicate_summaries':
+                                            self.duplicates, 'fallback_episodes':
+                                            self.fallbacks, 'method': self.cfg.method.method})
         status.name = 'ccrl supervisor: self test'
         status.level = DiagnosticStatus.OK if passed else DiagnosticStatus.ERROR
         response.id = self.get_fully_qualified_name()

@@ -7,7 +7,8 @@ axis of a command and its sign give the move:
 
     +x forward 0   -x backward 1   +y left 2   -y right 3   +z up 4   -z down 5
 
-A command whose linear part is below ``deadband`` on every axis (the keyboard's stop key)
+Only commands on ``cmd_topic`` count (and, with ``frame_id`` set, only a TwistStamped in that
+frame). A command whose linear part is below ``deadband`` on every axis (the keyboard's stop key)
 answers "no advice" at once. Each request is logged with what the robot sees (its cell, which
 neighbours are free, blocked or a wall, where the goal lies, whether it is in the field of
 view), then waits for a *fresh* command, one received after the request arrived (a
@@ -56,6 +57,9 @@ EXTRAS = {
     'timeout': (30.0, common.number(
         'Seconds a request waits for a fresh command before answering "no advice".',
         0.0, 86400.0, lo_open=True)),
+    'frame_id': ('', common.text(
+        'If set, a TwistStamped must carry this header.frame_id (e.g. base_link); one in '
+        'another frame is ignored with a log line. Empty: any frame.')),
     'deadband': (0.05, common.number(
         'A command with |linear| below this on every axis means "no advice".', 0.0, 1e6)),
     'threads': (4, common.number(
@@ -168,7 +172,18 @@ class TeleopAdvisorNode(common.CcrlNode):
         self.take_command(msg.linear, None)
 
     def on_stamped(self, msg: TwistStamped) -> None:
-        self.take_command(msg.twist.linear, Time.from_msg(msg.header.stamp))
+        frame = self.opts['frame_id']
+        if frame and msg.header.frame_id != frame:
+            self.get_logger().warning(f'TwistStamped in frame {msg.header.frame_id[:40]!r}, '
+                                      f'expected {frame!r}: ignored', throttle_duration_sec=1.0)
+            return
+        try:
+            stamp = Time.from_msg(msg.header.stamp)
+        except ValueError as err:  # a stamp rclpy cannot represent
+            self.get_logger().warning(f'TwistStamped with an unreadable stamp ignored: {err}',
+                                      throttle_duration_sec=1.0)
+            return
+        self.take_command(msg.twist.linear, stamp)
 
     # --- requests --------------------------------------------------------------------------
 
