@@ -17,6 +17,8 @@ COMMANDS = (
     ('demo', 'ccrl_ros.demo', 'the embedded default: a short end-to-end run with results'),
     ('sweep', 'ccrl_ros.engine.sweep', 'run a parameter sweep from a YAML file'),
     ('tables', 'ccrl_ros.analysis.tables', 'tables and plots from a sweep directory'),
+    ('reproduction', 'ccrl_ros.analysis.reproduction',
+     'docs/reproduction.md from a sweep of config/sweeps/reproduction.yaml'),
     ('launch', 'ccrl_ros.launcher', 'start the ROS 2 node system as separate processes'),
     ('analyze', 'ccrl_ros.analysis.bag_report', 'measures, plots and a report from bags'),
     ('audit', 'ccrl_ros.analysis.audit', 'check a recorded run against the algorithm'),
