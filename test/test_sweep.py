@@ -4,9 +4,12 @@ from __future__ import annotations
 import argparse
 import csv
 import importlib.util
+import json
 import math
 import os
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -313,3 +316,236 @@ def test_tables_cli_runs_separately(tiny_run, capsys) -> None:
     assert tables.run_cli(parser.parse_args([tiny_run, '--w1', '2', '--no-plots'])) == 2
     assert 'w1: got 2' in capsys.readouterr().err
     assert tables.run_cli(parser.parse_args([os.path.dirname(tiny_run) + '/none'])) == 2
+
+
+# --- chunks, parts and --resume --------------------------------------------------------------
+
+ENGINE = 'numba' if HAVE_KERNELS else 'reference'
+
+
+class Stop(Exception):
+    """Stands for a crash or Ctrl-C in the middle of a sweep."""
+
+
+def stop_after(monkeypatch, k: int, exc: type[BaseException] = Stop) -> list[int]:
+    """Make the sweep fail when it is about to store its (k+1)-th chunk; the chunks stored."""
+    original = sweep._Parts.write
+    stored: list[int] = []
+
+    def write(self, index, table, res) -> None:
+        if len(stored) >= k:
+            raise exc('stopped')
+        original(self, index, table, res)
+        stored.append(index)
+
+    monkeypatch.setattr(sweep._Parts, 'write', write)
+    return stored
+
+
+def count_computed(monkeypatch) -> list[int]:
+    """Record the start of every chunk computed in this process."""
+    original = sweep.compute_chunk
+    starts: list[int] = []
+
+    def compute(plan, start, stop, *args, **kwargs):
+        starts.append(start)
+        return original(plan, start, stop, *args, **kwargs)
+
+    monkeypatch.setattr(sweep, 'compute_chunk', compute)
+    return starts
+
+
+def assert_same_results(a: str, b: str) -> None:
+    """Two sweep directories hold the same rows (Parquet and CSV bytes) and curves."""
+    ta = pq.read_table(os.path.join(a, 'sessions.parquet'))
+    tb = pq.read_table(os.path.join(b, 'sessions.parquet'))
+    assert ta.schema == tb.schema and ta.num_rows == tb.num_rows
+    assert ta.equals(tb)
+    with open(os.path.join(a, 'sessions.csv'), 'rb') as fa, \
+            open(os.path.join(b, 'sessions.csv'), 'rb') as fb:
+        assert fa.read() == fb.read()
+    ca, cb = np.load(os.path.join(a, 'curves.npz')), np.load(os.path.join(b, 'curves.npz'))
+    assert ca.files == cb.files
+    for name in ca.files:
+        assert np.array_equal(ca[name], cb[name], equal_nan=ca[name].dtype.kind == 'f'), name
+
+
+def two_world_plan() -> sweep.SweepPlan:
+    return small_plan(worlds=['I', 'II'], replications=2, sessions=3, episodes=8)
+
+
+def test_chunks_cover_the_tasks_in_order_and_never_mix_worlds() -> None:
+    plan = two_world_plan()
+    tasks = list(plan.tasks())
+    for size in (1, 4, 7, 10 ** 6):
+        bounds = sweep.plan_chunks(plan, size)
+        assert bounds[0][0] == 0 and bounds[-1][1] == plan.n_sessions
+        assert all(b0[1] == b1[0] for b0, b1 in zip(bounds, bounds[1:]))
+        got = []
+        for a, b in bounds:
+            assert 0 < b - a <= size
+            combo, rep, sess = sweep.chunk_tasks(plan, a, b)
+            assert len({plan.combinations[c].world for c in combo.tolist()}) == 1
+            got += list(zip(combo.tolist(), rep.tolist(), sess.tolist()))
+        assert got == tasks
+    # Cut at world changes only when the world changes, not per combination.
+    assert len(sweep.plan_chunks(plan, 10 ** 6)) == len(
+        [m for m in sweep.METHODS]) * 2
+
+
+def test_compute_chunk_is_a_pure_function_of_plan_and_range(tmp_path) -> None:
+    plan = two_world_plan()
+    a, b = sweep.plan_chunks(plan, 5)[3]
+    one = sweep.compute_chunk(plan, a, b, ENGINE)
+    two = sweep.compute_chunk(two_world_plan(), a, b, ENGINE)
+    for name in ('combo', 'replication', 'session', 'seed', 'counts', 'steps', 'helped',
+                 'reached'):
+        assert np.array_equal(getattr(one, name), getattr(two, name))
+    assert all(np.array_equal(one.measures[k], two.measures[k]) for k in one.measures)
+    assert one.seed.tolist() == [int(plan.seeds()[r, s]) for r, s in
+                                 zip(one.replication.tolist(), one.session.tolist())]
+    # The same rows as in a whole run.
+    out = str(tmp_path / 'o')
+    sweep.run_sweep(plan, out, engine=ENGINE, chunk=5, progress=False, report=False)
+    rows = pq.read_table(os.path.join(out, 'sessions.parquet')).slice(a, b - a).to_pandas()
+    assert rows['seed'].tolist() == one.seed.tolist()
+    assert rows['hs'].tolist() == one.measures['hs'].tolist()
+    assert not os.path.exists(os.path.join(out, 'parts'))
+    # A worker refuses a world whose content differs from the client's.
+    with pytest.raises(ConfigError, match=r'worlds: world .I. on this worker differs'):
+        sweep.compute_chunk(plan, 0, 2, ENGINE, {'I': '0' * 64, 'II': '0' * 64})
+
+
+def test_interrupted_sweep_resumes_without_redoing_finished_chunks(tmp_path,
+                                                                   monkeypatch) -> None:
+    plan = two_world_plan()
+    whole, cut = str(tmp_path / 'whole'), str(tmp_path / 'cut')
+    sweep.run_sweep(plan, whole, engine=ENGINE, chunk=4, progress=False, report=False)
+    n_chunks = len(sweep.plan_chunks(plan, 4))
+    assert n_chunks > 6
+    with monkeypatch.context() as m:
+        stored = stop_after(m, 5)
+        with pytest.raises(Stop):
+            sweep.run_sweep(plan, cut, engine=ENGINE, chunk=4, progress=False, report=False)
+    assert stored == [0, 1, 2, 3, 4]
+    assert not os.path.exists(os.path.join(cut, 'sessions.parquet'))
+    assert not [n for n in os.listdir(cut) if n.endswith('.partial')]
+    parts = os.path.join(cut, 'parts')
+    assert sorted(os.listdir(parts)) == sorted(
+        ['_manifest.json', '_curves'] + [f'chunk-{i:06d}.parquet' for i in range(5)])
+    assert sorted(os.listdir(os.path.join(parts, '_curves'))) == [
+        f'chunk-{i:06d}.npz' for i in range(5)]
+    # The parts directory is a Parquet dataset of the rows so far.
+    peek = pq.read_table(os.path.join(cut, 'parts'))
+    assert peek.num_rows == sum(b - a for a, b in sweep.plan_chunks(plan, 4)[:5])
+    # A repeated command does not silently start over.
+    with pytest.raises(ConfigError, match=r'out: .* holds an interrupted sweep \(5 of '
+                       rf'{n_chunks} chunks finished\); use --resume'):
+        sweep.run_sweep(plan, cut, engine=ENGINE, chunk=4, progress=False, report=False)
+    computed = count_computed(monkeypatch)
+    summary = sweep.run_sweep(plan, cut, engine=ENGINE, progress=False, report=False,
+                              resume=True)
+    assert computed == [a for a, _ in sweep.plan_chunks(plan, 4)[5:]]
+    assert (summary.chunks, summary.chunk_size, summary.chunks_resumed) == (n_chunks, 4, 5)
+    assert_same_results(whole, cut)
+    assert not os.path.exists(os.path.join(cut, 'parts'))
+    with open(os.path.join(cut, 'run.json'), encoding='utf-8') as fh:
+        info = json.load(fh)
+    with open(os.path.join(whole, 'run.json'), encoding='utf-8') as fh:
+        assert info['agent_steps'] == json.load(fh)['agent_steps']
+    assert (info['chunks'], info['chunks_resumed'], info['scheduler']) == (n_chunks, 5, '')
+
+
+def test_resume_redoes_lost_or_damaged_parts(tmp_path, monkeypatch) -> None:
+    plan = two_world_plan()
+    whole, cut = str(tmp_path / 'whole'), str(tmp_path / 'cut')
+    sweep.run_sweep(plan, whole, engine=ENGINE, chunk=4, progress=False, report=False)
+    with monkeypatch.context() as m:
+        stop_after(m, 6)
+        with pytest.raises(Stop):
+            sweep.run_sweep(plan, cut, engine=ENGINE, chunk=4, progress=False, report=False)
+    parts = os.path.join(cut, 'parts')
+    os.remove(os.path.join(parts, '_curves', 'chunk-000001.npz'))     # lost
+    with open(os.path.join(parts, 'chunk-000003.parquet'), 'r+b') as fh:  # torn
+        fh.truncate(40)
+    computed = count_computed(monkeypatch)
+    summary = sweep.run_sweep(plan, cut, engine=ENGINE, progress=False, report=False,
+                              resume=True)
+    bounds = sweep.plan_chunks(plan, 4)
+    assert computed == [bounds[i][0] for i in [1, 3] + list(range(6, len(bounds)))]
+    assert summary.chunks_resumed == 4
+    assert_same_results(whole, cut)
+
+
+def test_resume_refuses_a_different_sweep(tmp_path, monkeypatch) -> None:
+    plan = two_world_plan()
+    out = str(tmp_path / 'o')
+    with monkeypatch.context() as m:
+        stop_after(m, 2)
+        with pytest.raises(Stop):
+            sweep.run_sweep(plan, out, engine=ENGINE, chunk=4, progress=False, report=False)
+    other = small_plan(worlds=['I', 'II'], replications=2, sessions=3, episodes=8, seed=99)
+    with pytest.raises(ConfigError, match=r'resume: the sweep differs from the interrupted'):
+        sweep.run_sweep(other, out, engine=ENGINE, progress=False, report=False, resume=True)
+    with pytest.raises(ConfigError, match=r'resume: the chunk size \(5\) differs from the '
+                       r'interrupted run.s \(4\)'):
+        sweep.run_sweep(plan, out, engine=ENGINE, chunk=5, progress=False, report=False,
+                        resume=True)
+    with pytest.raises(ConfigError, match=r'resume: --resume continues .* give one of them'):
+        sweep.run_sweep(plan, out, engine=ENGINE, progress=False, report=False, resume=True,
+                        force=True)
+    # A changed description is no reason to refuse.
+    relabelled = small_plan(worlds=['I', 'II'], replications=2, sessions=3, episodes=8,
+                            description='same sessions, other words')
+    assert sweep.plan_fingerprint(relabelled) == sweep.plan_fingerprint(plan)
+    # --force starts over; --resume on a finished sweep has nothing to do.
+    computed = count_computed(monkeypatch)
+    sweep.run_sweep(other, out, engine=ENGINE, chunk=4, progress=False, report=False,
+                    force=True)
+    assert len(computed) == len(sweep.plan_chunks(other, 4))
+    with pytest.raises(ConfigError, match=r'resume: .* already holds a finished sweep'):
+        sweep.run_sweep(other, out, engine=ENGINE, progress=False, report=False, resume=True)
+    # --resume without an interrupted sweep simply runs it.
+    fresh = str(tmp_path / 'fresh')
+    assert sweep.run_sweep(plan, fresh, engine=ENGINE, chunk=4, progress=False, report=False,
+                           resume=True).chunks_resumed == 0
+    # An interrupted --force leaves no stale result next to its parts: it can be resumed.
+    with monkeypatch.context() as m:
+        stop_after(m, 1)
+        with pytest.raises(Stop):
+            sweep.run_sweep(plan, fresh, engine=ENGINE, chunk=4, progress=False,
+                            report=False, force=True)
+    assert not os.path.exists(os.path.join(fresh, 'sessions.parquet'))
+    assert sweep.run_sweep(plan, fresh, engine=ENGINE, progress=False, report=False,
+                           resume=True).chunks_resumed == 1
+
+
+def test_cli_ctrl_c_keeps_the_chunks_for_resume(tmp_path, monkeypatch, capsys) -> None:
+    out = str(tmp_path / 'o')
+    config = tmp_path / 's.yaml'
+    config.write_text(yaml.safe_dump(tiny_mapping(replications=1, sessions=2, episodes=8)))
+    args = [str(config), '--out', out, '--engine', ENGINE, '--chunk', '5', '--quiet',
+            '--no-report']
+    with monkeypatch.context() as m:
+        stop_after(m, 2, KeyboardInterrupt)
+        assert sweep.main(args) == 130
+    assert 'interrupted; the finished chunks are kept in' in capsys.readouterr().err
+    assert sweep.main(args) == 2
+    assert 'use --resume to continue it' in capsys.readouterr().err
+    assert sweep.main(args + ['--resume']) == 0
+    assert '2 of 9 chunks resumed' in capsys.readouterr().out
+    assert pq.read_table(os.path.join(out, 'sessions.parquet')).num_rows == 42
+
+
+def test_local_path_does_not_import_dask(tmp_path) -> None:
+    code = ('import sys\n'
+            'from ccrl_ros.engine import sweep\n'
+            'plan = sweep.parse_sweep({"methods": ["ccrl"], "replications": 1, "sessions": 2,'
+            ' "episodes": 5})\n'
+            f'sweep.run_sweep(plan, {str(tmp_path / "o")!r}, engine="reference", '
+            'progress=False, report=False)\n'
+            'assert not {"dask", "distributed"} & set(sys.modules), "dask imported"\n')
+    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(sweep.__file__))))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (repo, os.environ.get('PYTHONPATH')) if p))
+    subprocess.run([sys.executable, '-c', code], check=True, env=env, timeout=120)

@@ -21,6 +21,34 @@ ccrl_ros.engine.sweep CONFIG.yaml --out DIR``) runs every session of the grid th
 and then, unless ``--no-report``, the Tables I/II analogues (``DIR/tables.md``, see
 :mod:`ccrl_ros.analysis.tables`) and the figures (:mod:`ccrl_ros.analysis.plots`).
 
+Chunks, streaming and resuming:
+
+* The sessions are cut into chunks (:func:`plan_chunks`): ranges of the task order of at most
+  ``--chunk`` sessions. A chunk's rows are a pure function of the plan and its range
+  (:func:`compute_chunk`), so this process, a Dask worker and a resumed run all give the same
+  rows, and the result files do not depend on where or in which order chunks ran.
+* Every finished chunk is written at once to ``DIR/parts/chunk-NNNNNN.parquet`` (its rows;
+  ``DIR/parts`` reads as a Parquet dataset while the sweep runs) and
+  ``DIR/parts/_curves/chunk-NNNNNN.npz`` (its learning-curve sums), each under a temporary
+  name and renamed; ``DIR/parts/_manifest.json`` names the sweep (a fingerprint of the
+  resolved sweep and of the worlds' content), the chunk size and the engine. The rows are
+  also appended, in task order, to the final sessions files as soon as every earlier chunk
+  is in (a chunk that arrives early waits on disk, not in memory); sessions.parquet gets row
+  groups of about 131 k rows (its analysis columns read in well under a second at the
+  paper's 4.5 M sessions). After the last chunk the files are renamed into place and
+  ``DIR/parts`` is removed.
+* ``--resume`` continues an interrupted sweep in DIR: the chunks whose part files are intact
+  are read back, not run; the others run. The sweep, chunk size and engine must be those of
+  the manifest (a resume without ``--chunk`` takes the manifest's). Without ``--resume`` or
+  ``--force`` an interrupted sweep in DIR is refused, so an hour of chunks is never lost to a
+  repeated command.
+* ``--scheduler tcp://HOST:8786`` runs the chunks on a Dask distributed cluster (the package
+  ``distributed`` is imported only then): the plan is sent once, at most two chunks per worker
+  thread are in flight, and results are written here as they arrive. Every worker needs the
+  same ccrl_ros (and world files) as this machine: a worker checks the content of each world
+  it runs against the client's. Each worker compiles (or loads from numba's cache) the kernels
+  once. A resume may use either path, whichever the interrupted run used.
+
 Sweep file keys (every grid key takes one value or a list of values):
 
     methods       autonomous, ccrl, ia, combined (required)
@@ -61,13 +89,15 @@ Choices (collected into docs/choices.md):
   the numba engine (large batches keep both cores busy) and 32 with the reference engine (so
   the progress bar moves).
 * Result files are written under temporary names and renamed at the end, so a sweep that was
-  interrupted never leaves a ``sessions.parquet`` that looks complete. An existing result is
-  not overwritten without ``--force``: a paper-size sweep takes an hour.
+  interrupted never leaves a ``sessions.parquet`` that looks complete (its finished chunks stay
+  in ``DIR/parts`` for ``--resume``). An existing result is not overwritten without
+  ``--force``: a paper-size sweep takes an hour.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import importlib.util
 import json
 import math
@@ -75,6 +105,7 @@ import os
 import shutil
 import sys
 import time
+import uuid
 from dataclasses import dataclass
 from typing import Any, Iterator, Mapping, Sequence
 
@@ -441,7 +472,135 @@ def session_measures(res: BatchResult) -> dict[str, np.ndarray]:
     }
 
 
+# --- chunks ----------------------------------------------------------------------------------
+
+def plan_chunks(plan: SweepPlan, size: int) -> list[tuple[int, int]]:
+    """The chunks of ``plan``: [start, stop) ranges of its task order (:meth:`SweepPlan.tasks`)
+    of at most ``size`` sessions that never mix worlds (a batch shares one world size). Chunk
+    ``i`` of a plan and size is always the same sessions, wherever and whenever it runs."""
+    if size < 1:
+        raise ValueError(f'chunk size: got {size}, allowed an integer in [1, inf)')
+    per_combo = plan.replications * plan.sessions
+    combos = plan.combinations
+    out: list[tuple[int, int]] = []
+    c = 0
+    while c < len(combos):
+        e = c + 1
+        while e < len(combos) and combos[e].world == combos[c].world:
+            e += 1
+        stop = e * per_combo
+        out.extend((a, min(a + size, stop)) for a in range(c * per_combo, stop, size))
+        c = e
+    return out
+
+
+def chunk_tasks(plan: SweepPlan, start: int, stop: int
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """int64 (combination, replication, session) of the tasks start..stop-1, in output order."""
+    task = np.arange(start, stop, dtype=np.int64)
+    combo, rest = np.divmod(task, plan.replications * plan.sessions)
+    rep, sess = np.divmod(rest, plan.sessions)
+    return combo, rep, sess
+
+
+_WORLD_DIGESTS: dict[str, str] = {}
+
+
+def world_digest(world: str) -> str:
+    """sha256 of a world's content (not of its file name), computed once per process."""
+    if world not in _WORLD_DIGESTS:
+        text = json.dumps(load_world(world).to_mapping(), sort_keys=True)
+        _WORLD_DIGESTS[world] = hashlib.sha256(text.encode()).hexdigest()
+    return _WORLD_DIGESTS[world]
+
+
+def plan_fingerprint(plan: SweepPlan) -> str:
+    """What a chunk's rows depend on: the resolved sweep (without its description) and the
+    content of its worlds. A resumed sweep must have the same fingerprint."""
+    sweep_doc = {k: v for k, v in plan.mapping.items() if k != 'description'}
+    worlds = sorted({c.world for c in plan.combinations})
+    doc = {'format': PARTS_FORMAT, 'sweep': sweep_doc,
+           'worlds': {w: world_digest(w) for w in worlds}}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+
+@dataclass
+class ChunkResult:
+    """The rows and the learning-curve sums of one chunk (what a worker sends back)."""
+
+    start: int
+    stop: int
+    combo: np.ndarray
+    """int64 [n]: combination index of each session."""
+    replication: np.ndarray
+    session: np.ndarray
+    seed: np.ndarray
+    """int64 [n]: the session seeds."""
+    measures: dict[str, np.ndarray]
+    """The measure columns (:func:`session_measures`)."""
+    first_combo: int
+    """The combinations of the chunk are first_combo .. first_combo + k - 1."""
+    counts: np.ndarray
+    """int64 [k]: sessions of each of those combinations in the chunk."""
+    steps: np.ndarray
+    """int64 [k, E]: per combination, the sum over its sessions of the steps per episode."""
+    helped: np.ndarray
+    """int64 [k, E]: the same for the helped steps."""
+    reached: np.ndarray
+    """int64 [k, E]: the same for the episodes that reached the goal."""
+    agent_steps: int
+
+
+def compute_chunk(plan: SweepPlan, start: int, stop: int, engine: str = 'numba',
+                  world_digests: Mapping[str, str] | None = None) -> ChunkResult:
+    """Run the sessions start..stop-1 of ``plan``: a pure function of its arguments, run in
+    this process by the local path and on the workers by the Dask path. ``world_digests``
+    (the client's :func:`world_digest` values) makes a worker refuse to run a chunk on a
+    world that differs from the client's."""
+    combo, rep, sess = chunk_tasks(plan, start, stop)
+    if world_digests is not None:
+        for c in np.unique(combo).tolist():
+            world = plan.combinations[c].world
+            if world_digest(world) != world_digests[world]:
+                raise ConfigError('worlds', f'world {world!r} on this worker differs from '
+                                  'the client\'s: install the same ccrl_ros and world files '
+                                  'on every machine')
+    flat = rep * plan.sessions + sess
+    uniq, inverse = np.unique(flat, return_inverse=True)
+    uniq_seeds = [rng.session_seed(plan.seed, int(u) // plan.sessions, int(u) % plan.sessions)
+                  for u in uniq.tolist()]
+    seeds = np.array(uniq_seeds, dtype=np.int64)[inverse]
+    # One validated config per combination; its sessions differ only in the seed.
+    per_combo = {c: plan.combinations[c].session_config(plan.base, 0)
+                 for c in np.unique(combo).tolist()}
+    configs = [dataclasses.replace(per_combo[c], seed=s)
+               for c, s in zip(combo.tolist(), seeds.tolist())]
+    res = run_batch(configs, engine=engine)
+    # Tasks are in combination-major order, so the chunk's combinations are contiguous and
+    # each one's sessions form one run: sum them with reduceat (integers: exact).
+    first = int(combo[0])
+    offsets = np.flatnonzero(np.r_[True, combo[1:] != combo[:-1]])
+    counts = np.diff(np.r_[offsets, len(combo)]).astype(np.int64)
+
+    def sums(values: np.ndarray) -> np.ndarray:
+        return np.add.reduceat(values.astype(np.int64), offsets, axis=0)
+
+    return ChunkResult(start=start, stop=stop, combo=combo, replication=rep, session=sess,
+                       seed=seeds, measures=session_measures(res), first_combo=first,
+                       counts=counts, steps=sums(res.steps), helped=sums(res.helped),
+                       reached=sums(res.reached),
+                       agent_steps=int(res.steps.sum(dtype=np.int64)))
+
+
 # --- writing ---------------------------------------------------------------------------------
+
+PARTS_DIR = 'parts'
+PARTS_FORMAT = 1
+"""Version of the DIR/parts layout; a resume refuses parts of another format."""
+ROW_GROUP_ROWS = 1 << 17
+"""Rows per row group of sessions.parquet (small chunks are coalesced: fewer, larger row
+groups read faster)."""
+
 
 def _schema():
     import pyarrow as pa
@@ -454,7 +613,8 @@ def _schema():
 
 
 class _ResultWriter:
-    """Streams session rows to Parquet and CSV under temporary names; renamed on close."""
+    """Streams session rows, in order, to Parquet and CSV under temporary names; renamed on
+    close(commit=True), removed on close(commit=False)."""
 
     def __init__(self, out_dir: str, plan: SweepPlan) -> None:
         import pyarrow.csv as pacsv
@@ -472,31 +632,45 @@ class _ResultWriter:
         self.csv_file.write((','.join(SESSION_COLUMNS) + '\n').encode())
         self.csv = pacsv.CSVWriter(self.csv_file, self.schema, write_options=pacsv.WriteOptions(
             include_header=False, quoting_style='needed' if needs_quotes else 'none'))
-        combos = plan.combinations
-        self.combo_cols = {
-            'method': np.array([c.method for c in combos], dtype=object),
-            'world': np.array([c.world for c in combos], dtype=object),
-            'view': np.array([c.view for c in combos], dtype=object),
-        }
-        for name in ('tau', 'lam', 'omega', 'psi', 'beta'):
-            self.combo_cols[name] = np.array([getattr(c, name) for c in combos], dtype=object)
+        self.pending: list[Any] = []
+        self.pending_rows = 0
+        # The combination columns once per combination (None: null), taken per row.
+        import pyarrow as pa
+        self.combo_cols = {name: pa.array([getattr(c, name) for c in plan.combinations],
+                                          type=self.schema.field(name).type)
+                           for name in COMBO_COLUMNS}
 
-    def write(self, combo: np.ndarray, rep: np.ndarray, sess: np.ndarray, seeds: np.ndarray,
-              measures: Mapping[str, np.ndarray]) -> None:
+    def table(self, res: ChunkResult):
+        """The rows of a chunk as an Arrow table of :data:`SESSION_COLUMNS`."""
         import pyarrow as pa
         columns: dict[str, Any] = {}
+        index = pa.array(res.combo, type=pa.int64())
         for name in COMBO_COLUMNS:
-            columns[name] = pa.array(self.combo_cols[name][combo].tolist(),
-                                     type=self.schema.field(name).type)
-        columns['replication'] = rep.astype(np.int32)
-        columns['session'] = sess.astype(np.int32)
-        columns['seed'] = seeds.astype(np.int64)
-        columns.update(measures)
-        table = pa.table(columns, schema=self.schema)
-        self.parquet.write_table(table)
+            columns[name] = self.combo_cols[name].take(index)
+        columns['replication'] = res.replication.astype(np.int32)
+        columns['session'] = res.session.astype(np.int32)
+        columns['seed'] = res.seed.astype(np.int64)
+        columns.update(res.measures)
+        return pa.table(columns, schema=self.schema)
+
+    def write(self, table) -> None:
+        """Append the next rows (CSV at once, Parquet in row groups of ROW_GROUP_ROWS)."""
         self.csv.write_table(table)
+        self.pending.append(table)
+        self.pending_rows += table.num_rows
+        if self.pending_rows >= ROW_GROUP_ROWS:
+            self._flush()
+
+    def _flush(self) -> None:
+        import pyarrow as pa
+        if self.pending:
+            self.parquet.write_table(pa.concat_tables(self.pending),
+                                     row_group_size=max(self.pending_rows, 1))
+        self.pending, self.pending_rows = [], 0
 
     def close(self, commit: bool) -> None:
+        if commit:
+            self._flush()
         self.parquet.close()
         self.csv.close()
         self.csv_file.close()
@@ -505,6 +679,120 @@ class _ResultWriter:
                 os.replace(tmp, self.paths[ext])
             elif os.path.exists(tmp):
                 os.remove(tmp)
+
+
+class _Parts:
+    """DIR/parts: every finished chunk as ``chunk-NNNNNN.parquet`` (its rows) and
+    ``_curves/chunk-NNNNNN.npz`` (its curve sums), both written under a temporary name and
+    renamed, the Parquet file last: a chunk is finished when both exist and read back.
+    ``_manifest.json`` says which sweep, chunk size and engine the parts belong to. Names
+    starting with ``_`` or ``.`` are skipped by pyarrow, so DIR/parts is a Parquet dataset."""
+
+    def __init__(self, out_dir: str) -> None:
+        self.dir = os.path.join(out_dir, PARTS_DIR)
+        self.curves_dir = os.path.join(self.dir, '_curves')
+        self.manifest_path = os.path.join(self.dir, '_manifest.json')
+
+    def path(self, index: int, ext: str) -> str:
+        folder = self.curves_dir if ext == 'npz' else self.dir
+        return os.path.join(folder, f'chunk-{index:06d}.{ext}')
+
+    def read_manifest(self) -> dict[str, Any] | None:
+        try:
+            with open(self.manifest_path, encoding='utf-8') as fh:
+                data = json.load(fh)
+        except (OSError, ValueError):
+            return None
+        return data if isinstance(data, dict) else None
+
+    def start(self, manifest: Mapping[str, Any]) -> None:
+        """A fresh, empty parts directory with ``manifest``."""
+        if os.path.isdir(self.dir):
+            shutil.rmtree(self.dir)
+        os.makedirs(self.curves_dir)
+        tmp = self.manifest_path + '.partial'
+        with open(tmp, 'w', encoding='utf-8') as fh:
+            json.dump(manifest, fh, indent=2)
+            fh.write('\n')
+        os.replace(tmp, self.manifest_path)
+
+    def finished(self, bounds: Sequence[tuple[int, int]]) -> set[int]:
+        """The chunks whose two files exist and are intact (the others are recomputed)."""
+        import pyarrow.parquet as pq
+        if not os.path.isdir(self.curves_dir):
+            return set()
+        tables, curves = set(os.listdir(self.dir)), set(os.listdir(self.curves_dir))
+        done: set[int] = set()
+        for i, (a, b) in enumerate(bounds):
+            name = f'chunk-{i:06d}'
+            if name + '.parquet' not in tables or name + '.npz' not in curves:
+                continue
+            try:
+                rows = pq.read_metadata(self.path(i, 'parquet')).num_rows
+                with np.load(self.path(i, 'npz')) as npz:
+                    span = (int(npz['start']), int(npz['stop']))
+            except Exception:  # noqa: BLE001 (any unreadable part is simply redone)
+                continue
+            if rows == b - a and span == (a, b):
+                done.add(i)
+        return done
+
+    def write(self, index: int, table, res: ChunkResult) -> None:
+        import pyarrow.parquet as pq
+        npz, parquet = self.path(index, 'npz'), self.path(index, 'parquet')
+        # Hidden temporary names: never taken for a part, nor read as one by pyarrow.
+        tmp_npz, tmp_parquet = (os.path.join(os.path.dirname(p), '.' + os.path.basename(p)
+                                             + '.partial') for p in (npz, parquet))
+        with open(tmp_npz, 'wb') as fh:
+            np.savez(fh, start=res.start, stop=res.stop, first_combo=res.first_combo,
+                     counts=res.counts, steps=res.steps, helped=res.helped,
+                     reached=res.reached, agent_steps=res.agent_steps)
+        os.replace(tmp_npz, npz)
+        pq.write_table(table, tmp_parquet, compression='zstd')
+        os.replace(tmp_parquet, parquet)
+
+    def read_rows(self, index: int, schema):
+        import pyarrow.parquet as pq
+        return pq.read_table(self.path(index, 'parquet'), schema=schema)
+
+    def read_curves(self, index: int) -> dict[str, Any]:
+        with np.load(self.path(index, 'npz')) as npz:
+            return {name: npz[name] for name in npz.files}
+
+    def remove(self) -> None:
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+class _Assembler:
+    """Collects finished chunks in any order: adds their curve sums at once and appends their
+    rows to the result files as soon as every earlier chunk is there (rows stay in task order;
+    a chunk that arrives early waits in DIR/parts, not in memory)."""
+
+    def __init__(self, plan: SweepPlan, writer: _ResultWriter, parts: _Parts) -> None:
+        self.writer, self.parts = writer, parts
+        shape = (len(plan.combinations), plan.episodes)
+        self.sums = {k: np.zeros(shape, dtype=np.int64) for k in ('steps', 'helped', 'reached')}
+        self.counts = np.zeros(shape[0], dtype=np.int64)
+        self.agent_steps = 0
+        self.ready: set[int] = set()
+        self.next = 0
+
+    def add(self, index: int, curves: Mapping[str, Any], table=None) -> None:
+        first = int(curves['first_combo'])
+        k = len(curves['counts'])
+        for name, total in self.sums.items():
+            total[first:first + k] += curves[name]
+        self.counts[first:first + k] += curves['counts']
+        self.agent_steps += int(curves['agent_steps'])
+        self.ready.add(index)
+        while self.next in self.ready:
+            if index == self.next and table is not None:
+                rows = table
+            else:
+                rows = self.parts.read_rows(self.next, self.writer.schema)
+            self.writer.write(rows)
+            self.ready.discard(self.next)
+            self.next += 1
 
 
 def _write_curves(path: str, plan: SweepPlan, sums: Mapping[str, np.ndarray],
@@ -540,78 +828,134 @@ class SweepSummary:
     agent_steps: int
     run_seconds: float
     report_seconds: float = 0.0
+    chunks: int = 0
+    chunk_size: int = 0
+    chunks_resumed: int = 0
+    """Chunks found finished in DIR/parts and not run again (--resume)."""
+    computed_steps: int = 0
+    """Agent steps computed by this run (agent_steps less those of the resumed chunks)."""
+    scheduler: str = ''
+    """The Dask scheduler's address; empty for the local path."""
 
     @property
     def steps_per_second(self) -> float:
-        return self.agent_steps / self.run_seconds if self.run_seconds > 0 else math.nan
+        return self.computed_steps / self.run_seconds if self.run_seconds > 0 else math.nan
 
 
-def _chunks(plan: SweepPlan, size: int) -> Iterator[np.ndarray]:
-    """Task index arrays [n, 3] (combination, replication, session), never mixing worlds."""
-    buf: list[tuple[int, int, int]] = []
-    world = None
-    for task in plan.tasks():
-        w = plan.combinations[task[0]].world
-        if buf and (len(buf) >= size or w != world):
-            yield np.array(buf, dtype=np.int64)
-            buf = []
-        world = w
-        buf.append(task)
-    if buf:
-        yield np.array(buf, dtype=np.int64)
-
-
-def run_sweep(plan: SweepPlan, out_dir: str, engine: str = 'numba', chunk: int | None = None,
-              progress: bool = True, report: bool = True, force: bool = False) -> SweepSummary:
-    """Run every session of ``plan`` and write the result files (module docstring)."""
-    check_engine(engine)
-    if chunk is not None and chunk < 1:
-        raise ConfigError('chunk', f'got {chunk!r}, allowed an integer in [1, inf)')
-    size = chunk or (4096 if engine == 'numba' else 32)
+def _prepare_parts(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None,
+                   resume: bool, force: bool) -> tuple[_Parts, int]:
+    """Check the output directory and open the parts store; it and the chunk size."""
+    if resume and force:
+        raise ConfigError('resume', '--resume continues an interrupted sweep, --force starts '
+                          'it over: give one of them')
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise ConfigError('out', f'{out_dir} exists and is not a directory')
     os.makedirs(out_dir, exist_ok=True)
+    parts = _Parts(out_dir)
     if not force and os.path.exists(os.path.join(out_dir, 'sessions.parquet')):
+        if resume:
+            raise ConfigError('resume', f'{out_dir} already holds a finished sweep '
+                              '(sessions.parquet), nothing to resume; use --force to run it '
+                              'again')
         raise ConfigError('out', f'{out_dir} already holds sessions.parquet; use --force to '
                           'overwrite it')
+    if force:
+        # Starting over: an interrupted forced run must not leave the old result looking
+        # complete next to the new run's parts.
+        for name in ('sessions.parquet', 'sessions.csv', 'curves.npz'):
+            path = os.path.join(out_dir, name)
+            if os.path.exists(path):
+                os.remove(path)
+    old = None if force else parts.read_manifest()
+    if old is not None and not resume:
+        done = len([n for n in os.listdir(parts.dir) if n.endswith('.parquet')])
+        if done:
+            raise ConfigError('out', f'{out_dir} holds an interrupted sweep ({done} of '
+                              f'{old.get("chunks", "?")} chunks finished); use --resume to '
+                              'continue it or --force to start over')
+        old = None  # stopped before its first chunk: nothing to keep
+    size = chunk or (old or {}).get('chunk') or (4096 if engine == 'numba' else 32)
+    manifest = {'format': PARTS_FORMAT, 'fingerprint': plan_fingerprint(plan), 'chunk': size,
+                'chunks': len(plan_chunks(plan, size)), 'sessions': plan.n_sessions,
+                'engine': engine}
+    if old is not None:
+        for key, what in (('format', 'the parts format'), ('fingerprint', 'the sweep'),
+                          ('chunk', 'the chunk size'), ('engine', 'the engine')):
+            if old.get(key) != manifest[key]:
+                mine = f' ({manifest[key]})' if key in ('chunk', 'engine') else ''
+                theirs = f' ({old.get(key)})' if key in ('chunk', 'engine') else ''
+                raise ConfigError('resume', f'{what}{mine} differs from the interrupted '
+                                  f'run\'s{theirs} in {parts.dir}; use --force to start over')
+    else:
+        parts.start(manifest)
+    return parts, size
+
+
+def run_sweep(plan: SweepPlan, out_dir: str, engine: str = 'numba', chunk: int | None = None,
+              progress: bool = True, report: bool = True, force: bool = False,
+              scheduler: str | None = None, resume: bool = False) -> SweepSummary:
+    """Run every session of ``plan`` and write the result files (module docstring).
+
+    ``scheduler`` (a Dask scheduler address such as ``tcp://host:8786``) runs the chunks on
+    that cluster instead of in this process; ``resume`` continues the interrupted sweep in
+    ``out_dir``, running only the chunks it had not finished.
+    """
+    check_engine(engine)
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int)
+                              or chunk < 1):
+        raise ConfigError('chunk', f'got {chunk!r}, allowed an integer in [1, inf)')
+    parts, size = _prepare_parts(plan, out_dir, engine, chunk, resume, force)
+    bounds = plan_chunks(plan, size)
+    done = parts.finished(bounds)
     from tqdm import tqdm
 
-    seeds = plan.seeds()
-    n_combos, n_ep = len(plan.combinations), plan.episodes
-    sums = {k: np.zeros((n_combos, n_ep), dtype=np.float64)
-            for k in ('steps', 'helped', 'reached')}
-    counts = np.zeros(n_combos, dtype=np.int64)
-    agent_steps = 0
     writer = _ResultWriter(out_dir, plan)
+    assembler = _Assembler(plan, writer, parts)
     ok = False
     start = time.perf_counter()
     bar = tqdm(total=plan.n_sessions, unit='session', disable=not progress, file=sys.stderr,
                dynamic_ncols=True, desc='sweep')
+    computed = [0]
+
+    def deliver(index: int, res: ChunkResult) -> None:
+        """A chunk has been computed (here or on a worker): store it, then assemble it."""
+        table = writer.table(res)
+        parts.write(index, table, res)
+        curves = {'first_combo': res.first_combo, 'counts': res.counts, 'steps': res.steps,
+                  'helped': res.helped, 'reached': res.reached,
+                  'agent_steps': res.agent_steps}
+        assembler.add(index, curves, table)
+        computed[0] += res.agent_steps
+        bar.update(res.stop - res.start)
+        elapsed = time.perf_counter() - start
+        bar.set_postfix_str(f'{computed[0] / max(elapsed, 1e-9) / 1e6:.2f} M steps/s')
+
     try:
-        for tasks in _chunks(plan, size):
-            combo, rep, sess = tasks[:, 0], tasks[:, 1], tasks[:, 2]
-            chunk_seeds = seeds[rep, sess]
-            configs = [plan.combinations[c].session_config(plan.base, int(s))
-                       for c, s in zip(combo.tolist(), chunk_seeds.tolist())]
-            res = run_batch(configs, engine=engine)
-            writer.write(combo, rep, sess, chunk_seeds, session_measures(res))
-            np.add.at(sums['steps'], combo, res.steps)
-            np.add.at(sums['helped'], combo, res.helped)
-            np.add.at(sums['reached'], combo, res.reached)
-            np.add.at(counts, combo, 1)
-            agent_steps += int(res.steps.sum(dtype=np.int64))
-            bar.update(len(tasks))
-            elapsed = time.perf_counter() - start
-            bar.set_postfix_str(f'{agent_steps / max(elapsed, 1e-9) / 1e6:.2f} M steps/s')
+        for i in sorted(done):
+            assembler.add(i, parts.read_curves(i))
+            bar.update(bounds[i][1] - bounds[i][0])
+        todo = [i for i in range(len(bounds)) if i not in done]
+        if scheduler:
+            _run_on_dask(scheduler, plan, bounds, todo, engine, deliver)
+        else:
+            for i in todo:
+                deliver(i, compute_chunk(plan, bounds[i][0], bounds[i][1], engine))
+        if assembler.next != len(bounds):
+            raise RuntimeError(f'sweep: {assembler.next} of {len(bounds)} chunks assembled')
         ok = True
     finally:
         bar.close()
-        writer.close(commit=ok)
+        if not ok:
+            writer.close(commit=False)
     run_seconds = time.perf_counter() - start
-    _write_curves(os.path.join(out_dir, 'curves.npz'), plan, sums, counts)
-    summary = SweepSummary(out_dir=out_dir, engine=engine, combinations=n_combos,
-                           sessions=plan.n_sessions, agent_steps=agent_steps,
-                           run_seconds=run_seconds)
+    _write_curves(os.path.join(out_dir, 'curves.npz'), plan, assembler.sums, assembler.counts)
+    writer.close(commit=True)
+    parts.remove()
+    summary = SweepSummary(out_dir=out_dir, engine=engine, combinations=len(plan.combinations),
+                           sessions=plan.n_sessions, agent_steps=assembler.agent_steps,
+                           run_seconds=run_seconds, chunks=len(bounds), chunk_size=size,
+                           chunks_resumed=len(done), computed_steps=computed[0],
+                           scheduler=scheduler or '')
     _write_run_json(plan, summary)
     if plan.source and os.path.isfile(plan.source):
         try:
@@ -627,6 +971,73 @@ def run_sweep(plan: SweepPlan, out_dir: str, engine: str = 'numba', chunk: int |
     return summary
 
 
+CONNECT_TIMEOUT = 30.0
+"""Seconds to wait for the Dask scheduler."""
+WORKER_WAIT = 600.0
+"""Seconds to wait for the first worker of a cluster that has none yet."""
+
+
+def _run_on_dask(scheduler: str, plan: SweepPlan, bounds: Sequence[tuple[int, int]],
+                 todo: Sequence[int], engine: str, deliver) -> None:
+    """Run the chunks ``todo`` on a Dask cluster, handing each result to ``deliver`` as it
+    arrives. At most two chunks per worker thread are in flight (results do not pile up on
+    the workers); the plan is sent to the cluster once. Closing the client on an error or
+    Ctrl-C cancels the chunks still running."""
+    try:
+        import distributed
+    except ImportError:
+        raise ConfigError('scheduler', 'the Dask path needs the distributed package: pip '
+                          'install distributed') from None
+    try:
+        client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False)
+    except (OSError, TimeoutError, ValueError, TypeError) as err:
+        reason = str(err).split('\n')[0] or type(err).__name__
+        raise ConfigError('scheduler', f'cannot connect to {scheduler!r}: {reason}') from None
+    try:
+        digests = {w: world_digest(w) for w in sorted({c.world for c in plan.combinations})}
+        if not client.nthreads():
+            print(f'ccrl sweep: waiting for a worker to join {scheduler}', file=sys.stderr)
+            try:
+                client.wait_for_workers(1, timeout=WORKER_WAIT)
+            except TimeoutError:
+                raise ConfigError('scheduler', f'no worker joined {scheduler} within '
+                                  f'{WORKER_WAIT:g} s') from None
+        # On every worker (a copy survives a worker that leaves); later ones fetch a copy.
+        plan_future = client.scatter(plan, hash=False, broadcast=True)
+        token = uuid.uuid4().hex[:12]
+        queue = iter(todo)
+        running = distributed.as_completed(loop=client.loop)
+        index: dict[str, int] = {}
+
+        def window() -> int:
+            return max(4, 2 * sum(client.nthreads().values()))
+
+        def fill() -> None:
+            limit = window()
+            while len(index) < limit:
+                i = next(queue, None)
+                if i is None:
+                    return
+                future = client.submit(compute_chunk, plan_future, bounds[i][0], bounds[i][1],
+                                       engine, digests, key=f'ccrl-chunk-{i}-{token}')
+                index[future.key] = i
+                running.add(future)
+
+        fill()
+        for future in running:
+            i = index.pop(future.key)
+            try:
+                res = future.result()
+            except ModuleNotFoundError as err:
+                raise ConfigError('scheduler', f'a worker cannot import {err.name}: install '
+                                  'ccrl_ros on every worker') from None
+            future.release()
+            deliver(i, res)
+            fill()
+    finally:
+        client.close()
+
+
 def _write_run_json(plan: SweepPlan, summary: SweepSummary) -> None:
     info = {
         'sweep': plan.mapping, 'source': plan.source, 'engine': summary.engine,
@@ -634,6 +1045,8 @@ def _write_run_json(plan: SweepPlan, summary: SweepSummary) -> None:
         'agent_steps': summary.agent_steps, 'run_seconds': round(summary.run_seconds, 3),
         'steps_per_second': round(summary.steps_per_second),
         'report_seconds': round(summary.report_seconds, 3),
+        'chunks': summary.chunks, 'chunk_size': summary.chunk_size,
+        'chunks_resumed': summary.chunks_resumed, 'scheduler': summary.scheduler,
     }
     with open(os.path.join(summary.out_dir, 'run.json'), 'w', encoding='utf-8') as fh:
         json.dump(info, fh, indent=2)
@@ -653,8 +1066,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='numba (compiled, default) or reference (the readable core loop, '
                         'slow)')
     parser.add_argument('--chunk', type=int, default=None, metavar='N',
-                        help='sessions per batch (default 4096 numba, 32 reference)')
-    parser.add_argument('--force', action='store_true', help='overwrite an existing result')
+                        help='sessions per batch (default 4096 numba, 32 reference; a resumed '
+                        'sweep keeps its own)')
+    parser.add_argument('--scheduler', metavar='ADDRESS', default=None,
+                        help='run the chunks on a Dask distributed cluster, e.g. '
+                        'tcp://HOST:8786 (default: in this process)')
+    parser.add_argument('--resume', action='store_true',
+                        help='continue the interrupted sweep in --out, skipping its finished '
+                        'chunks')
+    parser.add_argument('--force', action='store_true',
+                        help='overwrite an existing result or interrupted sweep')
     parser.add_argument('--no-report', action='store_true',
                         help='skip tables.md and the plots at the end')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
@@ -676,14 +1097,21 @@ def run_cli(args: argparse.Namespace) -> int:
             raise ConfigError('out', 'missing: give --out DIR for the results')
         summary = run_sweep(plan, args.out, engine=args.engine, chunk=args.chunk,
                             progress=not args.quiet, report=not args.no_report,
-                            force=args.force)
+                            force=args.force, scheduler=args.scheduler, resume=args.resume)
     except CcrlError as err:
         print(f'ccrl sweep: error: {err}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f'ccrl sweep: interrupted; the finished chunks are kept in {args.out}/'
+              f'{PARTS_DIR}: continue with --resume', file=sys.stderr)
+        return 130
+    resumed = (f', {summary.chunks_resumed} of {summary.chunks} chunks resumed'
+               if summary.chunks_resumed else '')
+    where = f' on {summary.scheduler}' if summary.scheduler else ''
     print(f'{summary.sessions} sessions ({summary.combinations} combinations), '
           f'{summary.agent_steps / 1e6:.1f} M agent steps in {summary.run_seconds:.1f} s '
-          f'({summary.steps_per_second / 1e6:.2f} M steps/s, engine {summary.engine}); '
-          f'report {summary.report_seconds:.1f} s; results in {summary.out_dir}')
+          f'({summary.steps_per_second / 1e6:.2f} M steps/s, engine {summary.engine}{where}'
+          f'{resumed}); report {summary.report_seconds:.1f} s; results in {summary.out_dir}')
     return 0
 
 
