@@ -48,7 +48,8 @@ setup(
     ],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
-        'test': ['pytest', 'hypothesis', 'flake8'],
+        'dask': ['distributed>=2024.1'],
+        'test': ['pytest', 'hypothesis', 'flake8', 'distributed>=2024.1'],
     },
     zip_safe=False,
     maintainer='ccrl_ros developers',
