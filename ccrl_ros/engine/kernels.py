@@ -67,7 +67,7 @@ ASK_ALWAYS = 1
 ASK_UNSURE = 2
 """IA, or combined in a guided episode: when the Q row is narrower than Psi (eq. 5)."""
 
-DEFAULT_LANES = 4
+DEFAULT_LANES = 2
 """Sessions interleaved per thread (see _run_chunk)."""
 
 # exp(x) rounds to exactly 0.0 for x < ln(2**-1075) = -745.1332... (the test suite checks the
