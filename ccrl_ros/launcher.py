@@ -62,7 +62,9 @@ SYSTEM_KEYS = {'session', 'seeds', 'advisor', 'record', 'out_dir', 'namespace', 
 RECORDED_TOPICS = ('action', 'observation', 'mode', 'episode_summary', 'session_config',
                    'world', 'world_markers', 'robot_marker', '/diagnostics')
 ADVICE_EVENTS = '_service_event'
-STOP_ORDER = ('learner', 'supervisor', 'advisor', 'teleop_advisor', 'simulator', 'recorder')
+STOP_ORDER = (('learner',), ('supervisor', 'advisor', 'teleop_advisor', 'simulator'),
+              ('recorder',))
+"""Stopped wave by wave: the learners first (no new step), the recorder last (it drains)."""
 RESTARTABLE = ('advisor', 'teleop_advisor', 'supervisor', 'learner')
 """Nodes the launcher restarts when they die mid-session (the learner with --resume); a dead
 simulator or recorder ends the session (exit 1)."""
@@ -234,11 +236,48 @@ def default_domain_id() -> int:
     return 1 + os.getpid() % 100
 
 
+DDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<!-- ccrl_ros: Fast DDS participants declare a 3 s lease (default 20 s), so the endpoints of a
+     killed node vanish within 3 s. Until then a reliable keep-all writer (the simulator's
+     observations) keeps every sample for the dead reader and blocks once its history is
+     full: with the default lease a resumed learner stalled the simulator. -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="ccrl_ros_participant" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <leaseDuration><sec>3</sec><nanosec>0</nanosec></leaseDuration>
+          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>
+"""
+
+
+def dds_profile_path() -> str:
+    """A file holding :data:`DDS_PROFILE` (written once per content, atomically)."""
+    import hashlib
+    import tempfile
+    digest = hashlib.sha1(DDS_PROFILE.encode()).hexdigest()[:12]
+    path = os.path.join(tempfile.gettempdir(), f'ccrl_ros_fastdds_{digest}.xml')
+    if not os.path.exists(path):
+        tmp = f'{path}.{os.getpid()}'
+        with open(tmp, 'w', encoding='utf-8') as fh:
+            fh.write(DDS_PROFILE)
+        os.replace(tmp, path)
+    return path
+
+
 def ros_env(domain_id: int) -> dict[str, str]:
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['PYTHONUNBUFFERED'] = '1'
+    # A user's own Fast DDS profile wins; otherwise ours (short lease, see DDS_PROFILE).
+    if not env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = dds_profile_path()
     # The nodes run as ``python -m ccrl_ros.nodes.X``: make them import the very ccrl_ros the
     # launcher runs (a source checkout works without an install).
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -565,10 +604,10 @@ class Launch:
 
     def stop(self) -> dict[str, int | None]:
         codes: dict[str, int | None] = {}
-        for kind in STOP_ORDER:
-            group = [p for p in self.procs.values() if p.kind == kind]
+        for kinds in STOP_ORDER:
+            group = [p for p in self.procs.values() if p.kind in kinds]
             if group:
-                codes.update(stop_all(group, grace=5.0 if kind == 'recorder' else 3.0))
+                codes.update(stop_all(group, grace=5.0 if 'recorder' in kinds else 3.0))
         return codes
 
 

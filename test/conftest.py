@@ -88,6 +88,8 @@ def ros_domain() -> Iterator[int]:
 def ros_env(ros_domain: int) -> Iterator[dict[str, str]]:
     token = uuid.uuid4().hex
     env = dict(os.environ)
+    from ccrl_ros.launcher import dds_profile_path
+    env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', dds_profile_path())  # short DDS lease
     env.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': str(ros_domain),
                 'CCRL_TEST_TOKEN': token, 'PYTHONUNBUFFERED': '1',
                 'PYTHONPATH': os.pathsep.join([REPO] + [p for p in env.get(
@@ -126,3 +128,77 @@ def start(cmd: list[str], env: dict[str, str], log: str | None = None) -> subpro
     out = open(log, 'w') if log else subprocess.PIPE
     return subprocess.Popen(cmd, env=env, cwd=REPO, stdin=subprocess.DEVNULL, stdout=out,
                             stderr=subprocess.STDOUT if log else subprocess.PIPE, text=True)
+
+
+def node_pids(token: str, module: str, namespace: str | None = None) -> list[int]:
+    """Pids of the live ccrl_ros.nodes.<module> processes of a test (its token), optionally
+    only those started in ``namespace``."""
+    want = f'ccrl_ros.nodes.{module}'.encode()
+    pids = []
+    for pid in processes_with_token(token):
+        try:
+            with open(f'/proc/{pid}/cmdline', 'rb') as fh:
+                cmd = fh.read().split(b'\0')
+        except OSError:
+            continue
+        if want in cmd and (namespace is None or f'__ns:={namespace}'.encode() in cmd):
+            pids.append(pid)
+    return pids
+
+
+def start_launch(tmp, env: dict[str, str], system: dict, *extra: str) -> Output:
+    """``ccrl launch`` of ``system`` (a system-file mapping) on the test's domain; its merged
+    output as an :class:`Output` (``.proc`` is the process)."""
+    import yaml
+    path = tmp / 'system.yaml'
+    system = dict(system)
+    system.setdefault('out_dir', str(tmp / 'runs'))
+    path.write_text(yaml.safe_dump(system))
+    return Output(subprocess.Popen([PYTHON, '-m', 'ccrl_ros.cli', 'launch', str(path),
+                                    '--domain-id', env['ROS_DOMAIN_ID'], *extra], env=env,
+                                   cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   text=True))
+
+
+class Output:
+    """The lines of a process's merged stdout/stderr, read by a thread as they come."""
+
+    def __init__(self, proc: subprocess.Popen) -> None:
+        import threading
+        self.proc = proc
+        self.lines: list[str] = []
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.append(line)
+
+    @property
+    def text(self) -> str:
+        return ''.join(self.lines)
+
+    def wait_for(self, needle: str, timeout: float = 60.0) -> str:
+        """Everything read up to the first line holding ``needle``; AssertionError (with the
+        output) if the process ends or ``timeout`` passes first."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for i, line in enumerate(list(self.lines)):
+                if needle in line:
+                    return ''.join(self.lines[:i + 1])
+            if self.proc.poll() is not None and not self.thread.is_alive():
+                break
+            time.sleep(0.05)
+        raise AssertionError(f'no {needle!r} in the output:\n' + self.text)
+
+    def finish(self, timeout: float = 120.0) -> str:
+        self.proc.wait(timeout=timeout)
+        self.thread.join(timeout=5)
+        return self.text
+
+
+def session_dir(tmp) -> 'os.PathLike':
+    """The (only) session folder of a launch into ``tmp / 'runs'``."""
+    dirs = sorted((tmp / 'runs').glob('*'))
+    assert len(dirs) == 1, dirs
+    return dirs[0]

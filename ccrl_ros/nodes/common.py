@@ -29,6 +29,7 @@ import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 from rclpy.duration import Duration
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -306,6 +307,26 @@ class CcrlNode(Node):
                 pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
             except Exception:  # noqa: BLE001 - exiting anyway; never mask the real exit
                 pass
+
+    def publish(self, pub: Any, msg: Any, retry_for: float = 10.0) -> bool:
+        """``pub.publish(msg)``, retried while the writer refuses (a reliable keep-all
+        writer whose history is full because a reader died and its DDS lease has not expired
+        yet); False, with an error line, if it still refuses after ``retry_for`` seconds."""
+        deadline = time.monotonic() + retry_for
+        warned = False
+        while True:
+            try:
+                pub.publish(msg)
+                return True
+            except RCLError as err:
+                if time.monotonic() > deadline:
+                    self.get_logger().error(f'cannot publish on {pub.topic_name}: {err}')
+                    return False
+                if not warned:
+                    warned = True
+                    self.get_logger().warning(f'{pub.topic_name}: the writer refuses ({err}); '
+                                              'retrying (a dead reader not yet timed out?)')
+                time.sleep(0.05)
 
     def on_exit(self) -> None:
         """Hook run in ``finally`` with the context still valid."""

@@ -217,6 +217,7 @@ class LearnerNode(common.CcrlNode):
         self.sent_at = 0.0
         self.mode_wait_since = 0.0
         self.faults = dict.fromkeys(FAULTS, 0)
+        self.fault_log: dict[str, tuple[float, int]] = {}
         self.fallback = False
         self.fallback_episodes = 0
         self.supervisors: dict[str, int] = {}
@@ -455,8 +456,9 @@ class LearnerNode(common.CcrlNode):
 
     def publish_action(self, move: int) -> None:
         self.action_msg.data = [self.episode, self.t, move]
+        if not self.publish(self.action_pub, self.action_msg):
+            self.fail('cannot publish the next action: giving up')
         self.sent_at = time.monotonic()
-        self.action_pub.publish(self.action_msg)
 
     def on_observation(self, msg: Float64MultiArray) -> None:
         d = msg.data
@@ -500,9 +502,18 @@ class LearnerNode(common.CcrlNode):
 
     # --- advice ----------------------------------------------------------------------------
 
-    def advice_fault(self, kind: str, text: str) -> None:
+    def advice_fault(self, kind: str, text: str, tag: str = '') -> None:
+        """Count a fault; log it (at most one line a second per kind and ``tag``)."""
         self.faults[kind] += 1
-        self.get_logger().warning(text, throttle_duration_sec=1.0)
+        key = kind + tag
+        now = time.monotonic()
+        last, muted = self.fault_log.get(key, (-math.inf, 0))
+        if now - last < 1.0:
+            self.fault_log[key] = (last, muted + 1)
+            return
+        self.fault_log[key] = (now, 0)
+        self.get_logger().warning(text + (f' ({muted} more like it not logged)' if muted
+                                          else ''))
 
     def ask(self) -> None:
         rid = self.next_request_id
@@ -540,17 +551,19 @@ class LearnerNode(common.CcrlNode):
             results = None
         if results is not None and len(results) != 1:
             self.advice_fault('advice_bad_replies', f'reply to advice request {rid} holds '
-                              f'{len(results)} results, expected 1: acting alone')
+                              f'{len(results)} results, expected 1: acting alone',
+                              f'n{len(results)}')
         elif results is not None:
             mine, advice, why = common.parse_advice_reply(results[0].successful,
                                                           results[0].reason, rid)
             if not mine:
                 self.advice_fault('advice_bad_replies', f'reply to request {rid} carries '
-                                  f'another request id ({results[0].reason[:80]!r}): ignored')
+                                  f'another request id ({results[0].reason[:80]!r}): ignored',
+                                  'id')
                 advice = None
             elif advice is None and results[0].successful:
                 self.advice_fault('advice_bad_replies', f'reply to request {rid}: {why}: '
-                                  'acting alone')
+                                  'acting alone', why.split(' ')[0])
         self.execute(self.core.act(self.state, self.t, True, advice))
 
     # --- end of an episode -----------------------------------------------------------------

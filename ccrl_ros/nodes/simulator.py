@@ -177,7 +177,9 @@ class SimulatorNode(common.CcrlNode):
                                             float(y), float(z))
             d[5], d[6] = out.reward, float(out.event)
             d[7], d[8] = float(out.terminal), float(out.done)
-        self.obs_pub.publish(self.obs)
+        if not self.publish(self.obs_pub, self.obs):
+            self.exit_code, self.finished = 1, True
+            return
         self.robot_dirty = True
         if self.marker_every_step:
             self.publish_robot()

@@ -1,0 +1,219 @@
+"""Faults of the supervisor, the learner and the simulator, with real processes.
+
+* Supervisor killed: the learner learns autonomously (fallback, on /diagnostics) until the
+  restarted supervisor, rebuilt from the republished summaries, decides again; the session is
+  what the CCRL tests give when the fallback episodes are taken as autonomous. Restarted
+  within the learner's ``supervisor_timeout``, nothing changes: the reference session.
+* Learner killed: resumed from its per-episode checkpoint, the session equals an
+  uninterrupted one (the reference loop and the numba engine) for the same seed.
+* Simulator killed: the learner times out with a clear error and exits 1; the recorder still
+  closes the bag.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import time
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from conftest import node_cmd, node_pids, processes_with_token, session_dir, start, \
+    start_launch  # noqa: E402
+
+from ccrl_ros.config import SessionConfig  # noqa: E402
+from ccrl_ros.core.selftests import MODE_AUTONOMOUS, Supervisor  # noqa: E402
+from ccrl_ros.core.session import run_session  # noqa: E402
+
+MIXED = {'world': 'I', 'seed': 5, 'advisor': {'tau': 0.3}, 'learner': {'beta': 1.3},
+         'method': {'method': 'ccrl', 'k': 3}}
+"""Guided, autonomous and (often) rejected episodes."""
+
+
+def statuses(bag, topic: str) -> list[dict]:
+    from ccrl_ros.bag.reader import open_bag
+    out = []
+    with open_bag(bag) as b:
+        for _t, _s, msg in b.messages([topic]):
+            for st in (msg.status if hasattr(msg, 'status') else [msg]):
+                out.append({'name': st.name, 'message': st.message, 'level': int(st.level),
+                            'values': {kv.key: kv.value for kv in st.values}})
+    return out
+
+
+def replay_decisions(cfg: SessionConfig, rows: list[dict]) -> Supervisor:
+    """The core supervisor over the learner's episodes, fallback episodes taken as they ran
+    (autonomous); asserts every other episode ran in the mode the core decides."""
+    sup = Supervisor(cfg.method, cfg.env.max_steps)
+    for row in rows:
+        decision = sup.decide()
+        if row['fallback']:
+            assert row['mode'] == MODE_AUTONOMOUS and row['helped'] == 0, row
+            sup.pending = dataclasses.replace(decision, mode=MODE_AUTONOMOUS)
+        else:
+            assert row['mode'] == decision.mode, (row, decision)
+            assert row['ml_before'] == decision.ml, (row, decision)
+        sup.record(row['steps'], row['reached'], row['helped'])
+    return sup
+
+
+def kill_when_running(out, token: str, module: str, delay: float) -> None:
+    out.wait_for('session running')
+    time.sleep(delay)
+    (pid,) = node_pids(token, module)
+    os.kill(pid, signal.SIGKILL)
+
+
+def test_supervisor_killed_learner_falls_back_then_follows_again(tmp_path, ros_env):
+    system = {'session': dict(MIXED, episodes=50),
+              'nodes': {'learner': {'supervisor_timeout': 0.3}}}
+    out = start_launch(tmp_path, ros_env, system)
+    kill_when_running(out, ros_env['CCRL_TEST_TOKEN'], 'supervisor', 0.7)
+    text = out.finish(timeout=120)
+    assert out.proc.returncode == 0, text
+    assert 'supervisor exited with code -9; restarting it' in text
+    run = session_dir(tmp_path)
+    res = json.loads((run / 'results.json').read_text())
+    rows = res['episodes']
+    fell_back = [r['episode'] for r in rows if r['fallback']]
+    assert fell_back and res['fallback_episodes'] == len(fell_back), res['fallback_episodes']
+    assert fell_back == list(range(fell_back[0], fell_back[-1] + 1))  # one outage
+    assert fell_back[-1] < len(rows) - 5, 'the learner follows the supervisor again'
+    cfg = SessionConfig.from_mapping(res['config'])
+    sup = replay_decisions(cfg, rows)
+    # The restarted supervisor rebuilt the same state: its last word is the core's.
+    diags = statuses(run / 'bag', '/diagnostics')
+    over = [d for d in diags if d['message'].startswith('session over')][-1]['values']
+    assert int(over['episodes_done']) == cfg.episodes
+    assert int(over['rejected_at']) == sup.rejected_at
+    learner = [d for d in diags if d['name'] == 'ccrl learner: supervisor']
+    assert [d['level'] for d in learner] == [1, 0], learner  # WARN (fallback), then OK
+    assert 'learning autonomously' in learner[0]['message']
+    summaries = statuses(run / 'bag', '/ccrl/episode_summary')
+    replays = [s for s in summaries if s['values'].get('replay') == 'true']
+    assert replays, 'the learner republished the summaries the new supervisor lacked'
+    firsts = [s for s in summaries if 'replay' not in s['values']]
+    assert [int(s['values']['episode']) for s in firsts] == list(range(1, cfg.episodes + 1))
+    assert [s['values']['fallback'] == 'true' for s in firsts] == [r['fallback'] for r in rows]
+
+
+def test_supervisor_restarted_in_time_leaves_the_session_exact(tmp_path, ros_env):
+    system = {'session': dict(MIXED, episodes=30),
+              'nodes': {'learner': {'supervisor_timeout': 30.0}}}
+    out = start_launch(tmp_path, ros_env, system)
+    kill_when_running(out, ros_env['CCRL_TEST_TOKEN'], 'supervisor', 0.5)
+    text = out.finish(timeout=120)
+    assert out.proc.returncode == 0, text
+    res = json.loads((session_dir(tmp_path) / 'results.json').read_text())
+    assert res['fallback_episodes'] == 0
+    ref = run_session(SessionConfig.from_mapping(res['config']))
+    assert res['steps'] == ref.steps
+    assert res['modes'] == [e.mode for e in ref.episodes]
+    assert res['helped'] == [e.helped for e in ref.episodes]
+    assert res['rejected_at'] == ref.rejected_at
+
+
+def test_learner_killed_resumes_to_the_uninterrupted_session(tmp_path, ros_env):
+    system = {'session': dict(MIXED, episodes=40)}
+    out = start_launch(tmp_path, ros_env, system)
+    out.wait_for('session running')
+    run = session_dir(tmp_path)
+    checkpoint = run / 'checkpoint.npz'
+    deadline = time.monotonic() + 30
+    while not checkpoint.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.4)
+    (pid,) = node_pids(ros_env['CCRL_TEST_TOKEN'], 'learner')
+    os.kill(pid, signal.SIGKILL)
+    text = out.finish(timeout=120)
+    assert out.proc.returncode == 0, text
+    assert 'learner exited with code -9; restarting it (1/3, resuming' in text
+    res = json.loads((run / 'results.json').read_text())
+    assert 0 < res['resumed_from'] < 40, res['resumed_from']
+    cfg = SessionConfig.from_mapping(res['config'])
+    ref = run_session(cfg)
+    assert res['steps'] == ref.steps
+    assert res['modes'] == [e.mode for e in ref.episodes]
+    assert res['helped'] == [e.helped for e in ref.episodes]
+    assert [r['requests'] for r in res['episodes']] == [e.requests for e in ref.episodes]
+    assert res['rejected_at'] == ref.rejected_at
+    from ccrl_ros.engine.batch import run_batch
+    batch = run_batch([cfg], engine='numba')
+    assert res['steps'] == batch.steps[0].tolist()
+    # The supervisor agrees on the history: one summary per episode, in order.
+    summaries = [s for s in statuses(run / 'bag', '/ccrl/episode_summary')
+                 if 'replay' not in s['values']]
+    episodes = [int(s['values']['episode']) for s in summaries]
+    assert sorted(set(episodes)) == list(range(1, 41))
+    over = [d for d in statuses(run / 'bag', '/diagnostics')
+            if d['message'].startswith('session over')][-1]['values']
+    assert int(over['episodes_done']) == 40 and int(over['rejected_at']) == ref.rejected_at
+    assert 'resuming after episode' in (run / 'logs' / 'learner.log').read_text()
+
+    # A checkpoint of another session is refused in one line (exit 2), never a traceback.
+    cmd = node_cmd('learner', '-p', f'checkpoint_path:={checkpoint}', '-p', 'seed:=6')
+    proc = start(cmd[:3] + ['--resume'] + cmd[3:], ros_env)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2, err
+    assert 'checkpoint of another session' in err and 'seed' in err
+    assert 'Traceback' not in err and err.strip().count('\n') == 0, err
+
+
+def test_simulator_killed_learner_times_out_and_the_bag_closes(tmp_path, ros_env):
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    episodes: 100000\n    method:\n'
+                      '      method: autonomous\n/**/learner:\n  ros__parameters:\n'
+                      '    step_timeout: 1.0\n')
+    ns = ['-r', '__ns:=/sk']
+    bag = tmp_path / 'bag'
+    recorder = start(node_cmd('recorder', *ns, '-p', f'bag_path:={bag}'), ros_env,
+                     str(tmp_path / 'recorder.log'))
+    time.sleep(1.0)
+    simulator = start(node_cmd('simulator', *ns, params=str(params)), ros_env)
+    supervisor = start(node_cmd('supervisor', *ns, params=str(params)), ros_env)
+    learner = start(node_cmd('learner', *ns, params=str(params)), ros_env,
+                    str(tmp_path / 'learner.log'))
+    try:
+        deadline = time.monotonic() + 60
+        while 'session started' not in (tmp_path / 'learner.log').read_text():
+            assert time.monotonic() < deadline and learner.poll() is None
+            time.sleep(0.1)
+        time.sleep(1.0)
+        simulator.kill()
+        t0 = time.monotonic()
+        learner.wait(timeout=30)
+        assert learner.returncode == 1
+        assert time.monotonic() - t0 < 5
+        log = (tmp_path / 'learner.log').read_text()
+        assert 'within 1 s: the simulator' in log and 'Traceback' not in log, log
+        assert recorder.poll() is None
+        recorder.send_signal(signal.SIGINT)
+        recorder.wait(timeout=20)
+        assert recorder.returncode == 0
+        assert (bag / 'metadata.yaml').exists()
+        from ccrl_ros.bag.reader import open_bag
+        with open_bag(bag) as b:
+            assert not b.warnings
+            assert b.counts['/sk/action'] > 100
+            errors = [s for s in statuses(bag, '/diagnostics') if s['level'] == 2]
+            assert any('simulator' in s['message'] for s in errors), errors
+    finally:
+        for proc in (simulator, supervisor, learner, recorder):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                proc.wait(timeout=10)
+
+
+def test_launch_ends_with_the_simulator_and_leaves_nothing(tmp_path, ros_env):
+    system = {'session': {'world': 'I', 'episodes': 100000, 'method': {'method': 'autonomous'}}}
+    out = start_launch(tmp_path, ros_env, system)
+    kill_when_running(out, ros_env['CCRL_TEST_TOKEN'], 'simulator', 0.5)
+    text = out.finish(timeout=60)
+    assert out.proc.returncode == 1, text
+    assert 'simulator exited with code -9' in text
+    assert processes_with_token(ros_env['CCRL_TEST_TOKEN']) == []
+    run = session_dir(tmp_path)
+    assert (run / 'bag' / 'metadata.yaml').exists()
