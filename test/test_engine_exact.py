@@ -181,3 +181,51 @@ def test_lanes_and_threads_change_nothing(lanes: int, threads: int) -> None:
     run_into(out, CACHE, lanes=lanes, threads=threads)
     for name, value in _arrays(out).items():
         assert np.array_equal(value, want[name]), name
+
+
+def test_kernel_softmax_and_draws_match_reference_ops() -> None:
+    """The kernel's softmax (including its rarely taken fallback), advisor tables and random
+    draws against learner.softmax_choice and rng.uniform, on rows built to hit every branch:
+    ties, zero rows, weights that underflow, draws of 0 and of 1 - 2**-53."""
+    from ccrl_ros.core import rng as core_rng
+    from ccrl_ros.core.learner import softmax_choice
+    from ccrl_ros.engine.kernels import _softmax, _uniform, advisor_tables
+    gen = np.random.default_rng(5)
+    xs, w, idx = np.zeros(16), np.zeros(16), np.zeros(16, dtype=np.int64)
+    edge_u = (0.0, 2.0 ** -53, 0.5, 1.0 - 2.0 ** -53)
+    rows = []
+    for _ in range(3000):
+        kind = gen.integers(4)
+        if kind == 0:
+            row = np.round(gen.normal(0, 0.3, 6), 1)      # many ties, like a learning table
+        elif kind == 1:
+            row = np.zeros(6)
+        elif kind == 2:
+            row = gen.normal(0, 1, 6) * 10.0 ** gen.integers(-3, 3)
+        else:
+            row = np.where(gen.random(6) < 0.5, -1.0, 0.0) + gen.normal(0, 1e-9, 6)
+        rows.append(row)
+    # NaN entries and an infinite 1/T cannot arise from a valid config; they are the only way
+    # into the reference's fallback (u * total never rounds up to total for u < 1).
+    for _ in range(200):
+        row = np.round(gen.normal(0, 0.3, 6), 1)
+        row[gen.integers(6)] = math.nan
+        rows.append(row)
+    with np.errstate(invalid='ignore'):  # 0 * inf in the reference's numpy arithmetic
+        for row in rows:
+            for inv_temp in (1.0, 5.3, 981.0, 1e5, 1e9, math.inf):
+                for u in edge_u + (float(gen.random()),):
+                    want = softmax_choice(row, inv_temp, u)
+                    got = _softmax(row, 0, inv_temp, u, xs, w, idx, 8)
+                    assert got == want, (row, inv_temp, u)
+    q_star = np.array(rows[:200])
+    cum, last = advisor_tables(q_star, 1.0 / 0.01)
+    for s in range(q_star.shape[0]):
+        for u in edge_u:
+            x = u * cum[s, 5]
+            got = next((a for a in range(6) if x < cum[s, a]), last[s])
+            assert got == softmax_choice(q_star[s], 1.0 / 0.01, u)
+    for _ in range(200):
+        key = int(gen.integers(0, 2 ** 63)) * 2 + int(gen.integers(2))
+        episode, step = int(gen.integers(1, 10 ** 6)), int(gen.integers(0, 10 ** 5))
+        assert _uniform(np.uint64(key), episode, step) == core_rng.uniform(key, episode, step)

@@ -643,8 +643,9 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
              threads: int | None = None) -> None:
     """Run the batch ``out.configs`` with the kernels, filling every array of ``out``.
 
-    ``lanes`` sessions are interleaved per thread; ``threads`` (default: numba's thread count)
-    sets how many chunks run in parallel.
+    ``lanes`` sessions are interleaved per thread. Each group is split into ``threads`` chunks
+    (default ``numba.get_num_threads()``), one per ``prange`` iteration; the threads that run
+    them are numba's (``numba.set_num_threads``). Neither changes any result.
     """
     configs = out.configs
     n_episodes = out.steps.shape[1]
