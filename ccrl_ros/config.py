@@ -181,8 +181,9 @@ class LearnerConfig(_Checked):
         'Discount factor (paper: not given).', 0.0, 1.0))
     """Discount factor (not in the paper)."""
     beta: float = field(default=1.3, metadata=_num(
-        'Temperature decay: T = 1/n^beta at episode n (paper: 1.3 world I, 0.7 world II).',
-        0.0, 100.0, lo_open=True))
+        'Temperature decay: T = 1/n^beta at episode n (paper: 1.3 world I, 0.7 world II); '
+        'at most 10, so that n^beta stays a finite number for every allowed episode count.',
+        0.0, 10.0, lo_open=True))
     """Temperature decay exponent (paper's best: 1.3 world I, 0.7 world II)."""
 
 

@@ -273,6 +273,7 @@ def test_optimal_q_greedy_walks_shortest_path():
     ('method', 'psi', -0.1, 'method.psi'),
     ('advisor', 'tau', 0, 'advisor.tau'),
     ('learner', 'beta', 0, 'learner.beta'),
+    ('learner', 'beta', 11, 'learner.beta: got 11, allowed a number in (0, 10]'),
     ('method', 'method', 'random', 'one of autonomous, ccrl, ia, combined'),
     ('method', 'lam', float('nan'), 'method.lam'),
 ])
