@@ -126,7 +126,14 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
     """Read and check a system file (None: the packaged default); ``overrides`` on top."""
     from ccrl_ros.engine.single import load_yaml_mapping
     source = path or config_path('system.yaml')
-    data = load_yaml_mapping(source, 'system')
+    try:
+        data = load_yaml_mapping(source, 'system')
+    except UnicodeDecodeError:
+        raise ConfigError('system', 'not UTF-8 text', source) from None
+    except ConfigError as err:  # one line, whatever the YAML parser said
+        prefix = (f'{err.source}: ' if err.source else '') + f'{err.field}: '
+        text = str(err)[len(prefix):] if str(err).startswith(prefix) else str(err)
+        raise ConfigError(err.field, ' '.join(text.split()), err.source) from None
     for key in data:
         _check(key in SYSTEM_KEYS, str(key), 'unknown key, allowed: '
                + ', '.join(sorted(SYSTEM_KEYS)), source)

@@ -278,9 +278,11 @@ def load_world(name_or_path: str, check_optimal: bool = True) -> GridWorld:
             data = yaml.safe_load(fh)
     except FileNotFoundError:
         raise WorldError('world', f'no world file at {path}') from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise WorldError('world', f'cannot read {path}: {err}') from None
     except yaml.YAMLError as err:
         mark = getattr(err, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark is not None else ''
-        raise WorldError('world', f'malformed YAML{where}: '
-                         f'{getattr(err, "problem", None) or err}', path) from None
+        problem = ' '.join(str(getattr(err, 'problem', None) or err).split())
+        raise WorldError('world', f'malformed YAML{where}: {problem}', path) from None
     return GridWorld.from_mapping(data, source=path, check_optimal=check_optimal)

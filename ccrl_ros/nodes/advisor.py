@@ -94,7 +94,8 @@ class AdvisorNode(common.CcrlNode):
         trans = self.world.compile(cfg.env)
         self.advisor = SimulatedAdvisor.build(trans, cfg.advisor, cfg.seed,
                                               q_star=optimal_q(trans, cfg.advisor.gamma))
-        self.srv = self.create_service(SetParameters, common.REQUEST_ADVICE, self.on_request)
+        self.srv = self.create_service(SetParameters, common.REQUEST_ADVICE, self.on_request,
+                                       qos_profile=common.ADVICE)
         self.srv.configure_introspection(self.get_clock(), common.INTROSPECTION,
                                          ServiceIntrospectionState.CONTENTS)
         self.answered = self.refused = 0

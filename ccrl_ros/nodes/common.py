@@ -71,6 +71,14 @@ TELEOP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                     durability=DurabilityPolicy.VOLATILE)
 """cmd_vel: what teleop_twist_keyboard and joy_teleop publish with (reliable, depth 10)."""
 
+ADVICE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+"""request_advice (both sides): the services default keeps 10 samples, and every client of a
+shared advisor receives (and must acknowledge) every reply; a learner starved of CPU for ten
+replies to the other robots of a fleet lost its own (measured, N = 3). Depth only changes the
+local history: clients and servers with the default profile still match."""
+
 INTROSPECTION = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
@@ -365,6 +373,8 @@ def check_params_files(argv: Sequence[str]) -> str:
                 data = yaml.safe_load(fh)
         except OSError as err:
             return f'--params-file: cannot read {path}: {err.strerror}'
+        except UnicodeDecodeError:
+            return f'--params-file: {path} is not UTF-8 text'
         except yaml.YAMLError as err:
             mark = getattr(err, 'problem_mark', None)
             where = f' at line {mark.line + 1}' if mark is not None else ''

@@ -193,7 +193,8 @@ class LearnerNode(common.CcrlNode):
                                                 self.on_observation, common.LOCKSTEP)
         self.mode_sub = self.create_subscription(DiagnosticStatus, common.MODE, self.on_mode,
                                                  common.DECISIONS)
-        self.client = self.create_client(SetParameters, common.REQUEST_ADVICE)
+        self.client = self.create_client(SetParameters, common.REQUEST_ADVICE,
+                                         qos_profile=common.ADVICE)
         self.client.configure_introspection(self.get_clock(), common.INTROSPECTION,
                                             ServiceIntrospectionState.CONTENTS)
         if self.opts['wait_for_start']:

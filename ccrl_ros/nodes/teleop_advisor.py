@@ -128,6 +128,7 @@ class TeleopAdvisorNode(common.CcrlNode):
         service_group = ReentrantCallbackGroup()
         command_group = MutuallyExclusiveCallbackGroup()
         self.srv = self.create_service(SetParameters, common.REQUEST_ADVICE, self.on_request,
+                                       qos_profile=common.ADVICE,
                                        callback_group=service_group)
         self.srv.configure_introspection(self.get_clock(), common.INTROSPECTION,
                                          ServiceIntrospectionState.CONTENTS)
