@@ -18,7 +18,13 @@ from typing import Any, Mapping
 from ccrl_ros.errors import ConfigError
 
 METHODS = ('autonomous', 'ccrl', 'ia', 'combined')
+"""The paper's methods."""
+ADVISING_METHODS = ('early', 'importance', 'mistake', 'ask_uncertain', 'ask_important')
+"""Action-advising baselines with an advice budget (Torrey & Taylor 2013; Amir et al. 2016)."""
+ALL_METHODS = METHODS + ADVISING_METHODS
 VIEWS = ('full', 'limited')
+ADVISOR_MODELS = ('softmax', 'reliable', 'degrading', 'adversarial')
+ASSESSMENTS = ('count', 'trust')
 
 
 def _num(doc: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
@@ -202,6 +208,21 @@ class AdvisorConfig(_Checked):
     gamma: float = field(default=0.9, metadata=_num(
         'Discount used by value iteration for the advisor\'s Q* table.', 0.0, 1.0))
     """Discount of the value iteration that gives the advisor's Q*."""
+    model: str = field(default='softmax', metadata=_choice(
+        'How the advisor answers: softmax = over Q* at tau (eq. 6); reliable = the best move '
+        'by Q* with probability rho, else a uniformly random move; degrading = softmax whose '
+        'tau rises linearly over the session from tau (episode 1) to tau_end (last episode); '
+        'adversarial = the worst move by Q* with probability rho, else softmax at tau.',
+        ADVISOR_MODELS))
+    """softmax (paper), reliable, degrading or adversarial; all respect the view."""
+    rho: float = field(default=0.8, metadata=_num(
+        'reliable: probability of the best move; adversarial: probability of the worst move.',
+        0.0, 1.0))
+    """The reliable advisor's hit rate, or the adversarial advisor's attack rate."""
+    tau_end: float = field(default=1.0, metadata=_num(
+        'degrading: the softmax temperature at the last episode of the session.', 0.0, 1000.0,
+        lo_open=True))
+    """The degrading advisor's final temperature."""
 
 
 @dataclass(frozen=True)
@@ -209,8 +230,15 @@ class MethodConfig(_Checked):
     """Which method asks for advice, and the thresholds of its self-tests (eqs. 1-5)."""
 
     method: str = field(default='ccrl', metadata=_choice(
-        'autonomous (never ask), ccrl (eqs. 1-4), ia (eq. 5), combined (both tests).', METHODS))
-    """autonomous, ccrl, ia or combined."""
+        'autonomous (never ask), ccrl (eqs. 1-4), ia (eq. 5), combined (both tests); '
+        'action-advising baselines with an advice budget: early (the teacher advises every '
+        'step until the budget is spent), importance (the teacher advises where its '
+        'importance max Q* - min Q* exceeds importance), mistake (as importance, but only '
+        'when the learner\'s own choice differs from the teacher\'s), ask_uncertain (the '
+        'student asks where its Q range is below psi), ask_important (the student asks where '
+        'its Q range exceeds student_importance).', ALL_METHODS))
+    """autonomous, ccrl, ia, combined, or a budgeted baseline (early, importance, mistake,
+    ask_uncertain, ask_important)."""
     lam: float = field(default=0.05, metadata=_num(
         'Lambda, the desired improvement rate: ask when IR < Lambda (eq. 2).', 0.0, 1.0,
         lo_open=True))
@@ -247,6 +275,44 @@ class MethodConfig(_Checked):
         'T_i of an episode that missed the goal: max_steps (the step limit) or steps (the '
         'steps it took; differs only with collision=terminate).', ('max_steps', 'steps')))
     """T_i of an episode that did not reach the goal."""
+    assessment: str = field(default='count', metadata=_choice(
+        'Advice assessment of ccrl/combined: count = refuse for good once ML > omega (eq. 4); '
+        'trust = a Beta posterior on "a judged guided episode is no worse than the recent '
+        'average", with forgetting; advice is taken while its mean is at least '
+        'trust_threshold, and probed every trust_probe episodes while it is not.',
+        ASSESSMENTS))
+    """count (the paper's ML > Omega) or trust (Beta posterior, see Supervisor)."""
+    trust_a: float = field(default=1.0, metadata=_num(
+        'trust: the prior a of the Beta posterior (pseudo-count of good advised episodes).',
+        0.0, 1000.0, lo_open=True))
+    """Prior pseudo-count of good advised episodes."""
+    trust_b: float = field(default=1.0, metadata=_num(
+        'trust: the prior b of the Beta posterior (pseudo-count of misleading episodes).',
+        0.0, 1000.0, lo_open=True))
+    """Prior pseudo-count of misleading advised episodes."""
+    trust_forget: float = field(default=0.9, metadata=_num(
+        'trust: forgetting factor lambda, (a, b) <- lambda (a, b) + outcome per judged '
+        'episode (1 = no forgetting).', 0.0, 1.0, lo_open=True))
+    """Forgetting factor of the trust posterior."""
+    trust_threshold: float = field(default=0.25, metadata=_num(
+        'trust: take advice while the posterior mean a / (a + b) is at least this.', 0.0, 1.0))
+    """Posterior-mean threshold below which the advisor is distrusted."""
+    trust_probe: int = field(default=10, metadata=_num(
+        'trust: while distrusted, still run a guided episode when the last one is this many '
+        'episodes ago (0 = never probe: distrust is then final).', 0, 100000, integer=True))
+    """Probe period while distrusted (0: never)."""
+    budget: int = field(default=300, metadata=_num(
+        'Advice budget of the baselines (early ... ask_important): advised steps per '
+        'session.', 0, 100000000, integer=True))
+    """Advised steps allowed per session for the budgeted baselines."""
+    importance: float = field(default=0.5, metadata=_num(
+        'importance / mistake: the teacher advises where max Q* - min Q* exceeds this.',
+        0.0, None))
+    """Teacher-importance threshold on the advisor's Q* range."""
+    student_importance: float = field(default=0.5, metadata=_num(
+        'ask_important: the student asks where its own max Q - min Q exceeds this.',
+        0.0, None))
+    """Student-importance threshold on the learner's Q range."""
 
 
 @dataclass(frozen=True)

@@ -43,6 +43,13 @@ SETTINGS: dict[str, tuple[int, dict[str, Any]]] = {
     'learner_params': (60, {'learner': {'alpha': 0.5, 'gamma': 0.95, 'beta': 1.0},
                             'advisor': {'tau': 0.3, 'gamma': 0.95},
                             'method': {'k': 3, 'lam': 0.2, 'psi': 0.5, 'omega': 2.0}}),
+    # Advisor models beyond the paper (ccrl_ros.core.advisor).
+    'advisor_reliable': (60, {'advisor': {'model': 'reliable', 'rho': 0.6},
+                              'method': {'psi': 0.5}}),
+    'advisor_degrading': (60, {'advisor': {'model': 'degrading', 'tau_end': 1.0},
+                               'method': {'omega': math.inf}}),
+    'advisor_adversarial': (60, {'advisor': {'model': 'adversarial', 'rho': 0.3, 'tau': 0.05},
+                                 'method': {'omega': 3.0, 'psi': 0.5}}),
 }
 
 

@@ -1,10 +1,21 @@
-"""The simulated advisor of paper III.B: softmax over the optimal Q table at temperature tau.
+"""The simulated advisor of paper III.B, and the advisor models beyond it.
 
-The advisor knows Q* (value iteration on the same world and rules); asked in state s it
-suggests an action drawn from Prob(a) = exp(Q*(s,a)/tau) / sum_i exp(Q*(s,i)/tau) (eq. 6),
-using its own random stream (one draw per answer, indexed by the learner's episode and step).
-tau = 0.01 is an expert, tau = 1 nearly random. In the limited view it can answer only while
-the robot is inside the field of view; elsewhere it returns None ("no advice").
+The advisor knows Q* (value iteration on the same world and rules). Asked in state s, the
+paper's advisor (``model: softmax``) suggests an action drawn from
+Prob(a) = exp(Q*(s,a)/tau) / sum_i exp(Q*(s,i)/tau) (eq. 6), using its own random stream (one
+draw u per answer, indexed by the learner's episode and step). tau = 0.01 is an expert, tau = 1
+nearly random. The other models (``AdvisorConfig.model``):
+
+* ``reliable``: if u < rho the best move by Q* (argmax, ties to the lowest action), else a
+  uniformly random move int(6 * v);
+* ``degrading``: softmax at tau_n = tau + (tau_end - tau) * (n - 1) / (N - 1) in episode n of
+  N (tau for a one-episode session), so an expert turns into a poor advisor over the session;
+* ``adversarial``: if u < rho the worst move by Q* (argmin, ties to the lowest action), else the
+  softmax answer at tau with draw v.
+
+v is the answer's second number, from the same counter-based function with another stream id
+(:data:`STREAM_ADVISOR_AUX`), drawn only when it is used. In the limited view every model
+answers only while the robot is inside the field of view; elsewhere it returns None.
 """
 from __future__ import annotations
 
@@ -14,8 +25,32 @@ import numpy as np
 
 from ccrl_ros.config import AdvisorConfig
 from ccrl_ros.core import rng
-from ccrl_ros.core.learner import softmax_choice
+from ccrl_ros.core.learner import N_ACTIONS, greedy_action, row_width, softmax_choice
 from ccrl_ros.core.world import Transitions, optimal_q
+
+STREAM_ADVISOR_AUX = 4
+"""Stream id of an answer's second number (reliable: the random move; adversarial: the softmax
+draw). rng's ids are 1-3."""
+
+MODEL_SOFTMAX, MODEL_RELIABLE, MODEL_DEGRADING, MODEL_ADVERSARIAL = 0, 1, 2, 3
+MODEL_CODES = {'softmax': MODEL_SOFTMAX, 'reliable': MODEL_RELIABLE,
+               'degrading': MODEL_DEGRADING, 'adversarial': MODEL_ADVERSARIAL}
+
+
+def worst_action(q_row: np.ndarray) -> int:
+    """argmin with ties to the lowest action index."""
+    worst = 0
+    for a in range(1, N_ACTIONS):
+        if q_row[a] < q_row[worst]:
+            worst = a
+    return worst
+
+
+def degrading_inv_tau(tau: float, tau_end: float, episode: int, episodes: int) -> float:
+    """1/tau_n of the degrading advisor in ``episode`` (from 1) of ``episodes``."""
+    if episodes <= 1:
+        return 1.0 / tau
+    return 1.0 / (tau + (tau_end - tau) * ((episode - 1) / (episodes - 1)))
 
 
 @dataclass
@@ -32,21 +67,47 @@ class SimulatedAdvisor:
     """Answer only inside the field of view."""
     key: int
     """The advisor's random-stream key (from the session seed)."""
+    model: str = 'softmax'
+    rho: float = 0.8
+    tau: float = 0.01
+    tau_end: float = 1.0
+    episodes: int = 1
+    """Session length (the degrading model's time axis)."""
+    aux_key: int = 0
+    """The key of the answers' second numbers."""
 
     @classmethod
     def build(cls, trans: Transitions, cfg: AdvisorConfig, seed: int,
-              q_star: np.ndarray | None = None) -> 'SimulatedAdvisor':
+              q_star: np.ndarray | None = None, episodes: int = 1) -> 'SimulatedAdvisor':
         if q_star is None:
             q_star = optimal_q(trans, cfg.gamma)
         return cls(q_star=q_star, in_view=trans.in_view, inv_tau=1.0 / cfg.tau,
-                   limited=cfg.view == 'limited', key=rng.stream_key(seed, rng.STREAM_ADVISOR))
+                   limited=cfg.view == 'limited', key=rng.stream_key(seed, rng.STREAM_ADVISOR),
+                   model=cfg.model, rho=cfg.rho, tau=cfg.tau, tau_end=cfg.tau_end,
+                   episodes=episodes, aux_key=rng.stream_key(seed, STREAM_ADVISOR_AUX))
 
     def can_see(self, state: int) -> bool:
         return not self.limited or bool(self.in_view[state])
+
+    def importance(self, state: int) -> float:
+        """The teacher's importance of a state, max Q* - min Q* (Torrey & Taylor 2013)."""
+        return row_width(self.q_star[state])
 
     def advise(self, state: int, episode: int, step: int) -> int | None:
         """The suggested move for the learner at ``state``, or None outside the view."""
         if not self.can_see(state):
             return None
         u = rng.uniform(self.key, episode, step)
-        return softmax_choice(self.q_star[state], self.inv_tau, u)
+        row = self.q_star[state]
+        if self.model == 'softmax':
+            return softmax_choice(row, self.inv_tau, u)
+        if self.model == 'degrading':
+            inv = degrading_inv_tau(self.tau, self.tau_end, episode, self.episodes)
+            return softmax_choice(row, inv, u)
+        if self.model == 'reliable':
+            if u < self.rho:
+                return greedy_action(row)
+            return int(rng.uniform(self.aux_key, episode, step) * N_ACTIONS)
+        if u < self.rho:  # adversarial
+            return worst_action(row)
+        return softmax_choice(row, self.inv_tau, rng.uniform(self.aux_key, episode, step))

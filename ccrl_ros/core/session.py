@@ -135,7 +135,8 @@ def run_session(cfg: SessionConfig, world: GridWorld | None = None,
     if trans is None or q_star is None:
         world, trans, q_star = prepare(cfg, world)
     assert world is not None
-    advisor = SimulatedAdvisor.build(trans, cfg.advisor, cfg.seed, q_star=q_star)
+    advisor = SimulatedAdvisor.build(trans, cfg.advisor, cfg.seed, q_star=q_star,
+                                     episodes=cfg.episodes)
     supervisor = Supervisor(cfg.method, trans.max_steps)
     learner = Learner(cfg, trans.reward.shape[0])
     world_side = GridSimulator(trans)

@@ -33,6 +33,9 @@ from numba import njit, prange
 
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core import rng
+from ccrl_ros.core.advisor import (MODEL_ADVERSARIAL, MODEL_CODES, MODEL_DEGRADING,
+                                   MODEL_RELIABLE, MODEL_SOFTMAX, STREAM_ADVISOR_AUX,
+                                   degrading_inv_tau)
 from ccrl_ros.core.learner import inverse_temperature
 from ccrl_ros.core.selftests import (MODE_AUTONOMOUS, MODE_CONVERGED, MODE_GUIDED,
                                      MODE_REJECTED, MODE_WARMUP)
@@ -52,9 +55,9 @@ C_GOAL, C_LITERAL, C_OFF = 0, 1, 2
 
 # Columns of the per-session integer parameter array.
 I_METHOD, I_K, I_WARMUP_GUIDED, I_CONVERGENCE, I_STICKY, I_MISLEAD_NEEDS_HELP, \
-    I_FAILED_STEPS, I_LIMITED, I_TAU, I_BETA, N_IPAR = range(11)
+    I_FAILED_STEPS, I_LIMITED, I_TAU, I_BETA, I_MODEL, I_DEGRADE, N_IPAR = range(13)
 # Columns of the per-session float parameter array.
-F_LAM, F_OMEGA, F_PSI, F_ALPHA, F_GAMMA, N_FPAR = range(6)
+F_LAM, F_OMEGA, F_PSI, F_ALPHA, F_GAMMA, F_RHO, N_FPAR = range(7)
 
 # The packed per-move flags: bit 0 terminal, bits 1-2 the world's EVENT_* code.
 FLAG_TERMINAL = 1
@@ -250,6 +253,33 @@ def _advise(cum: np.ndarray, last: np.ndarray, ti: int, s: int, u: float) -> int
     return last[ti, s]
 
 
+@njit(inline='never')
+def _advise_model(model: int, adv_cum: np.ndarray, adv_last: np.ndarray, ti: int, s: int,
+                  u: float, q_star: np.ndarray, inv_tau_n: float, rho: float,
+                  aux_key: np.ndarray, n: int, t: int, xs: np.ndarray, w: np.ndarray,
+                  idx: np.ndarray, o: int) -> int:
+    """SimulatedAdvisor.advise for the models other than softmax (q_star flat [S * 6])."""
+    b = s * N_ACTIONS
+    if model == MODEL_DEGRADING:
+        return _softmax(q_star, b, inv_tau_n, u, xs, w, idx, o)
+    if model == MODEL_RELIABLE:
+        if u < rho:
+            best = 0
+            for a in range(1, N_ACTIONS):
+                if q_star[b + a] > q_star[b + best]:
+                    best = a
+            return best
+        return int(_uniform(aux_key, n, t) * N_ACTIONS)
+    # MODEL_ADVERSARIAL
+    if u < rho:
+        worst = 0
+        for a in range(1, N_ACTIONS):
+            if q_star[b + a] < q_star[b + worst]:
+                worst = a
+        return worst
+    return _advise(adv_cum, adv_last, ti, s, _uniform(aux_key, n, t))
+
+
 @njit(inline='always')
 def _row_width(q: np.ndarray, b: int) -> float:
     """learner.row_width on q[b:b+6]."""
@@ -314,15 +344,16 @@ def _decide(n: int, asks_tests: bool, rejected_at: int, converged_at: int, stick
 
 # Columns of a lane's integer state (li) and float state (lf); keys are in lkeys[lane, 0/1].
 L_J, L_S, L_T, L_N, L_ASK, L_HELP, L_REQ, L_UNAV, L_LIM, L_TI, L_MODE, L_ML, L_REJ, L_CONV, \
-    L_RUN_EQ, L_RUN_RE, N_LI = range(17)
-L_INV, L_ALPHA, L_GAMMA, L_PSI, N_LF = range(5)
+    L_RUN_EQ, L_RUN_RE, L_MODEL, L_DI, N_LI = range(19)
+L_INV, L_ALPHA, L_GAMMA, L_PSI, L_RHO, L_AINV, N_LF = range(7)
 
 
 @njit(inline='never')
 def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
                    lkeys: np.ndarray, q: np.ndarray, costs: np.ndarray, n_cells: int,
                    n_episodes: int, start: int, inv_temps: np.ndarray, ipar: np.ndarray,
-                   fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray) -> None:
+                   fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray, xkey: np.ndarray,
+                   dinv: np.ndarray) -> None:
     """Set a lane up for its next episode: Supervisor.decide() and the episode's advice rule;
     first, for a new session (li[lane, L_J] already set), a zero Q table and fresh state."""
     j = li[lane, L_J]
@@ -335,6 +366,10 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
         li[lane, L_TI] = ipar[j, I_TAU]
         lkeys[lane, 0] = lkey[j]
         lkeys[lane, 1] = akey[j]
+        lkeys[lane, 2] = xkey[j]
+        li[lane, L_MODEL] = ipar[j, I_MODEL]
+        li[lane, L_DI] = ipar[j, I_DEGRADE]
+        lf[lane, L_RHO] = fpar[j, F_RHO]
         li[lane, L_ML] = 0
         li[lane, L_REJ] = 0
         li[lane, L_CONV] = 0
@@ -358,6 +393,7 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
     else:
         li[lane, L_ASK] = ASK_NEVER
     lf[lane, L_INV] = inv_temps[ipar[j, I_BETA], n]
+    lf[lane, L_AINV] = dinv[li[lane, L_DI], n]
     li[lane, L_S] = start
     li[lane, L_T] = 0
     li[lane, L_HELP] = 0
@@ -371,7 +407,7 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                start: int, max_steps: int, n_episodes: int,
                adv_cum: np.ndarray, adv_last: np.ndarray, inv_temps: np.ndarray,
                ipar: np.ndarray, fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray,
-               rows: np.ndarray,
+               xkey: np.ndarray, dinv: np.ndarray, q_star: np.ndarray, rows: np.ndarray,
                out_steps: np.ndarray, out_reached: np.ndarray, out_mode: np.ndarray,
                out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
                out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
@@ -395,7 +431,7 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
     idx = np.zeros(lanes * 8, dtype=np.int64)
     li = np.zeros((lanes, N_LI), dtype=np.int64)
     lf = np.zeros((lanes, N_LF), dtype=np.float64)
-    lkeys = np.zeros((lanes, 2), dtype=np.uint64)
+    lkeys = np.zeros((lanes, 3), dtype=np.uint64)
     next_pos = c
     active = 0
     for lane in range(lanes):
@@ -405,7 +441,7 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
             next_pos += n_chunks
             active += 1
             _begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes, start,
-                           inv_temps, ipar, fpar, lkey, akey)
+                           inv_temps, ipar, fpar, lkey, akey, xkey, dinv)
     while active > 0:
         for lane in range(lanes):
             j = li[lane, L_J]
@@ -427,8 +463,14 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                 if li[lane, L_LIM] != 0 and not in_view[s]:
                     li[lane, L_UNAV] += 1
                 else:
-                    a = _advise(adv_cum, adv_last, li[lane, L_TI], s,
-                                _uniform(lkeys[lane, 1], n, t))
+                    u_adv = _uniform(lkeys[lane, 1], n, t)
+                    model = li[lane, L_MODEL]
+                    if model == MODEL_SOFTMAX:
+                        a = _advise(adv_cum, adv_last, li[lane, L_TI], s, u_adv)
+                    else:
+                        a = _advise_model(model, adv_cum, adv_last, li[lane, L_TI], s, u_adv,
+                                          q_star, lf[lane, L_AINV], lf[lane, L_RHO],
+                                          lkeys[lane, 2], n, t, xs, w, idx, lane * 8)
                     li[lane, L_HELP] += 1
             if a < 0:
                 a = _softmax(q, b, lf[lane, L_INV], _uniform(lkeys[lane, 0], n, t), xs, w, idx,
@@ -487,7 +529,7 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
             if n < n_episodes:
                 li[lane, L_N] = n + 1
                 _begin_episode(lane, False, li, lf, lkeys, q, costs, n_cells, n_episodes,
-                               start, inv_temps, ipar, fpar, lkey, akey)
+                               start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv)
                 continue
             # --- the session is over
             out_rejected[i] = li[lane, L_REJ]
@@ -502,7 +544,7 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                 li[lane, L_J] = next_pos
                 next_pos += n_chunks
                 _begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes,
-                               start, inv_temps, ipar, fpar, lkey, akey)
+                               start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv)
             else:
                 li[lane, L_J] = -1
                 active -= 1
@@ -534,7 +576,7 @@ def run_group(n_chunks: int, lanes: int,
               start: int, max_steps: int, n_episodes: int,
               adv_cum: np.ndarray, adv_last: np.ndarray, inv_temps: np.ndarray,
               ipar: np.ndarray, fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray,
-              rows: np.ndarray,
+              xkey: np.ndarray, dinv: np.ndarray, q_star: np.ndarray, rows: np.ndarray,
               out_steps: np.ndarray, out_reached: np.ndarray, out_mode: np.ndarray,
               out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
               out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
@@ -552,7 +594,8 @@ def run_group(n_chunks: int, lanes: int,
     """
     for c in prange(n_chunks):
         _run_chunk(c, n_chunks, lanes, nxt, flags, rew_event, in_view, start, max_steps,
-                   n_episodes, adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, rows,
+                   n_episodes, adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, xkey,
+                   dinv, q_star, rows,
                    out_steps, out_reached, out_mode, out_helped, out_requests,
                    out_unavailable, out_ml, out_rejected, out_converged, out_greedy, out_q,
                    keep_q)
@@ -594,15 +637,18 @@ def _index_of(values: list, value: object) -> int:
 
 def session_params(configs: Sequence[SessionConfig], n_episodes: int
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                              list[float]]:
+                              list[float], np.ndarray, np.ndarray]:
     """Per-session parameter arrays of one group: (ipar, fpar, learner keys, advisor keys,
-    inverse temperatures [beta index, episode], the distinct advisor taus)."""
+    inverse temperatures [beta index, episode], the distinct advisor taus, the advisors'
+    second-number keys, the degrading advisors' 1/tau_n [degrade index, episode])."""
     g = len(configs)
     ipar = np.zeros((g, N_IPAR), dtype=np.int64)
     fpar = np.zeros((g, N_FPAR), dtype=np.float64)
     lkey = np.zeros(g, dtype=np.uint64)
     akey = np.zeros(g, dtype=np.uint64)
+    xkey = np.zeros(g, dtype=np.uint64)
     taus: list[float] = []
+    degrades: list[tuple[float, float, int]] = [(1.0, 1.0, 1)]  # index 0: unused
     betas: list[float] = []
     for j, cfg in enumerate(configs):
         m = cfg.method
@@ -616,6 +662,11 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
         ipar[j, I_LIMITED] = cfg.advisor.view == 'limited'
         ipar[j, I_TAU] = _index_of(taus, cfg.advisor.tau)
         ipar[j, I_BETA] = _index_of(betas, cfg.learner.beta)
+        adv = cfg.advisor
+        ipar[j, I_MODEL] = MODEL_CODES[adv.model]
+        if adv.model == 'degrading':
+            ipar[j, I_DEGRADE] = _index_of(degrades, (adv.tau, adv.tau_end, cfg.episodes))
+        fpar[j, F_RHO] = adv.rho
         fpar[j, F_LAM] = m.lam
         fpar[j, F_OMEGA] = m.omega
         fpar[j, F_PSI] = m.psi
@@ -623,12 +674,19 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
         fpar[j, F_GAMMA] = cfg.learner.gamma
         lkey[j] = rng.stream_key(cfg.seed, rng.STREAM_LEARNER)
         akey[j] = rng.stream_key(cfg.seed, rng.STREAM_ADVISOR)
+        xkey[j] = rng.stream_key(cfg.seed, STREAM_ADVISOR_AUX)
     # 1/T by the reference's own expression, so the exponentiation cannot differ.
     inv_temps = np.zeros((len(betas), n_episodes + 1), dtype=np.float64)
     for bi, beta in enumerate(betas):
         for n in range(1, n_episodes + 1):
             inv_temps[bi, n] = inverse_temperature(n, beta)
-    return ipar, fpar, lkey, akey, inv_temps, taus
+    # The degrading advisor's 1/tau_n by the reference's own function.
+    dinv = np.ones((len(degrades), n_episodes + 1), dtype=np.float64)
+    for di, (tau, tau_end, episodes) in enumerate(degrades):
+        if di:
+            for n in range(1, n_episodes + 1):
+                dinv[di, n] = degrading_inv_tau(tau, tau_end, n, episodes)
+    return ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv
 
 
 def group_sessions(configs: Sequence[SessionConfig]) -> dict[tuple, list[int]]:
@@ -659,7 +717,7 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
             raise ValueError(f'run_batch: world {first.world!r} has {world.n_states} states '
                              f'but the Q array has {out.q.shape[1]}')
         group = [configs[i] for i in indices]
-        ipar, fpar, lkey, akey, inv_temps, taus = session_params(group, n_episodes)
+        ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv = session_params(group, n_episodes)
         n_states = q_star.shape[0]
         adv_cum = np.zeros((len(taus), n_states, N_ACTIONS), dtype=np.float64)
         adv_last = np.zeros((len(taus), n_states), dtype=np.int64)
@@ -674,7 +732,8 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
         n_chunks = max(1, min(n_threads, -(-len(indices) // max(1, lanes))))
         run_group(n_chunks, lanes, nxt, flags, rew_event, in_view, trans.start,
                   trans.max_steps, n_episodes,
-                  adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, rows,
+                  adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, xkey, dinv,
+                  q_star.reshape(-1), rows,
                   out.steps, out.reached, out.mode, out.helped, out.requests,
                   out.unavailable, out.ml, out.rejected_at, out.converged_at,
                   out.greedy_length, q_out, keep_q)
