@@ -29,7 +29,7 @@ sys.path.insert(0, str(REPO))
 
 
 def run(args: argparse.Namespace, out: Path) -> dict:
-    system = yaml.safe_load((REPO / 'config' / 'fleet.yaml').read_text())
+    system = yaml.safe_load(Path(args.system).read_text())
     system['session'].update(episodes=args.episodes, seed=args.seed)
     system['session']['method']['method'] = args.method
     system.update(robots=args.robots, out_dir=str(out), record=not args.no_record)
@@ -80,6 +80,8 @@ def check(run_dir: Path, robots: int, record: bool) -> tuple[list[dict], dict]:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    p.add_argument('--system', default=str(REPO / 'config' / 'fleet.yaml'),
+                   help='the fleet system file (default config/fleet.yaml)')
     p.add_argument('--robots', type=int, default=8)
     p.add_argument('--episodes', type=int, default=40)
     p.add_argument('--method', default='ccrl')

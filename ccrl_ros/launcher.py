@@ -441,8 +441,12 @@ class Launch:
         shared = self.system.shared_namespace()
         first = self.robots[0]
         if self.record:
-            self.add('recorder', None, node_argv('recorder', first.params, shared, [
-                '-p', f'bag_path:={os.path.join(self.dir, "bag")}']), env)
+            extra = ['-p', f'bag_path:={os.path.join(self.dir, "bag")}']
+            for key, value in self.system.nodes.get('recorder', {}).items():
+                if key != 'bag_path':  # the recorder's own parameters, on its command line
+                    text = yaml.safe_dump(value, default_flow_style=True).splitlines()[0]
+                    extra += ['-p', f'{key}:={text}']
+            self.add('recorder', None, node_argv('recorder', first.params, shared, extra), env)
         for robot in self.robots:
             for name in ('simulator', 'supervisor'):
                 self.add(name, robot, node_argv(name, robot.params, robot.namespace), env)
