@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ccrl_ros.config import (AdvisorConfig, EnvConfig, LearnerConfig, METHODS, MethodConfig,
-                             SessionConfig, VIEWS)
+from ccrl_ros.config import (ADVISING_METHODS, AdvisorConfig, EnvConfig, LearnerConfig,
+                             METHODS, MethodConfig, SessionConfig, VIEWS)
 from ccrl_ros.core.session import SessionResult, run_session
 from ccrl_ros.engine.batch import BatchResult, WorldCache, run_batch
 
@@ -50,6 +50,24 @@ SETTINGS: dict[str, tuple[int, dict[str, Any]]] = {
                                'method': {'omega': math.inf}}),
     'advisor_adversarial': (60, {'advisor': {'model': 'adversarial', 'rho': 0.3, 'tau': 0.05},
                                  'method': {'omega': 3.0, 'psi': 0.5}}),
+    # The trust assessment (Supervisor's docstring): an expert, and a poor advisor that is
+    # distrusted, probed and (with a high forgetting rate) sometimes re-accepted.
+    'trust': (60, {'method': {'assessment': 'trust'}}),
+    'trust_bad_advisor': (80, {'advisor': {'tau': 1.0},
+                               'method': {'assessment': 'trust', 'lam': 0.3, 'trust_probe': 4,
+                                          'trust_forget': 0.6, 'trust_threshold': 0.4}}),
+}
+
+# The budgeted action-advising baselines: name -> (episodes, overrides), run for every
+# baseline and view (test_baselines_match_reference).
+BASELINE_SETTINGS: dict[str, tuple[int, dict[str, Any]]] = {
+    'default': (40, {}),
+    'small_budget': (40, {'method': {'budget': 25, 'importance': 0.2, 'psi': 0.5,
+                                     'student_importance': 0.1}}),
+    'noisy_teacher': (40, {'advisor': {'tau': 0.3},
+                           'method': {'budget': 2000, 'importance': 0.1}}),
+    'adversarial_teacher': (40, {'advisor': {'model': 'adversarial', 'rho': 0.5},
+                                 'learner': {'beta': 0.7}}),
 }
 
 
@@ -112,6 +130,41 @@ def test_engine_matches_reference(setting: str) -> None:
         modes = [e.mode for e in ref.episodes]
         if ref.converged_at and not cfg.method.convergence_sticky:
             _SEEN['unconverged_after'] += any(m != 3 for m in modes[ref.converged_at:])
+
+
+_SEEN_BASELINES: dict[str, int] = {'budget_spent': 0, 'uncorrected': 0, 'unavailable': 0}
+
+
+@pytest.mark.parametrize('setting', sorted(BASELINE_SETTINGS))
+def test_baselines_match_reference(setting: str) -> None:
+    episodes, overrides = BASELINE_SETTINGS[setting]
+    configs = [make_config(episodes, overrides, method, view, seed)
+               for method in ADVISING_METHODS for view in VIEWS for seed in SEEDS[:2]]
+    batch = run_batch(configs, engine='numba', keep_q=True, cache=CACHE)
+    for i, cfg in enumerate(configs):
+        ref = reference(cfg)
+        assert_same_session(batch, i, ref)
+        _SEEN_BASELINES['budget_spent'] += ref.hs == cfg.method.budget
+        _SEEN_BASELINES['unavailable'] += sum(e.unavailable for e in ref.episodes) > 0
+        if cfg.method.method == 'mistake':
+            _SEEN_BASELINES['uncorrected'] += ref.requests - sum(
+                e.unavailable for e in ref.episodes) > ref.hs
+    if setting == sorted(BASELINE_SETTINGS)[-1] and len(_SEEN_BASELINES) == 3:
+        for name, count in _SEEN_BASELINES.items():
+            assert count > 0, f'no baseline session showed {name}'
+
+
+def test_trust_is_exercised() -> None:
+    """The trust settings reach distrust, probes and re-acceptance (guided after rejected)."""
+    episodes, overrides = SETTINGS['trust_bad_advisor']
+    seen = {'distrusted': 0, 'probed': 0}
+    for seed in SEEDS:
+        ref = reference(make_config(episodes, overrides, 'ccrl', 'full', seed))
+        modes = [e.mode for e in ref.episodes]
+        if ref.rejected_at:
+            seen['distrusted'] += 1
+            seen['probed'] += 1 in modes[ref.rejected_at:]
+    assert all(seen.values()), seen
 
 
 def test_branches_are_exercised() -> None:

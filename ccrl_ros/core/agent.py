@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ccrl_ros.config import SessionConfig
+from ccrl_ros.config import ADVISING_METHODS, SessionConfig
 from ccrl_ros.core import rng
 from ccrl_ros.core.learner import inverse_temperature, q_update, row_width, softmax_choice
 from ccrl_ros.core.world import EVENT_GOAL, Transitions
@@ -64,12 +64,32 @@ class GridSimulator:
                            step=self.step_count, done=done)
 
 
+TEACHER_INITIATED = ('early', 'importance', 'mistake')
+"""Baselines in which the teacher decides when to advise (Torrey & Taylor 2013)."""
+
+
 class Learner:
     """Q-learning with Boltzmann exploration, and the per-step advice test of its method.
 
-    Per episode: ``begin_episode(n, guided)``; per step: ``wants_advice(s)``, then
+    Per episode: ``begin_episode(n, guided)``; per step: ``wants_advice(s, importance)``, then
     ``act(s, t, advice)`` with the advisor's answer (None if not asked or not answered), then
     ``learn(s, a, outcome)``. ``episode_counts()`` gives (helped, requests, unavailable).
+
+    The action-advising baselines (``ADVISING_METHODS``) spend a per-session budget of advised
+    steps (``budget_left``); while it lasts, a step is a request when
+
+    * early: always (the teacher advises from the first step until the budget is spent);
+    * importance: the teacher's importance of the state, max Q* - min Q* (the ``importance``
+      argument, from :meth:`SimulatedAdvisor.importance`), exceeds ``MethodConfig.importance``;
+    * mistake: as importance; the learner first makes its own softmax draw, exactly as when
+      acting alone, and the teacher's answer replaces it only if it differs (only a corrected
+      step is a helped step and costs budget, so an uncorrected step is the autonomous one);
+    * ask_uncertain: the learner's Q range in the state is below ``psi`` (IA's test, budgeted);
+    * ask_important: the learner's Q range exceeds ``student_importance`` (Amir et al. 2016).
+
+    The teacher's answer is the advisor model's (softmax at tau by default); a request outside a
+    limited view is unanswered (counted unavailable), for the teacher-initiated methods too:
+    the teacher cannot advise a robot it cannot see.
     """
 
     def __init__(self, cfg: SessionConfig, n_states: int, q: np.ndarray | None = None) -> None:
@@ -84,6 +104,17 @@ class Learner:
         self.guided = False
         self.inv_temp = 1.0
         self.helped = self.requests = self.unavailable = 0
+        m = cfg.method
+        self.budgeted = self.method in ADVISING_METHODS
+        self.budget_left = m.budget if self.budgeted else -1
+        """Advised steps left this session (-1: the method has no budget)."""
+        self.importance_threshold = m.importance
+        self.student_importance = m.student_importance
+
+    @property
+    def teacher_initiated(self) -> bool:
+        """Whether wants_advice needs the teacher's importance of the state."""
+        return self.method in TEACHER_INITIATED
 
     def begin_episode(self, episode: int, guided: bool) -> None:
         self.episode = episode
@@ -91,8 +122,19 @@ class Learner:
         self.inv_temp = inverse_temperature(episode, self.beta)
         self.helped = self.requests = self.unavailable = 0
 
-    def wants_advice(self, state: int) -> bool:
-        """The advice-request test of this step (IA eq. 5; CCRL's episode mode; both)."""
+    def wants_advice(self, state: int, importance: float = 0.0) -> bool:
+        """The advice-request test of this step (IA eq. 5; CCRL's episode mode; both; the
+        baselines' tests, ``importance`` being the teacher's importance of the state)."""
+        if self.budgeted:
+            if self.budget_left <= 0:
+                return False
+            if self.method == 'early':
+                return True
+            if self.method == 'ask_uncertain':
+                return row_width(self.q[state]) < self.psi
+            if self.method == 'ask_important':
+                return row_width(self.q[state]) > self.student_importance
+            return importance > self.importance_threshold
         if self.method == 'ia':
             return row_width(self.q[state]) < self.psi
         if self.method == 'ccrl':
@@ -108,7 +150,14 @@ class Learner:
             if advice is None:
                 self.unavailable += 1
             else:
+                if self.method == 'mistake':
+                    own = softmax_choice(self.q[state], self.inv_temp,
+                                         rng.uniform(self.key, self.episode, step))
+                    if own == advice:
+                        return own
                 self.helped += 1
+                if self.budgeted:
+                    self.budget_left -= 1
                 return advice
         return softmax_choice(self.q[state], self.inv_temp,
                               rng.uniform(self.key, self.episode, step))

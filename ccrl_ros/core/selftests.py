@@ -21,6 +21,23 @@ Choices where the paper is silent (documented in docs/choices.md, each a MethodC
     first 2K time-outs), literal, or off; ``convergence_sticky`` (default: stop for good).
   * T_i of an episode that missed the goal: ``failed_cost`` (default: the step limit).
   * ML judges only guided episodes in which advice was executed (``mislead_needs_help``).
+
+Beyond the paper, ``assessment = trust`` replaces the permanent rejection of eq. (4) by a
+reliability estimate that can recover (ML is still counted, for the record):
+
+    after each judged guided episode (the episodes eq. 3 judges), with x = 1 if it was no worse
+    than the recent mean (cost <= mean(T_{n-K} .. T_{n-1})) and x = 0 if it misled:
+        a <- lambda * a + x        b <- lambda * b + (1 - x)          (a, b from trust_a, trust_b)
+    before episode n, if the tests above say "guided" but a / (a + b) < trust_threshold, the
+    advisor is distrusted: the episode runs without advice (mode rejected; ``rejected_at`` is
+    the first such episode) -- unless it is a probe: trust_probe > 0 and the last guided
+    episode is at least trust_probe episodes ago. A probe is an ordinary guided episode, judged
+    like any other, so an advisor whose advice has become good earns its trust back (a few good
+    probes lift the mean over the threshold; forgetting lets recent outcomes outweigh old ones).
+
+With the defaults (a = b = 1, lambda = 0.9, threshold 0.25) two misleads in a row give
+a / (a + b) = 0.23: distrust, as early as Omega = 1's rejection; one mislead (0.32), or two with
+a good episode between them (0.39), do not.
 """
 from __future__ import annotations
 
@@ -105,6 +122,28 @@ class Supervisor:
     converged_at: int = 0
     """First episode run after the convergence rule fired (0: never)."""
     pending: Decision | None = None
+    trust_a: float = math.nan
+    """The trust posterior's a (assessment = trust)."""
+    trust_b: float = math.nan
+    """The trust posterior's b."""
+    last_guided: int = 0
+    """The last episode run guided (0: none), for the trust probes."""
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.trust_a):
+            self.trust_a = self.cfg.trust_a
+        if math.isnan(self.trust_b):
+            self.trust_b = self.cfg.trust_b
+
+    @property
+    def trusting(self) -> bool:
+        """Whether the trust assessment replaces the count of eq. (4)."""
+        return self.cfg.assessment == 'trust'
+
+    @property
+    def trust(self) -> float:
+        """The posterior mean a / (a + b)."""
+        return self.trust_a / (self.trust_a + self.trust_b)
 
     @property
     def asks(self) -> bool:
@@ -133,7 +172,7 @@ class Supervisor:
         ir, t_c, t_p = improvement_rate(self.costs, self.cfg.k)
         if not self.asks:
             mode = MODE_AUTONOMOUS
-        elif self.rejected_at:
+        elif self.rejected_at and not self.trusting:
             mode = MODE_REJECTED
         elif self.converged_at and self.cfg.convergence_sticky:
             mode = MODE_CONVERGED
@@ -147,6 +186,14 @@ class Supervisor:
             mode = MODE_GUIDED
         else:
             mode = MODE_AUTONOMOUS
+        if mode == MODE_GUIDED and self.trusting and self.trust < self.cfg.trust_threshold:
+            probe = self.cfg.trust_probe > 0 and n - self.last_guided >= self.cfg.trust_probe
+            if not probe:
+                mode = MODE_REJECTED
+                if not self.rejected_at:
+                    self.rejected_at = n
+        if mode == MODE_GUIDED:
+            self.last_guided = n
         self.pending = Decision(episode=n, mode=mode, ir=ir, t_c=t_c, t_p=t_p, ml=self.ml)
         return self.pending
 
@@ -159,10 +206,17 @@ class Supervisor:
         judged = decision.guided and (helped_steps > 0 or not self.cfg.mislead_needs_help)
         if judged:
             reference = recent_mean(self.costs, self.cfg.k)
-            if not math.isnan(reference) and cost > reference:
-                self.ml += 1
-                if self.ml > self.cfg.omega and not self.rejected_at:
-                    self.rejected_at = decision.episode + 1
+            if not math.isnan(reference):
+                misled = cost > reference
+                if misled:
+                    self.ml += 1
+                    if (self.ml > self.cfg.omega and not self.rejected_at
+                            and not self.trusting):
+                        self.rejected_at = decision.episode + 1
+                if self.trusting:
+                    lam = self.cfg.trust_forget
+                    self.trust_a = lam * self.trust_a + (0.0 if misled else 1.0)
+                    self.trust_b = lam * self.trust_b + (1.0 if misled else 0.0)
         self.costs.append(cost)
         self.reached.append(bool(reached))
         self.pending = None

@@ -5,6 +5,7 @@ are tested to reproduce its sessions exactly for the same seed.
 
     for episode n = 1 .. episodes:
         decision = supervisor.decide()                 # CCRL tests (ccrl, combined)
+                                                       # (baselines: Learner's docstring)
         s = start; for step t = 0 .. max_steps-1:
             ask = method == ia       and width(Q[s]) < Psi
                   method == ccrl     and decision is guided
@@ -23,12 +24,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ccrl_ros.config import SessionConfig
+from ccrl_ros.config import ADVISING_METHODS, SessionConfig
 from ccrl_ros.core.advisor import SimulatedAdvisor
 from ccrl_ros.core.agent import GridSimulator, Learner
 from ccrl_ros.core.learner import greedy_action
 from ccrl_ros.core.selftests import MODE_GUIDED, Supervisor
 from ccrl_ros.core.world import EVENT_GOAL, GridWorld, Transitions, load_world
+
+
+STEP_METHODS = ('ia',) + ADVISING_METHODS
+"""Methods that ask per step: their AR counts the episodes with at least one request."""
 
 
 @dataclass
@@ -78,8 +83,8 @@ class SessionResult:
     @property
     def ar(self) -> int:
         """Advice requests: episodes the learner spent in guided mode (CCRL's request unit);
-        for IA, the episodes in which it asked at least once."""
-        if self.config.method.method == 'ia':
+        for IA and the baselines, the episodes in which it asked at least once."""
+        if self.config.method.method in STEP_METHODS:
             return sum(1 for e in self.episodes if e.requests > 0)
         return sum(1 for e in self.episodes if e.mode == MODE_GUIDED)
 
@@ -148,7 +153,8 @@ def run_session(cfg: SessionConfig, world: GridWorld | None = None,
         reached = False
         while True:
             t = world_side.step_count
-            asked = learner.wants_advice(s)
+            importance = advisor.importance(s) if learner.teacher_initiated else 0.0
+            asked = learner.wants_advice(s, importance)
             advice = advisor.advise(s, n, t) if asked else None
             a = learner.act(s, t, asked, advice)
             outcome = world_side.step(a)

@@ -33,10 +33,9 @@ from numba import njit, prange
 
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core import rng
-from ccrl_ros.core.advisor import (MODEL_ADVERSARIAL, MODEL_CODES, MODEL_DEGRADING,
-                                   MODEL_RELIABLE, MODEL_SOFTMAX, STREAM_ADVISOR_AUX,
-                                   degrading_inv_tau)
-from ccrl_ros.core.learner import inverse_temperature
+from ccrl_ros.core.advisor import (MODEL_CODES, MODEL_DEGRADING, MODEL_RELIABLE,
+                                   MODEL_SOFTMAX, STREAM_ADVISOR_AUX, degrading_inv_tau)
+from ccrl_ros.core.learner import inverse_temperature, row_width
 from ccrl_ros.core.selftests import (MODE_AUTONOMOUS, MODE_CONVERGED, MODE_GUIDED,
                                      MODE_REJECTED, MODE_WARMUP)
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, Transitions
@@ -46,18 +45,22 @@ if TYPE_CHECKING:  # pragma: no cover - imported for annotations only (avoids an
 
 N_ACTIONS = 6
 
-METHOD_CODES = {'autonomous': 0, 'ccrl': 1, 'ia': 2, 'combined': 3}
+METHOD_CODES = {'autonomous': 0, 'ccrl': 1, 'ia': 2, 'combined': 3, 'early': 4,
+                'importance': 5, 'mistake': 6, 'ask_uncertain': 7, 'ask_important': 8}
 """Method name -> kernel code."""
-M_AUTONOMOUS, M_CCRL, M_IA, M_COMBINED = 0, 1, 2, 3
+M_AUTONOMOUS, M_CCRL, M_IA, M_COMBINED, M_EARLY, M_IMPORTANCE, M_MISTAKE, M_ASK_UNCERTAIN, \
+    M_ASK_IMPORTANT = range(9)
 CONVERGENCE_CODES = {'goal': 0, 'literal': 1, 'off': 2}
 """Convergence rule name -> kernel code."""
 C_GOAL, C_LITERAL, C_OFF = 0, 1, 2
 
 # Columns of the per-session integer parameter array.
 I_METHOD, I_K, I_WARMUP_GUIDED, I_CONVERGENCE, I_STICKY, I_MISLEAD_NEEDS_HELP, \
-    I_FAILED_STEPS, I_LIMITED, I_TAU, I_BETA, I_MODEL, I_DEGRADE, N_IPAR = range(13)
+    I_FAILED_STEPS, I_LIMITED, I_TAU, I_BETA, I_MODEL, I_DEGRADE, I_TRUST, I_PROBE, \
+    I_BUDGET, N_IPAR = range(16)
 # Columns of the per-session float parameter array.
-F_LAM, F_OMEGA, F_PSI, F_ALPHA, F_GAMMA, F_RHO, N_FPAR = range(7)
+F_LAM, F_OMEGA, F_PSI, F_ALPHA, F_GAMMA, F_RHO, F_TRUST_A, F_TRUST_B, F_FORGET, F_TRUST_THR, \
+    F_IMPORTANCE, F_STUDENT_IMP, N_FPAR = range(13)
 
 # The packed per-move flags: bit 0 terminal, bits 1-2 the world's EVENT_* code.
 FLAG_TERMINAL = 1
@@ -69,6 +72,15 @@ ASK_ALWAYS = 1
 """CCRL in a guided episode: every step."""
 ASK_UNSURE = 2
 """IA, or combined in a guided episode: when the Q row is narrower than Psi (eq. 5)."""
+# The budgeted baselines (codes above ASK_UNSURE take _baseline_advice's path).
+ASK_EARLY = 3
+ASK_TEACHER = 4
+"""importance advising: where the teacher's importance exceeds its threshold."""
+ASK_MISTAKE = 5
+ASK_UNCERTAIN = 6
+"""ask_uncertain: IA's test, budgeted."""
+ASK_STUDENT = 7
+"""ask_important: where the learner's Q range exceeds its threshold."""
 
 DEFAULT_LANES = 2
 """Sessions interleaved per thread (see _run_chunk)."""
@@ -342,10 +354,52 @@ def _decide(n: int, asks_tests: bool, rejected_at: int, converged_at: int, stick
     return (MODE_GUIDED if ir < lam else MODE_AUTONOMOUS), converged_at
 
 
+@njit(inline='never')
+def _baseline_advice(kind: int, lane: int, li: np.ndarray, lf: np.ndarray, q: np.ndarray,
+                     b: int, s: int, n: int, t: int, importance: np.ndarray,
+                     in_view: np.ndarray, adv_cum: np.ndarray, adv_last: np.ndarray,
+                     q_star: np.ndarray, lkeys: np.ndarray, xs: np.ndarray, w: np.ndarray,
+                     idx: np.ndarray) -> int:
+    """Learner.wants_advice and act for the budgeted baselines: the executed move, or -1 for
+    "the learner's own softmax choice" (computed by the caller, with the same draw)."""
+    if li[lane, L_BUDGET] <= 0:
+        return -1
+    if kind == ASK_EARLY:
+        ask = True
+    elif kind == ASK_UNCERTAIN:
+        ask = _row_width(q, b) < lf[lane, L_PSI]
+    elif kind == ASK_STUDENT:
+        ask = _row_width(q, b) > lf[lane, L_SIMP]
+    else:
+        ask = importance[s] > lf[lane, L_IMP]
+    if not ask:
+        return -1
+    li[lane, L_REQ] += 1
+    if li[lane, L_LIM] != 0 and not in_view[s]:
+        li[lane, L_UNAV] += 1
+        return -1
+    u_adv = _uniform(lkeys[lane, 1], n, t)
+    model = li[lane, L_MODEL]
+    if model == MODEL_SOFTMAX:
+        a = _advise(adv_cum, adv_last, li[lane, L_TI], s, u_adv)
+    else:
+        a = _advise_model(model, adv_cum, adv_last, li[lane, L_TI], s, u_adv, q_star,
+                          lf[lane, L_AINV], lf[lane, L_RHO], lkeys[lane, 2], n, t, xs, w, idx,
+                          lane * 8)
+    if kind == ASK_MISTAKE:
+        own = _softmax(q, b, lf[lane, L_INV], _uniform(lkeys[lane, 0], n, t), xs, w, idx,
+                       lane * 8)
+        if own == a:
+            return own
+    li[lane, L_HELP] += 1
+    li[lane, L_BUDGET] -= 1
+    return a
+
+
 # Columns of a lane's integer state (li) and float state (lf); keys are in lkeys[lane, 0/1].
 L_J, L_S, L_T, L_N, L_ASK, L_HELP, L_REQ, L_UNAV, L_LIM, L_TI, L_MODE, L_ML, L_REJ, L_CONV, \
-    L_RUN_EQ, L_RUN_RE, L_MODEL, L_DI, N_LI = range(19)
-L_INV, L_ALPHA, L_GAMMA, L_PSI, L_RHO, L_AINV, N_LF = range(7)
+    L_RUN_EQ, L_RUN_RE, L_MODEL, L_DI, L_BUDGET, L_LASTG, N_LI = range(21)
+L_INV, L_ALPHA, L_GAMMA, L_PSI, L_RHO, L_AINV, L_TA, L_TB, L_IMP, L_SIMP, N_LF = range(11)
 
 
 @njit(inline='never')
@@ -370,6 +424,12 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
         li[lane, L_MODEL] = ipar[j, I_MODEL]
         li[lane, L_DI] = ipar[j, I_DEGRADE]
         lf[lane, L_RHO] = fpar[j, F_RHO]
+        lf[lane, L_TA] = fpar[j, F_TRUST_A]
+        lf[lane, L_TB] = fpar[j, F_TRUST_B]
+        lf[lane, L_IMP] = fpar[j, F_IMPORTANCE]
+        lf[lane, L_SIMP] = fpar[j, F_STUDENT_IMP]
+        li[lane, L_BUDGET] = ipar[j, I_BUDGET]
+        li[lane, L_LASTG] = 0
         li[lane, L_ML] = 0
         li[lane, L_REJ] = 0
         li[lane, L_CONV] = 0
@@ -378,11 +438,24 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
         li[lane, L_N] = 1
     n = li[lane, L_N]
     method = ipar[j, I_METHOD]
+    trusting = ipar[j, I_TRUST] != 0
     mode, conv = _decide(
-        n, method == M_CCRL or method == M_COMBINED, li[lane, L_REJ], li[lane, L_CONV],
+        n, method == M_CCRL or method == M_COMBINED, 0 if trusting else li[lane, L_REJ],
+        li[lane, L_CONV],
         ipar[j, I_STICKY] != 0, ipar[j, I_CONVERGENCE], li[lane, L_RUN_EQ],
         li[lane, L_RUN_RE], ipar[j, I_K], ipar[j, I_WARMUP_GUIDED] != 0, fpar[j, F_LAM],
         costs, lane * n_episodes)
+    # The trust assessment (Supervisor.decide): distrust turns a guided episode into one
+    # without advice, unless it is a probe.
+    if (mode == MODE_GUIDED and trusting
+            and lf[lane, L_TA] / (lf[lane, L_TA] + lf[lane, L_TB]) < fpar[j, F_TRUST_THR]):
+        probe = ipar[j, I_PROBE]
+        if not (probe > 0 and n - li[lane, L_LASTG] >= probe):
+            mode = MODE_REJECTED
+            if li[lane, L_REJ] == 0:
+                li[lane, L_REJ] = n
+    if mode == MODE_GUIDED:
+        li[lane, L_LASTG] = n
     li[lane, L_MODE] = mode
     li[lane, L_CONV] = conv
     guided = mode == MODE_GUIDED
@@ -390,6 +463,16 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
         li[lane, L_ASK] = ASK_UNSURE
     elif method == M_CCRL and guided:
         li[lane, L_ASK] = ASK_ALWAYS
+    elif method == M_EARLY:
+        li[lane, L_ASK] = ASK_EARLY
+    elif method == M_IMPORTANCE:
+        li[lane, L_ASK] = ASK_TEACHER
+    elif method == M_MISTAKE:
+        li[lane, L_ASK] = ASK_MISTAKE
+    elif method == M_ASK_UNCERTAIN:
+        li[lane, L_ASK] = ASK_UNCERTAIN
+    elif method == M_ASK_IMPORTANT:
+        li[lane, L_ASK] = ASK_STUDENT
     else:
         li[lane, L_ASK] = ASK_NEVER
     lf[lane, L_INV] = inv_temps[ipar[j, I_BETA], n]
@@ -407,7 +490,8 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                start: int, max_steps: int, n_episodes: int,
                adv_cum: np.ndarray, adv_last: np.ndarray, inv_temps: np.ndarray,
                ipar: np.ndarray, fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray,
-               xkey: np.ndarray, dinv: np.ndarray, q_star: np.ndarray, rows: np.ndarray,
+               xkey: np.ndarray, dinv: np.ndarray, q_star: np.ndarray,
+               importance: np.ndarray, rows: np.ndarray,
                out_steps: np.ndarray, out_reached: np.ndarray, out_mode: np.ndarray,
                out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
                out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
@@ -458,7 +542,10 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
             if ask_kind == ASK_UNSURE:
                 ask = _row_width(q, b) < lf[lane, L_PSI]
             a = -1
-            if ask:
+            if ask_kind > ASK_UNSURE:
+                a = _baseline_advice(ask_kind, lane, li, lf, q, b, s, n, t, importance,
+                                     in_view, adv_cum, adv_last, q_star, lkeys, xs, w, idx)
+            elif ask:
                 li[lane, L_REQ] += 1
                 if li[lane, L_LIM] != 0 and not in_view[s]:
                     li[lane, L_UNAV] += 1
@@ -508,10 +595,17 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                 for p in range(e - k, e):
                     ref += costs[co + p]
                 ref = ref / k
-                if cost > ref:
+                misled = cost > ref
+                trusting = ipar[j, I_TRUST] != 0
+                if misled:
                     li[lane, L_ML] += 1
-                    if li[lane, L_ML] > fpar[j, F_OMEGA] and li[lane, L_REJ] == 0:
+                    if (li[lane, L_ML] > fpar[j, F_OMEGA] and li[lane, L_REJ] == 0
+                            and not trusting):
                         li[lane, L_REJ] = n + 1
+                if trusting:
+                    lam_t = fpar[j, F_FORGET]
+                    lf[lane, L_TA] = lam_t * lf[lane, L_TA] + (0.0 if misled else 1.0)
+                    lf[lane, L_TB] = lam_t * lf[lane, L_TB] + (1.0 if misled else 0.0)
             if e > 0 and cost == costs[co + e - 1]:
                 li[lane, L_RUN_EQ] += 1
             else:
@@ -576,7 +670,8 @@ def run_group(n_chunks: int, lanes: int,
               start: int, max_steps: int, n_episodes: int,
               adv_cum: np.ndarray, adv_last: np.ndarray, inv_temps: np.ndarray,
               ipar: np.ndarray, fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray,
-              xkey: np.ndarray, dinv: np.ndarray, q_star: np.ndarray, rows: np.ndarray,
+              xkey: np.ndarray, dinv: np.ndarray, q_star: np.ndarray,
+              importance: np.ndarray, rows: np.ndarray,
               out_steps: np.ndarray, out_reached: np.ndarray, out_mode: np.ndarray,
               out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
               out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
@@ -595,7 +690,7 @@ def run_group(n_chunks: int, lanes: int,
     for c in prange(n_chunks):
         _run_chunk(c, n_chunks, lanes, nxt, flags, rew_event, in_view, start, max_steps,
                    n_episodes, adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, xkey,
-                   dinv, q_star, rows,
+                   dinv, q_star, importance, rows,
                    out_steps, out_reached, out_mode, out_helped, out_requests,
                    out_unavailable, out_ml, out_rejected, out_converged, out_greedy, out_q,
                    keep_q)
@@ -667,6 +762,15 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
         if adv.model == 'degrading':
             ipar[j, I_DEGRADE] = _index_of(degrades, (adv.tau, adv.tau_end, cfg.episodes))
         fpar[j, F_RHO] = adv.rho
+        ipar[j, I_TRUST] = m.assessment == 'trust'
+        ipar[j, I_PROBE] = m.trust_probe
+        ipar[j, I_BUDGET] = m.budget
+        fpar[j, F_TRUST_A] = m.trust_a
+        fpar[j, F_TRUST_B] = m.trust_b
+        fpar[j, F_FORGET] = m.trust_forget
+        fpar[j, F_TRUST_THR] = m.trust_threshold
+        fpar[j, F_IMPORTANCE] = m.importance
+        fpar[j, F_STUDENT_IMP] = m.student_importance
         fpar[j, F_LAM] = m.lam
         fpar[j, F_OMEGA] = m.omega
         fpar[j, F_PSI] = m.psi
@@ -725,6 +829,9 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
             # The reference's 1/tau (SimulatedAdvisor.build).
             adv_cum[ti], adv_last[ti] = advisor_tables(q_star, 1.0 / tau)
         nxt, flags, rew_event, in_view = pack_transitions(trans)
+        # The teacher's importance per state, by the reference's own row_width.
+        importance = np.array([row_width(q_star[st]) for st in range(n_states)],
+                              dtype=np.float64)
         rows = np.asarray(indices, dtype=np.int64)
         q_out = out.q if keep_q else np.zeros((1, 1, N_ACTIONS), dtype=np.float64)
         n_threads = threads or numba.get_num_threads()
@@ -733,7 +840,7 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
         run_group(n_chunks, lanes, nxt, flags, rew_event, in_view, trans.start,
                   trans.max_steps, n_episodes,
                   adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, xkey, dinv,
-                  q_star.reshape(-1), rows,
+                  q_star.reshape(-1), importance, rows,
                   out.steps, out.reached, out.mode, out.helped, out.requests,
                   out.unavailable, out.ml, out.rejected_at, out.converged_at,
                   out.greedy_length, q_out, keep_q)
