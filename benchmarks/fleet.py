@@ -1,5 +1,6 @@
-"""Step rates of a fleet: N robots (simulator, learner, supervisor each) sharing one advisor
-and one recorder, through ``ccrl launch --robots N`` (config/fleet.yaml).
+"""Step rates of a fleet: N robots (simulator, learner, supervisor each) sharing one advisor,
+with one recorder per robot (plus one for the shared topics), through
+``ccrl launch --robots N`` (config/fleet.yaml).
 
 For each robot it reports the learner's rate (steps / time from its first to its last
 episode), and for the fleet the aggregate rate (all steps / the longest robot session), the
@@ -53,10 +54,13 @@ def check(run_dir: Path, robots: int, record: bool) -> tuple[list[dict], dict]:
     from ccrl_ros.core.session import run_session
     rows = []
     counts: dict[str, int] = {}
-    if record:
+    if record:  # one bag per robot, and one for the shared topics
         from ccrl_ros.bag.reader import open_bag
-        with open_bag(run_dir / 'bag') as bag:
-            counts = bag.counts
+        for bag_dir in [run_dir / 'bag'] + [run_dir / f'robot_{i}' / 'bag'
+                                            for i in range(1, robots + 1)]:
+            with open_bag(bag_dir) as bag:
+                for topic, n in bag.counts.items():
+                    counts[topic] = counts.get(topic, 0) + n
     for i in range(1, robots + 1):
         res = json.loads((run_dir / f'robot_{i}' / 'results.json').read_text())
         cfg = SessionConfig.from_mapping(res['config'])

@@ -59,8 +59,9 @@ SYSTEM_KEYS = {'session', 'seeds', 'advisor', 'record', 'out_dir', 'namespace', 
                'ready_timeout', 'session_timeout', 'robots', 'advisor_service', 'restart',
                'max_restarts'}
 # The learner starts only once the recorder has matched these (relative names).
-RECORDED_TOPICS = ('action', 'observation', 'mode', 'episode_summary', 'session_config',
-                   'world', 'world_markers', 'robot_marker', '/diagnostics')
+ROBOT_TOPICS = ('action', 'observation', 'mode', 'episode_summary', 'session_config',
+                'world', 'world_markers', 'robot_marker')
+RECORDED_TOPICS = ROBOT_TOPICS + ('/diagnostics',)
 ADVICE_EVENTS = '_service_event'
 STOP_ORDER = (('learner',), ('supervisor', 'advisor', 'teleop_advisor', 'simulator'),
               ('recorder',))
@@ -441,12 +442,28 @@ class Launch:
         shared = self.system.shared_namespace()
         first = self.robots[0]
         if self.record:
-            extra = ['-p', f'bag_path:={os.path.join(self.dir, "bag")}']
+            # One robot: one recorder, every topic. A fleet: one recorder per robot (its own
+            # namespace's topics, robot_<i>/bag) and one for the shared topics (bag): a single
+            # Python recorder among 26 processes on two cores fell ~10 s behind, and the
+            # samples it had not taken yet were lost when their learner exited.
+            own = []
             for key, value in self.system.nodes.get('recorder', {}).items():
-                if key != 'bag_path':  # the recorder's own parameters, on its command line
+                if key not in ('bag_path', 'topics'):  # on its command line, see node_params
                     text = yaml.safe_dump(value, default_flow_style=True).splitlines()[0]
-                    extra += ['-p', f'{key}:={text}']
-            self.add('recorder', None, node_argv('recorder', first.params, shared, extra), env)
+                    own += ['-p', f'{key}:={text}']
+            if self.fleet:
+                shared_topics = ['/diagnostics', '/rosout', self.events_topic()]
+                self.add('recorder', None, node_argv('recorder', first.params, shared, own + [
+                    '-p', f'bag_path:={os.path.join(self.dir, "bag")}', '-p',
+                    f'topics:=[{", ".join(shared_topics)}]']), env)
+                for robot in self.robots:
+                    args = own + ['-p', f'bag_path:={os.path.join(robot.dir, "bag")}', '-p',
+                                  f'topics:=[{", ".join(ROBOT_TOPICS)}]']
+                    self.add('recorder', robot, node_argv('recorder', robot.params,
+                                                          robot.namespace, args), env)
+            else:
+                self.add('recorder', None, node_argv('recorder', first.params, shared, own + [
+                    '-p', f'bag_path:={os.path.join(self.dir, "bag")}']), env)
         for robot in self.robots:
             for name in ('simulator', 'supervisor'):
                 self.add(name, robot, node_argv(name, robot.params, robot.namespace), env)
@@ -498,9 +515,20 @@ class Launch:
                 continue
             raise NodeFailed(proc.name, rc, proc.tail())
 
-    def wanted_topics(self) -> list[str]:
-        wanted = [resolve(r.namespace, t) for r in self.robots for t in RECORDED_TOPICS]
-        return sorted(set(wanted))
+    def recorder_topics(self) -> dict[str, tuple[str, list[str]]]:
+        """Recorder process -> (its namespace, the topics it must have matched)."""
+        if not self.record:
+            return {}
+        events = [self.events_topic()] if self.asks else []
+        if not self.fleet:
+            robot = self.robots[0]
+            return {'recorder': (robot.namespace, [resolve(robot.namespace, t) for t in
+                                                   RECORDED_TOPICS] + events)}
+        out = {'recorder': (self.system.shared_namespace(), ['/diagnostics'] + events)}
+        for robot in self.robots:
+            out[self.proc_name(robot, 'recorder')] = (robot.namespace, [
+                resolve(robot.namespace, t) for t in ROBOT_TOPICS])
+        return out
 
     def events_topic(self) -> str:
         return self.service + '/' + ADVICE_EVENTS
@@ -519,13 +547,12 @@ class Launch:
         learners = learners if learners is not None else self.learners()
         timeout = self.system.ready_timeout
         deadline = time.monotonic() + timeout
-        status_cli = node.create_client(Trigger, resolve(self.system.shared_namespace(),
-                                                         'recorder/status'))
+        recorders = self.recorder_topics()
+        status_clis = {name: node.create_client(Trigger, resolve(ns, 'recorder/status'))
+                       for name, (ns, _topics) in recorders.items()}
         start_clis = {p.name: node.create_client(Trigger, resolve(p.robot, 'learner/start'))
                       for p in learners}
-        wanted = self.wanted_topics()
-        if self.asks:
-            wanted.append(self.events_topic())
+        pending_recorders = set(recorders)
         last_missing = ''
         phase = 'recorder' if self.record else 'learner'
         waiting = set(start_clis)
@@ -545,24 +572,30 @@ class Launch:
                         cli.remove_pending_request(future)
                         del futures[key]
                 if phase == 'recorder':
-                    reply = self._reply(futures, 'recorder', status_cli)
-                    if reply is None:
-                        continue
-                    have = set(reply.message.split('\n')) if reply.success else set()
-                    missing = [t for t in wanted if t not in have]
-                    if self.asks:
-                        # The learners' clients and the advisor's server each publish events:
-                        # wait until all those publishers exist, so "matched" covers them.
-                        events = node.count_publishers(self.events_topic())
-                        if events < self.events_needed():
-                            missing.append(f'{self.events_topic()} publishers '
-                                           f'({events}/{self.events_needed()})')
-                    if not missing:
+                    for name in sorted(pending_recorders):
+                        reply = self._reply(futures, name, status_clis[name])
+                        if reply is None:
+                            continue
+                        have = set(reply.message.split('\n')) if reply.success else set()
+                        missing = [t for t in recorders[name][1] if t not in have]
+                        if self.asks and self.events_topic() in recorders[name][1]:
+                            # The learners' clients and the advisor's server each publish
+                            # events: wait until all those publishers exist, so "matched"
+                            # covers them.
+                            events = node.count_publishers(self.events_topic())
+                            if events < self.events_needed():
+                                missing.append(f'{self.events_topic()} publishers '
+                                               f'({events}/{self.events_needed()})')
+                        if not missing:
+                            pending_recorders.discard(name)
+                        else:
+                            last_missing = f'{name} waiting for ' + ', '.join(missing[:4]) + (
+                                f' and {len(missing) - 4} more' if len(missing) > 4 else '')
+                    if not pending_recorders:
                         phase = 'learner'
-                        self.say('recorder subscribed to every topic')
+                        self.say('recorder subscribed to every topic' if len(recorders) == 1
+                                 else f'{len(recorders)} recorders subscribed to every topic')
                     else:
-                        last_missing = 'recorder waiting for ' + ', '.join(missing[:4]) + (
-                            f' and {len(missing) - 4} more' if len(missing) > 4 else '')
                         time.sleep(0.1)
                     continue
                 for name in sorted(waiting):
@@ -577,7 +610,8 @@ class Launch:
                     return
                 time.sleep(0.05)
         finally:
-            node.destroy_client(status_cli)
+            for cli in status_clis.values():
+                node.destroy_client(cli)
             for cli in start_clis.values():
                 node.destroy_client(cli)
 
@@ -714,7 +748,9 @@ def run_system(system: SystemConfig, domain_id: int, say=lambda text: None
             for robot in launch.robots:
                 summary = summarize(os.path.join(robot.dir, 'results.json'))
                 summary.update(seed=robot.cfg.seed, robot=robot.namespace, dir=robot.dir,
-                               bag=os.path.join(session_dir, 'bag') if system.record else '')
+                               bag=os.path.join(robot.dir, 'bag') if system.record else '',
+                               shared_bag=os.path.join(session_dir, 'bag')
+                               if system.record and launch.fleet else '')
                 summaries.append(summary)
                 rate = summary['steps_per_s'] or 0.0
                 who = f'{robot.namespace} ' if launch.fleet else ''

@@ -43,7 +43,11 @@
   ros__parameters:
     wait_for_start: false
     peer_timeout: 60.0
-    advice_timeout: 60.0
+    advice_timeout: 60.0      # then the step is taken alone (advice unavailable)
+    step_timeout: 10.0        # no observation this long: the simulator is gone, exit 1
+    supervisor_timeout: 5.0   # no decision this long: learn the episode autonomously
+    checkpoint_path: ''       # Q table + session state after every episode (for --resume)
+    resume: false             # continue checkpoint_path's session (same as --resume)
     results_path: ''
     log_every: 25
 /**/simulator:
@@ -54,5 +58,6 @@
     cmd_topic: cmd_vel
     twist_type: twist         # twist | stamped | both (stamped on <cmd_topic>_stamped)
     timeout: 30.0
+    frame_id: ''              # if set, a TwistStamped must be in this frame
     deadband: 0.05
     threads: 4

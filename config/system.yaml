@@ -14,7 +14,12 @@ session:                  # SessionConfig fields, as in `ccrl run --config`
     lam: 0.05
     omega: 1.0
 seeds: 1                  # sessions seed, seed+1, ...: one set of processes and one bag each
-advisor: simulated        # simulated (advisor node) | teleop (teleop_advisor: a person)
+robots: 1                 # N > 1: a fleet /robot_1../robot_N sharing one advisor (config/fleet.yaml)
+advisor: simulated        # simulated (advisor node) | teleop (teleop_advisor: a person) |
+                          # external (none started: advisor_service is served by someone else)
+advisor_service: ''       # '' = <namespace>/request_advice (a fleet: /fleet/request_advice)
+restart: true             # restart a dead advisor/supervisor, resume a dead learner (--no-restart)
+max_restarts: 3           # per node and session
 record: true              # start the recorder: <out_dir>/<session>/bag
 out_dir: ccrl_runs        # one folder per session: bag/, results.json, params.yaml, logs/
 namespace: /ccrl

@@ -1,7 +1,7 @@
 """A fleet: N = 3 robots (/robot_1 .. /robot_3, each its simulator, learner and supervisor)
-sharing one advisor through a remapped ``request_advice`` and one recorder. Every request is
-answered, every robot's session is its own reference session (seed + i - 1), and the bag holds
-every message of every robot. benchmarks/fleet.py measures N = 8.
+sharing one advisor through a remapped ``request_advice``, a recorder each and one for the
+shared topics. Every request is answered, every robot's session is its own reference session
+(seed + i - 1), and the bags hold every message of every robot. benchmarks/fleet.py measures N = 8.
 """
 from __future__ import annotations
 
@@ -31,9 +31,15 @@ def test_fleet_shares_one_advisor_and_loses_nothing(tmp_path, ros_env):
     run = session_dir(tmp_path)
     assert run.name.startswith(f'fleet{N}_I_ccrl_seed7_')
     requests = 0
-    with open_bag(run / 'bag') as bag:
-        counts = bag.counts
+    counts: dict[str, int] = {}
+    for i in range(1, N + 1):  # a bag per robot, with its namespace's topics only
+        with open_bag(run / f'robot_{i}' / 'bag') as bag:
+            assert not bag.warnings
+            assert all(t.startswith(f'/robot_{i}/') for t in bag.counts), bag.counts
+            counts.update(bag.counts)
+    with open_bag(run / 'bag') as bag:  # and the shared topics
         assert not bag.warnings
+        assert '/diagnostics' in bag.counts
         requesters = set()
         events: dict[int, int] = {}
         for _t, _s, msg in bag.messages(['/fleet/request_advice/_service_event']):
