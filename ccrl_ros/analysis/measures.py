@@ -54,8 +54,10 @@ GROUP_COLUMNS = ('world', 'view', 'tau')
 """A Score normalisation group: one world, view and advisor skill."""
 LEVEL_COLUMNS = ('world', 'view', 'method', 'lam', 'omega', 'psi', 'beta')
 """A combination across advisor skills (the 'all levels' row)."""
-COLLABORATIVE = ('ccrl', 'ia', 'combined')
-"""The methods that ask for advice and are scored against each other."""
+COLLABORATIVE = ('ccrl', 'ia', 'combined', 'early', 'importance', 'mistake', 'ask_uncertain',
+                 'ask_important')
+"""The methods that take advice and are scored against each other (the paper's three, then
+the budgeted action-advising baselines; a sweep without the baselines scores as before)."""
 MEASURE_COLUMNS = ('sp', 'hs', 'ar', 'requests')
 READ_COLUMNS = COMBO_COLUMNS + ('replication',) + MEASURE_COLUMNS + ('final_steps',)
 

@@ -51,7 +51,8 @@ Chunks, streaming and resuming:
 
 Sweep file keys (every grid key takes one value or a list of values):
 
-    methods       autonomous, ccrl, ia, combined (required)
+    methods       autonomous, ccrl, ia, combined, or the budgeted baselines early,
+                  importance, mistake, ask_uncertain, ask_important (required)
     worlds        I, II or world-file paths (default [I])
     views         full, limited (default [full])
     tau           advisor softmax temperatures          (default: AdvisorConfig.tau)
@@ -112,11 +113,12 @@ from typing import Any, Iterator, Mapping, Sequence
 import numpy as np
 import yaml
 
-from ccrl_ros.config import (METHODS, AdvisorConfig, EnvConfig, LearnerConfig, MethodConfig,
-                             SessionConfig, check_value, describe_range,
+from ccrl_ros.config import (ALL_METHODS, METHODS, AdvisorConfig, EnvConfig,  # noqa: F401
+                             LearnerConfig, MethodConfig, SessionConfig, check_value, describe_range,
                              paper_beta)
 from ccrl_ros.core import rng
 from ccrl_ros.core.selftests import MODE_GUIDED
+from ccrl_ros.core.session import STEP_METHODS
 from ccrl_ros.core.world import load_world
 from ccrl_ros.engine.batch import ENGINES, BatchResult, run_batch
 from ccrl_ros.errors import CcrlError, ConfigError
@@ -134,6 +136,12 @@ USES: dict[str, tuple[str, ...]] = {
     'ccrl': ('tau', 'lam', 'omega'),
     'ia': ('tau', 'psi'),
     'combined': ('tau', 'lam', 'omega', 'psi'),
+    # The budgeted action-advising baselines (budget and thresholds: the method overrides).
+    'early': ('tau',),
+    'importance': ('tau',),
+    'mistake': ('tau',),
+    'ask_uncertain': ('tau', 'psi'),
+    'ask_important': ('tau',),
 }
 """Which collaboration parameters each method uses (and the sweep therefore expands)."""
 
@@ -352,7 +360,8 @@ def parse_sweep(data: Mapping[str, Any], source: str = '') -> SweepPlan:
         if key not in ALL_KEYS:
             raise ConfigError(str(key), 'unknown key, allowed: ' + ', '.join(ALL_KEYS), source)
     if 'methods' not in data:
-        raise ConfigError('methods', 'missing, allowed a list of ' + ', '.join(METHODS), source)
+        raise ConfigError('methods', 'missing, allowed a list of ' + ', '.join(ALL_METHODS),
+                          source)
 
     defaults = {'worlds': 'I', 'views': 'full', 'tau': AdvisorConfig.tau,
                 'lam': MethodConfig.lam, 'omega': MethodConfig.omega, 'psi': MethodConfig.psi}
@@ -454,7 +463,7 @@ def session_measures(res: BatchResult) -> dict[str, np.ndarray]:
     optimal = res.optimal_length
     sp_final = res.reached[:, -1] & (res.steps[:, -1] == optimal)
     sp_greedy = res.greedy_length == optimal
-    is_ia = np.array([c.method.method == 'ia' for c in res.configs])
+    is_ia = np.array([c.method.method in STEP_METHODS for c in res.configs])
     guided = (res.mode == MODE_GUIDED).sum(axis=1)
     asked = (res.requests > 0).sum(axis=1)
     greedy_def = np.array([c.sp_definition == 'greedy' for c in res.configs])
