@@ -113,9 +113,9 @@ from typing import Any, Iterator, Mapping, Sequence
 import numpy as np
 import yaml
 
-from ccrl_ros.config import (ALL_METHODS, METHODS, AdvisorConfig, EnvConfig,  # noqa: F401
-                             LearnerConfig, MethodConfig, SessionConfig, check_value, describe_range,
-                             paper_beta)
+from ccrl_ros.config import (ALL_METHODS, METHODS, AdvisorConfig,  # noqa: F401
+                             EnvConfig, LearnerConfig, MethodConfig, SessionConfig,
+                             check_value, describe_range, paper_beta)
 from ccrl_ros.core import rng
 from ccrl_ros.core.selftests import MODE_GUIDED
 from ccrl_ros.core.session import STEP_METHODS
