@@ -58,3 +58,35 @@ def test_limited_view_applies_to_every_model() -> None:
 def test_advisor_config_errors(kwargs: dict) -> None:
     with pytest.raises(ConfigError):
         AdvisorConfig(**kwargs)
+
+
+@pytest.mark.parametrize('kwargs', [{'assessment': 'bayes'}, {'trust_forget': 0.0},
+                                    {'trust_threshold': 1.5}, {'trust_probe': -1},
+                                    {'budget': -1}, {'method': 'teacher'}])
+def test_method_config_errors(kwargs: dict) -> None:
+    from ccrl_ros.config import MethodConfig
+    with pytest.raises(ConfigError) as err:
+        MethodConfig(**kwargs)
+    assert '\n' not in str(err.value)
+
+
+def test_trust_rule_distrusts_after_two_misleads_and_probes() -> None:
+    """The Supervisor docstring's numbers: two misleads in a row -> 0.23 < 0.25: distrust;
+    the next guided episode is a probe trust_probe episodes after the last guided one."""
+    from ccrl_ros.config import MethodConfig
+    from ccrl_ros.core.selftests import MODE_GUIDED, MODE_REJECTED, Supervisor
+    sup = Supervisor(MethodConfig(assessment='trust', lam=0.9, k=2, trust_probe=3,
+                                  convergence='off'), 200)
+    for cost in (100, 100, 100, 100):      # warm-up (2K = 4 episodes), IR = 0 -> guided
+        sup.decide()
+        sup.record(cost, True, 0)
+    for _ in range(2):                     # two guided episodes worse than the recent mean
+        assert sup.decide().mode == MODE_GUIDED
+        sup.record(150, True, 10)
+    assert abs(sup.trust - 0.81 / 3.52) < 1e-12
+    modes = []
+    for _ in range(3):
+        modes.append(sup.decide().mode)
+        sup.record(150, True, 0)
+    assert modes == [MODE_REJECTED, MODE_REJECTED, MODE_GUIDED]
+    assert sup.rejected_at == 7
