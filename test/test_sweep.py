@@ -59,8 +59,8 @@ def tiny_run(tmp_path_factory) -> str:
     ('omega', -1, r'omega: got -1, allowed a number in \[0, inf\) or inf'),
     ('tau', [0.0], r'tau\[0\]: got 0.0, allowed a number in \(0, 1000\]'),
     ('psi', -0.5, r'psi: got -0.5, allowed a number in \[0, inf\)'),
-    ('beta', 0, r'beta: got 0, allowed a number in \(0, 100\]'),
-    ('beta', {'I': -1}, r'beta.I: got -1, allowed a number in \(0, 100\]'),
+    ('beta', 0, r'beta: got 0, allowed a number in \(0, 10\]'),
+    ('beta', {'I': -1}, r'beta.I: got -1, allowed a number in \(0, 10\]'),
     ('beta', 'best', r'beta: got .best., allowed paper, a number'),
     ('beta', {'II': 0.7}, r'beta.II: is not one of the sweep.s worlds'),
     ('methods', ['ccrl', 'sarsa'], r'methods\[1\]: got .sarsa., allowed one of autonomous, '
