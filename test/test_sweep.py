@@ -122,9 +122,10 @@ def test_cli_prints_one_line_and_returns_2(tmp_path, capsys) -> None:
     assert not (tmp_path / 'o').exists()
 
 
-def test_numba_engine_missing_is_refused_before_work(tmp_path) -> None:
-    if HAVE_KERNELS:
-        pytest.skip('the numba kernels are installed')
+def test_numba_engine_missing_is_refused_before_work(tmp_path, monkeypatch) -> None:
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, 'find_spec', lambda name, *a: None
+                        if name == 'ccrl_ros.engine.kernels' else real(name, *a))
     with pytest.raises(ConfigError, match=r'engine: the numba engine .* --engine reference'):
         sweep.run_sweep(small_plan(), str(tmp_path / 'o'), engine='numba')
     assert not (tmp_path / 'o').exists()
