@@ -25,6 +25,10 @@ ALL_METHODS = METHODS + ADVISING_METHODS
 VIEWS = ('full', 'limited')
 ADVISOR_MODELS = ('softmax', 'reliable', 'degrading', 'adversarial')
 ASSESSMENTS = ('count', 'trust')
+MAX_ADVISORS = 4
+"""Most advisors one session may have (``SessionConfig.advisors``; a fixed size in the kernels)."""
+MULTI_ADVISOR_METHODS = ('autonomous', 'ccrl', 'ia', 'combined')
+"""Methods that accept several advisors (the budgeted baselines have one teacher)."""
 
 
 def _num(doc: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
@@ -133,7 +137,17 @@ class _Checked:
                                   + ', '.join(sorted(fields)), source)
             f = fields[key]
             sub = f.metadata.get('config')
-            if sub is not None:
+            subs = f.metadata.get('configs')
+            if subs is not None:
+                if not isinstance(value, (list, tuple)):
+                    raise ConfigError(prefix + key, 'expected a list of mappings', source)
+                items = []
+                for i, item in enumerate(value):
+                    if not isinstance(item, dict):
+                        raise ConfigError(f'{prefix}{key}[{i}]', 'expected a mapping', source)
+                    items.append(subs.from_mapping(item, source, f'{prefix}{key}[{i}].'))
+                kwargs[key] = tuple(items)
+            elif sub is not None:
                 if not isinstance(value, dict):
                     raise ConfigError(prefix + key, 'expected a mapping', source)
                 kwargs[key] = sub.from_mapping(value, source, prefix + key + '.')
@@ -148,7 +162,10 @@ class _Checked:
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):  # type: ignore[arg-type]
             value = getattr(self, f.name)
-            out[f.name] = value.to_mapping() if isinstance(value, _Checked) else value
+            if isinstance(value, tuple) and f.metadata.get('configs') is not None:
+                out[f.name] = [item.to_mapping() for item in value]
+            else:
+                out[f.name] = value.to_mapping() if isinstance(value, _Checked) else value
         return out
 
 
@@ -341,10 +358,52 @@ class SessionConfig(_Checked):
     """The Q-learner."""
     advisor: AdvisorConfig = field(default_factory=AdvisorConfig, metadata={
         'doc': 'The simulated advisor.', 'config': AdvisorConfig})
-    """The simulated advisor."""
+    """The simulated advisor (advisor 0; mirrors ``advisors[0]`` when ``advisors`` is given)."""
+    advisors: tuple[AdvisorConfig, ...] = field(default=(), metadata={
+        'doc': 'Several advisors (at most 4), each with its own skill, model and view, e.g. an '
+               'expert in the field of view and a novice everywhere; empty = the one '
+               '`advisor`. Each is assessed on its own (its own ML count or trust posterior) '
+               'and the learner asks the one it trusts most that can answer (Supervisor). '
+               'All share one gamma (one Q* table); methods autonomous, ccrl, ia, combined.',
+        'configs': AdvisorConfig})
+    """Several advisors (empty: the single ``advisor``); advisor 0 is ``advisor``."""
     method: MethodConfig = field(default_factory=MethodConfig, metadata={
         'doc': 'The advice-request method.', 'config': MethodConfig})
     """The advice-request method and its thresholds."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        advisors = self.advisors
+        if isinstance(advisors, list):
+            advisors = tuple(advisors)
+        if not isinstance(advisors, tuple) or not all(
+                isinstance(a, AdvisorConfig) for a in advisors):
+            raise ConfigError('advisors', f'got {advisors!r}, allowed a list of advisor '
+                              'configs')
+        if len(advisors) > MAX_ADVISORS:
+            raise ConfigError('advisors', f'got {len(advisors)} advisors, allowed at most '
+                              f'{MAX_ADVISORS}')
+        if advisors:
+            if any(a.gamma != advisors[0].gamma for a in advisors):
+                raise ConfigError('advisors', 'every advisor needs the same gamma (they share '
+                                  'one Q* table)')
+            if len(advisors) > 1 and self.method.method not in MULTI_ADVISOR_METHODS:
+                raise ConfigError('advisors', f'method {self.method.method} takes one '
+                                  'advisor; several need one of '
+                                  + ', '.join(MULTI_ADVISOR_METHODS))
+            object.__setattr__(self, 'advisor', advisors[0])
+        object.__setattr__(self, 'advisors', advisors)
+
+    @property
+    def advisor_list(self) -> tuple[AdvisorConfig, ...]:
+        """The session's advisors in index order: ``advisors``, or ``(advisor,)``."""
+        return self.advisors or (self.advisor,)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any] | None, source: str = '', prefix: str = ''):
+        if isinstance(data, dict) and 'advisor' in data and 'advisors' in data:
+            raise ConfigError(prefix + 'advisors', 'give advisor or advisors, not both', source)
+        return super().from_mapping(data, source, prefix)
 
     def replace(self, **changes: Any) -> 'SessionConfig':
         return dataclasses.replace(self, **changes)

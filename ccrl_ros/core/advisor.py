@@ -16,10 +16,15 @@ nearly random. The other models (``AdvisorConfig.model``):
 v is the answer's second number, from the same counter-based function with another stream id
 (:data:`STREAM_ADVISOR_AUX`), drawn only when it is used. In the limited view every model
 answers only while the robot is inside the field of view; elsewhere it returns None.
+
+A session with several advisors (``SessionConfig.advisors``) builds one per index: advisor i
+draws u and v from the stream ids ``rng.advisor_stream(i, STREAM_ADVISOR)`` and
+``rng.advisor_stream(i, STREAM_ADVISOR_AUX)``, which are the single advisor's for i = 0.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -78,13 +83,17 @@ class SimulatedAdvisor:
 
     @classmethod
     def build(cls, trans: Transitions, cfg: AdvisorConfig, seed: int,
-              q_star: np.ndarray | None = None, episodes: int = 1) -> 'SimulatedAdvisor':
+              q_star: np.ndarray | None = None, episodes: int = 1, index: int = 0
+              ) -> 'SimulatedAdvisor':
+        """The advisor of ``cfg``; ``index`` is its place among the session's advisors."""
         if q_star is None:
             q_star = optimal_q(trans, cfg.gamma)
+        key = rng.stream_key(seed, rng.advisor_stream(index, rng.STREAM_ADVISOR))
+        aux_key = rng.stream_key(seed, rng.advisor_stream(index, STREAM_ADVISOR_AUX))
         return cls(q_star=q_star, in_view=trans.in_view, inv_tau=1.0 / cfg.tau,
-                   limited=cfg.view == 'limited', key=rng.stream_key(seed, rng.STREAM_ADVISOR),
+                   limited=cfg.view == 'limited', key=key,
                    model=cfg.model, rho=cfg.rho, tau=cfg.tau, tau_end=cfg.tau_end,
-                   episodes=episodes, aux_key=rng.stream_key(seed, STREAM_ADVISOR_AUX))
+                   episodes=episodes, aux_key=aux_key)
 
     def can_see(self, state: int) -> bool:
         return not self.limited or bool(self.in_view[state])
@@ -111,3 +120,13 @@ class SimulatedAdvisor:
         if u < self.rho:  # adversarial
             return worst_action(row)
         return softmax_choice(row, self.inv_tau, rng.uniform(self.aux_key, episode, step))
+
+
+def pick_advisor(order: Sequence[int], advisors: Sequence[SimulatedAdvisor],
+                 state: int) -> int | None:
+    """The advisor that answers a request in ``state``: the first of ``order`` (the
+    Supervisor's ranking, most trusted first) that can see the robot; None if none can."""
+    for i in order:
+        if advisors[i].can_see(state):
+            return i
+    return None

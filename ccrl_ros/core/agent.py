@@ -90,6 +90,10 @@ class Learner:
     The teacher's answer is the advisor model's (softmax at tau by default); a request outside a
     limited view is unanswered (counted unavailable), for the teacher-initiated methods too:
     the teacher cannot advise a robot it cannot see.
+
+    With several advisors (``SessionConfig.advisors``) the caller picks who answers
+    (:func:`ccrl_ros.core.advisor.pick_advisor` over the Supervisor's ranking) and passes its
+    index to ``act``; ``helped_by[i]`` counts the steps advisor i's answer was executed.
     """
 
     def __init__(self, cfg: SessionConfig, n_states: int, q: np.ndarray | None = None) -> None:
@@ -104,6 +108,9 @@ class Learner:
         self.guided = False
         self.inv_temp = 1.0
         self.helped = self.requests = self.unavailable = 0
+        self.n_advisors = len(cfg.advisor_list)
+        self.helped_by = [0] * self.n_advisors
+        """Steps of this episode executed on each advisor's answer."""
         m = cfg.method
         self.budgeted = self.method in ADVISING_METHODS
         self.budget_left = m.budget if self.budgeted else -1
@@ -121,6 +128,7 @@ class Learner:
         self.guided = guided
         self.inv_temp = inverse_temperature(episode, self.beta)
         self.helped = self.requests = self.unavailable = 0
+        self.helped_by = [0] * self.n_advisors
 
     def wants_advice(self, state: int, importance: float = 0.0) -> bool:
         """The advice-request test of this step (IA eq. 5; CCRL's episode mode; both; the
@@ -143,8 +151,10 @@ class Learner:
             return self.guided and row_width(self.q[state]) < self.psi
         return False
 
-    def act(self, state: int, step: int, asked: bool, advice: int | None) -> int:
-        """The move of this step: the advice if there is one, else the learner's own choice."""
+    def act(self, state: int, step: int, asked: bool, advice: int | None,
+            advisor: int = 0) -> int:
+        """The move of this step: the advice if there is one (from advisor index
+        ``advisor``), else the learner's own choice."""
         if asked:
             self.requests += 1
             if advice is None:
@@ -156,6 +166,7 @@ class Learner:
                     if own == advice:
                         return own
                 self.helped += 1
+                self.helped_by[advisor] += 1
                 if self.budgeted:
                     self.budget_left -= 1
                 return advice

@@ -28,6 +28,18 @@ STREAM_ADVISOR = 2
 """The simulated advisor's softmax: one draw per step it answers."""
 STREAM_SESSION = 3
 """Derivation of session seeds from a sweep seed."""
+ADVISOR_STREAM_STRIDE = 0x100
+"""Stream ids of advisor i >= 1 of a multi-advisor session: base + i * stride (advisor_stream)."""
+
+
+def advisor_stream(index: int, base: int = STREAM_ADVISOR) -> int:
+    """The stream id of advisor ``index``'s stream ``base`` (STREAM_ADVISOR, or the answers'
+    second numbers, advisor.STREAM_ADVISOR_AUX): ``base`` itself for advisor 0, so a
+    single-advisor session keeps its streams, and ``base + 256 * index`` for the others
+    (distinct from every base id below 256)."""
+    if index < 0:
+        raise ValueError(f'advisor index: got {index!r}, allowed an integer >= 0')
+    return base + index * ADVISOR_STREAM_STRIDE
 
 
 def mix64(z: int) -> int:

@@ -38,11 +38,38 @@ reliability estimate that can recover (ML is still counted, for the record):
 With the defaults (a = b = 1, lambda = 0.9, threshold 0.25) two misleads in a row give
 a / (a + b) = 0.23: distrust, as early as Omega = 1's rejection; one mislead (0.32), or two with
 a good episode between them (0.39), do not.
+
+Several advisors (``SessionConfig.advisors``, ``n_advisors`` here): each advisor i has its own
+assessment -- its own count ML_i (count) or posterior (a_i, b_i) (trust) -- and is judged only
+on the guided episodes it advised:
+
+    advisor i is refused   (count) if ML_i > Omega;   (trust) if a_i / (a_i + b_i) < threshold
+    before episode n, if the tests say "guided":
+        count: if every advisor is refused the episode is rejected (as eq. 4 for one advisor:
+               ``rejected_at`` is the episode after the guided one that refused the last one);
+        trust: if every advisor is distrusted the episode is rejected, unless it is a probe
+               (trust_probe > 0 and the last guided episode >= trust_probe episodes ago); a
+               probe asks all advisors;
+        the episode's ranking ``order`` = the advisors not refused (a probe: all), most trusted
+        first: highest a_i / (a_i + b_i) under trust, fewest misleads ML_i under count; ties to
+        the lower index.
+    each step that asks goes to the first advisor of ``order`` that can answer now (in a
+    limited view: that sees the robot); if none can, the request is unanswered (unavailable).
+    after a guided episode: judged = the advisors that answered at least one executed step
+    (with mislead_needs_help = false, also order[0], the one asked first); each judged advisor
+    gets the same outcome x (misled or not) as in eqs. (3)-(4) and the trust update above.
+
+So in a limited view an expert that sees the robot only in the field of view and a novice that
+sees it everywhere share the episode: the more trusted one answers where it can, the other
+fills in elsewhere; a refused advisor is never asked. Methods without the episode tests (ia,
+autonomous) rank all advisors by index (no assessment). With one advisor all of this reduces
+to the rules above (``ml`` is then ML_0; with several it is the sum of the ML_i).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Sequence
 
 from ccrl_ros.config import MethodConfig
 
@@ -95,6 +122,8 @@ class Decision:
     t_c: float
     t_p: float
     ml: int
+    order: tuple[int, ...] = ()
+    """The advisors to ask this episode, most trusted first (several advisors: see above)."""
 
     @property
     def guided(self) -> bool:
@@ -128,12 +157,51 @@ class Supervisor:
     """The trust posterior's b."""
     last_guided: int = 0
     """The last episode run guided (0: none), for the trust probes."""
+    n_advisors: int = 1
+    """Advisors of the session, each assessed on its own."""
+    advisor_ml: list[int] = field(default_factory=list)
+    """ML_i per advisor (sums to ``ml``)."""
+    advisor_a: list[float] = field(default_factory=list)
+    """The trust posteriors' a_i (advisor 0's is also ``trust_a``)."""
+    advisor_b: list[float] = field(default_factory=list)
+    """The trust posteriors' b_i."""
 
     def __post_init__(self) -> None:
         if math.isnan(self.trust_a):
             self.trust_a = self.cfg.trust_a
         if math.isnan(self.trust_b):
             self.trust_b = self.cfg.trust_b
+        if self.n_advisors < 1:
+            raise ValueError(f'n_advisors: got {self.n_advisors!r}, allowed an integer >= 1')
+        extra = self.n_advisors - 1
+        if not self.advisor_ml:
+            self.advisor_ml = [self.ml] + [0] * extra
+        if not self.advisor_a:
+            self.advisor_a = [self.trust_a] + [self.cfg.trust_a] * extra
+        if not self.advisor_b:
+            self.advisor_b = [self.trust_b] + [self.cfg.trust_b] * extra
+
+    def advisor_trust(self, i: int) -> float:
+        """Advisor i's posterior mean a_i / (a_i + b_i)."""
+        return self.advisor_a[i] / (self.advisor_a[i] + self.advisor_b[i])
+
+    def refused(self, i: int) -> bool:
+        """Whether advisor i is refused now (count: ML_i > Omega; trust: distrusted)."""
+        if self.trusting:
+            return self.advisor_trust(i) < self.cfg.trust_threshold
+        return self.advisor_ml[i] > self.cfg.omega
+
+    def ranking(self, mode: int) -> tuple[int, ...]:
+        """The advisors to ask in an episode of ``mode``, most trusted first."""
+        everyone = range(self.n_advisors)
+        if not self.asks:
+            return tuple(everyone)
+        if mode != MODE_GUIDED:
+            return ()
+        chosen = [i for i in everyone if not self.refused(i)] or list(everyone)  # a probe
+        if self.trusting:
+            return tuple(sorted(chosen, key=lambda i: (-self.advisor_trust(i), i)))
+        return tuple(sorted(chosen, key=lambda i: (self.advisor_ml[i], i)))
 
     @property
     def trusting(self) -> bool:
@@ -186,7 +254,8 @@ class Supervisor:
             mode = MODE_GUIDED
         else:
             mode = MODE_AUTONOMOUS
-        if mode == MODE_GUIDED and self.trusting and self.trust < self.cfg.trust_threshold:
+        if mode == MODE_GUIDED and self.trusting and all(
+                self.refused(i) for i in range(self.n_advisors)):
             probe = self.cfg.trust_probe > 0 and n - self.last_guided >= self.cfg.trust_probe
             if not probe:
                 mode = MODE_REJECTED
@@ -194,29 +263,47 @@ class Supervisor:
                     self.rejected_at = n
         if mode == MODE_GUIDED:
             self.last_guided = n
-        self.pending = Decision(episode=n, mode=mode, ir=ir, t_c=t_c, t_p=t_p, ml=self.ml)
+        self.pending = Decision(episode=n, mode=mode, ir=ir, t_c=t_c, t_p=t_p, ml=self.ml,
+                                order=self.ranking(mode))
         return self.pending
 
-    def record(self, steps: int, reached: bool, helped_steps: int) -> None:
-        """Take the result of the episode just decided; update ML and the rejection."""
+    def record(self, steps: int, reached: bool, helped_steps: int,
+               helped_by: Sequence[int] | None = None) -> None:
+        """Take the result of the episode just decided; update ML and the rejection.
+
+        ``helped_by[i]``: the steps advisor i answered (needed with several advisors; with one
+        it is ``(helped_steps,)``)."""
         decision = self.pending
         if decision is None or decision.episode != len(self.costs) + 1:
             raise RuntimeError('record() without a matching decide()')
+        if helped_by is None:
+            if self.n_advisors != 1:
+                raise ValueError('record(): helped_by is needed with several advisors')
+            helped_by = (helped_steps,)
+        elif len(helped_by) != self.n_advisors:
+            raise ValueError(f'record(): helped_by has {len(helped_by)} entries, the session '
+                             f'{self.n_advisors} advisors')
         cost = self.cost(steps, reached)
-        judged = decision.guided and (helped_steps > 0 or not self.cfg.mislead_needs_help)
-        if judged:
+        needs_help = self.cfg.mislead_needs_help
+        if decision.guided and (helped_steps > 0 or not needs_help):
             reference = recent_mean(self.costs, self.cfg.k)
             if not math.isnan(reference):
                 misled = cost > reference
-                if misled:
-                    self.ml += 1
-                    if (self.ml > self.cfg.omega and not self.rejected_at
-                            and not self.trusting):
-                        self.rejected_at = decision.episode + 1
-                if self.trusting:
-                    lam = self.cfg.trust_forget
-                    self.trust_a = lam * self.trust_a + (0.0 if misled else 1.0)
-                    self.trust_b = lam * self.trust_b + (1.0 if misled else 0.0)
+                first = decision.order[0] if decision.order else -1
+                lam = self.cfg.trust_forget
+                for i in range(self.n_advisors):
+                    if not (helped_by[i] > 0 or (not needs_help and i == first)):
+                        continue
+                    if misled:
+                        self.ml += 1
+                        self.advisor_ml[i] += 1
+                    if self.trusting:
+                        self.advisor_a[i] = lam * self.advisor_a[i] + (0.0 if misled else 1.0)
+                        self.advisor_b[i] = lam * self.advisor_b[i] + (1.0 if misled else 0.0)
+                if (misled and not self.rejected_at and not self.trusting
+                        and all(self.refused(i) for i in range(self.n_advisors))):
+                    self.rejected_at = decision.episode + 1
+                self.trust_a, self.trust_b = self.advisor_a[0], self.advisor_b[0]
         self.costs.append(cost)
         self.reached.append(bool(reached))
         self.pending = None

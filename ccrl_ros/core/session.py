@@ -10,11 +10,12 @@ are tested to reproduce its sessions exactly for the same seed.
             ask = method == ia       and width(Q[s]) < Psi
                   method == ccrl     and decision is guided
                   method == combined and decision is guided and width(Q[s]) < Psi
-            a = advisor.advise(s, n, t) if ask else None   # None outside a limited view
+            i = first advisor of decision.order that sees s     # several advisors
+            a = advisor[i].advise(s, n, t) if ask else None   # None outside a limited view
             if a is None: a = softmax(Q[s], 1/T = n^beta, u = learner draw (n, t))
             s', r = world[s, a];  Q-learning backup;  stop at the goal (or a terminating
             collision); otherwise s = s'
-        supervisor.record(steps, reached goal, helped steps)
+        supervisor.record(steps, reached goal, helped steps, helped steps per advisor)
 
 Guided steps execute the advised move and update Q as if the learner had chosen it (paper II.A).
 """
@@ -25,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ccrl_ros.config import ADVISING_METHODS, SessionConfig
-from ccrl_ros.core.advisor import SimulatedAdvisor
+from ccrl_ros.core.advisor import SimulatedAdvisor, pick_advisor
 from ccrl_ros.core.agent import GridSimulator, Learner
 from ccrl_ros.core.learner import greedy_action
 from ccrl_ros.core.selftests import MODE_GUIDED, Supervisor
@@ -54,7 +55,9 @@ class EpisodeRecord:
     t_c: float
     t_p: float
     ml: int
-    """ML after this episode."""
+    """ML after this episode (several advisors: the sum of their ML_i)."""
+    helped_by: tuple[int, ...] = ()
+    """Steps executed on each advisor's answer."""
 
 
 @dataclass
@@ -70,6 +73,13 @@ class SessionResult:
     greedy_length: int
     """Steps of the final greedy policy from the start to the goal; -1 if it never arrives."""
     extra: dict = field(default_factory=dict)
+    advisor_ml: tuple[int, ...] = ()
+    """Final ML_i of each advisor."""
+
+    @property
+    def advisor_hs(self) -> tuple[int, ...]:
+        """Helped steps per advisor over the session."""
+        return tuple(int(sum(col)) for col in zip(*(e.helped_by for e in self.episodes)))
 
     @property
     def steps(self) -> list[int]:
@@ -130,7 +140,7 @@ def prepare(cfg: SessionConfig, world: GridWorld | None = None
     from ccrl_ros.core.world import optimal_q
     world = world or load_world(cfg.world)
     trans = world.compile(cfg.env)
-    return world, trans, optimal_q(trans, cfg.advisor.gamma)
+    return world, trans, optimal_q(trans, cfg.advisor_list[0].gamma)
 
 
 def run_session(cfg: SessionConfig, world: GridWorld | None = None,
@@ -140,9 +150,11 @@ def run_session(cfg: SessionConfig, world: GridWorld | None = None,
     if trans is None or q_star is None:
         world, trans, q_star = prepare(cfg, world)
     assert world is not None
-    advisor = SimulatedAdvisor.build(trans, cfg.advisor, cfg.seed, q_star=q_star,
-                                     episodes=cfg.episodes)
-    supervisor = Supervisor(cfg.method, trans.max_steps)
+    advisors = [SimulatedAdvisor.build(trans, acfg, cfg.seed, q_star=q_star,
+                                       episodes=cfg.episodes, index=i)
+                for i, acfg in enumerate(cfg.advisor_list)]
+    advisor = advisors[0]
+    supervisor = Supervisor(cfg.method, trans.max_steps, n_advisors=len(advisors))
     learner = Learner(cfg, trans.reward.shape[0])
     world_side = GridSimulator(trans)
     records: list[EpisodeRecord] = []
@@ -155,8 +167,9 @@ def run_session(cfg: SessionConfig, world: GridWorld | None = None,
             t = world_side.step_count
             importance = advisor.importance(s) if learner.teacher_initiated else 0.0
             asked = learner.wants_advice(s, importance)
-            advice = advisor.advise(s, n, t) if asked else None
-            a = learner.act(s, t, asked, advice)
+            who = pick_advisor(decision.order, advisors, s) if asked else None
+            advice = advisors[who].advise(s, n, t) if who is not None else None
+            a = learner.act(s, t, asked, advice, 0 if who is None else who)
             outcome = world_side.step(a)
             learner.learn(s, a, outcome)
             reached = Learner.reached(outcome)
@@ -164,14 +177,15 @@ def run_session(cfg: SessionConfig, world: GridWorld | None = None,
                 break
             s = outcome.state
         steps = world_side.step_count
-        supervisor.record(steps, reached, learner.helped)
+        supervisor.record(steps, reached, learner.helped, learner.helped_by)
         records.append(EpisodeRecord(
             episode=n, steps=steps, reached=reached, mode=decision.mode,
             helped=learner.helped, requests=learner.requests,
             unavailable=learner.unavailable, ir=decision.ir, t_c=decision.t_c,
-            t_p=decision.t_p, ml=supervisor.ml))
+            t_p=decision.t_p, ml=supervisor.ml, helped_by=tuple(learner.helped_by)))
     q = learner.q
     return SessionResult(config=cfg, optimal_length=world.optimal_length, episodes=records,
                          q=q, rejected_at=supervisor.rejected_at,
                          converged_at=supervisor.converged_at,
-                         greedy_length=greedy_path_length(q, trans))
+                         greedy_length=greedy_path_length(q, trans),
+                         advisor_ml=tuple(supervisor.advisor_ml))
