@@ -435,3 +435,8 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
                 executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
         rclpy.try_shutdown()
+        # We are exiting: a signal during the interpreter's teardown (DDS participants take
+        # a while to go) would otherwise meet the default handler Python restores there and
+        # end the process with -SIGINT instead of our exit code.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
