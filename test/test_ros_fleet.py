@@ -72,3 +72,31 @@ def test_fleet_shares_one_advisor_and_loses_nothing(tmp_path, ros_env):
     assert requesters == {f'/robot_{i}/learner' for i in range(1, N + 1)}
     # One advisor for all: every call seen four times (client sent/received, server both).
     assert events == {0: requests, 1: requests, 2: requests, 3: requests}
+
+
+def test_ctrl_c_stops_a_fleet_in_order_within_seconds(tmp_path, ros_env):
+    import signal
+    import time
+
+    from test_ros_system import stop_times
+    system = {'session': {'world': 'I', 'episodes': 100000, 'seed': 1,
+                          'method': {'method': 'autonomous'}},
+              'robots': 2, 'ready_timeout': 120.0}
+    out = start_launch(tmp_path, ros_env, system)
+    out.wait_for('session running', timeout=120)
+    time.sleep(1.0)
+    t0 = time.monotonic()
+    out.proc.send_signal(signal.SIGINT)
+    text = out.finish(timeout=60)
+    assert out.proc.returncode == 130, text
+    assert time.monotonic() - t0 < 15
+    assert processes_with_token(ros_env['CCRL_TEST_TOKEN']) == []
+    run = session_dir(tmp_path)
+    times = stop_times(run)
+    learners = [t for name, t in times.items() if name.endswith('learner')]
+    others = [t for name, t in times.items() if not name.endswith('learner')]
+    assert len(learners) == 2 and max(learners) <= min(others), times
+    for bag in (run / 'bag', run / 'robot_1' / 'bag', run / 'robot_2' / 'bag'):
+        assert (bag / 'metadata.yaml').exists(), bag
+    for log in (run / 'logs').glob('*.log'):
+        assert 'Traceback' not in log.read_text(), log

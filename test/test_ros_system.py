@@ -138,6 +138,16 @@ def test_system_reproduces_the_reference_session(case, tmp_path, ros_env):
         assert len(counts[latched]) == 1
 
 
+def stop_times(run_dir: Path) -> dict[str, float]:
+    """node -> the ROS log time of its 'stopping on signal' line."""
+    out = {}
+    for log in (run_dir / 'logs').glob('*.log'):
+        for line in log.read_text().splitlines():
+            if 'stopping on signal' in line:
+                out[log.stem] = float(line.split('[')[2].split(']')[0])
+    return out
+
+
 def test_ctrl_c_stops_everything_and_leaves_the_bag(tmp_path, ros_env):
     session = {'world': 'I', 'episodes': 100000, 'seed': 1,
                'method': {'method': 'autonomous'}}
@@ -167,6 +177,10 @@ def test_ctrl_c_stops_everything_and_leaves_the_bag(tmp_path, ros_env):
         run_dir = sorted((tmp_path / 'runs').glob('*'))[-1]
         for log in (run_dir / 'logs').glob('*.log'):
             assert 'Traceback' not in log.read_text(), log
+        # In order: the learner stops first (no new step), the recorder last (it drains).
+        assert stop_times(run_dir)['learner'] <= min(
+            t for name, t in stop_times(run_dir).items() if name != 'learner')
+        assert 'recorder: closed' in (run_dir / 'logs' / 'recorder.log').read_text()
         if HAVE_RECORDER:
             assert (run_dir / 'bag' / 'metadata.yaml').exists()
             counts = bag_counts(run_dir / 'bag')
