@@ -2,7 +2,8 @@
 
 A system file (default: the packaged ``config/system.yaml``) names the session (SessionConfig
 fields, as for ``ccrl run --config``), how many seeds to run, the advisor (simulated or
-teleop), whether to record, where the output goes and node-only parameters. For each session
+teleop or external), whether to record, where the output goes, how many robots, whether to
+restart dead nodes, and node-only parameters. For each session
 (seed, seed+1, ...) the launcher:
 
 1. writes ``<out>/<session>/params.yaml`` (``/**`` keyed: every node reads the same session)
@@ -23,6 +24,22 @@ One session = one set of processes = one bag: ``<out>/<session>/bag`` (rosbag2, 
 Ctrl-C (or SIGTERM) stops every process in the same order within seconds and leaves the bag
 of the interrupted session closed and readable. Exit codes: 0 done, 1 a node failed, 2 bad
 configuration, 130 interrupted.
+
+Faults (docs/reliability.md). While the session runs, a dead advisor, teleop_advisor or
+supervisor is restarted, and a dead learner is restarted with ``--resume`` (it continues from
+its checkpoint ``<session>/checkpoint.npz`` after the launcher's readiness check and
+``~/start`` again), each at most ``max_restarts`` times and never after exit code 2
+(``restart: false`` / ``--no-restart``: any death ends the session). A dead simulator or
+recorder ends the session (exit 1). Every process gets a Fast DDS profile with a 3 s
+participant lease (:data:`DDS_PROFILE`) unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set.
+
+Fleets. ``robots: N`` (``--robots N``) runs N robots in one session: namespaces ``/robot_1``
+.. ``/robot_N``, each with its simulator, supervisor, learner (seed ``seed + i - 1``) and
+recorder (``<session>/robot_<i>/``: bag, results.json, params.yaml, checkpoint.npz); one
+advisor at ``/fleet/request_advice`` (``advisor_service``) for all, every learner's
+``request_advice`` remapped to it; one more recorder for the shared topics
+(``<session>/bag``). ``advisor: external`` starts no advisor: someone else serves
+``advisor_service``.
 
 This module imports rclpy only inside :func:`run_cli` (``ccrl`` imports every sub-command).
 """
