@@ -48,6 +48,11 @@ class BatchResult:
     """int32 [B]: the world's shortest path."""
     q: np.ndarray | None = None
     """float64 [B, S, 6]: final Q tables, when asked for."""
+    helped_by: np.ndarray | None = None
+    """int32 [B, E, A]: steps executed on each advisor's answer (A: the batch's most
+    advisors; one advisor: ``helped[:, :, None]``)."""
+    advisor_ml: np.ndarray | None = None
+    """int32 [B, A]: each advisor's final ML_i (0 beyond a session's own advisors)."""
 
     def __len__(self) -> int:
         return len(self.configs)
@@ -56,6 +61,7 @@ class BatchResult:
 def empty_result(configs: Sequence[SessionConfig], n_episodes: int, n_states: int,
                  keep_q: bool) -> BatchResult:
     b = len(configs)
+    width = max((len(c.advisor_list) for c in configs), default=1)
     return BatchResult(
         configs=list(configs),
         steps=np.zeros((b, n_episodes), dtype=np.int32),
@@ -70,6 +76,8 @@ def empty_result(configs: Sequence[SessionConfig], n_episodes: int, n_states: in
         greedy_length=np.zeros(b, dtype=np.int32),
         optimal_length=np.zeros(b, dtype=np.int32),
         q=np.zeros((b, n_states, 6), dtype=np.float64) if keep_q else None,
+        helped_by=np.zeros((b, n_episodes, width), dtype=np.int32),
+        advisor_ml=np.zeros((b, width), dtype=np.int32),
     )
 
 
@@ -131,6 +139,8 @@ def run_batch(configs: Sequence[SessionConfig], engine: str = 'numba', keep_q: b
             out.requests[i, j] = e.requests
             out.unavailable[i, j] = e.unavailable
             out.ml[i, j] = e.ml
+            out.helped_by[i, j, :len(e.helped_by)] = e.helped_by
+        out.advisor_ml[i, :len(res.advisor_ml)] = res.advisor_ml
         out.rejected_at[i] = res.rejected_at
         out.converged_at[i] = res.converged_at
         out.greedy_length[i] = res.greedy_length

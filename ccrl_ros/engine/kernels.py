@@ -31,7 +31,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from ccrl_ros.config import SessionConfig
+from ccrl_ros.config import MAX_ADVISORS, SessionConfig
 from ccrl_ros.core import rng
 from ccrl_ros.core.advisor import (MODEL_CODES, MODEL_DEGRADING, MODEL_RELIABLE,
                                    MODEL_SOFTMAX, STREAM_ADVISOR_AUX, degrading_inv_tau)
@@ -57,10 +57,23 @@ C_GOAL, C_LITERAL, C_OFF = 0, 1, 2
 # Columns of the per-session integer parameter array.
 I_METHOD, I_K, I_WARMUP_GUIDED, I_CONVERGENCE, I_STICKY, I_MISLEAD_NEEDS_HELP, \
     I_FAILED_STEPS, I_LIMITED, I_TAU, I_BETA, I_MODEL, I_DEGRADE, I_TRUST, I_PROBE, \
-    I_BUDGET, N_IPAR = range(16)
+    I_BUDGET, I_NADV, N_IPAR = range(17)
 # Columns of the per-session float parameter array.
 F_LAM, F_OMEGA, F_PSI, F_ALPHA, F_GAMMA, F_RHO, F_TRUST_A, F_TRUST_B, F_FORGET, F_TRUST_THR, \
     F_IMPORTANCE, F_STUDENT_IMP, N_FPAR = range(13)
+
+# Columns of the per-session, per-advisor integer parameters (apar [G, A, N_APAR]); the float
+# parameter is arho [G, A] and the keys akeys [G, A, 2] (main stream, second numbers).
+A_LIM, A_TI, A_MODEL, A_DI, N_APAR = range(5)
+# Columns of a lane's per-advisor integer state (ls) and float state (lt), several advisors.
+S_ML = 0
+S_HELP = MAX_ADVISORS
+S_ORD = 2 * MAX_ADVISORS
+S_NORD = 3 * MAX_ADVISORS
+N_LS = 3 * MAX_ADVISORS + 1
+T_A = 0
+T_B = MAX_ADVISORS
+N_LT = 2 * MAX_ADVISORS
 
 # The packed per-move flags: bit 0 terminal, bits 1-2 the world's EVENT_* code.
 FLAG_TERMINAL = 1
@@ -398,8 +411,104 @@ def _baseline_advice(kind: int, lane: int, li: np.ndarray, lf: np.ndarray, q: np
 
 # Columns of a lane's integer state (li) and float state (lf); keys are in lkeys[lane, 0/1].
 L_J, L_S, L_T, L_N, L_ASK, L_HELP, L_REQ, L_UNAV, L_LIM, L_TI, L_MODE, L_ML, L_REJ, L_CONV, \
-    L_RUN_EQ, L_RUN_RE, L_MODEL, L_DI, L_BUDGET, L_LASTG, N_LI = range(21)
+    L_RUN_EQ, L_RUN_RE, L_MODEL, L_DI, L_BUDGET, L_LASTG, L_NADV, N_LI = range(22)
 L_INV, L_ALPHA, L_GAMMA, L_PSI, L_RHO, L_AINV, L_TA, L_TB, L_IMP, L_SIMP, N_LF = range(11)
+
+
+@njit(inline='always')
+def _refused(lane: int, i: int, trusting: bool, ls: np.ndarray, lt: np.ndarray, omega: float,
+             threshold: float) -> bool:
+    """Supervisor.refused(i): distrusted (trust) or ML_i > Omega (count)."""
+    if trusting:
+        return lt[lane, T_A + i] / (lt[lane, T_A + i] + lt[lane, T_B + i]) < threshold
+    return ls[lane, S_ML + i] > omega
+
+
+@njit(inline='never')
+def _rank_advisors(lane: int, nadv: int, asks: bool, guided: bool, trusting: bool,
+                   ls: np.ndarray, lt: np.ndarray, omega: float, threshold: float) -> None:
+    """Supervisor.ranking: the episode's advisors, most trusted first, into ls[lane, S_ORD..]
+    (a stable insertion sort, so ties go to the lower index)."""
+    if not asks:
+        for i in range(nadv):
+            ls[lane, S_ORD + i] = i
+        ls[lane, S_NORD] = nadv
+        return
+    if not guided:
+        ls[lane, S_NORD] = 0
+        return
+    any_ok = False
+    for i in range(nadv):
+        if not _refused(lane, i, trusting, ls, lt, omega, threshold):
+            any_ok = True
+    m = 0
+    for i in range(nadv):
+        if any_ok and _refused(lane, i, trusting, ls, lt, omega, threshold):
+            continue
+        p = m
+        while p > 0:
+            o = ls[lane, S_ORD + p - 1]
+            if trusting:
+                before = (lt[lane, T_A + i] / (lt[lane, T_A + i] + lt[lane, T_B + i])
+                          > lt[lane, T_A + o] / (lt[lane, T_A + o] + lt[lane, T_B + o]))
+            else:
+                before = ls[lane, S_ML + i] < ls[lane, S_ML + o]
+            if not before:
+                break
+            ls[lane, S_ORD + p] = o
+            p -= 1
+        ls[lane, S_ORD + p] = i
+        m += 1
+    ls[lane, S_NORD] = m
+
+
+@njit(inline='never')
+def _multi_advise(lane: int, j: int, li: np.ndarray, ls: np.ndarray, s: int, n: int, t: int,
+                  in_view: np.ndarray, apar: np.ndarray, arho: np.ndarray, akeys: np.ndarray,
+                  adv_cum: np.ndarray, adv_last: np.ndarray, q_star: np.ndarray,
+                  dinv: np.ndarray, xs: np.ndarray, w: np.ndarray, idx: np.ndarray) -> int:
+    """A request with several advisors (pick_advisor, then that advisor's advise): the first
+    advisor of the ranking that sees the robot answers; -1 if none can (unavailable)."""
+    li[lane, L_REQ] += 1
+    for r in range(ls[lane, S_NORD]):
+        i = ls[lane, S_ORD + r]
+        if apar[j, i, A_LIM] != 0 and not in_view[s]:
+            continue
+        u_adv = _uniform(akeys[j, i, 0], n, t)
+        model = apar[j, i, A_MODEL]
+        if model == MODEL_SOFTMAX:
+            a = _advise(adv_cum, adv_last, apar[j, i, A_TI], s, u_adv)
+        else:
+            a = _advise_model(model, adv_cum, adv_last, apar[j, i, A_TI], s, u_adv, q_star,
+                              dinv[apar[j, i, A_DI], n], arho[j, i], akeys[j, i, 1], n, t,
+                              xs, w, idx, lane * 8)
+        li[lane, L_HELP] += 1
+        ls[lane, S_HELP + i] += 1
+        return a
+    li[lane, L_UNAV] += 1
+    return -1
+
+
+@njit(inline='never')
+def _multi_record(lane: int, nadv: int, misled: bool, needs_help: bool, trusting: bool,
+                  omega: float, lam_t: float, threshold: float, n: int, li: np.ndarray,
+                  ls: np.ndarray, lt: np.ndarray) -> None:
+    """Supervisor.record's per-advisor judgement (several advisors)."""
+    first = ls[lane, S_ORD] if ls[lane, S_NORD] > 0 else -1
+    for i in range(nadv):
+        if not (ls[lane, S_HELP + i] > 0 or (not needs_help and i == first)):
+            continue
+        if misled:
+            li[lane, L_ML] += 1
+            ls[lane, S_ML + i] += 1
+        if trusting:
+            lt[lane, T_A + i] = lam_t * lt[lane, T_A + i] + (0.0 if misled else 1.0)
+            lt[lane, T_B + i] = lam_t * lt[lane, T_B + i] + (1.0 if misled else 0.0)
+    if misled and li[lane, L_REJ] == 0 and not trusting:
+        for i in range(nadv):
+            if not ls[lane, S_ML + i] > omega:
+                return
+        li[lane, L_REJ] = n + 1
 
 
 @njit(inline='never')
@@ -407,7 +516,7 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
                    lkeys: np.ndarray, q: np.ndarray, costs: np.ndarray, n_cells: int,
                    n_episodes: int, start: int, inv_temps: np.ndarray, ipar: np.ndarray,
                    fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray, xkey: np.ndarray,
-                   dinv: np.ndarray) -> None:
+                   dinv: np.ndarray, ls: np.ndarray, lt: np.ndarray) -> None:
     """Set a lane up for its next episode: Supervisor.decide() and the episode's advice rule;
     first, for a new session (li[lane, L_J] already set), a zero Q table and fresh state."""
     j = li[lane, L_J]
@@ -430,6 +539,12 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
         lf[lane, L_SIMP] = fpar[j, F_STUDENT_IMP]
         li[lane, L_BUDGET] = ipar[j, I_BUDGET]
         li[lane, L_LASTG] = 0
+        li[lane, L_NADV] = ipar[j, I_NADV]
+        if ipar[j, I_NADV] > 1:
+            for i in range(MAX_ADVISORS):
+                ls[lane, S_ML + i] = 0
+                lt[lane, T_A + i] = fpar[j, F_TRUST_A]
+                lt[lane, T_B + i] = fpar[j, F_TRUST_B]
         li[lane, L_ML] = 0
         li[lane, L_REJ] = 0
         li[lane, L_CONV] = 0
@@ -447,8 +562,19 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
         costs, lane * n_episodes)
     # The trust assessment (Supervisor.decide): distrust turns a guided episode into one
     # without advice, unless it is a probe.
-    if (mode == MODE_GUIDED and trusting
-            and lf[lane, L_TA] / (lf[lane, L_TA] + lf[lane, L_TB]) < fpar[j, F_TRUST_THR]):
+    nadv = li[lane, L_NADV]
+    if mode == MODE_GUIDED and trusting:
+        if nadv == 1:
+            distrusted = (lf[lane, L_TA] / (lf[lane, L_TA] + lf[lane, L_TB])
+                          < fpar[j, F_TRUST_THR])
+        else:
+            distrusted = True
+            for i in range(nadv):
+                if not _refused(lane, i, True, ls, lt, fpar[j, F_OMEGA], fpar[j, F_TRUST_THR]):
+                    distrusted = False
+    else:
+        distrusted = False
+    if distrusted:
         probe = ipar[j, I_PROBE]
         if not (probe > 0 and n - li[lane, L_LASTG] >= probe):
             mode = MODE_REJECTED
@@ -459,6 +585,11 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
     li[lane, L_MODE] = mode
     li[lane, L_CONV] = conv
     guided = mode == MODE_GUIDED
+    if nadv > 1:
+        _rank_advisors(lane, nadv, method == M_CCRL or method == M_COMBINED, guided, trusting,
+                       ls, lt, fpar[j, F_OMEGA], fpar[j, F_TRUST_THR])
+        for i in range(nadv):
+            ls[lane, S_HELP + i] = 0
     if method == M_IA or (method == M_COMBINED and guided):
         li[lane, L_ASK] = ASK_UNSURE
     elif method == M_CCRL and guided:
@@ -492,10 +623,12 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                ipar: np.ndarray, fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray,
                xkey: np.ndarray, dinv: np.ndarray, q_star: np.ndarray,
                importance: np.ndarray, rows: np.ndarray,
+               apar: np.ndarray, arho: np.ndarray, akeys: np.ndarray,
                out_steps: np.ndarray, out_reached: np.ndarray, out_mode: np.ndarray,
                out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
                out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
-               out_greedy: np.ndarray, out_q: np.ndarray, keep_q: bool) -> None:
+               out_greedy: np.ndarray, out_q: np.ndarray, keep_q: bool,
+               out_helped_by: np.ndarray, out_advisor_ml: np.ndarray) -> None:
     """Run the sessions at positions c, c + n_chunks, ... of the group on one thread.
 
     The per-step work of one session is a chain of dependent latencies (Q row, max, exp,
@@ -516,6 +649,8 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
     li = np.zeros((lanes, N_LI), dtype=np.int64)
     lf = np.zeros((lanes, N_LF), dtype=np.float64)
     lkeys = np.zeros((lanes, 3), dtype=np.uint64)
+    ls = np.zeros((lanes, N_LS), dtype=np.int64)
+    lt = np.zeros((lanes, N_LT), dtype=np.float64)
     next_pos = c
     active = 0
     for lane in range(lanes):
@@ -525,7 +660,7 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
             next_pos += n_chunks
             active += 1
             _begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes, start,
-                           inv_temps, ipar, fpar, lkey, akey, xkey, dinv)
+                           inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt)
     while active > 0:
         for lane in range(lanes):
             j = li[lane, L_J]
@@ -545,6 +680,9 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
             if ask_kind > ASK_UNSURE:
                 a = _baseline_advice(ask_kind, lane, li, lf, q, b, s, n, t, importance,
                                      in_view, adv_cum, adv_last, q_star, lkeys, xs, w, idx)
+            elif ask and li[lane, L_NADV] > 1:
+                a = _multi_advise(lane, j, li, ls, s, n, t, in_view, apar, arho, akeys,
+                                  adv_cum, adv_last, q_star, dinv, xs, w, idx)
             elif ask:
                 li[lane, L_REQ] += 1
                 if li[lane, L_LIM] != 0 and not in_view[s]:
@@ -597,12 +735,17 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                 ref = ref / k
                 misled = cost > ref
                 trusting = ipar[j, I_TRUST] != 0
-                if misled:
+                if li[lane, L_NADV] > 1:
+                    _multi_record(lane, li[lane, L_NADV], misled,
+                                  ipar[j, I_MISLEAD_NEEDS_HELP] != 0, trusting,
+                                  fpar[j, F_OMEGA], fpar[j, F_FORGET], fpar[j, F_TRUST_THR], n,
+                                  li, ls, lt)
+                elif misled:
                     li[lane, L_ML] += 1
                     if (li[lane, L_ML] > fpar[j, F_OMEGA] and li[lane, L_REJ] == 0
                             and not trusting):
                         li[lane, L_REJ] = n + 1
-                if trusting:
+                if trusting and li[lane, L_NADV] == 1:
                     lam_t = fpar[j, F_FORGET]
                     lf[lane, L_TA] = lam_t * lf[lane, L_TA] + (0.0 if misled else 1.0)
                     lf[lane, L_TB] = lam_t * lf[lane, L_TB] + (1.0 if misled else 0.0)
@@ -620,13 +763,23 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
             out_requests[i, e] = li[lane, L_REQ]
             out_unavailable[i, e] = li[lane, L_UNAV]
             out_ml[i, e] = li[lane, L_ML]
+            if li[lane, L_NADV] == 1:
+                out_helped_by[i, e, 0] = helped
+            else:
+                for ai in range(li[lane, L_NADV]):
+                    out_helped_by[i, e, ai] = ls[lane, S_HELP + ai]
             if n < n_episodes:
                 li[lane, L_N] = n + 1
                 _begin_episode(lane, False, li, lf, lkeys, q, costs, n_cells, n_episodes,
-                               start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv)
+                               start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt)
                 continue
             # --- the session is over
             out_rejected[i] = li[lane, L_REJ]
+            if li[lane, L_NADV] == 1:
+                out_advisor_ml[i, 0] = li[lane, L_ML]
+            else:
+                for ai in range(li[lane, L_NADV]):
+                    out_advisor_ml[i, ai] = ls[lane, S_ML + ai]
             out_converged[i] = li[lane, L_CONV]
             out_greedy[i] = _greedy_length(q, qo, nxt, flags, start, max_steps)
             if keep_q:
@@ -638,7 +791,7 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                 li[lane, L_J] = next_pos
                 next_pos += n_chunks
                 _begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes,
-                               start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv)
+                               start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt)
             else:
                 li[lane, L_J] = -1
                 active -= 1
@@ -672,10 +825,12 @@ def run_group(n_chunks: int, lanes: int,
               ipar: np.ndarray, fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray,
               xkey: np.ndarray, dinv: np.ndarray, q_star: np.ndarray,
               importance: np.ndarray, rows: np.ndarray,
+              apar: np.ndarray, arho: np.ndarray, akeys: np.ndarray,
               out_steps: np.ndarray, out_reached: np.ndarray, out_mode: np.ndarray,
               out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
               out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
-              out_greedy: np.ndarray, out_q: np.ndarray, keep_q: bool) -> None:
+              out_greedy: np.ndarray, out_q: np.ndarray, keep_q: bool,
+              out_helped_by: np.ndarray, out_advisor_ml: np.ndarray) -> None:
     """Run the sessions of one compiled world: ``n_chunks`` chunks in parallel (``prange``).
 
     Chunk c takes the sessions at positions c, c + n_chunks, ..., so a batch ordered by method
@@ -685,15 +840,16 @@ def run_group(n_chunks: int, lanes: int,
     Transitions are flat [S * 6] arrays: ``nxt`` (int32 next state) and ``flags`` (uint8: the
     event << FLAG_EVENT_SHIFT | FLAG_TERMINAL); the reward of a move is ``rew_event[event]``.
     ``inv_temps[beta index, n] = float(n) ** beta``; ``adv_cum/adv_last[tau index]`` are the
-    advisor's tables.
+    advisor's tables. Sessions with several advisors read theirs from ``apar`` [G, A, N_APAR],
+    ``arho`` [G, A] and ``akeys`` [G, A, 2] (A >= 1 is the group's most advisors).
     """
     for c in prange(n_chunks):
         _run_chunk(c, n_chunks, lanes, nxt, flags, rew_event, in_view, start, max_steps,
                    n_episodes, adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, xkey,
-                   dinv, q_star, importance, rows,
+                   dinv, q_star, importance, rows, apar, arho, akeys,
                    out_steps, out_reached, out_mode, out_helped, out_requests,
                    out_unavailable, out_ml, out_rejected, out_converged, out_greedy, out_q,
-                   keep_q)
+                   keep_q, out_helped_by, out_advisor_ml)
 
 
 def pack_transitions(trans: Transitions) -> tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -730,12 +886,39 @@ def _index_of(values: list, value: object) -> int:
         return len(values) - 1
 
 
+def advisor_params(configs: Sequence[SessionConfig], taus: list[float],
+                   degrades: list[tuple[float, float, int]]
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-advisor arrays of one group (apar, arho, akeys), interning taus and degradations."""
+    g = len(configs)
+    width = max(len(cfg.advisor_list) for cfg in configs)
+    if width > MAX_ADVISORS:  # SessionConfig refuses this already
+        raise ValueError(f'advisors: got {width} advisors, allowed at most {MAX_ADVISORS}')
+    apar = np.zeros((g, width, N_APAR), dtype=np.int64)
+    arho = np.zeros((g, width), dtype=np.float64)
+    akeys = np.zeros((g, width, 2), dtype=np.uint64)
+    for j, cfg in enumerate(configs):
+        if len(cfg.advisor_list) == 1:
+            continue  # the lane's own copies of advisor 0 (session_params) are used
+        for i, adv in enumerate(cfg.advisor_list):
+            apar[j, i, A_LIM] = adv.view == 'limited'
+            apar[j, i, A_TI] = _index_of(taus, adv.tau)
+            apar[j, i, A_MODEL] = MODEL_CODES[adv.model]
+            if adv.model == 'degrading':
+                apar[j, i, A_DI] = _index_of(degrades, (adv.tau, adv.tau_end, cfg.episodes))
+            arho[j, i] = adv.rho
+            akeys[j, i, 0] = rng.stream_key(cfg.seed, rng.advisor_stream(i, rng.STREAM_ADVISOR))
+            akeys[j, i, 1] = rng.stream_key(cfg.seed, rng.advisor_stream(i, STREAM_ADVISOR_AUX))
+    return apar, arho, akeys
+
+
 def session_params(configs: Sequence[SessionConfig], n_episodes: int
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                              list[float], np.ndarray, np.ndarray]:
+                              list[float], np.ndarray, np.ndarray, tuple]:
     """Per-session parameter arrays of one group: (ipar, fpar, learner keys, advisor keys,
     inverse temperatures [beta index, episode], the distinct advisor taus, the advisors'
-    second-number keys, the degrading advisors' 1/tau_n [degrade index, episode])."""
+    second-number keys, the degrading advisors' 1/tau_n [degrade index, episode], and the
+    per-advisor arrays (apar, arho, akeys) of :func:`advisor_params`)."""
     g = len(configs)
     ipar = np.zeros((g, N_IPAR), dtype=np.int64)
     fpar = np.zeros((g, N_FPAR), dtype=np.float64)
@@ -765,6 +948,7 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
         ipar[j, I_TRUST] = m.assessment == 'trust'
         ipar[j, I_PROBE] = m.trust_probe
         ipar[j, I_BUDGET] = m.budget
+        ipar[j, I_NADV] = len(cfg.advisor_list)
         fpar[j, F_TRUST_A] = m.trust_a
         fpar[j, F_TRUST_B] = m.trust_b
         fpar[j, F_FORGET] = m.trust_forget
@@ -779,6 +963,7 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
         lkey[j] = rng.stream_key(cfg.seed, rng.STREAM_LEARNER)
         akey[j] = rng.stream_key(cfg.seed, rng.STREAM_ADVISOR)
         xkey[j] = rng.stream_key(cfg.seed, STREAM_ADVISOR_AUX)
+    per_advisor = advisor_params(configs, taus, degrades)
     # 1/T by the reference's own expression, so the exponentiation cannot differ.
     inv_temps = np.zeros((len(betas), n_episodes + 1), dtype=np.float64)
     for bi, beta in enumerate(betas):
@@ -790,7 +975,7 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
         if di:
             for n in range(1, n_episodes + 1):
                 dinv[di, n] = degrading_inv_tau(tau, tau_end, n, episodes)
-    return ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv
+    return ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv, per_advisor
 
 
 def group_sessions(configs: Sequence[SessionConfig]) -> dict[tuple, list[int]]:
@@ -821,7 +1006,8 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
             raise ValueError(f'run_batch: world {first.world!r} has {world.n_states} states '
                              f'but the Q array has {out.q.shape[1]}')
         group = [configs[i] for i in indices]
-        ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv = session_params(group, n_episodes)
+        ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv, (apar, arho, akeys) = \
+            session_params(group, n_episodes)
         n_states = q_star.shape[0]
         adv_cum = np.zeros((len(taus), n_states, N_ACTIONS), dtype=np.float64)
         adv_last = np.zeros((len(taus), n_states), dtype=np.int64)
@@ -840,10 +1026,10 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
         run_group(n_chunks, lanes, nxt, flags, rew_event, in_view, trans.start,
                   trans.max_steps, n_episodes,
                   adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, xkey, dinv,
-                  q_star.reshape(-1), importance, rows,
+                  q_star.reshape(-1), importance, rows, apar, arho, akeys,
                   out.steps, out.reached, out.mode, out.helped, out.requests,
                   out.unavailable, out.ml, out.rejected_at, out.converged_at,
-                  out.greedy_length, q_out, keep_q)
+                  out.greedy_length, q_out, keep_q, out.helped_by, out.advisor_ml)
         out.optimal_length[rows] = world.optimal_length
 
 
