@@ -64,11 +64,10 @@ from rclpy.service_introspection import ServiceIntrospectionState
 from std_msgs.msg import Float64MultiArray, Int32MultiArray, String
 from std_srvs.srv import Trigger
 
-from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.agent import Learner, StepOutcome
 from ccrl_ros.core.selftests import MODE_AUTONOMOUS, MODE_GUIDED, MODE_NAMES
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, load_world
-from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros.errors import ConfigError
 from ccrl_ros.nodes import common
 
 SECTIONS = ('world', 'episodes', 'seed', 'sp_definition', 'env', 'learner', 'advisor',
@@ -271,18 +270,19 @@ class LearnerNode(common.CcrlNode):
             with np.load(path, allow_pickle=False) as data:
                 q = np.array(data['q'], dtype=np.float64)
                 state = json.loads(bytes(data['state']).decode())
-            theirs = SessionConfig.from_mapping(state['config'])
+            theirs = dict(state['config'])
             episode = int(state['episode'])
             rows = list(state['rows'])
-        except (OSError, ValueError, KeyError, TypeError, CcrlError) as err:
+        except (OSError, ValueError, KeyError, TypeError) as err:
             raise ConfigError('checkpoint_path', f'{path} is not a readable checkpoint '
                               f'({type(err).__name__}: {err})') from None
         if state.get('version') != CHECKPOINT_VERSION:
             raise ConfigError('checkpoint_path', f'{path}: checkpoint version '
                               f'{state.get("version")!r}, expected {CHECKPOINT_VERSION}')
-        if theirs != self.cfg:
-            mine, other = self.cfg.to_mapping(), theirs.to_mapping()
-            diffs = sorted(k for k in mine if mine[k] != other.get(k))
+        # Compared as the checkpoint stores it (the JSON of to_mapping), field by field.
+        mine = json.loads(json.dumps(self.cfg.to_mapping(), default=str))
+        if theirs != mine:
+            diffs = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
             raise ConfigError('checkpoint_path', f'{path} is a checkpoint of another session '
                               f'(differs in {", ".join(diffs)})')
         if q.shape != self.core.q.shape or len(rows) != episode:
