@@ -289,3 +289,56 @@ def test_kernel_softmax_and_draws_match_reference_ops() -> None:
         key = int(gen.integers(0, 2 ** 63)) * 2 + int(gen.integers(2))
         episode, step = int(gen.integers(1, 10 ** 6)), int(gen.integers(0, 10 ** 5))
         assert _uniform(np.uint64(key), episode, step) == core_rng.uniform(key, episode, step)
+
+
+# Several advisors (SessionConfig.advisors): an expert in the field of view and a novice
+# (full or limited view), counted and trusted; name -> (episodes, advisors, method overrides).
+MULTI_SETTINGS: dict[str, tuple[int, tuple[dict[str, Any], ...], dict[str, Any]]] = {
+    'expert_view_novice': (60, ({'tau': 0.01, 'view': 'limited'}, {'tau': 1.0}),
+                           {'omega': 1.0, 'lam': 0.3}),
+    'trust_three': (60, ({'tau': 0.01, 'view': 'limited'}, {'tau': 1.0},
+                         {'model': 'adversarial', 'rho': 0.5}),
+                    {'assessment': 'trust', 'lam': 0.3, 'trust_probe': 4,
+                     'trust_threshold': 0.4}),
+    'models_any_guided': (60, ({'model': 'reliable', 'rho': 0.6, 'view': 'limited'},
+                               {'model': 'degrading', 'tau': 0.05}),
+                          {'omega': 3.0, 'mislead_needs_help': False, 'psi': 0.5}),
+}
+
+
+@pytest.mark.parametrize('setting', sorted(MULTI_SETTINGS))
+def test_multi_advisor_matches_reference(setting: str) -> None:
+    """ccrl and combined (and ia) with several advisors, the second advisor's view full or
+    limited, 2 seeds: identical sessions, per-advisor helped steps and ML_i included."""
+    episodes, advisors, method = MULTI_SETTINGS[setting]
+    configs = []
+    for name in ('ccrl', 'combined', 'ia'):
+        for view in VIEWS:
+            for seed in SEEDS[:2]:
+                advs = tuple(AdvisorConfig(**{**a, 'view': a.get('view', view)})
+                             for a in advisors)
+                configs.append(SessionConfig(episodes=episodes, seed=seed, advisors=advs,
+                                             method=MethodConfig(method=name, **method)))
+    batch = run_batch(configs, engine='numba', keep_q=True, cache=CACHE)
+    used_second = 0
+    for i, cfg in enumerate(configs):
+        ref = reference(cfg)
+        assert_same_session(batch, i, ref)
+        want = np.array([e.helped_by for e in ref.episodes])
+        assert batch.helped_by is not None and batch.advisor_ml is not None
+        assert np.array_equal(batch.helped_by[i, :, :want.shape[1]], want), cfg.seed
+        assert tuple(batch.advisor_ml[i, :len(ref.advisor_ml)]) == ref.advisor_ml
+        used_second += ref.advisor_hs[1] > 0
+    assert used_second > 0
+
+
+def test_single_advisor_arrays() -> None:
+    """One advisor: helped_by is helped, advisor_ml the final ML (both engines)."""
+    configs = [SessionConfig(episodes=30, seed=s, advisor=AdvisorConfig(view='limited'))
+               for s in (1, 2)]
+    for engine in ('numba', 'reference'):
+        res = run_batch(configs, engine=engine, cache=CACHE)
+        assert res.helped_by is not None and res.advisor_ml is not None
+        assert res.helped_by.shape == res.helped.shape + (1,)
+        assert np.array_equal(res.helped_by[:, :, 0], res.helped)
+        assert np.array_equal(res.advisor_ml[:, 0], res.ml[:, -1])

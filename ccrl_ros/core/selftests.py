@@ -55,15 +55,19 @@ on the guided episodes it advised:
         the lower index.
     each step that asks goes to the first advisor of ``order`` that can answer now (in a
     limited view: that sees the robot); if none can, the request is unanswered (unavailable).
-    after a guided episode: judged = the advisors that answered at least one executed step
-    (with mislead_needs_help = false, also order[0], the one asked first); each judged advisor
-    gets the same outcome x (misled or not) as in eqs. (3)-(4) and the trust update above.
+    after a guided episode that eq. (3) judges, the outcome x (misled or not) is charged to one
+    advisor, the episode's main advisor: the one whose answers were executed most often in it
+    (ties to the one ranked first; no answer executed, with mislead_needs_help = false:
+    order[0], the one asked first). Only its ML_i, or its posterior, changes.
 
 So in a limited view an expert that sees the robot only in the field of view and a novice that
-sees it everywhere share the episode: the more trusted one answers where it can, the other
-fills in elsewhere; a refused advisor is never asked. Methods without the episode tests (ia,
-autonomous) rank all advisors by index (no assessment). With one advisor all of this reduces
-to the rules above (``ml`` is then ML_0; with several it is the sum of the ML_i).
+sees it everywhere share an episode: the more trusted one answers where it can, the other fills
+in elsewhere, and the episode is charged to whichever gave most of its advice (splitting the
+blame of one episode outcome between them would make them indistinguishable). A refused
+advisor is never asked, so once the novice is refused the expert advises alone, is charged
+with the episodes it advises, and is judged on its own merits. Methods without the episode
+tests (ia, autonomous) rank all advisors by index (no assessment). With one advisor all of this
+reduces to the rules above (``ml`` is then ML_0; with several it is the sum of the ML_i).
 """
 from __future__ import annotations
 
@@ -191,6 +195,16 @@ class Supervisor:
             return self.advisor_trust(i) < self.cfg.trust_threshold
         return self.advisor_ml[i] > self.cfg.omega
 
+    @staticmethod
+    def main_advisor(order: Sequence[int], helped_by: Sequence[int]) -> int:
+        """The advisor a judged episode is charged to: most executed answers, ties to the
+        first of ``order``; order[0] if none was executed."""
+        best = order[0]
+        for i in order:
+            if helped_by[i] > helped_by[best]:
+                best = i
+        return best
+
     def ranking(self, mode: int) -> tuple[int, ...]:
         """The advisors to ask in an episode of ``mode``, most trusted first."""
         everyone = range(self.n_advisors)
@@ -289,17 +303,14 @@ class Supervisor:
             reference = recent_mean(self.costs, self.cfg.k)
             if not math.isnan(reference):
                 misled = cost > reference
-                first = decision.order[0] if decision.order else -1
+                i = self.main_advisor(decision.order, helped_by)
                 lam = self.cfg.trust_forget
-                for i in range(self.n_advisors):
-                    if not (helped_by[i] > 0 or (not needs_help and i == first)):
-                        continue
-                    if misled:
-                        self.ml += 1
-                        self.advisor_ml[i] += 1
-                    if self.trusting:
-                        self.advisor_a[i] = lam * self.advisor_a[i] + (0.0 if misled else 1.0)
-                        self.advisor_b[i] = lam * self.advisor_b[i] + (1.0 if misled else 0.0)
+                if misled:
+                    self.ml += 1
+                    self.advisor_ml[i] += 1
+                if self.trusting:
+                    self.advisor_a[i] = lam * self.advisor_a[i] + (0.0 if misled else 1.0)
+                    self.advisor_b[i] = lam * self.advisor_b[i] + (1.0 if misled else 0.0)
                 if (misled and not self.rejected_at and not self.trusting
                         and all(self.refused(i) for i in range(self.n_advisors))):
                     self.rejected_at = decision.episode + 1

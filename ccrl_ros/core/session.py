@@ -75,6 +75,10 @@ class SessionResult:
     extra: dict = field(default_factory=dict)
     advisor_ml: tuple[int, ...] = ()
     """Final ML_i of each advisor."""
+    advisor_trust: tuple[float, ...] = ()
+    """Final trust posterior mean a_i / (a_i + b_i) of each advisor."""
+    advisor_refused: tuple[bool, ...] = ()
+    """Whether each advisor is refused at the end (Supervisor.refused)."""
 
     @property
     def advisor_hs(self) -> tuple[int, ...]:
@@ -188,4 +192,8 @@ def run_session(cfg: SessionConfig, world: GridWorld | None = None,
                          q=q, rejected_at=supervisor.rejected_at,
                          converged_at=supervisor.converged_at,
                          greedy_length=greedy_path_length(q, trans),
-                         advisor_ml=tuple(supervisor.advisor_ml))
+                         advisor_ml=tuple(supervisor.advisor_ml),
+                         advisor_trust=tuple(supervisor.advisor_trust(i)
+                                             for i in range(len(advisors))),
+                         advisor_refused=tuple(supervisor.refused(i)
+                                               for i in range(len(advisors))))

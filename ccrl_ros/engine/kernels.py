@@ -493,17 +493,18 @@ def _multi_advise(lane: int, j: int, li: np.ndarray, ls: np.ndarray, s: int, n: 
 def _multi_record(lane: int, nadv: int, misled: bool, needs_help: bool, trusting: bool,
                   omega: float, lam_t: float, threshold: float, n: int, li: np.ndarray,
                   ls: np.ndarray, lt: np.ndarray) -> None:
-    """Supervisor.record's per-advisor judgement (several advisors)."""
-    first = ls[lane, S_ORD] if ls[lane, S_NORD] > 0 else -1
-    for i in range(nadv):
-        if not (ls[lane, S_HELP + i] > 0 or (not needs_help and i == first)):
-            continue
-        if misled:
-            li[lane, L_ML] += 1
-            ls[lane, S_ML + i] += 1
-        if trusting:
-            lt[lane, T_A + i] = lam_t * lt[lane, T_A + i] + (0.0 if misled else 1.0)
-            lt[lane, T_B + i] = lam_t * lt[lane, T_B + i] + (1.0 if misled else 0.0)
+    """Supervisor.record's judgement with several advisors: charged to the main advisor."""
+    i = ls[lane, S_ORD]
+    for r in range(ls[lane, S_NORD]):
+        o = ls[lane, S_ORD + r]
+        if ls[lane, S_HELP + o] > ls[lane, S_HELP + i]:
+            i = o
+    if misled:
+        li[lane, L_ML] += 1
+        ls[lane, S_ML + i] += 1
+    if trusting:
+        lt[lane, T_A + i] = lam_t * lt[lane, T_A + i] + (0.0 if misled else 1.0)
+        lt[lane, T_B + i] = lam_t * lt[lane, T_B + i] + (1.0 if misled else 0.0)
     if misled and li[lane, L_REJ] == 0 and not trusting:
         for i in range(nadv):
             if not ls[lane, S_ML + i] > omega:
