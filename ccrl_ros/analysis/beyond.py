@@ -1,4 +1,4 @@
-"""docs/beyond.md from real runs: trust assessment, advisor models, action-advising baselines.
+"""docs/beyond.md from real runs: trust, advisor models, baselines and several advisors.
 
     python -m ccrl_ros.analysis.beyond --out docs/beyond.md [--sessions 200] [--episodes 200]
 
@@ -50,6 +50,17 @@ MODELS: dict[str, dict[str, Any]] = {
 }
 MODEL_VARIANTS = ('CCRL, count Ω=1', 'CCRL, no assessment', 'CCRL, trust', 'Mistake correcting')
 
+EXPERT_IN_VIEW = {'tau': 0.01, 'view': 'limited'}
+NOVICE = {'tau': 1.0, 'view': 'full'}
+TEAMS: dict[str, tuple[dict[str, Any], ...]] = {
+    'expert (in view) + novice (everywhere)': (EXPERT_IN_VIEW, NOVICE),
+    'expert (in view) alone': (EXPERT_IN_VIEW,),
+    'novice (everywhere) alone': (NOVICE,),
+}
+"""Several advisors (SessionConfig.advisors): label -> advisors, in index order."""
+TEAM_VARIANTS = ('CCRL, count Ω=1', 'CCRL, no assessment', 'CCRL, trust', 'Combined, count Ω=1')
+TEAM_OMEGA5 = {'method': 'ccrl', 'omega': 5.0}
+
 
 def _configs(method: dict[str, Any], advisor: dict[str, Any], view: str, sessions: int,
              episodes: int, seed: int) -> list[SessionConfig]:
@@ -57,6 +68,55 @@ def _configs(method: dict[str, Any], advisor: dict[str, Any], view: str, session
     a = AdvisorConfig(view=view, **advisor)
     return [SessionConfig(world='I', episodes=episodes, method=m, advisor=a,
                           seed=rng.session_seed(seed, 0, i)) for i in range(sessions)]
+
+
+def _team_configs(method: dict[str, Any], team: tuple[dict[str, Any], ...], sessions: int,
+                  episodes: int, seed: int) -> list[SessionConfig]:
+    m = MethodConfig(**method)
+    advisors = tuple(AdvisorConfig(**a) for a in team)
+    return [SessionConfig(world='I', episodes=episodes, method=m, advisors=advisors,
+                          seed=rng.session_seed(seed, 0, i)) for i in range(sessions)]
+
+
+def _team_measure(configs: list[SessionConfig], cache: WorldCache) -> dict[str, Any]:
+    res = run_batch(configs, engine='numba', cache=cache)
+    m = session_measures(res)
+    assert res.helped_by is not None and res.advisor_ml is not None
+    omega = configs[0].method.omega
+    hs_by = res.helped_by.sum(axis=1).mean(axis=0)
+    refused = 100.0 * (res.advisor_ml > omega).mean(axis=0)
+    return {'sp': 100.0 * float(np.mean(m['sp'])), 'hs': float(np.mean(m['hs'])),
+            'hs_by': [float(x) for x in hs_by], 'refused_by': [float(x) for x in refused],
+            'rejected': 100.0 * float(np.mean(res.rejected_at > 0))}
+
+
+def _team_lines(sessions: int, episodes: int, seed: int, cache: WorldCache) -> list[str]:
+    lines = ['## Several advisors (world I, limited view for the expert)', '',
+             'An expert (τ = 0.01) that sees the robot only inside the field of view, and a '
+             'novice (τ = 1) that sees it everywhere, as `SessionConfig.advisors`; each alone '
+             'for comparison. Per-advisor columns: helped steps, and (count) the sessions in '
+             'which that advisor ended refused (ML_i > Ω); "all refused": sessions in which '
+             'every advisor was refused (count) or distrusted at least once (trust).', '',
+             '| advisors | method | SP | HS | HS expert / novice | refused expert / novice '
+             '| all refused |', '|---|---|---|---|---|---|---|']
+    variants = [(v, VARIANTS[v]) for v in TEAM_VARIANTS] + [('CCRL, count Ω=5', TEAM_OMEGA5)]
+    for tlabel, team in TEAMS.items():
+        for vlabel, method in variants:
+            r = _team_measure(_team_configs(method, team, sessions, episodes, seed), cache)
+            names = [('expert' if a is EXPERT_IN_VIEW else 'novice') for a in team]
+            hs = {n: v for n, v in zip(names, r['hs_by'])}
+            ref = {n: v for n, v in zip(names, r['refused_by'])}
+            counted = method.get('assessment', 'count') == 'count' and \
+                not math.isinf(method.get('omega', 1.0))
+
+            def cell(d: dict[str, float], fmt: str) -> str:
+                return ' / '.join(fmt.format(d[n]) if n in d else '–'
+                                  for n in ('expert', 'novice'))
+            lines.append(f"| {tlabel} | {vlabel} | {r['sp']:.1f} % | {r['hs']:.0f} "
+                         f"| {cell(hs, '{:.0f}')} "
+                         f"| {cell(ref, '{:.0f} %') if counted else '–'} "
+                         f"| {r['rejected']:.0f} % |")
+    return lines + ['']
 
 
 def _measure(configs: list[SessionConfig], cache: WorldCache) -> dict[str, float]:
@@ -83,8 +143,10 @@ def _fmt_rej(r: dict[str, float]) -> str:
     return f"{r['rejected']:.0f} % (median ep. {r['rejected_at']:.0f})"
 
 
-def build(sessions: int, episodes: int, seed: int) -> str:
+def build(sessions: int, episodes: int, seed: int, teams_only: bool = False) -> str:
     cache = WorldCache()
+    if teams_only:
+        return '\n'.join(_team_lines(sessions, episodes, seed, cache))
     t0 = time.time()
     auto = _measure(_configs({'method': 'autonomous'}, {}, 'full', sessions, episodes, seed),
                     cache)
@@ -118,7 +180,8 @@ def build(sessions: int, episodes: int, seed: int) -> str:
                          cache)
             lines.append(f"| {mlabel} | {vlabel} | {r['sp']:.1f} % | {r['hs']:.0f} "
                          f"| {_fmt_rej(r)} |")
-    lines += ['', f'(generated in {time.time() - t0:.0f} s)', '']
+    lines += [''] + _team_lines(sessions, episodes, seed, cache)
+    lines += [f'(generated in {time.time() - t0:.0f} s)', '']
     return '\n'.join(lines)
 
 
@@ -128,8 +191,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--sessions', type=int, default=200)
     parser.add_argument('--episodes', type=int, default=200)
     parser.add_argument('--seed', type=int, default=2012)
+    parser.add_argument('--teams-only', action='store_true',
+                        help='only the several-advisors table')
     args = parser.parse_args(argv)
-    text = build(args.sessions, args.episodes, args.seed)
+    text = build(args.sessions, args.episodes, args.seed, args.teams_only)
     if args.out:
         with open(args.out, 'w', encoding='utf-8') as fh:
             fh.write(text)
@@ -141,4 +206,4 @@ if __name__ == '__main__':
     raise SystemExit(main())
 
 
-__all__ = ['build', 'main', 'VARIANTS', 'MODELS']
+__all__ = ['build', 'main', 'VARIANTS', 'MODELS', 'TEAMS']
