@@ -401,9 +401,21 @@ class SessionConfig(_Checked):
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | None, source: str = '', prefix: str = ''):
+        if isinstance(data, dict) and data.get('advisors') == []:
+            data = {k: v for k, v in data.items() if k != 'advisors'}  # empty: one advisor
         if isinstance(data, dict) and 'advisor' in data and 'advisors' in data:
             raise ConfigError(prefix + 'advisors', 'give advisor or advisors, not both', source)
         return super().from_mapping(data, source, prefix)
+
+    def to_mapping(self) -> dict[str, Any]:
+        """The mapping ``from_mapping`` reads back: ``advisor``, or ``advisors`` when there are
+        several (then ``advisor`` is only their first, and is left out)."""
+        out = super().to_mapping()
+        if self.advisors:
+            del out['advisor']
+        else:
+            del out['advisors']
+        return out
 
     def replace(self, **changes: Any) -> 'SessionConfig':
         return dataclasses.replace(self, **changes)

@@ -338,3 +338,10 @@ def test_core_imports_without_rclpy():
             'for m in sys.modules)\n')
     env = dict(os.environ)
     subprocess.run([sys.executable, '-c', code], check=True, env=env)
+
+
+def test_session_config_round_trips_through_a_mapping():
+    for cfg in (SessionConfig(seed=5, method=MethodConfig(omega=math.inf)),
+                SessionConfig(advisors=(AdvisorConfig(tau=0.01, view='limited'),
+                                        AdvisorConfig(tau=1.0)))):
+        assert SessionConfig.from_mapping(cfg.to_mapping()) == cfg
