@@ -31,7 +31,8 @@ its checkpoint ``<session>/checkpoint.npz`` after the launcher's readiness check
 ``~/start`` again), each at most ``max_restarts`` times and never after exit code 2
 (``restart: false`` / ``--no-restart``: any death ends the session). A dead simulator or
 recorder ends the session (exit 1). Every process gets a Fast DDS profile with a 3 s
-participant lease (:data:`DDS_PROFILE`) unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set.
+participant lease and a 100 ms writer heartbeat (:data:`DDS_PROFILE`) unless
+``FASTRTPS_DEFAULT_PROFILES_FILE`` is set.
 
 Fleets. ``robots: N`` (``--robots N``) runs N robots in one session: namespaces ``/robot_1``
 .. ``/robot_N``, each with its simulator, supervisor, learner (seed ``seed + i - 1``) and
@@ -277,6 +278,17 @@ DDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
       </builtin>
     </rtps>
   </participant>
+  <!-- Writers announce unacknowledged samples every 100 ms (default 3 s). A sample the
+       recorder missed (a starved process: its shared-memory queue overflows) is resent only
+       after such a heartbeat, and the reader holds back everything that writer sent after it;
+       a writer that exits first takes all of that with it (Fast DDS drops a vanished writer's
+       undelivered samples), silently. With 3 s a low-rate writer (episode_summary, service
+       events) was neither repaired nor acknowledged within the nodes' exit wait. -->
+  <data_writer profile_name="ccrl_ros_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>
 """
 
