@@ -345,3 +345,10 @@ def test_session_config_round_trips_through_a_mapping():
                 SessionConfig(advisors=(AdvisorConfig(tau=0.01, view='limited'),
                                         AdvisorConfig(tau=1.0)))):
         assert SessionConfig.from_mapping(cfg.to_mapping()) == cfg
+
+
+def test_non_utf8_files_are_one_line_errors(tmp_path):
+    bad = tmp_path / 'w.yaml'
+    bad.write_bytes(b'size: \xff\xfe 10\n')
+    with pytest.raises(WorldError, match='not UTF-8 text'):
+        load_world(str(bad))

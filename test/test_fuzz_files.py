@@ -169,9 +169,6 @@ SWEEP_KEYS = sorted(SWEEP) + ['tau', 'lam', 'omega', 'beta', 'worlds', 'methods'
                               'replications', 'sessions', 'episodes']
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'ccrl_ros/engine/sweep.py (not this suite\'s module) lets a non-UTF-8 file raise '
-    'UnicodeDecodeError and a complex key ("? []") TypeError: reported, to fix there'))
 @SETTINGS
 @given(text=st.one_of(raw_text, corrupt(SWEEP, SWEEP_KEYS).map(dump)))
 def test_fuzzed_sweep_files_are_config_errors(tmp_path, text):

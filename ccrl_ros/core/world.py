@@ -278,6 +278,9 @@ def load_world(name_or_path: str, check_optimal: bool = True) -> GridWorld:
             data = yaml.safe_load(fh)
     except FileNotFoundError:
         raise WorldError('world', f'no world file at {path}') from None
+    except UnicodeDecodeError as err:
+        raise WorldError('world', f'not UTF-8 text (byte {err.start}): expected a YAML file',
+                         path) from None
     except (OSError, UnicodeDecodeError) as err:
         raise WorldError('world', f'cannot read {path}: {err}') from None
     except yaml.YAMLError as err:

@@ -35,6 +35,9 @@ def load_yaml_mapping(path: str, what: str) -> dict[str, Any]:
             data = yaml.safe_load(fh)
     except OSError as err:
         raise ConfigError(what, f'cannot read {path}: {err.strerror}') from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(what, f'not UTF-8 text (byte {err.start}): expected a YAML file',
+                          path) from None
     except yaml.YAMLError as err:
         mark = getattr(err, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark is not None else ''

@@ -277,6 +277,10 @@ def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict:
     seen: set = set()
     for key_node, _value in node.value:
         key = loader.construct_object(key_node)
+        if not isinstance(key, (str, int, float, bool)) and key is not None:
+            # A complex key ("? [a, b]") is unhashable: name it instead of a TypeError.
+            raise ConfigError('sweep', f'key at line {key_node.start_mark.line + 1} is a '
+                              f'{type(key).__name__}, expected a name')
         if key in seen:
             raise ConfigError(str(key), f'duplicate key at line {key_node.start_mark.line + 1}')
         seen.add(key)
@@ -296,6 +300,9 @@ def read_sweep_file(path: str) -> dict[str, Any]:
         raise ConfigError('sweep', f'no sweep file at {path}') from None
     except IsADirectoryError:
         raise ConfigError('sweep', f'{path} is a directory, expected a YAML file') from None
+    except UnicodeDecodeError as err:
+        raise ConfigError('sweep', f'not UTF-8 text (byte {err.start}): expected a YAML file',
+                          path) from None
     except ConfigError as err:
         raise ConfigError(err.field, str(err).split(': ', 1)[-1], path) from None
     except yaml.YAMLError as err:
