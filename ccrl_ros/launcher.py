@@ -27,7 +27,7 @@ configuration, 130 interrupted.
 
 Faults (docs/reliability.md). While the session runs, a dead advisor, teleop_advisor or
 supervisor is restarted, and a dead learner is restarted with ``--resume`` (it continues from
-its checkpoint ``<session>/checkpoint.npz`` after the launcher's readiness check and
+its checkpoint ``<session>/checkpoint.bin`` after the launcher's readiness check and
 ``~/start`` again), each at most ``max_restarts`` times and never after exit code 2
 (``restart: false`` / ``--no-restart``: any death ends the session). A dead simulator or
 recorder ends the session (exit 1). Every process gets a Fast DDS profile with a 3 s
@@ -36,7 +36,7 @@ participant lease and a 100 ms writer heartbeat (:data:`DDS_PROFILE`) unless
 
 Fleets. ``robots: N`` (``--robots N``) runs N robots in one session: namespaces ``/robot_1``
 .. ``/robot_N``, each with its simulator, supervisor, learner (seed ``seed + i - 1``) and
-recorder (``<session>/robot_<i>/``: bag, results.json, params.yaml, checkpoint.npz); one
+recorder (``<session>/robot_<i>/``: bag, results.json, params.yaml, checkpoint.bin); one
 advisor at ``/fleet/request_advice`` (``advisor_service``) for all, every learner's
 ``request_advice`` remapped to it; one more recorder for the shared topics
 (``<session>/bag``). ``advisor: external`` starts no advisor: someone else serves
@@ -228,13 +228,13 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
 
 def node_params(system: SystemConfig, cfg: SessionConfig, session_dir: str) -> dict[str, Any]:
     """The parameter file of one robot's session: the session for every node, then per-node
-    extras. ``session_dir`` is the robot's folder (results.json, checkpoint.npz)."""
+    extras. ``session_dir`` is the robot's folder (results.json, checkpoint.bin)."""
     doc: dict[str, Any] = {'/**': {'ros__parameters': cfg.to_mapping()}}
     extras = {name: dict(params) for name, params in system.nodes.items()}
     learner = extras.setdefault('learner', {})
     learner.setdefault('wait_for_start', True)
     learner['results_path'] = os.path.join(session_dir, 'results.json')
-    learner.setdefault('checkpoint_path', os.path.join(session_dir, 'checkpoint.npz'))
+    learner.setdefault('checkpoint_path', os.path.join(session_dir, 'checkpoint.bin'))
     if system.advisor == 'teleop':
         teleop_timeout = float(extras.get('teleop_advisor', {}).get('timeout', 30.0))
         learner.setdefault('advice_timeout', teleop_timeout + 10.0)

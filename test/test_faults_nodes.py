@@ -121,7 +121,7 @@ def test_learner_killed_resumes_to_the_uninterrupted_session(tmp_path, ros_env):
     out = start_launch(tmp_path, ros_env, system)
     out.wait_for('session running')
     run = session_dir(tmp_path)
-    checkpoint = run / 'checkpoint.npz'
+    checkpoint = run / 'checkpoint.bin'
     deadline = time.monotonic() + 30
     while not checkpoint.exists() and time.monotonic() < deadline:
         time.sleep(0.05)

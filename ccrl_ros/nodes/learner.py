@@ -39,7 +39,7 @@ Faults (docs/reliability.md has the table, test/test_faults_*.py the proofs):
   summaries republished (``replay: true``), rebuilds its state from them and decides the next
   episode; from then on the learner follows it again (OK on ``/diagnostics``).
 * Learner killed: with ``checkpoint_path`` set, the Q table and the session state are written
-  after every episode (temporary file, fsync, rename: the file is always a complete
+  after every episode (temporary file, then rename: the file is always a complete
   checkpoint), *before* the summary is published. ``--resume`` (or ``resume:=true``) continues
   from the last completed episode; since every random draw is a function of (seed, episode,
   step), the completed session equals an uninterrupted one.
@@ -107,6 +107,9 @@ EXTRAS = {
 
 CONNECTING, WAIT_MODE, WAIT_RESET, WAIT_OBS, WAIT_ADVICE, DONE = range(6)
 CHECKPOINT_VERSION = 1
+CHECKPOINT_MAGIC = b'CCRL-LEARNER-CHECKPOINT\n'
+"""A checkpoint: this line, the length of a JSON header (8 bytes, little-endian), the header
+(session config, per-episode rows, counters, the Q table's shape), the Q table (float64)."""
 FAULTS = ('advice_timeouts', 'advice_bad_replies', 'advice_no_service')
 """Per-episode counts of advice that was unavailable because of a fault (not a refusal)."""
 REPLAY_GRACE = 1.0
@@ -245,17 +248,21 @@ class LearnerNode(common.CcrlNode):
         path = self.opts['checkpoint_path']
         if not path:
             return
+        q = self.core.q
         state = {'version': CHECKPOINT_VERSION, 'config': self.cfg.to_mapping(),
                  'episode': self.episode, 'rows': self.rows, 'total_steps': self.total_steps,
-                 'elapsed_s': self.elapsed(), 'next_request_id': self.next_request_id}
-        blob = np.frombuffer(json.dumps(state, default=str).encode(), dtype=np.uint8)
+                 'elapsed_s': self.elapsed(), 'next_request_id': self.next_request_id,
+                 'q_shape': list(q.shape)}
+        head = json.dumps(state, default=str).encode()
         if os.path.dirname(path):
             os.makedirs(os.path.dirname(path), exist_ok=True)
         tmp = f'{path}.tmp{os.getpid()}'
+        # Temporary file + rename: a kill at any moment leaves the old or the new checkpoint,
+        # whole. No fsync: against a killed process the page cache is enough (fsync only
+        # helps against power loss). Raw bytes, not np.savez: under 1 ms instead of ~4.
         with open(tmp, 'wb') as fh:
-            np.savez(fh, q=self.core.q, state=blob)
-            fh.flush()
-            os.fsync(fh.fileno())
+            fh.write(CHECKPOINT_MAGIC + len(head).to_bytes(8, 'little') + head)
+            fh.write(np.ascontiguousarray(q, dtype='<f8').tobytes())
         os.replace(tmp, path)
 
     def load_checkpoint(self) -> None:
@@ -267,9 +274,15 @@ class LearnerNode(common.CcrlNode):
                                       'starts at episode 1')
             return
         try:
-            with np.load(path, allow_pickle=False) as data:
-                q = np.array(data['q'], dtype=np.float64)
-                state = json.loads(bytes(data['state']).decode())
+            with open(path, 'rb') as fh:
+                blob = fh.read()
+            if not blob.startswith(CHECKPOINT_MAGIC):
+                raise ValueError('not a ccrl_ros learner checkpoint')
+            start = len(CHECKPOINT_MAGIC) + 8
+            end = start + int.from_bytes(blob[len(CHECKPOINT_MAGIC):start], 'little')
+            state = json.loads(blob[start:end].decode())
+            q = np.frombuffer(blob[end:], dtype='<f8').astype(np.float64).reshape(
+                tuple(state['q_shape']))
             theirs = dict(state['config'])
             episode = int(state['episode'])
             rows = list(state['rows'])
