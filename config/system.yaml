@@ -2,7 +2,7 @@
 # session. Every key is optional; `ccrl launch --help` lists the flags that override them.
 session:                  # SessionConfig fields, as in `ccrl run --config`
   world: I
-  episodes: 40
+  episodes: 200           # the paper's session length; about 10 s over ROS here
   seed: 0
   learner:
     beta: 1.3             # the paper's best decay for world I
