@@ -3,9 +3,9 @@
 Part 1 (the engine): world I, full view, 100 sessions of each method with an expert
 (τ = 0.01) and a random (τ = 1) advisor, the paper's β = 1.3: SP, HS, AR and when advice was
 refused. Part 2 (the ROS system, when rclpy is installed and ``--no-ros`` is not given): the
-node system of ``config/system.yaml`` runs one CCRL session with an expert advisor as separate
-processes, records everything to an MCAP bag, and the session's measures are computed back
-from the bag alone.
+node system of ``config/system.yaml`` runs one CCRL session (200 episodes) with an expert
+advisor as separate processes, records everything to an MCAP bag, and the session's measures
+are computed back from the bag alone and compared with the engine's session for the seed.
 """
 from __future__ import annotations
 
@@ -78,7 +78,7 @@ def report_bag(bag: str, cfg: SessionConfig) -> int:
     print(f'from the bag: {len(rows)} episodes, {sum(steps)} agent steps, HS {helped}, '
           f'AR {guided}, final path {steps[-1]} (optimal {optimal}), '
           f'SP {"yes" if steps[-1] == optimal and rows[-1].reached else "no"}')
-    print('steps per episode:', ' '.join(map(str, steps)))
+    print('steps of the first 60 episodes:', ' '.join(map(str, steps[:60])))
     engine = run_batch([cfg])
     same = (steps == [int(x) for x in engine.steps[0]]
             and helped == int(engine.helped[0].sum()))
