@@ -1,8 +1,9 @@
 """The recorder node in a real process: what it records, its status service, its signals.
 
 The peer publishers, the advice service and its client live in this test process on a
-private rclpy context; the bag is then read in a subprocess that cannot import rclpy.
-ROS domains 71-79 (this file's range), loopback discovery only.
+private rclpy context (a publisher that needs the nodes' Fast DDS profile runs in a process of
+its own: the profile is read once per process); the bag is then read in a subprocess that
+cannot import rclpy. ROS domains 71-79 (this file's range), loopback discovery only.
 """
 import json
 import os
@@ -353,3 +354,117 @@ def test_kill9_keeps_every_finished_episode(tmp_path, procs, monkeypatch):
     # The last summary may still have been in flight at the kill; every one before it is in.
     assert episodes[:finished - 1] == [50 * (k + 1) for k in range(finished - 1)]
     assert len(ticks) >= 50 * len(episodes) and ticks == list(range(len(ticks)))
+
+
+# A publisher like the learner (actions and observations at ~1 kHz, an episode summary every
+# 100), in a process with the nodes' environment: it freezes the recorder (SIGSTOP, what a
+# loaded CPU does to it for shorter spells: its shared-memory queue overflows and samples
+# are lost to it), goes on after the thaw, then waits at most 1 s in all for the
+# acknowledgements, as CcrlNode.drain does, and exits at once.
+STARVING_PUBLISHER = r"""
+import json, os, signal, sys, time
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, Int32MultiArray
+from std_srvs.srv import Trigger
+
+recorder, freeze, after = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+rclpy.init()
+node = Node('burst', namespace='/ccrl')
+pubs = [node.create_publisher(Int32MultiArray, 'action', LOCKSTEP),
+        node.create_publisher(Float64MultiArray, 'observation', LOCKSTEP),
+        node.create_publisher(DiagnosticStatus, 'episode_summary', LOCKSTEP)]
+status = node.create_client(Trigger, 'recorder/status')
+want = {'/ccrl/action', '/ccrl/observation', '/ccrl/episode_summary'}
+end = time.monotonic() + 60
+while time.monotonic() < end:
+    if status.wait_for_service(timeout_sec=1.0):
+        future = status.call_async(Trigger.Request())
+        rclpy.spin_until_future_complete(node, future, timeout_sec=2.0)
+        if future.done() and want <= set(future.result().message.split('\n')):
+            break
+    time.sleep(0.1)
+else:
+    sys.exit('the recorder never matched ' + str(want))
+i = episodes = 0
+t0 = time.monotonic()
+phase = 0
+while True:
+    now = time.monotonic() - t0
+    if phase == 0 and now > 0.5:
+        os.kill(recorder, signal.SIGSTOP)
+        phase = 1
+    elif phase == 1 and now > 0.5 + freeze:
+        os.kill(recorder, signal.SIGCONT)
+        phase = 2
+    elif phase == 2 and now > 0.5 + freeze + after:
+        break
+    pubs[0].publish(Int32MultiArray(data=[i]))
+    pubs[1].publish(Float64MultiArray(data=[float(i)] * 9))
+    i += 1
+    if i % 100 == 0:
+        episodes += 1
+        pubs[2].publish(DiagnosticStatus(name='episode', values=[
+            KeyValue(key='steps', value=str(episodes))]))
+    time.sleep(0.001)
+t_end = time.monotonic()
+acked = []
+for pub in pubs:
+    left = max(0.0, 1.0 - (time.monotonic() - t_end))
+    acked.append(pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))))
+print(json.dumps({'sent': i, 'episodes': episodes, 'acked': acked,
+                  'ack_s': round(time.monotonic() - t_end, 3)}), flush=True)
+node.destroy_node()
+rclpy.shutdown()
+"""
+
+
+def test_a_starved_recorder_gets_everything_a_publisher_waits_for(tmp_path, procs):
+    # The reported bug: summaries 21-30 of 30 missing from a bag recorded on a loaded
+    # machine, everything else there, no error. Samples the starved recorder missed were
+    # resent only at the writer's next heartbeat (Fast DDS: 3 s), after the publisher had
+    # given up waiting and exited, and with it went every later sample of that writer.
+    # With the nodes' profile (100 ms) the acknowledgements come within the 1 s wait.
+    from ccrl_ros.launcher import dds_profile_path
+    from ccrl_ros.launcher import ros_env as node_env
+    domain = 76
+    env = node_env(domain)
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = dds_profile_path()  # ours, not a user's
+    bag = tmp_path / 'bag'
+    rec = subprocess.Popen([sys.executable, '-m', 'ccrl_ros.nodes.recorder', '--ros-args',
+                            '-r', f'__ns:={NS}', '-p', f'bag_path:={bag}'], cwd=REPO, env=env,
+                           stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'rec.log', 'w'))
+    procs.append(rec)
+    # Frozen for 1.5 s, then 0.1 s more of publishing: the burst ends just after the thaw.
+    pub = subprocess.Popen([sys.executable, '-c', STARVING_PUBLISHER, str(rec.pid), '1.5', '0.1'],
+                           cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
+    procs.append(pub)
+    try:
+        out, err = pub.communicate(timeout=120)
+    finally:
+        if rec.poll() is None:
+            rec.send_signal(signal.SIGCONT)  # never leave it frozen
+    assert pub.returncode == 0, err
+    sent = json.loads(out.strip().splitlines()[-1])
+    # The publisher is gone: whatever it had not delivered is lost now, drained or not.
+    rec.send_signal(signal.SIGINT)
+    assert rec.wait(timeout=30) == 0, (tmp_path / 'rec.log').read_text()
+    got = read_in_subprocess(bag)
+    n, episodes = sent['sent'], sent['episodes']
+    problems = []
+    if got['status'] != [['episode', str(k)] for k in range(1, episodes + 1)]:
+        problems.append(f'{len(got["status"])} of {episodes} episode summaries')
+    if got['ints'] != list(range(n)):
+        problems.append(f'{len(got["ints"])} of {n} actions')
+    if got['floats'] != [float(k) for k in range(n)]:
+        problems.append(f'{len(got["floats"])} of {n} observations')
+    if sent['acked'] != [True, True, True]:
+        problems.append(f'not acknowledged within 1 s (action, observation, summary): '
+                        f'{sent["acked"]}')
+    assert not problems, f'recorded {"; ".join(problems)}'

@@ -21,6 +21,14 @@ Behaviour
       topics are lossless while the recorder keeps up, and their publishers are slowed down
       by the reliable protocol if it does not. If a publisher appears later that this QoS
       cannot match, the topic is resubscribed with the weaker QoS.
+    * What the recorder cannot do alone: a sample it missed while starved (its DDS
+      shared-memory queue overflows on a loaded machine) is resent at the writer's next
+      heartbeat, and DDS holds back everything that writer sent after it until then. A
+      writer that exits first takes all of that with it, and no error is reported on
+      either side. So a publisher must wait for its acknowledgements before exiting
+      (``CcrlNode.drain``), and its heartbeat must be short enough for that wait: the Fast
+      DDS profile ``ccrl launch`` gives every node (``launcher.DDS_PROFILE``) sets 100 ms;
+      Fast DDS' default of 3 s lost episode summaries and service events.
     * Service introspection topics (``*/_service_event``) are topics like any other.
     * Timestamps are the receive time (``time.time_ns()``), like ``ros2 bag record``.
     * ``recorder/status`` (``std_srvs/srv/Trigger``, relative name): ``success`` is true while
@@ -30,6 +38,8 @@ Behaviour
       for before starting the session.
     * SIGINT / SIGTERM: stop discovering, take the messages still queued (until 0.2 s pass
       without one, at most 2 s), close the bag (MCAP summary, ``metadata.yaml``), exit 0.
+      The draining takes from every subscription directly, so it does not depend on the
+      order of the executor's pending events (see ``_Sink``).
       A second signal skips the draining. After ``kill -9`` the bag holds everything up to
       the last flush; ``ccrl bag-repair`` or ``ccrl_ros.bag.reader`` recover it.
 """
@@ -142,6 +152,9 @@ class _Sink:
     set), which capped the recorder at about 3,400 messages/s; taking the queued messages
     directly from the subscription handle raises that to about 16,000/s on this machine.
     The batch is bounded so that one busy topic does not starve the others or the timers.
+    Messages taken this way leave stale events in the executor's queue (their takes find
+    nothing), queued ahead of other topics' events: while stopping, ``Recorder.take_queued``
+    takes from every subscription instead of waiting for those events.
     """
 
     def __init__(self, node: Recorder, conn: Any, flush: bool) -> None:
@@ -313,6 +326,23 @@ class Recorder(Node):
     def stop_discovery(self) -> None:
         self._discovery_timer.cancel()
 
+    def take_queued(self, limit: int = TAKE_BATCH) -> int:
+        """Take and write up to ``limit`` queued messages of every subscription; how many."""
+        writer = self.writer
+        taken = 0
+        for rec in list(self.recordings.values()):
+            sub = rec.subscription
+            with sub.handle:
+                for _ in range(limit):
+                    message = sub.handle.take_message(sub.msg_type, True)
+                    if message is None:
+                        break
+                    writer.write(rec.conn, time.time_ns(), message[0])
+                    taken += 1
+        if taken:
+            self.last_message = time.monotonic()
+        return taken
+
     def close_bag(self) -> str:
         writer = self.writer
         was_open = writer.is_open
@@ -378,7 +408,8 @@ def main(args: list[str] | None = None) -> int:
         node.last_message = time.monotonic()
         while (stop.count < 2 and rclpy.ok() and time.monotonic() < deadline
                and time.monotonic() - node.last_message < DRAIN_QUIET):
-            executor.spin_once(timeout_sec=0.02)
+            if not node.take_queued():
+                executor.spin_once(timeout_sec=0.02)
         summary = node.close_bag()
         if summary:
             print(f'recorder: {summary}', file=sys.stderr, flush=True)

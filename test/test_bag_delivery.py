@@ -1,0 +1,150 @@
+"""A bag recorded by ``ccrl launch`` holds every message the nodes sent, even when the recorder
+was starved for a while: what the node system sends is counted against the learner's
+results.json (one reset and one move per step, an observation for each, one episode summary
+and one mode per episode, four service events per advice request).
+
+The reported loss (episode summaries 21-30 of 30 missing, everything else there, no error):
+a starved recorder misses samples (its DDS shared-memory queue overflows), the writer resends
+them only at its next heartbeat, DDS holds back everything that writer sent after the gap,
+and a writer that exits first takes all of it along. With Fast DDS' default heartbeat (3 s)
+the learner's low-rate writers were neither repaired nor acknowledged within its exit wait;
+the nodes' profile sets 100 ms. test_recorder.py checks the mechanism with one publisher.
+"""
+from __future__ import annotations
+
+import glob
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+import xml.etree.ElementTree as ET
+from collections import Counter
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import PYTHON, REPO, processes_with_token
+
+FASTDDS_NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
+
+
+def writer_heartbeat(profile: str) -> float:
+    """The heartbeat period (s) of the default data_writer profile of a Fast DDS XML file."""
+    root = ET.parse(profile).getroot()
+    for writer in root.iter(FASTDDS_NS + 'data_writer'):
+        if writer.get('is_default_profile') == 'true':
+            period = writer.find(f'{FASTDDS_NS}times/{FASTDDS_NS}heartbeatPeriod')
+            assert period is not None, 'the default data_writer profile sets no heartbeat'
+            return (int(period.findtext(FASTDDS_NS + 'sec', '0'))
+                    + int(period.findtext(FASTDDS_NS + 'nanosec', '0')) / 1e9)
+    return 3.0  # Fast DDS' own default
+
+
+def test_the_nodes_get_a_short_writer_heartbeat(monkeypatch):
+    from ccrl_ros.launcher import ros_env
+    monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)
+    env = ros_env(1)
+    profile = env['FASTRTPS_DEFAULT_PROFILES_FILE']
+    # Well inside the 1 s the nodes wait for acknowledgements at exit (CcrlNode.drain).
+    assert writer_heartbeat(profile) <= 0.2
+    # A user's own profile is left alone.
+    monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', '/their/profile.xml')
+    assert ros_env(1)['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/their/profile.xml'
+
+
+def recorder_pid(token: str, out: Path) -> int | None:
+    for pid in processes_with_token(token):
+        try:
+            with open(f'/proc/{pid}/cmdline', 'rb') as fh:
+                argv = fh.read().split(b'\0')
+        except OSError:
+            continue
+        if b'ccrl_ros.nodes.recorder' in argv and any(str(out).encode() in a for a in argv):
+            return pid
+    return None
+
+
+def starve_recorder(token: str, out: Path, log_line: str, seconds: float,
+                    done: threading.Event, report: dict) -> None:
+    """SIGSTOP the session's recorder for ``seconds`` once the learner logged ``log_line``."""
+    while not done.is_set():
+        logs = glob.glob(str(out / '*' / 'logs' / 'learner.log'))
+        if logs and log_line in Path(logs[0]).read_text(errors='replace'):
+            pid = recorder_pid(token, out)
+            if pid is None:
+                break
+            os.kill(pid, signal.SIGSTOP)
+            try:
+                done.wait(seconds)
+            finally:
+                os.kill(pid, signal.SIGCONT)
+            report['frozen'] = seconds
+            return
+        time.sleep(0.01)
+
+
+def bag_messages(bag: Path) -> dict:
+    """What the checks need from the bag, read with rosbags only."""
+    from rosbags.highlevel import AnyReader
+    counts: Counter = Counter()
+    summaries, events = [], Counter()
+    with AnyReader([bag]) as reader:
+        for conn, _t, raw in reader.messages():
+            name = conn.topic.rsplit('/', 1)[-1]
+            counts[name] += 1
+            if name == 'episode_summary':
+                msg = reader.deserialize(raw, conn.msgtype)
+                summaries.append(int({kv.key: kv.value for kv in msg.values}['episode']))
+            elif name == '_service_event':
+                msg = reader.deserialize(raw, conn.msgtype)
+                events[int(msg.info.event_type)] += 1
+    return {'counts': counts, 'summaries': summaries, 'events': events}
+
+
+def test_a_launch_whose_recorder_starves_still_records_everything(tmp_path, ros_env):
+    pytest.importorskip('rclpy')
+    # Frozen from episode 20 of 30 for 1.5 s: the last episodes are published to a recorder
+    # that takes nothing in, and the learner finishes while (or just after) it is frozen.
+    episodes, starve_at, seconds = 30, 20, 1.5
+    system = {'session': {'world': 'I', 'episodes': episodes, 'seed': 0,
+                          'advisor': {'tau': 0.01, 'view': 'full'},
+                          'method': {'method': 'ccrl', 'lam': 0.05, 'omega': 1.0}},
+              'out_dir': str(tmp_path / 'runs'), 'ready_timeout': 60.0,
+              'nodes': {'learner': {'log_every': starve_at}}}
+    path = tmp_path / 'system.yaml'
+    path.write_text(yaml.safe_dump(system))
+    env = dict(ros_env)
+    env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)  # the profile ccrl launch gives the nodes
+    out = tmp_path / 'runs'
+    done, report = threading.Event(), {}
+    starver = threading.Thread(target=starve_recorder, args=(
+        env['CCRL_TEST_TOKEN'], out, f'episode {starve_at}/{episodes}', seconds, done, report))
+    starver.start()
+    try:
+        proc = subprocess.run([PYTHON, '-m', 'ccrl_ros.cli', 'launch', str(path),
+                               '--domain-id', env['ROS_DOMAIN_ID']], env=env, cwd=REPO,
+                              capture_output=True, text=True, timeout=180)
+    finally:
+        done.set()
+        starver.join()
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert report.get('frozen') == seconds, 'the recorder was never starved'
+    session = sorted(out.glob('*'))[-1]
+    results = json.loads((session / 'results.json').read_text())
+    steps, n = results['total_steps'], len(results['steps'])
+    requests = sum(e['requests'] for e in results['episodes'])
+    got = bag_messages(session / 'bag')
+    counts = got['counts']
+    problems = []
+    for topic, want in (('action', steps + n), ('observation', steps + n),
+                        ('episode_summary', n), ('mode', n)):
+        if counts[topic] != want:
+            problems.append(f'{topic}: {counts[topic]} of {want}')
+    if got['summaries'] != list(range(1, n + 1)):
+        problems.append(f'summaries of episodes {got["summaries"]}')
+    if requests and dict(got['events']) != {k: requests for k in range(4)}:
+        problems.append(f'service events by type {dict(got["events"])}, {requests} requests')
+    assert not problems, '; '.join(problems)
