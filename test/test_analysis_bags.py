@@ -17,6 +17,7 @@ import pytest
 import yaml
 from rosbags.typesys import Stores, get_typestore
 
+from ccrl_ros.protocol import kv_text
 from ccrl_ros.analysis.audit import audit
 from ccrl_ros.analysis.bag_report import analyze, read_episodes_csv
 from ccrl_ros.bag.types import shipped_defs, types_from_msgdef
@@ -54,14 +55,6 @@ def store():
                     if name not in s.fielddefs})
         _STORE = s
     return _STORE
-
-
-def kv_text(value: Any) -> str:
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
 
 
 class Recorder:

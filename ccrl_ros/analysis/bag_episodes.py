@@ -49,6 +49,7 @@ from ccrl_ros.core.learner import greedy_action, q_update
 from ccrl_ros.core.selftests import MODE_GUIDED, MODE_NAMES, MODE_REJECTED
 from ccrl_ros.core.world import EVENT_GOAL, GridWorld, Transitions
 from ccrl_ros.errors import BagError, CcrlError
+from ccrl_ros.protocol import decode_advice_reply
 
 STRING = 'std_msgs/msg/String'
 STATUS = 'diagnostic_msgs/msg/DiagnosticStatus'
@@ -323,23 +324,8 @@ def _kv(msg: Any) -> dict[str, str]:
 
 def parse_reply(successful: bool, reason: str) -> tuple[int | None, int | None]:
     """(request id, move or None) of a request_advice reply ``reason`` (msg_docs)."""
-    head, _, rest = reason.partition(' ')
-    rid: int | None = None
-    if head.startswith('request_id='):
-        try:
-            rid = int(head.split('=', 1)[1])
-        except ValueError:
-            rid = None
-    if not successful:
-        return rid, None
-    key, _, value = rest.partition('=')
-    if key != 'action':
-        return rid, None
-    try:
-        move = int(value)
-    except ValueError:
-        return rid, None
-    return rid, move if 0 <= move < 6 else None
+    rid, move, _text = decode_advice_reply(successful, reason)
+    return rid, move
 
 
 def _params(request: Any) -> dict[str, Any]:

@@ -38,6 +38,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from ccrl_ros.config import SessionConfig, check_value, describe_range
 from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros.protocol import decode_advice_reply, kv_text
 
 # --- QoS -----------------------------------------------------------------------------------
 
@@ -116,21 +117,10 @@ def advice_reason(request_id: int, text: str) -> str:
 def parse_advice_reply(successful: bool, reason: str, request_id: int
                        ) -> tuple[bool, int | None, str]:
     """(is this the reply to ``request_id``, the move or None, the text) of a reply."""
-    head, _, rest = reason.partition(' ')
-    if head != f'request_id={request_id}':
+    if reason.partition(' ')[0] != f'request_id={request_id}':
         return False, None, reason
-    if not successful:
-        return True, None, rest
-    key, _, value = rest.partition('=')
-    if key != 'action':
-        return True, None, f'malformed reply {rest!r}'
-    try:
-        move = int(value)
-    except ValueError:
-        return True, None, f'malformed move {value!r}'
-    if not 0 <= move < 6:
-        return True, None, f'move {move} outside 0..5'
-    return True, move, rest
+    _rid, move, text = decode_advice_reply(successful, reason)
+    return True, move, text
 
 
 # --- parameters ----------------------------------------------------------------------------
@@ -249,15 +239,6 @@ def declare_extras(node: Node, extras: Mapping[str, tuple[Any, Mapping[str, Any]
 
 
 # --- diagnostic key/values -----------------------------------------------------------------
-
-def kv_text(value: Any) -> str:
-    """A KeyValue value: ints as digits, floats round-trip exact (repr), bools lower-case."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
 
 def key_values(values: Mapping[str, Any]) -> list:
     from diagnostic_msgs.msg import KeyValue
