@@ -90,3 +90,128 @@ def test_trust_rule_distrusts_after_two_misleads_and_probes() -> None:
         sup.record(150, True, 0)
     assert modes == [MODE_REJECTED, MODE_REJECTED, MODE_GUIDED]
     assert sup.rejected_at == 7
+
+
+# --- the trust-parameter and importance-threshold sweeps of ccrl_ros.analysis.beyond ----------
+
+TINY = {'sessions': 4, 'episodes': 40, 'seed': 7}
+
+
+@pytest.fixture(scope='module')
+def cache():
+    from ccrl_ros.engine.batch import WorldCache
+    return WorldCache()
+
+
+def test_trust_sweep_threshold_extremes(cache) -> None:
+    """Threshold 0 never distrusts (identical to no assessment); threshold 1 without probes
+    distrusts in every session, from its first guided episode on, and never takes advice
+    again."""
+    import math
+
+    from ccrl_ros.analysis import beyond
+    methods = {'none': beyond.VARIANTS['CCRL, no assessment'],
+               'thr 0': beyond.trust_method(trust_threshold=0.0),
+               'thr 1': beyond.trust_method(trust_threshold=1.0, trust_probe=0),
+               'default': beyond.trust_method()}
+    rows = beyond.trust_rows(methods, ('full', 'limited'), (0.01, 1.0), cache=cache,
+                             improving=True, **TINY)
+    keys = {(v, t) for v in ('full', 'limited') for t in (0.01, 1.0, 'improving')}
+    for label, cells in rows.items():
+        assert set(cells) == keys, label
+        for r in cells.values():
+            assert set(r) == {'sp', 'hs', 'rejected', 'rejected_at', 'taken'}
+            assert 0.0 <= r['sp'] <= 100.0 and r['hs'] >= 0.0
+    for key in keys:
+        never, always, none = rows['thr 0'][key], rows['thr 1'][key], rows['none'][key]
+        assert never['rejected'] == 0.0 and math.isnan(never['rejected_at'])
+        assert (never['sp'], never['hs']) == (none['sp'], none['hs'])
+        assert always['rejected'] == 100.0
+        assert always['rejected_at'] >= 2 * 5 + 1          # after the 2K warm-up episodes
+        assert always['taken'] == 0.0                      # no probes: distrust is final
+        assert always['hs'] == 0.0                         # distrusted before any advice
+    assert rows['default'][('full', 0.01)]['rejected'] == 0.0
+
+
+def test_trust_method_and_label() -> None:
+    from ccrl_ros.analysis import beyond
+    from ccrl_ros.config import MethodConfig
+    m = beyond.trust_method(trust_a=2.0, trust_forget=0.5)
+    cfg = MethodConfig(**m)
+    assert (cfg.assessment, cfg.trust_a, cfg.trust_b, cfg.trust_forget) == ('trust', 2, 2, 0.5)
+    assert beyond.trust_label(m) == 'thr 0.25, a=b 2, λ 0.5, probe 10'
+    with pytest.raises(ValueError):
+        beyond.trust_method(omega=1.0)
+
+
+def test_meets_and_pareto() -> None:
+    from ccrl_ros.analysis import beyond
+    nan = float('nan')
+
+    def cell(sp, rejected, at):
+        return {'sp': sp, 'hs': 0.0, 'rejected': rejected, 'rejected_at': at, 'taken': nan}
+    refs = {'no assessment': {('full', 0.01): cell(95.0, 0.0, nan)},
+            'count Ω=1': {('full', 1.0): cell(70.0, 100.0, 25.0)}}
+    good = {('full', 0.01): cell(93.5, 5.0, 40.0), ('full', 1.0): cell(80.0, 96.0, 35.0)}
+    assert beyond.meets(good, refs, 'full') == {'keeps_sp': True, 'trusts_expert': True,
+                                                'rejects_fast': True}
+    slow = {('full', 0.01): cell(92.0, 50.0, 17.0), ('full', 1.0): cell(80.0, 100.0, 36.0)}
+    assert beyond.meets(slow, refs, 'full') == {'keeps_sp': False, 'trusts_expert': False,
+                                                'rejects_fast': False}
+    points = {'a': (0.0, 10.0), 'b': (-5.0, 50.0), 'c': (-5.0, 40.0), 'd': (-50.0, 100.0),
+              'e': (-60.0, 100.0), 'f': (0.0, 10.0)}
+    assert beyond.pareto(points) == ['a', 'b', 'd', 'f']
+
+
+def test_trust_lines_tiny(cache) -> None:
+    from ccrl_ros.analysis import beyond
+    grid = {'trust_threshold': (0.0, 1.0), 'trust_a': (1.0,), 'trust_forget': (0.9,),
+            'trust_probe': (0,)}
+    lines = beyond.trust_lines(cache=cache, views=('full',), taus=(0.01, 1.0),
+                               axes={'trust_probe': (0, 10)}, grid=grid, **TINY)
+    text = '\n'.join(lines)
+    assert lines[0] == '## Trust parameters'
+    assert '| trust_probe = 10 (default) |' in text and '| trust_probe = 0 |' in text
+    assert 'Of 2 settings:' in text and '#### Full view' in text
+    # threshold 0 never distrusts the expert, threshold 1 always: both are on the curve
+    assert '| thr 0, a=b 1, λ 0.9, probe 0' in text and '| thr 1, a=b 1, λ 0.9, probe 0' in text
+    assert all(line.count('|') == 4 for line in lines if line.startswith('| thr '))
+    assert not any(line.startswith('### Limited') for line in lines)
+
+
+def test_importance_thresholds_span_early_advising_to_autonomous(cache) -> None:
+    """Threshold 0: every state is important, as early advising; a threshold above every Q
+    range: never advised, the autonomous learner."""
+    from ccrl_ros.analysis import beyond
+    sweep = {'Importance advising': ('importance', 'importance', (0.0, 100.0)),
+             'Mistake correcting': ('mistake', 'importance', (100.0,)),
+             'Ask important': ('ask_important', 'student_importance', (100.0,))}
+    lines = beyond.importance_lines(cache=cache, views=('limited',), taus=(0.3,), sweep=sweep,
+                                    **TINY)
+    rows = {line.split(' | ')[0][2:]: line.split(' | ')[1].rstrip(' |')
+            for line in lines if line.startswith('| ') and ' / ' in line}
+    sp = {k: v.split(' / ') for k, v in rows.items()}
+    assert sp['Importance advising, importance = 0'] == sp['Early advising (reference)']
+    auto = beyond._measure(beyond._configs({'method': 'autonomous'}, {'tau': 0.3}, 'limited',
+                                           TINY['sessions'], TINY['episodes'], TINY['seed']),
+                           cache)
+    for k in ('Importance advising, importance = 100', 'Mistake correcting, importance = 100',
+              'Ask important, student_importance = 100'):
+        assert sp[k] == [f"{auto['sp']:.1f}", '0'], k
+
+
+def test_splice_keeps_hand_written_text_and_replaces_sections() -> None:
+    from ccrl_ros.analysis import beyond
+    mark, bottom = beyond.GENERATED_MARK, beyond.BOTTOM_MARK
+    old = '\n'.join(['# Hand title', 'findings', '', mark + ' x`', '', '## A', 'old a', '',
+                     '## B', 'old b', '', bottom + ' 1 s)', ''])
+    full = '\n'.join(['# Generated title', '', mark + ' y`', '', '## A', 'new a', '',
+                      bottom + ' 2 s)', ''])
+    assert beyond.splice(old, full) == '\n'.join(['# Hand title', 'findings', '', mark + ' y`',
+                                                  '', '## A', 'new a', '', bottom + ' 2 s)',
+                                                  ''])
+    part = beyond.splice(old, '\n'.join(['## B', 'new b', '', '## C', 'new c', '']))
+    assert part == '\n'.join(['# Hand title', 'findings', '', mark + ' x`', '', '## A',
+                              'old a', '', '## B', 'new b', '', '## C', 'new c', '',
+                              bottom + ' 1 s)', ''])
+    assert beyond.splice('', full) == full

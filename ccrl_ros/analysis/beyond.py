@@ -1,6 +1,7 @@
 """docs/beyond.md from real runs: trust, advisor models, baselines and several advisors.
 
     python -m ccrl_ros.analysis.beyond --out docs/beyond.md [--sessions 200] [--episodes 200]
+        [--teams-only | --trust-only | --importance-only]
 
 Every variant runs on the same session seeds (common random numbers) in world I at the paper's
 beta, both views, with the numba engine. Score is eq. (8) with W1 = W2 = 0.5, normalised over
@@ -17,6 +18,7 @@ import numpy as np
 
 from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig
 from ccrl_ros.core import rng
+from ccrl_ros.core.selftests import MODE_GUIDED, MODE_REJECTED
 from ccrl_ros.engine.batch import WorldCache, run_batch
 from ccrl_ros.engine.sweep import session_measures
 
@@ -143,10 +145,331 @@ def _fmt_rej(r: dict[str, float]) -> str:
     return f"{r['rejected']:.0f} % (median ep. {r['rejected_at']:.0f})"
 
 
-def build(sessions: int, episodes: int, seed: int, teams_only: bool = False) -> str:
+# --- trust parameters ------------------------------------------------------------------------
+
+TRUST_TAUS = (0.01, 0.1, 0.3, 1.0)
+"""Advisor skills of the trust-parameter tables (0.01: the paper's expert; 1: random)."""
+TRUST_FIELDS = ('trust_threshold', 'trust_a', 'trust_forget', 'trust_probe')
+"""The trust parameters swept (the prior is symmetric: trust_b = trust_a)."""
+TRUST_AXES: dict[str, tuple[float, ...]] = {
+    'trust_threshold': (0.0, 0.1, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.6, 0.75, 1.0),
+    'trust_a': (0.1, 0.25, 0.5, 1.0, 2.0, 4.0),
+    'trust_forget': (0.5, 0.7, 0.8, 0.9, 0.95, 1.0),
+    'trust_probe': (0, 3, 5, 10, 20, 50),
+}
+"""One parameter at a time, the others at the MethodConfig defaults."""
+TRUST_GRID: dict[str, tuple[float, ...]] = {
+    'trust_threshold': (0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6),
+    'trust_a': (0.25, 0.5, 1.0, 2.0, 4.0),
+    'trust_forget': (0.5, 0.7, 0.8, 0.9, 0.95, 1.0),
+    'trust_probe': (0, 10),
+}
+"""The full grid searched for a setting that keeps the expert and rejects the random advisor."""
+TRUST_REFS: dict[str, dict[str, Any]] = {
+    'count Ω=1': VARIANTS['CCRL, count Ω=1'],
+    'no assessment': VARIANTS['CCRL, no assessment'],
+}
+EXPERT_TAU = 0.01
+RANDOM_TAU = 1.0
+EXPERT_SP_TOL = 2.0
+"""'Keeps SP': SP at τ = 0.01 at most this many points below no assessment."""
+EXPERT_DISTRUST = 10.0
+"""'Trusts the expert': distrusts the τ = 0.01 advisor in at most this % of the sessions."""
+GRID_TOP = 8
+"""Rows of the grid's best-settings table."""
+RANDOM_REJECTED = 95.0
+"""'Rejects as fast as Ω = 1': distrusts the τ = 1 advisor in at least this % of sessions ..."""
+RANDOM_EPISODES = 10.0
+"""... with a median first distrusted episode at most this many episodes after Ω = 1's."""
+IMPROVING = {'model': 'degrading', 'tau': 1.0, 'tau_end': 0.01}
+"""An advisor that improves (the degrading model run backwards: τ 1 → 0.01 over the session),
+for the re-acceptance column."""
+
+
+def trust_method(**fields: float) -> dict[str, Any]:
+    """MethodConfig fields of CCRL with the trust assessment; ``trust_a`` also sets trust_b."""
+    unknown = set(fields) - set(TRUST_FIELDS)
+    if unknown:
+        raise ValueError(f'trust_method: unknown fields {sorted(unknown)}, allowed '
+                         + ', '.join(TRUST_FIELDS))
+    method: dict[str, Any] = dict(VARIANTS['CCRL, trust'])
+    method.update(fields)
+    if 'trust_a' in fields:
+        method['trust_b'] = fields['trust_a']
+    return method
+
+
+def trust_label(method: dict[str, Any]) -> str:
+    """'thr 0.25, a=b 1, λ 0.9, probe 10' with the MethodConfig defaults filled in."""
+    m = MethodConfig(**method)
+    return (f'thr {m.trust_threshold:g}, a=b {m.trust_a:g}, λ {m.trust_forget:g}, '
+            f'probe {m.trust_probe}')
+
+
+def _trust_measure(configs: list[SessionConfig], cache: WorldCache) -> dict[str, float]:
+    """_measure plus 'taken': of the episodes after the first distrust in which the tests
+    asked for advice, the % that ran guided (probes and re-accepted advice)."""
+    res = run_batch(configs, engine='numba', cache=cache)
+    m = session_measures(res)
+    rej = res.rejected_at
+    n_ep = res.mode.shape[1]
+    after = np.arange(1, n_ep + 1)[None, :] > rej[:, None]
+    after &= (rej > 0)[:, None]
+    guided = ((res.mode == MODE_GUIDED) & after).sum()
+    refused = ((res.mode == MODE_REJECTED) & after).sum()
+    return {'sp': 100.0 * float(np.mean(m['sp'])), 'hs': float(np.mean(m['hs'])),
+            'rejected': 100.0 * float(np.mean(rej > 0)),
+            'rejected_at': float(np.median(rej[rej > 0])) if np.any(rej > 0) else math.nan,
+            'taken': 100.0 * float(guided / (guided + refused)) if guided + refused else math.nan}
+
+
+def trust_rows(methods: dict[str, dict[str, Any]], views: tuple[str, ...],
+               taus: tuple[float, ...], sessions: int, episodes: int, seed: int,
+               cache: WorldCache, improving: bool = False
+               ) -> dict[str, dict[tuple[str, Any], dict[str, float]]]:
+    """label -> (view, tau) -> measures, every cell on the same session seeds; with
+    ``improving`` also (view, 'improving') for the IMPROVING advisor."""
+    advisors: list[tuple[Any, dict[str, Any]]] = [(t, {'tau': t}) for t in taus]
+    if improving:
+        advisors.append(('improving', IMPROVING))
+    return {label: {(view, key): _trust_measure(
+        _configs(method, adv, view, sessions, episodes, seed), cache)
+        for view in views for key, adv in advisors} for label, method in methods.items()}
+
+
+def meets(cells: dict[tuple[str, Any], dict[str, float]],
+          refs: dict[str, dict[tuple[str, Any], dict[str, float]]], view: str) -> dict[str, bool]:
+    """The grid's criteria for one trust setting in one view: keeps_sp (SP with the expert at
+    most EXPERT_SP_TOL points below no assessment), trusts_expert (distrusts the expert in at
+    most EXPERT_DISTRUST % of the sessions), rejects_fast (distrusts the random advisor in at
+    least RANDOM_REJECTED % of the sessions, median first distrust at most RANDOM_EPISODES
+    after Ω = 1's first refused episode)."""
+    expert = cells[(view, EXPERT_TAU)]
+    random_ = cells[(view, RANDOM_TAU)]
+    none = refs['no assessment'][(view, EXPERT_TAU)]
+    omega1 = refs['count Ω=1'][(view, RANDOM_TAU)]
+    fast = (random_['rejected'] >= RANDOM_REJECTED
+            and random_['rejected_at'] <= omega1['rejected_at'] + RANDOM_EPISODES)
+    return {'keeps_sp': bool(expert['sp'] >= none['sp'] - EXPERT_SP_TOL),
+            'trusts_expert': bool(expert['rejected'] <= EXPERT_DISTRUST),
+            'rejects_fast': bool(fast)}
+
+
+def pareto(points: dict[str, tuple[float, ...]]) -> list[str]:
+    """The labels of the points no other point dominates (every coordinate maximised; equal
+    points all kept), in the order of ``points``."""
+    def dominated(p: tuple[float, ...]) -> bool:
+        return any(all(a >= b for a, b in zip(q, p)) and q != p for q in points.values())
+    return [k for k, p in points.items() if not dominated(p)]
+
+
+def _grid_order(cells: dict[tuple[str, Any], dict[str, float]], view: str) -> tuple:
+    """Best first: expert SP, random advisor distrusted more often, sooner."""
+    r = cells[(view, RANDOM_TAU)]
+    at = r['rejected_at'] if r['rejected'] > 0 else math.inf
+    return (-round(cells[(view, EXPERT_TAU)]['sp'], 6), -r['rejected'], at)
+
+
+def _cell(r: dict[str, float], taken: bool = False) -> str:
+    text = f"{r['sp']:.1f} / {r['hs']:.0f} / {r['rejected']:.0f} %"
+    if r['rejected'] > 0:
+        text += f" ({r['rejected_at']:.0f})"
+    if taken:
+        text += ' / ' + ('–' if math.isnan(r['taken']) else f"{r['taken']:.0f} %")
+    return text
+
+
+def _trust_table(rows: dict[str, dict[tuple[str, Any], dict[str, float]]], view: str,
+                 taus: tuple[float, ...], improving: bool = False) -> list[str]:
+    head = '| setting | ' + ' | '.join(f'τ = {t:g}' for t in taus)
+    rule = '|---|' + '---|' * len(taus)
+    if improving:
+        head += ' | improving τ 1→0.01'
+        rule += '---|'
+    out = [head + ' |', rule]
+    for label, cells in rows.items():
+        line = f'| {label} | ' + ' | '.join(
+            _cell(cells[(view, t)], taken=improving and t == RANDOM_TAU) for t in taus)
+        if improving:
+            line += ' | ' + _cell(cells[(view, 'improving')], taken=True)
+        out.append(line + ' |')
+    return out + ['']
+
+
+def trust_lines(sessions: int, episodes: int, seed: int, cache: WorldCache,
+                views: tuple[str, ...] = VIEWS, taus: tuple[float, ...] = TRUST_TAUS,
+                axes: dict[str, tuple[float, ...]] | None = None,
+                grid: dict[str, tuple[float, ...]] | None = None) -> list[str]:
+    """The 'Trust parameters' section: one parameter at a time, then the full grid's
+    trade-off between keeping the expert and rejecting the random advisor."""
+    axes = TRUST_AXES if axes is None else axes
+    grid = TRUST_GRID if grid is None else grid
+    t0 = time.time()
+    d = MethodConfig()
+    refs = trust_rows(TRUST_REFS, views, taus, sessions, episodes, seed, cache, improving=True)
+    lines = ['## Trust parameters', '',
+             f'CCRL with the trust assessment, world I, {sessions} sessions per cell on the '
+             'same seeds as every row above (common random numbers). Defaults: threshold '
+             f'{d.trust_threshold:g}, prior a = b = {d.trust_a:g}, forgetting λ = '
+             f'{d.trust_forget:g}, probe every {d.trust_probe} episodes. Cells: SP % / HS / '
+             'sessions distrusted at least once (median first distrusted episode; for Ω = 1 '
+             'the first refused one). In the one-at-a-time tables the τ = 1 column and the '
+             'improving advisor (the degrading model run backwards, τ 1 → 0.01 over the '
+             'session) add "taken": of the episodes after the first distrust in which the '
+             'tests asked for advice, the % that ran guided (probes and re-accepted advice; '
+             'Ω = 1: 0 %, refusal is final). An advisor that is re-accepted when it improves '
+             'has a higher "taken" as improving than as τ = 1.', '']
+    for view in views:
+        lines += [f'### {view.capitalize()} view, one parameter at a time', '']
+        for name, values in axes.items():
+            rows = {'count Ω=1 (reference)': refs['count Ω=1'],
+                    'no assessment (reference)': refs['no assessment']}
+            methods = {f'{name} = {v:g}' + (' (default)' if v == getattr(d, name) else ''):
+                       trust_method(**{name: v}) for v in values}
+            rows.update(trust_rows(methods, (view,), taus, sessions, episodes, seed, cache,
+                                   improving=True))
+            lines += _trust_table(rows, view, taus, improving=True)
+    names = list(grid)
+    combos = [dict(zip(names, vals)) for vals in _product([grid[n] for n in names])]
+    methods = {trust_label(trust_method(**c)): trust_method(**c) for c in combos}
+    rows = trust_rows(methods, views, taus, sessions, episodes, seed, cache)
+    lines += ['### The grid: keeping the expert against rejecting the random advisor', '',
+              f'{len(methods)} settings: ' + '; '.join(
+                  f"{n} ∈ {{{', '.join(f'{v:g}' for v in grid[n])}}}" for n in names)
+              + ' (trust_b = trust_a). Criteria, per view: **keeps SP**: SP with the expert '
+              f'(τ = {EXPERT_TAU:g}) at most {EXPERT_SP_TOL:g} points below no assessment; '
+              f'**trusts the expert**: distrusts it in at most {EXPERT_DISTRUST:g} % of the '
+              f'sessions; **rejects as fast as Ω = 1**: distrusts the random advisor (τ = '
+              f'{RANDOM_TAU:g}) in at least {RANDOM_REJECTED:g} % of the sessions, with a median '
+              f'first distrusted episode at most {RANDOM_EPISODES:g} after Ω = 1\'s. Seen as a '
+              'detector of poor advice, distrusting the expert is a false alarm and distrusting '
+              'the random advisor a detection; the first table per view is the trade-off curve '
+              '(the Pareto front of fewer sessions distrusting the expert against more '
+              'distrusting the random advisor; of equal points the one with the best expert SP, '
+              'then the earliest distrust), the second the best settings that meet the '
+              'criteria.', '']
+    for view in views:
+        verdicts = {k: meets(cells, refs, view) for k, cells in rows.items()}
+        count = {c: sum(v[c] for v in verdicts.values())
+                 for c in ('keeps_sp', 'trusts_expert', 'rejects_fast')}
+        sp_fast = [k for k, v in verdicts.items() if v['keeps_sp'] and v['rejects_fast']]
+        strict = [k for k in sp_fast if verdicts[k]['trusts_expert']]
+        best: dict[tuple[float, float], str] = {}
+        for k in sorted(rows, key=lambda k: _grid_order(rows[k], view)):
+            point = (-rows[k][(view, EXPERT_TAU)]['rejected'],
+                     rows[k][(view, RANDOM_TAU)]['rejected'])
+            best.setdefault(point, k)
+        front = pareto({k: p for p, k in best.items()})
+        front.sort(key=lambda k: (rows[k][(view, RANDOM_TAU)]['rejected'],
+                                  -rows[k][(view, EXPERT_TAU)]['rejected']))
+        refs_rows = {'count Ω=1 (reference)': refs['count Ω=1'],
+                     'no assessment (reference)': refs['no assessment']}
+        lines += [f'#### {view.capitalize()} view', '',
+                  f"Of {len(rows)} settings: keeps SP {count['keeps_sp']}, trusts the expert "
+                  f"{count['trusts_expert']}, rejects as fast as Ω = 1 "
+                  f"{count['rejects_fast']}; keeps SP and rejects as fast: {len(sp_fast)}; "
+                  f'all three: {len(strict)}.', '',
+                  'Trade-off curve (✓: keeps SP and rejects as fast; ✓✓: all three):', '']
+        mark = {k: ' ✓✓' if k in strict else ' ✓' if k in sp_fast else '' for k in rows}
+        lines += _trust_table({**refs_rows, **{k + mark[k]: rows[k] for k in front}}, view,
+                              taus)
+        top = sorted(strict or sp_fast, key=lambda k: _grid_order(rows[k], view))[:GRID_TOP]
+        if top:
+            lines += [f'Best settings that keep SP and reject as fast ({len(strict or sp_fast)}'
+                      + (', all of which also trust the expert' if strict else
+                         ', none of which also trusts the expert')
+                      + f'; the first {len(top)}, best expert SP first):', '']
+            lines += _trust_table({**refs_rows, **{k + mark[k]: rows[k] for k in top}}, view,
+                                  taus)
+        else:
+            lines += ['No setting keeps SP and rejects as fast.', '']
+    lines += [f'(trust parameters generated in {time.time() - t0:.0f} s; alone: `python -m '
+              f'ccrl_ros.analysis.beyond --trust-only --out docs/beyond.md --sessions {sessions} '
+              f'--episodes {episodes} --seed {seed}`)', '']
+    return lines
+
+
+def _product(axes: list[tuple[float, ...]]) -> list[tuple[float, ...]]:
+    out: list[tuple[float, ...]] = [()]
+    for values in axes:
+        out = [p + (v,) for p in out for v in values]
+    return out
+
+
+# --- baseline importance thresholds ----------------------------------------------------------
+
+IMPORTANCE_SWEEP: dict[str, tuple[str, str, tuple[float, ...]]] = {
+    'Importance advising': ('importance', 'importance', (0.0, 0.1, 0.15, 0.25, 0.5, 1.0)),
+    'Mistake correcting': ('mistake', 'importance', (0.0, 0.1, 0.15, 0.25, 0.5, 1.0)),
+    'Ask important': ('ask_important', 'student_importance',
+                      (0.0, 0.05, 0.1, 0.25, 0.5, 1.0)),
+}
+"""label -> (method, threshold field, values); budget 300, the rest at the defaults."""
+IMPORTANCE_REFS = ('CCRL, no assessment', 'Early advising', 'Ask uncertain (Ψ=1)')
+
+
+def importance_lines(sessions: int, episodes: int, seed: int, cache: WorldCache,
+                     views: tuple[str, ...] = VIEWS, taus: tuple[float, ...] = TAUS,
+                     sweep: dict[str, tuple[str, str, tuple[float, ...]]] | None = None
+                     ) -> list[str]:
+    """The 'Baseline importance thresholds' section: SP / HS per view and τ."""
+    sweep = IMPORTANCE_SWEEP if sweep is None else sweep
+    t0 = time.time()
+    d = MethodConfig()
+    methods: dict[str, dict[str, Any]] = {f'{r} (reference)': VARIANTS[r]
+                                          for r in IMPORTANCE_REFS}
+    for label, (method, name, values) in sweep.items():
+        for v in values:
+            methods[f'{label}, {name} = {v:g}'
+                    + (' (default)' if v == getattr(d, name) else '')] = \
+                {'method': method, name: v}
+    q_star = cache.q_star(SessionConfig(world='I'))
+    width = q_star.max(axis=1) - q_star.min(axis=1)
+    shares = ', '.join(f'{100.0 * float(np.mean(width > v)):.0f} % above {v:g}'
+                       for v in (0.1, 0.25, 0.5, 1.0))
+    lines = ['## Baseline importance thresholds', '',
+             'The teacher-importance threshold (max Q* - min Q*) of importance advising and '
+             'mistake correcting, and the student-importance threshold (the learner\'s own Q '
+             f'range) of ask important; budget {d.budget}, {sessions} sessions per cell on the '
+             f'same seeds. World I\'s states have a Q* range {shares}. Cells: SP % / HS.', '']
+    for view in views:
+        rows = {label: {t: _measure(_configs(m, {'tau': t}, view, sessions, episodes, seed),
+                                    cache) for t in taus} for label, m in methods.items()}
+        lines += [f'### {view.capitalize()} view', '',
+                  '| method | ' + ' | '.join(f'τ = {t:g}' for t in taus) + ' |',
+                  '|---|' + '---|' * len(taus)]
+        for label, cells in rows.items():
+            lines.append(f'| {label} | ' + ' | '.join(
+                f"{cells[t]['sp']:.1f} / {cells[t]['hs']:.0f}" for t in taus) + ' |')
+        lines.append('')
+    lines += [f'(importance thresholds generated in {time.time() - t0:.0f} s)', '']
+    return lines
+
+
+GENERATED_MARK = 'Generated by `python -m ccrl_ros.analysis.beyond'
+"""The first line of the generated part; what comes before it in the doc is written by hand."""
+BOTTOM_MARK = '(all tables generated in'
+"""The last line of a full build: its time and command line."""
+
+
+def _command(sessions: int, episodes: int, seed: int) -> str:
+    return ('nice -n 19 python -m ccrl_ros.analysis.beyond --out docs/beyond.md '
+            f'--sessions {sessions} --episodes {episodes} --seed {seed}')
+
+
+def build(sessions: int, episodes: int, seed: int, teams_only: bool = False,
+          trust_only: bool = False, importance_only: bool = False) -> str:
+    """The whole generated doc, or (``*_only``) just those sections, for :func:`splice`."""
     cache = WorldCache()
-    if teams_only:
-        return '\n'.join(_team_lines(sessions, episodes, seed, cache))
+    if teams_only or trust_only or importance_only:
+        lines: list[str] = []
+        if teams_only:
+            lines += _team_lines(sessions, episodes, seed, cache)
+        if trust_only:
+            lines += trust_lines(sessions, episodes, seed, cache)
+        if importance_only:
+            lines += importance_lines(sessions, episodes, seed, cache)
+        return '\n'.join(lines)
     t0 = time.time()
     auto = _measure(_configs({'method': 'autonomous'}, {}, 'full', sessions, episodes, seed),
                     cache)
@@ -181,23 +504,87 @@ def build(sessions: int, episodes: int, seed: int, teams_only: bool = False) -> 
             lines.append(f"| {mlabel} | {vlabel} | {r['sp']:.1f} % | {r['hs']:.0f} "
                          f"| {_fmt_rej(r)} |")
     lines += [''] + _team_lines(sessions, episodes, seed, cache)
-    lines += [f'(generated in {time.time() - t0:.0f} s)', '']
+    lines += trust_lines(sessions, episodes, seed, cache)
+    lines += importance_lines(sessions, episodes, seed, cache)
+    lines += [f'{BOTTOM_MARK} {time.time() - t0:.0f} s by `{_command(sessions, episodes, seed)}`'
+              '; `--teams-only`, `--trust-only` or `--importance-only` regenerate just that '
+              'section in place)', '']
+    return '\n'.join(lines)
+
+
+def _sections(lines: list[str]) -> list[tuple[str, list[str]]]:
+    """Split lines at the '## ' headings: (heading, its lines), the first heading '' for the
+    lines before any heading."""
+    out: list[tuple[str, list[str]]] = [('', [])]
+    for line in lines:
+        if line.startswith('## '):
+            out.append((line, []))
+        out[-1][1].append(line)
+    return out
+
+
+def splice(old: str, new: str) -> str:
+    """The doc ``old`` updated with the generated ``new``.
+
+    A full build (``new`` holds GENERATED_MARK) replaces everything from the mark on and keeps
+    the hand-written text before it (the generated title is dropped when there is one). A
+    partial build (only '## ' sections) replaces those sections in place, or inserts them
+    before the bottom line when ``old`` lacks them."""
+    if not old.strip():
+        return new
+    old_lines = old.split('\n')
+    new_lines = new.split('\n')
+    marks = [i for i, line in enumerate(new_lines) if line.startswith(GENERATED_MARK)]
+    if marks:
+        head = [i for i, line in enumerate(old_lines) if line.startswith(GENERATED_MARK)]
+        if not head:
+            return new
+        return '\n'.join(old_lines[:head[0]] + new_lines[marks[0]:])
+    bottom = [line for line in old_lines if line.startswith(BOTTOM_MARK)]
+    body = [line for line in old_lines if not line.startswith(BOTTOM_MARK)]
+    sections = _sections(body)
+    for heading, part in _sections(new_lines)[1:]:
+        for k, (h, _) in enumerate(sections):
+            if h == heading:
+                sections[k] = (heading, part)
+                break
+        else:
+            if sections[-1][1] and sections[-1][1][-1] != '':
+                sections[-1][1].append('')
+            sections.append((heading, part))
+    lines = [line for _, part in sections for line in part]
+    if bottom:
+        while lines and lines[-1] == '':
+            lines.pop()
+        lines += [''] + bottom + ['']
     return '\n'.join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--out', default='')
+    parser.add_argument('--out', default='',
+                        help='the doc to update (hand-written text before the generated part '
+                        'is kept; with --*-only only those sections are replaced)')
     parser.add_argument('--sessions', type=int, default=200)
     parser.add_argument('--episodes', type=int, default=200)
     parser.add_argument('--seed', type=int, default=2012)
     parser.add_argument('--teams-only', action='store_true',
                         help='only the several-advisors table')
+    parser.add_argument('--trust-only', action='store_true',
+                        help='only the trust-parameter sweep')
+    parser.add_argument('--importance-only', action='store_true',
+                        help='only the baselines\' importance-threshold sweep')
     args = parser.parse_args(argv)
-    text = build(args.sessions, args.episodes, args.seed, args.teams_only)
+    text = build(args.sessions, args.episodes, args.seed, args.teams_only, args.trust_only,
+                 args.importance_only)
     if args.out:
+        try:
+            with open(args.out, encoding='utf-8') as fh:
+                old = fh.read()
+        except FileNotFoundError:
+            old = ''
         with open(args.out, 'w', encoding='utf-8') as fh:
-            fh.write(text)
+            fh.write(splice(old, text))
     print(text)
     return 0
 
@@ -206,4 +593,6 @@ if __name__ == '__main__':
     raise SystemExit(main())
 
 
-__all__ = ['build', 'main', 'VARIANTS', 'MODELS', 'TEAMS']
+__all__ = ['build', 'main', 'splice', 'trust_lines', 'trust_rows', 'trust_method', 'meets',
+           'pareto', 'importance_lines', 'VARIANTS', 'MODELS', 'TEAMS', 'TRUST_AXES',
+           'TRUST_GRID', 'IMPORTANCE_SWEEP']
