@@ -421,6 +421,42 @@ class SessionConfig(_Checked):
         return dataclasses.replace(self, **changes)
 
 
+ADVISOR_SECTIONS = ('advisor',) + tuple(f'advisor_{i}' for i in range(1, MAX_ADVISORS))
+"""The parameter sections of advisors 0..3 in a ROS parameter file (advisor 0 is ``advisor``)."""
+N_ADVISORS_META = _num(
+    'How many advisors the session has: advisor 0 is the section advisor, advisors 1..3 the '
+    'sections advisor_1 .. advisor_3 (used only when n_advisors exceeds their index).',
+    1, MAX_ADVISORS, integer=True)
+"""The ``n_advisors`` parameter (ROS parameter files cannot hold a list of mappings)."""
+
+
+def to_parameters(cfg: SessionConfig) -> dict[str, Any]:
+    """``cfg`` as ROS parameters: ``to_mapping`` with ``advisors`` spelled as ``n_advisors`` and
+    the sections ``advisor``, ``advisor_1``, ... (a parameter file cannot hold a list of
+    mappings). :func:`from_parameters` reads it back."""
+    out = cfg.to_mapping()
+    out.pop('advisors', None)
+    advisors = cfg.advisor_list
+    out['advisor'] = advisors[0].to_mapping()
+    out['n_advisors'] = len(advisors)
+    for i, a in enumerate(advisors[1:], start=1):
+        out[ADVISOR_SECTIONS[i]] = a.to_mapping()
+    return out
+
+
+def from_parameters(data: Mapping[str, Any], source: str = '') -> SessionConfig:
+    """The SessionConfig of ROS parameters (:func:`to_parameters`); sections of advisors beyond
+    ``n_advisors`` are ignored (a node declares all of them)."""
+    data = dict(data)
+    n = data.pop('n_advisors', 1)
+    n = check_value('n_advisors', n, N_ADVISORS_META, source)
+    extra = [data.pop(name, None) for name in ADVISOR_SECTIONS[1:]]
+    if n > 1:
+        sections = [data.pop('advisor', {})] + extra[:n - 1]
+        data['advisors'] = [s if s is not None else {} for s in sections]
+    return SessionConfig.from_mapping(data, source)
+
+
 def paper_beta(world: str) -> float:
     """The paper's best autonomous temperature decay for a world (III.F)."""
     return {'I': 1.3, 'II': 0.7}.get(world, 1.3)

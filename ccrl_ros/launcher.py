@@ -60,8 +60,9 @@ from typing import Any, Mapping
 
 import yaml
 
-from ccrl_ros.config import SessionConfig, paper_beta
+from ccrl_ros.config import SessionConfig, paper_beta, to_parameters
 from ccrl_ros.errors import ConfigError, ProtocolError
+from ccrl_ros.protocol import advice_service
 from ccrl_ros.resources import config_path
 
 NODE_MODULES = {
@@ -119,12 +120,16 @@ class SystemConfig:
         return [f'/robot_{i}' for i in range(1, self.robots + 1)]
 
     def service(self) -> str:
-        """The absolute name of the advice service the learners call."""
+        """The absolute name of the advice service the learners call (advisor 0's)."""
+        return self.services()[0]
+
+    def services(self) -> list[str]:
+        """The absolute names of the advice services, advisor by advisor."""
         if self.advisor_service:
-            return self.advisor_service
-        if self.robots == 1:
-            return resolve(self.namespace, 'request_advice')
-        return FLEET_NAMESPACE + '/request_advice'
+            return [self.advisor_service]
+        ns = self.namespace if self.robots == 1 else FLEET_NAMESPACE
+        n = len(self.session.advisor_list)
+        return [resolve(ns, advice_service(i, n)) for i in range(n)]
 
     def shared_namespace(self) -> str:
         """Where the recorder (and a shared advisor) run."""
@@ -203,6 +208,14 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
            '/fleet/request_advice', source)
     _check(advisor != 'external' or service != '', 'advisor_service',
            'required with advisor: external (the service someone else serves)', source)
+    several = len(cfg.advisor_list)
+    _check(several == 1 or advisor == 'simulated', 'advisor',
+           f'got {advisor!r}, but the session has {several} advisors: only simulated advisors '
+           'can be started as several (one advisor node per index)', source)
+    _check(several == 1 or service == '', 'advisor_service',
+           f'names one service, but the session has {several} advisors (they serve '
+           'advisor_<i>/request_advice in the robot\'s namespace, or /fleet for a fleet)',
+           source)
     nodes = data.get('nodes') or {}
     _check(isinstance(nodes, dict), 'nodes', 'expected a mapping node -> parameters', source)
     for name, params in nodes.items():
@@ -229,7 +242,7 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
 def node_params(system: SystemConfig, cfg: SessionConfig, session_dir: str) -> dict[str, Any]:
     """The parameter file of one robot's session: the session for every node, then per-node
     extras. ``session_dir`` is the robot's folder (results.json, checkpoint.bin)."""
-    doc: dict[str, Any] = {'/**': {'ros__parameters': cfg.to_mapping()}}
+    doc: dict[str, Any] = {'/**': {'ros__parameters': to_parameters(cfg)}}
     extras = {name: dict(params) for name, params in system.nodes.items()}
     learner = extras.setdefault('learner', {})
     learner.setdefault('wait_for_start', True)
@@ -407,10 +420,11 @@ def stop_all(procs: list[Proc], grace: float) -> dict[str, int | None]:
     return codes
 
 
-def node_argv(name: str, params_file: str, namespace: str, extra: list[str] | None = None
-              ) -> list[str]:
+def node_argv(name: str, params_file: str, namespace: str, extra: list[str] | None = None,
+              node_name: str = '') -> list[str]:
     return [sys.executable, '-m', NODE_MODULES[name], '--ros-args', '--params-file',
-            params_file, '-r', f'__ns:={namespace}', '-r', f'__node:={name}'] + (extra or [])
+            params_file, '-r', f'__ns:={namespace}', '-r', f'__node:={node_name or name}'
+            ] + (extra or [])
 
 
 def resolve(namespace: str, name: str) -> str:
@@ -452,7 +466,7 @@ class Launch:
             robot_cfg = cfg.replace(seed=cfg.seed + i - 1)
             folder = os.path.join(session_dir, f'robot_{i}') if self.fleet else session_dir
             self.robots.append(Robot(i, ns, robot_cfg, folder))
-        self.service = system.service()
+        self.services = system.services()
         self.restarted: list[Proc] = []
 
     def proc_name(self, robot: Robot | None, name: str) -> str:
@@ -461,7 +475,11 @@ class Launch:
     def start(self, node: Any) -> None:
         os.makedirs(os.path.join(self.dir, 'logs'), exist_ok=True)
         env = ros_env(self.domain_id)
-        remap = ['-r', f'request_advice:={self.service}']
+        n = len(self.cfg.advisor_list)
+        # Each learner's client(s) to the advisors' absolute services (a fleet's are shared).
+        remap = []
+        for i, service in enumerate(self.services):
+            remap += ['-r', f'{advice_service(i, n)}:={service}']
         for robot in self.robots:
             os.makedirs(robot.dir, exist_ok=True)
             robot.params = os.path.join(robot.dir, 'params.yaml')
@@ -481,7 +499,7 @@ class Launch:
                     text = yaml.safe_dump(value, default_flow_style=True).splitlines()[0]
                     own += ['-p', f'{key}:={text}']
             if self.fleet:
-                shared_topics = ['/diagnostics', '/rosout', self.events_topic()]
+                shared_topics = ['/diagnostics', '/rosout'] + self.events_topics()
                 self.add('recorder', None, node_argv('recorder', first.params, shared, own + [
                     '-p', f'bag_path:={os.path.join(self.dir, "bag")}', '-p',
                     f'topics:=[{", ".join(shared_topics)}]']), env)
@@ -498,17 +516,22 @@ class Launch:
                 self.add(name, robot, node_argv(name, robot.params, robot.namespace), env)
         if self.advisor:
             # The advisor serves the one service every learner calls: in the robot's
-            # namespace for one robot, at /fleet/request_advice for a fleet.
-            self.add(self.advisor, None, node_argv(self.advisor, first.params, shared,
-                                                   remap), env,
-                     log=self.advisor != 'teleop_advisor')
+            # namespace for one robot, at /fleet/request_advice for a fleet. Several
+            # advisors: one node each (advisor_<i>, index i), on advisor_<i>/request_advice.
+            for i in range(n):
+                key = self.advisor if n == 1 else f'advisor_{i}'
+                argv = node_argv(self.advisor, first.params, shared, remap, node_name=key)
+                if n > 1:
+                    argv += ['-p', f'index:={i}']
+                self.add(self.advisor, None, argv, env, log=self.advisor != 'teleop_advisor',
+                         key=key)
         for robot in self.robots:
             self.add('learner', robot, node_argv('learner', robot.params, robot.namespace,
                                                  remap), env)
 
     def add(self, name: str, robot: Robot | None, argv: list[str], env: dict[str, str],
-            log: bool = True) -> None:
-        key = self.proc_name(robot, name)
+            log: bool = True, key: str = '') -> None:
+        key = self.proc_name(robot, key or name)
         # The teleop advisor talks to a person: its log goes to the terminal too.
         path = os.path.join(self.dir, 'logs', key.replace('/', '_') + '.log') if log else None
         self.procs[key] = Proc(key, name, argv, env, path,
@@ -548,7 +571,7 @@ class Launch:
         """Recorder process -> (its namespace, the topics it must have matched)."""
         if not self.record:
             return {}
-        events = [self.events_topic()] if self.asks else []
+        events = self.events_topics() if self.asks else []
         if not self.fleet:
             robot = self.robots[0]
             return {'recorder': (robot.namespace, [resolve(robot.namespace, t) for t in
@@ -559,12 +582,12 @@ class Launch:
                 resolve(robot.namespace, t) for t in ROBOT_TOPICS])
         return out
 
-    def events_topic(self) -> str:
-        return self.service + '/' + ADVICE_EVENTS
+    def events_topics(self) -> list[str]:
+        return [service + '/' + ADVICE_EVENTS for service in self.services]
 
     def events_needed(self) -> int:
-        """Introspection publishers on the advice events topic: each learner's client and the
-        advisor's server (an external advisor may have none)."""
+        """Introspection publishers on each advice events topic: each learner's client and
+        the advisor's server (an external advisor may have none)."""
         return len(self.robots) + (1 if self.advisor else 0)
 
     def wait_ready(self, node: Any, learners: list[Proc] | None = None) -> None:
@@ -607,13 +630,15 @@ class Launch:
                             continue
                         have = set(reply.message.split('\n')) if reply.success else set()
                         missing = [t for t in recorders[name][1] if t not in have]
-                        if self.asks and self.events_topic() in recorders[name][1]:
+                        for topic in self.events_topics() if self.asks else []:
+                            if topic not in recorders[name][1]:
+                                continue
                             # The learners' clients and the advisor's server each publish
                             # events: wait until all those publishers exist, so "matched"
                             # covers them.
-                            events = node.count_publishers(self.events_topic())
+                            events = node.count_publishers(topic)
                             if events < self.events_needed():
-                                missing.append(f'{self.events_topic()} publishers '
+                                missing.append(f'{topic} publishers '
                                                f'({events}/{self.events_needed()})')
                         if not missing:
                             pending_recorders.discard(name)

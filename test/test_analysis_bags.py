@@ -428,7 +428,8 @@ def test_audit_names_an_advised_move_not_executed(bags, tmp_path):
     path, cfg, ref = bags['ia_expert']
     from ccrl_ros.analysis.bag_episodes import load_run
     run = load_run(path)
-    call = next(c for ep in run.episodes for c in ep.calls.values() if c.move is not None)
+    call = next(c for ep in run.episodes for cs in ep.calls.values() for c in cs
+                if c.move is not None)
 
     def edit(topic, _i, msg):
         if not topic.endswith('/action'):

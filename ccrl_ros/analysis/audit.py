@@ -14,7 +14,11 @@ run happened, every recorded fact with what the algorithm gives:
    exactly one observation and nothing follows the move that ended the episode.
 4. **learner** (per move) -- whether it asked for advice (CCRL: every step of a guided
    episode; IA: max Q - min Q < Psi in the current state, eq. 5, with Q replayed from the
-   recorded transitions; combined: both), that a move received as advice was executed, and
+   recorded transitions; combined: both; the budgeted baselines: the core ``Learner``'s
+   rule, with the budget spent so far and, for importance and mistake, the teacher's
+   importance its reply carried), that with several advisors they were called in the
+   decision's ranking, the next only when one had no advice, that a move received as advice
+   was executed (mistake correcting: unless the learner's own choice was the same), and
    that every move it chose itself is the Boltzmann choice (eqs. 6, 7: T = 1/n^beta, the
    learner's random stream of the session seed). Needs the advice service events; without
    them the steps on which the learner may have asked are not checked (a note says so).
@@ -43,6 +47,7 @@ import numpy as np
 
 from ccrl_ros.analysis.bag_episodes import RESET, Episode, RecordedRun, load_run
 from ccrl_ros.core import rng
+from ccrl_ros.core.agent import Learner
 from ccrl_ros.core.learner import inverse_temperature, q_update, row_width, softmax_choice
 from ccrl_ros.core.selftests import (MODE_CONVERGED, MODE_GUIDED, MODE_NAMES, MODE_REJECTED,
                                      MODE_WARMUP, Decision, Supervisor)
@@ -168,6 +173,8 @@ class _Audit:
         self.q = np.zeros((world.n_states, 6), dtype=np.float64)
         self.key = rng.stream_key(self.cfg.seed, rng.STREAM_LEARNER)
         self.unchecked_moves = 0
+        # The core's request rules over the replayed Q table (and its advice budget).
+        self.learner = Learner(self.cfg, world.n_states, q=self.q)
 
     def depart(self, check: str, message: str, episode: int = 0,
                step: int | None = None) -> bool:
@@ -183,7 +190,8 @@ class _Audit:
     def run_all(self) -> AuditResult:
         if self.check_configuration():
             return self.result
-        sup = Supervisor(self.cfg.method, self.run.env.max_steps)
+        sup = Supervisor(self.cfg.method, self.run.env.max_steps,
+                         n_advisors=len(self.cfg.advisor_list))
         for ep in self.run.episodes:
             if self.check_episode(ep, sup):
                 return self.result
@@ -238,21 +246,34 @@ class _Audit:
                 if self.depart('supervisor decision', f'recorded ML {rec.get("ml")}, but '
                                f'eq. 3 over the recorded results gives {expected.ml}', n):
                     return True
+            order = _order(rec)
+            if order is not None and order != expected.order:
+                if self.depart('supervisor decision', f'recorded ranking {list(order)}, but '
+                               'the advisors\' assessments give '
+                               f'{list(expected.order)}', n):
+                    return True
         guided = got_mode == MODE_GUIDED   # the learner runs the decision it received
-        stop, tally = self.check_moves(ep, guided)
+        order = _order(rec)
+        stop, tally = self.check_moves(ep, guided, order if order is not None else tuple(
+            range(len(self.cfg.advisor_list))))
         if stop:
             return True
         if self.check_summary(ep, tally, got_mode):
             return True
         s = ep.summary or {}
+        helped_by = self.run.helped_by()[n - 1]
         sup.record(_i(s, 'steps') or 0, s.get('reached', '').lower() == 'true',
-                   _i(s, 'helped') or 0)
+                   sum(helped_by), helped_by)
         return False
 
-    def check_moves(self, ep: Episode, guided: bool) -> tuple[bool, dict[str, Any]]:
+    def check_moves(self, ep: Episode, guided: bool, order: tuple[int, ...]
+                    ) -> tuple[bool, dict[str, Any]]:
         n = ep.episode
+        n_adv = len(self.cfg.advisor_list)
         tally: dict[str, Any] = {'steps': 0, 'reached': False, 'helped': 0, 'requests': 0,
-                                 'unavailable': 0}
+                                 'unavailable': 0, 'helped_by': [0] * n_adv}
+        learner = self.learner
+        learner.begin_episode(n, guided)
         actions, observations = ep.actions, ep.observations
         if len(actions) != len(observations):
             if self.depart('protocol', f'{len(actions)} actions but {len(observations)} '
@@ -296,40 +317,64 @@ class _Audit:
                     return True, tally
                 break
             # -- the learner: did it ask, and is the move the advice or its own choice?
-            call = ep.calls.get(t)
+            calls = ep.calls.get(t, [])
             width = row_width(self.q[state])
-            if method == 'ia':
-                should_ask, why = width < psi, f'max Q - min Q = {width!r} vs Psi {psi:g}'
-            elif method == 'ccrl':
-                should_ask, why = guided, 'guided episode' if guided else 'not guided'
-            elif method == 'combined':
-                should_ask = guided and width < psi
-                why = (f'guided, max Q - min Q = {width!r} vs Psi {psi:g}' if guided
-                       else 'not guided')
+            watching = (learner.teacher_initiated and method != 'early'
+                        and learner.budget_left > 0)
+            if watching:
+                # The teacher watches every step; its importance decides (Learner rule).
+                importance = calls[0].importance if calls else None
+                should_ask = importance is not None and learner.wants_advice(state, importance)
+                why = (f'teacher importance {importance!r} vs {self.cfg.method.importance:g}, '
+                       f'budget left {learner.budget_left}')
             else:
-                should_ask, why = False, 'method autonomous'
+                should_ask = learner.wants_advice(state)
+                why = _why(method, guided, width, psi, learner.budget_left)
             own = softmax_choice(self.q[state], inv_temp, rng.uniform(self.key, n, t))
             if events:
                 self.counts['asks'] += 1
-                asked = call is not None
+                if watching and not calls:
+                    if self.depart('learner', f'no call to the teacher, but method {method} '
+                                   'shows it every state while the budget lasts', n, t):
+                        return True, tally
+                asked = bool(calls) if not watching else should_ask
                 if asked != should_ask:
                     verb = 'asked for advice' if asked else 'did not ask for advice'
                     if self.depart('learner', f'the learner {verb}, but its test says '
                                    f'{"ask" if should_ask else "do not ask"} ({why})', n, t):
                         return True, tally
-                if call is not None:
-                    tally['requests'] += 1
-                    if call.cell != world.cell(state):
+                for c in calls:
+                    if c.cell != world.cell(state):
                         if self.depart('learner', f'advice requested for cell '
-                                       f'{list(call.cell)}, but the robot is at '
+                                       f'{list(c.cell)}, but the robot is at '
                                        f'{list(world.cell(state))}', n, t):
                             return True, tally
-                advice = call.move if call is not None else None
-                if advice is not None and a == advice:
+                called = [c.advisor for c in calls]
+                if not watching and calls and (
+                        called != list(order[:len(called)])
+                        or any(c.move is not None for c in calls[:-1])):
+                    if self.depart('learner', f'advisors called in the order {called}, but '
+                                   f'the ranking is {list(order)} and the next is called only '
+                                   'when one has no advice', n, t):
+                        return True, tally
+                answer = ep.answer(t) if should_ask else None
+                advice = answer.move if answer is not None else None
+                if should_ask:
+                    tally['requests'] += 1
+                if advice is not None and method == 'mistake' and own == advice:
+                    # Mistake correcting: the teacher agreed with the learner, no correction.
+                    self.counts['own_moves'] += 1
+                    if a != own and self.depart('learner', f'move {a}, but the learner\'s '
+                                                f'own choice {own} needed no correction', n, t):
+                        return True, tally
+                elif advice is not None and a == advice:
                     tally['helped'] += 1
+                    tally['helped_by'][answer.advisor] += 1
+                    if learner.budgeted:
+                        learner.budget_left -= 1
                     self.counts['advised_moves'] += 1
                 else:
-                    if call is not None:
+                    if should_ask:
                         tally['unavailable'] += 1
                     self.counts['own_moves'] += 1
                     if a != own:
@@ -384,11 +429,18 @@ class _Audit:
         if self.run.has_advice_events:
             want.update(helped=tally['helped'], requests=tally['requests'],
                         unavailable=tally['unavailable'])
+            got['helped_by'] = list(self.run.helped_by()[n - 1])
+            want['helped_by'] = tally['helped_by']
         bad = [f'{k} {got[k]!r}, expected {v!r}' for k, v in want.items() if got[k] != v]
+        # Mistake correcting: a request the teacher agreed with is neither helped nor
+        # unavailable.
+        exact = self.cfg.method.method != 'mistake'
         if got['helped'] is not None and got['requests'] is not None and \
-                got['unavailable'] is not None and \
-                got['helped'] + got['unavailable'] != got['requests']:
-            bad.append('helped + unavailable != requests')
+                got['unavailable'] is not None and (
+                    got['helped'] + got['unavailable'] != got['requests'] if exact
+                    else got['helped'] + got['unavailable'] > got['requests']):
+            bad.append('helped + unavailable != requests' if exact
+                       else 'helped + unavailable > requests')
         return bool(bad) and self.depart('episode summary', 'the summary says '
                                          + '; '.join(bad) + ' (from the recorded decision, '
                                          'moves and advice calls)', n)
@@ -422,18 +474,45 @@ class _Audit:
 
     def advisor_note(self) -> str:
         from ccrl_ros.core.advisor import SimulatedAdvisor
-        answers = [c for ep in self.run.episodes for c in ep.calls.values() if c.replied]
+        answers = [c for ep in self.run.episodes for cs in ep.calls.values() for c in cs
+                   if c.replied]
         if not answers:
             return 'no advice was asked for'
-        advisor = SimulatedAdvisor.build(self.trans, self.cfg.advisor, self.cfg.seed)
-        same = sum(1 for c in answers
-                   if advisor.advise(self.world.index(c.cell), c.episode, c.step) == c.move)
-        who = f'the simulated advisor (tau {self.cfg.advisor.tau:g}, ' \
-              f'{self.cfg.advisor.view} view)'
+        cfg = self.cfg
+        advisors = [SimulatedAdvisor.build(self.trans, a, cfg.seed, episodes=cfg.episodes,
+                                           index=i) for i, a in enumerate(cfg.advisor_list)]
+        same = sum(1 for c in answers if c.advisor < len(advisors) and advisors[
+            c.advisor].advise(self.world.index(c.cell), c.episode, c.step) == c.move)
+        who = 'the simulated advisor' + ('s' if len(advisors) > 1 else '') + ' (' + '; '.join(
+            f'{a.model} tau {a.tau:g}, {a.view} view' for a in cfg.advisor_list) + ')'
         if same == len(answers):
             return f'all {len(answers)} advice replies are those of {who}'
         return f'{len(answers) - same} of {len(answers)} advice replies differ from {who} ' \
                '(a person or another advisor; the advisor is not part of the audit)'
+
+
+def _order(decision: dict[str, str]) -> tuple[int, ...] | None:
+    """The ranking a recorded decision carries (None: none recorded, or unreadable)."""
+    text = decision.get('order')
+    if text is None:
+        return None
+    try:
+        return tuple(int(x) for x in text.split(',')) if text.strip() else ()
+    except ValueError:
+        return None
+
+
+def _why(method: str, guided: bool, width: float, psi: float, budget_left: int) -> str:
+    """The request test of ``method`` in words (for a departure message)."""
+    if method == 'ia':
+        return f'max Q - min Q = {width!r} vs Psi {psi:g}'
+    if method == 'ccrl':
+        return 'guided episode' if guided else 'not guided'
+    if method == 'combined':
+        return f'guided, max Q - min Q = {width!r} vs Psi {psi:g}' if guided else 'not guided'
+    if method == 'autonomous':
+        return 'method autonomous'
+    return f'method {method}, max Q - min Q = {width!r}, budget left {budget_left}'
 
 
 def _obs_text(obs: Any) -> str:

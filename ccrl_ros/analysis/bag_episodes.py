@@ -4,7 +4,8 @@
 topics) and returns a :class:`RecordedRun`: the session's configuration (``session_config``),
 the world and the rules the simulator ran (``world``), every supervisor decision (``mode``),
 every episode summary (``episode_summary``), every move with its observation (``action`` /
-``observation``) and every advice call (``request_advice/_service_event``, when recorded).
+``observation``) and every advice call (``request_advice/_service_event``, when recorded;
+with several advisors ``advisor_<i>/request_advice/_service_event``, one topic per advisor).
 
 What the bag must hold (``msg_docs/``): ``session_config`` and ``world`` (std_msgs/String
 YAML), ``mode`` and ``episode_summary`` (diagnostic_msgs/DiagnosticStatus), ``action``
@@ -23,7 +24,8 @@ helped steps, requests, advice answered / unavailable / ignored, whether advice 
 (mode ``rejected``), and the decision's IR, T_c, T_p and ML. Column meanings:
 
 ``advice_answered``
-    replies that carried a move (from the service events; empty when they were not recorded)
+    replies that carried a move (from the service events; empty when they were not recorded;
+    for the importance and mistake baselines the teacher answers every step it watches)
 ``advice_unavailable``
     requests the learner had to act on alone (outside the view, declined, timed out, ...)
 ``advice_ignored``
@@ -33,6 +35,10 @@ helped steps, requests, advice answered / unavailable / ignored, whether advice 
     1 if the episode ran with advice refused for good (ML > Omega, eq. 4), else 0
 ``ml`` / ``ml_after``
     the mislead count ML before the episode (what the decision used) and after it
+``helped_by``
+    helped steps per advisor, ``;``-separated in advisor order (the summary's ``helped_by``)
+``order``
+    the decision's ranking of the advisors, most trusted first, ``;``-separated
 """
 from __future__ import annotations
 
@@ -44,12 +50,12 @@ from typing import Any, Iterable
 import numpy as np
 import yaml
 
-from ccrl_ros.config import EnvConfig, SessionConfig
+from ccrl_ros.config import MAX_ADVISORS, EnvConfig, SessionConfig
 from ccrl_ros.core.learner import greedy_action, q_update
 from ccrl_ros.core.selftests import MODE_GUIDED, MODE_NAMES, MODE_REJECTED
 from ccrl_ros.core.world import EVENT_GOAL, GridWorld, Transitions
 from ccrl_ros.errors import BagError, CcrlError
-from ccrl_ros.protocol import decode_advice_reply
+from ccrl_ros.protocol import advice_service, decode_advice_reply, split_importance
 
 STRING = 'std_msgs/msg/String'
 STATUS = 'diagnostic_msgs/msg/DiagnosticStatus'
@@ -61,13 +67,18 @@ DIAG_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
 REQUIRED = {'session_config': STRING, 'world': STRING, 'mode': STATUS,
             'episode_summary': STATUS, 'action': INT_ARRAY, 'observation': FLOAT_ARRAY}
 """Relative topic -> type that every analysable bag holds."""
-OPTIONAL = {'request_advice/_service_event': ADVICE_EVENT}
+ADVICE_EVENTS = tuple(
+    ['request_advice/_service_event']
+    + [f'{advice_service(i, MAX_ADVISORS)}/_service_event' for i in range(MAX_ADVISORS)])
+"""Relative topics of the advice events: one advisor's, then those of advisors 0..3 of a
+session with several (advisor index = position - 1)."""
+OPTIONAL = {t: ADVICE_EVENT for t in ADVICE_EVENTS}
 RESET = -1
 Cell = tuple[int, int, int]
 
 CSV_COLUMNS = ('episode', 'steps', 'reached', 'mode', 'mode_name', 'guided', 'helped',
                'requests', 'advice_answered', 'advice_unavailable', 'advice_ignored',
-               'advice_rejected', 'ir', 't_c', 't_p', 'ml', 'ml_after')
+               'advice_rejected', 'ir', 't_c', 't_p', 'ml', 'ml_after', 'helped_by', 'order')
 
 
 @dataclass
@@ -114,6 +125,10 @@ class AdviceCall:
     reason: str = ''
     move: int | None = None
     """The move the reply carried (None: no advice, a bad reply, or no reply recorded)."""
+    advisor: int = 0
+    """Index of the advisor called (from the service's name)."""
+    importance: float | None = None
+    """The teacher's importance of the state the reply carried (None: none)."""
 
 
 @dataclass
@@ -126,8 +141,14 @@ class Episode:
     actions: list[tuple[int, int, int]] = field(default_factory=list)
     observations: list[tuple[float, ...]] = field(default_factory=list)
     moves: list[Move] = field(default_factory=list)
-    calls: dict[int, AdviceCall] = field(default_factory=dict)
-    """Advice calls of this episode by step."""
+    calls: dict[int, list[AdviceCall]] = field(default_factory=dict)
+    """Advice calls of this episode by step, in the order they were made (several advisors:
+    the next is called when one has no advice)."""
+
+    def answer(self, step: int) -> AdviceCall | None:
+        """The call of ``step`` whose move the learner could execute: the first that carried
+        a move (None: none did, or no call)."""
+        return next((c for c in self.calls.get(step, ()) if c.move is not None), None)
 
     def missing(self) -> str:
         """Why this episode is not complete ('' if it is)."""
@@ -162,6 +183,8 @@ class EpisodeRow:
     t_p: float
     ml: int
     ml_after: int | None
+    helped_by: str = ''
+    order: str = ''
 
     @property
     def mode_name(self) -> str:
@@ -220,7 +243,7 @@ class RecordedRun:
         for i, ep in enumerate(self.episodes):
             s, d = ep.summary or {}, ep.decision or {}
             helped = _int(s, 'helped')
-            answered = (sum(1 for c in ep.calls.values() if c.move is not None)
+            answered = (sum(1 for cs in ep.calls.values() for c in cs if c.move is not None)
                         if self.has_advice_events else None)
             if i + 1 < len(self.episodes):
                 ml_after: int | None = _int(self.episodes[i + 1].decision or {}, 'ml')
@@ -232,8 +255,31 @@ class RecordedRun:
                 advice_answered=answered, advice_unavailable=_int(s, 'unavailable'),
                 advice_ignored=None if answered is None else max(answered - helped, 0),
                 ir=_float(d, 'ir'), t_c=_float(d, 't_c'), t_p=_float(d, 't_p'),
-                ml=_int(d, 'ml'), ml_after=ml_after))
+                ml=_int(d, 'ml'), ml_after=ml_after,
+                helped_by=s.get('helped_by', str(helped)).replace(',', ';'),
+                order=d.get('order', '').replace(',', ';')))
         return rows
+
+    @property
+    def n_advisors(self) -> int:
+        return len(self.config.advisor_list)
+
+    def helped_by(self) -> list[tuple[int, ...]]:
+        """Helped steps per advisor of each complete episode (the summaries' ``helped_by``;
+        a summary without it: all helped steps to advisor 0)."""
+        n = self.n_advisors
+        out = []
+        for ep in self.episodes:
+            s = ep.summary or {}
+            helped = _int(s, 'helped')
+            try:
+                counts = tuple(int(x) for x in s['helped_by'].split(','))
+            except (KeyError, ValueError):
+                counts = (helped,) + (0,) * (n - 1)
+            if len(counts) != n:
+                counts = (helped,) + (0,) * (n - 1)
+            out.append(counts)
+        return out
 
     def final_ml(self) -> int | None:
         """ML after the last complete episode: the next recorded decision's, else the final
@@ -376,9 +422,9 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
     with bag:
         ns = pick_namespace(path, bag.topics, namespace)
         wanted = {f'{ns}/{t}': ty for t, ty in REQUIRED.items()}
-        for t, ty in OPTIONAL.items():
-            if f'{ns}/{t}' in bag.topics:
-                wanted[f'{ns}/{t}'] = ty
+        events = [f'{ns}/{t}' for t in OPTIONAL if f'{ns}/{t}' in bag.topics]
+        for t in events:
+            wanted[t] = ADVICE_EVENT
         if bag.topics.get('/diagnostics') == DIAG_ARRAY:
             wanted['/diagnostics'] = DIAG_ARRAY
         bag.check(wanted)
@@ -387,7 +433,7 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
             reader.take(topic[len(ns):] if topic != '/diagnostics' else topic, msg)
         warnings = list(bag.warnings)
         counts = {t: bag.counts.get(t, 0) for t in wanted}
-    return reader.finish(warnings, f'{ns}/request_advice/_service_event' in wanted, counts)
+    return reader.finish(warnings, bool(events), counts)
 
 
 class _Collector:
@@ -417,8 +463,8 @@ class _Collector:
             d = msg.data
             if len(d) == 9:
                 self.observations.setdefault(int(d[0]), []).append(tuple(float(x) for x in d))
-        elif topic == '/request_advice/_service_event':
-            self.take_event(msg)
+        elif topic.endswith('/_service_event') and topic[1:] in OPTIONAL:
+            self.take_event(msg, max(ADVICE_EVENTS.index(topic[1:]) - 1, 0))
         elif topic == '/mode':
             values = _kv(msg)
             if 'episode' in values:
@@ -438,14 +484,15 @@ class _Collector:
                     if 'episode' not in values and 'episodes_done' in values:
                         self.final_status = values
 
-    def take_event(self, msg: Any) -> None:
+    def take_event(self, msg: Any, advisor: int) -> None:
         kind = int(msg.info.event_type)
         if kind in (0, 1) and msg.request:
             p = _params(msg.request[0])
             try:
                 call = AdviceCall(request_id=int(p['request_id']), episode=int(p['episode']),
                                   step=int(p['step']),
-                                  cell=(int(p['x']), int(p['y']), int(p['z'])))
+                                  cell=(int(p['x']), int(p['y']), int(p['z'])),
+                                  advisor=advisor)
             except (KeyError, TypeError, ValueError):
                 return
             (self.requests if kind == 0 else self.server_requests).setdefault(
@@ -495,11 +542,12 @@ class _Collector:
                 call.replied = True
                 call.successful, call.reason = reply
                 call.move = parse_reply(*reply)[1]
+                call.importance = split_importance(call.reason)[1]
             calls[rid] = call
-        by_step: dict[tuple[int, int], AdviceCall] = {}
+        by_step: dict[tuple[int, int], list[AdviceCall]] = {}
         for rid in sorted(calls):
             c = calls[rid]
-            by_step.setdefault((c.episode, c.step), c)
+            by_step.setdefault((c.episode, c.step), []).append(c)
 
         episodes: list[Episode] = []
         partial: Episode | None = None

@@ -1,9 +1,15 @@
 """The advisor node: the simulated advisor of paper III.B serving ``request_advice``.
 
-It builds :class:`~ccrl_ros.core.advisor.SimulatedAdvisor` (softmax over Q* at ``advisor.tau``,
-full or limited view) for the world and rules of its parameters and the session ``seed``. Its
-answer is a pure function of (seed, episode, step, cell), so it gives exactly the reference
-session's advice whatever the timing.
+It builds :class:`~ccrl_ros.core.advisor.SimulatedAdvisor` (softmax over Q* at ``advisor.tau``
+or another advisor model, full or limited view) for the world and rules of its parameters and
+the session ``seed``. Its answer is a pure function of (seed, episode, step, cell), so it gives
+exactly the reference session's advice whatever the timing.
+
+Several advisors (``n_advisors`` > 1 in the session's parameters): one advisor node per
+advisor, each with its ``index`` (0 .. n_advisors-1). Node ``index`` i answers as the session's
+advisor i -- its section (``advisor`` for 0, ``advisor_<i>`` otherwise) and its own random
+streams -- on the service ``advisor_<i>/request_advice``; with one advisor the service is
+``request_advice`` (:func:`ccrl_ros.nodes.common.advice_service`).
 
 Service ``request_advice`` (rcl_interfaces/srv/SetParameters, see msg_docs/request_advice.md):
 the request's named parameters are episode, step, x, y, z, requester, request_id and, optional,
@@ -11,14 +17,15 @@ seed (the requesting learner's session seed: a fleet of robots with seeds of the
 one advisor, and each still gets its reference session's advice; without it the node's
 ``seed`` parameter is used); the reply
 holds one SetParametersResult, ``successful`` true with reason ``request_id=<id> action=<k>``,
-or false with reason ``request_id=<id> <why>`` (outside the field of view, or a malformed
-request: a missing or mistyped field, a cell outside the grid). A bad request never kills the
-node. Introspection is on, so every request and reply lands in the bag as
+or false with reason ``request_id=<id> <why>`` (``no advice: ...`` outside the field of view,
+or a malformed request: a missing or mistyped field, a cell outside the grid); an answer to a
+well-formed request, with or without advice, ends with `` importance=<x>``, the teacher's
+importance of the state (max Q* - min Q*) that the teacher-initiated baselines use. A bad
+request never kills the node. Introspection is on, so every request and reply lands in the bag as
 ``request_advice/_service_event``.
 """
 from __future__ import annotations
 
-import dataclasses
 import sys
 from typing import Any
 
@@ -27,13 +34,19 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import parameter_value_to_python
 from rclpy.service_introspection import ServiceIntrospectionState
 
-from ccrl_ros.core import rng
 from ccrl_ros.core.advisor import SimulatedAdvisor
 from ccrl_ros.core.world import GridWorld, load_world, optimal_q
-from ccrl_ros.errors import AdviceError
+from ccrl_ros.errors import AdviceError, ConfigError
 from ccrl_ros.nodes import common
+from ccrl_ros.protocol import UNSEEN, with_importance
 
-SECTIONS = ('world', 'seed', 'env', 'advisor')
+SECTIONS = ('world', 'seed', 'episodes', 'env', 'advisor', 'advisors')
+EXTRAS = {
+    'index': (0, common.number(
+        'Which of the session\'s advisors this node is (0 .. n_advisors-1): its section '
+        '(advisor, advisor_1, ...), its random streams and its service advisor_<index>/'
+        'request_advice (with one advisor: request_advice).', 0, 3, integer=True)),
+}
 MAX_NAME = 256
 """Longest requester name accepted."""
 SEED_CACHE = 4096
@@ -90,19 +103,36 @@ class AdvisorNode(common.CcrlNode):
     def __init__(self) -> None:
         super().__init__('advisor')
         cfg = common.declare_session(self, SECTIONS)
+        self.index = common.declare_extras(self, EXTRAS)['index']
+        advisors = cfg.advisor_list
+        if self.index >= len(advisors):
+            raise ConfigError('index', f'got {self.index}, allowed an integer in '
+                              f'[0, {len(advisors) - 1}] (the session has n_advisors '
+                              f'{len(advisors)})')
         self.world = load_world(cfg.world)
         trans = self.world.compile(cfg.env)
-        self.advisor = SimulatedAdvisor.build(trans, cfg.advisor, cfg.seed,
-                                              q_star=optimal_q(trans, cfg.advisor.gamma))
-        self.srv = self.create_service(SetParameters, common.REQUEST_ADVICE, self.on_request,
+        self.cfg = cfg
+        self.acfg = advisors[self.index]
+        self.trans = trans
+        self.q_star = optimal_q(trans, self.acfg.gamma)
+        self.advisor = self.build(cfg.seed)
+        self.service = common.advice_service(self.index, len(advisors))
+        self.srv = self.create_service(SetParameters, self.service, self.on_request,
                                        qos_profile=common.ADVICE)
         self.srv.configure_introspection(self.get_clock(), common.INTROSPECTION,
                                          ServiceIntrospectionState.CONTENTS)
         self.answered = self.refused = 0
         self.advisor_seed = cfg.seed
         self.by_seed: dict[int, SimulatedAdvisor] = {cfg.seed: self.advisor}
-        self.get_logger().info(f'advisor ready: tau={cfg.advisor.tau:g}, view={cfg.advisor.view}'
-                               f', seed {cfg.seed}, world {self.world.name}')
+        a = self.acfg
+        self.get_logger().info(f'advisor {self.index} ready on {self.srv.srv_name}: '
+                               f'{a.model} tau={a.tau:g}, view={a.view}, seed {cfg.seed}, '
+                               f'world {self.world.name}')
+
+    def build(self, seed: int) -> SimulatedAdvisor:
+        """This node's advisor for a session ``seed`` (its streams depend on seed and index)."""
+        return SimulatedAdvisor.build(self.trans, self.acfg, seed, q_star=self.q_star,
+                                      episodes=self.cfg.episodes, index=self.index)
 
     def on_request(self, request: Any, response: Any) -> Any:
         try:
@@ -115,16 +145,17 @@ class AdvisorNode(common.CcrlNode):
                 successful=False, reason=common.advice_reason(request_id_of(request),
                                                               f'bad request: {err}'))]
             return response
-        move = self.advisor_for(f.get('seed')).advise(f['state'], f['episode'], f['step'])
+        advisor = self.advisor_for(f.get('seed'))
+        move = advisor.advise(f['state'], f['episode'], f['step'])
+        importance = advisor.importance(f['state'])
         if move is None:
-            response.results = [SetParametersResult(
-                successful=False, reason=common.advice_reason(
-                    f['request_id'], 'no advice: the robot is outside the field of view'))]
+            text = f'{UNSEEN} the robot is outside the field of view'
         else:
             self.answered += 1
-            response.results = [SetParametersResult(
-                successful=True, reason=common.advice_reason(f['request_id'],
-                                                             f'action={move}'))]
+            text = f'action={move}'
+        response.results = [SetParametersResult(
+            successful=move is not None, reason=with_importance(
+                common.advice_reason(f['request_id'], text), importance))]
         return response
 
     def advisor_for(self, seed: int | None) -> SimulatedAdvisor:
@@ -134,14 +165,13 @@ class AdvisorNode(common.CcrlNode):
         if advisor is None:
             if len(self.by_seed) >= SEED_CACHE:
                 self.by_seed = {self.advisor_seed: self.advisor}
-            advisor = dataclasses.replace(self.advisor,
-                                          key=rng.stream_key(seed, rng.STREAM_ADVISOR))
+            advisor = self.build(seed)
             self.by_seed[seed] = advisor
         return advisor
 
     def on_exit(self) -> None:
-        self.get_logger().info(f'advisor done: {self.answered} answers, {self.refused} bad '
-                               'requests')
+        self.get_logger().info(f'advisor {self.index} done: {self.answered} answers, '
+                               f'{self.refused} bad requests')
 
 
 def main(args: list[str] | None = None) -> None:

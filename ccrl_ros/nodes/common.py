@@ -36,8 +36,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from ccrl_ros.config import SessionConfig, check_value, describe_range
+from ccrl_ros.config import (ADVISOR_SECTIONS, N_ADVISORS_META, AdvisorConfig, SessionConfig,
+                             check_value, describe_range, from_parameters)
 from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros import protocol
 from ccrl_ros.protocol import decode_advice_reply, kv_text
 
 # --- QoS -----------------------------------------------------------------------------------
@@ -95,7 +97,8 @@ SESSION_CONFIG = 'session_config'
 WORLD = 'world'
 WORLD_MARKERS = 'world_markers'
 ROBOT_MARKER = 'robot_marker'
-REQUEST_ADVICE = 'request_advice'
+REQUEST_ADVICE = protocol.REQUEST_ADVICE
+advice_service = protocol.advice_service
 SELF_TEST = 'self_test'
 FRAME = 'grid'
 
@@ -148,14 +151,24 @@ def config_fields(sections: Iterable[str]) -> list[tuple[str, Any, Mapping[str, 
     """(dotted name, default, metadata) of the SessionConfig fields named by ``sections``.
 
     A section is a top-level scalar field (``world``, ``seed``, ``episodes``), a nested
-    section (``env``, ``learner``, ``advisor``, ``method``: all its fields) or one dotted
-    field (``env.max_steps``).
+    section (``env``, ``learner``, ``advisor``, ``method``: all its fields), one dotted
+    field (``env.max_steps``), or ``advisors``: ``n_advisors`` and the sections
+    ``advisor_1`` .. ``advisor_3`` of several advisors (:func:`ccrl_ros.config.to_parameters`).
     """
     import dataclasses
     default = SessionConfig()
     top = {f.name: f for f in dataclasses.fields(SessionConfig)}
     out: list[tuple[str, Any, Mapping[str, Any]]] = []
     for section in sections:
+        if section == 'advisors':
+            # Several advisors: n_advisors and the sections advisor_1 .. advisor_3, each with
+            # every AdvisorConfig field (config.to_parameters writes them).
+            out.append(('n_advisors', 1, N_ADVISORS_META))
+            for name in ADVISOR_SECTIONS[1:]:
+                for g in dataclasses.fields(AdvisorConfig):
+                    out.append((f'{name}.{g.name}', getattr(default.advisor, g.name),
+                                g.metadata))
+            continue
         head, _, leaf = section.partition('.')
         f = top[head]
         sub = f.metadata.get('config')
@@ -229,7 +242,7 @@ def declare_session(node: Node, sections: Iterable[str]) -> SessionConfig:
             data.setdefault(head, {})[leaf] = value
         else:
             data[head] = value
-    return SessionConfig.from_mapping(data)
+    return from_parameters(data)
 
 
 def declare_extras(node: Node, extras: Mapping[str, tuple[Any, Mapping[str, Any]]]

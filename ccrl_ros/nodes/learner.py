@@ -11,6 +11,19 @@ test) and runs it from messages, the same calls in the same order as the referen
                     action [n, t, a]     -> observation of step t+1 -> learn(s, a, outcome)
         at done: checkpoint, then publish episode_summary (the supervisor decides n+1 from it)
 
+Several advisors (``n_advisors`` > 1): one client per advisor, on ``advisor_<i>/request_advice``.
+Each decision carries the supervisor's ranking (``order``, most trusted first); a request goes
+to the first of them, and to the next whenever one has no advice (it cannot see the robot, or
+a fault), exactly as :func:`ccrl_ros.core.advisor.pick_advisor` picks in the reference loop.
+The summary reports ``helped_by`` (executed answers per advisor) so the supervisor can charge
+the episode to its main advisor.
+
+The budgeted baselines run here too (``budget_left`` is checkpointed). For the
+teacher-initiated importance and mistake methods the teacher watches every step while the
+budget lasts: each step is sent to advisor 0, whose reply carries its importance of the state
+(`` importance=<x>``), and the learner's rule decides whether the step was a request, as the
+reference loop does with :meth:`~ccrl_ros.core.advisor.SimulatedAdvisor.importance`.
+
 Nothing here blocks: every stage continues from a callback (observation, mode, the advice
 future polled after each spin, a 20 Hz timer for readiness and the timeouts), and the main
 loop only spins. The learner publishes the whole SessionConfig latched on ``session_config``
@@ -69,9 +82,10 @@ from ccrl_ros.core.selftests import MODE_AUTONOMOUS, MODE_GUIDED, MODE_NAMES
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, load_world
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.nodes import common
+from ccrl_ros.protocol import split_importance
 
 SECTIONS = ('world', 'episodes', 'seed', 'sp_definition', 'env', 'learner', 'advisor',
-            'method')
+            'advisors', 'method')
 EXTRAS = {
     'wait_for_start': (False, common.flag(
         'Hold the first episode until ~/start (std_srvs/Trigger) is called, e.g. by ccrl '
@@ -106,7 +120,7 @@ EXTRAS = {
 }
 
 CONNECTING, WAIT_MODE, WAIT_RESET, WAIT_OBS, WAIT_ADVICE, DONE = range(6)
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
 CHECKPOINT_MAGIC = b'CCRL-LEARNER-CHECKPOINT\n'
 """A checkpoint: this line, the length of a JSON header (8 bytes, little-endian), the header
 (session config, per-episode rows, counters, the Q table's shape), the Q table (float64)."""
@@ -168,6 +182,19 @@ def parse_decision(values: dict[str, str]) -> tuple[int, int, int, str]:
     return episode, mode, done, values.get('instance', '')
 
 
+def parse_order(values: dict[str, str], n_advisors: int) -> tuple[int, ...]:
+    """The ranking of a mode message (``order``: ``'1,0'``, most trusted first); all advisors
+    by index when it has none (a fallback episode, a supervisor of one advisor). ValueError if
+    it names an advisor twice or one outside 0..n_advisors-1."""
+    text = values.get('order')
+    if text is None:
+        return tuple(range(n_advisors))
+    order = tuple(int(p) for p in text.split(',')) if text.strip() else ()
+    if len(set(order)) != len(order) or not all(0 <= i < n_advisors for i in order):
+        raise ValueError(f'order {text!r}: expected distinct advisors in 0..{n_advisors - 1}')
+    return order
+
+
 class LearnerNode(common.CcrlNode):
     drain_timeout = 3.0
     linger = 1.0
@@ -195,10 +222,16 @@ class LearnerNode(common.CcrlNode):
                                                 self.on_observation, common.LOCKSTEP)
         self.mode_sub = self.create_subscription(DiagnosticStatus, common.MODE, self.on_mode,
                                                  common.DECISIONS)
-        self.client = self.create_client(SetParameters, common.REQUEST_ADVICE,
-                                         qos_profile=common.ADVICE)
-        self.client.configure_introspection(self.get_clock(), common.INTROSPECTION,
-                                            ServiceIntrospectionState.CONTENTS)
+        self.n_advisors = len(self.cfg.advisor_list)
+        self.advice_clients = []
+        for i in range(self.n_advisors):
+            client = self.create_client(SetParameters,
+                                        common.advice_service(i, self.n_advisors),
+                                        qos_profile=common.ADVICE)
+            client.configure_introspection(self.get_clock(), common.INTROSPECTION,
+                                           ServiceIntrospectionState.CONTENTS)
+            self.advice_clients.append(client)
+        self.client = self.advice_clients[0]
         if self.opts['wait_for_start']:
             self.create_service(Trigger, '~/start', self.on_start)
 
@@ -212,7 +245,15 @@ class LearnerNode(common.CcrlNode):
         self.state = 0
         self.last_action = 0
         self.next_request_id = 1
-        self.pending: tuple[int, Any, float] | None = None
+        self.pending: tuple[int, Any, float, int] | None = None
+        """The advice call in flight: (request id, future, deadline, advisor index)."""
+        self.order: tuple[int, ...] = tuple(range(self.n_advisors))
+        """The episode's ranking of the advisors (the supervisor's Decision.order)."""
+        self.ask_left: list[int] = []
+        """Advisors still to ask for this step's request, in ranking order."""
+        self.watching = False
+        """This step's call only asks the teacher's importance (teacher-initiated baselines):
+        the learner's rule then decides whether it is a request."""
         self.rows: list[dict[str, Any]] = []
         self.total_steps = 0
         self.elapsed_before = 0.0
@@ -252,7 +293,7 @@ class LearnerNode(common.CcrlNode):
         state = {'version': CHECKPOINT_VERSION, 'config': self.cfg.to_mapping(),
                  'episode': self.episode, 'rows': self.rows, 'total_steps': self.total_steps,
                  'elapsed_s': self.elapsed(), 'next_request_id': self.next_request_id,
-                 'q_shape': list(q.shape)}
+                 'budget_left': self.core.budget_left, 'q_shape': list(q.shape)}
         head = json.dumps(state, default=str).encode()
         if os.path.dirname(path):
             os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -307,6 +348,7 @@ class LearnerNode(common.CcrlNode):
         self.total_steps = int(state['total_steps'])
         self.elapsed_before = float(state['elapsed_s'])
         self.next_request_id = int(state['next_request_id'])
+        self.core.budget_left = int(state['budget_left'])
         self.fallback_episodes = sum(1 for r in rows if r.get('fallback'))
         self.resumed_from = episode
 
@@ -322,8 +364,9 @@ class LearnerNode(common.CcrlNode):
             missing.append('supervisor (episode_summary)')
         if self.mode_sub.get_publisher_count() < 1:
             missing.append('supervisor (mode)')
-        if self.asks and not self.client.service_is_ready():
-            missing.append('advisor (request_advice)')
+        if self.asks:
+            missing += [f'advisor ({c.srv_name})' for c in self.advice_clients
+                        if not c.service_is_ready()]
         return missing
 
     def begin_session(self) -> None:
@@ -373,12 +416,14 @@ class LearnerNode(common.CcrlNode):
             return
         self.replay_summaries(now)
         if phase == WAIT_ADVICE and self.pending is not None and now > self.pending[2]:
-            rid, future, _ = self.pending
-            self.client.remove_pending_request(future)
-            self.advice_fault('advice_timeouts', f'no reply to advice request {rid} within '
-                              f'{self.opts["advice_timeout"]:g} s: acting alone')
+            rid, future, _, who = self.pending
+            self.advice_clients[who].remove_pending_request(future)
+            self.advice_fault('advice_timeouts', f'no reply to advice request {rid} from '
+                              f'{self.advice_clients[who].srv_name} within '
+                              f'{self.opts["advice_timeout"]:g} s: '
+                              + ('asking the next' if self.ask_left else 'acting alone'))
             self.pending = None
-            self.execute(self.core.act(self.state, self.t, True, None))
+            self.ask()
         elif phase in (WAIT_RESET, WAIT_OBS) and now - self.sent_at > self.opts['step_timeout']:
             gone = self.obs_sub.get_publisher_count() < 1
             self.fail(f'no observation for episode {self.episode} step '
@@ -401,6 +446,12 @@ class LearnerNode(common.CcrlNode):
         if not 1 <= episode <= self.cfg.episodes:
             self.get_logger().error(f'mode message for episode {episode} ignored: outside '
                                     f'1..{self.cfg.episodes}', throttle_duration_sec=1.0)
+            return
+        try:
+            parse_order(values, self.n_advisors)
+        except ValueError as err:
+            self.get_logger().error(f'mode message for episode {episode} ignored: {err}',
+                                    throttle_duration_sec=1.0)
             return
         if instance:
             self.sup_current = instance
@@ -462,6 +513,7 @@ class LearnerNode(common.CcrlNode):
 
     def start_episode(self, n: int, decision: dict[str, str]) -> None:
         self.decision = decision
+        self.order = parse_order(decision, self.n_advisors)
         self.core.begin_episode(n, int(decision['mode']) == MODE_GUIDED)
         self.faults = dict.fromkeys(FAULTS, 0)
         self.episode, self.t = n, 0
@@ -504,10 +556,26 @@ class LearnerNode(common.CcrlNode):
             self.next_step()
 
     def next_step(self) -> None:
-        if self.core.wants_advice(self.state):
-            self.ask()
+        core = self.core
+        if core.teacher_initiated and core.method != 'early' and core.budget_left > 0:
+            # The teacher watches every step: its reply carries its importance of the state,
+            # and the learner's rule (Learner.wants_advice) decides if the step is a request.
+            self.watching, self.ask_left = True, [0]
+        elif core.wants_advice(self.state):
+            self.watching, self.ask_left = False, list(self.order)
         else:
-            self.execute(self.core.act(self.state, self.t, False, None))
+            self.execute(core.act(self.state, self.t, False, None))
+            return
+        self.ask()
+
+    def conclude(self, advice: int | None, who: int, importance: float | None) -> None:
+        """Take this step with the advice found (None: none), as the reference loop does."""
+        core = self.core
+        if self.watching:
+            asked = importance is not None and core.wants_advice(self.state, importance)
+            self.execute(core.act(self.state, self.t, asked, advice if asked else None, 0))
+        else:
+            self.execute(core.act(self.state, self.t, True, advice, who))
 
     def execute(self, action: int) -> None:
         self.last_action = action
@@ -530,21 +598,28 @@ class LearnerNode(common.CcrlNode):
                                           else ''))
 
     def ask(self) -> None:
-        rid = self.next_request_id
-        self.next_request_id += 1
-        if not self.client.service_is_ready():
-            self.advice_fault('advice_no_service', f'advice request {rid}: no advisor serves '
-                              f'{self.client.srv_name}: acting alone')
-            self.execute(self.core.act(self.state, self.t, True, None))
+        """Call the next advisor of ``ask_left``; with none left, take the step alone."""
+        while self.ask_left:
+            who = self.ask_left.pop(0)
+            client = self.advice_clients[who]
+            rid = self.next_request_id
+            self.next_request_id += 1
+            if not client.service_is_ready():
+                self.advice_fault('advice_no_service', f'advice request {rid}: no advisor '
+                                  f'serves {client.srv_name}: '
+                                  + ('asking the next' if self.ask_left else 'acting alone'),
+                                  str(who))
+                continue
+            x, y, z = self.world.cell(self.state)
+            values = (self.episode, self.t, x, y, z, self.requester, rid, self.cfg.seed)
+            request = SetParameters.Request(parameters=[
+                Parameter(name, value=value).to_parameter_msg()
+                for name, value in zip(common.REQUEST_FIELDS, values)])
+            future = client.call_async(request)
+            self.pending = (rid, future, time.monotonic() + self.opts['advice_timeout'], who)
+            self.phase = WAIT_ADVICE
             return
-        x, y, z = self.world.cell(self.state)
-        values = (self.episode, self.t, x, y, z, self.requester, rid, self.cfg.seed)
-        request = SetParameters.Request(parameters=[
-            Parameter(name, value=value).to_parameter_msg()
-            for name, value in zip(common.REQUEST_FIELDS, values)])
-        future = self.client.call_async(request)
-        self.pending = (rid, future, time.monotonic() + self.opts['advice_timeout'])
-        self.phase = WAIT_ADVICE
+        self.conclude(None, 0, None)
 
     def after_spin(self) -> None:
         # The reply is picked up here, right after the spin that received it, rather than by a
@@ -556,8 +631,9 @@ class LearnerNode(common.CcrlNode):
     def on_advice(self, rid: int, future: Any) -> None:
         if self.phase != WAIT_ADVICE or self.pending is None or self.pending[0] != rid:
             return  # a late reply to a request that timed out
+        who = self.pending[3]
         self.pending = None
-        advice = None
+        advice = importance = None
         try:
             results = future.result().results
         except Exception as err:  # noqa: BLE001 - a failed call is "no advice", not a crash
@@ -570,6 +646,7 @@ class LearnerNode(common.CcrlNode):
         elif results is not None:
             mine, advice, why = common.parse_advice_reply(results[0].successful,
                                                           results[0].reason, rid)
+            importance = split_importance(results[0].reason)[1] if mine else None
             if not mine:
                 self.advice_fault('advice_bad_replies', f'reply to request {rid} carries '
                                   f'another request id ({results[0].reason[:80]!r}): ignored',
@@ -578,7 +655,14 @@ class LearnerNode(common.CcrlNode):
             elif advice is None and results[0].successful:
                 self.advice_fault('advice_bad_replies', f'reply to request {rid}: {why}: '
                                   'acting alone', why.split(' ')[0])
-        self.execute(self.core.act(self.state, self.t, True, advice))
+            elif self.watching and importance is None:
+                self.advice_fault('advice_bad_replies', f'reply to request {rid} lacks the '
+                                  'teacher\'s importance (needed by method '
+                                  f'{self.cfg.method.method}): acting alone', 'importance')
+        if advice is None and self.ask_left:
+            self.ask()  # no advice from this one (cannot see, or a fault): the next in rank
+            return
+        self.conclude(advice, who, importance)
 
     # --- end of an episode -----------------------------------------------------------------
 
@@ -593,6 +677,7 @@ class LearnerNode(common.CcrlNode):
                                   + (' (replay)' if replay else ''))
         values = {k: row[k] for k in ('episode', 'steps', 'reached', 'mode', 'helped',
                                       'requests', 'unavailable')}
+        values['helped_by'] = ','.join(str(h) for h in row.get('helped_by', [row['helped']]))
         values.update({k: row.get(k, 0) for k in FAULTS})
         values['fallback'] = bool(row.get('fallback'))
         if replay:
@@ -607,7 +692,7 @@ class LearnerNode(common.CcrlNode):
         self.total_steps += steps
         row = {'episode': n, 'steps': steps, 'reached': reached, 'mode': mode,
                'helped': core.helped, 'requests': core.requests,
-               'unavailable': core.unavailable,
+               'unavailable': core.unavailable, 'helped_by': list(core.helped_by),
                'ir': float(self.decision.get('ir', 'nan')),
                'ml_before': int(self.decision.get('ml', '0')),
                'fallback': self.decision.get('fallback') == 'true'}
@@ -670,6 +755,8 @@ class LearnerNode(common.CcrlNode):
                'steps': [r['steps'] for r in self.rows],
                'modes': [r['mode'] for r in self.rows],
                'helped': [r['helped'] for r in self.rows],
+               'helped_by': [r.get('helped_by', [r['helped']]) for r in self.rows],
+               'budget_left': self.core.budget_left,
                'rejected_at': rejected[0] if rejected else 0,
                'total_steps': self.total_steps, 'elapsed_s': elapsed,
                'steps_per_s': self.total_steps / elapsed if elapsed > 0 else None,

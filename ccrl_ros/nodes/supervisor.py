@@ -46,14 +46,32 @@ from ccrl_ros.core.selftests import MODE_AUTONOMOUS, MODE_REJECTED, Decision, Su
 from ccrl_ros.errors import CcrlError
 from ccrl_ros.nodes import common
 
-SECTIONS = ('episodes', 'method', 'env.max_steps')
+SECTIONS = ('episodes', 'method', 'env.max_steps', 'advisors')
+
+
+def parse_counts(text: str, n: int) -> tuple[int, ...]:
+    """The per-advisor counts ``'3,0'`` of a summary's ``helped_by``; ValueError if malformed."""
+    parts = [p for p in text.split(',')] if text.strip() else []
+    if len(parts) != n:
+        raise ValueError(f'helped_by {text!r}: expected {n} comma-separated counts')
+    counts = tuple(int(p) for p in parts)
+    if any(c < 0 for c in counts):
+        raise ValueError(f'helped_by {text!r}: negative count')
+    return counts
+
+
+def join(values) -> str:
+    """``'1,0'``: a tuple of numbers as one KeyValue value (floats repr-exact)."""
+    return ','.join(common.kv_text(v) for v in values)
 
 
 class SupervisorNode(common.CcrlNode):
     def __init__(self) -> None:
         super().__init__('supervisor')
         self.cfg = common.declare_session(self, SECTIONS)
-        self.core = Supervisor(self.cfg.method, self.cfg.env.max_steps)
+        self.n_advisors = len(self.cfg.advisor_list)
+        self.core = Supervisor(self.cfg.method, self.cfg.env.max_steps,
+                               n_advisors=self.n_advisors)
         self.mode_pub = self.create_publisher(DiagnosticStatus, common.MODE, common.DECISIONS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
                                               common.DIAGNOSTICS)
@@ -72,7 +90,8 @@ class SupervisorNode(common.CcrlNode):
         self.get_logger().info(
             f'supervisor ready: method {self.cfg.method.method}, Lambda={self.cfg.method.lam:g},'
             f' Omega={self.cfg.method.omega:g}, K={self.cfg.method.k}, '
-            f'{self.cfg.episodes} episodes')
+            f'{self.cfg.episodes} episodes, assessment {self.cfg.method.assessment}, '
+            f'{self.n_advisors} advisor{"s" if self.n_advisors > 1 else ""}')
         self.publish(self.core.decide())
 
     def status(self, decision: Decision | None) -> DiagnosticStatus:
@@ -81,9 +100,14 @@ class SupervisorNode(common.CcrlNode):
         if decision is not None:
             values.update({'episode': decision.episode, 'mode': decision.mode,
                            'mode_name': decision.mode_name, 'ir': decision.ir,
-                           't_c': decision.t_c, 't_p': decision.t_p, 'ml': decision.ml})
+                           't_c': decision.t_c, 't_p': decision.t_p, 'ml': decision.ml,
+                           'order': join(decision.order)})
         values.update({'rejected_at': core.rejected_at, 'converged_at': core.converged_at,
-                       'episodes_done': len(core.costs), 'instance': self.instance})
+                       'episodes_done': len(core.costs), 'instance': self.instance,
+                       'advisor_ml': join(core.advisor_ml),
+                       'advisor_refused': join(core.refused(i) for i in range(core.n_advisors))})
+        if core.trusting:
+            values['advisor_trust'] = join(core.advisor_trust(i) for i in range(core.n_advisors))
         level = DiagnosticStatus.WARN if core.rejected_at else DiagnosticStatus.OK
         if decision is None:
             message = f'session over after {len(core.costs)} episodes, ML={core.ml}'
@@ -121,7 +145,8 @@ class SupervisorNode(common.CcrlNode):
             diffs = [name for name, a, b in (
                 ('method', theirs.method, self.cfg.method),
                 ('episodes', theirs.episodes, self.cfg.episodes),
-                ('env.max_steps', theirs.env.max_steps, self.cfg.env.max_steps)) if a != b]
+                ('env.max_steps', theirs.env.max_steps, self.cfg.env.max_steps),
+                ('n_advisors', len(theirs.advisor_list), self.n_advisors)) if a != b]
             self.mismatch = ('the learner\'s session differs in ' + ', '.join(diffs)
                              if diffs else '')
         if self.mismatch:
@@ -149,6 +174,13 @@ class SupervisorNode(common.CcrlNode):
             helped = int(values['helped'])
             mode = int(values['mode']) if 'mode' in values else None
             fallback = common.kv_bool(values.get('fallback', 'false'))
+            if 'helped_by' in values or self.n_advisors > 1:
+                helped_by = parse_counts(values['helped_by'], self.n_advisors)
+                if sum(helped_by) != helped:
+                    raise ValueError(f'helped_by {values["helped_by"]!r} does not add up to '
+                                     f'helped {helped}')
+            else:
+                helped_by = (helped,)
         except (KeyError, ValueError, AttributeError) as err:
             self.refuse(f'malformed episode summary refused ({err}): {values}')
             return
@@ -180,7 +212,7 @@ class SupervisorNode(common.CcrlNode):
             self.get_logger().warning(f'episode {episode} was learned autonomously (learner '
                                       f'fallback), not {pending.mode_name}: recorded as run')
             core.pending = dataclasses.replace(pending, mode=MODE_AUTONOMOUS)
-        core.record(steps, reached_b, helped)
+        core.record(steps, reached_b, helped, helped_by)
         if episode < self.cfg.episodes:
             self.publish(core.decide())
         else:
