@@ -1,0 +1,105 @@
+"""The beyond-the-paper methods run on the ROS node system exactly as in the reference loop
+and the numba engine: several advisors (one ``request_advice`` server per advisor, asked in
+the supervisor's ranking, each episode charged to its main advisor), the budgeted
+action-advising baselines (the teacher's importance carried by the advisor's reply) and the
+other advisor models. Each bag is then audited and analysed from the recording alone.
+"""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from test_ros_system import launch, pick_seed  # noqa: E402
+
+from ccrl_ros.config import SessionConfig  # noqa: E402
+from ccrl_ros.core.session import run_session  # noqa: E402
+
+EXPERT_IN_VIEW = {'tau': 0.01, 'view': 'limited'}
+NOVICE = {'tau': 1.0, 'view': 'full'}
+
+# name -> (session without seed, what the reference session must exercise)
+CASES = {
+    # An expert in the field of view and a novice everywhere, count assessment: both advise,
+    # and one of them is refused (the ranking then leaves it out).
+    'two_advisors_count': (
+        {'world': 'I', 'episodes': 30, 'advisors': [EXPERT_IN_VIEW, NOVICE],
+         'method': {'method': 'ccrl', 'k': 3, 'omega': 1.0}},
+        lambda r: min(r.advisor_hs) > 0 and any(r.advisor_refused)),
+    # The same pair under the trust assessment with a demanding threshold.
+    'two_advisors_trust': (
+        {'world': 'I', 'episodes': 30, 'advisors': [NOVICE, EXPERT_IN_VIEW],
+         'method': {'method': 'ccrl', 'k': 3, 'assessment': 'trust',
+                    'trust_threshold': 0.5}},
+        lambda r: min(r.advisor_hs) > 0 and r.advisor_trust[0] != r.advisor_trust[1]),
+    # Teacher-initiated importance advising in a limited view: the teacher watches every
+    # step; requests outside the view go unanswered.
+    'importance_limited': (
+        {'world': 'I', 'episodes': 15, 'advisor': EXPERT_IN_VIEW,
+         'method': {'method': 'importance', 'budget': 60, 'importance': 0.3}},
+        lambda r: r.hs > 0 and sum(e.unavailable for e in r.episodes) > 0),
+    # Mistake correcting: some requests find the learner already right (not helped).
+    'mistake_full': (
+        {'world': 'I', 'episodes': 15, 'advisor': {'tau': 0.3},
+         'method': {'method': 'mistake', 'budget': 40, 'importance': 0.3}},
+        lambda r: r.hs > 0 and r.requests > r.hs),
+    # Early advising spends its whole budget, then the learner is on its own.
+    'early_full': (
+        {'world': 'I', 'episodes': 15, 'advisor': {'tau': 0.01},
+         'method': {'method': 'early', 'budget': 50}},
+        lambda r: r.hs == 50),
+    # Ask-important (student-initiated, budgeted) with a reliable advisor (second stream).
+    'ask_important_reliable': (
+        {'world': 'I', 'episodes': 15, 'advisor': {'model': 'reliable', 'rho': 0.5},
+         'method': {'method': 'ask_important', 'budget': 80, 'student_importance': 0.1}},
+        lambda r: r.hs > 0),
+    # CCRL with an advisor that degrades over the session.
+    'degrading_ccrl': (
+        {'world': 'I', 'episodes': 30, 'advisor': {'model': 'degrading', 'tau': 0.01,
+                                                   'tau_end': 1.0},
+         'method': {'method': 'ccrl', 'k': 3}},
+        lambda r: r.hs > 0),
+}
+
+
+@pytest.mark.parametrize('case', sorted(CASES))
+def test_node_system_runs_the_beyond_methods_exactly(case, tmp_path, ros_env):
+    session = pick_seed(*CASES[case])
+    proc, run_dir = launch(tmp_path, ros_env, session, record=True, timeout=180)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    got = json.loads((run_dir / 'results.json').read_text())
+    cfg = SessionConfig.from_mapping(got['config'])
+    assert cfg.advisor_list == SessionConfig.from_mapping(
+        dict(session, learner={'beta': 1.3})).advisor_list
+    ref = run_session(cfg)
+    rows = got['episodes']
+    assert got['steps'] == ref.steps
+    assert got['modes'] == [e.mode for e in ref.episodes]
+    assert got['helped'] == [e.helped for e in ref.episodes]
+    assert [tuple(h) for h in got['helped_by']] == [e.helped_by for e in ref.episodes]
+    assert [r['requests'] for r in rows] == [e.requests for e in ref.episodes]
+    assert [r['unavailable'] for r in rows] == [e.unavailable for e in ref.episodes]
+    assert got['rejected_at'] == ref.rejected_at
+    assert not any(got['advice_faults'].values()), got['advice_faults']
+
+    from ccrl_ros.engine.batch import run_batch
+    batch = run_batch([cfg], engine='numba')
+    assert got['steps'] == batch.steps[0].tolist()
+    assert got['helped'] == batch.helped[0].tolist()
+
+    # From the bag alone: the audit re-executes ranking, requests and moves, and the
+    # episode table carries the helped steps per advisor.
+    from ccrl_ros.analysis.audit import audit
+    from ccrl_ros.analysis.bag_episodes import load_run
+    result = audit(run_dir / 'bag')
+    assert result.conforms, result.report()
+    run = load_run(run_dir / 'bag')
+    assert run.has_advice_events
+    assert run.helped_by() == [e.helped_by for e in ref.episodes]
+    if len(cfg.advisor_list) > 1:
+        # Each advisor has its own server and events topic, and answered some requests.
+        called = {c.advisor for ep in run.episodes for cs in ep.calls.values() for c in cs}
+        assert called == set(range(len(cfg.advisor_list)))
+        assert (run_dir / 'logs' / 'advisor_1.log').exists()
