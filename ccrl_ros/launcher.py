@@ -730,6 +730,7 @@ def summarize(results_path: str) -> dict[str, Any]:
     return {'episodes': len(doc['steps']), 'total_steps': doc['total_steps'],
             'steps_per_s': doc.get('steps_per_s'), 'guided': sum(1 for m in modes if m == 1),
             'helped': sum(doc['helped']), 'rejected_at': doc['rejected_at'],
+            'helped_by': [int(sum(col)) for col in zip(*doc.get('helped_by') or [[]])],
             'final_steps': doc['steps'][-1] if doc['steps'] else 0,
             'requests': sum(e.get('requests', 0) for e in doc['episodes']),
             'unavailable': sum(e.get('unavailable', 0) for e in doc['episodes']),
@@ -810,7 +811,11 @@ def run_system(system: SystemConfig, domain_id: int, say=lambda text: None
                 who = f'{robot.namespace} ' if launch.fleet else ''
                 say(f'{who}seed {robot.cfg.seed}: {summary["episodes"]} episodes, '
                     f'{summary["total_steps"]} steps ({rate:.0f} steps/s), {summary["guided"]} '
-                    f'guided, {summary["helped"]} helped steps, rejected at '
+                    f'guided, {summary["helped"]} helped steps'
+                    + (' (' + ', '.join(f'advisor {i}: {h}' for i, h in
+                                        enumerate(summary['helped_by'])) + ')'
+                       if len(summary['helped_by']) > 1 else '')
+                    + ', rejected at '
                     f'{summary["rejected_at"] or "-"}, final episode {summary["final_steps"]} '
                     'steps' + (f', {summary["advice_faults"]} advice faults'
                                if summary['advice_faults'] else '')

@@ -48,7 +48,7 @@ from ccrl_ros.analysis.audit import AuditResult, audit_run
 from ccrl_ros.analysis.bag_episodes import (CSV_COLUMNS, Cell, EpisodeRow, RecordedRun,
                                             load_run, run_label)
 from ccrl_ros.core.selftests import MODE_CONVERGED, MODE_GUIDED, MODE_REJECTED
-from ccrl_ros.core.session import greedy_path_length
+from ccrl_ros.core.session import STEP_METHODS, greedy_path_length
 from ccrl_ros.errors import ConfigError
 
 GROUPS = ('all', 'paper')
@@ -73,7 +73,7 @@ def session_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length
     cfg = run.config
     optimal = run.world.optimal_length
     last = rows[-1]
-    if cfg.method.method == 'ia':
+    if cfg.method.method in STEP_METHODS:
         ar = sum(1 for r in rows if r.requests > 0)
     else:
         ar = sum(1 for r in rows if r.mode == MODE_GUIDED)
@@ -90,6 +90,7 @@ def session_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length
         'final_steps': last.steps, 'rejected_at': rejected, 'converged_at': converged,
         'total_steps': sum(r.steps for r in rows),
         'unavailable': sum(r.advice_unavailable for r in rows),
+        'hs_by_advisor': [int(sum(col)) for col in zip(*run.helped_by()[:len(rows)])],
     }
 
 
@@ -291,6 +292,8 @@ def run_cli(args: argparse.Namespace) -> int:
         print(f'{a.run.label}: {m["episodes"]} episodes, AR {m["ar"]}, HS {m["hs"]}, SP '
               f'{"yes" if m["sp"] else "no"} ({m["sp_definition"]}), final greedy path '
               f'{gl if gl > 0 else "does not reach the goal"} (optimal {m["optimal_length"]})'
+              + (f' (by advisor: {"/".join(str(h) for h in m["hs_by_advisor"])})'
+                 if len(m['hs_by_advisor']) > 1 else '')
               + (f', audit: {m["audit"]}' if 'audit' in m else '') + f' -> {a.out_dir}')
     if comparison is not None:
         for _, r in comparison.iterrows():
