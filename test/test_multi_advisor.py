@@ -162,3 +162,44 @@ def test_expert_in_view_is_preferred_and_the_novice_refused() -> None:
     # once the novice is refused, only the expert advises
     late = res.helped_by[:, 150:, :].sum(axis=1)
     assert late[:, 1].sum() <= late[:, 0].sum()
+
+
+def test_ros_parameters_spell_several_advisors_and_read_back() -> None:
+    """A ROS parameter file cannot hold a list of mappings: n_advisors + advisor_<i>."""
+    from ccrl_ros.config import from_parameters, to_parameters
+    cfg = SessionConfig(advisors=(EXPERT_IN_VIEW, NOVICE, AdvisorConfig(model='reliable')),
+                        method=MethodConfig(method='ccrl', omega=3.0))
+    params = to_parameters(cfg)
+    assert 'advisors' not in params and params['n_advisors'] == 3
+    assert params['advisor'] == EXPERT_IN_VIEW.to_mapping()
+    assert params['advisor_2']['model'] == 'reliable' and 'advisor_3' not in params
+    assert from_parameters(params) == cfg
+    # A node declares every section; those beyond n_advisors are ignored.
+    assert from_parameters(dict(params, advisor_3={'tau': 5.0})) == cfg
+    one = SessionConfig(advisor=NOVICE)
+    assert to_parameters(one)['n_advisors'] == 1 and from_parameters(to_parameters(one)) == one
+    with pytest.raises(ConfigError, match='n_advisors'):
+        from_parameters(dict(params, n_advisors=5))
+
+
+def test_launcher_starts_one_advisor_per_index_and_refuses_what_cannot_be_several(
+        tmp_path) -> None:
+    import yaml
+
+    from ccrl_ros.launcher import load_system, node_params
+    path = tmp_path / 'system.yaml'
+    session = {'advisors': [EXPERT_IN_VIEW.to_mapping(), NOVICE.to_mapping()]}
+    path.write_text(yaml.safe_dump({'session': session}))
+    system = load_system(str(path))
+    assert system.services() == ['/ccrl/advisor_0/request_advice',
+                                 '/ccrl/advisor_1/request_advice']
+    params = node_params(system, system.session, str(tmp_path))['/**']['ros__parameters']
+    assert params['n_advisors'] == 2 and params['advisor_1']['tau'] == 1.0
+    path.write_text(yaml.safe_dump({'session': session, 'robots': 2}))
+    assert load_system(str(path)).services()[1] == '/fleet/advisor_1/request_advice'
+    for extra, field in (({'advisor': 'teleop'}, 'advisor'),
+                         ({'advisor_service': '/x/request_advice'}, 'advisor_service')):
+        path.write_text(yaml.safe_dump(dict({'session': session}, **extra)))
+        with pytest.raises(ConfigError, match=field) as err:
+            load_system(str(path))
+        assert '\n' not in str(err.value)

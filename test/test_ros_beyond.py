@@ -103,3 +103,70 @@ def test_node_system_runs_the_beyond_methods_exactly(case, tmp_path, ros_env):
         called = {c.advisor for ep in run.episodes for cs in ep.calls.values() for c in cs}
         assert called == set(range(len(cfg.advisor_list)))
         assert (run_dir / 'logs' / 'advisor_1.log').exists()
+
+
+def _same_as_reference(res: dict) -> None:
+    from ccrl_ros.config import SessionConfig as Cfg
+    ref = run_session(Cfg.from_mapping(res['config']))
+    assert res['steps'] == ref.steps
+    assert res['modes'] == [e.mode for e in ref.episodes]
+    assert [tuple(h) for h in res['helped_by']] == [e.helped_by for e in ref.episodes]
+    assert [r['requests'] for r in res['episodes']] == [e.requests for e in ref.episodes]
+    assert res['rejected_at'] == ref.rejected_at
+
+
+def test_learner_killed_resumes_with_its_advice_budget(tmp_path, ros_env):
+    """The budget left is part of the checkpoint: a resumed mistake-correcting learner spends
+    exactly what the uninterrupted one does."""
+    import os
+    import signal
+    import time
+
+    from conftest import node_pids, session_dir, start_launch
+    session = {'world': 'I', 'episodes': 40, 'seed': 2, 'learner': {'beta': 1.3},
+               'advisor': {'tau': 0.1},
+               'method': {'method': 'mistake', 'budget': 400, 'importance': 0.2}}
+    ref = run_session(SessionConfig.from_mapping(session))
+    spent = [sum(e.helped for e in ref.episodes[:n]) for n in range(41)]
+    assert 0 < spent[5] and spent[-1] <= 400
+    out = start_launch(tmp_path, ros_env, {'session': session})
+    out.wait_for('session running')
+    checkpoint = session_dir(tmp_path) / 'checkpoint.bin'
+    deadline = time.monotonic() + 30
+    while not checkpoint.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    (pid,) = node_pids(ros_env['CCRL_TEST_TOKEN'], 'learner')
+    os.kill(pid, signal.SIGKILL)
+    text = out.finish(timeout=180)
+    assert out.proc.returncode == 0, text
+    res = json.loads((session_dir(tmp_path) / 'results.json').read_text())
+    assert 0 < res['resumed_from'] < 40, res['resumed_from']
+    # Advice was still being spent after the resume, from the checkpointed budget.
+    assert spent[res['resumed_from']] < spent[-1], (res['resumed_from'], spent)
+    _same_as_reference(res)
+    assert res['budget_left'] == 400 - spent[-1]
+
+
+def test_supervisor_restarted_rebuilds_every_advisors_assessment(tmp_path, ros_env):
+    """Killed and restarted within the learner's supervisor_timeout, the supervisor of two
+    advisors rebuilds ML_i of each from the republished summaries (their helped_by)."""
+    from conftest import session_dir, start_launch
+    from test_faults_nodes import kill_when_running
+    session = pick_seed(*CASES['two_advisors_count'])
+    session = dict(session, learner={'beta': 1.3})
+    system = {'session': session, 'nodes': {'learner': {'supervisor_timeout': 30.0}}}
+    out = start_launch(tmp_path, ros_env, system)
+    kill_when_running(out, ros_env['CCRL_TEST_TOKEN'], 'supervisor', 2.5)
+    text = out.finish(timeout=180)
+    assert out.proc.returncode == 0, text
+    assert 'supervisor exited with code -9; restarting it' in text
+    res = json.loads((session_dir(tmp_path) / 'results.json').read_text())
+    assert res['fallback_episodes'] == 0
+    _same_as_reference(res)
+    # The new supervisor was rebuilt from replayed summaries that carry helped_by.
+    from test_faults_nodes import statuses
+    replays = [s['values'] for s in statuses(session_dir(tmp_path) / 'bag',
+                                             '/ccrl/episode_summary')
+               if s['values'].get('replay') == 'true']
+    assert replays and all(',' in v['helped_by'] for v in replays)

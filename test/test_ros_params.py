@@ -34,6 +34,13 @@ BAD = [
     ('teleop_advisor', ['-p', 'twist_type:=joystick'], 'twist_type'),
     ('teleop_advisor', ['-p', 'timeout:=0.0'], 'timeout'),
     ('learner', ['--params-file', '/nonexistent/params.yaml'], 'params'),
+    # Several advisors: the node's index must name one of the session's advisors.
+    ('advisor', ['-p', 'index:=1'], 'index'),
+    ('advisor', ['-p', 'n_advisors:=2', '-p', 'index:=4'], 'index'),
+    ('advisor', ['-p', 'n_advisors:=5'], 'n_advisors'),
+    ('advisor', ['-p', 'n_advisors:=2', '-p', 'advisor_1.tau:=0.0'], 'advisor_1.tau'),
+    ('learner', ['-p', 'n_advisors:=2', '-p', 'method.method:=early'], 'advisors'),
+    ('supervisor', ['-p', 'n_advisors:=0'], 'n_advisors'),
 ]
 if importlib.util.find_spec('ccrl_ros.nodes.recorder') is not None:
     BAD.append(('recorder', [], 'bag_path'))
