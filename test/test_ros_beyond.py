@@ -170,3 +170,52 @@ def test_supervisor_restarted_rebuilds_every_advisors_assessment(tmp_path, ros_e
                                              '/ccrl/episode_summary')
                if s['values'].get('replay') == 'true']
     assert replays and all(',' in v['helped_by'] for v in replays)
+
+
+def test_audit_of_two_advisors_names_a_wrong_ranking_and_a_wrong_charge(tmp_path, ros_env):
+    """Tampered copies of a real two-advisor bag: a decision whose ranking is not what the
+    advisors' assessments give, and a summary whose helped_by charges the other advisor."""
+    from test_analysis_bags import _set, _values, copy_bag
+
+    from ccrl_ros.analysis.audit import audit
+    session = pick_seed(*CASES['two_advisors_count'])
+    proc, run_dir = launch(tmp_path, ros_env, session, record=True, timeout=180)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    bag = run_dir / 'bag'
+    assert audit(bag).conforms
+    ref = run_session(SessionConfig.from_mapping(dict(session, learner={'beta': 1.3})))
+    # The first guided episode with both advisors ranked, and the first helped by both.
+    decisions = {}
+    from ccrl_ros.bag.reader import open_bag
+    with open_bag(bag) as b:
+        for _t, _s, msg in b.messages(['/ccrl/mode']):
+            v = _values(msg)
+            decisions[int(v['episode'])] = v['order']
+    n = next(e for e, order in sorted(decisions.items()) if order == '0,1')
+
+    def swap_order(topic, _i, msg):
+        if topic.endswith('/mode') and _values(msg).get('episode') == str(n):
+            return _set(msg, 'order', '1,0')
+        return None
+
+    copy_bag(bag, tmp_path / 'bad_order', swap_order)
+    result = audit(tmp_path / 'bad_order')
+    assert not result.conforms
+    first = result.departures[0]
+    assert (first.check, first.episode) == ('supervisor decision', n), result.report()
+    assert 'recorded ranking [1, 0]' in first.message
+
+    m = next(e.episode for e in ref.episodes if e.helped_by[0] != e.helped_by[1])
+    h = ref.episodes[m - 1].helped_by
+
+    def swap_charge(topic, _i, msg):
+        if topic.endswith('/episode_summary') and _values(msg).get('episode') == str(m):
+            return _set(msg, 'helped_by', f'{h[1]},{h[0]}')
+        return None
+
+    copy_bag(bag, tmp_path / 'bad_charge', swap_charge)
+    result = audit(tmp_path / 'bad_charge')
+    assert not result.conforms
+    first = result.departures[0]
+    assert (first.check, first.episode) == ('episode summary', m), result.report()
+    assert 'helped_by' in first.message
