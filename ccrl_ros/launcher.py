@@ -61,6 +61,7 @@ from typing import Any, Mapping
 import yaml
 
 from ccrl_ros.config import SessionConfig, paper_beta, to_parameters
+from ccrl_ros.dds import DDS_PROFILE, dds_profile_path  # noqa: F401 (re-exported)
 from ccrl_ros.errors import ConfigError, ProtocolError
 from ccrl_ros.protocol import advice_service
 from ccrl_ros.resources import config_path
@@ -273,51 +274,6 @@ def default_domain_id() -> int:
             raise ConfigError('ROS_DOMAIN_ID', f'got {value}, allowed an integer in [0, 232]')
         return value
     return 1 + os.getpid() % 100
-
-
-DDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<!-- ccrl_ros: Fast DDS participants declare a 3 s lease (default 20 s), so the endpoints of a
-     killed node vanish within 3 s. Until then a reliable keep-all writer (the simulator's
-     observations) keeps every sample for the dead reader and blocks once its history is
-     full: with the default lease a resumed learner stalled the simulator. -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <participant profile_name="ccrl_ros_participant" is_default_profile="true">
-    <rtps>
-      <builtin>
-        <discovery_config>
-          <leaseDuration><sec>3</sec><nanosec>0</nanosec></leaseDuration>
-          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
-        </discovery_config>
-      </builtin>
-    </rtps>
-  </participant>
-  <!-- Writers announce unacknowledged samples every 100 ms (default 3 s). A sample the
-       recorder missed (a starved process: its shared-memory queue overflows) is resent only
-       after such a heartbeat, and the reader holds back everything that writer sent after it;
-       a writer that exits first takes all of that with it (Fast DDS drops a vanished writer's
-       undelivered samples), silently. With 3 s a low-rate writer (episode_summary, service
-       events) was neither repaired nor acknowledged within the nodes' exit wait. -->
-  <data_writer profile_name="ccrl_ros_writer" is_default_profile="true">
-    <times>
-      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
-    </times>
-  </data_writer>
-</profiles>
-"""
-
-
-def dds_profile_path() -> str:
-    """A file holding :data:`DDS_PROFILE` (written once per content, atomically)."""
-    import hashlib
-    import tempfile
-    digest = hashlib.sha1(DDS_PROFILE.encode()).hexdigest()[:12]
-    path = os.path.join(tempfile.gettempdir(), f'ccrl_ros_fastdds_{digest}.xml')
-    if not os.path.exists(path):
-        tmp = f'{path}.{os.getpid()}'
-        with open(tmp, 'w', encoding='utf-8') as fh:
-            fh.write(DDS_PROFILE)
-        os.replace(tmp, path)
-    return path
 
 
 def ros_env(domain_id: int) -> dict[str, str]:

@@ -217,3 +217,35 @@ def test_launch_ends_with_the_simulator_and_leaves_nothing(tmp_path, ros_env):
     assert processes_with_token(ros_env['CCRL_TEST_TOKEN']) == []
     run = session_dir(tmp_path)
     assert (run / 'bag' / 'metadata.yaml').exists()
+
+
+def test_a_node_started_by_hand_gets_the_short_lease(ros_env, rclpy_context):
+    """Outside ccrl launch (ros2 run, ros2 launch, by hand) a node sets the Fast DDS profile
+    itself: the endpoints of a killed node vanish within the 3 s lease, not Fast DDS' 20 s."""
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+    env = dict(ros_env)
+    env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+    proc = start(node_cmd('simulator', '-r', '__ns:=/by_hand'), env)
+    node = rclpy.create_node('lease_watch', context=rclpy_context)
+    sub = node.create_subscription(Float64MultiArray, '/by_hand/observation', lambda m: None,
+                                   10)
+    executor = rclpy.executors.SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 30
+        while sub.get_publisher_count() < 1 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert sub.get_publisher_count() == 1, 'the simulator never appeared'
+        proc.kill()
+        proc.wait()
+        t0 = time.monotonic()
+        while sub.get_publisher_count() > 0 and time.monotonic() - t0 < 30:
+            executor.spin_once(timeout_sec=0.05)
+        gone = time.monotonic() - t0
+        assert sub.get_publisher_count() == 0
+        assert gone < 10.0, f'the killed node\'s endpoints lived {gone:.1f} s'
+    finally:
+        node.destroy_node()
+        if proc.poll() is None:
+            proc.kill()

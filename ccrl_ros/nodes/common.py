@@ -40,6 +40,7 @@ from ccrl_ros.config import (ADVISOR_SECTIONS, N_ADVISORS_META, AdvisorConfig, S
                              check_value, describe_range, from_parameters)
 from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros import protocol
+from ccrl_ros.dds import use_profile
 from ccrl_ros.protocol import decode_advice_reply, kv_text
 
 # --- QoS -----------------------------------------------------------------------------------
@@ -391,6 +392,7 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
     bad = check_params_files(argv)
     if bad:
         return refuse(prog, bad)
+    use_profile()  # the short lease and fast heartbeat of ccrl launch, however started
     try:
         rclpy.init(args=argv,
                    signal_handler_options=SignalHandlerOptions.NO)

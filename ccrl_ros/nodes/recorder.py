@@ -27,7 +27,7 @@ Behaviour
       writer that exits first takes all of that with it, and no error is reported on
       either side. So a publisher must wait for its acknowledgements before exiting
       (``CcrlNode.drain``), and its heartbeat must be short enough for that wait: the Fast
-      DDS profile ``ccrl launch`` gives every node (``launcher.DDS_PROFILE``) sets 100 ms;
+      DDS profile of every ccrl_ros node (``ccrl_ros.dds.DDS_PROFILE``) sets 100 ms;
       Fast DDS' default of 3 s lost episode summaries and service events.
     * Service introspection topics (``*/_service_event``) are topics like any other.
     * Timestamps are the receive time (``time.time_ns()``), like ``ros2 bag record``.
