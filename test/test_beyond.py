@@ -176,7 +176,21 @@ def test_trust_lines_tiny(cache) -> None:
     # threshold 0 never distrusts the expert, threshold 1 always: both are on the curve
     assert '| thr 0, a=b 1, λ 0.9, probe 0' in text and '| thr 1, a=b 1, λ 0.9, probe 0' in text
     assert all(line.count('|') == 4 for line in lines if line.startswith('| thr '))
-    assert not any(line.startswith('### Limited') for line in lines)
+    assert not any(line.startswith(('### Limited', '#### Both')) for line in lines)
+
+
+def test_trust_lines_both_views_fill_the_other_taus(cache) -> None:
+    """The grid runs only the expert and random advisors; the rows shown get the other τ."""
+    from ccrl_ros.analysis import beyond
+    grid = {'trust_threshold': (0.0, 0.5), 'trust_a': (1.0,), 'trust_forget': (0.5,),
+            'trust_probe': (10,)}
+    lines = beyond.trust_lines(cache=cache, views=('full', 'limited'), taus=(0.01, 0.3, 1.0),
+                               axes={'trust_threshold': (0.0,)}, grid=grid, **TINY)
+    assert '#### Both views' in lines and '#### Limited view' in lines
+    rows = [line for line in lines if line.startswith('| thr ') or ' (reference) |' in line]
+    assert rows and all(line.count(' / ') >= 3 * 2 for line in rows)   # three τ cells each
+    both = lines.index('#### Both views')
+    assert any(line.startswith('Settings that keep SP') for line in lines[both:])
 
 
 def test_importance_thresholds_span_early_advising_to_autonomous(cache) -> None:

@@ -271,7 +271,8 @@ def _grid_order(cells: dict[tuple[str, Any], dict[str, float]], view: str) -> tu
 
 
 def _cell(r: dict[str, float], taken: bool = False) -> str:
-    text = f"{r['sp']:.1f} / {r['hs']:.0f} / {r['rejected']:.0f} %"
+    share = f"{r['rejected']:.1f}" if 0 < r['rejected'] < 1 else f"{r['rejected']:.0f}"
+    text = f"{r['sp']:.1f} / {r['hs']:.0f} / {share} %"
     if r['rejected'] > 0:
         text += f" ({r['rejected_at']:.0f})"
     if taken:
@@ -332,7 +333,17 @@ def trust_lines(sessions: int, episodes: int, seed: int, cache: WorldCache,
     names = list(grid)
     combos = [dict(zip(names, vals)) for vals in _product([grid[n] for n in names])]
     methods = {trust_label(trust_method(**c)): trust_method(**c) for c in combos}
-    rows = trust_rows(methods, views, taus, sessions, episodes, seed, cache)
+    judged = tuple(t for t in taus if t in (EXPERT_TAU, RANDOM_TAU))
+    rows = trust_rows(methods, views, judged, sessions, episodes, seed, cache)
+    rest = tuple(t for t in taus if t not in judged)
+
+    def fill(labels: list[str], view: str) -> None:
+        """The other τ of the rows shown (the criteria need only the expert and random)."""
+        for k in labels:
+            for t in rest:
+                if (view, t) not in rows[k]:
+                    rows[k].update(trust_rows({k: methods[k]}, (view,), (t,), sessions,
+                                              episodes, seed, cache)[k])
     lines += ['### The grid: keeping the expert against rejecting the random advisor', '',
               f'{len(methods)} settings: ' + '; '.join(
                   f"{n} ∈ {{{', '.join(f'{v:g}' for v in grid[n])}}}" for n in names)
@@ -371,9 +382,11 @@ def trust_lines(sessions: int, episodes: int, seed: int, cache: WorldCache,
                   f'all three: {len(strict)}.', '',
                   'Trade-off curve (✓: keeps SP and rejects as fast; ✓✓: all three):', '']
         mark = {k: ' ✓✓' if k in strict else ' ✓' if k in sp_fast else '' for k in rows}
+        fill(front, view)
         lines += _trust_table({**refs_rows, **{k + mark[k]: rows[k] for k in front}}, view,
                               taus)
         top = sorted(strict or sp_fast, key=lambda k: _grid_order(rows[k], view))[:GRID_TOP]
+        fill(top, view)
         if top:
             lines += [f'Best settings that keep SP and reject as fast ({len(strict or sp_fast)}'
                       + (', all of which also trust the expert' if strict else
@@ -383,10 +396,44 @@ def trust_lines(sessions: int, episodes: int, seed: int, cache: WorldCache,
                                   taus)
         else:
             lines += ['No setting keeps SP and rejects as fast.', '']
+    lines += _both_views(rows, refs, views, taus, fill)
     lines += [f'(trust parameters generated in {time.time() - t0:.0f} s; alone: `python -m '
               f'ccrl_ros.analysis.beyond --trust-only --out docs/beyond.md --sessions {sessions} '
               f'--episodes {episodes} --seed {seed}`)', '']
     return lines
+
+
+def _both_views(rows: dict[str, dict[tuple[str, Any], dict[str, float]]],
+                refs: dict[str, dict[tuple[str, Any], dict[str, float]]],
+                views: tuple[str, ...], taus: tuple[float, ...], fill: Any) -> list[str]:
+    """The settings that keep SP and reject as fast as Ω = 1 in every view, fewest sessions
+    distrusting the expert (in the worst view) first."""
+    if len(views) < 2:
+        return []
+    ok = [k for k, cells in rows.items()
+          if all(meets(cells, refs, v)['keeps_sp'] and meets(cells, refs, v)['rejects_fast']
+                 for v in views)]
+
+    def order(k: str) -> tuple:
+        worst = max(rows[k][(v, EXPERT_TAU)]['rejected'] for v in views)
+        return (worst,) + tuple(x for v in views for x in _grid_order(rows[k], v))
+    top = sorted(ok, key=order)[:GRID_TOP]
+    lines = ['#### Both views', '',
+             f'Settings that keep SP and reject as fast as Ω = 1 in both views: {len(ok)} of '
+             f'{len(rows)}' + (f'; the first {len(top)}, fewest sessions distrusting the expert '
+                               '(worst view) first:' if top else '.'), '']
+    if not top:
+        return lines
+    lines += ['| setting | view | ' + ' | '.join(f'τ = {t:g}' for t in taus) + ' |',
+              '|---|---|' + '---|' * len(taus)]
+    labelled = [(f'{name} (reference)', refs[name]) for name in TRUST_REFS]
+    for view in views:
+        fill(top, view)
+    for label, cells in labelled + [(k, rows[k]) for k in top]:
+        for view in views:
+            lines.append(f'| {label} | {view} | '
+                         + ' | '.join(_cell(cells[(view, t)]) for t in taus) + ' |')
+    return lines + ['']
 
 
 def _product(axes: list[tuple[float, ...]]) -> list[tuple[float, ...]]:
