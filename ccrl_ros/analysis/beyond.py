@@ -6,6 +6,12 @@
 Every variant runs on the same session seeds (common random numbers) in world I at the paper's
 beta, both views, with the numba engine. Score is eq. (8) with W1 = W2 = 0.5, normalised over
 the variants of one table row block (one view and tau), as ccrl_ros.analysis.measures does.
+
+The trust-parameter section sweeps the trust fields one at a time and over a grid, judging each
+setting on the expert (tau 0.01) and the random advisor (tau 1) against Omega = 1 and no
+assessment (:func:`meets`, :func:`pareto`); the importance section sweeps the baselines'
+thresholds. ``--out`` keeps the hand-written text above the generated part, and a ``--*-only``
+build replaces just its own section in place (:func:`splice`).
 """
 from __future__ import annotations
 
