@@ -11,17 +11,25 @@ import os
 
 PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 
+DEFAULT_LEASE = 3
+"""Seconds of the participant lease of every node but the recorder."""
+RECORDER_LEASE = 30
+"""The recorder's lease: other participants keep its endpoints (and every sample it has not
+acknowledged) this long through a stall, instead of dropping it and what it missed after
+3 s. The recorder is never restarted mid-session, so its ghost costs nothing."""
+
 DDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<!-- ccrl_ros: Fast DDS participants declare a 3 s lease (default 20 s), so the endpoints of a
-     killed node vanish within 3 s. Until then a reliable keep-all writer (the simulator's
-     observations) keeps every sample for the dead reader and blocks once its history is
-     full: with the default lease a resumed learner stalled the simulator. -->
+<!-- ccrl_ros: this participant declares a {lease} s lease (Fast DDS default 20 s). A node's
+     is 3 s, so the endpoints of a killed node vanish within 3 s: until then a reliable
+     keep-all writer (the simulator's observations) keeps every sample for the dead reader
+     and blocks once its history is full (with 20 s a resumed learner stalled the
+     simulator). The recorder's is 30 s: a stalled recorder is waited for, not dropped. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="ccrl_ros_participant" is_default_profile="true">
     <rtps>
       <builtin>
         <discovery_config>
-          <leaseDuration><sec>3</sec><nanosec>0</nanosec></leaseDuration>
+          <leaseDuration><sec>{lease}</sec><nanosec>0</nanosec></leaseDuration>
           <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
         </discovery_config>
       </builtin>
@@ -42,23 +50,43 @@ DDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 """
 
 
-def dds_profile_path() -> str:
-    """A file holding :data:`DDS_PROFILE` (written once per content, atomically)."""
+def dds_profile(lease: int = DEFAULT_LEASE) -> str:
+    """:data:`DDS_PROFILE` with a participant lease of ``lease`` seconds."""
+    return DDS_PROFILE.replace('{lease}', str(int(lease)))
+
+
+def dds_profile_path(lease: int = DEFAULT_LEASE) -> str:
+    """A file holding :func:`dds_profile` (written once per content, atomically)."""
     import hashlib
     import tempfile
-    digest = hashlib.sha1(DDS_PROFILE.encode()).hexdigest()[:12]
+    text = dds_profile(lease)
+    digest = hashlib.sha1(text.encode()).hexdigest()[:12]
     path = os.path.join(tempfile.gettempdir(), f'ccrl_ros_fastdds_{digest}.xml')
     if not os.path.exists(path):
         tmp = f'{path}.{os.getpid()}'
         with open(tmp, 'w', encoding='utf-8') as fh:
-            fh.write(DDS_PROFILE)
+            fh.write(text)
         os.replace(tmp, path)
     return path
 
 
-def use_profile() -> str:
-    """Point this process's Fast DDS at :data:`DDS_PROFILE` unless the user set a profile;
+def is_ours(path: str) -> bool:
+    """Whether ``path`` is a profile file of :func:`dds_profile_path` (of any lease), as
+    opposed to a user's own."""
+    import tempfile
+    return (os.path.dirname(path) == tempfile.gettempdir()
+            and os.path.basename(path).startswith('ccrl_ros_fastdds_'))
+
+
+def profile_for(env: dict[str, str] | os._Environ, lease: int = DEFAULT_LEASE) -> str:
+    """The profile a process with environment ``env`` should use: the user's own if the
+    variable names one, else ours with ``lease`` (also replacing ours of another lease)."""
+    current = env.get(PROFILE_VARIABLE, '')
+    return current if current and not is_ours(current) else dds_profile_path(lease)
+
+
+def use_profile(lease: int = DEFAULT_LEASE) -> str:
+    """Point this process's Fast DDS at :func:`dds_profile` unless the user set a profile;
     the profile in effect. Call before the first DDS participant (rclpy.init) exists."""
-    if not os.environ.get(PROFILE_VARIABLE):
-        os.environ[PROFILE_VARIABLE] = dds_profile_path()
+    os.environ[PROFILE_VARIABLE] = profile_for(os.environ, lease)
     return os.environ[PROFILE_VARIABLE]

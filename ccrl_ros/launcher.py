@@ -61,7 +61,8 @@ from typing import Any, Mapping
 import yaml
 
 from ccrl_ros.config import SessionConfig, paper_beta, to_parameters
-from ccrl_ros.dds import DDS_PROFILE, dds_profile_path  # noqa: F401 (re-exported)
+from ccrl_ros.dds import (DDS_PROFILE, DEFAULT_LEASE, RECORDER_LEASE,  # noqa: F401
+                          dds_profile_path, profile_for)
 from ccrl_ros.errors import ConfigError, ProtocolError
 from ccrl_ros.protocol import advice_service
 from ccrl_ros.resources import config_path
@@ -276,14 +277,15 @@ def default_domain_id() -> int:
     return 1 + os.getpid() % 100
 
 
-def ros_env(domain_id: int) -> dict[str, str]:
+def ros_env(domain_id: int, lease: int = DEFAULT_LEASE) -> dict[str, str]:
+    """The environment of a node process (``lease``: its DDS participant lease, see dds.py;
+    the recorder's is RECORDER_LEASE)."""
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['PYTHONUNBUFFERED'] = '1'
-    # A user's own Fast DDS profile wins; otherwise ours (short lease, see DDS_PROFILE).
-    if not env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
-        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = dds_profile_path()
+    # A user's own Fast DDS profile wins; otherwise ours (see dds.py) with this lease.
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile_for(env, lease)
     # The nodes run as ``python -m ccrl_ros.nodes.X``: make them import the very ccrl_ros the
     # launcher runs (a source checkout works without an install).
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -431,6 +433,8 @@ class Launch:
     def start(self, node: Any) -> None:
         os.makedirs(os.path.join(self.dir, 'logs'), exist_ok=True)
         env = ros_env(self.domain_id)
+        # The recorder's long lease: a stalled recorder is waited for, not dropped (dds.py).
+        rec_env = ros_env(self.domain_id, RECORDER_LEASE)
         n = len(self.cfg.advisor_list)
         # Each learner's client(s) to the advisors' absolute services (a fleet's are shared).
         remap = []
@@ -458,15 +462,15 @@ class Launch:
                 shared_topics = ['/diagnostics', '/rosout'] + self.events_topics()
                 self.add('recorder', None, node_argv('recorder', first.params, shared, own + [
                     '-p', f'bag_path:={os.path.join(self.dir, "bag")}', '-p',
-                    f'topics:=[{", ".join(shared_topics)}]']), env)
+                    f'topics:=[{", ".join(shared_topics)}]']), rec_env)
                 for robot in self.robots:
                     args = own + ['-p', f'bag_path:={os.path.join(robot.dir, "bag")}', '-p',
                                   f'topics:=[{", ".join(ROBOT_TOPICS)}]']
                     self.add('recorder', robot, node_argv('recorder', robot.params,
-                                                          robot.namespace, args), env)
+                                                          robot.namespace, args), rec_env)
             else:
                 self.add('recorder', None, node_argv('recorder', first.params, shared, own + [
-                    '-p', f'bag_path:={os.path.join(self.dir, "bag")}']), env)
+                    '-p', f'bag_path:={os.path.join(self.dir, "bag")}']), rec_env)
         for robot in self.robots:
             for name in ('simulator', 'supervisor'):
                 self.add(name, robot, node_argv(name, robot.params, robot.namespace), env)

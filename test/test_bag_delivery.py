@@ -104,11 +104,14 @@ def bag_messages(bag: Path) -> dict:
     return {'counts': counts, 'summaries': summaries, 'events': events}
 
 
-def test_a_launch_whose_recorder_starves_still_records_everything(tmp_path, ros_env):
+@pytest.mark.parametrize('seconds', [1.5, 5.0])
+def test_a_launch_whose_recorder_starves_still_records_everything(seconds, tmp_path, ros_env):
     pytest.importorskip('rclpy')
     # Frozen from episode 20 of 30 for 1.5 s: the last episodes are published to a recorder
     # that takes nothing in, and the learner finishes while (or just after) it is frozen.
-    episodes, starve_at, seconds = 30, 20, 1.5
+    # For 5 s, longer than the nodes' 3 s lease: the recorder's own 30 s lease keeps it
+    # matched (dds.RECORDER_LEASE; with 3 s everything after the stall was lost).
+    episodes, starve_at = 30, 20
     system = {'session': {'world': 'I', 'episodes': episodes, 'seed': 0,
                           'advisor': {'tau': 0.01, 'view': 'full'},
                           'method': {'method': 'ccrl', 'lam': 0.05, 'omega': 1.0}},

@@ -424,24 +424,32 @@ rclpy.shutdown()
 """
 
 
-def test_a_starved_recorder_gets_everything_a_publisher_waits_for(tmp_path, procs):
+@pytest.mark.parametrize('freeze', [1.5, 4.0])
+def test_a_starved_recorder_gets_everything_a_publisher_waits_for(freeze, tmp_path, procs,
+                                                                 ros_domain):
     # The reported bug: summaries 21-30 of 30 missing from a bag recorded on a loaded
     # machine, everything else there, no error. Samples the starved recorder missed were
     # resent only at the writer's next heartbeat (Fast DDS: 3 s), after the publisher had
     # given up waiting and exited, and with it went every later sample of that writer.
     # With the nodes' profile (100 ms) the acknowledgements come within the 1 s wait.
-    from ccrl_ros.launcher import dds_profile_path
+    # Frozen for longer than the nodes' 3 s lease (4 s), a recorder with a 3 s lease was
+    # dropped by every writer and lost the rest (346 of 3556 actions kept); its own lease of
+    # 30 s makes the writers keep what it has not acknowledged until it thaws.
+    from ccrl_ros.dds import RECORDER_LEASE, dds_profile_path
     from ccrl_ros.launcher import ros_env as node_env
-    domain = 76
+    domain = ros_domain
     env = node_env(domain)
     env['FASTRTPS_DEFAULT_PROFILES_FILE'] = dds_profile_path()  # ours, not a user's
+    rec_env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=dds_profile_path(RECORDER_LEASE))
     bag = tmp_path / 'bag'
     rec = subprocess.Popen([sys.executable, '-m', 'ccrl_ros.nodes.recorder', '--ros-args',
-                            '-r', f'__ns:={NS}', '-p', f'bag_path:={bag}'], cwd=REPO, env=env,
-                           stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'rec.log', 'w'))
+                            '-r', f'__ns:={NS}', '-p', f'bag_path:={bag}'], cwd=REPO,
+                           env=rec_env, stdout=subprocess.DEVNULL,
+                           stderr=open(tmp_path / 'rec.log', 'w'))
     procs.append(rec)
-    # Frozen for 1.5 s, then 0.1 s more of publishing: the burst ends just after the thaw.
-    pub = subprocess.Popen([sys.executable, '-c', STARVING_PUBLISHER, str(rec.pid), '1.5', '0.1'],
+    # Frozen, then 0.1 s more of publishing: the burst ends just after the thaw.
+    pub = subprocess.Popen([sys.executable, '-c', STARVING_PUBLISHER, str(rec.pid),
+                            str(freeze), '0.1'],
                            cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True)
     procs.append(pub)

@@ -79,6 +79,7 @@ from std_srvs.srv import Trigger
 
 from ccrl_ros.core.agent import Learner, StepOutcome
 from ccrl_ros.core.selftests import MODE_AUTONOMOUS, MODE_GUIDED, MODE_NAMES
+from ccrl_ros.dds import RECORDER_LEASE
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, load_world
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.nodes import common
@@ -196,7 +197,11 @@ def parse_order(values: dict[str, str], n_advisors: int) -> tuple[int, ...]:
 
 
 class LearnerNode(common.CcrlNode):
-    drain_timeout = 3.0
+    # At the end of a session the learner waits until every reader (the recorder) has
+    # acknowledged its messages: at once normally, up to the recorder's DDS lease when the
+    # recorder is stalled (it is kept matched that long, dds.RECORDER_LEASE). The other
+    # nodes are stopped only after the learner exits, so by then the recorder is caught up.
+    drain_timeout = float(RECORDER_LEASE)
     linger = 1.0
 
     def __init__(self, resume: bool = False) -> None:

@@ -68,6 +68,7 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, Q
 from std_srvs.srv import Trigger
 
 from ccrl_ros.bag.writer import BagWriter, check_new_bag_path
+from ccrl_ros.dds import RECORDER_LEASE, use_profile
 from ccrl_ros.errors import CcrlError, ConfigError
 
 DRAIN_QUIET = 0.2      # s without a message that ends the draining after a stop signal
@@ -388,6 +389,9 @@ class _Stop:
 def main(args: list[str] | None = None) -> int:
     stop = _Stop()
     stop.install()
+    # A long lease: through a stall the other nodes keep what the recorder has not taken
+    # (dds.RECORDER_LEASE), unless the user set a Fast DDS profile of their own.
+    use_profile(RECORDER_LEASE)
     # Our own handlers, not rclpy's: rclpy's shut the context down at once, and the bag
     # must still be written after the signal.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
