@@ -250,6 +250,11 @@ def node_params(system: SystemConfig, cfg: SessionConfig, session_dir: str) -> d
     learner.setdefault('wait_for_start', True)
     learner['results_path'] = os.path.join(session_dir, 'results.json')
     learner.setdefault('checkpoint_path', os.path.join(session_dir, 'checkpoint.bin'))
+    if system.record:
+        # The recorder must be matched on the writers' side too before the first message
+        # (its own "matched" is the reader's side; discovery is asymmetric).
+        learner.setdefault('readers', 2)
+        extras.setdefault('simulator', {}).setdefault('observation_readers', 2)
     if system.advisor == 'teleop':
         teleop_timeout = float(extras.get('teleop_advisor', {}).get('timeout', 30.0))
         learner.setdefault('advice_timeout', teleop_timeout + 10.0)

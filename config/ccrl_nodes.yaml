@@ -49,10 +49,13 @@
     checkpoint_path: ''       # Q table + session state after every episode (for --resume)
     resume: false             # continue checkpoint_path's session (same as --resume)
     results_path: ''
+    readers: 1                # 2 with a recorder: it must be matched before the first step
     log_every: 25
 /**/simulator:
   ros__parameters:
     robot_marker_period: 0.1
+    observation_readers: 1    # 2 with a recorder (the first observation waits for it)
+    readers_timeout: 10.0
 /**/teleop_advisor:
   ros__parameters:
     cmd_topic: cmd_vel

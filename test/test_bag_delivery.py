@@ -151,3 +151,83 @@ def test_a_launch_whose_recorder_starves_still_records_everything(seconds, tmp_p
     if requests and dict(got['events']) != {k: requests for k in range(4)}:
         problems.append(f'service events by type {dict(got["events"])}, {requests} requests')
     assert not problems, '; '.join(problems)
+
+
+class GatedSimulator:
+    """A simulator with observation_readers 2 and a test node that drives it."""
+
+    def __init__(self, ros_env: dict, context, ns: str, readers_timeout: float) -> None:
+        import rclpy
+        from std_msgs.msg import Int32MultiArray
+
+        from conftest import node_cmd, start
+        from ccrl_ros.nodes.common import LOCKSTEP
+        self.ns, self.qos = ns, LOCKSTEP
+        self.proc = start(node_cmd('simulator', '-r', f'__ns:={ns}', '-p',
+                                   'observation_readers:=2', '-p',
+                                   f'readers_timeout:={readers_timeout}'), ros_env)
+        self.node = rclpy.create_node('gate_test', context=context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.action = self.node.create_publisher(Int32MultiArray, f'{ns}/action', LOCKSTEP)
+        self.Int32MultiArray = Int32MultiArray
+
+    def reader(self, got: list, tag: str):
+        from std_msgs.msg import Float64MultiArray
+        return self.node.create_subscription(
+            Float64MultiArray, f'{self.ns}/observation',
+            lambda m: got.append((tag, time.monotonic())), self.qos)
+
+    def send(self, episode: int, step: int, move: int) -> float:
+        self.action.publish(self.Int32MultiArray(data=[episode, step, move]))
+        return time.monotonic()
+
+    def spin_until(self, cond, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while not cond() and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+        return bool(cond())
+
+    def close(self) -> str:
+        self.node.destroy_node()
+        self.proc.send_signal(signal.SIGINT)
+        _out, err = self.proc.communicate(timeout=15)
+        return err
+
+
+def test_the_first_observation_waits_for_every_reader(ros_env, rclpy_context):
+    """With observation_readers 2 (what ccrl launch sets when it records) the simulator holds
+    its first observation until two readers are matched on its side, so a recorder whose
+    own side matched first cannot miss it."""
+    sim = GatedSimulator(ros_env, rclpy_context, '/gate', 4.0)
+    got: list = []
+    try:
+        first = sim.reader(got, 'first')
+        assert sim.spin_until(lambda: sim.action.get_subscription_count() == 1
+                              and first.get_publisher_count() == 1, 30)
+        sim.send(1, 0, -1)
+        assert not sim.spin_until(lambda: got, 1.0), 'sent with one reader of two'
+        sim.reader(got, 'second')
+        t0 = time.monotonic()
+        assert sim.spin_until(lambda: len(got) == 2, 3.0), got
+        assert max(t for _, t in got) - t0 < 2.5   # released by the match, not the timeout
+        # Later observations are not held (each step answered at once).
+        sim.send(1, 0, 0)
+        assert sim.spin_until(lambda: len(got) == 4, 2.0), got
+    finally:
+        sim.close()
+
+
+def test_a_held_first_observation_is_sent_at_the_readers_timeout(ros_env, rclpy_context):
+    sim = GatedSimulator(ros_env, rclpy_context, '/gate2', 1.5)
+    got: list = []
+    try:
+        sub = sim.reader(got, 'only')
+        assert sim.spin_until(lambda: sim.action.get_subscription_count() == 1
+                              and sub.get_publisher_count() == 1, 30)
+        t0 = sim.send(1, 0, -1)
+        assert sim.spin_until(lambda: got, 10.0)
+        assert 1.2 < got[0][1] - t0 < 5.0, got
+    finally:
+        err = sim.close()
+    assert 'observation has 1 of 2 readers after' in err, err

@@ -425,8 +425,8 @@ rclpy.shutdown()
 
 
 @pytest.mark.parametrize('freeze', [1.5, 4.0])
-def test_a_starved_recorder_gets_everything_a_publisher_waits_for(freeze, tmp_path, procs,
-                                                                 ros_domain):
+def test_a_starved_recorder_gets_everything_a_publisher_waits_for(
+        freeze, tmp_path, procs, ros_domain):
     # The reported bug: summaries 21-30 of 30 missing from a bag recorded on a loaded
     # machine, everything else there, no error. Samples the starved recorder missed were
     # resent only at the writer's next heartbeat (Fast DDS: 3 s), after the publisher had

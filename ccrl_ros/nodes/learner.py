@@ -115,6 +115,11 @@ EXTRAS = {
         'If set, write the per-episode results of the session to this JSON file at the end.')),
     'requester': ('', common.text(
         'Name sent with each advice request (empty: the node\'s full name).')),
+    'readers': (1, common.number(
+        'Readers (writer side) the action and episode_summary publishers must have matched '
+        'before the session starts: 1 = the simulator / supervisor; ccrl launch sets 2 when '
+        'it records, so the recorder cannot miss the first messages.', 1, 64,
+        integer=True)),
     'log_every': (25, common.number(
         'Log a progress line every this many episodes (0: only at the end).', 0, 10 ** 6,
         integer=True)),
@@ -361,12 +366,15 @@ class LearnerNode(common.CcrlNode):
 
     def missing_peers(self) -> list[str]:
         missing = []
-        if self.action_pub.get_subscription_count() < 1:
-            missing.append('simulator (action)')
+        readers = self.opts['readers']
+        if self.action_pub.get_subscription_count() < readers:
+            missing.append('simulator (action)' if readers == 1 else
+                           f'{readers} readers of action (simulator, recorder)')
         if self.obs_sub.get_publisher_count() < 1:
             missing.append('simulator (observation)')
-        if self.summary_pub.get_subscription_count() < 1:
-            missing.append('supervisor (episode_summary)')
+        if self.summary_pub.get_subscription_count() < readers:
+            missing.append('supervisor (episode_summary)' if readers == 1 else
+                           f'{readers} readers of episode_summary (supervisor, recorder)')
         if self.mode_sub.get_publisher_count() < 1:
             missing.append('supervisor (mode)')
         if self.asks:

@@ -16,6 +16,7 @@ never slows the lockstep.
 from __future__ import annotations
 
 import sys
+import time
 
 import yaml
 from builtin_interfaces.msg import Duration as DurationMsg
@@ -33,7 +34,17 @@ EXTRAS = {
     'robot_marker_period': (0.1, common.number(
         'Seconds between robot_marker updates (0 = one per step, slows the lockstep).',
         0.0, 3600.0)),
+    'observation_readers': (1, common.number(
+        'Readers the observation writer must have matched (writer side) before it answers '
+        'the first action: 1 = the learner; ccrl launch sets 2 when it records, so the '
+        'recorder cannot miss the first observation. Waits at most readers_timeout.',
+        1, 64, integer=True)),
+    'readers_timeout': (10.0, common.number(
+        'Seconds the first observation waits for observation_readers; then it is sent '
+        'anyway, with a warning.', 0.0, 3600.0)),
 }
+HOLD_PERIOD = 0.01
+"""Seconds between two checks of a held first observation."""
 
 
 def observation_layout() -> MultiArrayLayout:
@@ -95,6 +106,11 @@ class SimulatorNode(common.CcrlNode):
         self.cells = [self.world.cell(s) for s in range(self.world.n_states)]
         self.episode_done = True
         self.steps = 0
+        self.readers = extras['observation_readers']
+        self.readers_timeout = extras['readers_timeout']
+        self.readers_ok = self.readers <= 1
+        self.held_since = 0.0
+        self.hold_timer = None
 
         self.obs_pub = self.create_publisher(Float64MultiArray, common.OBSERVATION,
                                              common.LOCKSTEP)
@@ -177,6 +193,29 @@ class SimulatorNode(common.CcrlNode):
                                             float(y), float(z))
             d[5], d[6] = out.reward, float(out.event)
             d[7], d[8] = float(out.terminal), float(out.done)
+        if not self.readers_ok and self.obs_pub.get_subscription_count() < self.readers:
+            # The recorder's reader can be matched on its side before this writer matched
+            # it (discovery is asymmetric): a volatile sample sent now would not reach it.
+            self.held_since = time.monotonic()
+            self.hold_timer = self.create_timer(HOLD_PERIOD, self.release_held)
+            return
+        self.send_observation()
+
+    def release_held(self) -> None:
+        """Send the held first observation once its readers are matched (or time is up)."""
+        matched = self.obs_pub.get_subscription_count()
+        waited = time.monotonic() - self.held_since
+        if matched < self.readers and waited < self.readers_timeout:
+            return
+        if matched < self.readers:
+            self.get_logger().warning(f'observation has {matched} of {self.readers} readers '
+                                      f'after {waited:.1f} s: sending anyway')
+        self.destroy_timer(self.hold_timer)
+        self.hold_timer = None
+        self.readers_ok = True
+        self.send_observation()
+
+    def send_observation(self) -> None:
         if not self.publish(self.obs_pub, self.obs):
             self.exit_code, self.finished = 1, True
             return
