@@ -229,3 +229,39 @@ def test_splice_keeps_hand_written_text_and_replaces_sections() -> None:
                               'old a', '', '## B', 'new b', '', '## C', 'new c', '',
                               bottom + ' 1 s)', ''])
     assert beyond.splice('', full) == full
+
+
+def test_team_lines_tuned_trust_rows(cache) -> None:
+    """The several-advisors table has a row per team and method, the tuned trust setting
+    included, with per-advisor distrust for the trust rows."""
+    from ccrl_ros.analysis import beyond
+    lines = beyond._team_lines(cache=cache, **TINY)
+    rows = [line for line in lines if line.startswith('| ') and ' % |' in line]
+    assert len(rows) == len(beyond.TEAMS) * (len(beyond.TEAM_VARIANTS) + 2)
+    assert all(line.count(' | ') == 6 for line in rows)
+    tuned = [line for line in rows if f'| {beyond.TEAM_TUNED_LABEL} |' in line]
+    assert [line.split(' | ')[0][2:] for line in tuned] == list(beyond.TEAMS)
+    for line in rows:
+        refusal = line.split(' | ')[5]
+        assert (refusal == '–') == ('no assessment' in line), line
+    assert beyond.trust_method(**beyond.TEAM_TUNED_TRUST)['trust_threshold'] == 0.45
+
+
+def test_trust_replay_matches_the_recorded_distrust(cache) -> None:
+    """With one advisor the replayed posterior is below the threshold no later than the first
+    distrusted episode the engine recorded (the replay itself checks every mode)."""
+    from ccrl_ros.analysis import beyond
+    from ccrl_ros.engine.batch import run_batch
+    method = beyond.trust_method(**beyond.TEAM_TUNED_TRUST)
+    configs = beyond._team_configs(method, (beyond.NOVICE,), 6, 80, TINY['seed'])
+    res = run_batch(configs, engine='numba', cache=cache)
+    first, end = beyond.trust_replay(res, cache)
+    assert first.shape == end.shape == (6, 1)
+    assert res.rejected_at.any()
+    for i, rejected in enumerate(res.rejected_at):
+        if rejected:
+            assert 0 < first[i, 0] <= rejected
+    team = beyond._team_configs(method, beyond.TEAMS['expert (in view) + novice (everywhere)'],
+                                4, 60, TINY['seed'])
+    first2, end2 = beyond.trust_replay(run_batch(team, engine='numba', cache=cache), cache)
+    assert first2.shape == (4, 2) and not (end2 & (first2 == 0)).any()

@@ -24,7 +24,7 @@ import numpy as np
 
 from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig
 from ccrl_ros.core import rng
-from ccrl_ros.core.selftests import MODE_GUIDED, MODE_REJECTED
+from ccrl_ros.core.selftests import MODE_GUIDED, MODE_REJECTED, Supervisor
 from ccrl_ros.engine.batch import WorldCache, run_batch
 from ccrl_ros.engine.sweep import session_measures
 
@@ -68,6 +68,10 @@ TEAMS: dict[str, tuple[dict[str, Any], ...]] = {
 """Several advisors (SessionConfig.advisors): label -> advisors, in index order."""
 TEAM_VARIANTS = ('CCRL, count Ω=1', 'CCRL, no assessment', 'CCRL, trust', 'Combined, count Ω=1')
 TEAM_OMEGA5 = {'method': 'ccrl', 'omega': 5.0}
+TEAM_TUNED_TRUST = {'trust_threshold': 0.45, 'trust_forget': 0.8, 'trust_probe': 10}
+"""The trust setting of the trust-parameter section that keeps the expert and rejects the
+random advisor about as fast as Omega = 1 (one advisor); the prior stays a = b = 1."""
+TEAM_TUNED_LABEL = 'CCRL, trust thr 0.45, λ 0.8, probe 10'
 
 
 def _configs(method: dict[str, Any], advisor: dict[str, Any], view: str, sessions: int,
@@ -86,6 +90,37 @@ def _team_configs(method: dict[str, Any], team: tuple[dict[str, Any], ...], sess
                           seed=rng.session_seed(seed, 0, i)) for i in range(sessions)]
 
 
+def trust_replay(res: Any, cache: WorldCache) -> tuple[np.ndarray, np.ndarray]:
+    """Per session and advisor under the trust assessment: the first episode before which its
+    posterior mean was below trust_threshold (int [B, A], 0: never), and whether it is below it
+    after the last episode (bool [B, A]).
+
+    The batch keeps no per-advisor posteriors, so each session's Supervisor is run again on
+    its recorded episodes (steps, reached, helped_by): its rules are deterministic given them.
+    The replayed modes are checked against the recorded ones."""
+    assert res.helped_by is not None
+    b, n_ep = res.steps.shape
+    width = res.helped_by.shape[2]
+    first = np.zeros((b, width), dtype=np.int32)
+    end = np.zeros((b, width), dtype=bool)
+    for i, cfg in enumerate(res.configs):
+        n_adv = len(cfg.advisor_list)
+        sup = Supervisor(cfg.method, cache.transitions(cfg).max_steps, n_advisors=n_adv)
+        for j in range(n_ep):
+            for k in range(n_adv):
+                if not first[i, k] and sup.refused(k):
+                    first[i, k] = j + 1
+            decision = sup.decide()
+            if decision.mode != res.mode[i, j]:
+                raise RuntimeError(f'trust_replay: session {i} episode {j + 1}: mode '
+                                   f'{decision.mode}, recorded {res.mode[i, j]}')
+            sup.record(int(res.steps[i, j]), bool(res.reached[i, j]), int(res.helped[i, j]),
+                       [int(x) for x in res.helped_by[i, j, :n_adv]])
+        for k in range(n_adv):
+            end[i, k] = sup.refused(k)
+    return first, end
+
+
 def _team_measure(configs: list[SessionConfig], cache: WorldCache) -> dict[str, Any]:
     res = run_batch(configs, engine='numba', cache=cache)
     m = session_measures(res)
@@ -93,21 +128,43 @@ def _team_measure(configs: list[SessionConfig], cache: WorldCache) -> dict[str, 
     omega = configs[0].method.omega
     hs_by = res.helped_by.sum(axis=1).mean(axis=0)
     refused = 100.0 * (res.advisor_ml > omega).mean(axis=0)
-    return {'sp': 100.0 * float(np.mean(m['sp'])), 'hs': float(np.mean(m['hs'])),
-            'hs_by': [float(x) for x in hs_by], 'refused_by': [float(x) for x in refused],
-            'rejected': 100.0 * float(np.mean(res.rejected_at > 0))}
+    out = {'sp': 100.0 * float(np.mean(m['sp'])), 'hs': float(np.mean(m['hs'])),
+           'hs_by': [float(x) for x in hs_by], 'refused_by': [float(x) for x in refused],
+           'rejected': 100.0 * float(np.mean(res.rejected_at > 0))}
+    if configs[0].method.assessment == 'trust':
+        first, end = trust_replay(res, cache)
+        out['distrusted_by'] = [100.0 * float(x) for x in (first > 0).mean(axis=0)]
+        out['distrusted_at_by'] = [float(np.median(f[f > 0])) if np.any(f > 0) else math.nan
+                                   for f in first.T]
+        out['distrusted_end_by'] = [100.0 * float(x) for x in end.mean(axis=0)]
+    return out
+
+
+def _distrust_cell(share: float, at: float, end: float) -> str:
+    """'98 % (ep. 31; end 98 %)': sessions distrusted, median first episode, still at the end."""
+    if share == 0:
+        return '0 %'
+    return f'{share:.0f} % (ep. {at:.0f}; end {end:.0f} %)'
 
 
 def _team_lines(sessions: int, episodes: int, seed: int, cache: WorldCache) -> list[str]:
     lines = ['## Several advisors (world I, limited view for the expert)', '',
              'An expert (τ = 0.01) that sees the robot only inside the field of view, and a '
              'novice (τ = 1) that sees it everywhere, as `SessionConfig.advisors`; each alone '
-             'for comparison. Per-advisor columns: helped steps, and (count) the sessions in '
-             'which that advisor ended refused (ML_i > Ω); "all refused": sessions in which '
-             'every advisor was refused (count) or distrusted at least once (trust).', '',
+             'for comparison. Per-advisor columns: helped steps, and the sessions in which '
+             'that advisor ended refused (count: ML_i > Ω) or was distrusted at least once '
+             '(trust: its posterior mean fell below the threshold; in brackets: the median first '
+             'such episode, and the sessions in which it is still below after the last '
+             'episode); "all refused": '
+             'sessions in which every advisor was refused (count) or distrusted at the same '
+             'time at least once (trust). Trust rows: the defaults (threshold 0.25, λ 0.9, '
+             'probe every 10), and the setting of "Trust parameters" that keeps the expert '
+             'and rejects the random advisor about as fast as Ω = 1 (threshold 0.45, λ 0.8, '
+             'probe every 10, a = b = 1).', '',
              '| advisors | method | SP | HS | HS expert / novice | refused expert / novice '
              '| all refused |', '|---|---|---|---|---|---|---|']
-    variants = [(v, VARIANTS[v]) for v in TEAM_VARIANTS] + [('CCRL, count Ω=5', TEAM_OMEGA5)]
+    variants = [(v, VARIANTS[v]) for v in TEAM_VARIANTS] + [
+        ('CCRL, count Ω=5', TEAM_OMEGA5), (TEAM_TUNED_LABEL, trust_method(**TEAM_TUNED_TRUST))]
     for tlabel, team in TEAMS.items():
         for vlabel, method in variants:
             r = _team_measure(_team_configs(method, team, sessions, episodes, seed), cache)
@@ -117,13 +174,20 @@ def _team_lines(sessions: int, episodes: int, seed: int, cache: WorldCache) -> l
             counted = method.get('assessment', 'count') == 'count' and \
                 not math.isinf(method.get('omega', 1.0))
 
-            def cell(d: dict[str, float], fmt: str) -> str:
-                return ' / '.join(fmt.format(d[n]) if n in d else '–'
+            def cell(d: dict[str, Any], fmt: str) -> str:
+                return ' / '.join(fmt.format(*d[n]) if n in d else '–'
                                   for n in ('expert', 'novice'))
+            if 'distrusted_by' in r:
+                refusal = cell({n: (_distrust_cell(e, at, f),) for n, e, at, f in zip(
+                    names, r['distrusted_by'], r['distrusted_at_by'],
+                    r['distrusted_end_by'])}, '{}')
+            elif counted:
+                refusal = cell({n: (v,) for n, v in ref.items()}, '{:.0f} %')
+            else:
+                refusal = '–'
             lines.append(f"| {tlabel} | {vlabel} | {r['sp']:.1f} % | {r['hs']:.0f} "
-                         f"| {cell(hs, '{:.0f}')} "
-                         f"| {cell(ref, '{:.0f} %') if counted else '–'} "
-                         f"| {r['rejected']:.0f} % |")
+                         f"| {cell({n: (v,) for n, v in hs.items()}, '{:.0f}')} "
+                         f"| {refusal} | {r['rejected']:.0f} % |")
     return lines + ['']
 
 
@@ -647,5 +711,5 @@ if __name__ == '__main__':
 
 
 __all__ = ['build', 'main', 'splice', 'trust_lines', 'trust_rows', 'trust_method', 'meets',
-           'pareto', 'importance_lines', 'VARIANTS', 'MODELS', 'TEAMS', 'TRUST_AXES',
-           'TRUST_GRID', 'IMPORTANCE_SWEEP']
+           'trust_replay', 'pareto', 'importance_lines', 'VARIANTS', 'MODELS', 'TEAMS',
+           'TRUST_AXES', 'TRUST_GRID', 'IMPORTANCE_SWEEP']
