@@ -7,6 +7,11 @@ episode to its last (start-up and shutdown excluded, and reported apart as wall 
 
     python benchmarks/ros_system.py                       # ccrl + autonomous, 200 episodes
     python benchmarks/ros_system.py --methods ccrl --seeds 3 --episodes 200
+    python benchmarks/ros_system.py --methods two_advisors importance mistake --seeds 3
+
+A method is a ``method.method`` (the paper's four and the budgeted baselines, budget 300) or
+``two_advisors``: CCRL with an expert in the field of view and a novice everywhere
+(config/two_advisors.yaml's pair, Omega 5), one advisor node and server each.
 """
 from __future__ import annotations
 
@@ -26,9 +31,13 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def run(method: str, seed: int, episodes: int, record: bool, domain: int, out: Path) -> dict:
-    system = {'session': {'world': 'I', 'episodes': episodes, 'seed': seed,
-                          'method': {'method': method}, 'advisor': {'tau': 0.01}},
-              'record': record, 'out_dir': str(out)}
+    session = {'world': 'I', 'episodes': episodes, 'seed': seed,
+               'method': {'method': method}, 'advisor': {'tau': 0.01}}
+    if method == 'two_advisors':
+        del session['advisor']
+        session['advisors'] = [{'tau': 0.01, 'view': 'limited'}, {'tau': 1.0, 'view': 'full'}]
+        session['method'] = {'method': 'ccrl', 'omega': 5.0}
+    system = {'session': session, 'record': record, 'out_dir': str(out)}
     path = out / f'system_{method}_{seed}.yaml'
     path.write_text(yaml.safe_dump(system))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
@@ -71,14 +80,14 @@ def main() -> int:
                 rows.append(row)
                 extra = (f', bag {row["bag_messages"]} messages {row["bag_mb"]:.1f} MB'
                          if 'bag_messages' in row else '')
-                print(f'{method:10s} seed {seed}: {row["steps"]:6d} steps in '
+                print(f'{method:12s} seed {seed}: {row["steps"]:6d} steps in '
                       f'{row["session_s"]:6.2f} s = {row["rate"]:6.0f} steps/s '
                       f'({row["requests"]} advice calls; wall {row["wall_s"]:.1f} s{extra})',
                       flush=True)
         print()
         for method in args.methods:
             rates = [r['rate'] for r in rows if r['method'] == method]
-            print(f'{method:10s} median {statistics.median(rates):6.0f} steps/s '
+            print(f'{method:12s} median {statistics.median(rates):6.0f} steps/s '
                   f'(min {min(rates):.0f}, max {max(rates):.0f}, {len(rates)} sessions of '
                   f'{args.episodes} episodes, recorder {"off" if args.no_record else "on"})')
         cpu = os.cpu_count()
