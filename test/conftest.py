@@ -146,6 +146,17 @@ def node_pids(token: str, module: str, namespace: str | None = None) -> list[int
     return pids
 
 
+def kill_learner_after_checkpoint(token: str, checkpoint, settle: float = 0.3) -> None:
+    """SIGKILL the test's learner once its first checkpoint exists (and ``settle`` s more)."""
+    import signal as _signal
+    deadline = time.monotonic() + 30
+    while not os.path.exists(checkpoint) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(settle)
+    (pid,) = node_pids(token, 'learner')
+    os.kill(pid, _signal.SIGKILL)
+
+
 def start_launch(tmp, env: dict[str, str], system: dict, *extra: str) -> Output:
     """``ccrl launch`` of ``system`` (a system-file mapping) on the test's domain; its merged
     output as an :class:`Output` (``.proc`` is the process)."""

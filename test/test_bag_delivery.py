@@ -182,6 +182,11 @@ class GatedSimulator:
         self.action.publish(self.Int32MultiArray(data=[episode, step, move]))
         return time.monotonic()
 
+    def wait_matched(self, sub) -> None:
+        """Until the simulator matched our action writer and ``sub`` its observation."""
+        assert self.spin_until(lambda: self.action.get_subscription_count() == 1
+                               and sub.get_publisher_count() == 1, 30)
+
     def spin_until(self, cond, timeout: float) -> bool:
         end = time.monotonic() + timeout
         while not cond() and time.monotonic() < end:
@@ -202,9 +207,7 @@ def test_the_first_observation_waits_for_every_reader(ros_env, rclpy_context):
     sim = GatedSimulator(ros_env, rclpy_context, '/gate', 4.0)
     got: list = []
     try:
-        first = sim.reader(got, 'first')
-        assert sim.spin_until(lambda: sim.action.get_subscription_count() == 1
-                              and first.get_publisher_count() == 1, 30)
+        sim.wait_matched(sim.reader(got, 'first'))
         sim.send(1, 0, -1)
         assert not sim.spin_until(lambda: got, 1.0), 'sent with one reader of two'
         sim.reader(got, 'second')
@@ -222,9 +225,7 @@ def test_a_held_first_observation_is_sent_at_the_readers_timeout(ros_env, rclpy_
     sim = GatedSimulator(ros_env, rclpy_context, '/gate2', 1.5)
     got: list = []
     try:
-        sub = sim.reader(got, 'only')
-        assert sim.spin_until(lambda: sim.action.get_subscription_count() == 1
-                              and sub.get_publisher_count() == 1, 30)
+        sim.wait_matched(sim.reader(got, 'only'))
         t0 = sim.send(1, 0, -1)
         assert sim.spin_until(lambda: got, 10.0)
         assert 1.2 < got[0][1] - t0 < 5.0, got

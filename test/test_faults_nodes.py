@@ -21,8 +21,8 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from conftest import node_cmd, node_pids, processes_with_token, session_dir, start, \
-    start_launch  # noqa: E402
+from conftest import kill_learner_after_checkpoint, node_cmd, node_pids, \
+    processes_with_token, session_dir, start, start_launch  # noqa: E402
 
 from ccrl_ros.config import SessionConfig  # noqa: E402
 from ccrl_ros.core.selftests import MODE_AUTONOMOUS, Supervisor  # noqa: E402
@@ -122,12 +122,7 @@ def test_learner_killed_resumes_to_the_uninterrupted_session(tmp_path, ros_env):
     out.wait_for('session running')
     run = session_dir(tmp_path)
     checkpoint = run / 'checkpoint.bin'
-    deadline = time.monotonic() + 30
-    while not checkpoint.exists() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    time.sleep(0.4)
-    (pid,) = node_pids(ros_env['CCRL_TEST_TOKEN'], 'learner')
-    os.kill(pid, signal.SIGKILL)
+    kill_learner_after_checkpoint(ros_env['CCRL_TEST_TOKEN'], checkpoint, settle=0.4)
     text = out.finish(timeout=120)
     assert out.proc.returncode == 0, text
     assert 'learner exited with code -9; restarting it (1/3, resuming' in text

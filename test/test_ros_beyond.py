@@ -118,11 +118,7 @@ def _same_as_reference(res: dict) -> None:
 def test_learner_killed_resumes_with_its_advice_budget(tmp_path, ros_env):
     """The budget left is part of the checkpoint: a resumed mistake-correcting learner spends
     exactly what the uninterrupted one does."""
-    import os
-    import signal
-    import time
-
-    from conftest import node_pids, session_dir, start_launch
+    from conftest import kill_learner_after_checkpoint, session_dir, start_launch
     session = {'world': 'I', 'episodes': 40, 'seed': 2, 'learner': {'beta': 1.3},
                'advisor': {'tau': 0.1},
                'method': {'method': 'mistake', 'budget': 400, 'importance': 0.2}}
@@ -131,13 +127,8 @@ def test_learner_killed_resumes_with_its_advice_budget(tmp_path, ros_env):
     assert 0 < spent[5] and spent[-1] <= 400
     out = start_launch(tmp_path, ros_env, {'session': session})
     out.wait_for('session running')
-    checkpoint = session_dir(tmp_path) / 'checkpoint.bin'
-    deadline = time.monotonic() + 30
-    while not checkpoint.exists() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    time.sleep(0.3)
-    (pid,) = node_pids(ros_env['CCRL_TEST_TOKEN'], 'learner')
-    os.kill(pid, signal.SIGKILL)
+    kill_learner_after_checkpoint(ros_env['CCRL_TEST_TOKEN'],
+                                  session_dir(tmp_path) / 'checkpoint.bin')
     text = out.finish(timeout=180)
     assert out.proc.returncode == 0, text
     res = json.loads((session_dir(tmp_path) / 'results.json').read_text())
@@ -191,31 +182,26 @@ def test_audit_of_two_advisors_names_a_wrong_ranking_and_a_wrong_charge(tmp_path
         for _t, _s, msg in b.messages(['/ccrl/mode']):
             v = _values(msg)
             decisions[int(v['episode'])] = v['order']
+
+    def first_departure(name: str, topic: str, episode: int, key: str, value: str):
+        """The audit's first departure in a copy of the bag with one value changed."""
+        def edit(t, _i, msg):
+            if t.endswith(topic) and _values(msg).get('episode') == str(episode):
+                return _set(msg, key, value)
+            return None
+
+        copy_bag(bag, tmp_path / name, edit)
+        result = audit(tmp_path / name)
+        assert not result.conforms
+        return result.departures[0]
+
     n = next(e for e, order in sorted(decisions.items()) if order == '0,1')
-
-    def swap_order(topic, _i, msg):
-        if topic.endswith('/mode') and _values(msg).get('episode') == str(n):
-            return _set(msg, 'order', '1,0')
-        return None
-
-    copy_bag(bag, tmp_path / 'bad_order', swap_order)
-    result = audit(tmp_path / 'bad_order')
-    assert not result.conforms
-    first = result.departures[0]
-    assert (first.check, first.episode) == ('supervisor decision', n), result.report()
+    first = first_departure('bad_order', '/mode', n, 'order', '1,0')
+    assert (first.check, first.episode) == ('supervisor decision', n), first.text()
     assert 'recorded ranking [1, 0]' in first.message
 
     m = next(e.episode for e in ref.episodes if e.helped_by[0] != e.helped_by[1])
     h = ref.episodes[m - 1].helped_by
-
-    def swap_charge(topic, _i, msg):
-        if topic.endswith('/episode_summary') and _values(msg).get('episode') == str(m):
-            return _set(msg, 'helped_by', f'{h[1]},{h[0]}')
-        return None
-
-    copy_bag(bag, tmp_path / 'bad_charge', swap_charge)
-    result = audit(tmp_path / 'bad_charge')
-    assert not result.conforms
-    first = result.departures[0]
-    assert (first.check, first.episode) == ('episode summary', m), result.report()
+    first = first_departure('bad_charge', '/episode_summary', m, 'helped_by', f'{h[1]},{h[0]}')
+    assert (first.check, first.episode) == ('episode summary', m), first.text()
     assert 'helped_by' in first.message
