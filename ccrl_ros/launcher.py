@@ -30,7 +30,9 @@ supervisor is restarted, and a dead learner is restarted with ``--resume`` (it c
 its checkpoint ``<session>/checkpoint.bin`` after the launcher's readiness check and
 ``~/start`` again), each at most ``max_restarts`` times and never after exit code 2
 (``restart: false`` / ``--no-restart``: any death ends the session). A dead simulator or
-recorder ends the session (exit 1). Every process gets a Fast DDS profile with a 3 s
+recorder ends the session (exit 1). A launcher killed outright (SIGKILL) takes the nodes with
+it: each watches that the launcher is still its parent (``procwatch.py``) and stops as on
+SIGINT within a second. Every process gets a Fast DDS profile with a 3 s
 participant lease and a 100 ms writer heartbeat (:data:`DDS_PROFILE`) unless
 ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set.
 
@@ -64,6 +66,7 @@ from ccrl_ros.config import SessionConfig, paper_beta, to_parameters
 from ccrl_ros.dds import (DDS_PROFILE, DEFAULT_LEASE, RECORDER_LEASE,  # noqa: F401
                           dds_profile_path, profile_for)
 from ccrl_ros.errors import ConfigError, ProtocolError
+from ccrl_ros.procwatch import PARENT_VARIABLE
 from ccrl_ros.protocol import advice_service
 from ccrl_ros.resources import config_path
 
@@ -289,6 +292,8 @@ def ros_env(domain_id: int, lease: int = DEFAULT_LEASE) -> dict[str, str]:
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['PYTHONUNBUFFERED'] = '1'
+    # The nodes stop if this process dies without stopping them (procwatch.py).
+    env[PARENT_VARIABLE] = str(os.getpid())
     # A user's own Fast DDS profile wins; otherwise ours (see dds.py) with this lease.
     env['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile_for(env, lease)
     # The nodes run as ``python -m ccrl_ros.nodes.X``: make them import the very ccrl_ros the

@@ -244,3 +244,30 @@ def test_a_node_started_by_hand_gets_the_short_lease(ros_env, rclpy_context):
         node.destroy_node()
         if proc.poll() is None:
             proc.kill()
+
+
+def test_a_killed_launcher_leaves_no_orphans_and_a_closed_bag(tmp_path, ros_env):
+    """SIGKILL of ccrl launch (nothing it can catch): every node notices its parent is gone
+    within a second or so and stops as on SIGINT; the recorder closes the bag."""
+    system = {'session': {'world': 'I', 'episodes': 100000, 'seed': 1,
+                          'method': {'method': 'ccrl'}}}
+    out = start_launch(tmp_path, ros_env, system)
+    out.wait_for('session running')
+    time.sleep(1.0)
+    token = ros_env['CCRL_TEST_TOKEN']
+    nodes = [p for p in processes_with_token(token) if p != out.proc.pid]
+    assert len(nodes) >= 5, nodes
+    out.proc.kill()
+    out.finish(timeout=30)
+    deadline = time.monotonic() + 20
+    while processes_with_token(token) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert processes_with_token(token) == [], 'orphans left running'
+    run = session_dir(tmp_path)
+    recorder_log = (run / 'logs' / 'recorder.log').read_text()
+    assert 'is gone: closing the bag' in recorder_log and 'recorder: closed' in recorder_log
+    assert (run / 'bag' / 'metadata.yaml').exists()
+    from ccrl_ros.bag.reader import open_bag
+    with open_bag(run / 'bag') as bag:
+        assert bag.counts.get('/ccrl/action', 0) > 100
+        assert not bag.warnings, bag.warnings

@@ -41,6 +41,7 @@ from ccrl_ros.config import (ADVISOR_SECTIONS, N_ADVISORS_META, AdvisorConfig, S
 from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros import protocol
 from ccrl_ros.dds import use_profile
+from ccrl_ros.procwatch import ParentWatch
 from ccrl_ros.protocol import decode_advice_reply, kv_text
 
 # --- QoS -----------------------------------------------------------------------------------
@@ -410,9 +411,13 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
             return refuse(prog, err)
         executor = node.make_executor()
         executor.add_node(node)
+        parent = ParentWatch()
         while rclpy.ok() and not node.finished and not _STOP:
             executor.spin_once(timeout_sec=spin_period)
             node.after_spin()
+            if parent.gone():
+                node.get_logger().warning(f'the launcher (pid {parent.pid}) is gone: stopping')
+                break
         if _STOP and not node.finished:
             node.get_logger().info(f'stopping on signal {signal.Signals(_STOP[0]).name}')
         return node.exit_code

@@ -70,6 +70,7 @@ from std_srvs.srv import Trigger
 from ccrl_ros.bag.writer import BagWriter, check_new_bag_path
 from ccrl_ros.dds import RECORDER_LEASE, use_profile
 from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros.procwatch import ParentWatch
 
 DRAIN_QUIET = 0.2      # s without a message that ends the draining after a stop signal
 DRAIN_MAX = 2.0        # s of draining at most
@@ -405,8 +406,13 @@ def main(args: list[str] | None = None) -> int:
             return 2
         executor = make_executor(node.executor_kind)
         executor.add_node(node)
+        parent = ParentWatch()
         while not stop.count and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+            if parent.gone():
+                node.get_logger().warning(f'the launcher (pid {parent.pid}) is gone: '
+                                          'closing the bag')
+                break
         node.stop_discovery()
         deadline = time.monotonic() + DRAIN_MAX
         node.last_message = time.monotonic()
