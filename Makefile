@@ -28,7 +28,7 @@ browser:
 	    >/dev/null; } || echo 'warning: could not install chromium; the report test will skip'
 
 test: $(STAMP) browser
-	$(PY) -m flake8 ccrl_ros test benchmarks setup.py
+	$(PY) -m flake8 ccrl_ros test benchmarks launch setup.py
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
