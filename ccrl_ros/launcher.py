@@ -213,6 +213,10 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
            '/fleet/request_advice', source)
     _check(advisor != 'external' or service != '', 'advisor_service',
            'required with advisor: external (the service someone else serves)', source)
+    _check(advisor != 'teleop' or cfg.method.method not in ('importance', 'mistake'),
+           'advisor', f'got {advisor!r}, but method {cfg.method.method} shows the teacher every '
+           'state and needs its importance (max Q* - min Q*), which a person does not send '
+           '(use the simulated advisor)', source)
     several = len(cfg.advisor_list)
     _check(several == 1 or advisor == 'simulated', 'advisor',
            f'got {advisor!r}, but the session has {several} advisors: only simulated advisors '

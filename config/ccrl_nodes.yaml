@@ -55,7 +55,7 @@
   ros__parameters:
     robot_marker_period: 0.1
     observation_readers: 1    # 2 with a recorder (the first observation waits for it)
-    readers_timeout: 10.0
+    readers_timeout: 5.0      # below the learner's step_timeout
 /**/teleop_advisor:
   ros__parameters:
     cmd_topic: cmd_vel

@@ -228,16 +228,20 @@ def write_session_bag(cfg: SessionConfig, path: Path, events: bool = True) -> Se
     return run_session(cfg)
 
 
-def copy_bag(src: Path, dst: Path, edit: Callable[[str, int, Any], Any | None]) -> None:
+def copy_bag(src: Path, dst: Path, edit: Callable[[str, int, Any], Any | None],
+             drop: Callable[[str], bool] = lambda topic: False) -> None:
     """Rewrite the bag ``src`` as ``dst``; ``edit(topic, index in topic, message)`` may return
-    a changed message (else None: the raw bytes are copied)."""
+    a changed message (else None: the raw bytes are copied); topics with ``drop(topic)`` are
+    left out altogether."""
     from ccrl_ros.bag.reader import open_bag
     with open_bag(src) as bag:
         writer = BagWriter(dst, flush_period=None).open()
         conns = {c.topic: writer.add_connection(c.topic, c.msgtype)
-                 for c in bag.reader.connections}
+                 for c in bag.reader.connections if not drop(c.topic)}
         index: dict[str, int] = {}
         for conn, stamp, raw in bag.reader.messages():
+            if conn.topic not in conns:
+                continue
             i = index.get(conn.topic, 0)
             index[conn.topic] = i + 1
             msg = edit(conn.topic, i, bag.reader.deserialize(raw, conn.msgtype))

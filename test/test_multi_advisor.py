@@ -203,3 +203,38 @@ def test_launcher_starts_one_advisor_per_index_and_refuses_what_cannot_be_severa
         with pytest.raises(ConfigError, match=field) as err:
             load_system(str(path))
         assert '\n' not in str(err.value)
+
+
+@pytest.mark.parametrize('node', ['learner', 'advisor', 'supervisor'])
+def test_every_node_reads_a_session_of_several_advisors_from_its_parameters(node) -> None:
+    """What each node declares (its SECTIONS) is enough to rebuild a valid session of two
+    advisors that do not use the default gamma (the supervisor once declared advisor_1 but
+    not advisor 0, and refused such a session)."""
+    pytest.importorskip('rclpy')
+    import importlib
+
+    from ccrl_ros.config import from_parameters, to_parameters
+    from ccrl_ros.nodes.common import config_fields
+    sections = importlib.import_module(f'ccrl_ros.nodes.{node}').SECTIONS
+    cfg = SessionConfig(advisors=(AdvisorConfig(tau=0.01, view='limited', gamma=0.95),
+                                  AdvisorConfig(tau=1.0, gamma=0.95)),
+                        method=MethodConfig(method='ccrl', omega=5.0))
+    params = to_parameters(cfg)
+
+    def value(name: str):
+        head, _, leaf = name.partition('.')
+        return params[head][leaf] if leaf else params[head]
+
+    declared: dict = {}
+    for name, default, _meta in config_fields(sections):
+        head, _, leaf = name.partition('.')
+        have = head in params and (not leaf or leaf in params[head])
+        v = value(name) if have else default
+        if leaf:
+            declared.setdefault(head, {})[leaf] = v
+        else:
+            declared[head] = v
+    got = from_parameters(declared)
+    assert len(got.advisor_list) == 2
+    if node != 'supervisor':
+        assert got.advisor_list == cfg.advisor_list

@@ -98,6 +98,14 @@ def test_node_system_runs_the_beyond_methods_exactly(case, tmp_path, ros_env):
     run = load_run(run_dir / 'bag')
     assert run.has_advice_events
     assert run.helped_by() == [e.helped_by for e in ref.episodes]
+    # Without the advice events (a fleet robot's bag) the steps that may have been advised
+    # are left unchecked, never reported as departures.
+    from test_analysis_bags import copy_bag
+    copy_bag(run_dir / 'bag', tmp_path / 'no_events', lambda _t, _i, _m: None,
+             drop=lambda topic: topic.endswith('/_service_event'))
+    blind = audit(tmp_path / 'no_events')
+    assert blind.conforms, blind.report()
+    assert any('not checked' in note for note in blind.notes), blind.notes
     if len(cfg.advisor_list) > 1:
         # Each advisor has its own server and events topic, and answered some requests.
         called = {c.advisor for ep in run.episodes for cs in ep.calls.values() for c in cs}

@@ -261,6 +261,8 @@ class _Audit:
         if self.check_summary(ep, tally, got_mode):
             return True
         s = ep.summary or {}
+        if not self.run.has_advice_events and self.learner.budgeted:
+            self.learner.budget_left -= _i(s, 'helped') or 0
         helped_by = self.run.helped_by()[n - 1]
         sup.record(_i(s, 'steps') or 0, s.get('reached', '').lower() == 'true',
                    sum(helped_by), helped_by)
@@ -349,13 +351,11 @@ class _Audit:
                                        f'{list(c.cell)}, but the robot is at '
                                        f'{list(world.cell(state))}', n, t):
                             return True, tally
-                called = [c.advisor for c in calls]
-                if not watching and calls and (
-                        called != list(order[:len(called)])
-                        or any(c.move is not None for c in calls[:-1])):
-                    if self.depart('learner', f'advisors called in the order {called}, but '
-                                   f'the ranking is {list(order)} and the next is called only '
-                                   'when one has no advice', n, t):
+                if not watching and calls and not _follows_ranking(calls, order):
+                    if self.depart('learner', 'advisors called in the order '
+                                   f'{[c.advisor for c in calls]}, but the ranking is '
+                                   f'{list(order)} and the next is called only when one has '
+                                   'no advice', n, t):
                         return True, tally
                 answer = ep.answer(t) if should_ask else None
                 advice = answer.move if answer is not None else None
@@ -383,7 +383,9 @@ class _Audit:
                                        f'Boltzmann choice (eqs. 6-7, T = 1/{n}^beta, the '
                                        f'seed\'s draw) is {own}', n, t):
                             return True, tally
-            elif should_ask:
+            elif should_ask or watching:
+                # Without the events the teacher's importance and the budget spent are
+                # unknown: such steps are not checked (the budget follows the summaries).
                 self.unchecked_moves += 1
             else:
                 self.counts['own_moves'] += 1
@@ -500,6 +502,22 @@ def _order(decision: dict[str, str]) -> tuple[int, ...] | None:
         return tuple(int(x) for x in text.split(',')) if text.strip() else ()
     except ValueError:
         return None
+
+
+def _follows_ranking(calls: list, order: tuple[int, ...]) -> bool:
+    """Whether the calls of one step went down the ranking: each to an advisor further down
+    ``order`` than the one before (an advisor without a server is skipped, but its request id
+    is used: the gap in the ids must equal the advisors skipped), and the next only after one
+    without advice."""
+    pos, prev_rid = 0, None
+    for c in calls:
+        if c.advisor not in order[pos:]:
+            return False
+        k = order.index(c.advisor, pos)
+        if prev_rid is not None and c.request_id - prev_rid - 1 != k - pos:
+            return False
+        pos, prev_rid = k + 1, c.request_id
+    return all(c.move is None for c in calls[:-1])
 
 
 def _why(method: str, guided: bool, width: float, psi: float, budget_left: int) -> str:

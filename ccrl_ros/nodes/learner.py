@@ -202,11 +202,7 @@ def parse_order(values: dict[str, str], n_advisors: int) -> tuple[int, ...]:
 
 
 class LearnerNode(common.CcrlNode):
-    # At the end of a session the learner waits until every reader (the recorder) has
-    # acknowledged its messages: at once normally, up to the recorder's DDS lease when the
-    # recorder is stalled (it is kept matched that long, dds.RECORDER_LEASE). The other
-    # nodes are stopped only after the learner exits, so by then the recorder is caught up.
-    drain_timeout = float(RECORDER_LEASE)
+    drain_timeout = 3.0
     linger = 1.0
 
     def __init__(self, resume: bool = False) -> None:
@@ -337,7 +333,9 @@ class LearnerNode(common.CcrlNode):
             theirs = dict(state['config'])
             episode = int(state['episode'])
             rows = list(state['rows'])
-        except (OSError, ValueError, KeyError, TypeError) as err:
+            counters = (int(state['total_steps']), float(state['elapsed_s']),
+                        int(state['next_request_id']), int(state['budget_left']))
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
             raise ConfigError('checkpoint_path', f'{path} is not a readable checkpoint '
                               f'({type(err).__name__}: {err})') from None
         if state.get('version') != CHECKPOINT_VERSION:
@@ -355,10 +353,8 @@ class LearnerNode(common.CcrlNode):
         self.core.q[:] = q
         self.episode = episode
         self.rows = rows
-        self.total_steps = int(state['total_steps'])
-        self.elapsed_before = float(state['elapsed_s'])
-        self.next_request_id = int(state['next_request_id'])
-        self.core.budget_left = int(state['budget_left'])
+        (self.total_steps, self.elapsed_before, self.next_request_id,
+         self.core.budget_left) = counters
         self.fallback_episodes = sum(1 for r in rows if r.get('fallback'))
         self.resumed_from = episode
 
@@ -759,6 +755,12 @@ class LearnerNode(common.CcrlNode):
             f'{sum(r["helped"] for r in self.rows)} helped steps{extra}')
         if self.opts['results_path']:
             self.write_results(elapsed)
+        if self.opts['readers'] > 1:
+            # A recorder reads along: at the end of the session wait until it acknowledged
+            # everything, at once normally, up to its DDS lease when it is stalled (it stays
+            # matched that long, dds.RECORDER_LEASE). The other nodes are stopped only after
+            # the learner exits, so by then the recorder is caught up.
+            self.drain_timeout = float(RECORDER_LEASE)
         self.finished = True
 
     def write_results(self, elapsed: float) -> None:

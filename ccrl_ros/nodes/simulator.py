@@ -39,9 +39,9 @@ EXTRAS = {
         'the first action: 1 = the learner; ccrl launch sets 2 when it records, so the '
         'recorder cannot miss the first observation. Waits at most readers_timeout.',
         1, 64, integer=True)),
-    'readers_timeout': (10.0, common.number(
+    'readers_timeout': (5.0, common.number(
         'Seconds the first observation waits for observation_readers; then it is sent '
-        'anyway, with a warning.', 0.0, 3600.0)),
+        'anyway, with a warning (keep it below the learner\'s step_timeout).', 0.0, 3600.0)),
 }
 HOLD_PERIOD = 0.01
 """Seconds between two checks of a held first observation."""
@@ -193,6 +193,8 @@ class SimulatorNode(common.CcrlNode):
                                             float(y), float(z))
             d[5], d[6] = out.reward, float(out.event)
             d[7], d[8] = float(out.terminal), float(out.done)
+        if self.hold_timer is not None:
+            return  # an observation is held already: it goes out with this one's values
         if not self.readers_ok and self.obs_pub.get_subscription_count() < self.readers:
             # The recorder's reader can be matched on its side before this writer matched
             # it (discovery is asymmetric): a volatile sample sent now would not reach it.

@@ -46,7 +46,9 @@ from ccrl_ros.core.selftests import MODE_AUTONOMOUS, MODE_REJECTED, Decision, Su
 from ccrl_ros.errors import CcrlError
 from ccrl_ros.nodes import common
 
-SECTIONS = ('episodes', 'method', 'env.max_steps', 'advisors')
+SECTIONS = ('episodes', 'method', 'env.max_steps', 'advisor', 'advisors')
+"""What the supervisor reads (``advisor`` too: several advisors are checked as one set, e.g.
+one gamma)."""
 
 
 def parse_counts(text: str, n: int) -> tuple[int, ...]:
