@@ -32,7 +32,9 @@ its checkpoint ``<session>/checkpoint.bin`` after the launcher's readiness check
 (``restart: false`` / ``--no-restart``: any death ends the session). A dead simulator or
 recorder ends the session (exit 1). A launcher killed outright (SIGKILL) takes the nodes with
 it: each watches that the launcher is still its parent (``procwatch.py``) and stops as on
-SIGINT within a second. Every process gets a Fast DDS profile with a 3 s
+SIGINT within a second; ``ccrl launch --resume <session folder>`` then continues that session
+(its ``system.yaml``, the learners from their checkpoints, the recording in ``bag_2``, ...,
+which the analysis reads together with ``bag``). Every process gets a Fast DDS profile with a 3 s
 participant lease and a 100 ms writer heartbeat (:data:`DDS_PROFILE`) unless
 ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set.
 
@@ -312,13 +314,13 @@ class Proc:
     """One node process with its log file; ``restart`` starts it again with the same log."""
 
     def __init__(self, name: str, kind: str, argv: list[str], env: dict[str, str],
-                 log_path: str | None, robot: str = '') -> None:
+                 log_path: str | None, robot: str = '', append: bool = False) -> None:
         self.name, self.kind, self.robot = name, kind, robot
         self.argv, self.env = argv, env
         self.log_path = log_path
         self.log = None
         self.restarts = 0
-        self.popen = self._spawn(argv, 'w')
+        self.popen = self._spawn(argv, 'a' if append else 'w')
 
     def _spawn(self, argv: list[str], mode: str) -> subprocess.Popen:
         if self.log_path:
@@ -425,8 +427,12 @@ class Launch:
     launcher's own ROS node that watches them."""
 
     def __init__(self, system: SystemConfig, cfg: SessionConfig, session_dir: str,
-                 domain_id: int, say) -> None:
+                 domain_id: int, say, resume: bool = False) -> None:
         self.system, self.cfg, self.dir = system, cfg, session_dir
+        self.resume = resume
+        self.bag_name = next_bag_name(session_dir, system.robots) if resume else 'bag'
+        """The bag folder of this launch: ``bag``, or ``bag_2``, ... for a resumed session
+        (the continuation of the bags before it; ``ccrl analyze`` reads them as one)."""
         self.domain_id, self.say = domain_id, say
         self.procs: dict[str, Proc] = {}
         self.record = system.record
@@ -475,16 +481,17 @@ class Launch:
             if self.fleet:
                 shared_topics = ['/diagnostics', '/rosout'] + self.events_topics()
                 self.add('recorder', None, node_argv('recorder', first.params, shared, own + [
-                    '-p', f'bag_path:={os.path.join(self.dir, "bag")}', '-p',
+                    '-p', f'bag_path:={os.path.join(self.dir, self.bag_name)}', '-p',
                     f'topics:=[{", ".join(shared_topics)}]']), rec_env)
                 for robot in self.robots:
-                    args = own + ['-p', f'bag_path:={os.path.join(robot.dir, "bag")}', '-p',
+                    args = own + ['-p', f'bag_path:={os.path.join(robot.dir, self.bag_name)}',
+                                  '-p',
                                   f'topics:=[{", ".join(ROBOT_TOPICS)}]']
                     self.add('recorder', robot, node_argv('recorder', robot.params,
                                                           robot.namespace, args), rec_env)
             else:
                 self.add('recorder', None, node_argv('recorder', first.params, shared, own + [
-                    '-p', f'bag_path:={os.path.join(self.dir, "bag")}']), rec_env)
+                    '-p', f'bag_path:={os.path.join(self.dir, self.bag_name)}']), rec_env)
         for robot in self.robots:
             for name in ('simulator', 'supervisor'):
                 self.add(name, robot, node_argv(name, robot.params, robot.namespace), env)
@@ -500,8 +507,10 @@ class Launch:
                 self.add(self.advisor, None, argv, env, log=self.advisor != 'teleop_advisor',
                          key=key)
         for robot in self.robots:
-            self.add('learner', robot, node_argv('learner', robot.params, robot.namespace,
-                                                 remap), env)
+            argv = node_argv('learner', robot.params, robot.namespace, remap)
+            if self.resume:
+                argv[3:3] = ['--resume']  # from its checkpoint (before --ros-args)
+            self.add('learner', robot, argv, env)
 
     def add(self, name: str, robot: Robot | None, argv: list[str], env: dict[str, str],
             log: bool = True, key: str = '') -> None:
@@ -509,7 +518,8 @@ class Launch:
         # The teleop advisor talks to a person: its log goes to the terminal too.
         path = os.path.join(self.dir, 'logs', key.replace('/', '_') + '.log') if log else None
         self.procs[key] = Proc(key, name, argv, env, path,
-                               robot=robot.namespace if robot is not None else '')
+                               robot=robot.namespace if robot is not None else '',
+                               append=self.resume)  # a resumed session continues its logs
 
     def learners(self) -> list[Proc]:
         return [p for p in self.procs.values() if p.kind == 'learner']
@@ -690,6 +700,30 @@ class NodeFailed(ProtocolError):
         super().__init__(f'{name} exited with code {rc}' + (f': {detail}' if detail else ''))
 
 
+SESSION_SYSTEM = 'system.yaml'
+"""The system file of one session, written into its folder (what ``--resume`` reads)."""
+
+
+def session_system(system: SystemConfig, cfg: SessionConfig, out_dir: str) -> dict[str, Any]:
+    """A system-file mapping that runs exactly this one session again."""
+    return {'session': cfg.to_mapping(), 'seeds': 1, 'robots': system.robots,
+            'advisor': system.advisor, 'advisor_service': system.advisor_service,
+            'record': system.record, 'out_dir': out_dir, 'namespace': system.namespace,
+            'nodes': system.nodes, 'ready_timeout': system.ready_timeout,
+            'session_timeout': system.session_timeout, 'restart': system.restart,
+            'max_restarts': system.max_restarts}
+
+
+def next_bag_name(session_dir: str, robots: int = 1) -> str:
+    """``bag_<n>``: the first continuation bag name free in the session (and its robots)."""
+    folders = [session_dir] + [os.path.join(session_dir, f'robot_{i}')
+                               for i in range(1, robots + 1) if robots > 1]
+    n = 2
+    while any(os.path.exists(os.path.join(f, f'bag_{n}')) for f in folders):
+        n += 1
+    return f'bag_{n}'
+
+
 def session_name(cfg: SessionConfig, robots: int = 1) -> str:
     world = os.path.splitext(os.path.basename(cfg.world))[0]
     fleet = f'fleet{robots}_' if robots > 1 else ''
@@ -713,8 +747,8 @@ def summarize(results_path: str) -> dict[str, Any]:
             'resumed_from': doc.get('resumed_from', 0)}
 
 
-def run_system(system: SystemConfig, domain_id: int, say=lambda text: None
-               ) -> tuple[int, list[dict[str, Any]]]:
+def run_system(system: SystemConfig, domain_id: int, say=lambda text: None,
+               resume_dir: str = '') -> tuple[int, list[dict[str, Any]]]:
     """Run every session of ``system``; (exit code, one summary per finished robot session).
 
     Each summary has ``seed``, ``robot`` (its namespace), ``episodes``, ``total_steps``,
@@ -746,13 +780,21 @@ def run_system(system: SystemConfig, domain_id: int, say=lambda text: None
     try:
         for i in range(system.seeds):
             cfg = system.session.replace(seed=system.session.seed + i * system.robots)
-            session_dir = os.path.abspath(os.path.join(system.out_dir,
-                                                       session_name(cfg, system.robots)))
-            base, n = session_dir, 1
-            while os.path.exists(session_dir):  # the same seed again within a second
-                n += 1
-                session_dir = f'{base}-{n}'
-            launch = Launch(system, cfg, session_dir, domain_id, say)
+            if resume_dir:
+                session_dir = os.path.abspath(resume_dir)
+            else:
+                session_dir = os.path.abspath(os.path.join(system.out_dir,
+                                                           session_name(cfg, system.robots)))
+                base, n = session_dir, 1
+                while os.path.exists(session_dir):  # the same seed again within a second
+                    n += 1
+                    session_dir = f'{base}-{n}'
+                os.makedirs(session_dir)
+                with open(os.path.join(session_dir, SESSION_SYSTEM), 'w',
+                          encoding='utf-8') as fh:
+                    yaml.safe_dump(session_system(system, cfg, system.out_dir), fh,
+                                   sort_keys=False)
+            launch = Launch(system, cfg, session_dir, domain_id, say, resume=bool(resume_dir))
             fleet = (f', {system.robots} robots (seeds {cfg.seed}..'
                      f'{cfg.seed + system.robots - 1})' if system.robots > 1 else '')
             say(f'session {i + 1}/{system.seeds}: seed {cfg.seed}{fleet}, {cfg.episodes} '
@@ -777,8 +819,9 @@ def run_system(system: SystemConfig, domain_id: int, say=lambda text: None
             for robot in launch.robots:
                 summary = summarize(os.path.join(robot.dir, 'results.json'))
                 summary.update(seed=robot.cfg.seed, robot=robot.namespace, dir=robot.dir,
-                               bag=os.path.join(robot.dir, 'bag') if system.record else '',
-                               shared_bag=os.path.join(session_dir, 'bag')
+                               bag=os.path.join(robot.dir, launch.bag_name)
+                               if system.record else '',
+                               shared_bag=os.path.join(session_dir, launch.bag_name)
                                if system.record and launch.fleet else '')
                 summaries.append(summary)
                 rate = summary['steps_per_s'] or 0.0
@@ -830,6 +873,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='ROS_DOMAIN_ID of the system (default: the environment\'s, else one '
                    'derived from the pid)')
     p.add_argument('--quiet', action='store_true', help='print only the final summary')
+    p.add_argument('--resume', metavar='SESSION_DIR', default=None,
+                   help='continue the session in this folder, e.g. after the launcher was '
+                   'killed: the same system (its system.yaml), the learners from their '
+                   'checkpoints, the recording in a continuation bag (bag_2, ...)')
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -837,6 +884,17 @@ def run_cli(args: argparse.Namespace) -> int:
                  'method': args.method, 'seeds': args.seeds, 'advisor': args.advisor,
                  'record': args.record, 'out_dir': args.out_dir, 'robots': args.robots,
                  'restart': args.restart}
+    resume_dir = ''
+    if args.resume:
+        resume_dir = args.resume.rstrip('/')
+        path = os.path.join(resume_dir, SESSION_SYSTEM)
+        if not os.path.isfile(path):
+            raise ConfigError('resume', f'{resume_dir} is not a session folder of ccrl launch '
+                              f'(no {SESSION_SYSTEM})')
+        if args.system or any(v is not None for v in overrides.values()):
+            raise ConfigError('resume', 'takes no system file or session options: the '
+                              f'session is the one in {path}')
+        args.system = path
     system = load_system(args.system, overrides)
     domain_id = args.domain_id if args.domain_id is not None else default_domain_id()
     if not 0 <= domain_id <= 232:
@@ -846,7 +904,7 @@ def run_cli(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f'ccrl launch: {text}', flush=True)
 
-    rc, summaries = run_system(system, domain_id, say)
+    rc, summaries = run_system(system, domain_id, say, resume_dir=resume_dir)
     for s in summaries:
         where = s['bag'] or s['dir']
         who = f'{s["robot"]} ' if system.robots > 1 else ''

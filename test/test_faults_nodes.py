@@ -271,3 +271,52 @@ def test_a_killed_launcher_leaves_no_orphans_and_a_closed_bag(tmp_path, ros_env)
     with open_bag(run / 'bag') as bag:
         assert bag.counts.get('/ccrl/action', 0) > 100
         assert not bag.warnings, bag.warnings
+
+
+def test_a_killed_launchers_session_resumes_to_the_uninterrupted_one(tmp_path, ros_env):
+    """ccrl launch SIGKILLed mid-session, then ``ccrl launch --resume <session>``: the learner
+    continues from its checkpoint, the recording goes on in bag_2, and the two bags read as
+    one run that the audit finds conforming; the results are the reference session's."""
+    import subprocess
+
+    from conftest import PYTHON, REPO
+    system = {'session': dict(MIXED, episodes=60)}
+    out = start_launch(tmp_path, ros_env, system)
+    out.wait_for('session running')
+    run = session_dir(tmp_path)
+    checkpoint = run / 'checkpoint.bin'
+    deadline = time.monotonic() + 30
+    while not checkpoint.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    out.proc.kill()
+    out.finish(timeout=30)
+    token = ros_env['CCRL_TEST_TOKEN']
+    deadline = time.monotonic() + 20
+    while processes_with_token(token) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert processes_with_token(token) == []
+    assert not (run / 'results.json').exists(), 'the session ended before the kill'
+    proc = subprocess.run([PYTHON, '-m', 'ccrl_ros.cli', 'launch', '--resume', str(run),
+                           '--domain-id', ros_env['ROS_DOMAIN_ID']], env=ros_env, cwd=REPO,
+                          capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    res = json.loads((run / 'results.json').read_text())
+    assert 0 < res['resumed_from'] < 60, res['resumed_from']
+    ref = run_session(SessionConfig.from_mapping(res['config']))
+    assert res['steps'] == ref.steps
+    assert res['modes'] == [e.mode for e in ref.episodes]
+    assert res['helped'] == [e.helped for e in ref.episodes]
+    assert (run / 'bag_2' / 'metadata.yaml').exists()
+    from ccrl_ros.analysis.audit import audit
+    from ccrl_ros.analysis.bag_episodes import load_run
+    recorded = load_run(run / 'bag')
+    assert recorded.complete and [int(e.summary['steps']) for e in recorded.episodes] == \
+        ref.steps
+    result = audit(run / 'bag')
+    assert result.conforms, result.report()
+    # A folder that is no session of ccrl launch is refused in one line.
+    bad = subprocess.run([PYTHON, '-m', 'ccrl_ros.cli', 'launch', '--resume',
+                          str(tmp_path / 'runs')],
+                         env=ros_env, cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and 'resume' in bad.stderr and '\n' not in bad.stderr.strip()

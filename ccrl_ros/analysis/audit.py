@@ -222,7 +222,10 @@ class _Audit:
         recorded = self.run.decisions.get(n, [])
         expected = sup.decide()
         self.counts['decisions'] += 1
-        if len({tuple(sorted(d.items())) for d in recorded}) > 1:
+        # A restarted supervisor decides the episodes again from the replayed summaries: the
+        # same decision from another process (``instance``) is not a second decision.
+        if len({tuple(sorted((k, v) for k, v in d.items() if k != 'instance'))
+                for d in recorded}) > 1:
             if self.depart('supervisor decision', f'{len(recorded)} different decisions '
                            'recorded for this episode', n):
                 return True

@@ -13,6 +13,10 @@ YAML), ``mode`` and ``episode_summary`` (diagnostic_msgs/DiagnosticStatus), ``ac
 namespace (``/ccrl`` by default; ``namespace=`` picks one run of a fleet bag). The advice
 events and ``/diagnostics`` are optional. Anything else is a one-line ``BagError``.
 
+A session continued by ``ccrl launch --resume`` is recorded in ``bag`` and ``bag_2``, ...
+beside it; :func:`load_run` of ``bag`` reads them all as one run (an episode the first part
+holds only the beginning of is taken from its re-run in the next).
+
 Episodes are *complete* when the bag holds their decision, their summary and every move up
 to the one that ended them (``done``). A bag whose recorder was killed (salvaged by the
 reader) or whose session was interrupted is read up to its last complete episode, and
@@ -409,31 +413,55 @@ def pick_namespace(path: Path, topics: Iterable[str], namespace: str | None) -> 
     return full[0]
 
 
+def continuation_bags(path: Path) -> list[Path]:
+    """The bags of a session resumed by ``ccrl launch --resume``: ``bag_2``, ``bag_3``, ...
+    beside a bag folder called ``bag``, in order (none for any other bag)."""
+    if path.name != 'bag' or not path.is_dir():
+        return []
+    out = []
+    n = 2
+    while (path.parent / f'bag_{n}').is_dir():
+        out.append(path.parent / f'bag_{n}')
+        n += 1
+    return out
+
+
 def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
-    """Read the run in the bag at ``path`` (see the module docstring); ``BagError`` lines for
-    what cannot be analysed, warnings for what is missing."""
+    """Read the run in the bag at ``path`` (see the module docstring), with its continuation
+    bags if the session was resumed; ``BagError`` lines for what cannot be analysed, warnings
+    for what is missing."""
     import warnings as _warnings
 
     from ccrl_ros.bag.reader import BagWarning, open_bag
     path = Path(path)
-    with _warnings.catch_warnings():
-        _warnings.simplefilter('ignore', BagWarning)  # collected in run.warnings instead
-        bag = open_bag(path)
-    with bag:
-        ns = pick_namespace(path, bag.topics, namespace)
-        wanted = {f'{ns}/{t}': ty for t, ty in REQUIRED.items()}
-        events = [f'{ns}/{t}' for t in OPTIONAL if f'{ns}/{t}' in bag.topics]
-        for t in events:
-            wanted[t] = ADVICE_EVENT
-        if bag.topics.get('/diagnostics') == DIAG_ARRAY:
-            wanted['/diagnostics'] = DIAG_ARRAY
-        bag.check(wanted)
-        reader = _Collector(path, ns)
-        for topic, _stamp, msg in bag.messages(list(wanted)):
-            reader.take(topic[len(ns):] if topic != '/diagnostics' else topic, msg)
-        warnings = list(bag.warnings)
-        counts = {t: bag.counts.get(t, 0) for t in wanted}
-    return reader.finish(warnings, bool(events), counts)
+    reader: _Collector | None = None
+    warnings: list[str] = []
+    counts: dict[str, int] = {}
+    has_events = False
+    ns = ''
+    for part in [path] + continuation_bags(path):
+        with _warnings.catch_warnings():
+            _warnings.simplefilter('ignore', BagWarning)  # collected in run.warnings instead
+            bag = open_bag(part)
+        with bag:
+            if reader is None:
+                ns = pick_namespace(path, bag.topics, namespace)
+                reader = _Collector(path, ns)
+            wanted = {f'{ns}/{t}': ty for t, ty in REQUIRED.items()}
+            events = [f'{ns}/{t}' for t in OPTIONAL if f'{ns}/{t}' in bag.topics]
+            for t in events:
+                wanted[t] = ADVICE_EVENT
+            has_events = has_events or bool(events)
+            if bag.topics.get('/diagnostics') == DIAG_ARRAY:
+                wanted['/diagnostics'] = DIAG_ARRAY
+            bag.check(wanted)
+            for topic, _stamp, msg in bag.messages(list(wanted)):
+                reader.take(topic[len(ns):] if topic != '/diagnostics' else topic, msg)
+            warnings += list(bag.warnings)
+            for t in wanted:
+                counts[t] = counts.get(t, 0) + bag.counts.get(t, 0)
+    assert reader is not None
+    return reader.finish(warnings, has_events, counts)
 
 
 class _Collector:
@@ -458,6 +486,11 @@ class _Collector:
         if topic == '/action':
             d = msg.data
             if len(d) == 3:
+                if int(d[2]) == RESET and self.actions.get(int(d[0])):
+                    # The episode again from its start: a resumed learner re-runs the episode
+                    # it was killed in (the first run's part is in the bag before).
+                    self.actions[int(d[0])] = []
+                    self.observations[int(d[0])] = []
                 self.actions.setdefault(int(d[0]), []).append((int(d[0]), int(d[1]), int(d[2])))
         elif topic == '/observation':
             d = msg.data
@@ -471,7 +504,8 @@ class _Collector:
                 self.decisions.setdefault(_int(values, 'episode'), []).append(values)
         elif topic == '/episode_summary':
             values = _kv(msg)
-            if 'episode' in values:
+            # A replay (republished for a restarted supervisor) repeats a recorded summary.
+            if 'episode' in values and not _bool(values, 'replay'):
                 self.summaries.setdefault(_int(values, 'episode'), []).append(values)
         elif topic == '/session_config':
             self.config_text = str(msg.data)
