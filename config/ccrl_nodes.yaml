@@ -23,8 +23,14 @@
       tau: 0.01               # expert
       view: full              # full | limited
       gamma: 0.9
+      model: softmax          # softmax | reliable | degrading | adversarial
+    # Several advisors: n_advisors: 2 and a section advisor_1 (advisor_2, advisor_3) like
+    # `advisor`; start one advisor node per advisor with -p index:=<i> (each serves
+    # advisor_<i>/request_advice). ccrl launch and `ros2 launch ... advisors:=N` do that.
+    n_advisors: 1
     method:
-      method: ccrl            # autonomous | ccrl | ia | combined
+      method: ccrl            # autonomous | ccrl | ia | combined (or a budgeted baseline:
+                              # early | importance | mistake | ask_uncertain | ask_important)
       lam: 0.05
       omega: 1.0              # .inf = never refuse advice
       psi: 1.0
