@@ -265,3 +265,45 @@ def test_trust_replay_matches_the_recorded_distrust(cache) -> None:
                                 4, 60, TINY['seed'])
     first2, end2 = beyond.trust_replay(run_batch(team, engine='numba', cache=cache), cache)
     assert first2.shape == (4, 2) and not (end2 & (first2 == 0)).any()
+
+
+def test_budget_section_spends_at_most_the_budget(cache) -> None:
+    """Budget 0 is the autonomous learner; no session's HS exceeds its budget; early advising
+    in the full view spends exactly its (small) budget in every session; every row is there."""
+    from ccrl_ros.analysis import beyond
+    budgets = (0, 3, 40)
+    rows = beyond.budget_rows(cache=cache, views=('full', 'limited'), taus=(0.01, 1.0),
+                              budgets=budgets, **TINY)
+    keys = {(ref, None) for ref in beyond.BUDGET_REFS} | {
+        (label, b) for label in beyond.BUDGET_METHODS for b in budgets}
+    for (view, tau), block in rows.items():
+        assert set(block) == keys, (view, tau)
+        auto = beyond._measure(beyond._configs({'method': 'autonomous'}, {'tau': tau}, view,
+                                               TINY['sessions'], TINY['episodes'],
+                                               TINY['seed']), cache)
+        for (label, b), r in block.items():
+            assert 0.0 <= r['score'] <= 1.0
+            if b is None:
+                continue
+            assert r['hs_max'] <= b, (label, b, view, tau)
+            if b == 0:
+                assert (r['sp'], r['hs']) == (auto['sp'], 0.0), label
+        if view == 'full':
+            for b in (3, 40):
+                early = block[('Early advising', b)]
+                assert early['hs_min'] == early['hs_max'] == b
+    lines = beyond.budget_lines(cache=cache, views=('full',), taus=(0.01,),
+                                budgets=(0, 3, 10000), **TINY)
+    assert lines[0] == '## Baseline budget' and '### Full view, τ = 0.01' in lines
+    table = [line for line in lines if line.startswith('| ') and not line.startswith('| method')]
+    assert len(table) == len(beyond.BUDGET_REFS) + len(beyond.BUDGET_METHODS)
+    assert all(line.count('|') == 3 + 4 for line in table)
+    early = next(line for line in table if line.startswith('| Early advising |'))
+    cells = [c.strip() for c in early.split('|')[1:-1]]
+    assert cells[1] == ''                                            # no 'no budget' cell
+    assert [c.split(' / ')[1] for c in cells[2:4]] == ['0', '3']     # HS at budgets 0 and 3
+    # 10000 steps outlast 40 episodes: every last episode is advised (the mark); budget 0 and
+    # 3 leave the learner alone from the start
+    assert cells[4].endswith('†') and not cells[2].endswith(('†', '‡'))
+    assert not cells[3].endswith(('†', '‡'))
+    assert rows[('full', 0.01)][('Early advising', 40)]['last_advised'] == 0.0

@@ -1,7 +1,7 @@
 """docs/beyond.md from real runs: trust, advisor models, baselines and several advisors.
 
     python -m ccrl_ros.analysis.beyond --out docs/beyond.md [--sessions 200] [--episodes 200]
-        [--teams-only | --trust-only | --importance-only]
+        [--teams-only | --trust-only | --importance-only | --budget-only]
 
 Every variant runs on the same session seeds (common random numbers) in world I at the paper's
 beta, both views, with the numba engine. Score is eq. (8) with W1 = W2 = 0.5, normalised over
@@ -10,8 +10,9 @@ the variants of one table row block (one view and tau), as ccrl_ros.analysis.mea
 The trust-parameter section sweeps the trust fields one at a time and over a grid, judging each
 setting on the expert (tau 0.01) and the random advisor (tau 1) against Omega = 1 and no
 assessment (:func:`meets`, :func:`pareto`); the importance section sweeps the baselines'
-thresholds. ``--out`` keeps the hand-written text above the generated part, and a ``--*-only``
-build replaces just its own section in place (:func:`splice`).
+thresholds, the budget section their advice budget (:func:`budget_rows`). ``--out`` keeps the
+hand-written text above the generated part, and a ``--*-only`` build replaces just its own
+section in place (:func:`splice`).
 """
 from __future__ import annotations
 
@@ -200,7 +201,7 @@ def _measure(configs: list[SessionConfig], cache: WorldCache) -> dict[str, float
             'rejected_at': float(np.median(rej[rej > 0])) if np.any(rej > 0) else math.nan}
 
 
-def _scores(rows: dict[str, dict[str, float]]) -> None:
+def _scores(rows: dict[Any, dict[str, float]]) -> None:
     sp = np.array([r['sp'] for r in rows.values()])
     hs = np.array([r['hs'] for r in rows.values()])
     nsp = (sp - sp.min()) / (sp.max() - sp.min()) if sp.max() > sp.min() else np.ones_like(sp)
@@ -563,6 +564,158 @@ def importance_lines(sessions: int, episodes: int, seed: int, cache: WorldCache,
     return lines
 
 
+# --- baseline budget -------------------------------------------------------------------------
+
+BUDGETS = (50, 100, 200, 300, 600, 1000, 2000, 5000, 10000)
+"""Advice budgets of the budget section (300: MethodConfig's default, every other table's)."""
+BUDGET_METHODS: dict[str, dict[str, Any]] = {
+    'Early advising': {'method': 'early'},
+    'Importance advising (importance 0.25)': {'method': 'importance', 'importance': 0.25},
+    'Mistake correcting (importance 0.25)': {'method': 'mistake', 'importance': 0.25},
+    'Ask uncertain (Ψ=1)': {'method': 'ask_uncertain', 'psi': 1.0},
+    'Ask important (student_importance 0.05)': {'method': 'ask_important',
+                                                'student_importance': 0.05},
+}
+"""The five budgeted baselines at the thresholds the importance section found best with the
+expert (the largest teacher threshold, 0.25, and student threshold, 0.05, giving 100 % SP at
+tau 0.01 in both views; threshold 0 would be early advising), not the 0.5 defaults."""
+BUDGET_REFS = ('CCRL, no assessment', 'CCRL, count Ω=1')
+
+
+LATE_SHARE = 0.8
+"""Budget cells are marked when advice stopped after this share of the episodes."""
+
+
+def _budget_measure(configs: list[SessionConfig], cache: WorldCache) -> dict[str, float]:
+    """SP and HS, 'hs_max' / 'hs_min' (the largest / smallest HS of one session),
+    'last_advised' (% of sessions with a helped step in the last episode) and 'stopped_at'
+    (the median over sessions with advice of the last episode with a helped step; nan: no
+    session had advice)."""
+    res = run_batch(configs, engine='numba', cache=cache)
+    m = session_measures(res)
+    helped = res.helped > 0
+    any_help = helped.any(axis=1)
+    last = helped.shape[1] - np.argmax(helped[:, ::-1], axis=1)
+    return {'sp': 100.0 * float(np.mean(m['sp'])), 'hs': float(np.mean(m['hs'])),
+            'hs_max': float(np.max(m['hs'])), 'hs_min': float(np.min(m['hs'])),
+            'last_advised': 100.0 * float(np.mean(helped[:, -1])),
+            'stopped_at': float(np.median(last[any_help])) if any_help.any() else math.nan}
+
+
+def budget_mark(r: dict[str, float], episodes: int) -> str:
+    """'†': the last episode was advised in at least half of the sessions (the budget lasted;
+    SP, the last episode's path, then judges mostly the advisor's moves); '‡': otherwise,
+    advice stopped after LATE_SHARE of the episodes (median), so the learner had few episodes
+    of its own before SP is taken; '' else."""
+    if r['last_advised'] >= 50.0:
+        return '†'
+    if not math.isnan(r['stopped_at']) and r['stopped_at'] > LATE_SHARE * episodes:
+        return '‡'
+    return ''
+
+
+def budget_rows(sessions: int, episodes: int, seed: int, cache: WorldCache,
+                views: tuple[str, ...] = VIEWS, taus: tuple[float, ...] = TAUS,
+                budgets: tuple[int, ...] = BUDGETS,
+                methods: dict[str, dict[str, Any]] | None = None
+                ) -> dict[tuple[str, float], dict[tuple[str, int | None], dict[str, float]]]:
+    """(view, tau) -> (label, budget) -> measures with 'score' (eq. 8 normalised over the
+    block); the CCRL references have budget None. Every cell on the same session seeds.
+    Raises RuntimeError if a session's HS exceeds its budget."""
+    methods = BUDGET_METHODS if methods is None else methods
+    out: dict[tuple[str, float], dict[tuple[str, int | None], dict[str, float]]] = {}
+    for view in views:
+        for tau in taus:
+            block: dict[tuple[str, int | None], dict[str, float]] = {}
+            for ref in BUDGET_REFS:
+                block[(ref, None)] = _budget_measure(
+                    _configs(VARIANTS[ref], {'tau': tau}, view, sessions, episodes, seed), cache)
+            for label, method in methods.items():
+                for b in budgets:
+                    r = _budget_measure(_configs({**method, 'budget': b}, {'tau': tau}, view,
+                                                 sessions, episodes, seed), cache)
+                    if r['hs_max'] > b:
+                        raise RuntimeError(f'budget_rows: {label}, budget {b}, {view} view, '
+                                           f'tau {tau:g}: a session has HS {r["hs_max"]:.0f}')
+                    block[(label, b)] = r
+            _scores(block)
+            out[(view, tau)] = block
+    return out
+
+
+def first_reaching(block: dict[tuple[str, int | None], dict[str, float]], label: str,
+                   budgets: tuple[int, ...], ref: str = BUDGET_REFS[0]) -> int | None:
+    """The smallest budget at which ``label``'s SP is at least ``ref``'s (None: none)."""
+    target = round(block[(ref, None)]['sp'], 6)
+    for b in budgets:
+        if round(block[(label, b)]['sp'], 6) >= target:
+            return b
+    return None
+
+
+def budget_lines(sessions: int, episodes: int, seed: int, cache: WorldCache,
+                 views: tuple[str, ...] = VIEWS, taus: tuple[float, ...] = TAUS,
+                 budgets: tuple[int, ...] = BUDGETS,
+                 methods: dict[str, dict[str, Any]] | None = None) -> list[str]:
+    """The 'Baseline budget' section: SP / HS / Score per budget, one table per view and tau."""
+    methods = BUDGET_METHODS if methods is None else methods
+    t0 = time.time()
+    rows = budget_rows(sessions, episodes, seed, cache, views, taus, budgets, methods)
+    auto = {view: _measure(_configs({'method': 'autonomous'}, {}, view, sessions, episodes,
+                                    seed), cache)['sp'] for view in views}
+    q_star = cache.q_star(SessionConfig(world='I'))
+    negative = 100.0 * float(np.mean(q_star.max(axis=1) < 0))
+    lines = ['## Baseline budget', '',
+             'The five budgeted baselines with budgets of '
+             + ', '.join(str(b) for b in budgets) + ' advised steps per session (every other '
+             f'table: {MethodConfig().budget}), {sessions} sessions per cell on the same seeds '
+             'as every row above. Thresholds: the values "Baseline importance thresholds" found '
+             'best with the expert, not the 0.5 defaults: teacher importance 0.25 for '
+             'importance advising and mistake correcting (the largest value with 100 % SP at '
+             'τ = 0.01 in both views; 0 would be early advising), student importance 0.05 for '
+             'ask important (likewise), Ψ = 1 for ask uncertain. Budget 0 is the autonomous '
+             'learner (SP ' + ' / '.join(f'{auto[v]:.1f} %' for v in views) + ' in the '
+             + ' / '.join(views) + ' view). Cells: SP % / HS / Score (eq. 8, W1 = W2 = 0.5, '
+             'normalised over every cell of the table, CCRL included). CCRL has no budget; its '
+             'rows are the reference. "≥ CCRL from": the smallest budget listed at which the '
+             'baseline\'s SP is at least that of CCRL without assessment (Ω = ∞). No session '
+             'of any cell spent more than its budget (checked). A mean HS below the budget: '
+             'in some sessions the budget was not spent (the method stopped asking, or the '
+             'session ended). SP is the last episode\'s path, so two marks: **†** the last '
+             'episode was advised in at least half of the sessions (the budget lasted to the '
+             'end: SP judges mostly the advisor\'s own moves); **‡** otherwise, advice stopped '
+             f'after episode {LATE_SHARE * episodes:g} (median over the sessions), leaving the '
+             'learner few episodes of its own before SP is taken (a learner that has mostly '
+             'followed advice has not tried the other moves, whose Q is still the initial 0, '
+             'above what it learned for the advised ones wherever Q* < 0: even the best '
+             f'move\'s Q* is below 0 in {negative:.0f} % of world I\'s states; so its first own '
+             'episodes explore).', '']
+    head = ('| method | no budget | ' + ' | '.join(str(b) for b in budgets)
+            + ' | ≥ CCRL from |')
+    rule = '|---|---|' + '---|' * len(budgets) + '---|'
+
+    def cell(r: dict[str, float]) -> str:
+        return f"{r['sp']:.1f} / {r['hs']:.0f} / {r['score']:.2f}{budget_mark(r, episodes)}"
+    for view in views:
+        for tau in taus:
+            block = rows[(view, tau)]
+            lines += [f'### {view.capitalize()} view, τ = {tau:g}', '', head, rule]
+            for ref in BUDGET_REFS:
+                label = ref.replace('no assessment', 'no assessment (Ω=∞)')
+                lines.append(f'| {label} | {cell(block[(ref, None)])} | '
+                             + ' | '.join('' for _ in budgets) + ' | |')
+            for label in methods:
+                first = first_reaching(block, label, budgets)
+                lines.append(f'| {label} | | '
+                             + ' | '.join(cell(block[(label, b)]) for b in budgets)
+                             + f" | {'–' if first is None else first} |")
+            lines.append('')
+    lines += [f'(baseline budget generated in {time.time() - t0:.0f} s; alone: `nice -n 19 '
+              f'python -m ccrl_ros.analysis.beyond --budget-only --out docs/beyond.md '
+              f'--sessions {sessions} --episodes {episodes} --seed {seed}`)', '']
+    return lines
+
+
 GENERATED_MARK = 'Generated by `python -m ccrl_ros.analysis.beyond'
 """The first line of the generated part; what comes before it in the doc is written by hand."""
 BOTTOM_MARK = '(all tables generated in'
@@ -575,10 +728,11 @@ def _command(sessions: int, episodes: int, seed: int) -> str:
 
 
 def build(sessions: int, episodes: int, seed: int, teams_only: bool = False,
-          trust_only: bool = False, importance_only: bool = False) -> str:
+          trust_only: bool = False, importance_only: bool = False,
+          budget_only: bool = False) -> str:
     """The whole generated doc, or (``*_only``) just those sections, for :func:`splice`."""
     cache = WorldCache()
-    if teams_only or trust_only or importance_only:
+    if teams_only or trust_only or importance_only or budget_only:
         lines: list[str] = []
         if teams_only:
             lines += _team_lines(sessions, episodes, seed, cache)
@@ -586,6 +740,8 @@ def build(sessions: int, episodes: int, seed: int, teams_only: bool = False,
             lines += trust_lines(sessions, episodes, seed, cache)
         if importance_only:
             lines += importance_lines(sessions, episodes, seed, cache)
+        if budget_only:
+            lines += budget_lines(sessions, episodes, seed, cache)
         return '\n'.join(lines)
     t0 = time.time()
     auto = _measure(_configs({'method': 'autonomous'}, {}, 'full', sessions, episodes, seed),
@@ -623,9 +779,10 @@ def build(sessions: int, episodes: int, seed: int, teams_only: bool = False,
     lines += [''] + _team_lines(sessions, episodes, seed, cache)
     lines += trust_lines(sessions, episodes, seed, cache)
     lines += importance_lines(sessions, episodes, seed, cache)
+    lines += budget_lines(sessions, episodes, seed, cache)
     lines += [f'{BOTTOM_MARK} {time.time() - t0:.0f} s by `{_command(sessions, episodes, seed)}`'
-              '; `--teams-only`, `--trust-only` or `--importance-only` regenerate just that '
-              'section in place)', '']
+              '; `--teams-only`, `--trust-only`, `--importance-only` or `--budget-only` '
+              'regenerate just that section in place)', '']
     return '\n'.join(lines)
 
 
@@ -666,8 +823,11 @@ def splice(old: str, new: str) -> str:
                 sections[k] = (heading, part)
                 break
         else:
-            if sections[-1][1] and sections[-1][1][-1] != '':
-                sections[-1][1].append('')
+            last = sections[-1][1]
+            while len(last) > 1 and last[-1] == '' and last[-2] == '':
+                last.pop()
+            if last and last[-1] != '':
+                last.append('')
             sections.append((heading, part))
     lines = [line for _, part in sections for line in part]
     if bottom:
@@ -691,9 +851,11 @@ def main(argv: list[str] | None = None) -> int:
                         help='only the trust-parameter sweep')
     parser.add_argument('--importance-only', action='store_true',
                         help='only the baselines\' importance-threshold sweep')
+    parser.add_argument('--budget-only', action='store_true',
+                        help='only the baselines\' budget sweep')
     args = parser.parse_args(argv)
     text = build(args.sessions, args.episodes, args.seed, args.teams_only, args.trust_only,
-                 args.importance_only)
+                 args.importance_only, args.budget_only)
     if args.out:
         try:
             with open(args.out, encoding='utf-8') as fh:
@@ -711,5 +873,6 @@ if __name__ == '__main__':
 
 
 __all__ = ['build', 'main', 'splice', 'trust_lines', 'trust_rows', 'trust_method', 'meets',
-           'trust_replay', 'pareto', 'importance_lines', 'VARIANTS', 'MODELS', 'TEAMS',
-           'TRUST_AXES', 'TRUST_GRID', 'IMPORTANCE_SWEEP']
+           'trust_replay', 'pareto', 'importance_lines', 'budget_lines', 'budget_rows',
+           'first_reaching', 'budget_mark', 'VARIANTS', 'MODELS', 'TEAMS', 'TRUST_AXES',
+           'TRUST_GRID', 'IMPORTANCE_SWEEP', 'BUDGETS', 'BUDGET_METHODS']
