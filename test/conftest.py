@@ -130,9 +130,10 @@ def start(cmd: list[str], env: dict[str, str], log: str | None = None) -> subpro
                             stderr=subprocess.STDOUT if log else subprocess.PIPE, text=True)
 
 
-def node_pids(token: str, module: str, namespace: str | None = None) -> list[int]:
+def node_pids(token: str, module: str, namespace: str | None = None,
+              arg_containing: str | None = None) -> list[int]:
     """Pids of the live ccrl_ros.nodes.<module> processes of a test (its token), optionally
-    only those started in ``namespace``."""
+    only those started in ``namespace``, or with an argument containing ``arg_containing``."""
     want = f'ccrl_ros.nodes.{module}'.encode()
     pids = []
     for pid in processes_with_token(token):
@@ -141,17 +142,32 @@ def node_pids(token: str, module: str, namespace: str | None = None) -> list[int
                 cmd = fh.read().split(b'\0')
         except OSError:
             continue
-        if want in cmd and (namespace is None or f'__ns:={namespace}'.encode() in cmd):
+        if want in cmd and (namespace is None or f'__ns:={namespace}'.encode() in cmd) and (
+                arg_containing is None or any(arg_containing.encode() in a for a in cmd)):
             pids.append(pid)
     return pids
+
+
+def wait_for_file(path, timeout: float = 30.0) -> bool:
+    """Until ``path`` exists (False if it does not within ``timeout`` s)."""
+    deadline = time.monotonic() + timeout
+    while not os.path.exists(path) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return os.path.exists(path)
+
+
+def wait_for_exit(token: str, timeout: float = 20.0) -> list[int]:
+    """Until every process of the test has ended; the pids still alive after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while processes_with_token(token) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return processes_with_token(token)
 
 
 def kill_learner_after_checkpoint(token: str, checkpoint, settle: float = 0.3) -> None:
     """SIGKILL the test's learner once its first checkpoint exists (and ``settle`` s more)."""
     import signal as _signal
-    deadline = time.monotonic() + 30
-    while not os.path.exists(checkpoint) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    wait_for_file(checkpoint)
     time.sleep(settle)
     (pid,) = node_pids(token, 'learner')
     os.kill(pid, _signal.SIGKILL)

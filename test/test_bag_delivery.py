@@ -26,7 +26,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import PYTHON, REPO, processes_with_token
+from conftest import PYTHON, REPO, node_pids
 
 FASTDDS_NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
 
@@ -56,15 +56,8 @@ def test_the_nodes_get_a_short_writer_heartbeat(monkeypatch):
 
 
 def recorder_pid(token: str, out: Path) -> int | None:
-    for pid in processes_with_token(token):
-        try:
-            with open(f'/proc/{pid}/cmdline', 'rb') as fh:
-                argv = fh.read().split(b'\0')
-        except OSError:
-            continue
-        if b'ccrl_ros.nodes.recorder' in argv and any(str(out).encode() in a for a in argv):
-            return pid
-    return None
+    pids = node_pids(token, 'recorder', arg_containing=str(out))
+    return pids[0] if pids else None
 
 
 def starve_recorder(token: str, out: Path, log_line: str, seconds: float,

@@ -22,7 +22,8 @@ import pytest
 pytest.importorskip('rclpy')
 
 from conftest import kill_learner_after_checkpoint, node_cmd, node_pids, \
-    processes_with_token, session_dir, start, start_launch  # noqa: E402
+    processes_with_token, session_dir, start, start_launch, wait_for_exit, \
+    wait_for_file  # noqa: E402
 
 from ccrl_ros.config import SessionConfig  # noqa: E402
 from ccrl_ros.core.selftests import MODE_AUTONOMOUS, Supervisor  # noqa: E402
@@ -259,10 +260,7 @@ def test_a_killed_launcher_leaves_no_orphans_and_a_closed_bag(tmp_path, ros_env)
     assert len(nodes) >= 5, nodes
     out.proc.kill()
     out.finish(timeout=30)
-    deadline = time.monotonic() + 20
-    while processes_with_token(token) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert processes_with_token(token) == [], 'orphans left running'
+    assert wait_for_exit(token) == [], 'orphans left running'
     run = session_dir(tmp_path)
     recorder_log = (run / 'logs' / 'recorder.log').read_text()
     assert 'is gone: closing the bag' in recorder_log and 'recorder: closed' in recorder_log
@@ -284,18 +282,11 @@ def test_a_killed_launchers_session_resumes_to_the_uninterrupted_one(tmp_path, r
     out = start_launch(tmp_path, ros_env, system)
     out.wait_for('session running')
     run = session_dir(tmp_path)
-    checkpoint = run / 'checkpoint.bin'
-    deadline = time.monotonic() + 30
-    while not checkpoint.exists() and time.monotonic() < deadline:
-        time.sleep(0.05)
+    assert wait_for_file(run / 'checkpoint.bin')
     time.sleep(0.5)
     out.proc.kill()
     out.finish(timeout=30)
-    token = ros_env['CCRL_TEST_TOKEN']
-    deadline = time.monotonic() + 20
-    while processes_with_token(token) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert processes_with_token(token) == []
+    assert wait_for_exit(ros_env['CCRL_TEST_TOKEN']) == []
     assert not (run / 'results.json').exists(), 'the session ended before the kill'
     proc = subprocess.run([PYTHON, '-m', 'ccrl_ros.cli', 'launch', '--resume', str(run),
                            '--domain-id', ros_env['ROS_DOMAIN_ID']], env=ros_env, cwd=REPO,

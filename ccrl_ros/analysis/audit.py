@@ -324,8 +324,7 @@ class _Audit:
             # -- the learner: did it ask, and is the move the advice or its own choice?
             calls = ep.calls.get(t, [])
             width = row_width(self.q[state])
-            watching = (learner.teacher_initiated and method != 'early'
-                        and learner.budget_left > 0)
+            watching = learner.watches
             if watching:
                 # The teacher watches every step; its importance decides (Learner rule).
                 importance = calls[0].importance if calls else None

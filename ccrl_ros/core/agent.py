@@ -123,6 +123,12 @@ class Learner:
         """Whether wants_advice needs the teacher's importance of the state."""
         return self.method in TEACHER_INITIATED
 
+    @property
+    def watches(self) -> bool:
+        """Whether this step's state must be shown to the teacher for its importance (the
+        importance and mistake baselines while the budget lasts; early needs none)."""
+        return self.teacher_initiated and self.method != 'early' and self.budget_left > 0
+
     def begin_episode(self, episode: int, guided: bool) -> None:
         self.episode = episode
         self.guided = guided

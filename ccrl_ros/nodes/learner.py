@@ -566,7 +566,7 @@ class LearnerNode(common.CcrlNode):
 
     def next_step(self) -> None:
         core = self.core
-        if core.teacher_initiated and core.method != 'early' and core.budget_left > 0:
+        if core.watches:
             # The teacher watches every step: its reply carries its importance of the state,
             # and the learner's rule (Learner.wants_advice) decides if the step is a request.
             self.watching, self.ask_left = True, [0]
