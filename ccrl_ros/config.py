@@ -15,7 +15,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from ccrl_ros.errors import ConfigError
+from ccrl_ros.errors import ConfigError, short_repr
+from ccrl_ros.yaml_input import yaml11_reading
 
 METHODS = ('autonomous', 'ccrl', 'ia', 'combined')
 """The paper's methods."""
@@ -30,11 +31,31 @@ MAX_ADVISORS = 4
 MULTI_ADVISOR_METHODS = ('autonomous', 'ccrl', 'ia', 'combined')
 """Methods that accept several advisors (the budgeted baselines have one teacher)."""
 
+# Numeric ranges: each field's range is one in which every computation of the core and the
+# kernels is defined (finite), for every combination of the other fields' allowed values.
+TAU_MIN = 1e-6
+"""Lowest softmax temperature of an advisor. The softmax weighs exp((Q - max Q) / tau) as
+``(Q - max Q) * (1 / tau)``; below ~5.6e-309, 1 / tau is inf and the best action's weight
+0 * inf = NaN (an advisor answering garbage). At 1e-6 the softmax is already exactly greedy
+in both paper worlds (their smallest Q* gap within a state, 0.022, gives exp(-22157) = 0), so
+nothing below it is lost."""
+REWARD_BOUND = 1e6
+"""Largest reward magnitude. Q values then stay finite whatever the other fields allow: a
+Q-learning backup grows |Q| by at most one reward, and a session makes at most 1e6 episodes x
+1e5 steps, so |Q| <= 1e17; value iteration (at most 1e5 sweeps) keeps |Q*| <= 1e11. An
+unbounded reward (1e308) overflows Q to inf and the softmax to NaN."""
+
 
 def _num(doc: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
          hi_open: bool = False, integer: bool = False, inf_ok: bool = False) -> dict:
     return {'doc': doc, 'kind': 'int' if integer else 'float', 'lo': lo, 'hi': hi,
             'lo_open': lo_open, 'hi_open': hi_open, 'inf_ok': inf_ok}
+
+
+def count_meta(doc: str, lo: int, hi: int) -> dict:
+    """Metadata of an integer in [lo, hi] that is not a config field (a sweep's
+    ``replications``, ``ccrl run --seeds``), checked by :func:`check_value` like the fields."""
+    return _num(doc, lo, hi, integer=True)
 
 
 def _choice(doc: str, choices: tuple[str, ...]) -> dict:
@@ -61,8 +82,9 @@ def describe_range(meta: Mapping[str, Any]) -> str:
     lo, hi = meta['lo'], meta['hi']
     left = '(' if meta['lo_open'] or lo is None else '['
     right = ')' if meta['hi_open'] or hi is None else ']'
-    lo_s = '-inf' if lo is None else f'{lo:g}'
-    hi_s = 'inf' if hi is None else f'{hi:g}'
+    fmt = 'd' if kind == 'int' else 'g'
+    lo_s = '-inf' if lo is None else f'{lo:{fmt}}'
+    hi_s = 'inf' if hi is None else f'{hi:{fmt}}'
     text = f'{"an integer" if kind == "int" else "a number"} in {left}{lo_s}, {hi_s}{right}'
     if meta.get('inf_ok'):
         text += ' or inf'
@@ -70,42 +92,56 @@ def describe_range(meta: Mapping[str, Any]) -> str:
 
 
 def check_value(name: str, value: Any, meta: Mapping[str, Any], source: str = '') -> Any:
-    """Return ``value`` coerced to the field's type, or raise ConfigError naming the range."""
+    """Return ``value`` coerced to the field's type, or raise ConfigError naming the range.
+
+    The one check of every value read from a file, a flag or a parameter: a number must lie
+    in the field's range, inside which every computation is defined (see the fields)."""
     kind = meta['kind']
-    bad = ConfigError(name, f'got {value!r}, allowed {describe_range(meta)}', source)
+    given = value
+
+    def bad() -> ConfigError:
+        got = short_repr(given)
+        if isinstance(given, str) and kind in ('int', 'float', 'bool'):
+            why = yaml11_reading(given.strip())  # e.g. 1:30, 0x10, yes: text in YAML 1.2
+            got += f' ({why})' if why else ''
+        return ConfigError(name, f'got {got}, allowed {describe_range(meta)}', source)
+
     if kind == 'choice':
         if not isinstance(value, str) or value not in meta['choices']:
-            raise bad
+            raise bad()
         return value
     if kind == 'bool':
         if not isinstance(value, bool):
-            raise bad
+            raise bad()
         return value
     if kind == 'str':
         if not isinstance(value, str):
-            raise bad
+            raise bad()
         return value
     if isinstance(value, str) and meta.get('inf_ok') and value.strip().lower() in ('inf', '.inf'):
         value = math.inf
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise bad
+        raise bad()
     if kind == 'int':
         if isinstance(value, float) and not value.is_integer():
-            raise bad
+            raise bad()
         value = int(value)
     else:
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond the largest float
+            raise bad() from None
         if math.isnan(value):
-            raise bad
+            raise bad()
         if math.isinf(value):
             if meta.get('inf_ok') and value > 0:
                 return value
-            raise bad
+            raise bad()
     lo, hi = meta['lo'], meta['hi']
     if lo is not None and (value < lo or (meta['lo_open'] and value == lo)):
-        raise bad
+        raise bad()
     if hi is not None and (value > hi or (meta['hi_open'] and value == hi)):
-        raise bad
+        raise bad()
     return value
 
 
@@ -117,6 +153,14 @@ class _Checked:
             meta = f.metadata
             if 'kind' in meta:
                 object.__setattr__(self, f.name, check_value(f.name, getattr(self, f.name), meta))
+
+    @classmethod
+    def field_meta(cls, name: str) -> Mapping[str, Any]:
+        """The metadata (documentation, kind, range) of the field ``name``."""
+        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+            if f.name == name:
+                return f.metadata
+        raise KeyError(name)
 
     @classmethod
     def field_docs(cls) -> dict[str, str]:
@@ -184,11 +228,15 @@ class EnvConfig(_Checked):
     max_steps: int = field(default=200, metadata=_num(
         'Steps allowed per episode (paper: 200).', 1, 100000, integer=True))
     """Steps allowed per episode (paper: 200)."""
-    reward_goal: float = field(default=1.5, metadata=_num('Reward for reaching the goal.'))
+    reward_goal: float = field(default=1.5, metadata=_num(
+        'Reward for reaching the goal; in [-1e6, 1e6] (REWARD_BOUND).', -REWARD_BOUND,
+        REWARD_BOUND))
     """Reward for reaching the goal (paper: +1.5)."""
-    reward_collision: float = field(default=-1.0, metadata=_num('Reward for a collision.'))
+    reward_collision: float = field(default=-1.0, metadata=_num(
+        'Reward for a collision; in [-1e6, 1e6].', -REWARD_BOUND, REWARD_BOUND))
     """Reward for a collision (paper: -1.0)."""
-    reward_step: float = field(default=-0.1, metadata=_num('Reward for any other step.'))
+    reward_step: float = field(default=-0.1, metadata=_num(
+        'Reward for any other step; in [-1e6, 1e6].', -REWARD_BOUND, REWARD_BOUND))
     """Reward for any other step (paper: -0.1)."""
 
 
@@ -215,8 +263,8 @@ class AdvisorConfig(_Checked):
     """The simulated advisor: softmax over the optimal Q table at temperature tau (eq. 6)."""
 
     tau: float = field(default=0.01, metadata=_num(
-        'Advisor skill: softmax temperature over Q* (0.01 expert ... 1 random).', 0.0, 1000.0,
-        lo_open=True))
+        'Advisor skill: softmax temperature over Q* (0.01 expert ... 1 random); at least '
+        '1e-6 (TAU_MIN, already greedy in both paper worlds).', TAU_MIN, 1000.0))
     """Advisor skill as softmax temperature over Q* (0.01 expert, 1 random)."""
     view: str = field(default='full', metadata=_choice(
         'full = the advisor answers everywhere; limited = only inside the field of view.',
@@ -237,8 +285,8 @@ class AdvisorConfig(_Checked):
         0.0, 1.0))
     """The reliable advisor's hit rate, or the adversarial advisor's attack rate."""
     tau_end: float = field(default=1.0, metadata=_num(
-        'degrading: the softmax temperature at the last episode of the session.', 0.0, 1000.0,
-        lo_open=True))
+        'degrading: the softmax temperature at the last episode of the session (at least '
+        '1e-6, as tau).', TAU_MIN, 1000.0))
     """The degrading advisor's final temperature."""
 
 

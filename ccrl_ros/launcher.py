@@ -71,6 +71,7 @@ from ccrl_ros.errors import ConfigError, ProtocolError
 from ccrl_ros.procwatch import PARENT_VARIABLE
 from ccrl_ros.protocol import advice_service
 from ccrl_ros.resources import config_path
+from ccrl_ros.yaml_input import read_yaml_mapping
 
 NODE_MODULES = {
     'simulator': 'ccrl_ros.nodes.simulator',
@@ -155,16 +156,8 @@ def _is_ros_name(name: str) -> bool:
 
 def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) -> SystemConfig:
     """Read and check a system file (None: the packaged default); ``overrides`` on top."""
-    from ccrl_ros.engine.single import load_yaml_mapping
     source = path or config_path('system.yaml')
-    try:
-        data = load_yaml_mapping(source, 'system')
-    except UnicodeDecodeError:
-        raise ConfigError('system', 'not UTF-8 text', source) from None
-    except ConfigError as err:  # one line, whatever the YAML parser said
-        prefix = (f'{err.source}: ' if err.source else '') + f'{err.field}: '
-        text = str(err)[len(prefix):] if str(err).startswith(prefix) else str(err)
-        raise ConfigError(err.field, ' '.join(text.split()), err.source) from None
+    data = read_yaml_mapping(source, 'system')
     for key in data:
         _check(key in SYSTEM_KEYS, str(key), 'unknown key, allowed: '
                + ', '.join(sorted(SYSTEM_KEYS)), source)

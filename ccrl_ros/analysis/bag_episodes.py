@@ -52,7 +52,6 @@ from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
-import yaml
 
 from ccrl_ros.config import MAX_ADVISORS, EnvConfig, SessionConfig
 from ccrl_ros.core.learner import greedy_action, q_update
@@ -60,6 +59,7 @@ from ccrl_ros.core.selftests import MODE_GUIDED, MODE_NAMES, MODE_REJECTED
 from ccrl_ros.core.world import EVENT_GOAL, GridWorld, Transitions
 from ccrl_ros.errors import BagError, CcrlError
 from ccrl_ros.protocol import advice_service, decode_advice_reply, split_importance
+from ccrl_ros.yaml_input import read_yaml_text
 
 STRING = 'std_msgs/msg/String'
 STATUS = 'diagnostic_msgs/msg/DiagnosticStatus'
@@ -543,9 +543,9 @@ class _Collector:
             raise BagError(f'{self.path}: no session_config message: the run\'s configuration '
                            'is unknown')
         try:
-            data = yaml.safe_load(self.config_text)
+            data = read_yaml_text(self.config_text, 'session_config')
             return SessionConfig.from_mapping(data, source='session_config')
-        except (yaml.YAMLError, CcrlError, TypeError, ValueError) as err:
+        except (CcrlError, TypeError, ValueError) as err:
             raise BagError(f'{self.path}: unreadable session_config: '
                            f'{" ".join(str(err).split())}') from None
 
@@ -553,13 +553,13 @@ class _Collector:
         if self.world_text is None:
             raise BagError(f'{self.path}: no world message: the world the run used is unknown')
         try:
-            doc = yaml.safe_load(self.world_text)
+            doc = read_yaml_text(self.world_text, 'world message')
             if not isinstance(doc, dict) or 'world' not in doc:
                 raise ValueError('expected a mapping with world and env')
             world = GridWorld.from_mapping(doc['world'], source='world message')
             env = EnvConfig.from_mapping(doc.get('env') or {}, source='world message',
                                          prefix='env.')
-        except (yaml.YAMLError, CcrlError, TypeError, ValueError) as err:
+        except (CcrlError, TypeError, ValueError) as err:
             raise BagError(f'{self.path}: unreadable world message: '
                            f'{" ".join(str(err).split())}') from None
         return doc, world, env

@@ -37,10 +37,10 @@ from typing import Any, Union
 
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection
-from ruamel.yaml import YAML
 
 from ccrl_ros.bag.salvage import SalvageReport, is_complete, salvage_to
-from ccrl_ros.errors import BagError
+from ccrl_ros.errors import BagError, ConfigError
+from ccrl_ros.yaml_input import read_yaml
 
 SUPPORTED_VERSION = 9
 STORAGES = ('mcap', 'sqlite3')
@@ -198,9 +198,9 @@ def _read_metadata(bag: Path) -> dict[str, Any] | None:
     if not meta_path.is_file():
         return None
     try:
-        data = YAML(typ='safe').load(meta_path.read_text())
-    except Exception as err:
-        raise BagError(f'{meta_path}: not valid YAML: {_one_line(err)}') from None
+        data = read_yaml(meta_path, 'metadata')
+    except ConfigError as err:
+        raise BagError(f'{meta_path}: not valid YAML: {err.reason}') from None
     info = data.get('rosbag2_bagfile_information') if isinstance(data, dict) else None
     if not isinstance(info, dict):
         raise BagError(f'{meta_path}: not a rosbag2 metadata file '

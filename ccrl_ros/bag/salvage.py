@@ -34,11 +34,11 @@ from typing import BinaryIO, Iterator
 
 from lz4.frame import decompress as lz4_decompress
 from rosbags.rosbag2.metadata import parse_qos
-from ruamel.yaml import YAML
 
 from ccrl_ros.bag.types import rihs01_from_msgdef
 from ccrl_ros.bag.writer import BagWriter
 from ccrl_ros.errors import BagError
+from ccrl_ros.yaml_input import read_yaml
 
 try:
     from compression import zstd  # type: ignore[import-not-found]  # Python >= 3.14
@@ -263,7 +263,7 @@ def _load_metadata(bag: Path) -> dict | None:
     if not path.is_file():
         return None
     try:
-        data = YAML(typ='safe').load(path.read_text())
+        data = read_yaml(path, 'metadata')
         info = data['rosbag2_bagfile_information']
     except Exception:  # unreadable metadata is treated as absent: the file is the truth
         return None

@@ -30,11 +30,11 @@ from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping
 
 import numpy as np
-import yaml
 
 from ccrl_ros.config import EnvConfig
-from ccrl_ros.errors import WorldError
+from ccrl_ros.errors import WorldError, short_repr
 from ccrl_ros.resources import config_path
+from ccrl_ros.yaml_input import read_yaml
 
 N_ACTIONS = 6
 MOVES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
@@ -124,12 +124,14 @@ class GridWorld:
                 raise WorldError(key, 'missing', source)
         size = data['size']
         if isinstance(size, bool) or not isinstance(size, int) or not 2 <= size <= 64:
-            raise WorldError('size', f'got {size!r}, allowed an integer in [2, 64]', source)
+            raise WorldError('size', f'got {short_repr(size)}, allowed an integer in [2, 64]',
+                             source)
 
         def cell_of(name: str, value: Any) -> tuple[int, int, int]:
             if (not isinstance(value, (list, tuple)) or len(value) != 3
                     or any(isinstance(c, bool) or not isinstance(c, int) for c in value)):
-                raise WorldError(name, f'got {value!r}, expected [x, y, z] integers', source)
+                raise WorldError(name, f'got {short_repr(value)}, expected [x, y, z] integers',
+                                 source)
             if not all(0 <= c < size for c in value):
                 raise WorldError(name, f'cell {list(value)} is outside the grid, allowed '
                                  f'coordinates in [0, {size - 1}]', source)
@@ -163,8 +165,8 @@ class GridWorld:
                              ' on some axis', source)
         optimal = data['optimal_length']
         if isinstance(optimal, bool) or not isinstance(optimal, int) or optimal < 1:
-            raise WorldError('optimal_length', f'got {optimal!r}, allowed a positive integer',
-                             source)
+            raise WorldError('optimal_length', f'got {short_repr(optimal)}, allowed a positive '
+                             'integer', source)
         name = data.get('name', os.path.splitext(os.path.basename(source))[0] or 'world')
         generator = data.get('generator') or {}
         if not isinstance(generator, dict):
@@ -263,7 +265,8 @@ def optimal_q(trans: Transitions, gamma: float, tol: float = 1e-12,
 
 
 def load_world(name_or_path: str, check_optimal: bool = True) -> GridWorld:
-    """Load a world by name (``I``, ``II``: the packaged files) or by file path."""
+    """Load a world by name (``I``, ``II``: the packaged files) or by file path, through the
+    one YAML reader (:mod:`ccrl_ros.yaml_input`: at most 2 MiB, checked before parsing)."""
     path = name_or_path
     if os.path.sep not in name_or_path and not name_or_path.endswith(('.yaml', '.yml')):
         worlds_dir = config_path('worlds')
@@ -271,21 +274,7 @@ def load_world(name_or_path: str, check_optimal: bool = True) -> GridWorld:
         if not os.path.exists(path):
             known = sorted(f[6:-5] for f in os.listdir(worlds_dir)
                            if f.startswith('world_') and f.endswith('.yaml'))
-            raise WorldError('world', f'unknown world {name_or_path!r}, allowed: '
+            raise WorldError('world', f'unknown world {short_repr(name_or_path)}, allowed: '
                              + ', '.join(known) + ' or a path to a world file')
-    try:
-        with open(path, encoding='utf-8') as fh:
-            data = yaml.safe_load(fh)
-    except FileNotFoundError:
-        raise WorldError('world', f'no world file at {path}') from None
-    except UnicodeDecodeError as err:
-        raise WorldError('world', f'not UTF-8 text (byte {err.start}): expected a YAML file',
-                         path) from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise WorldError('world', f'cannot read {path}: {err}') from None
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        problem = ' '.join(str(getattr(err, 'problem', None) or err).split())
-        raise WorldError('world', f'malformed YAML{where}: {problem}', path) from None
+    data = read_yaml(path, 'world', error=WorldError)
     return GridWorld.from_mapping(data, source=path, check_optimal=check_optimal)

@@ -10,13 +10,12 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-import yaml
-
-from ccrl_ros.config import SessionConfig, paper_beta
+from ccrl_ros.config import SessionConfig, check_value, count_meta, paper_beta
 from ccrl_ros.core.selftests import MODE_NAMES
-from ccrl_ros.errors import ConfigError
 from ccrl_ros.engine.batch import ENGINES, run_batch
-from ccrl_ros.engine.sweep import session_measures
+from ccrl_ros.engine.sweep import session_measures, sessions_per_batch
+from ccrl_ros.errors import ConfigError
+from ccrl_ros.yaml_input import read_yaml_mapping
 
 FLAGS = (
     # flag, section, field
@@ -29,25 +28,25 @@ FLAGS = (
 
 
 def load_yaml_mapping(path: str, what: str) -> dict[str, Any]:
-    """A YAML file that must hold a mapping; errors name the file and the line."""
-    try:
-        with open(path, encoding='utf-8') as fh:
-            data = yaml.safe_load(fh)
-    except OSError as err:
-        raise ConfigError(what, f'cannot read {path}: {err.strerror}') from None
-    except UnicodeDecodeError as err:
-        raise ConfigError(what, f'not UTF-8 text (byte {err.start}): expected a YAML file',
-                          path) from None
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        raise ConfigError(what, f'malformed YAML{where}: '
-                          f'{getattr(err, "problem", None) or err}', path) from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ConfigError(what, 'expected a mapping at the top level', path)
-    return data
+    """A YAML file that must hold a mapping, read by the one reader
+    (:func:`ccrl_ros.yaml_input.read_yaml_mapping`); errors name the file and the line."""
+    return read_yaml_mapping(path, what)
+
+
+SEEDS_META = count_meta('Sessions to run, seeds seed .. seed + N - 1 (as a sweep\'s sessions).',
+                        1, 10_000_000)
+"""``--seeds``: run in batches of at most :data:`~ccrl_ros.engine.sweep.BATCH_CELLS`
+session-episodes, each printed as it finishes, so memory does not grow with N."""
+
+
+def _section(data: dict[str, Any], name: str, source: str | None) -> dict[str, Any]:
+    """The sub-mapping ``name`` of a config (created if absent) for a flag to set."""
+    section = data.setdefault(name, {})
+    if section is None:
+        section = data[name] = {}
+    if not isinstance(section, dict):
+        raise ConfigError(name, 'expected a mapping of ' + name + ' fields', source or '')
+    return section
 
 
 def config_from_args(args: argparse.Namespace) -> SessionConfig:
@@ -61,10 +60,11 @@ def config_from_args(args: argparse.Namespace) -> SessionConfig:
                 value = float(value)
             except ValueError:
                 pass  # left as text: the config check names the allowed range
-        target = data if section is None else data.setdefault(section, {})
+        target = data if section is None else _section(data, section, args.config)
         target[name] = value
-    if 'beta' not in data.get('learner', {}):
-        data.setdefault('learner', {})['beta'] = paper_beta(str(data.get('world', 'I')))
+    learner = _section(data, 'learner', args.config)
+    if 'beta' not in learner:
+        learner['beta'] = paper_beta(str(data.get('world', 'I')))
     return SessionConfig.from_mapping(data, source=args.config or 'command line')
 
 
@@ -81,20 +81,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_cli(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
-    cfgs = [cfg.replace(seed=cfg.seed + i) for i in range(args.seeds)]
-    res = run_batch(cfgs, engine=args.engine)
+    n_seeds = check_value('seeds', args.seeds, SEEDS_META, 'command line')
+    largest = SessionConfig.field_meta('seed')['hi']
+    if cfg.seed + n_seeds - 1 > largest:
+        raise ConfigError('seeds', f'seed {cfg.seed} + seeds {n_seeds} - 1 exceeds the '
+                          f'largest seed, {largest}', 'command line')
     m = cfg.method
     print(f'world {cfg.world}, {cfg.advisor.view} view, method {m.method}, tau '
           f'{cfg.advisor.tau:g}, lambda {m.lam:g}, omega {m.omega:g}, psi {m.psi:g}, beta '
           f'{cfg.learner.beta:g}, {cfg.episodes} episodes, engine {args.engine}')
     print(f'{"seed":>6} {"SP":>3} {"greedy":>6} {"final":>5} {"HS":>6} {"AR":>4} '
-          f'{"rejected":>8} {"converged":>9}')
-    m = session_measures(res)
-    for i, c in enumerate(cfgs):
-        print(f'{c.seed:>6} {"yes" if m["sp"][i] else "no":>3} {m["greedy_length"][i]:>6} '
-              f'{m["final_steps"][i]:>5} {m["hs"][i]:>6} {m["ar"][i]:>4} '
-              f'{m["rejected_at"][i]:>8} {m["converged_at"][i]:>9}')
-    if args.seeds == 1:
+          f'{"rejected":>8} {"converged":>9}', flush=True)
+    batch = sessions_per_batch(cfg.episodes, 4096)
+    for first in range(0, n_seeds, batch):
+        # One batch at a time, printed as it ends: memory stays that of one batch.
+        cfgs = [cfg.replace(seed=cfg.seed + i) for i in range(first, min(n_seeds, first + batch))]
+        res = run_batch(cfgs, engine=args.engine)
+        ms = session_measures(res)
+        for i, c in enumerate(cfgs):
+            print(f'{c.seed:>6} {"yes" if ms["sp"][i] else "no":>3} {ms["greedy_length"][i]:>6} '
+                  f'{ms["final_steps"][i]:>5} {ms["hs"][i]:>6} {ms["ar"][i]:>4} '
+                  f'{ms["rejected_at"][i]:>8} {ms["converged_at"][i]:>9}')
+        print(end='', flush=True)
+    if n_seeds == 1:
         curve = ' '.join(str(int(s)) for s in res.steps[0][:40])
         modes = ''.join(MODE_NAMES[int(x)][0] for x in res.mode[0][:40])
         print(f'first episodes, steps: {curve}')

@@ -88,7 +88,13 @@ Choices (collected into docs/choices.md):
   lowers the variance of their differences.
 * Chunks never mix worlds (a batch shares one world size) and default to 4096 sessions with
   the numba engine (large batches keep both cores busy) and 32 with the reference engine (so
-  the progress bar moves).
+  the progress bar moves), fewer for long sessions: a chunk holds at most
+  :data:`BATCH_CELLS` session-episodes (``--chunk`` too), so its result arrays stay near
+  200 MB whatever the episode count.
+* A sweep is sized by arithmetic before anything is built (:func:`count_combinations`): more
+  than :data:`MAX_COMBINATIONS` combinations, :data:`MAX_SESSIONS` sessions or
+  :data:`MAX_CURVE_CELLS` combinations x episodes (the learning-curve sums it holds) is
+  refused at once, with the count.
 * Result files are written under temporary names and renamed at the end, so a sweep that was
   interrupted never leaves a ``sessions.parquet`` that looks complete (its finished chunks stay
   in ``DIR/parts`` for ``--resume``). An existing result is not overwritten without
@@ -111,17 +117,17 @@ from dataclasses import dataclass
 from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
-import yaml
 
 from ccrl_ros.config import (ALL_METHODS, METHODS, AdvisorConfig,  # noqa: F401
                              EnvConfig, LearnerConfig, MethodConfig, SessionConfig,
-                             check_value, describe_range, paper_beta)
+                             check_value, count_meta, describe_range, paper_beta)
 from ccrl_ros.core import rng
 from ccrl_ros.core.selftests import MODE_GUIDED
 from ccrl_ros.core.session import STEP_METHODS
 from ccrl_ros.core.world import load_world
 from ccrl_ros.engine.batch import ENGINES, BatchResult, run_batch
-from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros.errors import CcrlError, ConfigError, short_repr
+from ccrl_ros.yaml_input import read_yaml
 
 GRID_KEYS = ('methods', 'worlds', 'views', 'tau', 'lam', 'omega', 'psi', 'beta')
 SCALAR_KEYS = ('replications', 'sessions', 'episodes', 'seed', 'sp_definition', 'description')
@@ -164,10 +170,21 @@ def _meta(cls: type, name: str) -> Mapping[str, Any]:
     raise KeyError(name)
 
 
-def _count(doc: str, lo: int, hi: int) -> dict[str, Any]:
-    """Metadata in the format of ccrl_ros.config for a sweep-only integer."""
-    return {'doc': doc, 'kind': 'int', 'lo': lo, 'hi': hi, 'lo_open': False, 'hi_open': False,
-            'inf_ok': False}
+MAX_COMBINATIONS = 100_000
+"""Most combinations of a sweep (the paper's grid has 9,102)."""
+MAX_SESSIONS = 1_000_000_000
+"""Most sessions of a sweep (the paper's grid has 4.55 M; 1e9 is weeks of computing)."""
+MAX_CURVE_CELLS = 10_000_000
+"""Most combinations x episodes: the learning-curve sums are three int64 arrays of that
+size held for the whole sweep (240 MB at the bound; the paper's grid: 1.8 M)."""
+BATCH_CELLS = 2 ** 23
+"""Most sessions x episodes of one batch (a chunk, or a group of ``ccrl run --seeds``): its
+result arrays take about 26 bytes per session-episode, so about 220 MB at the bound."""
+
+
+def sessions_per_batch(episodes: int, preferred: int) -> int:
+    """``preferred`` sessions per batch, fewer for long sessions (:data:`BATCH_CELLS`)."""
+    return max(1, min(preferred, BATCH_CELLS // max(1, episodes)))
 
 
 FIELD_META: dict[str, Mapping[str, Any]] = {
@@ -182,8 +199,8 @@ FIELD_META: dict[str, Mapping[str, Any]] = {
     'episodes': _meta(SessionConfig, 'episodes'),
     'seed': _meta(SessionConfig, 'seed'),
     'sp_definition': _meta(SessionConfig, 'sp_definition'),
-    'replications': _count('Replications per combination (paper: 5).', 1, 100000),
-    'sessions': _count('Sessions per replication (paper: 100).', 1, 10000000),
+    'replications': count_meta('Replications per combination (paper: 5).', 1, 100000),
+    'sessions': count_meta('Sessions per replication (paper: 100).', 1, 10000000),
     'description': {'doc': 'Free text describing the sweep.', 'kind': 'str'},
 }
 """The metadata every sweep key is validated with (the config fields' own, where one exists)."""
@@ -269,47 +286,10 @@ class SweepPlan:
                     yield c, r, s
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A safe loader that refuses duplicate mapping keys (PyYAML keeps the last silently)."""
-
-
-def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict:
-    seen: set = set()
-    for key_node, _value in node.value:
-        key = loader.construct_object(key_node)
-        if not isinstance(key, (str, int, float, bool)) and key is not None:
-            # A complex key ("? [a, b]") is unhashable: name it instead of a TypeError.
-            raise ConfigError('sweep', f'key at line {key_node.start_mark.line + 1} is a '
-                              f'{type(key).__name__}, expected a name')
-        if key in seen:
-            raise ConfigError(str(key), f'duplicate key at line {key_node.start_mark.line + 1}')
-        seen.add(key)
-    return loader.construct_mapping(node)
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
-                                 _construct_mapping)
-
-
 def read_sweep_file(path: str) -> dict[str, Any]:
-    """The mapping of a sweep file; ConfigError (one line) when unreadable or malformed."""
-    try:
-        with open(path, encoding='utf-8') as fh:
-            data = yaml.load(fh, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader)
-    except FileNotFoundError:
-        raise ConfigError('sweep', f'no sweep file at {path}') from None
-    except IsADirectoryError:
-        raise ConfigError('sweep', f'{path} is a directory, expected a YAML file') from None
-    except UnicodeDecodeError as err:
-        raise ConfigError('sweep', f'not UTF-8 text (byte {err.start}): expected a YAML file',
-                          path) from None
-    except ConfigError as err:
-        raise ConfigError(err.field, str(err).split(': ', 1)[-1], path) from None
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None)
-        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
-        problem = getattr(err, 'problem', None) or str(err).replace('\n', ' ')
-        raise ConfigError('sweep', f'malformed YAML{where}: {problem}', path) from None
+    """The mapping of a sweep file; ConfigError (one line) when unreadable or malformed
+    (:mod:`ccrl_ros.yaml_input`: duplicate keys, size, depth and aliases bounded)."""
+    data = read_yaml(path, 'sweep')
     if not isinstance(data, dict):
         raise ConfigError('sweep', 'expected a mapping of ' + ', '.join(ALL_KEYS), path)
     return data
@@ -323,11 +303,13 @@ def _values(key: str, raw: Any, source: str, meta_key: str | None = None) -> lis
         raise ConfigError(key, 'empty list, give at least one value: '
                           + describe_range(meta), source)
     out: list[Any] = []
+    seen: set[Any] = set()
     for i, item in enumerate(items):
         name = f'{key}[{i}]' if isinstance(raw, list) else key
         value = check_value(name, item, meta, source)
-        if value in out:
-            raise ConfigError(name, f'duplicate value {item!r}', source)
+        if value in seen:
+            raise ConfigError(name, f'duplicate value {short_repr(item)}', source)
+        seen.add(value)
         out.append(value)
     return out
 
@@ -357,6 +339,41 @@ def _betas(raw: Any, worlds: Sequence[str], source: str) -> dict[str, list[float
                           'a mapping world -> beta', source)
     values = _values('beta', raw, source)
     return {w: list(values) for w in worlds}
+
+
+def count_combinations(grid: Mapping[str, Sequence[Any]],
+                       betas: Mapping[str, Sequence[float]]) -> int:
+    """How many combinations the grid expands to, by arithmetic (nothing is listed): per
+    method, worlds' betas x views x the values of each parameter it uses."""
+    total = 0
+    per_world = sum(len(betas[w]) for w in grid['worlds'])
+    for method in grid['methods']:
+        uses = USES[method]
+        n = per_world * (len(grid['views']) if uses else 1)
+        for p in PARAMS:
+            if p in uses:
+                n *= len(grid[p])
+        total += n
+    return total
+
+
+def _check_size(grid: Mapping[str, Sequence[Any]], betas: Mapping[str, Sequence[float]],
+                scalars: Mapping[str, Any], source: str) -> None:
+    """Refuse a sweep too large to hold, before any of it is built."""
+    combos = count_combinations(grid, betas)
+    sessions = combos * scalars['replications'] * scalars['sessions']
+    cells = combos * scalars['episodes']
+    if combos > MAX_COMBINATIONS:
+        raise ConfigError('sweep', f'the grid has {combos} combinations, allowed at most '
+                          f'{MAX_COMBINATIONS}: give fewer values', source)
+    if sessions > MAX_SESSIONS:
+        raise ConfigError('sweep', f'{combos} combinations x {scalars["replications"]} '
+                          f'replications x {scalars["sessions"]} sessions = {sessions} '
+                          f'sessions, allowed at most {MAX_SESSIONS}', source)
+    if cells > MAX_CURVE_CELLS:
+        raise ConfigError('sweep', f'{combos} combinations x {scalars["episodes"]} episodes = '
+                          f'{cells} learning-curve points, allowed at most {MAX_CURVE_CELLS}',
+                          source)
 
 
 def parse_sweep(data: Mapping[str, Any], source: str = '') -> SweepPlan:
@@ -408,6 +425,7 @@ def parse_sweep(data: Mapping[str, Any], source: str = '') -> SweepPlan:
     base = SessionConfig(episodes=scalars['episodes'], sp_definition=scalars['sp_definition'],
                          **overrides)
 
+    _check_size(grid, betas, scalars, source)
     combos: list[Combination] = []
     for method in grid['methods']:
         uses = USES[method]
@@ -890,7 +908,8 @@ def _prepare_parts(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None
                               f'{old.get("chunks", "?")} chunks finished); use --resume to '
                               'continue it or --force to start over')
         old = None  # stopped before its first chunk: nothing to keep
-    size = chunk or (old or {}).get('chunk') or (4096 if engine == 'numba' else 32)
+    size = chunk or (old or {}).get('chunk') or sessions_per_batch(
+        plan.episodes, 4096 if engine == 'numba' else 32)
     manifest = {'format': PARTS_FORMAT, 'fingerprint': plan_fingerprint(plan), 'chunk': size,
                 'chunks': len(plan_chunks(plan, size)), 'sessions': plan.n_sessions,
                 'engine': engine}
@@ -917,9 +936,10 @@ def run_sweep(plan: SweepPlan, out_dir: str, engine: str = 'numba', chunk: int |
     ``out_dir``, running only the chunks it had not finished.
     """
     check_engine(engine)
-    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int)
-                              or chunk < 1):
-        raise ConfigError('chunk', f'got {chunk!r}, allowed an integer in [1, inf)')
+    if chunk is not None:
+        check_value('chunk', chunk, count_meta(
+            f'Sessions per batch (at most {BATCH_CELLS} session-episodes).', 1,
+            sessions_per_batch(plan.episodes, BATCH_CELLS)))
     parts, size = _prepare_parts(plan, out_dir, engine, chunk, resume, force)
     bounds = plan_chunks(plan, size)
     done = parts.finished(bounds)

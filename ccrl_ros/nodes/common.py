@@ -357,24 +357,17 @@ def refuse(prog: str, err: BaseException) -> int:
 def check_params_files(argv: Sequence[str]) -> str:
     """Why a ``--params-file`` argument is unusable ('' if none is): checked before rcl sees
     it, because rcl reports it in several log lines of its own."""
-    import yaml
+    from ccrl_ros.yaml_input import read_yaml
     for i, arg in enumerate(argv):
         if arg != '--params-file':
             continue
         if i + 1 >= len(argv):
             return '--params-file: missing the file name'
         path = argv[i + 1]
-        try:
-            with open(path, encoding='utf-8') as fh:
-                data = yaml.safe_load(fh)
-        except OSError as err:
-            return f'--params-file: cannot read {path}: {err.strerror}'
-        except UnicodeDecodeError:
-            return f'--params-file: {path} is not UTF-8 text'
-        except yaml.YAMLError as err:
-            mark = getattr(err, 'problem_mark', None)
-            where = f' at line {mark.line + 1}' if mark is not None else ''
-            return f'--params-file: malformed YAML in {path}{where}'
+        try:  # the one reader, also refusing what rcl would read otherwise (yes, 010, ~)
+            data = read_yaml(path, 'parameter', ros_params=True)
+        except ConfigError as err:
+            return f'--params-file: {err}'
         if not isinstance(data, dict) or not all(
                 isinstance(v, dict) and 'ros__parameters' in v for v in data.values()):
             return (f'--params-file: {path} is not a ROS parameter file (expected '

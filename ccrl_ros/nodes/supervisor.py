@@ -34,8 +34,6 @@ import sys
 import uuid
 from typing import Any
 
-import yaml
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from diagnostic_msgs.srv import SelfTest
 from std_msgs.msg import String
@@ -45,6 +43,7 @@ from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.selftests import MODE_AUTONOMOUS, MODE_REJECTED, Decision, Supervisor
 from ccrl_ros.errors import CcrlError
 from ccrl_ros.nodes import common
+from ccrl_ros.yaml_input import read_yaml_text
 
 SECTIONS = ('episodes', 'method', 'env.max_steps', 'advisor', 'advisors')
 """What the supervisor reads (``advisor`` too: several advisors are checked as one set, e.g.
@@ -137,11 +136,11 @@ class SupervisorNode(common.CcrlNode):
         """Warn when the learner runs another session than the one this supervisor judges
         (two parameter files): the decisions would then not be the algorithm's."""
         try:
-            data = yaml.safe_load(msg.data)
+            data = read_yaml_text(msg.data, 'session_config')
             if not isinstance(data, dict):
                 raise TypeError(f'expected a mapping, got {type(data).__name__}')
             theirs = SessionConfig.from_mapping(data)
-        except (CcrlError, yaml.YAMLError, TypeError, ValueError, AttributeError) as err:
+        except (CcrlError, TypeError, ValueError, AttributeError) as err:
             self.mismatch = 'unreadable session_config: ' + ' '.join(str(err).split())[:200]
         else:
             diffs = [name for name, a, b in (
