@@ -18,14 +18,15 @@ Limits, checked while the file is parsed, before anything beyond them is built:
   schema's (``!!str``, ``!!int``, ``!!float``, ``!!bool``, ``!!null``, ``!!seq``, ``!!map``).
 
 Scalars are read by the YAML 1.2 core schema, restricted so that no accepted number means one
-thing here and another to a YAML 1.1 reader (PyYAML's default, ROS's rcl parser), see
-docs/choices.md: ``true``/``false`` (and their capitalised forms) are the booleans, ``null``,
-``~`` and nothing are null, decimal integers without leading zeros (``-3``, ``200``) are
-integers, decimal numbers with a point or an exponent (``0.5``, ``1e-3``, ``.5``) and ``.inf``,
-``-.inf``, ``.nan`` are floats; everything else is text. So ``1:30`` (90 in YAML 1.1),
-``0x10``, ``010`` (8 in YAML 1.1), ``1_000``, ``yes`` and ``on`` are text, which a numeric or
-boolean field then refuses naming the field and its range (:func:`yaml11_reading` says what a
-YAML 1.1 reader would have made of it); a number too large for a float is refused here.
+thing here and another to a YAML 1.1 reader (PyYAML's default, ROS's rcl parser); see
+docs/reliability.md (Bad input). ``true``/``false`` (and their capitalised forms) are the
+booleans, ``null``, ``~`` and nothing are null, decimal integers without leading zeros
+(``-3``, ``200``) are integers, decimal numbers with a point or an exponent (``0.5``,
+``1e-3``, ``.5``) and ``.inf``, ``-.inf``, ``.nan`` are floats; everything else is text. So
+``1:30`` (90 in YAML 1.1), ``0x10``, ``010`` (8 in YAML 1.1), ``1_000``, ``yes`` and ``on``
+are text, which a numeric or boolean field then refuses naming the field and its range
+(:func:`yaml11_reading` says what a YAML 1.1 reader would have made of it); a number too
+large for a float is refused here.
 
 Every error is one :class:`~ccrl_ros.errors.ConfigError` line (or the subclass the caller
 names) with the file, the line and what was wrong.

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.errors import ConfigError, WorldError
 from ccrl_ros.resources import config_path
+from ccrl_ros.yaml_input import read_yaml_text
 
 SETTINGS = settings(max_examples=150, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -64,9 +65,13 @@ def dump(data) -> str:
     return yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
 
 
+BOMB = 'a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n' + ''.join(
+    f'a{i}: &a{i} [' + ', '.join([f'*a{i - 1}'] * 10) + ']\n' for i in range(1, 10))
 raw_text = st.one_of(st.text(max_size=200), st.binary(max_size=200), st.sampled_from([
         '{', 'a: [1, 2', ': :', '- - -', 'size: !!python/object:os.system x', '\t\x00',
-        'a: &x [*x]', '[' * 200, '? [a]\n: b']))
+        'a: &x [*x]', '[' * 200, '? [a]\n: b', '[' * 5000 + ']' * 5000, '- ' * 3000 + '1',
+        BOMB + 'size: *a9\n', BOMB + 'session: {world: *a9}\n', 'a: 1\na: 2\n',
+        '<<: {a: 1}\n', 'x: 1:30\n', 'x: 1e400\n', '--- 1\n--- 2\n']))
 
 WORLD = yaml.safe_load(Path(config_path('worlds/world_I.yaml')).read_text())
 WORLD_KEYS = ['name', 'size', 'start', 'goal', 'obstacles', 'optimal_length',
@@ -133,7 +138,7 @@ def test_fuzzed_ros_parameter_files_are_refused_in_one_line(tmp_path, text):
     why = check_params_files(['node', '--ros-args', '--params-file', str(path)])
     assert '\n' not in why
     if not why:  # accepted as a parameter file: its values then go through SessionConfig
-        data = yaml.safe_load(text.decode('utf-8') if isinstance(text, bytes) else text)
+        data = read_yaml_text(text, 'parameter')
         for entry in data.values():
             params = entry['ros__parameters']
             if isinstance(params, dict):
