@@ -430,8 +430,9 @@ def read_yaml_text(text: str | bytes, what: str, source: str = '',
         mark = err.problem_mark or err.context_mark
         where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
         problem = err.problem or err.context or 'not YAML'
-        if 'maximum nesting depth' in problem:  # libyaml's own bound (1000), met first
-            problem = f'nested more than {MAX_DEPTH} levels deep'
+        if 'maximum nesting depth' in problem and mark:  # libyaml's bound (1000), met first
+            raise error(what, f'line {mark.line + 1}: nested more than {MAX_DEPTH} levels '
+                        'deep', source) from None
         raise error(what, f'malformed YAML{where}: {problem}', source) from None
     except yaml.YAMLError as err:
         raise error(what, f'malformed YAML: {err}', source) from None
@@ -447,10 +448,7 @@ def read_yaml(path: str | os.PathLike, what: str, error: type[ConfigError] = Con
     try:
         with open(source, 'rb') as fh:
             size = os.fstat(fh.fileno()).st_size
-            if size > MAX_BYTES:
-                raise error(what, f'{size} bytes, more than the {MAX_BYTES} a YAML file may '
-                            'have', source)
-            data = fh.read(MAX_BYTES + 1)
+            data = b'' if size > MAX_BYTES else fh.read(MAX_BYTES + 1)
     except FileNotFoundError:
         raise error(what, f'no {what} file at {source}') from None
     except IsADirectoryError:
@@ -459,6 +457,9 @@ def read_yaml(path: str | os.PathLike, what: str, error: type[ConfigError] = Con
         raise error(what, f'cannot read {source}: {err.strerror}') from None
     except ValueError as err:  # a NUL in the path
         raise error(what, f'cannot read {short_repr(source)}: {err}') from None
+    if size > MAX_BYTES or len(data) > MAX_BYTES:  # a pipe or device has no size: its bytes
+        raise error(what, f'{max(size, len(data))} bytes, more than the {MAX_BYTES} a YAML '
+                    'file may have', source)
     return read_yaml_text(data, what, source, error, ros_params)
 
 

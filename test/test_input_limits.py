@@ -94,8 +94,8 @@ def test_deep_nesting_in_a_config_is_one_line(tmp_path, text: str) -> None:
     """Row 3: a list 5000 deep or a mapping 3000 deep was a RecursionError traceback."""
     config = tmp_path / 'deep.yaml'
     config.write_text(text)
-    refused(ccrl('run', '--config', str(config)), 'deep.yaml: config:',
-            f'nested more than {yaml_input.MAX_DEPTH} levels deep')
+    refused(ccrl('run', '--config', str(config)), 'deep.yaml: config: line ',
+            f': nested more than {yaml_input.MAX_DEPTH} levels deep')
 
 
 def test_deep_nesting_in_a_sweep_is_one_line(tmp_path) -> None:
@@ -165,8 +165,9 @@ def test_a_world_file_past_the_size_cap_is_refused_before_parsing(tmp_path) -> N
         fh.writelines(f'- [{i % 64}, {i // 64 % 64}, {i // 4096 % 64}]\n'
                       for i in range(1, 10 ** 6))
     assert world.stat().st_size > 14e6
-    refused(ccrl('run', '--world', str(world)), 'big.yaml: world:',
-            f'bytes, more than the {yaml_input.MAX_BYTES} a YAML file may have')
+    line = refused(ccrl('run', '--world', str(world)))
+    assert line == (f'ccrl run: error: {world}: world: {world.stat().st_size} bytes, more '
+                    f'than the {yaml_input.MAX_BYTES} a YAML file may have'), line
 
 
 def test_duplicate_keys_are_refused_everywhere(tmp_path) -> None:

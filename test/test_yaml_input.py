@@ -171,3 +171,8 @@ def test_yaml11_reading_says_what_yaml11_would_read() -> None:
     assert 'octal' in reading('010') and 'binary' in reading('0b11')
     assert 'digit separators' in reading('1_000.5') and 'as true' in reading('Yes')
     assert reading('full') == reading('I') == reading('12:ab') == reading('_') == ''
+
+
+def test_a_device_without_a_size_is_capped_too() -> None:
+    with pytest.raises(ConfigError, match=f'{yaml_input.MAX_BYTES + 1} bytes, more than'):
+        read_yaml('/dev/zero', 'config')
