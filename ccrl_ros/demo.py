@@ -15,7 +15,8 @@ import time
 
 import numpy as np
 
-from ccrl_ros.config import AdvisorConfig, LearnerConfig, MethodConfig, SessionConfig
+from ccrl_ros.config import (AdvisorConfig, LearnerConfig, MethodConfig, SessionConfig,
+                             check_value, count_meta)
 from ccrl_ros.core import rng
 from ccrl_ros.engine.batch import run_batch
 from ccrl_ros.engine.sweep import session_measures
@@ -95,6 +96,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_cli(args: argparse.Namespace) -> int:
+    check_value('sessions', args.sessions, count_meta('Sessions per row.', 1, 10000),
+                'command line')
+    check_value('seed', args.seed, SessionConfig.field_meta('seed'), 'command line')
     engine_part(args.sessions, args.seed)
     if args.no_ros:
         return 0

@@ -83,6 +83,16 @@ def test_seed_counts_outside_the_range_are_one_line(seeds: str, needle: str) -> 
     refused(ccrl('run', '--seeds', seeds, '--episodes', '10'), needle)
 
 
+@pytest.mark.parametrize('args,needle', [
+    (('--sessions', '0'), 'sessions: got 0, allowed an integer in [1, 10000]'),
+    (('--sessions', '100000000'), 'sessions: got 100000000, allowed an integer in [1, 10000]'),
+    (('--seed', '-1'), 'seed: got -1, allowed an integer in [0, 9223372036854775807]'),
+])
+def test_the_demo_has_the_same_bounds(args: tuple[str, ...], needle: str) -> None:
+    """The same trap in ``ccrl demo``: 0 sessions was a ValueError traceback, 10^8 ran on."""
+    refused(ccrl('demo', '--no-ros', *args), needle)
+
+
 def test_the_last_seed_must_be_a_seed() -> None:
     refused(ccrl('run', '--seed', str(2 ** 63 - 2), '--seeds', '3'),
             'seeds: seed 9223372036854775806 + seeds 3 - 1 exceeds the largest seed')

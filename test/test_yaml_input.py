@@ -6,6 +6,8 @@ import math
 
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ccrl_ros import yaml_input
 from ccrl_ros.config import SessionConfig
@@ -176,3 +178,32 @@ def test_yaml11_reading_says_what_yaml11_would_read() -> None:
 def test_a_device_without_a_size_is_capped_too() -> None:
     with pytest.raises(ConfigError, match=f'{yaml_input.MAX_BYTES + 1} bytes, more than'):
         read_yaml('/dev/zero', 'config')
+
+
+# --- properties --------------------------------------------------------------------------------
+
+YAMLISH = st.text(alphabet=list('ab01:-[]{},&*!?|>#\'" \n\t.~<=%@`') + ['\x00', '\xff', 'é'],
+                  max_size=120)
+PLAIN = st.text(alphabet='abcdefghijklmnopqrstuvwxyzABCXYZ_', min_size=1, max_size=8)
+DATA = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.integers(-2 ** 70, 2 ** 70),
+              st.floats(allow_nan=False, allow_infinity=True), PLAIN),
+    lambda inner: st.one_of(st.lists(inner, max_size=4),
+                            st.dictionaries(PLAIN, inner, max_size=4)),
+    max_leaves=20)
+
+
+@settings(max_examples=400, deadline=None, derandomize=True)
+@given(text=YAMLISH)
+def test_any_text_is_a_value_or_one_config_error_line(text: str) -> None:
+    try:
+        read_yaml_text(text, 'test')
+    except ConfigError as err:
+        assert str(err) and '\n' not in str(err)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(data=DATA, flow=st.booleans())
+def test_what_pyyaml_dumps_reads_back_the_same(data, flow: bool) -> None:
+    text = yaml.safe_dump(data, default_flow_style=flow)
+    assert read(text) == yaml.safe_load(text) == data

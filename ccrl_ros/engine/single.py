@@ -75,7 +75,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                 'tau': float, 'alpha': float, 'gamma': float, 'beta': float}.get(flag, str)
         p.add_argument('--' + flag, type=kind, default=None)
     p.add_argument('--seeds', type=int, default=1,
-                   help='run this many sessions, seeds seed .. seed+N-1')
+                   help='run this many sessions, seeds seed .. seed+N-1 (1 to 10^7, run and '
+                   'printed in batches)')
     p.add_argument('--engine', choices=ENGINES, default='numba')
 
 
