@@ -3,81 +3,101 @@
     ros2 launch ccrl_ros ccrl.launch.py
     ros2 launch ccrl_ros ccrl.launch.py advisor:=teleop bag_path:=/tmp/ccrl_bag
     ros2 launch ccrl_ros ccrl.launch.py params_file:=/path/to/my_nodes.yaml record:=false
-    ros2 launch ccrl_ros ccrl.launch.py params_file:=two.yaml advisors:=2
+    ros2 launch ccrl_ros ccrl.launch.py advisors:=2 seed:=3
+    ros2 launch ccrl_ros ccrl.launch.py --show-args
 
-Starts simulator, supervisor, advisor (or teleop_advisor) and recorder, then the learner, all
-in namespace ``ns`` with one parameter file (default: the installed config/ccrl_nodes.yaml).
-The learner waits on its own until its peers are matched; unlike ``ccrl launch`` it does not
-wait for the recorder (start the recorder a moment earlier with ``learner_delay``, default
-3 s). When the learner finishes the session, the whole launch shuts down. Unlike ``ccrl
-launch``, a launch runs exactly one session: set ``seed`` for another one.
+Starts simulator, supervisor, advisor (or teleop_advisor), recorder and learner, all in
+namespace ``ns`` with one parameter file (default: the installed config/ccrl_nodes.yaml) and
+the launch's own parameters after it (``seed``, ``n_advisors``, ``index``, ``bag_path``, and,
+when recording, the learner's ``readers: 2`` and the simulator's ``observation_readers: 2``:
+the first step waits until the recorder is matched, so the bag is complete from the start).
+A launch runs exactly one session.
 
-Several advisors: with ``advisors:=N`` (N > 1; the parameter file must say ``n_advisors: N``
-and give the sections ``advisor_1`` ..) the launch starts N advisor nodes ``advisor_0`` ..
-``advisor_<N-1>``, node i with ``index: i``, each serving ``advisor_<i>/request_advice``.
+Before any node starts, the session is checked as the nodes will read it (ccrl_ros.
+launch_plan): a bad argument or parameter, a ``bag_path`` that exists, ``advisors:=N`` with
+a method that takes one advisor: the launch refuses in one line and exits 1.
+
+Every node is required. When the learner finishes (exit 0) the launch shuts down and exits 0;
+when any node dies (non-zero exit, a signal, a refused parameter), or another node exits 0
+and the learner has not finished ``end_grace`` seconds later, the launch stops every node and
+exits 1 with the reason in one line (``ros2 launch`` exits non-zero only for an exception in
+an event handler; see ccrl_ros/launch_plan.py). A recorder that dies ends the session: a
+session asked to record never runs unrecorded (``record:=false`` runs without a bag).
+
+Several advisors: ``advisors:=N`` (default: the file's ``n_advisors``) starts ``advisor_0`` ..
+``advisor_<N-1>``, node i with ``index: i``, serving ``advisor_<i>/request_advice``; every node
+is given ``n_advisors: N``; a section ``advisor_<i>`` missing from the file is the default
+advisor.
 """
-import os
-
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction,
+from launch.actions import (DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction,
                             RegisterEventHandler, TimerAction)
-from launch.conditions import IfCondition, LaunchConfigurationEquals
-from launch.event_handlers import OnProcessExit
+from launch.event_handlers import OnProcessExit, OnShutdown
 from launch.events import Shutdown
-from launch.substitutions import LaunchConfiguration, PythonExpression
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 
 def generate_launch_description():
+    import os
+
+    from ccrl_ros.launch_plan import ARGUMENTS
     share = get_package_share_directory('ccrl_ros')
-    params = LaunchConfiguration('params_file')
-    ns = LaunchConfiguration('ns')
-    seed = LaunchConfiguration('seed')
-    common = [params, {'seed': PythonExpression(['int(', seed, ')'])}]
+    defaults = {'params_file': os.path.join(share, 'config', 'ccrl_nodes.yaml')}
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=defaults.get(name, default),
+                               description=text) for name, default, text in ARGUMENTS]
+        + [OpaqueFunction(function=launch_session, args=[defaults['params_file']])])
 
-    def node(executable, condition=None, extra=None):
-        return Node(package='ccrl_ros', executable=executable, name=executable, namespace=ns,
-                    parameters=common + (extra or []), output='screen', emulate_tty=True,
-                    condition=condition)
 
-    learner = node('learner')
+def launch_session(context, default_params):
+    """The nodes of the session and what their exits mean (ccrl_ros.launch_plan)."""
+    from ccrl_ros.errors import CcrlError
+    from ccrl_ros.launch_plan import ARGUMENTS, ExitWatch, plan_launch, refusal
+    args = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
+    try:
+        plan = plan_launch(args, default_params)
+    except CcrlError as err:
+        # An exception is what makes ros2 launch exit 1; it logs this one line.
+        raise RuntimeError(refusal(err)) from None
+    watch = ExitWatch('learner', plan.end_grace)
+    actions = [LogInfo(msg=f'ccrl.launch.py: {note}') for note in plan.notes]
+    if plan.bag_path:
+        actions.append(LogInfo(msg=f'ccrl.launch.py: recording into {plan.bag_path}'))
 
-    def advisors(context):
-        """One simulated advisor node, or advisor_0 .. advisor_<N-1> for advisors:=N."""
-        if LaunchConfiguration('advisor').perform(context) != 'simulated':
-            return []
-        count = int(LaunchConfiguration('advisors').perform(context))
-        if count <= 1:
-            return [node('advisor')]
-        return [Node(package='ccrl_ros', executable='advisor', name=f'advisor_{i}',
-                     namespace=ns, parameters=common + [{'index': i}], output='screen',
-                     emulate_tty=True) for i in range(count)]
+    def on_shutdown(event, _context):
+        watch.shutdown(getattr(event, 'reason', ''), getattr(event, 'due_to_sigint', False))
 
-    return LaunchDescription([
-        DeclareLaunchArgument('params_file',
-                              default_value=os.path.join(share, 'config', 'ccrl_nodes.yaml'),
-                              description='node parameter file (SessionConfig fields)'),
-        DeclareLaunchArgument('ns', default_value='ccrl', description='namespace'),
-        DeclareLaunchArgument('seed', default_value='0', description='session seed'),
-        DeclareLaunchArgument('advisor', default_value='simulated',
-                              description='simulated or teleop'),
-        DeclareLaunchArgument('advisors', default_value='1',
-                              description='simulated advisor nodes (the n_advisors of the '
-                              'parameter file)'),
-        DeclareLaunchArgument('record', default_value='true', description='start the recorder'),
-        DeclareLaunchArgument('bag_path', default_value='ccrl_bag',
-                              description='rosbag2 folder the recorder creates'),
-        DeclareLaunchArgument('learner_delay', default_value='3.0',
-                              description='seconds before the learner starts'),
-        node('simulator'),
-        node('supervisor'),
-        OpaqueFunction(function=advisors),
-        node('teleop_advisor', condition=LaunchConfigurationEquals('advisor', 'teleop')),
-        node('recorder', condition=IfCondition(LaunchConfiguration('record')),
-             extra=[{'bag_path': LaunchConfiguration('bag_path')}]),
-        TimerAction(period=LaunchConfiguration('learner_delay'), actions=[learner]),
-        RegisterEventHandler(OnProcessExit(
-            target_action=learner,
-            on_exit=[EmitEvent(event=Shutdown(reason='session finished'))])),
-    ])
+    def on_exit(name):
+        def handler(event, _context):
+            verdict, message = watch.exited(name, event.returncode)
+            if verdict == 'finish':
+                return [EmitEvent(event=Shutdown(reason=message))]
+            if verdict == 'fail':
+                raise RuntimeError(message)
+            if verdict == 'wait':
+                def check(_ctx):
+                    failure = watch.grace_over(name)
+                    if failure:
+                        raise RuntimeError(failure)
+                return [LogInfo(msg=f'ccrl.launch.py: {message}'),
+                        TimerAction(period=plan.end_grace,
+                                    actions=[OpaqueFunction(function=check)])]
+            return None
+        return handler
+
+    actions.append(RegisterEventHandler(OnShutdown(on_shutdown=on_shutdown)))
+    for spec in plan.nodes:
+        node = Node(package='ccrl_ros', executable=spec.executable, name=spec.name,
+                    namespace=plan.namespace, output='screen', emulate_tty=True,
+                    parameters=[plan.params_file] + ([spec.parameters] if spec.parameters
+                                                     else []),
+                    additional_env=plan.env or None)
+        actions.append(RegisterEventHandler(OnProcessExit(target_action=node,
+                                                          on_exit=on_exit(spec.name))))
+        if spec.name == 'learner' and plan.learner_delay > 0:
+            actions.append(TimerAction(period=plan.learner_delay, actions=[node]))
+        else:
+            actions.append(node)
+    return actions

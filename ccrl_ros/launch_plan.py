@@ -1,0 +1,336 @@
+"""What ``ros2 launch ccrl_ros ccrl.launch.py`` starts, and what a node's exit means (no rclpy,
+no ``launch`` here: the launch file only turns this plan into launch actions).
+
+:func:`plan_launch` reads the launch arguments and the parameter file, checks the session the
+nodes will read from it (one line naming the field and the allowed range, before any node
+starts), and lists the nodes with the parameters the launch adds on top of the file.
+
+:class:`ExitWatch` decides what a node's exit means for the session. Every node started is
+*required*: the session needs all of them. How ``ros2 launch`` computes its exit code
+(``launch/launch_service.py``, ``LaunchService.run_async``, jazzy): 0, unless an exception
+escapes an action or event handler, which it logs as ``Caught exception in launch (see debug
+for traceback): <message>``, then it shuts everything down and returns 1. A ``Shutdown``
+event or action — what ``on_exit=Shutdown()`` (the usual "required node") does — always
+gives 0. So a failure here raises from the exit handler: the launch stops every node and
+exits 1, with the reason in one line.
+
+* the learner exits 0: the session is over; the launch shuts down (SIGINT to the others).
+* any node exits non-zero (an error, a refused parameter, ``kill -9``): the launch fails,
+  also while it is stopping after a finished session (a recorder that could not close its
+  bag, a node that had to be killed).
+* another node exits 0 while the learner still runs: at the end of a session nodes may
+  finish on their own just before the learner; if the learner has not finished ``end_grace``
+  seconds later, the node was lost mid-session (someone stopped it) and the launch fails.
+* after Ctrl-C (SIGINT to the launch) nothing is a failure: the user stopped it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import signal
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import yaml
+
+from ccrl_ros.config import ADVISOR_SECTIONS, MAX_ADVISORS, SessionConfig, from_parameters
+from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros.protocol import advice_service
+
+PROG = 'ccrl.launch.py'
+ARGUMENTS: tuple[tuple[str, str, str], ...] = (
+    ('params_file', '', 'node parameter file (default: the installed config/ccrl_nodes.yaml)'),
+    ('ns', 'ccrl', 'namespace of every node'),
+    ('seed', '', 'session seed (default: the parameter file\'s)'),
+    ('advisor', 'simulated', 'simulated or teleop (a person at a teleop station)'),
+    ('advisors', '', 'simulated advisor nodes, 1..4 (default: n_advisors of the parameter '
+     'file); sections advisor_1 .. missing from the file are the default advisor'),
+    ('record', 'true', 'start the recorder (true or false)'),
+    ('bag_path', '', 'rosbag2 folder the recorder creates; must not exist (default: a new '
+     'ccrl_bag_<date>-<time> in the current folder)'),
+    ('learner_delay', '0.0', 'seconds before the learner starts (it waits for its peers, and '
+     'for the recorder when recording, on its own)'),
+    ('end_grace', '20.0', 'seconds the learner may take to finish after another node exited '
+     'with code 0; then that node was lost mid-session and the launch fails'),
+    ('discovery', '', 'DDS discovery of every node: localhost or subnet (default: '
+     'ROS_AUTOMATIC_DISCOVERY_RANGE if set, else localhost); see docs/reliability.md'),
+    ('static_peers', '', 'ROS_STATIC_PEERS of every node: addresses separated by ; '
+     '(default: the environment\'s)'),
+)
+"""(name, default, description) of each launch argument."""
+SESSION_KEYS = frozenset(
+    [f.name for f in dataclasses.fields(SessionConfig) if f.name != 'advisors']
+    + ['n_advisors'] + list(ADVISOR_SECTIONS[1:]))
+"""Parameter names that belong to the session (the rest are node-only parameters)."""
+DISCOVERY = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET'}
+TRUE, FALSE = ('true', '1', 'yes', 'on'), ('false', '0', 'no', 'off')
+
+
+@dataclass
+class NodeSpec:
+    """One node of the launch: ``parameters`` go after the parameter file (they win)."""
+
+    executable: str
+    name: str
+    parameters: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class LaunchPlan:
+    """Everything the launch file needs, checked."""
+
+    params_file: str
+    namespace: str
+    nodes: list[NodeSpec]
+    session: SessionConfig
+    bag_path: str = ''
+    learner_delay: float = 0.0
+    end_grace: float = 20.0
+    env: dict[str, str] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+
+def _refuse(name: str, message: str) -> ConfigError:
+    return ConfigError(name, message, PROG)
+
+
+def _matches(pattern: str, fqn: str) -> bool:
+    """Whether a parameter file's node key (``/**``, ``/**/learner``, ``/ccrl/learner``,
+    ``/*/learner``) applies to the node ``fqn``, as rcl matches them."""
+    want = [p for p in ('/' + pattern.lstrip('/')).split('/') if p]
+    have = [p for p in fqn.split('/') if p]
+
+    def match(i: int, j: int) -> bool:
+        if i == len(want):
+            return j == len(have)
+        if want[i] == '**':
+            return any(match(i + 1, k) for k in range(j, len(have) + 1))
+        return j < len(have) and want[i] in ('*', have[j]) and match(i + 1, j + 1)
+    return match(0, 0)
+
+
+def node_parameters(doc: Mapping[str, Any], fqn: str) -> dict[str, Any]:
+    """The parameters a parameter file gives the node ``fqn``: every matching section in file
+    order, a later one winning key by key (nested sections merged), as rcl applies them."""
+    out: dict[str, Any] = {}
+
+    def merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
+        for key, value in new.items():
+            if isinstance(value, dict) and isinstance(into.get(key), dict):
+                merge(into[key], value)
+            else:
+                into[key] = value
+    for key, section in doc.items():
+        if not isinstance(section, dict) or not _matches(str(key), fqn):
+            continue
+        params = section.get('ros__parameters')
+        if isinstance(params, dict):
+            merge(out, params)
+    return out
+
+
+def read_params_file(path: str) -> dict[str, Any]:
+    """The parameter file as a mapping; ConfigError in one line if it cannot be one."""
+    try:
+        with open(path, encoding='utf-8') as fh:
+            doc = yaml.safe_load(fh)
+    except OSError as err:
+        raise _refuse('params_file', f'cannot read {path!r}: {err.strerror}') from None
+    except (yaml.YAMLError, UnicodeDecodeError) as err:
+        first = ' '.join(str(err).split())
+        raise _refuse('params_file', f'{path!r} is not a YAML parameter file: {first}') from None
+    if not isinstance(doc, dict) or not all(isinstance(v, dict) and 'ros__parameters' in v
+                                            for v in doc.values()):
+        raise _refuse('params_file', f'{path!r} is not a ROS parameter file (expected '
+                      '"<node>: {ros__parameters: {...}}" sections)')
+    return doc
+
+
+def _flag(name: str, text: str) -> bool:
+    if text.strip().lower() in TRUE:
+        return True
+    if text.strip().lower() in FALSE:
+        return False
+    raise _refuse(name, f'got {text!r}, allowed true or false')
+
+
+def _seconds(name: str, text: str, lo: float, hi: float) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not lo <= value <= hi:
+        raise _refuse(name, f'got {text!r}, allowed a number of seconds in [{lo:g}, {hi:g}]')
+    return value
+
+
+def _integer(name: str, text: str, lo: int, hi: int) -> int:
+    try:
+        value = int(text.strip())
+    except ValueError:
+        raise _refuse(name, f'got {text!r}, allowed an integer in [{lo}, {hi}]') from None
+    if not lo <= value <= hi:
+        raise _refuse(name, f'got {value}, allowed an integer in [{lo}, {hi}]')
+    return value
+
+
+def default_bag_path(now: float | None = None) -> str:
+    """A new time-stamped bag folder in the current folder, named like ``ros2 bag record``'s
+    (``rosbag2_<date>-<time>``)."""
+    stamp = time.strftime('%Y_%m_%d-%H_%M_%S', time.localtime(now))
+    return os.path.abspath(f'ccrl_bag_{stamp}')
+
+
+def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
+    """The checked plan of a launch with arguments ``args`` (names of :data:`ARGUMENTS`;
+    missing ones take their defaults); ``default_params`` is the installed parameter file.
+    Raises ConfigError (one line, naming the argument or parameter) for anything a node
+    would refuse or that would lose data."""
+    a = {name: default for name, default, _ in ARGUMENTS}
+    a.update({k: str(v) for k, v in args.items()})
+    params_file = os.path.abspath(a['params_file'] or default_params)
+    ns = a['ns'].strip('/')
+    learner_fqn = f'/{ns}/learner' if ns else '/learner'
+    doc = read_params_file(params_file)
+    file_session = {k: v for k, v in node_parameters(doc, learner_fqn).items()
+                    if k in SESSION_KEYS}
+    overrides: dict[str, Any] = {}
+    notes: list[str] = []
+    if a['seed'].strip():
+        overrides['seed'] = _integer('seed', a['seed'], 0, 2 ** 63 - 1)
+    advisor = a['advisor'].strip()
+    if advisor not in ('simulated', 'teleop'):
+        raise _refuse('advisor', f'got {advisor!r}, allowed simulated or teleop')
+    n_file = file_session.get('n_advisors', 1)
+    if a['advisors'].strip():
+        n = _integer('advisors', a['advisors'], 1, MAX_ADVISORS)
+        if n != n_file:
+            overrides['n_advisors'] = n
+            missing = [ADVISOR_SECTIONS[i] for i in range(1, n)
+                       if not isinstance(file_session.get(ADVISOR_SECTIONS[i]), dict)]
+            if missing:
+                notes.append(f'advisors:={n}: {", ".join(missing)} not in {params_file}: '
+                             'the default advisor (softmax, tau 0.01, full view)')
+    else:
+        n = n_file if isinstance(n_file, int) and not isinstance(n_file, bool) else 1
+    # The session every node will read: what a node would refuse is refused here, at once.
+    session = from_parameters(dict(file_session, **overrides), params_file)
+    n = len(session.advisor_list)
+    if advisor == 'teleop' and n > 1:
+        raise _refuse('advisor', f'got teleop, but the session has {n} advisors: only '
+                      'simulated advisors can be started as several')
+    if advisor == 'teleop' and session.method.method in ('importance', 'mistake'):
+        raise _refuse('advisor', f'got teleop, but method {session.method.method} shows the '
+                      'teacher every state and needs its importance (max Q* - min Q*), which '
+                      'a person does not send (use the simulated advisor)')
+    record = _flag('record', a['record'])
+    common = dict(overrides)
+    nodes = [NodeSpec('simulator', 'simulator', dict(common)),
+             NodeSpec('supervisor', 'supervisor', dict(common))]
+    if advisor == 'teleop':
+        nodes.append(NodeSpec('teleop_advisor', 'teleop_advisor', dict(common)))
+    elif n == 1:
+        nodes.append(NodeSpec('advisor', 'advisor', dict(common)))
+    else:
+        nodes += [NodeSpec('advisor', f'advisor_{i}', dict(common, index=i)) for i in range(n)]
+        notes.append(f'{n} advisors: ' + ', '.join(
+            f'advisor_{i} on {advice_service(i, n)}' for i in range(n)))
+    learner = NodeSpec('learner', 'learner', dict(common))
+    bag_path = ''
+    if record:
+        bag_path = os.path.abspath(a['bag_path']) if a['bag_path'].strip() else \
+            default_bag_path()
+        if os.path.exists(bag_path) and (not os.path.isdir(bag_path) or os.listdir(bag_path)):
+            what = 'is not empty' if os.path.isdir(bag_path) else 'is not a folder'
+            raise _refuse('bag_path', f'{bag_path!r} exists and {what} (a recording is never '
+                          'overwritten): give another bag_path:=, or none for a new '
+                          'time-stamped folder')
+        nodes.append(NodeSpec('recorder', 'recorder', {'bag_path': bag_path}))
+        # The first step waits until the recorder is matched on the writers' side too
+        # (discovery is asymmetric), as under ccrl launch: a complete bag from step 0.
+        learner.parameters['readers'] = 2
+        nodes[0].parameters['observation_readers'] = 2
+    nodes.append(learner)
+    env = {}
+    discovery = a['discovery'].strip().lower()
+    if discovery:
+        if discovery not in DISCOVERY:
+            raise _refuse('discovery', f'got {discovery!r}, allowed localhost or subnet')
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY[discovery]
+    if a['static_peers'].strip():
+        env['ROS_STATIC_PEERS'] = a['static_peers'].strip()
+    return LaunchPlan(params_file=params_file, namespace=ns, nodes=nodes, session=session,
+                      bag_path=bag_path,
+                      learner_delay=_seconds('learner_delay', a['learner_delay'], 0.0, 3600.0),
+                      end_grace=_seconds('end_grace', a['end_grace'], 0.0, 3600.0),
+                      env=env, notes=notes)
+
+
+def signal_name(number: int) -> str:
+    """``SIGKILL`` for 9."""
+    try:
+        return signal.Signals(number).name
+    except ValueError:
+        return f'signal {number}'
+
+
+class ExitWatch:
+    """What each node's exit means for the launch (see the module docstring).
+
+    :meth:`exited` answers ``('finish', reason)`` (shut the launch down, success),
+    ``('fail', message)`` (raise: the launch stops everything and exits 1), ``('wait',
+    message)`` (call :meth:`grace_over` after ``end_grace`` seconds) or ``('ignore', '')``.
+    """
+
+    def __init__(self, learner: str = 'learner', end_grace: float = 20.0) -> None:
+        self.learner = learner
+        self.end_grace = end_grace
+        self.learner_rc: int | None = None
+        self.stopping = ''
+        self.interrupted = False
+        self.failure = ''
+
+    def shutdown(self, reason: str, due_to_sigint: bool) -> None:
+        """The launch is shutting down (for ``reason``)."""
+        if not self.stopping:
+            self.stopping = reason or 'shutdown'
+            self.interrupted = bool(due_to_sigint)
+
+    def _fail(self, message: str) -> tuple[str, str]:
+        self.failure = f'{PROG}: {message}'
+        return 'fail', self.failure
+
+    def exited(self, name: str, returncode: int) -> tuple[str, str]:
+        if name == self.learner:
+            self.learner_rc = returncode
+        if self.interrupted or self.failure:
+            return 'ignore', ''
+        if returncode != 0:
+            when = (' while the launch was stopping' if self.stopping else
+                    '' if name == self.learner else ' mid-session')
+            how = (f'was killed by {signal_name(-returncode)}' if returncode < 0 else
+                   f'exited with code {returncode} (its log above says why)')
+            return self._fail(f'required node {name} {how}{when}; the session is not '
+                              'complete: stopping every node')
+        if name == self.learner:
+            return ('ignore', '') if self.stopping else ('finish', 'session finished')
+        if self.stopping or self.learner_rc is not None:
+            return 'ignore', ''
+        return 'wait', (f'{name} finished (code 0) before the learner; waiting up to '
+                        f'{self.end_grace:g} s for the session to end')
+
+    def grace_over(self, name: str) -> str:
+        """'' if the session ended in time, else the failure message."""
+        if self.learner_rc is not None or self.stopping or self.failure or self.interrupted:
+            return ''
+        return self._fail(f'required node {name} exited (code 0) and the learner has not '
+                          f'finished {self.end_grace:g} s later: {name} was stopped '
+                          'mid-session; stopping every node')[1]
+
+
+def refusal(err: CcrlError) -> str:
+    """The one line the launch logs when it refuses to start."""
+    text = ' '.join(str(err).split())
+    return text if text.startswith(PROG) else f'{PROG}: {text}'
