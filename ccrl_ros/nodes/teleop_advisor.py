@@ -9,12 +9,28 @@ axis of a command and its sign give the move:
 
 Only commands on ``cmd_topic`` count (and, with ``frame_id`` set, only a TwistStamped in that
 frame). A command whose linear part is below ``deadband`` on every axis (the keyboard's stop key)
-answers "no advice" at once. Each request is logged with what the robot sees (its cell, which
-neighbours are free, blocked or a wall, where the goal lies, whether it is in the field of
-view), then waits for a *fresh* command, one received after the request arrived (a
-TwistStamped must also be stamped after it); after ``timeout`` seconds it answers "no advice".
-A new request from the same requester supersedes its older ones (answered "no advice"): the
-learner gave up on them, so the operator's next command answers the question now asked.
+answers "no advice" at once. Each request waits for a *fresh* command, one received after the
+request arrived (a TwistStamped must also be stamped after it); after ``timeout`` seconds it
+answers "no advice". A new request from the same requester supersedes its older ones
+(answered "no advice"): the learner gave up on them, so the operator's next command answers
+the question now asked.
+
+The person is told, where they look, that advice is wanted and what the robot sees (its cell,
+which neighbours are free, blocked or a wall, where the goal lies, and, in a limited-view
+session, whether the robot is in the advisor's field of view), with the time left:
+
+* on the node's terminal (``prompt_terminal``, default ``auto``: the controlling terminal,
+  ``/dev/tty``, if stdin, stdout or stderr is a terminal; so also the terminal ``ros2
+  launch`` runs in, whose ``output=screen`` prefixes and interleaves every node's lines): a
+  terminal bell, a block naming the teleop_twist_keyboard key of each move, a countdown;
+* on ``advice_prompt`` (``std_msgs/String``, latched): the same text, again every second with
+  the time left, then the outcome (``ros2 topic echo --field data``);
+* on ``advice_prompt_marker`` (``visualization_msgs/Marker``, latched): a text marker above
+  the robot in frame ``grid`` for RViz / Foxglove, deleted once the request is answered;
+* in the log, one line per request and per outcome.
+
+The final tally counts advice given, "no advice" sent by the operator, requests that timed
+out, and requests still waiting when the node was stopped (not timeouts).
 
 Why threads: an rclpy service must return its response from the callback (it cannot defer a
 reply), and an ``async`` callback awaiting a future is re-run by the executor on every spin
@@ -26,6 +42,10 @@ waiting at once (the rest queue in the executor); the learner's ``advice_timeout
 """
 from __future__ import annotations
 
+import errno
+import math
+import os
+import signal
 import sys
 import threading
 import time
@@ -33,13 +53,16 @@ from collections import deque
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import Twist, TwistStamped
+from builtin_interfaces.msg import Duration as DurationMsg
+from geometry_msgs.msg import Point, Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.service_introspection import ServiceIntrospectionState
 from rclpy.time import Time
+from std_msgs.msg import ColorRGBA, String
+from visualization_msgs.msg import Marker
 
 from ccrl_ros.core.world import (ACTION_NAMES, EVENT_COLLISION, EVENT_GOAL, GridWorld,
                                  MOVES, Transitions, load_world)
@@ -47,7 +70,14 @@ from ccrl_ros.errors import AdviceError
 from ccrl_ros.nodes import common
 from ccrl_ros.nodes.advisor import parse_request, request_id_of
 
-SECTIONS = ('world', 'env')
+SECTIONS = ('world', 'env', 'advisor.view')
+PROMPT = 'advice_prompt'
+"""std_msgs/String (latched): the request the operator is asked to answer, and its outcome."""
+PROMPT_MARKER = 'advice_prompt_marker'
+"""visualization_msgs/Marker (latched): the same, as a text above the robot (frame grid)."""
+KEYS = ('i', ',', 'J', 'L', 't', 'b')
+"""teleop_twist_keyboard's key of each move (J, L: shift, holonomic); k (any other key but
+the speed keys) is a zero command: no advice."""
 EXTRAS = {
     'cmd_topic': ('cmd_vel', common.text('Topic of the teleop commands.')),
     'twist_type': ('twist', common.choice(
@@ -65,6 +95,11 @@ EXTRAS = {
     'threads': (4, common.number(
         'Executor threads: at most threads - 1 requests wait for the operator at once.',
         2, 64, integer=True)),
+    'prompt_terminal': ('auto', common.text(
+        'Where the request prompt (bell, block, countdown) is written besides the topics: '
+        'auto = the controlling terminal (/dev/tty) if stdin, stdout or stderr is a terminal '
+        '(also under ros2 launch, whose output=screen pipes are ptys); a terminal device '
+        'path; empty = nowhere.')),
 }
 
 
@@ -80,27 +115,149 @@ def twist_to_move(x: float, y: float, z: float, deadband: float) -> int | None:
     return 2 * axis + (0 if comps[axis] > 0 else 1)
 
 
-def describe_view(world: GridWorld, trans: Transitions, state: int) -> str:
-    """What the robot sees: its cell, its neighbours, the goal's direction, the view."""
+def neighbours(world: GridWorld, trans: Transitions, state: int) -> list[str]:
+    """What each of the six moves leads to from ``state``: GOAL, BLOCKED, wall or free."""
     cell = world.cell(state)
-    parts = []
-    signs = ('+x', '-x', '+y', '-y', '+z', '-z')
+    out = []
     for a in range(6):
         target = tuple(int(c + m) for c, m in zip(cell, MOVES[a]))
         if trans.event[state, a] == EVENT_GOAL:
-            what = 'GOAL'
+            out.append('GOAL')
         elif trans.event[state, a] == EVENT_COLLISION:
-            what = 'wall' if not world.inside(target) else 'BLOCKED'
+            out.append('wall' if not world.inside(target) else 'BLOCKED')
         elif not world.inside(target):
-            what = 'wall'
+            out.append('wall')
         else:
-            what = 'free'
-        parts.append(f'{ACTION_NAMES[a]}({signs[a]}) {what}')
-    delta = np.array(world.goal) - np.array(cell)
-    goal = ', '.join(f'{int(d):+d} {axis}' for d, axis in zip(delta, 'xyz'))
-    view = 'inside' if world.in_view(cell) else 'outside'
-    return (f'robot at {list(cell)} ({view} the field of view); goal {list(world.goal)} is '
-            f'{goal}; moves: ' + ', '.join(parts))
+            out.append('free')
+    return out
+
+
+def goal_offset(world: GridWorld, state: int) -> str:
+    delta = np.array(world.goal) - np.array(world.cell(state))
+    return ', '.join(f'{int(d):+d} {axis}' for d, axis in zip(delta, 'xyz'))
+
+
+def view_note(world: GridWorld, state: int, view: str) -> str:
+    """' (inside the advisor's field of view)' etc. in a limited-view session; '' in a
+    full-view one, where the field of view limits nobody."""
+    if view != 'limited':
+        return ''
+    where = 'inside' if world.in_view(world.cell(state)) else 'outside'
+    return f' ({where} the advisor\'s field of view)'
+
+
+def describe_view(world: GridWorld, trans: Transitions, state: int, view: str = 'full') -> str:
+    """What the robot sees: its cell, its neighbours, the goal's direction, the view."""
+    signs = ('+x', '-x', '+y', '-y', '+z', '-z')
+    parts = [f'{ACTION_NAMES[a]}({signs[a]}) {what}'
+             for a, what in enumerate(neighbours(world, trans, state))]
+    return (f'robot at {list(world.cell(state))}{view_note(world, state, view)}; goal '
+            f'{list(world.goal)} is {goal_offset(world, state)}; moves: ' + ', '.join(parts))
+
+
+def prompt_text(fields: dict[str, Any], world: GridWorld, trans: Transitions, view: str,
+                timeout: float) -> str:
+    """The block shown to the operator for one request (no trailing newline)."""
+    state = fields['state']
+    what = neighbours(world, trans, state)
+    signs = ('+x', '-x', '+y', '-y', '+z', '-z')
+    rows = [f'  {KEYS[a]:<2}{ACTION_NAMES[a] + " (" + signs[a] + ")":<16}{what[a]:<9}'
+            f'{KEYS[a + 1]:<2}{ACTION_NAMES[a + 1] + " (" + signs[a + 1] + ")":<16}'
+            f'{what[a + 1]}' for a in (0, 2, 4)]
+    head = (f'ADVICE WANTED: request {fields["request_id"]} from '
+            f'{fields.get("requester", "?")} (episode {fields["episode"]}, step '
+            f'{fields["step"]})')
+    return '\n'.join([
+        '=' * 78, head,
+        f'robot at {list(world.cell(state))}{view_note(world, state, view)}; goal '
+        f'{list(world.goal)} is {goal_offset(world, state)}',
+        'teleop_twist_keyboard key, move, what the robot would meet:', *rows,
+        '  k   no advice (a zero command)',
+        f'answer within {timeout:g} s', '=' * 78])
+
+
+class Prompt:
+    """The operator's view of the request waiting: terminal, topics (see the module doc)."""
+
+    def __init__(self, node: 'TeleopAdvisorNode', where: str) -> None:
+        self.node = node
+        self.lock = threading.Lock()
+        self.fd: int | None = None
+        self.text_pub = node.create_publisher(String, PROMPT, common.LATCHED)
+        self.marker_pub = node.create_publisher(Marker, PROMPT_MARKER, common.LATCHED)
+        path = '/dev/tty' if where == 'auto' else where
+        if where == 'auto' and not any(os.isatty(fd) for fd in (0, 1, 2)):
+            path = ''  # no terminal attached (ccrl launch, CI, a test): nobody to show it
+        if path:
+            try:
+                # A background process writing to its terminal would be stopped (TOSTOP):
+                # better an EIO we ignore. Non-blocking: never hold a callback on a tty.
+                signal.signal(signal.SIGTTOU, signal.SIG_IGN)
+                self.fd = os.open(path, os.O_WRONLY | os.O_NOCTTY | os.O_NONBLOCK)
+            except OSError as err:
+                node.get_logger().info(f'no terminal for the prompt ({path}: {err.strerror}); '
+                                       f'it is on {node.resolve_topic_name(PROMPT)}')
+        self.publish_text('no request waiting')
+
+    def write(self, text: str) -> None:
+        if self.fd is None:
+            return
+        data = text.encode('utf-8', 'replace')
+        with self.lock:
+            try:
+                os.write(self.fd, data)
+            except OSError as err:
+                if err.errno not in (errno.EAGAIN, errno.EIO):
+                    self.close()
+
+    def close(self) -> None:
+        with self.lock:
+            if self.fd is not None:
+                try:
+                    os.close(self.fd)
+                except OSError:
+                    pass
+                self.fd = None
+
+    def publish_text(self, text: str) -> None:
+        self.text_pub.publish(String(data=text))
+
+    def marker(self, cell: tuple[int, ...] | None, text: str = '', lifetime: float = 0.0
+               ) -> None:
+        m = Marker(ns='advice_prompt', id=0)
+        m.header.frame_id = common.FRAME
+        m.header.stamp = self.node.get_clock().now().to_msg()
+        if cell is None:
+            m.action = Marker.DELETE
+        else:
+            m.action, m.type, m.text = Marker.ADD, Marker.TEXT_VIEW_FACING, text
+            m.pose.position = Point(x=cell[0] + 0.5, y=cell[1] + 0.5, z=cell[2] + 1.6)
+            m.pose.orientation.w = 1.0
+            m.scale.z = 0.5
+            m.color = ColorRGBA(r=1.0, g=0.85, b=0.1, a=1.0)
+            # Gone by itself if the node dies with the request open.
+            sec = int(math.ceil(lifetime))
+            m.lifetime = DurationMsg(sec=sec, nanosec=0)
+        self.marker_pub.publish(m)
+
+    def ask(self, block: str, cell: tuple[int, ...], rid: int, left: float) -> None:
+        # \r\n: the terminal may be in raw mode (teleop_twist_keyboard in the same one).
+        self.write('\a\r\n\033[1m' + block.replace('\n', '\r\n') + '\033[0m\r\n')
+        self.tick(block, cell, rid, left)
+
+    def tick(self, block: str, cell: tuple[int, ...], rid: int, left: float) -> None:
+        seconds = max(0, int(math.ceil(left)))
+        self.write(f'\r  time left: {seconds:3d} s ')
+        self.publish_text(f'{block}\ntime left: {seconds} s')
+        self.marker(cell, f'ADVICE WANTED (request {rid})\n{seconds} s left', left + 1.0)
+
+    def outcome(self, rid: int, text: str, still_waiting: bool, shown: bool) -> None:
+        if shown:
+            self.write(f'\r\n  request {rid}: {text}\r\n')
+        tail = '' if still_waiting else '\nno request waiting'
+        self.publish_text(f'request {rid}: {text}{tail}')
+        if not still_waiting:
+            self.marker(None)
 
 
 class Pending:
@@ -109,6 +266,7 @@ class Pending:
     def __init__(self, arrived: Time) -> None:
         self.arrived = arrived
         self.event = threading.Event()
+        self.shown = False
         self.move: int | None = None
         self.why = ''
         self.requester = ''
@@ -121,10 +279,11 @@ class TeleopAdvisorNode(common.CcrlNode):
         self.opts = common.declare_extras(self, EXTRAS)
         self.world = load_world(cfg.world)
         self.trans = self.world.compile(cfg.env)
+        self.view = cfg.advisor.view
         self.lock = threading.Lock()
         self.pending: deque[Pending] = deque()
         self.closing = False
-        self.answered = self.no_advice = self.timeouts = 0
+        self.answered = self.no_advice = self.timeouts = self.unanswered = 0
         service_group = ReentrantCallbackGroup()
         command_group = MutuallyExclusiveCallbackGroup()
         self.srv = self.create_service(SetParameters, common.REQUEST_ADVICE, self.on_request,
@@ -132,6 +291,7 @@ class TeleopAdvisorNode(common.CcrlNode):
                                        callback_group=service_group)
         self.srv.configure_introspection(self.get_clock(), common.INTROSPECTION,
                                          ServiceIntrospectionState.CONTENTS)
+        self.prompt = Prompt(self, self.opts['prompt_terminal'])
         topic, kind = self.opts['cmd_topic'], self.opts['twist_type']
         if kind in ('twist', 'both'):
             self.create_subscription(Twist, topic, self.on_twist, common.TELEOP,
@@ -143,7 +303,9 @@ class TeleopAdvisorNode(common.CcrlNode):
         self.get_logger().info(
             f'teleop advisor ready: commands from {topic} ({kind}), timeout '
             f'{self.opts["timeout"]:g} s; +x forward, -x backward, +y left, -y right, +z up, '
-            '-z down; a zero command = no advice')
+            '-z down; a zero command = no advice; prompts on '
+            f'{self.resolve_topic_name(PROMPT)} and {self.resolve_topic_name(PROMPT_MARKER)}'
+            + ('' if self.prompt.fd is None else ' and this terminal'))
 
     def make_executor(self):
         return MultiThreadedExecutor(num_threads=self.opts['threads'])
@@ -208,13 +370,31 @@ class TeleopAdvisorNode(common.CcrlNode):
                     old.event.set()
             self.pending.append(slot)
         timeout = self.opts['timeout']
+        rid = f['request_id']
         self.get_logger().info(
-            f'advice request {f["request_id"]} (episode {f["episode"]}, step {f["step"]}) from '
-            f'{f.get("requester", "?")}: {describe_view(self.world, self.trans, f["state"])}; '
+            f'advice request {rid} (episode {f["episode"]}, step {f["step"]}) from '
+            f'{f.get("requester", "?")}: '
+            f'{describe_view(self.world, self.trans, f["state"], self.view)}; '
             f'answer within {timeout:g} s')
+        block = prompt_text(f, self.world, self.trans, self.view, timeout)
+        cell = self.world.cell(f['state'])
         deadline = time.monotonic() + timeout
-        # Wait in slices so a shutdown does not hold the executor for a whole timeout.
-        while not slot.event.wait(min(0.2, max(0.0, deadline - time.monotonic()))):
+        shown_left = None
+        # Wait in slices so a shutdown does not hold the executor for a whole timeout; the
+        # request the next command answers (the oldest waiting) keeps the prompt current.
+        while True:
+            with self.lock:
+                first = next((p for p in self.pending if not p.event.is_set()), None) is slot
+            left = deadline - time.monotonic()
+            if first and not slot.event.is_set() and math.ceil(left) != shown_left:
+                shown_left = math.ceil(left)
+                if slot.shown:
+                    self.prompt.tick(block, cell, rid, left)
+                else:
+                    slot.shown = True
+                    self.prompt.ask(block, cell, rid, left)
+            if slot.event.wait(min(0.2, max(0.0, left))):
+                break
             if self.closing or time.monotonic() >= deadline:
                 break
         with self.lock:
@@ -223,19 +403,25 @@ class TeleopAdvisorNode(common.CcrlNode):
                 slot.event.set()  # take_command skips it from now on
                 slot.why = ('no advice: the advisor is shutting down' if self.closing else
                             f'no advice: no command within {timeout:g} s')
-        rid = f['request_id']
+            if slot in self.pending:  # done: take_command need not skip it any more
+                self.pending.remove(slot)
+            waiting = any(not p.event.is_set() for p in self.pending)
         if slot.move is None:
             if answered:
                 self.no_advice += 1
+            elif self.closing:
+                self.unanswered += 1
             else:
                 self.timeouts += 1
             self.get_logger().info(f'request {rid}: {slot.why}')
+            self.prompt.outcome(rid, slot.why, waiting, slot.shown)
             response.results = [SetParametersResult(
                 successful=False, reason=common.advice_reason(rid, slot.why))]
         else:
             self.answered += 1
-            self.get_logger().info(f'request {rid}: advice {ACTION_NAMES[slot.move]} '
-                                   f'({slot.move})')
+            move = f'{ACTION_NAMES[slot.move]} ({slot.move})'
+            self.get_logger().info(f'request {rid}: advice {move}')
+            self.prompt.outcome(rid, f'advice {move}', waiting, slot.shown)
             response.results = [SetParametersResult(
                 successful=True, reason=common.advice_reason(rid, f'action={slot.move}'))]
         return response
@@ -251,7 +437,11 @@ class TeleopAdvisorNode(common.CcrlNode):
             time.sleep(0.05)
         time.sleep(0.1)  # their replies are sent when the callbacks return
         self.get_logger().info(f'teleop advisor done: {self.answered} advised, '
-                               f'{self.no_advice} declined, {self.timeouts} timed out')
+                               f'{self.no_advice} declined, {self.timeouts} timed out, '
+                               f'{self.unanswered} unanswered at shutdown')
+        self.prompt.publish_text('teleop advisor stopped')
+        self.prompt.marker(None)
+        self.prompt.close()
 
 
 def main(args: list[str] | None = None) -> None:
