@@ -19,9 +19,51 @@ def tree(src, dest):
     return out
 
 
+# Every dependency, once: the pip requirement and the rosdep key package.xml declares for it
+# (test/test_dependencies.py checks that the two files agree and that every import is
+# declared). Keys are rosdistro's (rosdep/python.yaml) where one exists; the python3-*-pip
+# keys rosdistro lacks are defined in rosdep.yaml, which rosdep reads once it is listed in a
+# sources.list.d file (README: In a ROS 2 workspace).
+RUNTIME = {
+    'setuptools': 'python3-setuptools',  # the console scripts colcon writes import it
+    'numpy': 'python3-numpy',
+    'scipy': 'python3-scipy',
+    'statsmodels': 'python3-statsmodels-pip',
+    'matplotlib': 'python3-matplotlib',
+    'PyYAML': 'python3-yaml',
+    'numba': 'python3-numba',
+    'pandas': 'python3-pandas',
+    'pyarrow': 'python3-pyarrow-pip',
+    'tqdm': 'python3-tqdm',
+    'gymnasium': 'python3-gymnasium-pip',
+    'rosbags': 'python3-rosbags-pip',
+    'mcap': 'python3-mcap-pip',
+    # bag/ imports these itself (rosbags needs them too)
+    'lz4': 'python3-lz4-pip',
+    'ruamel.yaml': 'python3-ruamel.yaml',
+    'backports.zstd; python_version < "3.14"': 'python3-backports.zstd-pip',
+}
+"""pip requirement -> rosdep key of every runtime dependency."""
+ROS = {
+    'ros-jazzy-rclpy[fastrtps]': ['rclpy', 'rcl_interfaces', 'builtin_interfaces',
+                                  'rmw_fastrtps_cpp'],
+    'ros-jazzy-common-interfaces': ['std_msgs', 'std_srvs', 'geometry_msgs',
+                                    'visualization_msgs', 'diagnostic_msgs'],
+}
+"""The ``ros`` extra: the ROS 2 Jazzy wheels -> the ROS packages (exec_depend) they bring."""
+ROS_ONLY = ['ament_index_python', 'launch', 'launch_ros']
+"""ROS packages only the launch file needs; no wheel (a ROS 2 install has them)."""
+TEST = {
+    'pytest': 'python3-pytest',
+    'hypothesis': 'python3-hypothesis',
+    'flake8': 'python3-flake8',
+    'distributed>=2024.1': 'python3-distributed-pip',
+}
+"""The ``test`` extra -> test_depend keys."""
+
 data_files = [
     ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
-    ('share/' + package_name, ['package.xml']),
+    ('share/' + package_name, ['package.xml', 'rosdep.yaml']),
     ('share/' + package_name + '/launch', glob('launch/*.py')),
     ('share/' + package_name + '/msg_docs', glob('msg_docs/*.md')),
 ] + tree('config', 'share/' + package_name + '/config')
@@ -42,14 +84,11 @@ setup(
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=data_files,
     python_requires='>=3.10',
-    install_requires=[
-        'setuptools', 'numpy', 'scipy', 'statsmodels', 'matplotlib', 'PyYAML', 'numba',
-        'rosbags', 'tqdm', 'pyarrow', 'pandas', 'gymnasium',
-    ],
+    install_requires=list(RUNTIME),
     extras_require={
-        'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
+        'ros': list(ROS),
         'dask': ['distributed>=2024.1'],
-        'test': ['pytest', 'hypothesis', 'flake8', 'distributed>=2024.1'],
+        'test': list(TEST),
     },
     zip_safe=False,
     maintainer='ccrl_ros developers',
@@ -58,8 +97,10 @@ setup(
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={
+        # The node executables go through ros_entry: without rclpy (no `ros` extra) they
+        # say so in one line instead of an ImportError traceback.
         'console_scripts': [
             'ccrl = ccrl_ros.cli:main',
-        ] + [f'{n} = ccrl_ros.nodes.{n}:main' for n in NODES],
+        ] + [f'{n} = ccrl_ros.ros_entry:{n}' for n in NODES],
     },
 )

@@ -880,10 +880,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_cli(args: argparse.Namespace) -> int:
+    from ccrl_ros.ros_entry import missing_ros_message, ros_missing
+    if ros_missing():
+        print(missing_ros_message('ccrl launch', ros_missing()), file=sys.stderr)
+        return 2
     overrides = {'seed': args.seed, 'episodes': args.episodes, 'world': args.world,
                  'method': args.method, 'seeds': args.seeds, 'advisor': args.advisor,
                  'record': args.record, 'out_dir': args.out_dir, 'robots': args.robots,
-                 'restart': args.restart}
+                 'restart': args.restart, 'discovery': args.discovery,
+                 'static_peers': args.static_peers}
     resume_dir = ''
     if args.resume:
         resume_dir = args.resume.rstrip('/')

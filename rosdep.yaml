@@ -1,0 +1,84 @@
+# rosdep keys ccrl_ros needs that rosdistro's rosdep/python.yaml lacks (checked against
+# ros/rosdistro at 8468e88ccd, 2026-08-22). Named python3-<pip name>-pip as rosdistro's
+# REVIEW_GUIDELINES.md asks for pip-only keys; each installs exactly its pip package.
+# rosdep reads this file once a sources.list.d entry names it:
+#   echo "yaml file://$(ros2 pkg prefix ccrl_ros)/share/ccrl_ros/rosdep.yaml" | \
+#     sudo tee /etc/ros/rosdep/sources.list.d/50-ccrl_ros.list && rosdep update
+python3-backports.zstd-pip:
+  debian:
+    pip:
+      packages: [backports.zstd]
+  fedora:
+    pip:
+      packages: [backports.zstd]
+  osx:
+    pip:
+      packages: [backports.zstd]
+  ubuntu:
+    pip:
+      packages: [backports.zstd]
+python3-distributed-pip:
+  debian:
+    pip:
+      packages: [distributed]
+  fedora:
+    pip:
+      packages: [distributed]
+  osx:
+    pip:
+      packages: [distributed]
+  ubuntu:
+    pip:
+      packages: [distributed]
+python3-lz4-pip:
+  debian:
+    pip:
+      packages: [lz4]
+  fedora:
+    pip:
+      packages: [lz4]
+  osx:
+    pip:
+      packages: [lz4]
+  ubuntu:
+    pip:
+      packages: [lz4]
+python3-mcap-pip:
+  debian:
+    pip:
+      packages: [mcap]
+  fedora:
+    pip:
+      packages: [mcap]
+  osx:
+    pip:
+      packages: [mcap]
+  ubuntu:
+    pip:
+      packages: [mcap]
+python3-pyarrow-pip:
+  debian:
+    pip:
+      packages: [pyarrow]
+  fedora:
+    pip:
+      packages: [pyarrow]
+  osx:
+    pip:
+      packages: [pyarrow]
+  ubuntu:
+    pip:
+      packages: [pyarrow]
+python3-statsmodels-pip:
+  debian:
+    pip:
+      packages: [statsmodels]
+  fedora:
+    pip:
+      packages: [statsmodels]
+  osx:
+    pip:
+      packages: [statsmodels]
+  ubuntu:
+    pip:
+      packages: [statsmodels]
