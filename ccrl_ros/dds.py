@@ -1,9 +1,19 @@
-"""The Fast DDS profile every ccrl_ros process uses (no rclpy here).
+"""The Fast DDS profile every ccrl_ros process uses, and its default discovery (no rclpy here).
 
 ``ccrl launch`` gives it to every node through ``FASTRTPS_DEFAULT_PROFILES_FILE``; a node
 started any other way (``ros2 run``, ``ros2 launch``, by hand) sets that variable itself before
 rclpy starts (:func:`use_profile`, called by ``nodes.common.run_node``). A user's own profile
 (the variable already set) always wins.
+
+The profile sets only the participant lease and the writer heartbeat: no transport, locator,
+initial peer or interface list. So it never narrows nor widens discovery: rmw_fastrtps loads
+it as the default participant QoS and then applies ``ROS_AUTOMATIC_DISCOVERY_RANGE`` and
+``ROS_STATIC_PEERS`` on top (``rmw_fastrtps_shared_cpp/src/participant.cpp``, jazzy), so
+``subnet`` and static peers work with it (test/test_ros_discovery.py, two network
+namespaces). Discovery itself: loopback unless the user chose otherwise — a node whose
+environment names no range (``ROS_AUTOMATIC_DISCOVERY_RANGE`` and the deprecated
+``ROS_LOCALHOST_ONLY`` unset, where ROS 2 would use the whole subnet) gets ``LOCALHOST``
+(:func:`use_default_discovery`); a range that is set is the user's choice and is kept.
 """
 from __future__ import annotations
 
@@ -85,8 +95,26 @@ def profile_for(env: dict[str, str] | os._Environ, lease: int = DEFAULT_LEASE) -
     return current if current and not is_ours(current) else dds_profile_path(lease)
 
 
+DISCOVERY_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+DEFAULT_DISCOVERY = 'LOCALHOST'
+
+
+def use_default_discovery(env: dict[str, str] | os._Environ | None = None) -> str:
+    """Set ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` in ``env`` (default: this process)
+    unless the user chose a range (that variable or ``ROS_LOCALHOST_ONLY`` is set); the range
+    in effect ('' if only ROS_LOCALHOST_ONLY says)."""
+    env = os.environ if env is None else env
+    if not env.get(DISCOVERY_VARIABLE, '').strip() and not env.get('ROS_LOCALHOST_ONLY',
+                                                                   '').strip():
+        env[DISCOVERY_VARIABLE] = DEFAULT_DISCOVERY
+    return env.get(DISCOVERY_VARIABLE, '')
+
+
 def use_profile(lease: int = DEFAULT_LEASE) -> str:
-    """Point this process's Fast DDS at :func:`dds_profile` unless the user set a profile;
-    the profile in effect. Call before the first DDS participant (rclpy.init) exists."""
+    """Point this process's Fast DDS at :func:`dds_profile` unless the user set a profile,
+    and give it loopback discovery unless the user chose a range
+    (:func:`use_default_discovery`); the profile in effect. Call before the first DDS
+    participant (rclpy.init) exists."""
+    use_default_discovery()
     os.environ[PROFILE_VARIABLE] = profile_for(os.environ, lease)
     return os.environ[PROFILE_VARIABLE]

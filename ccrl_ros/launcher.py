@@ -8,9 +8,11 @@ restart dead nodes, and node-only parameters. For each session
 
 1. writes ``<out>/<session>/params.yaml`` (``/**`` keyed: every node reads the same session)
    and starts simulator, advisor (or teleop_advisor), supervisor, recorder and learner, each
-   a process of its own under the namespace (default ``/ccrl``), with
-   ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and one ``ROS_DOMAIN_ID`` (``--domain-id``,
-   else the environment's, else one derived from the launcher's pid);
+   a process of its own under the namespace (default ``/ccrl``), with one ``ROS_DOMAIN_ID``
+   (``--domain-id``, else the environment's, else one derived from the launcher's pid) and
+   loopback discovery (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, no ``ROS_STATIC_PEERS``)
+   unless the system says otherwise (``discovery: subnet``, ``static_peers``, or
+   ``--discovery`` / ``--static-peers``; docs/reliability.md says what that opens);
 2. waits until every node is up, the recorder's ``recorder/status`` lists every topic of the
    system as matched, and then calls the learner's ``~/start``, which succeeds once the
    learner sees its peers: no message of the session is published before the bag can take
@@ -83,7 +85,7 @@ NODE_MODULES = {
 ADVISORS = {'simulated': 'advisor', 'teleop': 'teleop_advisor', 'external': ''}
 SYSTEM_KEYS = {'session', 'seeds', 'advisor', 'record', 'out_dir', 'namespace', 'nodes',
                'ready_timeout', 'session_timeout', 'robots', 'advisor_service', 'restart',
-               'max_restarts'}
+               'max_restarts', 'discovery', 'static_peers'}
 # The learner starts only once the recorder has matched these (relative names).
 ROBOT_TOPICS = ('action', 'observation', 'mode', 'episode_summary', 'session_config',
                 'world', 'world_markers', 'robot_marker')
@@ -96,6 +98,8 @@ RESTARTABLE = ('advisor', 'teleop_advisor', 'supervisor', 'learner')
 """Nodes the launcher restarts when they die mid-session (the learner with --resume); a dead
 simulator or recorder ends the session (exit 1)."""
 FLEET_NAMESPACE = '/fleet'
+DISCOVERY = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET'}
+"""``discovery`` -> ROS_AUTOMATIC_DISCOVERY_RANGE of every process (rcl, REP 2020s' Jazzy)."""
 CALL_RETRY = 1.0
 """Seconds before an unanswered ~/start or recorder/status call is sent again."""
 """Namespace of a fleet's shared advisor and of its recorder."""
@@ -118,6 +122,8 @@ class SystemConfig:
     advisor_service: str = ''
     restart: bool = True
     max_restarts: int = 3
+    discovery: str = 'localhost'
+    static_peers: tuple[str, ...] = ()
     source: str = ''
 
     def namespaces(self) -> list[str]:
@@ -227,6 +233,16 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
            f'names one service, but the session has {several} advisors (they serve '
            'advisor_<i>/request_advice in the robot\'s namespace, or /fleet for a fleet)',
            source)
+    discovery = data.get('discovery', 'localhost')
+    _check(isinstance(discovery, str) and discovery in DISCOVERY, 'discovery',
+           f'got {discovery!r}, allowed localhost or subnet', source)
+    peers = data.get('static_peers') or []
+    if isinstance(peers, str):
+        peers = [p for p in peers.replace(',', ';').split(';') if p.strip()]
+    _check(isinstance(peers, list) and all(
+        isinstance(p, str) and p.strip() and not any(c.isspace() or c == ';' for c in p.strip())
+        for p in peers), 'static_peers', f'got {peers!r}, expected host names or addresses '
+        '(a list, or one string separated by ;)', source)
     nodes = data.get('nodes') or {}
     _check(isinstance(nodes, dict), 'nodes', 'expected a mapping node -> parameters', source)
     for name, params in nodes.items():
@@ -247,7 +263,8 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
         'record', True), out_dir=out_dir, namespace=namespace.rstrip('/') or '/',
         nodes={k: dict(v) for k, v in nodes.items()}, source=source, robots=robots,
         advisor_service=service.rstrip('/'), restart=data.get('restart', True),
-        max_restarts=max_restarts, **timeouts)
+        max_restarts=max_restarts, discovery=discovery,
+        static_peers=tuple(p.strip() for p in peers), **timeouts)
 
 
 def node_params(system: SystemConfig, cfg: SessionConfig, session_dir: str) -> dict[str, Any]:
@@ -291,11 +308,18 @@ def default_domain_id() -> int:
     return 1 + os.getpid() % 100
 
 
-def ros_env(domain_id: int, lease: int = DEFAULT_LEASE) -> dict[str, str]:
+def ros_env(domain_id: int, lease: int = DEFAULT_LEASE, discovery: str = 'localhost',
+            static_peers: tuple[str, ...] = ()) -> dict[str, str]:
     """The environment of a node process (``lease``: its DDS participant lease, see dds.py;
-    the recorder's is RECORDER_LEASE)."""
+    the recorder's is RECORDER_LEASE). Discovery is exactly what the system says: the
+    environment's own ROS_AUTOMATIC_DISCOVERY_RANGE / ROS_STATIC_PEERS never open it."""
     env = dict(os.environ)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY[discovery]
+    env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; the range above decides
+    if static_peers:
+        env['ROS_STATIC_PEERS'] = ';'.join(static_peers)
+    else:
+        env.pop('ROS_STATIC_PEERS', None)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['PYTHONUNBUFFERED'] = '1'
     # The nodes stop if this process dies without stopping them (procwatch.py).
@@ -452,9 +476,11 @@ class Launch:
 
     def start(self, node: Any) -> None:
         os.makedirs(os.path.join(self.dir, 'logs'), exist_ok=True)
-        env = ros_env(self.domain_id)
+        env = ros_env(self.domain_id, discovery=self.system.discovery,
+                      static_peers=self.system.static_peers)
         # The recorder's long lease: a stalled recorder is waited for, not dropped (dds.py).
-        rec_env = ros_env(self.domain_id, RECORDER_LEASE)
+        rec_env = ros_env(self.domain_id, RECORDER_LEASE, self.system.discovery,
+                          self.system.static_peers)
         n = len(self.cfg.advisor_list)
         # Each learner's client(s) to the advisors' absolute services (a fleet's are shared).
         remap = []
@@ -711,7 +737,8 @@ def session_system(system: SystemConfig, cfg: SessionConfig, out_dir: str) -> di
             'record': system.record, 'out_dir': out_dir, 'namespace': system.namespace,
             'nodes': system.nodes, 'ready_timeout': system.ready_timeout,
             'session_timeout': system.session_timeout, 'restart': system.restart,
-            'max_restarts': system.max_restarts}
+            'max_restarts': system.max_restarts, 'discovery': system.discovery,
+            'static_peers': list(system.static_peers)}
 
 
 def next_bag_name(session_dir: str, robots: int = 1) -> str:
@@ -763,7 +790,13 @@ def run_system(system: SystemConfig, domain_id: int, say=lambda text: None,
               file=sys.stderr)
         system.record = False
     # The launcher's own node (readiness, ~/start) lives on the same domain and loopback.
-    os.environ.update(ros_env(domain_id))
+    for note in discovery_notes(system, os.environ):
+        print(f'ccrl launch: {note}', file=sys.stderr, flush=True)
+    os.environ.update(ros_env(domain_id, discovery=system.discovery,
+                              static_peers=system.static_peers))
+    if not system.static_peers:
+        os.environ.pop('ROS_STATIC_PEERS', None)
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -850,6 +883,29 @@ def run_system(system: SystemConfig, domain_id: int, say=lambda text: None,
     return rc, summaries
 
 
+def discovery_notes(system: SystemConfig, environ: Mapping[str, str]) -> list[str]:
+    """What ``ccrl launch`` says about discovery: the environment's settings it does not use,
+    and what a non-loopback discovery opens."""
+    notes = []
+    want = DISCOVERY[system.discovery]
+    have = environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')
+    if have and have.upper() != want:
+        notes.append(f'note: ROS_AUTOMATIC_DISCOVERY_RANGE={have} of the environment not '
+                     f'used: discovery is {system.discovery} (--discovery to choose)')
+    if environ.get('ROS_STATIC_PEERS', '') and not system.static_peers:
+        notes.append(f'note: ROS_STATIC_PEERS={environ["ROS_STATIC_PEERS"]} of the environment '
+                     'not used (--static-peers to choose)')
+    if system.discovery != 'localhost' or system.static_peers:
+        reach = ('every host of the local network' if system.discovery == 'subnet' else
+                 'the hosts ' + ', '.join(system.static_peers))
+        notes.append(f'warning: discovery {system.discovery}'
+                     + (f', static peers {";".join(system.static_peers)}'
+                        if system.static_peers else '')
+                     + f': {reach} on the same domain can read, publish and advise '
+                     '(docs/reliability.md)')
+    return notes
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('system', nargs='?', default=None,
                    help='system YAML file (default: the packaged config/system.yaml)')
@@ -872,6 +928,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--domain-id', type=int, default=None,
                    help='ROS_DOMAIN_ID of the system (default: the environment\'s, else one '
                    'derived from the pid)')
+    p.add_argument('--discovery', choices=sorted(DISCOVERY), default=None,
+                   help='DDS discovery of every node: localhost (default: this machine '
+                   'only) or subnet (the local network: a teleop station or an advisor on '
+                   'another machine can join; see docs/reliability.md)')
+    p.add_argument('--static-peers', default=None, metavar='HOST[;HOST...]',
+                   help='ROS_STATIC_PEERS of every node: hosts to discover by unicast, also '
+                   'with --discovery localhost (no multicast)')
     p.add_argument('--quiet', action='store_true', help='print only the final summary')
     p.add_argument('--resume', metavar='SESSION_DIR', default=None,
                    help='continue the session in this folder, e.g. after the launcher was '

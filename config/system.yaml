@@ -23,6 +23,9 @@ max_restarts: 3           # per node and session
 record: true              # start the recorder: <out_dir>/<session>/bag
 out_dir: ccrl_runs        # one folder per session: bag/, results.json, params.yaml, logs/
 namespace: /ccrl
+discovery: localhost      # localhost (this machine) | subnet (the local network: a teleop
+                          # station or advisor elsewhere can join; docs/reliability.md)
+static_peers: []          # hosts to discover by unicast (ROS_STATIC_PEERS), e.g. [teleop-pc]
 ready_timeout: 60.0       # seconds for every node to come up and the recorder to subscribe
 session_timeout: .inf     # seconds for a whole session
 nodes:                    # node-only parameters (see config/ccrl_nodes.yaml)
