@@ -41,7 +41,7 @@ from ccrl_ros.protocol import advice_service
 
 PROG = 'ccrl.launch.py'
 ARGUMENTS: tuple[tuple[str, str, str], ...] = (
-    ('params_file', '', 'node parameter file (default: the installed config/ccrl_nodes.yaml)'),
+    ('params_file', '', 'node parameter file (ros__parameters of the nodes)'),
     ('ns', 'ccrl', 'namespace of every node'),
     ('seed', '', 'session seed (default: the parameter file\'s)'),
     ('advisor', 'simulated', 'simulated or teleop (a person at a teleop station)'),

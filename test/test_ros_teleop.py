@@ -368,6 +368,7 @@ def test_the_operator_sees_the_request_on_the_terminal_and_the_topics(
         term.close()
         launch_pty.close()
     text = log.read_text()
+    assert 'and the terminal /dev/tty' in text
     assert 'teleop advisor done: 1 advised, 0 declined, 1 timed out, 1 unanswered at ' \
         'shutdown' in text, text
     assert 'Traceback' not in text
@@ -389,7 +390,36 @@ def test_without_a_terminal_the_prompt_is_on_the_topics_only(tmp_path, ros_env, 
     text = log.read_text()
     assert 'prompts on /t/advice_prompt and /t/advice_prompt_marker;' not in text
     assert 'prompts on /t/advice_prompt and /t/advice_prompt_marker' in text
-    assert 'and this terminal' not in text
+    assert 'and the terminal' not in text and 'no terminal for the prompt' not in text
+
+
+def test_with_no_controlling_terminal_the_prompt_goes_to_its_stdout_terminal(
+        tmp_path, ros_env, rclpy_context):
+    """As under ccrl launch: a session of its own (no controlling terminal), stdout on the
+    user's terminal."""
+    import os
+    import subprocess
+
+    from conftest import REPO
+    term = Terminal()
+    name = os.ttyname(term.slave)
+    log = tmp_path / 'teleop.log'
+    proc = subprocess.Popen(node_cmd('teleop_advisor', '-r', '__ns:=/t'), env=ros_env, cwd=REPO,
+                            stdin=subprocess.DEVNULL, stdout=term.slave, stderr=open(log, 'w'),
+                            start_new_session=True)
+    st = Station(rclpy_context)
+    try:
+        assert st.spin_until(lambda: 'no request waiting' in st.texts, 30), log.read_text()
+        future, r = st.ask(load_world('I').start)
+        assert st.spin_until(lambda: any(f'request {r}' in t for t in st.texts), 5)
+        screen = term.read(1.0)
+        assert '\a' in screen and f'ADVICE WANTED: request {r}' in screen, screen
+    finally:
+        st.close()
+        assert stop(proc) == 0
+        term.close()
+    text = log.read_text()
+    assert f'and the terminal {name}' in text and 'no terminal' not in text, text
 
 
 def test_a_person_answers_with_the_real_teleop_twist_keyboard(tmp_path, ros_env, rclpy_context):

@@ -19,10 +19,11 @@ The person is told, where they look, that advice is wanted and what the robot se
 which neighbours are free, blocked or a wall, where the goal lies, and, in a limited-view
 session, whether the robot is in the advisor's field of view), with the time left:
 
-* on the node's terminal (``prompt_terminal``, default ``auto``: the controlling terminal,
-  ``/dev/tty``, if stdin, stdout or stderr is a terminal; so also the terminal ``ros2
-  launch`` runs in, whose ``output=screen`` prefixes and interleaves every node's lines): a
-  terminal bell, a block naming the teleop_twist_keyboard key of each move, a countdown;
+* on the node's terminal (``prompt_terminal``, default ``auto``: if stdin, stdout or stderr
+  is a terminal, the controlling terminal ``/dev/tty``, so also the terminal ``ros2 launch``
+  runs in, whose ``output=screen`` prefixes and interleaves every node's lines; without one,
+  as under ``ccrl launch``, the terminal its stdout is): a terminal bell, a block naming the
+  teleop_twist_keyboard key of each move, a countdown;
 * on ``advice_prompt`` (``std_msgs/String``, latched): the same text, again every second with
   the time left, then the outcome (``ros2 topic echo --field data``);
 * on ``advice_prompt_marker`` (``visualization_msgs/Marker``, latched): a text marker above
@@ -97,9 +98,9 @@ EXTRAS = {
         2, 64, integer=True)),
     'prompt_terminal': ('auto', common.text(
         'Where the request prompt (bell, block, countdown) is written besides the topics: '
-        'auto = the controlling terminal (/dev/tty) if stdin, stdout or stderr is a terminal '
-        '(also under ros2 launch, whose output=screen pipes are ptys); a terminal device '
-        'path; empty = nowhere.')),
+        'auto = if stdin, stdout or stderr is a terminal, the controlling terminal (/dev/tty: '
+        'under ros2 launch the one it runs in), else that terminal; a terminal device path; '
+        'empty = nowhere.')),
 }
 
 
@@ -176,6 +177,22 @@ def prompt_text(fields: dict[str, Any], world: GridWorld, trans: Transitions, vi
         f'answer within {timeout:g} s', '=' * 78])
 
 
+def terminal_candidates() -> list[str]:
+    """Where ``prompt_terminal: auto`` writes, in order: the controlling terminal (under
+    ``ros2 launch`` the user's, while the node's stdout is launch's pty), then the terminal
+    its stdout / stderr / stdin is (``ccrl launch`` starts nodes in sessions of their own,
+    with no controlling terminal, the teleop advisor's stdout on the user's terminal). None
+    when no terminal is attached (CI, a test, a log file)."""
+    ttys = []
+    for fd in (1, 2, 0):
+        try:
+            if os.isatty(fd):
+                ttys.append(os.ttyname(fd))
+        except OSError:
+            continue
+    return ['/dev/tty'] + list(dict.fromkeys(ttys)) if ttys else []
+
+
 class Prompt:
     """The operator's view of the request waiting: terminal, topics (see the module doc)."""
 
@@ -183,20 +200,25 @@ class Prompt:
         self.node = node
         self.lock = threading.Lock()
         self.fd: int | None = None
+        self.path = ''
         self.text_pub = node.create_publisher(String, PROMPT, common.LATCHED)
         self.marker_pub = node.create_publisher(Marker, PROMPT_MARKER, common.LATCHED)
-        path = '/dev/tty' if where == 'auto' else where
-        if where == 'auto' and not any(os.isatty(fd) for fd in (0, 1, 2)):
-            path = ''  # no terminal attached (ccrl launch, CI, a test): nobody to show it
-        if path:
+        candidates = [where] if where != 'auto' else terminal_candidates()
+        if candidates:
+            # A background process writing to its terminal would be stopped (TOSTOP): better
+            # an EIO we ignore. Non-blocking: never hold a callback on a tty.
+            signal.signal(signal.SIGTTOU, signal.SIG_IGN)
+        failed = []
+        for path in candidates:
             try:
-                # A background process writing to its terminal would be stopped (TOSTOP):
-                # better an EIO we ignore. Non-blocking: never hold a callback on a tty.
-                signal.signal(signal.SIGTTOU, signal.SIG_IGN)
                 self.fd = os.open(path, os.O_WRONLY | os.O_NOCTTY | os.O_NONBLOCK)
+                self.path = path
+                break
             except OSError as err:
-                node.get_logger().info(f'no terminal for the prompt ({path}: {err.strerror}); '
-                                       f'it is on {node.resolve_topic_name(PROMPT)}')
+                failed.append(f'{path}: {err.strerror}')
+        if self.fd is None and failed:
+            node.get_logger().info(f'no terminal for the prompt ({"; ".join(failed)}); it is '
+                                   f'on {node.resolve_topic_name(PROMPT)}')
         self.publish_text('no request waiting')
 
     def write(self, text: str) -> None:
@@ -305,7 +327,7 @@ class TeleopAdvisorNode(common.CcrlNode):
             f'{self.opts["timeout"]:g} s; +x forward, -x backward, +y left, -y right, +z up, '
             '-z down; a zero command = no advice; prompts on '
             f'{self.resolve_topic_name(PROMPT)} and {self.resolve_topic_name(PROMPT_MARKER)}'
-            + ('' if self.prompt.fd is None else ' and this terminal'))
+            + ('' if self.prompt.fd is None else f' and the terminal {self.prompt.path}'))
 
     def make_executor(self):
         return MultiThreadedExecutor(num_threads=self.opts['threads'])
