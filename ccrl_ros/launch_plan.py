@@ -318,8 +318,8 @@ class ExitWatch:
             return ('ignore', '') if self.stopping else ('finish', 'session finished')
         if self.stopping or self.learner_rc is not None:
             return 'ignore', ''
-        return 'wait', (f'{name} finished (code 0) before the learner; waiting up to '
-                        f'{self.end_grace:g} s for the session to end')
+        return 'wait', (f'{name} finished (code 0) before the learner; the learner has '
+                        f'{self.end_grace:g} s to end the session')
 
     def grace_over(self, name: str) -> str:
         """'' if the session ended in time, else the failure message."""
