@@ -590,6 +590,10 @@ def estimate_skill(trans: Transitions, gamma: float, answers: Sequence[Answer],
     if 'softmax' in est.fits and 'degrading' in est.fits:
         lr = max(0.0, 2 * (est.fits['degrading'].loglik - est.fits['softmax'].loglik))
         est.drift_p = float(stats.chi2.sf(lr, 1))
-    grid = np.geomspace(tau_range[0], tau_range[1], 161)
-    est.profile = (grid, np.array([loglik(data, 'softmax', {'tau': t}) for t in grid]))
+    tau = est.fits['softmax'].params['tau'] if 'softmax' in est.fits else None
+    if tau is not None:      # the profile for a plot: the interval and the paper's scale
+        lo = max(tau_range[0], min(tau.low / 2, PAPER_SCALE[0][0] / 3))
+        hi = min(tau_range[1], max(tau.high * 2, PAPER_SCALE[-1][0] * 3))
+        grid = np.geomspace(lo, hi, 241)
+        est.profile = (grid, np.array([loglik(data, 'softmax', {'tau': t}) for t in grid]))
     return est

@@ -133,6 +133,9 @@ class AdviceCall:
     """Index of the advisor called (from the service's name)."""
     importance: float | None = None
     """The teacher's importance of the state the reply carried (None: none)."""
+    stamps: dict[int, int] = field(default_factory=dict)
+    """``info.stamp`` (ns) of its events by event type (0 sent, 1 received, 2 replied, 3 reply
+    received), as recorded."""
 
 
 @dataclass
@@ -366,6 +369,10 @@ def _bool(values: dict[str, str], key: str) -> bool:
     return values.get(key, '').strip().lower() in ('true', '1', 'yes')
 
 
+def _nanoseconds(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 def _kv(msg: Any) -> dict[str, str]:
     out = {str(p.key): str(p.value) for p in msg.values}
     out['__message__'] = str(msg.message)
@@ -480,6 +487,7 @@ class _Collector:
         self.server_requests: dict[int, AdviceCall] = {}
         self.replies: dict[int, tuple[bool, str]] = {}
         self.server_replies: dict[int, tuple[bool, str]] = {}
+        self.stamps: dict[tuple[int, int], int] = {}
         self.final_status: dict[str, str] | None = None
 
     def take(self, topic: str, msg: Any) -> None:
@@ -531,12 +539,14 @@ class _Collector:
                 return
             (self.requests if kind == 0 else self.server_requests).setdefault(
                 call.request_id, call)
+            self.stamps.setdefault((call.request_id, kind), _nanoseconds(msg.info.stamp))
         elif kind in (2, 3) and msg.response and msg.response[0].results:
             result = msg.response[0].results[0]
             rid, _move = parse_reply(bool(result.successful), str(result.reason))
             if rid is not None:
                 (self.replies if kind == 3 else self.server_replies).setdefault(
                     rid, (bool(result.successful), str(result.reason)))
+                self.stamps.setdefault((rid, kind), _nanoseconds(msg.info.stamp))
 
     def _load_config(self) -> SessionConfig:
         if self.config_text is None:
@@ -577,6 +587,7 @@ class _Collector:
                 call.successful, call.reason = reply
                 call.move = parse_reply(*reply)[1]
                 call.importance = split_importance(call.reason)[1]
+            call.stamps = {k: self.stamps[(rid, k)] for k in range(4) if (rid, k) in self.stamps}
             calls[rid] = call
         by_step: dict[tuple[int, int], list[AdviceCall]] = {}
         for rid in sorted(calls):
