@@ -20,7 +20,7 @@ COMMANDS = (
     ('reproduction', 'ccrl_ros.analysis.reproduction',
      'docs/reproduction.md from a sweep of config/sweeps/reproduction.yaml'),
     ('launch', 'ccrl_ros.launcher', 'start the ROS 2 node system as separate processes'),
-    ('analyze', 'ccrl_ros.analysis.bag_report', 'measures, plots and a report from bags'),
+    ('analyze', 'ccrl_ros.studies.analyze', 'measures, plots and a report from bags'),
     ('audit', 'ccrl_ros.analysis.audit', 'check a recorded run against the algorithm'),
     ('bag-repair', 'ccrl_ros.bag.salvage', 'repair a bag whose recorder was killed'),
 )

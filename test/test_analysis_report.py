@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from ccrl_ros.analysis import browser
+from ccrl_ros.analysis.advisor_session import PLOT_FILES as ADVISOR_PLOTS
 from ccrl_ros.analysis.bag_plots import PLOT_FILES
 from ccrl_ros.analysis.bag_report import analyze
 from ccrl_ros.analysis.report_html import PAGE_BG
@@ -37,7 +38,7 @@ def report(tmp_path_factory) -> Path:
 
 def test_the_report_is_self_contained(report):
     text = report.read_text()
-    assert text.count('<img class="plot"') == 2 * len(PLOT_FILES)
+    assert text.count('<img class="plot"') == 2 * (len(PLOT_FILES) + len(ADVISOR_PLOTS))
     assert 'src="data:image/png;base64,' in text
     # No reference to anything outside the page.
     assert not re.search(r'(src|href)="(?!data:)', text)
@@ -67,12 +68,12 @@ def _white_regions(img: np.ndarray, min_w: int, min_h: int) -> list[tuple[int, i
 def test_chromium_renders_every_plot(report, tmp_path):
     from PIL import Image
     dom = browser.dump_dom(report)
-    n_plots = 2 * len(PLOT_FILES)
+    n_plots = 2 * (len(PLOT_FILES) + len(ADVISOR_PLOTS))
     assert f'data-plots-decoded="{n_plots}/{n_plots}"' in dom
 
-    shot = browser.screenshot(report, tmp_path / 'shot.png', width=1400, height=9800)
+    shot = browser.screenshot(report, tmp_path / 'shot.png', width=1400, height=15000)
     img = np.asarray(Image.open(shot).convert('RGB'))
-    assert img.shape[:2] == (9800, 1400)
+    assert img.shape[:2] == (15000, 1400)
     bg = tuple(int(PAGE_BG[i:i + 2], 16) for i in (1, 3, 5))
     # The whole page fitted: its last rows are the page background.
     assert (np.abs(img[-20:].astype(int) - bg).max(axis=2) <= 2).mean() > 0.99
@@ -80,7 +81,7 @@ def test_chromium_renders_every_plot(report, tmp_path):
     regions = _white_regions(img, 300, 200)
     assert len(regions) == n_plots, regions
     pngs = [p for d in ('ccrl_random_rejects', 'ia_expert') for p in
-            (report.parent / d / name for name in PLOT_FILES)]
+            (report.parent / d / name for name in PLOT_FILES + ADVISOR_PLOTS)]
     for (top, left, bottom, right), png in zip(regions, pngs):
         width = Image.open(png).size[0]
         assert abs((right - left) - (width + 12)) <= 4, (png.name, right - left, width)

@@ -51,6 +51,7 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy import optimize, stats
 
+from ccrl_ros.analysis.tables import SKILL_LABELS
 from ccrl_ros.core.advisor import degrading_inv_tau
 from ccrl_ros.core.learner import N_ACTIONS
 from ccrl_ros.core.world import Transitions, optimal_q
@@ -73,9 +74,9 @@ CHI2_HALF = float(stats.chi2.ppf(LEVEL, 1)) / 2.0
 ONE_SIDED_DROP = math.log(1.0 / (1.0 - LEVEL))
 """ln 20: the drop that bounds the one-sided interval of an estimate at the end of its range."""
 MODELS = ('softmax', 'reliable', 'adversarial', 'degrading')
-PAPER_SCALE = ((0.01, 'expert'), (0.1, 'moderately expert'), (0.3, 'limited skills'),
-               (0.9, 'novice'), (1.0, 'random'))
-"""The paper's advisor levels (III.B, Tables I-II; 0.9 is its novice, 1 its random advisor)."""
+PAPER_SCALE = tuple((tau, name.lower()) for tau, name in sorted(SKILL_LABELS.items()))
+"""The paper's advisor levels (III.B, Tables I-II): expert 0.01, moderately expert 0.1,
+limited skills 0.3, novice 0.9, random 1."""
 OUTCOMES = ('advice', 'no_advice', 'timeout', 'failed')
 """What a request got: a move; an explicit "no advice"; no answer within the timeout; a bad or
 missing reply."""
@@ -123,6 +124,10 @@ class Estimate:
             return (f'>= {f(self.low)} (one-sided 95 %; the MLE is the upper end of the '
                     f'allowed range, {f(self.value)})')
         return f'{f(self.value)} [{f(self.low)}, {f(self.high)}]'
+
+    def labelled(self, digits: int = 2) -> str:
+        """``tau = 0.12 [0.09, 0.16]`` or ``tau <= 0.04 (one-sided ...)``."""
+        return f'{self.name}{"" if self.at_bound else " ="} {self.text(digits)}'
 
     def as_dict(self) -> dict:
         return {'name': self.name, 'value': self.value, 'low': self.low, 'high': self.high,
@@ -199,14 +204,13 @@ class SkillEstimate:
         if not self.n:
             return 'no answers to fit'
         lo, hi = self.share_optimal_interval
-        text = (f'behaves like tau {"= " if not self.tau.at_bound else ""}{self.tau.text()}'
-                f'; on the paper\'s scale: {self.scale}; '
+        text = (f'behaves like {self.tau.labelled()}; on the paper\'s scale: {self.scale}; '
                 f'{self.n_optimal} of {self.n} answers optimal ({100 * self.share_optimal:.0f} '
                 f'% [{100 * lo:.0f}, {100 * hi:.0f}])')
         if self.best and self.best != 'softmax':
             best = self.fits[self.best]
             text += (f'; best model: {self.best} (' + ', '.join(
-                f'{k} = {v.text()}' for k, v in best.params.items()) + ')')
+                v.labelled() for v in best.params.values()) + ')')
         return text
 
     def as_dict(self) -> dict:

@@ -22,6 +22,17 @@ if TYPE_CHECKING:
     from ccrl_ros.analysis.advisor_session import AdvisorSection
 
 COLORS = ('tab:blue', 'tab:orange', 'tab:green', 'tab:purple')
+CAPTIONS = {
+    'advisor_skill.png': 'Log-likelihood of the recorded answers for a softmax advisor of '
+                         'temperature τ (eq. 6, over Q* of the recorded world), relative to its '
+                         'maximum; shaded: the 95 % interval (where the curve is above the '
+                         'dotted line; at an end of the allowed range, above the dash-dotted '
+                         'one); grey lines: the paper\'s advisor levels.',
+    'advisor_response.png': 'Seconds from a request to the advisor\'s reply (its own service '
+                            'events), by episode: optimal moves, other moves, zero commands '
+                            '("no advice"); triangles: timed out or no reply; black: running '
+                            'median. Right: the distribution of the answered requests.',
+}
 
 
 def plot_skill(section: 'AdvisorSection', path: str) -> str | None:
@@ -106,9 +117,7 @@ def plot_response(section: 'AdvisorSection', path: str) -> str | None:
         if answered_times.size:
             positive = answered_times[answered_times > 0]
             if positive.size:
-                spread = positive.max() / positive.min() > 1.5
-                bins = (np.geomspace(positive.min(), positive.max() * 1.01, 25) if spread
-                        else 10)
+                bins = np.geomspace(positive.min() / 1.2, positive.max() * 1.2, 25)
                 hx.hist(positive, bins=bins, orientation='horizontal', color='tab:blue',
                         alpha=0.7)
             med = float(np.median(answered_times))

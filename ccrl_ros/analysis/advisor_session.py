@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -349,6 +349,38 @@ class AdvisorSection:
     def as_dict(self) -> dict:
         return {'status': self.status, 'message': self.message,
                 'advisors': [a.as_dict() for a in self.advisors]}
+
+
+MatchHook = Callable[[RecordedRun, AdvisorSection, dict], None]
+"""``match(run, section, measures)``: fills each advisor's ``match`` (ccrl_ros.studies)."""
+
+
+def advisor_lines(section: AdvisorSection | None) -> list[str]:
+    """The advisor part of ``ccrl analyze``'s terminal output."""
+    if section is None:
+        return []
+    if section.status == NO_ADVICE:
+        return [section.message]
+    out = []
+    for a in section.advisors:
+        c = a.estimate.counts
+        head = f'advisor {a.index} ({a.kind or "no reply"})'
+        if a.estimate.n:
+            out.append(f'{head}: {a.estimate.summary()}')
+        else:
+            out.append(f'{head}: no answer in its view to fit ({c["requests"]} requests)')
+        h = a.human
+        q1, q3 = h.quantiles()
+        out.append(f'advisor {a.index}: {h.requests} requests, {c["fitted"]} answers fitted, '
+                   f'{c["outside_view"]} outside the view, {h.no_advice} "no advice", '
+                   f'{h.timeouts} timed out; request -> reply median {h.median:.3g} s '
+                   f'[IQR {q1:.3g}-{q3:.3g}]')
+        for tr in h.trends:
+            if tr.significant:
+                out.append(f'advisor {a.index}: changed over the session: {tr.text()}')
+        if a.match is not None:
+            out.append(f'advisor {a.index}: {a.match["text"]}')
+    return out
 
 
 def _kind(run: RecordedRun, index: int) -> str:

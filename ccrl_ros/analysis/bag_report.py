@@ -11,8 +11,11 @@ Reads rosbag2 (MCAP) folders with rosbags only -- no rclpy, no ROS installation 
     ``sp_definition``; both variants too), the final greedy path length (the Q table
     replayed from the recorded transitions through ``core.learner.q_update``, argmax from
     the start), requests, rejection and convergence episodes, and the audit's verdict.
+    ``advisor_skill`` holds each advisor's skill estimated from its answers, its human side
+    and (``ccrl analyze``, :mod:`ccrl_ros.studies.advisor_match`) the collaboration that
+    suits it (:mod:`ccrl_ros.analysis.advisor_session`); "no advice recorded" without one.
 ``DIR/*.png``
-    the plots of :mod:`ccrl_ros.analysis.bag_plots`.
+    the plots of :mod:`ccrl_ros.analysis.bag_plots` and ``advisor_*.png``.
 ``DIR/report.html``
     one self-contained page (:mod:`ccrl_ros.analysis.report_html`).
 
@@ -44,6 +47,8 @@ import numpy as np
 import pandas as pd
 
 from ccrl_ros.analysis import measures as paper_measures
+from ccrl_ros.analysis.advisor_session import (NO_ADVICE, AdvisorSection, MatchHook,
+                                               advisor_lines, advisor_section)
 from ccrl_ros.analysis.audit import AuditResult, audit_run
 from ccrl_ros.analysis.bag_episodes import (CSV_COLUMNS, Cell, EpisodeRow, RecordedRun,
                                             load_run, run_label)
@@ -65,6 +70,8 @@ class BagAnalysis:
     audit: AuditResult | None
     out_dir: Path
     plots: list[str] = field(default_factory=list)
+    advisors: AdvisorSection | None = None
+    """The advisors' skill, human side and match (ccrl_ros.analysis.advisor_session)."""
 
 
 def session_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length: int
@@ -122,8 +129,10 @@ def read_episodes_csv(path: Path | str) -> pd.DataFrame:
 
 
 def analyze_bag(path: Path | str, out_dir: Path | str, namespace: str | None = None,
-                plots: bool = True, audit: bool = True) -> BagAnalysis:
-    """Everything ``ccrl analyze`` writes for one bag, into ``out_dir``."""
+                plots: bool = True, audit: bool = True, match: MatchHook | None = None
+                ) -> BagAnalysis:
+    """Everything ``ccrl analyze`` writes for one bag, into ``out_dir``; ``match(run,
+    advisors, measures)`` may add what suits each advisor (ccrl_ros.studies.advisor_match)."""
     run = load_run(path, namespace=namespace)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -137,12 +146,16 @@ def analyze_bag(path: Path | str, out_dir: Path | str, namespace: str | None = N
     if result is not None:
         m['audit'] = 'conforms' if result.conforms else result.departures[0].text()
     write_episodes_csv(rows, out / 'episodes.csv')
+    advisors = advisor_section(run, out, plots=plots)
+    if match is not None and advisors.status != NO_ADVICE:
+        match(run, advisors, m)
     doc = {'bag': str(run.path), 'namespace': run.namespace, 'label': run.label,
            'config': run.config.to_mapping(), 'world': run.world.name, 'measures': m,
-           'greedy_path': [list(c) for c in cells], 'warnings': run.warnings}
+           'greedy_path': [list(c) for c in cells], 'warnings': run.warnings,
+           'advisor_skill': advisors.as_dict()}
     (out / 'measures.json').write_text(json.dumps(doc, indent=1, default=_json_default) + '\n')
     analysis = BagAnalysis(run=run, rows=rows, measures=m, greedy_cells=cells, audit=result,
-                           out_dir=out)
+                           out_dir=out, advisors=advisors)
     if plots:
         from ccrl_ros.analysis.bag_plots import write_plots
         analysis.plots = write_plots(run, rows, cells, length, str(out))
@@ -239,7 +252,8 @@ def _labels(paths: Sequence[str]) -> list[str]:
 
 def analyze(bags: Sequence[str], out_dir: str, namespace: str | None = None, w1: float = 0.5,
             group: str = 'all', plots: bool = True, audit: bool = True,
-            html: bool = True) -> tuple[list[BagAnalysis], pd.DataFrame | None]:
+            html: bool = True, match: MatchHook | None = None
+            ) -> tuple[list[BagAnalysis], pd.DataFrame | None]:
     """Analyse every bag into ``out_dir`` (see the module docstring)."""
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -250,7 +264,7 @@ def analyze(bags: Sequence[str], out_dir: str, namespace: str | None = None, w1:
     for bag, label in zip(bags, labels):
         target = out if len(bags) == 1 else out / label
         analyses.append(analyze_bag(bag, target, namespace=namespace, plots=plots or html,
-                                    audit=audit))
+                                    audit=audit, match=match))
     runs = runs_table(analyses)
     runs.to_csv(out / 'runs.csv', index=False)
     comparison = None
@@ -277,13 +291,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--no-audit', action='store_true', help='skip the audit of each run')
 
 
-def run_cli(args: argparse.Namespace) -> int:
+def run_cli(args: argparse.Namespace, match: MatchHook | None = None) -> int:
     import warnings as _warnings
     with _warnings.catch_warnings():
         _warnings.simplefilter('ignore')   # bag warnings are printed below, once
         analyses, comparison = analyze(args.bags, args.out, namespace=args.namespace,
                                        w1=args.w1, group=args.group,
-                                       audit=not args.no_audit)
+                                       audit=not args.no_audit, match=match)
     for a in analyses:
         for w in a.run.warnings:
             print(f'ccrl analyze: warning: {w}', file=sys.stderr)
@@ -295,6 +309,8 @@ def run_cli(args: argparse.Namespace) -> int:
               + (f' (by advisor: {"/".join(str(h) for h in m["hs_by_advisor"])})'
                  if len(m['hs_by_advisor']) > 1 else '')
               + (f', audit: {m["audit"]}' if 'audit' in m else '') + f' -> {a.out_dir}')
+        for line in advisor_lines(a.advisors):
+            print(f'  {line}')
     if comparison is not None:
         for _, r in comparison.iterrows():
             score = '—' if math.isnan(r['score']) else f'{r["score"]:.3f}'

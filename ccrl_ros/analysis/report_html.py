@@ -2,9 +2,10 @@
 script; every plot embedded as a base64 PNG), readable offline and in any browser.
 
 Layout: a header; for several bags the comparison (Score of eq. 8) and a table of the runs;
-then per run its verdict of the audit, warnings, configuration, measures and plots, and its
-episodes in a collapsible table. The page is static; one inline script only records, for
-tests and curious readers, how many embedded images the browser decoded
+then per run its verdict of the audit, warnings, configuration, measures and plots, its
+advisors (:mod:`.advisor_html`) and its episodes in a collapsible table. The page is
+static; one inline script only records, for tests and curious readers, how many embedded
+images the browser decoded
 (``<html data-plots-decoded="N/M">``).
 """
 from __future__ import annotations
@@ -194,6 +195,8 @@ def _bag_section(a: 'BagAnalysis', index: int) -> str:
                    f'<figcaption><b>{esc(PLOT_TITLES.get(name, name))}.</b> '
                    f'{esc(CAPTIONS.get(name, ""))}</figcaption></figure>')
     out.append('</div>')
+    from ccrl_ros.analysis.advisor_html import advisor_html   # it uses this page's helpers
+    out.append(advisor_html(a.advisors))
     out.append('<details><summary>Episodes (as in episodes.csv)</summary><div class="episodes">')
     cols = ('episode', 'steps', 'reached', 'mode_name', 'helped', 'requests',
             'advice_answered', 'advice_unavailable', 'ir', 't_c', 't_p', 'ml')
