@@ -286,7 +286,8 @@ def skill_trend(optimal: np.ndarray, drift_p: float) -> Trend:
     tr.p = float(stats.fisher_exact(table)[1])
     tr.statistic = tr.last - tr.first
     if drift_p == drift_p:
-        tr.detail = f'the skill fit\'s drift test (degrading vs softmax): p = {drift_p:.2g}'
+        tr.detail = (f'the skill fit\'s drift test (degrading vs softmax, meaningful when '
+                     f'softmax fits): p = {drift_p:.2g}')
     return tr
 
 
