@@ -118,13 +118,14 @@ def test_softmax_interval_holds_the_true_tau_in_90_percent_of_sessions():
 
 
 def test_reliable_rho_interval_holds_the_truth():
-    sessions = 120
+    """300 sessions of 6 advisor-driven episodes (85-280 answers) per rho."""
+    sessions = 300
     for rho in (0.5, 0.8, 0.95):
         hits = 0
         for seed in range(sessions):
             cfg = AdvisorConfig(model='reliable', rho=rho)
-            answers = guided_session(cfg, 100 + seed, 3)
-            est = fit_model(data_of(answers, 3), 'reliable').params['rho']
+            answers = guided_session(cfg, 100 + seed, 6)
+            est = fit_model(data_of(answers, 6), 'reliable').params['rho']
             hits += est.contains(rho)
         assert hits >= 0.9 * sessions, (rho, hits)
 

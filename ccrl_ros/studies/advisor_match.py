@@ -11,18 +11,20 @@ for every combination of the grid (default: the paper's, ``config/sweeps/paper.y
 CCRL Λ x Ω, IA Ψ, combined Λ x Ω x Ψ; 455 combinations) and for the session's own
 combination. Per skill point SP (% of sessions), HS and the Score of eq. 8
 (:func:`ccrl_ros.analysis.measures.score`, normalised over the grid at that point, as the
-paper's tables are per advisor skill) are computed.
+paper's tables are per advisor skill: over every combination measured at that point) are
+computed.
 
 Two stages, so that the pick is not the luckiest of 455 small samples: every combination
 gets ``sessions`` sessions per skill point; the ``finalists`` best by Score at tau^ (and the
 two best of each method, the best by mean Score over the points and by SP) get ``confirm``
 fresh sessions (other seeds: the second replication of :func:`ccrl_ros.core.rng.session_seed`
-of ``seed``) per point, and the picks come from those. Stage two's Scores use stage one's
-normalisation (its min and max SP and HS over the whole grid).
+of ``seed``) per point, and the picks come from those. Stage two's Scores are normalised
+over stage one's means of the whole grid and the finalists' fresh means together.
 
-Run time: (455 x sessions + (finalists + 8) x confirm) x points sessions; the defaults
-(8, 12, 100, 3 points) are about 17 000 sessions of 200 episodes, 10-30 s on two cores
-(measured: docs/choices.md). ``sessions=0`` skips the match.
+Run time: (455 x sessions + (finalists + 1 + about 7) x confirm) x points sessions; the
+defaults (8, 100, 12, 3 points) are 16 000-17 000 sessions of 200 episodes: 15-40 s on the
+2-core machine at load 7-8 (measured: docs/choices.md, "Knowing the advisor").
+``sessions=0`` skips the match.
 
 Layering: this module imports the engine and the analysis and neither imports it.
 """
@@ -227,6 +229,12 @@ def evaluate(base: SessionConfig, world: GridWorld, combos: Sequence[Combo],
             ar.reshape(shape).mean(axis=2), steps)
 
 
+def _bounds(sp: np.ndarray, hs: np.ndarray) -> list[tuple[float, float, float, float]]:
+    """(min SP, max SP, min HS, max HS) per skill point (column)."""
+    return [(float(sp[:, j].min()), float(sp[:, j].max()), float(hs[:, j].min()),
+             float(hs[:, j].max())) for j in range(sp.shape[1])]
+
+
 def _order(score: np.ndarray, sp: np.ndarray, hs: np.ndarray) -> list[int]:
     """Indices best first: Score, then SP, then lower HS (measures.best_rows' order)."""
     return sorted(range(len(score)), key=lambda i: (-score[i], -sp[i], hs[i]))
@@ -242,8 +250,7 @@ def match_advisor(base: SessionConfig, world: GridWorld, estimate: SkillEstimate
     grid = grid_combos(options.grid)
     sp1, hs1, _ar1, steps1 = evaluate(base, world, grid, points, options.sessions, 0,
                                       options.seed)
-    bounds = [(sp1[:, j].min(), sp1[:, j].max(), hs1[:, j].min(), hs1[:, j].max())
-              for j in range(len(points))]
+    bounds = _bounds(sp1, hs1)
 
     def scores(sp: np.ndarray, hs: np.ndarray) -> np.ndarray:
         out = np.zeros_like(sp)
@@ -269,6 +276,9 @@ def match_advisor(base: SessionConfig, world: GridWorld, estimate: SkillEstimate
                                      options.confirm, 1, options.seed)
     sp_alone = float(sp2[-1, 0])
     sp2, hs2, ar2 = sp2[:-1], hs2[:-1], ar2[:-1]
+    # The group of eq. 8 at a skill point: every measured combination (stage one's means and
+    # the finalists' fresh ones), so a Score lies in [0, 1].
+    bounds = _bounds(np.vstack([sp1, sp2]), np.vstack([hs1, hs2]))
     score2 = scores(sp2, hs2)
 
     def entry(k: int) -> dict[str, Any]:
@@ -325,8 +335,9 @@ def match_text(estimate: SkillEstimate, m: dict[str, Any], model: str = 'softmax
     head = f'this advisor behaves like τ {"≈ " if not tau.at_bound else ""}{tau.text()}'
     if model == 'best' and m['model'] != 'softmax':
         head += f' (simulated as its best-fitting model: {m["points"][0]["advisor"]})'
-    span = (f'; over the interval SP {min(sps):.0f}–{max(sps):.0f} %' if len(sps) > 1
-            else '')
+    lo, hi = round(min(sps)), round(max(sps))
+    span = ('' if len(sps) < 2 else f'; over the interval SP {lo} %' if lo == hi
+            else f'; over the interval SP {lo}–{hi} %')
     return (f'{head}; for such an advisor {b["text"]} reaches SP {b["sp"]:.0f} % with HS '
             f'{b["hs"]:.0f} (Score {b["score"]:.2f}{span}; autonomous learning: SP '
             f'{m["autonomous_sp"]:.0f} %); this session used {s["text"]} and reached SP '

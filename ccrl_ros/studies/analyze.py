@@ -3,7 +3,7 @@
 The bag analysis (measures, plots, audit, the advisors' skill and human side) is
 ``analysis.bag_report``; this command adds, per advisor with answers to fit, the search of
 :mod:`ccrl_ros.studies.advisor_match` (the engine), into ``measures.json`` and the report.
-``--match-sessions 0`` skips it; the defaults take 10-30 s per advisor on two cores.
+``--match-sessions 0`` skips it; the defaults take 15-40 s per advisor on two loaded cores.
 """
 from __future__ import annotations
 
