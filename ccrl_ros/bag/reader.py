@@ -39,7 +39,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection
 from ruamel.yaml import YAML
 
-from ccrl_ros.bag.salvage import SalvageReport, is_complete, salvage_to
+from ccrl_ros.bag.salvage import SalvageReport, salvage_to
+from ccrl_ros.bag.scan import check_bag
 from ccrl_ros.errors import BagError
 
 SUPPORTED_VERSION = 9
@@ -239,25 +240,35 @@ def open_bag(path: Path | str, *, topics: TopicSpec = None, repair: bool = True)
     has_mcap = any(bag.glob('*.mcap'))
     if meta is None and not has_mcap:
         raise BagError(f'{bag}: not a rosbag2 folder (no metadata.yaml and no .mcap file)')
-    unclosed = has_mcap and (meta is None or meta.get('storage_identifier') == 'mcap') \
-        and not is_complete(bag)
-    if not unclosed:
-        assert meta is not None
-        try:
-            result = _open_reader(path, bag, meta, [], None, None)
-        except BagError as err:
-            if meta.get('storage_identifier') != 'mcap' or not repair:
-                raise
-            # A footer but damaged inside (e.g. a torn summary): the data section may
-            # still be good, so salvage it like an unclosed bag.
-            reason = str(err).split(': ', 1)[-1]
-            result = _open_salvaged(path, bag, f'unreadable ({reason})')
-    elif not repair:
-        raise BagError(f'{bag}: the bag was not closed (recorder killed?); '
-                       f'`ccrl bag-repair {bag}` repairs it')
+    if meta is not None and meta.get('storage_identifier') != 'mcap':
+        result = _open_reader(path, bag, meta, [], None, None)   # sqlite3: no MCAP checks
     else:
-        result = _open_salvaged(path, bag, 'not closed (recorder killed or still running)'
-                                if meta is None else 'damaged (truncated .mcap)')
+        check = check_bag(bag)
+        if check.trusted:
+            assert meta is not None
+            try:
+                result = _open_reader(path, bag, meta, [], None, None)
+            except BagError as err:
+                if not repair:
+                    raise
+                # Consistent by our checks but still unreadable to rosbags: the data
+                # section may be good, so salvage it like an unclosed bag.
+                reason = str(err).split(': ', 1)[-1]
+                result = _open_salvaged(path, bag, f'unreadable ({reason})', [])
+        else:
+            if meta is None:
+                reason = 'not closed (recorder killed or still running)'
+            elif not check.closed:
+                reason = 'damaged (truncated .mcap)'
+            else:
+                reason = 'damaged (its index is unreadable or disagrees with its data)'
+            if not repair:
+                raise BagError(f'{bag}: the bag is {reason}: {"; ".join(check.problems)}; '
+                               f'`ccrl bag-repair {bag}` repairs it')
+            index_problems = [p for p in check.problems
+                              if p != 'no metadata.yaml' and not p.endswith(': not closed')]
+            result = _open_salvaged(path, bag, reason,
+                                    index_problems if check.closed else [])
     try:
         result.check(topics)
     except BaseException:
@@ -268,11 +279,11 @@ def open_bag(path: Path | str, *, topics: TopicSpec = None, repair: bool = True)
     return result
 
 
-def _open_salvaged(path: Path, bag: Path, reason: str) -> Bag:
+def _open_salvaged(path: Path, bag: Path, reason: str, index_problems: list[str]) -> Bag:
     tmpdir = tempfile.TemporaryDirectory(prefix='ccrl-bag-')
     try:
         copy = Path(tmpdir.name) / bag.name
-        report = salvage_to(bag, copy)
+        report = salvage_to(bag, copy, index_problems)
         text = (f'{bag}: bag {reason}; reading a salvaged copy: {report.summary()}; '
                 f'`ccrl bag-repair {bag}` repairs it on disk')
         copy_meta = _read_metadata(copy)
