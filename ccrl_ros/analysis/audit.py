@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from ccrl_ros.analysis.bag_episodes import RESET, Episode, RecordedRun, load_run
+from ccrl_ros.analysis.bag_integrity import check_run, checked
 from ccrl_ros.core import rng
 from ccrl_ros.core.agent import Learner
 from ccrl_ros.core.learner import inverse_temperature, q_update, row_width, softmax_choice
@@ -53,8 +54,8 @@ from ccrl_ros.core.selftests import (MODE_CONVERGED, MODE_GUIDED, MODE_NAMES, MO
                                      MODE_WARMUP, Decision, Supervisor)
 from ccrl_ros.core.world import EVENT_GOAL, GridWorld, load_world
 
-CHECKS = ('configuration', 'supervisor decision', 'protocol', 'learner', 'simulator transition',
-          'episode summary', 'final status')
+CHECKS = ('consistency', 'configuration', 'supervisor decision', 'protocol', 'learner',
+          'simulator transition', 'episode summary', 'final status')
 
 
 @dataclass
@@ -188,6 +189,10 @@ class _Audit:
     # -- the run ---------------------------------------------------------------------------
 
     def run_all(self) -> AuditResult:
+        # The recorded config against the recorded world, episodes, end and start lines.
+        for text in check_run(self.run):
+            if self.depart('consistency', text):
+                return self.result
         if self.check_configuration():
             return self.result
         sup = Supervisor(self.cfg.method, self.run.env.max_steps,
@@ -463,6 +468,7 @@ class _Audit:
     def add_notes(self) -> None:
         notes = self.result.notes
         run = self.run
+        notes.append('session_config agrees with ' + ', '.join(checked(run)))
         if self.world is run.world:
             notes.append(f'transitions computed from the world recorded in the bag '
                          f'({run.world.name})')

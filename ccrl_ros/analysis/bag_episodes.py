@@ -67,6 +67,7 @@ INT_ARRAY = 'std_msgs/msg/Int32MultiArray'
 FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
 ADVICE_EVENT = 'rcl_interfaces/srv/SetParameters_Event'
 DIAG_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+LOG = 'rcl_interfaces/msg/Log'
 
 REQUIRED = {'session_config': STRING, 'world': STRING, 'mode': STATUS,
             'episode_summary': STATUS, 'action': INT_ARRAY, 'observation': FLOAT_ARRAY}
@@ -228,6 +229,9 @@ class RecordedRun:
     """Every recorded decision by episode (several if the supervisor repeated one)."""
     summaries: dict[int, list[dict[str, str]]] = field(default_factory=dict)
     message_counts: dict[str, int] = field(default_factory=dict)
+    logs: list[tuple[str, str]] = field(default_factory=list)
+    """``(logger name, text)`` of every /rosout line (bag_integrity compares the nodes' start
+    lines with the session_config)."""
 
     # -- derived ---------------------------------------------------------------------------
 
@@ -454,9 +458,12 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
             has_events = has_events or bool(events)
             if bag.topics.get('/diagnostics') == DIAG_ARRAY:
                 wanted['/diagnostics'] = DIAG_ARRAY
+            if bag.topics.get('/rosout') == LOG:
+                wanted['/rosout'] = LOG
             bag.check(wanted)
             for topic, _stamp, msg in bag.messages(list(wanted)):
-                reader.take(topic[len(ns):] if topic != '/diagnostics' else topic, msg)
+                reader.take(topic if topic in ('/diagnostics', '/rosout') else topic[len(ns):],
+                            msg)
             warnings += list(bag.warnings)
             for t in wanted:
                 counts[t] = counts.get(t, 0) + bag.counts.get(t, 0)
@@ -481,9 +488,12 @@ class _Collector:
         self.replies: dict[int, tuple[bool, str]] = {}
         self.server_replies: dict[int, tuple[bool, str]] = {}
         self.final_status: dict[str, str] | None = None
+        self.logs: list[tuple[str, str]] = []
 
     def take(self, topic: str, msg: Any) -> None:
-        if topic == '/action':
+        if topic == '/rosout':
+            self.logs.append((str(msg.name), str(msg.msg)))
+        elif topic == '/action':
             d = msg.data
             if len(d) == 3:
                 if int(d[2]) == RESET and self.actions.get(int(d[0])):
@@ -627,4 +637,4 @@ class _Collector:
                            env=env, world_doc=doc, episodes=episodes, partial=partial,
                            warnings=warnings, has_advice_events=has_events,
                            final_status=self.final_status, decisions=self.decisions,
-                           summaries=self.summaries, message_counts=counts)
+                           summaries=self.summaries, message_counts=counts, logs=self.logs)

@@ -45,6 +45,7 @@ import pandas as pd
 
 from ccrl_ros.analysis import measures as paper_measures
 from ccrl_ros.analysis.audit import AuditResult, audit_run
+from ccrl_ros.analysis.bag_integrity import check_run
 from ccrl_ros.analysis.bag_episodes import (CSV_COLUMNS, Cell, EpisodeRow, RecordedRun,
                                             load_run, run_label)
 from ccrl_ros.core.selftests import MODE_CONVERGED, MODE_GUIDED, MODE_REJECTED
@@ -125,6 +126,8 @@ def analyze_bag(path: Path | str, out_dir: Path | str, namespace: str | None = N
                 plots: bool = True, audit: bool = True) -> BagAnalysis:
     """Everything ``ccrl analyze`` writes for one bag, into ``out_dir``."""
     run = load_run(path, namespace=namespace)
+    # A session_config that disagrees with the rest of the recording (bag_integrity).
+    run.warnings += [f'{run.path}: inconsistent recording: {text}' for text in check_run(run)]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = run.rows()

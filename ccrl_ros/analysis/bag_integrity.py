@@ -1,0 +1,228 @@
+"""Do the recorded configuration, world, episodes and final status of a run agree?
+
+A bag records the session's configuration once (``session_config``), but several other
+recorded facts depend on it: the world the simulator published (``world``), the episodes
+whose decisions and summaries are in the bag, the supervisor's final status on
+``/diagnostics`` (``session over after N episodes``, ``episodes_done``), and the parameter
+lines every node logs on ``/rosout`` when it starts (the supervisor's Lambda, Omega, K, method
+and episode count; the advisors' model, tau, view and seed; the learner's world, method,
+episodes and seed; the simulator's world, collision rule and step limit) and when it ends
+(the learner's ``session done: N episodes``). A ``session_config`` changed after the fact
+(one byte inside a chunk of a bag without chunk CRCs, or a bag rewritten with new CRCs)
+disagrees with some of them; the audit would otherwise check the run against the changed
+configuration and, for example, silently drop the episodes beyond a lowered episode count.
+
+``check_run(run)`` returns one line per disagreement (empty: everything that can be compared
+agrees); ``checked(run)`` says which sources there were to compare with. It takes the decoded
+run of ``ccrl_ros.analysis.bag_episodes.load_run`` and reads nothing itself; the audit
+(``ccrl audit``) reports each finding as a departure of the ``consistency`` check, the
+analysis (``ccrl analyze``) as a warning.
+
+Where the session's end is recorded: today the supervisor's final ``/diagnostics`` status
+and the learner's ``session done`` log line. A session-end message of the learner on the
+wire (planned) is one more claim: add it in ``end_claims`` below and every check here uses
+it.
+
+What cannot be checked: a field no other recorded fact depends on (the advice ``budget`` of a
+method that has none, a learner rate whose effect the audit replays from the config itself).
+Against a bag rewritten consistently (new CRCs, every copy changed) no check helps; the chunk
+CRCs of ccrl_ros bags (``ccrl_ros.bag.scan``) catch every byte changed by anyone else.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from typing import Any
+
+from ccrl_ros.analysis.bag_episodes import RecordedRun
+from ccrl_ros.config import ADVISING_METHODS, SessionConfig
+from ccrl_ros.core.world import load_world
+from ccrl_ros.errors import CcrlError
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One recorded statement about the session: ``value`` of ``key`` according to
+    ``source``."""
+
+    source: str
+    key: str
+    value: str
+
+
+DONE = 'learner\'s session-done line'
+
+
+def _g(x: float) -> str:
+    return f'{x:g}'
+
+
+def _logs(run: RecordedRun) -> list[tuple[str, str]]:
+    """``(node, text)`` of the run's own nodes from its /rosout lines."""
+    prefix = run.namespace.strip('/').replace('/', '.')
+    out = []
+    for name, text in getattr(run, 'logs', []):
+        head, _, node = name.rpartition('.')
+        if head == prefix:
+            out.append((node, text))
+    return out
+
+
+_PATTERNS: dict[str, tuple[re.Pattern[str], tuple[str, ...]]] = {
+    'supervisor': (re.compile(
+        r'supervisor ready: method (\S+), Lambda=(\S+), Omega=(\S+), K=(\d+), (\d+) episodes'),
+        ('method', 'lam', 'omega', 'k', 'episodes')),
+    'learner': (re.compile(r'learner ready: world (\S+), method (\S+), (\d+) episodes, '
+                           r'seed (\d+)'), ('world', 'method', 'episodes', 'seed')),
+    'learner_done': (re.compile(r'session done: (\d+) episodes'), ('episodes',)),
+    'simulator': (re.compile(r'simulator ready: world (\S+) .*collision=(\S+), '
+                             r'max_steps=(\d+)'), ('world', 'collision', 'max_steps')),
+    'advisor': (re.compile(r'advisor (\d+) ready on \S+ (\S+) tau=(\S+), view=(\S+), '
+                           r'seed (\d+), world (\S+)'),
+                ('index', 'model', 'tau', 'view', 'seed', 'world')),
+}
+
+
+def log_claims(run: RecordedRun) -> list[Claim]:
+    """What the nodes' start and end lines on /rosout say about the session."""
+    out: list[Claim] = []
+    for node, text in _logs(run):
+        for kind, (pattern, keys) in _PATTERNS.items():
+            m = pattern.search(text)
+            if m is None:
+                continue
+            values = dict(zip(keys, m.groups()))
+            if kind == 'advisor':
+                i = values.pop('index')
+                out += [Claim(f'advisor {i} log', f'advisor {i} {k}', v)
+                        for k, v in values.items()]
+            else:
+                who = DONE if kind == 'learner_done' else f'{kind} log'
+                out += [Claim(who, k, v) for k, v in values.items()]
+    return out
+
+
+def end_claims(run: RecordedRun) -> list[Claim]:
+    """How many episodes the session ran, according to what recorded its end.
+
+    Sources: the supervisor's final status (``episodes_done``), the learner's ``session
+    done`` log line. (A learner session-end message on the wire goes here as a third.)"""
+    out = []
+    status = run.final_status
+    if status is not None and status.get('episodes_done', '').strip().isdigit():
+        out.append(Claim('the supervisor\'s final status', 'episodes',
+                         status['episodes_done'].strip()))
+    out += [c for c in log_claims(run) if c.source == DONE]
+    return out
+
+
+def _world_name(cfg: SessionConfig) -> str:
+    """The name the nodes log for the config's world (a world file: the name inside)."""
+    name = str(cfg.world)
+    if '/' in name or name.endswith(('.yaml', '.yml')):
+        try:
+            return load_world(name).name
+        except CcrlError:
+            return name
+    return name
+
+
+def config_claims(cfg: SessionConfig) -> dict[str, str]:
+    """The session_config's values, in the form the other sources state them."""
+    world = _world_name(cfg)
+    out = {'method': cfg.method.method, 'lam': _g(cfg.method.lam),
+           'omega': _g(cfg.method.omega), 'k': str(cfg.method.k),
+           'episodes': str(cfg.episodes), 'seed': str(cfg.seed), 'world': world,
+           'collision': str(cfg.env.collision), 'max_steps': str(cfg.env.max_steps)}
+    for i, a in enumerate(cfg.advisor_list):
+        out.update({f'advisor {i} model': a.model, f'advisor {i} tau': _g(a.tau),
+                    f'advisor {i} view': a.view, f'advisor {i} seed': str(cfg.seed),
+                    f'advisor {i} world': world})
+    return out
+
+
+def _same(key: str, mine: str, theirs: str) -> bool:
+    if mine == theirs:
+        return True
+    try:
+        a, b = float(mine), float(theirs)
+    except ValueError:
+        return False
+    return a == b or (math.isinf(a) and math.isinf(b) and a == b)
+
+
+def _world_findings(run: RecordedRun) -> list[str]:
+    cfg, world = run.config, run.world
+    name = str(cfg.world)
+    if name == world.name or _world_name(cfg) == world.name:
+        return []
+    try:
+        named = load_world(name)
+    except CcrlError:
+        return [f'session_config names world {name!r}, but the simulator published world '
+                f'{world.name!r} (and {name!r} is not a world this installation knows)']
+    mine, theirs = named.to_mapping(), world.to_mapping()
+    keys = [k for k in mine if k not in ('name', 'generator', 'source')
+            and mine.get(k) != theirs.get(k)]
+    if keys or named.name != world.name:
+        return [f'session_config names world {name!r}, but the simulator published world '
+                f'{world.name!r}' + (f' (differing in {", ".join(keys)})' if keys else '')]
+    return []
+
+
+def check_run(run: RecordedRun) -> list[str]:
+    """Every disagreement between the run's session_config and the other recorded facts
+    (see the module docstring); empty if they all agree."""
+    cfg = run.config
+    out = _world_findings(run)
+    # Episodes present beyond the configured count: the analysis would drop them silently.
+    present = max([0] + list(run.decisions) + list(run.summaries))
+    if present > cfg.episodes:
+        out.append(f'the bag holds episodes up to {present} (decisions and summaries), but '
+                   f'session_config says the session has {cfg.episodes} episodes')
+    for claim in end_claims(run):
+        n = int(claim.value)
+        if n != cfg.episodes:
+            out.append(f'{claim.source} says the session ran {n} episodes, session_config '
+                       f'says {cfg.episodes}')
+        summaries = max([0] + list(run.summaries))
+        if n > summaries and claim.source.startswith('the supervisor'):
+            out.append(f'{claim.source} counts {n} episodes, but the bag holds episode '
+                       f'summaries only up to {summaries}')
+    mine = config_claims(cfg)
+    seen: set[tuple[str, str, str]] = set()
+    for claim in log_claims(run):
+        if claim.key not in mine or (claim.source, claim.key, claim.value) in seen:
+            continue
+        seen.add((claim.source, claim.key, claim.value))
+        if claim.source == DONE:
+            continue   # reported with the end claims above
+        if not _same(claim.key, mine[claim.key], claim.value):
+            out.append(f'the {claim.source} gives {claim.key} {claim.value}, session_config '
+                       f'{mine[claim.key]}')
+    if cfg.method.method in ADVISING_METHODS:
+        helped = sum(sum(h) for h in run.helped_by())
+        if helped > cfg.method.budget:
+            out.append(f'the episodes were helped on {helped} steps, more than the advice '
+                       f'budget of {cfg.method.budget} in session_config')
+    return out
+
+
+def checked(run: RecordedRun) -> list[str]:
+    """What the session_config was compared with (for a note)."""
+    sources = ['the recorded world', 'the episodes present']
+    if end_claims(run):
+        sources.append('the session\'s end (' + ', '.join(sorted({
+            c.source for c in end_claims(run)})) + ')')
+    logs = sorted({c.source for c in log_claims(run)} - {DONE})
+    if logs:
+        sources.append('the nodes\' start lines (' + ', '.join(logs) + ')')
+    return sources
+
+
+def describe(run: RecordedRun) -> dict[str, Any]:
+    """The claims, for a report or a test: ``{'config': ..., 'logs': ..., 'end': ...}``."""
+    return {'config': config_claims(run.config),
+            'logs': [c.__dict__ for c in log_claims(run)],
+            'end': [c.__dict__ for c in end_claims(run)]}
