@@ -12,6 +12,20 @@ episode to its last (start-up and shutdown excluded, and reported apart as wall 
 A method is a ``method.method`` (the paper's four and the budgeted baselines, budget 300) or
 ``two_advisors``: CCRL with an expert in the field of view and a novice everywhere
 (config/two_advisors.yaml's pair, Omega 5), one advisor node and server each.
+
+The recorder's cost, before and after a change, on one machine in one run:
+
+    python benchmarks/ros_system.py --compare-recorder --baseline main --reps 6
+
+runs the same session (``--methods``' first, seed 0) ``--reps`` times in each of three
+variants: ``off`` (no recorder), ``before`` (the whole system as of git revision
+``--baseline``, exported to a temporary folder and run from there) and ``after`` (this
+checkout), interleaved (each repetition runs the three in a rotated order, so that a change
+of the machine's load hits all three alike). Per variant it prints the median rate with its
+range, the recorder's CPU time, and whether every message reached the bag (actions and
+observations = episodes + steps, one summary and one decision per episode); then the paired
+ratios to ``off`` of each repetition (median and range), which is the number to compare on
+a machine shared with others.
 """
 from __future__ import annotations
 
@@ -22,6 +36,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -30,37 +45,162 @@ import yaml
 REPO = Path(__file__).resolve().parent.parent
 
 
-def run(method: str, seed: int, episodes: int, record: bool, domain: int, out: Path) -> dict:
+def session_doc(method: str, seed: int, episodes: int) -> dict:
     session = {'world': 'I', 'episodes': episodes, 'seed': seed,
                'method': {'method': method}, 'advisor': {'tau': 0.01}}
     if method == 'two_advisors':
         del session['advisor']
         session['advisors'] = [{'tau': 0.01, 'view': 'limited'}, {'tau': 1.0, 'view': 'full'}]
         session['method'] = {'method': 'ccrl', 'omega': 5.0}
-    system = {'session': session, 'record': record, 'out_dir': str(out)}
-    path = out / f'system_{method}_{seed}.yaml'
+    return session
+
+
+class CpuWatch(threading.Thread):
+    """Samples the CPU time of every process below ``pid`` until it exits (psutil)."""
+
+    def __init__(self, pid: int) -> None:
+        super().__init__(daemon=True)
+        self.pid = pid
+        self.cpu: dict[int, tuple[str, float]] = {}
+
+    def run(self) -> None:
+        try:
+            import psutil
+        except ImportError:
+            return
+        try:
+            top = psutil.Process(self.pid)
+            while top.is_running() and top.status() != psutil.STATUS_ZOMBIE:
+                for child in top.children(recursive=True):
+                    try:
+                        cmd = ' '.join(child.cmdline())
+                        times = child.cpu_times()
+                        self.cpu[child.pid] = (cmd, times.user + times.system)
+                    except psutil.Error:
+                        pass
+                time.sleep(0.1)
+        except psutil.Error:
+            return
+
+    def node_cpu(self, node: str) -> float | None:
+        found = [cpu for cmd, cpu in self.cpu.values() if f'ccrl_ros.nodes.{node} ' in cmd + ' ']
+        return sum(found) if found else None
+
+
+def run(method: str, seed: int, episodes: int, record: bool, domain: int, out: Path,
+        tree: Path = REPO) -> dict:
+    system = {'session': session_doc(method, seed, episodes), 'record': record,
+              'out_dir': str(out)}
+    path = out / f'system_{method}_{seed}_{time.monotonic_ns()}.yaml'
     path.write_text(yaml.safe_dump(system))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(domain), PYTHONPATH=str(REPO))
+               ROS_DOMAIN_ID=str(domain), PYTHONPATH=str(tree))
     before = set(out.glob('I_*'))
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, '-m', 'ccrl_ros.cli', 'launch', str(path),
-                           '--domain-id', str(domain), '--quiet'], env=env, cwd=REPO,
-                          capture_output=True, text=True, timeout=1800)
+    proc = subprocess.Popen([sys.executable, '-m', 'ccrl_ros.cli', 'launch', str(path),
+                             '--domain-id', str(domain), '--quiet'], env=env, cwd=tree,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    watch = CpuWatch(proc.pid)
+    watch.start()
+    try:
+        _out, err = proc.communicate(timeout=1800)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    watch.join(timeout=5)
     wall = time.monotonic() - t0
     if proc.returncode != 0:
-        raise SystemExit(f'ccrl launch failed ({proc.returncode}): {proc.stderr.strip()}')
+        raise SystemExit(f'ccrl launch failed ({proc.returncode}): {err.strip()}')
     (run_dir,) = set(out.glob('I_*')) - before
     res = json.loads((run_dir / 'results.json').read_text())
     row = {'method': method, 'seed': seed, 'steps': res['total_steps'],
            'session_s': res['elapsed_s'], 'rate': res['steps_per_s'], 'wall_s': wall,
-           'requests': sum(e['requests'] for e in res['episodes'])}
+           'requests': sum(e['requests'] for e in res['episodes']),
+           'episodes': len(res['episodes']), 'recorder_cpu_s': watch.node_cpu('recorder'),
+           'cpu_s': {n: watch.node_cpu(n) for n in ('learner', 'simulator', 'recorder')}}
     bag = run_dir / 'bag'
     if record and (bag / 'metadata.yaml').exists():
         meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
         row['bag_messages'] = meta['rosbag2_bagfile_information']['message_count']
         row['bag_mb'] = sum(f.stat().st_size for f in bag.iterdir()) / 1e6
+        row['lost'] = lost_messages(bag, row['episodes'], row['steps'])
     return row
+
+
+def lost_messages(bag: Path, episodes: int, steps: int) -> list[str]:
+    """What the bag lacks of the lockstep: actions and observations (one per step and one
+    reset per episode), summaries and decisions (one per episode)."""
+    sys.path.insert(0, str(REPO))
+    from ccrl_ros.bag.reader import open_bag
+    with open_bag(bag) as opened:
+        counts = opened.counts
+        warnings = list(opened.warnings)
+    want = {'/ccrl/action': episodes + steps, '/ccrl/observation': episodes + steps,
+            '/ccrl/episode_summary': episodes, '/ccrl/mode': episodes}
+    out = [f'{t}: {counts.get(t, 0)} of {n}' for t, n in want.items() if counts.get(t, 0) != n]
+    return out + warnings
+
+
+def export_tree(rev: str, dest: Path) -> Path:
+    """The repository as of ``rev`` (git archive), for the 'before' variant."""
+    dest.mkdir(parents=True)
+    archive = subprocess.run(['git', '-C', str(REPO), 'archive', rev], check=True,
+                             capture_output=True).stdout
+    subprocess.run(['tar', '-x', '-C', str(dest)], input=archive, check=True)
+    return dest
+
+
+def spread(values: list[float]) -> str:
+    return (f'{statistics.median(values):.3f} (min {min(values):.3f}, max {max(values):.3f}, '
+            f'n {len(values)})')
+
+
+def compare_recorder(args: argparse.Namespace) -> int:
+    method = args.methods[0]
+    rev = subprocess.run(['git', '-C', str(REPO), 'rev-parse', '--short', args.baseline],
+                         check=True, capture_output=True, text=True).stdout.strip()
+    head = subprocess.run(['git', '-C', str(REPO), 'rev-parse', '--short', 'HEAD'],
+                          check=True, capture_output=True, text=True).stdout.strip()
+    variants = ['off', 'before', 'after']
+    rows: dict[str, list[dict]] = {v: [] for v in variants}
+    with tempfile.TemporaryDirectory(prefix='ccrl_bench_') as tmp:
+        old = export_tree(args.baseline, Path(tmp) / 'before_tree')
+        print(f'{method}, {args.episodes} episodes, seed 0; before = {args.baseline} ({rev}),'
+              f' after = this checkout (HEAD {head}, with its changes); {args.reps} '
+              'repetitions, interleaved', flush=True)
+        for rep in range(args.reps):
+            order = variants[rep % 3:] + variants[:rep % 3]
+            for variant in order:
+                out = Path(tmp) / f'{variant}_{rep}'
+                out.mkdir()
+                row = run(method, 0, args.episodes, variant != 'off', args.domain_id, out,
+                          tree=old if variant == 'before' else REPO)
+                rows[variant].append(row)
+                rec = (f', recorder {row["recorder_cpu_s"]:.2f} s CPU'
+                       if row.get('recorder_cpu_s') is not None else '')
+                lost = ('' if variant == 'off' else
+                        f', lost: {"; ".join(row["lost"]) or "nothing"}' if 'lost' in row
+                        else ', no closed bag')
+                print(f'rep {rep} {variant:6s}: {row["rate"]:6.0f} steps/s ({row["steps"]} '
+                      f'steps in {row["session_s"]:.2f} s{rec}{lost})', flush=True)
+    print()
+    for variant in variants:
+        rates = [r['rate'] for r in rows[variant]]
+        cpu = [r['recorder_cpu_s'] for r in rows[variant] if r.get('recorder_cpu_s')]
+        print(f'{variant:6s}: median {statistics.median(rates):6.0f} steps/s (min '
+              f'{min(rates):.0f}, max {max(rates):.0f})'
+              + (f'; recorder CPU median {statistics.median(cpu):.2f} s' if cpu else ''))
+    for variant in ('before', 'after'):
+        ratios = [r['rate'] / o['rate'] for r, o in zip(rows[variant], rows['off'])]
+        print(f'{variant} / off: {spread(ratios)}')
+    ratios = [a['rate'] / b['rate'] for a, b in zip(rows['after'], rows['before'])]
+    print(f'after / before: {spread(ratios)}')
+    complete = {v: sum(1 for r in rows[v] if not r.get('lost', ['no bag']))
+                for v in ('before', 'after')}
+    print(f'bags with every message: before {complete["before"]}/{args.reps}, after '
+          f'{complete["after"]}/{args.reps}')
+    print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end')
+    return 0
 
 
 def main() -> int:
@@ -70,7 +210,13 @@ def main() -> int:
     p.add_argument('--episodes', type=int, default=200)
     p.add_argument('--no-record', action='store_true')
     p.add_argument('--domain-id', type=int, default=190 + os.getpid() % 10)
+    p.add_argument('--compare-recorder', action='store_true',
+                   help='off / before / after, interleaved (see the module docstring)')
+    p.add_argument('--baseline', default='main', help='git revision of "before"')
+    p.add_argument('--reps', type=int, default=5, help='repetitions of each variant')
     args = p.parse_args()
+    if args.compare_recorder:
+        return compare_recorder(args)
     with tempfile.TemporaryDirectory(prefix='ccrl_bench_') as tmp:
         rows = []
         for method in args.methods:
