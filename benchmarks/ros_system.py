@@ -87,14 +87,33 @@ class CpuWatch(threading.Thread):
         return sum(found) if found else None
 
 
+def claim_domain() -> tuple[int, int]:
+    """A ROS domain in 120-199 that no test suite on this machine uses right now: the lock
+    files of test/conftest.py (the lock is held until the returned fd is closed)."""
+    import fcntl
+    lock_dir = '/tmp/ccrl_ros_test_domains'
+    os.makedirs(lock_dir, exist_ok=True)
+    start = (os.getpid() * 7 + int(time.time() * 1000)) % 80
+    for i in range(80):
+        domain = 120 + (start + i) % 80
+        fd = os.open(os.path.join(lock_dir, f'{domain}.lock'), os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        return domain, fd
+    raise SystemExit('no free ROS domain id in 120-199')
+
+
 def run(method: str, seed: int, episodes: int, record: bool, domain: int, out: Path,
-        tree: Path = REPO) -> dict:
+        tree: Path = REPO, extra_env: dict | None = None) -> dict:
     system = {'session': session_doc(method, seed, episodes), 'record': record,
               'out_dir': str(out)}
     path = out / f'system_{method}_{seed}_{time.monotonic_ns()}.yaml'
     path.write_text(yaml.safe_dump(system))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(domain), PYTHONPATH=str(tree))
+               ROS_DOMAIN_ID=str(domain), PYTHONPATH=str(tree), **(extra_env or {}))
     before = set(out.glob('I_*'))
     t0 = time.monotonic()
     proc = subprocess.Popen([sys.executable, '-m', 'ccrl_ros.cli', 'launch', str(path),
@@ -155,34 +174,47 @@ def spread(values: list[float]) -> str:
             f'n {len(values)})')
 
 
+def parse_variant(spec: str) -> tuple[str, dict[str, str]]:
+    """``off``, ``before``, ``after`` or ``after:NAME=VALUE,...`` (extra environment)."""
+    kind, _, env = spec.partition(':')
+    if kind not in ('off', 'before', 'after'):
+        raise SystemExit(f'--variants: {spec!r}: expected off, before or after[:VAR=VALUE]')
+    return kind, dict(item.split('=', 1) for item in env.split(',') if item)
+
+
 def compare_recorder(args: argparse.Namespace) -> int:
     method = args.methods[0]
     rev = subprocess.run(['git', '-C', str(REPO), 'rev-parse', '--short', args.baseline],
                          check=True, capture_output=True, text=True).stdout.strip()
     head = subprocess.run(['git', '-C', str(REPO), 'rev-parse', '--short', 'HEAD'],
                           check=True, capture_output=True, text=True).stdout.strip()
-    variants = ['off', 'before', 'after']
+    variants = list(args.variants)
+    specs = {v: parse_variant(v) for v in variants}
     rows: dict[str, list[dict]] = {v: [] for v in variants}
+    domain, lock = (args.domain_id, None) if args.domain_id is not None else claim_domain()
     with tempfile.TemporaryDirectory(prefix='ccrl_bench_') as tmp:
         old = export_tree(args.baseline, Path(tmp) / 'before_tree')
-        print(f'{method}, {args.episodes} episodes, seed 0; before = {args.baseline} ({rev}),'
-              f' after = this checkout (HEAD {head}, with its changes); {args.reps} '
-              'repetitions, interleaved', flush=True)
+        print(f'{method}, {args.episodes} episodes, seed 0, ROS domain {domain}; before = '
+              f'{args.baseline} ({rev}), after = this checkout (HEAD {head}, with its '
+              f'changes); {args.reps} repetitions, interleaved', flush=True)
         for rep in range(args.reps):
-            order = variants[rep % 3:] + variants[:rep % 3]
-            for variant in order:
-                out = Path(tmp) / f'{variant}_{rep}'
-                out.mkdir()
-                row = run(method, 0, args.episodes, variant != 'off', args.domain_id, out,
-                          tree=old if variant == 'before' else REPO)
+            k = rep % len(variants)
+            for variant in variants[k:] + variants[:k]:
+                kind, env = specs[variant]
+                out = Path(tmp) / f'{len(rows[variant])}_{rep}_{kind}'
+                out.mkdir(parents=True)
+                row = run(method, 0, args.episodes, kind != 'off', domain, out,
+                          tree=old if kind == 'before' else REPO, extra_env=env)
                 rows[variant].append(row)
                 rec = (f', recorder {row["recorder_cpu_s"]:.2f} s CPU'
                        if row.get('recorder_cpu_s') is not None else '')
-                lost = ('' if variant == 'off' else
+                lost = ('' if kind == 'off' else
                         f', lost: {"; ".join(row["lost"]) or "nothing"}' if 'lost' in row
                         else ', no closed bag')
                 print(f'rep {rep} {variant:6s}: {row["rate"]:6.0f} steps/s ({row["steps"]} '
                       f'steps in {row["session_s"]:.2f} s{rec}{lost})', flush=True)
+    if lock is not None:
+        os.close(lock)
     print()
     for variant in variants:
         rates = [r['rate'] for r in rows[variant]]
@@ -190,15 +222,16 @@ def compare_recorder(args: argparse.Namespace) -> int:
         print(f'{variant:6s}: median {statistics.median(rates):6.0f} steps/s (min '
               f'{min(rates):.0f}, max {max(rates):.0f})'
               + (f'; recorder CPU median {statistics.median(cpu):.2f} s' if cpu else ''))
-    for variant in ('before', 'after'):
-        ratios = [r['rate'] / o['rate'] for r, o in zip(rows[variant], rows['off'])]
-        print(f'{variant} / off: {spread(ratios)}')
-    ratios = [a['rate'] / b['rate'] for a, b in zip(rows['after'], rows['before'])]
-    print(f'after / before: {spread(ratios)}')
-    complete = {v: sum(1 for r in rows[v] if not r.get('lost', ['no bag']))
-                for v in ('before', 'after')}
-    print(f'bags with every message: before {complete["before"]}/{args.reps}, after '
-          f'{complete["after"]}/{args.reps}')
+    base = next((v for v in variants if specs[v][0] == 'off'), None)
+    for variant in variants:
+        if base is None or variant == base:
+            continue
+        ratios = [r['rate'] / o['rate'] for r, o in zip(rows[variant], rows[base])]
+        print(f'{variant} / {base}: {spread(ratios)}')
+    for variant in variants:
+        if specs[variant][0] != 'off':
+            whole = sum(1 for r in rows[variant] if not r.get('lost', ['no bag']))
+            print(f'{variant}: {whole}/{args.reps} bags with every message')
     print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end')
     return 0
 
@@ -209,14 +242,20 @@ def main() -> int:
     p.add_argument('--seeds', type=int, default=2)
     p.add_argument('--episodes', type=int, default=200)
     p.add_argument('--no-record', action='store_true')
-    p.add_argument('--domain-id', type=int, default=190 + os.getpid() % 10)
+    p.add_argument('--domain-id', type=int, default=None,
+                   help='default: a free one of 120-199 (test/conftest.py\'s locks)')
     p.add_argument('--compare-recorder', action='store_true',
                    help='off / before / after, interleaved (see the module docstring)')
     p.add_argument('--baseline', default='main', help='git revision of "before"')
     p.add_argument('--reps', type=int, default=5, help='repetitions of each variant')
+    p.add_argument('--variants', nargs='+', default=['off', 'before', 'after'],
+                   help='off, before, after, after:VAR=VALUE (extra environment)')
     args = p.parse_args()
     if args.compare_recorder:
         return compare_recorder(args)
+    lock = None
+    if args.domain_id is None:
+        args.domain_id, lock = claim_domain()
     with tempfile.TemporaryDirectory(prefix='ccrl_bench_') as tmp:
         rows = []
         for method in args.methods:

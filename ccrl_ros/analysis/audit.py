@@ -190,9 +190,9 @@ class _Audit:
 
     def run_all(self) -> AuditResult:
         # The recorded config against the recorded world, episodes, end and start lines.
-        for text in check_run(self.run):
-            if self.depart('consistency', text):
-                return self.result
+        findings = check_run(self.run)
+        if findings and self.depart('consistency', '; '.join(findings)):
+            return self.result
         if self.check_configuration():
             return self.result
         sup = Supervisor(self.cfg.method, self.run.env.max_steps,

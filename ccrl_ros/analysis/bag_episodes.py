@@ -468,7 +468,13 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
             for t in wanted:
                 counts[t] = counts.get(t, 0) + bag.counts.get(t, 0)
     assert reader is not None
-    return reader.finish(warnings, has_events, counts)
+    try:
+        return reader.finish(warnings, has_events, counts)
+    except BagError as err:
+        if not warnings:
+            raise
+        # Say why the bag lacks what the analysis needs (a dropped chunk, a lost tail).
+        raise BagError(f'{err} ({"; ".join(warnings)})') from None
 
 
 class _Collector:

@@ -39,10 +39,11 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mcap.reader import make_reader
 from mcap.records import Channel, Message, Schema
 from rosbags.rosbag2.metadata import parse_qos
 
-from ccrl_ros.bag.scan import FileScan, check_bag, load_metadata, mcap_files
+from ccrl_ros.bag.scan import DAMAGE, FileScan, check_bag, load_metadata, mcap_files
 from ccrl_ros.bag.types import rihs01_from_msgdef
 from ccrl_ros.bag.writer import BagConnection, BagWriter
 from ccrl_ros.errors import BagError
@@ -141,14 +142,16 @@ def salvage_to(bag: Path | str, out: Path | str,
 def _salvage_file(scan: FileScan, writer: BagWriter, report: SalvageReport) -> bool:
     """Copy what can be read of ``scan.path`` into ``writer``; False if it had no MCAP
     header."""
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    conns: dict[int, BagConnection | None] = {}
+    # A closed file repeats its schemas and channels in the summary: they define the
+    # messages of a channel whose own record was in a chunk that is dropped.
+    schemas, channels = _summary_definitions(scan.path)
+    conns: dict[int, BagConnection | None] = {
+        cid: _connect(cid, channels, schemas, writer, report) for cid in sorted(channels)}
     for kind, record in scan.items():
         if kind == 'schema':
-            schemas.setdefault(record.id, record)
+            schemas[record.id] = record
         elif kind == 'channel':
-            channels.setdefault(record.id, record)
+            channels[record.id] = record
             # Eagerly, so that a topic with no message yet still shows in the bag.
             if record.id not in conns:
                 conns[record.id] = _connect(record.id, channels, schemas, writer, report)
@@ -175,6 +178,18 @@ def _salvage_file(scan: FileScan, writer: BagWriter, report: SalvageReport) -> b
         report.complete = False
     report.problems += [f'{name}: {p}' for p in scan.damage()]
     return scan.good_end > 0
+
+
+def _summary_definitions(path: Path) -> tuple[dict[int, Schema], dict[int, Channel]]:
+    """The schemas and channels of the file's summary ({} if it has none that reads)."""
+    try:
+        with path.open('rb') as fobj:
+            summary = make_reader(fobj).get_summary()
+    except DAMAGE:
+        return {}, {}
+    if summary is None:
+        return {}, {}
+    return dict(summary.schemas), dict(summary.channels)
 
 
 def _connect(cid: int, channels: dict[int, Channel], schemas: dict[int, Schema],
