@@ -44,12 +44,12 @@ setup(
     python_requires='>=3.10',
     install_requires=[
         'setuptools', 'numpy', 'scipy', 'statsmodels', 'matplotlib', 'PyYAML', 'numba',
-        'rosbags', 'tqdm', 'pyarrow', 'pandas', 'gymnasium',
+        'rosbags', 'mcap>=1.6', 'tqdm', 'pyarrow', 'pandas', 'gymnasium',
     ],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
         'dask': ['distributed>=2024.1'],
-        'test': ['pytest', 'hypothesis', 'flake8', 'distributed>=2024.1'],
+        'test': ['pytest', 'hypothesis', 'flake8', 'distributed>=2024.1', 'mcap-ros2-support'],
     },
     zip_safe=False,
     maintainer='ccrl_ros developers',

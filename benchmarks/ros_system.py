@@ -201,7 +201,7 @@ def compare_recorder(args: argparse.Namespace) -> int:
             k = rep % len(variants)
             for variant in variants[k:] + variants[:k]:
                 kind, env = specs[variant]
-                out = Path(tmp) / f'{len(rows[variant])}_{rep}_{kind}'
+                out = Path(tmp) / f'v{variants.index(variant)}_rep{rep}'
                 out.mkdir(parents=True)
                 row = run(method, 0, args.episodes, kind != 'off', domain, out,
                           tree=old if kind == 'before' else REPO, extra_env=env)

@@ -22,7 +22,8 @@ COMMANDS = (
     ('launch', 'ccrl_ros.launcher', 'start the ROS 2 node system as separate processes'),
     ('analyze', 'ccrl_ros.analysis.bag_report', 'measures, plots and a report from bags'),
     ('audit', 'ccrl_ros.analysis.audit', 'check a recorded run against the algorithm'),
-    ('bag-repair', 'ccrl_ros.bag.salvage', 'repair a bag whose recorder was killed'),
+    ('bag-repair', 'ccrl_ros.bag.salvage', 'repair a bag whose recorder was killed, or that is '
+     'damaged or whose index disagrees with its data'),
 )
 
 

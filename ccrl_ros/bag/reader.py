@@ -20,11 +20,18 @@ recorded topic that ends with it on a ``/`` boundary, so ``'action'`` finds ``/c
 and, in a fleet bag, ``/robot_1/action`` and ``/robot_2/action`` (the full name is yielded).
 
 Everything that goes wrong is one ``BagError`` line: not a bag folder, a metadata.yaml from a
-newer rosbag2 than this reader supports, a requested topic missing or of the wrong type, or
-an unreadable file. A bag whose recorder was killed (no metadata.yaml, or an ``.mcap``
-without footer) is not an error: its valid prefix is salvaged into a temporary folder
-(``ccrl_ros.bag.salvage``; the original is not touched) and read from there, and
-``bag.warnings`` (also issued as a ``BagWarning``) says how much was recovered.
+newer rosbag2 than this reader supports, a requested topic missing or of the wrong type, an
+unreadable file, several ``.mcap`` files of different recordings without a metadata.yaml.
+
+An MCAP bag is read through its index (rosbags' ``AnyReader``) only if
+``ccrl_ros.bag.scan.check_bag`` finds it closed, its chunk CRCs right and its index (chunk
+indexes, statistics, message indexes, summary CRC, metadata.yaml) in agreement with its
+data: a reader that trusts a wrong index reads a shorter bag without a word. Any other bag
+is not an error: a killed recorder's (no metadata.yaml, no footer), a truncated one, one
+with a damaged chunk or a lying index is read from its data instead -- salvaged into a
+temporary folder (``ccrl_ros.bag.salvage``; the original is not touched) -- and
+``bag.warnings`` (also issued as a ``BagWarning``) says why and how much was recovered or
+lost. ``repair=False`` refuses such a bag instead, with the reasons.
 """
 from __future__ import annotations
 
@@ -66,7 +73,7 @@ class Bag:
         self.path = path
         self.reader = reader
         self.warnings = warning_list
-        self.salvage = salvage          # set if the bag was not closed and was salvaged
+        self.salvage = salvage          # set if the bag was read from its data (salvaged)
         self.metadata = metadata        # rosbag2_bagfile_information of what is read
         self._tmpdir = tmpdir
 
@@ -232,7 +239,8 @@ def _bag_folder(path: Path) -> Path:
 def open_bag(path: Path | str, *, topics: TopicSpec = None, repair: bool = True) -> Bag:
     """Open the bag folder ``path``; check ``topics`` (names, or ``{name: type}``) if given.
 
-    ``repair=False`` refuses an unclosed bag with a ``BagError`` instead of salvaging it.
+    ``repair=False`` refuses a bag that cannot be read through its index (unclosed, damaged,
+    an index that disagrees with the data) with a ``BagError`` instead of salvaging it.
     """
     path = Path(path)
     bag = _bag_folder(path)
