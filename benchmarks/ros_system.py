@@ -17,15 +17,18 @@ The recorder's cost, before and after a change, on one machine in one run:
 
     python benchmarks/ros_system.py --compare-recorder --baseline main --reps 6
 
-runs the same session (``--methods``' first, seed 0) ``--reps`` times in each of three
-variants: ``off`` (no recorder), ``before`` (the whole system as of git revision
-``--baseline``, exported to a temporary folder and run from there) and ``after`` (this
-checkout), interleaved (each repetition runs the three in a rotated order, so that a change
-of the machine's load hits all three alike). Per variant it prints the median rate with its
-range, the recorder's CPU time, and whether every message reached the bag (actions and
-observations = episodes + steps, one summary and one decision per episode); then the paired
-ratios to ``off`` of each repetition (median and range), which is the number to compare on
-a machine shared with others.
+runs the same session (``--methods``' first, seed 0) ``--reps`` times in each variant:
+``off`` (no recorder), ``before`` (the whole system as of git revision ``--baseline``,
+exported to a temporary folder and run from there) and ``after`` (this checkout);
+``--variants`` may add ``after:VAR=VALUE`` (this checkout with an extra environment, e.g.
+``CCRL_RECORDER_SCHED=other``). The variants are interleaved (each repetition runs them in a
+rotated order, so that a change of the machine's load hits all alike). Per variant it prints
+the median rate with its range, the median CPU time per session of the learner, simulator and
+recorder processes (start-up included), and whether every message reached the bag (actions
+and observations = episodes + steps, one summary and one decision per episode); then the
+paired ratios to ``off`` of each repetition (median and range), which is the number to
+compare on a machine shared with others. The ROS domain is one of 120-199 that no test suite
+holds (test/conftest.py's lock files), so no other run on this machine talks into it.
 """
 from __future__ import annotations
 
@@ -43,6 +46,7 @@ from pathlib import Path
 import yaml
 
 REPO = Path(__file__).resolve().parent.parent
+NODES_TIMED = ('learner', 'simulator', 'recorder')   # CPU time sampled per session (psutil)
 
 
 def session_doc(method: str, seed: int, episodes: int) -> dict:
@@ -136,7 +140,7 @@ def run(method: str, seed: int, episodes: int, record: bool, domain: int, out: P
            'session_s': res['elapsed_s'], 'rate': res['steps_per_s'], 'wall_s': wall,
            'requests': sum(e['requests'] for e in res['episodes']),
            'episodes': len(res['episodes']), 'recorder_cpu_s': watch.node_cpu('recorder'),
-           'cpu_s': {n: watch.node_cpu(n) for n in ('learner', 'simulator', 'recorder')}}
+           'cpu_s': {n: watch.node_cpu(n) for n in NODES_TIMED}}
     bag = run_dir / 'bag'
     if record and (bag / 'metadata.yaml').exists():
         meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
@@ -218,10 +222,11 @@ def compare_recorder(args: argparse.Namespace) -> int:
     print()
     for variant in variants:
         rates = [r['rate'] for r in rows[variant]]
-        cpu = [r['recorder_cpu_s'] for r in rows[variant] if r.get('recorder_cpu_s')]
         print(f'{variant:6s}: median {statistics.median(rates):6.0f} steps/s (min '
-              f'{min(rates):.0f}, max {max(rates):.0f})'
-              + (f'; recorder CPU median {statistics.median(cpu):.2f} s' if cpu else ''))
+              f'{min(rates):.0f}, max {max(rates):.0f}); CPU s per session, median: ' + ', '.join(
+                  f'{node} {statistics.median(cpu):.2f}' for node in NODES_TIMED
+                  if (cpu := [r['cpu_s'][node] for r in rows[variant]
+                              if r['cpu_s'].get(node) is not None])))
     base = next((v for v in variants if specs[v][0] == 'off'), None)
     for variant in variants:
         if base is None or variant == base:

@@ -186,7 +186,7 @@ def test_a_byte_changed_in_message_data_fails_its_chunk_crc(recorded, original, 
         data[chunk_data_start(ix) + ix.uncompressed_size // 2] ^= 0x40
     bag = altered(recorded, tmp_path / 'bag', flip)
     assert any('CRC' in p for p in check_bag(bag).problems)
-    messages, text = read_with_warning(bag, 'index is unreadable or disagrees')
+    messages, text = read_with_warning(bag, 'damaged .data that fails its checks')
     assert 'chunk at byte' in text and 'CRC' in text and 'messages dropped' in text
     kept = set(messages)
     lost = [m for m in original['messages'] if m not in kept]
@@ -297,7 +297,7 @@ def test_a_wrong_non_zero_crc_is_found_and_repaired(recorded, original, tmp_path
         data[at:at + 4] = ((crc + 1) & 0xffffffff or 1).to_bytes(4, 'little')
     bag = altered(recorded, tmp_path / 'bag', wrong)
     assert any('CRC' in p for p in check_bag(bag).problems)
-    _messages, text = read_with_warning(bag, 'disagrees with its data')
+    _messages, text = read_with_warning(bag, 'damaged')
     assert 'CRC' in text
     assert 'CRC' in assert_repaired(bag)
 

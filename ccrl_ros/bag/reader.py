@@ -268,15 +268,14 @@ def open_bag(path: Path | str, *, topics: TopicSpec = None, repair: bool = True)
                 reason = 'not closed (recorder killed or still running)'
             elif not check.closed:
                 reason = 'damaged (truncated .mcap)'
-            else:
+            elif check.index_problems:
                 reason = 'damaged (its index is unreadable or disagrees with its data)'
+            else:
+                reason = 'damaged (data that fails its checks)'
             if not repair:
                 raise BagError(f'{bag}: the bag is {reason}: {"; ".join(check.problems)}; '
                                f'`ccrl bag-repair {bag}` repairs it')
-            index_problems = [p for p in check.problems
-                              if p != 'no metadata.yaml' and not p.endswith(': not closed')]
-            result = _open_salvaged(path, bag, reason,
-                                    index_problems if check.closed else [])
+            result = _open_salvaged(path, bag, reason, check.index_problems)
     try:
         result.check(topics)
     except BaseException:

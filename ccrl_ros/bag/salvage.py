@@ -226,14 +226,12 @@ def repair_bag(bag: Path | str, *, keep_damaged: bool = True) -> SalvageReport:
         report = SalvageReport(bag=bag, files=[f.name for f in files])
         report.messages = sum(s.messages for s in check.scans)
         return report
-    index_problems = [p for p in check.problems
-                      if p != 'no metadata.yaml' and not p.endswith(': not closed')]
     # Build the repaired bag next to the original (same file system, so the swap is a
     # rename) in a folder named like the bag, because the writer names the .mcap after it.
     tmp_root = Path(tempfile.mkdtemp(prefix=f'.{bag.name}.repair-', dir=bag.parent))
     try:
         out = tmp_root / bag.name
-        report = salvage_to(bag, out, index_problems if check.closed else [])
+        report = salvage_to(bag, out, check.index_problems)
         report.complete = False
         for path in files:
             if keep_damaged:

@@ -35,7 +35,7 @@ from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
 from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Message,
                           MessageIndex, Metadata, Schema, Statistics)
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.writer import MCAP0_MAGIC
 from ruamel.yaml import YAML
 
@@ -265,6 +265,14 @@ class FileScan:
         rec = chunk.record
         try:
             records = breakup_chunk(rec, validate_crc=True)
+        except CRCValidationError as err:
+            chunk.problem = (f'failed its CRC check (stored {err.expected:#010x}, its bytes give '
+                             f'{err.actual:#010x})')
+            try:   # how many messages are lost with it, if its records still parse
+                chunk.counts = _counts(breakup_chunk(rec, validate_crc=False))
+            except Exception:  # nothing to count: the report says "unknown number"
+                pass
+            return []
         except DAMAGE as err:
             chunk.problem = f'damaged ({_one_line(err)})'
             return []
@@ -345,13 +353,13 @@ class FileScan:
         if self.summary_problem:
             out.append(self.summary_problem)
         out += self.stray
-        out += [f'chunk at byte {c.offset} {c.problem}' for c in self.dropped]
         if not self.closed:
             return out
         out += self._footer_problems()
         out += _cap(self._chunk_index_problems(), 'chunk index')
         out += _cap(self._message_index_problems(), 'message index')
-        out += self._statistics_problems()
+        if not self.dropped:   # a dropped chunk's messages are missing from every count
+            out += self._statistics_problems()
         for kind, data, summary in (('schema', self.schemas, self.summary_schemas),
                                     ('channel', self.channels, self.summary_channels)):
             for key in sorted(set(data) | set(summary)):
@@ -389,7 +397,8 @@ class FileScan:
                         out.append(f'summary CRC {footer.summary_crc:#010x} does not match '
                                    f'its bytes ({crc:#010x})')
             crc_rec = self.data_end_record
-            if crc_rec is not None and self.data_end is not None and (
+            # (A chunk that failed its own CRC fails the data section's too: said once.)
+            if crc_rec is not None and self.data_end is not None and not self.dropped and (
                     crc_rec.data_section_crc or self.expects_crcs):
                 fobj.seek(0)
                 crc, left = 0, self.data_end
@@ -485,6 +494,14 @@ class FileScan:
                 out.append(f'the statistics\' time range {st.message_start_time}-'
                            f'{st.message_end_time} differs from the messages\' {first}-{last}')
         return out
+
+
+def _counts(records: list[Any]) -> dict[int, int]:
+    out: dict[int, int] = {}
+    for r in records:
+        if isinstance(r, Message):
+            out[r.channel_id] = out.get(r.channel_id, 0) + 1
+    return out
 
 
 def _cap(problems: list[str], kind: str) -> list[str]:
@@ -595,13 +612,22 @@ class BagCheck:
     files: list[Path]
     scans: list[FileScan]
     has_metadata: bool
-    problems: list[str]
-    """Why the bag cannot be read through its index as it is: not closed, damaged, or an
-    index that disagrees with the data (empty: complete and consistent)."""
+    damage: list[str]
+    """Data lost: chunks that cannot be trusted, where a walk stopped early."""
+    index_problems: list[str]
+    """Where a closed file's summary or metadata.yaml disagrees with its data."""
 
     @property
     def closed(self) -> bool:
         return self.has_metadata and all(s.closed for s in self.scans)
+
+    @property
+    def problems(self) -> list[str]:
+        """Why the bag cannot be read through its index as it is (empty: complete, intact
+        and consistent)."""
+        out = [] if self.has_metadata else ['no metadata.yaml']
+        out += [f'{s.path.name}: not closed' for s in self.scans if not s.closed]
+        return out + self.damage + self.index_problems
 
     @property
     def trusted(self) -> bool:
@@ -614,14 +640,12 @@ def check_bag(bag: Path | str) -> BagCheck:
     files = mcap_files(bag)
     scans = [FileScan(f).run() for f in files]
     has_meta = (bag / 'metadata.yaml').is_file()
-    problems: list[str] = []
-    if not has_meta:
-        problems.append('no metadata.yaml')
+    damage: list[str] = []
+    index: list[str] = []
     for scan in scans:
         name = scan.path.name
-        if not scan.closed:
-            problems.append(f'{name}: not closed')
-        problems += [f'{name}: {p}' for p in scan.index_problems()]
-    if has_meta and all(s.closed for s in scans):
-        problems += metadata_problems(bag, scans)
-    return BagCheck(files, scans, has_meta, problems)
+        damage += [f'{name}: {p}' for p in scan.damage()]
+        index += [f'{name}: {p}' for p in scan.index_problems()]
+    if has_meta and all(s.closed for s in scans) and not any(s.dropped for s in scans):
+        index += metadata_problems(bag, scans)
+    return BagCheck(files, scans, has_meta, damage, index)
