@@ -51,7 +51,6 @@ Behaviour
 from __future__ import annotations
 
 import importlib
-import os
 import re
 import signal
 import sys
@@ -407,29 +406,7 @@ class _Stop:
             signal.signal(sig, self)
 
 
-def batch_scheduling() -> bool:
-    """Run this process (and the DDS threads it starts after this) as ``SCHED_BATCH``.
-
-    The recorder needs throughput, not latency: DDS keeps what it has not taken (reliable,
-    keep-all), and nobody waits for its write. The lockstep nodes need latency: each step
-    is a round trip learner -> simulator -> learner. On a machine with fewer cores than
-    runnable processes a normal task that wakes up preempts the running one; a batch task
-    does not (it still gets its fair share of CPU time), so the recorder's wake-ups stop
-    adding to the lockstep's round trips. ``CCRL_RECORDER_SCHED=other`` keeps the normal
-    policy (for comparison, benchmarks/ros_system.py). Linux only; elsewhere a no-op.
-    """
-    if os.environ.get('CCRL_RECORDER_SCHED', 'batch') != 'batch' or \
-            not hasattr(os, 'SCHED_BATCH'):
-        return False
-    try:
-        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
-    except OSError:
-        return False
-    return True
-
-
 def main(args: list[str] | None = None) -> int:
-    batch_scheduling()   # before rclpy.init: the DDS threads inherit the policy
     stop = _Stop()
     stop.install()
     # A long lease: through a stall the other nodes keep what the recorder has not taken
