@@ -209,3 +209,11 @@ def test_the_bag_is_in_rosbag2s_format(bag, ours):
         assert schema.data.decode() == connection_args(schema.name)['msgdef']
         qos = parse_qos(channel.metadata['offered_qos_profiles'])
         assert isinstance(qos, list)
+
+
+def test_log_and_publish_times(bag):
+    # The recorder stamps a message when it receives it; the MCAP publish time is that
+    # stamp too (as rosbags wrote it): never zero, never after the log time.
+    with mcap_file(bag).open('rb') as fobj:
+        times = [(m.log_time, m.publish_time) for _s, _c, m in make_reader(fobj).iter_messages()]
+    assert times and all(0 < pub <= log for log, pub in times)

@@ -86,19 +86,6 @@ class ChunkScan:
         return sum(self.counts.values())
 
 
-class _Position:
-    """The file object StreamReader reads from, asked for its position after each record."""
-
-    def __init__(self, fobj: BinaryIO) -> None:
-        self.fobj = fobj
-
-    def read(self, size: int = -1) -> bytes:
-        return self.fobj.read(size)
-
-    def tell(self) -> int:
-        return self.fobj.tell()
-
-
 class FileScan:
     """Walks one MCAP file; see the module docstring."""
 
@@ -156,8 +143,9 @@ class FileScan:
             yield from self._walk(fobj)
 
     def _walk(self, fobj: BinaryIO) -> Iterator[tuple[str, Any]]:
-        reader = StreamReader(_Position(fobj), emit_chunks=True,  # type: ignore[arg-type]
-                              record_size_limit=max(self.size, 1))
+        # The file's position after each record is where the next one starts: the reader
+        # reads through the file object itself, nothing ahead.
+        reader = StreamReader(fobj, emit_chunks=True, record_size_limit=max(self.size, 1))
         records = reader.records
         pending_index: ChunkScan | None = None   # the chunk whose message indexes follow
         in_summary = False

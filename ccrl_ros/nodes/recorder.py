@@ -30,13 +30,7 @@ Behaviour
       DDS profile of every ccrl_ros node (``ccrl_ros.dds.DDS_PROFILE``) sets 100 ms;
       Fast DDS' default of 3 s lost episode summaries and service events.
     * Service introspection topics (``*/_service_event``) are topics like any other.
-    * The subscriptions belong to a second node, ``<name>_subscriptions``, that no executor
-      spins: a timer takes everything queued every ``POLL_PERIOD`` (10 ms) and writes it
-      in order of reception (``Recorder.poll``), so the recorder does not wake up per
-      message. Episode summaries (``flush_on``) are flushed by the poll that takes them.
-    * Timestamps: the MCAP log time is DDS's reception time of each message (the message
-      info's ``received_timestamp``, ns since the epoch), the publish time the publisher's
-      source timestamp, as ``ros2 bag record`` writes them.
+    * Timestamps are the receive time (``time.time_ns()``), like ``ros2 bag record``.
     * ``recorder/status`` (``std_srvs/srv/Trigger``, relative name): ``success`` is true while
       the bag is open; ``message`` lists, one per line, the topics whose subscriptions are
       matched with every publisher currently known for them. A topic on that list receives
@@ -44,7 +38,8 @@ Behaviour
       for before starting the session.
     * SIGINT / SIGTERM: stop discovering, take the messages still queued (until 0.2 s pass
       without one, at most 2 s), close the bag (MCAP summary, ``metadata.yaml``), exit 0.
-      The draining takes from every subscription directly (``poll``).
+      The draining takes from every subscription directly, so it does not depend on the
+      order of the executor's pending events (see ``_Sink``).
       A second signal skips the draining. After ``kill -9`` the bag holds everything up to
       the last flush; ``ccrl bag-repair`` or ``ccrl_ros.bag.reader`` recover it.
 """
@@ -80,8 +75,7 @@ from ccrl_ros.procwatch import ParentWatch
 DRAIN_QUIET = 0.2      # s without a message that ends the draining after a stop signal
 DRAIN_MAX = 2.0        # s of draining at most
 SUBSCRIPTION_DEPTH = 1000   # for best-effort topics, which cannot be lossless anyway
-POLL_PERIOD = 0.01     # s between two takes of everything queued, see Recorder.poll
-TAKE_BATCH = 1000      # messages taken per subscription and poll at most
+TAKE_BATCH = 64        # messages taken per callback at most, see _Sink
 EXECUTORS = ('events', 'single_threaded')
 
 
@@ -152,6 +146,42 @@ def offered_qos(pub: TopicEndpointInfo) -> Qos:
                bool(q.avoid_ros_namespace_conventions))
 
 
+class _Sink:
+    """The raw callback of one subscription: writes the message, then takes and writes what
+    else is already queued on that subscription (up to ``TAKE_BATCH``).
+
+    Why: the executor costs a few hundred microseconds per callback (it rebuilds its wait
+    set), which capped the recorder at about 3,400 messages/s; taking the queued messages
+    directly from the subscription handle raises that to about 16,000/s on this machine.
+    The batch is bounded so that one busy topic does not starve the others or the timers.
+    Messages taken this way leave stale events in the executor's queue (their takes find
+    nothing), queued ahead of other topics' events: while stopping, ``Recorder.take_queued``
+    takes from every subscription instead of waiting for those events.
+    """
+
+    def __init__(self, node: Recorder, conn: Any, flush: bool) -> None:
+        self.node = node
+        self.conn = conn
+        self.flush = flush
+        self.subscription: Subscription | None = None
+        self._write = node.writer.write
+
+    def __call__(self, data: bytes) -> None:
+        write, conn, clock = self._write, self.conn, time.time_ns
+        write(conn, clock(), data)
+        sub = self.subscription
+        if sub is not None:
+            with sub.handle:
+                for _ in range(TAKE_BATCH):
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    write(conn, clock(), taken[0])
+        if self.flush:
+            self.node.writer.flush()
+        self.node.last_message = time.monotonic()
+
+
 @dataclass
 class Recording:
     topic: str
@@ -159,8 +189,6 @@ class Recording:
     qos: QosChoice
     subscription: Subscription
     conn: Any
-    flush: bool = False
-    """Flush the bag after a poll that took a message of this topic (``flush_on``)."""
 
 
 class Recorder(Node):
@@ -190,20 +218,12 @@ class Recorder(Node):
         self.writer = BagWriter(check_new_bag_path(bag_path), flush_period=flush_period,
                                 fsync=fsync)
         self.writer.open()
-        # The subscriptions live on a node that no executor spins: nothing wakes up per
-        # message; ``poll`` takes what DDS has queued for them (see ``poll``).
-        # (No global arguments: a command line's ``__node:=`` would give it our name.)
-        self.collector = Node(f'{self.get_name()}_subscriptions',
-                              namespace=self.get_namespace(), context=self.context,
-                              use_global_arguments=False, start_parameter_services=False,
-                              enable_rosout=False)
         self.recordings: dict[tuple[str, str], Recording] = {}
         self._skipped: set[tuple[str, str]] = set()
         self.last_message = time.monotonic()
         self.create_service(Trigger, 'recorder/status', self._on_status)
         self._discovery_timer = self.create_timer(discovery, self.discover)
         self._flush_timer = self.create_timer(flush_period, self.writer.maybe_flush)
-        self._poll_timer = self.create_timer(POLL_PERIOD, self.poll)
         self.get_logger().info(f'recording into {bag_path}')
         self.discover()
 
@@ -272,16 +292,16 @@ class Recorder(Node):
             return
         # The new subscription exists before the old one goes, so nothing falls between
         # them; at worst a message in flight is recorded twice.
-        sub = self.collector.create_subscription(cls, topic, _never_called, want.profile(),
-                                                 raw=True)
+        sink = _Sink(self, conn, flush=self._flushes(topic))
+        sub = self.create_subscription(cls, topic, sink, want.profile(), raw=True)
+        sink.subscription = sub
         if rec is not None:
-            self.poll()   # what the old subscription holds still goes into the bag
-            self.collector.destroy_subscription(rec.subscription)
+            self.destroy_subscription(rec.subscription)
             self.get_logger().warning(
                 f'{topic}: a publisher needs weaker QoS, resubscribed {want.describe()}')
         else:
             self.get_logger().info(f'recording {topic} [{msgtype}] {want.describe()}')
-        self.recordings[key] = Recording(topic, msgtype, want, sub, conn, self._flushes(topic))
+        self.recordings[key] = Recording(topic, msgtype, want, sub, conn)
 
     # -- status ------------------------------------------------------------------------------
 
@@ -308,53 +328,22 @@ class Recorder(Node):
     def stop_discovery(self) -> None:
         self._discovery_timer.cancel()
 
-    def poll(self, limit: int = TAKE_BATCH) -> int:
-        """Take what is queued on every subscription (up to ``limit`` each), write it in
-        order of reception, flush if a ``flush_on`` topic was among it; how many.
-
-        Why a timer and not a callback per message: with a callback the executor wakes
-        the recorder for each message (one wake-up, one take, one Python call: about 60
-        us of CPU per message here, and a context switch on a 2-core machine that the
-        lockstep nodes pay for in latency); a poll every ``POLL_PERIOD`` takes a whole
-        batch in one go. Nothing is lost by waiting: DDS acknowledges a sample when it
-        enters the subscription's queue (reliable, keep-all), so the publishers never wait
-        for the poll. The timestamps are DDS's own reception times (``received_timestamp``
-        of the message info, the log time) and the publisher's source times (the MCAP
-        publish time), so a batch keeps the true times and order of its messages.
-        """
+    def take_queued(self, limit: int = TAKE_BATCH) -> int:
+        """Take and write up to ``limit`` queued messages of every subscription; how many."""
         writer = self.writer
-        if not writer.is_open:
-            return 0
-        batch: list[tuple[int, int, Recording, bytes]] = []
+        taken = 0
         for rec in list(self.recordings.values()):
             sub = rec.subscription
-            handle = sub.handle
-            msg_type = sub.msg_type
-            with handle:
+            with sub.handle:
                 for _ in range(limit):
-                    taken = handle.take_message(msg_type, True)
-                    if taken is None:
+                    message = sub.handle.take_message(sub.msg_type, True)
+                    if message is None:
                         break
-                    data, info = taken
-                    received = info.get('received_timestamp') or time.time_ns()
-                    batch.append((received, info.get('source_timestamp') or received, rec,
-                                  data))
-        if not batch:
-            return 0
-        batch.sort(key=_received)
-        flush = False
-        write = writer.write
-        for received, source, rec, data in batch:
-            write(rec.conn, received, data, source)
-            flush = flush or rec.flush
-        if flush:
-            writer.flush()
-        self.last_message = time.monotonic()
-        return len(batch)
-
-    def take_queued(self, limit: int = TAKE_BATCH) -> int:
-        """Take and write what every subscription has queued; how many (``poll``)."""
-        return self.poll(limit)
+                    writer.write(rec.conn, time.time_ns(), message[0])
+                    taken += 1
+        if taken:
+            self.last_message = time.monotonic()
+        return taken
 
     def close_bag(self) -> str:
         writer = self.writer
@@ -364,14 +353,6 @@ class Recorder(Node):
             return ''
         return (f'closed {writer.path}: {writer.message_count} messages on '
                 f'{len(writer.counts)} topics')
-
-
-def _never_called(_data: bytes) -> None:
-    """The subscriptions' callback: their node is not spun, ``Recorder.poll`` takes."""
-
-
-def _received(item: tuple[int, int, Recording, bytes]) -> int:
-    return item[0]
 
 
 def make_executor(kind: str) -> Any:
@@ -448,7 +429,6 @@ def main(args: list[str] | None = None) -> int:
             node.close_bag()  # a no-op unless an exception skipped the normal close
             if executor is not None:
                 executor.shutdown()
-            node.collector.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
 
