@@ -37,10 +37,10 @@ from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, M
                           MessageIndex, Metadata, Schema, Statistics)
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.writer import MCAP0_MAGIC
-from ruamel.yaml import YAML
 
 from ccrl_ros.bag.writer import LIBRARY, RECORDING_METADATA
 from ccrl_ros.errors import BagError
+from ccrl_ros.yaml_input import read_yaml
 
 MAGIC = MCAP0_MAGIC
 SHOW = 3   # problems of one kind listed before "and N more"
@@ -511,7 +511,7 @@ def load_metadata(bag: Path) -> dict | None:
     if not path.is_file():
         return None
     try:
-        data = YAML(typ='safe').load(path.read_text())
+        data = read_yaml(path, 'metadata')
         info = data['rosbag2_bagfile_information']
     except Exception:  # unreadable metadata is treated as absent: the file is the truth
         return None
