@@ -474,7 +474,8 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
         if not warnings:
             raise
         # Say why the bag lacks what the analysis needs (a dropped chunk, a lost tail).
-        raise BagError(f'{err} ({"; ".join(warnings)})') from None
+        why = '; '.join(w.removeprefix(f'{path}: ') for w in warnings)
+        raise BagError(f'{err.args[0] if err.args else err} ({why})') from None
 
 
 class _Collector:

@@ -79,12 +79,12 @@ class SalvageReport:
     def summary(self) -> str:
         """One line for a log or a warning."""
         when = 'none' if self.last_time is None else _fmt_time(self.last_time)
-        text = (f'recovered {self.messages} messages (last complete message at {when}); '
-                f'{self.bytes_lost} bytes of incomplete tail dropped')
+        # The damage first: an error line that quotes this may be cut.
+        text = ''.join(f'{p}; ' for p in self.problems)
+        text += (f'recovered {self.messages} messages (last complete message at {when}); '
+                 f'{self.bytes_lost} bytes of incomplete tail dropped')
         if self.lost_messages is not None:
             text += f'; {self.lost_messages} of {self.expected_messages} messages lost'
-        if self.problems:
-            text += '; ' + '; '.join(self.problems)
         if self.index_problems:
             text += '; index rebuilt from the data, because ' + '; '.join(self.index_problems)
         return text
