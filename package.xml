@@ -45,6 +45,7 @@
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-flake8</test_depend>
   <test_depend>python3-distributed-pip</test_depend>
+  <test_depend>python3-mcap-ros2-support-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

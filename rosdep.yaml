@@ -56,6 +56,19 @@ python3-mcap-pip:
   ubuntu:
     pip:
       packages: [mcap]
+python3-mcap-ros2-support-pip:
+  debian:
+    pip:
+      packages: [mcap-ros2-support]
+  fedora:
+    pip:
+      packages: [mcap-ros2-support]
+  osx:
+    pip:
+      packages: [mcap-ros2-support]
+  ubuntu:
+    pip:
+      packages: [mcap-ros2-support]
 python3-pyarrow-pip:
   debian:
     pip:

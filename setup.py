@@ -37,8 +37,8 @@ RUNTIME = {
     'tqdm': 'python3-tqdm',
     'gymnasium': 'python3-gymnasium-pip',
     'rosbags': 'python3-rosbags-pip',
-    'mcap': 'python3-mcap-pip',
-    # bag/ imports these itself (rosbags needs them too)
+    'mcap>=1.6': 'python3-mcap-pip',   # bag/: Writer.flush(), StreamReader, CRCs
+    # mcap and rosbags decompress chunks with these
     'lz4': 'python3-lz4-pip',
     'ruamel.yaml': 'python3-ruamel.yaml',
     'backports.zstd; python_version < "3.14"': 'python3-backports.zstd-pip',
@@ -58,6 +58,7 @@ TEST = {
     'hypothesis': 'python3-hypothesis',
     'flake8': 'python3-flake8',
     'distributed>=2024.1': 'python3-distributed-pip',
+    'mcap-ros2-support': 'python3-mcap-ros2-support-pip',  # a second CDR decoder, bag tests
 }
 """The ``test`` extra -> test_depend keys."""
 

@@ -20,11 +20,18 @@ recorded topic that ends with it on a ``/`` boundary, so ``'action'`` finds ``/c
 and, in a fleet bag, ``/robot_1/action`` and ``/robot_2/action`` (the full name is yielded).
 
 Everything that goes wrong is one ``BagError`` line: not a bag folder, a metadata.yaml from a
-newer rosbag2 than this reader supports, a requested topic missing or of the wrong type, or
-an unreadable file. A bag whose recorder was killed (no metadata.yaml, or an ``.mcap``
-without footer) is not an error: its valid prefix is salvaged into a temporary folder
-(``ccrl_ros.bag.salvage``; the original is not touched) and read from there, and
-``bag.warnings`` (also issued as a ``BagWarning``) says how much was recovered.
+newer rosbag2 than this reader supports, a requested topic missing or of the wrong type, an
+unreadable file, several ``.mcap`` files of different recordings without a metadata.yaml.
+
+An MCAP bag is read through its index (rosbags' ``AnyReader``) only if
+``ccrl_ros.bag.scan.check_bag`` finds it closed, its chunk CRCs right and its index (chunk
+indexes, statistics, message indexes, summary CRC, metadata.yaml) in agreement with its
+data: a reader that trusts a wrong index reads a shorter bag without a word. Any other bag
+is not an error: a killed recorder's (no metadata.yaml, no footer), a truncated one, one
+with a damaged chunk or a lying index is read from its data instead -- salvaged into a
+temporary folder (``ccrl_ros.bag.salvage``; the original is not touched) -- and
+``bag.warnings`` (also issued as a ``BagWarning``) says why and how much was recovered or
+lost. ``repair=False`` refuses such a bag instead, with the reasons.
 """
 from __future__ import annotations
 
@@ -38,7 +45,8 @@ from typing import Any, Union
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection
 
-from ccrl_ros.bag.salvage import SalvageReport, is_complete, salvage_to
+from ccrl_ros.bag.salvage import SalvageReport, salvage_to
+from ccrl_ros.bag.scan import check_bag
 from ccrl_ros.errors import BagError, ConfigError
 from ccrl_ros.yaml_input import read_yaml
 
@@ -65,7 +73,7 @@ class Bag:
         self.path = path
         self.reader = reader
         self.warnings = warning_list
-        self.salvage = salvage          # set if the bag was not closed and was salvaged
+        self.salvage = salvage          # set if the bag was read from its data (salvaged)
         self.metadata = metadata        # rosbag2_bagfile_information of what is read
         self._tmpdir = tmpdir
 
@@ -231,7 +239,8 @@ def _bag_folder(path: Path) -> Path:
 def open_bag(path: Path | str, *, topics: TopicSpec = None, repair: bool = True) -> Bag:
     """Open the bag folder ``path``; check ``topics`` (names, or ``{name: type}``) if given.
 
-    ``repair=False`` refuses an unclosed bag with a ``BagError`` instead of salvaging it.
+    ``repair=False`` refuses a bag that cannot be read through its index (unclosed, damaged,
+    an index that disagrees with the data) with a ``BagError`` instead of salvaging it.
     """
     path = Path(path)
     bag = _bag_folder(path)
@@ -239,25 +248,34 @@ def open_bag(path: Path | str, *, topics: TopicSpec = None, repair: bool = True)
     has_mcap = any(bag.glob('*.mcap'))
     if meta is None and not has_mcap:
         raise BagError(f'{bag}: not a rosbag2 folder (no metadata.yaml and no .mcap file)')
-    unclosed = has_mcap and (meta is None or meta.get('storage_identifier') == 'mcap') \
-        and not is_complete(bag)
-    if not unclosed:
-        assert meta is not None
-        try:
-            result = _open_reader(path, bag, meta, [], None, None)
-        except BagError as err:
-            if meta.get('storage_identifier') != 'mcap' or not repair:
-                raise
-            # A footer but damaged inside (e.g. a torn summary): the data section may
-            # still be good, so salvage it like an unclosed bag.
-            reason = str(err).split(': ', 1)[-1]
-            result = _open_salvaged(path, bag, f'unreadable ({reason})')
-    elif not repair:
-        raise BagError(f'{bag}: the bag was not closed (recorder killed?); '
-                       f'`ccrl bag-repair {bag}` repairs it')
+    if meta is not None and meta.get('storage_identifier') != 'mcap':
+        result = _open_reader(path, bag, meta, [], None, None)   # sqlite3: no MCAP checks
     else:
-        result = _open_salvaged(path, bag, 'not closed (recorder killed or still running)'
-                                if meta is None else 'damaged (truncated .mcap)')
+        check = check_bag(bag)
+        if check.trusted:
+            assert meta is not None
+            try:
+                result = _open_reader(path, bag, meta, [], None, None)
+            except BagError as err:
+                if not repair:
+                    raise
+                # Consistent by our checks but still unreadable to rosbags: the data
+                # section may be good, so salvage it like an unclosed bag.
+                reason = str(err).split(': ', 1)[-1]
+                result = _open_salvaged(path, bag, f'unreadable ({reason})', [])
+        else:
+            if meta is None:
+                reason = 'not closed (recorder killed or still running)'
+            elif not check.closed:
+                reason = 'damaged (truncated .mcap)'
+            elif check.index_problems:
+                reason = 'damaged (its index is unreadable or disagrees with its data)'
+            else:
+                reason = 'damaged (data that fails its checks)'
+            if not repair:
+                raise BagError(f'{bag}: the bag is {reason}: {"; ".join(check.problems)}; '
+                               f'`ccrl bag-repair {bag}` repairs it')
+            result = _open_salvaged(path, bag, reason, check.index_problems)
     try:
         result.check(topics)
     except BaseException:
@@ -268,11 +286,11 @@ def open_bag(path: Path | str, *, topics: TopicSpec = None, repair: bool = True)
     return result
 
 
-def _open_salvaged(path: Path, bag: Path, reason: str) -> Bag:
+def _open_salvaged(path: Path, bag: Path, reason: str, index_problems: list[str]) -> Bag:
     tmpdir = tempfile.TemporaryDirectory(prefix='ccrl-bag-')
     try:
         copy = Path(tmpdir.name) / bag.name
-        report = salvage_to(bag, copy)
+        report = salvage_to(bag, copy, index_problems)
         text = (f'{bag}: bag {reason}; reading a salvaged copy: {report.summary()}; '
                 f'`ccrl bag-repair {bag}` repairs it on disk')
         copy_meta = _read_metadata(copy)
