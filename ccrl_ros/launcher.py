@@ -253,7 +253,10 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
 def node_params(system: SystemConfig, cfg: SessionConfig, session_dir: str) -> dict[str, Any]:
     """The parameter file of one robot's session: the session for every node, then per-node
     extras. ``session_dir`` is the robot's folder (results.json, checkpoint.bin)."""
-    doc: dict[str, Any] = {'/**': {'ros__parameters': to_parameters(cfg)}}
+    # The launcher stops the nodes itself, in order (the recorder last): they must not end on
+    # their own when the learner announces the session's end (session_status).
+    doc: dict[str, Any] = {'/**': {'ros__parameters': dict(to_parameters(cfg),
+                                                           exit_after_session=False)}}
     extras = {name: dict(params) for name, params in system.nodes.items()}
     learner = extras.setdefault('learner', {})
     learner.setdefault('wait_for_start', True)

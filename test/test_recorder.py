@@ -281,9 +281,12 @@ def test_refuses_a_non_empty_bag_path(tmp_path, procs):
 
 
 @pytest.mark.parametrize('params, message', [
-    ((), 'bag_path: required'),
-    (('flush_period:=0.0',), 'flush_period out of range'),
-    (('executor:=threads',), "executor: got 'threads', allowed events or single_threaded"),
+    (('close_timeout:=-1.0',), 'close_timeout: got -1.0 (from -p close_timeout:=-1.0), '
+                               'allowed a number in [0, 3600]'),
+    (('flush_period:=0.0',), 'flush_period: got 0.0 (from -p flush_period:=0.0), allowed '
+                             'a number in [0.01, 3600]'),
+    (('executor:=threads',), "executor: got 'threads' (from -p executor:=threads), allowed "
+                             'one of events, single_threaded'),
     (('flush_period:=fast',), 'flush_period'),
 ])
 def test_refuses_bad_parameters(tmp_path, procs, params, message):

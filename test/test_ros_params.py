@@ -43,7 +43,7 @@ BAD = [
     ('supervisor', ['-p', 'n_advisors:=0'], 'n_advisors'),
 ]
 if importlib.util.find_spec('ccrl_ros.nodes.recorder') is not None:
-    BAD.append(('recorder', [], 'bag_path'))
+    BAD.append(('recorder', ['-p', 'close_timeout:=-1.0'], 'close_timeout'))
 
 
 def test_every_node_refuses_bad_parameters(ros_env):
@@ -78,8 +78,9 @@ def check_descriptors(context) -> None:
         executor.spin_until_future_complete(future, timeout_sec=20)
         executor.shutdown()
         lam, k, method = future.result().descriptors
-        assert 'Lambda' in lam.description and lam.additional_constraints == \
-            'allowed: a number in (0, 1]'
+        assert 'Lambda' in lam.description and lam.additional_constraints.startswith(
+            'allowed: a number in (0, 1]; read-only')
+        assert lam.read_only and k.read_only and method.read_only
         assert k.integer_range[0].from_value == 1 and k.integer_range[0].to_value == 1000
         assert 'one of autonomous, ccrl, ia, combined' in method.additional_constraints
     finally:

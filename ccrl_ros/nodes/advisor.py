@@ -128,6 +128,7 @@ class AdvisorNode(common.CcrlNode):
         self.get_logger().info(f'advisor {self.index} ready on {self.srv.srv_name}: '
                                f'{a.model} tau={a.tau:g}, view={a.view}, seed {cfg.seed}, '
                                f'world {self.world.name}')
+        self.watch_session()  # exits 0 when the learner's session is over
 
     def build(self, seed: int) -> SimulatedAdvisor:
         """This node's advisor for a session ``seed`` (its streams depend on seed and index)."""

@@ -26,8 +26,9 @@ import time
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
+                                ParameterType, SetParametersResult)
 from rclpy.duration import Duration
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
@@ -40,7 +41,7 @@ from ccrl_ros.config import (ADVISOR_SECTIONS, N_ADVISORS_META, AdvisorConfig, S
                              check_value, describe_range, from_parameters)
 from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros import protocol
-from ccrl_ros.dds import use_profile
+from ccrl_ros.dds import RECORDER_LEASE, use_profile
 from ccrl_ros.procwatch import ParentWatch
 from ccrl_ros.protocol import decode_advice_reply, kv_text
 
@@ -59,9 +60,17 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 DECISIONS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""mode: transient-local so the decision for episode 1, published when the supervisor starts,
-reaches a learner (and a recorder) that subscribes later; deep enough that a reliable reader
-never loses a decision to history overwrite."""
+"""mode: every decision. Transient-local so the decision for episode 1, published when the
+supervisor starts, reaches a learner (and a recorder) that subscribes later; deep enough that a
+reliable reader never loses a decision to history overwrite (a recorder stalled for seconds, a
+restarted supervisor deciding the replayed episodes in a burst). So a late joiner receives up
+to 1000 past decisions, oldest first: ``mode/current`` (CURRENT) holds the latest alone."""
+
+CURRENT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""mode/current: the supervisor's latest decision only, for late joiners (``ros2 topic echo
+--once``); ``mode`` keeps every decision (see DECISIONS)."""
 
 DIAGNOSTICS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -94,6 +103,8 @@ INTROSPECTION = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 ACTION = 'action'
 OBSERVATION = 'observation'
 MODE = 'mode'
+MODE_CURRENT = 'mode/current'
+SESSION_STATUS = protocol.SESSION_STATUS
 EPISODE_SUMMARY = 'episode_summary'
 SESSION_CONFIG = 'session_config'
 WORLD = 'world'
@@ -102,6 +113,9 @@ ROBOT_MARKER = 'robot_marker'
 REQUEST_ADVICE = protocol.REQUEST_ADVICE
 advice_service = protocol.advice_service
 SELF_TEST = 'self_test'
+SESSION_TOPICS = (ACTION, OBSERVATION, MODE, MODE_CURRENT, EPISODE_SUMMARY, SESSION_CONFIG,
+                  SESSION_STATUS, WORLD, WORLD_MARKERS, ROBOT_MARKER)
+"""The topics of one session (relative to its namespace), besides the advice events."""
 FRAME = 'grid'
 
 RESET = -1
@@ -131,10 +145,12 @@ def parse_advice_reply(successful: bool, reason: str, request_id: int
 # --- parameters ----------------------------------------------------------------------------
 
 def number(doc: str, lo: float | None = None, hi: float | None = None, integer: bool = False,
-           lo_open: bool = False) -> dict:
-    """Metadata of a node-only numeric parameter, in the config dataclasses' format."""
+           lo_open: bool = False, dynamic: bool = False) -> dict:
+    """Metadata of a node-only numeric parameter, in the config dataclasses' format.
+    ``dynamic``: the node uses a new value while it runs (``ros2 param set``); every other
+    parameter is read once at start and read-only."""
     return {'doc': doc, 'kind': 'int' if integer else 'float', 'lo': lo, 'hi': hi,
-            'lo_open': lo_open, 'hi_open': False, 'inf_ok': False}
+            'lo_open': lo_open, 'hi_open': False, 'inf_ok': False, 'dynamic': dynamic}
 
 
 def choice(doc: str, choices: Sequence[str]) -> dict:
@@ -185,11 +201,18 @@ def config_fields(sections: Iterable[str]) -> list[tuple[str, Any, Mapping[str, 
     return out
 
 
+READ_ONLY_NOTE = 'read-only: read once at start (restart the node with -p {name}:=<value>)'
+
+
 def descriptor(name: str, meta: Mapping[str, Any], default: Any) -> ParameterDescriptor:
-    """A ParameterDescriptor with the field's documentation, type and (closed) range."""
+    """A ParameterDescriptor with the field's documentation, type and (closed) range;
+    ``read_only`` unless the node uses new values while it runs (``meta['dynamic']``)."""
     kind = meta['kind']
+    dynamic = bool(meta.get('dynamic'))
     d = ParameterDescriptor(name=name, description=meta.get('doc', ''),
-                            additional_constraints='allowed: ' + describe_range(meta))
+                            additional_constraints='allowed: ' + describe_range(meta)
+                            + ('' if dynamic else '; ' + READ_ONLY_NOTE.format(name=name)),
+                            read_only=not dynamic)
     d.type = {'int': ParameterType.PARAMETER_INTEGER, 'float': ParameterType.PARAMETER_DOUBLE,
               'bool': ParameterType.PARAMETER_BOOL}.get(kind, ParameterType.PARAMETER_STRING)
     lo, hi = meta.get('lo'), meta.get('hi')
@@ -205,30 +228,145 @@ def descriptor(name: str, meta: Mapping[str, Any], default: Any) -> ParameterDes
     return d
 
 
+_KIND_OF_TYPE = {int: 'an integer', float: 'a double', bool: 'a bool', str: 'a string'}
+
+
+def check_typed(name: str, value: Any, meta: Mapping[str, Any], origin: str = '') -> Any:
+    """``value`` checked as ROS gives it (its type is the parameter's type: YAML and ``ros2
+    param set`` read ``1`` as an integer, ``1.0`` as a double) and against the field's
+    range; ConfigError with the one-line reason otherwise. ``origin`` says where the value
+    came from (e.g. ``-p episodes:=abc``)."""
+    kind = meta['kind']
+    want = {'int': int, 'float': float, 'bool': bool}.get(kind, str)
+    if type(value) is not want:
+        where = f', from {origin}' if origin else ''
+        what = _KIND_OF_TYPE.get(type(value), 'an array' if isinstance(value, (list, tuple))
+                                 else type(value).__name__)
+        hint = ''
+        if kind == 'float' and type(value) is int:
+            hint = f' (write {float(value)!r}: YAML reads {value} as an integer)'
+        raise ConfigError(name, f'got {value!r} ({what}{where}), allowed '
+                          f'{describe_range(meta)}{hint}')
+    try:
+        return check_value(name, value, meta)
+    except ConfigError:
+        if not origin:
+            raise
+        raise ConfigError(name, f'got {value!r} (from {origin}), allowed '
+                          f'{describe_range(meta)}') from None
+
+
 def _refusal(node: Node, name: str, meta: Mapping[str, Any], err: Exception) -> ConfigError:
     """A one-line ConfigError for a parameter ROS itself refused (type or range)."""
-    from rclpy.parameter import Parameter
     given = getattr(node, '_parameter_overrides', {}).get(name)
     if given is not None:
-        kinds = {Parameter.Type.INTEGER: 'an integer', Parameter.Type.DOUBLE: 'a double',
-                 Parameter.Type.BOOL: 'a bool', Parameter.Type.STRING: 'a string'}
-        got = f'got {given.value!r} ({kinds.get(given.type_, given.type_.name.lower())})'
-        hint = ''
-        if meta['kind'] == 'float' and given.type_ == Parameter.Type.INTEGER:
-            hint = f' (write {float(given.value)!r}: YAML reads {given.value} as an integer)'
-        return ConfigError(name, f'{got}, allowed {describe_range(meta)}{hint}')
+        try:
+            check_typed(name, given.value, meta)
+        except ConfigError as refused:
+            return refused
     return ConfigError(name, f'{type(err).__name__}: {err}')
 
 
+# --- parameters given on the command line --------------------------------------------------
+
+def rcl_scalar(text: str) -> Any:
+    """A ``-p name:=value`` value typed as rcl types it (rcl_yaml_param_parser, get_value):
+    quoted: a string; yes/no/true/false/on/off (a few spellings): a bool; what strtoll reads
+    whole: an integer; what strtod reads whole (or .inf / .nan): a double; else a string."""
+    s = text
+    if len(s) >= 2 and s[0] == s[-1] and s[0] in '\'"':
+        return s[1:-1]
+    if s.startswith('!!str '):
+        return s[6:]
+    if s in ('Y', 'y', 'yes', 'Yes', 'YES', 'true', 'True', 'TRUE', 'on', 'On', 'ON'):
+        return True
+    if s in ('N', 'n', 'no', 'No', 'NO', 'false', 'False', 'FALSE', 'off', 'Off', 'OFF'):
+        return False
+    body = s.lstrip()
+    try:
+        # strtoll with base 0: decimal, 0x hex, 0 octal.
+        sign = -1 if body.startswith('-') else 1
+        digits = body[1:] if body[:1] in '+-' else body
+        if digits.lower().startswith('0x'):
+            return sign * int(digits[2:], 16)
+        if len(digits) > 1 and digits.startswith('0') and digits.isdigit():
+            return sign * int(digits, 8)
+        if digits.isdigit():
+            return sign * int(digits)
+    except ValueError:
+        pass
+    special = s.lstrip('+-').lower()
+    if special in ('.nan', '.inf'):
+        value = math.nan if special == '.nan' else math.inf
+        return -value if s.startswith('-') else value
+    if not body or body.strip() != body or '_' in body:
+        return s
+    try:
+        return float(body)
+    except ValueError:
+        return s
+
+
+def command_line_parameters(argv: Sequence[str]) -> list[tuple[str, str, str]]:
+    """(node prefix or '', name, value text) of every ``-p`` / ``--param`` rule inside
+    ``--ros-args`` (up to ``--``), in order."""
+    out = []
+    inside = False
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--' and inside:
+            inside = False
+        elif inside and arg in ('-p', '--param') and i + 1 < len(argv):
+            rule = argv[i + 1]
+            i += 1
+            head, sep, value = rule.partition(':=')
+            if sep:
+                prefix, colon, name = head.rpartition(':')
+                out.append((prefix if colon else '', name, value))
+        i += 1
+    return out
+
+
+_COMMAND_LINE: list[tuple[str, str, str]] = []
+"""The ``-p`` rules of this process's command line (run_node sets them): rcl keeps only one
+value per parameter and type, and a later value of another type than the file's is dropped
+without a word (``-p episodes:=abc`` after a file saying ``episodes: 40`` ran with 40), so
+each node checks the rules itself."""
+_ARGV: list[str] = []
+"""This process's command line (for the hints that name the other nodes' command lines)."""
+
+
+def launch_argv() -> list[str]:
+    """This process's command line, as run_node received it."""
+    return list(_ARGV)
+
+
+def _applies(node: Node, prefix: str) -> bool:
+    if prefix in ('', '/**', '**', '*'):
+        return True
+    name, fqn = node.get_name(), node.get_fully_qualified_name()
+    return prefix in (name, fqn, fqn.lstrip('/'), '/**/' + name)
+
+
 def declare(node: Node, name: str, default: Any, meta: Mapping[str, Any]) -> Any:
-    """Declare one parameter from its metadata and return its checked value."""
+    """Declare one parameter from its metadata and return its checked value. A value given
+    on the command line is checked too, whatever rcl made of it."""
     if isinstance(default, float) and math.isinf(default):
         default = float(default)
+    for prefix, rule_name, raw in _COMMAND_LINE:
+        if rule_name == name and _applies(node, prefix) and not raw.lstrip().startswith('['):
+            check_typed(name, rcl_scalar(raw), meta, f'-p {rule_name}:={raw}')
     try:
         value = node.declare_parameter(name, default, descriptor(name, meta, default)).value
     except ParameterException as err:
         raise _refusal(node, name, meta, err) from None
-    return check_value(name, value, meta)
+    value = check_value(name, value, meta)
+    if isinstance(node, CcrlNode):
+        node.parameter_meta[name] = meta
+    return value
 
 
 def declare_session(node: Node, sections: Iterable[str]) -> SessionConfig:
@@ -249,8 +387,13 @@ def declare_session(node: Node, sections: Iterable[str]) -> SessionConfig:
 
 def declare_extras(node: Node, extras: Mapping[str, tuple[Any, Mapping[str, Any]]]
                    ) -> dict[str, Any]:
-    """Declare node-only parameters ``name -> (default, metadata)``; return their values."""
-    return {name: declare(node, name, default, meta) for name, (default, meta) in extras.items()}
+    """Declare node-only parameters ``name -> (default, metadata)``; return their values (the
+    dict a dynamic parameter's new value is written into, see ``CcrlNode.parameters_set``)."""
+    values = {name: declare(node, name, default, meta)
+              for name, (default, meta) in extras.items()}
+    if isinstance(node, CcrlNode):
+        node.live_values.append(values)
+    return values
 
 
 # --- diagnostic key/values -----------------------------------------------------------------
@@ -272,7 +415,13 @@ def kv_bool(value: str) -> bool:
 
 class CcrlNode(Node):
     """Base of the ccrl_ros nodes: ``finished`` / ``exit_code`` end the main loop, and
-    ``flush_publishers`` lists the publishers to drain on exit."""
+    ``flush_publishers`` lists the publishers to drain on exit.
+
+    Parameters set while the node runs (``ros2 param set``, the ``set_parameters`` services):
+    a read-only one is refused with the reason (it is read once at start), a dynamic one is
+    checked as at start (type and range, the same one-line reason) and, once set, written
+    into the dicts :func:`declare_extras` returned, where the node reads it when it uses it.
+    """
 
     finished = False
     exit_code = 0
@@ -287,6 +436,107 @@ class CcrlNode(Node):
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
         self.flush_publishers: list = []
+        self.parameter_meta: dict[str, Mapping[str, Any]] = {}
+        """Metadata of the parameters this node declared (name -> config metadata)."""
+        self.live_values: list[dict[str, Any]] = []
+        self.session: protocol.SessionTracker | None = None
+        self.exit_after_session = True
+        self.add_on_set_parameters_callback(self._check_set)
+        self.add_post_set_parameters_callback(self._apply_set)
+
+    # -- parameters set while running ------------------------------------------------------
+
+    def refuse_set(self, parameters: Iterable[Any]) -> SetParametersResult | None:
+        """The failure result for the first parameter that may not take its new value."""
+        for p in parameters:
+            meta = self.parameter_meta.get(p.name)
+            if meta is None:
+                continue  # not ours (use_sim_time) or being declared: rclpy decides
+            if not meta.get('dynamic'):
+                return SetParametersResult(successful=False, reason=f'{p.name}: '
+                                           + READ_ONLY_NOTE.format(name=p.name))
+            try:
+                check_typed(p.name, p.value, meta)
+            except ConfigError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        return None
+
+    def set_parameters(self, parameter_list: list) -> list:
+        # Checked before rclpy's own descriptor checks, so a refusal gives the reason of the
+        # start-up check (rclpy's would be "Wrong parameter type ..." or "read-only").
+        return [self.refuse_set([p]) or super(CcrlNode, self).set_parameters([p])[0]
+                for p in parameter_list]
+
+    def set_parameters_atomically(self, parameter_list: list) -> SetParametersResult:
+        return self.refuse_set(parameter_list) or super().set_parameters_atomically(
+            parameter_list)
+
+    def _check_set(self, parameters: list) -> SetParametersResult:
+        """The on-set callback (every way of setting a parameter passes here)."""
+        return self.refuse_set(parameters) or SetParametersResult(successful=True)
+
+    def _apply_set(self, parameters: list) -> None:
+        changed = []
+        for p in parameters:
+            if p.name not in self.parameter_meta:
+                continue
+            for values in self.live_values:
+                if p.name in values:
+                    values[p.name] = check_value(p.name, p.value, self.parameter_meta[p.name])
+                    changed.append(p.name)
+        if changed:
+            self.get_logger().info('parameters set: ' + ', '.join(
+                f'{n} = {self.get_parameter(n).value!r}' for n in changed))
+            self.parameters_set(changed)
+
+    def parameters_set(self, names: list[str]) -> None:
+        """Hook: dynamic parameters ``names`` took new values (already in the live dicts)."""
+
+    # -- the session's end, on the wire ----------------------------------------------------
+
+    def watch_session(self) -> None:
+        """Follow the learner's ``session_status``: when the session this node serves is over,
+        the node ends (exit 0), unless ``exit_after_session`` is false."""
+        self.exit_after_session = declare(self, 'exit_after_session', True, flag(
+            'Exit (code 0) once the session this node served is over (the learner says so '
+            'on session_status); false: keep serving the next session. ccrl launch sets '
+            'false and stops the nodes itself.'))
+        self.session = protocol.SessionTracker(time.time_ns())
+        self.create_subscription(DiagnosticStatus, SESSION_STATUS, self._on_session_status,
+                                 LATCHED)
+
+    def _on_session_status(self, msg: Any) -> None:
+        try:
+            status = protocol.SessionStatus.from_values(kv_dict(msg.values))
+        except ValueError as err:
+            self.get_logger().error(f'malformed session_status ignored: {err}',
+                                    throttle_duration_sec=5.0)
+            return
+        assert self.session is not None
+        event = self.session.take(status)
+        if event == 'begin':
+            self.session_begun(status)
+        elif event == 'end':
+            self.session_ended(status)
+
+    def session_begun(self, status: protocol.SessionStatus) -> None:
+        """Hook: a (new) session to serve began."""
+        self.get_logger().info(f'serving session {status.session} ({status.state})')
+
+    def session_ended(self, status: protocol.SessionStatus) -> None:
+        """The session served is over: exit 0 (after the writers' last messages are
+        acknowledged, up to the recorder's lease), or stay for the next one."""
+        how = f'session {status.session} is over (learner: {status.state} after ' \
+              f'{status.episodes_done} of {status.episodes} episodes)'
+        if not self.exit_after_session:
+            self.get_logger().info(f'{how}; serving the next session (exit_after_session '
+                                   'false)')
+            return
+        self.get_logger().info(f'{how}: exiting')
+        self.drain_timeout = max(self.drain_timeout, float(RECORDER_LEASE))
+        self.finished = True
+
+    # -- executor, exit ----------------------------------------------------------------------
 
     def make_executor(self):
         """rclpy's C++ EventsExecutor where there is one: 2-4x the lockstep rate of the
@@ -299,6 +549,17 @@ class CcrlNode(Node):
                 return SingleThreadedExecutor()
             return EventsExecutor()
         return SingleThreadedExecutor()
+
+    def acked(self, publishers: Iterable[Any] | None = None) -> bool:
+        """Whether every reliable reader acknowledged what ``publishers`` (default: the
+        flush publishers) published (no waiting)."""
+        for pub in self.flush_publishers if publishers is None else publishers:
+            try:
+                if not pub.wait_for_all_acked(Duration(nanoseconds=0)):
+                    return False
+            except Exception:  # noqa: BLE001 - a publisher being destroyed: nothing to wait for
+                continue
+        return True
 
     def drain(self, timeout: float = 1.0) -> None:
         """Wait (bounded) until reliable readers acknowledged what we published."""
@@ -337,6 +598,17 @@ class CcrlNode(Node):
 
     def after_spin(self) -> None:
         """Hook run after every ``spin_once`` of the main loop."""
+
+
+def every_reader_matched(node: Node, publisher: Any, at_least: int = 1) -> bool:
+    """Whether ``publisher``'s writer has matched at least ``at_least`` readers and every
+    reader the graph knows of on its topic. A reader can be matched on its own side before
+    this writer matched it (discovery is asymmetric): a volatile sample published then would
+    not reach it. A reader only the graph knows of (the writer has not matched it yet) is
+    waited for too."""
+    matched = publisher.get_subscription_count()
+    known = len(node.get_subscriptions_info_by_topic(publisher.topic_name))
+    return matched >= max(at_least, known)
 
 
 _STOP: list[int] = []
@@ -382,6 +654,15 @@ def check_params_files(argv: Sequence[str]) -> str:
     return ''
 
 
+def use_command_line(argv: Sequence[str]) -> str:
+    """Take this process's command line (the ``-p`` rules each declare checks); why a
+    ``--params-file`` is unusable ('' if none is)."""
+    bad = check_params_files(argv)
+    _ARGV[:] = list(argv)
+    _COMMAND_LINE[:] = command_line_parameters(argv)
+    return bad
+
+
 def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None = None,
              spin_period: float = 0.1) -> int:
     """Init rclpy, build the node, spin until it finishes or a signal arrives; the exit code.
@@ -390,7 +671,7 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
     configuration (bad parameter, parameter file or world file).
     """
     argv = sys.argv if args is None else args
-    bad = check_params_files(argv)
+    bad = use_command_line(argv)
     if bad:
         return refuse(prog, bad)
     use_profile()  # the short lease and fast heartbeat of ccrl launch, however started
@@ -409,6 +690,10 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
             node = factory()
         except (CcrlError, ParameterException) as err:
             return refuse(prog, err)
+        for prefix, name, raw in _COMMAND_LINE:
+            if _applies(node, prefix) and not node.has_parameter(name):
+                node.get_logger().warning(f'-p {name}:={raw}: this node has no parameter '
+                                          f'{name} (ignored)')
         executor = node.make_executor()
         executor.add_node(node)
         parent = ParentWatch()

@@ -83,6 +83,7 @@ from ccrl_ros.dds import RECORDER_LEASE
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, load_world
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.nodes import common
+from ccrl_ros import protocol
 from ccrl_ros.protocol import split_importance
 
 SECTIONS = ('world', 'episodes', 'seed', 'sp_definition', 'env', 'learner', 'advisor',
@@ -91,20 +92,25 @@ EXTRAS = {
     'wait_for_start': (False, common.flag(
         'Hold the first episode until ~/start (std_srvs/Trigger) is called, e.g. by ccrl '
         'launch once the recorder is subscribed.')),
+    'record': (False, common.flag(
+        'Expect a recorder: the session starts only once the recorder (its recorder/status '
+        'service) has subscribed to every topic of the session and this node\'s writers '
+        'matched it, so the bag is complete whatever order the nodes start in. The shipped '
+        'parameter file says true; false: run without a bag.')),
     'peer_timeout': (60.0, common.number(
-        'Seconds to wait for the simulator, supervisor and advisor before giving up (exit 1).',
-        0.0, 86400.0, lo_open=True)),
+        'Seconds to wait for the simulator, supervisor, advisor and (record) the recorder '
+        'before giving up (exit 1).', 0.0, 86400.0, lo_open=True, dynamic=True)),
     'advice_timeout': (60.0, common.number(
         'Seconds to wait for an advice reply; then the step is taken alone and counted as '
         'advice unavailable. Keep it above the teleop advisor\'s timeout.', 0.0, 86400.0,
-        lo_open=True)),
+        lo_open=True, dynamic=True)),
     'step_timeout': (10.0, common.number(
         'Seconds to wait for the observation of an action; then the simulator is taken for '
-        'gone and the node exits 1.', 0.0, 86400.0, lo_open=True)),
+        'gone and the node exits 1.', 0.0, 86400.0, lo_open=True, dynamic=True)),
     'supervisor_timeout': (5.0, common.number(
         'Seconds to wait for the supervisor\'s decision of the next episode; then the episode '
         'is learned autonomously (fallback, reported on /diagnostics).', 0.0, 86400.0,
-        lo_open=True)),
+        lo_open=True, dynamic=True)),
     'checkpoint_path': ('', common.text(
         'If set, write the Q table and session state to this file after every episode '
         '(atomic: temporary file + rename), for --resume.')),
@@ -122,8 +128,17 @@ EXTRAS = {
         integer=True)),
     'log_every': (25, common.number(
         'Log a progress line every this many episodes (0: only at the end).', 0, 10 ** 6,
-        integer=True)),
+        integer=True, dynamic=True)),
 }
+PEER_REPORT = 5.0
+"""Seconds between two reports of the peers still missing at start."""
+CALL_RETRY = 1.0
+"""Seconds before an unanswered recorder/status call is sent again (the first may have gone
+to the ghost of a killed recorder)."""
+RECORDED = ('action', 'observation', 'mode', 'episode_summary', 'session_config',
+            common.SESSION_STATUS, 'world', 'world_markers', 'robot_marker', '/diagnostics')
+"""Topics the recorder must have matched before the session starts (relative: the learner's
+namespace), besides the advice events."""
 
 CONNECTING, WAIT_MODE, WAIT_RESET, WAIT_OBS, WAIT_ADVICE, DONE = range(6)
 CHECKPOINT_VERSION = 2
@@ -222,8 +237,11 @@ class LearnerNode(common.CcrlNode):
         self.config_pub = self.create_publisher(String, common.SESSION_CONFIG, common.LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
                                               common.DIAGNOSTICS)
-        self.flush_publishers = [self.action_pub, self.summary_pub, self.config_pub,
-                                 self.diag_pub]
+        self.status_pub = self.create_publisher(DiagnosticStatus, common.SESSION_STATUS,
+                                                common.LATCHED)
+        self.session_pubs = [self.action_pub, self.summary_pub, self.config_pub, self.diag_pub]
+        """What must be acknowledged before the session's end is announced."""
+        self.flush_publishers = self.session_pubs + [self.status_pub]
         self.obs_sub = self.create_subscription(Float64MultiArray, common.OBSERVATION,
                                                 self.on_observation, common.LOCKSTEP)
         self.mode_sub = self.create_subscription(DiagnosticStatus, common.MODE, self.on_mode,
@@ -240,6 +258,18 @@ class LearnerNode(common.CcrlNode):
         self.client = self.advice_clients[0]
         if self.opts['wait_for_start']:
             self.create_service(Trigger, '~/start', self.on_start)
+        self.record = self.opts['record']
+        self.recorder_client = (self.create_client(Trigger, 'recorder/status')
+                                if self.record else None)
+        self.recorder_call: tuple[Any, float] | None = None
+        self.recorder_missing: list[str] = ['recorder']
+        """What the recorder lacks (its status reply), ['recorder'] while it is not there."""
+        self.last_report = -math.inf
+        self.session_id = protocol.new_session_id()
+        self.session_state = ''
+        self.ending: tuple[str, float] | None = None
+        """At the end: ('acks' | 'status', deadline) while the last messages, then the
+        session's end, are being acknowledged."""
 
         self.phase = CONNECTING
         self.start_requested = not self.opts['wait_for_start']
@@ -282,6 +312,7 @@ class LearnerNode(common.CcrlNode):
             self.load_checkpoint()
         self.config_pub.publish(String(data=yaml.safe_dump(self.cfg.to_mapping(),
                                                            sort_keys=False)))
+        self.publish_status(protocol.WAITING)
         self.create_timer(0.05, self.tick)
         where = f'resuming after episode {self.episode}' if self.resumed_from else \
             'waiting for peers'
@@ -299,7 +330,8 @@ class LearnerNode(common.CcrlNode):
         state = {'version': CHECKPOINT_VERSION, 'config': self.cfg.to_mapping(),
                  'episode': self.episode, 'rows': self.rows, 'total_steps': self.total_steps,
                  'elapsed_s': self.elapsed(), 'next_request_id': self.next_request_id,
-                 'budget_left': self.core.budget_left, 'q_shape': list(q.shape)}
+                 'budget_left': self.core.budget_left, 'q_shape': list(q.shape),
+                 'session': self.session_id}
         head = json.dumps(state, default=str).encode()
         if os.path.dirname(path):
             os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -357,29 +389,128 @@ class LearnerNode(common.CcrlNode):
          self.core.budget_left) = counters
         self.fallback_episodes = sum(1 for r in rows if r.get('fallback'))
         self.resumed_from = episode
+        # The same session goes on: the nodes serving it keep serving it.
+        session = state.get('session')
+        if isinstance(session, str) and session.isalnum() and 0 < len(session) <= 64:
+            self.session_id = session
 
     # --- start -----------------------------------------------------------------------------
 
-    def missing_peers(self) -> list[str]:
+    def peers_missing(self) -> list[tuple[str, str]]:
+        """(node to start, what is missing) for every peer the session still waits for; the
+        node is 'simulator', 'supervisor', 'advisor <i>' or 'recorder'."""
         missing = []
         readers = self.opts['readers']
-        if self.action_pub.get_subscription_count() < readers:
-            missing.append('simulator (action)' if readers == 1 else
-                           f'{readers} readers of action (simulator, recorder)')
+        if not common.every_reader_matched(self, self.action_pub, readers):
+            missing.append(('simulator', 'simulator (action)' if readers == 1 else
+                            f'{readers} readers of action (simulator, recorder)'))
         if self.obs_sub.get_publisher_count() < 1:
-            missing.append('simulator (observation)')
-        if self.summary_pub.get_subscription_count() < readers:
-            missing.append('supervisor (episode_summary)' if readers == 1 else
-                           f'{readers} readers of episode_summary (supervisor, recorder)')
+            missing.append(('simulator', 'simulator (observation)'))
+        if not common.every_reader_matched(self, self.summary_pub, readers):
+            missing.append(('supervisor', 'supervisor (episode_summary)' if readers == 1 else
+                            f'{readers} readers of episode_summary (supervisor, recorder)'))
         if self.mode_sub.get_publisher_count() < 1:
-            missing.append('supervisor (mode)')
+            missing.append(('supervisor', 'supervisor (mode)'))
         if self.asks:
-            missing += [f'advisor ({c.srv_name})' for c in self.advice_clients
-                        if not c.service_is_ready()]
+            missing += [(f'advisor {i}', f'advisor ({c.srv_name})')
+                        for i, c in enumerate(self.advice_clients) if not c.service_is_ready()]
+        if self.record:
+            missing += [('recorder', what) for what in self.recorder_missing]
         return missing
+
+    def missing_peers(self) -> list[str]:
+        return list(dict.fromkeys(what for _node, what in self.peers_missing()))
+
+    def recorder_needs(self) -> list[str]:
+        """The topics the recorder must have matched (with every publisher) before the
+        session starts."""
+        topics = [self.resolve_topic_name(t) for t in RECORDED]
+        if self.asks:
+            topics += [self.events_topic(c) for c in self.advice_clients]
+        return topics
+
+    def events_topic(self, client: Any) -> str:
+        """The (absolute) topic of the introspection events of an advice client."""
+        return self.resolve_service_name(client.srv_name) + '/_service_event'
+
+    def poll_recorder(self, now: float) -> None:
+        """Ask the recorder (recorder/status, asynchronously) what it has matched."""
+        client = self.recorder_client
+        if client is None:
+            return
+        if self.recorder_call is not None:
+            future, sent = self.recorder_call
+            if not future.done():
+                if now - sent > CALL_RETRY:
+                    client.remove_pending_request(future)
+                    self.recorder_call = None
+                return
+            self.recorder_call = None
+            try:
+                reply = future.result()
+            except Exception as err:  # noqa: BLE001 - a failed call: ask again
+                self.recorder_missing = [f'recorder (status call failed: {err})']
+                return
+            if not reply.success:
+                self.recorder_missing = ['recorder (its bag is not open)']
+                return
+            have = set(reply.message.split('\n'))
+            lacking = [t for t in self.recorder_needs() if t not in have]
+            for client_ in self.advice_clients if self.asks else []:
+                # The learner's client and the advisor's server both publish the events:
+                # both must exist for "matched with every publisher" to cover them.
+                topic = self.events_topic(client_)
+                if topic not in lacking and self.count_publishers(topic) < 2:
+                    lacking.append(topic)
+            self.recorder_missing = ([f'recorder (not yet subscribed to {", ".join(lacking)})']
+                                     if lacking else [])
+            return
+        if not client.service_is_ready():
+            self.recorder_missing = ['recorder']
+            return
+        self.recorder_call = (client.call_async(Trigger.Request()), now)
+
+    def run_line(self, node: str) -> str:
+        """The command line that starts ``node`` ('simulator', 'advisor 1', ...) with this
+        learner's parameter files and namespace."""
+        from ccrl_ros.resources import config_path
+        executable, _, index = node.partition(' ')
+        argv = common.launch_argv()
+        files = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == '--params-file']
+        files = [os.path.abspath(f) for f in files] or [config_path('ccrl_nodes.yaml')]
+        parts = ['ros2 run ccrl_ros', executable, '--ros-args']
+        parts += [f'--params-file {f}' for f in files]
+        if self.get_namespace() != '/':
+            parts.append(f'-r __ns:={self.get_namespace()}')
+        if index and self.n_advisors > 1:
+            parts.append(f'-r __node:=advisor_{index} -p index:={index}')
+        return ' '.join(parts)
+
+    def report_peers(self, now: float, missing: list[tuple[str, str]]) -> None:
+        """Say which peers are missing and how to start them: at once, then every
+        PEER_REPORT seconds."""
+        if now - self.last_report < PEER_REPORT:
+            return
+        self.last_report = now
+        waited = now - self.created
+        what = ', '.join(dict.fromkeys(w for _n, w in missing))
+        nodes = list(dict.fromkeys(n for n, _w in missing))
+        lines = [f'waiting for {what} ({waited:.0f} s of {self.opts["peer_timeout"]:g} s); '
+                 'start in a terminal each:']
+        for node in nodes:
+            line = '  ' + self.run_line(node)
+            if node.startswith('advisor'):
+                line += '   (a person advising: teleop_advisor instead of advisor)'
+            elif node == 'recorder':
+                line += '   (or no bag: restart this learner with -p record:=false)'
+            lines.append(line)
+        lines.append('  or stop this learner and start the whole system with: '
+                     'ros2 launch ccrl_ros ccrl.launch.py')
+        self.get_logger().info('\n'.join(lines))
 
     def begin_session(self) -> None:
         self.phase = WAIT_MODE
+        self.publish_status(protocol.RUNNING)
         self.t_start = time.monotonic()
         self.mode_wait_since = self.t_start
         self.get_logger().info('session started' if not self.resumed_from else
@@ -409,19 +540,49 @@ class LearnerNode(common.CcrlNode):
         self.report('ccrl learner: session', DiagnosticStatus.ERROR, message)
         self.exit_code, self.finished = 1, True
         self.phase = DONE
+        self.publish_status(protocol.FAILED)
+
+    def publish_status(self, state: str) -> None:
+        """The session's state on session_status (latched): the other nodes end with it."""
+        self.session_state = state
+        status = protocol.SessionStatus(self.session_id, state, time.time_ns(),
+                                        self.cfg.episodes, len(self.rows), self.record,
+                                        self.exit_code)
+        level = {protocol.FAILED: DiagnosticStatus.ERROR,
+                 protocol.STOPPED: DiagnosticStatus.WARN}.get(state, DiagnosticStatus.OK)
+        msg = DiagnosticStatus(level=level, name='ccrl learner: session',
+                               hardware_id=self.requester,
+                               message=f'session {self.session_id}: {state}, '
+                               f'{len(self.rows)} of {self.cfg.episodes} episodes')
+        msg.values = common.key_values(status.values())
+        self.status_pub.publish(msg)
+
+    def on_exit(self) -> None:
+        if self.session_state in protocol.BEGUN:
+            # A signal: the session may be resumed (--resume), so it is not over for the
+            # nodes serving it.
+            self.publish_status(protocol.STOPPED)
 
     def tick(self) -> None:
         now = time.monotonic()
         phase = self.phase
         if phase == CONNECTING:
-            missing = self.missing_peers()
+            self.poll_recorder(now)
+            missing = self.peers_missing()
             if not missing and self.start_requested:
                 self.begin_session()
             elif now - self.created > self.opts['peer_timeout']:
-                what = ', '.join(missing) if missing else 'a ~/start call'
-                self.fail(f'gave up after {self.opts["peer_timeout"]:g} s waiting for {what}')
+                what = ', '.join(dict.fromkeys(w for _n, w in missing)) if missing else \
+                    'a ~/start call'
+                hint = ('; to run without a bag: -p record:=false'
+                        if any(n == 'recorder' for n, _w in missing) else '')
+                self.fail(f'gave up after {self.opts["peer_timeout"]:g} s waiting for '
+                          f'{what}{hint}')
+            elif missing and not self.opts['wait_for_start'] and now - self.created >= 1.0:
+                self.report_peers(now, missing)
             return
         if phase == DONE:
+            self.end_session(now)
             return
         self.replay_summaries(now)
         if phase == WAIT_ADVICE and self.pending is not None and now > self.pending[2]:
@@ -462,6 +623,9 @@ class LearnerNode(common.CcrlNode):
             self.get_logger().error(f'mode message for episode {episode} ignored: {err}',
                                     throttle_duration_sec=1.0)
             return
+        session = values.get('session', '')
+        if session and session != self.session_id:
+            return  # a supervisor's decision for another (earlier) session
         if instance:
             self.sup_current = instance
             self.supervisors[instance] = max(self.supervisors.get(instance, 0), done)
@@ -689,6 +853,7 @@ class LearnerNode(common.CcrlNode):
         values['helped_by'] = ','.join(str(h) for h in row.get('helped_by', [row['helped']]))
         values.update({k: row.get(k, 0) for k in FAULTS})
         values['fallback'] = bool(row.get('fallback'))
+        values['session'] = self.session_id
         if replay:
             values['replay'] = True
         status.values = common.key_values(values)
@@ -755,13 +920,31 @@ class LearnerNode(common.CcrlNode):
             f'{sum(r["helped"] for r in self.rows)} helped steps{extra}')
         if self.opts['results_path']:
             self.write_results(elapsed)
-        if self.opts['readers'] > 1:
+        if self.opts['readers'] > 1 or self.record:
             # A recorder reads along: at the end of the session wait until it acknowledged
             # everything, at once normally, up to its DDS lease when it is stalled (it stays
-            # matched that long, dds.RECORDER_LEASE). The other nodes are stopped only after
-            # the learner exits, so by then the recorder is caught up.
+            # matched that long, dds.RECORDER_LEASE).
             self.drain_timeout = float(RECORDER_LEASE)
-        self.finished = True
+        # The end is announced only once everything before it is acknowledged, so a node that
+        # learns of it (the recorder, about to close its bag) has all the learner sent.
+        self.ending = ('acks', time.monotonic() + self.drain_timeout)
+        self.end_session(time.monotonic())
+
+    def end_session(self, now: float) -> None:
+        """Announce the session's end once the last messages are acknowledged, then finish
+        once the announcement is (each bounded by drain_timeout); from the 20 Hz tick, never
+        blocking."""
+        if self.finished or self.ending is None:
+            return
+        stage, deadline = self.ending
+        if stage == 'acks':
+            if not self.acked(self.session_pubs) and now < deadline:
+                return
+            self.publish_status(protocol.DONE)
+            self.ending = ('status', now + self.drain_timeout)
+            return
+        if self.acked([self.status_pub]) or now > deadline:
+            self.finished = True
 
     def write_results(self, elapsed: float) -> None:
         path = self.opts['results_path']

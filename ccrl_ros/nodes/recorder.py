@@ -54,10 +54,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -69,7 +68,8 @@ from std_srvs.srv import Trigger
 
 from ccrl_ros.bag.writer import BagWriter, check_new_bag_path
 from ccrl_ros.dds import RECORDER_LEASE, use_profile
-from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros.errors import CcrlError
+from ccrl_ros.nodes import common
 from ccrl_ros.procwatch import ParentWatch
 
 DRAIN_QUIET = 0.2      # s without a message that ends the draining after a stop signal
@@ -191,62 +191,117 @@ class Recording:
     conn: Any
 
 
-class Recorder(Node):
+def default_bag_path(now: float | None = None) -> str:
+    """The folder ``ros2 bag record`` creates without ``-o``: ``rosbag2_YYYY_MM_DD-HH_MM_SS``
+    in the working directory."""
+    return time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S',
+                         time.localtime(time.time() if now is None else now))
+
+
+PARAMETERS = {
+    'bag_path': ('', common.text(
+        'The rosbag2 folder to create (must not exist or be empty); empty: '
+        'rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory, as ros2 bag record does.')),
+    'flush_period': (1.0, common.number(
+        'Seconds a message stays in memory at most before it is flushed to disk.',
+        0.01, 3600.0)),
+    'discovery_period': (0.5, common.number('Seconds between two topic discoveries.',
+                                            0.05, 60.0)),
+    'fsync': (False, common.flag('fsync the bag on every flush (power-loss safety).')),
+    'executor': ('events', common.choice(
+        'events (default, light on CPU) or single_threaded.', EXECUTORS)),
+    'close_timeout': (10.0, common.number(
+        'Seconds the recorder waits, once the learner says the session is over, for the '
+        'session\'s other nodes to exit (their last messages acknowledged) before it closes '
+        'the bag anyway (a node kept running with exit_after_session false).', 0.0, 3600.0)),
+}
+
+
+class Recorder(common.CcrlNode):
     """See the module docstring."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('recorder', **kwargs)
-        bag_path = self._param('bag_path', '', 'the rosbag2 folder to create (must not exist '
-                               'or be empty)')
+        opts = common.declare_extras(self, PARAMETERS)
         topics = self._string_array('topics', 'topics to record; empty: every topic')
-        flush_period = self._param('flush_period', 1.0, 'seconds between flushes at most',
-                                   (0.01, 3600.0))
         self.flush_on = self._string_array('flush_on', 'flush after each message of these '
                                            'topics (relative: any namespace)',
                                            ['episode_summary'])
-        discovery = self._param('discovery_period', 0.5, 'seconds between topic discoveries',
-                                (0.05, 60.0))
-        fsync = self._param('fsync', False, 'fsync the bag on every flush (power-loss safety)')
-        self.executor_kind = self._param('executor', 'events', 'events (default, light on CPU) '
-                                         'or single_threaded')
-        if self.executor_kind not in EXECUTORS:
-            raise ConfigError('executor', f'got {self.executor_kind!r}, allowed '
-                              f'{" or ".join(EXECUTORS)}')
-        if not bag_path:
-            raise ConfigError('bag_path', 'required (the rosbag2 folder to create)')
+        self.executor_kind = opts['executor']
+        self.close_timeout = opts['close_timeout']
+        bag_path = opts['bag_path'] or default_bag_path()
         self.selected = {self.resolve_topic_name(t) for t in topics} if topics else None
-        self.writer = BagWriter(check_new_bag_path(bag_path), flush_period=flush_period,
-                                fsync=fsync)
+        self.writer = BagWriter(check_new_bag_path(bag_path), flush_period=opts[
+            'flush_period'], fsync=opts['fsync'])
         self.writer.open()
         self.recordings: dict[tuple[str, str], Recording] = {}
         self._skipped: set[tuple[str, str]] = set()
         self.last_message = time.monotonic()
+        self.closing_since = 0.0
+        """When the session's end was heard (0: not yet)."""
         self.create_service(Trigger, 'recorder/status', self._on_status)
-        self._discovery_timer = self.create_timer(discovery, self.discover)
-        self._flush_timer = self.create_timer(flush_period, self.writer.maybe_flush)
+        self._discovery_timer = self.create_timer(opts['discovery_period'], self.discover)
+        self._flush_timer = self.create_timer(opts['flush_period'], self.writer.maybe_flush)
         self.get_logger().info(f'recording into {bag_path}')
+        self.watch_session()
         self.discover()
 
     # -- parameters ----------------------------------------------------------------------
 
-    def _param(self, name: str, default: Any, description: str,
-               bounds: tuple[float, float] | None = None) -> Any:
-        descriptor = ParameterDescriptor(description=description)
-        if bounds is not None:
-            descriptor.floating_point_range = [
-                FloatingPointRange(from_value=bounds[0], to_value=bounds[1], step=0.0)]
-        return self.declare_parameter(name, default, descriptor).value
-
     def _string_array(self, name: str, description: str,
                       default: list[str] | None = None) -> list[str]:
         # A literal [] default would be typed BYTE_ARRAY by rclpy; declare the type instead.
-        self.declare_parameter(name, Parameter.Type.STRING_ARRAY,
-                               ParameterDescriptor(description=description))
+        self.declare_parameter(name, Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+            description=description, read_only=True,
+            additional_constraints='a list of topic names; '
+            + common.READ_ONLY_NOTE.format(name=name)))
+        self.parameter_meta[name] = {'kind': 'str_array'}  # read-only: see refuse_set
         try:
             value = self.get_parameter(name).value
         except ParameterUninitializedException:
             return list(default or [])
         return [str(v) for v in value if str(v)]
+
+    # -- the session's end -----------------------------------------------------------------
+
+    def session_ended(self, status: Any) -> None:
+        if not self.exit_after_session:
+            self.get_logger().info(f'session {status.session} is over; recording on '
+                                   '(exit_after_session false)')
+            return
+        self.get_logger().info(f'session {status.session} is over ({status.state}): closing '
+                               'the bag once its nodes are gone (at most '
+                               f'{self.close_timeout:g} s)')
+        self.closing_since = time.monotonic()
+
+    def session_writers(self) -> list[str]:
+        """Nodes other than this one still publishing on the session's topics (those of
+        common.SESSION_TOPICS and the advice events in this namespace). Each drains its
+        writers before it exits, so once none is left the bag holds everything they sent."""
+        mine = (self.get_namespace(), self.get_name())
+        prefix = self.get_namespace().rstrip('/') + '/'
+        topics = {self.resolve_topic_name(t) for t in common.SESSION_TOPICS}
+        left = set()
+        for topic, _types in self.get_topic_names_and_types():
+            if topic in topics or (topic.startswith(prefix)
+                                   and topic.endswith('/_service_event')):
+                for pub in self.get_publishers_info_by_topic(topic):
+                    if (pub.node_namespace, pub.node_name) != mine:
+                        left.add(f'{pub.node_namespace.rstrip("/")}/{pub.node_name}')
+        return sorted(left)
+
+    def after_spin(self) -> None:
+        if not self.closing_since or self.finished:
+            return
+        left = self.session_writers()
+        waited = time.monotonic() - self.closing_since
+        if left and waited < self.close_timeout:
+            return
+        if left:
+            self.get_logger().warning(f'closing the bag although {", ".join(left)} still '
+                                      f'publish{"es" if len(left) == 1 else ""} after '
+                                      f'{waited:.1f} s')
+        self.finished = True
 
     # -- discovery -------------------------------------------------------------------------
 
@@ -393,9 +448,20 @@ def main(args: list[str] | None = None) -> int:
     # A long lease: through a stall the other nodes keep what the recorder has not taken
     # (dds.RECORDER_LEASE), unless the user set a Fast DDS profile of their own.
     use_profile(RECORDER_LEASE)
+    argv = list(sys.argv if args is None else args)
+    bad = common.use_command_line(argv)
+    if bad:
+        print(f'recorder: error: {bad}', file=sys.stderr)
+        return 2
     # Our own handlers, not rclpy's: rclpy's shut the context down at once, and the bag
     # must still be written after the signal.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as err:  # noqa: BLE001 - rcl reports bad --ros-args as RCLError
+        rclpy.try_shutdown()
+        text = str(err).strip()
+        print(f'recorder: error: {text.splitlines()[0] if text else err}', file=sys.stderr)
+        return 2
     node = None
     executor = None
     try:
@@ -407,8 +473,9 @@ def main(args: list[str] | None = None) -> int:
         executor = make_executor(node.executor_kind)
         executor.add_node(node)
         parent = ParentWatch()
-        while not stop.count and rclpy.ok():
+        while not stop.count and rclpy.ok() and not node.finished:
             executor.spin_once(timeout_sec=0.1)
+            node.after_spin()
             if parent.gone():
                 node.get_logger().warning(f'the launcher (pid {parent.pid}) is gone: '
                                           'closing the bag')

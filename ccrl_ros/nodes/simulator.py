@@ -36,12 +36,14 @@ EXTRAS = {
         0.0, 3600.0)),
     'observation_readers': (1, common.number(
         'Readers the observation writer must have matched (writer side) before it answers '
-        'the first action: 1 = the learner; ccrl launch sets 2 when it records, so the '
-        'recorder cannot miss the first observation. Waits at most readers_timeout.',
-        1, 64, integer=True)),
+        'the first action, at least: 1 = the learner; ccrl launch sets 2 when it records. '
+        'The first observation also waits for every reader the graph knows of, and for the '
+        'recorder when the learner expects one (its session_status says record). Waits at '
+        'most readers_timeout.', 1, 64, integer=True)),
     'readers_timeout': (5.0, common.number(
-        'Seconds the first observation waits for observation_readers; then it is sent '
-        'anyway, with a warning (keep it below the learner\'s step_timeout).', 0.0, 3600.0)),
+        'Seconds the first observation waits for its readers; then it is sent anyway, with '
+        'a warning (keep it below the learner\'s step_timeout).', 0.0, 3600.0,
+        dynamic=True)),
 }
 HOLD_PERIOD = 0.01
 """Seconds between two checks of a held first observation."""
@@ -106,9 +108,9 @@ class SimulatorNode(common.CcrlNode):
         self.cells = [self.world.cell(s) for s in range(self.world.n_states)]
         self.episode_done = True
         self.steps = 0
+        self.extras = extras
         self.readers = extras['observation_readers']
-        self.readers_timeout = extras['readers_timeout']
-        self.readers_ok = self.readers <= 1
+        self.readers_ok = False
         self.held_since = 0.0
         self.hold_timer = None
 
@@ -122,6 +124,9 @@ class SimulatorNode(common.CcrlNode):
         self.create_subscription(Int32MultiArray, common.ACTION, self.on_action,
                                  common.LOCKSTEP)
         self.obs = Float64MultiArray(layout=observation_layout(), data=[0.0] * 9)
+        self.session_record = False
+        """Whether the learner of the session served expects a recorder (a second reader)."""
+        self.watch_session()
 
         doc = {'world': self.world.to_mapping(), 'env': cfg.env.to_mapping(),
                'frame_id': common.FRAME,
@@ -195,23 +200,40 @@ class SimulatorNode(common.CcrlNode):
             d[7], d[8] = float(out.terminal), float(out.done)
         if self.hold_timer is not None:
             return  # an observation is held already: it goes out with this one's values
-        if not self.readers_ok and self.obs_pub.get_subscription_count() < self.readers:
-            # The recorder's reader can be matched on its side before this writer matched
-            # it (discovery is asymmetric): a volatile sample sent now would not reach it.
-            self.held_since = time.monotonic()
-            self.hold_timer = self.create_timer(HOLD_PERIOD, self.release_held)
-            return
+        if move == common.RESET and episode == 1:
+            self.readers_ok = False  # a (new) session's first observation
+        if not self.readers_ok:
+            if not self.readers_matched():
+                # The recorder's reader can be matched on its side before this writer matched
+                # it (discovery is asymmetric): a volatile sample sent now would not reach it.
+                self.held_since = time.monotonic()
+                self.hold_timer = self.create_timer(HOLD_PERIOD, self.release_held)
+                return
+            self.readers_ok = True
         self.send_observation()
+
+    def readers_wanted(self) -> int:
+        return max(self.readers, 2 if self.session_record else 1)
+
+    def readers_matched(self) -> bool:
+        return common.every_reader_matched(self, self.obs_pub, self.readers_wanted())
+
+    def session_begun(self, status) -> None:
+        super().session_begun(status)
+        self.session_record = status.record
 
     def release_held(self) -> None:
         """Send the held first observation once its readers are matched (or time is up)."""
-        matched = self.obs_pub.get_subscription_count()
         waited = time.monotonic() - self.held_since
-        if matched < self.readers and waited < self.readers_timeout:
+        ready = self.readers_matched()
+        if not ready and waited < self.extras['readers_timeout']:
             return
-        if matched < self.readers:
-            self.get_logger().warning(f'observation has {matched} of {self.readers} readers '
-                                      f'after {waited:.1f} s: sending anyway')
+        if not ready:
+            matched = self.obs_pub.get_subscription_count()
+            known = len(self.get_subscriptions_info_by_topic(self.obs_pub.topic_name))
+            self.get_logger().warning(f'observation has {matched} of '
+                                      f'{max(self.readers_wanted(), known)} readers after '
+                                      f'{waited:.1f} s: sending anyway')
         self.destroy_timer(self.hold_timer)
         self.hold_timer = None
         self.readers_ok = True

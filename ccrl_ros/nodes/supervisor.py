@@ -22,6 +22,14 @@ answered: it is recorded as it ran (mode autonomous, so it is never judged for M
 this supervisor would have decided; the session stays a pure function of the seed and of which
 episodes fell back (docs/reliability.md).
 
+Sessions. The decisions are published on ``mode`` (every one, for the learner and the bag)
+and on ``mode/current`` (the latest only, for late joiners). They carry ``session``, the
+learner's session this supervisor judges (from ``session_status``; none before a learner
+appeared): a learner takes no decision of another session, and a new session -- after the
+previous one ended (``exit_after_session: false``), or a learner restarted without
+``--resume`` -- is judged from episode 1 by a fresh core. When the session is over the node
+exits 0 (``exit_after_session``).
+
 The learner's latched ``session_config`` is compared with this node's parameters: a different
 method, episode count or step limit is reported (log, ERROR on
 ``/diagnostics``, a failed self test).
@@ -75,9 +83,11 @@ class SupervisorNode(common.CcrlNode):
         self.core = Supervisor(self.cfg.method, self.cfg.env.max_steps,
                                n_advisors=self.n_advisors)
         self.mode_pub = self.create_publisher(DiagnosticStatus, common.MODE, common.DECISIONS)
+        self.current_pub = self.create_publisher(DiagnosticStatus, common.MODE_CURRENT,
+                                                 common.CURRENT)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
                                               common.DIAGNOSTICS)
-        self.flush_publishers = [self.mode_pub, self.diag_pub]
+        self.flush_publishers = [self.mode_pub, self.current_pub, self.diag_pub]
         self.create_subscription(DiagnosticStatus, common.EPISODE_SUMMARY, self.on_summary,
                                  common.LOCKSTEP)
         self.create_service(SelfTest, common.SELF_TEST, self.on_self_test)
@@ -89,6 +99,9 @@ class SupervisorNode(common.CcrlNode):
         self.fallbacks = 0
         self.instance = uuid.uuid4().hex[:8]
         self.last: Decision | None = None
+        self.serving = ''
+        """The session whose learner this supervisor judges ('' before one began)."""
+        self.watch_session()
         self.get_logger().info(
             f'supervisor ready: method {self.cfg.method.method}, Lambda={self.cfg.method.lam:g},'
             f' Omega={self.cfg.method.omega:g}, K={self.cfg.method.k}, '
@@ -104,6 +117,8 @@ class SupervisorNode(common.CcrlNode):
                            'mode_name': decision.mode_name, 'ir': decision.ir,
                            't_c': decision.t_c, 't_p': decision.t_p, 'ml': decision.ml,
                            'order': join(decision.order)})
+        if self.serving:
+            values['session'] = self.serving
         values.update({'rejected_at': core.rejected_at, 'converged_at': core.converged_at,
                        'episodes_done': len(core.costs), 'instance': self.instance,
                        'advisor_ml': join(core.advisor_ml),
@@ -126,12 +141,31 @@ class SupervisorNode(common.CcrlNode):
         if decision is not None:
             self.last = decision
             self.mode_pub.publish(status)
+            self.current_pub.publish(status)
             if decision.mode == MODE_REJECTED and decision.episode == self.core.rejected_at:
                 self.get_logger().warning(f'advice refused from episode {decision.episode} on '
                                           f'(ML={decision.ml} > Omega)')
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(array)
+
+    def session_begun(self, status) -> None:
+        """A learner's session began: judge it. A new session after another (this node stays
+        for the next session, or a learner restarted without --resume) starts from a fresh
+        core, as a new supervisor would."""
+        super().session_begun(status)
+        fresh = not self.core.costs and self.core.pending is not None \
+            and self.core.pending.episode == 1
+        previous, self.serving = self.serving, status.session
+        if fresh and not previous:
+            return  # the decision of episode 1 is out already (and holds for any session)
+        self.get_logger().info(f'new session {status.session}: judging it from episode 1')
+        self.core = Supervisor(self.cfg.method, self.cfg.env.max_steps,
+                               n_advisors=self.n_advisors)
+        self.instance = uuid.uuid4().hex[:8]
+        self.refused = self.duplicates = self.fallbacks = 0
+        self.mismatch = ''
+        self.publish(self.core.decide())
 
     def on_session_config(self, msg: String) -> None:
         """Warn when the learner runs another session than the one this supervisor judges
@@ -166,6 +200,11 @@ class SupervisorNode(common.CcrlNode):
 
     def on_summary(self, msg: DiagnosticStatus) -> None:
         values = common.kv_dict(msg.values)
+        session = values.get('session', '')
+        if session and self.serving and session != self.serving:
+            self.refuse(f'episode summary of session {session[:20]} refused: this supervisor '
+                        f'judges session {self.serving}')
+            return
         try:
             episode = int(values['episode'])
             steps = int(values['steps'])

@@ -144,6 +144,7 @@ class TeleopAdvisorNode(common.CcrlNode):
             f'teleop advisor ready: commands from {topic} ({kind}), timeout '
             f'{self.opts["timeout"]:g} s; +x forward, -x backward, +y left, -y right, +z up, '
             '-z down; a zero command = no advice')
+        self.watch_session()  # exits 0 when the learner's session is over
 
     def make_executor(self):
         return MultiThreadedExecutor(num_threads=self.opts['threads'])
