@@ -126,10 +126,11 @@ def test_a_truncated_bag_is_analysed_up_to_its_last_complete_episode(
     assert measures['episodes'] == k and not measures['complete']
     assert_equals_engine(tmp_path / 'o' / 'episodes.csv', measures, cfg, upto=k)
     assert (tmp_path / 'o' / 'report.html').read_text().count('Warning:') >= 2
-    # The audit checks the complete episodes and says the rest is missing.
+    # The audit checks the complete episodes and says the rest is missing: exit status 3,
+    # "conforms where checkable".
     code, out, err = run(['audit', str(bag)], capsys)
-    assert code == 0, out + err
-    assert f'conforms to the algorithm ({k} episodes checked)' in out
+    assert code == 3, out + err
+    assert f'{bag}: conforms on episodes 1-{k}; episode' in out.splitlines()[0], out
     assert f'analysed episodes 1-{k} of {cfg.episodes}' in err
 
 

@@ -30,9 +30,21 @@ run happened, every recorded fact with what the algorithm gives:
 
 The first departure is reported with its place (episode, step) and the exit status is 1; ``--all``
 lists up to ``--max`` departures. A conforming run exits 0. Bags that cannot be read are a
-one-line error (exit 2); a truncated bag is audited up to its last complete episode, with a
-warning. The answers of the advisor are not part of the algorithm (it may be a person); the
-audit only notes whether they are those of the simulated advisor of the session's tau.
+one-line error (exit 2). The answers of the advisor are not part of the algorithm (it may be
+a person); the audit only notes whether they are those of the simulated advisor of the
+session's tau.
+
+A bag that misses messages (a recorder started late or killed, a gap in the middle) is
+audited on every episode it can check, and says exactly what it could not: "conforms on
+episodes 2-40; episode 1 incomplete (first 173 of 201 actions not recorded)", exit status 3
+(EXIT_PARTIAL, "conforms where checkable"). What the gaps cost: the supervisor's decisions are
+checked only while every earlier episode's result (its summary) is recorded; the learner's
+moves only while its Q table is known, i.e. every earlier transition is recorded or can be
+rebuilt. An unrecorded action whose observations are recorded is rebuilt: the move the
+world's transitions give for that observation, or, where several moves give the same one,
+the move the learner's rules give (its Boltzmann draw, or the advice it asked for) if that
+is one of them -- which the later, recorded moves then confirm or refute. The recorded moves
+of an incomplete episode are checked against the world but not against the learner's rules.
 """
 from __future__ import annotations
 
@@ -45,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from ccrl_ros.analysis.bag_episodes import RESET, Episode, RecordedRun, load_run
+from ccrl_ros.analysis.bag_episodes import RESET, Episode, RecordedRun, load_run, ranges
 from ccrl_ros.core import rng
 from ccrl_ros.core.agent import Learner
 from ccrl_ros.core.learner import inverse_temperature, q_update, row_width, softmax_choice
@@ -55,6 +67,16 @@ from ccrl_ros.core.world import EVENT_GOAL, GridWorld, load_world
 
 CHECKS = ('configuration', 'supervisor decision', 'protocol', 'learner', 'simulator transition',
           'episode summary', 'final status')
+EXIT_CONFORMS, EXIT_DEPARTS, EXIT_UNREADABLE, EXIT_PARTIAL = 0, 1, 2, 3
+"""``ccrl audit``'s exit status: conforms (everything recorded and checked), departs from the
+algorithm, the bag cannot be read (or holds no complete episode), conforms where checkable
+(the bag misses messages; the report says which)."""
+EXIT_CODES = f'''exit status:
+  {EXIT_CONFORMS}  the run conforms to the algorithm (every episode recorded and checked)
+  {EXIT_DEPARTS}  the run departs from the algorithm (the first place is reported)
+  {EXIT_UNREADABLE}  the bag cannot be read, or holds no complete episode (one line on stderr)
+  {EXIT_PARTIAL}  conforms where checkable: the bag misses messages (a recorder started late or
+     was killed, a gap), and the report says exactly which episodes or messages'''
 
 
 @dataclass
@@ -88,17 +110,50 @@ class AuditResult:
     warnings: list[str] = field(default_factory=list)
     episodes: int = 0
     of_episodes: int = 0
+    full: list[int] = field(default_factory=list)
+    """Episodes every check ran on."""
+    partly: dict[int, list[str]] = field(default_factory=dict)
+    """Complete episodes some checks could not run on -> what was not checked."""
+    missing: str = ''
+    """What the bag lacks (RecordedRun.missing_text), '' if nothing."""
+    q: Any = None
+    """The learner's Q table after the session as the audit replayed it (rebuilt moves
+    included); None if the bag does not tell it (a transition lost for good)."""
 
     @property
     def conforms(self) -> bool:
+        """No departure (possibly only where checkable: see ``checked_all``)."""
         return not self.departures
+
+    @property
+    def checked_all(self) -> bool:
+        """Every episode of the session recorded and every check run."""
+        return not self.missing and not self.partly
+
+    @property
+    def exit_code(self) -> int:
+        if self.departures:
+            return EXIT_DEPARTS
+        return EXIT_CONFORMS if self.checked_all else EXIT_PARTIAL
+
+    def verdict(self) -> str:
+        """The verdict without the path: ``conforms``, ``conforms on episodes 2-40; ...`` or
+        the first departure."""
+        if not self.conforms:
+            return f'departs from the algorithm at {self.departures[0].text()}'
+        if self.checked_all:
+            return 'conforms'
+        text = f'conforms on episodes {ranges(self.full + list(self.partly))}'
+        if self.partly:
+            reasons = list(dict.fromkeys(r for rs in self.partly.values() for r in rs))
+            text += f' (episodes {ranges(self.partly)} in part: {"; ".join(reasons)})'
+        return text + (f'; {self.missing}' if self.missing else '')
 
     def summary(self) -> str:
         """One line: the verdict."""
-        if self.conforms:
+        if self.conforms and self.checked_all:
             return f'{self.path}: conforms to the algorithm ({self.episodes} episodes checked)'
-        first = self.departures[0]
-        return f'{self.path}: departs from the algorithm at {first.text()}'
+        return f'{self.path}: {self.verdict()}'
 
     def report(self) -> str:
         lines = [self.summary()]
@@ -165,7 +220,7 @@ class _Audit:
         self.limit = limit
         self.result = AuditResult(path=run.path, episodes=len(run.episodes),
                                   of_episodes=run.config.episodes,
-                                  warnings=list(run.warnings))
+                                  warnings=list(run.warnings), missing=run.missing_text())
         self.counts = self.result.counts
         for key in ('decisions', 'transitions', 'own_moves', 'advised_moves', 'asks',
                     'summaries'):
@@ -175,6 +230,12 @@ class _Audit:
         self.unchecked_moves = 0
         # The core's request rules over the replayed Q table (and its advice budget).
         self.learner = Learner(self.cfg, world.n_states, q=self.q)
+        self.q_lost = ''
+        """Why the learner's Q table (and budget) is unknown from here on ('' while known)."""
+        self.sup_lost = ''
+        """Why the supervisor's state is unknown from here on ('' while known)."""
+        self.rebuilt: dict[int, int] = {}
+        """Episode -> unrecorded actions rebuilt from its observations."""
 
     def depart(self, check: str, message: str, episode: int = 0,
                step: int | None = None) -> bool:
@@ -192,12 +253,168 @@ class _Audit:
             return self.result
         sup = Supervisor(self.cfg.method, self.run.env.max_steps,
                          n_advisors=len(self.cfg.advisor_list))
-        for ep in self.run.episodes:
-            if self.check_episode(ep, sup):
-                return self.result
+        complete = {ep.episode: ep for ep in self.run.episodes}
+        for n in range(1, self.cfg.episodes + 1):
+            if n in complete:
+                unchecked = [text for text, lost in (
+                    (f'the supervisor\'s decisions not checked, its state unknown after '
+                     f'{self.sup_lost}', self.sup_lost),
+                    (f'the learner\'s moves not checked, its Q table unknown after '
+                     f'{self.q_lost}', self.q_lost)) if lost]
+                if self.check_episode(complete[n], sup):
+                    return self.result
+                if unchecked:
+                    self.result.partly[n] = unchecked
+                else:
+                    self.result.full.append(n)
+            elif n in self.run.incomplete:
+                if self.check_incomplete(self.run.incomplete[n], sup):
+                    return self.result
+            else:
+                self.lose_supervisor(f'episode {n}')
+                self.lose_learner(f'episode {n}')
         self.check_final(sup)
         self.add_notes()
+        if not self.q_lost and not self.result.departures:
+            self.result.q = self.q
         return self.result
+
+    def lose_supervisor(self, why: str) -> None:
+        if not self.sup_lost:
+            self.sup_lost = why
+
+    def lose_learner(self, why: str) -> None:
+        if not self.q_lost:
+            self.q_lost = why
+
+    def check_incomplete(self, ep: Episode, sup: Supervisor) -> bool:
+        """An episode the bag holds in part: its decision (if the supervisor's state is
+        known), its recorded moves against the world, the learner's Q table through it (the
+        unrecorded actions rebuilt where possible); True when the audit should stop."""
+        n = ep.episode
+        rec = ep.decision
+        if rec is not None and not self.sup_lost:
+            if self.check_decision(n, rec, sup):
+                return True
+        elif not self.sup_lost:
+            sup.decide()  # what was decided is not recorded, but the state moves on alike
+        if self.check_partial_moves(ep, _i(rec or {}, 'mode') == MODE_GUIDED,
+                                    _order(rec or {})):
+            return True
+        s = ep.summary
+        if s is None:
+            self.lose_supervisor(f'episode {n}')
+            self.lose_learner(f'episode {n}')
+        elif not self.sup_lost:
+            counts = ep.helped_counts(len(self.cfg.advisor_list))
+            sup.record(_i(s, 'steps') or 0, s.get('reached', '').lower() == 'true',
+                       sum(counts), counts)
+        return False
+
+    def check_partial_moves(self, ep: Episode, guided: bool, order: tuple[int, ...] | None
+                            ) -> bool:
+        n = ep.episode
+        world, trans = self.world, self.trans
+        actions, observations = ep.by_step()
+        steps = ep.recorded_steps
+        if steps is None:
+            ended = [k for k, o in observations.items() if o[8] != 0.0]
+            steps = min(ended) if ended else None
+        last = steps if steps is not None else max(list(actions) + list(observations) + [0])
+        learner = self.learner
+        learner.begin_episode(n, guided)
+        order = order if order is not None else tuple(range(len(self.cfg.advisor_list)))
+        inv_temp = inverse_temperature(n, self.cfg.learner.beta)
+        alpha, gamma = self.cfg.learner.alpha, self.cfg.learner.gamma
+        start = world.index(world.start)
+        state: int | None = start
+        rebuilt = 0
+        if 0 in observations:
+            want = (float(n), 0.0) + tuple(float(c) for c in world.start) + (0.0,) * 4
+            if tuple(observations[0]) != want and self.depart(
+                    'simulator transition', f'the reset observation is '
+                    f'{_obs_text(observations[0])}, but the start cell is '
+                    f'{list(world.start)}', n, 0):
+                return True
+        for k in range(1, last + 1):
+            t = k - 1
+            obs, act = observations.get(k), actions.get(k)
+            if state is None:
+                if obs is not None:
+                    state = _state(world, obs)
+                continue
+            a = act[2] if act is not None else None
+            if a is not None and not 0 <= a < 6:
+                if self.depart('learner', f'move {a} is not one of the six moves', n, t):
+                    return True
+                a = None
+            if a is None and obs is not None and not self.q_lost:
+                a = self.rebuild(ep, t, state, obs, guided, order, inv_temp)
+                if a is not None:
+                    rebuilt += 1
+            if obs is None or a is None:
+                self.lose_learner(f'episode {n}')
+                state = _state(world, obs) if obs is not None else None
+                continue
+            want_obs = _want_obs(trans, world, n, t, state, a)
+            if act is not None:
+                self.counts['transitions'] += 1
+                if tuple(obs) != want_obs and self.depart(
+                        'simulator transition', f'move {a} from {list(world.cell(state))}: '
+                        f'the observation is {_obs_text(obs)}, but the world gives '
+                        f'{_obs_text(want_obs)}', n, t):
+                    return True
+            if not self.q_lost:
+                if learner.budgeted and self.helped(ep, t, state, a, inv_temp):
+                    learner.budget_left -= 1
+                q_update(self.q, state, a, float(obs[5]), _state(world, obs), obs[7] != 0.0,
+                         alpha, gamma)
+            state = _state(world, obs)
+        if steps is None:
+            self.lose_learner(f'episode {n}')
+        if rebuilt:
+            self.rebuilt[n] = rebuilt
+        return False
+
+    def own(self, state: int, n: int, t: int, inv_temp: float) -> int:
+        """The learner's own Boltzmann choice at step ``t`` (eqs. 6-7, the seed's draw)."""
+        return softmax_choice(self.q[state], inv_temp, rng.uniform(self.key, n, t))
+
+    def asks(self, ep: Episode, t: int, state: int) -> bool:
+        """Whether the learner's rule makes step ``t`` a request (as in check_moves)."""
+        learner = self.learner
+        if learner.watches:
+            calls = ep.calls.get(t, [])
+            importance = calls[0].importance if calls else None
+            return importance is not None and learner.wants_advice(state, importance)
+        return learner.wants_advice(state)
+
+    def helped(self, ep: Episode, t: int, state: int, a: int, inv_temp: float) -> bool:
+        """Whether move ``a`` of step ``t`` was advice the learner executed."""
+        if not self.asks(ep, t, state):
+            return False
+        answer = ep.answer(t)
+        if answer is None or answer.move != a:
+            return False
+        own = self.own(state, ep.episode, t, inv_temp)
+        return not (self.cfg.method.method == 'mistake' and own == a)
+
+    def rebuild(self, ep: Episode, t: int, state: int, obs: Any, guided: bool,
+                order: tuple[int, ...], inv_temp: float) -> int | None:
+        """The unrecorded move of step ``t`` (from ``state``) that gave observation ``obs``,
+        or None if the bag does not tell (see the module docstring)."""
+        n = ep.episode
+        candidates = [a for a in range(6)
+                      if _want_obs(self.trans, self.world, n, t, state, a) == tuple(obs)]
+        if len(candidates) <= 1:
+            return candidates[0] if candidates else None
+        own = self.own(state, n, t, inv_temp)
+        asks = self.asks(ep, t, state)
+        if asks and not self.run.has_advice_events:
+            return None  # advice may have been taken: which move is unknown
+        answer = ep.answer(t) if asks else None
+        move = answer.move if answer is not None else own
+        return move if move in candidates else None
 
     def check_configuration(self) -> bool:
         run = self.run
@@ -219,17 +436,40 @@ class _Audit:
 
     def check_episode(self, ep: Episode, sup: Supervisor) -> bool:
         n = ep.episode
+        rec = ep.decision or {}
+        got_mode = _i(rec, 'mode')
+        if not self.sup_lost and self.check_decision(n, rec, sup):
+            return True
+        guided = got_mode == MODE_GUIDED   # the learner runs the decision it received
+        order = _order(rec)
+        stop, tally = self.check_moves(ep, guided, order if order is not None else tuple(
+            range(len(self.cfg.advisor_list))))
+        if stop:
+            return True
+        if self.check_summary(ep, tally, got_mode):
+            return True
+        s = ep.summary or {}
+        if not self.run.has_advice_events and self.learner.budgeted:
+            self.learner.budget_left -= _i(s, 'helped') or 0
+        helped_by = ep.helped_counts(len(self.cfg.advisor_list))
+        if not self.sup_lost:
+            sup.record(_i(s, 'steps') or 0, s.get('reached', '').lower() == 'true',
+                       sum(helped_by), helped_by)
+        return False
+
+    def check_decision(self, n: int, rec: dict[str, str], sup: Supervisor) -> bool:
+        """The recorded decision of episode ``n`` against the rules; True to stop."""
         recorded = self.run.decisions.get(n, [])
         expected = sup.decide()
         self.counts['decisions'] += 1
         # A restarted supervisor decides the episodes again from the replayed summaries: the
-        # same decision from another process (``instance``) is not a second decision.
-        if len({tuple(sorted((k, v) for k, v in d.items() if k != 'instance'))
+        # same decision from another process (``instance``) is not a second decision, nor one
+        # that names the session the supervisor learned of meanwhile (``session``).
+        if len({tuple(sorted((k, v) for k, v in d.items() if k not in ('instance', 'session')))
                 for d in recorded}) > 1:
             if self.depart('supervisor decision', f'{len(recorded)} different decisions '
                            'recorded for this episode', n):
                 return True
-        rec = ep.decision or {}
         got_mode = _i(rec, 'mode')
         if got_mode != expected.mode:
             name = MODE_NAMES[got_mode] if got_mode is not None and 0 <= got_mode < len(
@@ -255,20 +495,6 @@ class _Audit:
                                'the advisors\' assessments give '
                                f'{list(expected.order)}', n):
                     return True
-        guided = got_mode == MODE_GUIDED   # the learner runs the decision it received
-        order = _order(rec)
-        stop, tally = self.check_moves(ep, guided, order if order is not None else tuple(
-            range(len(self.cfg.advisor_list))))
-        if stop:
-            return True
-        if self.check_summary(ep, tally, got_mode):
-            return True
-        s = ep.summary or {}
-        if not self.run.has_advice_events and self.learner.budgeted:
-            self.learner.budget_left -= _i(s, 'helped') or 0
-        helped_by = self.run.helped_by()[n - 1]
-        sup.record(_i(s, 'steps') or 0, s.get('reached', '').lower() == 'true',
-                   sum(helped_by), helped_by)
         return False
 
     def check_moves(self, ep: Episode, guided: bool, order: tuple[int, ...]
@@ -322,79 +548,83 @@ class _Audit:
                     return True, tally
                 break
             # -- the learner: did it ask, and is the move the advice or its own choice?
-            calls = ep.calls.get(t, [])
-            width = row_width(self.q[state])
-            watching = learner.watches
-            if watching:
-                # The teacher watches every step; its importance decides (Learner rule).
-                importance = calls[0].importance if calls else None
-                should_ask = importance is not None and learner.wants_advice(state, importance)
-                why = (f'teacher importance {importance!r} vs {self.cfg.method.importance:g}, '
-                       f'budget left {learner.budget_left}')
+            if self.q_lost:
+                self.unchecked_moves += 1  # the learner's Q table is unknown
             else:
-                should_ask = learner.wants_advice(state)
-                why = _why(method, guided, width, psi, learner.budget_left)
-            own = softmax_choice(self.q[state], inv_temp, rng.uniform(self.key, n, t))
-            if events:
-                self.counts['asks'] += 1
-                if watching and not calls:
-                    if self.depart('learner', f'no call to the teacher, but method {method} '
-                                   'shows it every state while the budget lasts', n, t):
-                        return True, tally
-                asked = bool(calls) if not watching else should_ask
-                if asked != should_ask:
-                    verb = 'asked for advice' if asked else 'did not ask for advice'
-                    if self.depart('learner', f'the learner {verb}, but its test says '
-                                   f'{"ask" if should_ask else "do not ask"} ({why})', n, t):
-                        return True, tally
-                for c in calls:
-                    if c.cell != world.cell(state):
-                        if self.depart('learner', f'advice requested for cell '
-                                       f'{list(c.cell)}, but the robot is at '
-                                       f'{list(world.cell(state))}', n, t):
-                            return True, tally
-                if not watching and calls and not _follows_ranking(calls, order):
-                    if self.depart('learner', 'advisors called in the order '
-                                   f'{[c.advisor for c in calls]}, but the ranking is '
-                                   f'{list(order)} and the next is called only when one has '
-                                   'no advice', n, t):
-                        return True, tally
-                answer = ep.answer(t) if should_ask else None
-                advice = answer.move if answer is not None else None
-                if should_ask:
-                    tally['requests'] += 1
-                if advice is not None and method == 'mistake' and own == advice:
-                    # Mistake correcting: the teacher agreed with the learner, no correction.
-                    self.counts['own_moves'] += 1
-                    if a != own and self.depart('learner', f'move {a}, but the learner\'s '
-                                                f'own choice {own} needed no correction', n, t):
-                        return True, tally
-                elif advice is not None and a == advice:
-                    tally['helped'] += 1
-                    tally['helped_by'][answer.advisor] += 1
-                    if learner.budgeted:
-                        learner.budget_left -= 1
-                    self.counts['advised_moves'] += 1
+                calls = ep.calls.get(t, [])
+                width = row_width(self.q[state])
+                watching = learner.watches
+                if watching:
+                    # The teacher watches every step; its importance decides (Learner rule).
+                    importance = calls[0].importance if calls else None
+                    should_ask = importance is not None and learner.wants_advice(state, importance)
+                    why = (f'teacher importance {importance!r} vs {self.cfg.method.importance:g}, '
+                           f'budget left {learner.budget_left}')
                 else:
+                    should_ask = learner.wants_advice(state)
+                    why = _why(method, guided, width, psi, learner.budget_left)
+                own = softmax_choice(self.q[state], inv_temp, rng.uniform(self.key, n, t))
+                if events:
+                    self.counts['asks'] += 1
+                    if watching and not calls:
+                        if self.depart('learner', f'no call to the teacher, but method {method} '
+                                       'shows it every state while the budget lasts', n, t):
+                            return True, tally
+                    asked = bool(calls) if not watching else should_ask
+                    if asked != should_ask:
+                        verb = 'asked for advice' if asked else 'did not ask for advice'
+                        if self.depart('learner', f'the learner {verb}, but its test says '
+                                       f'{"ask" if should_ask else "do not ask"} ({why})', n, t):
+                            return True, tally
+                    for c in calls:
+                        if c.cell != world.cell(state):
+                            if self.depart('learner', f'advice requested for cell '
+                                           f'{list(c.cell)}, but the robot is at '
+                                           f'{list(world.cell(state))}', n, t):
+                                return True, tally
+                    if not watching and calls and not _follows_ranking(calls, order):
+                        if self.depart('learner', 'advisors called in the order '
+                                       f'{[c.advisor for c in calls]}, but the ranking is '
+                                       f'{list(order)} and the next is called only when one has '
+                                       'no advice', n, t):
+                            return True, tally
+                    answer = ep.answer(t) if should_ask else None
+                    advice = answer.move if answer is not None else None
                     if should_ask:
-                        tally['unavailable'] += 1
+                        tally['requests'] += 1
+                    if advice is not None and method == 'mistake' and own == advice:
+                        # Mistake correcting: the teacher agreed with the learner, no correction.
+                        self.counts['own_moves'] += 1
+                        if a != own and self.depart(
+                                'learner', f'move {a}, but the learner\'s own choice {own} '
+                                'needed no correction', n, t):
+                            return True, tally
+                    elif advice is not None and a == advice:
+                        tally['helped'] += 1
+                        tally['helped_by'][answer.advisor] += 1
+                        if learner.budgeted:
+                            learner.budget_left -= 1
+                        self.counts['advised_moves'] += 1
+                    else:
+                        if should_ask:
+                            tally['unavailable'] += 1
+                        self.counts['own_moves'] += 1
+                        if a != own:
+                            text = (f'the advice was {advice}, and ' if advice is not None else '')
+                            if self.depart('learner', f'move {a}: {text}the learner\'s own '
+                                           f'Boltzmann choice (eqs. 6-7, T = 1/{n}^beta, the '
+                                           f'seed\'s draw) is {own}', n, t):
+                                return True, tally
+                elif should_ask or watching:
+                    # Without the events the teacher's importance and the budget spent are
+                    # unknown: such steps are not checked (the budget follows the summaries).
+                    self.unchecked_moves += 1
+                else:
                     self.counts['own_moves'] += 1
                     if a != own:
-                        text = (f'the advice was {advice}, and ' if advice is not None else '')
-                        if self.depart('learner', f'move {a}: {text}the learner\'s own '
-                                       f'Boltzmann choice (eqs. 6-7, T = 1/{n}^beta, the '
-                                       f'seed\'s draw) is {own}', n, t):
+                        if self.depart('learner', f'move {a}, but the learner\'s own Boltzmann '
+                                       f'choice (eqs. 6-7) is {own}', n, t):
                             return True, tally
-            elif should_ask or watching:
-                # Without the events the teacher's importance and the budget spent are
-                # unknown: such steps are not checked (the budget follows the summaries).
-                self.unchecked_moves += 1
-            else:
-                self.counts['own_moves'] += 1
-                if a != own:
-                    if self.depart('learner', f'move {a}, but the learner\'s own Boltzmann '
-                                   f'choice (eqs. 6-7) is {own}', n, t):
-                        return True, tally
             # -- the simulator: the world's answer to (state, a)
             s2 = int(trans.next_state[state, a])
             terminal = bool(trans.terminal[state, a])
@@ -430,10 +660,10 @@ class _Audit:
                'requests': _i(s, 'requests'), 'unavailable': _i(s, 'unavailable')}
         want: dict[str, Any] = {'steps': tally['steps'], 'reached': tally['reached'],
                                 'mode': mode}
-        if self.run.has_advice_events:
+        if self.run.has_advice_events and not self.q_lost:
             want.update(helped=tally['helped'], requests=tally['requests'],
                         unavailable=tally['unavailable'])
-            got['helped_by'] = list(self.run.helped_by()[n - 1])
+            got['helped_by'] = list(ep.helped_counts(len(self.cfg.advisor_list)))
             want['helped_by'] = tally['helped_by']
         bad = [f'{k} {got[k]!r}, expected {v!r}' for k, v in want.items() if got[k] != v]
         # Mistake correcting: a request the teacher agreed with is neither helped nor
@@ -472,9 +702,21 @@ class _Audit:
                          'have asked were not checked')
         elif self.cfg.method.method != 'autonomous':
             notes.append(self.advisor_note())
+        for n, k in sorted(self.rebuilt.items()):
+            notes.append(f'episode {n}: {k} unrecorded action{"s" if k != 1 else ""} rebuilt '
+                         'from the recorded observations (the learner\'s Q table replayed '
+                         'through them)')
+        if self.q_lost and self.result.partly:
+            notes.append(f'the learner\'s moves are not checked after {self.q_lost}: the bag '
+                         'does not tell all its transitions, so its Q table is unknown')
+        if self.sup_lost and self.result.partly:
+            notes.append(f'the supervisor\'s decisions are not checked after {self.sup_lost}: '
+                         'the bag does not tell its result, so the supervisor\'s state is '
+                         'unknown')
         if not run.complete:
             notes.append(f'audited the {len(run.episodes)} complete episodes of '
-                         f'{self.cfg.episodes}')
+                         f'{self.cfg.episodes}' + (f'; {run.missing_text()}'
+                                                   if run.missing_text() else ''))
 
     def advisor_note(self) -> str:
         from ccrl_ros.core.advisor import SimulatedAdvisor
@@ -535,6 +777,22 @@ def _why(method: str, guided: bool, width: float, psi: float, budget_left: int) 
     return f'method {method}, max Q - min Q = {width!r}, budget left {budget_left}'
 
 
+def _state(world: GridWorld, obs: Any) -> int:
+    """The state an observation reports."""
+    size = world.size
+    return (int(obs[2]) * size + int(obs[3])) * size + int(obs[4])
+
+
+def _want_obs(trans: Any, world: GridWorld, n: int, t: int, state: int, a: int
+              ) -> tuple[float, ...]:
+    """The observation the world gives for move ``a`` of step ``t`` from ``state``."""
+    s2 = int(trans.next_state[state, a])
+    terminal = bool(trans.terminal[state, a])
+    return ((float(n), float(t + 1)) + tuple(float(c) for c in world.cell(s2))
+            + (float(trans.reward[state, a]), float(trans.event[state, a]),
+               float(terminal), float(terminal or t + 1 >= trans.max_steps)))
+
+
 def _obs_text(obs: Any) -> str:
     o = [float(x) for x in obs]
     return (f'cell [{o[2]:g}, {o[3]:g}, {o[4]:g}], step {o[1]:g}, reward {o[5]!r}, event '
@@ -556,6 +814,8 @@ def audit(path: Path | str, world: str | None = None, namespace: str | None = No
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = EXIT_CODES
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument('bag', help='rosbag2 folder (or its .mcap) recorded by ccrl launch')
     p.add_argument('--world', help='check the transitions against this world (name or file) '
                    'instead of the world recorded in the bag')
@@ -576,4 +836,4 @@ def run_cli(args: argparse.Namespace) -> int:
     else:
         lines = text.split('\n')
         print('\n'.join(ln for ln in lines if not ln.startswith('  warning: ')))
-    return 0 if result.conforms else 1
+    return result.exit_code

@@ -18,9 +18,18 @@ beside it; :func:`load_run` of ``bag`` reads them all as one run (an episode the
 holds only the beginning of is taken from its re-run in the next).
 
 Episodes are *complete* when the bag holds their decision, their summary and every move up
-to the one that ended them (``done``). A bag whose recorder was killed (salvaged by the
-reader) or whose session was interrupted is read up to its last complete episode, and
-``run.warnings`` says how much is missing.
+to the one that ended them (``done``). A bag that misses messages -- at its head (a recorder
+started late), its tail (a recorder killed, salvaged by the reader, or a session interrupted)
+or in the middle -- is read for every complete episode; ``run.incomplete`` holds the episodes
+recorded in part, each saying exactly what is missing (``Episode.gaps``: "first 173 of 201
+actions not recorded"), ``run.absent`` those not recorded at all, and ``run.warnings`` sums it
+up. Only a bag without any complete episode is refused.
+
+Sessions. The learner's summaries (and the decisions of a supervisor that knows it) carry the
+session's identity (``session``, msg_docs/session_status.md). A bag that holds a later session
+too (a recorder kept running with ``exit_after_session: false``, or a learner restarted
+without ``--resume``) is read for its first session only, up to where the next one began, with
+a warning.
 
 Per episode (:class:`EpisodeRow`, the columns of ``episodes.csv``): the episode's steps,
 whether it reached the goal, its mode (the supervisor's decision, as the learner ran it),
@@ -154,6 +163,69 @@ class Episode:
         a move (None: none did, or no call)."""
         return next((c for c in self.calls.get(step, ()) if c.move is not None), None)
 
+    def helped_counts(self, n: int) -> tuple[int, ...]:
+        """Helped steps per advisor (the summary's ``helped_by``; without it: all to advisor
+        0)."""
+        s = self.summary or {}
+        helped = _int(s, 'helped')
+        try:
+            counts = tuple(int(x) for x in s['helped_by'].split(','))
+        except (KeyError, ValueError):
+            counts = ()
+        return counts if len(counts) == n else (helped,) + (0,) * (n - 1)
+
+    @property
+    def recorded_steps(self) -> int | None:
+        """The episode's length in moves as its summary says (None without a summary)."""
+        if self.summary is None or 'steps' not in self.summary:
+            return None
+        return _int(self.summary, 'steps')
+
+    def by_step(self) -> tuple[dict[int, tuple[int, int, int]], dict[int, tuple[float, ...]]]:
+        """The recorded actions and observations by position: 0 the reset and the start cell
+        it answered, k the move of step k-1 and the observation of step k."""
+        actions = {}
+        for act in self.actions:
+            k = 0 if act[2] == RESET else act[1] + 1
+            actions.setdefault(k, act)
+        observations = {}
+        for obs in self.observations:
+            observations.setdefault(int(obs[1]), obs)
+        return actions, observations
+
+    def gaps(self) -> str:
+        """Exactly what the bag lacks of this (incomplete) episode, e.g. ``first 173 of 201
+        actions not recorded; no episode_summary`` ('' if nothing is missing)."""
+        parts = []
+        if self.decision is None:
+            parts.append('no decision on mode recorded')
+        actions, observations = self.by_step()
+        steps = self.recorded_steps
+        ended = [k for k, o in observations.items() if o[8] != 0.0]
+        if steps is None and ended:
+            steps = min(ended)
+        if steps is not None:
+            total: int | None = steps + 1
+            end = steps + 1
+        else:
+            last = max(list(actions) + list(observations), default=-1)
+            parts.append(f'not recorded after move {last}' if last > 0 else
+                         'not recorded after its reset' if last == 0 else 'no move recorded')
+            total, end = None, last + 1
+        missing_a = [k for k in range(end) if k not in actions]
+        missing_o = [k for k in range(end) if k not in observations]
+        if missing_a and missing_a == missing_o:
+            parts.append(describe_missing(missing_a, total, 'action', 'observation'))
+        else:
+            for noun, missing in (('action', missing_a), ('observation', missing_o)):
+                if missing:
+                    parts.append(describe_missing(missing, total, noun))
+        if self.summary is None:
+            parts.append('no episode_summary recorded')
+        if not parts:
+            return self.missing()
+        return '; '.join(parts)
+
     def missing(self) -> str:
         """Why this episode is not complete ('' if it is)."""
         if self.decision is None:
@@ -164,6 +236,11 @@ class Episode:
             return f'{len(self.moves)} moves recorded, the episode did not end'
         if len(self.actions) != len(self.observations):
             return f'{len(self.actions)} actions but {len(self.observations)} observations'
+        actions, observations = self.by_step()
+        end = min(k for k, o in observations.items() if o[8] != 0.0) if any(
+            o[8] != 0.0 for o in observations.values()) else len(self.moves)
+        if any(k not in actions or k not in observations for k in range(end + 1)):
+            return self.gaps()
         if self.summary is None:
             return 'no episode_summary'
         return ''
@@ -208,7 +285,8 @@ class EpisodeRow:
 
 @dataclass
 class RecordedRun:
-    """A run read from a bag; ``episodes`` are the complete ones, in order from 1."""
+    """A run read from a bag; ``episodes`` are the complete ones, in order (with gaps where
+    the bag lacks messages: ``incomplete``, ``absent``)."""
 
     path: Path
     namespace: str
@@ -228,6 +306,13 @@ class RecordedRun:
     """Every recorded decision by episode (several if the supervisor repeated one)."""
     summaries: dict[int, list[dict[str, str]]] = field(default_factory=dict)
     message_counts: dict[str, int] = field(default_factory=dict)
+    incomplete: dict[int, Episode] = field(default_factory=dict)
+    """The episodes the bag holds in part, by number (``Episode.gaps`` says what is
+    missing)."""
+    absent: list[int] = field(default_factory=list)
+    """Episodes of the session of which the bag holds nothing."""
+    session: str = ''
+    """The session's identity (msg_docs/session_status.md; '' in older bags)."""
 
     # -- derived ---------------------------------------------------------------------------
 
@@ -239,6 +324,21 @@ class RecordedRun:
     def complete(self) -> bool:
         return len(self.episodes) == self.config.episodes
 
+    @property
+    def numbers(self) -> list[int]:
+        """The numbers of the complete episodes."""
+        return [ep.episode for ep in self.episodes]
+
+    def missing_text(self) -> str:
+        """What the bag lacks of the session, e.g. ``episode 1 incomplete (first 173 of 201
+        actions not recorded)`` ('' if nothing)."""
+        parts = [f'episode {n} incomplete ({ep.gaps()})'
+                 for n, ep in sorted(self.incomplete.items())]
+        if self.absent:
+            many = len(self.absent) > 1
+            parts.append(f'episode{"s" if many else ""} {ranges(self.absent)} not recorded')
+        return '; '.join(parts)
+
     def transitions(self) -> Transitions:
         return self.world.compile(self.env)
 
@@ -249,10 +349,13 @@ class RecordedRun:
             helped = _int(s, 'helped')
             answered = (sum(1 for cs in ep.calls.values() for c in cs if c.move is not None)
                         if self.has_advice_events else None)
-            if i + 1 < len(self.episodes):
-                ml_after: int | None = _int(self.episodes[i + 1].decision or {}, 'ml')
-            else:
+            nxt = self.decisions.get(ep.episode + 1)
+            if nxt:
+                ml_after: int | None = _int(nxt[0], 'ml')
+            elif ep.episode == self.config.episodes:
                 ml_after = self.final_ml()
+            else:
+                ml_after = None
             rows.append(EpisodeRow(
                 episode=ep.episode, steps=_int(s, 'steps'), reached=_bool(s, 'reached'),
                 mode=_int(s, 'mode'), helped=helped, requests=_int(s, 'requests'),
@@ -271,27 +374,11 @@ class RecordedRun:
     def helped_by(self) -> list[tuple[int, ...]]:
         """Helped steps per advisor of each complete episode (the summaries' ``helped_by``;
         a summary without it: all helped steps to advisor 0)."""
-        n = self.n_advisors
-        out = []
-        for ep in self.episodes:
-            s = ep.summary or {}
-            helped = _int(s, 'helped')
-            try:
-                counts = tuple(int(x) for x in s['helped_by'].split(','))
-            except (KeyError, ValueError):
-                counts = (helped,) + (0,) * (n - 1)
-            if len(counts) != n:
-                counts = (helped,) + (0,) * (n - 1)
-            out.append(counts)
-        return out
+        return [ep.helped_counts(self.n_advisors) for ep in self.episodes]
 
     def final_ml(self) -> int | None:
-        """ML after the last complete episode: the next recorded decision's, else the final
-        status's (its message ends ``ML=m``), else unknown."""
-        n = len(self.episodes)
-        nxt = self.decisions.get(n + 1)
-        if nxt:
-            return _int(nxt[0], 'ml')
+        """ML after the session's last episode: the final status's (its message ends
+        ``ML=m``), else unknown."""
         if self.final_status is not None and self.complete:
             if 'ml' in self.final_status:
                 return _int(self.final_status, 'ml')
@@ -305,7 +392,8 @@ class RecordedRun:
 
     def replay_q(self) -> np.ndarray:
         """The learner's Q table after the complete episodes: every recorded transition
-        replayed through the core's Q-learning update with the session's alpha and gamma."""
+        replayed through the core's Q-learning update with the session's alpha and gamma
+        (the learner's own table only if the bag misses no episode: ``complete``)."""
         q = np.zeros((self.world.n_states, 6), dtype=np.float64)
         alpha, gamma = self.config.learner.alpha, self.config.learner.gamma
         for ep in self.episodes:
@@ -338,6 +426,39 @@ class RecordedRun:
 
 
 # -- reading ---------------------------------------------------------------------------------
+
+def ranges(numbers: Iterable[int]) -> str:
+    """``1-3, 7, 9-12``: sorted numbers as ranges."""
+    out: list[str] = []
+    run: list[int] = []
+    for n in sorted(set(numbers)):
+        if run and n == run[-1] + 1:
+            run.append(n)
+            continue
+        if run:
+            out.append(f'{run[0]}-{run[-1]}' if len(run) > 1 else str(run[0]))
+        run = [n]
+    if run:
+        out.append(f'{run[0]}-{run[-1]}' if len(run) > 1 else str(run[0]))
+    return ', '.join(out)
+
+
+def describe_missing(missing: list[int], total: int | None, noun: str, also: str = '') -> str:
+    """``first 173 of 201 actions not recorded`` (positions 0 .. total-1 of the episode's
+    messages, 0 the reset and the start cell, k the k-th move and its observation); ``also``:
+    a second kind of message missing at the same positions."""
+    k = len(missing)
+    plural = noun + ('s' if k != 1 else '') + (f' and {also}s' if also else '')
+    of = f' of {total}' if total is not None else ''
+    if total is not None and k == total:
+        return f'none of its {total} {plural} recorded'
+    if missing == list(range(k)):
+        return f'first {k}{of} {plural} not recorded'
+    if total is not None and missing == list(range(total - k, total)):
+        return f'last {k}{of} {plural} not recorded'
+    return f'{k}{of} {plural} not recorded (moves {ranges(m for m in missing if m)}' + (
+        ' and the reset' if 0 in missing else '') + ')'
+
 
 def run_label(path: Path | str) -> str:
     """A short name for a bag: its folder, or the session folder for launcher bags (whose
@@ -448,10 +569,12 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
                 ns = pick_namespace(path, bag.topics, namespace)
                 reader = _Collector(path, ns)
             wanted = {f'{ns}/{t}': ty for t, ty in REQUIRED.items()}
-            events = [f'{ns}/{t}' for t in OPTIONAL if f'{ns}/{t}' in bag.topics]
+            events = [f'{ns}/{t}' for t in ADVICE_EVENTS if f'{ns}/{t}' in bag.topics]
             for t in events:
                 wanted[t] = ADVICE_EVENT
             has_events = has_events or bool(events)
+            if bag.topics.get(f'{ns}/session_status') == STATUS:
+                wanted[f'{ns}/session_status'] = STATUS
             if bag.topics.get('/diagnostics') == DIAG_ARRAY:
                 wanted['/diagnostics'] = DIAG_ARRAY
             bag.check(wanted)
@@ -481,8 +604,28 @@ class _Collector:
         self.replies: dict[int, tuple[bool, str]] = {}
         self.server_replies: dict[int, tuple[bool, str]] = {}
         self.final_status: dict[str, str] | None = None
+        self.session = ''
+        """The session read (the first one the bag names)."""
+        self.others: list[str] = []
+        """Later sessions the bag also holds (not read: see the module docstring)."""
+
+    def same_session(self, values: dict[str, str]) -> bool:
+        """Whether tagged values belong to the session read (the first tag seen sets it)."""
+        sid = values.get('session', '')
+        if not sid:
+            return True
+        if not self.session:
+            self.session = sid
+        return sid == self.session
 
     def take(self, topic: str, msg: Any) -> None:
+        if topic == '/session_status':
+            values = _kv(msg)
+            if not self.same_session(values) and values['session'] not in self.others:
+                self.others.append(values['session'])
+            return
+        if self.others:
+            return  # the next session began: the rest of the bag is not this run's
         if topic == '/action':
             d = msg.data
             if len(d) == 3:
@@ -500,10 +643,15 @@ class _Collector:
             self.take_event(msg, max(ADVICE_EVENTS.index(topic[1:]) - 1, 0))
         elif topic == '/mode':
             values = _kv(msg)
-            if 'episode' in values:
+            # A supervisor's history of an earlier session is not this run's.
+            if 'episode' in values and values.get('session', '') in ('', self.session):
                 self.decisions.setdefault(_int(values, 'episode'), []).append(values)
         elif topic == '/episode_summary':
             values = _kv(msg)
+            if not self.same_session(values):
+                if values['session'] not in self.others:
+                    self.others.append(values['session'])
+                return
             # A replay (republished for a restarted supervisor) repeats a recorded summary.
             if 'episode' in values and not _bool(values, 'replay'):
                 self.summaries.setdefault(_int(values, 'episode'), []).append(values)
@@ -584,10 +732,10 @@ class _Collector:
             by_step.setdefault((c.episode, c.step), []).append(c)
 
         episodes: list[Episode] = []
-        partial: Episode | None = None
+        incomplete: dict[int, Episode] = {}
+        absent: list[int] = []
         size = world.size
-        last = max([0] + list(self.decisions) + list(self.summaries) + list(self.actions))
-        for n in range(1, min(last, config.episodes) + 1):
+        for n in range(1, config.episodes + 1):
             ep = Episode(episode=n)
             if self.decisions.get(n):
                 ep.decision = self.decisions[n][0]
@@ -603,28 +751,40 @@ class _Collector:
                                          next_state=s2))
                 state = s2
             ep.calls = {step: c for (e, step), c in by_step.items() if e == n}
-            why = ep.missing()
-            if why:
-                if n <= config.episodes and (ep.actions or ep.decision or ep.summary):
-                    partial = ep
-                break
-            episodes.append(ep)
-        done = len(episodes)
-        if not done:
-            raise BagError(f'{self.path}: no complete episode recorded'
-                           + (f' (episode 1: {partial.missing()})' if partial else ''))
-        if done < config.episodes:
-            text = f'{self.path}: analysed episodes 1-{done} of {config.episodes}'
-            if partial is not None:
-                text += (f'; episode {partial.episode} is incomplete ({partial.missing()})')
-                lost = config.episodes - partial.episode
+            if not ep.missing():
+                episodes.append(ep)
+            elif ep.actions or ep.observations or ep.decision or ep.summary or ep.calls:
+                incomplete[n] = ep
             else:
-                lost = config.episodes - done
-            if lost:
-                text += f'; {lost} more episode{"s" if lost != 1 else ""} not in the bag'
+                absent.append(n)
+        partial = incomplete[min(incomplete)] if incomplete else None
+        if not episodes:
+            first = min(incomplete) if incomplete else 1
+            raise BagError(f'{self.path}: no complete episode recorded'
+                           + (f' (episode {first}: {incomplete[first].gaps()})'
+                              if incomplete else ''))
+        if len(episodes) < config.episodes:
+            done = [ep.episode for ep in episodes]
+            text = f'{self.path}: analysed episodes {ranges(done)} of {config.episodes}'
+            for n, ep in sorted(incomplete.items()):
+                text += f'; episode {n} is incomplete ({ep.gaps()})'
+            tail = [n for n in absent if n > max(done + list(incomplete))]
+            inner = [n for n in absent if n not in tail]
+            if inner:
+                text += (f'; episode{"s" if len(inner) > 1 else ""} {ranges(inner)} not in '
+                         'the bag')
+            if tail:
+                text += f'; {len(tail)} more episode{"s" if len(tail) != 1 else ""} not in ' \
+                        'the bag'
             warnings.append(text)
+        if self.others:
+            warnings.append(f'{self.path}: the bag also holds session'
+                            f'{"s" if len(self.others) > 1 else ""} '
+                            f'{", ".join(self.others)} after session {self.session}: only the '
+                            'first session is analysed')
         return RecordedRun(path=self.path, namespace=self.ns, config=config, world=world,
                            env=env, world_doc=doc, episodes=episodes, partial=partial,
                            warnings=warnings, has_advice_events=has_events,
                            final_status=self.final_status, decisions=self.decisions,
-                           summaries=self.summaries, message_counts=counts)
+                           summaries=self.summaries, message_counts=counts,
+                           incomplete=incomplete, absent=absent, session=self.session)

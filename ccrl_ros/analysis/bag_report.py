@@ -24,9 +24,14 @@ eq. (8) (``--w1``; normalised over all collaborative runs, or per world, view an
 ``--group paper`` as in the sweep tables). One bag alone also gets ``DIR/runs.csv``.
 
 Bad input is one line on stderr and exit status 2: not a bag, a bag of a newer rosbag2, a bag
-without the run's topics (or with other types), no complete episode. A truncated bag (the
-recorder was killed) or an interrupted session is analysed up to its last complete episode,
-with a warning on stderr saying how much is missing.
+without the run's topics (or with other types), no complete episode. A bag that misses
+messages -- its head (a recorder started late), its tail (a recorder killed, a session
+interrupted) or a middle part -- is analysed on every complete episode, with a warning on
+stderr saying exactly which episodes or messages are missing; ``measures.json`` then says
+``complete: false``, the episodes analysed and what is missing, and the measures are those of
+the complete episodes. The final greedy path comes from the audit's Q table when the audit
+could replay every transition (unrecorded actions rebuilt, see ``ccrl audit``), else from the
+complete episodes' transitions alone (``greedy_exact: false``).
 """
 from __future__ import annotations
 
@@ -46,7 +51,7 @@ import pandas as pd
 from ccrl_ros.analysis import measures as paper_measures
 from ccrl_ros.analysis.audit import AuditResult, audit_run
 from ccrl_ros.analysis.bag_episodes import (CSV_COLUMNS, Cell, EpisodeRow, RecordedRun,
-                                            load_run, run_label)
+                                            load_run, ranges, run_label)
 from ccrl_ros.core.selftests import MODE_CONVERGED, MODE_GUIDED, MODE_REJECTED
 from ccrl_ros.core.session import STEP_METHODS, greedy_path_length
 from ccrl_ros.errors import ConfigError
@@ -83,6 +88,7 @@ def session_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length
     converged = next((r.episode for r in rows if r.mode == MODE_CONVERGED), 0)
     return {
         'episodes': len(rows), 'of_episodes': cfg.episodes, 'complete': run.complete,
+        'analysed': ranges(r.episode for r in rows), 'missing': run.missing_text(),
         'ar': ar, 'hs': sum(r.helped for r in rows), 'requests': sum(r.requests for r in rows),
         'sp': sp_greedy if cfg.sp_definition == 'greedy' else sp_final,
         'sp_definition': cfg.sp_definition, 'sp_final': sp_final, 'sp_greedy': sp_greedy,
@@ -90,7 +96,7 @@ def session_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length
         'final_steps': last.steps, 'rejected_at': rejected, 'converged_at': converged,
         'total_steps': sum(r.steps for r in rows),
         'unavailable': sum(r.advice_unavailable for r in rows),
-        'hs_by_advisor': [int(sum(col)) for col in zip(*run.helped_by()[:len(rows)])],
+        'hs_by_advisor': [int(sum(col)) for col in zip(*run.helped_by())],
     }
 
 
@@ -128,14 +134,18 @@ def analyze_bag(path: Path | str, out_dir: Path | str, namespace: str | None = N
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = run.rows()
-    q = run.replay_q()
+    result = audit_run(run) if audit else None
+    # The learner's own Q table: the audit's where it replayed every transition (unrecorded
+    # moves rebuilt), else the complete episodes' transitions (exact if none is missing).
+    exact = result is not None and result.q is not None
+    q = result.q if exact else run.replay_q()
     cells, length = run.greedy_path(q)
     core_length = greedy_path_length(q, run.transitions())
     assert core_length == length, (core_length, length)  # one definition of the greedy path
     m = session_measures(run, rows, length)
-    result = audit_run(run) if audit else None
+    m['greedy_exact'] = exact or run.complete
     if result is not None:
-        m['audit'] = 'conforms' if result.conforms else result.departures[0].text()
+        m['audit'] = result.verdict()
     write_episodes_csv(rows, out / 'episodes.csv')
     doc = {'bag': str(run.path), 'namespace': run.namespace, 'label': run.label,
            'config': run.config.to_mapping(), 'world': run.world.name, 'measures': m,

@@ -168,8 +168,8 @@ def _bag_section(a: 'BagAnalysis', index: int) -> str:
            f'{run.config.episodes} episodes</p>']
     if a.audit is not None:
         cls = 'ok' if a.audit.conforms else 'bad'
-        text = ('Audit: the recorded run conforms to the algorithm' if a.audit.conforms
-                else f'Audit: departs from the algorithm at {a.audit.departures[0].text()}')
+        text = ('Audit: the recorded run conforms to the algorithm'
+                if a.audit.conforms and a.audit.checked_all else f'Audit: {a.audit.verdict()}')
         out.append(f'<div class="verdict {cls}">{esc(text)}</div>')
     for w in run.warnings:
         out.append(f'<div class="warn">Warning: {esc(w)}</div>')
