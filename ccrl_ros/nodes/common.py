@@ -358,7 +358,8 @@ def declare(node: Node, name: str, default: Any, meta: Mapping[str, Any]) -> Any
         default = float(default)
     for prefix, rule_name, raw in _COMMAND_LINE:
         if rule_name == name and _applies(node, prefix) and not raw.lstrip().startswith('['):
-            check_typed(name, rcl_scalar(raw), meta, f'-p {rule_name}:={raw}')
+            rule = f'{prefix}:{rule_name}' if prefix else rule_name
+            check_typed(name, rcl_scalar(raw), meta, f'-p {rule}:={raw}')
     try:
         value = node.declare_parameter(name, default, descriptor(name, meta, default)).value
     except ParameterException as err:

@@ -493,11 +493,16 @@ class LearnerNode(common.CcrlNode):
             return
         self.last_report = now
         waited = now - self.created
-        what = ', '.join(dict.fromkeys(w for _n, w in missing))
         nodes = list(dict.fromkeys(n for n, _w in missing))
-        lines = [f'waiting for {what} ({waited:.0f} s of {self.opts["peer_timeout"]:g} s); '
-                 'start in a terminal each:']
+        # A node is named; one that is there but not ready yet says what it lacks.
+        running = {n: w for n, w in missing if n == 'recorder' and w != 'recorder'}
+        what = ', '.join(running.get(n, 'advisor' if n.startswith('advisor') and
+                                     self.n_advisors == 1 else n) for n in nodes)
+        lines = [f'waiting for {what} ({waited:.0f} s of {self.opts["peer_timeout"]:g} s)'
+                 + ('; start in a terminal each:' if set(nodes) - set(running) else '')]
         for node in nodes:
+            if node in running:
+                continue
             line = '  ' + self.run_line(node)
             if node.startswith('advisor'):
                 line += '   (a person advising: teleop_advisor instead of advisor)'
