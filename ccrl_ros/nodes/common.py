@@ -5,10 +5,18 @@ Parameters. Each node declares the :class:`~ccrl_ros.config.SessionConfig` field
 ROS parameters with the same names (nested sections dotted: ``method.lam``, ``advisor.tau``),
 each with the field's documentation and range in its ``ParameterDescriptor``, so
 ``ros2 param describe`` shows what the code checks. One parameter file
-(``config/ccrl_nodes.yaml``, keyed ``/**``) then configures the whole system consistently.
-The values are validated twice: by ROS against the descriptor's type and closed range, then by
+(``config/ccrl_nodes.yaml``, one section keyed ``/**``, node-only parameters included) then
+configures the whole system consistently, and a ``-p`` after it wins for every key (rcl ranks
+a node-specific section such as ``/**/learner`` above any ``-p``). The values are validated
+twice: by ROS against the descriptor's type and closed range, then by
 ``SessionConfig.from_mapping`` (open bounds, choices, NaN). Either way a bad value is refused
-with a one-line reason and exit code 2, never a traceback.
+with a one-line reason and exit code 2, never a traceback -- a ``-p`` value too, which each
+node checks itself: rcl keeps one value per type and rclpy uses the first type that has one,
+so a ``-p`` of another type than the file's was dropped without a word.
+
+While a node runs, a parameter it reads only at start is ``read_only`` in its descriptor: a
+``ros2 param set`` is refused with the reason. The few it uses while running (``dynamic`` in
+their metadata) are checked on set as at start and refused with the same one-line reason.
 
 Signals. The nodes initialise rclpy *without* its signal handlers and install Python ones
 that only set a flag; the main loop (``spin_once`` with a short timeout) ends between two

@@ -31,10 +31,22 @@ so a bag is a complete record, and exits (code 0) after the last episode, having
 (bounded) until its last messages were acknowledged.
 
 Start. The learner first waits until its peers are there (the simulator and supervisor matched
-on the lockstep topics, the advisor's service when the method asks); with ``wait_for_start``
-it then also waits for a call of its ``~/start`` (std_srvs/Trigger) service, which is how
-``ccrl launch`` holds it until the recorder has subscribed to every topic. ``~/start`` answers
-success only once the session is under way; otherwise its message says what is missing.
+on the lockstep topics, the advisor's service when the method asks, and with ``record`` --
+the shipped parameter file sets it -- the recorder: its ``recorder/status`` lists every topic
+of the session as matched, and this node's writers matched every reader the graph knows of),
+so under ``ros2 run`` the nodes may start in any order, the recorder last included, and the
+bag misses nothing. While it waits it says, at once and every PEER_REPORT seconds, which nodes
+are missing and the ``ros2 run`` line of each (with its own parameter files and namespace);
+after ``peer_timeout`` it gives up (exit 1), naming ``-p record:=false`` to run without a bag.
+With ``wait_for_start`` it then also waits for a call of its ``~/start`` (std_srvs/Trigger)
+service, which is how ``ccrl launch`` holds it until the recorder has subscribed to every
+topic. ``~/start`` answers success only once the session is under way; otherwise its message
+says what is missing.
+
+The session on the wire. ``session_status`` (latched, msg_docs/session_status.md) says
+``waiting``, ``running``, then ``done`` -- only once every reader acknowledged the last
+messages -- or ``failed`` / ``stopped``, with the session's identity (kept in the checkpoint,
+so ``--resume`` continues the same session). The other nodes exit on ``done`` or ``failed``.
 
 Faults (docs/reliability.md has the table, test/test_faults_*.py the proofs):
 

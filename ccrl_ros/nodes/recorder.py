@@ -1,9 +1,12 @@
 """The recorder node: every topic of the running system, raw, into one rosbag2 MCAP bag.
 
-Parameters
-    ``bag_path`` (string, required): the bag folder to create; an existing non-empty folder
-    is refused. ``topics`` (string array, default empty = every topic discovered): names to
-    record, resolved against the node's namespace. ``flush_period`` (seconds, default 1.0):
+Parameters (read-only while it runs)
+    ``bag_path`` (string): the bag folder to create; an existing non-empty folder is refused;
+    empty (the default): ``rosbag2_YYYY_MM_DD-HH_MM_SS`` in the working directory, as ``ros2
+    bag record`` names it. ``exit_after_session`` (bool, default true) and ``close_timeout``
+    (seconds, default 10): see "The session's end" below. ``topics`` (string array,
+    default empty = every topic discovered): names to record, resolved against the node's
+    namespace. ``flush_period`` (seconds, default 1.0):
     the longest time a message stays only in memory. ``flush_on`` (string array, default
     ``[episode_summary]``): topics after each of whose messages the bag is flushed (a
     relative name matches any namespace), so a ``kill -9`` loses at most the episode in
@@ -36,6 +39,13 @@ Behaviour
       matched with every publisher currently known for them. A topic on that list receives
       everything its current publishers send from now on, which is what a launcher waits
       for before starting the session.
+    * The session's end: the recorder follows the learner's ``session_status`` (in its
+      namespace) like every node. When the session it records is over (``done`` or
+      ``failed``, msg_docs/session_status.md) it waits until no other node publishes on the
+      session's topics any more -- each exits only once its last messages are acknowledged,
+      so by then the recorder holds them -- at most ``close_timeout`` seconds, then drains
+      and closes the bag as on SIGINT and exits 0. With ``exit_after_session: false`` it
+      records on until stopped (``ccrl launch`` stops it itself, last).
     * SIGINT / SIGTERM: stop discovering, take the messages still queued (until 0.2 s pass
       without one, at most 2 s), close the bag (MCAP summary, ``metadata.yaml``), exit 0.
       The draining takes from every subscription directly, so it does not depend on the
