@@ -331,9 +331,9 @@ def test_pool_survived_and_still_runs_the_reference_session(pool, wired):
     assert got['steps'] == ref.steps
     assert got['modes'] == [e.mode for e in ref.episodes]
     assert got['helped'] == [e.helped for e in ref.episodes]
-    pool.spin(1.5)
-    for name in ('simulator', 'advisor', 'supervisor', 'teleop_advisor'):
-        assert pool.procs[name].poll() is None, name
+    # They survived the fuzz, and ended with the session (session_status), exit 0.
+    for name in ('simulator', 'advisor', 'supervisor', 'teleop_advisor', 'learner'):
+        assert pool.procs[name].wait(timeout=30) == 0, (name, pool.logs[name].read_text())
     logs = {name: pool.logs[name].read_text() for name in NODES}
     for name, log in logs.items():
         assert 'Traceback' not in log, (name, log[-3000:])
