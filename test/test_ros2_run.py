@@ -237,6 +237,57 @@ def test_servers_stay_for_the_next_session(prefix, ros_env, tmp_path):
         assert node.wait(20) == 0, node.text()
 
 
+def test_every_node_ends_with_its_session_not_an_old_one(prefix, ros_env, rclpy_context,
+                                                         tmp_path):
+    """A session's end reaches every kind of node on the wire: an end stamped before they
+    started (an old session's, still latched) leaves them running; the end of the session
+    they saw begin ends them, exit 0, the recorder with a closed bag."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from rclpy.executors import SingleThreadedExecutor
+
+    from ccrl_ros import protocol
+    from ccrl_ros.nodes import common
+    node = rclpy.create_node('learner_stand_in', namespace='/end', context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    pub = node.create_publisher(DiagnosticStatus, common.SESSION_STATUS, common.LATCHED)
+
+    def say(session: str, state: str) -> None:
+        status = protocol.SessionStatus(session, state, time.time_ns(), 40, 40)
+        pub.publish(DiagnosticStatus(name='ccrl learner: session',
+                                     values=common.key_values(status.values())))
+
+    def spin(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+    try:
+        say('old0session', 'done')     # over before the nodes start
+        spin(0.2)
+        names = ('simulator', 'supervisor', 'advisor', 'teleop_advisor', 'recorder')
+        nodes = {n: Node(prefix, ros_env, tmp_path, n, '-r', '__ns:=/end') for n in names}
+        for n, proc in nodes.items():
+            proc.wait_for(READY.get(n, 'ready'))
+        spin(3.0)
+        for n, proc in nodes.items():
+            assert proc.proc.poll() is None, (n, proc.text())
+            assert 'is over' not in proc.text(), (n, proc.text())
+        say('new1session', 'waiting')
+        spin(1.0)
+        say('new1session', 'done')
+        spin(1.0)
+        node.destroy_publisher(pub)     # the learner exits after its end is acknowledged
+        for n, proc in nodes.items():
+            assert proc.wait(30) == 0, (n, proc.text())
+            assert 'session new1session is over' in proc.text(), (n, proc.text())
+        assert 'closed rosbag2_' in nodes['recorder'].text()
+        the_bag(tmp_path)
+    finally:
+        node.destroy_node()
+        executor.shutdown()
+
+
 # -- bags cut from the recorded one ----------------------------------------------------------
 
 def cut(src: Path, dst: Path, keep) -> None:
