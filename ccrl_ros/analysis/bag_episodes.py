@@ -456,8 +456,10 @@ def describe_missing(missing: list[int], total: int | None, noun: str, also: str
         return f'first {k}{of} {plural} not recorded'
     if total is not None and missing == list(range(total - k, total)):
         return f'last {k}{of} {plural} not recorded'
-    return f'{k}{of} {plural} not recorded (moves {ranges(m for m in missing if m)}' + (
-        ' and the reset' if 0 in missing else '') + ')'
+    moves = [m for m in missing if m]
+    where = (f'move{"s" if len(moves) > 1 else ""} {ranges(moves)}' if moves else '') + (
+        (' and ' if moves else '') + 'the reset' if 0 in missing else '')
+    return f'{k}{of} {plural} not recorded ({where})'
 
 
 def run_label(path: Path | str) -> str:
