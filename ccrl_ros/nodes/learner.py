@@ -142,6 +142,8 @@ EXTRAS = {
         'Log a progress line every this many episodes (0: only at the end).', 0, 10 ** 6,
         integer=True, dynamic=True)),
 }
+READER_GRACE = 3.0
+"""Seconds the session waits for a reader only the graph knows of (see writer_ready)."""
 PEER_REPORT = 5.0
 """Seconds between two reports of the peers still missing at start."""
 CALL_RETRY = 1.0
@@ -277,6 +279,7 @@ class LearnerNode(common.CcrlNode):
         self.recorder_missing: list[str] = ['recorder']
         """What the recorder lacks (its status reply), ['recorder'] while it is not there."""
         self.last_report = -math.inf
+        self.unmatched_since: dict[str, float] = {}
         self.session_id = protocol.new_session_id()
         self.session_state = ''
         self.ending: tuple[str, float] | None = None
@@ -413,12 +416,12 @@ class LearnerNode(common.CcrlNode):
         node is 'simulator', 'supervisor', 'advisor <i>' or 'recorder'."""
         missing = []
         readers = self.opts['readers']
-        if not common.every_reader_matched(self, self.action_pub, readers):
+        if not self.writer_ready(self.action_pub, readers):
             missing.append(('simulator', 'simulator (action)' if readers == 1 else
                             f'{readers} readers of action (simulator, recorder)'))
         if self.obs_sub.get_publisher_count() < 1:
             missing.append(('simulator', 'simulator (observation)'))
-        if not common.every_reader_matched(self, self.summary_pub, readers):
+        if not self.writer_ready(self.summary_pub, readers):
             missing.append(('supervisor', 'supervisor (episode_summary)' if readers == 1 else
                             f'{readers} readers of episode_summary (supervisor, recorder)'))
         if self.mode_sub.get_publisher_count() < 1:
@@ -429,6 +432,26 @@ class LearnerNode(common.CcrlNode):
         if self.record:
             missing += [('recorder', what) for what in self.recorder_missing]
         return missing
+
+    def writer_ready(self, pub: Any, readers: int) -> bool:
+        """At least ``readers`` readers matched, and every reader the graph knows of, but
+        for READER_GRACE seconds at most: a reader that never matches (its QoS incompatible,
+        e.g. a transient-local ``ros2 topic echo``) must not hold the session."""
+        if pub.get_subscription_count() < readers:
+            return False
+        if common.every_reader_matched(self, pub, readers):
+            self.unmatched_since.pop(pub.topic_name, None)
+            return True
+        now = time.monotonic()
+        since = self.unmatched_since.setdefault(pub.topic_name, now)
+        if now - since < READER_GRACE:
+            return False
+        if since > 0:
+            self.get_logger().warning(f'{pub.topic_name}: a reader the graph knows of has not '
+                                      f'matched for {READER_GRACE:g} s (incompatible QoS?): '
+                                      'not waiting for it')
+            self.unmatched_since[pub.topic_name] = -math.inf
+        return True
 
     def missing_peers(self) -> list[str]:
         return list(dict.fromkeys(what for _node, what in self.peers_missing()))
