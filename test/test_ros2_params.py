@@ -176,7 +176,7 @@ def test_command_line_overrides_win_over_the_shipped_file(prefix, ros_env, rclpy
 @pytest.mark.parametrize('args, reason', [
     # The file says 40 (an integer): rcl keeps both values and rclpy takes the integer.
     (['-p', 'episodes:=abc'], "episodes: got 'abc' (a string, from -p episodes:=abc), "
-                              'allowed an integer in [1, 1e+06]'),
+                              'allowed an integer in [1, 1000000]'),
     (['-p', 'learner.alpha:=abc'], "learner.alpha: got 'abc' (a string, from -p "
                                    'learner.alpha:=abc), allowed a number in (0, 1]'),
     (['-p', 'record:=7'], 'record: got 7 (an integer, from -p record:=7), allowed true or '
