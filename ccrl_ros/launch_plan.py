@@ -237,7 +237,9 @@ def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
         nodes += [NodeSpec('advisor', f'advisor_{i}', dict(common, index=i)) for i in range(n)]
         notes.append(f'{n} advisors: ' + ', '.join(
             f'advisor_{i} on {advice_service(i, n)}' for i in range(n)))
-    learner = NodeSpec('learner', 'learner', dict(common))
+    # The learner waits for a recorder only when one is started (the shipped file says
+    # record: true, for ros2 run).
+    learner = NodeSpec('learner', 'learner', dict(common, record=record))
     bag_path = ''
     if record:
         bag_path = os.path.abspath(a['bag_path']) if a['bag_path'].strip() else \

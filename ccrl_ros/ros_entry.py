@@ -40,7 +40,8 @@ def run_node(name: str) -> None:
         print(missing_ros_message(os.path.basename(sys.argv[0]) or name, top),
               file=sys.stderr)
         sys.exit(2)
-    module.main()
+    # The recorder's main returns its exit code; the others call sys.exit themselves.
+    sys.exit(module.main())
 
 
 def simulator() -> None:

@@ -125,8 +125,9 @@ def test_the_launch_file_starts_every_node_of_the_system(launch_module, tmp_path
     params = {n.kwargs['name']: n.kwargs['parameters'][1:] for n in nodes}
     (rec,) = params['recorder']
     assert rec['bag_path'].startswith(str(tmp_path / 'ccrl_bag_')), rec
-    # Recording: the first step waits for the recorder (a complete bag).
-    assert params['learner'] == [{'readers': 2}]
+    # Recording: the first step waits for the recorder (a complete bag); the learner waits
+    # for one only when one is started (record, which the shipped file sets for ros2 run).
+    assert params['learner'] == [{'record': True, 'readers': 2}]
     assert params['simulator'] == [{'observation_readers': 2}]
     assert params['advisor'] == params['supervisor'] == []  # the file's seed, n_advisors
     logged = [a.kwargs['msg'] for a in actions if kind(a) == 'LogInfo']
@@ -136,7 +137,9 @@ def test_the_launch_file_starts_every_node_of_the_system(launch_module, tmp_path
                               record='false', seed='7', learner_delay='2.5'))
     assert [n.kwargs['name'] for n in teleop] == ['simulator', 'supervisor', 'teleop_advisor',
                                                   'learner']
-    assert all(n.kwargs['parameters'][1:] == [{'seed': 7}] for n in teleop)
+    assert all(n.kwargs['parameters'][1:] == [dict(
+        {'seed': 7}, **({'record': False} if n.kwargs['name'] == 'learner' else {}))]
+        for n in teleop)
     delayed = session(launch_module, tmp_path, monkeypatch, learner_delay='2.5')
     (timer,) = [a for a in delayed if kind(a) == 'TimerAction']
     assert timer.kwargs['period'] == 2.5

@@ -328,6 +328,7 @@ class TeleopAdvisorNode(common.CcrlNode):
             '-z down; a zero command = no advice; prompts on '
             f'{self.resolve_topic_name(PROMPT)} and {self.resolve_topic_name(PROMPT_MARKER)}'
             + ('' if self.prompt.fd is None else f' and the terminal {self.prompt.path}'))
+        self.watch_session()  # exits 0 when the learner's session is over
 
     def make_executor(self):
         return MultiThreadedExecutor(num_threads=self.opts['threads'])
