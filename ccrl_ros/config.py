@@ -24,6 +24,12 @@ ADVISING_METHODS = ('early', 'importance', 'mistake', 'ask_uncertain', 'ask_impo
 ALL_METHODS = METHODS + ADVISING_METHODS
 VIEWS = ('full', 'limited')
 ADVISOR_MODELS = ('softmax', 'reliable', 'degrading', 'adversarial')
+UPDATE_RULES = ('q_learning', 'sarsa')
+"""The learner's backup of a move it chose (LearnerConfig.update)."""
+ADVISED_UPDATES = ('same', 'q_learning', 'sarsa', 'none')
+"""What an advised move teaches (LearnerConfig.advised_update)."""
+Q_INITS = ('zero', 'optimistic', 'pessimistic', 'noise')
+"""The initial Q table (LearnerConfig.q_init)."""
 ASSESSMENTS = ('count', 'trust')
 MAX_ADVISORS = 4
 """Most advisors one session may have (``SessionConfig.advisors``; a fixed size in the kernels)."""
@@ -190,6 +196,17 @@ class EnvConfig(_Checked):
     """Reward for a collision (paper: -1.0)."""
     reward_step: float = field(default=-0.1, metadata=_num('Reward for any other step.'))
     """Reward for any other step (paper: -0.1)."""
+    collision_update: str = field(default='bootstrap', metadata=_choice(
+        'The backup of a collision move that does not end the episode (collision: restart): '
+        'bootstrap = -1 + gamma max Q(start), the move leads to the start; terminal = -1 '
+        'alone, no bootstrap. The learner and the advisor\'s Q* alike.',
+        ('bootstrap', 'terminal')))
+    """Collision backup: bootstrap from the start (default) or terminal (-1 alone)."""
+    fov_scale: float = field(default=1.0, metadata=_num(
+        'Size of the limited view: the distances of the world\'s field-of-view box faces from '
+        'the goal cell are multiplied by this and rounded (1 = the world file\'s box; 0 = the '
+        'goal cell only; clipped to the grid).', 0.0, 10.0))
+    """Scale of the world's field-of-view box about the goal (1: as in the world file)."""
 
 
 @dataclass(frozen=True)
@@ -208,6 +225,30 @@ class LearnerConfig(_Checked):
         'at most 10, so that n^beta stays a finite number for every allowed episode count.',
         0.0, 10.0, lo_open=True))
     """Temperature decay exponent (paper's best: 1.3 world I, 0.7 world II)."""
+    update: str = field(default='q_learning', metadata=_choice(
+        'The backup of a move: q_learning = r + gamma max Q(s\'); sarsa = r + gamma Q(s\', a\') '
+        'with a\' the next move actually taken (applied once it is chosen; at the step limit, '
+        'where no next move exists, max Q(s\')).', UPDATE_RULES))
+    """Q-learning (default) or SARSA backups."""
+    advised_update: str = field(default='same', metadata=_choice(
+        'What a move executed on advice teaches: same = the backup of `update`, as if the '
+        'learner had chosen it (paper II.A); q_learning or sarsa = that backup; none = no '
+        'update at all.', ADVISED_UPDATES))
+    """The backup of an advised move: same as the learner's (default), q_learning, sarsa or
+    none."""
+    q_init: str = field(default='zero', metadata=_choice(
+        'The initial Q table: zero; optimistic = +q_init_scale everywhere; pessimistic = '
+        '-q_init_scale; noise = q_init_scale * (2u - 1), u from the session\'s Q-init stream '
+        '(rng.STREAM_Q_INIT) at (state, action).', Q_INITS))
+    """Initial Q values: zero (default), optimistic, pessimistic or seeded noise."""
+    q_init_scale: float = field(default=1.0, metadata=_num(
+        'The magnitude of q_init (unused for zero).', 0.0, 100.0))
+    """Magnitude of the initial Q values."""
+    temperature_episode: str = field(default='current', metadata=_choice(
+        'n of T = 1/n^beta (eq. 7): current = the number of the current episode (1 for the '
+        'first); performed = the episodes already performed (0 for the first: 1/T = 0, a '
+        'uniformly random first episode).', ('current', 'performed')))
+    """Whether eq. (7)'s n counts the current episode (default) or those performed before."""
 
 
 @dataclass(frozen=True)
@@ -268,6 +309,11 @@ class MethodConfig(_Checked):
         'Psi, the IA width: ask when max Q - min Q < Psi in the current state (eq. 5).',
         0.0, None))
     """Psi: IA asks in a state whose Q range is narrower than Psi (eq. 5)."""
+    ia_width: str = field(default='all', metadata=_choice(
+        'The learner\'s Q range of eq. 5 (IA, combined, ask_uncertain, ask_important): all = '
+        'max Q - min Q over the six actions; tried = over the actions whose Q has been updated '
+        'in that state (0 while fewer than two).', ('all', 'tried')))
+    """Width of eq. (5) over all actions (default) or over the actions tried in the state."""
     k: int = field(default=5, metadata=_num(
         'K, the moving-average window of eqs. 1 and 3 (paper: 5).', 1, 1000, integer=True))
     """K: window of the moving averages in eqs. (1) and (3) (paper: 5)."""
@@ -288,6 +334,16 @@ class MethodConfig(_Checked):
         'Count a mislead (eq. 3) only for guided episodes in which advice was actually '
         'executed at least once (matters for the limited view and combined).'))
     """Judge only guided episodes in which at least one step was advised."""
+    mislead_reference: str = field(default='recent', metadata=_choice(
+        'The reference of eq. 3: recent = the mean of the K episodes just before the judged '
+        'one; before_run = the mean of the K episodes before the run of consecutive guided '
+        'episodes it belongs to began ("the K episodes previous to the assisted episodes").',
+        ('recent', 'before_run')))
+    """Eq. (3)'s average: the K episodes before this one, or before its run of guided ones."""
+    mislead_compare: str = field(default='worse', metadata=_choice(
+        'Eq. 3\'s test: worse = a mislead when T_a exceeds the reference; not_better = also '
+        'when it equals it.', ('worse', 'not_better')))
+    """A mislead is a worse guided episode (default) or one that is no better."""
     failed_cost: str = field(default='max_steps', metadata=_choice(
         'T_i of an episode that missed the goal: max_steps (the step limit) or steps (the '
         'steps it took; differs only with collision=terminate).', ('max_steps', 'steps')))

@@ -352,3 +352,144 @@ def test_non_utf8_files_are_one_line_errors(tmp_path):
     bad.write_bytes(b'size: \xff\xfe 10\n')
     with pytest.raises(WorldError, match='not UTF-8 text'):
         load_world(str(bad))
+
+
+# --- the rule space of issue 14 (docs/choices.md, "Learning rules") ---------------------------
+
+def test_tried_width_over_updated_actions_only():
+    from ccrl_ros.core.learner import tried_width
+    row = [0.5, -1.0, 0.2, 0.0, 3.0, -2.0]
+    assert tried_width(row, 0) == 0.0                      # nothing tried: maximally unsure
+    assert tried_width(row, 0b000001) == 0.0               # one action: no range yet
+    assert tried_width(row, 0b000101) == pytest.approx(0.3)
+    assert tried_width(row, 0b111111) == row_width(row) == 5.0
+
+
+def test_initial_q_kinds_are_seeded():
+    from ccrl_ros.core.learner import initial_q
+    key = rng.stream_key(7, rng.STREAM_Q_INIT)
+    assert not initial_q('zero', 1.0, 4, key).any()
+    assert (initial_q('optimistic', 0.5, 4, key) == 0.5).all()
+    assert (initial_q('pessimistic', 0.5, 4, key) == -0.5).all()
+    noise = initial_q('noise', 0.01, 50, key)
+    assert np.array_equal(noise, initial_q('noise', 0.01, 50, key))      # same seed, same Q
+    assert not np.array_equal(noise, initial_q('noise', 0.01, 50, key + 1))
+    assert noise.min() >= -0.01 and noise.max() < 0.01 and len(np.unique(noise)) == noise.size
+    assert noise[3, 2] == 0.01 * (2.0 * rng.uniform(key, 3, 2) - 1.0)
+    cfg = SessionConfig(seed=7, learner=LearnerConfig(q_init='noise', q_init_scale=0.01))
+    from ccrl_ros.core.agent import Learner
+    assert np.array_equal(Learner(cfg, 50).q, noise)
+
+
+def _learner_on_tiny(**learner):
+    from ccrl_ros.core.agent import GridSimulator, Learner
+    w = tiny_world()
+    trans = w.compile(EnvConfig())
+    cfg = SessionConfig(learner=LearnerConfig(**learner), method=MethodConfig(method='ccrl'))
+    return w, GridSimulator(trans), Learner(cfg, w.n_states)
+
+
+def test_sarsa_backs_up_the_next_move_taken():
+    w, sim, lrn = _learner_on_tiny(update='sarsa', gamma=0.5)
+    lrn.q[:] = 0.0
+    s0 = sim.reset(1)
+    lrn.begin_episode(1, guided=False)
+    a = lrn.act(s0, 0, False, None)
+    out = sim.step(a)
+    lrn.learn(s0, a, out)
+    assert lrn.pending is not None and not lrn.q.any()     # waits for the next move
+    lrn.q[out.state, 4] = 2.0                               # make the next move's Q known
+    a2 = lrn.act(out.state, 1, True, 4)                      # an advised move (same rule)
+    assert a2 == 4 and lrn.pending is None
+    assert lrn.q[s0, a] == pytest.approx(out.reward + 0.5 * 2.0)
+
+
+def test_advised_update_none_and_q_learning_learner():
+    w, sim, lrn = _learner_on_tiny(advised_update='none')
+    s0 = sim.reset(1)
+    lrn.begin_episode(1, guided=True)
+    out = sim.step(lrn.act(s0, 0, True, 2))                  # advised: teaches nothing
+    lrn.learn(s0, 2, out)
+    assert not lrn.q.any()
+    a = lrn.act(out.state, 1, False, None)                   # its own move: Q-learning
+    out2 = sim.step(a)
+    lrn.learn(out.state, a, out2)
+    assert lrn.q[out.state, a] == pytest.approx(out2.reward)   # Q(s') is still all zero
+
+
+def test_collision_update_terminal_transitions_and_q_star():
+    w = tiny_world()
+    s0 = w.index((0, 0, 0))
+    boot = w.compile(EnvConfig())
+    cut = w.compile(EnvConfig(collision_update='terminal'))
+    assert not boot.no_bootstrap[s0, 0] and cut.no_bootstrap[s0, 0]
+    assert not cut.terminal[s0, 0]                          # the episode still goes on
+    assert np.array_equal(boot.no_bootstrap, boot.terminal)
+    q_boot, q_cut = optimal_q(boot, 0.9), optimal_q(cut, 0.9)
+    assert q_cut[s0, 0] == -1.0
+    assert q_boot[s0, 0] == pytest.approx(-1.0 + 0.9 * q_boot[s0].max())
+    from ccrl_ros.core.agent import StepOutcome
+    w2, sim, lrn = _learner_on_tiny()
+    lrn.cut_collisions = True
+    lrn.q[s0] = 5.0
+    lrn.learn(s0, 0, StepOutcome(state=s0, reward=-1.0, event=EVENT_COLLISION,
+                                 terminal=False, step=1, done=False))
+    assert lrn.q[s0, 0] == -1.0
+
+
+def test_fov_scale_scales_the_box_about_the_goal():
+    w = load_world('I')
+    assert w.view_box(1.0) == (w.fov_min, w.fov_max)
+    lo, hi = w.view_box(0.0)
+    assert lo == hi == tuple(w.goal)
+    big_lo, big_hi = w.view_box(10.0)
+    assert all(b <= a for a, b in zip(w.fov_min, big_lo))
+    assert all(b >= a for a, b in zip(w.fov_max, big_hi))
+    small = w.compile(EnvConfig(fov_scale=0.5)).in_view.sum()
+    assert 1 <= small < w.compile(EnvConfig()).in_view.sum()
+
+
+def test_mislead_reference_before_run():
+    # K = 2, Lambda 0.9: episodes 5 and 6 are one run of guided episodes.
+    cfg = MethodConfig(method='ccrl', lam=0.9, omega=5, k=2, mislead_reference='before_run')
+    sup = Supervisor(cfg, max_steps=200)
+    feed(sup, [(100, True, 0), (110, True, 0)] * 2)   # T_3, T_4 = 100, 110: run's reference 105
+    feed(sup, [(60, True, 60)])                        # 60 < 105
+    assert sup.run_start == 5 and sup.ml == 0
+    feed(sup, [(100, True, 100)])                      # recent mean (110+60)/2 = 85 < 100,
+    assert sup.run_start == 5 and sup.ml == 0          # but the run's reference is 105
+    recent = Supervisor(MethodConfig(method='ccrl', lam=0.9, omega=5, k=2), max_steps=200)
+    feed(recent, [(100, True, 0), (110, True, 0)] * 2 + [(60, True, 60), (100, True, 100)])
+    assert recent.ml == 1
+
+
+def test_mislead_compare_not_better():
+    sup = Supervisor(MethodConfig(method='ccrl', lam=0.9, omega=5, k=2,
+                                  mislead_compare='not_better'), max_steps=200)
+    feed(sup, [(100, True, 0), (110, True, 0)] * 2 + [(105, True, 105)])  # = the mean 105
+    assert sup.ml == 1
+    sup2 = Supervisor(MethodConfig(method='ccrl', lam=0.9, omega=5, k=2), max_steps=200)
+    feed(sup2, [(100, True, 0), (110, True, 0)] * 2 + [(105, True, 105)])
+    assert sup2.ml == 0
+
+
+def test_temperature_episode_performed_starts_uniform():
+    from ccrl_ros.core.learner import inverse_temperature
+    w, sim, lrn = _learner_on_tiny(temperature_episode='performed', beta=1.3)
+    lrn.begin_episode(1, guided=False)
+    assert lrn.inv_temp == 0.0
+    lrn.begin_episode(3, guided=False)
+    assert lrn.inv_temp == inverse_temperature(2, 1.3)
+    assert softmax_choice([5.0, 0, 0, 0, 0, 0], 0.0, 0.5) == 3   # uniform: u * 6 = 3
+
+
+def test_new_rule_fields_refuse_bad_values():
+    for section, key, value in (('learner', 'update', 'td'), ('learner', 'q_init', 'random'),
+                                ('learner', 'q_init_scale', -1.0),
+                                ('env', 'fov_scale', 11.0),
+                                ('env', 'collision_update', 'absorb'),
+                                ('method', 'ia_width', 'some'),
+                                ('method', 'mislead_reference', 'all')):
+        with pytest.raises(ConfigError) as err:
+            SessionConfig.from_mapping({section: {key: value}})
+        assert f'{section}.{key}' in str(err.value)

@@ -58,6 +58,42 @@ SETTINGS: dict[str, tuple[int, dict[str, Any]]] = {
                                           'trust_forget': 0.6, 'trust_threshold': 0.4}}),
 }
 
+# The rule space of issue 14 (docs/choices.md, "Learning rules"): every option that is not
+# a default, alone or with the options it interacts with.
+RULE_SETTINGS: dict[str, tuple[int, dict[str, Any]]] = {
+    'collision_update_terminal': (60, {'env': {'collision_update': 'terminal'}}),
+    'collision_update_terminal_wall': (60, {'env': {'collision_update': 'terminal',
+                                                    'wall': 'collide'},
+                                            'advisor': {'gamma': 0.95}}),
+    'fov_small': (60, {'env': {'fov_scale': 0.5}}),
+    'fov_large': (60, {'env': {'fov_scale': 2.0}, 'method': {'lam': 0.3}}),
+    'sarsa': (60, {'learner': {'update': 'sarsa'}}),
+    'sarsa_terminate': (60, {'learner': {'update': 'sarsa', 'gamma': 0.95},
+                             'env': {'collision': 'terminate', 'max_steps': 80}}),
+    'sarsa_advised_q': (60, {'learner': {'update': 'sarsa', 'advised_update': 'q_learning'},
+                             'advisor': {'tau': 0.3}, 'method': {'lam': 0.3}}),
+    'advised_none': (60, {'learner': {'advised_update': 'none'}, 'method': {'lam': 0.3}}),
+    'advised_sarsa': (60, {'learner': {'advised_update': 'sarsa'},
+                           'advisor': {'tau': 0.3}, 'method': {'psi': 0.5}}),
+    'q_init_optimistic': (60, {'learner': {'q_init': 'optimistic', 'q_init_scale': 0.5}}),
+    'q_init_pessimistic': (60, {'learner': {'q_init': 'pessimistic', 'q_init_scale': 0.3}}),
+    'q_init_noise': (60, {'learner': {'q_init': 'noise', 'q_init_scale': 0.01}}),
+    'ia_width_tried': (60, {'method': {'ia_width': 'tried', 'psi': 0.5}}),
+    'ia_width_tried_sarsa': (60, {'method': {'ia_width': 'tried'},
+                                  'learner': {'update': 'sarsa', 'advised_update': 'none',
+                                              'q_init': 'noise', 'q_init_scale': 0.05}}),
+    'mislead_before_run': (80, {'method': {'mislead_reference': 'before_run', 'lam': 0.3},
+                                'advisor': {'tau': 0.3}}),
+    'mislead_not_better': (60, {'method': {'mislead_compare': 'not_better', 'omega': 3.0,
+                                           'lam': 0.9}}),
+    'mislead_run_trust': (80, {'method': {'mislead_reference': 'before_run',
+                                          'mislead_compare': 'not_better', 'lam': 0.3,
+                                          'assessment': 'trust', 'trust_probe': 4},
+                               'advisor': {'tau': 1.0}}),
+    'temperature_performed': (60, {'learner': {'temperature_episode': 'performed'}}),
+}
+SETTINGS.update(RULE_SETTINGS)
+
 # The budgeted action-advising baselines: name -> (episodes, overrides), run for every
 # baseline and view (test_baselines_match_reference).
 BASELINE_SETTINGS: dict[str, tuple[int, dict[str, Any]]] = {
@@ -68,6 +104,12 @@ BASELINE_SETTINGS: dict[str, tuple[int, dict[str, Any]]] = {
                            'method': {'budget': 2000, 'importance': 0.1}}),
     'adversarial_teacher': (40, {'advisor': {'model': 'adversarial', 'rho': 0.5},
                                  'learner': {'beta': 0.7}}),
+    'rules_sarsa_tried': (40, {'learner': {'update': 'sarsa', 'advised_update': 'none'},
+                               'method': {'ia_width': 'tried', 'budget': 200, 'psi': 0.5,
+                                          'student_importance': 0.2}}),
+    'rules_advised_sarsa': (40, {'learner': {'advised_update': 'sarsa', 'q_init': 'noise',
+                                             'q_init_scale': 0.1},
+                                 'env': {'collision_update': 'terminal'}}),
 }
 
 
@@ -154,6 +196,29 @@ def test_baselines_match_reference(setting: str) -> None:
             assert count > 0, f'no baseline session showed {name}'
 
 
+@pytest.mark.parametrize('setting', sorted(RULE_SETTINGS))
+def test_every_rule_option_changes_sessions(setting: str) -> None:
+    """Each option of the rule space is wired: against the same sessions under the default
+    rules (the setting's other overrides kept), some session differs in the engine. With the
+    reference-equality test above this shows each option is live in both engines."""
+    episodes, overrides = RULE_SETTINGS[setting]
+    new_rules = {'env': ('collision_update', 'fov_scale'),
+                 'learner': ('update', 'advised_update', 'q_init', 'q_init_scale',
+                             'temperature_episode'),
+                 'method': ('ia_width', 'mislead_reference', 'mislead_compare')}
+    plain = {part: {k: v for k, v in values.items() if k not in new_rules.get(part, ())}
+             for part, values in overrides.items()}
+    configs = [make_config(episodes, o, method, view, seed)
+               for o in (overrides, plain) for method in METHODS for view in VIEWS
+               for seed in SEEDS]
+    res = run_batch(configs, engine='numba', keep_q=True, cache=CACHE)
+    half = len(configs) // 2
+    assert res.q is not None
+    differs = [not np.array_equal(res.q[i], res.q[i + half])
+               or not np.array_equal(res.steps[i], res.steps[i + half]) for i in range(half)]
+    assert any(differs), f'{setting}: no session differs from the default rules'
+
+
 def test_trust_is_exercised() -> None:
     """The trust settings reach distrust, probes and re-acceptance (guided after rejected)."""
     episodes, overrides = SETTINGS['trust_bad_advisor']
@@ -189,6 +254,35 @@ def test_mixed_batch_groups_and_orders() -> None:
             advisor=AdvisorConfig(tau=float(rng.choice([0.01, 0.3])),
                                   view=VIEWS[int(rng.integers(2))]),
             method=MethodConfig(method=method, lam=float(rng.choice([0.05, 0.2])))))
+    batch = run_batch(configs, engine='numba', keep_q=True, cache=CACHE)
+    for i, cfg in enumerate(configs):
+        assert_same_session(batch, i, reference(cfg))
+
+
+def test_mixed_rules_batch() -> None:
+    """One batch mixing every rule of the space at random (several in one session): each row
+    is its own session, so per-session rule parameters never leak between lanes."""
+    gen = np.random.default_rng(14)
+
+    def pick(values: tuple) -> Any:
+        return values[int(gen.integers(len(values)))]
+    configs = []
+    for j in range(32):
+        configs.append(SessionConfig(
+            episodes=40, seed=int(gen.integers(10 ** 6)),
+            env=EnvConfig(collision_update=pick(('bootstrap', 'terminal')),
+                          fov_scale=pick((1.0, 0.5, 1.5))),
+            learner=LearnerConfig(update=pick(('q_learning', 'sarsa')),
+                                  advised_update=pick(('same', 'q_learning', 'sarsa', 'none')),
+                                  q_init=pick(('zero', 'optimistic', 'pessimistic', 'noise')),
+                                  q_init_scale=pick((0.0, 0.05, 1.0)),
+                                  temperature_episode=pick(('current', 'performed')),
+                                  beta=pick((0.7, 1.3))),
+            advisor=AdvisorConfig(tau=pick((0.01, 0.3, 1.0)), view=pick(VIEWS)),
+            method=MethodConfig(method=METHODS[j % 4], lam=pick((0.05, 0.3)),
+                                ia_width=pick(('all', 'tried')),
+                                mislead_reference=pick(('recent', 'before_run')),
+                                mislead_compare=pick(('worse', 'not_better')))))
     batch = run_batch(configs, engine='numba', keep_q=True, cache=CACHE)
     for i, cfg in enumerate(configs):
         assert_same_session(batch, i, reference(cfg))

@@ -14,8 +14,9 @@ import numpy as np
 
 from ccrl_ros.config import ADVISING_METHODS, SessionConfig
 from ccrl_ros.core import rng
-from ccrl_ros.core.learner import inverse_temperature, q_update, row_width, softmax_choice
-from ccrl_ros.core.world import EVENT_GOAL, Transitions
+from ccrl_ros.core.learner import (initial_q, inverse_temperature, q_update, row_width,
+                                   sarsa_update, softmax_choice, tried_width)
+from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, Transitions
 
 
 @dataclass
@@ -94,6 +95,19 @@ class Learner:
     With several advisors (``SessionConfig.advisors``) the caller picks who answers
     (:func:`ccrl_ros.core.advisor.pick_advisor` over the Supervisor's ranking) and passes its
     index to ``act``; ``helped_by[i]`` counts the steps advisor i's answer was executed.
+
+    The learning rules the paper leaves open (``docs/choices.md``, "Learning rules"):
+
+    * ``learn`` backs a move up with the learner's ``update`` rule, or, for a move executed on
+      advice, with ``advised_update`` (``same``: the learner's own rule; ``none``: no update).
+      A SARSA backup needs the next move: it is kept pending and applied in the next ``act``,
+      once that move is chosen (so the width test and the choice of that step see Q without
+      it, as in textbook SARSA); a move that ends the episode, or does not bootstrap, is backed
+      up at once (at the step limit with max Q(s'), there being no next move).
+    * A collision does not bootstrap with ``env.collision_update: terminal``.
+    * ``ia_width: tried``: the width tests use the range over the actions updated so far in
+      the state (``tried``, a bit mask per state).
+    * ``q_init`` and ``temperature_episode``: the initial Q table and eq. (7)'s n.
     """
 
     def __init__(self, cfg: SessionConfig, n_states: int, q: np.ndarray | None = None) -> None:
@@ -103,7 +117,22 @@ class Learner:
         self.gamma = cfg.learner.gamma
         self.beta = cfg.learner.beta
         self.key = rng.stream_key(cfg.seed, rng.STREAM_LEARNER)
-        self.q = np.zeros((n_states, 6), dtype=np.float64) if q is None else q
+        lc = cfg.learner
+        if q is None:
+            q = initial_q(lc.q_init, lc.q_init_scale, n_states,
+                          rng.stream_key(cfg.seed, rng.STREAM_Q_INIT))
+        self.q = q
+        self.update_rule = lc.update
+        self.advised_rule = lc.update if lc.advised_update == 'same' else lc.advised_update
+        self.cut_collisions = cfg.env.collision_update == 'terminal'
+        self.temperature_offset = 1 if lc.temperature_episode == 'performed' else 0
+        self.tried: np.ndarray | None = (np.zeros(n_states, dtype=np.int64)
+                                         if cfg.method.ia_width == 'tried' else None)
+        """Per state, the bit mask of the actions whose Q was updated (ia_width: tried)."""
+        self.pending: tuple[int, int, float, int] | None = None
+        """A SARSA backup (s, a, r, s') waiting for the move taken in s'."""
+        self.advised = False
+        """Whether the move of the last ``act`` was executed on advice."""
         self.episode = 0
         self.guided = False
         self.inv_temp = 1.0
@@ -132,7 +161,7 @@ class Learner:
     def begin_episode(self, episode: int, guided: bool) -> None:
         self.episode = episode
         self.guided = guided
-        self.inv_temp = inverse_temperature(episode, self.beta)
+        self.inv_temp = inverse_temperature(episode - self.temperature_offset, self.beta)
         self.helped = self.requests = self.unavailable = 0
         self.helped_by = [0] * self.n_advisors
 
@@ -145,22 +174,40 @@ class Learner:
             if self.method == 'early':
                 return True
             if self.method == 'ask_uncertain':
-                return row_width(self.q[state]) < self.psi
+                return self.width(state) < self.psi
             if self.method == 'ask_important':
-                return row_width(self.q[state]) > self.student_importance
+                return self.width(state) > self.student_importance
             return importance > self.importance_threshold
         if self.method == 'ia':
-            return row_width(self.q[state]) < self.psi
+            return self.width(state) < self.psi
         if self.method == 'ccrl':
             return self.guided
         if self.method == 'combined':
-            return self.guided and row_width(self.q[state]) < self.psi
+            return self.guided and self.width(state) < self.psi
         return False
+
+    def width(self, state: int) -> float:
+        """The learner's Q range in ``state`` (eq. 5; ``ia_width``)."""
+        if self.tried is None:
+            return row_width(self.q[state])
+        return tried_width(self.q[state], int(self.tried[state]))
 
     def act(self, state: int, step: int, asked: bool, advice: int | None,
             advisor: int = 0) -> int:
         """The move of this step: the advice if there is one (from advisor index
-        ``advisor``), else the learner's own choice."""
+        ``advisor``), else the learner's own choice. A pending SARSA backup of the previous
+        move is applied with it."""
+        action = self._choose(state, step, asked, advice, advisor)
+        if self.pending is not None:
+            s, a, r, s2 = self.pending
+            sarsa_update(self.q, s, a, r, s2, action, self.alpha, self.gamma)
+            self._mark_tried(s, a)
+            self.pending = None
+        return action
+
+    def _choose(self, state: int, step: int, asked: bool, advice: int | None,
+                advisor: int) -> int:
+        self.advised = False
         if asked:
             self.requests += 1
             if advice is None:
@@ -175,13 +222,28 @@ class Learner:
                 self.helped_by[advisor] += 1
                 if self.budgeted:
                     self.budget_left -= 1
+                self.advised = True
                 return advice
         return softmax_choice(self.q[state], self.inv_temp,
                               rng.uniform(self.key, self.episode, step))
 
     def learn(self, state: int, action: int, outcome: StepOutcome) -> None:
-        q_update(self.q, state, action, outcome.reward, outcome.state, outcome.terminal,
+        """Back up the move ``action`` just taken in ``state`` (class docstring)."""
+        rule = self.advised_rule if self.advised else self.update_rule
+        if rule == 'none':
+            return
+        no_bootstrap = outcome.terminal or (self.cut_collisions
+                                            and outcome.event == EVENT_COLLISION)
+        if rule == 'sarsa' and not no_bootstrap and not outcome.done:
+            self.pending = (state, action, outcome.reward, outcome.state)
+            return
+        q_update(self.q, state, action, outcome.reward, outcome.state, no_bootstrap,
                  self.alpha, self.gamma)
+        self._mark_tried(state, action)
+
+    def _mark_tried(self, state: int, action: int) -> None:
+        if self.tried is not None:
+            self.tried[state] |= 1 << action
 
     @staticmethod
     def reached(outcome: StepOutcome) -> bool:

@@ -70,6 +70,45 @@ def row_width(q_row: Sequence[float]) -> float:
     return hi - lo
 
 
+def tried_width(q_row: Sequence[float], tried: int) -> float:
+    """max Q - min Q over the actions whose bit is set in ``tried`` (``ia_width: tried``); 0.0
+    while fewer than two are set."""
+    lo = hi = 0.0
+    first = True
+    for a in range(N_ACTIONS):
+        if (tried >> a) & 1:
+            v = q_row[a]
+            if first:
+                lo = hi = v
+                first = False
+            else:
+                if v > hi:
+                    hi = v
+                if v < lo:
+                    lo = v
+    return hi - lo
+
+
+def initial_q(kind: str, scale: float, n_states: int, key: int) -> np.ndarray:
+    """The initial Q table of ``LearnerConfig.q_init``: zero, +scale (optimistic), -scale
+    (pessimistic) or ``scale * (2u - 1)`` with u = rng.uniform(key, state, action) (noise;
+    ``key`` is the session's STREAM_Q_INIT key)."""
+    if kind == 'zero':
+        return np.zeros((n_states, N_ACTIONS), dtype=np.float64)
+    if kind == 'optimistic':
+        return np.full((n_states, N_ACTIONS), scale, dtype=np.float64)
+    if kind == 'pessimistic':
+        return np.full((n_states, N_ACTIONS), -scale, dtype=np.float64)
+    if kind != 'noise':
+        raise ValueError(f'q_init: got {kind!r}, allowed zero, optimistic, pessimistic, noise')
+    from ccrl_ros.core import rng
+    q = np.empty((n_states, N_ACTIONS), dtype=np.float64)
+    for s in range(n_states):
+        for a in range(N_ACTIONS):
+            q[s, a] = scale * (2.0 * rng.uniform(key, s, a) - 1.0)
+    return q
+
+
 def greedy_action(q_row: Sequence[float]) -> int:
     """argmax with ties to the lowest action index."""
     best = 0
@@ -83,7 +122,17 @@ def q_update(q: np.ndarray, s: int, a: int, r: float, s2: int, terminal: bool,
              alpha: float, gamma: float) -> None:
     """One Q-learning backup, Q[s,a] += alpha * (r + gamma * max Q[s'] - Q[s,a]).
 
-    The step limit is a truncation, not a terminal: a timed-out move still bootstraps.
+    ``terminal``: no bootstrap (a terminal move, or a collision with ``collision_update:
+    terminal``). The step limit is a truncation, not a terminal: a timed-out move still
+    bootstraps.
     """
     target = r if terminal else r + gamma * row_max(q[s2])
+    q[s, a] = q[s, a] + alpha * (target - q[s, a])
+
+
+def sarsa_update(q: np.ndarray, s: int, a: int, r: float, s2: int, a2: int, alpha: float,
+                 gamma: float) -> None:
+    """One SARSA backup, Q[s,a] += alpha * (r + gamma * Q[s',a'] - Q[s,a]), with a' the move
+    taken next in s' (``LearnerConfig.update: sarsa``)."""
+    target = r + gamma * q[s2, a2]
     q[s, a] = q[s, a] + alpha * (target - q[s, a])

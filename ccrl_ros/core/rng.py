@@ -28,6 +28,9 @@ STREAM_ADVISOR = 2
 """The simulated advisor's softmax: one draw per step it answers."""
 STREAM_SESSION = 3
 """Derivation of session seeds from a sweep seed."""
+STREAM_Q_INIT = 5
+"""The learner's initial Q table with ``q_init: noise``: the draw of (state, action) is
+``uniform(key, state, action)``. (4 is the advisor's second numbers, core/advisor.py.)"""
 ADVISOR_STREAM_STRIDE = 0x100
 """Stream ids of advisor i >= 1 of a multi-advisor session: base + i * stride (advisor_stream)."""
 

@@ -21,6 +21,11 @@ Choices where the paper is silent (documented in docs/choices.md, each a MethodC
     first 2K time-outs), literal, or off; ``convergence_sticky`` (default: stop for good).
   * T_i of an episode that missed the goal: ``failed_cost`` (default: the step limit).
   * ML judges only guided episodes in which advice was executed (``mislead_needs_help``).
+  * eq. (3)'s reference (``mislead_reference``): the K episodes just before the judged one
+    (default), or ``before_run``: the K episodes before the run of consecutive guided
+    episodes it belongs to (``run_start``, its first episode) -- the paper's "the K episodes
+    previous to the assisted episodes"; and its test (``mislead_compare``): worse (T_a > the
+    mean, default) or ``not_better`` (T_a >= the mean).
 
 Beyond the paper, ``assessment = trust`` replaces the permanent rejection of eq. (4) by a
 reliability estimate that can recover (ML is still counted, for the record):
@@ -169,6 +174,8 @@ class Supervisor:
     """The trust posteriors' a_i (advisor 0's is also ``trust_a``)."""
     advisor_b: list[float] = field(default_factory=list)
     """The trust posteriors' b_i."""
+    run_start: int = 0
+    """The first episode of the current (or last) run of consecutive guided episodes."""
 
     def __post_init__(self) -> None:
         if math.isnan(self.trust_a):
@@ -276,6 +283,8 @@ class Supervisor:
                 if not self.rejected_at:
                     self.rejected_at = n
         if mode == MODE_GUIDED:
+            if n == 1 or self.last_guided != n - 1:
+                self.run_start = n
             self.last_guided = n
         self.pending = Decision(episode=n, mode=mode, ir=ir, t_c=t_c, t_p=t_p, ml=self.ml,
                                 order=self.ranking(mode))
@@ -300,9 +309,15 @@ class Supervisor:
         cost = self.cost(steps, reached)
         needs_help = self.cfg.mislead_needs_help
         if decision.guided and (helped_steps > 0 or not needs_help):
-            reference = recent_mean(self.costs, self.cfg.k)
+            if self.cfg.mislead_reference == 'before_run':
+                reference = recent_mean(self.costs[:self.run_start - 1], self.cfg.k)
+            else:
+                reference = recent_mean(self.costs, self.cfg.k)
             if not math.isnan(reference):
-                misled = cost > reference
+                if self.cfg.mislead_compare == 'not_better':
+                    misled = cost >= reference
+                else:
+                    misled = cost > reference
                 i = self.main_advisor(decision.order, helped_by)
                 lam = self.cfg.trust_forget
                 if misled:

@@ -24,6 +24,7 @@ can see the robot) and ``generator`` (how the layout was made: free-form mapping
 """
 from __future__ import annotations
 
+import math
 import os
 from collections import deque
 from dataclasses import dataclass, field
@@ -61,6 +62,9 @@ class Transitions:
     """int64 [S, 6]: EVENT_STEP, EVENT_GOAL or EVENT_COLLISION."""
     terminal: np.ndarray
     """bool [S, 6]: the move ends the episode (goal, or collision with terminate)."""
+    no_bootstrap: np.ndarray
+    """bool [S, 6]: the backup of the move is its reward alone: the terminal moves, and the
+    collisions with ``collision_update: terminal``."""
     in_view: np.ndarray
     """bool [S]: the cell lies inside the field of view."""
     start: int
@@ -103,8 +107,22 @@ class GridWorld:
     def inside(self, cell: Iterable[int]) -> bool:
         return all(0 <= int(c) < self.size for c in cell)
 
-    def in_view(self, cell: Iterable[int]) -> bool:
-        return all(lo <= int(c) <= hi for c, lo, hi in zip(cell, self.fov_min, self.fov_max))
+    def in_view(self, cell: Iterable[int], scale: float = 1.0) -> bool:
+        lo_box, hi_box = self.view_box(scale)
+        return all(lo <= int(c) <= hi for c, lo, hi in zip(cell, lo_box, hi_box))
+
+    def view_box(self, scale: float = 1.0) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """The field-of-view box at ``EnvConfig.fov_scale``: each face's distance from the goal
+        cell times ``scale``, rounded half away from zero, clipped to the grid."""
+        if scale == 1.0:
+            return self.fov_min, self.fov_max
+
+        def moved(face: int, goal: int) -> int:
+            d = (face - goal) * scale
+            step = int(math.floor(abs(d) + 0.5))
+            return min(self.size - 1, max(0, goal + (step if d >= 0 else -step)))
+        return (tuple(moved(f, g) for f, g in zip(self.fov_min, self.goal)),
+                tuple(moved(f, g) for f, g in zip(self.fov_max, self.goal)))
 
     @classmethod
     def from_mapping(cls, data: Any, source: str = '', check_optimal: bool = True
@@ -217,9 +235,10 @@ class GridWorld:
         in_view = np.zeros(n, dtype=bool)
         start = self.index(self.start)
         goal = self.index(self.goal)
+        box_lo, box_hi = self.view_box(env.fov_scale)
         for s in range(n):
             c = self.cell(s)
-            in_view[s] = self.in_view(c)
+            in_view[s] = all(lo <= v <= hi for v, lo, hi in zip(c, box_lo, box_hi))
             for a in range(N_ACTIONS):
                 t = (c[0] + int(MOVES[a, 0]), c[1] + int(MOVES[a, 1]), c[2] + int(MOVES[a, 2]))
                 collides = t in self.obstacles or (not self.inside(t) and env.wall == 'collide')
@@ -239,20 +258,23 @@ class GridWorld:
                     next_state[s, a] = self.index(t)
         terminal = (event == EVENT_GOAL) | ((event == EVENT_COLLISION)
                                             & (env.collision == 'terminate'))
+        no_bootstrap = terminal | ((event == EVENT_COLLISION)
+                                   & (env.collision_update == 'terminal'))
         return Transitions(next_state=next_state, reward=reward, event=event,
-                           terminal=terminal, in_view=in_view, start=start, goal=goal,
-                           max_steps=env.max_steps)
+                           terminal=terminal, no_bootstrap=no_bootstrap, in_view=in_view,
+                           start=start, goal=goal, max_steps=env.max_steps)
 
 
 def optimal_q(trans: Transitions, gamma: float, tol: float = 1e-12,
               max_iter: int = 100000) -> np.ndarray:
     """Q* by value iteration on the compiled world (the simulated advisor's knowledge).
 
-    Q*(s, a) = r(s, a) + gamma * max_b Q*(s', b), with no bootstrap on terminal moves. The
-    step limit is ignored (an infinite-horizon model of the task).
+    Q*(s, a) = r(s, a) + gamma * max_b Q*(s', b), with no bootstrap on terminal moves (and on
+    collisions with ``collision_update: terminal``: ``Transitions.no_bootstrap``). The step
+    limit is ignored (an infinite-horizon model of the task).
     """
     q = np.zeros(trans.reward.shape, dtype=np.float64)
-    cont = (~trans.terminal).astype(np.float64)
+    cont = (~trans.no_bootstrap).astype(np.float64)
     for _ in range(max_iter):
         v = q.max(axis=1)
         new = trans.reward + gamma * cont * v[trans.next_state]

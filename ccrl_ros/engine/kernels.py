@@ -53,14 +53,21 @@ M_AUTONOMOUS, M_CCRL, M_IA, M_COMBINED, M_EARLY, M_IMPORTANCE, M_MISTAKE, M_ASK_
 CONVERGENCE_CODES = {'goal': 0, 'literal': 1, 'off': 2}
 """Convergence rule name -> kernel code."""
 C_GOAL, C_LITERAL, C_OFF = 0, 1, 2
+RULE_CODES = {'q_learning': 0, 'sarsa': 1, 'none': 2}
+"""Backup rule of a move (LearnerConfig.update / advised_update) -> kernel code."""
+RULE_Q, RULE_SARSA, RULE_NONE = 0, 1, 2
+Q_INIT_CODES = {'zero': 0, 'optimistic': 1, 'pessimistic': 2, 'noise': 3}
+"""LearnerConfig.q_init -> kernel code."""
+QI_ZERO, QI_OPTIMISTIC, QI_PESSIMISTIC, QI_NOISE = 0, 1, 2, 3
 
 # Columns of the per-session integer parameter array.
 I_METHOD, I_K, I_WARMUP_GUIDED, I_CONVERGENCE, I_STICKY, I_MISLEAD_NEEDS_HELP, \
     I_FAILED_STEPS, I_LIMITED, I_TAU, I_BETA, I_MODEL, I_DEGRADE, I_TRUST, I_PROBE, \
-    I_BUDGET, I_NADV, N_IPAR = range(17)
+    I_BUDGET, I_NADV, I_RULE, I_ARULE, I_TRIED, I_QINIT, I_MISLEAD_RUN, I_MISLEAD_GE, \
+    N_IPAR = range(23)
 # Columns of the per-session float parameter array.
 F_LAM, F_OMEGA, F_PSI, F_ALPHA, F_GAMMA, F_RHO, F_TRUST_A, F_TRUST_B, F_FORGET, F_TRUST_THR, \
-    F_IMPORTANCE, F_STUDENT_IMP, N_FPAR = range(13)
+    F_IMPORTANCE, F_STUDENT_IMP, F_QSCALE, N_FPAR = range(14)
 
 # Columns of the per-session, per-advisor integer parameters (apar [G, A, N_APAR]); the float
 # parameter is arho [G, A] and the keys akeys [G, A, 2] (main stream, second numbers).
@@ -75,9 +82,11 @@ T_A = 0
 T_B = MAX_ADVISORS
 N_LT = 2 * MAX_ADVISORS
 
-# The packed per-move flags: bit 0 terminal, bits 1-2 the world's EVENT_* code.
+# The packed per-move flags: bit 0 terminal, bit 1 no bootstrap (Transitions.no_bootstrap),
+# bits 2-3 the world's EVENT_* code.
 FLAG_TERMINAL = 1
-FLAG_EVENT_SHIFT = 1
+FLAG_NO_BOOTSTRAP = 2
+FLAG_EVENT_SHIFT = 2
 
 # What a lane does about advice during an episode.
 ASK_NEVER = 0
@@ -320,6 +329,35 @@ def _row_width(q: np.ndarray, b: int) -> float:
 
 
 @njit(inline='always')
+def _tried_width(q: np.ndarray, b: int, mask: int) -> float:
+    """learner.tried_width on q[b:b+6] with the tried-action bit mask ``mask``."""
+    lo = 0.0
+    hi = 0.0
+    first = True
+    for a in range(N_ACTIONS):
+        if (mask >> a) & 1:
+            v = q[_ix(b + a)]
+            if first:
+                lo = v
+                hi = v
+                first = False
+            else:
+                if v > hi:
+                    hi = v
+                if v < lo:
+                    lo = v
+    return hi - lo
+
+
+@njit(inline='always')
+def _width(q: np.ndarray, b: int, use_tried: bool, tried: np.ndarray, ti: int) -> float:
+    """Learner.width: the row's range, or over the tried actions (``tried[ti]``)."""
+    if use_tried:
+        return _tried_width(q, b, tried[ti])
+    return _row_width(q, b)
+
+
+@njit(inline='always')
 def _row_max(q: np.ndarray, b: int) -> float:
     """learner.row_max on q[b:b+6] (same comparison order)."""
     m = q[_ix(b)]
@@ -372,7 +410,7 @@ def _baseline_advice(kind: int, lane: int, li: np.ndarray, lf: np.ndarray, q: np
                      b: int, s: int, n: int, t: int, importance: np.ndarray,
                      in_view: np.ndarray, adv_cum: np.ndarray, adv_last: np.ndarray,
                      q_star: np.ndarray, lkeys: np.ndarray, xs: np.ndarray, w: np.ndarray,
-                     idx: np.ndarray) -> int:
+                     idx: np.ndarray, tried: np.ndarray, ti: int) -> int:
     """Learner.wants_advice and act for the budgeted baselines: the executed move, or -1 for
     "the learner's own softmax choice" (computed by the caller, with the same draw)."""
     if li[lane, L_BUDGET] <= 0:
@@ -380,9 +418,9 @@ def _baseline_advice(kind: int, lane: int, li: np.ndarray, lf: np.ndarray, q: np
     if kind == ASK_EARLY:
         ask = True
     elif kind == ASK_UNCERTAIN:
-        ask = _row_width(q, b) < lf[lane, L_PSI]
+        ask = _width(q, b, li[lane, L_TRIEDW] != 0, tried, ti) < lf[lane, L_PSI]
     elif kind == ASK_STUDENT:
-        ask = _row_width(q, b) > lf[lane, L_SIMP]
+        ask = _width(q, b, li[lane, L_TRIEDW] != 0, tried, ti) > lf[lane, L_SIMP]
     else:
         ask = importance[s] > lf[lane, L_IMP]
     if not ask:
@@ -411,8 +449,60 @@ def _baseline_advice(kind: int, lane: int, li: np.ndarray, lf: np.ndarray, q: np
 
 # Columns of a lane's integer state (li) and float state (lf); keys are in lkeys[lane, 0/1].
 L_J, L_S, L_T, L_N, L_ASK, L_HELP, L_REQ, L_UNAV, L_LIM, L_TI, L_MODE, L_ML, L_REJ, L_CONV, \
-    L_RUN_EQ, L_RUN_RE, L_MODEL, L_DI, L_BUDGET, L_LASTG, L_NADV, N_LI = range(22)
-L_INV, L_ALPHA, L_GAMMA, L_PSI, L_RHO, L_AINV, L_TA, L_TB, L_IMP, L_SIMP, N_LF = range(11)
+    L_RUN_EQ, L_RUN_RE, L_MODEL, L_DI, L_BUDGET, L_LASTG, L_NADV, L_GEN, L_RULE, L_ARULE, \
+    L_PEND, L_PS, L_PA, L_TRIEDW, L_RUNST, N_LI = range(30)
+L_INV, L_ALPHA, L_GAMMA, L_PSI, L_RHO, L_AINV, L_TA, L_TB, L_IMP, L_SIMP, L_PR, N_LF = range(12)
+# L_GEN: the session uses a learning rule other than Q-learning for every move over all six
+# actions (LearnerConfig.update / advised_update, MethodConfig.ia_width), so its backups take
+# _general_update's path; L_PEND, L_PS, L_PA, L_PR: a SARSA backup waiting for the next move;
+# L_RUNST: the first episode of the current run of guided episodes (mislead_reference).
+
+
+@njit(inline='never')
+def _general_move(lane: int, li: np.ndarray, lf: np.ndarray, q: np.ndarray, qo: int, b: int,
+                  s: int, a: int, s2: int, f: int, rew_event: np.ndarray, at_limit: bool,
+                  advised: bool, tried: np.ndarray, to: int) -> None:
+    """The backups of a move under the rules beyond Q-learning: first a pending SARSA backup
+    of the previous move (now that a, the move taken in its s', is known), then Learner.learn
+    for this move: its rule (its own, or the advised one), a SARSA backup kept pending unless
+    the move ends the episode or does not bootstrap, and the tried-action bits."""
+    if li[lane, L_PEND] != 0:
+        _flush_pending(lane, li, lf, q, qo, s, a, tried, to)
+    r = rew_event[f >> FLAG_EVENT_SHIFT]
+    no_bootstrap = (f & FLAG_NO_BOOTSTRAP) != 0
+    ends = (f & FLAG_TERMINAL) != 0 or at_limit
+    rule = li[lane, L_ARULE] if advised else li[lane, L_RULE]
+    if rule == RULE_NONE:
+        return
+    if rule == RULE_SARSA and not no_bootstrap and not ends:
+        li[lane, L_PEND] = 1
+        li[lane, L_PS] = s
+        li[lane, L_PA] = a
+        lf[lane, L_PR] = r
+        return
+    if no_bootstrap:
+        target = r
+    else:
+        target = r + lf[lane, L_GAMMA] * _row_max(q, qo + s2 * N_ACTIONS)
+    qa = b + a
+    q[qa] = q[qa] + lf[lane, L_ALPHA] * (target - q[qa])
+    if li[lane, L_TRIEDW] != 0:
+        tried[to + s] = tried[to + s] | (1 << a)
+
+
+@njit(inline='always')
+def _flush_pending(lane: int, li: np.ndarray, lf: np.ndarray, q: np.ndarray, qo: int, s: int,
+                   a: int, tried: np.ndarray, to: int) -> None:
+    """The pending SARSA backup, now that the move a taken in s (its s') is known
+    (learner.sarsa_update)."""
+    ps = li[lane, L_PS]
+    pa = li[lane, L_PA]
+    target = lf[lane, L_PR] + lf[lane, L_GAMMA] * q[qo + s * N_ACTIONS + a]
+    qa = qo + ps * N_ACTIONS + pa
+    q[qa] = q[qa] + lf[lane, L_ALPHA] * (target - q[qa])
+    if li[lane, L_TRIEDW] != 0:
+        tried[to + ps] = tried[to + ps] | (1 << pa)
+    li[lane, L_PEND] = 0
 
 
 @njit(inline='always')
@@ -517,12 +607,35 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
                    lkeys: np.ndarray, q: np.ndarray, costs: np.ndarray, n_cells: int,
                    n_episodes: int, start: int, inv_temps: np.ndarray, ipar: np.ndarray,
                    fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray, xkey: np.ndarray,
-                   dinv: np.ndarray, ls: np.ndarray, lt: np.ndarray) -> None:
+                   dinv: np.ndarray, ls: np.ndarray, lt: np.ndarray, qkey: np.ndarray,
+                   tried: np.ndarray) -> None:
     """Set a lane up for its next episode: Supervisor.decide() and the episode's advice rule;
-    first, for a new session (li[lane, L_J] already set), a zero Q table and fresh state."""
+    first, for a new session (li[lane, L_J] already set), the initial Q table and fresh
+    state."""
     j = li[lane, L_J]
     if new_session:
-        q[lane * n_cells:(lane + 1) * n_cells] = 0.0
+        qinit = ipar[j, I_QINIT]
+        if qinit == QI_ZERO:
+            q[lane * n_cells:(lane + 1) * n_cells] = 0.0
+        elif qinit == QI_OPTIMISTIC:
+            q[lane * n_cells:(lane + 1) * n_cells] = fpar[j, F_QSCALE]
+        elif qinit == QI_PESSIMISTIC:
+            q[lane * n_cells:(lane + 1) * n_cells] = -fpar[j, F_QSCALE]
+        else:  # learner.initial_q's noise, the same expression
+            scale = fpar[j, F_QSCALE]
+            for st in range(n_cells // N_ACTIONS):
+                for act in range(N_ACTIONS):
+                    q[lane * n_cells + st * N_ACTIONS + act] = scale * (
+                        2.0 * _uniform(qkey[j], st, act) - 1.0)
+        n_st = n_cells // N_ACTIONS
+        tried[lane * n_st:(lane + 1) * n_st] = 0
+        li[lane, L_RULE] = ipar[j, I_RULE]
+        li[lane, L_ARULE] = ipar[j, I_ARULE]
+        li[lane, L_TRIEDW] = ipar[j, I_TRIED]
+        li[lane, L_GEN] = (ipar[j, I_RULE] != RULE_Q or ipar[j, I_ARULE] != RULE_Q
+                           or ipar[j, I_TRIED] != 0)
+        li[lane, L_PEND] = 0
+        li[lane, L_RUNST] = 0
         lf[lane, L_ALPHA] = fpar[j, F_ALPHA]
         lf[lane, L_GAMMA] = fpar[j, F_GAMMA]
         lf[lane, L_PSI] = fpar[j, F_PSI]
@@ -582,6 +695,8 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
             if li[lane, L_REJ] == 0:
                 li[lane, L_REJ] = n
     if mode == MODE_GUIDED:
+        if n == 1 or li[lane, L_LASTG] != n - 1:
+            li[lane, L_RUNST] = n
         li[lane, L_LASTG] = n
     li[lane, L_MODE] = mode
     li[lane, L_CONV] = conv
@@ -629,7 +744,8 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
                out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
                out_greedy: np.ndarray, out_q: np.ndarray, keep_q: bool,
-               out_helped_by: np.ndarray, out_advisor_ml: np.ndarray) -> None:
+               out_helped_by: np.ndarray, out_advisor_ml: np.ndarray,
+               qkey: np.ndarray) -> None:
     """Run the sessions at positions c, c + n_chunks, ... of the group on one thread.
 
     The per-step work of one session is a chain of dependent latencies (Q row, max, exp,
@@ -652,6 +768,8 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
     lkeys = np.zeros((lanes, 3), dtype=np.uint64)
     ls = np.zeros((lanes, N_LS), dtype=np.int64)
     lt = np.zeros((lanes, N_LT), dtype=np.float64)
+    n_st = n_cells // N_ACTIONS
+    tried = np.zeros(lanes * n_st, dtype=np.int64)
     next_pos = c
     active = 0
     for lane in range(lanes):
@@ -661,7 +779,7 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
             next_pos += n_chunks
             active += 1
             _begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes, start,
-                           inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt)
+                           inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt, qkey, tried)
     while active > 0:
         for lane in range(lanes):
             j = li[lane, L_J]
@@ -676,14 +794,22 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
             ask_kind = li[lane, L_ASK]
             ask = ask_kind == ASK_ALWAYS
             if ask_kind == ASK_UNSURE:
-                ask = _row_width(q, b) < lf[lane, L_PSI]
+                if li[lane, L_TRIEDW] == 0:
+                    ask = _row_width(q, b) < lf[lane, L_PSI]
+                else:
+                    ask = _tried_width(q, b, tried[lane * n_st + s]) < lf[lane, L_PSI]
             a = -1
+            advised = False
             if ask_kind > ASK_UNSURE:
+                helped_before = li[lane, L_HELP]
                 a = _baseline_advice(ask_kind, lane, li, lf, q, b, s, n, t, importance,
-                                     in_view, adv_cum, adv_last, q_star, lkeys, xs, w, idx)
+                                     in_view, adv_cum, adv_last, q_star, lkeys, xs, w, idx,
+                                     tried, lane * n_st + s)
+                advised = li[lane, L_HELP] != helped_before
             elif ask and li[lane, L_NADV] > 1:
                 a = _multi_advise(lane, j, li, ls, s, n, t, in_view, apar, arho, akeys,
                                   adv_cum, adv_last, q_star, dinv, xs, w, idx)
+                advised = a >= 0
             elif ask:
                 li[lane, L_REQ] += 1
                 if li[lane, L_LIM] != 0 and not in_view[s]:
@@ -698,20 +824,25 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                                           q_star, lf[lane, L_AINV], lf[lane, L_RHO],
                                           lkeys[lane, 2], n, t, xs, w, idx, lane * 8)
                     li[lane, L_HELP] += 1
+                    advised = True
             if a < 0:
                 a = _softmax(q, b, lf[lane, L_INV], _uniform(lkeys[lane, 0], n, t), xs, w, idx,
                              lane * 8)
             m = s * N_ACTIONS + a
             s2 = nxt[_ix(m)]
             f = flags[_ix(m)]
-            r = rew_event[f >> FLAG_EVENT_SHIFT]
-            done = (f & FLAG_TERMINAL) != 0
-            if done:
-                target = r
+            if li[lane, L_GEN] == 0:
+                r = rew_event[f >> FLAG_EVENT_SHIFT]
+                if (f & FLAG_NO_BOOTSTRAP) != 0:
+                    target = r
+                else:
+                    target = r + lf[lane, L_GAMMA] * _row_max(q, qo + s2 * N_ACTIONS)
+                qa = _ix(b + a)
+                q[qa] = q[qa] + lf[lane, L_ALPHA] * (target - q[qa])
             else:
-                target = r + lf[lane, L_GAMMA] * _row_max(q, qo + s2 * N_ACTIONS)
-            qa = _ix(b + a)
-            q[qa] = q[qa] + lf[lane, L_ALPHA] * (target - q[qa])
+                _general_move(lane, li, lf, q, qo, b, s, a, s2, f, rew_event,
+                              t + 1 >= max_steps, advised, tried, lane * n_st)
+            done = (f & FLAG_TERMINAL) != 0
             if not done and t + 1 < max_steps:
                 li[lane, L_S] = s2
                 li[lane, L_T] = t + 1
@@ -727,14 +858,16 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                 cost = float(max_steps)
             k = ipar[j, I_K]
             helped = li[lane, L_HELP]
-            if (li[lane, L_MODE] == MODE_GUIDED and e >= k
+            # Eq. 3's reference ends before this episode, or before its run of guided ones.
+            r_end = e if ipar[j, I_MISLEAD_RUN] == 0 else li[lane, L_RUNST] - 1
+            if (li[lane, L_MODE] == MODE_GUIDED and r_end >= k
                     and (helped > 0 or ipar[j, I_MISLEAD_NEEDS_HELP] == 0)):
-                # recent_mean: the mean of the last K costs, summed in order (eq. 3).
+                # recent_mean: the mean of the K costs before r_end, summed in order (eq. 3).
                 ref = 0.0
-                for p in range(e - k, e):
+                for p in range(r_end - k, r_end):
                     ref += costs[co + p]
                 ref = ref / k
-                misled = cost > ref
+                misled = cost > ref if ipar[j, I_MISLEAD_GE] == 0 else cost >= ref
                 trusting = ipar[j, I_TRUST] != 0
                 if li[lane, L_NADV] > 1:
                     _multi_record(lane, li[lane, L_NADV], misled,
@@ -772,7 +905,8 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
             if n < n_episodes:
                 li[lane, L_N] = n + 1
                 _begin_episode(lane, False, li, lf, lkeys, q, costs, n_cells, n_episodes,
-                               start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt)
+                               start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt,
+                               qkey, tried)
                 continue
             # --- the session is over
             out_rejected[i] = li[lane, L_REJ]
@@ -792,7 +926,8 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                 li[lane, L_J] = next_pos
                 next_pos += n_chunks
                 _begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes,
-                               start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt)
+                               start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt,
+                               qkey, tried)
             else:
                 li[lane, L_J] = -1
                 active -= 1
@@ -831,7 +966,7 @@ def run_group(n_chunks: int, lanes: int,
               out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
               out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
               out_greedy: np.ndarray, out_q: np.ndarray, keep_q: bool,
-              out_helped_by: np.ndarray, out_advisor_ml: np.ndarray) -> None:
+              out_helped_by: np.ndarray, out_advisor_ml: np.ndarray, qkey: np.ndarray) -> None:
     """Run the sessions of one compiled world: ``n_chunks`` chunks in parallel (``prange``).
 
     Chunk c takes the sessions at positions c, c + n_chunks, ..., so a batch ordered by method
@@ -850,7 +985,7 @@ def run_group(n_chunks: int, lanes: int,
                    dinv, q_star, importance, rows, apar, arho, akeys,
                    out_steps, out_reached, out_mode, out_helped, out_requests,
                    out_unavailable, out_ml, out_rejected, out_converged, out_greedy, out_q,
-                   keep_q, out_helped_by, out_advisor_ml)
+                   keep_q, out_helped_by, out_advisor_ml, qkey)
 
 
 def pack_transitions(trans: Transitions) -> tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -873,6 +1008,7 @@ def pack_transitions(trans: Transitions) -> tuple[np.ndarray, np.ndarray, np.nda
         if values.size:
             rew_event[code] = values[0]
     flags = (trans.terminal.reshape(-1).astype(np.int64) * FLAG_TERMINAL
+             | trans.no_bootstrap.reshape(-1).astype(np.int64) * FLAG_NO_BOOTSTRAP
              | event << FLAG_EVENT_SHIFT).astype(np.uint8)
     in_view = np.ascontiguousarray(trans.in_view, dtype=np.bool_)
     return nxt, flags, rew_event, in_view
@@ -915,20 +1051,22 @@ def advisor_params(configs: Sequence[SessionConfig], taus: list[float],
 
 def session_params(configs: Sequence[SessionConfig], n_episodes: int
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                              list[float], np.ndarray, np.ndarray, tuple]:
+                              list[float], np.ndarray, np.ndarray, tuple, np.ndarray]:
     """Per-session parameter arrays of one group: (ipar, fpar, learner keys, advisor keys,
-    inverse temperatures [beta index, episode], the distinct advisor taus, the advisors'
-    second-number keys, the degrading advisors' 1/tau_n [degrade index, episode], and the
-    per-advisor arrays (apar, arho, akeys) of :func:`advisor_params`)."""
+    inverse temperatures [(beta, temperature_episode) index, episode], the distinct advisor
+    taus, the advisors' second-number keys, the degrading advisors' 1/tau_n [degrade index,
+    episode], the per-advisor arrays (apar, arho, akeys) of :func:`advisor_params`, and the
+    Q-init keys)."""
     g = len(configs)
     ipar = np.zeros((g, N_IPAR), dtype=np.int64)
     fpar = np.zeros((g, N_FPAR), dtype=np.float64)
     lkey = np.zeros(g, dtype=np.uint64)
     akey = np.zeros(g, dtype=np.uint64)
     xkey = np.zeros(g, dtype=np.uint64)
+    qkey = np.zeros(g, dtype=np.uint64)
     taus: list[float] = []
     degrades: list[tuple[float, float, int]] = [(1.0, 1.0, 1)]  # index 0: unused
-    betas: list[float] = []
+    betas: list[tuple[float, int]] = []
     for j, cfg in enumerate(configs):
         m = cfg.method
         ipar[j, I_METHOD] = METHOD_CODES[m.method]
@@ -940,7 +1078,18 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
         ipar[j, I_FAILED_STEPS] = m.failed_cost == 'steps'
         ipar[j, I_LIMITED] = cfg.advisor.view == 'limited'
         ipar[j, I_TAU] = _index_of(taus, cfg.advisor.tau)
-        ipar[j, I_BETA] = _index_of(betas, cfg.learner.beta)
+        lc = cfg.learner
+        offset = 1 if lc.temperature_episode == 'performed' else 0
+        ipar[j, I_BETA] = _index_of(betas, (lc.beta, offset))
+        ipar[j, I_RULE] = RULE_CODES[lc.update]
+        ipar[j, I_ARULE] = RULE_CODES[lc.update if lc.advised_update == 'same'
+                                      else lc.advised_update]
+        ipar[j, I_TRIED] = m.ia_width == 'tried'
+        ipar[j, I_QINIT] = Q_INIT_CODES[lc.q_init]
+        fpar[j, F_QSCALE] = lc.q_init_scale
+        ipar[j, I_MISLEAD_RUN] = m.mislead_reference == 'before_run'
+        ipar[j, I_MISLEAD_GE] = m.mislead_compare == 'not_better'
+        qkey[j] = rng.stream_key(cfg.seed, rng.STREAM_Q_INIT)
         adv = cfg.advisor
         ipar[j, I_MODEL] = MODEL_CODES[adv.model]
         if adv.model == 'degrading':
@@ -967,16 +1116,16 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
     per_advisor = advisor_params(configs, taus, degrades)
     # 1/T by the reference's own expression, so the exponentiation cannot differ.
     inv_temps = np.zeros((len(betas), n_episodes + 1), dtype=np.float64)
-    for bi, beta in enumerate(betas):
+    for bi, (beta, offset) in enumerate(betas):
         for n in range(1, n_episodes + 1):
-            inv_temps[bi, n] = inverse_temperature(n, beta)
+            inv_temps[bi, n] = inverse_temperature(n - offset, beta)
     # The degrading advisor's 1/tau_n by the reference's own function.
     dinv = np.ones((len(degrades), n_episodes + 1), dtype=np.float64)
     for di, (tau, tau_end, episodes) in enumerate(degrades):
         if di:
             for n in range(1, n_episodes + 1):
                 dinv[di, n] = degrading_inv_tau(tau, tau_end, n, episodes)
-    return ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv, per_advisor
+    return ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv, per_advisor, qkey
 
 
 def group_sessions(configs: Sequence[SessionConfig]) -> dict[tuple, list[int]]:
@@ -1007,7 +1156,7 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
             raise ValueError(f'run_batch: world {first.world!r} has {world.n_states} states '
                              f'but the Q array has {out.q.shape[1]}')
         group = [configs[i] for i in indices]
-        ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv, (apar, arho, akeys) = \
+        ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv, (apar, arho, akeys), qkey = \
             session_params(group, n_episodes)
         n_states = q_star.shape[0]
         adv_cum = np.zeros((len(taus), n_states, N_ACTIONS), dtype=np.float64)
@@ -1030,7 +1179,7 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
                   q_star.reshape(-1), importance, rows, apar, arho, akeys,
                   out.steps, out.reached, out.mode, out.helped, out.requests,
                   out.unavailable, out.ml, out.rejected_at, out.converged_at,
-                  out.greedy_length, q_out, keep_q, out.helped_by, out.advisor_ml)
+                  out.greedy_length, q_out, keep_q, out.helped_by, out.advisor_ml, qkey)
         out.optimal_length[rows] = world.optimal_length
 
 
