@@ -19,6 +19,7 @@ COMMANDS = (
     ('tables', 'ccrl_ros.analysis.tables', 'tables and plots from a sweep directory'),
     ('reproduction', 'ccrl_ros.analysis.reproduction',
      'docs/reproduction.md from a sweep of config/sweeps/reproduction.yaml'),
+    ('fit', 'ccrl_ros.fit.cli', 'fit the rules the paper leaves open to its published numbers'),
     ('launch', 'ccrl_ros.launcher', 'start the ROS 2 node system as separate processes'),
     ('analyze', 'ccrl_ros.analysis.bag_report', 'measures, plots and a report from bags'),
     ('audit', 'ccrl_ros.analysis.audit', 'check a recorded run against the algorithm'),

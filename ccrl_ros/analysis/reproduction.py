@@ -57,6 +57,23 @@ from ccrl_ros.paper import (FIG_LAMBDA, PAPER, PAPER_CLAIMS, PAPER_TABLES,  # no
 
 # --- the paper's numbers: ccrl_ros/paper.py ---------------------------------------------------
 
+FIT_BEGIN = '<!-- fit: the section written by `ccrl fit` (ccrl_ros/fit); kept as it is -->'
+FIT_END = '<!-- fit: end -->'
+"""The markers of the fit's section, which a regenerated report keeps (:func:`_keep_fit`)."""
+
+
+def _keep_fit(old: str, new: str) -> str:
+    """``new`` with the fit's section of ``old`` (if any) before its '## Regenerating'."""
+    if FIT_BEGIN not in old or FIT_END not in old:
+        return new
+    block = FIT_BEGIN + old.split(FIT_BEGIN, 1)[1].split(FIT_END, 1)[0] + FIT_END
+    marker = '\n## Regenerating'
+    if marker not in new:
+        return new.rstrip('\n') + '\n\n' + block + '\n'
+    head, tail = new.split(marker, 1)
+    return head.rstrip('\n') + '\n\n' + block + '\n' + marker + tail
+
+
 # --- the extra sweeps ------------------------------------------------------------------------
 
 EXTRAS_DIR = 'extras'
@@ -1362,6 +1379,9 @@ def build_report(main_dir: str, out: str, figures_dir: str | None = None, w1: fl
     for section in SECTIONS:
         lines += section(ctx)
     text = '\n'.join(lines).rstrip('\n') + '\n'
+    if os.path.exists(out):
+        with open(out, encoding='utf-8') as fh:
+            text = _keep_fit(fh.read(), text)
     os.makedirs(doc_dir, exist_ok=True)
     tmp = out + '.partial'
     with open(tmp, 'w', encoding='utf-8') as fh:

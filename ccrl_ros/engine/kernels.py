@@ -14,7 +14,12 @@ table bit for bit. The rules that make this hold:
   same expressions the reference uses;
 * the supervisor's decision logic mirrors :class:`ccrl_ros.core.selftests.Supervisor` branch for
   branch, including that ``decide()`` records ``converged_at`` on first detection and that a
-  rejection takes effect from the episode after the guided one.
+  rejection takes effect from the episode after the guided one;
+* the learning rules beyond Q-learning over all six actions (``update``, ``advised_update``,
+  ``ia_width``; see :class:`ccrl_ros.core.agent.Learner`) take a separate, non-inlined path
+  (:func:`_general_move`), so the default rules' hot loop is the one it always was; the other
+  rules (collision backup, Q initialisation, eq. 7's n, eq. 3's reference) are per-session
+  parameters outside the per-step path.
 
 :func:`run_into` is the entry point of :func:`ccrl_ros.engine.batch.run_batch`: it groups the
 batch's sessions by compiled world (world, env rules, advisor gamma), packs the per-session
@@ -454,7 +459,7 @@ L_J, L_S, L_T, L_N, L_ASK, L_HELP, L_REQ, L_UNAV, L_LIM, L_TI, L_MODE, L_ML, L_R
 L_INV, L_ALPHA, L_GAMMA, L_PSI, L_RHO, L_AINV, L_TA, L_TB, L_IMP, L_SIMP, L_PR, N_LF = range(12)
 # L_GEN: the session uses a learning rule other than Q-learning for every move over all six
 # actions (LearnerConfig.update / advised_update, MethodConfig.ia_width), so its backups take
-# _general_update's path; L_PEND, L_PS, L_PA, L_PR: a SARSA backup waiting for the next move;
+# _general_move's path; L_PEND, L_PS, L_PA, L_PR: a SARSA backup waiting for the next move;
 # L_RUNST: the first episode of the current run of guided episodes (mislead_reference).
 
 
