@@ -108,20 +108,12 @@ def run_cli(args: argparse.Namespace) -> int:
                                                 'command': _command(args)})
     if read:
         print(f'ccrl fit: resumed with {read} measurements from {args.out}', file=sys.stderr)
-    loads: list[float] = []
-
-    def log(line: str) -> None:
-        loads.append(os.getloadavg()[0])
-        print(line, file=sys.stderr, flush=True)
-    log(f'ccrl fit: load average {os.getloadavg()[0]:.2f} at start')
-    result = Fit(paper_targets(), settings, store, log).run()
-    loads.append(os.getloadavg()[0])
+    print(f'ccrl fit: load average {os.getloadavg()[0]:.2f} at start', file=sys.stderr)
+    result = Fit(paper_targets(), settings, store).run()
     write_json(result, args.out)
-    load = (f'1-minute load {min(loads):.1f}-{max(loads):.1f}, mean {sum(loads) / len(loads):.1f}'
-            f' (sampled at each of {len(loads)} measurements; this invocation)')
     machine = (f'{os.cpu_count()} CPUs ({platform.machine()}, Python '
-               f'{platform.python_version()}), `nice -n 10`')
-    block = section(result, _command(args), load, machine)
+               f'{platform.python_version()}), niceness {os.nice(0)}')
+    block = section(result, _command(args), machine)
     with open(os.path.join(args.out, 'fit.md'), 'w', encoding='utf-8') as fh:
         fh.write('\n'.join(block) + '\n')
     with open(os.path.join(args.out, 'options.md'), 'w', encoding='utf-8') as fh:

@@ -63,7 +63,15 @@ def _counts(x: Scored) -> str:
     return f'{x.reproduced} of {len(x.outcomes)}'
 
 
-def section(result: Result, command: str, load: str, machine: str) -> list[str]:
+def load_text(loads: Sequence[float]) -> str:
+    """The load while the measurements ran, from the store's samples."""
+    if not loads:
+        return 'not recorded'
+    return (f'1-minute load average {min(loads):.1f}-{max(loads):.1f}, mean '
+            f'{sum(loads) / len(loads):.1f} (at the end of each of {len(loads)} measurements)')
+
+
+def section(result: Result, command: str, machine: str) -> list[str]:
     """The section "Which rules reproduce the paper" (between FIT_BEGIN and FIT_END)."""
     s = result.settings
     default, best = result.default, result.best
@@ -74,11 +82,11 @@ def section(result: Result, command: str, load: str, machine: str) -> list[str]:
              'hand. The rules the paper leaves open are config fields (docs/choices.md); this '
              'searches them for the set under which the paper\'s numbers come out.', '']
     minutes = result.measured_seconds / 60.0
-    lines += [f'**The run.** {machine}; load average while it ran: {load}. Every measurement '
-              f'of the fit took {minutes:.1f} min of wall time in all '
-              f'({result.steps / 1e9:.2f} G agent steps); this invocation '
-              f'{result.seconds / 60.0:.1f} min (a resumed run re-reads what the store holds).',
-              '']
+    lines += [f'**The run.** {machine}; the machine is shared with other developers, and '
+              f'while the fit ran its load was: {load_text(result.loads)}. The measurements '
+              f'took {minutes:.1f} min of wall time in all ({result.steps / 1e9:.2f} G agent '
+              'steps, on the numba engine); writing this section from them takes seconds '
+              '(`--resume` re-reads the store).', '']
     stage_counts = ', '.join(f'{k} {len(v)}' for k, v in result.stages.items())
     lines += [f'**The claims.** {n_claims} claims of `ccrl_ros/paper.py`: the autonomous and '
               'expert SP, Fig. 1 as far as the text gives it, Figs. 3 and 4, SP and HS of '
@@ -92,9 +100,11 @@ def section(result: Result, command: str, load: str, machine: str) -> list[str]:
               '',
               f'**The search.** Stages and rule sets measured: {stage_counts}. Screening: '
               f'{s.screen.replications} × {s.screen.sessions} sessions per cell, without the '
-              f'rankings; the {s.finalists} best distinct sets and the default confirmed at '
-              f'the paper\'s {s.confirm.replications} × {s.confirm.sessions} sessions per cell '
-              f'(± = one standard error over the replications), the rankings from a Score grid '
+              f'rankings; coordinate descent keeps a change only for a gain above '
+              f'{s.min_gain:g}. The finalists -- the set the search ended on, the best single '
+              'option and the best pair -- and the default are confirmed at the paper\'s '
+              f'{s.confirm.replications} × {s.confirm.sessions} sessions per cell (± = one '
+              'standard error over the replications), the rankings from a Score grid '
               f'of {s.grid.per_cell} sessions per combination. All with common random numbers '
               '(the same session seeds in every cell and rule set).', '']
     rows = []
@@ -104,9 +114,8 @@ def section(result: Result, command: str, load: str, machine: str) -> list[str]:
                      f'{screen.total:.1f}' if screen else '—'])
     lines += ['### The best rule sets', ''] + _table(
         ['rank', 'rule set', 'total', 'claims reproduced', 'screening total'], rows, 'rlrrr')
-    lines += ['', 'The finalists are the set the search ended on and the best single option '
-              'and pair (module `ccrl_ros/fit/search.py`), so the table also shows how much of '
-              'the gain a few changes give.', '']
+    lines += ['', 'The single option and the pair show how much of the gain one or two '
+              'changes give.', '']
     if best.rules.options:
         gain = default.total - best.total
         lines += [f'The best set lowers the total by {gain:.1f} ({default.total:.1f} → '

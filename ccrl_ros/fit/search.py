@@ -98,6 +98,8 @@ class Result:
     """Agent steps of every measurement in the store."""
     measured_seconds: float = 0.0
     """Wall time of every measurement in the store (all runs of this fit)."""
+    loads: list[float] = field(default_factory=list)
+    """The 1-minute load average at the end of each measurement in the store."""
 
     @property
     def default(self) -> Scored:
@@ -238,7 +240,7 @@ class Fit:
         return Result(settings=s, screened=[self.screened[k] for k in self.order],
                       confirmed=confirmed, stages=self.stages,
                       seconds=time.perf_counter() - t0, steps=self.store.steps,
-                      measured_seconds=self.store.seconds)
+                      measured_seconds=self.store.seconds, loads=list(self.store.loads))
 
 
 def _step(current: Scored, tried: Sequence[Scored], without: Scored, min_gain: float
@@ -281,7 +283,7 @@ def result_json(result: Result) -> dict:
                          'finalists': s.finalists, 'passes': s.passes, 'min_gain': s.min_gain,
                          'dimensions': list(s.dimensions)},
             'stages': result.stages, 'seconds': result.seconds, 'steps': result.steps,
-            'measured_seconds': result.measured_seconds,
+            'measured_seconds': result.measured_seconds, 'loads': result.loads,
             'confirmed': [scored(x) for x in result.confirmed],
             'screened': [scored(x) for x in result.screened]}
 

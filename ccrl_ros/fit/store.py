@@ -2,7 +2,8 @@
 
 A line is one run of some cells under one rule set at one size (``{"run": run_key, "size":
 size key, "rules": labels, "cells": {cell key: statistics}, "steps": agent steps, "seconds":
-wall time}``), or the advisor alone (``"fig1"``). Lines are appended and flushed as soon as a
+wall time, "load": the 1-minute load average when it finished}``), or the advisor alone
+(``"fig1"``). Lines are appended and flushed as soon as a
 measurement finishes, so a killed fit loses at most the measurement it was making; reading
 the file back gives every earlier one, and the search, being a pure function of the
 measurements, replays to where it stopped. DIR/manifest.json names the code the measurements
@@ -54,6 +55,8 @@ class Store:
         self.steps = 0
         self.seconds = 0.0
         self.lines = 0
+        self.loads: list[float] = []
+        """The 1-minute load average when each measurement finished (all runs)."""
 
     @property
     def path(self) -> str | None:
@@ -110,6 +113,8 @@ class Store:
         self.lines += 1
         self.steps += int(rec.get('steps', 0))
         self.seconds += float(rec.get('seconds', 0.0))
+        if 'load' in rec:
+            self.loads.append(float(rec['load']))
         if 'fig1' in rec:
             for tau, value in rec['fig1'].items():
                 self.fig1[(rec['env'], float(tau))] = (float(value[0]), float(value[1]))
@@ -119,6 +124,7 @@ class Store:
             slot[key] = CellStats.from_json(stats)
 
     def _append(self, rec: dict[str, Any]) -> None:
+        rec['load'] = round(os.getloadavg()[0], 2)
         self._add(rec)
         if self.path is None:
             return
