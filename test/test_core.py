@@ -354,7 +354,7 @@ def test_non_utf8_files_are_one_line_errors(tmp_path):
         load_world(str(bad))
 
 
-# --- the rule space of issue 14 (docs/choices.md, "Learning rules") ---------------------------
+# --- the rule space of issue 14 (docs/choices.md, "The rules the fit searched") --------------
 
 def test_tried_width_over_updated_actions_only():
     from ccrl_ros.core.learner import tried_width

@@ -58,8 +58,8 @@ SETTINGS: dict[str, tuple[int, dict[str, Any]]] = {
                                           'trust_forget': 0.6, 'trust_threshold': 0.4}}),
 }
 
-# The rule space of issue 14 (docs/choices.md, "Learning rules"): every option that is not
-# a default, alone or with the options it interacts with.
+# The rule space of issue 14 (docs/choices.md, "The rules the fit searched"): every option
+# that is not a default, alone or with the options it interacts with.
 RULE_SETTINGS: dict[str, tuple[int, dict[str, Any]]] = {
     'collision_update_terminal': (60, {'env': {'collision_update': 'terminal'}}),
     'collision_update_terminal_wall': (60, {'env': {'collision_update': 'terminal',

@@ -96,7 +96,8 @@ class Learner:
     (:func:`ccrl_ros.core.advisor.pick_advisor` over the Supervisor's ranking) and passes its
     index to ``act``; ``helped_by[i]`` counts the steps advisor i's answer was executed.
 
-    The learning rules the paper leaves open (``docs/choices.md``, "Learning rules"):
+    The learning rules the paper leaves open (``docs/choices.md``, "The learner" and "The rules
+    the fit searched"):
 
     * ``learn`` backs a move up with the learner's ``update`` rule, or, for a move executed on
       advice, with ``advised_update`` (``same``: the learner's own rule; ``none``: no update).

@@ -38,7 +38,7 @@ adds them (:mod:`ccrl_ros.fit.search`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -148,7 +148,6 @@ class Targets:
     grid_omegas: tuple[float, ...] = GRID_OMEGAS
     grid_psis: tuple[float, ...] = GRID_PSIS
     fig1_world: str = 'I'
-    notes: tuple[str, ...] = field(default=())
 
     def numeric(self) -> tuple[Claim, ...]:
         return tuple(c for c in self.claims if not c.ranking)

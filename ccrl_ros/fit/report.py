@@ -13,10 +13,14 @@ from ccrl_ros.analysis.reproduction import FIT_BEGIN, FIT_END
 from ccrl_ros.fit import claims as cl
 from ccrl_ros.fit.search import Result, Scored
 
-HEADLINE_CLAIMS = ('auto_I', 'auto_II', 'expert_II', 'fig1_random_steps', 'fig3_expert',
-                   'fig3_random', 'fig4_expert', 'fig4_random', 'TI_full_1_ia_hs',
-                   'TI_full_0.3_ccrl_sp', 'TII_limited_0.1_ccrl_hs',
-                   'TII_limited_all_combined_hs')
+HEADLINE_CLAIMS = {'auto_I': 'auto. SP I', 'auto_II': 'auto. SP II',
+                   'expert_II': 'expert SP II', 'fig1_random_steps': 'Fig. 1 τ=1 steps',
+                   'fig3_expert': 'Fig. 3 expert', 'fig3_random': 'Fig. 3 random',
+                   'fig4_expert': 'Fig. 4 expert', 'fig4_random': 'Fig. 4 random',
+                   'TI_full_1_ia_hs': 'T. I IA τ=1 Ψ=0.1 HS',
+                   'TI_full_0.3_ccrl_sp': 'T. I CCRL τ=0.3 SP',
+                   'TII_limited_0.1_ccrl_hs': 'T. II CCRL τ=0.1 HS',
+                   'TII_limited_all_combined_hs': 'T. II combined all HS'}
 """The claims shown per option in the table of effects (the others are in DIR/fit.json)."""
 
 
@@ -219,9 +223,10 @@ def options_table(result: Result) -> list[str]:
     """The effect of each single option at the screening size (docs/choices.md)."""
     default = next(x for x in result.screened if not x.rules.options)
     singles = [x for x in result.screened if len(x.rules.options) == 1]
-    ids = [i for i in HEADLINE_CLAIMS if any(o.claim.id == i for o in default.outcomes)]
+    claims = {o.claim.id: o.claim for o in default.outcomes}
+    ids = [i for i in HEADLINE_CLAIMS if i in claims]
     header = ['option', 'total', 'reproduced'] + [
-        next(o.claim.label for o in default.outcomes if o.claim.id == i) for i in ids]
+        f'{HEADLINE_CLAIMS[i]} (paper {_paper(claims[i])})' for i in ids]
 
     def row(x: Scored, name: str) -> list[str]:
         by_id = {o.claim.id: o for o in x.outcomes}
@@ -232,7 +237,8 @@ def options_table(result: Result) -> list[str]:
     return ([f'Each option alone against the default rules, {s.screen.replications} × '
              f'{s.screen.sessions} sessions per cell (the fit\'s screening; common random '
              f'numbers), total and claims reproduced of {len(default.outcomes)} (rankings '
-             'aside) and a few claims:', ''] + _table(header, rows, 'l' + 'r' * len(header)))
+             'aside) and a few claims (their paper values in brackets; every claim of every '
+             'rule set is in DIR/fit.json):', ''] + _table(header, rows, 'l' + 'r' * len(header)))
 
 
 def splice(doc: str, block: Sequence[str]) -> str:
