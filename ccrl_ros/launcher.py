@@ -71,6 +71,8 @@ from ccrl_ros.dds import (DDS_PROFILE, DEFAULT_LEASE, RECORDER_LEASE,  # noqa: F
                           dds_profile_path, profile_for)
 from ccrl_ros.errors import ConfigError, ProtocolError
 from ccrl_ros.procwatch import PARENT_VARIABLE
+from ccrl_ros import protocol
+from ccrl_ros.core.selftests import MODE_GUIDED
 from ccrl_ros.protocol import advice_service
 from ccrl_ros.resources import config_path
 from ccrl_ros.yaml_input import read_yaml_mapping
@@ -87,11 +89,6 @@ ADVISORS = {'simulated': 'advisor', 'teleop': 'teleop_advisor', 'external': ''}
 SYSTEM_KEYS = {'session', 'seeds', 'advisor', 'record', 'out_dir', 'namespace', 'nodes',
                'ready_timeout', 'session_timeout', 'robots', 'advisor_service', 'restart',
                'max_restarts', 'discovery', 'static_peers'}
-# The learner starts only once the recorder has matched these (relative names).
-ROBOT_TOPICS = ('action', 'observation', 'mode', 'episode_summary', 'session_config',
-                'world', 'world_markers', 'robot_marker')
-RECORDED_TOPICS = ROBOT_TOPICS + ('/diagnostics',)
-ADVICE_EVENTS = '_service_event'
 STOP_ORDER = (('learner',), ('supervisor', 'advisor', 'teleop_advisor', 'simulator'),
               ('recorder',))
 """Stopped wave by wave: the learners first (no new step), the recorder last (it drains)."""
@@ -501,14 +498,14 @@ class Launch:
                     text = yaml.safe_dump(value, default_flow_style=True).splitlines()[0]
                     own += ['-p', f'{key}:={text}']
             if self.fleet:
-                shared_topics = ['/diagnostics', '/rosout'] + self.events_topics()
+                shared_topics = [protocol.DIAGNOSTICS, protocol.ROSOUT] + self.events_topics()
                 self.add('recorder', None, node_argv('recorder', first.params, shared, own + [
                     '-p', f'bag_path:={os.path.join(self.dir, self.bag_name)}', '-p',
                     f'topics:=[{", ".join(shared_topics)}]']), rec_env)
                 for robot in self.robots:
                     args = own + ['-p', f'bag_path:={os.path.join(robot.dir, self.bag_name)}',
                                   '-p',
-                                  f'topics:=[{", ".join(ROBOT_TOPICS)}]']
+                                  f'topics:=[{", ".join(protocol.ROBOT_TOPICS)}]']
                     self.add('recorder', robot, node_argv('recorder', robot.params,
                                                           robot.namespace, args), rec_env)
             else:
@@ -581,15 +578,15 @@ class Launch:
         if not self.fleet:
             robot = self.robots[0]
             return {'recorder': (robot.namespace, [resolve(robot.namespace, t) for t in
-                                                   RECORDED_TOPICS] + events)}
-        out = {'recorder': (self.system.shared_namespace(), ['/diagnostics'] + events)}
+                                                   protocol.LAUNCH_RECORDED] + events)}
+        out = {'recorder': (self.system.shared_namespace(), [protocol.DIAGNOSTICS] + events)}
         for robot in self.robots:
             out[self.proc_name(robot, 'recorder')] = (robot.namespace, [
-                resolve(robot.namespace, t) for t in ROBOT_TOPICS])
+                resolve(robot.namespace, t) for t in protocol.ROBOT_TOPICS])
         return out
 
     def events_topics(self) -> list[str]:
-        return [service + '/' + ADVICE_EVENTS for service in self.services]
+        return [protocol.events_topic(service) for service in self.services]
 
     def events_needed(self) -> int:
         """Introspection publishers on each advice events topic: each learner's client and
@@ -606,9 +603,10 @@ class Launch:
         timeout = self.system.ready_timeout
         deadline = time.monotonic() + timeout
         recorders = self.recorder_topics()
-        status_clis = {name: node.create_client(Trigger, resolve(ns, 'recorder/status'))
+        status_clis = {name: node.create_client(Trigger, resolve(ns, protocol.RECORDER_STATUS))
                        for name, (ns, _topics) in recorders.items()}
-        start_clis = {p.name: node.create_client(Trigger, resolve(p.robot, 'learner/start'))
+        start_clis = {p.name: node.create_client(Trigger,
+                                                 resolve(p.robot, protocol.LEARNER_START))
                       for p in learners}
         pending_recorders = set(recorders)
         last_missing = ''
@@ -634,7 +632,7 @@ class Launch:
                         reply = self._reply(futures, name, status_clis[name])
                         if reply is None:
                             continue
-                        have = set(reply.message.split('\n')) if reply.success else set()
+                        have = protocol.decode_matched(reply.success, reply.message)
                         missing = [t for t in recorders[name][1] if t not in have]
                         for topic in self.events_topics() if self.asks else []:
                             if topic not in recorders[name][1]:
@@ -759,7 +757,8 @@ def summarize(results_path: str) -> dict[str, Any]:
     modes = doc['modes']
     faults = doc.get('advice_faults') or {}
     return {'episodes': len(doc['steps']), 'total_steps': doc['total_steps'],
-            'steps_per_s': doc.get('steps_per_s'), 'guided': sum(1 for m in modes if m == 1),
+            'steps_per_s': doc.get('steps_per_s'),
+            'guided': sum(1 for m in modes if m == MODE_GUIDED),
             'helped': sum(doc['helped']), 'rejected_at': doc['rejected_at'],
             'helped_by': [int(sum(col)) for col in zip(*doc.get('helped_by') or [[]])],
             'final_steps': doc['steps'][-1] if doc['steps'] else 0,

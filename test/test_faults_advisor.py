@@ -151,6 +151,7 @@ def serve(service: str) -> None:
     from ccrl_ros.config import SessionConfig
     from ccrl_ros.core.advisor import SimulatedAdvisor
     from ccrl_ros.core.world import load_world
+    from ccrl_ros import protocol
     from ccrl_ros.nodes import common
     from ccrl_ros.nodes.advisor import parse_request
 
@@ -165,7 +166,7 @@ def serve(service: str) -> None:
         rid = f['request_id']
         kind = garbage_kind(rid)
         move = advisor.advise(f['state'], f['episode'], f['step'])
-        ok = SetParametersResult(successful=True, reason=common.advice_reason(
+        ok = SetParametersResult(successful=True, reason=protocol.advice_reason(
             rid, f'action={move}'))
         if kind == 'slow':
             time.sleep(SLOW_S)
@@ -173,13 +174,13 @@ def serve(service: str) -> None:
         elif kind == 'good':
             response.results = [ok]
         elif kind == 'move7':
-            response.results = [SetParametersResult(successful=True, reason=common.advice_reason(
+            response.results = [SetParametersResult(successful=True, reason=protocol.advice_reason(
                 rid, 'action=7'))]
         elif kind == 'nan':
-            response.results = [SetParametersResult(successful=True, reason=common.advice_reason(
+            response.results = [SetParametersResult(successful=True, reason=protocol.advice_reason(
                 rid, 'action=nan'))]
         elif kind == 'other_id':
-            response.results = [SetParametersResult(successful=True, reason=common.advice_reason(
+            response.results = [SetParametersResult(successful=True, reason=protocol.advice_reason(
                 rid + 1000, f'action={move}'))]
         elif kind == 'empty':
             response.results = []

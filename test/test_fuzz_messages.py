@@ -149,7 +149,7 @@ def status(values: dict[str, str]):
 
 
 def decision_is_valid(values: dict[str, str]) -> bool:
-    from ccrl_ros.nodes.learner import parse_decision
+    from ccrl_ros.protocol import parse_decision
     try:
         episode, _mode, _done, _instance = parse_decision(values)
     except (KeyError, ValueError, OverflowError):
@@ -271,7 +271,7 @@ def expected_reply(request) -> tuple[bool, int | None]:
 def test_fuzzed_advice_requests_get_a_reply(pool, wired, parameters):
     from rcl_interfaces.srv import SetParameters
 
-    from ccrl_ros.nodes import common
+    from ccrl_ros import protocol
     request = SetParameters.Request(parameters=parameters)
     valid, move = expected_reply(request)
     for name in ('advisor', 'teleop'):
@@ -283,8 +283,8 @@ def test_fuzzed_advice_requests_get_a_reply(pool, wired, parameters):
             assert not result.successful and 'bad request' in result.reason, result.reason
         elif name == 'advisor':
             rid = [p.value.integer_value for p in parameters if p.name == 'request_id']
-            assert common.parse_advice_reply(result.successful, result.reason,
-                                             rid[-1] if rid else 0)[1] == move
+            assert protocol.parse_advice_reply(result.successful, result.reason,
+                                               rid[-1] if rid else 0)[1] == move
         else:
             assert not result.successful  # nobody at the station: no advice in time
 

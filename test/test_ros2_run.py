@@ -251,7 +251,7 @@ def test_every_node_ends_with_its_session_not_an_old_one(prefix, ros_env, rclpy_
     node = rclpy.create_node('learner_stand_in', namespace='/end', context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(node)
-    pub = node.create_publisher(DiagnosticStatus, common.SESSION_STATUS, common.LATCHED)
+    pub = node.create_publisher(DiagnosticStatus, protocol.SESSION_STATUS, common.LATCHED)
 
     def say(session: str, state: str) -> None:
         status = protocol.SessionStatus(session, state, time.time_ns(), 40, 40)

@@ -36,7 +36,8 @@ import numpy as np
 from ccrl_ros.analysis.advisor_fit import Answer, SkillEstimate, estimate_skill
 from ccrl_ros.analysis.bag_episodes import AdviceCall, RecordedRun
 from ccrl_ros.core.world import optimal_q
-from ccrl_ros.protocol import decode_advice_reply, is_unseen
+from ccrl_ros.protocol import (REQUEST_RECEIVED, REQUEST_SENT, RESPONSE_RECEIVED, RESPONSE_SENT,
+                               decode_advice_reply, is_unseen, no_advice_kind)
 
 NO_ADVICE = 'no advice recorded'
 WHY = {
@@ -93,23 +94,13 @@ def categorise(call: AdviceCall) -> str:
     _rid, _move, text = decode_advice_reply(call.successful, call.reason)
     if call.successful or not is_unseen(text):
         return 'bad reply'
-    if 'zero command' in text:
-        return 'declined'
-    if 'field of view' in text:
-        return 'outside the view'
-    if 'superseded' in text:
-        return 'superseded'
-    if 'shutting down' in text:
-        return 'shutting down'
-    if 'no command within' in text:
-        return 'timed out'
-    return 'no advice'
+    return no_advice_kind(text)
 
 
 def response_seconds(call: AdviceCall) -> float | None:
     """Request -> reply: the server's events (1 -> 2), else the learner's (0 -> 3)."""
     st = call.stamps
-    for a, b in ((1, 2), (0, 3)):
+    for a, b in ((REQUEST_RECEIVED, RESPONSE_SENT), (REQUEST_SENT, RESPONSE_RECEIVED)):
         if a in st and b in st and st[b] >= st[a]:
             return (st[b] - st[a]) * 1e-9
     return None

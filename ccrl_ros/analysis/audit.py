@@ -57,8 +57,10 @@ from typing import Any
 
 import numpy as np
 
-from ccrl_ros.analysis.bag_episodes import RESET, Episode, RecordedRun, load_run, ranges
+from ccrl_ros.analysis.bag_episodes import Episode, RecordedRun, load_run, ranges
+from ccrl_ros import protocol
 from ccrl_ros.analysis.bag_integrity import check_run, checked
+from ccrl_ros.protocol import RESET, Action, Observation, get_float, get_int, recorded_order
 from ccrl_ros.core import rng
 from ccrl_ros.core.agent import Learner
 from ccrl_ros.core.learner import inverse_temperature, q_update, row_width, softmax_choice
@@ -176,18 +178,9 @@ def _same(a: float, b: float) -> bool:
     return (math.isnan(a) and math.isnan(b)) or a == b
 
 
-def _f(values: dict[str, str], key: str) -> float:
-    try:
-        return float(values[key])
-    except (KeyError, ValueError):
-        return math.nan
-
-
 def _i(values: dict[str, str], key: str) -> int | None:
-    try:
-        return int(values[key])
-    except (KeyError, ValueError):
-        return None
+    """A recorded int, None if missing or unreadable."""
+    return get_int(values, key, None)
 
 
 def _num(x: float) -> str:
@@ -210,6 +203,25 @@ def explain(decision: Decision, sup: Supervisor) -> str:
     rel = '<' if decision.ir < cfg.lam else '>='
     return f'IR = {decision.ir!r} {rel} Lambda {cfg.lam:g} (eq. 2; T_c {decision.t_c!r}, ' \
            f'T_p {decision.t_p!r})'
+
+
+_STOP, _SKIP = 'stop', 'skip'
+"""check_action's verdicts: the audit stops; the episode's remaining moves are not checked."""
+
+
+@dataclass
+class _Step:
+    """The move being checked: step ``t`` of episode ``n``, move ``a`` from ``state``."""
+
+    n: int
+    t: int
+    state: int
+    a: int
+    guided: bool
+    order: tuple[int, ...]
+    """The decision's ranking of the advisors."""
+    inv_temp: float
+    """1 / T of the episode (eq. 7)."""
 
 
 class _Audit:
@@ -304,7 +316,7 @@ class _Audit:
         elif not self.sup_lost:
             sup.decide()  # what was decided is not recorded, but the state moves on alike
         if self.check_partial_moves(ep, _i(rec or {}, 'mode') == MODE_GUIDED,
-                                    _order(rec or {})):
+                                    recorded_order(rec or {})):
             return True
         s = ep.summary
         if s is None:
@@ -323,7 +335,7 @@ class _Audit:
         actions, observations = ep.by_step()
         steps = ep.recorded_steps
         if steps is None:
-            ended = [k for k, o in observations.items() if o[8] != 0.0]
+            ended = [k for k, o in observations.items() if o.ended]
             steps = min(ended) if ended else None
         last = steps if steps is not None else max(list(actions) + list(observations) + [0])
         learner = self.learner
@@ -335,10 +347,10 @@ class _Audit:
         state: int | None = start
         rebuilt = 0
         if 0 in observations:
-            want = (float(n), 0.0) + tuple(float(c) for c in world.start) + (0.0,) * 4
-            if tuple(observations[0]) != want and self.depart(
+            want = protocol.observation(n, 0, world.start)
+            if observations[0] != want and self.depart(
                     'simulator transition', f'the reset observation is '
-                    f'{_obs_text(observations[0])}, but the start cell is '
+                    f'{observations[0].describe()}, but the start cell is '
                     f'{list(world.start)}', n, 0):
                 return True
         for k in range(1, last + 1):
@@ -346,9 +358,9 @@ class _Audit:
             obs, act = observations.get(k), actions.get(k)
             if state is None:
                 if obs is not None:
-                    state = _state(world, obs)
+                    state = world.index(obs.cell)
                 continue
-            a = act[2] if act is not None else None
+            a = act.move if act is not None else None
             if a is not None and not 0 <= a < 6:
                 if self.depart('learner', f'move {a} is not one of the six moves', n, t):
                     return True
@@ -359,22 +371,22 @@ class _Audit:
                     rebuilt += 1
             if obs is None or a is None:
                 self.lose_learner(f'episode {n}')
-                state = _state(world, obs) if obs is not None else None
+                state = world.index(obs.cell) if obs is not None else None
                 continue
             want_obs = _want_obs(trans, world, n, t, state, a)
             if act is not None:
                 self.counts['transitions'] += 1
-                if tuple(obs) != want_obs and self.depart(
+                if obs != want_obs and self.depart(
                         'simulator transition', f'move {a} from {list(world.cell(state))}: '
-                        f'the observation is {_obs_text(obs)}, but the world gives '
-                        f'{_obs_text(want_obs)}', n, t):
+                        f'the observation is {obs.describe()}, but the world gives '
+                        f'{want_obs.describe()}', n, t):
                     return True
             if not self.q_lost:
                 if learner.budgeted and self.helped(ep, t, state, a, inv_temp):
                     learner.budget_left -= 1
-                q_update(self.q, state, a, float(obs[5]), _state(world, obs), obs[7] != 0.0,
+                q_update(self.q, state, a, obs.reward, world.index(obs.cell), obs.is_terminal,
                          alpha, gamma)
-            state = _state(world, obs)
+            state = world.index(obs.cell)
         if steps is None:
             self.lose_learner(f'episode {n}')
         if rebuilt:
@@ -410,7 +422,7 @@ class _Audit:
         or None if the bag does not tell (see the module docstring)."""
         n = ep.episode
         candidates = [a for a in range(6)
-                      if _want_obs(self.trans, self.world, n, t, state, a) == tuple(obs)]
+                      if _want_obs(self.trans, self.world, n, t, state, a) == obs]
         if len(candidates) <= 1:
             return candidates[0] if candidates else None
         own = self.own(state, n, t, inv_temp)
@@ -446,7 +458,7 @@ class _Audit:
         if not self.sup_lost and self.check_decision(n, rec, sup):
             return True
         guided = got_mode == MODE_GUIDED   # the learner runs the decision it received
-        order = _order(rec)
+        order = recorded_order(rec)
         stop, tally = self.check_moves(ep, guided, order if order is not None else tuple(
             range(len(self.cfg.advisor_list))))
         if stop:
@@ -485,7 +497,7 @@ class _Audit:
         else:
             for key, want in (('ir', expected.ir), ('t_c', expected.t_c),
                               ('t_p', expected.t_p)):
-                if not _same(_f(rec, key), want):
+                if not _same(get_float(rec, key), want):
                     if self.depart('supervisor decision', f'recorded {key.upper()} '
                                    f'{rec.get(key)}, but eq. 1 over the recorded results gives'
                                    f' {_num(want)}', n):
@@ -494,7 +506,7 @@ class _Audit:
                 if self.depart('supervisor decision', f'recorded ML {rec.get("ml")}, but '
                                f'eq. 3 over the recorded results gives {expected.ml}', n):
                     return True
-            order = _order(rec)
+            order = recorded_order(rec)
             if order is not None and order != expected.order:
                 if self.depart('supervisor decision', f'recorded ranking {list(order)}, but '
                                'the advisors\' assessments give '
@@ -504,154 +516,189 @@ class _Audit:
 
     def check_moves(self, ep: Episode, guided: bool, order: tuple[int, ...]
                     ) -> tuple[bool, dict[str, Any]]:
+        """Every move of a complete episode: the protocol, the learner's rules, the world's
+        answer, then the Q update from what the learner observed; (stop, the tally the
+        summary is checked against)."""
         n = ep.episode
-        n_adv = len(self.cfg.advisor_list)
         tally: dict[str, Any] = {'steps': 0, 'reached': False, 'helped': 0, 'requests': 0,
-                                 'unavailable': 0, 'helped_by': [0] * n_adv}
-        learner = self.learner
-        learner.begin_episode(n, guided)
-        actions, observations = ep.actions, ep.observations
+                                 'unavailable': 0, 'helped_by': [0] * len(self.cfg.advisor_list)}
+        self.learner.begin_episode(n, guided)
+        actions = [Action.of(a) for a in ep.actions]
+        observations = [Observation.of(o) for o in ep.observations]
         if len(actions) != len(observations):
             if self.depart('protocol', f'{len(actions)} actions but {len(observations)} '
                            'observations (the simulator answers each action once)', n):
                 return True, tally
-        trans, world = self.trans, self.world
-        method, psi = self.cfg.method.method, self.cfg.method.psi
-        alpha, gamma = self.cfg.learner.alpha, self.cfg.learner.gamma
-        inv_temp = inverse_temperature(n, self.cfg.learner.beta)
-        events = self.run.has_advice_events
-        state = trans.start
+        step = _Step(n, 0, self.trans.start, 0, guided, order,
+                     inverse_temperature(n, self.cfg.learner.beta))
         ended = False
         for i, (act, obs) in enumerate(zip(actions, observations)):
             if i == 0:
-                want = (n, 0, RESET)
-                if act != want:
-                    if self.depart('protocol', f'the episode starts with action {list(act)}'
-                                   f', not the reset {list(want)}', n, 0):
-                        return True, tally
-                start = (float(n), 0.0) + tuple(float(c) for c in world.start) + (0.0,) * 4
-                if tuple(obs) != start:
-                    if self.depart('simulator transition', f'the reset observation is '
-                                   f'{_obs_text(obs)}, but the start cell is '
-                                   f'{list(world.start)} (expected {_obs_text(start)})', n, 0):
-                        return True, tally
-                state = world.index(world.start)
+                if self.check_reset(n, act, obs):
+                    return True, tally
+                step.state = self.world.index(self.world.start)
                 continue
-            t = i - 1
-            if ended:
-                if self.depart('protocol', f'action {list(act)} after the move that ended the '
-                               'episode', n, t):
-                    return True, tally
+            step.t = i - 1
+            verdict = self.check_action(n, step.t, act, ended)
+            if verdict == _STOP:
+                return True, tally
+            if verdict == _SKIP:
                 break
-            if act[1] != t or act[0] != n:
-                if self.depart('protocol', f'action {list(act)} out of order (expected episode '
-                               f'{n}, step {t})', n, t):
-                    return True, tally
-            a = act[2]
-            if not 0 <= a < 6:
-                if self.depart('learner', f'move {a} is not one of the six moves', n, t):
-                    return True, tally
-                break
-            # -- the learner: did it ask, and is the move the advice or its own choice?
+            step.a = act.move
             if self.q_lost:
                 self.unchecked_moves += 1  # the learner's Q table is unknown
-            else:
-                calls = ep.calls.get(t, [])
-                width = row_width(self.q[state])
-                watching = learner.watches
-                if watching:
-                    # The teacher watches every step; its importance decides (Learner rule).
-                    importance = calls[0].importance if calls else None
-                    should_ask = importance is not None and learner.wants_advice(state, importance)
-                    why = (f'teacher importance {importance!r} vs {self.cfg.method.importance:g}, '
-                           f'budget left {learner.budget_left}')
-                else:
-                    should_ask = learner.wants_advice(state)
-                    why = _why(method, guided, width, psi, learner.budget_left)
-                own = softmax_choice(self.q[state], inv_temp, rng.uniform(self.key, n, t))
-                if events:
-                    self.counts['asks'] += 1
-                    if watching and not calls:
-                        if self.depart('learner', f'no call to the teacher, but method {method} '
-                                       'shows it every state while the budget lasts', n, t):
-                            return True, tally
-                    asked = bool(calls) if not watching else should_ask
-                    if asked != should_ask:
-                        verb = 'asked for advice' if asked else 'did not ask for advice'
-                        if self.depart('learner', f'the learner {verb}, but its test says '
-                                       f'{"ask" if should_ask else "do not ask"} ({why})', n, t):
-                            return True, tally
-                    for c in calls:
-                        if c.cell != world.cell(state):
-                            if self.depart('learner', f'advice requested for cell '
-                                           f'{list(c.cell)}, but the robot is at '
-                                           f'{list(world.cell(state))}', n, t):
-                                return True, tally
-                    if not watching and calls and not _follows_ranking(calls, order):
-                        if self.depart('learner', 'advisors called in the order '
-                                       f'{[c.advisor for c in calls]}, but the ranking is '
-                                       f'{list(order)} and the next is called only when one has '
-                                       'no advice', n, t):
-                            return True, tally
-                    answer = ep.answer(t) if should_ask else None
-                    advice = answer.move if answer is not None else None
-                    if should_ask:
-                        tally['requests'] += 1
-                    if advice is not None and method == 'mistake' and own == advice:
-                        # Mistake correcting: the teacher agreed with the learner, no correction.
-                        self.counts['own_moves'] += 1
-                        if a != own and self.depart(
-                                'learner', f'move {a}, but the learner\'s own choice {own} '
-                                'needed no correction', n, t):
-                            return True, tally
-                    elif advice is not None and a == advice:
-                        tally['helped'] += 1
-                        tally['helped_by'][answer.advisor] += 1
-                        if learner.budgeted:
-                            learner.budget_left -= 1
-                        self.counts['advised_moves'] += 1
-                    else:
-                        if should_ask:
-                            tally['unavailable'] += 1
-                        self.counts['own_moves'] += 1
-                        if a != own:
-                            text = (f'the advice was {advice}, and ' if advice is not None else '')
-                            if self.depart('learner', f'move {a}: {text}the learner\'s own '
-                                           f'Boltzmann choice (eqs. 6-7, T = 1/{n}^beta, the '
-                                           f'seed\'s draw) is {own}', n, t):
-                                return True, tally
-                elif should_ask or watching:
-                    # Without the events the teacher's importance and the budget spent are
-                    # unknown: such steps are not checked (the budget follows the summaries).
-                    self.unchecked_moves += 1
-                else:
-                    self.counts['own_moves'] += 1
-                    if a != own:
-                        if self.depart('learner', f'move {a}, but the learner\'s own Boltzmann '
-                                       f'choice (eqs. 6-7) is {own}', n, t):
-                            return True, tally
-            # -- the simulator: the world's answer to (state, a)
-            s2 = int(trans.next_state[state, a])
-            terminal = bool(trans.terminal[state, a])
-            want_obs = ((float(n), float(t + 1)) + tuple(float(c) for c in world.cell(s2))
-                        + (float(trans.reward[state, a]), float(trans.event[state, a]),
-                           float(terminal), float(terminal or t + 1 >= trans.max_steps)))
-            self.counts['transitions'] += 1
-            if tuple(obs) != want_obs:
-                if self.depart('simulator transition', f'move {a} from '
-                               f'{list(world.cell(state))}: the observation is '
-                               f'{_obs_text(obs)}, but the world gives '
-                               f'{_obs_text(want_obs)}', n, t):
-                    return True, tally
-            # -- the learner's Q update, from what it observed
-            size = world.size
-            s_obs = (int(obs[2]) * size + int(obs[3])) * size + int(obs[4])
-            q_update(self.q, state, a, float(obs[5]), s_obs, obs[7] != 0.0, alpha, gamma)
-            tally['steps'] = t + 1
-            tally['reached'] = int(obs[6]) == EVENT_GOAL
-            ended = obs[8] != 0.0
-            state = s_obs
+            elif self.check_learner(ep, step, tally):
+                return True, tally
+            if self.check_transition(step, obs):
+                return True, tally
+            self.observe(step, obs, tally)
+            ended = obs.ended
         return False, tally
+
+    def check_reset(self, n: int, act: Action, obs: Observation) -> bool:
+        """The episode's first action is the reset, answered by the start cell."""
+        want = Action(n, 0, RESET)
+        if act != want:
+            if self.depart('protocol', f'the episode starts with action {list(act)}, not the '
+                           f'reset {list(want)}', n, 0):
+                return True
+        start = protocol.observation(n, 0, self.world.start)
+        if obs != start:
+            if self.depart('simulator transition', f'the reset observation is '
+                           f'{obs.describe()}, but the start cell is {list(self.world.start)} '
+                           f'(expected {start.describe()})', n, 0):
+                return True
+        return False
+
+    def check_action(self, n: int, t: int, act: Action, ended: bool) -> str:
+        """A move's action in the protocol: _STOP (the audit stops), _SKIP (the episode's
+        other moves are not checked) or '' (go on)."""
+        if ended:
+            if self.depart('protocol', f'action {list(act)} after the move that ended the '
+                           'episode', n, t):
+                return _STOP
+            return _SKIP
+        if act.step != t or act.episode != n:
+            if self.depart('protocol', f'action {list(act)} out of order (expected episode '
+                           f'{n}, step {t})', n, t):
+                return _STOP
+        if not 0 <= act.move < protocol.N_MOVES:
+            if self.depart('learner', f'move {act.move} is not one of the six moves', n, t):
+                return _STOP
+            return _SKIP
+        return ''
+
+    def request_test(self, calls: list, state: int, guided: bool) -> tuple[bool, str]:
+        """(whether the learner's rule makes this step a request, the rule in words)."""
+        learner = self.learner
+        if learner.watches:
+            # The teacher watches every step; its importance decides (Learner rule).
+            importance = calls[0].importance if calls else None
+            should_ask = importance is not None and learner.wants_advice(state, importance)
+            return should_ask, (f'teacher importance {importance!r} vs '
+                                f'{self.cfg.method.importance:g}, budget left '
+                                f'{learner.budget_left}')
+        return learner.wants_advice(state), _why(
+            self.cfg.method.method, guided, row_width(self.q[state]), self.cfg.method.psi,
+            learner.budget_left)
+
+    def check_learner(self, ep: Episode, step: _Step, tally: dict[str, Any]) -> bool:
+        """Whether the learner asked as its rule says and moved as it must (the advice or its
+        own Boltzmann choice); True to stop."""
+        n, t, a = step.n, step.t, step.a
+        calls = ep.calls.get(t, [])
+        should_ask, why = self.request_test(calls, step.state, step.guided)
+        own = self.own(step.state, n, t, step.inv_temp)
+        if not self.run.has_advice_events:
+            if should_ask or self.learner.watches:
+                # Without the events the teacher's importance and the budget spent are
+                # unknown: such steps are not checked (the budget follows the summaries).
+                self.unchecked_moves += 1
+                return False
+            self.counts['own_moves'] += 1
+            return a != own and self.depart('learner', f'move {a}, but the learner\'s own '
+                                            f'Boltzmann choice (eqs. 6-7) is {own}', n, t)
+        if self.check_calls(step, calls, should_ask, why):
+            return True
+        answer = ep.answer(t) if should_ask else None
+        if should_ask:
+            tally['requests'] += 1
+        return self.check_move(step, answer, should_ask, own, tally)
+
+    def check_calls(self, step: _Step, calls: list, should_ask: bool, why: str) -> bool:
+        """The advice calls of a step: made when the rule says, for the robot's cell, down
+        the decision's ranking; True to stop."""
+        n, t, world = step.n, step.t, self.world
+        watching = self.learner.watches
+        self.counts['asks'] += 1
+        if watching and not calls:
+            if self.depart('learner', f'no call to the teacher, but method '
+                           f'{self.cfg.method.method} shows it every state while the budget '
+                           'lasts', n, t):
+                return True
+        asked = bool(calls) if not watching else should_ask
+        if asked != should_ask:
+            verb = 'asked for advice' if asked else 'did not ask for advice'
+            if self.depart('learner', f'the learner {verb}, but its test says '
+                           f'{"ask" if should_ask else "do not ask"} ({why})', n, t):
+                return True
+        for c in calls:
+            if c.cell != world.cell(step.state):
+                if self.depart('learner', f'advice requested for cell {list(c.cell)}, but the '
+                               f'robot is at {list(world.cell(step.state))}', n, t):
+                    return True
+        if not watching and calls and not _follows_ranking(calls, step.order):
+            if self.depart('learner', 'advisors called in the order '
+                           f'{[c.advisor for c in calls]}, but the ranking is '
+                           f'{list(step.order)} and the next is called only when one has no '
+                           'advice', n, t):
+                return True
+        return False
+
+    def check_move(self, step: _Step, answer: Any, should_ask: bool, own: int,
+                   tally: dict[str, Any]) -> bool:
+        """The move against the advice received (``answer``) or the learner's own choice;
+        True to stop."""
+        n, t, a = step.n, step.t, step.a
+        advice = answer.move if answer is not None else None
+        if advice is not None and self.cfg.method.method == 'mistake' and own == advice:
+            # Mistake correcting: the teacher agreed with the learner, no correction.
+            self.counts['own_moves'] += 1
+            return a != own and self.depart('learner', f'move {a}, but the learner\'s own '
+                                            f'choice {own} needed no correction', n, t)
+        if advice is not None and a == advice:
+            tally['helped'] += 1
+            tally['helped_by'][answer.advisor] += 1
+            if self.learner.budgeted:
+                self.learner.budget_left -= 1
+            self.counts['advised_moves'] += 1
+            return False
+        if should_ask:
+            tally['unavailable'] += 1
+        self.counts['own_moves'] += 1
+        if a == own:
+            return False
+        text = f'the advice was {advice}, and ' if advice is not None else ''
+        return self.depart('learner', f'move {a}: {text}the learner\'s own Boltzmann choice '
+                           f'(eqs. 6-7, T = 1/{n}^beta, the seed\'s draw) is {own}', n, t)
+
+    def check_transition(self, step: _Step, obs: Observation) -> bool:
+        """The simulator's observation against the world's answer to (state, move)."""
+        want = _want_obs(self.trans, self.world, step.n, step.t, step.state, step.a)
+        self.counts['transitions'] += 1
+        return obs != want and self.depart(
+            'simulator transition', f'move {step.a} from {list(self.world.cell(step.state))}: '
+            f'the observation is {obs.describe()}, but the world gives {want.describe()}',
+            step.n, step.t)
+
+    def observe(self, step: _Step, obs: Observation, tally: dict[str, Any]) -> None:
+        """The learner's Q update from what it observed; the step moves on."""
+        s_obs = self.world.index(obs.cell)
+        q_update(self.q, step.state, step.a, obs.reward, s_obs, obs.is_terminal,
+                 self.cfg.learner.alpha, self.cfg.learner.gamma)
+        tally['steps'] = step.t + 1
+        tally['reached'] = int(obs.event) == EVENT_GOAL
+        step.state = s_obs
 
     def check_summary(self, ep: Episode, tally: dict[str, Any], mode: int | None) -> bool:
         n = ep.episode
@@ -743,17 +790,6 @@ class _Audit:
                '(a person or another advisor; the advisor is not part of the audit)'
 
 
-def _order(decision: dict[str, str]) -> tuple[int, ...] | None:
-    """The ranking a recorded decision carries (None: none recorded, or unreadable)."""
-    text = decision.get('order')
-    if text is None:
-        return None
-    try:
-        return tuple(int(x) for x in text.split(',')) if text.strip() else ()
-    except ValueError:
-        return None
-
-
 def _follows_ranking(calls: list, order: tuple[int, ...]) -> bool:
     """Whether the calls of one step went down the ranking: each to an advisor further down
     ``order`` than the one before (an advisor without a server is skipped, but its request id
@@ -783,26 +819,14 @@ def _why(method: str, guided: bool, width: float, psi: float, budget_left: int) 
     return f'method {method}, max Q - min Q = {width!r}, budget left {budget_left}'
 
 
-def _state(world: GridWorld, obs: Any) -> int:
-    """The state an observation reports."""
-    size = world.size
-    return (int(obs[2]) * size + int(obs[3])) * size + int(obs[4])
-
-
 def _want_obs(trans: Any, world: GridWorld, n: int, t: int, state: int, a: int
-              ) -> tuple[float, ...]:
+              ) -> Observation:
     """The observation the world gives for move ``a`` of step ``t`` from ``state``."""
     s2 = int(trans.next_state[state, a])
     terminal = bool(trans.terminal[state, a])
-    return ((float(n), float(t + 1)) + tuple(float(c) for c in world.cell(s2))
-            + (float(trans.reward[state, a]), float(trans.event[state, a]),
-               float(terminal), float(terminal or t + 1 >= trans.max_steps)))
-
-
-def _obs_text(obs: Any) -> str:
-    o = [float(x) for x in obs]
-    return (f'cell [{o[2]:g}, {o[3]:g}, {o[4]:g}], step {o[1]:g}, reward {o[5]!r}, event '
-            f'{o[6]:g}, terminal {o[7]:g}, done {o[8]:g}')
+    return protocol.observation(n, t + 1, world.cell(s2), float(trans.reward[state, a]),
+                                int(trans.event[state, a]), terminal,
+                                terminal or t + 1 >= trans.max_steps)
 
 
 def audit_run(run: RecordedRun, world: GridWorld | None = None, limit: int = 1) -> AuditResult:

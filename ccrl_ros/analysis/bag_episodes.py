@@ -55,40 +55,25 @@ helped steps, requests, advice answered / unavailable / ignored, whether advice 
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 
-from ccrl_ros.config import MAX_ADVISORS, EnvConfig, SessionConfig
+from ccrl_ros import protocol
+from ccrl_ros.config import EnvConfig, SessionConfig
 from ccrl_ros.core.learner import greedy_action, q_update
 from ccrl_ros.core.selftests import MODE_GUIDED, MODE_NAMES, MODE_REJECTED
 from ccrl_ros.core.world import EVENT_GOAL, GridWorld, Transitions
 from ccrl_ros.errors import BagError, CcrlError
-from ccrl_ros.protocol import advice_service, decode_advice_reply, split_importance
-from ccrl_ros.yaml_input import read_yaml_text
+from ccrl_ros.protocol import (ADVICE_EVENT, ADVICE_EVENTS, LOG, REQUIRED, STATUS,
+                               STATUS_ARRAY, Action, Observation, decode_advice_reply,
+                               get_bool, get_float, get_int, split_importance)
 
-STRING = 'std_msgs/msg/String'
-STATUS = 'diagnostic_msgs/msg/DiagnosticStatus'
-INT_ARRAY = 'std_msgs/msg/Int32MultiArray'
-FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
-ADVICE_EVENT = 'rcl_interfaces/srv/SetParameters_Event'
-DIAG_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
-LOG = 'rcl_interfaces/msg/Log'
-
-REQUIRED = {'session_config': STRING, 'world': STRING, 'mode': STATUS,
-            'episode_summary': STATUS, 'action': INT_ARRAY, 'observation': FLOAT_ARRAY}
-"""Relative topic -> type that every analysable bag holds."""
-ADVICE_EVENTS = tuple(
-    ['request_advice/_service_event']
-    + [f'{advice_service(i, MAX_ADVISORS)}/_service_event' for i in range(MAX_ADVISORS)])
-"""Relative topics of the advice events: one advisor's, then those of advisors 0..3 of a
-session with several (advisor index = position - 1)."""
-OPTIONAL = {t: ADVICE_EVENT for t in ADVICE_EVENTS}
-RESET = -1
 Cell = tuple[int, int, int]
+PARAMETER_STRING = 4
+"""``rcl_interfaces/msg/ParameterType`` of a string (a request's ``requester``)."""
 
 CSV_COLUMNS = ('episode', 'steps', 'reached', 'mode', 'mode_name', 'guided', 'helped',
                'requests', 'advice_answered', 'advice_unavailable', 'advice_ignored',
@@ -104,26 +89,26 @@ class Move:
     state: int
     """The robot's state before the move."""
     action: int
-    obs: tuple[float, ...]
-    """The observation's nine values (episode, step, x, y, z, reward, event, terminal, done)."""
+    obs: Observation
+    """The observation that answered the move."""
     next_state: int
     """The state the observation reports."""
 
     @property
     def reward(self) -> float:
-        return float(self.obs[5])
+        return float(self.obs.reward)
 
     @property
     def event(self) -> int:
-        return int(self.obs[6])
+        return int(self.obs.event)
 
     @property
     def terminal(self) -> bool:
-        return self.obs[7] != 0.0
+        return self.obs.is_terminal
 
     @property
     def done(self) -> bool:
-        return self.obs[8] != 0.0
+        return self.obs.ended
 
 
 @dataclass
@@ -155,8 +140,8 @@ class Episode:
     episode: int
     decision: dict[str, str] | None = None
     summary: dict[str, str] | None = None
-    actions: list[tuple[int, int, int]] = field(default_factory=list)
-    observations: list[tuple[float, ...]] = field(default_factory=list)
+    actions: list[Action] = field(default_factory=list)
+    observations: list[Observation] = field(default_factory=list)
     moves: list[Move] = field(default_factory=list)
     calls: dict[int, list[AdviceCall]] = field(default_factory=dict)
     """Advice calls of this episode by step, in the order they were made (several advisors:
@@ -170,31 +155,24 @@ class Episode:
     def helped_counts(self, n: int) -> tuple[int, ...]:
         """Helped steps per advisor (the summary's ``helped_by``; without it: all to advisor
         0)."""
-        s = self.summary or {}
-        helped = _int(s, 'helped')
-        try:
-            counts = tuple(int(x) for x in s['helped_by'].split(','))
-        except (KeyError, ValueError):
-            counts = ()
-        return counts if len(counts) == n else (helped,) + (0,) * (n - 1)
+        return protocol.recorded_counts(self.summary or {}, n)
 
     @property
     def recorded_steps(self) -> int | None:
         """The episode's length in moves as its summary says (None without a summary)."""
         if self.summary is None or 'steps' not in self.summary:
             return None
-        return _int(self.summary, 'steps')
+        return get_int(self.summary, 'steps')
 
-    def by_step(self) -> tuple[dict[int, tuple[int, int, int]], dict[int, tuple[float, ...]]]:
+    def by_step(self) -> tuple[dict[int, Action], dict[int, Observation]]:
         """The recorded actions and observations by position: 0 the reset and the start cell
         it answered, k the move of step k-1 and the observation of step k."""
-        actions = {}
-        for act in self.actions:
-            k = 0 if act[2] == RESET else act[1] + 1
-            actions.setdefault(k, act)
-        observations = {}
-        for obs in self.observations:
-            observations.setdefault(int(obs[1]), obs)
+        actions: dict[int, Action] = {}
+        for act in map(Action.of, self.actions):
+            actions.setdefault(0 if act.is_reset else act.step + 1, act)
+        observations: dict[int, Observation] = {}
+        for obs in map(Observation.of, self.observations):
+            observations.setdefault(int(obs.step), obs)
         return actions, observations
 
     def gaps(self) -> str:
@@ -205,7 +183,7 @@ class Episode:
             parts.append('no decision on mode recorded')
         actions, observations = self.by_step()
         steps = self.recorded_steps
-        ended = [k for k, o in observations.items() if o[8] != 0.0]
+        ended = [k for k, o in observations.items() if o.ended]
         if steps is None and ended:
             steps = min(ended)
         if steps is not None:
@@ -241,8 +219,8 @@ class Episode:
         if len(self.actions) != len(self.observations):
             return f'{len(self.actions)} actions but {len(self.observations)} observations'
         actions, observations = self.by_step()
-        end = min(k for k, o in observations.items() if o[8] != 0.0) if any(
-            o[8] != 0.0 for o in observations.values()) else len(self.moves)
+        end = min(k for k, o in observations.items() if o.ended) if any(
+            o.ended for o in observations.values()) else len(self.moves)
         if any(k not in actions or k not in observations for k in range(end + 1)):
             return self.gaps()
         if self.summary is None:
@@ -353,23 +331,23 @@ class RecordedRun:
         rows = []
         for i, ep in enumerate(self.episodes):
             s, d = ep.summary or {}, ep.decision or {}
-            helped = _int(s, 'helped')
+            helped = get_int(s, 'helped')
             answered = (sum(1 for cs in ep.calls.values() for c in cs if c.move is not None)
                         if self.has_advice_events else None)
             nxt = self.decisions.get(ep.episode + 1)
             if nxt:
-                ml_after: int | None = _int(nxt[0], 'ml')
+                ml_after: int | None = get_int(nxt[0], 'ml')
             elif ep.episode == self.config.episodes:
                 ml_after = self.final_ml()
             else:
                 ml_after = None
             rows.append(EpisodeRow(
-                episode=ep.episode, steps=_int(s, 'steps'), reached=_bool(s, 'reached'),
-                mode=_int(s, 'mode'), helped=helped, requests=_int(s, 'requests'),
-                advice_answered=answered, advice_unavailable=_int(s, 'unavailable'),
+                episode=ep.episode, steps=get_int(s, 'steps'), reached=get_bool(s, 'reached'),
+                mode=get_int(s, 'mode'), helped=helped, requests=get_int(s, 'requests'),
+                advice_answered=answered, advice_unavailable=get_int(s, 'unavailable'),
                 advice_ignored=None if answered is None else max(answered - helped, 0),
-                ir=_float(d, 'ir'), t_c=_float(d, 't_c'), t_p=_float(d, 't_p'),
-                ml=_int(d, 'ml'), ml_after=ml_after,
+                ir=get_float(d, 'ir'), t_c=get_float(d, 't_c'), t_p=get_float(d, 't_p'),
+                ml=get_int(d, 'ml'), ml_after=ml_after,
                 helped_by=s.get('helped_by', str(helped)).replace(',', ';'),
                 order=d.get('order', '').replace(',', ';')))
         return rows
@@ -387,14 +365,7 @@ class RecordedRun:
         """ML after the session's last episode: the final status's (its message ends
         ``ML=m``), else unknown."""
         if self.final_status is not None and self.complete:
-            if 'ml' in self.final_status:
-                return _int(self.final_status, 'ml')
-            msg = self.final_status.get('__message__', '')
-            if 'ML=' in msg:
-                try:
-                    return int(msg.rsplit('ML=', 1)[1].split()[0].rstrip(','))
-                except ValueError:
-                    return None
+            return protocol.final_ml(self.final_status)
         return None
 
     def replay_q(self) -> np.ndarray:
@@ -478,24 +449,6 @@ def run_label(path: Path | str) -> str:
     return (p.parent.name if p.name == 'bag' and p.parent.name else p.name) or 'bag'
 
 
-def _int(values: dict[str, str], key: str) -> int:
-    try:
-        return int(values[key])
-    except (KeyError, ValueError):
-        return 0
-
-
-def _float(values: dict[str, str], key: str) -> float:
-    try:
-        return float(values[key])
-    except (KeyError, ValueError):
-        return math.nan
-
-
-def _bool(values: dict[str, str], key: str) -> bool:
-    return values.get(key, '').strip().lower() in ('true', '1', 'yes')
-
-
 def _nanoseconds(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
@@ -516,7 +469,8 @@ def _params(request: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for p in request.parameters:
         v = p.value
-        out[str(p.name)] = v.string_value if int(v.type) == 4 else int(v.integer_value)
+        out[str(p.name)] = (v.string_value if int(v.type) == PARAMETER_STRING
+                            else int(v.integer_value))
     return out
 
 
@@ -586,16 +540,17 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
             for t in events:
                 wanted[t] = ADVICE_EVENT
             has_events = has_events or bool(events)
-            if bag.topics.get(f'{ns}/session_status') == STATUS:
-                wanted[f'{ns}/session_status'] = STATUS
-            if bag.topics.get('/diagnostics') == DIAG_ARRAY:
-                wanted['/diagnostics'] = DIAG_ARRAY
-            if bag.topics.get('/rosout') == LOG:
-                wanted['/rosout'] = LOG
+            status_topic = f'{ns}/{protocol.SESSION_STATUS}'
+            if bag.topics.get(status_topic) == STATUS:
+                wanted[status_topic] = STATUS
+            if bag.topics.get(protocol.DIAGNOSTICS) == STATUS_ARRAY:
+                wanted[protocol.DIAGNOSTICS] = STATUS_ARRAY
+            if bag.topics.get(protocol.ROSOUT) == LOG:
+                wanted[protocol.ROSOUT] = LOG
             bag.check(wanted)
             for topic, _stamp, msg in bag.messages(list(wanted)):
-                reader.take(topic if topic in ('/diagnostics', '/rosout') else topic[len(ns):],
-                            msg)
+                own = topic in (protocol.DIAGNOSTICS, protocol.ROSOUT)
+                reader.take(topic if own else topic[len(ns):], msg)
             warnings += list(bag.warnings)
             for t in wanted:
                 counts[t] = counts.get(t, 0) + bag.counts.get(t, 0)
@@ -620,8 +575,8 @@ class _Collector:
         self.world_text: str | None = None
         self.decisions: dict[int, list[dict[str, str]]] = {}
         self.summaries: dict[int, list[dict[str, str]]] = {}
-        self.actions: dict[int, list[tuple[int, int, int]]] = {}
-        self.observations: dict[int, list[tuple[float, ...]]] = {}
+        self.actions: dict[int, list[Action]] = {}
+        self.observations: dict[int, list[Observation]] = {}
         self.requests: dict[int, AdviceCall] = {}
         self.server_requests: dict[int, AdviceCall] = {}
         self.replies: dict[int, tuple[bool, str]] = {}
@@ -644,49 +599,51 @@ class _Collector:
         return sid == self.session
 
     def take(self, topic: str, msg: Any) -> None:
-        if topic == '/session_status':
+        rel = topic[1:]
+        if rel == protocol.SESSION_STATUS:
             values = _kv(msg)
             if not self.same_session(values) and values['session'] not in self.others:
                 self.others.append(values['session'])
             return
         if self.others:
             return  # the next session began: the rest of the bag is not this run's
-        if topic == '/rosout':
+        advisor = protocol.event_advisor(rel)
+        if topic == protocol.ROSOUT:
             self.logs.append((str(msg.name), str(msg.msg)))
-        elif topic == '/action':
-            d = msg.data
-            if len(d) == 3:
-                if int(d[2]) == RESET and self.actions.get(int(d[0])):
+        elif rel == protocol.ACTION:
+            act = protocol.decode_action(msg.data)
+            if act is not None:
+                if act.is_reset and self.actions.get(act.episode):
                     # The episode again from its start: a resumed learner re-runs the episode
                     # it was killed in (the first run's part is in the bag before).
-                    self.actions[int(d[0])] = []
-                    self.observations[int(d[0])] = []
-                self.actions.setdefault(int(d[0]), []).append((int(d[0]), int(d[1]), int(d[2])))
-        elif topic == '/observation':
-            d = msg.data
-            if len(d) == 9:
-                self.observations.setdefault(int(d[0]), []).append(tuple(float(x) for x in d))
-        elif topic.endswith('/_service_event') and topic[1:] in OPTIONAL:
-            self.take_event(msg, max(ADVICE_EVENTS.index(topic[1:]) - 1, 0))
-        elif topic == '/mode':
+                    self.actions[act.episode] = []
+                    self.observations[act.episode] = []
+                self.actions.setdefault(act.episode, []).append(act)
+        elif rel == protocol.OBSERVATION:
+            obs = protocol.decode_observation(msg.data)
+            if obs is not None:
+                self.observations.setdefault(int(obs.episode), []).append(obs)
+        elif advisor is not None:
+            self.take_event(msg, advisor)
+        elif rel == protocol.MODE:
             values = _kv(msg)
             # A supervisor's history of an earlier session is not this run's.
             if 'episode' in values and values.get('session', '') in ('', self.session):
-                self.decisions.setdefault(_int(values, 'episode'), []).append(values)
-        elif topic == '/episode_summary':
+                self.decisions.setdefault(get_int(values, 'episode'), []).append(values)
+        elif rel == protocol.EPISODE_SUMMARY:
             values = _kv(msg)
             if not self.same_session(values):
                 if values['session'] not in self.others:
                     self.others.append(values['session'])
                 return
             # A replay (republished for a restarted supervisor) repeats a recorded summary.
-            if 'episode' in values and not _bool(values, 'replay'):
-                self.summaries.setdefault(_int(values, 'episode'), []).append(values)
-        elif topic == '/session_config':
+            if 'episode' in values and not get_bool(values, 'replay'):
+                self.summaries.setdefault(get_int(values, 'episode'), []).append(values)
+        elif rel == protocol.SESSION_CONFIG:
             self.config_text = str(msg.data)
-        elif topic == '/world':
+        elif rel == protocol.WORLD:
             self.world_text = str(msg.data)
-        elif topic == '/diagnostics':
+        elif topic == protocol.DIAGNOSTICS:
             for status in msg.status:
                 if str(status.hardware_id) in (self.ns, self.ns or '/'):
                     values = _kv(status)
@@ -695,7 +652,7 @@ class _Collector:
 
     def take_event(self, msg: Any, advisor: int) -> None:
         kind = int(msg.info.event_type)
-        if kind in (0, 1) and msg.request:
+        if kind in (protocol.REQUEST_SENT, protocol.REQUEST_RECEIVED) and msg.request:
             p = _params(msg.request[0])
             try:
                 call = AdviceCall(request_id=int(p['request_id']), episode=int(p['episode']),
@@ -704,14 +661,16 @@ class _Collector:
                                   advisor=advisor)
             except (KeyError, TypeError, ValueError):
                 return
-            (self.requests if kind == 0 else self.server_requests).setdefault(
+            (self.requests if kind == protocol.REQUEST_SENT else self.server_requests).setdefault(
                 call.request_id, call)
             self.stamps.setdefault((call.request_id, kind), _nanoseconds(msg.info.stamp))
-        elif kind in (2, 3) and msg.response and msg.response[0].results:
+        elif kind in (protocol.RESPONSE_SENT, protocol.RESPONSE_RECEIVED) and msg.response \
+                and msg.response[0].results:
             result = msg.response[0].results[0]
             rid, _move = parse_reply(bool(result.successful), str(result.reason))
             if rid is not None:
-                (self.replies if kind == 3 else self.server_replies).setdefault(
+                (self.replies if kind == protocol.RESPONSE_RECEIVED
+                 else self.server_replies).setdefault(
                     rid, (bool(result.successful), str(result.reason)))
                 self.stamps.setdefault((rid, kind), _nanoseconds(msg.info.stamp))
 
@@ -720,8 +679,7 @@ class _Collector:
             raise BagError(f'{self.path}: no session_config message: the run\'s configuration '
                            'is unknown')
         try:
-            data = read_yaml_text(self.config_text, 'session_config')
-            return SessionConfig.from_mapping(data, source='session_config')
+            return protocol.decode_session_config(self.config_text)
         except (CcrlError, TypeError, ValueError) as err:
             raise BagError(f'{self.path}: unreadable session_config: '
                            f'{" ".join(str(err).split())}') from None
@@ -730,12 +688,7 @@ class _Collector:
         if self.world_text is None:
             raise BagError(f'{self.path}: no world message: the world the run used is unknown')
         try:
-            doc = read_yaml_text(self.world_text, 'world message')
-            if not isinstance(doc, dict) or 'world' not in doc:
-                raise ValueError('expected a mapping with world and env')
-            world = GridWorld.from_mapping(doc['world'], source='world message')
-            env = EnvConfig.from_mapping(doc.get('env') or {}, source='world message',
-                                         prefix='env.')
+            doc, world, env = protocol.decode_world(self.world_text)
         except (CcrlError, TypeError, ValueError) as err:
             raise BagError(f'{self.path}: unreadable world message: '
                            f'{" ".join(str(err).split())}') from None
@@ -764,7 +717,6 @@ class _Collector:
         episodes: list[Episode] = []
         incomplete: dict[int, Episode] = {}
         absent: list[int] = []
-        size = world.size
         for n in range(1, config.episodes + 1):
             ep = Episode(episode=n)
             if self.decisions.get(n):
@@ -775,9 +727,9 @@ class _Collector:
             ep.observations = self.observations.get(n, [])
             state = None
             for act, obs in zip(ep.actions, ep.observations):
-                s2 = (int(obs[2]) * size + int(obs[3])) * size + int(obs[4])
-                if act[2] != RESET and state is not None:
-                    ep.moves.append(Move(step=act[1], state=state, action=act[2], obs=obs,
+                s2 = world.index(obs.cell)
+                if not act.is_reset and state is not None:
+                    ep.moves.append(Move(step=act.step, state=state, action=act.move, obs=obs,
                                          next_state=s2))
                 state = s2
             ep.calls = {step: c for (e, step), c in by_step.items() if e == n}

@@ -31,7 +31,6 @@ CRCs of ccrl_ros bags (``ccrl_ros.bag.scan``) catch every byte changed by anyone
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +38,7 @@ from ccrl_ros.analysis.bag_episodes import RecordedRun
 from ccrl_ros.config import ADVISING_METHODS, SessionConfig
 from ccrl_ros.core.world import load_world
 from ccrl_ros.errors import CcrlError
+from ccrl_ros.protocol import START_LINES
 
 
 @dataclass(frozen=True)
@@ -69,26 +69,11 @@ def _logs(run: RecordedRun) -> list[tuple[str, str]]:
     return out
 
 
-_PATTERNS: dict[str, tuple[re.Pattern[str], tuple[str, ...]]] = {
-    'supervisor': (re.compile(
-        r'supervisor ready: method (\S+), Lambda=(\S+), Omega=(\S+), K=(\d+), (\d+) episodes'),
-        ('method', 'lam', 'omega', 'k', 'episodes')),
-    'learner': (re.compile(r'learner ready: world (\S+), method (\S+), (\d+) episodes, '
-                           r'seed (\d+)'), ('world', 'method', 'episodes', 'seed')),
-    'learner_done': (re.compile(r'session done: (\d+) episodes'), ('episodes',)),
-    'simulator': (re.compile(r'simulator ready: world (\S+) .*collision=(\S+), '
-                             r'max_steps=(\d+)'), ('world', 'collision', 'max_steps')),
-    'advisor': (re.compile(r'advisor (\d+) ready on \S+ (\S+) tau=(\S+), view=(\S+), '
-                           r'seed (\d+), world (\S+)'),
-                ('index', 'model', 'tau', 'view', 'seed', 'world')),
-}
-
-
 def log_claims(run: RecordedRun) -> list[Claim]:
     """What the nodes' start and end lines on /rosout say about the session."""
     out: list[Claim] = []
     for node, text in _logs(run):
-        for kind, (pattern, keys) in _PATTERNS.items():
+        for kind, (pattern, keys) in START_LINES.items():
             m = pattern.search(text)
             if m is None:
                 continue

@@ -9,7 +9,7 @@ Several advisors (``n_advisors`` > 1 in the session's parameters): one advisor n
 advisor, each with its ``index`` (0 .. n_advisors-1). Node ``index`` i answers as the session's
 advisor i -- its section (``advisor`` for 0, ``advisor_<i>`` otherwise) and its own random
 streams -- on the service ``advisor_<i>/request_advice``; with one advisor the service is
-``request_advice`` (:func:`ccrl_ros.nodes.common.advice_service`).
+``request_advice`` (:func:`ccrl_ros.protocol.advice_service`).
 
 Service ``request_advice`` (rcl_interfaces/srv/SetParameters, see msg_docs/request_advice.md):
 the request's named parameters are episode, step, x, y, z, requester, request_id and, optional,
@@ -34,11 +34,11 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import parameter_value_to_python
 from rclpy.service_introspection import ServiceIntrospectionState
 
+from ccrl_ros import protocol
 from ccrl_ros.core.advisor import SimulatedAdvisor
 from ccrl_ros.core.world import GridWorld, load_world, optimal_q
 from ccrl_ros.errors import AdviceError, ConfigError
 from ccrl_ros.nodes import common
-from ccrl_ros.protocol import UNSEEN, with_importance
 
 SECTIONS = ('world', 'seed', 'episodes', 'env', 'advisor', 'advisors')
 EXTRAS = {
@@ -47,43 +47,21 @@ EXTRAS = {
         '(advisor, advisor_1, ...), its random streams and its service advisor_<index>/'
         'request_advice (with one advisor: request_advice).', 0, 3, integer=True)),
 }
-MAX_NAME = 256
-"""Longest requester name accepted."""
 SEED_CACHE = 4096
 """Advisors kept for request seeds (one per robot of a fleet)."""
 
 
 def parse_request(request: Any, world: GridWorld) -> dict[str, Any]:
-    """The request's fields, checked; AdviceError names the first bad one."""
+    """The request's fields checked (:func:`ccrl_ros.protocol.check_request`) and the state of
+    its cell (``state``); AdviceError names the first bad field."""
     fields: dict[str, Any] = {}
     for p in request.parameters:
         try:
             fields[p.name] = parameter_value_to_python(p.value)
         except Exception:  # noqa: BLE001 - an unknown parameter type is a bad field
             raise AdviceError(f'{p.name}: unreadable value') from None
-    for name in ('episode', 'step', 'x', 'y', 'z'):
-        value = fields.get(name)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise AdviceError(f'{name}: got {value!r}, expected an integer')
-    if fields['episode'] < 1 or fields['step'] < 0:
-        raise AdviceError(f'episode {fields["episode"]}, step {fields["step"]}: expected '
-                          'episode >= 1 and step >= 0')
-    cell = (fields['x'], fields['y'], fields['z'])
-    if not world.inside(cell):
-        raise AdviceError(f'cell {list(cell)} is outside the grid [0, {world.size - 1}]^3')
-    rid = fields.get('request_id', 0)
-    if isinstance(rid, bool) or not isinstance(rid, int):
-        raise AdviceError(f'request_id: got {rid!r}, expected an integer')
-    fields['request_id'] = rid
-    requester = fields.get('requester', '')
-    if not isinstance(requester, str) or len(requester) > MAX_NAME:
-        raise AdviceError(f'requester: got {str(requester)[:40]!r}, expected a name of at most '
-                          f'{MAX_NAME} characters')
-    seed = fields.get('seed')
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
-                             or not 0 <= seed < 2 ** 63):
-        raise AdviceError(f'seed: got {seed!r}, expected an integer in [0, 2^63)')
-    fields['state'] = world.index(cell)
+    fields = protocol.check_request(fields, world.size)
+    fields['state'] = world.index(protocol.request_cell(fields))
     return fields
 
 
@@ -116,7 +94,7 @@ class AdvisorNode(common.CcrlNode):
         self.trans = trans
         self.q_star = optimal_q(trans, self.acfg.gamma)
         self.advisor = self.build(cfg.seed)
-        self.service = common.advice_service(self.index, len(advisors))
+        self.service = protocol.advice_service(self.index, len(advisors))
         self.srv = self.create_service(SetParameters, self.service, self.on_request,
                                        qos_profile=common.ADVICE)
         self.srv.configure_introspection(self.get_clock(), common.INTROSPECTION,
@@ -125,9 +103,8 @@ class AdvisorNode(common.CcrlNode):
         self.advisor_seed = cfg.seed
         self.by_seed: dict[int, SimulatedAdvisor] = {cfg.seed: self.advisor}
         a = self.acfg
-        self.get_logger().info(f'advisor {self.index} ready on {self.srv.srv_name}: '
-                               f'{a.model} tau={a.tau:g}, view={a.view}, seed {cfg.seed}, '
-                               f'world {self.world.name}')
+        self.get_logger().info(protocol.advisor_ready_line(self.index, self.srv.srv_name, a,
+                                                           cfg.seed, self.world.name))
         self.watch_session()  # exits 0 when the learner's session is over
 
     def build(self, seed: int) -> SimulatedAdvisor:
@@ -143,20 +120,20 @@ class AdvisorNode(common.CcrlNode):
             self.get_logger().warning(f'bad advice request refused: {err}',
                                       throttle_duration_sec=1.0)
             response.results = [SetParametersResult(
-                successful=False, reason=common.advice_reason(request_id_of(request),
-                                                              f'bad request: {err}'))]
+                successful=False, reason=protocol.advice_reason(request_id_of(request),
+                                                                protocol.bad_request(err)))]
             return response
         advisor = self.advisor_for(f.get('seed'))
         move = advisor.advise(f['state'], f['episode'], f['step'])
         importance = advisor.importance(f['state'])
         if move is None:
-            text = f'{UNSEEN} the robot is outside the field of view'
+            text = protocol.no_advice(protocol.OUTSIDE_VIEW)
         else:
             self.answered += 1
-            text = f'action={move}'
+            text = protocol.advice_text(move)
         response.results = [SetParametersResult(
-            successful=move is not None, reason=with_importance(
-                common.advice_reason(f['request_id'], text), importance))]
+            successful=move is not None, reason=protocol.with_importance(
+                protocol.advice_reason(f['request_id'], text), importance))]
         return response
 
     def advisor_for(self, seed: int | None) -> SimulatedAdvisor:

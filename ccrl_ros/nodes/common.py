@@ -51,7 +51,6 @@ from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros import protocol
 from ccrl_ros.dds import RECORDER_LEASE, use_profile
 from ccrl_ros.procwatch import ParentWatch
-from ccrl_ros.protocol import decode_advice_reply, kv_text
 
 # --- QoS -----------------------------------------------------------------------------------
 
@@ -105,49 +104,6 @@ INTROSPECTION = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
 """request_advice/_service_event: the default profile lost events under load (FINDINGS 2)."""
-
-# --- channel names and layouts (msg_docs/ documents them) -----------------------------------
-
-ACTION = 'action'
-OBSERVATION = 'observation'
-MODE = 'mode'
-MODE_CURRENT = 'mode/current'
-SESSION_STATUS = protocol.SESSION_STATUS
-EPISODE_SUMMARY = 'episode_summary'
-SESSION_CONFIG = 'session_config'
-WORLD = 'world'
-WORLD_MARKERS = 'world_markers'
-ROBOT_MARKER = 'robot_marker'
-REQUEST_ADVICE = protocol.REQUEST_ADVICE
-advice_service = protocol.advice_service
-SELF_TEST = 'self_test'
-SESSION_TOPICS = (ACTION, OBSERVATION, MODE, MODE_CURRENT, EPISODE_SUMMARY, SESSION_CONFIG,
-                  SESSION_STATUS, WORLD, WORLD_MARKERS, ROBOT_MARKER)
-"""The topics of one session (relative to its namespace), besides the advice events."""
-FRAME = 'grid'
-
-RESET = -1
-"""The move value of an ``action`` that resets the world for a new episode."""
-ACTION_FIELDS = ('episode', 'step', 'move')
-OBSERVATION_FIELDS = ('episode', 'step', 'x', 'y', 'z', 'reward', 'event', 'terminal', 'done')
-
-REQUEST_FIELDS = ('episode', 'step', 'x', 'y', 'z', 'requester', 'request_id', 'seed')
-"""Named parameters of a request_advice request, in this order (``seed`` is optional for an
-advisor: the requesting learner's session seed)."""
-
-
-def advice_reason(request_id: int, text: str) -> str:
-    """The reply's ``reason``: ``request_id=<id> action=<k>`` or ``request_id=<id> <why>``."""
-    return f'request_id={request_id} {text}'
-
-
-def parse_advice_reply(successful: bool, reason: str, request_id: int
-                       ) -> tuple[bool, int | None, str]:
-    """(is this the reply to ``request_id``, the move or None, the text) of a reply."""
-    if reason.partition(' ')[0] != f'request_id={request_id}':
-        return False, None, reason
-    _rid, move, text = decode_advice_reply(successful, reason)
-    return True, move, text
 
 
 # --- parameters ----------------------------------------------------------------------------
@@ -409,15 +365,11 @@ def declare_extras(node: Node, extras: Mapping[str, tuple[Any, Mapping[str, Any]
 
 def key_values(values: Mapping[str, Any]) -> list:
     from diagnostic_msgs.msg import KeyValue
-    return [KeyValue(key=k, value=kv_text(v)) for k, v in values.items()]
+    return [KeyValue(key=k, value=protocol.kv_text(v)) for k, v in values.items()]
 
 
 def kv_dict(pairs: Iterable[Any]) -> dict[str, str]:
     return {p.key: p.value for p in pairs}
-
-
-def kv_bool(value: str) -> bool:
-    return value.strip().lower() in ('true', '1', 'yes')
 
 
 # --- process plumbing ----------------------------------------------------------------------
@@ -511,8 +463,8 @@ class CcrlNode(Node):
             'on session_status); false: keep serving the next session. ccrl launch sets '
             'false and stops the nodes itself.'))
         self.session = protocol.SessionTracker(time.time_ns())
-        self.create_subscription(DiagnosticStatus, SESSION_STATUS, self._on_session_status,
-                                 LATCHED)
+        self.create_subscription(DiagnosticStatus, protocol.SESSION_STATUS,
+                                 self._on_session_status, LATCHED)
 
     def _on_session_status(self, msg: Any) -> None:
         try:

@@ -81,7 +81,6 @@ import time
 from typing import Any
 
 import numpy as np
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
@@ -90,13 +89,13 @@ from std_msgs.msg import Float64MultiArray, Int32MultiArray, String
 from std_srvs.srv import Trigger
 
 from ccrl_ros.core.agent import Learner, StepOutcome
-from ccrl_ros.core.selftests import MODE_AUTONOMOUS, MODE_GUIDED, MODE_NAMES
+from ccrl_ros.core.selftests import MODE_GUIDED, MODE_NAMES, MODE_REJECTED
 from ccrl_ros.dds import RECORDER_LEASE
-from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, load_world
+from ccrl_ros.core.world import EVENT_GOAL, load_world
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.nodes import common
 from ccrl_ros import protocol
-from ccrl_ros.protocol import split_importance
+from ccrl_ros.protocol import FAULTS, split_importance
 
 SECTIONS = ('world', 'episodes', 'seed', 'sp_definition', 'env', 'learner', 'advisor',
             'advisors', 'method')
@@ -149,18 +148,12 @@ PEER_REPORT = 5.0
 CALL_RETRY = 1.0
 """Seconds before an unanswered recorder/status call is sent again (the first may have gone
 to the ghost of a killed recorder)."""
-RECORDED = ('action', 'observation', 'mode', 'episode_summary', 'session_config',
-            common.SESSION_STATUS, 'world', 'world_markers', 'robot_marker', '/diagnostics')
-"""Topics the recorder must have matched before the session starts (relative: the learner's
-namespace), besides the advice events."""
 
 CONNECTING, WAIT_MODE, WAIT_RESET, WAIT_OBS, WAIT_ADVICE, DONE = range(6)
 CHECKPOINT_VERSION = 2
 CHECKPOINT_MAGIC = b'CCRL-LEARNER-CHECKPOINT\n'
 """A checkpoint: this line, the length of a JSON header (8 bytes, little-endian), the header
 (session config, per-episode rows, counters, the Q table's shape), the Q table (float64)."""
-FAULTS = ('advice_timeouts', 'advice_bad_replies', 'advice_no_service')
-"""Per-episode counts of advice that was unavailable because of a fault (not a refusal)."""
 REPLAY_GRACE = 1.0
 """Seconds a supervisor may lack summaries before they are republished (and between two
 republications)."""
@@ -171,7 +164,8 @@ REPLAY_TRIES = 3
 def action_layout():
     from std_msgs.msg import MultiArrayDimension, MultiArrayLayout
     return MultiArrayLayout(dim=[MultiArrayDimension(
-        label=','.join(common.ACTION_FIELDS), size=3, stride=3)], data_offset=0)
+        label=','.join(protocol.ACTION_FIELDS), size=len(protocol.ACTION_FIELDS),
+        stride=len(protocol.ACTION_FIELDS))], data_offset=0)
 
 
 def resume_flag(argv: list[str]) -> tuple[list[str], bool]:
@@ -181,53 +175,6 @@ def resume_flag(argv: list[str]) -> tuple[list[str], bool]:
     if '--resume' not in head:
         return argv, False
     return [a for a in head if a != '--resume'] + argv[end:], True
-
-
-def check_observation(d: Any, size: int) -> str:
-    """Why an observation is malformed ('' if it is not)."""
-    if len(d) != len(common.OBSERVATION_FIELDS):
-        return f'expected {len(common.OBSERVATION_FIELDS)} values, got {len(d)}'
-    values = [float(v) for v in d]
-    for name, v in zip(common.OBSERVATION_FIELDS, values):
-        if not math.isfinite(v):
-            return f'{name} is {v!r}'
-        if name != 'reward' and v != int(v):
-            return f'{name} is {v!r}, expected an integer'
-    episode, step, x, y, z, _r, event, terminal, done = values
-    if episode < 1 or step < 0:
-        return f'episode {episode:g}, step {step:g}'
-    if not all(0 <= c < size for c in (x, y, z)):
-        return f'cell [{x:g}, {y:g}, {z:g}] outside the grid [0, {size - 1}]^3'
-    if event not in (EVENT_STEP, EVENT_GOAL, EVENT_COLLISION):
-        return f'unknown event {event:g}'
-    if terminal not in (0.0, 1.0) or done not in (0.0, 1.0):
-        return 'terminal and done must be 0 or 1'
-    return ''
-
-
-def parse_decision(values: dict[str, str]) -> tuple[int, int, int, str]:
-    """(episode, mode, episodes_done, instance) of a mode message; ValueError if malformed."""
-    episode = int(values['episode'])
-    mode = int(values['mode'])
-    if not 0 <= mode < len(MODE_NAMES):
-        raise ValueError(f'mode {mode} outside 0..{len(MODE_NAMES) - 1}')
-    done = int(values.get('episodes_done', episode - 1))
-    if done != episode - 1:
-        raise ValueError(f'episodes_done {done} does not precede episode {episode}')
-    return episode, mode, done, values.get('instance', '')
-
-
-def parse_order(values: dict[str, str], n_advisors: int) -> tuple[int, ...]:
-    """The ranking of a mode message (``order``: ``'1,0'``, most trusted first); all advisors
-    by index when it has none (a fallback episode, a supervisor of one advisor). ValueError if
-    it names an advisor twice or one outside 0..n_advisors-1."""
-    text = values.get('order')
-    if text is None:
-        return tuple(range(n_advisors))
-    order = tuple(int(p) for p in text.split(',')) if text.strip() else ()
-    if len(set(order)) != len(order) or not all(0 <= i < n_advisors for i in order):
-        raise ValueError(f'order {text!r}: expected distinct advisors in 0..{n_advisors - 1}')
-    return order
 
 
 class LearnerNode(common.CcrlNode):
@@ -244,36 +191,36 @@ class LearnerNode(common.CcrlNode):
         self.asks = self.cfg.method.method != 'autonomous'
         self.requester = self.opts['requester'] or self.get_fully_qualified_name()
 
-        self.action_pub = self.create_publisher(Int32MultiArray, common.ACTION,
+        self.action_pub = self.create_publisher(Int32MultiArray, protocol.ACTION,
                                                 common.LOCKSTEP)
-        self.summary_pub = self.create_publisher(DiagnosticStatus, common.EPISODE_SUMMARY,
+        self.summary_pub = self.create_publisher(DiagnosticStatus, protocol.EPISODE_SUMMARY,
                                                  common.LOCKSTEP)
-        self.config_pub = self.create_publisher(String, common.SESSION_CONFIG, common.LATCHED)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+        self.config_pub = self.create_publisher(String, protocol.SESSION_CONFIG, common.LATCHED)
+        self.diag_pub = self.create_publisher(DiagnosticArray, protocol.DIAGNOSTICS,
                                               common.DIAGNOSTICS)
-        self.status_pub = self.create_publisher(DiagnosticStatus, common.SESSION_STATUS,
+        self.status_pub = self.create_publisher(DiagnosticStatus, protocol.SESSION_STATUS,
                                                 common.LATCHED)
         self.session_pubs = [self.action_pub, self.summary_pub, self.config_pub, self.diag_pub]
         """What must be acknowledged before the session's end is announced."""
         self.flush_publishers = self.session_pubs + [self.status_pub]
-        self.obs_sub = self.create_subscription(Float64MultiArray, common.OBSERVATION,
+        self.obs_sub = self.create_subscription(Float64MultiArray, protocol.OBSERVATION,
                                                 self.on_observation, common.LOCKSTEP)
-        self.mode_sub = self.create_subscription(DiagnosticStatus, common.MODE, self.on_mode,
+        self.mode_sub = self.create_subscription(DiagnosticStatus, protocol.MODE, self.on_mode,
                                                  common.DECISIONS)
         self.n_advisors = len(self.cfg.advisor_list)
         self.advice_clients = []
         for i in range(self.n_advisors):
             client = self.create_client(SetParameters,
-                                        common.advice_service(i, self.n_advisors),
+                                        protocol.advice_service(i, self.n_advisors),
                                         qos_profile=common.ADVICE)
             client.configure_introspection(self.get_clock(), common.INTROSPECTION,
                                            ServiceIntrospectionState.CONTENTS)
             self.advice_clients.append(client)
         self.client = self.advice_clients[0]
         if self.opts['wait_for_start']:
-            self.create_service(Trigger, '~/start', self.on_start)
+            self.create_service(Trigger, protocol.START, self.on_start)
         self.record = self.opts['record']
-        self.recorder_client = (self.create_client(Trigger, 'recorder/status')
+        self.recorder_client = (self.create_client(Trigger, protocol.RECORDER_STATUS)
                                 if self.record else None)
         self.recorder_call: tuple[Any, float] | None = None
         self.recorder_missing: list[str] = ['recorder']
@@ -325,15 +272,13 @@ class LearnerNode(common.CcrlNode):
         self.action_msg = Int32MultiArray(layout=action_layout(), data=[0, 0, 0])
         if resume or self.opts['resume']:
             self.load_checkpoint()
-        self.config_pub.publish(String(data=yaml.safe_dump(self.cfg.to_mapping(),
-                                                           sort_keys=False)))
+        self.config_pub.publish(String(data=protocol.encode_session_config(self.cfg)))
         self.publish_status(protocol.WAITING)
         self.create_timer(0.05, self.tick)
         where = f'resuming after episode {self.episode}' if self.resumed_from else \
             'waiting for peers'
-        self.get_logger().info(
-            f'learner ready: world {self.world.name}, method {self.cfg.method.method}, '
-            f'{self.cfg.episodes} episodes, seed {self.cfg.seed}; {where}')
+        self.get_logger().info(protocol.learner_ready_line(
+            self.world.name, self.cfg.method.method, self.cfg.episodes, self.cfg.seed, where))
 
     # --- checkpoints -------------------------------------------------------------------------
 
@@ -459,14 +404,14 @@ class LearnerNode(common.CcrlNode):
     def recorder_needs(self) -> list[str]:
         """The topics the recorder must have matched (with every publisher) before the
         session starts."""
-        topics = [self.resolve_topic_name(t) for t in RECORDED]
+        topics = [self.resolve_topic_name(t) for t in protocol.LEARNER_RECORDED]
         if self.asks:
             topics += [self.events_topic(c) for c in self.advice_clients]
         return topics
 
     def events_topic(self, client: Any) -> str:
         """The (absolute) topic of the introspection events of an advice client."""
-        return self.resolve_service_name(client.srv_name) + '/_service_event'
+        return protocol.events_topic(self.resolve_service_name(client.srv_name))
 
     def poll_recorder(self, now: float) -> None:
         """Ask the recorder (recorder/status, asynchronously) what it has matched."""
@@ -489,7 +434,7 @@ class LearnerNode(common.CcrlNode):
             if not reply.success:
                 self.recorder_missing = ['recorder (its bag is not open)']
                 return
-            have = set(reply.message.split('\n'))
+            have = protocol.decode_matched(True, reply.message)
             lacking = [t for t in self.recorder_needs() if t not in have]
             for client_ in self.advice_clients if self.asks else []:
                 # The learner's client and the advisor's server both publish the events:
@@ -577,7 +522,7 @@ class LearnerNode(common.CcrlNode):
 
     def fail(self, message: str) -> None:
         self.get_logger().error(message)
-        self.report('ccrl learner: session', DiagnosticStatus.ERROR, message)
+        self.report(protocol.SESSION_STATUS_NAME, DiagnosticStatus.ERROR, message)
         self.exit_code, self.finished = 1, True
         self.phase = DONE
         self.publish_status(protocol.FAILED)
@@ -590,10 +535,8 @@ class LearnerNode(common.CcrlNode):
                                         self.exit_code)
         level = {protocol.FAILED: DiagnosticStatus.ERROR,
                  protocol.STOPPED: DiagnosticStatus.WARN}.get(state, DiagnosticStatus.OK)
-        msg = DiagnosticStatus(level=level, name='ccrl learner: session',
-                               hardware_id=self.requester,
-                               message=f'session {self.session_id}: {state}, '
-                               f'{len(self.rows)} of {self.cfg.episodes} episodes')
+        msg = DiagnosticStatus(level=level, name=protocol.SESSION_STATUS_NAME,
+                               hardware_id=self.requester, message=status.message())
         msg.values = common.key_values(status.values())
         self.status_pub.publish(msg)
 
@@ -648,7 +591,7 @@ class LearnerNode(common.CcrlNode):
     def on_mode(self, msg: DiagnosticStatus) -> None:
         values = common.kv_dict(msg.values)
         try:
-            episode, mode, done, instance = parse_decision(values)
+            episode, mode, done, instance = protocol.parse_decision(values)
         except (KeyError, ValueError, OverflowError) as err:
             self.get_logger().error(f'malformed mode message ignored ({err}): {values}',
                                     throttle_duration_sec=1.0)
@@ -658,7 +601,7 @@ class LearnerNode(common.CcrlNode):
                                     f'1..{self.cfg.episodes}', throttle_duration_sec=1.0)
             return
         try:
-            parse_order(values, self.n_advisors)
+            protocol.parse_order(values, self.n_advisors)
         except ValueError as err:
             self.get_logger().error(f'mode message for episode {episode} ignored: {err}',
                                     throttle_duration_sec=1.0)
@@ -707,7 +650,7 @@ class LearnerNode(common.CcrlNode):
         if self.fallback:
             self.fallback = False
             self.get_logger().info(f'supervisor back: episode {n} follows its decision again')
-            self.report('ccrl learner: supervisor', DiagnosticStatus.OK,
+            self.report(protocol.LEARNER_SUPERVISOR, DiagnosticStatus.OK,
                         f'following the supervisor again from episode {n}')
         self.start_episode(n, decision)
 
@@ -719,19 +662,18 @@ class LearnerNode(common.CcrlNode):
             text = (f'no decision of the supervisor for episode {n} within {waited:.1f} s: '
                     'learning autonomously until it is back')
             self.get_logger().warning(text)
-            self.report('ccrl learner: supervisor', DiagnosticStatus.WARN, text)
+            self.report(protocol.LEARNER_SUPERVISOR, DiagnosticStatus.WARN, text)
         self.fallback_episodes += 1
-        self.start_episode(n, {'episode': str(n), 'mode': str(MODE_AUTONOMOUS),
-                               'fallback': 'true', 'ir': 'nan', 'ml': '0'})
+        self.start_episode(n, protocol.fallback_decision(n))
 
     def start_episode(self, n: int, decision: dict[str, str]) -> None:
         self.decision = decision
-        self.order = parse_order(decision, self.n_advisors)
+        self.order = protocol.parse_order(decision, self.n_advisors)
         self.core.begin_episode(n, int(decision['mode']) == MODE_GUIDED)
         self.faults = dict.fromkeys(FAULTS, 0)
         self.episode, self.t = n, 0
         self.phase = WAIT_RESET
-        self.publish_action(common.RESET)
+        self.publish_action(protocol.RESET)
 
     def publish_action(self, move: int) -> None:
         self.action_msg.data = [self.episode, self.t, move]
@@ -741,25 +683,26 @@ class LearnerNode(common.CcrlNode):
 
     def on_observation(self, msg: Float64MultiArray) -> None:
         d = msg.data
-        why = check_observation(d, self.size)
+        why = protocol.observation_problem(d, self.size)
         if why:
             self.get_logger().error(f'malformed observation ignored: {why}',
                                     throttle_duration_sec=1.0)
             return
-        episode, step = int(d[0]), int(d[1])
+        obs = protocol.Observation.of(d)
+        episode, step = int(obs.episode), int(obs.step)
         expected = 0 if self.phase == WAIT_RESET else self.t + 1
         if self.phase not in (WAIT_RESET, WAIT_OBS) or episode != self.episode \
                 or step != expected:
             self.get_logger().warning(f'unexpected observation (episode {episode}, step {step})'
                                       ' ignored', throttle_duration_sec=1.0)
             return
-        state = (int(d[2]) * self.size + int(d[3])) * self.size + int(d[4])
+        state = self.world.index(obs.cell)
         if self.phase == WAIT_RESET:
             self.state = state
             self.next_step()
             return
-        outcome = StepOutcome(state=state, reward=d[5], event=int(d[6]), terminal=d[7] != 0.0,
-                              step=step, done=d[8] != 0.0)
+        outcome = StepOutcome(state=state, reward=obs.reward, event=int(obs.event),
+                              terminal=obs.is_terminal, step=step, done=obs.ended)
         self.core.learn(self.state, self.last_action, outcome)
         self.t = step
         if outcome.done:
@@ -827,7 +770,7 @@ class LearnerNode(common.CcrlNode):
             values = (self.episode, self.t, x, y, z, self.requester, rid, self.cfg.seed)
             request = SetParameters.Request(parameters=[
                 Parameter(name, value=value).to_parameter_msg()
-                for name, value in zip(common.REQUEST_FIELDS, values)])
+                for name, value in zip(protocol.REQUEST_FIELDS, values)])
             future = client.call_async(request)
             self.pending = (rid, future, time.monotonic() + self.opts['advice_timeout'], who)
             self.phase = WAIT_ADVICE
@@ -857,8 +800,8 @@ class LearnerNode(common.CcrlNode):
                               f'{len(results)} results, expected 1: acting alone',
                               f'n{len(results)}')
         elif results is not None:
-            mine, advice, why = common.parse_advice_reply(results[0].successful,
-                                                          results[0].reason, rid)
+            mine, advice, why = protocol.parse_advice_reply(results[0].successful,
+                                                            results[0].reason, rid)
             importance = split_importance(results[0].reason)[1] if mine else None
             if not mine:
                 self.advice_fault('advice_bad_replies', f'reply to request {rid} carries '
@@ -880,23 +823,11 @@ class LearnerNode(common.CcrlNode):
     # --- end of an episode -----------------------------------------------------------------
 
     def publish_summary(self, row: dict[str, Any], replay: bool = False) -> None:
-        mode = row['mode']
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name='learner: episode',
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=protocol.EPISODE_STATUS,
                                   hardware_id=self.requester,
-                                  message=f'episode {row["episode"]}: {row["steps"]} steps, '
-                                  f'{"goal" if row["reached"] else "no goal"}, '
-                                  f'{MODE_NAMES[mode]}'
-                                  + (' (fallback)' if row.get('fallback') else '')
-                                  + (' (replay)' if replay else ''))
-        values = {k: row[k] for k in ('episode', 'steps', 'reached', 'mode', 'helped',
-                                      'requests', 'unavailable')}
-        values['helped_by'] = ','.join(str(h) for h in row.get('helped_by', [row['helped']]))
-        values.update({k: row.get(k, 0) for k in FAULTS})
-        values['fallback'] = bool(row.get('fallback'))
-        values['session'] = self.session_id
-        if replay:
-            values['replay'] = True
-        status.values = common.key_values(values)
+                                  message=protocol.summary_message(row, replay))
+        status.values = common.key_values(protocol.summary_values(row, self.session_id,
+                                                                  replay))
         self.summary_pub.publish(status)
 
     def end_episode(self, steps: int, reached: bool) -> None:
@@ -917,7 +848,7 @@ class LearnerNode(common.CcrlNode):
         self.publish_summary(row)
         faults = sum(self.faults.values())
         if faults:
-            self.report('ccrl learner: advice', DiagnosticStatus.WARN,
+            self.report(protocol.LEARNER_ADVICE, DiagnosticStatus.WARN,
                         f'episode {n}: {faults} of {core.requests} advice requests unavailable '
                         'through a fault (' + ', '.join(f'{k} {v}' for k, v in
                                                         self.faults.items() if v) + ')')
@@ -954,10 +885,9 @@ class LearnerNode(common.CcrlNode):
         elapsed = self.elapsed()
         extra = (f', {self.fallback_episodes} episodes learned without the supervisor'
                  if self.fallback_episodes else '')
-        self.get_logger().info(
-            f'session done: {self.cfg.episodes} episodes, {self.total_steps} steps in '
-            f'{elapsed:.2f} s ({self.rate():.0f} steps/s), '
-            f'{sum(r["helped"] for r in self.rows)} helped steps{extra}')
+        self.get_logger().info(protocol.session_done_line(
+            self.cfg.episodes, self.total_steps, elapsed, self.rate(),
+            sum(r['helped'] for r in self.rows), extra))
         if self.opts['results_path']:
             self.write_results(elapsed)
         if self.opts['readers'] > 1 or self.record:
@@ -988,7 +918,7 @@ class LearnerNode(common.CcrlNode):
 
     def write_results(self, elapsed: float) -> None:
         path = self.opts['results_path']
-        rejected = [r['episode'] for r in self.rows if r['mode'] == 2]
+        rejected = [r['episode'] for r in self.rows if r['mode'] == MODE_REJECTED]
         doc = {'config': self.cfg.to_mapping(), 'episodes': self.rows,
                'steps': [r['steps'] for r in self.rows],
                'modes': [r['mode'] for r in self.rows],

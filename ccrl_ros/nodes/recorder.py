@@ -79,6 +79,7 @@ from std_srvs.srv import Trigger
 from ccrl_ros.bag.writer import BagWriter, check_new_bag_path
 from ccrl_ros.dds import RECORDER_LEASE, use_profile
 from ccrl_ros.errors import CcrlError
+from ccrl_ros import protocol
 from ccrl_ros.nodes import common
 from ccrl_ros.procwatch import ParentWatch
 
@@ -236,7 +237,7 @@ class Recorder(common.CcrlNode):
         topics = self._string_array('topics', 'topics to record; empty: every topic')
         self.flush_on = self._string_array('flush_on', 'flush after each message of these '
                                            'topics (relative: any namespace)',
-                                           ['episode_summary'])
+                                           [protocol.EPISODE_SUMMARY])
         self.executor_kind = opts['executor']
         self.close_timeout = opts['close_timeout']
         bag_path = opts['bag_path'] or default_bag_path()
@@ -249,7 +250,7 @@ class Recorder(common.CcrlNode):
         self.last_message = time.monotonic()
         self.closing_since = 0.0
         """When the session's end was heard (0: not yet)."""
-        self.create_service(Trigger, 'recorder/status', self._on_status)
+        self.create_service(Trigger, protocol.RECORDER_STATUS, self._on_status)
         self._discovery_timer = self.create_timer(opts['discovery_period'], self.discover)
         self._flush_timer = self.create_timer(opts['flush_period'], self.writer.maybe_flush)
         self.get_logger().info(f'recording into {bag_path}')
@@ -286,15 +287,15 @@ class Recorder(common.CcrlNode):
 
     def session_writers(self) -> list[str]:
         """Nodes other than this one still publishing on the session's topics (those of
-        common.SESSION_TOPICS and the advice events in this namespace). Each drains its
+        protocol.SESSION_TOPICS and the advice events in this namespace). Each drains its
         writers before it exits, so once none is left the bag holds everything they sent."""
         mine = (self.get_namespace(), self.get_name())
         prefix = self.get_namespace().rstrip('/') + '/'
-        topics = {self.resolve_topic_name(t) for t in common.SESSION_TOPICS}
+        topics = {self.resolve_topic_name(t) for t in protocol.SESSION_TOPICS}
         left = set()
         for topic, _types in self.get_topic_names_and_types():
             if topic in topics or (topic.startswith(prefix)
-                                   and topic.endswith('/_service_event')):
+                                   and topic.endswith('/' + protocol.SERVICE_EVENTS)):
                 for pub in self.get_publishers_info_by_topic(topic):
                     if (pub.node_namespace, pub.node_name) != mine:
                         left.add(f'{pub.node_namespace.rstrip("/")}/{pub.node_name}')
@@ -385,7 +386,7 @@ class Recorder(common.CcrlNode):
     def _on_status(self, _request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
         response.success = self.writer.is_open
-        response.message = '\n'.join(self.ready_topics())
+        response.message = protocol.encode_matched(self.ready_topics())
         return response
 
     # -- stopping ----------------------------------------------------------------------------

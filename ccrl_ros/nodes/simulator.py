@@ -18,13 +18,13 @@ from __future__ import annotations
 import sys
 import time
 
-import yaml
 from builtin_interfaces.msg import Duration as DurationMsg
 from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA, Float64MultiArray, Int32MultiArray, MultiArrayDimension
 from std_msgs.msg import MultiArrayLayout, String
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ccrl_ros import protocol
 from ccrl_ros.core.agent import GridSimulator
 from ccrl_ros.core.world import GridWorld, load_world
 from ccrl_ros.nodes import common
@@ -51,8 +51,8 @@ HOLD_PERIOD = 0.01
 
 def observation_layout() -> MultiArrayLayout:
     return MultiArrayLayout(dim=[MultiArrayDimension(
-        label=','.join(common.OBSERVATION_FIELDS), size=len(common.OBSERVATION_FIELDS),
-        stride=len(common.OBSERVATION_FIELDS))], data_offset=0)
+        label=','.join(protocol.OBSERVATION_FIELDS), size=len(protocol.OBSERVATION_FIELDS),
+        stride=len(protocol.OBSERVATION_FIELDS))], data_offset=0)
 
 
 def _color(r: float, g: float, b: float, a: float) -> ColorRGBA:
@@ -69,7 +69,7 @@ def world_markers(world: GridWorld, stamp) -> MarkerArray:
     def marker(mid: int, ns: str, mtype: int, color: ColorRGBA) -> Marker:
         m = Marker(type=mtype, action=Marker.ADD, id=mid, ns=ns, color=color,
                    lifetime=DurationMsg(sec=0, nanosec=0), frame_locked=False)
-        m.header.frame_id = common.FRAME
+        m.header.frame_id = protocol.FRAME
         m.header.stamp = stamp
         m.pose.orientation.w = 1.0
         m.scale.x = m.scale.y = m.scale.z = 1.0
@@ -114,31 +114,27 @@ class SimulatorNode(common.CcrlNode):
         self.held_since = 0.0
         self.hold_timer = None
 
-        self.obs_pub = self.create_publisher(Float64MultiArray, common.OBSERVATION,
+        self.obs_pub = self.create_publisher(Float64MultiArray, protocol.OBSERVATION,
                                              common.LOCKSTEP)
-        self.world_pub = self.create_publisher(String, common.WORLD, common.LATCHED)
-        self.markers_pub = self.create_publisher(MarkerArray, common.WORLD_MARKERS,
+        self.world_pub = self.create_publisher(String, protocol.WORLD, common.LATCHED)
+        self.markers_pub = self.create_publisher(MarkerArray, protocol.WORLD_MARKERS,
                                                  common.LATCHED)
-        self.robot_pub = self.create_publisher(Marker, common.ROBOT_MARKER, common.MARKER)
+        self.robot_pub = self.create_publisher(Marker, protocol.ROBOT_MARKER, common.MARKER)
         self.flush_publishers = [self.obs_pub, self.robot_pub]
-        self.create_subscription(Int32MultiArray, common.ACTION, self.on_action,
+        self.create_subscription(Int32MultiArray, protocol.ACTION, self.on_action,
                                  common.LOCKSTEP)
-        self.obs = Float64MultiArray(layout=observation_layout(), data=[0.0] * 9)
+        self.obs = Float64MultiArray(layout=observation_layout(),
+                                     data=[0.0] * len(protocol.OBSERVATION_FIELDS))
         self.session_record = False
         """Whether the learner of the session served expects a recorder (a second reader)."""
         self.watch_session()
 
-        doc = {'world': self.world.to_mapping(), 'env': cfg.env.to_mapping(),
-               'frame_id': common.FRAME,
-               'state_index': '(x * size + y) * size + z',
-               'moves': ['+x forward', '-x backward', '+y left', '-y right', '+z up',
-                         '-z down']}
-        self.world_pub.publish(String(data=yaml.safe_dump(doc, sort_keys=False)))
+        self.world_pub.publish(String(data=protocol.encode_world(self.world, cfg.env)))
         self.markers_pub.publish(world_markers(self.world, self.get_clock().now().to_msg()))
 
         self.robot = Marker(type=Marker.SPHERE, action=Marker.ADD, id=0, ns='robot',
                             color=_color(0.9, 0.1, 0.1, 1.0))
-        self.robot.header.frame_id = common.FRAME
+        self.robot.header.frame_id = protocol.FRAME
         self.robot.pose.orientation.w = 1.0
         self.robot.scale.x = self.robot.scale.y = self.robot.scale.z = 0.8
         self.robot_dirty = False
@@ -146,10 +142,7 @@ class SimulatorNode(common.CcrlNode):
         self.marker_every_step = period == 0.0
         if not self.marker_every_step:
             self.create_timer(period, self.publish_robot)
-        self.get_logger().info(
-            f'simulator ready: world {self.world.name} ({self.size}^3, '
-            f'{len(self.world.obstacles)} obstacles), collision={cfg.env.collision}, '
-            f'max_steps={cfg.env.max_steps}')
+        self.get_logger().info(protocol.simulator_ready_line(self.world, cfg.env))
 
     def publish_robot(self) -> None:
         if not self.robot_dirty:
@@ -165,20 +158,18 @@ class SimulatorNode(common.CcrlNode):
 
     def on_action(self, msg: Int32MultiArray) -> None:
         data = msg.data
-        if len(data) != 3:
+        action = protocol.decode_action(data)
+        if action is None:
             self.refuse(f'expected [episode, step, move], got {list(data)}')
             return
-        episode, step, move = int(data[0]), int(data[1]), int(data[2])
-        d = self.obs.data
-        if move == common.RESET:
+        episode, step, move = action
+        if action.is_reset:
             if episode < 1 or step != 0:
                 self.refuse(f'reset needs episode >= 1 and step 0, got {list(data)}')
                 return
             state = self.sim.reset(episode)
             self.episode_done = False
-            x, y, z = self.cells[state]
-            d[0], d[1], d[2], d[3], d[4] = float(episode), 0.0, float(x), float(y), float(z)
-            d[5] = d[6] = d[7] = d[8] = 0.0
+            protocol.write_observation(self.obs.data, episode, 0, self.cells[state])
         else:
             if self.episode_done or episode != self.sim.episode:
                 self.refuse(f'episode {episode} is not running (current {self.sim.episode}, '
@@ -187,20 +178,17 @@ class SimulatorNode(common.CcrlNode):
             if step != self.sim.step_count:
                 self.refuse(f'step {step} out of order, expected {self.sim.step_count}')
                 return
-            if not 0 <= move < 6:
-                self.refuse(f'move {move} outside 0..5')
+            if not 0 <= move < protocol.N_MOVES:
+                self.refuse(f'move {move} outside 0..{protocol.N_MOVES - 1}')
                 return
             out = self.sim.step(move)
             self.steps += 1
             self.episode_done = out.done
-            x, y, z = self.cells[out.state]
-            d[0], d[1], d[2], d[3], d[4] = (float(episode), float(out.step), float(x),
-                                            float(y), float(z))
-            d[5], d[6] = out.reward, float(out.event)
-            d[7], d[8] = float(out.terminal), float(out.done)
+            protocol.write_observation(self.obs.data, episode, out.step, self.cells[out.state],
+                                       out.reward, out.event, out.terminal, out.done)
         if self.hold_timer is not None:
             return  # an observation is held already: it goes out with this one's values
-        if move == common.RESET and episode == 1:
+        if action.is_reset and episode == 1:
             self.readers_ok = False  # a (new) session's first observation
         if not self.readers_ok:
             if not self.readers_matched():

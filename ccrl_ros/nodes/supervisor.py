@@ -37,7 +37,6 @@ method, episode count or step limit is reported (log, ERROR on
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import uuid
 from typing import Any
@@ -46,32 +45,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from diagnostic_msgs.srv import SelfTest
 from std_msgs.msg import String
 
-from ccrl_ros.config import SessionConfig
-
+from ccrl_ros import protocol
 from ccrl_ros.core.selftests import MODE_AUTONOMOUS, MODE_REJECTED, Decision, Supervisor
 from ccrl_ros.errors import CcrlError
 from ccrl_ros.nodes import common
-from ccrl_ros.yaml_input import read_yaml_text
 
 SECTIONS = ('episodes', 'method', 'env.max_steps', 'advisor', 'advisors')
 """What the supervisor reads (``advisor`` too: several advisors are checked as one set, e.g.
 one gamma)."""
-
-
-def parse_counts(text: str, n: int) -> tuple[int, ...]:
-    """The per-advisor counts ``'3,0'`` of a summary's ``helped_by``; ValueError if malformed."""
-    parts = [p for p in text.split(',')] if text.strip() else []
-    if len(parts) != n:
-        raise ValueError(f'helped_by {text!r}: expected {n} comma-separated counts')
-    counts = tuple(int(p) for p in parts)
-    if any(c < 0 for c in counts):
-        raise ValueError(f'helped_by {text!r}: negative count')
-    return counts
-
-
-def join(values) -> str:
-    """``'1,0'``: a tuple of numbers as one KeyValue value (floats repr-exact)."""
-    return ','.join(common.kv_text(v) for v in values)
 
 
 class SupervisorNode(common.CcrlNode):
@@ -81,16 +62,17 @@ class SupervisorNode(common.CcrlNode):
         self.n_advisors = len(self.cfg.advisor_list)
         self.core = Supervisor(self.cfg.method, self.cfg.env.max_steps,
                                n_advisors=self.n_advisors)
-        self.mode_pub = self.create_publisher(DiagnosticStatus, common.MODE, common.DECISIONS)
-        self.current_pub = self.create_publisher(DiagnosticStatus, common.MODE_CURRENT,
+        self.mode_pub = self.create_publisher(DiagnosticStatus, protocol.MODE,
+                                              common.DECISIONS)
+        self.current_pub = self.create_publisher(DiagnosticStatus, protocol.MODE_CURRENT,
                                                  common.CURRENT)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+        self.diag_pub = self.create_publisher(DiagnosticArray, protocol.DIAGNOSTICS,
                                               common.DIAGNOSTICS)
         self.flush_publishers = [self.mode_pub, self.current_pub, self.diag_pub]
-        self.create_subscription(DiagnosticStatus, common.EPISODE_SUMMARY, self.on_summary,
+        self.create_subscription(DiagnosticStatus, protocol.EPISODE_SUMMARY, self.on_summary,
                                  common.LOCKSTEP)
-        self.create_service(SelfTest, common.SELF_TEST, self.on_self_test)
-        self.create_subscription(String, common.SESSION_CONFIG, self.on_session_config,
+        self.create_service(SelfTest, protocol.SELF_TEST, self.on_self_test)
+        self.create_subscription(String, protocol.SESSION_CONFIG, self.on_session_config,
                                  common.LATCHED)
         self.mismatch = ''
         self.refused = 0
@@ -101,37 +83,23 @@ class SupervisorNode(common.CcrlNode):
         self.serving = ''
         """The session whose learner this supervisor judges ('' before one began)."""
         self.watch_session()
-        self.get_logger().info(
-            f'supervisor ready: method {self.cfg.method.method}, Lambda={self.cfg.method.lam:g},'
-            f' Omega={self.cfg.method.omega:g}, K={self.cfg.method.k}, '
-            f'{self.cfg.episodes} episodes, assessment {self.cfg.method.assessment}, '
-            f'{self.n_advisors} advisor{"s" if self.n_advisors > 1 else ""}')
+        self.get_logger().info(protocol.supervisor_ready_line(self.cfg.method, self.cfg.episodes,
+                                                              self.n_advisors))
         self.publish(self.core.decide())
 
     def status(self, decision: Decision | None) -> DiagnosticStatus:
         core = self.core
-        values: dict[str, Any] = {}
-        if decision is not None:
-            values.update({'episode': decision.episode, 'mode': decision.mode,
-                           'mode_name': decision.mode_name, 'ir': decision.ir,
-                           't_c': decision.t_c, 't_p': decision.t_p, 'ml': decision.ml,
-                           'order': join(decision.order)})
-        if self.serving:
-            values['session'] = self.serving
-        values.update({'rejected_at': core.rejected_at, 'converged_at': core.converged_at,
-                       'episodes_done': len(core.costs), 'instance': self.instance,
-                       'advisor_ml': join(core.advisor_ml),
-                       'advisor_refused': join(core.refused(i) for i in range(core.n_advisors))})
-        if core.trusting:
-            values['advisor_trust'] = join(core.advisor_trust(i) for i in range(core.n_advisors))
+        advisors = range(core.n_advisors)
+        values = protocol.decision_values(
+            decision, session=self.serving, rejected_at=core.rejected_at,
+            converged_at=core.converged_at, episodes_done=len(core.costs),
+            instance=self.instance, advisor_ml=core.advisor_ml,
+            advisor_refused=[core.refused(i) for i in advisors],
+            advisor_trust=[core.advisor_trust(i) for i in advisors] if core.trusting else None)
         level = DiagnosticStatus.WARN if core.rejected_at else DiagnosticStatus.OK
-        if decision is None:
-            message = f'session over after {len(core.costs)} episodes, ML={core.ml}'
-        else:
-            ir = 'undefined' if math.isnan(decision.ir) else f'{decision.ir:.3f}'
-            message = f'episode {decision.episode}: {decision.mode_name} (IR {ir}, ' \
-                      f'ML {decision.ml})'
-        return DiagnosticStatus(level=level, name='ccrl supervisor: mode', message=message,
+        return DiagnosticStatus(level=level, name=protocol.MODE_STATUS,
+                                message=protocol.decision_message(decision, len(core.costs),
+                                                                  core.ml),
                                 hardware_id=self.get_namespace(),
                                 values=common.key_values(values))
 
@@ -170,10 +138,7 @@ class SupervisorNode(common.CcrlNode):
         """Warn when the learner runs another session than the one this supervisor judges
         (two parameter files): the decisions would then not be the algorithm's."""
         try:
-            data = read_yaml_text(msg.data, 'session_config')
-            if not isinstance(data, dict):
-                raise TypeError(f'expected a mapping, got {type(data).__name__}')
-            theirs = SessionConfig.from_mapping(data)
+            theirs = protocol.decode_session_config(msg.data, source='')
         except (CcrlError, TypeError, ValueError, AttributeError) as err:
             self.mismatch = 'unreadable session_config: ' + ' '.join(str(err).split())[:200]
         else:
@@ -187,7 +152,7 @@ class SupervisorNode(common.CcrlNode):
         if self.mismatch:
             self.get_logger().error(self.mismatch)
             status = DiagnosticStatus(level=DiagnosticStatus.ERROR,
-                                      name='ccrl supervisor: configuration',
+                                      name=protocol.SUPERVISOR_CONFIGURATION,
                                       message=self.mismatch, hardware_id=self.get_namespace())
             array = DiagnosticArray(status=[status])
             array.header.stamp = self.get_clock().now().to_msg()
@@ -205,25 +170,13 @@ class SupervisorNode(common.CcrlNode):
                         f'judges session {self.serving}')
             return
         try:
-            episode = int(values['episode'])
-            steps = int(values['steps'])
-            reached = values['reached'].strip().lower()
-            if reached not in ('true', 'false', '1', '0'):
-                raise ValueError(f'reached {values["reached"]!r}')
-            reached_b = reached in ('true', '1')
-            helped = int(values['helped'])
-            mode = int(values['mode']) if 'mode' in values else None
-            fallback = common.kv_bool(values.get('fallback', 'false'))
-            if 'helped_by' in values or self.n_advisors > 1:
-                helped_by = parse_counts(values['helped_by'], self.n_advisors)
-                if sum(helped_by) != helped:
-                    raise ValueError(f'helped_by {values["helped_by"]!r} does not add up to '
-                                     f'helped {helped}')
-            else:
-                helped_by = (helped,)
+            summary = protocol.Summary.parse(values, self.n_advisors)
         except (KeyError, ValueError, AttributeError) as err:
             self.refuse(f'malformed episode summary refused ({err}): {values}')
             return
+        episode, steps, reached_b, helped = (summary.episode, summary.steps, summary.reached,
+                                             summary.helped)
+        mode, fallback, helped_by = summary.mode, summary.fallback, summary.helped_by
         max_steps = self.cfg.env.max_steps
         if not 1 <= steps <= max_steps or not 0 <= helped <= steps \
                 or (fallback and mode != MODE_AUTONOMOUS):
@@ -276,7 +229,7 @@ class SupervisorNode(common.CcrlNode):
                                             self.refused, 'duplicate_summaries':
                                             self.duplicates, 'fallback_episodes':
                                             self.fallbacks, 'method': self.cfg.method.method})
-        status.name = 'ccrl supervisor: self test'
+        status.name = protocol.SUPERVISOR_SELF_TEST
         status.level = DiagnosticStatus.OK if passed else DiagnosticStatus.ERROR
         response.id = self.get_fully_qualified_name()
         response.passed = b'\x01' if passed else b'\x00'  # a byte field: bytes, not int

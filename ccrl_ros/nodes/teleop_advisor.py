@@ -65,6 +65,7 @@ from rclpy.time import Time
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker
 
+from ccrl_ros import protocol
 from ccrl_ros.core.world import (ACTION_NAMES, EVENT_COLLISION, EVENT_GOAL, GridWorld,
                                  MOVES, Transitions, load_world)
 from ccrl_ros.errors import AdviceError
@@ -72,15 +73,15 @@ from ccrl_ros.nodes import common
 from ccrl_ros.nodes.advisor import parse_request, request_id_of
 
 SECTIONS = ('world', 'env', 'advisor.view')
-PROMPT = 'advice_prompt'
+PROMPT = protocol.ADVICE_PROMPT
 """std_msgs/String (latched): the request the operator is asked to answer, and its outcome."""
-PROMPT_MARKER = 'advice_prompt_marker'
+PROMPT_MARKER = protocol.ADVICE_PROMPT_MARKER
 """visualization_msgs/Marker (latched): the same, as a text above the robot (frame grid)."""
 KEYS = ('i', ',', 'J', 'L', 't', 'b')
 """teleop_twist_keyboard's key of each move (J, L: shift, holonomic); k (any other key but
 the speed keys) is a zero command: no advice."""
 EXTRAS = {
-    'cmd_topic': ('cmd_vel', common.text('Topic of the teleop commands.')),
+    'cmd_topic': (protocol.CMD_VEL, common.text('Topic of the teleop commands.')),
     'twist_type': ('twist', common.choice(
         'Which command type to take: twist (geometry_msgs/Twist), stamped (TwistStamped on '
         'the same topic) or both (TwistStamped on <cmd_topic>_stamped).',
@@ -165,9 +166,8 @@ def prompt_text(fields: dict[str, Any], world: GridWorld, trans: Transitions, vi
     rows = [f'  {KEYS[a]:<2}{ACTION_NAMES[a] + " (" + signs[a] + ")":<16}{what[a]:<9}'
             f'{KEYS[a + 1]:<2}{ACTION_NAMES[a + 1] + " (" + signs[a + 1] + ")":<16}'
             f'{what[a + 1]}' for a in (0, 2, 4)]
-    head = (f'ADVICE WANTED: request {fields["request_id"]} from '
-            f'{fields.get("requester", "?")} (episode {fields["episode"]}, step '
-            f'{fields["step"]})')
+    head = protocol.prompt_head(fields['request_id'], fields.get('requester', '?'),
+                                fields['episode'], fields['step'])
     return '\n'.join([
         '=' * 78, head,
         f'robot at {list(world.cell(state))}{view_note(world, state, view)}; goal '
@@ -219,7 +219,7 @@ class Prompt:
         if self.fd is None and failed:
             node.get_logger().info(f'no terminal for the prompt ({"; ".join(failed)}); it is '
                                    f'on {node.resolve_topic_name(PROMPT)}')
-        self.publish_text('no request waiting')
+        self.publish_text(protocol.PROMPT_IDLE)
 
     def write(self, text: str) -> None:
         if self.fd is None:
@@ -247,7 +247,7 @@ class Prompt:
     def marker(self, cell: tuple[int, ...] | None, text: str = '', lifetime: float = 0.0
                ) -> None:
         m = Marker(ns='advice_prompt', id=0)
-        m.header.frame_id = common.FRAME
+        m.header.frame_id = protocol.FRAME
         m.header.stamp = self.node.get_clock().now().to_msg()
         if cell is None:
             m.action = Marker.DELETE
@@ -270,14 +270,13 @@ class Prompt:
     def tick(self, block: str, cell: tuple[int, ...], rid: int, left: float) -> None:
         seconds = max(0, int(math.ceil(left)))
         self.write(f'\r  time left: {seconds:3d} s ')
-        self.publish_text(f'{block}\ntime left: {seconds} s')
-        self.marker(cell, f'ADVICE WANTED (request {rid})\n{seconds} s left', left + 1.0)
+        self.publish_text(protocol.prompt_time_left(block, seconds))
+        self.marker(cell, protocol.prompt_marker_text(rid, seconds), left + 1.0)
 
     def outcome(self, rid: int, text: str, still_waiting: bool, shown: bool) -> None:
         if shown:
             self.write(f'\r\n  request {rid}: {text}\r\n')
-        tail = '' if still_waiting else '\nno request waiting'
-        self.publish_text(f'request {rid}: {text}{tail}')
+        self.publish_text(protocol.prompt_outcome(rid, text, still_waiting))
         if not still_waiting:
             self.marker(None)
 
@@ -308,7 +307,7 @@ class TeleopAdvisorNode(common.CcrlNode):
         self.answered = self.no_advice = self.timeouts = self.unanswered = 0
         service_group = ReentrantCallbackGroup()
         command_group = MutuallyExclusiveCallbackGroup()
-        self.srv = self.create_service(SetParameters, common.REQUEST_ADVICE, self.on_request,
+        self.srv = self.create_service(SetParameters, protocol.REQUEST_ADVICE, self.on_request,
                                        qos_profile=common.ADVICE,
                                        callback_group=service_group)
         self.srv.configure_introspection(self.get_clock(), common.INTROSPECTION,
@@ -351,7 +350,7 @@ class TeleopAdvisorNode(common.CcrlNode):
                 return
             self.pending.popleft()
             slot.move = move
-            slot.why = 'no advice: the operator sent a zero command' if move is None else ''
+            slot.why = protocol.no_advice(protocol.ZERO_COMMAND) if move is None else ''
             slot.event.set()
 
     def on_twist(self, msg: Twist) -> None:
@@ -380,7 +379,7 @@ class TeleopAdvisorNode(common.CcrlNode):
             self.get_logger().warning(f'bad advice request refused: {err}')
             response.results = [SetParametersResult(
                 successful=False,
-                reason=common.advice_reason(request_id_of(request), f'bad request: {err}'))]
+                reason=protocol.advice_reason(request_id_of(request), protocol.bad_request(err)))]
             return response
         slot = Pending(self.get_clock().now())
         slot.requester = str(f.get('requester', ''))
@@ -389,7 +388,7 @@ class TeleopAdvisorNode(common.CcrlNode):
             # timeout): the operator's next command is for the newest question.
             for old in self.pending:
                 if old.requester == slot.requester and not old.event.is_set():
-                    old.why = f'no advice: superseded by request {f["request_id"]}'
+                    old.why = protocol.superseded(f['request_id'])
                     old.event.set()
             self.pending.append(slot)
         timeout = self.opts['timeout']
@@ -424,8 +423,8 @@ class TeleopAdvisorNode(common.CcrlNode):
             answered = slot.event.is_set()
             if not answered:
                 slot.event.set()  # take_command skips it from now on
-                slot.why = ('no advice: the advisor is shutting down' if self.closing else
-                            f'no advice: no command within {timeout:g} s')
+                slot.why = (protocol.no_advice(protocol.SHUTTING_DOWN) if self.closing else
+                            protocol.no_command_within(timeout))
             if slot in self.pending:  # done: take_command need not skip it any more
                 self.pending.remove(slot)
             waiting = any(not p.event.is_set() for p in self.pending)
@@ -439,14 +438,15 @@ class TeleopAdvisorNode(common.CcrlNode):
             self.get_logger().info(f'request {rid}: {slot.why}')
             self.prompt.outcome(rid, slot.why, waiting, slot.shown)
             response.results = [SetParametersResult(
-                successful=False, reason=common.advice_reason(rid, slot.why))]
+                successful=False, reason=protocol.advice_reason(rid, slot.why))]
         else:
             self.answered += 1
             move = f'{ACTION_NAMES[slot.move]} ({slot.move})'
             self.get_logger().info(f'request {rid}: advice {move}')
             self.prompt.outcome(rid, f'advice {move}', waiting, slot.shown)
             response.results = [SetParametersResult(
-                successful=True, reason=common.advice_reason(rid, f'action={slot.move}'))]
+                successful=True, reason=protocol.advice_reason(
+                    rid, protocol.advice_text(slot.move)))]
         return response
 
     def on_exit(self) -> None:
@@ -462,7 +462,7 @@ class TeleopAdvisorNode(common.CcrlNode):
         self.get_logger().info(f'teleop advisor done: {self.answered} advised, '
                                f'{self.no_advice} declined, {self.timeouts} timed out, '
                                f'{self.unanswered} unanswered at shutdown')
-        self.prompt.publish_text('teleop advisor stopped')
+        self.prompt.publish_text(protocol.PROMPT_STOPPED)
         self.prompt.marker(None)
         self.prompt.close()
 
