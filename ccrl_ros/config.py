@@ -1,9 +1,10 @@
 """Typed configuration shared by the core, the engine, the ROS nodes and the analysis.
 
-Every field carries its documentation and its allowed range in ``field(metadata=...)``; the
-string literal under each field is the same text, for readers of the source. ``from_mapping``
-builds a config from a YAML mapping, refusing unknown keys and out-of-range values with a
-one-line :class:`~ccrl_ros.errors.ConfigError` naming the key and the range.
+Every field carries its documentation and its allowed range as a
+:class:`~ccrl_ros.fields.Field` in ``field(metadata=...)``; the string literal under each
+field is the same text, for readers of the source. ``from_mapping`` builds a config from a
+YAML mapping, refusing unknown keys and out-of-range values with a one-line
+:class:`~ccrl_ros.errors.ConfigError` naming the key and the range.
 
 Choices the paper leaves open (see ``docs/choices.md``) are fields here, with the default that
 reproduces the paper best.
@@ -11,12 +12,12 @@ reproduces the paper best.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from ccrl_ros.errors import ConfigError, short_repr
-from ccrl_ros.yaml_input import yaml11_reading
+from ccrl_ros.errors import ConfigError
+from ccrl_ros.fields import (Field, check_value, choice, count, describe_range,  # noqa: F401
+                             flag, number, text)
 
 METHODS = ('autonomous', 'ccrl', 'ia', 'combined')
 """The paper's methods."""
@@ -46,103 +47,17 @@ Q-learning backup grows |Q| by at most one reward, and a session makes at most 1
 unbounded reward (1e308) overflows Q to inf and the softmax to NaN."""
 
 
-def _num(doc: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
-         hi_open: bool = False, integer: bool = False, inf_ok: bool = False) -> dict:
-    return {'doc': doc, 'kind': 'int' if integer else 'float', 'lo': lo, 'hi': hi,
-            'lo_open': lo_open, 'hi_open': hi_open, 'inf_ok': inf_ok}
+# The fields below spell the one field specification (ccrl_ros/fields.py) short.
+_num = number
+_choice = choice
+_flag = flag
+_text = text
 
 
-def count_meta(doc: str, lo: int, hi: int) -> dict:
-    """Metadata of an integer in [lo, hi] that is not a config field (a sweep's
-    ``replications``, ``ccrl run --seeds``), checked by :func:`check_value` like the fields."""
-    return _num(doc, lo, hi, integer=True)
-
-
-def _choice(doc: str, choices: tuple[str, ...]) -> dict:
-    return {'doc': doc, 'kind': 'choice', 'choices': choices}
-
-
-def _flag(doc: str) -> dict:
-    return {'doc': doc, 'kind': 'bool'}
-
-
-def _text(doc: str) -> dict:
-    return {'doc': doc, 'kind': 'str'}
-
-
-def describe_range(meta: Mapping[str, Any]) -> str:
-    """Human text for the allowed values of a field, e.g. ``(0, 1]`` or ``one of a, b``."""
-    kind = meta['kind']
-    if kind == 'choice':
-        return 'one of ' + ', '.join(meta['choices'])
-    if kind == 'bool':
-        return 'true or false'
-    if kind == 'str':
-        return 'a string'
-    lo, hi = meta['lo'], meta['hi']
-    left = '(' if meta['lo_open'] or lo is None else '['
-    right = ')' if meta['hi_open'] or hi is None else ']'
-    fmt = 'd' if kind == 'int' else 'g'
-    lo_s = '-inf' if lo is None else f'{lo:{fmt}}'
-    hi_s = 'inf' if hi is None else f'{hi:{fmt}}'
-    text = f'{"an integer" if kind == "int" else "a number"} in {left}{lo_s}, {hi_s}{right}'
-    if meta.get('inf_ok'):
-        text += ' or inf'
-    return text
-
-
-def check_value(name: str, value: Any, meta: Mapping[str, Any], source: str = '') -> Any:
-    """Return ``value`` coerced to the field's type, or raise ConfigError naming the range.
-
-    The one check of every value read from a file, a flag or a parameter: a number must lie
-    in the field's range, inside which every computation is defined (see the fields)."""
-    kind = meta['kind']
-    given = value
-
-    def bad() -> ConfigError:
-        got = short_repr(given)
-        if isinstance(given, str) and kind in ('int', 'float', 'bool'):
-            why = yaml11_reading(given.strip())  # e.g. 1:30, 0x10, yes: text in YAML 1.2
-            got += f' ({why})' if why else ''
-        return ConfigError(name, f'got {got}, allowed {describe_range(meta)}', source)
-
-    if kind == 'choice':
-        if not isinstance(value, str) or value not in meta['choices']:
-            raise bad()
-        return value
-    if kind == 'bool':
-        if not isinstance(value, bool):
-            raise bad()
-        return value
-    if kind == 'str':
-        if not isinstance(value, str):
-            raise bad()
-        return value
-    if isinstance(value, str) and meta.get('inf_ok') and value.strip().lower() in ('inf', '.inf'):
-        value = math.inf
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise bad()
-    if kind == 'int':
-        if isinstance(value, float) and not value.is_integer():
-            raise bad()
-        value = int(value)
-    else:
-        try:
-            value = float(value)
-        except OverflowError:  # an integer beyond the largest float
-            raise bad() from None
-        if math.isnan(value):
-            raise bad()
-        if math.isinf(value):
-            if meta.get('inf_ok') and value > 0:
-                return value
-            raise bad()
-    lo, hi = meta['lo'], meta['hi']
-    if lo is not None and (value < lo or (meta['lo_open'] and value == lo)):
-        raise bad()
-    if hi is not None and (value > hi or (meta['hi_open'] and value == hi)):
-        raise bad()
-    return value
+def count_meta(doc: str, lo: int, hi: int) -> Field:
+    """An integer in [lo, hi] that is not a config field (a sweep's ``replications``, ``ccrl
+    run --seeds``), checked by :func:`check_value` like the fields."""
+    return count(doc, lo, hi)
 
 
 class _Checked:

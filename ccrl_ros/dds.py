@@ -18,6 +18,7 @@ environment names no range (``ROS_AUTOMATIC_DISCOVERY_RANGE`` and the deprecated
 from __future__ import annotations
 
 import os
+from typing import Mapping, MutableMapping
 
 PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 
@@ -88,7 +89,7 @@ def is_ours(path: str) -> bool:
             and os.path.basename(path).startswith('ccrl_ros_fastdds_'))
 
 
-def profile_for(env: dict[str, str] | os._Environ, lease: int = DEFAULT_LEASE) -> str:
+def profile_for(env: Mapping[str, str], lease: int = DEFAULT_LEASE) -> str:
     """The profile a process with environment ``env`` should use: the user's own if the
     variable names one, else ours with ``lease`` (also replacing ours of another lease)."""
     current = env.get(PROFILE_VARIABLE, '')
@@ -97,9 +98,11 @@ def profile_for(env: dict[str, str] | os._Environ, lease: int = DEFAULT_LEASE) -
 
 DISCOVERY_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 DEFAULT_DISCOVERY = 'LOCALHOST'
+DISCOVERY = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET'}
+"""A system's ``discovery`` -> the ROS_AUTOMATIC_DISCOVERY_RANGE of its processes (rcl)."""
 
 
-def use_default_discovery(env: dict[str, str] | os._Environ | None = None) -> str:
+def use_default_discovery(env: MutableMapping[str, str] | None = None) -> str:
     """Set ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` in ``env`` (default: this process)
     unless the user chose a range (that variable or ``ROS_LOCALHOST_ONLY`` is set); the range
     in effect ('' if only ROS_LOCALHOST_ONLY says)."""

@@ -36,8 +36,10 @@ from typing import Any, Mapping
 import yaml
 
 from ccrl_ros.config import ADVISOR_SECTIONS, MAX_ADVISORS, SessionConfig, from_parameters
+from ccrl_ros.dds import DISCOVERY
 from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros.protocol import advice_service
+from ccrl_ros.ros_params import node_parameters
 
 PROG = 'ccrl.launch.py'
 ARGUMENTS: tuple[tuple[str, str, str], ...] = (
@@ -64,7 +66,6 @@ SESSION_KEYS = frozenset(
     [f.name for f in dataclasses.fields(SessionConfig) if f.name != 'advisors']
     + ['n_advisors'] + list(ADVISOR_SECTIONS[1:]))
 """Parameter names that belong to the session (the rest are node-only parameters)."""
-DISCOVERY = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET'}
 TRUE, FALSE = ('true', '1', 'yes', 'on'), ('false', '0', 'no', 'off')
 
 
@@ -94,41 +95,6 @@ class LaunchPlan:
 
 def _refuse(name: str, message: str) -> ConfigError:
     return ConfigError(name, message, PROG)
-
-
-def _matches(pattern: str, fqn: str) -> bool:
-    """Whether a parameter file's node key (``/**``, ``/**/learner``, ``/ccrl/learner``,
-    ``/*/learner``) applies to the node ``fqn``, as rcl matches them."""
-    want = [p for p in ('/' + pattern.lstrip('/')).split('/') if p]
-    have = [p for p in fqn.split('/') if p]
-
-    def match(i: int, j: int) -> bool:
-        if i == len(want):
-            return j == len(have)
-        if want[i] == '**':
-            return any(match(i + 1, k) for k in range(j, len(have) + 1))
-        return j < len(have) and want[i] in ('*', have[j]) and match(i + 1, j + 1)
-    return match(0, 0)
-
-
-def node_parameters(doc: Mapping[str, Any], fqn: str) -> dict[str, Any]:
-    """The parameters a parameter file gives the node ``fqn``: every matching section in file
-    order, a later one winning key by key (nested sections merged), as rcl applies them."""
-    out: dict[str, Any] = {}
-
-    def merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
-        for key, value in new.items():
-            if isinstance(value, dict) and isinstance(into.get(key), dict):
-                merge(into[key], value)
-            else:
-                into[key] = value
-    for key, section in doc.items():
-        if not isinstance(section, dict) or not _matches(str(key), fqn):
-            continue
-        params = section.get('ros__parameters')
-        if isinstance(params, dict):
-            merge(out, params)
-    return out
 
 
 def read_params_file(path: str) -> dict[str, Any]:

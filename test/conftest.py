@@ -88,7 +88,7 @@ def ros_domain() -> Iterator[int]:
 def ros_env(ros_domain: int) -> Iterator[dict[str, str]]:
     token = uuid.uuid4().hex
     env = dict(os.environ)
-    from ccrl_ros.launcher import dds_profile_path
+    from ccrl_ros.dds import dds_profile_path
     env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', dds_profile_path())  # short DDS lease
     env.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': str(ros_domain),
                 'CCRL_TEST_TOKEN': token, 'PYTHONUNBUFFERED': '1',

@@ -131,8 +131,8 @@ def test_fuzzed_session_parameters_are_config_errors(data):
 @given(text=st.one_of(raw_text, corrupt({'/**': {'ros__parameters': SESSION}},
                                         ['/**', '/**.ros__parameters']).map(dump)))
 def test_fuzzed_ros_parameter_files_are_refused_in_one_line(tmp_path, text):
-    """The nodes check a --params-file before rcl parses it (common.check_params_files)."""
-    from ccrl_ros.nodes.common import check_params_files
+    """The nodes check a --params-file before rcl parses it (ros_params.check_params_files)."""
+    from ccrl_ros.ros_params import check_params_files
     path = tmp_path / 'params.yaml'
     write(path, text)
     why = check_params_files(['node', '--ros-args', '--params-file', str(path)])

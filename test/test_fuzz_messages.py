@@ -48,7 +48,7 @@ class Pool:
         from rclpy.executors import SingleThreadedExecutor
 
         from ccrl_ros.config import SessionConfig
-        from ccrl_ros.launcher import dds_profile_path
+        from ccrl_ros.dds import dds_profile_path
         self.domain, self.lock = _claim_domain()
         self.token = uuid.uuid4().hex
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',

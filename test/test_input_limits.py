@@ -243,7 +243,7 @@ def test_every_reader_has_the_same_limits(tmp_path, case: str) -> None:
     from ccrl_ros.core.world import load_world
     from ccrl_ros.engine.sweep import load_sweep
     from ccrl_ros.launcher import load_system
-    from ccrl_ros.nodes.common import check_params_files
+    from ccrl_ros.ros_params import check_params_files
     text, needle = BAD_TEXTS[case]
     path = tmp_path / 'input.yaml'
     path.write_text(text)
@@ -266,7 +266,7 @@ def test_every_reader_has_the_same_limits(tmp_path, case: str) -> None:
 def test_a_parameter_file_rcl_would_read_otherwise_is_refused(tmp_path) -> None:
     """A ROS parameter file is read by ccrl_ros and by rcl, whose parser takes yes/on/y as
     booleans and 010 as octal 8: such a plain scalar would mean two things, so it is refused."""
-    from ccrl_ros.nodes.common import check_params_files
+    from ccrl_ros.ros_params import check_params_files
     path = tmp_path / 'params.yaml'
     for value, needle in (('010', "'010' is an integer (8) to rcl"),
                           ('0x10', "'0x10' is an integer (16) to rcl"),

@@ -20,8 +20,8 @@ import yaml
 from conftest import REPO
 
 from ccrl_ros.errors import ConfigError
-from ccrl_ros.launch_plan import (ARGUMENTS, ExitWatch, SESSION_KEYS, _matches, node_parameters,
-                                  plan_launch)
+from ccrl_ros.launch_plan import ARGUMENTS, ExitWatch, SESSION_KEYS, plan_launch
+from ccrl_ros.ros_params import node_key_matches as _matches, node_parameters
 
 LAUNCH_FILE = Path(REPO) / 'launch' / 'ccrl.launch.py'
 SHIPPED = str(Path(REPO) / 'config' / 'ccrl_nodes.yaml')

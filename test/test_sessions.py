@@ -74,13 +74,13 @@ def test_session_status_values_round_trip_and_malformed_ones_are_named():
     ('ccrl', 'ccrl'),
 ])
 def test_a_command_line_value_is_typed_as_rcl_types_it(text, value):
-    from ccrl_ros.nodes.common import rcl_scalar
+    from ccrl_ros.ros_params import rcl_scalar
     got = rcl_scalar(text)
     assert got == value and type(got) is type(value)
 
 
 def test_command_line_rules_are_read_inside_ros_args_only():
-    from ccrl_ros.nodes.common import command_line_parameters
+    from ccrl_ros.ros_params import command_line_parameters
     argv = ['learner', '-p', 'x:=1', '--ros-args', '-p', 'a:=1', '--param', 'learner:b:=x',
             '--params-file', 'f.yaml', '-r', '__ns:=/n', '--', '-p', 'c:=2', '--ros-args',
             '-p', 'd:=[1, 2]']

@@ -34,7 +34,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import parameter_value_to_python
 from rclpy.service_introspection import ServiceIntrospectionState
 
-from ccrl_ros import protocol
+from ccrl_ros import fields, protocol
 from ccrl_ros.core.advisor import SimulatedAdvisor
 from ccrl_ros.core.world import GridWorld, load_world, optimal_q
 from ccrl_ros.errors import AdviceError, ConfigError
@@ -42,7 +42,7 @@ from ccrl_ros.nodes import common
 
 SECTIONS = ('world', 'seed', 'episodes', 'env', 'advisor', 'advisors')
 EXTRAS = {
-    'index': (0, common.number(
+    'index': (0, fields.number(
         'Which of the session\'s advisors this node is (0 .. n_advisors-1): its section '
         '(advisor, advisor_1, ...), its random streams and its service advisor_<index>/'
         'request_advice (with one advisor: request_advice).', 0, 3, integer=True)),

@@ -38,7 +38,6 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 from rclpy.duration import Duration
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -47,9 +46,9 @@ from rclpy.signals import SignalHandlerOptions
 
 from ccrl_ros.config import (ADVISOR_SECTIONS, N_ADVISORS_META, AdvisorConfig, SessionConfig,
                              check_value, describe_range, from_parameters)
-from ccrl_ros.errors import CcrlError, ConfigError
-from ccrl_ros import protocol
+from ccrl_ros import fields, protocol, ros_params
 from ccrl_ros.dds import RECORDER_LEASE, use_profile
+from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros.procwatch import ParentWatch
 
 # --- QoS -----------------------------------------------------------------------------------
@@ -107,27 +106,6 @@ INTROSPECTION = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 
 
 # --- parameters ----------------------------------------------------------------------------
-
-def number(doc: str, lo: float | None = None, hi: float | None = None, integer: bool = False,
-           lo_open: bool = False, dynamic: bool = False) -> dict:
-    """Metadata of a node-only numeric parameter, in the config dataclasses' format.
-    ``dynamic``: the node uses a new value while it runs (``ros2 param set``); every other
-    parameter is read once at start and read-only."""
-    return {'doc': doc, 'kind': 'int' if integer else 'float', 'lo': lo, 'hi': hi,
-            'lo_open': lo_open, 'hi_open': False, 'inf_ok': False, 'dynamic': dynamic}
-
-
-def choice(doc: str, choices: Sequence[str]) -> dict:
-    return {'doc': doc, 'kind': 'choice', 'choices': tuple(choices)}
-
-
-def flag(doc: str) -> dict:
-    return {'doc': doc, 'kind': 'bool'}
-
-
-def text(doc: str) -> dict:
-    return {'doc': doc, 'kind': 'str'}
-
 
 def config_fields(sections: Iterable[str]) -> list[tuple[str, Any, Mapping[str, Any]]]:
     """(dotted name, default, metadata) of the SessionConfig fields named by ``sections``.
@@ -221,78 +199,23 @@ def check_typed(name: str, value: Any, meta: Mapping[str, Any], origin: str = ''
 
 
 def _refusal(node: Node, name: str, meta: Mapping[str, Any], err: Exception) -> ConfigError:
-    """A one-line ConfigError for a parameter ROS itself refused (type or range)."""
-    given = getattr(node, '_parameter_overrides', {}).get(name)
-    if given is not None:
+    """A one-line ConfigError for a parameter ROS itself refused (type or range): the value
+    given (a ``-p`` array, or a parameter file's value) checked as at start."""
+    for prefix, rule_name, raw in reversed(_COMMAND_LINE):
+        if rule_name == name and _applies(node, prefix) and raw.lstrip().startswith('['):
+            given: tuple[bool, Any] = (True, ros_params.rcl_array(raw))
+            break
+    else:
+        given = ros_params.file_value(_ARGV, node.get_fully_qualified_name(), name)
+    if given[0]:
         try:
-            check_typed(name, given.value, meta)
+            check_typed(name, given[1], meta)
         except ConfigError as refused:
             return refused
     return ConfigError(name, f'{type(err).__name__}: {err}')
 
 
 # --- parameters given on the command line --------------------------------------------------
-
-def rcl_scalar(text: str) -> Any:
-    """A ``-p name:=value`` value typed as rcl types it (rcl_yaml_param_parser, get_value):
-    quoted: a string; yes/no/true/false/on/off (a few spellings): a bool; what strtoll reads
-    whole: an integer; what strtod reads whole (or .inf / .nan): a double; else a string."""
-    s = text
-    if len(s) >= 2 and s[0] == s[-1] and s[0] in '\'"':
-        return s[1:-1]
-    if s.startswith('!!str '):
-        return s[6:]
-    if s in ('Y', 'y', 'yes', 'Yes', 'YES', 'true', 'True', 'TRUE', 'on', 'On', 'ON'):
-        return True
-    if s in ('N', 'n', 'no', 'No', 'NO', 'false', 'False', 'FALSE', 'off', 'Off', 'OFF'):
-        return False
-    body = s.lstrip()
-    try:
-        # strtoll with base 0: decimal, 0x hex, 0 octal.
-        sign = -1 if body.startswith('-') else 1
-        digits = body[1:] if body[:1] in '+-' else body
-        if digits.lower().startswith('0x'):
-            return sign * int(digits[2:], 16)
-        if len(digits) > 1 and digits.startswith('0') and digits.isdigit():
-            return sign * int(digits, 8)
-        if digits.isdigit():
-            return sign * int(digits)
-    except ValueError:
-        pass
-    special = s.lstrip('+-').lower()
-    if special in ('.nan', '.inf'):
-        value = math.nan if special == '.nan' else math.inf
-        return -value if s.startswith('-') else value
-    if not body or body.strip() != body or '_' in body:
-        return s
-    try:
-        return float(body)
-    except ValueError:
-        return s
-
-
-def command_line_parameters(argv: Sequence[str]) -> list[tuple[str, str, str]]:
-    """(node prefix or '', name, value text) of every ``-p`` / ``--param`` rule inside
-    ``--ros-args`` (up to ``--``), in order."""
-    out = []
-    inside = False
-    i = 0
-    while i < len(argv):
-        arg = argv[i]
-        if arg == '--ros-args':
-            inside = True
-        elif arg == '--' and inside:
-            inside = False
-        elif inside and arg in ('-p', '--param') and i + 1 < len(argv):
-            rule = argv[i + 1]
-            i += 1
-            head, sep, value = rule.partition(':=')
-            if sep:
-                prefix, colon, name = head.rpartition(':')
-                out.append((prefix if colon else '', name, value))
-        i += 1
-    return out
-
 
 _COMMAND_LINE: list[tuple[str, str, str]] = []
 """The ``-p`` rules of this process's command line (run_node sets them): rcl keeps only one
@@ -323,7 +246,7 @@ def declare(node: Node, name: str, default: Any, meta: Mapping[str, Any]) -> Any
     for prefix, rule_name, raw in _COMMAND_LINE:
         if rule_name == name and _applies(node, prefix) and not raw.lstrip().startswith('['):
             rule = f'{prefix}:{rule_name}' if prefix else rule_name
-            check_typed(name, rcl_scalar(raw), meta, f'-p {rule}:={raw}')
+            check_typed(name, ros_params.rcl_scalar(raw), meta, f'-p {rule}:={raw}')
     try:
         value = node.declare_parameter(name, default, descriptor(name, meta, default)).value
     except ParameterException as err:
@@ -458,7 +381,7 @@ class CcrlNode(Node):
     def watch_session(self) -> None:
         """Follow the learner's ``session_status``: when the session this node serves is over,
         the node ends (exit 0), unless ``exit_after_session`` is false."""
-        self.exit_after_session = declare(self, 'exit_after_session', True, flag(
+        self.exit_after_session = declare(self, 'exit_after_session', True, fields.flag(
             'Exit (code 0) once the session this node served is over (the learner says so '
             'on session_status); false: keep serving the next session. ccrl launch sets '
             'false and stops the nodes itself.'))
@@ -544,7 +467,9 @@ class CcrlNode(Node):
             try:
                 pub.publish(msg)
                 return True
-            except RCLError as err:
+            except RuntimeError as err:
+                if not rcl_refused(err):
+                    raise
                 if time.monotonic() > deadline:
                     self.get_logger().error(f'cannot publish on {pub.topic_name}: {err}')
                     return False
@@ -559,6 +484,13 @@ class CcrlNode(Node):
 
     def after_spin(self) -> None:
         """Hook run after every ``spin_once`` of the main loop."""
+
+
+def rcl_refused(err: RuntimeError) -> bool:
+    """Whether an rclpy call failed in rcl (an ``RCLError``, e.g. a writer refusing a sample):
+    rclpy has no public name for that class, so it is told by its name; other RuntimeErrors
+    (a destroyed handle) are not refusals."""
+    return type(err).__name__ == 'RCLError'
 
 
 def every_reader_matched(node: Node, publisher: Any, at_least: int = 1) -> bool:
@@ -587,33 +519,12 @@ def refuse(prog: str, err: BaseException) -> int:
     return 2
 
 
-def check_params_files(argv: Sequence[str]) -> str:
-    """Why a ``--params-file`` argument is unusable ('' if none is): checked before rcl sees
-    it, because rcl reports it in several log lines of its own."""
-    from ccrl_ros.yaml_input import read_yaml
-    for i, arg in enumerate(argv):
-        if arg != '--params-file':
-            continue
-        if i + 1 >= len(argv):
-            return '--params-file: missing the file name'
-        path = argv[i + 1]
-        try:  # the one reader, also refusing what rcl would read otherwise (yes, 010, ~)
-            data = read_yaml(path, 'parameter', ros_params=True)
-        except ConfigError as err:
-            return f'--params-file: {err}'
-        if not isinstance(data, dict) or not all(
-                isinstance(v, dict) and 'ros__parameters' in v for v in data.values()):
-            return (f'--params-file: {path} is not a ROS parameter file (expected '
-                    '<node or /**>: {ros__parameters: {...}})')
-    return ''
-
-
 def use_command_line(argv: Sequence[str]) -> str:
     """Take this process's command line (the ``-p`` rules each declare checks); why a
     ``--params-file`` is unusable ('' if none is)."""
-    bad = check_params_files(argv)
+    bad = ros_params.check_params_files(argv)
     _ARGV[:] = list(argv)
-    _COMMAND_LINE[:] = command_line_parameters(argv)
+    _COMMAND_LINE[:] = ros_params.command_line_parameters(argv)
     return bad
 
 

@@ -94,50 +94,50 @@ from ccrl_ros.dds import RECORDER_LEASE
 from ccrl_ros.core.world import EVENT_GOAL, load_world
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.nodes import common
-from ccrl_ros import protocol
+from ccrl_ros import fields, protocol
 from ccrl_ros.protocol import FAULTS, split_importance
 
 SECTIONS = ('world', 'episodes', 'seed', 'sp_definition', 'env', 'learner', 'advisor',
             'advisors', 'method')
 EXTRAS = {
-    'wait_for_start': (False, common.flag(
+    'wait_for_start': (False, fields.flag(
         'Hold the first episode until ~/start (std_srvs/Trigger) is called, e.g. by ccrl '
         'launch once the recorder is subscribed.')),
-    'record': (False, common.flag(
+    'record': (False, fields.flag(
         'Expect a recorder: the session starts only once the recorder (its recorder/status '
         'service) has subscribed to every topic of the session and this node\'s writers '
         'matched it, so the bag is complete whatever order the nodes start in. The shipped '
         'parameter file says true; false: run without a bag.')),
-    'peer_timeout': (60.0, common.number(
+    'peer_timeout': (60.0, fields.number(
         'Seconds to wait for the simulator, supervisor, advisor and (record) the recorder '
         'before giving up (exit 1).', 0.0, 86400.0, lo_open=True, dynamic=True)),
-    'advice_timeout': (60.0, common.number(
+    'advice_timeout': (60.0, fields.number(
         'Seconds to wait for an advice reply; then the step is taken alone and counted as '
         'advice unavailable. Keep it above the teleop advisor\'s timeout.', 0.0, 86400.0,
         lo_open=True, dynamic=True)),
-    'step_timeout': (10.0, common.number(
+    'step_timeout': (10.0, fields.number(
         'Seconds to wait for the observation of an action; then the simulator is taken for '
         'gone and the node exits 1.', 0.0, 86400.0, lo_open=True, dynamic=True)),
-    'supervisor_timeout': (5.0, common.number(
+    'supervisor_timeout': (5.0, fields.number(
         'Seconds to wait for the supervisor\'s decision of the next episode; then the episode '
         'is learned autonomously (fallback, reported on /diagnostics).', 0.0, 86400.0,
         lo_open=True, dynamic=True)),
-    'checkpoint_path': ('', common.text(
+    'checkpoint_path': ('', fields.text(
         'If set, write the Q table and session state to this file after every episode '
         '(atomic: temporary file + rename), for --resume.')),
-    'resume': (False, common.flag(
+    'resume': (False, fields.flag(
         'Continue the session of checkpoint_path from its last completed episode (the same '
         'as --resume on the command line); without a checkpoint the session starts anew.')),
-    'results_path': ('', common.text(
+    'results_path': ('', fields.text(
         'If set, write the per-episode results of the session to this JSON file at the end.')),
-    'requester': ('', common.text(
+    'requester': ('', fields.text(
         'Name sent with each advice request (empty: the node\'s full name).')),
-    'readers': (1, common.number(
+    'readers': (1, fields.number(
         'Readers (writer side) the action and episode_summary publishers must have matched '
         'before the session starts: 1 = the simulator / supervisor; ccrl launch sets 2 when '
         'it records, so the recorder cannot miss the first messages.', 1, 64,
         integer=True)),
-    'log_every': (25, common.number(
+    'log_every': (25, fields.number(
         'Log a progress line every this many episodes (0: only at the end).', 0, 10 ** 6,
         integer=True, dynamic=True)),
 }

@@ -79,7 +79,7 @@ from std_srvs.srv import Trigger
 from ccrl_ros.bag.writer import BagWriter, check_new_bag_path
 from ccrl_ros.dds import RECORDER_LEASE, use_profile
 from ccrl_ros.errors import CcrlError
-from ccrl_ros import protocol
+from ccrl_ros import fields, protocol
 from ccrl_ros.nodes import common
 from ccrl_ros.procwatch import ParentWatch
 
@@ -210,18 +210,18 @@ def default_bag_path(now: float | None = None) -> str:
 
 
 PARAMETERS = {
-    'bag_path': ('', common.text(
+    'bag_path': ('', fields.text(
         'The rosbag2 folder to create (must not exist or be empty); empty: '
         'rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory, as ros2 bag record does.')),
-    'flush_period': (1.0, common.number(
+    'flush_period': (1.0, fields.number(
         'Seconds a message stays in memory at most before it is flushed to disk.',
         0.01, 3600.0)),
-    'discovery_period': (0.5, common.number('Seconds between two topic discoveries.',
+    'discovery_period': (0.5, fields.number('Seconds between two topic discoveries.',
                                             0.05, 60.0)),
-    'fsync': (False, common.flag('fsync the bag on every flush (power-loss safety).')),
-    'executor': ('events', common.choice(
+    'fsync': (False, fields.flag('fsync the bag on every flush (power-loss safety).')),
+    'executor': ('events', fields.choice(
         'events (default, light on CPU) or single_threaded.', EXECUTORS)),
-    'close_timeout': (10.0, common.number(
+    'close_timeout': (10.0, fields.number(
         'Seconds the recorder waits, once the learner says the session is over, for the '
         'session\'s other nodes to exit (their last messages acknowledged) before it closes '
         'the bag anyway (a node kept running with exit_after_session false).', 0.0, 3600.0)),
@@ -266,7 +266,7 @@ class Recorder(common.CcrlNode):
             description=description, read_only=True,
             additional_constraints='a list of topic names; '
             + common.READ_ONLY_NOTE.format(name=name)))
-        self.parameter_meta[name] = {'kind': 'str_array'}  # read-only: see refuse_set
+        self.parameter_meta[name] = fields.text_list(description)  # read-only: see refuse_set
         try:
             value = self.get_parameter(name).value
         except ParameterUninitializedException:

@@ -24,23 +24,23 @@ from std_msgs.msg import ColorRGBA, Float64MultiArray, Int32MultiArray, MultiArr
 from std_msgs.msg import MultiArrayLayout, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ccrl_ros import protocol
+from ccrl_ros import fields, protocol
 from ccrl_ros.core.agent import GridSimulator
 from ccrl_ros.core.world import GridWorld, load_world
 from ccrl_ros.nodes import common
 
 SECTIONS = ('world', 'env')
 EXTRAS = {
-    'robot_marker_period': (0.1, common.number(
+    'robot_marker_period': (0.1, fields.number(
         'Seconds between robot_marker updates (0 = one per step, slows the lockstep).',
         0.0, 3600.0)),
-    'observation_readers': (1, common.number(
+    'observation_readers': (1, fields.number(
         'Readers the observation writer must have matched (writer side) before it answers '
         'the first action, at least: 1 = the learner; ccrl launch sets 2 when it records. '
         'The first observation also waits for every reader the graph knows of, and for the '
         'recorder when the learner expects one (its session_status says record). Waits at '
         'most readers_timeout.', 1, 64, integer=True)),
-    'readers_timeout': (5.0, common.number(
+    'readers_timeout': (5.0, fields.number(
         'Seconds the first observation waits for its readers; then it is sent anyway, with '
         'a warning (keep it below the learner\'s step_timeout).', 0.0, 3600.0,
         dynamic=True)),

@@ -65,7 +65,7 @@ from rclpy.time import Time
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker
 
-from ccrl_ros import protocol
+from ccrl_ros import fields, protocol
 from ccrl_ros.core.world import (ACTION_NAMES, EVENT_COLLISION, EVENT_GOAL, GridWorld,
                                  MOVES, Transitions, load_world)
 from ccrl_ros.errors import AdviceError
@@ -81,23 +81,23 @@ KEYS = ('i', ',', 'J', 'L', 't', 'b')
 """teleop_twist_keyboard's key of each move (J, L: shift, holonomic); k (any other key but
 the speed keys) is a zero command: no advice."""
 EXTRAS = {
-    'cmd_topic': (protocol.CMD_VEL, common.text('Topic of the teleop commands.')),
-    'twist_type': ('twist', common.choice(
+    'cmd_topic': (protocol.CMD_VEL, fields.text('Topic of the teleop commands.')),
+    'twist_type': ('twist', fields.choice(
         'Which command type to take: twist (geometry_msgs/Twist), stamped (TwistStamped on '
         'the same topic) or both (TwistStamped on <cmd_topic>_stamped).',
         ('twist', 'stamped', 'both'))),
-    'timeout': (30.0, common.number(
+    'timeout': (30.0, fields.number(
         'Seconds a request waits for a fresh command before answering "no advice".',
         0.0, 86400.0, lo_open=True)),
-    'frame_id': ('', common.text(
+    'frame_id': ('', fields.text(
         'If set, a TwistStamped must carry this header.frame_id (e.g. base_link); one in '
         'another frame is ignored with a log line. Empty: any frame.')),
-    'deadband': (0.05, common.number(
+    'deadband': (0.05, fields.number(
         'A command with |linear| below this on every axis means "no advice".', 0.0, 1e6)),
-    'threads': (4, common.number(
+    'threads': (4, fields.number(
         'Executor threads: at most threads - 1 requests wait for the operator at once.',
         2, 64, integer=True)),
-    'prompt_terminal': ('auto', common.text(
+    'prompt_terminal': ('auto', fields.text(
         'Where the request prompt (bell, block, countdown) is written besides the topics: '
         'auto = if stdin, stdout or stderr is a terminal, the controlling terminal (/dev/tty: '
         'under ros2 launch the one it runs in), else that terminal; a terminal device path; '
