@@ -19,7 +19,7 @@ COMMANDS = (
     ('tables', 'ccrl_ros.analysis.tables', 'tables and plots from a sweep directory'),
     ('reproduction', 'ccrl_ros.analysis.reproduction',
      'docs/reproduction.md from a sweep of config/sweeps/reproduction.yaml'),
-    ('launch', 'ccrl_ros.launcher', 'start the ROS 2 node system as separate processes'),
+    ('launch', 'ccrl_ros.launcher.cli', 'start the ROS 2 node system as separate processes'),
     ('analyze', 'ccrl_ros.studies.analyze', 'measures, plots and a report from bags'),
     ('audit', 'ccrl_ros.analysis.audit', 'check a recorded run against the algorithm'),
     ('bag-repair', 'ccrl_ros.bag.salvage', 'repair a bag whose recorder was killed, or that is '

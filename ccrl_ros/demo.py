@@ -50,13 +50,15 @@ def engine_part(sessions: int, seed: int) -> None:
 
 def ros_part(args: argparse.Namespace) -> int:
     """Run the default node system, then check it against the engine from the bag alone."""
-    from ccrl_ros import launcher
-    system = launcher.load_system(None, {'out_dir': args.out})
+    from ccrl_ros.launcher.processes import default_domain_id
+    from ccrl_ros.launcher.sessions import run_system
+    from ccrl_ros.launcher.system import load_system
+    system = load_system(None, {'out_dir': args.out})
     cfg = system.session
     print(f'\n== ROS 2 system: {system.source}: world {cfg.world}, {cfg.method.method}, '
           f'tau {cfg.advisor.tau:g}, {cfg.episodes} episodes, seed {cfg.seed}; simulator, '
           'learner, advisor, supervisor and recorder as separate processes')
-    rc, summaries = launcher.run_system(system, launcher.default_domain_id(), say=print)
+    rc, summaries = run_system(system, default_domain_id(), say=print)
     if rc != 0 or not summaries:
         print(f'ccrl demo: the ROS 2 run failed (exit {rc}); logs are under {args.out}')
         return rc or 1
@@ -106,7 +108,7 @@ def run_cli(args: argparse.Namespace) -> int:
         print('\n(rclpy is not installed: the ROS 2 part is skipped)')
         return 0
     try:
-        import ccrl_ros.launcher  # noqa: F401
+        import ccrl_ros.launcher.sessions  # noqa: F401
     except ModuleNotFoundError:
         print('\n(this build has no ROS 2 launcher yet: the ROS 2 part is skipped)')
         return 0

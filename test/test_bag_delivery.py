@@ -44,7 +44,7 @@ def writer_heartbeat(profile: str) -> float:
 
 
 def test_the_nodes_get_a_short_writer_heartbeat(monkeypatch):
-    from ccrl_ros.launcher import ros_env
+    from ccrl_ros.launcher.processes import ros_env
     monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)
     env = ros_env(1)
     profile = env['FASTRTPS_DEFAULT_PROFILES_FILE']

@@ -157,7 +157,7 @@ SYSTEM_KEYS = ['session', 'seeds', 'advisor', 'record', 'out_dir', 'namespace', 
 @SETTINGS
 @given(text=st.one_of(raw_text, corrupt(SYSTEM, SYSTEM_KEYS).map(dump)))
 def test_fuzzed_system_files_are_config_errors(tmp_path, text):
-    from ccrl_ros.launcher import load_system
+    from ccrl_ros.launcher.system import load_system
     path = tmp_path / 'system.yaml'
     write(path, text)
     try:

@@ -242,7 +242,7 @@ def test_every_reader_has_the_same_limits(tmp_path, case: str) -> None:
     from ccrl_ros.bag.reader import _read_metadata
     from ccrl_ros.core.world import load_world
     from ccrl_ros.engine.sweep import load_sweep
-    from ccrl_ros.launcher import load_system
+    from ccrl_ros.launcher.system import load_system
     from ccrl_ros.ros_params import check_params_files
     text, needle = BAD_TEXTS[case]
     path = tmp_path / 'input.yaml'

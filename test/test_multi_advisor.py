@@ -186,7 +186,7 @@ def test_launcher_starts_one_advisor_per_index_and_refuses_what_cannot_be_severa
         tmp_path) -> None:
     import yaml
 
-    from ccrl_ros.launcher import load_system, node_params
+    from ccrl_ros.launcher.system import load_system, node_params
     path = tmp_path / 'system.yaml'
     session = {'advisors': [EXPERT_IN_VIEW.to_mapping(), NOVICE.to_mapping()]}
     path.write_text(yaml.safe_dump({'session': session}))

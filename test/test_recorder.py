@@ -439,7 +439,7 @@ def test_a_starved_recorder_gets_everything_a_publisher_waits_for(
     # dropped by every writer and lost the rest (346 of 3556 actions kept); its own lease of
     # 30 s makes the writers keep what it has not acknowledged until it thaws.
     from ccrl_ros.dds import RECORDER_LEASE, dds_profile_path
-    from ccrl_ros.launcher import ros_env as node_env
+    from ccrl_ros.launcher.processes import ros_env as node_env
     domain = ros_domain
     env = node_env(domain)
     env['FASTRTPS_DEFAULT_PROFILES_FILE'] = dds_profile_path()  # ours, not a user's

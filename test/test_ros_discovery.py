@@ -5,7 +5,7 @@ with addresses of 198.18.0.0/15, the range RFC 2544 reserves for such tests; eac
 its own /dev/shm, so Fast DDS cannot take its shared-memory shortcut between them): no
 other address is ever a target, and nothing leaves the machine. Skipped with the reason
 where namespaces cannot be made (not root, no ``ip``, a container without the capability).
-The environments are those ``ccrl launch`` gives its nodes (``launcher.ros_env``), and each
+The environments are those ``ccrl launch`` gives its nodes (``processes.ros_env``), and each
 process sets up DDS as a ccrl_ros node does (``dds.use_profile``: the project's Fast DDS
 profile), so a profile that undid subnet or static peers would fail here.
 """
@@ -25,7 +25,8 @@ from conftest import PYTHON, REPO
 from ccrl_ros import dds
 from ccrl_ros.config import SessionConfig, to_parameters
 from ccrl_ros.errors import ConfigError
-from ccrl_ros.launcher import discovery_notes, load_system, ros_env
+from ccrl_ros.launcher.processes import ros_env
+from ccrl_ros.launcher.system import discovery_notes, load_system
 
 PROBE = textwrap.dedent('''
     """talker|listener SECONDS: the listener exits 0 on the first message, 1 if none came."""
