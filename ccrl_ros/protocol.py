@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, NamedTuple, Sequence
 
 from ccrl_ros.config import MAX_ADVISORS
-from ccrl_ros.core.selftests import MODE_AUTONOMOUS, MODE_NAMES
+from ccrl_ros.core.learner_session import FAULTS
+from ccrl_ros.core.selftests import MODE_NAMES
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, N_ACTIONS
 from ccrl_ros.errors import AdviceError
 
@@ -349,13 +350,6 @@ def recorded_order(values: Mapping[str, str]) -> tuple[int, ...] | None:
         return None
 
 
-def fallback_decision(episode: int) -> dict[str, str]:
-    """The values of the decision a learner takes for itself when no supervisor decided: an
-    autonomous episode, flagged ``fallback``."""
-    return {'episode': str(episode), 'mode': str(MODE_AUTONOMOUS), 'fallback': 'true',
-            'ir': 'nan', 'ml': '0'}
-
-
 def final_ml(values: Mapping[str, str]) -> int | None:
     """ML after the session from the supervisor's final status (``ml``, or its message's
     ``ML=m``); None if it does not say."""
@@ -373,8 +367,6 @@ def final_ml(values: Mapping[str, str]) -> int | None:
 # --- episode_summary (msg_docs/episode_summary.md) ------------------------------------------
 
 EPISODE_STATUS = 'learner: episode'
-FAULTS = ('advice_timeouts', 'advice_bad_replies', 'advice_no_service')
-"""Per-episode counts of advice that was unavailable because of a fault (not a refusal)."""
 
 
 def summary_values(row: Mapping[str, Any], session: str, replay: bool = False

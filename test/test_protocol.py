@@ -66,7 +66,7 @@ def test_action_and_observation_round_trip_by_name():
 
 def test_decisions_and_summaries_round_trip():
     from ccrl_ros import protocol
-    from ccrl_ros.core.selftests import MODE_AUTONOMOUS, Decision
+    from ccrl_ros.core.selftests import Decision
     d = Decision(episode=5, mode=1, ir=0.5, t_c=3.0, t_p=6.0, ml=0, order=(1, 0))
     values = {k: kv_text(v) for k, v in protocol.decision_values(
         d, session='abc', rejected_at=0, converged_at=0, episodes_done=4, instance='i',
@@ -75,8 +75,6 @@ def test_decisions_and_summaries_round_trip():
     assert protocol.parse_order(values, 2) == (1, 0) == protocol.recorded_order(values)
     assert protocol.recorded_order({'order': 'x'}) is None
     assert protocol.decision_message(d, 4, 0) == 'episode 5: guided (IR 0.500, ML 0)'
-    fallback = protocol.fallback_decision(6)
-    assert protocol.parse_decision(fallback)[:2] == (6, MODE_AUTONOMOUS)
     row = {'episode': 5, 'steps': 12, 'reached': True, 'mode': 1, 'helped': 3,
            'requests': 4, 'unavailable': 1, 'helped_by': [1, 2], 'fallback': False}
     values = {k: kv_text(v) for k, v in protocol.summary_values(row, 'abc').items()}
