@@ -1,27 +1,13 @@
 """What ``ros2 launch ccrl_ros ccrl.launch.py`` starts, and what a node's exit means (no rclpy,
 no ``launch`` here: the launch file only turns this plan into launch actions).
 
-:func:`plan_launch` reads the launch arguments and the parameter file, checks the session the
-nodes will read from it (one line naming the field and the allowed range, before any node
-starts), and lists the nodes with the parameters the launch adds on top of the file.
-
-:class:`ExitWatch` decides what a node's exit means for the session. Every node started is
-*required*: the session needs all of them. How ``ros2 launch`` computes its exit code
-(``launch/launch_service.py``, ``LaunchService.run_async``, jazzy): 0, unless an exception
-escapes an action or event handler, which it logs as ``Caught exception in launch (see debug
-for traceback): <message>``, then it shuts everything down and returns 1. A ``Shutdown``
-event or action — what ``on_exit=Shutdown()`` (the usual "required node") does — always
-gives 0. So a failure here raises from the exit handler: the launch stops every node and
-exits 1, with the reason in one line.
-
-* the learner exits 0: the session is over; the launch shuts down (SIGINT to the others).
-* any node exits non-zero (an error, a refused parameter, ``kill -9``): the launch fails,
-  also while it is stopping after a finished session (a recorder that could not close its
-  bag, a node that had to be killed).
-* another node exits 0 while the learner still runs: at the end of a session nodes may
-  finish on their own just before the learner; if the learner has not finished ``end_grace``
-  seconds later, the node was lost mid-session (someone stopped it) and the launch fails.
-* after Ctrl-C (SIGINT to the launch) nothing is a failure: the user stopped it.
+:func:`plan_launch` reads the launch arguments and the parameter file (rcl's rules:
+``ccrl_ros/ros_params.py``), checks the session the nodes will read from it (one line naming
+the field and the allowed range, before any node starts), and lists the nodes with the
+parameters the launch adds on top of the file. :class:`ExitWatch` decides what a node's exit
+means: every node is required, so the learner's exit 0 ends the launch with 0 and any other
+loss fails it (exit 1). docs/ros2.md ("ros2 launch") says why it must raise to exit 1 and what
+was run with the real clients.
 """
 from __future__ import annotations
 

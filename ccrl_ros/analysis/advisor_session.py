@@ -1,28 +1,12 @@
 """Know the advisor of a recorded session: its skill and, for a person, the human side.
 
 From a :class:`~ccrl_ros.analysis.bag_episodes.RecordedRun` (the ``request_advice`` service
-events of the bag, msg_docs/request_advice.md) every call to every advisor becomes a
-:class:`Call`: the state asked about, what came back and how long it took. Per advisor:
-
-* its skill, :func:`ccrl_ros.analysis.advisor_fit.estimate_skill` over the answers (Q* of the
-  recorded world and rules at the advisor's gamma); answers given outside a limited-view
-  advisor's field of view, "no advice" and timeouts are counted, not fitted;
-* the human side (:class:`HumanSide`): the time from request to reply (the server's events:
-  request received -> reply sent, i.e. the person's time at the teleop station; the
-  learner's events when those are missing), its median and spread, timeouts and "no advice"
-  answers, and how they changed over the session: Spearman's rank correlation of the
-  response time with the episode and its Theil-Sen slope; a logistic regression of "not
-  answered" on the episode; the share of optimal answers in the first and second half of the
-  answers (Fisher's exact test) and the drift test of the skill fit (degrading vs softmax).
-  A slower, less reliable or less skilled advisor later in the session suggests fatigue; the
-  opposite, learning.
-
-What an advisor is: the simulated advisor node adds the teacher's importance
-(`` importance=<x>``) to every reply; a person at the teleop station, or an external
-advisor, sends none. The report says which kind answered.
-
-A bag without advice events, or whose advisors never answered with a move, gives the status
-``no advice recorded`` and no estimate.
+events, msg_docs/request_advice.md) every call to every advisor becomes a :class:`Call`: the
+state asked about, what came back (by the kinds of ``protocol.NO_ADVICE_KINDS``) and how long
+it took. Per advisor: its skill (``advisor_fit.estimate_skill`` over the answers) and the
+human side (:class:`HumanSide`: response times, timeouts, "no advice", their trends over the
+session). docs/analysis.md ("The advisor of a recorded session") describes each measure; a bag
+without answered advice gives ``no advice recorded`` and no estimate.
 """
 from __future__ import annotations
 

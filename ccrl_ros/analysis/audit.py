@@ -1,50 +1,13 @@
 """``ccrl audit BAG``: does the recorded run follow the algorithm? (rosbags only, no rclpy)
 
 The audit re-executes the session from what the bag recorded and compares, in the order the
-run happened, every recorded fact with what the algorithm gives:
-
-1. **configuration** -- the rules the simulator published on ``world`` equal the learner's
-   ``session_config`` (``env``); with ``--world FILE`` the recorded world equals that file.
-2. **supervisor decisions** (``mode``, one per episode) -- a fresh
-   :class:`ccrl_ros.core.selftests.Supervisor` (the very class the supervisor node runs) is fed
-   the *recorded* episode results and must give the recorded mode, IR, T_c, T_p and ML:
-   IR against Lambda (eqs. 1, 2), the warm-up and convergence rules, ML against Omega
-   (eqs. 3, 4), rejection for good.
-3. **protocol** -- each episode starts with a reset, moves come in step order, every action has
-   exactly one observation and nothing follows the move that ended the episode.
-4. **learner** (per move) -- whether it asked for advice (CCRL: every step of a guided
-   episode; IA: max Q - min Q < Psi in the current state, eq. 5, with Q replayed from the
-   recorded transitions; combined: both; the budgeted baselines: the core ``Learner``'s
-   rule, with the budget spent so far and, for importance and mistake, the teacher's
-   importance its reply carried), that with several advisors they were called in the
-   decision's ranking, the next only when one had no advice, that a move received as advice
-   was executed (mistake correcting: unless the learner's own choice was the same), and
-   that every move it chose itself is the Boltzmann choice (eqs. 6, 7: T = 1/n^beta, the
-   learner's random stream of the session seed). Needs the advice service events; without
-   them the steps on which the learner may have asked are not checked (a note says so).
-5. **simulator transitions** (per move) -- the observation's cell, reward, event, terminal and
-   done flags equal the compiled world (``core.world``: the recorded world, or ``--world``).
-6. **episode summaries** -- steps, reached, mode, helped steps, requests and unavailable
-   requests equal what the recorded moves and advice calls add up to.
-7. the supervisor's final status (``/diagnostics``, if recorded): rejected_at, converged_at.
-
-The first departure is reported with its place (episode, step) and the exit status is 1; ``--all``
-lists up to ``--max`` departures. A conforming run exits 0. Bags that cannot be read are a
-one-line error (exit 2). The answers of the advisor are not part of the algorithm (it may be
-a person); the audit only notes whether they are those of the simulated advisor of the
-session's tau.
-
-A bag that misses messages (a recorder started late or killed, a gap in the middle) is
-audited on every episode it can check, and says exactly what it could not: "conforms on
-episodes 2-40; episode 1 incomplete (first 173 of 201 actions not recorded)", exit status 3
-(EXIT_PARTIAL, "conforms where checkable"). What the gaps cost: the supervisor's decisions are
-checked only while every earlier episode's result (its summary) is recorded; the learner's
-moves only while its Q table is known, i.e. every earlier transition is recorded or can be
-rebuilt. An unrecorded action whose observations are recorded is rebuilt: the move the
-world's transitions give for that observation, or, where several moves give the same one,
-the move the learner's rules give (its Boltzmann draw, or the advice it asked for) if that
-is one of them -- which the later, recorded moves then confirm or refute. The recorded moves
-of an incomplete episode are checked against the world but not against the learner's rules.
+run happened, every recorded fact with what the algorithm gives: the configuration, every
+supervisor decision (a fresh core ``Supervisor`` fed the recorded results), the protocol of
+every episode, every move of the learner (whether it asked, whom, and the advice or its own
+Boltzmann choice), every simulator transition, every episode summary and the final status.
+The first departure is reported with its place and exits 1 (``--all``: up to ``--max``); a
+bag missing messages is audited where checkable (exit 3). docs/analysis.md ("The audit") has
+the checks in full and what a gap in the bag costs; :data:`EXIT_CODES` the exit statuses.
 """
 from __future__ import annotations
 

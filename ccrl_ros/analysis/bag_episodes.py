@@ -1,57 +1,13 @@
 """The per-episode record of a run, extracted from its bag (rosbags only, no rclpy).
 
 :func:`load_run` reads one ROS run recorded by ``ccrl launch`` (or any recorder of the same
-topics) and returns a :class:`RecordedRun`: the session's configuration (``session_config``),
-the world and the rules the simulator ran (``world``), every supervisor decision (``mode``),
-every episode summary (``episode_summary``), every move with its observation (``action`` /
-``observation``) and every advice call (``request_advice/_service_event``, when recorded;
-with several advisors ``advisor_<i>/request_advice/_service_event``, one topic per advisor).
-
-What the bag must hold (``msg_docs/``): ``session_config`` and ``world`` (std_msgs/String
-YAML), ``mode`` and ``episode_summary`` (diagnostic_msgs/DiagnosticStatus), ``action``
-(std_msgs/Int32MultiArray) and ``observation`` (std_msgs/Float64MultiArray), all under one
-namespace (``/ccrl`` by default; ``namespace=`` picks one run of a fleet bag). The advice
-events and ``/diagnostics`` are optional. Anything else is a one-line ``BagError``.
-
-A session continued by ``ccrl launch --resume`` is recorded in ``bag`` and ``bag_2``, ...
-beside it; :func:`load_run` of ``bag`` reads them all as one run (an episode the first part
-holds only the beginning of is taken from its re-run in the next).
-
-Episodes are *complete* when the bag holds their decision, their summary and every move up
-to the one that ended them (``done``). A bag that misses messages -- at its head (a recorder
-started late), its tail (a recorder killed, salvaged by the reader, or a session interrupted)
-or in the middle -- is read for every complete episode; ``run.incomplete`` holds the episodes
-recorded in part, each saying exactly what is missing (``Episode.gaps``: "first 173 of 201
-actions not recorded"), ``run.absent`` those not recorded at all, and ``run.warnings`` sums it
-up. Only a bag without any complete episode is refused.
-
-Sessions. The learner's summaries (and the decisions of a supervisor that knows it) carry the
-session's identity (``session``, msg_docs/session_status.md). A bag that holds a later session
-too (a recorder kept running with ``exit_after_session: false``, or a learner restarted
-without ``--resume``) is read for its first session only, up to where the next one began, with
-a warning.
-
-Per episode (:class:`EpisodeRow`, the columns of ``episodes.csv``): the episode's steps,
-whether it reached the goal, its mode (the supervisor's decision, as the learner ran it),
-helped steps, requests, advice answered / unavailable / ignored, whether advice was refused
-(mode ``rejected``), and the decision's IR, T_c, T_p and ML. Column meanings:
-
-``advice_answered``
-    replies that carried a move (from the service events; empty when they were not recorded;
-    for the importance and mistake baselines the teacher answers every step it watches)
-``advice_unavailable``
-    requests the learner had to act on alone (outside the view, declined, timed out, ...)
-``advice_ignored``
-    answered moves the learner did not execute (a late reply after its advice timeout, or
-    one with another request id): ``advice_answered - helped``
-``advice_rejected``
-    1 if the episode ran with advice refused for good (ML > Omega, eq. 4), else 0
-``ml`` / ``ml_after``
-    the mislead count ML before the episode (what the decision used) and after it
-``helped_by``
-    helped steps per advisor, ``;``-separated in advisor order (the summary's ``helped_by``)
-``order``
-    the decision's ranking of the advisors, most trusted first, ``;``-separated
+topics, under one namespace) and returns a :class:`RecordedRun`: the session's configuration,
+the world and rules the simulator ran, every decision, summary, move with its observation and
+advice call, each message decoded by ``ccrl_ros/protocol.py``. A resumed session's
+continuation bags are read with it; a bag missing messages is read for every complete episode,
+saying exactly what is missing; a bag holding a later session too is read for its first.
+docs/analysis.md ("A run, from its bag") says what a bag must hold, when an episode is
+complete and what each column of ``episodes.csv`` (:class:`EpisodeRow`) means.
 """
 from __future__ import annotations
 

@@ -1,32 +1,12 @@
 """Do the recorded configuration, world, episodes and final status of a run agree?
 
-A bag records the session's configuration once (``session_config``), but several other
-recorded facts depend on it: the world the simulator published (``world``), the episodes
-whose decisions and summaries are in the bag, the supervisor's final status on
-``/diagnostics`` (``session over after N episodes``, ``episodes_done``), and the parameter
-lines every node logs on ``/rosout`` when it starts (the supervisor's Lambda, Omega, K, method
-and episode count; the advisors' model, tau, view and seed; the learner's world, method,
-episodes and seed; the simulator's world, collision rule and step limit) and when it ends
-(the learner's ``session done: N episodes``). A ``session_config`` changed after the fact
-(one byte inside a chunk of a bag without chunk CRCs, or a bag rewritten with new CRCs)
-disagrees with some of them; the audit would otherwise check the run against the changed
-configuration and, for example, silently drop the episodes beyond a lowered episode count.
-
-``check_run(run)`` returns one line per disagreement (empty: everything that can be compared
-agrees); ``checked(run)`` says which sources there were to compare with. It takes the decoded
-run of ``ccrl_ros.analysis.bag_episodes.load_run`` and reads nothing itself; the audit
-(``ccrl audit``) reports each finding as a departure of the ``consistency`` check, the
-analysis (``ccrl analyze``) as a warning.
-
-Where the session's end is recorded: today the supervisor's final ``/diagnostics`` status
-and the learner's ``session done`` log line. A session-end message of the learner on the
-wire (planned) is one more claim: add it in ``end_claims`` below and every check here uses
-it.
-
-What cannot be checked: a field no other recorded fact depends on (the advice ``budget`` of a
-method that has none, a learner rate whose effect the audit replays from the config itself).
-Against a bag rewritten consistently (new CRCs, every copy changed) no check helps; the chunk
-CRCs of ccrl_ros bags (``ccrl_ros.bag.scan``) catch every byte changed by anyone else.
+A bag records the session's configuration once (``session_config``), but other recorded facts
+depend on it: the world the simulator published, the episodes in the bag, the supervisor's
+final status, and the start and end lines every node logs on ``/rosout``
+(``protocol.START_LINES``). A ``session_config`` changed after the fact disagrees with some of
+them. ``check_run(run)`` returns one line per disagreement; ``checked(run)`` says which sources
+there were to compare with; the audit reports each finding as a ``consistency`` departure, the
+analysis as a warning. docs/analysis.md says what can and cannot be checked.
 """
 from __future__ import annotations
 

@@ -1,28 +1,13 @@
 """The advisor node: the simulated advisor of paper III.B serving ``request_advice``.
 
-It builds :class:`~ccrl_ros.core.advisor.SimulatedAdvisor` (softmax over Q* at ``advisor.tau``
-or another advisor model, full or limited view) for the world and rules of its parameters and
-the session ``seed``. Its answer is a pure function of (seed, episode, step, cell), so it gives
-exactly the reference session's advice whatever the timing.
-
-Several advisors (``n_advisors`` > 1 in the session's parameters): one advisor node per
-advisor, each with its ``index`` (0 .. n_advisors-1). Node ``index`` i answers as the session's
-advisor i -- its section (``advisor`` for 0, ``advisor_<i>`` otherwise) and its own random
-streams -- on the service ``advisor_<i>/request_advice``; with one advisor the service is
-``request_advice`` (:func:`ccrl_ros.protocol.advice_service`).
-
-Service ``request_advice`` (rcl_interfaces/srv/SetParameters, see msg_docs/request_advice.md):
-the request's named parameters are episode, step, x, y, z, requester, request_id and, optional,
-seed (the requesting learner's session seed: a fleet of robots with seeds of their own shares
-one advisor, and each still gets its reference session's advice; without it the node's
-``seed`` parameter is used); the reply
-holds one SetParametersResult, ``successful`` true with reason ``request_id=<id> action=<k>``,
-or false with reason ``request_id=<id> <why>`` (``no advice: ...`` outside the field of view,
-or a malformed request: a missing or mistyped field, a cell outside the grid); an answer to a
-well-formed request, with or without advice, ends with `` importance=<x>``, the teacher's
-importance of the state (max Q* - min Q*) that the teacher-initiated baselines use. A bad
-request never kills the node. Introspection is on, so every request and reply lands in the bag as
-``request_advice/_service_event``.
+It builds a :class:`~ccrl_ros.core.advisor.SimulatedAdvisor` (softmax over Q* at
+``advisor.tau`` or another advisor model, full or limited view) for the world, rules and
+``seed`` of its parameters; its answer is a pure function of (seed, episode, step, cell), so
+it gives exactly the reference session's advice whatever the timing. With several advisors,
+node ``index`` i answers as the session's advisor i on ``advisor_<i>/request_advice``. A
+request carrying the learner's ``seed`` (a fleet sharing one advisor) is answered with that
+session's streams. The request and reply: msg_docs/request_advice.md (encoded by
+``ccrl_ros/protocol.py``); a bad request is answered with a failure, never a crash.
 """
 from __future__ import annotations
 

@@ -1,28 +1,11 @@
-"""What every ccrl_ros node shares: QoS profiles, parameters from the config dataclasses,
-message helpers and the canonical ``main()`` wrapper.
+"""What every ccrl_ros node shares: QoS profiles, parameters from typed fields, the node base
+and the canonical ``main()`` wrapper (rclpy; the wire itself is ``ccrl_ros/protocol.py``).
 
-Parameters. Each node declares the :class:`~ccrl_ros.config.SessionConfig` fields it needs as
-ROS parameters with the same names (nested sections dotted: ``method.lam``, ``advisor.tau``),
-each with the field's documentation and range in its ``ParameterDescriptor``, so
-``ros2 param describe`` shows what the code checks. One parameter file
-(``config/ccrl_nodes.yaml``, one section keyed ``/**``, node-only parameters included) then
-configures the whole system consistently, and a ``-p`` after it wins for every key (rcl ranks
-a node-specific section such as ``/**/learner`` above any ``-p``). The values are validated
-twice: by ROS against the descriptor's type and closed range, then by
-``SessionConfig.from_mapping`` (open bounds, choices, NaN). Either way a bad value is refused
-with a one-line reason and exit code 2, never a traceback -- a ``-p`` value too, which each
-node checks itself: rcl keeps one value per type and rclpy uses the first type that has one,
-so a ``-p`` of another type than the file's was dropped without a word.
-
-While a node runs, a parameter it reads only at start is ``read_only`` in its descriptor: a
-``ros2 param set`` is refused with the reason. The few it uses while running (``dynamic`` in
-their metadata) are checked on set as at start and refused with the same one-line reason.
-
-Signals. The nodes initialise rclpy *without* its signal handlers and install Python ones
-that only set a flag; the main loop (``spin_once`` with a short timeout) ends between two
-callbacks, so a step is never cut in half, and the context is still valid afterwards: a node
-can wait there (bounded) until its reliable publishers' last messages are acknowledged, which
-is what keeps the recorder from missing the final step. SIGINT and SIGTERM mean the same.
+docs/nodes.md says how a node takes its parameters -- the SessionConfig fields it needs and
+its own, each a ROS parameter with its field's documentation and range, checked before and
+after rcl, refused in one line with exit code 2, read-only unless ``dynamic`` -- and how it
+stops on a signal between two callbacks, after its last messages are acknowledged. The QoS of
+each channel is in msg_docs/README.md.
 """
 from __future__ import annotations
 
@@ -103,6 +86,10 @@ INTROSPECTION = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
 """request_advice/_service_event: the default profile lost events under load (FINDINGS 2)."""
+
+
+EXIT_DONE, EXIT_FAILED, EXIT_REFUSED = 0, 1, 2
+"""A node's exit codes: done (or stopped by a signal), failed, refused configuration."""
 
 
 # --- parameters ----------------------------------------------------------------------------
@@ -308,7 +295,7 @@ class CcrlNode(Node):
     """
 
     finished = False
-    exit_code = 0
+    exit_code = EXIT_DONE
     drain_timeout = 1.0
     """Seconds to wait at exit for reliable readers to acknowledge what was published."""
     linger = 0.25
@@ -516,7 +503,7 @@ def _on_signal(signum: int, _frame: Any) -> None:
 
 def refuse(prog: str, err: BaseException) -> int:
     print(f'{prog}: error: {err}', file=sys.stderr, flush=True)
-    return 2
+    return EXIT_REFUSED
 
 
 def use_command_line(argv: Sequence[str]) -> str:
@@ -578,7 +565,7 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
             try:
                 node.on_exit()
                 node.drain(node.drain_timeout)
-                if node.exit_code == 0 and node.linger > 0:
+                if node.exit_code == EXIT_DONE and node.linger > 0:
                     time.sleep(node.linger)
             except (KeyboardInterrupt, ExternalShutdownException):
                 pass

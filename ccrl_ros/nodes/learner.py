@@ -221,7 +221,7 @@ class LearnerNode(common.CcrlNode):
     def fail(self, message: str) -> None:
         self.get_logger().error(message)
         self.report(protocol.SESSION_STATUS_NAME, DiagnosticStatus.ERROR, message)
-        self.exit_code, self.finished = 1, True
+        self.exit_code, self.finished = common.EXIT_FAILED, True
         self.session.phase = DONE
         self.publish_status(protocol.FAILED)
 

@@ -1,57 +1,11 @@
 """The recorder node: every topic of the running system, raw, into one rosbag2 MCAP bag.
 
-Parameters (read-only while it runs)
-    ``bag_path`` (string): the bag folder to create; an existing non-empty folder is refused;
-    empty (the default): ``rosbag2_YYYY_MM_DD-HH_MM_SS`` in the working directory, as ``ros2
-    bag record`` names it. ``exit_after_session`` (bool, default true) and ``close_timeout``
-    (seconds, default 10): see "The session's end" below. ``topics`` (string array,
-    default empty = every topic discovered): names to record, resolved against the node's
-    namespace. ``flush_period`` (seconds, default 1.0):
-    the longest time a message stays only in memory. ``flush_on`` (string array, default
-    ``[episode_summary]``): topics after each of whose messages the bag is flushed (a
-    relative name matches any namespace), so a ``kill -9`` loses at most the episode in
-    progress. ``discovery_period`` (seconds, default 0.5). ``fsync`` (bool, default false):
-    also ``fsync(2)`` on each flush, only useful against power loss.
-
-Behaviour
-    * Topics are discovered at run time (``get_topic_names_and_types`` every
-      ``discovery_period``) and subscribed with ``raw=True``: the CDR bytes go to the bag
-      untouched, and no message is deserialized. A topic carrying several types gets one
-      subscription and one bag connection per type.
-    * QoS follows the publishers: reliable unless some publisher is best-effort; transient
-      local (so a latched message published before the recorder started is still received)
-      when every publisher is transient-local; reliable subscriptions keep all, so lockstep
-      topics are lossless while the recorder keeps up, and their publishers are slowed down
-      by the reliable protocol if it does not. If a publisher appears later that this QoS
-      cannot match, the topic is resubscribed with the weaker QoS.
-    * What the recorder cannot do alone: a sample it missed while starved (its DDS
-      shared-memory queue overflows on a loaded machine) is resent at the writer's next
-      heartbeat, and DDS holds back everything that writer sent after it until then. A
-      writer that exits first takes all of that with it, and no error is reported on
-      either side. So a publisher must wait for its acknowledgements before exiting
-      (``CcrlNode.drain``), and its heartbeat must be short enough for that wait: the Fast
-      DDS profile of every ccrl_ros node (``ccrl_ros.dds.DDS_PROFILE``) sets 100 ms;
-      Fast DDS' default of 3 s lost episode summaries and service events.
-    * Service introspection topics (``*/_service_event``) are topics like any other.
-    * Timestamps are the receive time (``time.time_ns()``), like ``ros2 bag record``.
-    * ``recorder/status`` (``std_srvs/srv/Trigger``, relative name): ``success`` is true while
-      the bag is open; ``message`` lists, one per line, the topics whose subscriptions are
-      matched with every publisher currently known for them. A topic on that list receives
-      everything its current publishers send from now on, which is what a launcher waits
-      for before starting the session.
-    * The session's end: the recorder follows the learner's ``session_status`` (in its
-      namespace) like every node. When the session it records is over (``done`` or
-      ``failed``, msg_docs/session_status.md) it waits until no other node publishes on the
-      session's topics any more -- each exits only once its last messages are acknowledged,
-      so by then the recorder holds them -- at most ``close_timeout`` seconds, then drains
-      and closes the bag as on SIGINT and exits 0. With ``exit_after_session: false`` it
-      records on until stopped (``ccrl launch`` stops it itself, last).
-    * SIGINT / SIGTERM: stop discovering, take the messages still queued (until 0.2 s pass
-      without one, at most 2 s), close the bag (MCAP summary, ``metadata.yaml``), exit 0.
-      The draining takes from every subscription directly, so it does not depend on the
-      order of the executor's pending events (see ``_Sink``).
-      A second signal skips the draining. After ``kill -9`` the bag holds everything up to
-      the last flush; ``ccrl bag-repair`` or ``ccrl_ros.bag.reader`` recover it.
+Topics are discovered at run time and subscribed raw (the CDR bytes go to the bag untouched)
+with the QoS their publishers offer; ``recorder/status`` lists the topics matched with every
+publisher (msg_docs/control.md); the bag is flushed after every ``episode_summary`` and closed
+once the session is over and its other nodes are gone, or on SIGINT / SIGTERM after draining.
+docs/nodes.md ("The recorder") describes its parameters and behaviour in full; the bag layer is
+``ccrl_ros/bag/`` and what a killed recorder leaves, docs/reliability.md.
 """
 from __future__ import annotations
 
@@ -463,7 +417,7 @@ def main(args: list[str] | None = None) -> int:
     bad = common.use_command_line(argv)
     if bad:
         print(f'recorder: error: {bad}', file=sys.stderr)
-        return 2
+        return common.EXIT_REFUSED
     # Our own handlers, not rclpy's: rclpy's shut the context down at once, and the bag
     # must still be written after the signal.
     try:
@@ -472,7 +426,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         text = str(err).strip()
         print(f'recorder: error: {text.splitlines()[0] if text else err}', file=sys.stderr)
-        return 2
+        return common.EXIT_REFUSED
     node = None
     executor = None
     try:
@@ -480,7 +434,7 @@ def main(args: list[str] | None = None) -> int:
             node = Recorder()
         except (ParameterException, CcrlError) as err:
             print(f'recorder: error: {err}', file=sys.stderr)
-            return 2
+            return common.EXIT_REFUSED
         executor = make_executor(node.executor_kind)
         executor.add_node(node)
         parent = ParentWatch()

@@ -229,7 +229,7 @@ class SimulatorNode(common.CcrlNode):
 
     def send_observation(self) -> None:
         if not self.publish(self.obs_pub, self.obs):
-            self.exit_code, self.finished = 1, True
+            self.exit_code, self.finished = common.EXIT_FAILED, True
             return
         self.robot_dirty = True
         if self.marker_every_step:

@@ -1,38 +1,14 @@
 """The supervisor node: CCRL's self-tests (eqs. 1-4) deciding each episode's mode.
 
-It holds a :class:`~ccrl_ros.core.selftests.Supervisor`. At start it decides episode 1 and
-publishes that decision on ``mode`` (transient-local, so a learner that subscribes later still
-gets it); each ``episode_summary`` of episode n is recorded (steps, reached, helped steps) and
-the decision for episode n+1 published, until ``episodes``. Every decision also goes to
-``/diagnostics`` (DiagnosticArray: OK while advice is taken or not needed, WARN once advice
-has been refused), and ``self_test`` (diagnostic_msgs/srv/SelfTest) reports the current state
-and checks it (summaries in order, the decision pending matches the next episode).
-
-A summary for another episode than the one decided, or a malformed one (missing or
-unreadable values, steps outside 1..max_steps, helped outside 0..steps), is refused with a log
-line and changes nothing.
-
-Restarts. Every decision carries ``episodes_done`` and ``instance`` (random per process): a
-learner that has run more episodes than a (re)started supervisor has republishes the missing
-summaries (``replay: true``), and the supervisor rebuilds its state from them, deciding each
-following episode as the first supervisor did. A summary of an episode already recorded is a
-duplicate: ignored if it is the same result, refused otherwise. A summary flagged
-``fallback: true`` (mode 0) is an episode the learner ran autonomously while no supervisor
-answered: it is recorded as it ran (mode autonomous, so it is never judged for ML), whatever
-this supervisor would have decided; the session stays a pure function of the seed and of which
-episodes fell back (docs/reliability.md).
-
-Sessions. The decisions are published on ``mode`` (every one, for the learner and the bag)
-and on ``mode/current`` (the latest only, for late joiners). They carry ``session``, the
-learner's session this supervisor judges (from ``session_status``; none before a learner
-appeared): a learner takes no decision of another session, and a new session -- after the
-previous one ended (``exit_after_session: false``), or a learner restarted without
-``--resume`` -- is judged from episode 1 by a fresh core. When the session is over the node
-exits 0 (``exit_after_session``).
-
-The learner's latched ``session_config`` is compared with this node's parameters: a different
-method, episode count or step limit is reported (log, ERROR on
-``/diagnostics``, a failed self test).
+It holds a :class:`~ccrl_ros.core.selftests.Supervisor`: it decides episode 1 at start, then
+episode n+1 from each ``episode_summary`` of episode n, publishing every decision on ``mode``
+and ``mode/current`` (msg_docs/mode.md) and on ``/diagnostics``, and serves ``self_test``
+(msg_docs/diagnostics.md). A summary of another episode or a malformed one is refused and
+changes nothing (msg_docs/episode_summary.md). A (re)started supervisor rebuilds its state
+from the summaries the learner republishes; a fallback episode is recorded as it ran
+(docs/reliability.md). It judges the learner's session (msg_docs/session_status.md): a new
+session starts from a fresh core; a learner's ``session_config`` that differs from its own
+parameters is reported.
 """
 from __future__ import annotations
 

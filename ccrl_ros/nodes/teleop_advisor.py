@@ -1,45 +1,13 @@
 """The teleop advisor node: a person at a teleop station answers ``request_advice``.
 
-It serves the same ``request_advice`` as the simulated advisor, from the commands of a standard
-teleop node (teleop_twist_keyboard, teleop_twist_joy, ...): ``geometry_msgs/Twist`` and/or
-``TwistStamped`` on ``cmd_topic`` (``twist_type``: twist, stamped or both). The dominant linear
-axis of a command and its sign give the move:
-
-    +x forward 0   -x backward 1   +y left 2   -y right 3   +z up 4   -z down 5
-
-Only commands on ``cmd_topic`` count (and, with ``frame_id`` set, only a TwistStamped in that
-frame). A command whose linear part is below ``deadband`` on every axis (the keyboard's stop key)
-answers "no advice" at once. Each request waits for a *fresh* command, one received after the
-request arrived (a TwistStamped must also be stamped after it); after ``timeout`` seconds it
-answers "no advice". A new request from the same requester supersedes its older ones
-(answered "no advice"): the learner gave up on them, so the operator's next command answers
-the question now asked.
-
-The person is told, where they look, that advice is wanted and what the robot sees (its cell,
-which neighbours are free, blocked or a wall, where the goal lies, and, in a limited-view
-session, whether the robot is in the advisor's field of view), with the time left:
-
-* on the node's terminal (``prompt_terminal``, default ``auto``: if stdin, stdout or stderr
-  is a terminal, the controlling terminal ``/dev/tty``, so also the terminal ``ros2 launch``
-  runs in, whose ``output=screen`` prefixes and interleaves every node's lines; without one,
-  as under ``ccrl launch``, the terminal its stdout is): a terminal bell, a block naming the
-  teleop_twist_keyboard key of each move, a countdown;
-* on ``advice_prompt`` (``std_msgs/String``, latched): the same text, again every second with
-  the time left, then the outcome (``ros2 topic echo --field data``);
-* on ``advice_prompt_marker`` (``visualization_msgs/Marker``, latched): a text marker above
-  the robot in frame ``grid`` for RViz / Foxglove, deleted once the request is answered;
-* in the log, one line per request and per outcome.
-
-The final tally counts advice given, "no advice" sent by the operator, requests that timed
-out, and requests still waiting when the node was stopped (not timeouts).
-
-Why threads: an rclpy service must return its response from the callback (it cannot defer a
-reply), and an ``async`` callback awaiting a future is re-run by the executor on every spin
-(a busy loop while a person thinks). So the service runs in a reentrant callback group on a
-MultiThreadedExecutor and waits on a threading.Event, bounded by ``timeout``, while the
-``cmd_vel`` callbacks run in their own group and set it. ``threads`` bounds the requests
-waiting at once (the rest queue in the executor); the learner's ``advice_timeout`` must exceed
-``timeout``.
+It serves the same ``request_advice`` as the simulated advisor from the commands of a
+standard teleop node (teleop_twist_keyboard, teleop_twist_joy, ...): the dominant linear axis
+of a fresh ``Twist`` / ``TwistStamped`` on ``cmd_topic`` and its sign give the move, a zero
+command is "no advice", and a request unanswered after ``timeout`` seconds or superseded by a
+newer one from the same learner gets "no advice" too. The person is shown each request (the
+robot's cell, its neighbours, the goal, the time left) on the node's terminal, on
+``advice_prompt`` and as a marker on ``advice_prompt_marker``. All of it: msg_docs/teleop.md;
+the texts are ``ccrl_ros/protocol.py``'s.
 """
 from __future__ import annotations
 
@@ -330,6 +298,13 @@ class TeleopAdvisorNode(common.CcrlNode):
         self.watch_session()  # exits 0 when the learner's session is over
 
     def make_executor(self):
+        # Why threads: an rclpy service must return its response from the callback (it cannot
+        # defer a reply), and an ``async`` callback awaiting a future is re-run by the
+        # executor on every spin (a busy loop while a person thinks). So the service runs in a
+        # reentrant callback group on a MultiThreadedExecutor and waits on a threading.Event,
+        # bounded by ``timeout``, while the ``cmd_vel`` callbacks run in their own group and
+        # set it. ``threads`` bounds the requests waiting at once (the rest queue in the
+        # executor); the learner's ``advice_timeout`` must exceed ``timeout``.
         return MultiThreadedExecutor(num_threads=self.opts['threads'])
 
     # --- commands --------------------------------------------------------------------------
