@@ -1,27 +1,13 @@
 """What ``ros2 launch ccrl_ros ccrl.launch.py`` starts, and what a node's exit means (no rclpy,
 no ``launch`` here: the launch file only turns this plan into launch actions).
 
-:func:`plan_launch` reads the launch arguments and the parameter file, checks the session the
-nodes will read from it (one line naming the field and the allowed range, before any node
-starts), and lists the nodes with the parameters the launch adds on top of the file.
-
-:class:`ExitWatch` decides what a node's exit means for the session. Every node started is
-*required*: the session needs all of them. How ``ros2 launch`` computes its exit code
-(``launch/launch_service.py``, ``LaunchService.run_async``, jazzy): 0, unless an exception
-escapes an action or event handler, which it logs as ``Caught exception in launch (see debug
-for traceback): <message>``, then it shuts everything down and returns 1. A ``Shutdown``
-event or action — what ``on_exit=Shutdown()`` (the usual "required node") does — always
-gives 0. So a failure here raises from the exit handler: the launch stops every node and
-exits 1, with the reason in one line.
-
-* the learner exits 0: the session is over; the launch shuts down (SIGINT to the others).
-* any node exits non-zero (an error, a refused parameter, ``kill -9``): the launch fails,
-  also while it is stopping after a finished session (a recorder that could not close its
-  bag, a node that had to be killed).
-* another node exits 0 while the learner still runs: at the end of a session nodes may
-  finish on their own just before the learner; if the learner has not finished ``end_grace``
-  seconds later, the node was lost mid-session (someone stopped it) and the launch fails.
-* after Ctrl-C (SIGINT to the launch) nothing is a failure: the user stopped it.
+:func:`plan_launch` reads the launch arguments and the parameter file (rcl's rules:
+``ccrl_ros/ros_params.py``), checks the session the nodes will read from it (one line naming
+the field and the allowed range, before any node starts), and lists the nodes with the
+parameters the launch adds on top of the file. :class:`ExitWatch` decides what a node's exit
+means: every node is required, so the learner's exit 0 ends the launch with 0 and any other
+loss fails it (exit 1). docs/ros2.md ("ros2 launch") says why it must raise to exit 1 and what
+was run with the real clients.
 """
 from __future__ import annotations
 
@@ -36,8 +22,10 @@ from typing import Any, Mapping
 import yaml
 
 from ccrl_ros.config import ADVISOR_SECTIONS, MAX_ADVISORS, SessionConfig, from_parameters
+from ccrl_ros.dds import DISCOVERY
 from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros.protocol import advice_service
+from ccrl_ros.ros_params import node_parameters
 
 PROG = 'ccrl.launch.py'
 ARGUMENTS: tuple[tuple[str, str, str], ...] = (
@@ -64,7 +52,6 @@ SESSION_KEYS = frozenset(
     [f.name for f in dataclasses.fields(SessionConfig) if f.name != 'advisors']
     + ['n_advisors'] + list(ADVISOR_SECTIONS[1:]))
 """Parameter names that belong to the session (the rest are node-only parameters)."""
-DISCOVERY = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET'}
 TRUE, FALSE = ('true', '1', 'yes', 'on'), ('false', '0', 'no', 'off')
 
 
@@ -94,41 +81,6 @@ class LaunchPlan:
 
 def _refuse(name: str, message: str) -> ConfigError:
     return ConfigError(name, message, PROG)
-
-
-def _matches(pattern: str, fqn: str) -> bool:
-    """Whether a parameter file's node key (``/**``, ``/**/learner``, ``/ccrl/learner``,
-    ``/*/learner``) applies to the node ``fqn``, as rcl matches them."""
-    want = [p for p in ('/' + pattern.lstrip('/')).split('/') if p]
-    have = [p for p in fqn.split('/') if p]
-
-    def match(i: int, j: int) -> bool:
-        if i == len(want):
-            return j == len(have)
-        if want[i] == '**':
-            return any(match(i + 1, k) for k in range(j, len(have) + 1))
-        return j < len(have) and want[i] in ('*', have[j]) and match(i + 1, j + 1)
-    return match(0, 0)
-
-
-def node_parameters(doc: Mapping[str, Any], fqn: str) -> dict[str, Any]:
-    """The parameters a parameter file gives the node ``fqn``: every matching section in file
-    order, a later one winning key by key (nested sections merged), as rcl applies them."""
-    out: dict[str, Any] = {}
-
-    def merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
-        for key, value in new.items():
-            if isinstance(value, dict) and isinstance(into.get(key), dict):
-                merge(into[key], value)
-            else:
-                into[key] = value
-    for key, section in doc.items():
-        if not isinstance(section, dict) or not _matches(str(key), fqn):
-            continue
-        params = section.get('ros__parameters')
-        if isinstance(params, dict):
-            merge(out, params)
-    return out
 
 
 def read_params_file(path: str) -> dict[str, Any]:

@@ -48,7 +48,7 @@ class Pool:
         from rclpy.executors import SingleThreadedExecutor
 
         from ccrl_ros.config import SessionConfig
-        from ccrl_ros.launcher import dds_profile_path
+        from ccrl_ros.dds import dds_profile_path
         self.domain, self.lock = _claim_domain()
         self.token = uuid.uuid4().hex
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
@@ -149,7 +149,7 @@ def status(values: dict[str, str]):
 
 
 def decision_is_valid(values: dict[str, str]) -> bool:
-    from ccrl_ros.nodes.learner import parse_decision
+    from ccrl_ros.protocol import parse_decision
     try:
         episode, _mode, _done, _instance = parse_decision(values)
     except (KeyError, ValueError, OverflowError):
@@ -271,7 +271,7 @@ def expected_reply(request) -> tuple[bool, int | None]:
 def test_fuzzed_advice_requests_get_a_reply(pool, wired, parameters):
     from rcl_interfaces.srv import SetParameters
 
-    from ccrl_ros.nodes import common
+    from ccrl_ros import protocol
     request = SetParameters.Request(parameters=parameters)
     valid, move = expected_reply(request)
     for name in ('advisor', 'teleop'):
@@ -283,8 +283,8 @@ def test_fuzzed_advice_requests_get_a_reply(pool, wired, parameters):
             assert not result.successful and 'bad request' in result.reason, result.reason
         elif name == 'advisor':
             rid = [p.value.integer_value for p in parameters if p.name == 'request_id']
-            assert common.parse_advice_reply(result.successful, result.reason,
-                                             rid[-1] if rid else 0)[1] == move
+            assert protocol.parse_advice_reply(result.successful, result.reason,
+                                               rid[-1] if rid else 0)[1] == move
         else:
             assert not result.successful  # nobody at the station: no advice in time
 

@@ -1,37 +1,16 @@
 """Do the recorded configuration, world, episodes and final status of a run agree?
 
-A bag records the session's configuration once (``session_config``), but several other
-recorded facts depend on it: the world the simulator published (``world``), the episodes
-whose decisions and summaries are in the bag, the supervisor's final status on
-``/diagnostics`` (``session over after N episodes``, ``episodes_done``), and the parameter
-lines every node logs on ``/rosout`` when it starts (the supervisor's Lambda, Omega, K, method
-and episode count; the advisors' model, tau, view and seed; the learner's world, method,
-episodes and seed; the simulator's world, collision rule and step limit) and when it ends
-(the learner's ``session done: N episodes``). A ``session_config`` changed after the fact
-(one byte inside a chunk of a bag without chunk CRCs, or a bag rewritten with new CRCs)
-disagrees with some of them; the audit would otherwise check the run against the changed
-configuration and, for example, silently drop the episodes beyond a lowered episode count.
-
-``check_run(run)`` returns one line per disagreement (empty: everything that can be compared
-agrees); ``checked(run)`` says which sources there were to compare with. It takes the decoded
-run of ``ccrl_ros.analysis.bag_episodes.load_run`` and reads nothing itself; the audit
-(``ccrl audit``) reports each finding as a departure of the ``consistency`` check, the
-analysis (``ccrl analyze``) as a warning.
-
-Where the session's end is recorded: today the supervisor's final ``/diagnostics`` status
-and the learner's ``session done`` log line. A session-end message of the learner on the
-wire (planned) is one more claim: add it in ``end_claims`` below and every check here uses
-it.
-
-What cannot be checked: a field no other recorded fact depends on (the advice ``budget`` of a
-method that has none, a learner rate whose effect the audit replays from the config itself).
-Against a bag rewritten consistently (new CRCs, every copy changed) no check helps; the chunk
-CRCs of ccrl_ros bags (``ccrl_ros.bag.scan``) catch every byte changed by anyone else.
+A bag records the session's configuration once (``session_config``), but other recorded facts
+depend on it: the world the simulator published, the episodes in the bag, the supervisor's
+final status, and the start and end lines every node logs on ``/rosout``
+(``protocol.START_LINES``). A ``session_config`` changed after the fact disagrees with some of
+them. ``check_run(run)`` returns one line per disagreement; ``checked(run)`` says which sources
+there were to compare with; the audit reports each finding as a ``consistency`` departure, the
+analysis as a warning. docs/analysis.md says what can and cannot be checked.
 """
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +18,7 @@ from ccrl_ros.analysis.bag_episodes import RecordedRun
 from ccrl_ros.config import ADVISING_METHODS, SessionConfig
 from ccrl_ros.core.world import load_world
 from ccrl_ros.errors import CcrlError
+from ccrl_ros.protocol import START_LINES
 
 
 @dataclass(frozen=True)
@@ -69,26 +49,11 @@ def _logs(run: RecordedRun) -> list[tuple[str, str]]:
     return out
 
 
-_PATTERNS: dict[str, tuple[re.Pattern[str], tuple[str, ...]]] = {
-    'supervisor': (re.compile(
-        r'supervisor ready: method (\S+), Lambda=(\S+), Omega=(\S+), K=(\d+), (\d+) episodes'),
-        ('method', 'lam', 'omega', 'k', 'episodes')),
-    'learner': (re.compile(r'learner ready: world (\S+), method (\S+), (\d+) episodes, '
-                           r'seed (\d+)'), ('world', 'method', 'episodes', 'seed')),
-    'learner_done': (re.compile(r'session done: (\d+) episodes'), ('episodes',)),
-    'simulator': (re.compile(r'simulator ready: world (\S+) .*collision=(\S+), '
-                             r'max_steps=(\d+)'), ('world', 'collision', 'max_steps')),
-    'advisor': (re.compile(r'advisor (\d+) ready on \S+ (\S+) tau=(\S+), view=(\S+), '
-                           r'seed (\d+), world (\S+)'),
-                ('index', 'model', 'tau', 'view', 'seed', 'world')),
-}
-
-
 def log_claims(run: RecordedRun) -> list[Claim]:
     """What the nodes' start and end lines on /rosout say about the session."""
     out: list[Claim] = []
     for node, text in _logs(run):
-        for kind, (pattern, keys) in _PATTERNS.items():
+        for kind, (pattern, keys) in START_LINES.items():
             m = pattern.search(text)
             if m is None:
                 continue

@@ -1,28 +1,11 @@
-"""What every ccrl_ros node shares: QoS profiles, parameters from the config dataclasses,
-message helpers and the canonical ``main()`` wrapper.
+"""What every ccrl_ros node shares: QoS profiles, parameters from typed fields, the node base
+and the canonical ``main()`` wrapper (rclpy; the wire itself is ``ccrl_ros/protocol/``).
 
-Parameters. Each node declares the :class:`~ccrl_ros.config.SessionConfig` fields it needs as
-ROS parameters with the same names (nested sections dotted: ``method.lam``, ``advisor.tau``),
-each with the field's documentation and range in its ``ParameterDescriptor``, so
-``ros2 param describe`` shows what the code checks. One parameter file
-(``config/ccrl_nodes.yaml``, one section keyed ``/**``, node-only parameters included) then
-configures the whole system consistently, and a ``-p`` after it wins for every key (rcl ranks
-a node-specific section such as ``/**/learner`` above any ``-p``). The values are validated
-twice: by ROS against the descriptor's type and closed range, then by
-``SessionConfig.from_mapping`` (open bounds, choices, NaN). Either way a bad value is refused
-with a one-line reason and exit code 2, never a traceback -- a ``-p`` value too, which each
-node checks itself: rcl keeps one value per type and rclpy uses the first type that has one,
-so a ``-p`` of another type than the file's was dropped without a word.
-
-While a node runs, a parameter it reads only at start is ``read_only`` in its descriptor: a
-``ros2 param set`` is refused with the reason. The few it uses while running (``dynamic`` in
-their metadata) are checked on set as at start and refused with the same one-line reason.
-
-Signals. The nodes initialise rclpy *without* its signal handlers and install Python ones
-that only set a flag; the main loop (``spin_once`` with a short timeout) ends between two
-callbacks, so a step is never cut in half, and the context is still valid afterwards: a node
-can wait there (bounded) until its reliable publishers' last messages are acknowledged, which
-is what keeps the recorder from missing the final step. SIGINT and SIGTERM mean the same.
+docs/nodes.md says how a node takes its parameters -- the SessionConfig fields it needs and
+its own, each a ROS parameter with its field's documentation and range, checked before and
+after rcl, refused in one line with exit code 2, read-only unless ``dynamic`` -- and how it
+stops on a signal between two callbacks, after its last messages are acknowledged. The QoS of
+each channel is in msg_docs/README.md.
 """
 from __future__ import annotations
 
@@ -38,7 +21,6 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 from rclpy.duration import Duration
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -47,11 +29,10 @@ from rclpy.signals import SignalHandlerOptions
 
 from ccrl_ros.config import (ADVISOR_SECTIONS, N_ADVISORS_META, AdvisorConfig, SessionConfig,
                              check_value, describe_range, from_parameters)
-from ccrl_ros.errors import CcrlError, ConfigError
-from ccrl_ros import protocol
+from ccrl_ros import fields, protocol, ros_params
 from ccrl_ros.dds import RECORDER_LEASE, use_profile
+from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros.procwatch import ParentWatch
-from ccrl_ros.protocol import decode_advice_reply, kv_text
 
 # --- QoS -----------------------------------------------------------------------------------
 
@@ -106,72 +87,12 @@ INTROSPECTION = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                            durability=DurabilityPolicy.VOLATILE)
 """request_advice/_service_event: the default profile lost events under load (FINDINGS 2)."""
 
-# --- channel names and layouts (msg_docs/ documents them) -----------------------------------
 
-ACTION = 'action'
-OBSERVATION = 'observation'
-MODE = 'mode'
-MODE_CURRENT = 'mode/current'
-SESSION_STATUS = protocol.SESSION_STATUS
-EPISODE_SUMMARY = 'episode_summary'
-SESSION_CONFIG = 'session_config'
-WORLD = 'world'
-WORLD_MARKERS = 'world_markers'
-ROBOT_MARKER = 'robot_marker'
-REQUEST_ADVICE = protocol.REQUEST_ADVICE
-advice_service = protocol.advice_service
-SELF_TEST = 'self_test'
-SESSION_TOPICS = (ACTION, OBSERVATION, MODE, MODE_CURRENT, EPISODE_SUMMARY, SESSION_CONFIG,
-                  SESSION_STATUS, WORLD, WORLD_MARKERS, ROBOT_MARKER)
-"""The topics of one session (relative to its namespace), besides the advice events."""
-FRAME = 'grid'
-
-RESET = -1
-"""The move value of an ``action`` that resets the world for a new episode."""
-ACTION_FIELDS = ('episode', 'step', 'move')
-OBSERVATION_FIELDS = ('episode', 'step', 'x', 'y', 'z', 'reward', 'event', 'terminal', 'done')
-
-REQUEST_FIELDS = ('episode', 'step', 'x', 'y', 'z', 'requester', 'request_id', 'seed')
-"""Named parameters of a request_advice request, in this order (``seed`` is optional for an
-advisor: the requesting learner's session seed)."""
-
-
-def advice_reason(request_id: int, text: str) -> str:
-    """The reply's ``reason``: ``request_id=<id> action=<k>`` or ``request_id=<id> <why>``."""
-    return f'request_id={request_id} {text}'
-
-
-def parse_advice_reply(successful: bool, reason: str, request_id: int
-                       ) -> tuple[bool, int | None, str]:
-    """(is this the reply to ``request_id``, the move or None, the text) of a reply."""
-    if reason.partition(' ')[0] != f'request_id={request_id}':
-        return False, None, reason
-    _rid, move, text = decode_advice_reply(successful, reason)
-    return True, move, text
+EXIT_DONE, EXIT_FAILED, EXIT_REFUSED = 0, 1, 2
+"""A node's exit codes: done (or stopped by a signal), failed, refused configuration."""
 
 
 # --- parameters ----------------------------------------------------------------------------
-
-def number(doc: str, lo: float | None = None, hi: float | None = None, integer: bool = False,
-           lo_open: bool = False, dynamic: bool = False) -> dict:
-    """Metadata of a node-only numeric parameter, in the config dataclasses' format.
-    ``dynamic``: the node uses a new value while it runs (``ros2 param set``); every other
-    parameter is read once at start and read-only."""
-    return {'doc': doc, 'kind': 'int' if integer else 'float', 'lo': lo, 'hi': hi,
-            'lo_open': lo_open, 'hi_open': False, 'inf_ok': False, 'dynamic': dynamic}
-
-
-def choice(doc: str, choices: Sequence[str]) -> dict:
-    return {'doc': doc, 'kind': 'choice', 'choices': tuple(choices)}
-
-
-def flag(doc: str) -> dict:
-    return {'doc': doc, 'kind': 'bool'}
-
-
-def text(doc: str) -> dict:
-    return {'doc': doc, 'kind': 'str'}
-
 
 def config_fields(sections: Iterable[str]) -> list[tuple[str, Any, Mapping[str, Any]]]:
     """(dotted name, default, metadata) of the SessionConfig fields named by ``sections``.
@@ -265,78 +186,23 @@ def check_typed(name: str, value: Any, meta: Mapping[str, Any], origin: str = ''
 
 
 def _refusal(node: Node, name: str, meta: Mapping[str, Any], err: Exception) -> ConfigError:
-    """A one-line ConfigError for a parameter ROS itself refused (type or range)."""
-    given = getattr(node, '_parameter_overrides', {}).get(name)
-    if given is not None:
+    """A one-line ConfigError for a parameter ROS itself refused (type or range): the value
+    given (a ``-p`` array, or a parameter file's value) checked as at start."""
+    for prefix, rule_name, raw in reversed(_COMMAND_LINE):
+        if rule_name == name and _applies(node, prefix) and raw.lstrip().startswith('['):
+            given: tuple[bool, Any] = (True, ros_params.rcl_array(raw))
+            break
+    else:
+        given = ros_params.file_value(_ARGV, node.get_fully_qualified_name(), name)
+    if given[0]:
         try:
-            check_typed(name, given.value, meta)
+            check_typed(name, given[1], meta)
         except ConfigError as refused:
             return refused
     return ConfigError(name, f'{type(err).__name__}: {err}')
 
 
 # --- parameters given on the command line --------------------------------------------------
-
-def rcl_scalar(text: str) -> Any:
-    """A ``-p name:=value`` value typed as rcl types it (rcl_yaml_param_parser, get_value):
-    quoted: a string; yes/no/true/false/on/off (a few spellings): a bool; what strtoll reads
-    whole: an integer; what strtod reads whole (or .inf / .nan): a double; else a string."""
-    s = text
-    if len(s) >= 2 and s[0] == s[-1] and s[0] in '\'"':
-        return s[1:-1]
-    if s.startswith('!!str '):
-        return s[6:]
-    if s in ('Y', 'y', 'yes', 'Yes', 'YES', 'true', 'True', 'TRUE', 'on', 'On', 'ON'):
-        return True
-    if s in ('N', 'n', 'no', 'No', 'NO', 'false', 'False', 'FALSE', 'off', 'Off', 'OFF'):
-        return False
-    body = s.lstrip()
-    try:
-        # strtoll with base 0: decimal, 0x hex, 0 octal.
-        sign = -1 if body.startswith('-') else 1
-        digits = body[1:] if body[:1] in '+-' else body
-        if digits.lower().startswith('0x'):
-            return sign * int(digits[2:], 16)
-        if len(digits) > 1 and digits.startswith('0') and digits.isdigit():
-            return sign * int(digits, 8)
-        if digits.isdigit():
-            return sign * int(digits)
-    except ValueError:
-        pass
-    special = s.lstrip('+-').lower()
-    if special in ('.nan', '.inf'):
-        value = math.nan if special == '.nan' else math.inf
-        return -value if s.startswith('-') else value
-    if not body or body.strip() != body or '_' in body:
-        return s
-    try:
-        return float(body)
-    except ValueError:
-        return s
-
-
-def command_line_parameters(argv: Sequence[str]) -> list[tuple[str, str, str]]:
-    """(node prefix or '', name, value text) of every ``-p`` / ``--param`` rule inside
-    ``--ros-args`` (up to ``--``), in order."""
-    out = []
-    inside = False
-    i = 0
-    while i < len(argv):
-        arg = argv[i]
-        if arg == '--ros-args':
-            inside = True
-        elif arg == '--' and inside:
-            inside = False
-        elif inside and arg in ('-p', '--param') and i + 1 < len(argv):
-            rule = argv[i + 1]
-            i += 1
-            head, sep, value = rule.partition(':=')
-            if sep:
-                prefix, colon, name = head.rpartition(':')
-                out.append((prefix if colon else '', name, value))
-        i += 1
-    return out
-
 
 _COMMAND_LINE: list[tuple[str, str, str]] = []
 """The ``-p`` rules of this process's command line (run_node sets them): rcl keeps only one
@@ -367,7 +233,7 @@ def declare(node: Node, name: str, default: Any, meta: Mapping[str, Any]) -> Any
     for prefix, rule_name, raw in _COMMAND_LINE:
         if rule_name == name and _applies(node, prefix) and not raw.lstrip().startswith('['):
             rule = f'{prefix}:{rule_name}' if prefix else rule_name
-            check_typed(name, rcl_scalar(raw), meta, f'-p {rule}:={raw}')
+            check_typed(name, ros_params.rcl_scalar(raw), meta, f'-p {rule}:={raw}')
     try:
         value = node.declare_parameter(name, default, descriptor(name, meta, default)).value
     except ParameterException as err:
@@ -409,15 +275,11 @@ def declare_extras(node: Node, extras: Mapping[str, tuple[Any, Mapping[str, Any]
 
 def key_values(values: Mapping[str, Any]) -> list:
     from diagnostic_msgs.msg import KeyValue
-    return [KeyValue(key=k, value=kv_text(v)) for k, v in values.items()]
+    return [KeyValue(key=k, value=protocol.kv_text(v)) for k, v in values.items()]
 
 
 def kv_dict(pairs: Iterable[Any]) -> dict[str, str]:
     return {p.key: p.value for p in pairs}
-
-
-def kv_bool(value: str) -> bool:
-    return value.strip().lower() in ('true', '1', 'yes')
 
 
 # --- process plumbing ----------------------------------------------------------------------
@@ -433,7 +295,7 @@ class CcrlNode(Node):
     """
 
     finished = False
-    exit_code = 0
+    exit_code = EXIT_DONE
     drain_timeout = 1.0
     """Seconds to wait at exit for reliable readers to acknowledge what was published."""
     linger = 0.25
@@ -506,13 +368,13 @@ class CcrlNode(Node):
     def watch_session(self) -> None:
         """Follow the learner's ``session_status``: when the session this node serves is over,
         the node ends (exit 0), unless ``exit_after_session`` is false."""
-        self.exit_after_session = declare(self, 'exit_after_session', True, flag(
+        self.exit_after_session = declare(self, 'exit_after_session', True, fields.flag(
             'Exit (code 0) once the session this node served is over (the learner says so '
             'on session_status); false: keep serving the next session. ccrl launch sets '
             'false and stops the nodes itself.'))
         self.session = protocol.SessionTracker(time.time_ns())
-        self.create_subscription(DiagnosticStatus, SESSION_STATUS, self._on_session_status,
-                                 LATCHED)
+        self.create_subscription(DiagnosticStatus, protocol.SESSION_STATUS,
+                                 self._on_session_status, LATCHED)
 
     def _on_session_status(self, msg: Any) -> None:
         try:
@@ -592,7 +454,9 @@ class CcrlNode(Node):
             try:
                 pub.publish(msg)
                 return True
-            except RCLError as err:
+            except RuntimeError as err:
+                if not rcl_refused(err):
+                    raise
                 if time.monotonic() > deadline:
                     self.get_logger().error(f'cannot publish on {pub.topic_name}: {err}')
                     return False
@@ -607,6 +471,13 @@ class CcrlNode(Node):
 
     def after_spin(self) -> None:
         """Hook run after every ``spin_once`` of the main loop."""
+
+
+def rcl_refused(err: RuntimeError) -> bool:
+    """Whether an rclpy call failed in rcl (an ``RCLError``, e.g. a writer refusing a sample):
+    rclpy has no public name for that class, so it is told by its name; other RuntimeErrors
+    (a destroyed handle) are not refusals."""
+    return type(err).__name__ == 'RCLError'
 
 
 def every_reader_matched(node: Node, publisher: Any, at_least: int = 1) -> bool:
@@ -632,36 +503,15 @@ def _on_signal(signum: int, _frame: Any) -> None:
 
 def refuse(prog: str, err: BaseException) -> int:
     print(f'{prog}: error: {err}', file=sys.stderr, flush=True)
-    return 2
-
-
-def check_params_files(argv: Sequence[str]) -> str:
-    """Why a ``--params-file`` argument is unusable ('' if none is): checked before rcl sees
-    it, because rcl reports it in several log lines of its own."""
-    from ccrl_ros.yaml_input import read_yaml
-    for i, arg in enumerate(argv):
-        if arg != '--params-file':
-            continue
-        if i + 1 >= len(argv):
-            return '--params-file: missing the file name'
-        path = argv[i + 1]
-        try:  # the one reader, also refusing what rcl would read otherwise (yes, 010, ~)
-            data = read_yaml(path, 'parameter', ros_params=True)
-        except ConfigError as err:
-            return f'--params-file: {err}'
-        if not isinstance(data, dict) or not all(
-                isinstance(v, dict) and 'ros__parameters' in v for v in data.values()):
-            return (f'--params-file: {path} is not a ROS parameter file (expected '
-                    '<node or /**>: {ros__parameters: {...}})')
-    return ''
+    return EXIT_REFUSED
 
 
 def use_command_line(argv: Sequence[str]) -> str:
     """Take this process's command line (the ``-p`` rules each declare checks); why a
     ``--params-file`` is unusable ('' if none is)."""
-    bad = check_params_files(argv)
+    bad = ros_params.check_params_files(argv)
     _ARGV[:] = list(argv)
-    _COMMAND_LINE[:] = command_line_parameters(argv)
+    _COMMAND_LINE[:] = ros_params.command_line_parameters(argv)
     return bad
 
 
@@ -715,7 +565,7 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
             try:
                 node.on_exit()
                 node.drain(node.drain_timeout)
-                if node.exit_code == 0 and node.linger > 0:
+                if node.exit_code == EXIT_DONE and node.linger > 0:
                     time.sleep(node.linger)
             except (KeyboardInterrupt, ExternalShutdownException):
                 pass

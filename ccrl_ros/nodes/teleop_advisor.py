@@ -1,45 +1,13 @@
 """The teleop advisor node: a person at a teleop station answers ``request_advice``.
 
-It serves the same ``request_advice`` as the simulated advisor, from the commands of a standard
-teleop node (teleop_twist_keyboard, teleop_twist_joy, ...): ``geometry_msgs/Twist`` and/or
-``TwistStamped`` on ``cmd_topic`` (``twist_type``: twist, stamped or both). The dominant linear
-axis of a command and its sign give the move:
-
-    +x forward 0   -x backward 1   +y left 2   -y right 3   +z up 4   -z down 5
-
-Only commands on ``cmd_topic`` count (and, with ``frame_id`` set, only a TwistStamped in that
-frame). A command whose linear part is below ``deadband`` on every axis (the keyboard's stop key)
-answers "no advice" at once. Each request waits for a *fresh* command, one received after the
-request arrived (a TwistStamped must also be stamped after it); after ``timeout`` seconds it
-answers "no advice". A new request from the same requester supersedes its older ones
-(answered "no advice"): the learner gave up on them, so the operator's next command answers
-the question now asked.
-
-The person is told, where they look, that advice is wanted and what the robot sees (its cell,
-which neighbours are free, blocked or a wall, where the goal lies, and, in a limited-view
-session, whether the robot is in the advisor's field of view), with the time left:
-
-* on the node's terminal (``prompt_terminal``, default ``auto``: if stdin, stdout or stderr
-  is a terminal, the controlling terminal ``/dev/tty``, so also the terminal ``ros2 launch``
-  runs in, whose ``output=screen`` prefixes and interleaves every node's lines; without one,
-  as under ``ccrl launch``, the terminal its stdout is): a terminal bell, a block naming the
-  teleop_twist_keyboard key of each move, a countdown;
-* on ``advice_prompt`` (``std_msgs/String``, latched): the same text, again every second with
-  the time left, then the outcome (``ros2 topic echo --field data``);
-* on ``advice_prompt_marker`` (``visualization_msgs/Marker``, latched): a text marker above
-  the robot in frame ``grid`` for RViz / Foxglove, deleted once the request is answered;
-* in the log, one line per request and per outcome.
-
-The final tally counts advice given, "no advice" sent by the operator, requests that timed
-out, and requests still waiting when the node was stopped (not timeouts).
-
-Why threads: an rclpy service must return its response from the callback (it cannot defer a
-reply), and an ``async`` callback awaiting a future is re-run by the executor on every spin
-(a busy loop while a person thinks). So the service runs in a reentrant callback group on a
-MultiThreadedExecutor and waits on a threading.Event, bounded by ``timeout``, while the
-``cmd_vel`` callbacks run in their own group and set it. ``threads`` bounds the requests
-waiting at once (the rest queue in the executor); the learner's ``advice_timeout`` must exceed
-``timeout``.
+It serves the same ``request_advice`` as the simulated advisor from the commands of a
+standard teleop node (teleop_twist_keyboard, teleop_twist_joy, ...): the dominant linear axis
+of a fresh ``Twist`` / ``TwistStamped`` on ``cmd_topic`` and its sign give the move, a zero
+command is "no advice", and a request unanswered after ``timeout`` seconds or superseded by a
+newer one from the same learner gets "no advice" too. The person is shown each request (the
+robot's cell, its neighbours, the goal, the time left) on the node's terminal, on
+``advice_prompt`` and as a marker on ``advice_prompt_marker``. All of it: msg_docs/teleop.md;
+the texts are ``ccrl_ros/protocol/``'s.
 """
 from __future__ import annotations
 
@@ -65,6 +33,7 @@ from rclpy.time import Time
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker
 
+from ccrl_ros import fields, protocol
 from ccrl_ros.core.world import (ACTION_NAMES, EVENT_COLLISION, EVENT_GOAL, GridWorld,
                                  MOVES, Transitions, load_world)
 from ccrl_ros.errors import AdviceError
@@ -72,31 +41,31 @@ from ccrl_ros.nodes import common
 from ccrl_ros.nodes.advisor import parse_request, request_id_of
 
 SECTIONS = ('world', 'env', 'advisor.view')
-PROMPT = 'advice_prompt'
+PROMPT = protocol.ADVICE_PROMPT
 """std_msgs/String (latched): the request the operator is asked to answer, and its outcome."""
-PROMPT_MARKER = 'advice_prompt_marker'
+PROMPT_MARKER = protocol.ADVICE_PROMPT_MARKER
 """visualization_msgs/Marker (latched): the same, as a text above the robot (frame grid)."""
 KEYS = ('i', ',', 'J', 'L', 't', 'b')
 """teleop_twist_keyboard's key of each move (J, L: shift, holonomic); k (any other key but
 the speed keys) is a zero command: no advice."""
 EXTRAS = {
-    'cmd_topic': ('cmd_vel', common.text('Topic of the teleop commands.')),
-    'twist_type': ('twist', common.choice(
+    'cmd_topic': (protocol.CMD_VEL, fields.text('Topic of the teleop commands.')),
+    'twist_type': ('twist', fields.choice(
         'Which command type to take: twist (geometry_msgs/Twist), stamped (TwistStamped on '
         'the same topic) or both (TwistStamped on <cmd_topic>_stamped).',
         ('twist', 'stamped', 'both'))),
-    'timeout': (30.0, common.number(
+    'timeout': (30.0, fields.number(
         'Seconds a request waits for a fresh command before answering "no advice".',
         0.0, 86400.0, lo_open=True)),
-    'frame_id': ('', common.text(
+    'frame_id': ('', fields.text(
         'If set, a TwistStamped must carry this header.frame_id (e.g. base_link); one in '
         'another frame is ignored with a log line. Empty: any frame.')),
-    'deadband': (0.05, common.number(
+    'deadband': (0.05, fields.number(
         'A command with |linear| below this on every axis means "no advice".', 0.0, 1e6)),
-    'threads': (4, common.number(
+    'threads': (4, fields.number(
         'Executor threads: at most threads - 1 requests wait for the operator at once.',
         2, 64, integer=True)),
-    'prompt_terminal': ('auto', common.text(
+    'prompt_terminal': ('auto', fields.text(
         'Where the request prompt (bell, block, countdown) is written besides the topics: '
         'auto = if stdin, stdout or stderr is a terminal, the controlling terminal (/dev/tty: '
         'under ros2 launch the one it runs in), else that terminal; a terminal device path; '
@@ -165,9 +134,8 @@ def prompt_text(fields: dict[str, Any], world: GridWorld, trans: Transitions, vi
     rows = [f'  {KEYS[a]:<2}{ACTION_NAMES[a] + " (" + signs[a] + ")":<16}{what[a]:<9}'
             f'{KEYS[a + 1]:<2}{ACTION_NAMES[a + 1] + " (" + signs[a + 1] + ")":<16}'
             f'{what[a + 1]}' for a in (0, 2, 4)]
-    head = (f'ADVICE WANTED: request {fields["request_id"]} from '
-            f'{fields.get("requester", "?")} (episode {fields["episode"]}, step '
-            f'{fields["step"]})')
+    head = protocol.prompt_head(fields['request_id'], fields.get('requester', '?'),
+                                fields['episode'], fields['step'])
     return '\n'.join([
         '=' * 78, head,
         f'robot at {list(world.cell(state))}{view_note(world, state, view)}; goal '
@@ -219,7 +187,7 @@ class Prompt:
         if self.fd is None and failed:
             node.get_logger().info(f'no terminal for the prompt ({"; ".join(failed)}); it is '
                                    f'on {node.resolve_topic_name(PROMPT)}')
-        self.publish_text('no request waiting')
+        self.publish_text(protocol.PROMPT_IDLE)
 
     def write(self, text: str) -> None:
         if self.fd is None:
@@ -247,7 +215,7 @@ class Prompt:
     def marker(self, cell: tuple[int, ...] | None, text: str = '', lifetime: float = 0.0
                ) -> None:
         m = Marker(ns='advice_prompt', id=0)
-        m.header.frame_id = common.FRAME
+        m.header.frame_id = protocol.FRAME
         m.header.stamp = self.node.get_clock().now().to_msg()
         if cell is None:
             m.action = Marker.DELETE
@@ -270,14 +238,13 @@ class Prompt:
     def tick(self, block: str, cell: tuple[int, ...], rid: int, left: float) -> None:
         seconds = max(0, int(math.ceil(left)))
         self.write(f'\r  time left: {seconds:3d} s ')
-        self.publish_text(f'{block}\ntime left: {seconds} s')
-        self.marker(cell, f'ADVICE WANTED (request {rid})\n{seconds} s left', left + 1.0)
+        self.publish_text(protocol.prompt_time_left(block, seconds))
+        self.marker(cell, protocol.prompt_marker_text(rid, seconds), left + 1.0)
 
     def outcome(self, rid: int, text: str, still_waiting: bool, shown: bool) -> None:
         if shown:
             self.write(f'\r\n  request {rid}: {text}\r\n')
-        tail = '' if still_waiting else '\nno request waiting'
-        self.publish_text(f'request {rid}: {text}{tail}')
+        self.publish_text(protocol.prompt_outcome(rid, text, still_waiting))
         if not still_waiting:
             self.marker(None)
 
@@ -308,7 +275,7 @@ class TeleopAdvisorNode(common.CcrlNode):
         self.answered = self.no_advice = self.timeouts = self.unanswered = 0
         service_group = ReentrantCallbackGroup()
         command_group = MutuallyExclusiveCallbackGroup()
-        self.srv = self.create_service(SetParameters, common.REQUEST_ADVICE, self.on_request,
+        self.srv = self.create_service(SetParameters, protocol.REQUEST_ADVICE, self.on_request,
                                        qos_profile=common.ADVICE,
                                        callback_group=service_group)
         self.srv.configure_introspection(self.get_clock(), common.INTROSPECTION,
@@ -331,6 +298,13 @@ class TeleopAdvisorNode(common.CcrlNode):
         self.watch_session()  # exits 0 when the learner's session is over
 
     def make_executor(self):
+        # Why threads: an rclpy service must return its response from the callback (it cannot
+        # defer a reply), and an ``async`` callback awaiting a future is re-run by the
+        # executor on every spin (a busy loop while a person thinks). So the service runs in a
+        # reentrant callback group on a MultiThreadedExecutor and waits on a threading.Event,
+        # bounded by ``timeout``, while the ``cmd_vel`` callbacks run in their own group and
+        # set it. ``threads`` bounds the requests waiting at once (the rest queue in the
+        # executor); the learner's ``advice_timeout`` must exceed ``timeout``.
         return MultiThreadedExecutor(num_threads=self.opts['threads'])
 
     # --- commands --------------------------------------------------------------------------
@@ -351,7 +325,7 @@ class TeleopAdvisorNode(common.CcrlNode):
                 return
             self.pending.popleft()
             slot.move = move
-            slot.why = 'no advice: the operator sent a zero command' if move is None else ''
+            slot.why = protocol.no_advice(protocol.ZERO_COMMAND) if move is None else ''
             slot.event.set()
 
     def on_twist(self, msg: Twist) -> None:
@@ -380,7 +354,7 @@ class TeleopAdvisorNode(common.CcrlNode):
             self.get_logger().warning(f'bad advice request refused: {err}')
             response.results = [SetParametersResult(
                 successful=False,
-                reason=common.advice_reason(request_id_of(request), f'bad request: {err}'))]
+                reason=protocol.advice_reason(request_id_of(request), protocol.bad_request(err)))]
             return response
         slot = Pending(self.get_clock().now())
         slot.requester = str(f.get('requester', ''))
@@ -389,7 +363,7 @@ class TeleopAdvisorNode(common.CcrlNode):
             # timeout): the operator's next command is for the newest question.
             for old in self.pending:
                 if old.requester == slot.requester and not old.event.is_set():
-                    old.why = f'no advice: superseded by request {f["request_id"]}'
+                    old.why = protocol.superseded(f['request_id'])
                     old.event.set()
             self.pending.append(slot)
         timeout = self.opts['timeout']
@@ -424,8 +398,8 @@ class TeleopAdvisorNode(common.CcrlNode):
             answered = slot.event.is_set()
             if not answered:
                 slot.event.set()  # take_command skips it from now on
-                slot.why = ('no advice: the advisor is shutting down' if self.closing else
-                            f'no advice: no command within {timeout:g} s')
+                slot.why = (protocol.no_advice(protocol.SHUTTING_DOWN) if self.closing else
+                            protocol.no_command_within(timeout))
             if slot in self.pending:  # done: take_command need not skip it any more
                 self.pending.remove(slot)
             waiting = any(not p.event.is_set() for p in self.pending)
@@ -439,14 +413,15 @@ class TeleopAdvisorNode(common.CcrlNode):
             self.get_logger().info(f'request {rid}: {slot.why}')
             self.prompt.outcome(rid, slot.why, waiting, slot.shown)
             response.results = [SetParametersResult(
-                successful=False, reason=common.advice_reason(rid, slot.why))]
+                successful=False, reason=protocol.advice_reason(rid, slot.why))]
         else:
             self.answered += 1
             move = f'{ACTION_NAMES[slot.move]} ({slot.move})'
             self.get_logger().info(f'request {rid}: advice {move}')
             self.prompt.outcome(rid, f'advice {move}', waiting, slot.shown)
             response.results = [SetParametersResult(
-                successful=True, reason=common.advice_reason(rid, f'action={slot.move}'))]
+                successful=True, reason=protocol.advice_reason(
+                    rid, protocol.advice_text(slot.move)))]
         return response
 
     def on_exit(self) -> None:
@@ -462,7 +437,7 @@ class TeleopAdvisorNode(common.CcrlNode):
         self.get_logger().info(f'teleop advisor done: {self.answered} advised, '
                                f'{self.no_advice} declined, {self.timeouts} timed out, '
                                f'{self.unanswered} unanswered at shutdown')
-        self.prompt.publish_text('teleop advisor stopped')
+        self.prompt.publish_text(protocol.PROMPT_STOPPED)
         self.prompt.marker(None)
         self.prompt.close()
 
