@@ -311,3 +311,46 @@ def test_a_killed_launchers_session_resumes_to_the_uninterrupted_one(tmp_path, r
                           str(tmp_path / 'runs')],
                          env=ros_env, cwd=REPO, capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and 'resume' in bad.stderr and '\n' not in bad.stderr.strip()
+
+
+HANGING_TEARDOWN = '''
+import sys
+import time
+
+from ccrl_ros.nodes import common, simulator
+
+
+class Hanging(simulator.SimulatorNode):
+    teardown_timeout = 1.0
+
+    def destroy_node(self):
+        time.sleep(120)  # a teardown that never ends, as rclpy's has been seen to
+
+
+sys.exit(common.run_node('simulator', Hanging, sys.argv))
+'''
+
+
+def test_a_hanging_rclpy_teardown_still_ends_the_node_with_its_code(tmp_path, ros_env):
+    """Once the node's work is done, a teardown that hangs is cut after teardown_timeout:
+    the process exits with the node's code (0 on a signal) and says where it hung."""
+    import subprocess
+    import sys
+    script = tmp_path / 'hanging.py'
+    script.write_text(HANGING_TEARDOWN)
+    log = tmp_path / 'out.txt'
+    with open(log, 'w') as out:
+        proc = subprocess.Popen([sys.executable, str(script)], env=ros_env, stdout=out,
+                                stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60
+        while 'simulator ready' not in log.read_text() and time.monotonic() < deadline:
+            assert proc.poll() is None, log.read_text()
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0, log.read_text()
+    finally:
+        proc.kill()
+    text = log.read_text()
+    assert 'rclpy teardown still running after 1 s: exiting with code 0' in text, text
+    assert 'in destroy_node' in text, text  # the stack of the hang

@@ -9,10 +9,12 @@ each channel is in msg_docs/README.md.
 """
 from __future__ import annotations
 
+import faulthandler
 import math
 import os
 import signal
 import sys
+import threading
 import time
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -303,6 +305,9 @@ class CcrlNode(Node):
     acknowledged samples but has not taken them yet (a recorder busy with a fleet's other
     robots) loses them when the writer disappears (measured: the last ~200 actions of a
     learner that finished first)."""
+    teardown_timeout = 15.0
+    """Seconds rclpy's teardown (executor, node, context) may take once the node's work is
+    done and acknowledged; then the process exits with its code anyway (guard_teardown)."""
 
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
@@ -501,6 +506,28 @@ def _on_signal(signum: int, _frame: Any) -> None:
     _STOP.append(signum)
 
 
+def guard_teardown(prog: str, code: int, timeout: float) -> None:
+    """Exit with ``code`` if this process is still alive ``timeout`` seconds from now.
+
+    Why: the teardown of rclpy and of the DDS participant can hang (seen here once: a
+    supervisor that had logged 'exiting' was still alive 170 s later; rclpy has open reports
+    of shutdown deadlocks). The node's work is saved by then, so a hang there must not keep
+    a session's node alive. The stacks are printed first, to say where it hung; should the
+    hang hold the interpreter's lock, faulthandler's own thread exits (code 1) 10 s later.
+    """
+    def force_exit() -> None:
+        print(f'{prog}: rclpy teardown still running after {timeout:g} s: exiting with code '
+              f'{code}; where it hung:', file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stderr.flush()
+        os._exit(code)
+
+    timer = threading.Timer(timeout, force_exit)
+    timer.daemon = True
+    timer.start()
+    faulthandler.dump_traceback_later(timeout + 10.0, exit=True)
+
+
 def refuse(prog: str, err: BaseException) -> int:
     print(f'{prog}: error: {err}', file=sys.stderr, flush=True)
     return EXIT_REFUSED
@@ -569,6 +596,7 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
                     time.sleep(node.linger)
             except (KeyboardInterrupt, ExternalShutdownException):
                 pass
+            guard_teardown(prog, node.exit_code, node.teardown_timeout)
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)
             node.destroy_node()

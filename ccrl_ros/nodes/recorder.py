@@ -459,6 +459,10 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.close_bag()  # a no-op unless an exception skipped the normal close
+            # The bag is closed: a hang in rclpy's teardown must not keep the process.
+            failing = sys.exc_info()[0] is not None
+            common.guard_teardown('recorder', common.EXIT_FAILED if failing else 0,
+                                  node.teardown_timeout)
             if executor is not None:
                 executor.shutdown()
             node.destroy_node()
