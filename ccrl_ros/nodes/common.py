@@ -411,6 +411,10 @@ class CcrlNode(Node):
         self.get_logger().info(f'{how}: exiting')
         self.drain_timeout = max(self.drain_timeout, float(RECORDER_LEASE))
         self.finished = True
+        # From here the node only drains and tears down: bounded as a whole, so that not
+        # even a spin that never returns keeps it (run_node arms the teardown's own guard).
+        guard_teardown(self.get_name(), EXIT_DONE,
+                       self.drain_timeout + self.linger + self.teardown_timeout + 5.0)
 
     # -- executor, exit ----------------------------------------------------------------------
 
