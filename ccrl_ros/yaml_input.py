@@ -471,3 +471,32 @@ def read_yaml_mapping(path: str | os.PathLike, what: str,
         raise error(what, f'expected a mapping at the top level, got a '
                     f'{type(data).__name__}', os.fspath(path))
     return data
+
+
+def plain_reads_as_text(text: str) -> bool:
+    """Whether ``text`` written as a plain (unquoted) scalar is read back as this text by
+    every reader of our files: this module (YAML 1.2), PyYAML (YAML 1.1) and rcl."""
+    yaml12 = (_NULL, _TRUE, _FALSE, _INT, _FLOAT, _INF, _NAN)
+    return (not any(p.match(text) for p in yaml12) and not yaml11_reading(text)
+            and _rcl_value(text)[0] == 'a string')
+
+
+class _Dumper(yaml.SafeDumper):
+    """PyYAML's safe dumper, quoting every text that some reader would take for another type:
+    PyYAML quotes what YAML 1.1 resolves (``yes``, ``1:30``, ``0x10``), but writes ``1e3``,
+    ``Y`` or ``infinity`` plain, which YAML 1.2 or rcl read as a number or a boolean."""
+
+
+def _represent_str(dumper: yaml.SafeDumper, text: str) -> yaml.ScalarNode:
+    if not plain_reads_as_text(text):
+        return dumper.represent_scalar(_CORE + 'str', text, style="'")
+    return yaml.SafeDumper.represent_str(dumper, text)
+
+
+_Dumper.add_representer(str, _represent_str)
+
+
+def dump(data: Any, stream: Any = None, **options: Any) -> Any:
+    """``yaml.safe_dump`` whose output every reader of our files reads back as ``data``
+    (:func:`read_yaml_text`, PyYAML, rcl's parameter parser); the text if ``stream`` is None."""
+    return yaml.dump(data, stream, Dumper=_Dumper, **options)

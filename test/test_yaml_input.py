@@ -207,3 +207,27 @@ def test_any_text_is_a_value_or_one_config_error_line(text: str) -> None:
 def test_what_pyyaml_dumps_reads_back_the_same(data, flow: bool) -> None:
     text = yaml.safe_dump(data, default_flow_style=flow)
     assert read(text) == yaml.safe_load(text) == data
+
+
+@pytest.mark.parametrize('text', ['1e3', '1E-5', 'Y', 'n', 'infinity', 'nan', 'NaN', '0x1p3',
+                                  'yes', '1:30', '0x10', '010', '1_000', 'inf', '.5'])
+def test_dump_quotes_every_text_some_reader_would_take_for_another_type(text):
+    """safe_dump writes '1e3', 'Y' or 'infinity' plain: YAML 1.2 (our reader) reads 1000.0,
+    rcl a boolean or a double. yaml_input.dump quotes them, and reads back as the text."""
+    data = {'bag_path': text, 'topics': [text]}
+    out = yaml_input.dump(data)
+    assert yaml_input.read_yaml_text(out, 'params') == data
+    assert yaml.safe_load(out) == data
+    assert f"'{text}'" in out
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.text(alphabet=st.characters(codec='utf-8', exclude_categories=('Cs', 'Cc')),
+               max_size=12))
+def test_dump_round_trips_any_text_through_every_reader(text):
+    data = {'value': text, 'list': [text, 1, 2.5, True, None]}
+    out = yaml_input.dump(data, sort_keys=False)
+    assert yaml_input.read_yaml_text(out, 'params') == data
+    assert yaml.safe_load(out) == data
+    if not out.startswith(("value: '", 'value: "')):
+        assert yaml_input.plain_reads_as_text(text)  # written plain only when safe to
