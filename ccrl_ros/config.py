@@ -15,15 +15,16 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+from ccrl_ros.core import methods
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.fields import (Field, check_value, choice, count, describe_range,  # noqa: F401
                              flag, number, text)
 
-METHODS = ('autonomous', 'ccrl', 'ia', 'combined')
-"""The paper's methods."""
-ADVISING_METHODS = ('early', 'importance', 'mistake', 'ask_uncertain', 'ask_important')
+METHODS = methods.PAPER
+"""The paper's methods (the traits of every method: :mod:`ccrl_ros.core.methods`)."""
+ADVISING_METHODS = methods.BUDGETED
 """Action-advising baselines with an advice budget (Torrey & Taylor 2013; Amir et al. 2016)."""
-ALL_METHODS = METHODS + ADVISING_METHODS
+ALL_METHODS = methods.NAMES
 VIEWS = ('full', 'limited')
 ADVISOR_MODELS = ('softmax', 'reliable', 'degrading', 'adversarial')
 UPDATE_RULES = ('q_learning', 'sarsa')
@@ -35,7 +36,7 @@ Q_INITS = ('zero', 'optimistic', 'pessimistic', 'noise')
 ASSESSMENTS = ('count', 'trust')
 MAX_ADVISORS = 4
 """Most advisors one session may have (``SessionConfig.advisors``; a fixed size in the kernels)."""
-MULTI_ADVISOR_METHODS = ('autonomous', 'ccrl', 'ia', 'combined')
+MULTI_ADVISOR_METHODS = methods.MULTI_ADVISOR
 """Methods that accept several advisors (the budgeted baselines have one teacher)."""
 
 # Numeric ranges: each field's range is one in which every computation of the core and the

@@ -22,6 +22,7 @@ from typing import Any, Mapping
 import yaml
 
 from ccrl_ros.config import ADVISOR_SECTIONS, MAX_ADVISORS, SessionConfig, from_parameters
+from ccrl_ros.core import methods
 from ccrl_ros.dds import DISCOVERY
 from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros.protocol import advice_service
@@ -173,7 +174,7 @@ def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
     if advisor == 'teleop' and n > 1:
         raise _refuse('advisor', f'got teleop, but the session has {n} advisors: only '
                       'simulated advisors can be started as several')
-    if advisor == 'teleop' and session.method.method in ('importance', 'mistake'):
+    if advisor == 'teleop' and methods.method(session.method.method).watches:
         raise _refuse('advisor', f'got teleop, but method {session.method.method} shows the '
                       'teacher every state and needs its importance (max Q* - min Q*), which '
                       'a person does not send (use the simulated advisor)')

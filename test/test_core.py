@@ -493,3 +493,59 @@ def test_new_rule_fields_refuse_bad_values():
         with pytest.raises(ConfigError) as err:
             SessionConfig.from_mapping({section: {key: value}})
         assert f'{section}.{key}' in str(err.value)
+
+
+# --- the method records (ccrl_ros.core.methods) and the measures (ccrl_ros.core.measures) ---
+
+def test_method_records_are_the_one_list_every_layer_reads() -> None:
+    from ccrl_ros import config
+    from ccrl_ros.analysis import measures as paper_measures
+    from ccrl_ros.analysis.tables import METHOD_LABELS
+    from ccrl_ros.core import methods
+    from ccrl_ros.core.agent import TEACHER_INITIATED
+    from ccrl_ros.core.session import STEP_METHODS
+    from ccrl_ros.engine import kernels, sweep
+    assert [m.code for m in methods.ALL] == list(range(len(methods.ALL)))
+    assert config.ALL_METHODS == methods.NAMES == tuple(kernels.METHOD_CODES)
+    assert MethodConfig.field_meta('method')['choices'] == methods.NAMES
+    assert set(config.METHODS) | set(config.ADVISING_METHODS) == set(methods.NAMES)
+    assert sweep.USES == {m.name: m.uses for m in methods.ALL}
+    assert all(set(m.uses) <= set(methods.PARAMS) for m in methods.ALL)
+    assert paper_measures.COLLABORATIVE == tuple(n for n in methods.NAMES if n != 'autonomous')
+    assert METHOD_LABELS['ccrl'] == 'CCRL' and set(METHOD_LABELS) == set(methods.NAMES)
+    assert STEP_METHODS == ('ia',) + config.ADVISING_METHODS
+    assert TEACHER_INITIATED == ('early', 'importance', 'mistake')
+    # Every method maps to one kernel request kind; only ccrl and combined run the tests.
+    kinds = {m.name: kernels.ask_kind(m) for m in methods.ALL}
+    assert len(set(kinds.values())) == len(kinds) - 1  # ia and combined share ASK_UNSURE
+    assert [m.name for m in methods.ALL if m.episode_tests] == ['ccrl', 'combined']
+
+
+def test_core_measures_on_hand_worked_episodes() -> None:
+    from ccrl_ros.core.measures import session_measures
+    steps = [[20, 13, 13], [20, 13, 14]]
+    reached = [[True, True, True], [False, True, True]]
+    mode = [[MODE_GUIDED, MODE_AUTONOMOUS, MODE_GUIDED], [MODE_WARMUP] * 3]
+    helped = [[3, 0, 2], [1, 1, 0]]
+    requests = [[3, 0, 2], [2, 1, 0]]
+    m = session_measures(steps, reached, mode, helped, requests, per_step=[False, True],
+                         optimal_length=13, greedy_length=[13, 15], greedy_sp=[False, True])
+    assert m['hs'].tolist() == [5, 2] and m['requests'].tolist() == [5, 3]
+    assert m['ar'].tolist() == [2, 2]   # guided episodes; episodes with a request
+    assert m['sp_final'].tolist() == [True, False] and m['sp_greedy'].tolist() == [True, False]
+    assert m['sp'].tolist() == [True, False] and m['final_steps'].tolist() == [13, 14]
+    one = session_measures(steps[0], reached[0], mode[0], helped[0], requests[0],
+                           per_step=True, optimal_length=13, greedy_length=-1, greedy_sp=True)
+    assert int(one['ar']) == 2 and not bool(one['sp']) and bool(one['sp_final'])
+
+
+@pytest.mark.parametrize('method', ['ccrl', 'ia', 'mistake'])
+def test_session_result_measures_are_the_core_measures(method) -> None:
+    cfg = SessionConfig(episodes=30, seed=3, method=MethodConfig(method=method, budget=40))
+    res = run_session(cfg)
+    e = res.episodes
+    per_step = method != 'ccrl'
+    want_ar = sum(1 for r in e if (r.requests > 0 if per_step else r.mode == MODE_GUIDED))
+    assert res.ar == want_ar and res.hs == sum(r.helped for r in e)
+    assert res.requests == sum(r.requests for r in e)
+    assert res.sp_final == (e[-1].reached and e[-1].steps == res.optimal_length)

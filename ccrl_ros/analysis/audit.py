@@ -24,7 +24,7 @@ from ccrl_ros.analysis.bag_episodes import Episode, RecordedRun, load_run, range
 from ccrl_ros import protocol
 from ccrl_ros.analysis.bag_integrity import check_run, checked
 from ccrl_ros.protocol import RESET, Action, Observation, get_float, get_int, recorded_order
-from ccrl_ros.core import rng
+from ccrl_ros.core import methods, rng
 from ccrl_ros.core.agent import Learner
 from ccrl_ros.core.learner import inverse_temperature, q_update, row_width, softmax_choice
 from ccrl_ros.core.selftests import (MODE_CONVERGED, MODE_GUIDED, MODE_NAMES, MODE_REJECTED,
@@ -377,7 +377,7 @@ class _Audit:
         if answer is None or answer.move != a:
             return False
         own = self.own(state, ep.episode, t, inv_temp)
-        return not (self.cfg.method.method == 'mistake' and own == a)
+        return not (methods.method(self.cfg.method.method).corrects_mistakes and own == a)
 
     def rebuild(self, ep: Episode, t: int, state: int, obs: Any, guided: bool,
                 order: tuple[int, ...], inv_temp: float) -> int | None:
@@ -624,7 +624,8 @@ class _Audit:
         True to stop."""
         n, t, a = step.n, step.t, step.a
         advice = answer.move if answer is not None else None
-        if advice is not None and self.cfg.method.method == 'mistake' and own == advice:
+        if advice is not None and methods.method(self.cfg.method.method).corrects_mistakes \
+                and own == advice:
             # Mistake correcting: the teacher agreed with the learner, no correction.
             self.counts['own_moves'] += 1
             return a != own and self.depart('learner', f'move {a}, but the learner\'s own '
@@ -683,7 +684,7 @@ class _Audit:
         bad = [f'{k} {got[k]!r}, expected {v!r}' for k, v in want.items() if got[k] != v]
         # Mistake correcting: a request the teacher agreed with is neither helped nor
         # unavailable.
-        exact = self.cfg.method.method != 'mistake'
+        exact = not methods.method(self.cfg.method.method).corrects_mistakes
         if got['helped'] is not None and got['requests'] is not None and \
                 got['unavailable'] is not None and (
                     got['helped'] + got['unavailable'] != got['requests'] if exact
@@ -716,7 +717,7 @@ class _Audit:
             notes.append('no request_advice/_service_event topic: advice requests not '
                          f'checked; {self.unchecked_moves} moves on which the learner may '
                          'have asked were not checked')
-        elif self.cfg.method.method != 'autonomous':
+        elif methods.method(self.cfg.method.method).asks:
             notes.append(self.advisor_note())
         for n, k in sorted(self.rebuilt.items()):
             notes.append(f'episode {n}: {k} unrecorded action{"s" if k != 1 else ""} rebuilt '
@@ -771,15 +772,16 @@ def _follows_ranking(calls: list, order: tuple[int, ...]) -> bool:
 
 def _why(method: str, guided: bool, width: float, psi: float, budget_left: int) -> str:
     """The request test of ``method`` in words (for a departure message)."""
-    if method == 'ia':
+    traits = methods.method(method)
+    if traits.budgeted:
+        return f'method {method}, max Q - min Q = {width!r}, budget left {budget_left}'
+    if traits.request == methods.WIDTH:
         return f'max Q - min Q = {width!r} vs Psi {psi:g}'
-    if method == 'ccrl':
+    if traits.request == methods.GUIDED:
         return 'guided episode' if guided else 'not guided'
-    if method == 'combined':
+    if traits.request == methods.GUIDED_WIDTH:
         return f'guided, max Q - min Q = {width!r} vs Psi {psi:g}' if guided else 'not guided'
-    if method == 'autonomous':
-        return 'method autonomous'
-    return f'method {method}, max Q - min Q = {width!r}, budget left {budget_left}'
+    return f'method {method}'
 
 
 def _want_obs(trans: Any, world: GridWorld, n: int, t: int, state: int, a: int

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from ccrl_ros.analysis.bag_episodes import RecordedRun
-from ccrl_ros.config import ADVISING_METHODS, SessionConfig
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core import methods
 from ccrl_ros.core.world import load_world
 from ccrl_ros.errors import CcrlError
 from ccrl_ros.protocol import START_LINES
@@ -166,7 +167,7 @@ def check_run(run: RecordedRun) -> list[str]:
         if not _same(claim.key, mine[claim.key], claim.value):
             out.append(f'the {claim.source} gives {claim.key} {claim.value}, session_config '
                        f'{mine[claim.key]}')
-    if cfg.method.method in ADVISING_METHODS:
+    if methods.method(cfg.method.method).budgeted:
         helped = sum(sum(h) for h in run.helped_by())
         if helped > cfg.method.budget:
             out.append(f'the episodes were helped on {helped} steps, more than the advice '

@@ -58,8 +58,10 @@ from ccrl_ros.analysis.audit import AuditResult, audit_run
 from ccrl_ros.analysis.bag_integrity import check_run
 from ccrl_ros.analysis.bag_episodes import (CSV_COLUMNS, Cell, EpisodeRow, RecordedRun,
                                             load_run, ranges, run_label)
-from ccrl_ros.core.selftests import MODE_CONVERGED, MODE_GUIDED, MODE_REJECTED
-from ccrl_ros.core.session import STEP_METHODS, greedy_path_length
+from ccrl_ros.core import measures as core_measures
+from ccrl_ros.core import methods
+from ccrl_ros.core.selftests import MODE_CONVERGED, MODE_REJECTED
+from ccrl_ros.core.session import greedy_path_length
 from ccrl_ros.errors import ConfigError
 
 GROUPS = ('all', 'paper')
@@ -86,20 +88,19 @@ def session_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length
     cfg = run.config
     optimal = run.world.optimal_length
     last = rows[-1]
-    if cfg.method.method in STEP_METHODS:
-        ar = sum(1 for r in rows if r.requests > 0)
-    else:
-        ar = sum(1 for r in rows if r.mode == MODE_GUIDED)
-    sp_final = bool(last.reached and last.steps == optimal)
-    sp_greedy = greedy_length == optimal
+    m = core_measures.session_measures(
+        [r.steps for r in rows], [r.reached for r in rows], [r.mode for r in rows],
+        [r.helped for r in rows], [r.requests for r in rows],
+        per_step=methods.method(cfg.method.method).per_step, optimal_length=optimal,
+        greedy_length=greedy_length, greedy_sp=cfg.sp_definition == 'greedy')
     rejected = next((r.episode for r in rows if r.mode == MODE_REJECTED), 0)
     converged = next((r.episode for r in rows if r.mode == MODE_CONVERGED), 0)
     return {
         'episodes': len(rows), 'of_episodes': cfg.episodes, 'complete': run.complete,
         'analysed': ranges(r.episode for r in rows), 'missing': run.missing_text(),
-        'ar': ar, 'hs': sum(r.helped for r in rows), 'requests': sum(r.requests for r in rows),
-        'sp': sp_greedy if cfg.sp_definition == 'greedy' else sp_final,
-        'sp_definition': cfg.sp_definition, 'sp_final': sp_final, 'sp_greedy': sp_greedy,
+        'ar': int(m['ar']), 'hs': int(m['hs']), 'requests': int(m['requests']),
+        'sp': bool(m['sp']), 'sp_definition': cfg.sp_definition,
+        'sp_final': bool(m['sp_final']), 'sp_greedy': bool(m['sp_greedy']),
         'greedy_length': greedy_length, 'optimal_length': optimal,
         'final_steps': last.steps, 'rejected_at': rejected, 'converged_at': converged,
         'total_steps': sum(r.steps for r in rows),
@@ -191,13 +192,14 @@ def combo_of(run: RecordedRun) -> dict[str, Any]:
     cfg = run.config
     method = cfg.method.method
     nan = math.nan
-    asks = method != 'autonomous'
+    uses = methods.method(method).uses
     return {
         'method': method, 'world': run.world.name,
-        'view': cfg.advisor.view if asks else '', 'tau': cfg.advisor.tau if asks else nan,
-        'lam': cfg.method.lam if method in ('ccrl', 'combined') else nan,
-        'omega': cfg.method.omega if method in ('ccrl', 'combined') else nan,
-        'psi': cfg.method.psi if method in ('ia', 'combined') else nan,
+        'view': cfg.advisor.view if uses else '',
+        'tau': cfg.advisor.tau if 'tau' in uses else nan,
+        'lam': cfg.method.lam if 'lam' in uses else nan,
+        'omega': cfg.method.omega if 'omega' in uses else nan,
+        'psi': cfg.method.psi if 'psi' in uses else nan,
         'beta': cfg.learner.beta,
     }
 

@@ -46,6 +46,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from ccrl_ros.core import methods
 from ccrl_ros.errors import ConfigError
 
 COMBO_COLUMNS = ('method', 'world', 'view', 'tau', 'lam', 'omega', 'psi', 'beta')
@@ -54,8 +55,7 @@ GROUP_COLUMNS = ('world', 'view', 'tau')
 """A Score normalisation group: one world, view and advisor skill."""
 LEVEL_COLUMNS = ('world', 'view', 'method', 'lam', 'omega', 'psi', 'beta')
 """A combination across advisor skills (the 'all levels' row)."""
-COLLABORATIVE = ('ccrl', 'ia', 'combined', 'early', 'importance', 'mistake', 'ask_uncertain',
-                 'ask_important')
+COLLABORATIVE = methods.COLLABORATIVE
 """The methods that take advice and are scored against each other (the paper's three, then
 the budgeted action-advising baselines; a sweep without the baselines scores as before)."""
 MEASURE_COLUMNS = ('sp', 'hs', 'ar', 'requests')

@@ -34,12 +34,11 @@ import pandas as pd
 
 from ccrl_ros.analysis import measures
 from ccrl_ros.analysis.stats import ALPHA, Marking, mark_best
+from ccrl_ros.core import methods
 from ccrl_ros.errors import CcrlError, ConfigError
 
-METHOD_LABELS = {'autonomous': 'Autonomous', 'ccrl': 'CCRL', 'ia': 'IA',
-                 'combined': 'Combined', 'early': 'Early advising',
-                 'importance': 'Importance advising', 'mistake': 'Mistake correcting',
-                 'ask_uncertain': 'Ask uncertain', 'ask_important': 'Ask important'}
+METHOD_LABELS = {m.name: m.label for m in methods.ALL}
+"""Method name -> its name in tables (``Method.label``)."""
 SKILL_LABELS = {0.01: 'Expert', 0.1: 'Moderately expert', 0.3: 'Limited skills',
                 0.9: 'Novice', 1.0: 'Random'}
 """The paper's names for its advisor temperatures (III.B, Tables I-II)."""

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ccrl_ros.config import ADVISING_METHODS, SessionConfig
-from ccrl_ros.core import rng
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core import methods, rng
 from ccrl_ros.core.learner import (initial_q, inverse_temperature, q_update, row_width,
                                    sarsa_update, softmax_choice, tried_width)
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, Transitions
@@ -65,7 +65,7 @@ class GridSimulator:
                            step=self.step_count, done=done)
 
 
-TEACHER_INITIATED = ('early', 'importance', 'mistake')
+TEACHER_INITIATED = tuple(m.name for m in methods.ALL if m.teacher_initiated)
 """Baselines in which the teacher decides when to advise (Torrey & Taylor 2013)."""
 
 
@@ -76,7 +76,7 @@ class Learner:
     ``act(s, t, advice)`` with the advisor's answer (None if not asked or not answered), then
     ``learn(s, a, outcome)``. ``episode_counts()`` gives (helped, requests, unavailable).
 
-    The action-advising baselines (``ADVISING_METHODS``) spend a per-session budget of advised
+    The action-advising baselines (``Method.budgeted``) spend a per-session budget of advised
     steps (``budget_left``); while it lasts, a step is a request when
 
     * early: always (the teacher advises from the first step until the budget is spent);
@@ -113,6 +113,8 @@ class Learner:
 
     def __init__(self, cfg: SessionConfig, n_states: int, q: np.ndarray | None = None) -> None:
         self.method = cfg.method.method
+        self.traits = methods.method(self.method)
+        """The method's record (:mod:`ccrl_ros.core.methods`)."""
         self.psi = cfg.method.psi
         self.alpha = cfg.learner.alpha
         self.gamma = cfg.learner.gamma
@@ -142,7 +144,7 @@ class Learner:
         self.helped_by = [0] * self.n_advisors
         """Steps of this episode executed on each advisor's answer."""
         m = cfg.method
-        self.budgeted = self.method in ADVISING_METHODS
+        self.budgeted = self.traits.budgeted
         self.budget_left = m.budget if self.budgeted else -1
         """Advised steps left this session (-1: the method has no budget)."""
         self.importance_threshold = m.importance
@@ -151,13 +153,13 @@ class Learner:
     @property
     def teacher_initiated(self) -> bool:
         """Whether wants_advice needs the teacher's importance of the state."""
-        return self.method in TEACHER_INITIATED
+        return self.traits.teacher_initiated
 
     @property
     def watches(self) -> bool:
         """Whether this step's state must be shown to the teacher for its importance (the
         importance and mistake baselines while the budget lasts; early needs none)."""
-        return self.teacher_initiated and self.method != 'early' and self.budget_left > 0
+        return self.traits.watches and self.budget_left > 0
 
     def begin_episode(self, episode: int, guided: bool) -> None:
         self.episode = episode
@@ -169,22 +171,21 @@ class Learner:
     def wants_advice(self, state: int, importance: float = 0.0) -> bool:
         """The advice-request test of this step (IA eq. 5; CCRL's episode mode; both; the
         baselines' tests, ``importance`` being the teacher's importance of the state)."""
-        if self.budgeted:
-            if self.budget_left <= 0:
-                return False
-            if self.method == 'early':
-                return True
-            if self.method == 'ask_uncertain':
-                return self.width(state) < self.psi
-            if self.method == 'ask_important':
-                return self.width(state) > self.student_importance
-            return importance > self.importance_threshold
-        if self.method == 'ia':
+        if self.budgeted and self.budget_left <= 0:
+            return False
+        test = self.traits.request
+        if test == methods.WIDTH:
             return self.width(state) < self.psi
-        if self.method == 'ccrl':
+        if test == methods.GUIDED:
             return self.guided
-        if self.method == 'combined':
+        if test == methods.GUIDED_WIDTH:
             return self.guided and self.width(state) < self.psi
+        if test == methods.ALWAYS:
+            return True
+        if test == methods.STUDENT:
+            return self.width(state) > self.student_importance
+        if test == methods.TEACHER:
+            return importance > self.importance_threshold
         return False
 
     def width(self, state: int) -> float:
@@ -214,7 +215,7 @@ class Learner:
             if advice is None:
                 self.unavailable += 1
             else:
-                if self.method == 'mistake':
+                if self.traits.corrects_mistakes:
                     own = softmax_choice(self.q[state], self.inv_temp,
                                          rng.uniform(self.key, self.episode, step))
                     if own == advice:

@@ -81,6 +81,7 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 from ccrl_ros.config import MethodConfig
+from ccrl_ros.core import methods
 
 MODE_AUTONOMOUS = 0
 """The learner acts alone this episode."""
@@ -237,7 +238,7 @@ class Supervisor:
     @property
     def asks(self) -> bool:
         """Whether this method uses the episode-level tests at all."""
-        return self.cfg.method in ('ccrl', 'combined')
+        return methods.method(self.cfg.method).episode_tests
 
     def cost(self, steps: int, reached: bool) -> float:
         """T_i of an episode (see ``failed_cost``)."""

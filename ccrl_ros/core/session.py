@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ccrl_ros.config import ADVISING_METHODS, SessionConfig
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core import measures, methods
 from ccrl_ros.core.advisor import SimulatedAdvisor, pick_advisor
 from ccrl_ros.core.agent import GridSimulator, Learner
 from ccrl_ros.core.learner import greedy_action
@@ -33,7 +34,7 @@ from ccrl_ros.core.selftests import MODE_GUIDED, Supervisor
 from ccrl_ros.core.world import EVENT_GOAL, GridWorld, Transitions, load_world
 
 
-STEP_METHODS = ('ia',) + ADVISING_METHODS
+STEP_METHODS = tuple(m.name for m in methods.ALL if m.per_step)
 """Methods that ask per step: their AR counts the episodes with at least one request."""
 
 
@@ -89,22 +90,30 @@ class SessionResult:
     def steps(self) -> list[int]:
         return [e.steps for e in self.episodes]
 
+    def measures(self) -> dict[str, np.ndarray]:
+        """The session's measures (:func:`ccrl_ros.core.measures.session_measures`)."""
+        e = self.episodes
+        return measures.session_measures(
+            [r.steps for r in e], [r.reached for r in e], [r.mode for r in e],
+            [r.helped for r in e], [r.requests for r in e],
+            per_step=methods.method(self.config.method.method).per_step,
+            optimal_length=self.optimal_length, greedy_length=self.greedy_length,
+            greedy_sp=self.config.sp_definition == 'greedy')
+
     @property
     def hs(self) -> int:
         """Helped steps: steps executed on advice during the session."""
-        return sum(e.helped for e in self.episodes)
+        return int(self.measures()['hs'])
 
     @property
     def ar(self) -> int:
         """Advice requests: episodes the learner spent in guided mode (CCRL's request unit);
         for IA and the baselines, the episodes in which it asked at least once."""
-        if self.config.method.method in STEP_METHODS:
-            return sum(1 for e in self.episodes if e.requests > 0)
-        return sum(1 for e in self.episodes if e.mode == MODE_GUIDED)
+        return int(self.measures()['ar'])
 
     @property
     def requests(self) -> int:
-        return sum(e.requests for e in self.episodes)
+        return int(self.measures()['requests'])
 
     @property
     def final_steps(self) -> int:
@@ -112,17 +121,16 @@ class SessionResult:
 
     @property
     def sp_final(self) -> bool:
-        last = self.episodes[-1]
-        return last.reached and last.steps == self.optimal_length
+        return bool(self.measures()['sp_final'])
 
     @property
     def sp_greedy(self) -> bool:
-        return self.greedy_length == self.optimal_length
+        return bool(self.measures()['sp_greedy'])
 
     @property
     def success(self) -> bool:
         """Success for SP under the configured definition."""
-        return self.sp_greedy if self.config.sp_definition == 'greedy' else self.sp_final
+        return bool(self.measures()['sp'])
 
 
 def greedy_path_length(q: np.ndarray, trans: Transitions) -> int:

@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit, prange
 
 from ccrl_ros.config import MAX_ADVISORS, SessionConfig
-from ccrl_ros.core import rng
+from ccrl_ros.core import methods, rng
 from ccrl_ros.core.advisor import (MODEL_CODES, MODEL_DEGRADING, MODEL_RELIABLE,
                                    MODEL_SOFTMAX, STREAM_ADVISOR_AUX, degrading_inv_tau)
 from ccrl_ros.core.learner import inverse_temperature, row_width
@@ -50,11 +50,8 @@ if TYPE_CHECKING:  # pragma: no cover - imported for annotations only (avoids an
 
 N_ACTIONS = 6
 
-METHOD_CODES = {'autonomous': 0, 'ccrl': 1, 'ia': 2, 'combined': 3, 'early': 4,
-                'importance': 5, 'mistake': 6, 'ask_uncertain': 7, 'ask_important': 8}
-"""Method name -> kernel code."""
-M_AUTONOMOUS, M_CCRL, M_IA, M_COMBINED, M_EARLY, M_IMPORTANCE, M_MISTAKE, M_ASK_UNCERTAIN, \
-    M_ASK_IMPORTANT = range(9)
+METHOD_CODES = {m.name: m.code for m in methods.ALL}
+"""Method name -> kernel code (``Method.code``)."""
 CONVERGENCE_CODES = {'goal': 0, 'literal': 1, 'off': 2}
 """Convergence rule name -> kernel code."""
 C_GOAL, C_LITERAL, C_OFF = 0, 1, 2
@@ -66,10 +63,12 @@ Q_INIT_CODES = {'zero': 0, 'optimistic': 1, 'pessimistic': 2, 'noise': 3}
 QI_ZERO, QI_OPTIMISTIC, QI_PESSIMISTIC, QI_NOISE = 0, 1, 2, 3
 
 # Columns of the per-session integer parameter array.
-I_METHOD, I_K, I_WARMUP_GUIDED, I_CONVERGENCE, I_STICKY, I_MISLEAD_NEEDS_HELP, \
+I_ASK, I_K, I_WARMUP_GUIDED, I_CONVERGENCE, I_STICKY, I_MISLEAD_NEEDS_HELP, \
     I_FAILED_STEPS, I_LIMITED, I_TAU, I_BETA, I_MODEL, I_DEGRADE, I_TRUST, I_PROBE, \
     I_BUDGET, I_NADV, I_RULE, I_ARULE, I_TRIED, I_QINIT, I_MISLEAD_RUN, I_MISLEAD_GE, \
-    N_IPAR = range(23)
+    I_TESTS, N_IPAR = range(24)
+# I_ASK: the method's ASK_* kind (ask_kind); I_TESTS: it runs CCRL's episode tests, and asks
+# only in guided episodes (Method.episode_tests).
 # Columns of the per-session float parameter array.
 F_LAM, F_OMEGA, F_PSI, F_ALPHA, F_GAMMA, F_RHO, F_TRUST_A, F_TRUST_B, F_FORGET, F_TRUST_THR, \
     F_IMPORTANCE, F_STUDENT_IMP, F_QSCALE, N_FPAR = range(14)
@@ -108,6 +107,20 @@ ASK_UNCERTAIN = 6
 """ask_uncertain: IA's test, budgeted."""
 ASK_STUDENT = 7
 """ask_important: where the learner's Q range exceeds its threshold."""
+
+
+
+def ask_kind(m: methods.Method) -> int:
+    """The ASK_* kind of a method's request test (``Method.request``, ``budgeted``)."""
+    if m.request == methods.WIDTH:
+        return ASK_UNCERTAIN if m.budgeted else ASK_UNSURE
+    if m.request == methods.GUIDED_WIDTH:
+        return ASK_UNSURE
+    if m.request == methods.TEACHER:
+        return ASK_MISTAKE if m.corrects_mistakes else ASK_TEACHER
+    return {methods.NEVER: ASK_NEVER, methods.GUIDED: ASK_ALWAYS, methods.ALWAYS: ASK_EARLY,
+            methods.STUDENT: ASK_STUDENT}[m.request]
+
 
 DEFAULT_LANES = 2
 """Sessions interleaved per thread (see _run_chunk)."""
@@ -671,10 +684,10 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
         li[lane, L_RUN_RE] = 0
         li[lane, L_N] = 1
     n = li[lane, L_N]
-    method = ipar[j, I_METHOD]
+    tests = ipar[j, I_TESTS] != 0
     trusting = ipar[j, I_TRUST] != 0
     mode, conv = _decide(
-        n, method == M_CCRL or method == M_COMBINED, 0 if trusting else li[lane, L_REJ],
+        n, tests, 0 if trusting else li[lane, L_REJ],
         li[lane, L_CONV],
         ipar[j, I_STICKY] != 0, ipar[j, I_CONVERGENCE], li[lane, L_RUN_EQ],
         li[lane, L_RUN_RE], ipar[j, I_K], ipar[j, I_WARMUP_GUIDED] != 0, fpar[j, F_LAM],
@@ -707,26 +720,12 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
     li[lane, L_CONV] = conv
     guided = mode == MODE_GUIDED
     if nadv > 1:
-        _rank_advisors(lane, nadv, method == M_CCRL or method == M_COMBINED, guided, trusting,
+        _rank_advisors(lane, nadv, tests, guided, trusting,
                        ls, lt, fpar[j, F_OMEGA], fpar[j, F_TRUST_THR])
         for i in range(nadv):
             ls[lane, S_HELP + i] = 0
-    if method == M_IA or (method == M_COMBINED and guided):
-        li[lane, L_ASK] = ASK_UNSURE
-    elif method == M_CCRL and guided:
-        li[lane, L_ASK] = ASK_ALWAYS
-    elif method == M_EARLY:
-        li[lane, L_ASK] = ASK_EARLY
-    elif method == M_IMPORTANCE:
-        li[lane, L_ASK] = ASK_TEACHER
-    elif method == M_MISTAKE:
-        li[lane, L_ASK] = ASK_MISTAKE
-    elif method == M_ASK_UNCERTAIN:
-        li[lane, L_ASK] = ASK_UNCERTAIN
-    elif method == M_ASK_IMPORTANT:
-        li[lane, L_ASK] = ASK_STUDENT
-    else:
-        li[lane, L_ASK] = ASK_NEVER
+    # A method with the episode tests asks only in a guided episode (ccrl, combined).
+    li[lane, L_ASK] = ipar[j, I_ASK] if guided or not tests else ASK_NEVER
     lf[lane, L_INV] = inv_temps[ipar[j, I_BETA], n]
     lf[lane, L_AINV] = dinv[li[lane, L_DI], n]
     li[lane, L_S] = start
@@ -1074,7 +1073,9 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
     betas: list[tuple[float, int]] = []
     for j, cfg in enumerate(configs):
         m = cfg.method
-        ipar[j, I_METHOD] = METHOD_CODES[m.method]
+        traits = methods.method(m.method)
+        ipar[j, I_ASK] = ask_kind(traits)
+        ipar[j, I_TESTS] = traits.episode_tests
         ipar[j, I_K] = m.k
         ipar[j, I_WARMUP_GUIDED] = m.warmup == 'guided'
         ipar[j, I_CONVERGENCE] = CONVERGENCE_CODES[m.convergence]

@@ -121,9 +121,8 @@ import numpy as np
 from ccrl_ros.config import (ALL_METHODS, METHODS, AdvisorConfig,  # noqa: F401
                              EnvConfig, LearnerConfig, MethodConfig, SessionConfig,
                              check_value, count_meta, describe_range, paper_beta)
-from ccrl_ros.core import rng
-from ccrl_ros.core.selftests import MODE_GUIDED
-from ccrl_ros.core.session import STEP_METHODS
+from ccrl_ros.core import measures as core_measures
+from ccrl_ros.core import methods, rng
 from ccrl_ros.core.world import load_world
 from ccrl_ros.engine.batch import ENGINES, BatchResult, run_batch
 from ccrl_ros.errors import CcrlError, ConfigError, short_repr
@@ -135,21 +134,11 @@ OVERRIDE_KEYS = {'env': EnvConfig, 'learner': LearnerConfig, 'advisor': AdvisorC
                  'method': MethodConfig}
 ALL_KEYS = GRID_KEYS + SCALAR_KEYS + tuple(OVERRIDE_KEYS)
 
-PARAMS = ('tau', 'lam', 'omega', 'psi')
+PARAMS = methods.PARAMS
 """The collaboration parameters, in the order of the combination columns."""
-USES: dict[str, tuple[str, ...]] = {
-    'autonomous': (),
-    'ccrl': ('tau', 'lam', 'omega'),
-    'ia': ('tau', 'psi'),
-    'combined': ('tau', 'lam', 'omega', 'psi'),
-    # The budgeted action-advising baselines (budget and thresholds: the method overrides).
-    'early': ('tau',),
-    'importance': ('tau',),
-    'mistake': ('tau',),
-    'ask_uncertain': ('tau', 'psi'),
-    'ask_important': ('tau',),
-}
-"""Which collaboration parameters each method uses (and the sweep therefore expands)."""
+USES: dict[str, tuple[str, ...]] = {m.name: m.uses for m in methods.ALL}
+"""Which collaboration parameters each method uses (``Method.uses``; the sweep expands
+them)."""
 
 # Fields the grid sets: an override of one of them would contradict the grid.
 SWEPT_FIELDS = {'learner': ('beta',), 'advisor': ('tau', 'view'),
@@ -477,33 +466,19 @@ def check_engine(engine: str) -> None:
 # --- per-session measures --------------------------------------------------------------------
 
 def session_measures(res: BatchResult) -> dict[str, np.ndarray]:
-    """The measure columns of every session of a batch.
-
-    They repeat the properties of :class:`ccrl_ros.core.session.SessionResult` on the batch
-    arrays (and are tested against them): hs = steps executed on advice; ar = episodes in
-    guided mode, or for IA (which asks per step) the episodes with at least one request;
-    sp_final = the last episode reached the goal in the optimal number of steps; sp_greedy =
-    the final greedy path is optimal; sp = whichever the session's sp_definition names.
-    """
-    optimal = res.optimal_length
-    sp_final = res.reached[:, -1] & (res.steps[:, -1] == optimal)
-    sp_greedy = res.greedy_length == optimal
-    is_ia = np.array([c.method.method in STEP_METHODS for c in res.configs])
-    guided = (res.mode == MODE_GUIDED).sum(axis=1)
-    asked = (res.requests > 0).sum(axis=1)
-    greedy_def = np.array([c.sp_definition == 'greedy' for c in res.configs])
-    return {
-        'sp': np.where(greedy_def, sp_greedy, sp_final),
-        'sp_final': sp_final,
-        'sp_greedy': sp_greedy,
-        'hs': res.helped.sum(axis=1, dtype=np.int64).astype(np.int32),
-        'ar': np.where(is_ia, asked, guided).astype(np.int32),
-        'requests': res.requests.sum(axis=1, dtype=np.int64).astype(np.int32),
-        'final_steps': res.steps[:, -1].astype(np.int32),
-        'greedy_length': res.greedy_length.astype(np.int32),
-        'rejected_at': res.rejected_at.astype(np.int32),
-        'converged_at': res.converged_at.astype(np.int32),
-    }
+    """The measure columns of every session of a batch (:data:`SESSION_COLUMNS`' int32
+    and bool): :func:`ccrl_ros.core.measures.session_measures` on the batch arrays, with the
+    greedy length and the rejection and convergence episodes."""
+    m = core_measures.session_measures(
+        res.steps, res.reached, res.mode, res.helped, res.requests,
+        per_step=np.array([methods.method(c.method.method).per_step for c in res.configs]),
+        optimal_length=res.optimal_length, greedy_length=res.greedy_length,
+        greedy_sp=np.array([c.sp_definition == 'greedy' for c in res.configs]))
+    out = {k: (v if v.dtype == np.bool_ else v.astype(np.int32)) for k, v in m.items()}
+    out.update(greedy_length=res.greedy_length.astype(np.int32),
+               rejected_at=res.rejected_at.astype(np.int32),
+               converged_at=res.converged_at.astype(np.int32))
+    return out
 
 
 # --- chunks ----------------------------------------------------------------------------------

@@ -45,6 +45,7 @@ import numpy as np
 
 from ccrl_ros import paper
 from ccrl_ros.analysis import measures
+from ccrl_ros.core import methods
 
 HS_RATIO = 1.5
 """HS is reproduced within this factor of the paper's."""
@@ -67,8 +68,7 @@ FIG4_TAUS = (0.01, 0.1, 0.3, 0.9, 1.0)
 
 _UNUSED = {'tau': 0.01, 'lam': 0.05, 'omega': 1.0, 'psi': 1.0}
 """What a method's unused parameters are set to in a cell (the config defaults)."""
-USES = {'autonomous': (), 'ccrl': ('tau', 'lam', 'omega'), 'ia': ('tau', 'psi'),
-        'combined': ('tau', 'lam', 'omega', 'psi')}
+USES = {name: methods.method(name).uses for name in methods.PAPER}
 
 
 @dataclass(frozen=True, order=True)
@@ -92,7 +92,7 @@ class Cell:
         used = USES[method]
         values = {name: float(params[name]) if name in used and params.get(name) is not None
                   else default for name, default in _UNUSED.items()}
-        return cls(world=world, view='full' if method == 'autonomous' else view,
+        return cls(world=world, view='full' if not methods.method(method).asks else view,
                    method=method, **values)
 
     @property

@@ -22,6 +22,7 @@ import yaml
 
 from ccrl_ros import protocol
 from ccrl_ros.config import SessionConfig
+from ccrl_ros.core import methods
 from ccrl_ros.core.selftests import MODE_GUIDED
 from ccrl_ros.dds import RECORDER_LEASE
 from ccrl_ros.errors import ProtocolError
@@ -91,7 +92,7 @@ class Launch:
         self.procs: dict[str, Proc] = {}
         self.record = system.record
         self.advisor = ADVISORS[system.advisor]
-        self.asks = cfg.method.method != 'autonomous'
+        self.asks = methods.method(cfg.method.method).asks
         self.fleet = system.robots > 1
         self.robots = []
         for i, ns in enumerate(system.namespaces(), start=1):

@@ -18,6 +18,7 @@ from typing import Any, Mapping
 
 from ccrl_ros import protocol
 from ccrl_ros.config import SessionConfig, paper_beta, to_parameters
+from ccrl_ros.core import methods
 from ccrl_ros.dds import DISCOVERY
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.fields import check_value, choice, count, flag, number, text, text_list
@@ -38,7 +39,7 @@ FLEET_NAMESPACE = '/fleet'
 """Namespace of a fleet's shared advisor and of its recorder."""
 SESSION_SYSTEM = 'system.yaml'
 """The system file of one session, written into its folder (what ``--resume`` reads)."""
-TEACHER_WATCHES = ('importance', 'mistake')
+TEACHER_WATCHES = tuple(m.name for m in methods.ALL if m.watches)
 """Methods whose teacher sees every state and must send its importance (not a person)."""
 SECONDS = dict(lo_open=True, inf_ok=True)
 

@@ -25,7 +25,7 @@ from std_msgs.msg import Float64MultiArray, Int32MultiArray, String
 from std_srvs.srv import Trigger
 
 from ccrl_ros import fields, protocol
-from ccrl_ros.core import checkpoint
+from ccrl_ros.core import checkpoint, methods
 from ccrl_ros.core.learner_session import (CONNECTING, DONE, WAIT_ADVICE, WAIT_MODE,
                                            WAIT_OBS, WAIT_RESET, Assignment, LearnerSession)
 from ccrl_ros.core.selftests import MODE_NAMES
@@ -113,7 +113,7 @@ class LearnerNode(common.CcrlNode):
         self.opts = common.declare_extras(self, EXTRAS)
         self.world = load_world(self.cfg.world)
         self.size = self.world.size
-        self.asks = self.cfg.method.method != 'autonomous'
+        self.asks = methods.method(self.cfg.method.method).asks
         self.requester = self.opts['requester'] or self.get_fully_qualified_name()
         self.wire()
         self.record = self.opts['record']

@@ -43,7 +43,7 @@ from ccrl_ros.analysis import measures as paper_measures
 from ccrl_ros.analysis.advisor_fit import Estimate, SkillEstimate
 from ccrl_ros.analysis.tables import METHOD_LABELS, params_text
 from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig, check_value
-from ccrl_ros.core import rng
+from ccrl_ros.core import methods, rng
 from ccrl_ros.core.world import GridWorld
 from ccrl_ros.engine.batch import WorldCache, run_batch
 from ccrl_ros.engine.sweep import read_sweep_file, session_measures
@@ -99,9 +99,9 @@ class Combo:
 
     @classmethod
     def of(cls, m: MethodConfig) -> 'Combo':
-        uses_ccrl = m.method in ('ccrl', 'combined')
-        return cls(m.method, m.lam if uses_ccrl else None, m.omega if uses_ccrl else None,
-                   m.psi if m.method in ('ia', 'combined', 'ask_uncertain') else None)
+        uses = methods.method(m.method).uses
+        return cls(m.method, m.lam if 'lam' in uses else None,
+                   m.omega if 'omega' in uses else None, m.psi if 'psi' in uses else None)
 
     def method_config(self, base: MethodConfig) -> MethodConfig:
         changes: dict[str, Any] = {'method': self.method}
