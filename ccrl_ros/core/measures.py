@@ -46,4 +46,3 @@ def session_measures(steps: Any, reached: Any, mode: Any, helped: Any, requests:
         'requests': requests.sum(axis=-1, dtype=np.int64),
         'final_steps': steps[..., -1].astype(np.int64),
     }
-

@@ -116,4 +116,3 @@ MULTI_ADVISOR = tuple(m.name for m in ALL if m.multi_advisor)
 def method(name: str) -> Method:
     """The record of ``name``; KeyError for an unknown method (configs validate names)."""
     return BY_NAME[name]
-

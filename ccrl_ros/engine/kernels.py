@@ -109,7 +109,6 @@ ASK_STUDENT = 7
 """ask_important: where the learner's Q range exceeds its threshold."""
 
 
-
 def ask_kind(m: methods.Method) -> int:
     """The ASK_* kind of a method's request test (``Method.request``, ``budgeted``)."""
     if m.request == methods.WIDTH:
