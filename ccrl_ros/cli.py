@@ -15,9 +15,9 @@ from ccrl_ros.errors import CcrlError
 COMMANDS = (
     ('run', 'ccrl_ros.engine.single', 'run one learning session and print its measures'),
     ('demo', 'ccrl_ros.demo', 'the embedded default: a short end-to-end run with results'),
-    ('sweep', 'ccrl_ros.engine.sweep', 'run a parameter sweep from a YAML file'),
+    ('sweep', 'ccrl_ros.studies.sweep', 'run a parameter sweep from a YAML file'),
     ('tables', 'ccrl_ros.analysis.tables', 'tables and plots from a sweep directory'),
-    ('reproduction', 'ccrl_ros.analysis.reproduction',
+    ('reproduction', 'ccrl_ros.studies.reproduction',
      'docs/reproduction.md from a sweep of config/sweeps/reproduction.yaml'),
     ('fit', 'ccrl_ros.fit.cli', 'fit the rules the paper leaves open to its published numbers'),
     ('launch', 'ccrl_ros.launcher.cli', 'start the ROS 2 node system as separate processes'),

@@ -92,7 +92,7 @@ def test_trust_rule_distrusts_after_two_misleads_and_probes() -> None:
     assert sup.rejected_at == 7
 
 
-# --- the trust-parameter and importance-threshold sweeps of ccrl_ros.analysis.beyond ----------
+# --- the trust-parameter and importance-threshold sweeps of ccrl_ros.studies.beyond ----------
 
 TINY = {'sessions': 4, 'episodes': 40, 'seed': 7}
 
@@ -109,7 +109,7 @@ def test_trust_sweep_threshold_extremes(cache) -> None:
     again."""
     import math
 
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.studies import beyond
     methods = {'none': beyond.VARIANTS['CCRL, no assessment'],
                'thr 0': beyond.trust_method(trust_threshold=0.0),
                'thr 1': beyond.trust_method(trust_threshold=1.0, trust_probe=0),
@@ -134,7 +134,7 @@ def test_trust_sweep_threshold_extremes(cache) -> None:
 
 
 def test_trust_method_and_label() -> None:
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.studies import beyond
     from ccrl_ros.config import MethodConfig
     m = beyond.trust_method(trust_a=2.0, trust_forget=0.5)
     cfg = MethodConfig(**m)
@@ -145,7 +145,7 @@ def test_trust_method_and_label() -> None:
 
 
 def test_meets_and_pareto() -> None:
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.studies import beyond
     nan = float('nan')
 
     def cell(sp, rejected, at):
@@ -164,7 +164,7 @@ def test_meets_and_pareto() -> None:
 
 
 def test_trust_lines_tiny(cache) -> None:
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.studies import beyond
     grid = {'trust_threshold': (0.0, 1.0), 'trust_a': (1.0,), 'trust_forget': (0.9,),
             'trust_probe': (0,)}
     lines = beyond.trust_lines(cache=cache, views=('full',), taus=(0.01, 1.0),
@@ -181,7 +181,7 @@ def test_trust_lines_tiny(cache) -> None:
 
 def test_trust_lines_both_views_fill_the_other_taus(cache) -> None:
     """The grid runs only the expert and random advisors; the rows shown get the other τ."""
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.studies import beyond
     grid = {'trust_threshold': (0.0, 0.5), 'trust_a': (1.0,), 'trust_forget': (0.5,),
             'trust_probe': (10,)}
     lines = beyond.trust_lines(cache=cache, views=('full', 'limited'), taus=(0.01, 0.3, 1.0),
@@ -196,7 +196,7 @@ def test_trust_lines_both_views_fill_the_other_taus(cache) -> None:
 def test_importance_thresholds_span_early_advising_to_autonomous(cache) -> None:
     """Threshold 0: every state is important, as early advising; a threshold above every Q
     range: never advised, the autonomous learner."""
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.studies import beyond
     sweep = {'Importance advising': ('importance', 'importance', (0.0, 100.0)),
              'Mistake correcting': ('mistake', 'importance', (100.0,)),
              'Ask important': ('ask_important', 'student_importance', (100.0,))}
@@ -215,7 +215,7 @@ def test_importance_thresholds_span_early_advising_to_autonomous(cache) -> None:
 
 
 def test_splice_keeps_hand_written_text_and_replaces_sections() -> None:
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.studies import beyond
     mark, bottom = beyond.GENERATED_MARK, beyond.BOTTOM_MARK
     old = '\n'.join(['# Hand title', 'findings', '', mark + ' x`', '', '## A', 'old a', '',
                      '## B', 'old b', '', bottom + ' 1 s)', ''])
@@ -234,7 +234,7 @@ def test_splice_keeps_hand_written_text_and_replaces_sections() -> None:
 def test_team_lines_tuned_trust_rows(cache) -> None:
     """The several-advisors table has a row per team and method, the tuned trust setting
     included, with per-advisor distrust for the trust rows."""
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.studies import beyond
     lines = beyond._team_lines(cache=cache, **TINY)
     rows = [line for line in lines if line.startswith('| ') and ' % |' in line]
     assert len(rows) == len(beyond.TEAMS) * (len(beyond.TEAM_VARIANTS) + 2)
@@ -250,7 +250,7 @@ def test_team_lines_tuned_trust_rows(cache) -> None:
 def test_trust_replay_matches_the_recorded_distrust(cache) -> None:
     """With one advisor the replayed posterior is below the threshold no later than the first
     distrusted episode the engine recorded (the replay itself checks every mode)."""
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.studies import beyond
     from ccrl_ros.engine.batch import run_batch
     method = beyond.trust_method(**beyond.TEAM_TUNED_TRUST)
     configs = beyond._team_configs(method, (beyond.NOVICE,), 6, 80, TINY['seed'])
@@ -270,7 +270,7 @@ def test_trust_replay_matches_the_recorded_distrust(cache) -> None:
 def test_budget_section_spends_at_most_the_budget(cache) -> None:
     """Budget 0 is the autonomous learner; no session's HS exceeds its budget; early advising
     in the full view spends exactly its (small) budget in every session; every row is there."""
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.studies import beyond
     budgets = (0, 3, 40)
     rows = beyond.budget_rows(cache=cache, views=('full', 'limited'), taus=(0.01, 1.0),
                               budgets=budgets, **TINY)

@@ -12,6 +12,7 @@ import yaml
 from ccrl_ros.analysis import reproduction
 from ccrl_ros.engine import sweep
 from ccrl_ros.resources import config_path
+from ccrl_ros.studies import reproduction as study
 
 SECTIONS = ('# Reproduction report', '## The run', '## Summary', '## Autonomous baseline',
             '## The advisor alone', '## Expert CCRL', '## Figs. 3 and 4',
@@ -31,9 +32,8 @@ def run_dir(tmp_path_factory) -> str:
     with open(path, 'w', encoding='utf-8') as fh:
         yaml.safe_dump(data, fh)
     out = str(root / 'run')
-    sweep.run_sweep(sweep.load_sweep(path), out, engine='reference', progress=False,
-                    report=False)
-    reproduction.run_extras(out, engine='reference')
+    sweep.run_sweep(sweep.load_sweep(path), out, engine='reference', progress=False)
+    study.run_extras(out, engine='reference')
     return out
 
 
@@ -144,10 +144,14 @@ def test_missing_extras_are_named(run_dir, tmp_path) -> None:
 
 def test_cli(run_dir, tmp_path, capsys) -> None:
     out = str(tmp_path / 'doc.md')
-    assert reproduction.main([run_dir, '--out', out, '--quiet']) == 0
+    assert study.main([run_dir, '--out', out, '--quiet']) == 0
     with open(out, encoding='utf-8') as fh:
         text = fh.read()
-    assert f'python -m ccrl_ros.analysis.reproduction {run_dir} --out {out}' in text
+    assert f'python -m ccrl_ros.studies.reproduction {run_dir} --out {out}' in text
     assert os.path.exists(tmp_path / 'figures' / 'reproduction_fig34_I_limited.png')
-    assert reproduction.main([str(tmp_path / 'nothing'), '--out', out]) == 2
+    assert study.main([str(tmp_path / 'nothing'), '--out', out]) == 2
     assert 'reproduction: error: results: no sessions.parquet' in capsys.readouterr().err
+
+
+def test_the_extras_run_are_the_extras_the_report_reads() -> None:
+    assert tuple(e.name for e in study.EXTRAS) == reproduction.EXTRA_NAMES

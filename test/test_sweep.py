@@ -16,11 +16,13 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
+import ccrl_ros
 from ccrl_ros.analysis import tables
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core import rng
 from ccrl_ros.core.session import run_session
 from ccrl_ros.engine import sweep
+from ccrl_ros.studies import sweep as sweep_cli
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.resources import config_path
 
@@ -47,7 +49,7 @@ def small_plan(**changes) -> sweep.SweepPlan:
 def tiny_run(tmp_path_factory) -> str:
     """The packaged tiny sweep, run once with the reference engine and the full report."""
     out = str(tmp_path_factory.mktemp('tiny'))
-    sweep.run_sweep(sweep.load_sweep(TINY), out, engine='reference', progress=False)
+    sweep_cli.run_sweep(sweep.load_sweep(TINY), out, engine='reference', progress=False)
     return out
 
 
@@ -116,7 +118,7 @@ def test_malformed_yaml_is_one_line(tmp_path) -> None:
 def test_cli_prints_one_line_and_returns_2(tmp_path, capsys) -> None:
     bad = tmp_path / 'bad.yaml'
     bad.write_text('methods: [ccrl]\nomega: -2\n')
-    assert sweep.main([str(bad), '--out', str(tmp_path / 'o'), '--engine', 'reference']) == 2
+    assert sweep_cli.main([str(bad), '--out', str(tmp_path / 'o'), '--engine', 'reference']) == 2
     err = capsys.readouterr().err.strip()
     assert err.count('\n') == 0 and 'omega: got -2' in err
     assert not (tmp_path / 'o').exists()
@@ -127,7 +129,7 @@ def test_numba_engine_missing_is_refused_before_work(tmp_path, monkeypatch) -> N
     monkeypatch.setattr(importlib.util, 'find_spec', lambda name, *a: None
                         if name == 'ccrl_ros.engine.kernels' else real(name, *a))
     with pytest.raises(ConfigError, match=r'engine: the numba engine .* --engine reference'):
-        sweep.run_sweep(small_plan(), str(tmp_path / 'o'), engine='numba')
+        sweep_cli.run_sweep(small_plan(), str(tmp_path / 'o'), engine='numba')
     assert not (tmp_path / 'o').exists()
 
 
@@ -242,9 +244,9 @@ def test_rows_match_the_reference_session(tiny_run) -> None:
 def test_deterministic_and_independent_of_chunking(tmp_path) -> None:
     plan = small_plan()
     a, b = str(tmp_path / 'a'), str(tmp_path / 'b')
-    sweep.run_sweep(plan, a, engine='reference', chunk=3, progress=False, report=False)
-    sweep.run_sweep(small_plan(), b, engine='reference', chunk=50, progress=False,
-                    report=False)
+    sweep_cli.run_sweep(plan, a, engine='reference', chunk=3, progress=False, report=False)
+    sweep_cli.run_sweep(small_plan(), b, engine='reference', chunk=50, progress=False,
+                        report=False)
     ta = pq.read_table(os.path.join(a, 'sessions.parquet'))
     tb = pq.read_table(os.path.join(b, 'sessions.parquet'))
     assert ta.equals(tb)
@@ -255,15 +257,15 @@ def test_deterministic_and_independent_of_chunking(tmp_path) -> None:
     assert np.array_equal(ca['steps_mean'], cb['steps_mean'])
     # An existing result is kept unless forced.
     with pytest.raises(ConfigError, match=r'out: .* already holds sessions.parquet'):
-        sweep.run_sweep(plan, a, engine='reference', progress=False, report=False)
+        sweep_cli.run_sweep(plan, a, engine='reference', progress=False, report=False)
 
 
 @pytest.mark.skipif(not HAVE_KERNELS, reason='ccrl_ros.engine.kernels (numba) not available')
 def test_numba_engine_gives_the_same_rows(tmp_path) -> None:
     plan = small_plan()
-    sweep.run_sweep(plan, str(tmp_path / 'r'), engine='reference', progress=False,
-                    report=False)
-    sweep.run_sweep(plan, str(tmp_path / 'n'), engine='numba', progress=False, report=False)
+    sweep_cli.run_sweep(plan, str(tmp_path / 'r'), engine='reference', progress=False,
+                        report=False)
+    sweep_cli.run_sweep(plan, str(tmp_path / 'n'), engine='numba', progress=False, report=False)
     assert pq.read_table(str(tmp_path / 'r' / 'sessions.parquet')).equals(
         pq.read_table(str(tmp_path / 'n' / 'sessions.parquet')))
 
@@ -352,7 +354,7 @@ def count_computed(monkeypatch) -> list[int]:
         starts.append(start)
         return original(plan, start, stop, *args, **kwargs)
 
-    monkeypatch.setattr(sweep, 'compute_chunk', compute)
+    monkeypatch.setattr(sweep.run, 'compute_chunk', compute)
     return starts
 
 
@@ -407,7 +409,7 @@ def test_compute_chunk_is_a_pure_function_of_plan_and_range(tmp_path) -> None:
                                  zip(one.replication.tolist(), one.session.tolist())]
     # The same rows as in a whole run.
     out = str(tmp_path / 'o')
-    sweep.run_sweep(plan, out, engine=ENGINE, chunk=5, progress=False, report=False)
+    sweep_cli.run_sweep(plan, out, engine=ENGINE, chunk=5, progress=False, report=False)
     rows = pq.read_table(os.path.join(out, 'sessions.parquet')).slice(a, b - a).to_pandas()
     assert rows['seed'].tolist() == one.seed.tolist()
     assert rows['hs'].tolist() == one.measures['hs'].tolist()
@@ -421,13 +423,13 @@ def test_interrupted_sweep_resumes_without_redoing_finished_chunks(tmp_path,
                                                                    monkeypatch) -> None:
     plan = two_world_plan()
     whole, cut = str(tmp_path / 'whole'), str(tmp_path / 'cut')
-    sweep.run_sweep(plan, whole, engine=ENGINE, chunk=4, progress=False, report=False)
+    sweep_cli.run_sweep(plan, whole, engine=ENGINE, chunk=4, progress=False, report=False)
     n_chunks = len(sweep.plan_chunks(plan, 4))
     assert n_chunks > 6
     with monkeypatch.context() as m:
         stored = stop_after(m, 5)
         with pytest.raises(Stop):
-            sweep.run_sweep(plan, cut, engine=ENGINE, chunk=4, progress=False, report=False)
+            sweep_cli.run_sweep(plan, cut, engine=ENGINE, chunk=4, progress=False, report=False)
     assert stored == [0, 1, 2, 3, 4]
     assert not os.path.exists(os.path.join(cut, 'sessions.parquet'))
     assert not [n for n in os.listdir(cut) if n.endswith('.partial')]
@@ -442,10 +444,10 @@ def test_interrupted_sweep_resumes_without_redoing_finished_chunks(tmp_path,
     # A repeated command does not silently start over.
     with pytest.raises(ConfigError, match=r'out: .* holds an interrupted sweep \(5 of '
                        rf'{n_chunks} chunks finished\); use --resume'):
-        sweep.run_sweep(plan, cut, engine=ENGINE, chunk=4, progress=False, report=False)
+        sweep_cli.run_sweep(plan, cut, engine=ENGINE, chunk=4, progress=False, report=False)
     computed = count_computed(monkeypatch)
-    summary = sweep.run_sweep(plan, cut, engine=ENGINE, progress=False, report=False,
-                              resume=True)
+    summary = sweep_cli.run_sweep(plan, cut, engine=ENGINE, progress=False, report=False,
+                                  resume=True)
     assert computed == [a for a, _ in sweep.plan_chunks(plan, 4)[5:]]
     assert (summary.chunks, summary.chunk_size, summary.chunks_resumed) == (n_chunks, 4, 5)
     assert_same_results(whole, cut)
@@ -460,18 +462,18 @@ def test_interrupted_sweep_resumes_without_redoing_finished_chunks(tmp_path,
 def test_resume_redoes_lost_or_damaged_parts(tmp_path, monkeypatch) -> None:
     plan = two_world_plan()
     whole, cut = str(tmp_path / 'whole'), str(tmp_path / 'cut')
-    sweep.run_sweep(plan, whole, engine=ENGINE, chunk=4, progress=False, report=False)
+    sweep_cli.run_sweep(plan, whole, engine=ENGINE, chunk=4, progress=False, report=False)
     with monkeypatch.context() as m:
         stop_after(m, 6)
         with pytest.raises(Stop):
-            sweep.run_sweep(plan, cut, engine=ENGINE, chunk=4, progress=False, report=False)
+            sweep_cli.run_sweep(plan, cut, engine=ENGINE, chunk=4, progress=False, report=False)
     parts = os.path.join(cut, 'parts')
     os.remove(os.path.join(parts, '_curves', 'chunk-000001.npz'))     # lost
     with open(os.path.join(parts, 'chunk-000003.parquet'), 'r+b') as fh:  # torn
         fh.truncate(40)
     computed = count_computed(monkeypatch)
-    summary = sweep.run_sweep(plan, cut, engine=ENGINE, progress=False, report=False,
-                              resume=True)
+    summary = sweep_cli.run_sweep(plan, cut, engine=ENGINE, progress=False, report=False,
+                                  resume=True)
     bounds = sweep.plan_chunks(plan, 4)
     assert computed == [bounds[i][0] for i in [1, 3] + list(range(6, len(bounds)))]
     assert summary.chunks_resumed == 4
@@ -484,41 +486,41 @@ def test_resume_refuses_a_different_sweep(tmp_path, monkeypatch) -> None:
     with monkeypatch.context() as m:
         stop_after(m, 2)
         with pytest.raises(Stop):
-            sweep.run_sweep(plan, out, engine=ENGINE, chunk=4, progress=False, report=False)
+            sweep_cli.run_sweep(plan, out, engine=ENGINE, chunk=4, progress=False, report=False)
     other = small_plan(worlds=['I', 'II'], replications=2, sessions=3, episodes=8, seed=99)
     with pytest.raises(ConfigError, match=r'resume: the sweep differs from the interrupted'):
-        sweep.run_sweep(other, out, engine=ENGINE, progress=False, report=False, resume=True)
+        sweep_cli.run_sweep(other, out, engine=ENGINE, progress=False, report=False, resume=True)
     with pytest.raises(ConfigError, match=r'resume: the chunk size \(5\) differs from the '
                        r'interrupted run.s \(4\)'):
-        sweep.run_sweep(plan, out, engine=ENGINE, chunk=5, progress=False, report=False,
-                        resume=True)
+        sweep_cli.run_sweep(plan, out, engine=ENGINE, chunk=5, progress=False, report=False,
+                            resume=True)
     with pytest.raises(ConfigError, match=r'resume: --resume continues .* give one of them'):
-        sweep.run_sweep(plan, out, engine=ENGINE, progress=False, report=False, resume=True,
-                        force=True)
+        sweep_cli.run_sweep(plan, out, engine=ENGINE, progress=False, report=False, resume=True,
+                            force=True)
     # A changed description is no reason to refuse.
     relabelled = small_plan(worlds=['I', 'II'], replications=2, sessions=3, episodes=8,
                             description='same sessions, other words')
     assert sweep.plan_fingerprint(relabelled) == sweep.plan_fingerprint(plan)
     # --force starts over; --resume on a finished sweep has nothing to do.
     computed = count_computed(monkeypatch)
-    sweep.run_sweep(other, out, engine=ENGINE, chunk=4, progress=False, report=False,
-                    force=True)
+    sweep_cli.run_sweep(other, out, engine=ENGINE, chunk=4, progress=False, report=False,
+                        force=True)
     assert len(computed) == len(sweep.plan_chunks(other, 4))
     with pytest.raises(ConfigError, match=r'resume: .* already holds a finished sweep'):
-        sweep.run_sweep(other, out, engine=ENGINE, progress=False, report=False, resume=True)
+        sweep_cli.run_sweep(other, out, engine=ENGINE, progress=False, report=False, resume=True)
     # --resume without an interrupted sweep simply runs it.
     fresh = str(tmp_path / 'fresh')
-    assert sweep.run_sweep(plan, fresh, engine=ENGINE, chunk=4, progress=False, report=False,
-                           resume=True).chunks_resumed == 0
+    assert sweep_cli.run_sweep(plan, fresh, engine=ENGINE, chunk=4, progress=False, report=False,
+                               resume=True).chunks_resumed == 0
     # An interrupted --force leaves no stale result next to its parts: it can be resumed.
     with monkeypatch.context() as m:
         stop_after(m, 1)
         with pytest.raises(Stop):
-            sweep.run_sweep(plan, fresh, engine=ENGINE, chunk=4, progress=False,
-                            report=False, force=True)
+            sweep_cli.run_sweep(plan, fresh, engine=ENGINE, chunk=4, progress=False,
+                                report=False, force=True)
     assert not os.path.exists(os.path.join(fresh, 'sessions.parquet'))
-    assert sweep.run_sweep(plan, fresh, engine=ENGINE, progress=False, report=False,
-                           resume=True).chunks_resumed == 1
+    assert sweep_cli.run_sweep(plan, fresh, engine=ENGINE, progress=False, report=False,
+                               resume=True).chunks_resumed == 1
 
 
 def test_cli_ctrl_c_keeps_the_chunks_for_resume(tmp_path, monkeypatch, capsys) -> None:
@@ -529,11 +531,11 @@ def test_cli_ctrl_c_keeps_the_chunks_for_resume(tmp_path, monkeypatch, capsys) -
             '--no-report']
     with monkeypatch.context() as m:
         stop_after(m, 2, KeyboardInterrupt)
-        assert sweep.main(args) == 130
+        assert sweep_cli.main(args) == 130
     assert 'interrupted; the finished chunks are kept in' in capsys.readouterr().err
-    assert sweep.main(args) == 2
+    assert sweep_cli.main(args) == 2
     assert 'use --resume to continue it' in capsys.readouterr().err
-    assert sweep.main(args + ['--resume']) == 0
+    assert sweep_cli.main(args + ['--resume']) == 0
     assert '2 of 9 chunks resumed' in capsys.readouterr().out
     assert pq.read_table(os.path.join(out, 'sessions.parquet')).num_rows == 42
 
@@ -544,9 +546,9 @@ def test_local_path_does_not_import_dask(tmp_path) -> None:
             'plan = sweep.parse_sweep({"methods": ["ccrl"], "replications": 1, "sessions": 2,'
             ' "episodes": 5})\n'
             f'sweep.run_sweep(plan, {str(tmp_path / "o")!r}, engine="reference", '
-            'progress=False, report=False)\n'
+            'progress=False)\n'
             'assert not {"dask", "distributed"} & set(sys.modules), "dask imported"\n')
-    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(sweep.__file__))))
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(ccrl_ros.__file__)))
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         p for p in (repo, os.environ.get('PYTHONPATH')) if p))
     subprocess.run([sys.executable, '-c', code], check=True, env=env, timeout=120)

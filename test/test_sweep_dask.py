@@ -14,6 +14,7 @@ import pytest
 import yaml
 
 from ccrl_ros.engine import sweep
+from ccrl_ros.studies import sweep as sweep_cli
 from ccrl_ros.errors import ConfigError
 
 distributed = pytest.importorskip('distributed')
@@ -45,14 +46,14 @@ def plan() -> sweep.SweepPlan:
 def local_run(tmp_path_factory) -> str:
     """The reference result: the same sweep on the local path."""
     out = str(tmp_path_factory.mktemp('local'))
-    sweep.run_sweep(plan(), out, engine=ENGINE, chunk=3, progress=False, report=False)
+    sweep_cli.run_sweep(plan(), out, engine=ENGINE, chunk=3, progress=False, report=False)
     return out
 
 
 def test_dask_gives_the_local_rows(scheduler, local_run, tmp_path) -> None:
     out = str(tmp_path / 'dask')
-    summary = sweep.run_sweep(plan(), out, engine=ENGINE, chunk=3, progress=False,
-                              report=False, scheduler=scheduler)
+    summary = sweep_cli.run_sweep(plan(), out, engine=ENGINE, chunk=3, progress=False,
+                                  report=False, scheduler=scheduler)
     assert summary.scheduler == scheduler and summary.chunks == 34
     assert summary.chunks_resumed == 0
     assert_same_results(local_run, out)
@@ -74,24 +75,24 @@ def test_dask_resumes_an_interrupted_sweep(first, scheduler, local_run, tmp_path
     with monkeypatch.context() as m:
         stored = stop_after(m, 5)
         with pytest.raises(Stop):
-            sweep.run_sweep(plan(), out, engine=ENGINE, chunk=3, progress=False,
-                            report=False, scheduler=scheduler if first == 'dask' else None)
+            sweep_cli.run_sweep(plan(), out, engine=ENGINE, chunk=3, progress=False,
+                                report=False, scheduler=scheduler if first == 'dask' else None)
     assert len(stored) == 5 and not os.path.exists(os.path.join(out, 'sessions.parquet'))
     # Every chunk the resumed run stores went through this client: count them.
     resumed = stop_after(monkeypatch, 10 ** 6)
-    summary = sweep.run_sweep(plan(), out, engine=ENGINE, progress=False, report=False,
-                              scheduler=scheduler, resume=True)
+    summary = sweep_cli.run_sweep(plan(), out, engine=ENGINE, progress=False, report=False,
+                                  scheduler=scheduler, resume=True)
     assert sorted(resumed) == sorted(set(range(34)) - set(stored))
     assert (summary.chunks, summary.chunk_size, summary.chunks_resumed) == (34, 3, 5)
     assert_same_results(local_run, out)
 
 
 def test_unreachable_scheduler_is_one_line(tmp_path, monkeypatch) -> None:
-    monkeypatch.setattr(sweep, 'CONNECT_TIMEOUT', 1.0)
+    monkeypatch.setattr(sweep.run, 'CONNECT_TIMEOUT', 1.0)
     with pytest.raises(ConfigError, match=r'scheduler: cannot connect to .tcp://127.0.0.1:9.')\
             as info:
-        sweep.run_sweep(plan(), str(tmp_path / 'o'), engine=ENGINE, chunk=3, progress=False,
-                        report=False, scheduler='tcp://127.0.0.1:9')
+        sweep_cli.run_sweep(plan(), str(tmp_path / 'o'), engine=ENGINE, chunk=3, progress=False,
+                            report=False, scheduler='tcp://127.0.0.1:9')
     assert '\n' not in str(info.value)
 
 
@@ -110,11 +111,11 @@ def test_cli_scheduler_option(scheduler, local_run, tmp_path, capsys) -> None:
 
 
 def test_cluster_without_workers_is_one_line(tmp_path, monkeypatch, capsys) -> None:
-    monkeypatch.setattr(sweep, 'WORKER_WAIT', 1.0)
+    monkeypatch.setattr(sweep.run, 'WORKER_WAIT', 1.0)
     with distributed.LocalCluster(n_workers=0, processes=True, host='127.0.0.1',
                                   dashboard_address=None) as empty:
         with pytest.raises(ConfigError, match=r'scheduler: no worker joined tcp://127.0.0.1:'
                            r'\d+ within 1 s'):
-            sweep.run_sweep(plan(), str(tmp_path / 'o'), engine=ENGINE, chunk=3,
-                            progress=False, report=False, scheduler=empty.scheduler_address)
+            sweep_cli.run_sweep(plan(), str(tmp_path / 'o'), engine=ENGINE, chunk=3,
+                                progress=False, report=False, scheduler=empty.scheduler_address)
     assert 'waiting for a worker to join' in capsys.readouterr().err

@@ -1,57 +1,24 @@
 """The reproduction report ``docs/reproduction.md``: our numbers beside the paper's (issue 2).
 
-::
-
-    ccrl sweep config/sweeps/reproduction.yaml --out DIR
-    python -m ccrl_ros.analysis.reproduction DIR --run-extras --out docs/reproduction.md
-
-reads a sweep directory (``sessions.parquet``, ``curves.npz``, ``run.json``, see
-:mod:`ccrl_ros.engine.sweep`) and the extra sweeps in ``DIR/extras/NAME``, and writes a
-Markdown report with the paper's numbers (:mod:`ccrl_ros.paper`, each with the place in the
-paper it comes from) beside ours: the autonomous baseline, the advisor alone (Fig. 1), expert
-CCRL, the shapes of Figs. 3 and 4, Tables I and II, the paper's comparative statements, and an
-explanation of every difference. Every number of ours is computed from the sweep files with
-:mod:`.measures`, :mod:`.tables` and :mod:`.stats`; nothing of ours is typed in.
-
-Both definitions of SP are shown side by side (``SessionConfig.sp_definition``): *final*, the
-session's last episode took the optimal number of steps (the default), and *greedy*, the
-final greedy policy walks an optimal path (recorded for every session as ``sp_greedy``).
-
-The extra sweeps (:data:`EXTRAS`) are derived from DIR's resolved sweep (``run.json``): the
-same seed, replications, sessions, episodes and rule overrides, on a small grid each, so their
-sessions are paired with DIR's (common random numbers; a combination that is also in DIR gives
-identical sessions). ``--run-extras`` runs those that are missing (``--force-extras``: all) with
-DIR's engine; without it the report uses the extras that exist and says which are missing.
-
-Choices:
-
-* The tables' 'All levels' row averages over the advisor levels the paper's tables show (0.01,
-  0.1, 0.3, 1); the novice level 0.9, swept as well, gets a block of its own. The Score groups
-  are one (world, view, tau), so dropping 0.9 changes no other block.
-* Best combinations are picked by the Score with the default SP (final episode), as in
-  ``tables.md``; the greedy SP shown beside it is that of the same combination.
-* Figs. 3 and 4 use the sweep's Lambda nearest 0.05, Omega = inf and Omega = 1 (else the
-  smallest finite Omega), as :mod:`.plots` does.
+The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.reproduction".
 """
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import json
 import math
 import os
 import subprocess
-import sys
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-import yaml
 
 from ccrl_ros.analysis import measures, tables
+from ccrl_ros.analysis.markdown import markdown_table
 from ccrl_ros.analysis.stats import ALPHA
-from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros.errors import CcrlError
 from ccrl_ros.paper import (FIG_LAMBDA, PAPER, PAPER_CLAIMS, PAPER_TABLES,  # noqa: F401
                             TABLE_TAUS, Claim, PaperRow)
 
@@ -77,69 +44,13 @@ def _keep_fit(old: str, new: str) -> str:
 # --- the extra sweeps ------------------------------------------------------------------------
 
 EXTRAS_DIR = 'extras'
-
-
-@dataclass(frozen=True)
-class Extra:
-    """A small sweep derived from the main one (module docstring)."""
-
-    name: str
-    title: str
-    build: Callable[[Mapping[str, Any]], dict]
-    """main resolved sweep (run.json 'sweep') -> the extra's sweep mapping."""
+EXTRA_NAMES = ('world_II', 'convergence_off', 'mislead_all')
+"""The extra sweeps the report reads from DIR/extras/NAME (how each is derived from the main
+sweep, and run: :data:`ccrl_ros.studies.reproduction.EXTRAS`)."""
 
 
 def _nearest(values: Sequence[float], target: float) -> float:
     return min(values, key=lambda v: (abs(v - target), v))
-
-
-def _inherit(main: Mapping[str, Any]) -> dict:
-    """The scalars and the rule overrides of the main sweep, without the swept fields."""
-    from ccrl_ros.engine.sweep import SWEPT_FIELDS
-    out: dict[str, Any] = {k: main[k] for k in ('replications', 'sessions', 'episodes', 'seed')
-                           if k in main}
-    for key in ('env', 'learner', 'advisor', 'method'):
-        sub = dict(main.get(key) or {})
-        for name in SWEPT_FIELDS.get(key, ()):
-            sub.pop(name, None)
-        out[key] = sub
-    return out
-
-
-def _world_ii(main: Mapping[str, Any]) -> dict:
-    out = _inherit(main)
-    out.update(description='World II: autonomous baseline and expert CCRL (paper III.F).',
-               methods=['autonomous', 'ccrl'], worlds=['II'], views=['full', 'limited'],
-               tau=[min(float(t) for t in main['tau'])], lam=list(main['lam']),
-               omega=list(main['omega']), beta='paper')
-    return out
-
-
-def _fig_variant(**method: Any) -> Callable[[Mapping[str, Any]], dict]:
-    def build(main: Mapping[str, Any]) -> dict:
-        out = _inherit(main)
-        finite = [o for o in main['omega'] if o != 'inf']
-        omegas = (['inf'] if 'inf' in main['omega'] else []) + [
-            1 if 1 in finite else min(finite)] if finite else ['inf']
-        out['method'] = {**out['method'], **method}
-        worlds = [w for w in main['worlds'] if w == 'I'] or list(main['worlds'])[:1]
-        out.update(description='Figs. 3/4 with ' + ', '.join(
-            f'method.{k} = {v}' for k, v in method.items()),
-            methods=['ccrl'], worlds=worlds, views=list(main['views']), tau=list(main['tau']),
-            lam=[_nearest([float(v) for v in main['lam']], FIG_LAMBDA)], omega=omegas,
-            beta={w: main['beta'][w] for w in worlds})
-        return out
-    return build
-
-
-EXTRAS: tuple[Extra, ...] = (
-    Extra('world_II', 'World II: autonomous and expert CCRL', _world_ii),
-    Extra('convergence_off', 'Figs. 3/4 with MethodConfig.convergence = off',
-          _fig_variant(convergence='off')),
-    Extra('mislead_all', 'Figs. 3/4 with MethodConfig.mislead_needs_help = false',
-          _fig_variant(mislead_needs_help=False)),
-)
-"""The extra sweeps: world II, and the documented alternative rules that bear on Figs. 3/4."""
 
 
 def _read_json(path: str) -> dict:
@@ -148,36 +59,6 @@ def _read_json(path: str) -> dict:
     with open(path, encoding='utf-8') as fh:
         return json.load(fh)
 
-
-def run_extras(main_dir: str, engine: str | None = None, force: bool = False,
-               progress: bool = False, names: Sequence[str] | None = None) -> list[str]:
-    """Run the missing extra sweeps (all with ``force``) into DIR/extras/NAME; their dirs."""
-    from ccrl_ros.engine import sweep
-    info = _read_json(os.path.join(main_dir, 'run.json'))
-    if not info:
-        raise ConfigError('results', f'no run.json in {main_dir}; run `ccrl sweep` first')
-    engine = engine or info.get('engine', 'numba')
-    done = []
-    for extra in EXTRAS:
-        if names is not None and extra.name not in names:
-            continue
-        out = os.path.join(main_dir, EXTRAS_DIR, extra.name)
-        if not force and os.path.exists(os.path.join(out, 'sessions.parquet')):
-            done.append(out)
-            continue
-        os.makedirs(out, exist_ok=True)
-        path = os.path.join(out, 'sweep.yaml')
-        with open(path, 'w', encoding='utf-8') as fh:
-            fh.write(f'# {extra.title}: derived from {os.path.abspath(main_dir)}/run.json by '
-                     'ccrl_ros.analysis.reproduction\n')
-            yaml.safe_dump(extra.build(info['sweep']), fh, sort_keys=False)
-        sweep.run_sweep(sweep.load_sweep(path), out, engine=engine, progress=progress,
-                        report=False, force=True)
-        done.append(out)
-    return done
-
-
-# --- loading ---------------------------------------------------------------------------------
 
 @dataclass
 class SweepData:
@@ -265,11 +146,8 @@ def num(value: float | None, digits: int = 1) -> str:
 
 
 def table(header: Sequence[str], rows: Sequence[Sequence[str]], align: str = '') -> list[str]:
-    """A Markdown table; ``align`` one letter per column (l or r, default l)."""
-    marks = ['---:' if (align[i:i + 1] == 'r') else '---' for i in range(len(header))]
-    out = ['| ' + ' | '.join(header) + ' |', '|' + '|'.join(marks) + '|']
-    out += ['| ' + ' | '.join(r) + ' |' for r in rows]
-    return out + ['']
+    """A Markdown table (:func:`~ccrl_ros.analysis.markdown.markdown_table`) and a blank line."""
+    return markdown_table(header, rows, align) + ['']
 
 
 def tau_label(tau: float | None) -> str:
@@ -746,8 +624,7 @@ def _n_episodes(ctx: Context) -> int:
 
 
 def _shape(fig: FigData, omega: float, col: str) -> str:
-    values = [fig.value(omega, t, col) for t in fig.taus]
-    values = [v for v in values if v is not None]
+    values = [v for v in (fig.value(omega, t, col) for t in fig.taus) if v is not None]
     if len(values) < 3:
         return 'has too few advisor levels for a shape'
     diffs = np.diff(values)
@@ -1046,9 +923,9 @@ def _tables_explained(ctx: Context, blocks) -> list[str]:
     items = []
     # IA's HS.
     for view in ('full', 'limited'):
-        hs = [_block_value(blocks, view, t, 'ia', 'hs') for t in TABLE_TAUS]
+        ia_hs = [_block_value(blocks, view, t, 'ia', 'hs') for t in TABLE_TAUS]
         paper = [_paper_row(view, t, 'ia') for t in TABLE_TAUS]
-        pairs = [(h, p.hs) for h, p in zip(hs, paper) if h is not None and p is not None]
+        pairs = [(h, p.hs) for h, p in zip(ia_hs, paper) if h is not None and p is not None]
         if pairs:
             ratio = np.mean([h / p for h, p in pairs])
             items.append(f'IA, {view} view: our best IA rows need {ratio:.1f} times the '
@@ -1080,20 +957,19 @@ def _tables_explained(ctx: Context, blocks) -> list[str]:
     wins = []
     for view in ('full', 'limited'):
         for tau in list(TABLE_TAUS) + [None]:
-            ours = _winner(blocks, view, tau)
-            if ours is None:
+            winner = _winner(blocks, view, tau)
+            if winner is None:
                 continue
             wins.append(f'{view} {tau_label(tau)}: paper '
                         f'{tables.METHOD_LABELS[_paper_winner(view, tau)]}, ours '
-                        f'{tables.METHOD_LABELS[ours]}')
+                        f'{tables.METHOD_LABELS[winner]}')
     if wins:
         items.append('Highest Score per block (paper → ours): ' + '; '.join(wins) + '. The '
                      'Score is relative to the other combinations of the same block (eq. 8), '
                      'so a method whose HS is far larger than the others\' (our IA) scores '
                      'low on its HS half whatever its SP.')
-    ours_hs = [_block_value(blocks, 'limited', t, m, 'hs') for t in TABLE_TAUS
-               for m in ('ccrl', 'combined')]
-    ours_hs = [h for h in ours_hs if h is not None]
+    ours_hs = [h for h in (_block_value(blocks, 'limited', t, m, 'hs') for t in TABLE_TAUS
+                           for m in ('ccrl', 'combined')) if h is not None]
     paper_hs = [r.hs for r in PAPER_TABLES if r.view == 'limited' and r.tau is not None
                 and r.method in ('ccrl', 'combined')]
     path = optimal_path(ctx)
@@ -1288,9 +1164,9 @@ def section_statements(ctx: Context) -> list[str]:
 def section_regenerate(ctx: Context) -> list[str]:
     return ['## Regenerating', '', '```',
             _sweep_command(ctx.main).replace(ctx.main.path, 'DIR'),
-            'python -m ccrl_ros.analysis.reproduction DIR --run-extras --out '
+            'python -m ccrl_ros.studies.reproduction DIR --run-extras --out '
             'docs/reproduction.md', '```', '',
-            '`--run-extras` runs the extra sweeps that are missing (`ccrl_ros/analysis/'
+            '`--run-extras` runs the extra sweeps that are missing (`ccrl_ros/studies/'
             'reproduction.py`, `EXTRAS`) into DIR/extras; the figures go to docs/figures.', '']
 
 
@@ -1363,16 +1239,16 @@ def build_report(main_dir: str, out: str, figures_dir: str | None = None, w1: fl
     main = load_sweep_data(main_dir, w1)
     extras: dict[str, SweepData] = {}
     missing = []
-    for extra in EXTRAS:
-        path = os.path.join(main_dir, EXTRAS_DIR, extra.name)
+    for name in EXTRA_NAMES:
+        path = os.path.join(main_dir, EXTRAS_DIR, name)
         if os.path.exists(os.path.join(path, 'sessions.parquet')):
-            extras[extra.name] = load_sweep_data(path, w1)
+            extras[name] = load_sweep_data(path, w1)
         else:
-            missing.append(extra.name)
+            missing.append(name)
     doc_dir = os.path.dirname(os.path.abspath(out))
     ctx = Context(main=main, extras=extras, missing=missing, alpha=alpha,
                   fig_dir=figures_dir, doc_dir=doc_dir,
-                  command=command or f'python -m ccrl_ros.analysis.reproduction {main_dir} '
+                  command=command or f'python -m ccrl_ros.studies.reproduction {main_dir} '
                   f'--out {out}', figures=[], blocks=_our_blocks(main, alpha))
     ctx.figures = write_figures(ctx)
     lines: list[str] = []
@@ -1388,70 +1264,3 @@ def build_report(main_dir: str, out: str, figures_dir: str | None = None, w1: fl
         fh.write(text)
     os.replace(tmp, out)
     return out
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The arguments of the reproduction report."""
-    parser.add_argument('dir', metavar='DIR', help='the output directory of `ccrl sweep '
-                        'config/sweeps/reproduction.yaml`')
-    parser.add_argument('--out', metavar='FILE', default=None,
-                        help='the report (default DIR/reproduction.md)')
-    parser.add_argument('--figures', metavar='DIR', default=None,
-                        help='where the PNGs go (default: figures/ beside --out)')
-    parser.add_argument('--run-extras', action='store_true',
-                        help='run the missing extra sweeps into DIR/extras first')
-    parser.add_argument('--force-extras', action='store_true',
-                        help='with --run-extras: run every extra sweep again')
-    parser.add_argument('--engine', default=None, help='engine of the extra sweeps (default: '
-                        'the main sweep\'s)')
-    parser.add_argument('--w1', type=float, default=0.5, help='weight of SP in the Score')
-    parser.add_argument('--alpha', type=float, default=ALPHA, help='significance level')
-    parser.add_argument('--quiet', action='store_true', help='no progress bars')
-
-
-def _command(args: argparse.Namespace) -> str:
-    parts = ['python -m ccrl_ros.analysis.reproduction', args.dir]
-    if args.run_extras:
-        parts.append('--run-extras')
-    if args.force_extras:
-        parts.append('--force-extras')
-    if args.engine:
-        parts += ['--engine', args.engine]
-    if args.out:
-        parts += ['--out', args.out]
-    if args.figures:
-        parts += ['--figures', args.figures]
-    if args.w1 != 0.5:
-        parts += ['--w1', f'{args.w1:g}']
-    if args.alpha != ALPHA:
-        parts += ['--alpha', f'{args.alpha:g}']
-    return ' '.join(parts)
-
-
-def run_cli(args: argparse.Namespace) -> int:
-    """Write the report; an error prints one line and returns 2."""
-    out = args.out or os.path.join(args.dir, 'reproduction.md')
-    figures = args.figures or os.path.join(os.path.dirname(os.path.abspath(out)), 'figures')
-    try:
-        if not 0.0 < args.alpha < 1.0:
-            raise ConfigError('alpha', f'got {args.alpha!r}, allowed a number in (0, 1)')
-        measures.check_weight(args.w1)
-        if args.run_extras:
-            run_extras(args.dir, args.engine, args.force_extras, progress=not args.quiet)
-        path = build_report(args.dir, out, figures, args.w1, args.alpha, _command(args))
-    except CcrlError as err:
-        print(f'reproduction: error: {err}', file=sys.stderr)
-        return 2
-    print(path)
-    return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='python -m ccrl_ros.analysis.reproduction',
-                                     description=__doc__.split('\n')[0])
-    add_arguments(parser)
-    return run_cli(parser.parse_args(argv))
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -9,6 +9,7 @@ import math
 import os
 from typing import Sequence
 
+from ccrl_ros.analysis.markdown import markdown_table
 from ccrl_ros.analysis.reproduction import FIT_BEGIN, FIT_END
 from ccrl_ros.fit import claims as cl
 from ccrl_ros.fit.search import Result, Scored
@@ -55,12 +56,7 @@ def _mark(o: cl.Outcome) -> str:
     return '✓' if o.reproduced else '✗'
 
 
-def _table(header: Sequence[str], rows: Sequence[Sequence[str]], align: str = '') -> list[str]:
-    out = ['| ' + ' | '.join(header) + ' |',
-           '|' + '|'.join('---:' if i < len(align) and align[i] == 'r' else '---'
-                          for i in range(len(header))) + '|']  # align: 'r' right, else left
-    out += ['| ' + ' | '.join(r) + ' |' for r in rows]
-    return out
+_table = markdown_table
 
 
 def _counts(x: Scored) -> str:

@@ -2,7 +2,7 @@
 # (Gil, Stern & Edan, III.E) that Tables I/II and Figs. 3/4 need, on world I.
 #
 #   ccrl sweep config/sweeps/reproduction.yaml --out /work/out/reproduction
-#   python -m ccrl_ros.analysis.reproduction /work/out/reproduction --run-extras \
+#   python -m ccrl_ros.studies.reproduction /work/out/reproduction --run-extras \
 #       --out docs/reproduction.md
 #
 # Tables I (full view) and II (limited view): CCRL, IA and Combined at every Lambda, Omega and
@@ -11,7 +11,7 @@
 # Figs. 3/4 (limited view, Lambda = 0.05, Omega = inf and 1) and the autonomous baseline of
 # world I are part of this grid. World II (autonomous baseline and expert CCRL) and the
 # alternative-rule sweeps run as small extra sweeps derived from this file by --run-extras
-# (ccrl_ros/analysis/reproduction.py, EXTRAS): a sweep file is one grid, and world II in this
+# (ccrl_ros/studies/reproduction.py, EXTRAS): a sweep file is one grid, and world II in this
 # grid would double it.
 #
 # 1,131 combinations (CCRL 180, IA 50, Combined 900, autonomous 1) x 5 x 100 sessions of 200

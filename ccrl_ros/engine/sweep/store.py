@@ -1,0 +1,374 @@
+"""Sweep results on disk: the sessions files, the learning curves, run.json and DIR/parts.
+
+:class:`_ResultWriter` streams the rows, in task order, to ``sessions.parquet`` and
+``sessions.csv`` under temporary names; :class:`_Parts` keeps every finished chunk in
+``DIR/parts`` (what ``--resume`` reads back); :class:`_Assembler` appends chunks in order as they
+arrive; :func:`prepare_parts` checks the output directory and the manifest. Layout and
+guarantees: ``docs/sweeps.md``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import shutil
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ccrl_ros.engine.sweep.plan import (COMBO_COLUMNS, SESSION_COLUMNS, SweepPlan, plan_chunks,
+                                        sessions_per_batch, world_digest)
+from ccrl_ros.errors import ConfigError
+
+# --- writing ---------------------------------------------------------------------------------
+
+PARTS_DIR = 'parts'
+PARTS_FORMAT = 1
+"""Version of the DIR/parts layout; a resume refuses parts of another format."""
+ROW_GROUP_ROWS = 1 << 17
+"""Rows per row group of sessions.parquet (small chunks are coalesced: fewer, larger row
+groups read faster)."""
+
+
+def plan_fingerprint(plan: SweepPlan) -> str:
+    """What a chunk's rows depend on: the resolved sweep (without its description) and the
+    content of its worlds. A resumed sweep must have the same fingerprint."""
+    sweep_doc = {k: v for k, v in plan.mapping.items() if k != 'description'}
+    worlds = sorted({c.world for c in plan.combinations})
+    doc = {'format': PARTS_FORMAT, 'sweep': sweep_doc,
+           'worlds': {w: world_digest(w) for w in worlds}}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+
+@dataclass
+class ChunkResult:
+    """The rows and the learning-curve sums of one chunk (what a worker sends back)."""
+
+    start: int
+    stop: int
+    combo: np.ndarray
+    """int64 [n]: combination index of each session."""
+    replication: np.ndarray
+    session: np.ndarray
+    seed: np.ndarray
+    """int64 [n]: the session seeds."""
+    measures: dict[str, np.ndarray]
+    """The measure columns (:func:`session_measures`)."""
+    first_combo: int
+    """The combinations of the chunk are first_combo .. first_combo + k - 1."""
+    counts: np.ndarray
+    """int64 [k]: sessions of each of those combinations in the chunk."""
+    steps: np.ndarray
+    """int64 [k, E]: per combination, the sum over its sessions of the steps per episode."""
+    helped: np.ndarray
+    """int64 [k, E]: the same for the helped steps."""
+    reached: np.ndarray
+    """int64 [k, E]: the same for the episodes that reached the goal."""
+    agent_steps: int
+
+
+def _schema():
+    import pyarrow as pa
+    f64, i32 = pa.float64(), pa.int32()
+    types = {'method': pa.string(), 'world': pa.string(), 'view': pa.string(), 'tau': f64,
+             'lam': f64, 'omega': f64, 'psi': f64, 'beta': f64, 'replication': i32,
+             'session': i32, 'seed': pa.int64(), 'sp': pa.bool_(), 'sp_final': pa.bool_(),
+             'sp_greedy': pa.bool_()}
+    return pa.schema([(name, types.get(name, i32)) for name in SESSION_COLUMNS])
+
+
+class _ResultWriter:
+    """Streams session rows, in order, to Parquet and CSV under temporary names; renamed on
+    close(commit=True), removed on close(commit=False)."""
+
+    def __init__(self, out_dir: str, plan: SweepPlan) -> None:
+        import pyarrow.csv as pacsv
+        import pyarrow.parquet as pq
+        self.out_dir = out_dir
+        self.schema = _schema()
+        self.plan = plan
+        self.paths = {ext: os.path.join(out_dir, f'sessions.{ext}') for ext in ('parquet', 'csv')}
+        self.tmp = {ext: os.path.join(out_dir, f'.sessions.{ext}.partial') for ext in self.paths}
+        self.parquet = pq.ParquetWriter(self.tmp['parquet'], self.schema, compression='zstd')
+        # Unquoted CSV reads best; quote only if a world path would need it.
+        needs_quotes = any(any(ch in c.world for ch in ',"\n\r') for c in plan.combinations)
+        # pyarrow always quotes the header, so it is written here and the rows appended.
+        self.csv_file = open(self.tmp['csv'], 'wb')
+        self.csv_file.write((','.join(SESSION_COLUMNS) + '\n').encode())
+        self.csv = pacsv.CSVWriter(self.csv_file, self.schema, write_options=pacsv.WriteOptions(
+            include_header=False, quoting_style='needed' if needs_quotes else 'none'))
+        self.pending: list[Any] = []
+        self.pending_rows = 0
+        # The combination columns once per combination (None: null), taken per row.
+        import pyarrow as pa
+        self.combo_cols = {name: pa.array([getattr(c, name) for c in plan.combinations],
+                                          type=self.schema.field(name).type)
+                           for name in COMBO_COLUMNS}
+
+    def table(self, res: ChunkResult):
+        """The rows of a chunk as an Arrow table of :data:`SESSION_COLUMNS`."""
+        import pyarrow as pa
+        columns: dict[str, Any] = {}
+        index = pa.array(res.combo, type=pa.int64())
+        for name in COMBO_COLUMNS:
+            columns[name] = self.combo_cols[name].take(index)
+        columns['replication'] = res.replication.astype(np.int32)
+        columns['session'] = res.session.astype(np.int32)
+        columns['seed'] = res.seed.astype(np.int64)
+        columns.update(res.measures)
+        return pa.table(columns, schema=self.schema)
+
+    def write(self, table) -> None:
+        """Append the next rows (CSV at once, Parquet in row groups of ROW_GROUP_ROWS)."""
+        self.csv.write_table(table)
+        self.pending.append(table)
+        self.pending_rows += table.num_rows
+        if self.pending_rows >= ROW_GROUP_ROWS:
+            self._flush()
+
+    def _flush(self) -> None:
+        import pyarrow as pa
+        if self.pending:
+            self.parquet.write_table(pa.concat_tables(self.pending),
+                                     row_group_size=max(self.pending_rows, 1))
+        self.pending, self.pending_rows = [], 0
+
+    def close(self, commit: bool) -> None:
+        if commit:
+            self._flush()
+        self.parquet.close()
+        self.csv.close()
+        self.csv_file.close()
+        for ext, tmp in self.tmp.items():
+            if commit:
+                os.replace(tmp, self.paths[ext])
+            elif os.path.exists(tmp):
+                os.remove(tmp)
+
+
+class _Parts:
+    """DIR/parts: every finished chunk as ``chunk-NNNNNN.parquet`` (its rows) and
+    ``_curves/chunk-NNNNNN.npz`` (its curve sums), both written under a temporary name and
+    renamed, the Parquet file last: a chunk is finished when both exist and read back.
+    ``_manifest.json`` says which sweep, chunk size and engine the parts belong to. Names
+    starting with ``_`` or ``.`` are skipped by pyarrow, so DIR/parts is a Parquet dataset."""
+
+    def __init__(self, out_dir: str) -> None:
+        self.dir = os.path.join(out_dir, PARTS_DIR)
+        self.curves_dir = os.path.join(self.dir, '_curves')
+        self.manifest_path = os.path.join(self.dir, '_manifest.json')
+
+    def path(self, index: int, ext: str) -> str:
+        folder = self.curves_dir if ext == 'npz' else self.dir
+        return os.path.join(folder, f'chunk-{index:06d}.{ext}')
+
+    def read_manifest(self) -> dict[str, Any] | None:
+        try:
+            with open(self.manifest_path, encoding='utf-8') as fh:
+                data = json.load(fh)
+        except (OSError, ValueError):
+            return None
+        return data if isinstance(data, dict) else None
+
+    def start(self, manifest: Mapping[str, Any]) -> None:
+        """A fresh, empty parts directory with ``manifest``."""
+        if os.path.isdir(self.dir):
+            shutil.rmtree(self.dir)
+        os.makedirs(self.curves_dir)
+        tmp = self.manifest_path + '.partial'
+        with open(tmp, 'w', encoding='utf-8') as fh:
+            json.dump(manifest, fh, indent=2)
+            fh.write('\n')
+        os.replace(tmp, self.manifest_path)
+
+    def finished(self, bounds: Sequence[tuple[int, int]]) -> set[int]:
+        """The chunks whose two files exist and are intact (the others are recomputed)."""
+        import pyarrow.parquet as pq
+        if not os.path.isdir(self.curves_dir):
+            return set()
+        tables, curves = set(os.listdir(self.dir)), set(os.listdir(self.curves_dir))
+        done: set[int] = set()
+        for i, (a, b) in enumerate(bounds):
+            name = f'chunk-{i:06d}'
+            if name + '.parquet' not in tables or name + '.npz' not in curves:
+                continue
+            try:
+                rows = pq.read_metadata(self.path(i, 'parquet')).num_rows
+                with np.load(self.path(i, 'npz')) as npz:
+                    span = (int(npz['start']), int(npz['stop']))
+            except Exception:  # noqa: BLE001 (any unreadable part is simply redone)
+                continue
+            if rows == b - a and span == (a, b):
+                done.add(i)
+        return done
+
+    def write(self, index: int, table, res: ChunkResult) -> None:
+        import pyarrow.parquet as pq
+        npz, parquet = self.path(index, 'npz'), self.path(index, 'parquet')
+        # Hidden temporary names: never taken for a part, nor read as one by pyarrow.
+        tmp_npz, tmp_parquet = (os.path.join(os.path.dirname(p), '.' + os.path.basename(p)
+                                             + '.partial') for p in (npz, parquet))
+        with open(tmp_npz, 'wb') as fh:
+            np.savez(fh, start=res.start, stop=res.stop, first_combo=res.first_combo,
+                     counts=res.counts, steps=res.steps, helped=res.helped,
+                     reached=res.reached, agent_steps=res.agent_steps)
+        os.replace(tmp_npz, npz)
+        pq.write_table(table, tmp_parquet, compression='zstd')
+        os.replace(tmp_parquet, parquet)
+
+    def read_rows(self, index: int, schema):
+        import pyarrow.parquet as pq
+        return pq.read_table(self.path(index, 'parquet'), schema=schema)
+
+    def read_curves(self, index: int) -> dict[str, Any]:
+        with np.load(self.path(index, 'npz')) as npz:
+            return {name: npz[name] for name in npz.files}
+
+    def remove(self) -> None:
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+class _Assembler:
+    """Collects finished chunks in any order: adds their curve sums at once and appends their
+    rows to the result files as soon as every earlier chunk is there (rows stay in task order;
+    a chunk that arrives early waits in DIR/parts, not in memory)."""
+
+    def __init__(self, plan: SweepPlan, writer: _ResultWriter, parts: _Parts) -> None:
+        self.writer, self.parts = writer, parts
+        shape = (len(plan.combinations), plan.episodes)
+        self.sums = {k: np.zeros(shape, dtype=np.int64) for k in ('steps', 'helped', 'reached')}
+        self.counts = np.zeros(shape[0], dtype=np.int64)
+        self.agent_steps = 0
+        self.ready: set[int] = set()
+        self.next = 0
+
+    def add(self, index: int, curves: Mapping[str, Any], table=None) -> None:
+        first = int(curves['first_combo'])
+        k = len(curves['counts'])
+        for name, total in self.sums.items():
+            total[first:first + k] += curves[name]
+        self.counts[first:first + k] += curves['counts']
+        self.agent_steps += int(curves['agent_steps'])
+        self.ready.add(index)
+        while self.next in self.ready:
+            if index == self.next and table is not None:
+                rows = table
+            else:
+                rows = self.parts.read_rows(self.next, self.writer.schema)
+            self.writer.write(rows)
+            self.ready.discard(self.next)
+            self.next += 1
+
+
+def _write_curves(path: str, plan: SweepPlan, sums: Mapping[str, np.ndarray],
+                  counts: np.ndarray) -> None:
+    """Mean learning curves per combination, with NaN for the parameters a method lacks."""
+    combos = plan.combinations
+    n = np.maximum(counts, 1)[:, None]
+
+    def num(name: str) -> np.ndarray:
+        return np.array([math.nan if getattr(c, name) is None else getattr(c, name)
+                         for c in combos], dtype=np.float64)
+
+    tmp = path + '.partial.npz'
+    np.savez_compressed(
+        tmp,
+        method=np.array([c.method for c in combos]), world=np.array([c.world for c in combos]),
+        view=np.array([c.view or '' for c in combos]),
+        tau=num('tau'), lam=num('lam'), omega=num('omega'), psi=num('psi'), beta=num('beta'),
+        sessions=counts.astype(np.int64),
+        steps_mean=sums['steps'] / n, helped_mean=sums['helped'] / n,
+        reached_mean=sums['reached'] / n)
+    os.replace(tmp, path)
+
+
+@dataclass
+class SweepSummary:
+    """What a sweep did, as written to run.json."""
+
+    out_dir: str
+    engine: str
+    combinations: int
+    sessions: int
+    agent_steps: int
+    run_seconds: float
+    report_seconds: float = 0.0
+    chunks: int = 0
+    chunk_size: int = 0
+    chunks_resumed: int = 0
+    """Chunks found finished in DIR/parts and not run again (--resume)."""
+    computed_steps: int = 0
+    """Agent steps computed by this run (agent_steps less those of the resumed chunks)."""
+    scheduler: str = ''
+    """The Dask scheduler's address; empty for the local path."""
+
+    @property
+    def steps_per_second(self) -> float:
+        return self.computed_steps / self.run_seconds if self.run_seconds > 0 else math.nan
+
+
+def prepare_parts(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None,
+                  resume: bool, force: bool) -> tuple[_Parts, int]:
+    """Check the output directory and open the parts store; it and the chunk size."""
+    if resume and force:
+        raise ConfigError('resume', '--resume continues an interrupted sweep, --force starts '
+                          'it over: give one of them')
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise ConfigError('out', f'{out_dir} exists and is not a directory')
+    os.makedirs(out_dir, exist_ok=True)
+    parts = _Parts(out_dir)
+    if not force and os.path.exists(os.path.join(out_dir, 'sessions.parquet')):
+        if resume:
+            raise ConfigError('resume', f'{out_dir} already holds a finished sweep '
+                              '(sessions.parquet), nothing to resume; use --force to run it '
+                              'again')
+        raise ConfigError('out', f'{out_dir} already holds sessions.parquet; use --force to '
+                          'overwrite it')
+    if force:
+        # Starting over: an interrupted forced run must not leave the old result looking
+        # complete next to the new run's parts.
+        for name in ('sessions.parquet', 'sessions.csv', 'curves.npz'):
+            path = os.path.join(out_dir, name)
+            if os.path.exists(path):
+                os.remove(path)
+    old = None if force else parts.read_manifest()
+    if old is not None and not resume:
+        done = len([n for n in os.listdir(parts.dir) if n.endswith('.parquet')])
+        if done:
+            raise ConfigError('out', f'{out_dir} holds an interrupted sweep ({done} of '
+                              f'{old.get("chunks", "?")} chunks finished); use --resume to '
+                              'continue it or --force to start over')
+        old = None  # stopped before its first chunk: nothing to keep
+    size = chunk or (old or {}).get('chunk') or sessions_per_batch(
+        plan.episodes, 4096 if engine == 'numba' else 32)
+    manifest = {'format': PARTS_FORMAT, 'fingerprint': plan_fingerprint(plan), 'chunk': size,
+                'chunks': len(plan_chunks(plan, size)), 'sessions': plan.n_sessions,
+                'engine': engine}
+    if old is not None:
+        for key, what in (('format', 'the parts format'), ('fingerprint', 'the sweep'),
+                          ('chunk', 'the chunk size'), ('engine', 'the engine')):
+            if old.get(key) != manifest[key]:
+                mine = f' ({manifest[key]})' if key in ('chunk', 'engine') else ''
+                theirs = f' ({old.get(key)})' if key in ('chunk', 'engine') else ''
+                raise ConfigError('resume', f'{what}{mine} differs from the interrupted '
+                                  f'run\'s{theirs} in {parts.dir}; use --force to start over')
+    else:
+        parts.start(manifest)
+    return parts, size
+
+
+def _write_run_json(plan: SweepPlan, summary: SweepSummary) -> None:
+    info = {
+        'sweep': plan.mapping, 'source': plan.source, 'engine': summary.engine,
+        'combinations': summary.combinations, 'sessions': summary.sessions,
+        'agent_steps': summary.agent_steps, 'run_seconds': round(summary.run_seconds, 3),
+        'steps_per_second': round(summary.steps_per_second),
+        'report_seconds': round(summary.report_seconds, 3),
+        'chunks': summary.chunks, 'chunk_size': summary.chunk_size,
+        'chunks_resumed': summary.chunks_resumed, 'scheduler': summary.scheduler,
+    }
+    with open(os.path.join(summary.out_dir, 'run.json'), 'w', encoding='utf-8') as fh:
+        json.dump(info, fh, indent=2)
+        fh.write('\n')
