@@ -1,36 +1,11 @@
 """Compiled numba kernels that run many learning sessions at once, exactly like the reference.
 
-The kernels repeat :func:`ccrl_ros.core.session.run_session` operation for operation, so a
-session run here is identical to the reference one for the same seed: every episode's steps,
-result, mode and counts, the rejection and convergence episodes, the greedy path and the final Q
-table bit for bit. The rules that make this hold:
-
-* the random draws are the same SplitMix64 counter-based function of (key, episode, step),
-  computed in ``np.uint64`` throughout (mixing uint64 with int64 in numba gives float64);
-* the floating-point operations of the softmax, the Q backup and the improvement rate are the
-  same operations in the same order; no ``fastmath`` (it would reassociate sums and contract
-  multiply-adds into FMAs);
-* ``1/T = n ** beta`` and the advisor's weights are computed outside the per-step path, with the
-  same expressions the reference uses;
-* the supervisor's decision logic mirrors :class:`ccrl_ros.core.selftests.Supervisor` branch for
-  branch, including that ``decide()`` records ``converged_at`` on first detection and that a
-  rejection takes effect from the episode after the guided one;
-* the learning rules beyond Q-learning over all six actions (``update``, ``advised_update``,
-  ``ia_width``; see :class:`ccrl_ros.core.agent.Learner`) take a separate, non-inlined path
-  (:func:`_general_move`), so the default rules' hot loop is the one it always was; the other
-  rules (collision backup, Q initialisation, eq. 7's n, eq. 3's reference) are per-session
-  parameters outside the per-step path.
-
-:func:`run_into` is the entry point of :func:`ccrl_ros.engine.batch.run_batch`: it groups the
-batch's sessions by compiled world (world, env rules, advisor gamma), packs the per-session
-parameters into arrays and makes one parallel kernel call per group: ``prange`` over chunks of
-sessions, one per thread, each thread interleaving a few sessions ("lanes") step by step so the
-core overlaps their dependency chains. Performance notes: ``docs/performance.md``.
+The rest of this documentation: ``docs/modules.md``, "ccrl_ros.engine.kernels".
 """
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, NamedTuple, Sequence
 
 import numba
 import numpy as np
@@ -49,6 +24,8 @@ if TYPE_CHECKING:  # pragma: no cover - imported for annotations only (avoids an
     from ccrl_ros.engine.batch import BatchResult, WorldCache
 
 N_ACTIONS = 6
+SCRATCH = 8
+"""Per-lane width of the softmax's scratch arrays (xs, w, idx): N_ACTIONS padded to 8."""
 
 METHOD_CODES = {m.name: m.code for m in methods.ALL}
 """Method name -> kernel code (``Method.code``)."""
@@ -123,6 +100,71 @@ def ask_kind(m: methods.Method) -> int:
 
 DEFAULT_LANES = 2
 """Sessions interleaved per thread (see _run_chunk)."""
+
+
+class WorldArrays(NamedTuple):
+    """A compiled world, flat (:func:`pack_transitions`): ``nxt`` int32 [S * 6] next state,
+    ``flags`` uint8 [S * 6] (event << FLAG_EVENT_SHIFT | FLAG_TERMINAL | FLAG_NO_BOOTSTRAP),
+    ``rew_event`` the reward by event, ``in_view`` bool [S], and the start state and step
+    limit."""
+
+    nxt: np.ndarray
+    flags: np.ndarray
+    rew_event: np.ndarray
+    in_view: np.ndarray
+    start: int
+    max_steps: int
+
+
+class AdvisorArrays(NamedTuple):
+    """The advisors of a group: softmax tables ``adv_cum`` / ``adv_last`` [tau index, ...]
+    (:func:`advisor_tables`), the degrading advisors' 1/tau_n ``dinv`` [degrade index, n],
+    ``q_star`` flat [S * 6], the teacher's ``importance`` [S], and per session and advisor
+    ``apar`` [G, A, N_APAR], ``arho`` [G, A], ``akeys`` [G, A, 2] (:func:`advisor_params`)."""
+
+    adv_cum: np.ndarray
+    adv_last: np.ndarray
+    dinv: np.ndarray
+    q_star: np.ndarray
+    importance: np.ndarray
+    apar: np.ndarray
+    arho: np.ndarray
+    akeys: np.ndarray
+
+
+class SessionArrays(NamedTuple):
+    """The group's sessions: their rows in the batch, ``inv_temps`` [(beta, offset) index, n],
+    the parameter columns ``ipar`` (I_*) and ``fpar`` (F_*), and the stream keys of the
+    learner, the advisor, its second numbers and the Q init (:func:`session_params`)."""
+
+    rows: np.ndarray
+    inv_temps: np.ndarray
+    ipar: np.ndarray
+    fpar: np.ndarray
+    lkey: np.ndarray
+    akey: np.ndarray
+    xkey: np.ndarray
+    qkey: np.ndarray
+
+
+class OutArrays(NamedTuple):
+    """The BatchResult's arrays the kernels fill (row ``rows[j]`` for session j); ``q`` is
+    a [1, 1, 6] dummy unless Q tables are kept."""
+
+    steps: np.ndarray
+    reached: np.ndarray
+    mode: np.ndarray
+    helped: np.ndarray
+    requests: np.ndarray
+    unavailable: np.ndarray
+    ml: np.ndarray
+    rejected: np.ndarray
+    converged: np.ndarray
+    greedy: np.ndarray
+    q: np.ndarray
+    helped_by: np.ndarray
+    advisor_ml: np.ndarray
+
 
 # exp(x) rounds to exactly 0.0 for x < ln(2**-1075) = -745.1332... (the test suite checks the
 # platform's libm), so skipping the call there keeps the weights bit-identical.
@@ -241,8 +283,8 @@ def _softmax(q: np.ndarray, b: int, inv_temp: float, u: float, xs: np.ndarray, w
     a5 = a4 + w5
     x = u * a5
     if x < a5:
-        return (np.int64(w0 <= x) + np.int64(a1 <= x) + np.int64(a2 <= x)
-                + np.int64(a3 <= x) + np.int64(a4 <= x))
+        return int(np.int64(w0 <= x) + np.int64(a1 <= x) + np.int64(a2 <= x)
+                   + np.int64(a3 <= x) + np.int64(a4 <= x))
     # The reference's loop when no running sum exceeds u * total before the last one (or a
     # NaN): the first a with x < sum_a, else the last action of nonzero weight.
     if x < w0:
@@ -307,7 +349,7 @@ def _advise(cum: np.ndarray, last: np.ndarray, ti: int, s: int, u: float) -> int
 @njit(inline='never')
 def _advise_model(model: int, adv_cum: np.ndarray, adv_last: np.ndarray, ti: int, s: int,
                   u: float, q_star: np.ndarray, inv_tau_n: float, rho: float,
-                  aux_key: np.ndarray, n: int, t: int, xs: np.ndarray, w: np.ndarray,
+                  aux_key: np.uint64, n: int, t: int, xs: np.ndarray, w: np.ndarray,
                   idx: np.ndarray, o: int) -> int:
     """SimulatedAdvisor.advise for the models other than softmax (q_star flat [S * 6])."""
     b = s * N_ACTIONS
@@ -453,10 +495,10 @@ def _baseline_advice(kind: int, lane: int, li: np.ndarray, lf: np.ndarray, q: np
     else:
         a = _advise_model(model, adv_cum, adv_last, li[lane, L_TI], s, u_adv, q_star,
                           lf[lane, L_AINV], lf[lane, L_RHO], lkeys[lane, 2], n, t, xs, w, idx,
-                          lane * 8)
+                          lane * SCRATCH)
     if kind == ASK_MISTAKE:
         own = _softmax(q, b, lf[lane, L_INV], _uniform(lkeys[lane, 0], n, t), xs, w, idx,
-                       lane * 8)
+                       lane * SCRATCH)
         if own == a:
             return own
     li[lane, L_HELP] += 1
@@ -588,7 +630,7 @@ def _multi_advise(lane: int, j: int, li: np.ndarray, ls: np.ndarray, s: int, n: 
         else:
             a = _advise_model(model, adv_cum, adv_last, apar[j, i, A_TI], s, u_adv, q_star,
                               dinv[apar[j, i, A_DI], n], arho[j, i], akeys[j, i, 1], n, t,
-                              xs, w, idx, lane * 8)
+                              xs, w, idx, lane * SCRATCH)
         li[lane, L_HELP] += 1
         ls[lane, S_HELP + i] += 1
         return a
@@ -735,20 +777,9 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
 
 
 @njit(cache=True, error_model='numpy')
-def _run_chunk(c: int, n_chunks: int, lanes: int,
-               nxt: np.ndarray, flags: np.ndarray, rew_event: np.ndarray, in_view: np.ndarray,
-               start: int, max_steps: int, n_episodes: int,
-               adv_cum: np.ndarray, adv_last: np.ndarray, inv_temps: np.ndarray,
-               ipar: np.ndarray, fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray,
-               xkey: np.ndarray, dinv: np.ndarray, q_star: np.ndarray,
-               importance: np.ndarray, rows: np.ndarray,
-               apar: np.ndarray, arho: np.ndarray, akeys: np.ndarray,
-               out_steps: np.ndarray, out_reached: np.ndarray, out_mode: np.ndarray,
-               out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
-               out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
-               out_greedy: np.ndarray, out_q: np.ndarray, keep_q: bool,
-               out_helped_by: np.ndarray, out_advisor_ml: np.ndarray,
-               qkey: np.ndarray) -> None:
+def _run_chunk(c: int, n_chunks: int, lanes: int, n_episodes: int, keep_q: bool,
+               world: WorldArrays, adv: AdvisorArrays, sess: SessionArrays,
+               out: OutArrays) -> None:
     """Run the sessions at positions c, c + n_chunks, ... of the group on one thread.
 
     The per-step work of one session is a chain of dependent latencies (Q row, max, exp,
@@ -758,14 +789,19 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
     interact, so the interleaving changes no result. A lane's state lives in a row of ``li``
     (integers) and ``lf`` (floats), so the hot loop keeps few base pointers.
     """
+    nxt, flags, rew_event, in_view, start, max_steps = world
+    adv_cum, adv_last, dinv, q_star, importance, apar, arho, akeys = adv
+    rows, inv_temps, ipar, fpar, lkey, akey, xkey, qkey = sess
+    out_steps, out_reached, out_mode, out_helped, out_requests, out_unavailable, out_ml, \
+        out_rejected, out_converged, out_greedy, out_q, out_helped_by, out_advisor_ml = out
     n_groups = rows.shape[0]
     n_cells = nxt.shape[0]
     lanes = max(1, lanes)
     q = np.zeros(lanes * n_cells, dtype=np.float64)
     costs = np.zeros(lanes * n_episodes, dtype=np.float64)
-    xs = np.zeros(lanes * 8, dtype=np.float64)
-    w = np.zeros(lanes * 8, dtype=np.float64)
-    idx = np.zeros(lanes * 8, dtype=np.int64)
+    xs = np.zeros(lanes * SCRATCH, dtype=np.float64)
+    w = np.zeros(lanes * SCRATCH, dtype=np.float64)
+    idx = np.zeros(lanes * SCRATCH, dtype=np.int64)
     li = np.zeros((lanes, N_LI), dtype=np.int64)
     lf = np.zeros((lanes, N_LF), dtype=np.float64)
     lkeys = np.zeros((lanes, 3), dtype=np.uint64)
@@ -825,12 +861,12 @@ def _run_chunk(c: int, n_chunks: int, lanes: int,
                     else:
                         a = _advise_model(model, adv_cum, adv_last, li[lane, L_TI], s, u_adv,
                                           q_star, lf[lane, L_AINV], lf[lane, L_RHO],
-                                          lkeys[lane, 2], n, t, xs, w, idx, lane * 8)
+                                          lkeys[lane, 2], n, t, xs, w, idx, lane * SCRATCH)
                     li[lane, L_HELP] += 1
                     advised = True
             if a < 0:
                 a = _softmax(q, b, lf[lane, L_INV], _uniform(lkeys[lane, 0], n, t), xs, w, idx,
-                             lane * 8)
+                             lane * SCRATCH)
             m = s * N_ACTIONS + a
             s2 = nxt[_ix(m)]
             f = flags[_ix(m)]
@@ -957,38 +993,18 @@ def _greedy_length(q: np.ndarray, qo: int, nxt: np.ndarray, flags: np.ndarray, s
 
 
 @njit(parallel=True, cache=True, error_model='numpy')
-def run_group(n_chunks: int, lanes: int,
-              nxt: np.ndarray, flags: np.ndarray, rew_event: np.ndarray, in_view: np.ndarray,
-              start: int, max_steps: int, n_episodes: int,
-              adv_cum: np.ndarray, adv_last: np.ndarray, inv_temps: np.ndarray,
-              ipar: np.ndarray, fpar: np.ndarray, lkey: np.ndarray, akey: np.ndarray,
-              xkey: np.ndarray, dinv: np.ndarray, q_star: np.ndarray,
-              importance: np.ndarray, rows: np.ndarray,
-              apar: np.ndarray, arho: np.ndarray, akeys: np.ndarray,
-              out_steps: np.ndarray, out_reached: np.ndarray, out_mode: np.ndarray,
-              out_helped: np.ndarray, out_requests: np.ndarray, out_unavailable: np.ndarray,
-              out_ml: np.ndarray, out_rejected: np.ndarray, out_converged: np.ndarray,
-              out_greedy: np.ndarray, out_q: np.ndarray, keep_q: bool,
-              out_helped_by: np.ndarray, out_advisor_ml: np.ndarray, qkey: np.ndarray) -> None:
+def run_group(n_chunks: int, lanes: int, n_episodes: int, keep_q: bool, world: WorldArrays,
+              adv: AdvisorArrays, sess: SessionArrays, out: OutArrays) -> None:
     """Run the sessions of one compiled world: ``n_chunks`` chunks in parallel (``prange``).
 
     Chunk c takes the sessions at positions c, c + n_chunks, ..., so a batch ordered by method
     or parameter still gives every thread a similar mix of long and short sessions. Session
-    position j writes row ``rows[j]`` of the ``out_*`` arrays (the BatchResult's).
-
-    Transitions are flat [S * 6] arrays: ``nxt`` (int32 next state) and ``flags`` (uint8: the
-    event << FLAG_EVENT_SHIFT | FLAG_TERMINAL); the reward of a move is ``rew_event[event]``.
-    ``inv_temps[beta index, n] = float(n) ** beta``; ``adv_cum/adv_last[tau index]`` are the
-    advisor's tables. Sessions with several advisors read theirs from ``apar`` [G, A, N_APAR],
-    ``arho`` [G, A] and ``akeys`` [G, A, 2] (A >= 1 is the group's most advisors).
+    position j writes row ``sess.rows[j]`` of the ``out`` arrays (the BatchResult's). The
+    argument groups (numba takes named tuples): :class:`WorldArrays`, :class:`AdvisorArrays`,
+    :class:`SessionArrays`, :class:`OutArrays`.
     """
     for c in prange(n_chunks):
-        _run_chunk(c, n_chunks, lanes, nxt, flags, rew_event, in_view, start, max_steps,
-                   n_episodes, adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, xkey,
-                   dinv, q_star, importance, rows, apar, arho, akeys,
-                   out_steps, out_reached, out_mode, out_helped, out_requests,
-                   out_unavailable, out_ml, out_rejected, out_converged, out_greedy, out_q,
-                   keep_q, out_helped_by, out_advisor_ml, qkey)
+        _run_chunk(c, n_chunks, lanes, n_episodes, keep_q, world, adv, sess, out)
 
 
 def pack_transitions(trans: Transitions) -> tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -1152,12 +1168,13 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
     configs = out.configs
     n_episodes = out.steps.shape[1]
     keep_q = out.q is not None
+    assert out.helped_by is not None and out.advisor_ml is not None  # empty_result's
     for indices in group_sessions(configs).values():
         first = configs[indices[0]]
         world = cache.world(first.world)
         trans = cache.transitions(first)
         q_star = np.ascontiguousarray(cache.q_star(first), dtype=np.float64)
-        if keep_q and out.q.shape[1] != world.n_states:
+        if out.q is not None and out.q.shape[1] != world.n_states:
             raise ValueError(f'run_batch: world {first.world!r} has {world.n_states} states '
                              f'but the Q array has {out.q.shape[1]}')
         group = [configs[i] for i in indices]
@@ -1174,17 +1191,18 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
         importance = np.array([row_width(q_star[st]) for st in range(n_states)],
                               dtype=np.float64)
         rows = np.asarray(indices, dtype=np.int64)
-        q_out = out.q if keep_q else np.zeros((1, 1, N_ACTIONS), dtype=np.float64)
+        q_out = out.q if out.q is not None else np.zeros((1, 1, N_ACTIONS), dtype=np.float64)
         n_threads = threads or numba.get_num_threads()
         # No more chunks than needed to fill every lane of every thread.
         n_chunks = max(1, min(n_threads, -(-len(indices) // max(1, lanes))))
-        run_group(n_chunks, lanes, nxt, flags, rew_event, in_view, trans.start,
-                  trans.max_steps, n_episodes,
-                  adv_cum, adv_last, inv_temps, ipar, fpar, lkey, akey, xkey, dinv,
-                  q_star.reshape(-1), importance, rows, apar, arho, akeys,
-                  out.steps, out.reached, out.mode, out.helped, out.requests,
-                  out.unavailable, out.ml, out.rejected_at, out.converged_at,
-                  out.greedy_length, q_out, keep_q, out.helped_by, out.advisor_ml, qkey)
+        run_group(n_chunks, lanes, n_episodes, keep_q,
+                  WorldArrays(nxt, flags, rew_event, in_view, trans.start, trans.max_steps),
+                  AdvisorArrays(adv_cum, adv_last, dinv, q_star.reshape(-1), importance, apar,
+                                arho, akeys),
+                  SessionArrays(rows, inv_temps, ipar, fpar, lkey, akey, xkey, qkey),
+                  OutArrays(out.steps, out.reached, out.mode, out.helped, out.requests,
+                            out.unavailable, out.ml, out.rejected_at, out.converged_at,
+                            out.greedy_length, q_out, out.helped_by, out.advisor_ml))
         out.optimal_length[rows] = world.optimal_length
 
 
