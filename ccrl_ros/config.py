@@ -87,7 +87,8 @@ class _Checked:
     @classmethod
     def field_docs(cls) -> dict[str, str]:
         """Field name → documentation, for parameter descriptors and ``--help``."""
-        return {f.name: f.metadata.get('doc', '') for f in dataclasses.fields(cls)}
+        fields = dataclasses.fields(cls)  # type: ignore[arg-type]
+        return {f.name: f.metadata.get('doc', '') for f in fields}
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | None, source: str = '', prefix: str = ''):
@@ -96,7 +97,7 @@ class _Checked:
         if not isinstance(data, dict):
             raise ConfigError(prefix or cls.__name__, 'expected a mapping', source)
         kwargs: dict[str, Any] = {}
-        fields = {f.name: f for f in dataclasses.fields(cls)}
+        fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
         for key, value in data.items():
             if key not in fields:
                 raise ConfigError(prefix + str(key), 'unknown key, allowed: '

@@ -1,23 +1,17 @@
-"""The reference implementation of one learning session, for all four methods.
-
-This readable loop *is* the specification of ccrl_ros: the numba engine and the ROS node system
-are tested to reproduce its sessions exactly for the same seed.
+"""The reference session, for every method: the specification the engine and the nodes match.
 
     for episode n = 1 .. episodes:
         decision = supervisor.decide()                 # CCRL tests (ccrl, combined)
-                                                       # (baselines: Learner's docstring)
         s = start; for step t = 0 .. max_steps-1:
-            ask = method == ia       and width(Q[s]) < Psi
-                  method == ccrl     and decision is guided
-                  method == combined and decision is guided and width(Q[s]) < Psi
+            ask = learner.wants_advice(s)              # the method's test (core/methods.py)
             i = first advisor of decision.order that sees s     # several advisors
             a = advisor[i].advise(s, n, t) if ask else None   # None outside a limited view
             if a is None: a = softmax(Q[s], 1/T = n^beta, u = learner draw (n, t))
-            s', r = world[s, a];  Q-learning backup;  stop at the goal (or a terminating
-            collision); otherwise s = s'
+            s', r = world[s, a];  backup (as if chosen, paper II.A);  stop at the goal (or a
+            terminating collision); otherwise s = s'
         supervisor.record(steps, reached goal, helped steps, helped steps per advisor)
 
-Guided steps execute the advised move and update Q as if the learner had chosen it (paper II.A).
+The tests per method and the rest: ``docs/modules.md``, "ccrl_ros.core.session".
 """
 from __future__ import annotations
 

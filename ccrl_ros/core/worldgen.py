@@ -19,10 +19,11 @@ from ccrl_ros.core.world import GridWorld
 
 
 def _fov_box(start: tuple[int, int, int], goal: tuple[int, int, int], size: int,
-             fraction: float) -> tuple[tuple[int, ...], tuple[int, ...]]:
+             fraction: float) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
     """A box containing the goal and reaching ``fraction`` of the way back towards the start
     on every axis (at least one cell beyond the goal where the grid allows)."""
-    lo, hi = [], []
+    lo: list[int] = []
+    hi: list[int] = []
     for s, g in zip(start, goal):
         reach = int(round(abs(s - g) * fraction))
         if s >= g:
@@ -31,7 +32,7 @@ def _fov_box(start: tuple[int, int, int], goal: tuple[int, int, int], size: int,
         else:
             lo.append(max(0, g - max(reach, 1)))
             hi.append(min(size - 1, g + 1))
-    return tuple(lo), tuple(hi)
+    return (lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2])
 
 
 def generate_layout(seed: int, n_obstacles: int, path_length: int, size: int = 10,

@@ -128,6 +128,7 @@ def run_batch(configs: Sequence[SessionConfig], engine: str = 'numba', keep_q: b
         from ccrl_ros.engine.kernels import run_into
         run_into(out, cache)
         return out
+    assert out.helped_by is not None and out.advisor_ml is not None  # empty_result's
     for i, cfg in enumerate(configs):
         res = run_session(cfg, cache.world(cfg.world), cache.transitions(cfg),
                           cache.q_star(cfg))

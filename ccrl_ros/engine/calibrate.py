@@ -27,7 +27,7 @@ from ccrl_ros.core.world import GridWorld
 from ccrl_ros.core.worldgen import generate_layout
 from ccrl_ros.engine.batch import WorldCache, run_batch
 
-PAPER = {
+PAPER: dict[str, dict[str, Any]] = {
     'I': {'obstacles': 60, 'path_length': 13, 'beta': 1.3, 'sp': 63.0},
     'II': {'obstacles': 100, 'path_length': 16, 'beta': 0.7, 'sp': 37.0},
 }
