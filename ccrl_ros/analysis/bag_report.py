@@ -1,40 +1,6 @@
 """``ccrl analyze BAG [BAG ...] --out DIR``: measures, plots and a report from recorded runs.
 
-Reads rosbag2 (MCAP) folders with rosbags only -- no rclpy, no ROS installation -- and writes
-
-``DIR/episodes.csv``
-    one line per episode (columns: :mod:`ccrl_ros.analysis.bag_episodes`): steps, reached,
-    mode, guided, helped steps, requests, advice answered / unavailable / ignored / rejected,
-    IR, T_c, T_p, ML (before the episode) and ML after it. Floats are exact (``repr``).
-``DIR/measures.json``
-    the session measures of the paper (III.E): AR, HS, SP (under the session's
-    ``sp_definition``; both variants too), the final greedy path length (the Q table
-    replayed from the recorded transitions through ``core.learner.q_update``, argmax from
-    the start), requests, rejection and convergence episodes, and the audit's verdict.
-    ``advisor_skill`` holds each advisor's skill estimated from its answers, its human side
-    and (``ccrl analyze``, :mod:`ccrl_ros.studies.advisor_match`) the collaboration that
-    suits it (:mod:`ccrl_ros.analysis.advisor_session`); "no advice recorded" without one.
-``DIR/*.png``
-    the plots of :mod:`ccrl_ros.analysis.bag_plots` and ``advisor_*.png``.
-``DIR/report.html``
-    one self-contained page (:mod:`ccrl_ros.analysis.report_html`).
-
-With several bags each run's files go to ``DIR/<run>/`` (``<run>``: the bag folder's name,
-or the session folder's for launcher bags named ``bag``), and ``DIR/runs.csv`` lists the
-runs with their measures, ``DIR/comparison.csv`` the combinations (runs of equal
-configuration but different seeds form one) with SP in %, mean HS and AR and the Score of
-eq. (8) (``--w1``; normalised over all collaborative runs, or per world, view and tau with
-``--group paper`` as in the sweep tables). One bag alone also gets ``DIR/runs.csv``.
-
-Bad input is one line on stderr and exit status 2: not a bag, a bag of a newer rosbag2, a bag
-without the run's topics (or with other types), no complete episode. A bag that misses
-messages -- its head (a recorder started late), its tail (a recorder killed, a session
-interrupted) or a middle part -- is analysed on every complete episode, with a warning on
-stderr saying exactly which episodes or messages are missing; ``measures.json`` then says
-``complete: false``, the episodes analysed and what is missing, and the measures are those of
-the complete episodes. The final greedy path comes from the audit's Q table when the audit
-could replay every transition (unrecorded actions rebuilt, see ``ccrl audit``), else from the
-complete episodes' transitions alone (``greedy_exact: false``).
+The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.bag_report".
 """
 from __future__ import annotations
 
@@ -58,8 +24,10 @@ from ccrl_ros.analysis.audit import AuditResult, audit_run
 from ccrl_ros.analysis.bag_integrity import check_run
 from ccrl_ros.analysis.bag_episodes import (CSV_COLUMNS, Cell, EpisodeRow, RecordedRun,
                                             load_run, ranges, run_label)
-from ccrl_ros.core.selftests import MODE_CONVERGED, MODE_GUIDED, MODE_REJECTED
-from ccrl_ros.core.session import STEP_METHODS, greedy_path_length
+from ccrl_ros.core import measures as core_measures
+from ccrl_ros.core import methods
+from ccrl_ros.core.selftests import MODE_CONVERGED, MODE_REJECTED
+from ccrl_ros.core.session import greedy_path_length
 from ccrl_ros.errors import ConfigError
 
 GROUPS = ('all', 'paper')
@@ -86,20 +54,19 @@ def session_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length
     cfg = run.config
     optimal = run.world.optimal_length
     last = rows[-1]
-    if cfg.method.method in STEP_METHODS:
-        ar = sum(1 for r in rows if r.requests > 0)
-    else:
-        ar = sum(1 for r in rows if r.mode == MODE_GUIDED)
-    sp_final = bool(last.reached and last.steps == optimal)
-    sp_greedy = greedy_length == optimal
+    m = core_measures.session_measures(
+        [r.steps for r in rows], [r.reached for r in rows], [r.mode for r in rows],
+        [r.helped for r in rows], [r.requests for r in rows],
+        per_step=methods.method(cfg.method.method).per_step, optimal_length=optimal,
+        greedy_length=greedy_length, greedy_sp=cfg.sp_definition == 'greedy')
     rejected = next((r.episode for r in rows if r.mode == MODE_REJECTED), 0)
     converged = next((r.episode for r in rows if r.mode == MODE_CONVERGED), 0)
     return {
         'episodes': len(rows), 'of_episodes': cfg.episodes, 'complete': run.complete,
         'analysed': ranges(r.episode for r in rows), 'missing': run.missing_text(),
-        'ar': ar, 'hs': sum(r.helped for r in rows), 'requests': sum(r.requests for r in rows),
-        'sp': sp_greedy if cfg.sp_definition == 'greedy' else sp_final,
-        'sp_definition': cfg.sp_definition, 'sp_final': sp_final, 'sp_greedy': sp_greedy,
+        'ar': int(m['ar']), 'hs': int(m['hs']), 'requests': int(m['requests']),
+        'sp': bool(m['sp']), 'sp_definition': cfg.sp_definition,
+        'sp_final': bool(m['sp_final']), 'sp_greedy': bool(m['sp_greedy']),
         'greedy_length': greedy_length, 'optimal_length': optimal,
         'final_steps': last.steps, 'rejected_at': rejected, 'converged_at': converged,
         'total_steps': sum(r.steps for r in rows),
@@ -150,7 +117,7 @@ def analyze_bag(path: Path | str, out_dir: Path | str, namespace: str | None = N
     # The learner's own Q table: the audit's where it replayed every transition (unrecorded
     # moves rebuilt), else the complete episodes' transitions (exact if none is missing).
     exact = result is not None and result.q is not None
-    q = result.q if exact else run.replay_q()
+    q = result.q if result is not None and result.q is not None else run.replay_q()
     cells, length = run.greedy_path(q)
     core_length = greedy_path_length(q, run.transitions())
     assert core_length == length, (core_length, length)  # one definition of the greedy path
@@ -191,13 +158,14 @@ def combo_of(run: RecordedRun) -> dict[str, Any]:
     cfg = run.config
     method = cfg.method.method
     nan = math.nan
-    asks = method != 'autonomous'
+    uses = methods.method(method).uses
     return {
         'method': method, 'world': run.world.name,
-        'view': cfg.advisor.view if asks else '', 'tau': cfg.advisor.tau if asks else nan,
-        'lam': cfg.method.lam if method in ('ccrl', 'combined') else nan,
-        'omega': cfg.method.omega if method in ('ccrl', 'combined') else nan,
-        'psi': cfg.method.psi if method in ('ia', 'combined') else nan,
+        'view': cfg.advisor.view if uses else '',
+        'tau': cfg.advisor.tau if 'tau' in uses else nan,
+        'lam': cfg.method.lam if 'lam' in uses else nan,
+        'omega': cfg.method.omega if 'omega' in uses else nan,
+        'psi': cfg.method.psi if 'psi' in uses else nan,
         'beta': cfg.learner.beta,
     }
 

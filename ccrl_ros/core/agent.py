@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ccrl_ros.config import ADVISING_METHODS, SessionConfig
-from ccrl_ros.core import rng
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core import methods, rng
 from ccrl_ros.core.learner import (initial_q, inverse_temperature, q_update, row_width,
                                    sarsa_update, softmax_choice, tried_width)
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, Transitions
@@ -65,54 +65,20 @@ class GridSimulator:
                            step=self.step_count, done=done)
 
 
-TEACHER_INITIATED = ('early', 'importance', 'mistake')
+TEACHER_INITIATED = tuple(m.name for m in methods.ALL if m.teacher_initiated)
 """Baselines in which the teacher decides when to advise (Torrey & Taylor 2013)."""
 
 
 class Learner:
     """Q-learning with Boltzmann exploration, and the per-step advice test of its method.
 
-    Per episode: ``begin_episode(n, guided)``; per step: ``wants_advice(s, importance)``, then
-    ``act(s, t, advice)`` with the advisor's answer (None if not asked or not answered), then
-    ``learn(s, a, outcome)``. ``episode_counts()`` gives (helped, requests, unavailable).
-
-    The action-advising baselines (``ADVISING_METHODS``) spend a per-session budget of advised
-    steps (``budget_left``); while it lasts, a step is a request when
-
-    * early: always (the teacher advises from the first step until the budget is spent);
-    * importance: the teacher's importance of the state, max Q* - min Q* (the ``importance``
-      argument, from :meth:`SimulatedAdvisor.importance`), exceeds ``MethodConfig.importance``;
-    * mistake: as importance; the learner first makes its own softmax draw, exactly as when
-      acting alone, and the teacher's answer replaces it only if it differs (only a corrected
-      step is a helped step and costs budget, so an uncorrected step is the autonomous one);
-    * ask_uncertain: the learner's Q range in the state is below ``psi`` (IA's test, budgeted);
-    * ask_important: the learner's Q range exceeds ``student_importance`` (Amir et al. 2016).
-
-    The teacher's answer is the advisor model's (softmax at tau by default); a request outside a
-    limited view is unanswered (counted unavailable), for the teacher-initiated methods too:
-    the teacher cannot advise a robot it cannot see.
-
-    With several advisors (``SessionConfig.advisors``) the caller picks who answers
-    (:func:`ccrl_ros.core.advisor.pick_advisor` over the Supervisor's ranking) and passes its
-    index to ``act``; ``helped_by[i]`` counts the steps advisor i's answer was executed.
-
-    The learning rules the paper leaves open (``docs/choices.md``, "The learner" and "The rules
-    the fit searched"):
-
-    * ``learn`` backs a move up with the learner's ``update`` rule, or, for a move executed on
-      advice, with ``advised_update`` (``same``: the learner's own rule; ``none``: no update).
-      A SARSA backup needs the next move: it is kept pending and applied in the next ``act``,
-      once that move is chosen (so the width test and the choice of that step see Q without
-      it, as in textbook SARSA); a move that ends the episode, or does not bootstrap, is backed
-      up at once (at the step limit with max Q(s'), there being no next move).
-    * A collision does not bootstrap with ``env.collision_update: terminal``.
-    * ``ia_width: tried``: the width tests use the range over the actions updated so far in
-      the state (``tried``, a bit mask per state).
-    * ``q_init`` and ``temperature_episode``: the initial Q table and eq. (7)'s n.
+    The rest of this documentation: ``docs/modules.md``, "ccrl_ros.core.agent.Learner".
     """
 
     def __init__(self, cfg: SessionConfig, n_states: int, q: np.ndarray | None = None) -> None:
         self.method = cfg.method.method
+        self.traits = methods.method(self.method)
+        """The method's record (:mod:`ccrl_ros.core.methods`)."""
         self.psi = cfg.method.psi
         self.alpha = cfg.learner.alpha
         self.gamma = cfg.learner.gamma
@@ -142,7 +108,7 @@ class Learner:
         self.helped_by = [0] * self.n_advisors
         """Steps of this episode executed on each advisor's answer."""
         m = cfg.method
-        self.budgeted = self.method in ADVISING_METHODS
+        self.budgeted = self.traits.budgeted
         self.budget_left = m.budget if self.budgeted else -1
         """Advised steps left this session (-1: the method has no budget)."""
         self.importance_threshold = m.importance
@@ -151,13 +117,13 @@ class Learner:
     @property
     def teacher_initiated(self) -> bool:
         """Whether wants_advice needs the teacher's importance of the state."""
-        return self.method in TEACHER_INITIATED
+        return self.traits.teacher_initiated
 
     @property
     def watches(self) -> bool:
         """Whether this step's state must be shown to the teacher for its importance (the
         importance and mistake baselines while the budget lasts; early needs none)."""
-        return self.teacher_initiated and self.method != 'early' and self.budget_left > 0
+        return self.traits.watches and self.budget_left > 0
 
     def begin_episode(self, episode: int, guided: bool) -> None:
         self.episode = episode
@@ -169,22 +135,21 @@ class Learner:
     def wants_advice(self, state: int, importance: float = 0.0) -> bool:
         """The advice-request test of this step (IA eq. 5; CCRL's episode mode; both; the
         baselines' tests, ``importance`` being the teacher's importance of the state)."""
-        if self.budgeted:
-            if self.budget_left <= 0:
-                return False
-            if self.method == 'early':
-                return True
-            if self.method == 'ask_uncertain':
-                return self.width(state) < self.psi
-            if self.method == 'ask_important':
-                return self.width(state) > self.student_importance
-            return importance > self.importance_threshold
-        if self.method == 'ia':
+        if self.budgeted and self.budget_left <= 0:
+            return False
+        test = self.traits.request
+        if test == methods.WIDTH:
             return self.width(state) < self.psi
-        if self.method == 'ccrl':
+        if test == methods.GUIDED:
             return self.guided
-        if self.method == 'combined':
+        if test == methods.GUIDED_WIDTH:
             return self.guided and self.width(state) < self.psi
+        if test == methods.ALWAYS:
+            return True
+        if test == methods.STUDENT:
+            return self.width(state) > self.student_importance
+        if test == methods.TEACHER:
+            return importance > self.importance_threshold
         return False
 
     def width(self, state: int) -> float:
@@ -214,7 +179,7 @@ class Learner:
             if advice is None:
                 self.unavailable += 1
             else:
-                if self.method == 'mistake':
+                if self.traits.corrects_mistakes:
                     own = softmax_choice(self.q[state], self.inv_temp,
                                          rng.uniform(self.key, self.episode, step))
                     if own == advice:
