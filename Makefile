@@ -27,8 +27,12 @@ browser:
 	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium \
 	    >/dev/null; } || echo 'warning: could not install chromium; the report test will skip'
 
-test: $(STAMP) browser
-	$(PY) -m flake8 ccrl_ros test benchmarks launch setup.py
+# The linter (ruff.toml) and the type checker (setup.cfg [mypy]), both pinned in the test extra.
+lint: $(STAMP)
+	$(PY) -m ruff check ccrl_ros test benchmarks launch setup.py
+	$(PY) -m mypy
+
+test: $(STAMP) browser lint
 	$(PY) -m pytest -q
 
 bench: $(STAMP)

@@ -43,7 +43,8 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
-  <test_depend>python3-flake8</test_depend>
+  <test_depend>python3-ruff-pip</test_depend>
+  <test_depend>python3-mypy</test_depend>
   <test_depend>python3-distributed-pip</test_depend>
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
 

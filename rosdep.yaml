@@ -82,6 +82,19 @@ python3-pyarrow-pip:
   ubuntu:
     pip:
       packages: [pyarrow]
+python3-ruff-pip:
+  debian:
+    pip:
+      packages: [ruff]
+  fedora:
+    pip:
+      packages: [ruff]
+  osx:
+    pip:
+      packages: [ruff]
+  ubuntu:
+    pip:
+      packages: [ruff]
 python3-statsmodels-pip:
   debian:
     pip:

@@ -56,7 +56,9 @@ ROS_ONLY = ['ament_index_python', 'launch', 'launch_ros']
 TEST = {
     'pytest': 'python3-pytest',
     'hypothesis': 'python3-hypothesis',
-    'flake8': 'python3-flake8',
+    # make test's linter and type checker, pinned so that CI's findings do not drift
+    'ruff==0.17.7': 'python3-ruff-pip',
+    'mypy==2.4.1': 'python3-mypy',
     'distributed>=2024.1': 'python3-distributed-pip',
     'mcap-ros2-support': 'python3-mcap-ros2-support-pip',  # a second CDR decoder, bag tests
 }

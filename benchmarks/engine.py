@@ -22,14 +22,14 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-import numba  # noqa: E402
-import numpy as np  # noqa: E402
+import numba
+import numpy as np
 
-from ccrl_ros.config import (METHODS, VIEWS, AdvisorConfig, LearnerConfig,  # noqa: E402
+from ccrl_ros.config import (METHODS, VIEWS, AdvisorConfig, LearnerConfig,
                              MethodConfig, SessionConfig, paper_beta)
-from ccrl_ros.core import rng  # noqa: E402
-from ccrl_ros.engine.batch import WorldCache, empty_result, run_batch  # noqa: E402
-from ccrl_ros.engine.kernels import DEFAULT_LANES, run_into  # noqa: E402
+from ccrl_ros.core import rng
+from ccrl_ros.engine.batch import WorldCache, empty_result, run_batch
+from ccrl_ros.engine.kernels import DEFAULT_LANES, run_into
 
 FIELDS = ('steps', 'reached', 'mode', 'helped', 'requests', 'unavailable', 'ml', 'rejected_at',
           'converged_at', 'greedy_length', 'optimal_length')
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
                         help='sessions of the batch also run by the reference loop')
     parser.add_argument('--world', default='I')
     parser.add_argument('--seed', type=int, default=1)
-    parser.add_argument('--threads', type=int, default=numba.config.NUMBA_NUM_THREADS)
+    parser.add_argument('--threads', type=int, default=numba.get_num_threads())
     parser.add_argument('--lanes', type=int, default=DEFAULT_LANES)
     parser.add_argument('--repeats', type=int, default=5, help='timed engine runs')
     args = parser.parse_args(argv)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import time
+from typing import Any
 
 import numpy as np
 
@@ -21,7 +22,7 @@ from ccrl_ros.core import rng
 from ccrl_ros.engine.batch import run_batch
 from ccrl_ros.engine.sweep import session_measures
 
-CASES = (
+CASES: tuple[tuple[str, str, dict[str, Any], float], ...] = (
     ('autonomous', 'autonomous', {}, 0.01),
     ('CCRL expert', 'ccrl', {'lam': 0.05, 'omega': 1.0}, 0.01),
     ('CCRL random, no assessment', 'ccrl', {'lam': 0.05, 'omega': float('inf')}, 1.0),

@@ -31,7 +31,7 @@ PROG = 'ccrl.launch.py'
 ARGUMENTS: tuple[tuple[str, str, str], ...] = (
     ('params_file', '', 'node parameter file (ros__parameters of the nodes)'),
     ('ns', 'ccrl', 'namespace of every node'),
-    ('seed', '', 'session seed (default: the parameter file\'s)'),
+    ('seed', '', "session seed (default: the parameter file's)"),
     ('advisor', 'simulated', 'simulated or teleop (a person at a teleop station)'),
     ('advisors', '', 'simulated advisor nodes, 1..4 (default: n_advisors of the parameter '
      'file); sections advisor_1 .. missing from the file are the default advisor'),
@@ -45,7 +45,7 @@ ARGUMENTS: tuple[tuple[str, str, str], ...] = (
     ('discovery', '', 'DDS discovery of every node: localhost or subnet (default: '
      'ROS_AUTOMATIC_DISCOVERY_RANGE if set, else localhost); see docs/reliability.md'),
     ('static_peers', '', 'ROS_STATIC_PEERS of every node: addresses separated by ; '
-     '(default: the environment\'s)'),
+     "(default: the environment's)"),
 )
 """(name, default, description) of each launch argument."""
 SESSION_KEYS = frozenset(

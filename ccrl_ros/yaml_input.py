@@ -37,7 +37,7 @@ import math
 import os
 import re
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NoReturn
 
 import yaml
 
@@ -139,10 +139,10 @@ def _rcl_value(text: str) -> tuple[str, Any]:
         clean = re.sub(r'^([-+]?)\.(nan|NaN|NAN)$', r'\1nan', clean)
         clean = re.sub(r'\(.*\)$', '', clean)
         try:
-            value = float.fromhex(clean) if 'x' in clean.lower() else float(clean)
+            double = float.fromhex(clean) if 'x' in clean.lower() else float(clean)
         except (ValueError, OverflowError):
-            value = math.nan
-        return 'a double', value
+            double = math.nan
+        return 'a double', double
     return 'a string', text
 
 
@@ -199,7 +199,7 @@ class _Builder:
         self.result: Any = None
 
     @staticmethod
-    def fail(message: str, field: str | None = None) -> None:
+    def fail(message: str, field: str | None = None) -> NoReturn:
         raise _Failure(message, field)
 
     # -- the event loop -----------------------------------------------------------------------

@@ -53,8 +53,8 @@ def write_advisor_bag(cfg: SessionConfig, path: Path, answer: Answerer | None = 
     n_adv = len(cfg.advisor_list)
     topics = {k: v for k, v in TOPICS.items() if k != 'request_advice/_service_event'}
     event_topics = [f'{advice_service(i, n_adv)}/_service_event' for i in range(n_adv)]
-    for t in event_topics:
-        topics[t] = EVENT
+    for event_topic in event_topics:
+        topics[event_topic] = EVENT
     answer = answer or simulated(cfg)
     rec = Recorder(path, topics)
     rec.put('session_config', rec.string(yaml.safe_dump(cfg.to_mapping(), sort_keys=False)))
@@ -82,7 +82,8 @@ def write_advisor_bag(cfg: SessionConfig, path: Path, answer: Answerer | None = 
         while True:
             t = sim.step_count
             asked = learner.wants_advice(s)
-            advice, who = None, 0
+            advice: int | None = None
+            who = 0
             if asked:
                 for i in d.order:
                     rid += 1

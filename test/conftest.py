@@ -198,6 +198,7 @@ class Output:
         self.thread.start()
 
     def _read(self) -> None:
+        assert self.proc.stdout is not None  # started with stdout=PIPE
         for line in self.proc.stdout:
             self.lines.append(line)
 

@@ -38,7 +38,9 @@ def guided_session(cfg: AdvisorConfig, seed: int, episodes: int) -> list[Answer]
 
 
 def data_of(answers: list[Answer], episodes: int) -> AnswerData:
-    return AnswerData.build(Q, [a.state for a in answers], [a.move for a in answers],
+    moves = [a.move for a in answers if a.move is not None]
+    assert len(moves) == len(answers)  # a full-view simulated advisor always answers a move
+    return AnswerData.build(Q, [a.state for a in answers], moves,
                             [a.episode for a in answers], episodes)
 
 

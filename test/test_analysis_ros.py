@@ -27,12 +27,12 @@ from conftest import PYTHON, REPO, _claim_domain, kill_token
 
 pytest.importorskip('rclpy')
 
-from ccrl_ros.analysis.audit import audit  # noqa: E402
-from ccrl_ros.analysis.bag_report import analyze, read_episodes_csv  # noqa: E402
-from ccrl_ros.config import SessionConfig  # noqa: E402
-from ccrl_ros.core.selftests import MODE_GUIDED  # noqa: E402
-from ccrl_ros.core.session import run_session  # noqa: E402
-from test_analysis_bags import _set, _values, assert_equals_engine, copy_bag  # noqa: E402
+from ccrl_ros.analysis.audit import audit
+from ccrl_ros.analysis.bag_report import analyze, read_episodes_csv
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core.selftests import MODE_GUIDED
+from ccrl_ros.core.session import run_session
+from test_analysis_bags import _set, _values, assert_equals_engine, copy_bag
 
 SESSIONS = {
     'ccrl_rejects': ({'world': 'I', 'episodes': 30, 'advisor': {'tau': 1.0, 'view': 'full'},

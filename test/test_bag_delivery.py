@@ -24,6 +24,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+from typing import Any
 import yaml
 
 from conftest import PYTHON, REPO, node_pids
@@ -83,13 +84,14 @@ def bag_messages(bag: Path) -> dict:
     """What the checks need from the bag, read with rosbags only."""
     from rosbags.highlevel import AnyReader
     counts: Counter = Counter()
-    summaries, events = [], Counter()
+    summaries: list[int] = []
+    events: Counter = Counter()
     with AnyReader([bag]) as reader:
         for conn, _t, raw in reader.messages():
             name = conn.topic.rsplit('/', 1)[-1]
             counts[name] += 1
             if name == 'episode_summary':
-                msg = reader.deserialize(raw, conn.msgtype)
+                msg: Any = reader.deserialize(raw, conn.msgtype)
                 summaries.append(int({kv.key: kv.value for kv in msg.values}['episode']))
             elif name == '_service_event':
                 msg = reader.deserialize(raw, conn.msgtype)

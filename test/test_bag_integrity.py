@@ -405,7 +405,7 @@ def test_fewer_episodes_in_the_config_do_not_hide_the_recorded_ones(recorded, tm
     bag = rewrite(recorded, tmp_path / 'bag', _set('episodes', EPISODES // 2))
     text = audit(bag, limit=20).report()
     assert f'the bag holds episodes up to {EPISODES}' in text
-    assert f'the supervisor\'s final status says the session ran {EPISODES} episodes' in text
+    assert f"the supervisor's final status says the session ran {EPISODES} episodes" in text
 
 
 def test_a_changed_budget_is_found_in_a_budgeted_session(tmp_path):

@@ -142,7 +142,7 @@ def test_mcap_ros2_support_decodes_every_message_as_rosbags_does(bag):
 def mcap_core() -> Path:
     """The installed @mcap/core (npm, cached); skips where node or npm are missing."""
     if shutil.which('node') is None or shutil.which('npm') is None:
-        pytest.skip('node/npm not installed: Foxglove\'s @mcap/core reader not tried')
+        pytest.skip("node/npm not installed: Foxglove's @mcap/core reader not tried")
     module = NPM_CACHE / 'node_modules' / '@mcap' / 'core'
     if not (module / 'package.json').is_file():
         NPM_CACHE.mkdir(parents=True, exist_ok=True)

@@ -80,7 +80,7 @@ def test_flush_period_is_applied_on_write(tmp_path):
 
 # -- repair ------------------------------------------------------------------------------------
 
-WRITER_SCRIPT = '''
+WRITER_SCRIPT = """
 import os, signal, sys, time
 import numpy as np
 from ccrl_ros.bag.types import jazzy_store
@@ -100,7 +100,7 @@ for i in range(int(sys.argv[2])):
         w.flush()
 print('ready', flush=True)
 time.sleep(60)
-'''
+"""
 
 
 def killed_bag(tmp_path, n):

@@ -39,7 +39,7 @@ def setup_literals() -> dict:
 
 def package_xml() -> dict[str, list[str]]:
     root = ET.parse(Path(REPO) / 'package.xml').getroot()
-    return {tag: [e.text.strip() for e in root.findall(tag)]
+    return {tag: [(e.text or '').strip() for e in root.findall(tag)]
             for tag in ('exec_depend', 'test_depend', 'depend', 'build_depend')}
 
 

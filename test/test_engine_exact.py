@@ -369,7 +369,8 @@ def test_kernel_softmax_and_draws_match_reference_ops() -> None:
         for row in rows:
             for inv_temp in (1.0, 5.3, 981.0, 1e5, 1e9, math.inf):
                 for u in edge_u + (float(gen.random()),):
-                    want = softmax_choice(row, inv_temp, u)
+                    # an ndarray row, as the engine passes it (annotated Sequence[float])
+                    want = softmax_choice(row, inv_temp, u)  # type: ignore[arg-type]
                     got = _softmax(row, 0, inv_temp, u, xs, w, idx, 8)
                     assert got == want, (row, inv_temp, u)
     q_star = np.array(rows[:200])

@@ -19,7 +19,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from conftest import PYTHON, REPO, node_pids, session_dir, start, start_launch  # noqa: E402
+from conftest import PYTHON, REPO, node_pids, session_dir, start, start_launch
 
 # Every episode guided (warm-up guided, IR < Lambda always, advice never refused): the learner
 # asks on every step, so the advisor is in use all the time.

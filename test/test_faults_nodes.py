@@ -23,11 +23,11 @@ pytest.importorskip('rclpy')
 
 from conftest import kill_learner_after_checkpoint, node_cmd, node_pids, \
     processes_with_token, session_dir, start, start_launch, wait_for_exit, \
-    wait_for_file  # noqa: E402
+    wait_for_file
 
-from ccrl_ros.config import SessionConfig  # noqa: E402
-from ccrl_ros.core.selftests import MODE_AUTONOMOUS, Supervisor  # noqa: E402
-from ccrl_ros.core.session import run_session  # noqa: E402
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core.selftests import MODE_AUTONOMOUS, Supervisor
+from ccrl_ros.core.session import run_session
 
 MIXED = {'world': 'I', 'seed': 5, 'advisor': {'tau': 0.3}, 'learner': {'beta': 1.3},
          'method': {'method': 'ccrl', 'k': 3}}
@@ -240,7 +240,7 @@ def test_a_node_started_by_hand_gets_the_short_lease(ros_env, rclpy_context):
             executor.spin_once(timeout_sec=0.05)
         gone = time.monotonic() - t0
         assert sub.get_publisher_count() == 0
-        assert gone < 10.0, f'the killed node\'s endpoints lived {gone:.1f} s'
+        assert gone < 10.0, f"the killed node's endpoints lived {gone:.1f} s"
     finally:
         node.destroy_node()
         if proc.poll() is None:

@@ -64,7 +64,7 @@ def ends(meta: dict[str, Any]) -> list[float]:
 
 
 def extreme_cases() -> list[tuple[str, Any]]:
-    cases = []
+    cases: list[tuple[str, Any]] = []
     for section, cls in SECTIONS.items():
         for f in dataclasses.fields(cls):
             if f.metadata.get('kind') in ('int', 'float'):
@@ -86,7 +86,7 @@ def session(name: str, value: Any, **extra: Any) -> SessionConfig:
     return SessionConfig.from_mapping(data)
 
 
-COMBINED = {
+COMBINED: dict[str, dict[str, Any]] = {
     # Every magnitude at its largest at once: Q* and Q at their largest, the softmax sharpest.
     'largest rewards': dict(env={'reward_goal': 1e6, 'reward_collision': 1e6,
                                  'reward_step': 1e6, 'max_steps': MAX_STEPS},
@@ -125,6 +125,7 @@ def test_every_end_of_every_range_computes_in_both_engines() -> None:
     cache = WorldCache()
     ref = run_batch(cfgs, engine='reference', keep_q=True, cache=cache)
     fast = run_batch(cfgs, engine='numba', keep_q=True, cache=cache)
+    assert ref.q is not None and fast.q is not None
     for i, name in enumerate(names):
         assert np.isfinite(ref.q[i]).all(), name
         for array in ('steps', 'reached', 'mode', 'helped', 'requests', 'unavailable', 'ml',

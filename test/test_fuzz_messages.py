@@ -16,19 +16,20 @@ import time
 import uuid
 
 import pytest
+from typing import Any
 
 pytest.importorskip('rclpy')
 
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-from conftest import REPO, _claim_domain, kill_token, node_cmd, start  # noqa: E402
+from conftest import REPO, _claim_domain, kill_token, node_cmd, start
 
 NS = '/fz'
 SETTINGS = settings(max_examples=80, deadline=None, derandomize=True,
                     suppress_health_check=list(HealthCheck))
 NODES = ('simulator', 'advisor', 'supervisor', 'teleop_advisor', 'learner')
-SESSION = {'world': 'I', 'episodes': 6, 'seed': 11, 'learner': {'beta': 1.3},
+SESSION: dict[str, Any] = {'world': 'I', 'episodes': 6, 'seed': 11, 'learner': {'beta': 1.3},
            'advisor': {'tau': 0.3}, 'method': {'method': 'ccrl', 'k': 2,
                                                'warmup': 'guided'}}
 

@@ -258,9 +258,9 @@ def test_every_reader_has_the_same_limits(tmp_path, case: str) -> None:
     bag = tmp_path / 'bag'
     bag.mkdir()
     (bag / 'metadata.yaml').write_text(text)
-    with pytest.raises(BagError) as info:
+    with pytest.raises(BagError) as bag_info:
         _read_metadata(bag)
-    assert needle in str(info.value) and 'not valid YAML' in str(info.value)
+    assert needle in str(bag_info.value) and 'not valid YAML' in str(bag_info.value)
 
 
 def test_a_parameter_file_rcl_would_read_otherwise_is_refused(tmp_path) -> None:
@@ -313,8 +313,11 @@ def test_many_seeds_run_in_batches_printing_the_rows_of_one(monkeypatch, capsys)
     sizes: list[int] = []
     real = single.run_batch
     monkeypatch.setattr(single, 'sessions_per_batch', lambda episodes, preferred: 3)
-    monkeypatch.setattr(single, 'run_batch', lambda cfgs, engine: (
-        sizes.append(len(cfgs)), real(cfgs, engine=engine))[1])
+
+    def counted(cfgs, engine):
+        sizes.append(len(cfgs))
+        return real(cfgs, engine=engine)
+    monkeypatch.setattr(single, 'run_batch', counted)
     assert cli.main(argv) == 0
     assert capsys.readouterr().out == whole and len(whole.splitlines()) == 9
     assert sizes == [3, 3, 1]

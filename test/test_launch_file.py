@@ -174,13 +174,13 @@ def test_advisors_n_works_with_the_shipped_file(launch_module, tmp_path, monkeyp
 
 @pytest.mark.parametrize('args, words', [
     ({'advisors': '5'}, 'advisors: got 5, allowed an integer in [1, 4]'),
-    ({'advisors': 'two'}, 'advisors: got \'two\''),
-    ({'advisor': 'person'}, 'advisor: got \'person\', allowed simulated or teleop'),
+    ({'advisors': 'two'}, "advisors: got 'two'"),
+    ({'advisor': 'person'}, "advisor: got 'person', allowed simulated or teleop"),
     ({'advisor': 'teleop', 'advisors': '2'}, 'only simulated advisors can be started as'),
-    ({'seed': 'abc'}, 'seed: got \'abc\''),
-    ({'record': 'maybe'}, 'record: got \'maybe\', allowed true or false'),
-    ({'discovery': 'internet'}, 'discovery: got \'internet\', allowed localhost or subnet'),
-    ({'end_grace': '-1'}, 'end_grace: got \'-1\''),
+    ({'seed': 'abc'}, "seed: got 'abc'"),
+    ({'record': 'maybe'}, "record: got 'maybe', allowed true or false"),
+    ({'discovery': 'internet'}, "discovery: got 'internet', allowed localhost or subnet"),
+    ({'end_grace': '-1'}, "end_grace: got '-1'"),
     ({'params_file': '/nonexistent/p.yaml'}, 'params_file: cannot read'),
 ])
 def test_bad_arguments_are_refused_before_any_node_in_one_line(

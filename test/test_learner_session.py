@@ -5,7 +5,7 @@ advisor that is gone or silent is a counted fault and the step is taken alone.""
 from __future__ import annotations
 
 from collections import deque
-from typing import Any
+from typing import AbstractSet, Any
 
 import numpy as np
 import pytest
@@ -22,8 +22,8 @@ from ccrl_ros.core.session import prepare, run_session
 class Wire:
     """The other nodes, in process: every message is queued and delivered in order."""
 
-    def __init__(self, cfg: SessionConfig, silent: set[int] = frozenset(),
-                 absent: set[int] = frozenset()) -> None:
+    def __init__(self, cfg: SessionConfig, silent: AbstractSet[int] = frozenset(),
+                 absent: AbstractSet[int] = frozenset()) -> None:
         self.cfg = cfg
         world, trans, q_star = prepare(cfg)
         self.world, self.trans = world, trans

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -124,7 +125,7 @@ def test_config() -> None:
     mapping = {k: v for k, v in cfg.to_mapping().items() if k != 'advisor'}
     back = SessionConfig.from_mapping(mapping)
     assert back == cfg
-    bad = [({'advisors': [{}] * 5}, 'at most 4'),
+    bad: list[tuple[dict[str, Any], str]] = [({'advisors': [{}] * 5}, 'at most 4'),
            ({'advisors': [{'gamma': 0.9}, {'gamma': 0.5}]}, 'same gamma'),
            ({'advisors': [{}, {}], 'method': {'method': 'early'}}, 'takes one advisor'),
            ({'advisors': [{}], 'advisor': {}}, 'not both'),
@@ -142,7 +143,7 @@ def test_single_advisor_list_is_the_default_session() -> None:
                SessionConfig(episodes=60, seed=3, advisors=(EXPERT_IN_VIEW,))]
     res = run_batch(configs, keep_q=True)
     assert np.array_equal(res.steps[0], res.steps[1])
-    assert np.array_equal(res.q[0], res.q[1])
+    assert res.q is not None and np.array_equal(res.q[0], res.q[1])
 
 
 def test_expert_in_view_is_preferred_and_the_novice_refused() -> None:

@@ -124,7 +124,7 @@ def start_recorder(procs, domain, bag, *params, log=None):
     return proc
 
 
-READ_SCRIPT = r'''
+READ_SCRIPT = r"""
 import json, sys
 sys.modules['rclpy'] = None  # the analysis side must not need ROS
 from ccrl_ros.bag.reader import open_bag
@@ -152,7 +152,7 @@ with open_bag(sys.argv[1]) as bag:
     out.update(ints=ints, floats=floats, strings=strings, markers=markers, status=status,
                events=events)
 print(json.dumps(out))
-'''
+"""
 
 
 def read_in_subprocess(bag):

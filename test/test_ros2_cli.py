@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-ROS2 = shutil.which('ros2')
+ROS2 = shutil.which('ros2') or ''
 pytestmark = pytest.mark.skipif(ROS2 is None, reason='the real ros2 CLI is not on PATH')
 
 

@@ -294,11 +294,11 @@ def cut(src: Path, dst: Path, keep) -> None:
     """Rewrite the bag ``src`` as ``dst`` with the messages ``keep(topic, index in topic,
     stamp, message)`` says yes to."""
     from ccrl_ros.bag.reader import open_bag
-    from ccrl_ros.bag.writer import BagWriter
+    from ccrl_ros.bag.writer import BagConnection, BagWriter
     with open_bag(src) as bag:
         types = bag.topics
         writer = BagWriter(dst, flush_period=None).open()
-        conns: dict[str, object] = {}
+        conns: dict[str, BagConnection] = {}
         index: dict[str, int] = {}
         for (topic, stamp, raw), (_t, _s, msg) in zip(bag.raw_messages(), bag.messages()):
             i = index.get(topic, 0)
@@ -382,7 +382,7 @@ def test_a_bag_without_a_middle_part(recorded, tmp_path):
     assert run.numbers == list(range(1, gap[0])) + list(range(gap[-1] + 1, 41))
     assert lines[0].startswith(f'{middle}: conforms on episodes 1-{gap[0] - 1}, '
                                f'{gap[-1] + 1}-40 (episodes {gap[-1] + 1}-40 in part: '), lines
-    assert 'the learner\'s moves not checked, its Q table unknown after episode' in lines[0]
+    assert "the learner's moves not checked, its Q table unknown after episode" in lines[0]
     assert lines[0].endswith(f'); {run.missing_text()}'), lines
     for n in run.incomplete:
         assert f'episode {n} incomplete (' in lines[0]

@@ -12,10 +12,10 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from test_ros_system import launch, pick_seed  # noqa: E402
+from test_ros_system import launch, pick_seed
 
-from ccrl_ros.config import SessionConfig  # noqa: E402
-from ccrl_ros.core.session import run_session  # noqa: E402
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core.session import run_session
 
 EXPERT_IN_VIEW = {'tau': 0.01, 'view': 'limited'}
 NOVICE = {'tau': 1.0, 'view': 'full'}

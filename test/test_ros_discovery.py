@@ -86,8 +86,8 @@ def test_discovery_is_loopback_unless_chosen(monkeypatch, tmp_path):
     path = tmp_path / 'system.yaml'
     path.write_text('discovery: localhost\nstatic_peers: [teleop-pc]\n')
     assert load_system(str(path)).static_peers == ('teleop-pc',)
-    for bad, field in (('discovery: internet\n', 'discovery: got \'internet\''),
-                       ('static_peers: [\'a b\']\n', 'static_peers: got'),
+    for bad, field in (('discovery: internet\n', "discovery: got 'internet'"),
+                       ("static_peers: ['a b']\n", 'static_peers: got'),
                        ('static_peers: [1]\n', 'static_peers: got')):
         path.write_text(bad)
         with pytest.raises(ConfigError, match=field):

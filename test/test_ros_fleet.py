@@ -11,10 +11,10 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from conftest import processes_with_token, session_dir, start_launch  # noqa: E402
+from conftest import processes_with_token, session_dir, start_launch
 
-from ccrl_ros.config import SessionConfig  # noqa: E402
-from ccrl_ros.core.session import run_session  # noqa: E402
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core.session import run_session
 
 N = 3
 

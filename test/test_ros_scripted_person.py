@@ -25,7 +25,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from conftest import PYTHON, REPO, session_dir, start, start_launch  # noqa: E402
+from conftest import PYTHON, REPO, session_dir, start, start_launch
 
 P = 0.7
 NO_ADVICE = 0.05

@@ -24,7 +24,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from conftest import REPO  # noqa: E402
+from conftest import REPO
 
 GOVERNANCE = """<?xml version="1.0" encoding="UTF-8"?>
 <dds><domain_access_rules><domain_rule>
@@ -105,7 +105,7 @@ def test_the_wheels_fast_dds_is_built_without_security():
         assert plugin not in data, plugin
 
 
-TALKER = textwrap.dedent('''
+TALKER = textwrap.dedent("""
     import sys, time, rclpy
     from std_msgs.msg import String
     rclpy.init(args=['talker', '--ros-args', '--enclave', '/advisor'])
@@ -115,7 +115,7 @@ TALKER = textwrap.dedent('''
     while time.monotonic() < end:
         pub.publish(String(data='advice in clear'))
         rclpy.spin_once(node, timeout_sec=0.05)
-''')
+""")
 
 
 @pytest.mark.skipif(shutil.which('openssl') is None, reason='needs openssl for the keystore')

@@ -13,8 +13,8 @@ from conftest import node_cmd, start
 
 pytest.importorskip('rclpy')
 
-from ccrl_ros.config import SessionConfig  # noqa: E402
-from ccrl_ros.core.selftests import Supervisor  # noqa: E402
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core.selftests import Supervisor
 
 
 def test_supervisor_node_follows_the_core(tmp_path, ros_env, rclpy_context):

@@ -14,15 +14,16 @@ import time
 from pathlib import Path
 
 import pytest
+from typing import Any
 import yaml
 
 from conftest import PYTHON, REPO, processes_with_token
 
 pytest.importorskip('rclpy')
 
-from ccrl_ros.config import SessionConfig  # noqa: E402
-from ccrl_ros.core.selftests import MODE_REJECTED  # noqa: E402
-from ccrl_ros.core.session import run_session  # noqa: E402
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.core.selftests import MODE_REJECTED
+from ccrl_ros.core.session import run_session
 
 HAVE_RECORDER = importlib.util.find_spec('ccrl_ros.nodes.recorder') is not None
 
@@ -76,9 +77,10 @@ def bag_counts(bag: Path) -> dict:
         for conn, _t, raw in reader.messages():
             topic = conn.topic
             if topic in ('/ccrl/action', '/ccrl/observation'):
-                out.setdefault(topic, []).append(list(reader.deserialize(raw, conn.msgtype).data))
+                array: Any = reader.deserialize(raw, conn.msgtype)
+                out.setdefault(topic, []).append(list(array.data))
             elif topic == '/ccrl/request_advice/_service_event':
-                msg = reader.deserialize(raw, conn.msgtype)
+                msg: Any = reader.deserialize(raw, conn.msgtype)
                 out.setdefault(topic, []).append(int(msg.info.event_type))
             else:
                 out.setdefault(topic, []).append(None)

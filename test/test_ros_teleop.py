@@ -6,6 +6,7 @@ the teleop station (a cmd_vel publisher) from an rclpy node of its own.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import pytest
 
@@ -13,8 +14,8 @@ from conftest import node_cmd, start
 
 pytest.importorskip('rclpy')
 
-from ccrl_ros.core.world import load_world  # noqa: E402
-from ccrl_ros.nodes.teleop_advisor import twist_to_move  # noqa: E402
+from ccrl_ros.core.world import load_world
+from ccrl_ros.nodes.teleop_advisor import twist_to_move
 
 
 def test_twist_to_move_maps_the_dominant_linear_axis():
@@ -258,10 +259,13 @@ class Station:
         self.texts: list[str] = []
         self.markers: list = []
         self.node.create_subscription(String, 'advice_prompt',
-                                      lambda m: self.texts.append(m.data), common.LATCHED)
+                                      self._on_text, common.LATCHED)
         self.node.create_subscription(Marker, 'advice_prompt_marker', self.markers.append,
                                       common.LATCHED)
         self.rid = 100
+
+    def _on_text(self, msg: Any) -> None:
+        self.texts.append(msg.data)
 
     def spin_until(self, cond, timeout: float) -> bool:
         deadline = time.monotonic() + timeout

@@ -201,10 +201,11 @@ class SkillEstimate:
     def summary(self) -> str:
         """One sentence: tau with its interval, its place on the paper's scale, the share of
         optimal answers and the best model."""
-        if not self.n:
+        tau = self.tau
+        if not self.n or tau is None:
             return 'no answers to fit'
         lo, hi = self.share_optimal_interval
-        text = (f'behaves like {self.tau.labelled()}; on the paper\'s scale: {self.scale}; '
+        text = (f"behaves like {tau.labelled()}; on the paper's scale: {self.scale}; "
                 f'{self.n_optimal} of {self.n} answers optimal ({100 * self.share_optimal:.0f} '
                 f'% [{100 * lo:.0f}, {100 * hi:.0f}])')
         if self.best and self.best != 'softmax':
@@ -236,12 +237,12 @@ def scale_text(est: Estimate) -> str:
     tau = est.value
     lowest, highest = PAPER_SCALE[0][0], PAPER_SCALE[-1][0]
     if est.at_bound == 'low' or tau < lowest / math.sqrt(10.0):
-        head = f'expert (below the paper\'s scale, which starts at tau = {lowest:g})'
+        head = f"expert (below the paper's scale, which starts at tau = {lowest:g})"
     elif tau > highest * math.sqrt(10.0):
-        head = f'random (above the paper\'s scale, which ends at tau = {highest:g})'
+        head = f"random (above the paper's scale, which ends at tau = {highest:g})"
     else:
         level, name = nearest_level(tau)
-        head = f'{name} (nearest of the paper\'s levels: tau = {level:g})'
+        head = f"{name} (nearest of the paper's levels: tau = {level:g})"
     inside = [name for lv, name in PAPER_SCALE if est.low <= lv <= est.high]
     if inside:
         head += '; the interval holds ' + ', '.join(inside)
@@ -502,7 +503,7 @@ def fit_model(data: AnswerData, model: str, tau_range: tuple[float, float] = TAU
         x_hat, l_hat = _max_1d(ll, lo, hi)
         x_hat, low, high, at = _interval(ll, x_hat, l_hat, lo, hi)
         params = {names[0]: _estimate(names[0], x_hat, low, high, at, log, tau_range)}
-        best = (x_hat,)
+        best: tuple[float, ...] = (x_hat,)
     else:
         (lo0, hi0, log0), (lo1, hi1, log1) = axes
 
@@ -584,7 +585,8 @@ def estimate_skill(trans: Transitions, gamma: float, answers: Sequence[Answer],
     if not fitted:
         return est
     q = optimal_q(trans, gamma) if q_star is None else q_star
-    data = AnswerData.build(q, [a.state for a in fitted], [int(a.move) for a in fitted],
+    moves = [int(a.move) for a in fitted if a.move is not None]
+    data = AnswerData.build(q, [a.state for a in fitted], moves,
                             [a.episode for a in fitted], n_episodes)
     est.n_optimal = int(data.count @ data.answer_optimal)
     if len(data.episode_values) < 2:   # no time axis: the degrading model is softmax

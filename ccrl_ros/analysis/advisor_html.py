@@ -73,13 +73,14 @@ def _advisor_html(a: Any) -> str:
     out.append('</div><div>')
     if est.fits:
         out.append('<h4>Advisor models (AIC; best marked)</h4>')
-        rows, classes = [], []
+        fit_rows: list[tuple[Any, ...]] = []
+        classes: list[str] = []
         for name, f in est.fits.items():
-            rows.append((name, ', '.join(v.labelled() for v in f.params.values()),
+            fit_rows.append((name, ', '.join(v.labelled() for v in f.params.values()),
                          f.loglik, f.aic, f.weight, 100 * f.expected_optimal))
             classes.append('best' if name == est.best else '')
         out.append(_table(('model', 'parameters (95 %)', 'log-lik', 'AIC', 'weight',
-                           'predicted % optimal'), rows, classes))
+                           'predicted % optimal'), fit_rows, classes))
     out.append('<h4>Over the session (fatigue or learning)</h4><ul>')
     out += [f'<li>{esc(tr.text())}</li>' for tr in h.trends]
     out.append('</ul></div></div>')
@@ -100,7 +101,7 @@ def advisor_html(section: AdvisorSection | None) -> str:
         return '\n'.join(out)
     out.append('<p class="sub">τ by maximum likelihood of the answers under eq. 6 (softmax '
                'over Q* of the recorded world); 95 % profile-likelihood intervals; the '
-               'paper\'s scale: expert 0.01, moderately expert 0.1, limited skills 0.3, '
+               "paper's scale: expert 0.01, moderately expert 0.1, limited skills 0.3, "
                'novice 0.9, random 1.</p>')
     out += [_advisor_html(a) for a in section.advisors]
     if section.plots:

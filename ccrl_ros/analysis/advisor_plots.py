@@ -27,8 +27,8 @@ CAPTIONS = {
                          'temperature τ (eq. 6, over Q* of the recorded world), relative to its '
                          'maximum; shaded: the 95 % interval (where the curve is above the '
                          'dotted line; at an end of the allowed range, above the dash-dotted '
-                         'one); grey lines: the paper\'s advisor levels.',
-    'advisor_response.png': 'Seconds from a request to the advisor\'s reply (its own service '
+                         "one); grey lines: the paper's advisor levels.",
+    'advisor_response.png': "Seconds from a request to the advisor's reply (its own service "
                             'events), by episode: optimal moves, other moves, zero commands '
                             '("no advice"); triangles: timed out or no reply; black: running '
                             'median. Right: the distribution of the answered requests.',
@@ -120,8 +120,8 @@ def plot_response(section: 'AdvisorSection', path: str) -> str | None:
                 bins = np.geomspace(positive.min() / 1.2, positive.max() * 1.2, 25)
                 hx.hist(positive, bins=bins, orientation='horizontal', color='tab:blue',
                         alpha=0.7)
-            med = float(np.median(answered_times))
-            hx.axhline(med, color='black', lw=1, label=f'median {med:.3g} s')
+            median_s = float(np.median(answered_times))
+            hx.axhline(median_s, color='black', lw=1, label=f'median {median_s:.3g} s')
             hx.legend(fontsize=6, frameon=False)
         hx.set_xlabel('answers')
     return _save(fig, path)

@@ -33,7 +33,7 @@ WHY = {
     'timed out': 'no command within the teleop timeout',
     'no advice': '"no advice" for another reason',
     'bad reply': 'a failure or malformed reply',
-    'no reply': 'no reply recorded (the learner\'s advice timeout, or the session ended)',
+    'no reply': "no reply recorded (the learner's advice timeout, or the session ended)",
 }
 """What a call got, by category (the reasons of msg_docs/request_advice.md and teleop.md)."""
 OUTCOME = {'advice': 'advice', 'declined': 'no_advice', 'outside the view': 'no_advice',
@@ -261,7 +261,7 @@ def skill_trend(optimal: np.ndarray, drift_p: float) -> Trend:
     tr.p = float(stats.fisher_exact(table)[1])
     tr.statistic = tr.last - tr.first
     if drift_p == drift_p:
-        tr.detail = (f'the skill fit\'s drift test (degrading vs softmax, meaningful when '
+        tr.detail = (f"the skill fit's drift test (degrading vs softmax, meaningful when "
                      f'softmax fits): p = {drift_p:.2g}')
     return tr
 
@@ -400,7 +400,7 @@ def advisor_section(run: RecordedRun, out_dir: str | os.PathLike | None = None,
     fitted = [a for a in section.advisors if a.estimate.n]
     section.message = '; '.join(
         f'advisor {a.index} {a.estimate.summary()}' for a in fitted) or \
-        'answers only outside the advisors\' field of view: counted, not fitted'
+        "answers only outside the advisors' field of view: counted, not fitted"
     if plots and out_dir is not None:
         from ccrl_ros.analysis.advisor_plots import write_plots
         section.plots = write_plots(section, str(out_dir))

@@ -37,12 +37,12 @@ EXIT_CONFORMS, EXIT_DEPARTS, EXIT_UNREADABLE, EXIT_PARTIAL = 0, 1, 2, 3
 """``ccrl audit``'s exit status: conforms (everything recorded and checked), departs from the
 algorithm, the bag cannot be read (or holds no complete episode), conforms where checkable
 (the bag misses messages; the report says which)."""
-EXIT_CODES = f'''exit status:
+EXIT_CODES = f"""exit status:
   {EXIT_CONFORMS}  the run conforms to the algorithm (every episode recorded and checked)
   {EXIT_DEPARTS}  the run departs from the algorithm (the first place is reported)
   {EXIT_UNREADABLE}  the bag cannot be read, or holds no complete episode (one line on stderr)
   {EXIT_PARTIAL}  conforms where checkable: the bag misses messages (a recorder started late or
-     was killed, a gap), and the report says exactly which episodes or messages'''
+     was killed, a gap), and the report says exactly which episodes or messages"""
 
 
 @dataclass
@@ -237,9 +237,9 @@ class _Audit:
         for n in range(1, self.cfg.episodes + 1):
             if n in complete:
                 unchecked = [text for text, lost in (
-                    (f'the supervisor\'s decisions not checked, its state unknown after '
+                    (f"the supervisor's decisions not checked, its state unknown after "
                      f'{self.sup_lost}', self.sup_lost),
-                    (f'the learner\'s moves not checked, its Q table unknown after '
+                    (f"the learner's moves not checked, its Q table unknown after "
                      f'{self.q_lost}', self.q_lost)) if lost]
                 if self.check_episode(complete[n], sup):
                     return self.result
@@ -472,7 +472,7 @@ class _Audit:
             order = recorded_order(rec)
             if order is not None and order != expected.order:
                 if self.depart('supervisor decision', f'recorded ranking {list(order)}, but '
-                               'the advisors\' assessments give '
+                               "the advisors' assessments give "
                                f'{list(expected.order)}', n):
                     return True
         return False
@@ -579,7 +579,7 @@ class _Audit:
                 self.unchecked_moves += 1
                 return False
             self.counts['own_moves'] += 1
-            return a != own and self.depart('learner', f'move {a}, but the learner\'s own '
+            return a != own and self.depart('learner', f"move {a}, but the learner's own "
                                             f'Boltzmann choice (eqs. 6-7) is {own}', n, t)
         if self.check_calls(step, calls, should_ask, why):
             return True
@@ -627,7 +627,7 @@ class _Audit:
         if advice is not None and self.cfg.method.method == 'mistake' and own == advice:
             # Mistake correcting: the teacher agreed with the learner, no correction.
             self.counts['own_moves'] += 1
-            return a != own and self.depart('learner', f'move {a}, but the learner\'s own '
+            return a != own and self.depart('learner', f"move {a}, but the learner's own "
                                             f'choice {own} needed no correction', n, t)
         if advice is not None and a == advice:
             tally['helped'] += 1
@@ -642,8 +642,8 @@ class _Audit:
         if a == own:
             return False
         text = f'the advice was {advice}, and ' if advice is not None else ''
-        return self.depart('learner', f'move {a}: {text}the learner\'s own Boltzmann choice '
-                           f'(eqs. 6-7, T = 1/{n}^beta, the seed\'s draw) is {own}', n, t)
+        return self.depart('learner', f"move {a}: {text}the learner's own Boltzmann choice "
+                           f"(eqs. 6-7, T = 1/{n}^beta, the seed's draw) is {own}", n, t)
 
     def check_transition(self, step: _Step, obs: Observation) -> bool:
         """The simulator's observation against the world's answer to (state, move)."""
@@ -670,9 +670,10 @@ class _Audit:
         if len({tuple(sorted(x.items())) for x in self.run.summaries.get(n, [])}) > 1:
             if self.depart('episode summary', 'several different summaries recorded', n):
                 return True
-        got = {'steps': _i(s, 'steps'), 'reached': s.get('reached', '').lower() == 'true',
-               'mode': _i(s, 'mode'), 'helped': _i(s, 'helped'),
-               'requests': _i(s, 'requests'), 'unavailable': _i(s, 'unavailable')}
+        got: dict[str, Any] = {
+            'steps': _i(s, 'steps'), 'reached': s.get('reached', '').lower() == 'true',
+            'mode': _i(s, 'mode'), 'helped': _i(s, 'helped'),
+            'requests': _i(s, 'requests'), 'unavailable': _i(s, 'unavailable')}
         want: dict[str, Any] = {'steps': tally['steps'], 'reached': tally['reached'],
                                 'mode': mode}
         if self.run.has_advice_events and not self.q_lost:
@@ -720,14 +721,14 @@ class _Audit:
             notes.append(self.advisor_note())
         for n, k in sorted(self.rebuilt.items()):
             notes.append(f'episode {n}: {k} unrecorded action{"s" if k != 1 else ""} rebuilt '
-                         'from the recorded observations (the learner\'s Q table replayed '
+                         "from the recorded observations (the learner's Q table replayed "
                          'through them)')
         if self.q_lost and self.result.partly:
-            notes.append(f'the learner\'s moves are not checked after {self.q_lost}: the bag '
+            notes.append(f"the learner's moves are not checked after {self.q_lost}: the bag "
                          'does not tell all its transitions, so its Q table is unknown')
         if self.sup_lost and self.result.partly:
-            notes.append(f'the supervisor\'s decisions are not checked after {self.sup_lost}: '
-                         'the bag does not tell its result, so the supervisor\'s state is '
+            notes.append(f"the supervisor's decisions are not checked after {self.sup_lost}: "
+                         "the bag does not tell its result, so the supervisor's state is "
                          'unknown')
         if not run.complete:
             notes.append(f'audited the {len(run.episodes)} complete episodes of '

@@ -632,7 +632,7 @@ class _Collector:
 
     def _load_config(self) -> SessionConfig:
         if self.config_text is None:
-            raise BagError(f'{self.path}: no session_config message: the run\'s configuration '
+            raise BagError(f"{self.path}: no session_config message: the run's configuration "
                            'is unknown')
         try:
             return protocol.decode_session_config(self.config_text)

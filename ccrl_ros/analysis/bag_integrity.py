@@ -31,7 +31,7 @@ class Claim:
     value: str
 
 
-DONE = 'learner\'s session-done line'
+DONE = "learner's session-done line"
 
 
 def _g(x: float) -> str:
@@ -76,7 +76,7 @@ def end_claims(run: RecordedRun) -> list[Claim]:
     out = []
     status = run.final_status
     if status is not None and status.get('episodes_done', '').strip().isdigit():
-        out.append(Claim('the supervisor\'s final status', 'episodes',
+        out.append(Claim("the supervisor's final status", 'episodes',
                          status['episodes_done'].strip()))
     out += [c for c in log_claims(run) if c.source == DONE]
     return out
@@ -178,11 +178,11 @@ def checked(run: RecordedRun) -> list[str]:
     """What the session_config was compared with (for a note)."""
     sources = ['the recorded world', 'the episodes present']
     if end_claims(run):
-        sources.append('the session\'s end (' + ', '.join(sorted({
+        sources.append("the session's end (" + ', '.join(sorted({
             c.source for c in end_claims(run)})) + ')')
     logs = sorted({c.source for c in log_claims(run)} - {DONE})
     if logs:
-        sources.append('the nodes\' start lines (' + ', '.join(logs) + ')')
+        sources.append("the nodes' start lines (" + ', '.join(logs) + ')')
     return sources
 
 

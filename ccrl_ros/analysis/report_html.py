@@ -74,7 +74,7 @@ window.addEventListener('load', function () {
 CAPTIONS = {
     'learning_curve.png': 'Steps per episode; shaded: guided episodes (advice asked on every '
                           'step for CCRL, when unsure for the combined method); dotted: the '
-                          'world\'s optimal path; dashed red: advice refused from that '
+                          "world's optimal path; dashed red: advice refused from that "
                           'episode on (ML > Ω).',
     'improvement_rate.png': 'IR = (T_p − T_c)/T_p before each episode (eq. 1) and the '
                             'threshold Λ: an episode is guided when IR < Λ (eq. 2).',
@@ -86,7 +86,7 @@ CAPTIONS = {
                   'cumulative share of requests answered and executed.',
     'greedy_path_3d.png': 'The final greedy policy (argmax of the Q table replayed from the '
                           'recorded transitions) walked from the start, in the world: '
-                          'obstacles grey, start green, goal gold, the advisor\'s field of '
+                          "obstacles grey, start green, goal gold, the advisor's field of "
                           'view blue.',
 }
 
@@ -181,11 +181,11 @@ def _bag_section(a: 'BagAnalysis', index: int) -> str:
     out.append(_table(('measure', 'value'), [(label, m.get(key)) for key, label in
                                              MEASURE_LABELS if key in m]))
     out.append('<h3>World</h3>')
-    w = run.world
+    world = run.world
     out.append(_table(('', ''), [
-        ('name', w.name), ('size', f'{w.size}³'), ('start', str(list(w.start))),
-        ('goal', str(list(w.goal))), ('obstacles', len(w.obstacles)),
-        ('field of view', f'{list(w.fov_min)} – {list(w.fov_max)}'),
+        ('name', world.name), ('size', f'{world.size}³'), ('start', str(list(world.start))),
+        ('goal', str(list(world.goal))), ('obstacles', len(world.obstacles)),
+        ('field of view', f'{list(world.fov_min)} – {list(world.fov_max)}'),
         ('rules', ', '.join(f'{k}={v}' for k, v in run.env.to_mapping().items()))]))
     out.append('</div></div><h3>Plots</h3><div class="plots">')
     for path in a.plots:

@@ -145,7 +145,7 @@ class Bag:
         try:
             for conn, stamp, raw in self.reader.messages(conns, start=start, stop=stop):
                 yield conn.topic, stamp, raw
-        except Exception as err:  # rosbags raises several types; the caller wants one
+        except Exception as err:  # noqa: BLE001 - rosbags raises many types; callers want one
             raise BagError(f'{self.path}: cannot read messages: {_one_line(err)}') from None
 
     def messages(self, topics: Iterable[str] | None = None, *, start: int | None = None,
@@ -155,7 +155,7 @@ class Bag:
         for topic, stamp, raw in self.raw_messages(topics, start=start, stop=stop):
             try:
                 msg = self.reader.deserialize(raw, types[topic])
-            except Exception as err:
+            except Exception as err:  # noqa: BLE001 - any decoding error of a corrupt message
                 raise BagError(f'{self.path}: cannot deserialize a {types[topic]} on {topic} '
                                f'at {stamp}: {_one_line(err)}') from None
             yield topic, stamp, msg
@@ -307,7 +307,7 @@ def _open_reader(path: Path, folder: Path, meta: dict[str, Any], warning_list: l
     reader = AnyReader([folder])
     try:
         reader.open()
-    except Exception as err:  # ReaderError, AnyReaderError, OSError, hash mismatch ...
+    except Exception as err:  # noqa: BLE001 - ReaderError, AnyReaderError, OSError, hashes..
         raise BagError(f'{path}: cannot open bag: {_one_line(err)}') from None
     return Bag(path, reader, warning_list, report, meta, tmpdir)
 

@@ -258,13 +258,13 @@ class FileScan:
                              f'{err.actual:#010x})')
             try:   # how many messages are lost with it, if its records still parse
                 chunk.counts = _counts(breakup_chunk(rec, validate_crc=False))
-            except Exception:  # nothing to count: the report says "unknown number"
+            except Exception:  # noqa: BLE001 - nothing to count: the report says "unknown number"
                 pass
             return []
         except DAMAGE as err:
             chunk.problem = f'damaged ({_one_line(err)})'
             return []
-        except Exception as err:  # the decompressors raise their own types on bad data
+        except Exception as err:  # noqa: BLE001 - each decompressor has its own errors
             chunk.problem = f'cannot be decompressed ({_one_line(err)})'
             return []
         index: dict[int, list[tuple[int, int]]] | None = {}
@@ -352,7 +352,7 @@ class FileScan:
                                     ('channel', self.channels, self.summary_channels)):
             for key in sorted(set(data) | set(summary)):
                 if key in summary and key in data and summary[key] != data[key]:
-                    out.append(f'the summary\'s {kind} {key} differs from the data\'s')
+                    out.append(f"the summary's {kind} {key} differs from the data's")
                 elif key in summary and key not in data and not self.dropped:
                     out.append(f'the summary has a {kind} {key} that the data has not')
         return out
@@ -376,7 +376,7 @@ class FileScan:
                     out.append('no summary, but its writer writes one')
                 elif not 0 < footer.summary_start <= self.footer_offset:
                     out.append(f'the footer puts the summary at byte {footer.summary_start}, '
-                               f'outside the file\'s {self.size} bytes')
+                               f"outside the file's {self.size} bytes")
                 else:
                     fobj.seek(footer.summary_start)
                     data = fobj.read(self.footer_offset + 9 + 16 - footer.summary_start)
@@ -427,7 +427,7 @@ class FileScan:
             ]
             for name, have, real in checks:
                 if have != real:
-                    out.append(f'{where}: {name} {have}, the chunk\'s is {real}')
+                    out.append(f"{where}: {name} {have}, the chunk's is {real}")
         for c in self.chunks:
             if c.offset not in indexed:
                 out.append(f'the chunk at byte {c.offset} is not in the chunk index')
@@ -468,7 +468,7 @@ class FileScan:
         if have != {k: v for k, v in counts.items() if v}:
             diff = [f'channel {k}: {have.get(k, 0)} vs {counts.get(k, 0)}'
                     for k in sorted(set(have) | set(counts)) if have.get(k, 0) != counts.get(k, 0)]
-            out.append('the statistics\' message counts per channel differ from the data ('
+            out.append("the statistics' message counts per channel differ from the data ("
                        + ', '.join(diff[:SHOW]) + (', ...' if len(diff) > SHOW else '') + ')')
         if st.chunk_count != len(self.chunks):
             out.append(f'the statistics count {st.chunk_count} chunks, the data holds '
@@ -479,8 +479,8 @@ class FileScan:
             last = max(c.end_time for c in times if c.end_time is not None)
             if (st.message_start_time, st.message_end_time) != (first, last) and \
                     not self.loose_messages:
-                out.append(f'the statistics\' time range {st.message_start_time}-'
-                           f'{st.message_end_time} differs from the messages\' {first}-{last}')
+                out.append(f"the statistics' time range {st.message_start_time}-"
+                           f"{st.message_end_time} differs from the messages' {first}-{last}")
         return out
 
 
@@ -513,7 +513,7 @@ def load_metadata(bag: Path) -> dict | None:
     try:
         data = read_yaml(path, 'metadata')
         info = data['rosbag2_bagfile_information']
-    except Exception:  # unreadable metadata is treated as absent: the file is the truth
+    except Exception:  # noqa: BLE001 - unreadable metadata = absent: the file is truth
         return None
     return info if isinstance(info, dict) else None
 
@@ -588,7 +588,7 @@ def metadata_problems(bag: Path, scans: list[FileScan]) -> list[str]:
     diff = [f'{t}: {have.get(t, 0)} vs {real.get(t, 0)}' for t in sorted(set(have) | set(real))
             if have.get(t, 0) != real.get(t, 0)]
     if diff:
-        out.append('metadata.yaml\'s message counts per topic differ from the files ('
+        out.append("metadata.yaml's message counts per topic differ from the files ("
                    + ', '.join(diff[:SHOW]) + (', ...' if len(diff) > SHOW else '') + ')')
     return out
 

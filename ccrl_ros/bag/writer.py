@@ -224,7 +224,8 @@ class BagWriter:
         writer = self._writer
         if writer is None:
             raise BagError(f'bag {str(self.path)!r} is not open for writing')
-        writer.add_message(conn.id, timestamp, data,
+        # mcap writes any bytes-like buffer as it is; its annotation says bytes.
+        writer.add_message(conn.id, timestamp, data,  # type: ignore[arg-type]
                            timestamp if publish_time is None else publish_time)
         conn.count += 1
         self.message_count += 1

@@ -84,14 +84,16 @@ class Cell:
     psi: float
 
     @classmethod
-    def make(cls, method: str, world: str = 'I', view: str = 'full', **params: float
+    def make(cls, method: str, world: str = 'I', view: str = 'full', **params: float | None
              ) -> 'Cell':
         """The canonical cell: parameters the method does not use take the defaults, and an
         autonomous cell has no view (its advisor is never asked), so equal sessions have one
         key."""
         used = USES[method]
-        values = {name: float(params[name]) if name in used and params.get(name) is not None
-                  else default for name, default in _UNUSED.items()}
+        values = {}
+        for name, default in _UNUSED.items():
+            value = params.get(name)
+            values[name] = float(value) if name in used and value is not None else default
         return cls(world=world, view='full' if method == 'autonomous' else view,
                    method=method, **values)
 
@@ -205,7 +207,7 @@ def paper_targets() -> Targets:
     # CCRL parameters are assumed (world I's 99 % is that very row of Table I).
     expert_ii = paper.table_rows('full', 0.01)[0]
     claims.append(Claim('expert_II', 'sp', p['expert_II'].value,
-                        p['expert_II'].where + f' (parameters of Table I\'s expert CCRL row, '
+                        p['expert_II'].where + f" (parameters of Table I's expert CCRL row, "
                         f'{expert_ii.params}, assumed)',
                         (Cell.make('ccrl', 'II', 'full', tau=0.01, lam=expert_ii.lam,
                                    omega=expert_ii.omega),),
@@ -227,7 +229,7 @@ def paper_targets() -> Targets:
                         (fig(0.01, inf),), label='Fig. 3 (no assessment): expert SP'))
     claims.append(Claim('fig3_random', 'sp_at_most', p['fig4_random'].value,
                         paper.FIG3_RANDOM_WHERE, (fig(1.0, inf),),
-                        label='Fig. 3 (no assessment): random SP below Fig. 4\'s 53 %'))
+                        label="Fig. 3 (no assessment): random SP below Fig. 4's 53 %"))
     claims.append(Claim('fig4_expert', 'sp', p['fig4_expert'].value, p['fig4_expert'].where,
                         (fig(0.01, paper.FIG4_OMEGA),), label='Fig. 4 (Ω = 1): expert SP'))
     claims.append(Claim('fig4_random', 'sp', p['fig4_random'].value, p['fig4_random'].where,
@@ -245,12 +247,13 @@ def paper_targets() -> Targets:
                             n=paper.SESSIONS_PER_CELL * len(cells), label=name + ': SP'))
         claims.append(Claim(f'T{base}_hs', 'hs', float(row.hs), row.where + ': HS', cells,
                             label=name + ': HS'))
-    for view, tau in paper.blocks():
-        level = 'all' if tau is None else f'{tau:g}'
+    for view, block_tau in paper.blocks():
+        level = 'all' if block_tau is None else f'{block_tau:g}'
         table = 'Table I' if view == 'full' else 'Table II'
-        claims.append(Claim(f'best_{view}_{level}', 'best', paper.best_methods(view, tau),
-                            f'III.G, {table}, {"All levels" if tau is None else f"tau = {tau:g}"}'
-                            ': the highest printed Score', block=(view, tau),
+        where = 'All levels' if block_tau is None else f'tau = {block_tau:g}'
+        claims.append(Claim(f'best_{view}_{level}', 'best', paper.best_methods(view, block_tau),
+                            f'III.G, {table}, {where}: the highest printed Score',
+                            block=(view, block_tau),
                             label=f'{table}, τ {level}: best Score'))
     return Targets(claims=tuple(claims))
 
@@ -378,9 +381,9 @@ def evaluate(claim: Claim, measured: Measured, targets: Targets | None = None) -
     if kind == 'best':
         if targets is None:
             raise ValueError('a ranking claim needs the targets (its Score grid)')
-        ours = best_method(targets, measured, *claim.block)
-        hit = ours in claim.value
-        return Outcome(claim, ours, math.nan, 0.0 if hit else 1.0, 1.0, hit)
+        method = best_method(targets, measured, *claim.block)
+        hit = method in claim.value
+        return Outcome(claim, method, math.nan, 0.0 if hit else 1.0, 1.0, hit)
     raise ValueError(f'claim {claim.id}: unknown kind {kind!r}')
 
 

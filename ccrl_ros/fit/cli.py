@@ -97,9 +97,11 @@ def run_cli(args: argparse.Namespace) -> int:
     for name in ('pairs_of', 'triples_of', 'finalists', 'passes'):
         if getattr(args, name) < 0:
             raise ConfigError(name.replace('_', '-'), 'must be >= 0')
-    settings = Settings(screen=Size(*args.screen, seed=args.seed),
-                        confirm=Size(*args.confirm, seed=args.seed),
-                        grid=Size(*args.grid, seed=args.seed), pairs_of=args.pairs_of,
+    (screen_r, screen_s), (confirm_r, confirm_s), (grid_r, grid_s) = (
+        args.screen, args.confirm, args.grid)
+    settings = Settings(screen=Size(screen_r, screen_s, seed=args.seed),
+                        confirm=Size(confirm_r, confirm_s, seed=args.seed),
+                        grid=Size(grid_r, grid_s, seed=args.seed), pairs_of=args.pairs_of,
                         triples_of=args.triples_of, finalists=args.finalists,
                         passes=args.passes, min_gain=args.min_gain, dimensions=dims,
                         engine=args.engine)

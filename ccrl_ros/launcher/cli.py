@@ -39,7 +39,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--no-record', dest='record', action='store_false', default=None,
                    help='do not start the recorder, no bag (record: false)')
     p.add_argument('--domain-id', type=int, default=None,
-                   help='ROS_DOMAIN_ID of the system (default: the environment\'s, else one '
+                   help="ROS_DOMAIN_ID of the system (default: the environment's, else one "
                    'derived from the pid)')
     p.add_argument('--discovery', choices=sorted(DISCOVERY), default=None,
                    help=doc('discovery'))

@@ -231,7 +231,7 @@ def _check_advisors(values: Mapping[str, Any], cfg: SessionConfig, source: str) 
            'can be started as several (one advisor node per index)', source)
     _check(several == 1 or service == '', 'advisor_service',
            f'names one service, but the session has {several} advisors (they serve '
-           'advisor_<i>/request_advice in the robot\'s namespace, or /fleet for a fleet)',
+           "advisor_<i>/request_advice in the robot's namespace, or /fleet for a fleet)",
            source)
 
 

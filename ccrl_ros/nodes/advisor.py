@@ -28,7 +28,7 @@ from ccrl_ros.nodes import common
 SECTIONS = ('world', 'seed', 'episodes', 'env', 'advisor', 'advisors')
 EXTRAS = {
     'index': (0, fields.number(
-        'Which of the session\'s advisors this node is (0 .. n_advisors-1): its section '
+        "Which of the session's advisors this node is (0 .. n_advisors-1): its section "
         '(advisor, advisor_1, ...), its random streams and its service advisor_<index>/'
         'request_advice (with one advisor: request_advice).', 0, 3, integer=True)),
 }

@@ -310,7 +310,8 @@ class CcrlNode(Node):
         self.parameter_meta: dict[str, Mapping[str, Any]] = {}
         """Metadata of the parameters this node declared (name -> config metadata)."""
         self.live_values: list[dict[str, Any]] = []
-        self.session: protocol.SessionTracker | None = None
+        self.session_tracker: protocol.SessionTracker | None = None
+        """Set by watch_session (the learner's own ``session`` is its LearnerSession)."""
         self.exit_after_session = True
         self.add_on_set_parameters_callback(self._check_set)
         self.add_post_set_parameters_callback(self._apply_set)
@@ -372,7 +373,7 @@ class CcrlNode(Node):
             'Exit (code 0) once the session this node served is over (the learner says so '
             'on session_status); false: keep serving the next session. ccrl launch sets '
             'false and stops the nodes itself.'))
-        self.session = protocol.SessionTracker(time.time_ns())
+        self.session_tracker = protocol.SessionTracker(time.time_ns())
         self.create_subscription(DiagnosticStatus, protocol.SESSION_STATUS,
                                  self._on_session_status, LATCHED)
 
@@ -383,8 +384,8 @@ class CcrlNode(Node):
             self.get_logger().error(f'malformed session_status ignored: {err}',
                                     throttle_duration_sec=5.0)
             return
-        assert self.session is not None
-        event = self.session.take(status)
+        assert self.session_tracker is not None
+        event = self.session_tracker.take(status)
         if event == 'begin':
             self.session_begun(status)
         elif event == 'end':
@@ -501,7 +502,7 @@ def _on_signal(signum: int, _frame: Any) -> None:
     _STOP.append(signum)
 
 
-def refuse(prog: str, err: BaseException) -> int:
+def refuse(prog: str, err: BaseException | str) -> int:
     print(f'{prog}: error: {err}', file=sys.stderr, flush=True)
     return EXIT_REFUSED
 

@@ -43,7 +43,7 @@ EXTRAS = {
         'launch once the recorder is subscribed.')),
     'record': (False, fields.flag(
         'Expect a recorder: the session starts only once the recorder (its recorder/status '
-        'service) has subscribed to every topic of the session and this node\'s writers '
+        "service) has subscribed to every topic of the session and this node's writers "
         'matched it, so the bag is complete whatever order the nodes start in. The shipped '
         'parameter file says true; false: run without a bag.')),
     'peer_timeout': (60.0, fields.number(
@@ -51,13 +51,13 @@ EXTRAS = {
         'before giving up (exit 1).', 0.0, 86400.0, lo_open=True, dynamic=True)),
     'advice_timeout': (60.0, fields.number(
         'Seconds to wait for an advice reply; then the step is taken alone and counted as '
-        'advice unavailable. Keep it above the teleop advisor\'s timeout.', 0.0, 86400.0,
+        "advice unavailable. Keep it above the teleop advisor's timeout.", 0.0, 86400.0,
         lo_open=True, dynamic=True)),
     'step_timeout': (10.0, fields.number(
         'Seconds to wait for the observation of an action; then the simulator is taken for '
         'gone and the node exits 1.', 0.0, 86400.0, lo_open=True, dynamic=True)),
     'supervisor_timeout': (5.0, fields.number(
-        'Seconds to wait for the supervisor\'s decision of the next episode; then the episode '
+        "Seconds to wait for the supervisor's decision of the next episode; then the episode "
         'is learned autonomously (fallback, reported on /diagnostics).', 0.0, 86400.0,
         lo_open=True, dynamic=True)),
     'checkpoint_path': ('', fields.text(
@@ -69,7 +69,7 @@ EXTRAS = {
     'results_path': ('', fields.text(
         'If set, write the per-episode results of the session to this JSON file at the end.')),
     'requester': ('', fields.text(
-        'Name sent with each advice request (empty: the node\'s full name).')),
+        "Name sent with each advice request (empty: the node's full name).")),
     'readers': (1, fields.number(
         'Readers (writer side) the action and episode_summary publishers must have matched '
         'before the session starts: 1 = the simulator / supervisor; ccrl launch sets 2 when '
@@ -118,7 +118,8 @@ class LearnerNode(common.CcrlNode):
         self.wire()
         self.record = self.opts['record']
         self.peers = Peers(self, self.asks, self.record)
-        self.session = LearnerSession(self.cfg, self.world, self, protocol.new_session_id())
+        self.session: LearnerSession = LearnerSession(self.cfg, self.world, self,
+                                                      protocol.new_session_id())
         self.core = self.session.core
         self.session_state = ''
         self.ending: tuple[str, float] | None = None
@@ -373,7 +374,7 @@ class LearnerNode(common.CcrlNode):
             session.fault('advice_bad_replies', f'reply to request {rid}: {why}: acting alone',
                           why.split(' ')[0])
         elif session.watching and importance is None:
-            session.fault('advice_bad_replies', f'reply to request {rid} lacks the teacher\'s '
+            session.fault('advice_bad_replies', f"reply to request {rid} lacks the teacher's "
                           f'importance (needed by method {self.cfg.method.method}): acting '
                           'alone', 'importance')
         return advice, importance

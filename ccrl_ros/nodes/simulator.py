@@ -22,6 +22,7 @@ from builtin_interfaces.msg import Duration as DurationMsg
 from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA, Float64MultiArray, Int32MultiArray, MultiArrayDimension
 from std_msgs.msg import MultiArrayLayout, String
+from rclpy.timer import Timer
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ccrl_ros import fields, protocol
@@ -42,7 +43,7 @@ EXTRAS = {
         'most readers_timeout.', 1, 64, integer=True)),
     'readers_timeout': (5.0, fields.number(
         'Seconds the first observation waits for its readers; then it is sent anyway, with '
-        'a warning (keep it below the learner\'s step_timeout).', 0.0, 3600.0,
+        "a warning (keep it below the learner's step_timeout).", 0.0, 3600.0,
         dynamic=True)),
 }
 HOLD_PERIOD = 0.01
@@ -112,7 +113,7 @@ class SimulatorNode(common.CcrlNode):
         self.readers = extras['observation_readers']
         self.readers_ok = False
         self.held_since = 0.0
-        self.hold_timer = None
+        self.hold_timer: Timer | None = None
 
         self.obs_pub = self.create_publisher(Float64MultiArray, protocol.OBSERVATION,
                                              common.LOCKSTEP)
@@ -222,7 +223,8 @@ class SimulatorNode(common.CcrlNode):
             self.get_logger().warning(f'observation has {matched} of '
                                       f'{max(self.readers_wanted(), known)} readers after '
                                       f'{waited:.1f} s: sending anyway')
-        self.destroy_timer(self.hold_timer)
+        if self.hold_timer is not None:
+            self.destroy_timer(self.hold_timer)
         self.hold_timer = None
         self.readers_ok = True
         self.send_observation()

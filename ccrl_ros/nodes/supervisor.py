@@ -61,7 +61,7 @@ class SupervisorNode(common.CcrlNode):
         self.watch_session()
         self.get_logger().info(protocol.supervisor_ready_line(self.cfg.method, self.cfg.episodes,
                                                               self.n_advisors))
-        self.publish(self.core.decide())
+        self.publish_decision(self.core.decide())
 
     def status(self, decision: Decision | None) -> DiagnosticStatus:
         core = self.core
@@ -79,7 +79,7 @@ class SupervisorNode(common.CcrlNode):
                                 hardware_id=self.get_namespace(),
                                 values=common.key_values(values))
 
-    def publish(self, decision: Decision | None) -> None:
+    def publish_decision(self, decision: Decision | None) -> None:
         status = self.status(decision)
         if decision is not None:
             self.last = decision
@@ -108,7 +108,7 @@ class SupervisorNode(common.CcrlNode):
         self.instance = uuid.uuid4().hex[:8]
         self.refused = self.duplicates = self.fallbacks = 0
         self.mismatch = ''
-        self.publish(self.core.decide())
+        self.publish_decision(self.core.decide())
 
     def on_session_config(self, msg: String) -> None:
         """Warn when the learner runs another session than the one this supervisor judges
@@ -123,7 +123,7 @@ class SupervisorNode(common.CcrlNode):
                 ('episodes', theirs.episodes, self.cfg.episodes),
                 ('env.max_steps', theirs.env.max_steps, self.cfg.env.max_steps),
                 ('n_advisors', len(theirs.advisor_list), self.n_advisors)) if a != b]
-            self.mismatch = ('the learner\'s session differs in ' + ', '.join(diffs)
+            self.mismatch = ("the learner's session differs in " + ', '.join(diffs)
                              if diffs else '')
         if self.mismatch:
             self.get_logger().error(self.mismatch)
@@ -183,9 +183,9 @@ class SupervisorNode(common.CcrlNode):
             core.pending = dataclasses.replace(pending, mode=MODE_AUTONOMOUS)
         core.record(steps, reached_b, helped, helped_by)
         if episode < self.cfg.episodes:
-            self.publish(core.decide())
+            self.publish_decision(core.decide())
         else:
-            self.publish(None)
+            self.publish_decision(None)
             self.get_logger().info(
                 f'session over: ML={core.ml}, rejected_at={core.rejected_at}, '
                 f'converged_at={core.converged_at}')

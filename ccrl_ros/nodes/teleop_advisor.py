@@ -113,7 +113,7 @@ def view_note(world: GridWorld, state: int, view: str) -> str:
     if view != 'limited':
         return ''
     where = 'inside' if world.in_view(world.cell(state)) else 'outside'
-    return f' ({where} the advisor\'s field of view)'
+    return f" ({where} the advisor's field of view)"
 
 
 def describe_view(world: GridWorld, trans: Transitions, state: int, view: str = 'full') -> str:

@@ -13,9 +13,9 @@ cell numbering the world's (``GridWorld.index``): the wire carries cells, never 
 One module per group of channels -- ``names``, ``values``, ``lockstep``, ``episodes``,
 ``advice``, ``session`` -- and every name of them here: ``protocol.ACTION``.
 """
-from ccrl_ros.protocol.advice import *  # noqa: F401,F403
-from ccrl_ros.protocol.episodes import *  # noqa: F401,F403
-from ccrl_ros.protocol.lockstep import *  # noqa: F401,F403
-from ccrl_ros.protocol.names import *  # noqa: F401,F403
-from ccrl_ros.protocol.session import *  # noqa: F401,F403
-from ccrl_ros.protocol.values import *  # noqa: F401,F403
+from ccrl_ros.protocol.advice import *  # noqa: F403
+from ccrl_ros.protocol.episodes import *  # noqa: F403
+from ccrl_ros.protocol.lockstep import *  # noqa: F403
+from ccrl_ros.protocol.names import *  # noqa: F403
+from ccrl_ros.protocol.session import *  # noqa: F403
+from ccrl_ros.protocol.values import *  # noqa: F403
