@@ -1,5 +1,10 @@
 """Fixtures for the tests that start real ROS processes.
 
+* A test that starts a ROS process (an rclpy context in the test process, ``ccrl launch``, a
+  node subprocess) is marked ``ros`` (setup.cfg registers it; ``pytest -m "not ros"`` runs the
+  rest). An unmarked test gets no domain (``ros_domain``, ``ros_env``, ``rclpy_context`` and
+  ``_claim_domain`` fail it), and runs with ``ROS_DOMAIN_ID=not-a-ros-test``, which rcl
+  refuses, so a ROS process it starts some other way fails too.
 * Every ROS process a test starts runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
   ``ROS_DOMAIN_ID`` of its own test: ``ros_domain`` claims one of 120-199 (this suite's range;
   other suites use others) with an flock'ed file, so parallel pytest runs never share one.
@@ -26,7 +31,38 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PYTHON = sys.executable
 
 
+NOT_A_ROS_TEST = 'not-a-ros-test'
+"""ROS_DOMAIN_ID of an unmarked test: rcl fails with 'ROS_DOMAIN_ID is not an integral number'."""
+_running: list[pytest.Item] = []
+"""The test whose setup, call or teardown runs now (module fixtures run in the first's)."""
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+    marked = item.get_closest_marker('ros') is not None
+    before = os.environ.get('ROS_DOMAIN_ID')
+    _running.append(item)
+    if not marked:
+        os.environ['ROS_DOMAIN_ID'] = NOT_A_ROS_TEST
+    try:
+        yield
+    finally:
+        _running.pop()
+        if before is None:
+            os.environ.pop('ROS_DOMAIN_ID', None)
+        else:
+            os.environ['ROS_DOMAIN_ID'] = before
+
+
+def _require_ros_marker() -> None:
+    if _running and _running[-1].get_closest_marker('ros') is None:
+        pytest.fail(f'{_running[-1].nodeid} starts ROS but is not marked ros '
+                    '(pytestmark = pytest.mark.ros, or @pytest.mark.ros on the test)',
+                    pytrace=False)
+
+
 def _claim_domain() -> tuple[int, int]:
+    _require_ros_marker()
     os.makedirs(LOCK_DIR, exist_ok=True)
     start = (os.getpid() * 7 + int(time.time() * 1000)) % len(DOMAIN_RANGE)
     for i in range(len(DOMAIN_RANGE)):

@@ -34,6 +34,8 @@ from ccrl_ros.core.selftests import MODE_GUIDED
 from ccrl_ros.core.session import run_session
 from test_analysis_bags import _set, _values, assert_equals_engine, copy_bag
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 SESSIONS = {
     'ccrl_rejects': ({'world': 'I', 'episodes': 30, 'advisor': {'tau': 1.0, 'view': 'full'},
                       'method': {'method': 'ccrl', 'k': 3}},

@@ -99,6 +99,7 @@ def bag_messages(bag: Path) -> dict:
     return {'counts': counts, 'summaries': summaries, 'events': events}
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('seconds', [1.5, 5.0])
 def test_a_launch_whose_recorder_starves_still_records_everything(seconds, tmp_path, ros_env):
     pytest.importorskip('rclpy')
@@ -195,6 +196,7 @@ class GatedSimulator:
         return err
 
 
+@pytest.mark.ros
 def test_the_first_observation_waits_for_every_reader(ros_env, rclpy_context):
     """With observation_readers 2 (what ccrl launch sets when it records) the simulator holds
     its first observation until two readers are matched on its side, so a recorder whose
@@ -216,6 +218,7 @@ def test_the_first_observation_waits_for_every_reader(ros_env, rclpy_context):
         sim.close()
 
 
+@pytest.mark.ros
 def test_a_held_first_observation_is_sent_at_the_readers_timeout(ros_env, rclpy_context):
     sim = GatedSimulator(ros_env, rclpy_context, '/gate2', 1.5)
     got: list = []

@@ -158,6 +158,7 @@ def assert_repaired(bag: Path, expect_messages: list | None = None) -> str:
 
 # -- the untouched bag ------------------------------------------------------------------------
 
+@pytest.mark.ros
 def test_a_fresh_bag_has_crcs_and_an_index_that_tells_the_truth(recorded, original):
     check = check_bag(recorded)
     assert check.trusted, check.problems
@@ -179,6 +180,7 @@ def test_a_fresh_bag_has_crcs_and_an_index_that_tells_the_truth(recorded, origin
 
 # -- the storage layer ------------------------------------------------------------------------
 
+@pytest.mark.ros
 def test_a_byte_changed_in_message_data_fails_its_chunk_crc(recorded, original, tmp_path):
     ix = chunk_index(recorded, 5)
 
@@ -197,6 +199,7 @@ def test_a_byte_changed_in_message_data_fails_its_chunk_crc(recorded, original, 
     assert 'CRC' in report
 
 
+@pytest.mark.ros
 def test_a_changed_chunk_index_time_is_found_and_the_data_read_instead(
         recorded, original, tmp_path):
     ix = chunk_index(recorded, 3)
@@ -229,6 +232,7 @@ def chunk_bytes(data: bytearray, ix) -> tuple[int, int]:
     return start, start + ix.chunk_length + ix.message_index_length
 
 
+@pytest.mark.ros
 def test_a_duplicated_chunk_is_found_and_read_once(recorded, original, tmp_path):
     ix = chunk_index(recorded, 4)
 
@@ -246,6 +250,7 @@ def test_a_duplicated_chunk_is_found_and_read_once(recorded, original, tmp_path)
     assert_repaired(bag, original['messages'])
 
 
+@pytest.mark.ros
 def test_a_deleted_chunk_is_found_and_the_loss_reported(recorded, original, tmp_path):
     ix = chunk_index(recorded, 4)
 
@@ -265,6 +270,7 @@ def test_a_deleted_chunk_is_found_and_the_loss_reported(recorded, original, tmp_
     assert_repaired(bag)
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('field', ['uncompressed_size', 'chunk_length'])
 def test_a_byte_flipped_in_the_summary_is_found_and_repaired(recorded, original, tmp_path,
                                                              field):
@@ -288,6 +294,7 @@ def test_a_byte_flipped_in_the_summary_is_found_and_repaired(recorded, original,
     assert_repaired(bag, original['messages'])
 
 
+@pytest.mark.ros
 def test_a_wrong_non_zero_crc_is_found_and_repaired(recorded, original, tmp_path):
     ix = chunk_index(recorded, 6)
     at = ix.chunk_start_offset + 9 + 24       # start, end, size: then the CRC
@@ -302,6 +309,7 @@ def test_a_wrong_non_zero_crc_is_found_and_repaired(recorded, original, tmp_path
     assert 'CRC' in assert_repaired(bag)
 
 
+@pytest.mark.ros
 def test_a_zeroed_crc_in_a_file_whose_writer_writes_them_is_not_trusted(recorded, tmp_path):
     ix = chunk_index(recorded, 1)
     at = ix.chunk_start_offset + 9 + 24
@@ -313,6 +321,7 @@ def test_a_zeroed_crc_in_a_file_whose_writer_writes_them_is_not_trusted(recorded
     assert_repaired(bag)
 
 
+@pytest.mark.ros
 def test_a_killed_recorders_bag_and_garbage_after_it(recorded, original, tmp_path):
     # The file as a killed recorder leaves it: no summary, no metadata.yaml, and after it
     # whatever the disk held (garbage).
@@ -333,6 +342,7 @@ def test_a_killed_recorders_bag_and_garbage_after_it(recorded, original, tmp_pat
 
 # -- session_config changed ----------------------------------------------------------------
 
+@pytest.mark.ros
 def test_session_config_changed_inside_a_chunk_is_caught_by_its_crc(recorded, tmp_path):
     def edit(data):
         text = f'episodes: {EPISODES}\n'.encode()
@@ -378,6 +388,7 @@ def _set(path: str, value):
     return edit
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('path, value, finding', [
     ('episodes', EPISODES // 2, f'session_config says the session has {EPISODES // 2}'),
     ('advisor.tau', 0.3, 'advisor 0 tau 0.01, session_config 0.3'),
@@ -401,6 +412,7 @@ def test_a_consistently_changed_session_config_is_named_by_the_audit(
     assert any('inconsistent recording' in w and finding in w for w in analyses[0].run.warnings)
 
 
+@pytest.mark.ros
 def test_fewer_episodes_in_the_config_do_not_hide_the_recorded_ones(recorded, tmp_path):
     bag = rewrite(recorded, tmp_path / 'bag', _set('episodes', EPISODES // 2))
     text = audit(bag, limit=20).report()
@@ -422,6 +434,7 @@ def test_a_changed_budget_is_found_in_a_budgeted_session(tmp_path):
 
 # -- several recordings in one folder ------------------------------------------------------
 
+@pytest.mark.ros
 def test_two_recordings_in_one_folder_without_metadata_are_refused(recorded, tmp_path):
     from test_analysis_bags import session, write_session_bag
     write_session_bag(session(episodes=5), tmp_path / 'other')
@@ -442,6 +455,7 @@ def test_two_recordings_in_one_folder_without_metadata_are_refused(recorded, tmp
             assert opened.message_count == sum(1 for _ in opened.raw_messages())
 
 
+@pytest.mark.ros
 def test_bag_repair_command_reports_the_rebuilt_index(recorded, tmp_path, capsys):
     ix = chunk_index(recorded, 3)
 

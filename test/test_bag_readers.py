@@ -60,7 +60,8 @@ main().catch((e) => { console.error(String((e && e.message) || e)); process.exit
 """
 
 
-@pytest.fixture(scope='module', params=['written', 'recorded'])
+@pytest.fixture(scope='module',
+                params=['written', pytest.param('recorded', marks=pytest.mark.ros)])
 def bag(request, tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp(request.param)
     if request.param == 'written':

@@ -21,6 +21,8 @@ pytest.importorskip('rclpy')
 
 from conftest import PYTHON, REPO, node_pids, session_dir, start, start_launch
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 # Every episode guided (warm-up guided, IR < Lambda always, advice never refused): the learner
 # asks on every step, so the advisor is in use all the time.
 ALWAYS_ASK = {'method': 'ccrl', 'k': 2, 'lam': 1.0, 'omega': float('inf'),

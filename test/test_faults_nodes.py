@@ -29,6 +29,8 @@ from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.selftests import MODE_AUTONOMOUS, Supervisor
 from ccrl_ros.core.session import run_session
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 MIXED = {'world': 'I', 'seed': 5, 'advisor': {'tau': 0.3}, 'learner': {'beta': 1.3},
          'method': {'method': 'ccrl', 'k': 3}}
 """Guided, autonomous and (often) rejected episodes."""

@@ -25,6 +25,8 @@ from hypothesis import strategies as st
 
 from conftest import REPO, _claim_domain, kill_token, node_cmd, start
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 NS = '/fz'
 SETTINGS = settings(max_examples=80, deadline=None, derandomize=True,
                     suppress_health_check=list(HealthCheck))

@@ -34,6 +34,8 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from ccrl_ros.bag import salvage  # noqa: E402
 from ccrl_ros.bag.reader import BagWarning, open_bag  # noqa: E402
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 REPO = Path(__file__).resolve().parents[1]
 NS = '/ccrl'
 LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,

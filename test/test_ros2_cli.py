@@ -23,7 +23,8 @@ from pathlib import Path
 import pytest
 
 ROS2 = shutil.which('ros2') or ''
-pytestmark = pytest.mark.skipif(ROS2 is None, reason='the real ros2 CLI is not on PATH')
+pytestmark = [pytest.mark.ros,  # every test here starts ROS processes
+              pytest.mark.skipif(not ROS2, reason='the real ros2 CLI is not on PATH')]
 
 
 def cli_env(ros_env: dict) -> dict:

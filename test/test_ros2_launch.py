@@ -21,6 +21,8 @@ import pytest
 
 from conftest import REPO, processes_with_token
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 LAUNCH_FILE = os.path.join(REPO, 'launch', 'ccrl.launch.py')
 SHIPPED = os.path.join(REPO, 'config', 'ccrl_nodes.yaml')
 

@@ -19,6 +19,8 @@ import pytest
 
 from installed import installed
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 pytest.importorskip('rclpy')
 
 

@@ -31,6 +31,8 @@ import pytest
 from conftest import _claim_domain, kill_token, processes_with_token
 from installed import installed
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 pytest.importorskip('rclpy')
 
 BAG_NAME = re.compile(r'^rosbag2_\d{4}_\d{2}_\d{2}-\d{2}_\d{2}_\d{2}$')

@@ -17,6 +17,8 @@ from test_ros_system import launch, pick_seed
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.session import run_session
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 EXPERT_IN_VIEW = {'tau': 0.01, 'view': 'limited'}
 NOVICE = {'tau': 1.0, 'view': 'full'}
 

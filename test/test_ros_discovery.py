@@ -177,6 +177,7 @@ def side_env(base: dict[str, str], domain: int, discovery: str,
     return env
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('a, b, b_peers, joined', [
     ('localhost', 'localhost', False, False),   # the default: each machine alone
     ('subnet', 'subnet', False, True),          # both chose the local network
@@ -206,6 +207,7 @@ def test_who_can_join_whom(machines, ros_env, ros_domain, tmp_path, a, b, b_peer
     assert listener.returncode == (0 if joined else 1), out
 
 
+@pytest.mark.ros
 def test_an_advisor_on_another_machine_joins_a_subnet_session(
         machines, ros_env, ros_domain, tmp_path):
     """ccrl launch --discovery subnet on machine a with advisor: external; the advisor node

@@ -16,6 +16,8 @@ from conftest import processes_with_token, session_dir, start_launch
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.session import run_session
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 N = 3
 
 

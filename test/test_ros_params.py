@@ -12,6 +12,8 @@ import pytest
 
 from conftest import REPO, node_cmd, start
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 pytest.importorskip('rclpy')
 
 PARAMS = os.path.join(REPO, 'config', 'ccrl_nodes.yaml')

@@ -27,6 +27,8 @@ pytest.importorskip('rclpy')
 
 from conftest import PYTHON, REPO, session_dir, start, start_launch
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 P = 0.7
 NO_ADVICE = 0.05
 DELAY = (0.05, 0.15)

@@ -118,6 +118,7 @@ TALKER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.ros
 @pytest.mark.skipif(shutil.which('openssl') is None, reason='needs openssl for the keystore')
 @pytest.mark.parametrize('strategy', ['Enforce', 'Permissive'])
 def test_a_node_with_its_enclave_cannot_start(tmp_path, ros_env, strategy):
@@ -134,6 +135,7 @@ def test_a_node_with_its_enclave_cannot_start(tmp_path, ros_env, strategy):
     assert "This Fast DDS version doesn't have the security libraries" in out, out
 
 
+@pytest.mark.ros
 @pytest.mark.skipif(shutil.which('openssl') is None, reason='needs openssl for the keystore')
 def test_enforce_without_the_enclave_is_refused(tmp_path, ros_env):
     """rcl's own check works: Enforce with no matching enclave refuses to start the node."""

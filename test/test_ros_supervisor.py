@@ -16,6 +16,8 @@ pytest.importorskip('rclpy')
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.selftests import Supervisor
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 
 def test_supervisor_node_follows_the_core(tmp_path, ros_env, rclpy_context):
     import rclpy

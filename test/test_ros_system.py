@@ -25,6 +25,8 @@ from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.selftests import MODE_REJECTED
 from ccrl_ros.core.session import run_session
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 HAVE_RECORDER = importlib.util.find_spec('ccrl_ros.nodes.recorder') is not None
 
 # name -> (session without seed, what the session must exercise). The seed is the first one

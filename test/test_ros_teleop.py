@@ -30,6 +30,7 @@ def test_twist_to_move_maps_the_dominant_linear_axis():
     assert twist_to_move(0.5, -0.5, 0.0, 0.05) == 0  # a tie goes to the earlier axis
 
 
+@pytest.mark.ros
 def test_teleop_advisor_serves_requests_from_cmd_vel(tmp_path, ros_env, rclpy_context):
     import rclpy
     from geometry_msgs.msg import Twist, TwistStamped
@@ -299,6 +300,7 @@ def stop(proc, timeout: float = 10.0) -> int:
         return -9
 
 
+@pytest.mark.ros
 def test_the_operator_sees_the_request_on_the_terminal_and_the_topics(
         tmp_path, ros_env, rclpy_context):
     """prompt_terminal auto: the node's controlling terminal (a pty here, as a terminal
@@ -378,6 +380,7 @@ def test_the_operator_sees_the_request_on_the_terminal_and_the_topics(
     assert 'Traceback' not in text
 
 
+@pytest.mark.ros
 def test_without_a_terminal_the_prompt_is_on_the_topics_only(tmp_path, ros_env, rclpy_context):
     """No terminal attached (ccrl launch, CI): auto writes to no terminal, says where the
     prompt is, and never touches the terminal of whoever runs the tests."""
@@ -397,6 +400,7 @@ def test_without_a_terminal_the_prompt_is_on_the_topics_only(tmp_path, ros_env, 
     assert 'and the terminal' not in text and 'no terminal for the prompt' not in text
 
 
+@pytest.mark.ros
 def test_with_no_controlling_terminal_the_prompt_goes_to_its_stdout_terminal(
         tmp_path, ros_env, rclpy_context):
     """As under ccrl launch: a session of its own (no controlling terminal), stdout on the
@@ -426,6 +430,7 @@ def test_with_no_controlling_terminal_the_prompt_goes_to_its_stdout_terminal(
     assert f'and the terminal {name}' in text and 'no terminal' not in text, text
 
 
+@pytest.mark.ros
 def test_a_person_answers_with_the_real_teleop_twist_keyboard(tmp_path, ros_env, rclpy_context):
     """teleop_twist_keyboard (ros2/teleop_twist_keyboard, not on any registry: skipped
     without it) reads its terminal in raw mode: it runs in a pty whose master the test types

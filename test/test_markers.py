@@ -1,0 +1,68 @@
+"""`pytest -m "not ros"` leaves out every test that starts ROS: an unmarked test that asks for a
+domain fails, and one that starts an rclpy process anyway fails too (test/conftest.py)."""
+from __future__ import annotations
+
+import subprocess
+import textwrap
+from pathlib import Path
+
+from conftest import PYTHON, REPO
+
+PROBE = textwrap.dedent("""
+    import os
+    import subprocess
+    import sys
+
+    import pytest
+
+    from conftest import _claim_domain
+
+
+    def test_unmarked_asks_for_a_domain(ros_domain):
+        pass
+
+
+    def test_unmarked_claims_one_itself():
+        _claim_domain()
+
+
+    def test_unmarked_starts_rclpy_in_a_process():
+        run = subprocess.run([sys.executable, '-c', 'import rclpy; rclpy.init()'],
+                             capture_output=True, text=True, timeout=60)
+        assert run.returncode == 0, run.stderr
+
+
+    def test_unmarked_sees_no_domain():
+        assert os.environ['ROS_DOMAIN_ID'] == 'not-a-ros-test'
+
+
+    @pytest.mark.ros
+    def test_marked_gets_a_domain(ros_domain, ros_env):
+        assert 120 <= ros_domain < 200 and ros_env['ROS_DOMAIN_ID'] == str(ros_domain)
+        assert os.environ.get('ROS_DOMAIN_ID') != 'not-a-ros-test'
+""")
+
+
+def test_unmarked_tests_cannot_start_ros(tmp_path: Path) -> None:
+    (tmp_path / 'test_probe.py').write_text(PROBE)
+    run = subprocess.run([PYTHON, '-m', 'pytest', '-q', '-p', 'conftest', '-c',
+                          str(Path(REPO) / 'setup.cfg'), '--rootdir', str(tmp_path),
+                          '-p', 'no:cacheprovider', 'test_probe.py', '-rfE'],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                         env={'PATH': '/usr/bin:/bin', 'PYTHONPATH': str(Path(REPO) / 'test')
+                              + ':' + REPO, 'ROS_DOMAIN_ID': '7'})
+    out = run.stdout + run.stderr
+    assert run.returncode == 1, out
+    for name in ('asks_for_a_domain', 'claims_one_itself'):
+        assert f'test_unmarked_{name} starts ROS but is not marked ros' in out, out
+    assert 'FAILED test_probe.py::test_unmarked_starts_rclpy_in_a_process' in out, out
+    assert 'ROS_DOMAIN_ID is not an integral number' in out, out
+    assert '2 failed, 2 passed, 1 error' in out, out  # the fixture's refusal is an error
+
+
+def test_every_module_that_imports_rclpy_at_the_top_marks_its_tests() -> None:
+    """A module-level rclpy import is a strong hint: such a module marks all or some tests."""
+    for path in sorted((Path(REPO) / 'test').glob('test_*.py')):
+        text = path.read_text()
+        if "importorskip('rclpy')\n" in text.split('\ndef ', 1)[0]:
+            assert 'pytest.mark.ros' in text, path.name
