@@ -108,7 +108,8 @@ def test_a_truncated_bag_is_analysed_up_to_its_last_complete_episode(
     mcap = next(good_bag.glob('*.mcap'))
     data = mcap.read_bytes()
     (bag / mcap.name).write_bytes(data[:int(len(data) * 0.6)])   # no footer, no metadata
-    code, out, err = run(['analyze', str(bag), '--out', str(tmp_path / 'o')], capsys)
+    code, out, err = run(['analyze', str(bag), '--out', str(tmp_path / 'o'),
+                          '--match-sessions', '0'], capsys)   # not about the advisor match
     assert code == 0, err
     warnings = [ln for ln in err.splitlines() if 'warning' in ln]
     assert any('salvaged' in w or 'damaged' in w or 'not closed' in w for w in warnings), err
@@ -146,7 +147,9 @@ def test_analyze_and_audit_never_import_rclpy(good_bag, tmp_path):
         'import sys\n'
         'sys.modules["rclpy"] = None   # any "import rclpy" now raises ImportError\n'
         'from ccrl_ros import cli\n'
-        f'a = cli.main(["analyze", {str(good_bag)!r}, "--out", {str(tmp_path / "o")!r}])\n'
+        # the advisor match runs too, at its smallest: it is part of what analyze imports
+        f'a = cli.main(["analyze", {str(good_bag)!r}, "--out", {str(tmp_path / "o")!r}, '
+        '"--match-sessions", "1", "--match-confirm", "1", "--match-finalists", "1"])\n'
         f'b = cli.main(["audit", {str(good_bag)!r}])\n'
         'assert sys.modules["rclpy"] is None\n'
         'bad = sorted(m for m in sys.modules if m.startswith(("rclpy.", "rosidl", "rcl_")))\n'
@@ -164,8 +167,8 @@ def test_analyze_and_audit_never_import_rclpy(good_bag, tmp_path):
 def test_several_bags_get_a_comparison_with_the_score(good_bag, tmp_path, capsys):
     other = tmp_path / 'ia'
     write_session_bag(CASES['ia_expert'], other)
-    code, out, err = run(['analyze', str(good_bag), str(other), '--out', str(tmp_path / 'o')],
-                         capsys)
+    code, out, err = run(['analyze', str(good_bag), str(other), '--out', str(tmp_path / 'o'),
+                          '--match-sessions', '0'], capsys)   # not about the advisor match
     assert code == 0, err
     import pandas as pd
     comp = pd.read_csv(tmp_path / 'o' / 'comparison.csv')

@@ -324,7 +324,8 @@ def audit_lines(bag: Path) -> tuple[int, list[str], str]:
 
 
 def analyzed(bag: Path, out: Path) -> dict:
-    proc = ccrl('analyze', str(bag), '--out', str(out))
+    # --match-sessions 0: these bags are about cut recordings, not the advisor match
+    proc = ccrl('analyze', str(bag), '--out', str(out), '--match-sessions', '0')
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return json.loads((out / 'measures.json').read_text())
 
