@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import sys
 
 from ccrl_ros.errors import CcrlError
@@ -28,25 +29,39 @@ COMMANDS = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """Every sub-command; with ``only``, just that one's module is imported (the others are
+    listed, with no options: ``ccrl run`` then costs no scipy, ``ccrl --help`` no numba)."""
     parser = argparse.ArgumentParser(
         prog='ccrl', description='Cognitive Collaborative Reinforcement Learning (CCRL).')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
     for name, module_name, help_text in COMMANDS:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as err:
-            if err.name and err.name.startswith('ccrl_ros'):
-                continue  # a sub-command whose module is not part of this build
-            raise
+        module = None
+        if only is None or name == only:
+            try:
+                module = importlib.import_module(module_name)
+            except ModuleNotFoundError as err:
+                if err.name and err.name.startswith('ccrl_ros'):
+                    continue  # a sub-command whose module is not part of this build
+                raise
+        elif importlib.util.find_spec(module_name) is None:
+            continue
         p = sub.add_parser(name, help=help_text, description=help_text)
-        module.add_arguments(p)
-        p.set_defaults(_run=module.run_cli)
+        if module is not None:
+            module.add_arguments(p)
+            p.set_defaults(_run=module.run_cli)
     return parser
 
 
+def chosen_command(argv: list[str]) -> str:
+    """The sub-command ``argv`` names ('' if none: then no sub-command module is imported)."""
+    names = {name for name, _module, _help in COMMANDS}
+    first = next((a for a in argv if not a.startswith('-')), '')
+    return first if first in names else ''
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    parser = build_parser(only=chosen_command(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
     if not getattr(args, '_run', None):
         parser.print_help()

@@ -5,6 +5,9 @@
   rest). An unmarked test gets no domain (``ros_domain``, ``ros_env``, ``rclpy_context`` and
   ``_claim_domain`` fail it), and runs with ``ROS_DOMAIN_ID=not-a-ros-test``, which rcl
   refuses, so a ROS process it starts some other way fails too.
+* A test that starts no ROS process but takes seconds is marked ``slow``: a plain ``pytest``
+  (no paths named) leaves it out, so that ``pytest -m "not ros"`` is the quick loop;
+  ``--slow`` (``make test`` passes it) or naming its file runs it.
 * Every ROS process a test starts runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
   ``ROS_DOMAIN_ID`` of its own test: ``ros_domain`` claims one of 120-199 (this suite's range;
   other suites use others) with an flock'ed file, so parallel pytest runs never share one.
@@ -29,6 +32,27 @@ DOMAIN_RANGE = range(120, 200)
 LOCK_DIR = os.path.join('/tmp', 'ccrl_ros_test_domains')
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PYTHON = sys.executable
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption('--slow', action='store_true',
+                     help='also run the tests marked slow (make test does; so does naming '
+                     'their files or ids)')
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption('--slow') or config.option.file_or_dir:
+        return
+    slow = [item for item in items if item.get_closest_marker('slow') is not None]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if item.get_closest_marker('slow') is None]
+
+
+def pytest_report_header(config: pytest.Config) -> str | None:
+    if config.getoption('--slow') or config.option.file_or_dir:
+        return None
+    return 'tests marked slow are left out (make test runs them: pytest --slow)'
 
 
 NOT_A_ROS_TEST = 'not-a-ros-test'

@@ -408,7 +408,9 @@ def test_a_consistently_changed_session_config_is_named_by_the_audit(
     if path == 'episodes':
         out = cli('audit', str(bag))
         assert out.returncode == 1 and 'consistency' in out.stdout, out.stdout + out.stderr
-    analyses, _ = analyze([str(bag)], str(tmp_path / 'analysis'), plots=False, html=False)
+    # The audit of this bag ran above: the analysis is asked only for its warning.
+    analyses, _ = analyze([str(bag)], str(tmp_path / 'analysis'), plots=False, html=False,
+                          audit=False)
     assert any('inconsistent recording' in w and finding in w for w in analyses[0].run.warnings)
 
 
