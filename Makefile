@@ -33,7 +33,7 @@ lint: $(STAMP)
 	$(PY) -m mypy
 
 test: $(STAMP) browser lint
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --slow
 
 bench: $(STAMP)
 	$(PY) benchmarks/engine.py

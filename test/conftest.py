@@ -34,6 +34,83 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PYTHON = sys.executable
 
 
+# The tests marked slow: over 1 s of CPU each (or 3 s over their parameters) in a measured run,
+# 112 tests with 347 of the 396 CPU seconds of the tests that start no ROS process. One table
+# here rather than decorators in 25 files: it shows what the quick loop leaves out, and
+# test_markers.py checks that every name is a test of its file.
+SLOW_TESTS = {
+    'test_advisor_fit.py': (
+        'test_reliable_rho_interval_holds_the_truth',
+        'test_softmax_interval_holds_the_true_tau_in_90_percent_of_sessions',
+        'test_the_model_comparison_names_the_model_that_answered'),
+    'test_advisor_match.py': (
+        'test_ccrl_analyze_shows_the_advisor_in_json_html_and_terminal',
+        'test_ccrl_analyze_without_advice_says_so', 'test_the_match_is_the_engines_best'),
+    'test_advisor_session.py': (
+        'test_human_side_a_steady_person', 'test_human_side_a_tiring_person',
+        'test_limited_view_outside_answers_are_counted_not_fitted', 'test_no_advice_recorded',
+        'test_one_advisor_tau_and_counts', 'test_two_advisors_one_estimate_each'),
+    'test_analysis_bags.py': (
+        'test_analyze_equals_the_engine_and_the_audit_conforms',
+        'test_audit_names_a_changed_mode', 'test_audit_names_a_changed_observation_cell',
+        'test_audit_names_a_wrong_summary_and_a_wrong_ir',
+        'test_the_cases_exercise_what_they_should'),
+    'test_analysis_errors.py': (
+        'test_a_bag_with_a_topic_of_the_wrong_type',
+        'test_a_truncated_bag_is_analysed_up_to_its_last_complete_episode',
+        'test_analyze_and_audit_never_import_rclpy', 'test_audit_exit_status_and_output',
+        'test_several_bags_get_a_comparison_with_the_score'),
+    'test_analysis_report.py': (
+        'test_chromium_renders_every_plot', 'test_the_report_is_self_contained'),
+    'test_bag_integrity.py': (
+        'test_a_changed_budget_is_found_in_a_budgeted_session',),
+    'test_bag_readers.py': (
+        'test_foxglove_mcap_core_reads_the_same_messages',
+        'test_mcap_ros2_support_decodes_every_message_as_rosbags_does',
+        'test_rosbags_anyreader_reads_and_deserializes_the_same_messages'),
+    'test_bag_types.py': (
+        'test_every_shipped_definition_rehashes_to_its_official_hash',),
+    'test_beyond.py': (
+        'test_budget_section_spends_at_most_the_budget',),
+    'test_cli.py': (
+        'test_bad_values_are_one_line_errors', 'test_demo_engine_part',
+        'test_run_prints_measures', 'test_run_same_on_both_engines'),
+    'test_dependencies.py': (
+        'test_every_import_is_declared',),
+    'test_engine_exact.py': (
+        'test_baselines_match_reference', 'test_batch_is_deterministic_and_paths_agree',
+        'test_engine_matches_reference', 'test_kernel_softmax_and_draws_match_reference_ops',
+        'test_mixed_batch_groups_and_orders', 'test_mixed_rules_batch'),
+    'test_field_ranges.py': (
+        'test_every_end_of_every_range_computes_in_both_engines',),
+    'test_fit.py': (
+        'test_cli_writes_results_and_splices_the_doc', 'test_fit_ranks_a_planted_variant_first'),
+    'test_fuzz_files.py': (
+        'test_fuzzed_ros_parameter_files_are_refused_in_one_line',
+        'test_fuzzed_session_parameters_are_config_errors',
+        'test_fuzzed_sweep_files_are_config_errors', 'test_fuzzed_system_files_are_config_errors',
+        'test_fuzzed_world_files_are_refused_as_world_errors'),
+    'test_input_limits.py': (
+        'test_a_world_file_past_the_size_cap_is_refused_before_parsing',
+        'test_duplicate_keys_are_refused_everywhere'),
+    'test_markers.py': (
+        'test_unmarked_tests_cannot_start_ros',),
+    'test_reproduction.py': (
+        'test_cli', 'test_missing_extras_are_named', 'test_sections_provenance_and_paper_numbers'),
+    'test_sweep.py': (
+        'test_csv_and_parquet_columns_and_rows', 'test_deterministic_and_independent_of_chunking',
+        'test_local_path_does_not_import_dask', 'test_numba_engine_gives_the_same_rows',
+        'test_resume_redoes_lost_or_damaged_parts', 'test_resume_refuses_a_different_sweep',
+        'test_tables_cli_runs_separately'),
+    'test_sweep_dask.py': (
+        'test_cluster_without_workers_is_one_line', 'test_dask_gives_the_local_rows'),
+    'test_worlds.py': (
+        'test_world_calibration_holds',),
+    'test_yaml_input.py': (
+        'test_what_pyyaml_dumps_reads_back_the_same',),
+}
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption('--slow', action='store_true',
                      help='also run the tests marked slow (make test does; so does naming '
@@ -41,6 +118,10 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        name = getattr(item, 'originalname', item.name)
+        if name in SLOW_TESTS.get(item.path.name, ()):
+            item.add_marker(pytest.mark.slow)
     if config.getoption('--slow') or config.option.file_or_dir:
         return
     slow = [item for item in items if item.get_closest_marker('slow') is not None]

@@ -66,3 +66,26 @@ def test_every_module_that_imports_rclpy_at_the_top_marks_its_tests() -> None:
         text = path.read_text()
         if "importorskip('rclpy')\n" in text.split('\ndef ', 1)[0]:
             assert 'pytest.mark.ros' in text, path.name
+
+
+def test_every_slow_name_is_a_test_of_its_file() -> None:
+    import ast
+
+    from conftest import SLOW_TESTS
+    for file, names in SLOW_TESTS.items():
+        assert isinstance(names, tuple), file  # ('name') would be a string
+        tree = ast.parse((Path(REPO) / 'test' / file).read_text())
+        tests = {node.name for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)
+                 and node.name.startswith('test')}
+        assert set(names) <= tests, (file, set(names) - tests)
+
+
+def test_a_plain_run_leaves_the_slow_tests_out_and_make_test_runs_them() -> None:
+    def collected(*args: str) -> str:
+        run = subprocess.run([PYTHON, '-m', 'pytest', '--collect-only', '-q', *args],
+                             cwd=REPO, capture_output=True, text=True, timeout=300)
+        return run.stdout
+    plain, everything = collected('-m', 'slow'), collected('-m', 'slow', '--slow')
+    assert 'no tests collected' in plain or '0 selected' in plain, plain
+    assert 'test_engine_exact.py::test_engine_matches_reference' in everything, everything
+    assert 'pytest -q --slow' in (Path(REPO) / 'Makefile').read_text()
