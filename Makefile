@@ -32,8 +32,13 @@ lint: $(STAMP)
 	$(PY) -m ruff check ccrl_ros test benchmarks launch setup.py
 	$(PY) -m mypy
 
+# Everything (--slow): the tests that start no ROS process in two workers (pytest-xdist; a
+# file per worker, so each module fixture is built once), then the ROS tests one at a time.
 test: $(STAMP) browser lint
-	$(PY) -m pytest -q --slow
+	@status=0; \
+	$(PY) -m pytest -q --slow -m 'not ros' -n 2 --dist loadfile || status=$$?; \
+	$(PY) -m pytest -q --slow -m ros || status=$$?; \
+	exit $$status
 
 bench: $(STAMP)
 	$(PY) benchmarks/engine.py

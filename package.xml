@@ -42,6 +42,7 @@
   <exec_depend>python3-backports.zstd-pip</exec_depend>  <!-- Python < 3.14; Jazzy has 3.12 -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-xdist-pip</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-ruff-pip</test_depend>
   <test_depend>python3-mypy</test_depend>

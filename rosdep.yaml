@@ -82,6 +82,19 @@ python3-pyarrow-pip:
   ubuntu:
     pip:
       packages: [pyarrow]
+python3-pytest-xdist-pip:
+  debian:
+    pip:
+      packages: [pytest-xdist]
+  fedora:
+    pip:
+      packages: [pytest-xdist]
+  osx:
+    pip:
+      packages: [pytest-xdist]
+  ubuntu:
+    pip:
+      packages: [pytest-xdist]
 python3-ruff-pip:
   debian:
     pip:

@@ -55,6 +55,7 @@ ROS_ONLY = ['ament_index_python', 'launch', 'launch_ros']
 """ROS packages only the launch file needs; no wheel (a ROS 2 install has them)."""
 TEST = {
     'pytest': 'python3-pytest',
+    'pytest-xdist': 'python3-pytest-xdist-pip',  # make test: the tests without ROS, 2 workers
     'hypothesis': 'python3-hypothesis',
     # make test's linter and type checker, pinned so that CI's findings do not drift
     'ruff==0.17.7': 'python3-ruff-pip',

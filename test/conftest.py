@@ -34,8 +34,8 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PYTHON = sys.executable
 
 
-# The tests marked slow: over 1 s of CPU each (or 3 s over their parameters) in a measured run,
-# 112 tests with 347 of the 396 CPU seconds of the tests that start no ROS process. One table
+# The tests marked slow: over 0.5 s of CPU each (or 1.5 s over their parameters) in a measured
+# run, 155 tests with 374 of the 396 CPU seconds of the tests that start no ROS process. One table
 # here rather than decorators in 25 files: it shows what the quick loop leaves out, and
 # test_markers.py checks that every name is a test of its file.
 SLOW_TESTS = {
@@ -45,15 +45,19 @@ SLOW_TESTS = {
         'test_the_model_comparison_names_the_model_that_answered'),
     'test_advisor_match.py': (
         'test_ccrl_analyze_shows_the_advisor_in_json_html_and_terminal',
-        'test_ccrl_analyze_without_advice_says_so', 'test_the_match_is_the_engines_best'),
+        'test_ccrl_analyze_without_advice_says_so',
+        'test_layers_the_engine_and_the_analysis_never_import_the_studies',
+        'test_the_match_is_the_engines_best'),
     'test_advisor_session.py': (
         'test_human_side_a_steady_person', 'test_human_side_a_tiring_person',
         'test_limited_view_outside_answers_are_counted_not_fitted', 'test_no_advice_recorded',
         'test_one_advisor_tau_and_counts', 'test_two_advisors_one_estimate_each'),
     'test_analysis_bags.py': (
         'test_analyze_equals_the_engine_and_the_audit_conforms',
-        'test_audit_names_a_changed_mode', 'test_audit_names_a_changed_observation_cell',
+        'test_analyze_without_advice_events', 'test_audit_names_a_changed_mode',
+        'test_audit_names_a_changed_observation_cell',
         'test_audit_names_a_wrong_summary_and_a_wrong_ir',
+        'test_audit_names_an_advised_move_not_executed',
         'test_the_cases_exercise_what_they_should'),
     'test_analysis_errors.py': (
         'test_a_bag_with_a_topic_of_the_wrong_type',
@@ -64,23 +68,37 @@ SLOW_TESTS = {
         'test_chromium_renders_every_plot', 'test_the_report_is_self_contained'),
     'test_bag_integrity.py': (
         'test_a_changed_budget_is_found_in_a_budgeted_session',),
+    'test_bag_reader.py': (
+        'test_killed_writer_is_read_up_to_the_last_flush', 'test_unclosed_bag_can_be_refused'),
     'test_bag_readers.py': (
         'test_foxglove_mcap_core_reads_the_same_messages',
         'test_mcap_ros2_support_decodes_every_message_as_rosbags_does',
         'test_rosbags_anyreader_reads_and_deserializes_the_same_messages'),
+    'test_bag_salvage.py': (
+        'test_bag_repair_command', 'test_repair_after_kill9_in_place',
+        'test_repair_drops_a_torn_tail',
+        'test_repair_of_a_garbled_chunk_keeps_the_chunks_before_it'),
     'test_bag_types.py': (
         'test_every_shipped_definition_rehashes_to_its_official_hash',),
+    'test_behaviour.py': (
+        'test_expert_ccrl_well_above_autonomous',
+        'test_random_advice_rejected_early_with_omega_1'),
     'test_beyond.py': (
         'test_budget_section_spends_at_most_the_budget',),
     'test_cli.py': (
         'test_bad_values_are_one_line_errors', 'test_demo_engine_part',
         'test_run_prints_measures', 'test_run_same_on_both_engines'),
+    'test_core.py': (
+        'test_same_seed_same_session_and_different_seed_differs',),
     'test_dependencies.py': (
-        'test_every_import_is_declared',),
+        'test_every_import_is_declared',
+        'test_package_xml_declares_exactly_what_setup_py_requires',
+        'test_without_ros_every_ros_entry_point_says_so_in_one_line'),
     'test_engine_exact.py': (
         'test_baselines_match_reference', 'test_batch_is_deterministic_and_paths_agree',
         'test_engine_matches_reference', 'test_kernel_softmax_and_draws_match_reference_ops',
-        'test_mixed_batch_groups_and_orders', 'test_mixed_rules_batch'),
+        'test_mixed_batch_groups_and_orders', 'test_mixed_rules_batch',
+        'test_multi_advisor_matches_reference'),
     'test_field_ranges.py': (
         'test_every_end_of_every_range_computes_in_both_engines',),
     'test_fit.py': (
@@ -91,23 +109,34 @@ SLOW_TESTS = {
         'test_fuzzed_sweep_files_are_config_errors', 'test_fuzzed_system_files_are_config_errors',
         'test_fuzzed_world_files_are_refused_as_world_errors'),
     'test_input_limits.py': (
+        'test_a_nul_byte_is_one_line', 'test_a_tau_below_the_computable_range_is_refused',
         'test_a_world_file_past_the_size_cap_is_refused_before_parsing',
-        'test_duplicate_keys_are_refused_everywhere'),
+        'test_duplicate_keys_are_refused_everywhere',
+        'test_many_seeds_run_in_batches_printing_the_rows_of_one',
+        'test_too_many_sessions_or_curve_points_are_refused',
+        'test_yaml11_numbers_are_refused_not_reinterpreted'),
+    'test_lint.py': (
+        'test_every_noqa_names_a_rule_the_linter_runs',),
     'test_markers.py': (
         'test_unmarked_tests_cannot_start_ros',),
     'test_reproduction.py': (
         'test_cli', 'test_missing_extras_are_named', 'test_sections_provenance_and_paper_numbers'),
     'test_sweep.py': (
+        'test_advisor_skill_fast_path_matches_the_advisor',
+        'test_compute_chunk_is_a_pure_function_of_plan_and_range',
         'test_csv_and_parquet_columns_and_rows', 'test_deterministic_and_independent_of_chunking',
+        'test_interrupted_sweep_resumes_without_redoing_finished_chunks',
         'test_local_path_does_not_import_dask', 'test_numba_engine_gives_the_same_rows',
         'test_resume_redoes_lost_or_damaged_parts', 'test_resume_refuses_a_different_sweep',
-        'test_tables_cli_runs_separately'),
+        'test_rows_match_the_reference_session', 'test_tables_cli_runs_separately'),
     'test_sweep_dask.py': (
-        'test_cluster_without_workers_is_one_line', 'test_dask_gives_the_local_rows'),
+        'test_cli_scheduler_option', 'test_cluster_without_workers_is_one_line',
+        'test_dask_gives_the_local_rows', 'test_dask_resumes_an_interrupted_sweep'),
     'test_worlds.py': (
         'test_world_calibration_holds',),
     'test_yaml_input.py': (
-        'test_what_pyyaml_dumps_reads_back_the_same',),
+        'test_any_text_is_a_value_or_one_config_error_line',
+        'test_what_pyyaml_dumps_reads_back_the_same'),
 }
 
 

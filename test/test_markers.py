@@ -88,4 +88,5 @@ def test_a_plain_run_leaves_the_slow_tests_out_and_make_test_runs_them() -> None
     plain, everything = collected('-m', 'slow'), collected('-m', 'slow', '--slow')
     assert 'no tests collected' in plain or '0 selected' in plain, plain
     assert 'test_engine_exact.py::test_engine_matches_reference' in everything, everything
-    assert 'pytest -q --slow' in (Path(REPO) / 'Makefile').read_text()
+    make = (Path(REPO) / 'Makefile').read_text().split('\ntest:', 1)[1].split('\n\n', 1)[0]
+    assert "pytest -q --slow -m 'not ros'" in make and 'pytest -q --slow -m ros' in make, make
