@@ -3,7 +3,8 @@
 The peer publishers, the advice service and its client live in this test process on a
 private rclpy context (a publisher that needs the nodes' Fast DDS profile runs in a process of
 its own: the profile is read once per process); the bag is then read in a subprocess that
-cannot import rclpy. ROS domains 71-79 (this file's range), loopback discovery only.
+cannot import rclpy. Each test's ROS domain is claimed by conftest's ros_domain (locked, so
+never shared with another run on this machine), loopback discovery only.
 """
 import json
 import os
@@ -164,8 +165,9 @@ def read_in_subprocess(bag):
     return json.loads(out.stdout)
 
 
-def test_records_every_kind_of_topic_and_closes_on_sigterm(tmp_path, procs, monkeypatch):
-    peer = Peer(71, monkeypatch)
+def test_records_every_kind_of_topic_and_closes_on_sigterm(tmp_path, procs, monkeypatch,
+                                                           ros_domain):
+    peer = Peer(ros_domain, monkeypatch)
     node = peer.node
     try:
         # Latched, before the recorder exists: it must still be in the bag.
@@ -173,7 +175,7 @@ def test_records_every_kind_of_topic_and_closes_on_sigterm(tmp_path, procs, monk
         markers.publish(MarkerArray(markers=[Marker(ns='walls', id=i, type=Marker.CUBE)
                                              for i in range(50)]))
         bag = tmp_path / 'bag'
-        rec = start_recorder(procs, 71, bag, 'flush_period:=0.5', log=tmp_path / 'rec.log')
+        rec = start_recorder(procs, ros_domain, bag, 'flush_period:=0.5', log=tmp_path / 'rec.log')
         chatter = node.create_publisher(String, 'chatter', DEFAULT)
         action = node.create_publisher(Int32MultiArray, 'action', LOCKSTEP)
         observation = node.create_publisher(Float64MultiArray, 'observation', LOCKSTEP)
@@ -239,10 +241,11 @@ def test_records_every_kind_of_topic_and_closes_on_sigterm(tmp_path, procs, monk
     print(f'\nburst of {2 * n_burst} messages published in {burst_time:.2f} s')
 
 
-def test_status_lists_matched_topics_and_topics_param_selects(tmp_path, procs, monkeypatch):
-    peer = Peer(72, monkeypatch)
+def test_status_lists_matched_topics_and_topics_param_selects(tmp_path, procs, monkeypatch,
+                                                             ros_domain):
+    peer = Peer(ros_domain, monkeypatch)
     try:
-        start_recorder(procs, 72, tmp_path / 'bag', 'topics:=[wanted, /elsewhere/x]')
+        start_recorder(procs, ros_domain, tmp_path / 'bag', 'topics:=[wanted, /elsewhere/x]')
         assert peer.call(peer.status, Trigger.Request(), timeout=20).success
         assert peer.recorder_topics() == set()
         wanted = peer.node.create_publisher(String, 'wanted', DEFAULT)
@@ -261,11 +264,11 @@ def test_status_lists_matched_topics_and_topics_param_selects(tmp_path, procs, m
         assert bag.counts == {f'{NS}/wanted': 1}
 
 
-def run_refused(procs, *params):
+def run_refused(procs, domain, *params):
     argv = [sys.executable, '-m', 'ccrl_ros.nodes.recorder', '--ros-args']
     for param in params:
         argv += ['-p', param]
-    proc = subprocess.Popen(argv, cwd=REPO, env=ros_env(73), stdout=subprocess.PIPE,
+    proc = subprocess.Popen(argv, cwd=REPO, env=ros_env(domain), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     procs.append(proc)
     _out, err = proc.communicate(timeout=30)
@@ -274,11 +277,11 @@ def run_refused(procs, *params):
     return lines[0]
 
 
-def test_refuses_a_non_empty_bag_path(tmp_path, procs):
+def test_refuses_a_non_empty_bag_path(tmp_path, procs, ros_domain):
     bag = tmp_path / 'old'
     bag.mkdir()
     (bag / 'metadata.yaml').write_text('precious')
-    assert 'exists and is not empty' in run_refused(procs, f'bag_path:={bag}')
+    assert 'exists and is not empty' in run_refused(procs, ros_domain, f'bag_path:={bag}')
     assert (bag / 'metadata.yaml').read_text() == 'precious'
 
 
@@ -291,9 +294,9 @@ def test_refuses_a_non_empty_bag_path(tmp_path, procs):
                              'one of events, single_threaded'),
     (('flush_period:=fast',), 'flush_period'),
 ])
-def test_refuses_bad_parameters(tmp_path, procs, params, message):
-    line = run_refused(procs, f'bag_path:={tmp_path / "bag"}' if params else 'topics:=[a]',
-                       *params)
+def test_refuses_bad_parameters(tmp_path, procs, params, message, ros_domain):
+    first = f'bag_path:={tmp_path / "bag"}' if params else 'topics:=[a]'
+    line = run_refused(procs, ros_domain, first, *params)
     assert message in line
     assert not (tmp_path / 'bag').exists()
 
@@ -327,9 +330,9 @@ def ticker_run(tmp_path, procs, monkeypatch, domain, flush_period, seconds, epis
     return bag, sent, killed
 
 
-def test_kill9_loses_at_most_one_flush_period(tmp_path, procs, monkeypatch):
+def test_kill9_loses_at_most_one_flush_period(tmp_path, procs, monkeypatch, ros_domain):
     period = 0.5
-    bag, sent, killed = ticker_run(tmp_path, procs, monkeypatch, 74, period, 3.0, 0)
+    bag, sent, killed = ticker_run(tmp_path, procs, monkeypatch, ros_domain, period, 3.0, 0)
     assert not (bag / 'metadata.yaml').exists()
     with pytest.warns(BagWarning, match='not closed'):
         with open_bag(bag) as opened:
@@ -347,9 +350,9 @@ def test_kill9_loses_at_most_one_flush_period(tmp_path, procs, monkeypatch):
             assert opened.counts[f'{NS}/action'] == len(ticks)
 
 
-def test_kill9_keeps_every_finished_episode(tmp_path, procs, monkeypatch):
+def test_kill9_keeps_every_finished_episode(tmp_path, procs, monkeypatch, ros_domain):
     # A flush period far longer than the run: only the per-episode flush can save the data.
-    bag, sent, _killed = ticker_run(tmp_path, procs, monkeypatch, 75, 600.0, 2.0, 50)
+    bag, sent, _killed = ticker_run(tmp_path, procs, monkeypatch, ros_domain, 600.0, 2.0, 50)
     with pytest.warns(BagWarning):
         with open_bag(bag) as opened:
             ticks = [int(m.data[0]) for _t, _s, m in opened.messages(['action'])]

@@ -58,7 +58,8 @@ class Client:
 
     def call(self, client, request):
         future = client.call_async(request)
-        self.executor.spin_until_future_complete(future, timeout_sec=20)
+        # 60 s: a reply took over 20 s once at load 9 (two suites and a benchmark on 2 cores)
+        self.executor.spin_until_future_complete(future, timeout_sec=60)
         assert future.done()
         return future.result()
 
