@@ -27,9 +27,18 @@ browser:
 	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium \
 	    >/dev/null; } || echo 'warning: could not install chromium; the report test will skip'
 
-test: $(STAMP) browser
-	$(PY) -m flake8 ccrl_ros test benchmarks launch setup.py
-	$(PY) -m pytest -q
+# The linter (ruff.toml) and the type checker (setup.cfg [mypy]), both pinned in the test extra.
+lint: $(STAMP)
+	$(PY) -m ruff check ccrl_ros test benchmarks launch setup.py
+	$(PY) -m mypy
+
+# Everything (--slow): the tests that start no ROS process in two workers (pytest-xdist; a
+# file per worker, so each module fixture is built once), then the ROS tests one at a time.
+test: $(STAMP) browser lint
+	@status=0; \
+	$(PY) -m pytest -q --slow -m 'not ros' -n 2 --dist loadfile || status=$$?; \
+	$(PY) -m pytest -q --slow -m ros || status=$$?; \
+	exit $$status
 
 bench: $(STAMP)
 	$(PY) benchmarks/engine.py

@@ -24,6 +24,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+from typing import Any
 import yaml
 
 from conftest import PYTHON, REPO, node_pids
@@ -83,13 +84,14 @@ def bag_messages(bag: Path) -> dict:
     """What the checks need from the bag, read with rosbags only."""
     from rosbags.highlevel import AnyReader
     counts: Counter = Counter()
-    summaries, events = [], Counter()
+    summaries: list[int] = []
+    events: Counter = Counter()
     with AnyReader([bag]) as reader:
         for conn, _t, raw in reader.messages():
             name = conn.topic.rsplit('/', 1)[-1]
             counts[name] += 1
             if name == 'episode_summary':
-                msg = reader.deserialize(raw, conn.msgtype)
+                msg: Any = reader.deserialize(raw, conn.msgtype)
                 summaries.append(int({kv.key: kv.value for kv in msg.values}['episode']))
             elif name == '_service_event':
                 msg = reader.deserialize(raw, conn.msgtype)
@@ -97,6 +99,7 @@ def bag_messages(bag: Path) -> dict:
     return {'counts': counts, 'summaries': summaries, 'events': events}
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('seconds', [1.5, 5.0])
 def test_a_launch_whose_recorder_starves_still_records_everything(seconds, tmp_path, ros_env):
     pytest.importorskip('rclpy')
@@ -193,6 +196,7 @@ class GatedSimulator:
         return err
 
 
+@pytest.mark.ros
 def test_the_first_observation_waits_for_every_reader(ros_env, rclpy_context):
     """With observation_readers 2 (what ccrl launch sets when it records) the simulator holds
     its first observation until two readers are matched on its side, so a recorder whose
@@ -214,6 +218,7 @@ def test_the_first_observation_waits_for_every_reader(ros_env, rclpy_context):
         sim.close()
 
 
+@pytest.mark.ros
 def test_a_held_first_observation_is_sent_at_the_readers_timeout(ros_env, rclpy_context):
     sim = GatedSimulator(ros_env, rclpy_context, '/gate2', 1.5)
     got: list = []

@@ -60,7 +60,8 @@ main().catch((e) => { console.error(String((e && e.message) || e)); process.exit
 """
 
 
-@pytest.fixture(scope='module', params=['written', 'recorded'])
+@pytest.fixture(scope='module',
+                params=['written', pytest.param('recorded', marks=pytest.mark.ros)])
 def bag(request, tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp(request.param)
     if request.param == 'written':
@@ -142,7 +143,7 @@ def test_mcap_ros2_support_decodes_every_message_as_rosbags_does(bag):
 def mcap_core() -> Path:
     """The installed @mcap/core (npm, cached); skips where node or npm are missing."""
     if shutil.which('node') is None or shutil.which('npm') is None:
-        pytest.skip('node/npm not installed: Foxglove\'s @mcap/core reader not tried')
+        pytest.skip("node/npm not installed: Foxglove's @mcap/core reader not tried")
     module = NPM_CACHE / 'node_modules' / '@mcap' / 'core'
     if not (module / 'package.json').is_file():
         NPM_CACHE.mkdir(parents=True, exist_ok=True)

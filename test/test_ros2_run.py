@@ -31,6 +31,8 @@ import pytest
 from conftest import _claim_domain, kill_token, processes_with_token
 from installed import installed
 
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
+
 pytest.importorskip('rclpy')
 
 BAG_NAME = re.compile(r'^rosbag2_\d{4}_\d{2}_\d{2}-\d{2}_\d{2}_\d{2}$')
@@ -294,11 +296,11 @@ def cut(src: Path, dst: Path, keep) -> None:
     """Rewrite the bag ``src`` as ``dst`` with the messages ``keep(topic, index in topic,
     stamp, message)`` says yes to."""
     from ccrl_ros.bag.reader import open_bag
-    from ccrl_ros.bag.writer import BagWriter
+    from ccrl_ros.bag.writer import BagConnection, BagWriter
     with open_bag(src) as bag:
         types = bag.topics
         writer = BagWriter(dst, flush_period=None).open()
-        conns: dict[str, object] = {}
+        conns: dict[str, BagConnection] = {}
         index: dict[str, int] = {}
         for (topic, stamp, raw), (_t, _s, msg) in zip(bag.raw_messages(), bag.messages()):
             i = index.get(topic, 0)
@@ -322,7 +324,8 @@ def audit_lines(bag: Path) -> tuple[int, list[str], str]:
 
 
 def analyzed(bag: Path, out: Path) -> dict:
-    proc = ccrl('analyze', str(bag), '--out', str(out))
+    # --match-sessions 0: these bags are about cut recordings, not the advisor match
+    proc = ccrl('analyze', str(bag), '--out', str(out), '--match-sessions', '0')
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return json.loads((out / 'measures.json').read_text())
 
@@ -382,7 +385,7 @@ def test_a_bag_without_a_middle_part(recorded, tmp_path):
     assert run.numbers == list(range(1, gap[0])) + list(range(gap[-1] + 1, 41))
     assert lines[0].startswith(f'{middle}: conforms on episodes 1-{gap[0] - 1}, '
                                f'{gap[-1] + 1}-40 (episodes {gap[-1] + 1}-40 in part: '), lines
-    assert 'the learner\'s moves not checked, its Q table unknown after episode' in lines[0]
+    assert "the learner's moves not checked, its Q table unknown after episode" in lines[0]
     assert lines[0].endswith(f'); {run.missing_text()}'), lines
     for n in run.incomplete:
         assert f'episode {n} incomplete (' in lines[0]

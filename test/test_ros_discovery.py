@@ -86,8 +86,8 @@ def test_discovery_is_loopback_unless_chosen(monkeypatch, tmp_path):
     path = tmp_path / 'system.yaml'
     path.write_text('discovery: localhost\nstatic_peers: [teleop-pc]\n')
     assert load_system(str(path)).static_peers == ('teleop-pc',)
-    for bad, field in (('discovery: internet\n', 'discovery: got \'internet\''),
-                       ('static_peers: [\'a b\']\n', 'static_peers: got'),
+    for bad, field in (('discovery: internet\n', "discovery: got 'internet'"),
+                       ("static_peers: ['a b']\n", 'static_peers: got'),
                        ('static_peers: [1]\n', 'static_peers: got')):
         path.write_text(bad)
         with pytest.raises(ConfigError, match=field):
@@ -177,6 +177,7 @@ def side_env(base: dict[str, str], domain: int, discovery: str,
     return env
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('a, b, b_peers, joined', [
     ('localhost', 'localhost', False, False),   # the default: each machine alone
     ('subnet', 'subnet', False, True),          # both chose the local network
@@ -206,6 +207,7 @@ def test_who_can_join_whom(machines, ros_env, ros_domain, tmp_path, a, b, b_peer
     assert listener.returncode == (0 if joined else 1), out
 
 
+@pytest.mark.ros
 def test_an_advisor_on_another_machine_joins_a_subnet_session(
         machines, ros_env, ros_domain, tmp_path):
     """ccrl launch --discovery subnet on machine a with advisor: external; the advisor node

@@ -25,7 +25,9 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from conftest import PYTHON, REPO, session_dir, start, start_launch  # noqa: E402
+from conftest import PYTHON, REPO, session_dir, start, start_launch
+
+pytestmark = pytest.mark.ros  # every test here starts ROS processes
 
 P = 0.7
 NO_ADVICE = 0.05

@@ -24,7 +24,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from conftest import REPO  # noqa: E402
+from conftest import REPO
 
 GOVERNANCE = """<?xml version="1.0" encoding="UTF-8"?>
 <dds><domain_access_rules><domain_rule>
@@ -105,7 +105,7 @@ def test_the_wheels_fast_dds_is_built_without_security():
         assert plugin not in data, plugin
 
 
-TALKER = textwrap.dedent('''
+TALKER = textwrap.dedent("""
     import sys, time, rclpy
     from std_msgs.msg import String
     rclpy.init(args=['talker', '--ros-args', '--enclave', '/advisor'])
@@ -115,9 +115,10 @@ TALKER = textwrap.dedent('''
     while time.monotonic() < end:
         pub.publish(String(data='advice in clear'))
         rclpy.spin_once(node, timeout_sec=0.05)
-''')
+""")
 
 
+@pytest.mark.ros
 @pytest.mark.skipif(shutil.which('openssl') is None, reason='needs openssl for the keystore')
 @pytest.mark.parametrize('strategy', ['Enforce', 'Permissive'])
 def test_a_node_with_its_enclave_cannot_start(tmp_path, ros_env, strategy):
@@ -134,6 +135,7 @@ def test_a_node_with_its_enclave_cannot_start(tmp_path, ros_env, strategy):
     assert "This Fast DDS version doesn't have the security libraries" in out, out
 
 
+@pytest.mark.ros
 @pytest.mark.skipif(shutil.which('openssl') is None, reason='needs openssl for the keystore')
 def test_enforce_without_the_enclave_is_refused(tmp_path, ros_env):
     """rcl's own check works: Enforce with no matching enclave refuses to start the node."""

@@ -423,7 +423,7 @@ def trust_lines(sessions: int, episodes: int, seed: int, cache: WorldCache,
               f'**trusts the expert**: distrusts it in at most {EXPERT_DISTRUST:g} % of the '
               f'sessions; **rejects as fast as Ω = 1**: distrusts the random advisor (τ = '
               f'{RANDOM_TAU:g}) in at least {RANDOM_REJECTED:g} % of the sessions, with a median '
-              f'first distrusted episode at most {RANDOM_EPISODES:g} after Ω = 1\'s. Seen as a '
+              f"first distrusted episode at most {RANDOM_EPISODES:g} after Ω = 1's. Seen as a "
               'detector of poor advice, distrusting the expert is a false alarm and distrusting '
               'the random advisor a detection; the first table per view is the trade-off curve '
               '(the Pareto front of fewer sessions distrusting the expert against more '
@@ -547,9 +547,9 @@ def importance_lines(sessions: int, episodes: int, seed: int, cache: WorldCache,
                        for v in (0.1, 0.25, 0.5, 1.0))
     lines = ['## Baseline importance thresholds', '',
              'The teacher-importance threshold (max Q* - min Q*) of importance advising and '
-             'mistake correcting, and the student-importance threshold (the learner\'s own Q '
+             "mistake correcting, and the student-importance threshold (the learner's own Q "
              f'range) of ask important; budget {d.budget}, {sessions} sessions per cell on the '
-             f'same seeds. World I\'s states have a Q* range {shares}. Cells: SP % / HS.', '']
+             f"same seeds. World I's states have a Q* range {shares}. Cells: SP % / HS.", '']
     for view in views:
         rows = {label: {t: _measure(_configs(m, {'tau': t}, view, sessions, episodes, seed),
                                     cache) for t in taus} for label, m in methods.items()}
@@ -678,17 +678,17 @@ def budget_lines(sessions: int, episodes: int, seed: int, cache: WorldCache,
              + ' / '.join(views) + ' view). Cells: SP % / HS / Score (eq. 8, W1 = W2 = 0.5, '
              'normalised over every cell of the table, CCRL included). CCRL has no budget; its '
              'rows are the reference. "≥ CCRL from": the smallest budget listed at which the '
-             'baseline\'s SP is at least that of CCRL without assessment (Ω = ∞). No session '
+             "baseline's SP is at least that of CCRL without assessment (Ω = ∞). No session "
              'of any cell spent more than its budget (checked). A mean HS below the budget: '
              'in some sessions the budget was not spent (the method stopped asking, or the '
-             'session ended). SP is the last episode\'s path, so two marks: **†** the last '
+             "session ended). SP is the last episode's path, so two marks: **†** the last "
              'episode was advised in at least half of the sessions (the budget lasted to the '
-             'end: SP judges mostly the advisor\'s own moves); **‡** otherwise, advice stopped '
+             "end: SP judges mostly the advisor's own moves); **‡** otherwise, advice stopped "
              f'after episode {LATE_SHARE * episodes:g} (median over the sessions), leaving the '
              'learner few episodes of its own before SP is taken (a learner that has mostly '
              'followed advice has not tried the other moves, whose Q is still the initial 0, '
              'above what it learned for the advised ones wherever Q* < 0: even the best '
-             f'move\'s Q* is below 0 in {negative:.0f} % of world I\'s states; so its first own '
+             f"move's Q* is below 0 in {negative:.0f} % of world I's states; so its first own "
              'episodes explore).', '']
     head = ('| method | no budget | ' + ' | '.join(str(b) for b in budgets)
             + ' | ≥ CCRL from |')
@@ -850,9 +850,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--trust-only', action='store_true',
                         help='only the trust-parameter sweep')
     parser.add_argument('--importance-only', action='store_true',
-                        help='only the baselines\' importance-threshold sweep')
+                        help="only the baselines' importance-threshold sweep")
     parser.add_argument('--budget-only', action='store_true',
-                        help='only the baselines\' budget sweep')
+                        help="only the baselines' budget sweep")
     args = parser.parse_args(argv)
     text = build(args.sessions, args.episodes, args.seed, args.teams_only, args.trust_only,
                  args.importance_only, args.budget_only)

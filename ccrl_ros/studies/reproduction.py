@@ -127,7 +127,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--force-extras', action='store_true',
                         help='with --run-extras: run every extra sweep again')
     parser.add_argument('--engine', default=None, help='engine of the extra sweeps (default: '
-                        'the main sweep\'s)')
+                        "the main sweep's)")
     parser.add_argument('--w1', type=float, default=0.5, help='weight of SP in the Score')
     parser.add_argument('--alpha', type=float, default=ALPHA, help='significance level')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
