@@ -21,7 +21,9 @@ runs the same session (``--methods``' first, seed 0) ``--reps`` times in each va
 ``off`` (no recorder), ``before`` (the whole system as of git revision ``--baseline``,
 exported to a temporary folder and run from there) and ``after`` (this checkout);
 ``--variants`` may add ``after:VAR=VALUE`` (this checkout with an extra environment, e.g.
-``CCRL_RECORDER_SCHED=other``). The variants are interleaved (each repetition runs them in a
+``CCRL_EXECUTOR=single``) and ``after:recorder.NAME=VALUE`` (a recorder parameter, given in
+the system file's ``nodes: recorder:``, e.g. ``after:recorder.nice=0``), several joined by
+commas. The variants are interleaved (each repetition runs them in a
 rotated order, so that a change of the machine's load hits all alike). Per variant it prints
 the median rate with its range, the median CPU time per session of the learner, simulator and
 recorder processes (start-up included), and whether every message reached the bag (actions
@@ -46,7 +48,8 @@ from pathlib import Path
 import yaml
 
 REPO = Path(__file__).resolve().parent.parent
-NODES_TIMED = ('learner', 'simulator', 'recorder')   # CPU time sampled per session (psutil)
+NODES_TIMED = ('learner', 'simulator', 'advisor', 'supervisor', 'recorder')
+"""Nodes whose CPU time is sampled per session (psutil), start-up included."""
 
 
 def session_doc(method: str, seed: int, episodes: int) -> dict:
@@ -111,9 +114,12 @@ def claim_domain() -> tuple[int, int]:
 
 
 def run(method: str, seed: int, episodes: int, record: bool, domain: int, out: Path,
-        tree: Path = REPO, extra_env: dict | None = None) -> dict:
+        tree: Path = REPO, extra_env: dict | None = None,
+        recorder: dict | None = None) -> dict:
     system = {'session': session_doc(method, seed, episodes), 'record': record,
               'out_dir': str(out)}
+    if recorder:
+        system['nodes'] = {'recorder': dict(recorder)}
     path = out / f'system_{method}_{seed}_{time.monotonic_ns()}.yaml'
     path.write_text(yaml.safe_dump(system))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
@@ -178,12 +184,23 @@ def spread(values: list[float]) -> str:
             f'n {len(values)})')
 
 
-def parse_variant(spec: str) -> tuple[str, dict[str, str]]:
-    """``off``, ``before``, ``after`` or ``after:NAME=VALUE,...`` (extra environment)."""
-    kind, _, env = spec.partition(':')
+def parse_variant(spec: str) -> tuple[str, dict[str, str], dict[str, object]]:
+    """``off``, ``before``, ``after`` or ``after:NAME=VALUE,...``: an extra environment
+    variable, or with ``recorder.NAME`` a recorder parameter (its value read as YAML)."""
+    kind, _, extra = spec.partition(':')
     if kind not in ('off', 'before', 'after'):
         raise SystemExit(f'--variants: {spec!r}: expected off, before or after[:VAR=VALUE]')
-    return kind, dict(item.split('=', 1) for item in env.split(',') if item)
+    env: dict[str, str] = {}
+    recorder: dict[str, object] = {}
+    for item in (i for i in extra.split(',') if i):
+        name, sep, value = item.partition('=')
+        if not sep:
+            raise SystemExit(f'--variants: {spec!r}: {item!r} is not NAME=VALUE')
+        if name.startswith('recorder.'):
+            recorder[name[len('recorder.'):]] = yaml.safe_load(value)
+        else:
+            env[name] = value
+    return kind, env, recorder
 
 
 def compare_recorder(args: argparse.Namespace) -> int:
@@ -204,11 +221,12 @@ def compare_recorder(args: argparse.Namespace) -> int:
         for rep in range(args.reps):
             k = rep % len(variants)
             for variant in variants[k:] + variants[:k]:
-                kind, env = specs[variant]
+                kind, env, params = specs[variant]
                 out = Path(tmp) / f'v{variants.index(variant)}_rep{rep}'
                 out.mkdir(parents=True)
                 row = run(method, 0, args.episodes, kind != 'off', domain, out,
-                          tree=old if kind == 'before' else REPO, extra_env=env)
+                          tree=old if kind == 'before' else REPO, extra_env=env,
+                          recorder=params)
                 rows[variant].append(row)
                 rec = (f', recorder {row["recorder_cpu_s"]:.2f} s CPU'
                        if row.get('recorder_cpu_s') is not None else '')
@@ -254,7 +272,8 @@ def main() -> int:
     p.add_argument('--baseline', default='main', help='git revision of "before"')
     p.add_argument('--reps', type=int, default=5, help='repetitions of each variant')
     p.add_argument('--variants', nargs='+', default=['off', 'before', 'after'],
-                   help='off, before, after, after:VAR=VALUE (extra environment)')
+                   help='off, before, after, after:VAR=VALUE (extra environment), '
+                   'after:recorder.NAME=VALUE (a recorder parameter)')
     args = p.parse_args()
     if args.compare_recorder:
         return compare_recorder(args)

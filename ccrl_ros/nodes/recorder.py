@@ -10,6 +10,7 @@ docs/nodes.md ("The recorder") describes its parameters and behaviour in full; t
 from __future__ import annotations
 
 import importlib
+import os
 import re
 import signal
 import sys
@@ -40,7 +41,7 @@ from ccrl_ros.procwatch import ParentWatch
 DRAIN_QUIET = 0.2      # s without a message that ends the draining after a stop signal
 DRAIN_MAX = 2.0        # s of draining at most
 SUBSCRIPTION_DEPTH = 1000   # for best-effort topics, which cannot be lossless anyway
-TAKE_BATCH = 64        # messages taken per callback at most, see _Sink
+TAKE_BATCH = 64        # messages taken per callback at most by default, see _Sink
 EXECUTORS = ('events', 'single_threaded')
 
 
@@ -130,6 +131,7 @@ class _Sink:
         self.flush = flush
         self.subscription: Subscription | None = None
         self._write = node.writer.write
+        self._batch = node.take_batch
 
     def __call__(self, data: bytes) -> None:
         write, conn, clock = self._write, self.conn, time.time_ns
@@ -137,7 +139,7 @@ class _Sink:
         sub = self.subscription
         if sub is not None:
             with sub.handle:
-                for _ in range(TAKE_BATCH):
+                for _ in range(self._batch):
                     taken = sub.handle.take_message(sub.msg_type, True)
                     if taken is None:
                         break
@@ -175,6 +177,12 @@ PARAMETERS = {
     'fsync': (False, fields.flag('fsync the bag on every flush (power-loss safety).')),
     'executor': ('events', fields.choice(
         'events (default, light on CPU) or single_threaded.', EXECUTORS)),
+    'take_batch': (TAKE_BATCH, fields.number(
+        'Messages a callback takes at most from its subscription\'s queue after the one it was '
+        'called with (one busy topic must not starve the others).', 0, 100000, integer=True)),
+    'nice': (0, fields.number(
+        'The recorder process\'s nice value (0-19; higher: lower CPU priority), set on every '
+        'thread once the node is up.', 0, 19, integer=True)),
     'close_timeout': (10.0, fields.number(
         'Seconds the recorder waits, once the learner says the session is over, for the '
         'session\'s other nodes to exit (their last messages acknowledged) before it closes '
@@ -193,6 +201,8 @@ class Recorder(common.CcrlNode):
                                            'topics (relative: any namespace)',
                                            [protocol.EPISODE_SUMMARY])
         self.executor_kind = opts['executor']
+        self.take_batch = int(opts['take_batch'])
+        self.nice = int(opts['nice'])
         self.close_timeout = opts['close_timeout']
         bag_path = opts['bag_path'] or default_bag_path()
         self.selected = {self.resolve_topic_name(t) for t in topics} if topics else None
@@ -375,6 +385,24 @@ class Recorder(common.CcrlNode):
                 f'{len(writer.counts)} topics')
 
 
+def lower_priority(nice: int) -> None:
+    """Raise the nice value of every thread of this process to at least ``nice``.
+
+    On Linux the nice value is per thread (a new thread inherits its creator's), and DDS
+    starts its threads with the node, so each one in /proc/self/task is set; elsewhere only
+    the calling thread's. Raising it needs no privilege."""
+    try:
+        tids = [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        tids = [0]
+    for tid in tids:
+        try:
+            if os.getpriority(os.PRIO_PROCESS, tid) < nice:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+        except OSError:
+            pass  # a thread that ended meanwhile
+
+
 def make_executor(kind: str) -> Any:
     """The executor for the recorder's single node.
 
@@ -437,6 +465,8 @@ def main(args: list[str] | None = None) -> int:
             return common.EXIT_REFUSED
         executor = make_executor(node.executor_kind)
         executor.add_node(node)
+        if node.nice:
+            lower_priority(node.nice)
         parent = ParentWatch()
         while not stop.count and rclpy.ok() and not node.finished:
             executor.spin_once(timeout_sec=0.1)
