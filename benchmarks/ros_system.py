@@ -245,12 +245,15 @@ def compare_recorder(args: argparse.Namespace) -> int:
                   f'{node} {statistics.median(cpu):.2f}' for node in NODES_TIMED
                   if (cpu := [r['cpu_s'][node] for r in rows[variant]
                               if r['cpu_s'].get(node) is not None])))
-    base = next((v for v in variants if specs[v][0] == 'off'), None)
-    for variant in variants:
-        if base is None or variant == base:
-            continue
-        ratios = [r['rate'] / o['rate'] for r, o in zip(rows[variant], rows[base])]
-        print(f'{variant} / {base}: {spread(ratios)}')
+    # Paired ratios: to ``off``, and the variants of this checkout to plain ``after``.
+    bases = [b for b in (next((v for v in variants if specs[v][0] == 'off'), None),
+                         'after' if 'after' in variants else None) if b is not None]
+    for base in bases:
+        for variant in variants:
+            if variant == base or (base == 'after' and specs[variant][0] != 'after'):
+                continue
+            ratios = [r['rate'] / o['rate'] for r, o in zip(rows[variant], rows[base])]
+            print(f'{variant} / {base}: {spread(ratios)}')
     for variant in variants:
         if specs[variant][0] != 'off':
             whole = sum(1 for r in rows[variant] if not r.get('lost', ['no bag']))
