@@ -26,6 +26,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
+from rclpy.task import Future
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
@@ -41,7 +42,8 @@ from ccrl_ros.procwatch import ParentWatch
 DRAIN_QUIET = 0.2      # s without a message that ends the draining after a stop signal
 DRAIN_MAX = 2.0        # s of draining at most
 SUBSCRIPTION_DEPTH = 1000   # for best-effort topics, which cannot be lossless anyway
-TAKE_BATCH = 64        # messages taken per callback at most by default, see _Sink
+TAKE_BATCH = 64        # messages a callback takes at most under single_threaded, see _Sink
+SPIN_SLICE = 0.1       # s the events executor runs before the main loop looks at its flags
 EXECUTORS = ('events', 'single_threaded')
 
 
@@ -114,15 +116,19 @@ def offered_qos(pub: TopicEndpointInfo) -> Qos:
 
 class _Sink:
     """The raw callback of one subscription: writes the message, then takes and writes what
-    else is already queued on that subscription (up to ``TAKE_BATCH``).
+    else is already queued on that subscription (up to the ``take_batch`` parameter).
 
-    Why: the executor costs a few hundred microseconds per callback (it rebuilds its wait
-    set), which capped the recorder at about 3,400 messages/s; taking the queued messages
-    directly from the subscription handle raises that to about 16,000/s on this machine.
-    The batch is bounded so that one busy topic does not starve the others or the timers.
-    Messages taken this way leave stale events in the executor's queue (their takes find
-    nothing), queued ahead of other topics' events: while stopping, ``Recorder.take_queued``
-    takes from every subscription instead of waiting for those events.
+    Why: the SingleThreadedExecutor costs a few hundred microseconds per callback (it
+    rebuilds its wait set), which capped the recorder at about 3,400 messages/s; taking the
+    queued messages directly from the subscription handle raises that to about 16,000/s on
+    this machine. The batch is bounded so that one busy topic does not starve the others or
+    the timers. The EventsExecutor needs none of it (``take_batch`` 0, its default there): it
+    is told how many messages arrived and takes them all in one event, so a take here finds
+    nothing in the lockstep (one message at a time) and only costs time, and in a backlog
+    it steals what the executor would take next, whose takes then find nothing. Messages
+    taken this way leave stale events in the executor's queue, queued ahead of other
+    topics' events: while stopping, ``Recorder.take_queued`` takes from every subscription
+    instead of waiting for those events.
     """
 
     def __init__(self, node: Recorder, conn: Any, flush: bool) -> None:
@@ -137,7 +143,7 @@ class _Sink:
         write, conn, clock = self._write, self.conn, time.time_ns
         write(conn, clock(), data)
         sub = self.subscription
-        if sub is not None:
+        if sub is not None and self._batch:
             with sub.handle:
                 for _ in range(self._batch):
                     taken = sub.handle.take_message(sub.msg_type, True)
@@ -177,9 +183,10 @@ PARAMETERS = {
     'fsync': (False, fields.flag('fsync the bag on every flush (power-loss safety).')),
     'executor': ('events', fields.choice(
         'events (default, light on CPU) or single_threaded.', EXECUTORS)),
-    'take_batch': (TAKE_BATCH, fields.number(
+    'take_batch': (-1, fields.number(
         'Messages a callback takes at most from its subscription\'s queue after the one it was '
-        'called with (one busy topic must not starve the others).', 0, 100000, integer=True)),
+        f'called with; -1: by executor (0 with events, which takes them itself; {TAKE_BATCH} '
+        'with single_threaded).', -1, 100000, integer=True)),
     'nice': (0, fields.number(
         'The recorder process\'s nice value (0-19; higher: lower CPU priority), set on every '
         'thread once the node is up.', 0, 19, integer=True)),
@@ -201,7 +208,9 @@ class Recorder(common.CcrlNode):
                                            'topics (relative: any namespace)',
                                            [protocol.EPISODE_SUMMARY])
         self.executor_kind = opts['executor']
-        self.take_batch = int(opts['take_batch'])
+        batch = int(opts['take_batch'])
+        self.take_batch = batch if batch >= 0 else (
+            0 if self.executor_kind == 'events' else TAKE_BATCH)
         self.nice = int(opts['nice'])
         self.close_timeout = opts['close_timeout']
         bag_path = opts['bag_path'] or default_bag_path()
@@ -420,6 +429,20 @@ def make_executor(kind: str) -> Any:
     return SingleThreadedExecutor()
 
 
+def spin_slice(executor: Any) -> None:
+    """Run the executor for up to SPIN_SLICE seconds.
+
+    ``spin_once`` returns after every message, and the main loop then checks its flags, the
+    context and the parent process: in the lockstep that is a round of Python per message.
+    Spinning until a future that never completes, with a timeout, keeps the EventsExecutor
+    in C++ for the whole slice (a signal's flag is seen within SPIN_SLICE: the handler only
+    counts, see _Stop)."""
+    if os.environ.get('CCRL_RECORDER_SPIN') == 'once':  # measurement switch, see perf docs
+        executor.spin_once(timeout_sec=SPIN_SLICE)
+        return
+    executor.spin_until_future_complete(Future(), timeout_sec=SPIN_SLICE)
+
+
 class _Stop:
     """Signal handlers that only set a flag: raising from a handler could interrupt a write
     half-way and corrupt the bag that is about to be closed."""
@@ -469,7 +492,7 @@ def main(args: list[str] | None = None) -> int:
             lower_priority(node.nice)
         parent = ParentWatch()
         while not stop.count and rclpy.ok() and not node.finished:
-            executor.spin_once(timeout_sec=0.1)
+            spin_slice(executor)
             node.after_spin()
             if parent.gone():
                 node.get_logger().warning(f'the launcher (pid {parent.pid}) is gone: '
