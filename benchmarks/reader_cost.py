@@ -10,7 +10,8 @@ Variants, interleaved (each repetition in a rotated order) on a ROS domain of th
 * ``bare``: a third process subscribes to both topics raw with the recorder's QoS and
   throws every message away (the least any recorder process can cost: DDS delivery to it);
 * ``recorder``: the ccrl_ros recorder node writing its bag; ``recorder:NAME=VALUE,...``
-  gives it parameters (e.g. ``recorder:nice=19``).
+  gives it parameters (e.g. ``recorder:take_batch=64``), or environment variables if the
+  name is upper case (``recorder:CCRL_RECORDER_SPIN=once``).
 
 Per session: round trips per second, and the CPU seconds of ping and pong (the publishers'
 side) and of the third process (psutil), from just before the first round trip to just after
@@ -155,10 +156,14 @@ def session(kind: str, params: dict[str, str], trips: int, domain: int, tmp: Pat
         from ccrl_ros.dds import RECORDER_LEASE, dds_profile_path
         argv = [sys.executable, '-m', 'ccrl_ros.nodes.recorder', '--ros-args', '-p',
                 f'bag_path:={bag}']
+        extra = {}
         for name, value in params.items():
-            argv += ['-p', f'{name}:={value}']
+            if name.isupper():
+                extra[name] = value
+            else:
+                argv += ['-p', f'{name}:={value}']
         third = subprocess.Popen(argv, env=dict(
-            env, FASTRTPS_DEFAULT_PROFILES_FILE=dds_profile_path(RECORDER_LEASE)),
+            env, FASTRTPS_DEFAULT_PROFILES_FILE=dds_profile_path(RECORDER_LEASE), **extra),
             cwd=REPO, stderr=subprocess.DEVNULL)
     pong_p = subprocess.Popen(me + ['--role', 'pong', '--readers', str(readers),
                                     '--report', str(tmp / 'pong.json')], env=env)

@@ -187,9 +187,6 @@ PARAMETERS = {
         'Messages a callback takes at most from its subscription\'s queue after the one it was '
         f'called with; -1: by executor (0 with events, which takes them itself; {TAKE_BATCH} '
         'with single_threaded).', -1, 100000, integer=True)),
-    'nice': (0, fields.number(
-        'The recorder process\'s nice value (0-19; higher: lower CPU priority), set on every '
-        'thread once the node is up.', 0, 19, integer=True)),
     'close_timeout': (10.0, fields.number(
         'Seconds the recorder waits, once the learner says the session is over, for the '
         'session\'s other nodes to exit (their last messages acknowledged) before it closes '
@@ -211,7 +208,6 @@ class Recorder(common.CcrlNode):
         batch = int(opts['take_batch'])
         self.take_batch = batch if batch >= 0 else (
             0 if self.executor_kind == 'events' else TAKE_BATCH)
-        self.nice = int(opts['nice'])
         self.close_timeout = opts['close_timeout']
         bag_path = opts['bag_path'] or default_bag_path()
         self.selected = {self.resolve_topic_name(t) for t in topics} if topics else None
@@ -394,24 +390,6 @@ class Recorder(common.CcrlNode):
                 f'{len(writer.counts)} topics')
 
 
-def lower_priority(nice: int) -> None:
-    """Raise the nice value of every thread of this process to at least ``nice``.
-
-    On Linux the nice value is per thread (a new thread inherits its creator's), and DDS
-    starts its threads with the node, so each one in /proc/self/task is set; elsewhere only
-    the calling thread's. Raising it needs no privilege."""
-    try:
-        tids = [int(t) for t in os.listdir('/proc/self/task')]
-    except OSError:
-        tids = [0]
-    for tid in tids:
-        try:
-            if os.getpriority(os.PRIO_PROCESS, tid) < nice:
-                os.setpriority(os.PRIO_PROCESS, tid, nice)
-        except OSError:
-            pass  # a thread that ended meanwhile
-
-
 def make_executor(kind: str) -> Any:
     """The executor for the recorder's single node.
 
@@ -488,8 +466,6 @@ def main(args: list[str] | None = None) -> int:
             return common.EXIT_REFUSED
         executor = make_executor(node.executor_kind)
         executor.add_node(node)
-        if node.nice:
-            lower_priority(node.nice)
         parent = ParentWatch()
         while not stop.count and rclpy.ok() and not node.finished:
             spin_slice(executor)
