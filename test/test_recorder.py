@@ -162,7 +162,12 @@ def read_in_subprocess(bag):
     return json.loads(out.stdout)
 
 
-def test_records_every_kind_of_topic_and_closes_on_sigterm(tmp_path, procs, monkeypatch):
+# Both executors: the EventsExecutor takes what an event announces itself (take_batch 0), the
+# SingleThreadedExecutor's callbacks take up to 64 queued messages more (take_batch -1 means
+# that choice); both run in the main loop's slices.
+@pytest.mark.parametrize('executor', ['events', 'single_threaded'])
+def test_records_every_kind_of_topic_and_closes_on_sigterm(
+        executor, tmp_path, procs, monkeypatch):
     peer = Peer(71, monkeypatch)
     node = peer.node
     try:
@@ -171,7 +176,8 @@ def test_records_every_kind_of_topic_and_closes_on_sigterm(tmp_path, procs, monk
         markers.publish(MarkerArray(markers=[Marker(ns='walls', id=i, type=Marker.CUBE)
                                              for i in range(50)]))
         bag = tmp_path / 'bag'
-        rec = start_recorder(procs, 71, bag, 'flush_period:=0.5', log=tmp_path / 'rec.log')
+        rec = start_recorder(procs, 71, bag, 'flush_period:=0.5', f'executor:={executor}',
+                             log=tmp_path / 'rec.log')
         chatter = node.create_publisher(String, 'chatter', DEFAULT)
         action = node.create_publisher(Int32MultiArray, 'action', LOCKSTEP)
         observation = node.create_publisher(Float64MultiArray, 'observation', LOCKSTEP)
@@ -288,6 +294,8 @@ def test_refuses_a_non_empty_bag_path(tmp_path, procs):
     (('executor:=threads',), "executor: got 'threads' (from -p executor:=threads), allowed "
                              'one of events, single_threaded'),
     (('flush_period:=fast',), 'flush_period'),
+    (('take_batch:=-2',), 'take_batch: got -2 (from -p take_batch:=-2), allowed an integer in '
+                          '[-1, 100000]'),
 ])
 def test_refuses_bad_parameters(tmp_path, procs, params, message):
     line = run_refused(procs, f'bag_path:={tmp_path / "bag"}' if params else 'topics:=[a]',
