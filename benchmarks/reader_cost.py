@@ -9,6 +9,8 @@ Variants, interleaved (each repetition in a rotated order) on a ROS domain of th
 * ``none``: nobody else listens;
 * ``bare``: a third process subscribes to both topics raw with the recorder's QoS and
   throws every message away (the least any recorder process can cost: DDS delivery to it);
+* ``poll``: the same, but no executor: every 10 ms it takes whatever is queued (one wake-up
+  of its own per 10 ms instead of one per message);
 * ``recorder``: the ccrl_ros recorder node writing its bag; ``recorder:NAME=VALUE,...``
   gives it parameters (e.g. ``recorder:take_batch=64``), or environment variables if the
   name is upper case (``recorder:CCRL_RECORDER_SPIN=once``).
@@ -120,10 +122,12 @@ def pong(readers: int, report: str) -> None:
     rclpy.try_shutdown()
 
 
-def bare(report: str) -> None:
+def bare(report: str, poll: bool = False) -> None:
     from std_msgs.msg import Float64MultiArray, Int32MultiArray
     from ccrl_ros.nodes.recorder import QosChoice
     rclpy, node, executor = _node('bare')
+    if poll:
+        executor.remove_node(node)
     profile = QosChoice(reliable=True, latched=False).profile()
     counts = {t: 0 for t in TOPICS}
 
@@ -131,12 +135,24 @@ def bare(report: str) -> None:
         def take(_data: bytes) -> None:
             counts[topic] += 1
         return take
-    for topic, cls in zip(TOPICS, (Int32MultiArray, Float64MultiArray)):
-        node.create_subscription(cls, topic, sink(topic), profile, raw=True)
+    subs = {topic: node.create_subscription(cls, topic, sink(topic), profile, raw=True)
+            for topic, cls in zip(TOPICS, (Int32MultiArray, Float64MultiArray))}
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     while not stop:
-        executor.spin_once(timeout_sec=0.1)
+        if not poll:
+            executor.spin_once(timeout_sec=0.1)
+            continue
+        time.sleep(0.01)
+        for topic, sub in subs.items():
+            with sub.handle:
+                while sub.handle.take_message(sub.msg_type, True) is not None:
+                    counts[topic] += 1
+    if poll:
+        for topic, sub in subs.items():
+            with sub.handle:
+                while sub.handle.take_message(sub.msg_type, True) is not None:
+                    counts[topic] += 1
     Path(report).write_text(json.dumps({'counts': counts}))
     node.destroy_node()
     rclpy.try_shutdown()
@@ -149,8 +165,8 @@ def session(kind: str, params: dict[str, str], trips: int, domain: int, tmp: Pat
     readers = 1 if kind == 'none' else 2
     third = None
     bag = tmp / f'bag_{time.monotonic_ns()}'
-    if kind == 'bare':
-        third = subprocess.Popen(me + ['--role', 'bare', '--report', str(tmp / 'third.json')],
+    if kind in ('bare', 'poll'):
+        third = subprocess.Popen(me + ['--role', kind, '--report', str(tmp / 'third.json')],
                                  env=env)
     elif kind == 'recorder':
         from ccrl_ros.dds import RECORDER_LEASE, dds_profile_path
@@ -184,7 +200,7 @@ def session(kind: str, params: dict[str, str], trips: int, domain: int, tmp: Pat
     finally:
         for proc in (pong_p, third):
             if proc is not None and proc.poll() is None:
-                proc.send_signal(signal.SIGTERM if proc is pong_p or kind == 'bare'
+                proc.send_signal(signal.SIGTERM if proc is pong_p or kind != 'recorder'
                                  else signal.SIGINT)
         for proc in (ping_p, pong_p, third):
             if proc is not None:
@@ -198,7 +214,7 @@ def session(kind: str, params: dict[str, str], trips: int, domain: int, tmp: Pat
            'pong_cpu': json.loads((tmp / 'pong.json').read_text())['cpu']}
     if len(third_cpu) == 2:
         row['third_cpu'] = third_cpu[1] - third_cpu[0]
-    if kind == 'bare':
+    if kind in ('bare', 'poll'):
         third_rep = json.loads((tmp / 'third.json').read_text())
         row['lost'] = [f'{t}: {n} of {trips}' for t, n in third_rep['counts'].items()
                        if n != trips]
@@ -216,13 +232,13 @@ def session(kind: str, params: dict[str, str], trips: int, domain: int, tmp: Pat
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    p.add_argument('--role', choices=['ping', 'pong', 'bare'], help=argparse.SUPPRESS)
+    p.add_argument('--role', choices=['ping', 'pong', 'bare', 'poll'], help=argparse.SUPPRESS)
     p.add_argument('--report', help=argparse.SUPPRESS)
     p.add_argument('--readers', type=int, default=1, help=argparse.SUPPRESS)
     p.add_argument('--trips', type=int, default=10000, help='round trips per session')
     p.add_argument('--reps', type=int, default=5)
     p.add_argument('--variants', nargs='+', default=['none', 'bare', 'recorder'],
-                   help='none, bare, recorder, recorder:NAME=VALUE,...')
+                   help='none, bare, poll, recorder, recorder:NAME=VALUE,...')
     p.add_argument('--domain-id', type=int, default=None)
     args = p.parse_args()
     if args.role == 'ping':
@@ -231,8 +247,8 @@ def main() -> int:
     if args.role == 'pong':
         pong(args.readers, args.report)
         return 0
-    if args.role == 'bare':
-        bare(args.report)
+    if args.role in ('bare', 'poll'):
+        bare(args.report, poll=args.role == 'poll')
         return 0
     sys.path.insert(0, str(REPO / 'benchmarks'))
     from ros_system import claim_domain
@@ -241,8 +257,8 @@ def main() -> int:
     specs = {}
     for v in args.variants:
         kind, _, extra = v.partition(':')
-        if kind not in ('none', 'bare', 'recorder'):
-            raise SystemExit(f'--variants: {v!r}: expected none, bare or recorder[:N=V]')
+        if kind not in ('none', 'bare', 'poll', 'recorder'):
+            raise SystemExit(f'--variants: {v!r}: expected none, bare, poll or recorder[:N=V]')
         specs[v] = (kind, dict(i.split('=', 1) for i in extra.split(',') if i))
     rows: dict[str, list[dict]] = {v: [] for v in args.variants}
     print(f'{args.trips} round trips per session, ROS domain {domain}, {args.reps} '
