@@ -22,6 +22,7 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -44,6 +45,9 @@ DRAIN_MAX = 2.0        # s of draining at most
 SUBSCRIPTION_DEPTH = 1000   # for best-effort topics, which cannot be lossless anyway
 TAKE_BATCH = 64        # messages a callback takes at most under single_threaded, see _Sink
 SPIN_SLICE = 0.1       # s the events executor runs before the main loop looks at its flags
+POLL_PERIOD = 0.01     # s between two takes of every queue with take: poll
+POLL_BATCH = 1000      # messages taken per subscription and poll at most
+TAKES = ('callback', 'poll')
 EXECUTORS = ('events', 'single_threaded')
 
 
@@ -162,6 +166,16 @@ class Recording:
     qos: QosChoice
     subscription: Subscription
     conn: Any
+    flush: bool = False
+    """Flush the bag after a poll that took a message of this topic (``flush_on``)."""
+
+
+def _never_called(_data: bytes) -> None:
+    """The callback of a subscription with ``take: poll``: no executor sees its node."""
+
+
+def _stamp(item: tuple[int, Recording, bytes]) -> int:
+    return item[0]
 
 
 def default_bag_path(now: float | None = None) -> str:
@@ -183,6 +197,10 @@ PARAMETERS = {
     'fsync': (False, fields.flag('fsync the bag on every flush (power-loss safety).')),
     'executor': ('events', fields.choice(
         'events (default, light on CPU) or single_threaded.', EXECUTORS)),
+    'take': ('callback', fields.choice(
+        'callback: the executor calls the recorder for every message; poll: no executor '
+        f'sees the subscriptions, every {POLL_PERIOD * 1000:g} ms the recorder takes '
+        'whatever is queued (log time: DDS\'s reception time).', TAKES)),
     'take_batch': (-1, fields.number(
         'Messages a callback takes at most from its subscription\'s queue after the one it was '
         f'called with; -1: by executor (0 with events, which takes them itself; {TAKE_BATCH} '
@@ -205,6 +223,7 @@ class Recorder(common.CcrlNode):
                                            'topics (relative: any namespace)',
                                            [protocol.EPISODE_SUMMARY])
         self.executor_kind = opts['executor']
+        self.take_mode = opts['take']
         batch = int(opts['take_batch'])
         self.take_batch = batch if batch >= 0 else (
             0 if self.executor_kind == 'events' else TAKE_BATCH)
@@ -214,6 +233,12 @@ class Recorder(common.CcrlNode):
         self.writer = BagWriter(check_new_bag_path(bag_path), flush_period=opts[
             'flush_period'], fsync=opts['fsync'])
         self.writer.open()
+        # take: poll -- the subscriptions live on a node no executor spins, so nothing
+        # wakes up per message (no global arguments: a __node:= would give it our name).
+        self.collector = Node(f'{self.get_name()}_subscriptions',
+                              namespace=self.get_namespace(), context=self.context,
+                              use_global_arguments=False, start_parameter_services=False,
+                              enable_rosout=False) if self.take_mode == 'poll' else None
         self.recordings: dict[tuple[str, str], Recording] = {}
         self._skipped: set[tuple[str, str]] = set()
         self.last_message = time.monotonic()
@@ -222,6 +247,8 @@ class Recorder(common.CcrlNode):
         self.create_service(Trigger, protocol.RECORDER_STATUS, self._on_status)
         self._discovery_timer = self.create_timer(opts['discovery_period'], self.discover)
         self._flush_timer = self.create_timer(opts['flush_period'], self.writer.maybe_flush)
+        if self.collector is not None:
+            self._poll_timer = self.create_timer(POLL_PERIOD, self.take_queued)
         self.get_logger().info(f'recording into {bag_path}')
         self.watch_session()
         self.discover()
@@ -327,16 +354,25 @@ class Recorder(common.CcrlNode):
             return
         # The new subscription exists before the old one goes, so nothing falls between
         # them; at worst a message in flight is recorded twice.
-        sink = _Sink(self, conn, flush=self._flushes(topic))
-        sub = self.create_subscription(cls, topic, sink, want.profile(), raw=True)
-        sink.subscription = sub
+        if self.collector is not None:
+            sub = self.collector.create_subscription(cls, topic, _never_called,
+                                                     want.profile(), raw=True)
+        else:
+            sink = _Sink(self, conn, flush=self._flushes(topic))
+            sub = self.create_subscription(cls, topic, sink, want.profile(), raw=True)
+            sink.subscription = sub
         if rec is not None:
-            self.destroy_subscription(rec.subscription)
+            if self.collector is not None:
+                self.take_queued()  # what the old subscription holds goes into the bag
+                self.collector.destroy_subscription(rec.subscription)
+            else:
+                self.destroy_subscription(rec.subscription)
             self.get_logger().warning(
                 f'{topic}: a publisher needs weaker QoS, resubscribed {want.describe()}')
         else:
             self.get_logger().info(f'recording {topic} [{msgtype}] {want.describe()}')
-        self.recordings[key] = Recording(topic, msgtype, want, sub, conn)
+        self.recordings[key] = Recording(topic, msgtype, want, sub, conn,
+                                         self._flushes(topic))
 
     # -- status ------------------------------------------------------------------------------
 
@@ -363,10 +399,18 @@ class Recorder(common.CcrlNode):
     def stop_discovery(self) -> None:
         self._discovery_timer.cancel()
 
-    def take_queued(self, limit: int = TAKE_BATCH) -> int:
-        """Take and write up to ``limit`` queued messages of every subscription; how many."""
+    def take_queued(self, limit: int = POLL_BATCH) -> int:
+        """Take and write up to ``limit`` queued messages of every subscription; how many.
+
+        With ``take: poll`` this is the poll: the messages of all subscriptions are written
+        in the order DDS received them, stamped with that time (the message info's
+        ``received_timestamp``), and the bag is flushed if a ``flush_on`` topic was among
+        them. Otherwise (draining after a stop signal) they are stamped when taken."""
         writer = self.writer
-        taken = 0
+        if not writer.is_open:
+            return 0
+        by_reception = self.collector is not None
+        batch: list[tuple[int, Recording, bytes]] = []
         for rec in list(self.recordings.values()):
             sub = rec.subscription
             with sub.handle:
@@ -374,11 +418,26 @@ class Recorder(common.CcrlNode):
                     message = sub.handle.take_message(sub.msg_type, True)
                     if message is None:
                         break
-                    writer.write(rec.conn, time.time_ns(), message[0])
-                    taken += 1
-        if taken:
-            self.last_message = time.monotonic()
-        return taken
+                    data, info = message
+                    stamp = (info.get('received_timestamp') if by_reception else 0)
+                    batch.append((stamp or time.time_ns(), rec, data))
+        if not batch:
+            return 0
+        if by_reception:
+            batch.sort(key=_stamp)
+        flush = False
+        for stamp, rec, data in batch:
+            writer.write(rec.conn, stamp, data)
+            flush = flush or rec.flush
+        if flush and by_reception:
+            writer.flush()
+        self.last_message = time.monotonic()
+        return len(batch)
+
+    def destroy_node(self) -> None:
+        if self.collector is not None:
+            self.collector.destroy_node()
+        super().destroy_node()
 
     def close_bag(self) -> str:
         writer = self.writer
