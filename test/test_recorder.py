@@ -164,10 +164,11 @@ def read_in_subprocess(bag):
 
 # Both executors: the EventsExecutor takes what an event announces itself (take_batch 0), the
 # SingleThreadedExecutor's callbacks take up to 64 queued messages more (take_batch -1 means
-# that choice); both run in the main loop's slices.
-@pytest.mark.parametrize('executor', ['events', 'single_threaded'])
+# that choice); both run in the main loop's slices. take: poll takes every 10 ms instead.
+@pytest.mark.parametrize('mode', ['executor:=events', 'executor:=single_threaded',
+                                  'take:=poll'])
 def test_records_every_kind_of_topic_and_closes_on_sigterm(
-        executor, tmp_path, procs, monkeypatch):
+        mode, tmp_path, procs, monkeypatch):
     peer = Peer(71, monkeypatch)
     node = peer.node
     try:
@@ -176,7 +177,7 @@ def test_records_every_kind_of_topic_and_closes_on_sigterm(
         markers.publish(MarkerArray(markers=[Marker(ns='walls', id=i, type=Marker.CUBE)
                                              for i in range(50)]))
         bag = tmp_path / 'bag'
-        rec = start_recorder(procs, 71, bag, 'flush_period:=0.5', f'executor:={executor}',
+        rec = start_recorder(procs, 71, bag, 'flush_period:=0.5', mode,
                              log=tmp_path / 'rec.log')
         chatter = node.create_publisher(String, 'chatter', DEFAULT)
         action = node.create_publisher(Int32MultiArray, 'action', LOCKSTEP)
@@ -204,6 +205,11 @@ def test_records_every_kind_of_topic_and_closes_on_sigterm(
             action.publish(Int32MultiArray(data=[i, 0]))
             observation.publish(Float64MultiArray(data=[float(i)] * 8))
         burst_time = time.monotonic() - start
+        # chatter's publisher keeps the last 10 only: a sample the recorder has not taken
+        # into its queue yet (still busy with the burst on a loaded machine) is overwritten
+        # before it can be repaired, so the burst is acknowledged first (seen at load 7-16).
+        for pub in (action, observation):
+            assert pub.wait_for_all_acked(Duration(seconds=30))
         for i in range(20):
             chatter.publish(String(data=f'hello {i}'))
         for i in range(10):
@@ -294,6 +300,8 @@ def test_refuses_a_non_empty_bag_path(tmp_path, procs):
     (('executor:=threads',), "executor: got 'threads' (from -p executor:=threads), allowed "
                              'one of events, single_threaded'),
     (('flush_period:=fast',), 'flush_period'),
+    (('take:=timer',), "take: got 'timer' (from -p take:=timer), allowed one of callback, "
+                       'poll'),
     (('take_batch:=-2',), 'take_batch: got -2 (from -p take_batch:=-2), allowed an integer in '
                           '[-1, 100000]'),
 ])
@@ -435,9 +443,9 @@ rclpy.shutdown()
 """
 
 
-@pytest.mark.parametrize('freeze', [1.5, 4.0])
+@pytest.mark.parametrize('freeze, take', [(1.5, 'callback'), (4.0, 'callback'), (1.5, 'poll')])
 def test_a_starved_recorder_gets_everything_a_publisher_waits_for(
-        freeze, tmp_path, procs, ros_domain):
+        freeze, take, tmp_path, procs, ros_domain):
     # The reported bug: summaries 21-30 of 30 missing from a bag recorded on a loaded
     # machine, everything else there, no error. Samples the starved recorder missed were
     # resent only at the writer's next heartbeat (Fast DDS: 3 s), after the publisher had
@@ -454,7 +462,8 @@ def test_a_starved_recorder_gets_everything_a_publisher_waits_for(
     rec_env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=dds_profile_path(RECORDER_LEASE))
     bag = tmp_path / 'bag'
     rec = subprocess.Popen([sys.executable, '-m', 'ccrl_ros.nodes.recorder', '--ros-args',
-                            '-r', f'__ns:={NS}', '-p', f'bag_path:={bag}'], cwd=REPO,
+                            '-r', f'__ns:={NS}', '-p', f'bag_path:={bag}', '-p',
+                            f'take:={take}'], cwd=REPO,
                            env=rec_env, stdout=subprocess.DEVNULL,
                            stderr=open(tmp_path / 'rec.log', 'w'))
     procs.append(rec)
