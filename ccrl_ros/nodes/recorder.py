@@ -10,6 +10,7 @@ docs/nodes.md ("The recorder") describes its parameters and behaviour in full; t
 from __future__ import annotations
 
 import importlib
+import os
 import re
 import signal
 import sys
@@ -21,10 +22,12 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
+from rclpy.task import Future
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
@@ -40,7 +43,11 @@ from ccrl_ros.procwatch import ParentWatch
 DRAIN_QUIET = 0.2      # s without a message that ends the draining after a stop signal
 DRAIN_MAX = 2.0        # s of draining at most
 SUBSCRIPTION_DEPTH = 1000   # for best-effort topics, which cannot be lossless anyway
-TAKE_BATCH = 64        # messages taken per callback at most, see _Sink
+TAKE_BATCH = 64        # messages a callback takes at most under single_threaded, see _Sink
+SPIN_SLICE = 0.1       # s the events executor runs before the main loop looks at its flags
+POLL_PERIOD = 0.01     # s between two takes of every queue with take: poll
+POLL_BATCH = 1000      # messages taken per subscription and poll at most
+TAKES = ('callback', 'poll')
 EXECUTORS = ('events', 'single_threaded')
 
 
@@ -113,15 +120,19 @@ def offered_qos(pub: TopicEndpointInfo) -> Qos:
 
 class _Sink:
     """The raw callback of one subscription: writes the message, then takes and writes what
-    else is already queued on that subscription (up to ``TAKE_BATCH``).
+    else is already queued on that subscription (up to the ``take_batch`` parameter).
 
-    Why: the executor costs a few hundred microseconds per callback (it rebuilds its wait
-    set), which capped the recorder at about 3,400 messages/s; taking the queued messages
-    directly from the subscription handle raises that to about 16,000/s on this machine.
-    The batch is bounded so that one busy topic does not starve the others or the timers.
-    Messages taken this way leave stale events in the executor's queue (their takes find
-    nothing), queued ahead of other topics' events: while stopping, ``Recorder.take_queued``
-    takes from every subscription instead of waiting for those events.
+    Why: the SingleThreadedExecutor costs a few hundred microseconds per callback (it
+    rebuilds its wait set), which capped the recorder at about 3,400 messages/s; taking the
+    queued messages directly from the subscription handle raises that to about 16,000/s on
+    this machine. The batch is bounded so that one busy topic does not starve the others or
+    the timers. The EventsExecutor needs none of it (``take_batch`` 0, its default there): it
+    is told how many messages arrived and takes them all in one event, so a take here finds
+    nothing in the lockstep (one message at a time) and only costs time, and in a backlog
+    it steals what the executor would take next, whose takes then find nothing. Messages
+    taken this way leave stale events in the executor's queue, queued ahead of other
+    topics' events: while stopping, ``Recorder.take_queued`` takes from every subscription
+    instead of waiting for those events.
     """
 
     def __init__(self, node: Recorder, conn: Any, flush: bool) -> None:
@@ -130,14 +141,15 @@ class _Sink:
         self.flush = flush
         self.subscription: Subscription | None = None
         self._write = node.writer.write
+        self._batch = node.take_batch
 
     def __call__(self, data: bytes) -> None:
         write, conn, clock = self._write, self.conn, time.time_ns
         write(conn, clock(), data)
         sub = self.subscription
-        if sub is not None:
+        if sub is not None and self._batch:
             with sub.handle:
-                for _ in range(TAKE_BATCH):
+                for _ in range(self._batch):
                     taken = sub.handle.take_message(sub.msg_type, True)
                     if taken is None:
                         break
@@ -154,6 +166,16 @@ class Recording:
     qos: QosChoice
     subscription: Subscription
     conn: Any
+    flush: bool = False
+    """Flush the bag after a poll that took a message of this topic (``flush_on``)."""
+
+
+def _never_called(_data: bytes) -> None:
+    """The callback of a subscription with ``take: poll``: no executor sees its node."""
+
+
+def _stamp(item: tuple[int, Recording, bytes]) -> int:
+    return item[0]
 
 
 def default_bag_path(now: float | None = None) -> str:
@@ -175,6 +197,14 @@ PARAMETERS = {
     'fsync': (False, fields.flag('fsync the bag on every flush (power-loss safety).')),
     'executor': ('events', fields.choice(
         'events (default, light on CPU) or single_threaded.', EXECUTORS)),
+    'take': ('callback', fields.choice(
+        'callback: the executor calls the recorder for every message; poll: no executor '
+        f'sees the subscriptions, every {POLL_PERIOD * 1000:g} ms the recorder takes '
+        'whatever is queued (log time: DDS\'s reception time).', TAKES)),
+    'take_batch': (-1, fields.number(
+        'Messages a callback takes at most from its subscription\'s queue after the one it was '
+        f'called with; -1: by executor (0 with events, which takes them itself; {TAKE_BATCH} '
+        'with single_threaded).', -1, 100000, integer=True)),
     'close_timeout': (10.0, fields.number(
         'Seconds the recorder waits, once the learner says the session is over, for the '
         'session\'s other nodes to exit (their last messages acknowledged) before it closes '
@@ -193,12 +223,22 @@ class Recorder(common.CcrlNode):
                                            'topics (relative: any namespace)',
                                            [protocol.EPISODE_SUMMARY])
         self.executor_kind = opts['executor']
+        self.take_mode = opts['take']
+        batch = int(opts['take_batch'])
+        self.take_batch = batch if batch >= 0 else (
+            0 if self.executor_kind == 'events' else TAKE_BATCH)
         self.close_timeout = opts['close_timeout']
         bag_path = opts['bag_path'] or default_bag_path()
         self.selected = {self.resolve_topic_name(t) for t in topics} if topics else None
         self.writer = BagWriter(check_new_bag_path(bag_path), flush_period=opts[
             'flush_period'], fsync=opts['fsync'])
         self.writer.open()
+        # take: poll -- the subscriptions live on a node no executor spins, so nothing
+        # wakes up per message (no global arguments: a __node:= would give it our name).
+        self.collector = Node(f'{self.get_name()}_subscriptions',
+                              namespace=self.get_namespace(), context=self.context,
+                              use_global_arguments=False, start_parameter_services=False,
+                              enable_rosout=False) if self.take_mode == 'poll' else None
         self.recordings: dict[tuple[str, str], Recording] = {}
         self._skipped: set[tuple[str, str]] = set()
         self.last_message = time.monotonic()
@@ -207,6 +247,8 @@ class Recorder(common.CcrlNode):
         self.create_service(Trigger, protocol.RECORDER_STATUS, self._on_status)
         self._discovery_timer = self.create_timer(opts['discovery_period'], self.discover)
         self._flush_timer = self.create_timer(opts['flush_period'], self.writer.maybe_flush)
+        if self.collector is not None:
+            self._poll_timer = self.create_timer(POLL_PERIOD, self.take_queued)
         self.get_logger().info(f'recording into {bag_path}')
         self.watch_session()
         self.discover()
@@ -312,16 +354,25 @@ class Recorder(common.CcrlNode):
             return
         # The new subscription exists before the old one goes, so nothing falls between
         # them; at worst a message in flight is recorded twice.
-        sink = _Sink(self, conn, flush=self._flushes(topic))
-        sub = self.create_subscription(cls, topic, sink, want.profile(), raw=True)
-        sink.subscription = sub
+        if self.collector is not None:
+            sub = self.collector.create_subscription(cls, topic, _never_called,
+                                                     want.profile(), raw=True)
+        else:
+            sink = _Sink(self, conn, flush=self._flushes(topic))
+            sub = self.create_subscription(cls, topic, sink, want.profile(), raw=True)
+            sink.subscription = sub
         if rec is not None:
-            self.destroy_subscription(rec.subscription)
+            if self.collector is not None:
+                self.take_queued()  # what the old subscription holds goes into the bag
+                self.collector.destroy_subscription(rec.subscription)
+            else:
+                self.destroy_subscription(rec.subscription)
             self.get_logger().warning(
                 f'{topic}: a publisher needs weaker QoS, resubscribed {want.describe()}')
         else:
             self.get_logger().info(f'recording {topic} [{msgtype}] {want.describe()}')
-        self.recordings[key] = Recording(topic, msgtype, want, sub, conn)
+        self.recordings[key] = Recording(topic, msgtype, want, sub, conn,
+                                         self._flushes(topic))
 
     # -- status ------------------------------------------------------------------------------
 
@@ -348,10 +399,18 @@ class Recorder(common.CcrlNode):
     def stop_discovery(self) -> None:
         self._discovery_timer.cancel()
 
-    def take_queued(self, limit: int = TAKE_BATCH) -> int:
-        """Take and write up to ``limit`` queued messages of every subscription; how many."""
+    def take_queued(self, limit: int = POLL_BATCH) -> int:
+        """Take and write up to ``limit`` queued messages of every subscription; how many.
+
+        With ``take: poll`` this is the poll: the messages of all subscriptions are written
+        in the order DDS received them, stamped with that time (the message info's
+        ``received_timestamp``), and the bag is flushed if a ``flush_on`` topic was among
+        them. Otherwise (draining after a stop signal) they are stamped when taken."""
         writer = self.writer
-        taken = 0
+        if not writer.is_open:
+            return 0
+        by_reception = self.collector is not None
+        batch: list[tuple[int, Recording, bytes]] = []
         for rec in list(self.recordings.values()):
             sub = rec.subscription
             with sub.handle:
@@ -359,11 +418,26 @@ class Recorder(common.CcrlNode):
                     message = sub.handle.take_message(sub.msg_type, True)
                     if message is None:
                         break
-                    writer.write(rec.conn, time.time_ns(), message[0])
-                    taken += 1
-        if taken:
-            self.last_message = time.monotonic()
-        return taken
+                    data, info = message
+                    stamp = (info.get('received_timestamp') if by_reception else 0)
+                    batch.append((stamp or time.time_ns(), rec, data))
+        if not batch:
+            return 0
+        if by_reception:
+            batch.sort(key=_stamp)
+        flush = False
+        for stamp, rec, data in batch:
+            writer.write(rec.conn, stamp, data)
+            flush = flush or rec.flush
+        if flush and by_reception:
+            writer.flush()
+        self.last_message = time.monotonic()
+        return len(batch)
+
+    def destroy_node(self) -> None:
+        if self.collector is not None:
+            self.collector.destroy_node()
+        super().destroy_node()
 
     def close_bag(self) -> str:
         writer = self.writer
@@ -390,6 +464,20 @@ def make_executor(kind: str) -> Any:
             return SingleThreadedExecutor()
         return EventsExecutor()
     return SingleThreadedExecutor()
+
+
+def spin_slice(executor: Any) -> None:
+    """Run the executor for up to SPIN_SLICE seconds.
+
+    ``spin_once`` returns after every message, and the main loop then checks its flags, the
+    context and the parent process: in the lockstep that is a round of Python per message.
+    Spinning until a future that never completes, with a timeout, keeps the EventsExecutor
+    in C++ for the whole slice (a signal's flag is seen within SPIN_SLICE: the handler only
+    counts, see _Stop)."""
+    if os.environ.get('CCRL_RECORDER_SPIN') == 'once':  # measurement switch, see perf docs
+        executor.spin_once(timeout_sec=SPIN_SLICE)
+        return
+    executor.spin_until_future_complete(Future(), timeout_sec=SPIN_SLICE)
 
 
 class _Stop:
@@ -439,7 +527,7 @@ def main(args: list[str] | None = None) -> int:
         executor.add_node(node)
         parent = ParentWatch()
         while not stop.count and rclpy.ok() and not node.finished:
-            executor.spin_once(timeout_sec=0.1)
+            spin_slice(executor)
             node.after_spin()
             if parent.gone():
                 node.get_logger().warning(f'the launcher (pid {parent.pid}) is gone: '
