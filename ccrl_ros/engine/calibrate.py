@@ -19,8 +19,8 @@ import sys
 from typing import Any
 
 import numpy as np
-import yaml
 
+from ccrl_ros import yaml_input
 from ccrl_ros.config import LearnerConfig, MethodConfig, SessionConfig
 from ccrl_ros.core import rng
 from ccrl_ros.core.world import GridWorld
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
               f'# (see ccrl_ros/core/worldgen.py and ccrl_ros/engine/calibrate.py).\n')
     with open(args.out, 'w', encoding='utf-8') as fh:
         fh.write(header)
-        yaml.safe_dump(data, fh, sort_keys=False, default_flow_style=None)
+        yaml_input.dump(data, fh, sort_keys=False, default_flow_style=None)
     print(f'wrote {args.out}: seed {world.generator["seed"]}, SP {calib["measured_sp"]} %')
     return 0
 

@@ -9,6 +9,7 @@ import math
 import os
 from typing import Sequence
 
+from ccrl_ros import yaml_input
 from ccrl_ros.analysis.markdown import markdown_table
 from ccrl_ros.analysis.reproduction import FIT_BEGIN, FIT_END
 from ccrl_ros.fit import claims as cl
@@ -151,11 +152,10 @@ def section(result: Result, command: str, machine: str) -> list[str]:
 
 def best_yaml(rules) -> list[str]:
     """The rule set as YAML override sections (``sp_definition`` at the top level)."""
-    import yaml
     data: dict = dict(rules.session_overrides())
     if rules.sp_definition != 'final_episode':
         data['sp_definition'] = rules.sp_definition
-    return yaml.safe_dump(data, sort_keys=True, default_flow_style=False).rstrip().split('\n')
+    return yaml_input.dump(data, sort_keys=True, default_flow_style=False).rstrip().split('\n')
 
 
 def out_of_reach(result: Result) -> list[str]:

@@ -18,8 +18,8 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
-import yaml
 
+from ccrl_ros import yaml_input
 from ccrl_ros import protocol
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core import methods
@@ -139,7 +139,7 @@ class Launch:
             os.makedirs(robot.dir, exist_ok=True)
             robot.params = os.path.join(robot.dir, 'params.yaml')
             with open(robot.params, 'w', encoding='utf-8') as fh:
-                yaml.safe_dump(node_params(self.system, robot.cfg, robot.dir), fh,
+                yaml_input.dump(node_params(self.system, robot.cfg, robot.dir), fh,
                                sort_keys=False)
 
     def start_recorders(self, env: dict[str, str]) -> None:
@@ -150,7 +150,7 @@ class Launch:
         own = []
         for key, value in self.system.nodes.get('recorder', {}).items():
             if key not in RECORDER_OWN:
-                text = yaml.safe_dump(value, default_flow_style=True).splitlines()[0]
+                text = yaml_input.dump(value, default_flow_style=True).splitlines()[0]
                 own += ['-p', f'{key}:={text}']
         shared, first = self.system.shared_namespace(), self.robots[0]
 
@@ -399,7 +399,7 @@ class SessionLoop:
             session_dir = f'{base}-{n}'
         os.makedirs(session_dir)
         with open(os.path.join(session_dir, SESSION_SYSTEM), 'w', encoding='utf-8') as fh:
-            yaml.safe_dump(session_system(system, cfg, system.out_dir), fh, sort_keys=False)
+            yaml_input.dump(session_system(system, cfg, system.out_dir), fh, sort_keys=False)
         return session_dir
 
     def session(self, i: int, node: Any) -> int:

@@ -7,6 +7,7 @@ import re
 import uuid
 from typing import Any, Iterable, Mapping
 
+from ccrl_ros import yaml_input
 from ccrl_ros.protocol.names import FRAME, SESSION_CONFIG
 
 
@@ -14,8 +15,7 @@ from ccrl_ros.protocol.names import FRAME, SESSION_CONFIG
 
 def encode_session_config(cfg: Any) -> str:
     """The ``session_config`` text of a SessionConfig: its mapping as YAML."""
-    import yaml
-    return yaml.safe_dump(cfg.to_mapping(), sort_keys=False)
+    return yaml_input.dump(cfg.to_mapping(), sort_keys=False)
 
 
 def decode_session_config(text: str, source: str = SESSION_CONFIG) -> Any:
@@ -36,10 +36,9 @@ STATE_INDEX = '(x * size + y) * size + z'
 
 def encode_world(world: Any, env: Any) -> str:
     """The ``world`` text: the world and the rules the simulator runs, as YAML."""
-    import yaml
     doc = {'world': world.to_mapping(), 'env': env.to_mapping(), 'frame_id': FRAME,
            'state_index': STATE_INDEX, 'moves': list(MOVE_NAMES)}
-    return yaml.safe_dump(doc, sort_keys=False)
+    return yaml_input.dump(doc, sort_keys=False)
 
 
 def decode_world(text: str) -> tuple[dict[str, Any], Any, Any]:

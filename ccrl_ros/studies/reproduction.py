@@ -14,8 +14,8 @@ import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
-import yaml
 
+from ccrl_ros import yaml_input
 from ccrl_ros.analysis import measures
 from ccrl_ros.analysis.reproduction import EXTRAS_DIR, _nearest, _read_json, build_report
 from ccrl_ros.analysis.stats import ALPHA
@@ -104,7 +104,7 @@ def run_extras(main_dir: str, engine: str | None = None, force: bool = False,
         with open(path, 'w', encoding='utf-8') as fh:
             fh.write(f'# {extra.title}: derived from {os.path.abspath(main_dir)}/run.json by '
                      'ccrl_ros.studies.reproduction\n')
-            yaml.safe_dump(extra.build(info['sweep']), fh, sort_keys=False)
+            yaml_input.dump(extra.build(info['sweep']), fh, sort_keys=False)
         sweep.run_sweep(sweep.load_sweep(path), out, engine=engine, progress=progress,
                         force=True)
         done.append(out)
