@@ -269,7 +269,7 @@ def main() -> int:
     p.add_argument('--episodes', type=int, default=200)
     p.add_argument('--no-record', action='store_true')
     p.add_argument('--domain-id', type=int, default=None,
-                   help='default: a free one of 120-199 (test/conftest.py\'s locks)')
+                   help="default: a free one of 120-199 (test/conftest.py's locks)")
     p.add_argument('--compare-recorder', action='store_true',
                    help='off / before / after, interleaved (see the module docstring)')
     p.add_argument('--baseline', default='main', help='git revision of "before"')

@@ -164,12 +164,12 @@ class EnvConfig(_Checked):
     collision_update: str = field(default='bootstrap', metadata=_choice(
         'The backup of a collision move that does not end the episode (collision: restart): '
         'bootstrap = -1 + gamma max Q(start), the move leads to the start; terminal = -1 '
-        'alone, no bootstrap. The learner and the advisor\'s Q* alike.',
+        "alone, no bootstrap. The learner and the advisor's Q* alike.",
         ('bootstrap', 'terminal')))
     """Collision backup: bootstrap from the start (default) or terminal (-1 alone)."""
     fov_scale: float = field(default=1.0, metadata=_num(
-        'Size of the limited view: the distances of the world\'s field-of-view box faces from '
-        'the goal cell are multiplied by this and rounded (1 = the world file\'s box; 0 = the '
+        "Size of the limited view: the distances of the world's field-of-view box faces from "
+        "the goal cell are multiplied by this and rounded (1 = the world file's box; 0 = the "
         'goal cell only; clipped to the grid).', 0.0, 10.0))
     """Scale of the world's field-of-view box about the goal (1: as in the world file)."""
 
@@ -191,9 +191,9 @@ class LearnerConfig(_Checked):
         0.0, 10.0, lo_open=True))
     """Temperature decay exponent (paper's best: 1.3 world I, 0.7 world II)."""
     update: str = field(default='q_learning', metadata=_choice(
-        'The backup of a move: q_learning = r + gamma max Q(s\'); sarsa = r + gamma Q(s\', a\') '
-        'with a\' the next move actually taken (applied once it is chosen; at the step limit, '
-        'where no next move exists, max Q(s\')).', UPDATE_RULES))
+        "The backup of a move: q_learning = r + gamma max Q(s'); sarsa = r + gamma Q(s', a') "
+        "with a' the next move actually taken (applied once it is chosen; at the step limit, "
+        "where no next move exists, max Q(s')).", UPDATE_RULES))
     """Q-learning (default) or SARSA backups."""
     advised_update: str = field(default='same', metadata=_choice(
         'What a move executed on advice teaches: same = the backup of `update`, as if the '
@@ -203,7 +203,7 @@ class LearnerConfig(_Checked):
     none."""
     q_init: str = field(default='zero', metadata=_choice(
         'The initial Q table: zero; optimistic = +q_init_scale everywhere; pessimistic = '
-        '-q_init_scale; noise = q_init_scale * (2u - 1), u from the session\'s Q-init stream '
+        "-q_init_scale; noise = q_init_scale * (2u - 1), u from the session's Q-init stream "
         '(rng.STREAM_Q_INIT) at (state, action).', Q_INITS))
     """Initial Q values: zero (default), optimistic, pessimistic or seeded noise."""
     q_init_scale: float = field(default=1.0, metadata=_num(
@@ -229,7 +229,7 @@ class AdvisorConfig(_Checked):
         VIEWS))
     """full, or limited to the world's field of view."""
     gamma: float = field(default=0.9, metadata=_num(
-        'Discount used by value iteration for the advisor\'s Q* table.', 0.0, 1.0))
+        "Discount used by value iteration for the advisor's Q* table.", 0.0, 1.0))
     """Discount of the value iteration that gives the advisor's Q*."""
     model: str = field(default='softmax', metadata=_choice(
         'How the advisor answers: softmax = over Q* at tau (eq. 6); reliable = the best move '
@@ -257,7 +257,7 @@ class MethodConfig(_Checked):
         'action-advising baselines with an advice budget: early (the teacher advises every '
         'step until the budget is spent), importance (the teacher advises where its '
         'importance max Q* - min Q* exceeds importance), mistake (as importance, but only '
-        'when the learner\'s own choice differs from the teacher\'s), ask_uncertain (the '
+        "when the learner's own choice differs from the teacher's), ask_uncertain (the "
         'student asks where its Q range is below psi), ask_important (the student asks where '
         'its Q range exceeds student_importance).', ALL_METHODS))
     """autonomous, ccrl, ia, combined, or a budgeted baseline (early, importance, mistake,
@@ -275,7 +275,7 @@ class MethodConfig(_Checked):
         0.0, None))
     """Psi: IA asks in a state whose Q range is narrower than Psi (eq. 5)."""
     ia_width: str = field(default='all', metadata=_choice(
-        'The learner\'s Q range of eq. 5 (IA, combined, ask_uncertain, ask_important): all = '
+        "The learner's Q range of eq. 5 (IA, combined, ask_uncertain, ask_important): all = "
         'max Q - min Q over the six actions; tried = over the actions whose Q has been updated '
         'in that state (0 while fewer than two).', ('all', 'tried')))
     """Width of eq. (5) over all actions (default) or over the actions tried in the state."""
@@ -306,7 +306,7 @@ class MethodConfig(_Checked):
         ('recent', 'before_run')))
     """Eq. (3)'s average: the K episodes before this one, or before its run of guided ones."""
     mislead_compare: str = field(default='worse', metadata=_choice(
-        'Eq. 3\'s test: worse = a mislead when T_a exceeds the reference; not_better = also '
+        "Eq. 3's test: worse = a mislead when T_a exceeds the reference; not_better = also "
         'when it equals it.', ('worse', 'not_better')))
     """A mislead is a worse guided episode (default) or one that is no better."""
     failed_cost: str = field(default='max_steps', metadata=_choice(

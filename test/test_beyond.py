@@ -5,6 +5,8 @@ check the reference's rules themselves on small cases.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 
 from ccrl_ros.config import AdvisorConfig, SessionConfig
@@ -14,7 +16,7 @@ from ccrl_ros.core.session import prepare
 from ccrl_ros.errors import ConfigError
 
 
-def _advisor(**kwargs: object) -> tuple[SimulatedAdvisor, object]:
+def _advisor(**kwargs: Any) -> tuple[SimulatedAdvisor, Any]:
     cfg = SessionConfig(advisor=AdvisorConfig(**kwargs))
     _, trans, q_star = prepare(cfg)
     return SimulatedAdvisor.build(trans, cfg.advisor, 5, q_star=q_star, episodes=50), q_star
@@ -24,7 +26,7 @@ def test_reliable_and_adversarial_extremes() -> None:
     rel, q_star = _advisor(model='reliable', rho=1.0)
     adv, _ = _advisor(model='adversarial', rho=1.0)
     rnd, _ = _advisor(model='reliable', rho=0.0)
-    seen = set()
+    seen: set[Any] = set()
     for s in range(0, q_star.shape[0], 7):
         assert rel.advise(s, 3, s % 11) == greedy_action(q_star[s])
         assert adv.advise(s, 3, s % 11) == worst_action(q_star[s])
@@ -94,7 +96,7 @@ def test_trust_rule_distrusts_after_two_misleads_and_probes() -> None:
 
 # --- the trust-parameter and importance-threshold sweeps of ccrl_ros.studies.beyond ----------
 
-TINY = {'sessions': 4, 'episodes': 40, 'seed': 7}
+TINY: dict[str, Any] = {'sessions': 4, 'episodes': 40, 'seed': 7}
 
 
 @pytest.fixture(scope='module')
@@ -298,8 +300,8 @@ def test_budget_section_spends_at_most_the_budget(cache) -> None:
     table = [line for line in lines if line.startswith('| ') and not line.startswith('| method')]
     assert len(table) == len(beyond.BUDGET_REFS) + len(beyond.BUDGET_METHODS)
     assert all(line.count('|') == 3 + 4 for line in table)
-    early = next(line for line in table if line.startswith('| Early advising |'))
-    cells = [c.strip() for c in early.split('|')[1:-1]]
+    early_row = next(line for line in table if line.startswith('| Early advising |'))
+    cells = [c.strip() for c in early_row.split('|')[1:-1]]
     assert cells[1] == ''                                            # no 'no budget' cell
     assert [c.split(' / ')[1] for c in cells[2:4]] == ['0', '3']     # HS at budgets 0 and 3
     # 10000 steps outlast 40 episodes: every last episode is advised (the mark); budget 0 and

@@ -268,7 +268,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='weight of SP in the Score of eq. 8 (W2 = 1 - W1; default 0.5)')
     p.add_argument('--group', choices=GROUPS, default='all',
                    help='Score normalisation: over all runs given (default), or per world, '
-                   'view and tau as in the paper\'s tables')
+                   "view and tau as in the paper's tables")
     p.add_argument('--no-audit', action='store_true', help='skip the audit of each run')
 
 

@@ -219,7 +219,7 @@ def section_provenance(ctx: Context) -> list[str]:
     lines += table(['part', 'command', 'finished', 'size and time'], rows)
     lines += [
         f'Outputs: `{ctx.main.path}` (sessions.parquet/csv, curves.npz, run.json, tables.md, '
-        f'combinations.csv, the sweep\'s own plots) and `{ctx.main.path}/{EXTRAS_DIR}/NAME`; '
+        f"combinations.csv, the sweep's own plots) and `{ctx.main.path}/{EXTRAS_DIR}/NAME`; "
         'they stay outside the repository. '
         f'Engine: {info.get("engine", "?")}; repository HEAD when the report was written: '
         f'{_git_commit()}; report written '
@@ -235,7 +235,7 @@ def section_provenance(ctx: Context) -> list[str]:
         lines += [f'Extra sweeps not run (their sections say so): {", ".join(ctx.missing)}; '
                   'run with `--run-extras`.', '']
     lines += [
-        '**SP, two ways.** *final*: the session\'s last episode took the optimal number of '
+        "**SP, two ways.** *final*: the session's last episode took the optimal number of "
         'steps (our default, `sp_definition: final_episode`); *greedy*: the final greedy policy '
         'walks an optimal path. The paper says "percentage of learning sessions reaching the '
         'optimal solution", which can be read either way; where they differ both are shown. '
@@ -392,7 +392,7 @@ def section_autonomous(ctx: Context) -> list[str]:
     lines += [
         'The layouts of worlds I and II are not published (only their obstacle counts, shortest '
         'paths and Fig. 2); ours are generated from a seed and the seed was chosen so that the '
-        'autonomous SP at the paper\'s β matches the paper within 2 points on 4000 sessions '
+        "autonomous SP at the paper's β matches the paper within 2 points on 4000 sessions "
         '(`docs/choices.md`, "The layouts"). The baseline agreeing is therefore by construction; '
         'everything below is not.', '']
     parts = []
@@ -435,7 +435,7 @@ def section_fig1(ctx: Context) -> list[str]:
         f'{pct(PAPER_CLAIMS["fig1_expert_optimal"].value)}'
         f' of the cases, τ = 1 needs {PAPER_CLAIMS["fig1_random_steps"].value:g} steps on '
         f'average. Ours (world I, 500 advisor-only episodes per τ): {pct(expert.pct_optimal)} '
-        f'and {random.mean_steps:.0f} steps. The advisor is the paper\'s (softmax over the '
+        f"and {random.mean_steps:.0f} steps. The advisor is the paper's (softmax over the "
         f'optimal Q table); the discount of that table (γ = {0.9 if gamma is None else gamma:g})'
         ' '
         'is ours (`docs/choices.md`): a larger γ flattens Q* and makes the poor advisors '
@@ -495,7 +495,7 @@ def section_expert(ctx: Context) -> list[str]:
             f'{100 * math.exp(-0.1 / t2):.1f} % of its weight, and the 16 steps of world II '
             'offer several such moves, so the learner knows the optimal path (greedy SP) but '
             'its final episode often strays from it. Greedy SP is the closer reading of the '
-            'paper\'s 96 %.')
+            "paper's 96 %.")
         cand = _expert_rows(ctx, 'II', 'full')
         worst = cand.sort_values('sp_greedy').iloc[0] if cand is not None else None
         if worst is not None and worst['sp_greedy'] < w2g['sp_greedy'] - 20:
@@ -680,7 +680,7 @@ def _figs_explained(ctx: Context, fig: FigData, variants: Mapping[str, FigData |
             f'With `convergence: off` the learner keeps asking ({num(o_ar)} guided episodes of '
             f'{_episodes(ctx)} with the random advisor) and final-episode SP falls to '
             f'{pct(o_hi)} (lowest {pct(off.value(math.inf, worst, "sp_final"))} at '
-            f'τ = {worst:g}) while the expert keeps {pct(o_lo)}: the shape of the paper\'s '
+            f"τ = {worst:g}) while the expert keeps {pct(o_lo)}: the shape of the paper's "
             f'Fig. 3. But greedy SP stays at {pct(o_hi_g)}: in our model the "vicious cycle" '
             'is in the measurement (the last episode is itself guided by the poor advisor), '
             'not in what the learner has learned.')
@@ -697,7 +697,7 @@ def _figs_explained(ctx: Context, fig: FigData, variants: Mapping[str, FigData |
             f'{pct(inf_lo)}; the paper: worse, 72 against 82 %): it was rejected in '
             f'{pct(rej_lo)} of the sessions, because in the limited view a guided episode is '
             'advised only inside the field of view, and the '
-            'learner\'s own exploratory moves outside it often make that episode longer than '
+            "learner's own exploratory moves outside it often make that episode longer than "
             f'the mean of the K before (eq. 3){_full_view_rejection(ctx, fig)}. The random '
             f'advisor ends {_cmp(f4_hi, auto)} the '
             f'autonomous baseline ({pct(f4_hi)} against {pct(auto)}; the paper: below, 53 '
@@ -715,12 +715,12 @@ def _figs_explained(ctx: Context, fig: FigData, variants: Mapping[str, FigData |
             f'With `mislead_needs_help: false` (unadvised guided episodes count as misleads '
             f'too) the expert is rejected sooner ({num(m_ar)} guided episodes instead of '
             f'{num(fig.value(fig.omega, lo, "ar"))}, rejected in {pct(m_rej)}) and Fig. 4\'s '
-            f'expert SP becomes {pct(m_lo)} (random {pct(m_hi)}), nearer the paper\'s 72 %.')
+            f"expert SP becomes {pct(m_lo)} (random {pct(m_hi)}), nearer the paper's 72 %.")
     shapes = [f for f in [fig] + [v for v in variants.values() if v is not None]]
     interior = [f for f in shapes if f.worst(f.omega, 'sp_final') not in (lo, hi)]
     if not interior:
         text.append('Neither the defaults nor the alternatives above have their Fig. 4 minimum '
-                    'between the expert and the random advisor, as the paper\'s τ = 0.3 is.')
+                    "between the expert and the random advisor, as the paper's τ = 0.3 is.")
     return lines + [' '.join(text), '']
 
 
@@ -778,7 +778,7 @@ def _lambda_cycle(ctx: Context) -> list[str]:
             f'(off-policy learning again). Greedy SP is below 50 % only at {where}: there a '
             'good-but-imperfect advisor guides nearly every step of every episode, the learner '
             'never tries the alternatives, and their Q stays at the initial 0, above the '
-            'advised moves\' negative values far from the goal.', '']
+            "advised moves' negative values far from the goal.", '']
     return text
 
 
@@ -845,15 +845,15 @@ def _greedy_of(data: SweepData, row: pd.Series, tau: float | None) -> float | No
 
 def section_tables(ctx: Context) -> list[str]:
     lines = ['## Tables I and II: best Score per method (paper III.G)', '',
-             'World I. For each advisor level, each method\'s best-scoring parameters (eq. 8, '
+             "World I. For each advisor level, each method's best-scoring parameters (eq. 8, "
              'W1 = W2 = 0.5, normalised over every combination of CCRL, IA and Combined at that '
-             'level, see `ccrl_ros/analysis/measures.py`), the paper\'s row beside ours. Our '
+             "level, see `ccrl_ros/analysis/measures.py`), the paper's row beside ours. Our "
              '**bold** Score: significantly best by ANOVA + Tukey HSD at '
-             f'{100 * (1 - ctx.alpha):g} % over the replications (the paper\'s gray cells, '
+             f"{100 * (1 - ctx.alpha):g} % over the replications (the paper's gray cells, "
              'which our copy of the paper does not show). SP final picks the row; SP greedy '
-             'is that combination\'s. Ω ranges over the finite values of the sweep (the paper '
+             "is that combination's. Ω ranges over the finite values of the sweep (the paper "
              'varies Ω from 1 to 7; Ω = ∞, no assessment, is Fig. 3). "All levels" averages '
-             'τ = 0.01, 0.1, 0.3, 1, the levels of the paper\'s tables.', '']
+             "τ = 0.01, 0.1, 0.3, 1, the levels of the paper's tables.", '']
     blocks = ctx.blocks
     if not blocks:
         return lines + ['No collaborative methods in this sweep.', '']
@@ -929,7 +929,7 @@ def _tables_explained(ctx: Context, blocks) -> list[str]:
         if pairs:
             ratio = np.mean([h / p for h, p in pairs])
             items.append(f'IA, {view} view: our best IA rows need {ratio:.1f} times the '
-                         'paper\'s helped steps on average (' + ', '.join(
+                         "paper's helped steps on average (" + ', '.join(
                              f'{h:.0f} vs {p:.0f}' for h, p in pairs) + ').')
     ia = _ia_facts(ctx)
     if ia:
@@ -947,7 +947,7 @@ def _tables_explained(ctx: Context, blocks) -> list[str]:
             parts.append(f'τ = {t:g}: SP {sp:.0f} vs {p.sp:.0f} %, HS {hs:.0f} vs {p.hs:.0f}')
         if parts:
             text = (f'CCRL, {view} view (ours vs paper): ' + '; '.join(parts) + f'. Our '
-                    f'CCRL\'s SP is higher at {better} of {len(parts)} levels.')
+                    f"CCRL's SP is higher at {better} of {len(parts)} levels.")
             if better:
                 text += (' The reasons are those of Figs. 3/4: guided episodes with a poor '
                          'advisor still teach off-policy Q-learning, and advice ends after '
@@ -966,7 +966,7 @@ def _tables_explained(ctx: Context, blocks) -> list[str]:
     if wins:
         items.append('Highest Score per block (paper → ours): ' + '; '.join(wins) + '. The '
                      'Score is relative to the other combinations of the same block (eq. 8), '
-                     'so a method whose HS is far larger than the others\' (our IA) scores '
+                     "so a method whose HS is far larger than the others' (our IA) scores "
                      'low on its HS half whatever its SP.')
     ours_hs = [h for h in (_block_value(blocks, 'limited', t, m, 'hs') for t in TABLE_TAUS
                            for m in ('ccrl', 'combined')) if h is not None]
@@ -977,7 +977,7 @@ def _tables_explained(ctx: Context, blocks) -> list[str]:
         items.append(
             'The paper does not say where its limited-view field of view lies. Ours is a box '
             f'around the goal that holds {path.in_view} of the {len(path.widths)} states of the '
-            'optimal path and never the start (`docs/choices.md`). The paper\'s CCRL and '
+            "optimal path and never the start (`docs/choices.md`). The paper's CCRL and "
             'Combined rows of Table II have HS '
             f'{min(paper_hs):.0f}-{max(paper_hs):.0f}, ours {min(ours_hs):.0f}-'
             f'{max(ours_hs):.0f}: its field of view is probably smaller than ours, or its '
@@ -1015,14 +1015,14 @@ def _ia_facts(ctx: Context) -> str:
         psis = sorted(float(p) for p in ia['psi'].unique())
         counts = ', '.join(f'Ψ = {p:g}: {int((widths < p).sum())}' for p in psis)
         text += (f'Even with the optimal Q table (γ = 0.9) the range max Q − min Q is small in '
-                 f'open space: along world I\'s optimal path the {len(widths)} states have '
+                 f"open space: along world I's optimal path the {len(widths)} states have "
                  f'ranges from {widths.min():.2f} to {widths.max():.2f}, and the states whose '
-                 f'range is below Ψ (where eq. 5 asks for ever) number {counts}. The learner\'s '
+                 f"range is below Ψ (where eq. 5 asks for ever) number {counts}. The learner's "
                  'own Q table is narrower still where it has never tried the alternatives. '
-                 'So IA asks in most states of every episode, its HS is far above Table I\'s, '
-                 'its last episode is advised (final SP ≈ the advisor\'s own success rate) and, '
+                 "So IA asks in most states of every episode, its HS is far above Table I's, "
+                 "its last episode is advised (final SP ≈ the advisor's own success rate) and, "
                  'in the full view, where the advisor chooses nearly every move, the untried '
-                 'actions keep Q = 0 above the advised action\'s negative value far from the '
+                 "actions keep Q = 0 above the advised action's negative value far from the "
                  'goal, so the greedy policy is poor (greedy SP).')
     return text
 
@@ -1076,7 +1076,7 @@ def _by_lam(frame: pd.DataFrame) -> tuple[str, str]:
 
 
 def section_statements(ctx: Context) -> list[str]:
-    lines = ['## The paper\'s other statements (III.F-G)', '']
+    lines = ["## The paper's other statements (III.F-G)", '']
     c = ctx.main.combos
     items = []
     ccrl = c[(c['method'] == 'ccrl') & (c['world'] == 'I')]
@@ -1117,7 +1117,7 @@ def section_statements(ctx: Context) -> list[str]:
             + '; '.join(parts) + '. For τ ≥ 0.3 the largest finite Ω beats the smallest by '
             f'{gap:.1f} points of SP on average (mean over Λ and views). In our model advice '
             'seldom harms what is learned (off-policy Q-learning, Figs. 3/4), so refusing it '
-            'only removes information; the paper\'s trade-off needs advice that harms.')
+            "only removes information; the paper's trade-off needs advice that harms.")
     ia = c[(c['method'] == 'ia') & (c['world'] == 'I')]
     if ia['tau'].nunique() > 1:
         hs = ia.groupby(['view', 'tau'])['hs'].mean().unstack('tau')

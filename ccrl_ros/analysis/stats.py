@@ -86,7 +86,8 @@ def tukey_different(samples: Mapping[str, np.ndarray], alpha: float = ALPHA
             for i, j, rej in zip(rows, cols, res.reject)}
 
 
-def mark_best(samples: Mapping[str, Sequence[float]], alpha: float = ALPHA) -> Marking:
+def mark_best(samples: Mapping[str, Sequence[float] | np.ndarray],
+              alpha: float = ALPHA) -> Marking:
     """The paper's 'marked in gray' rule over the methods' replication scores."""
     arrays = {k: np.asarray(v, dtype=np.float64) for k, v in samples.items()}
     arrays = {k: v[~np.isnan(v)] for k, v in arrays.items()}

@@ -153,7 +153,7 @@ def render_markdown(tables: Sequence[Table], analysis: measures.Analysis, alpha:
         'episodes; for IA, episodes with a request).', '',
         f'**Bold**: significantly best by one-way ANOVA and Tukey HSD at '
         f'{100 * (1 - alpha):g} % over the {reps} replications ({per_rep} sessions each) of '
-        'each method\'s best combination; two bold rows are both better than the third but '
+        "each method's best combination; two bold rows are both better than the third but "
         'not different from each other; none bold: no significant difference. p = ANOVA p '
         'value of the block.', '',
     ]

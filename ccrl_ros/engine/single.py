@@ -33,7 +33,7 @@ def load_yaml_mapping(path: str, what: str) -> dict[str, Any]:
     return read_yaml_mapping(path, what)
 
 
-SEEDS_META = count_meta('Sessions to run, seeds seed .. seed + N - 1 (as a sweep\'s sessions).',
+SEEDS_META = count_meta("Sessions to run, seeds seed .. seed + N - 1 (as a sweep's sessions).",
                         1, 10_000_000)
 """``--seeds``: run in batches of at most :data:`~ccrl_ros.engine.sweep.BATCH_CELLS`
 session-episodes, each printed as it finishes, so memory does not grow with N."""

@@ -200,14 +200,14 @@ PARAMETERS = {
     'take': ('callback', fields.choice(
         'callback: the executor calls the recorder for every message; poll: no executor '
         f'sees the subscriptions, every {POLL_PERIOD * 1000:g} ms the recorder takes '
-        'whatever is queued (log time: DDS\'s reception time).', TAKES)),
+        "whatever is queued (log time: DDS's reception time).", TAKES)),
     'take_batch': (-1, fields.number(
-        'Messages a callback takes at most from its subscription\'s queue after the one it was '
+        "Messages a callback takes at most from its subscription's queue after the one it was "
         f'called with; -1: by executor (0 with events, which takes them itself; {TAKE_BATCH} '
         'with single_threaded).', -1, 100000, integer=True)),
     'close_timeout': (10.0, fields.number(
         'Seconds the recorder waits, once the learner says the session is over, for the '
-        'session\'s other nodes to exit (their last messages acknowledged) before it closes '
+        "session's other nodes to exit (their last messages acknowledged) before it closes "
         'the bag anyway (a node kept running with exit_after_session false).', 0.0, 3600.0)),
 }
 

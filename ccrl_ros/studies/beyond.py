@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -326,7 +326,7 @@ def meets(cells: dict[tuple[str, Any], dict[str, float]],
             'rejects_fast': bool(fast)}
 
 
-def pareto(points: dict[str, tuple[float, ...]]) -> list[str]:
+def pareto(points: Mapping[str, tuple[float, ...]]) -> list[str]:
     """The labels of the points no other point dominates (every coordinate maximised; equal
     points all kept), in the order of ``points``."""
     def dominated(p: tuple[float, ...]) -> bool:

@@ -209,7 +209,7 @@ def _betas(raw: Any, worlds: Sequence[str], source: str) -> dict[str, list[float
         given = {str(k): v for k, v in raw.items()}
         for key in given:
             if key not in worlds:
-                raise ConfigError(f'beta.{key}', 'is not one of the sweep\'s worlds: '
+                raise ConfigError(f'beta.{key}', "is not one of the sweep's worlds: "
                                   + ', '.join(worlds), source)
         out: dict[str, list[float]] = {}
         for w in worlds:

@@ -56,7 +56,7 @@ def compute_chunk(plan: SweepPlan, start: int, stop: int, engine: str = 'numba',
             world = plan.combinations[c].world
             if world_digest(world) != world_digests[world]:
                 raise ConfigError('worlds', f'world {world!r} on this worker differs from '
-                                  'the client\'s: install the same ccrl_ros and world files '
+                                  "the client's: install the same ccrl_ros and world files "
                                   'on every machine')
     flat = rep * plan.sessions + sess
     uniq, inverse = np.unique(flat, return_inverse=True)

@@ -353,7 +353,7 @@ def prepare_parts(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None,
                 mine = f' ({manifest[key]})' if key in ('chunk', 'engine') else ''
                 theirs = f' ({old.get(key)})' if key in ('chunk', 'engine') else ''
                 raise ConfigError('resume', f'{what}{mine} differs from the interrupted '
-                                  f'run\'s{theirs} in {parts.dir}; use --force to start over')
+                                  f"run's{theirs} in {parts.dir}; use --force to start over")
     else:
         parts.start(manifest)
     return parts, size
