@@ -97,20 +97,11 @@ class CpuWatch(threading.Thread):
 def claim_domain() -> tuple[int, int]:
     """A ROS domain in 120-199 that no test suite on this machine uses right now: the lock
     files of test/conftest.py (the lock is held until the returned fd is closed)."""
-    import fcntl
-    lock_dir = '/tmp/ccrl_ros_test_domains'
-    os.makedirs(lock_dir, exist_ok=True)
-    start = (os.getpid() * 7 + int(time.time() * 1000)) % 80
-    for i in range(80):
-        domain = 120 + (start + i) % 80
-        fd = os.open(os.path.join(lock_dir, f'{domain}.lock'), os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        return domain, fd
-    raise SystemExit('no free ROS domain id in 120-199')
+    from ccrl_ros.launcher.processes import claim_free_domain
+    try:
+        return claim_free_domain(range(120, 200), '/tmp/ccrl_ros_test_domains')
+    except RuntimeError as err:
+        raise SystemExit(str(err)) from None
 
 
 def run(method: str, seed: int, episodes: int, record: bool, domain: int, out: Path,

@@ -17,7 +17,6 @@
 """
 from __future__ import annotations
 
-import fcntl
 import os
 import signal
 import subprocess
@@ -27,6 +26,8 @@ import uuid
 from typing import Iterator
 
 import pytest
+
+from ccrl_ros.launcher.processes import claim_free_domain
 
 DOMAIN_RANGE = range(120, 200)
 LOCK_DIR = os.path.join('/tmp', 'ccrl_ros_test_domains')
@@ -197,18 +198,7 @@ def _require_ros_marker() -> None:
 
 def _claim_domain() -> tuple[int, int]:
     _require_ros_marker()
-    os.makedirs(LOCK_DIR, exist_ok=True)
-    start = (os.getpid() * 7 + int(time.time() * 1000)) % len(DOMAIN_RANGE)
-    for i in range(len(DOMAIN_RANGE)):
-        domain = DOMAIN_RANGE[(start + i) % len(DOMAIN_RANGE)]
-        fd = os.open(os.path.join(LOCK_DIR, f'{domain}.lock'), os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        return domain, fd
-    raise RuntimeError('no free ROS domain id in 120-199')
+    return claim_free_domain(DOMAIN_RANGE, LOCK_DIR)
 
 
 def processes_with_token(token: str) -> list[int]:

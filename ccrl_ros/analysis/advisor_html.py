@@ -3,12 +3,11 @@ its skill from its answers, the model comparison, the human side and, when ``ccr
 searched for it, the collaboration that suits it."""
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from ccrl_ros.analysis.advisor_plots import CAPTIONS
 from ccrl_ros.analysis.advisor_session import NO_ADVICE, PLOT_TITLES, AdvisorSection
-from ccrl_ros.analysis.report_html import _img, _table, esc
+from ccrl_ros.analysis.report_html import _table, esc, figure_html
 
 
 def _match_html(m: dict[str, Any]) -> str:
@@ -106,11 +105,6 @@ def advisor_html(section: AdvisorSection | None) -> str:
     out += [_advisor_html(a) for a in section.advisors]
     if section.plots:
         out.append('<div class="plots">')
-        for path in section.plots:
-            name = Path(path).name
-            out.append(f'<figure data-plot="{esc(name)}"><img class="plot" alt="'
-                       f'{esc(PLOT_TITLES.get(name, name))}" src="{_img(path)}">'
-                       f'<figcaption><b>{esc(PLOT_TITLES.get(name, name))}.</b> '
-                       f'{esc(CAPTIONS.get(name, ""))}</figcaption></figure>')
+        out += [figure_html(path, PLOT_TITLES, CAPTIONS) for path in section.plots]
         out.append('</div>')
     return '\n'.join(out)

@@ -129,6 +129,15 @@ def _table(header: Sequence[str], rows: Iterable[Sequence[Any]],
     return ''.join(out)
 
 
+def figure_html(path: str, titles: dict[str, str], captions: dict[str, str]) -> str:
+    """One plot as a captioned ``<figure>``: its title and caption by file name."""
+    name = Path(path).name
+    title = esc(titles.get(name, name))
+    return (f'<figure data-plot="{esc(name)}"><img class="plot" alt="{title}" '
+            f'src="{_img(path)}"><figcaption><b>{title}.</b> '
+            f'{esc(captions.get(name, ""))}</figcaption></figure>')
+
+
 def _img(path: str) -> str:
     data = base64.b64encode(Path(path).read_bytes()).decode('ascii')
     return f'data:image/png;base64,{data}'
@@ -188,12 +197,7 @@ def _bag_section(a: 'BagAnalysis', index: int) -> str:
         ('field of view', f'{list(world.fov_min)} – {list(world.fov_max)}'),
         ('rules', ', '.join(f'{k}={v}' for k, v in run.env.to_mapping().items()))]))
     out.append('</div></div><h3>Plots</h3><div class="plots">')
-    for path in a.plots:
-        name = Path(path).name
-        out.append(f'<figure data-plot="{esc(name)}"><img class="plot" alt="'
-                   f'{esc(PLOT_TITLES.get(name, name))}" src="{_img(path)}">'
-                   f'<figcaption><b>{esc(PLOT_TITLES.get(name, name))}.</b> '
-                   f'{esc(CAPTIONS.get(name, ""))}</figcaption></figure>')
+    out += [figure_html(path, PLOT_TITLES, CAPTIONS) for path in a.plots]
     out.append('</div>')
     from ccrl_ros.analysis.advisor_html import advisor_html   # it uses this page's helpers
     out.append(advisor_html(a.advisors))

@@ -7,6 +7,7 @@ discovery, the Fast DDS profile of ``ccrl_ros/dds.py`` and the launcher's pid to
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
 import subprocess
@@ -40,6 +41,24 @@ def default_domain_id() -> int:
         return value
     first, n = DOMAINS_FROM_PID
     return first + os.getpid() % n
+
+
+def claim_free_domain(domains: range, lock_dir: str) -> tuple[int, int]:
+    """A domain of ``domains`` no other run holds: an flock'ed ``<domain>.lock`` in
+    ``lock_dir``, held until the returned fd is closed (test/conftest.py and the benchmarks
+    share one lock folder, so parallel runs on one machine never cross-talk)."""
+    os.makedirs(lock_dir, exist_ok=True)
+    start = (os.getpid() * 7 + int(time.time() * 1000)) % len(domains)
+    for i in range(len(domains)):
+        domain = domains[(start + i) % len(domains)]
+        fd = os.open(os.path.join(lock_dir, f'{domain}.lock'), os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        return domain, fd
+    raise RuntimeError(f'no free ROS domain id in {domains.start}-{domains.stop - 1}')
 
 
 def ros_env(domain_id: int, lease: int = DEFAULT_LEASE, discovery: str = 'localhost',
