@@ -112,11 +112,11 @@ def test_ros2_param_set_and_get(env, tmp_path):
 
 
 def test_ros2_topic_echo_late_in_a_session(env, tmp_path):
-    args = ('-p', 'episodes:=3000', '-p', 'record:=false', '-p', 'log_every:=100')
+    args = ('-p', 'episodes:=100000', '-p', 'record:=false', '-p', 'log_every:=100')
     procs = {node: ros2_run(env, tmp_path, node, *args)
              for node in ('simulator', 'supervisor', 'advisor', 'learner')}
     try:
-        wait_text(procs['learner'][1], 'episode 1000/3000', 240)
+        wait_text(procs['learner'][1], 'episode 1000/100000', 240)
 
         def episode(topic: str) -> int:
             out = ros2(env, 'topic', 'echo', '--once', topic, timeout=60).stdout
@@ -124,10 +124,12 @@ def test_ros2_topic_echo_late_in_a_session(env, tmp_path):
             i = lines.index('- key: episode')
             return int(lines[i + 1].split(':', 1)[1].strip().strip("'"))
         old = episode('/mode')
-        current = episode('/mode/current')
+        # What the learner had logged before the echo starts: the session runs on while it
+        # does (read after it, the log was ahead of the latched sample: 1400 against 1376).
         text = procs['learner'][1].read_text()
         done = max(int(line.split('episode ')[1].split('/')[0]) for line in text.splitlines()
-                   if '/3000:' in line)
+                   if '/100000:' in line)
+        current = episode('/mode/current')
         assert current >= done >= 1000, (current, done)
         assert old < current, (old, current)
     finally:
