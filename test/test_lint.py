@@ -88,3 +88,29 @@ def test_docs_name_no_paths_of_a_development_machine() -> None:
              for n, line in enumerate(doc.read_text().splitlines(), 1)
              if MACHINE_PATH.search(line)]
     assert not found, '\n'.join(found)
+
+
+MAX_DOCSTRING_LINES = 15
+"""A docstring says what a thing is in a few lines; the reasons, rules and choices live in
+docs/ (docs/modules.md for the modules), where a docstring points."""
+
+
+def test_docstrings_are_short_and_point_to_the_docs() -> None:
+    import ast
+    long = []
+    for path in sorted((Path(REPO) / 'ccrl_ros').rglob('*.py')):
+        tree = ast.parse(path.read_text())
+        nodes = [tree, *(node for node in ast.walk(tree) if isinstance(
+            node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)))]
+        for node in nodes:
+            doc = ast.get_docstring(node, clean=False)
+            if doc and len(doc.splitlines()) > MAX_DOCSTRING_LINES:
+                name = getattr(node, 'name', '<module>')
+                long.append(f'{path.relative_to(REPO)}: {name}: {len(doc.splitlines())} lines')
+    assert not long, '\n'.join(long)
+    modules = (Path(REPO) / 'docs' / 'modules.md').read_text()
+    for path in sorted((Path(REPO) / 'ccrl_ros').rglob('*.py')):
+        doc = ast.get_docstring(ast.parse(path.read_text())) or ''
+        for name in re.findall(r'``docs/modules\.md``, "([\w.]+)"', doc):
+            assert f'\n## {name}\n' in modules, f'{path.relative_to(REPO)} points to a missing ' \
+                                                 f'section of docs/modules.md: {name}'

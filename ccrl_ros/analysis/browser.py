@@ -1,18 +1,9 @@
 """Find a headless Chromium and let it render a page: screenshots and the DOM after load.
 
-Used by the tests of ``report.html`` and handy by hand::
-
     python -m ccrl_ros.analysis.browser                    # prints the browser found, or why not
     python -m ccrl_ros.analysis.browser out/report.html shot.png --size 1400x5000
 
-Where the browser comes from: ``$CCRL_CHROMIUM`` if set, else the first of ``chromium``,
-``chromium-browser``, ``google-chrome``, ``google-chrome-stable`` on ``PATH``, else the usual
-install paths (Debian's package ``chromium`` puts it in ``/usr/bin/chromium``). Nothing here
-depends on the Makefile or on a virtual environment.
-
-Every run uses a fresh, temporary profile and the flags that keep a headless browser quiet
-and local: no sandbox (it runs as root in CI), no GPU, no QUIC, no first-run UI, no background
-networking, component updates or sync.
+The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.browser".
 """
 from __future__ import annotations
 

@@ -1,27 +1,6 @@
 """The search for the rule set under which the paper's numbers come out.
 
-Stages (each rule set is measured once; :mod:`.store` keeps every measurement, so a rerun
-replays the stages from the store and continues where the last run stopped):
-
-1. **default**: today's rules, screened.
-2. **singles**: every option of every dimension alone (:data:`.space.DIMENSIONS`).
-3. **pairs**: every pair of the ``pairs_of`` best single options (by total, from different
-   dimensions); **triples**: every triple of the ``triples_of`` best.
-4. **descent**: coordinate descent from the best set so far: for each dimension in turn, the
-   set with each of its options (and with its default) is measured, and the best replaces the
-   current set if it lowers the total by more than ``min_gain`` -- or if it drops an option
-   at a cost of at most ``min_gain`` (so an option whose gain is within the screening noise
-   does not stay); passes repeat until one changes nothing (at most ``passes``).
-5. **confirm**: the finalists -- the best set found, then the best single option, then the
-   best pair, ... while distinct, ``finalists`` in all -- and the default, at the paper's size
-   (5 x 100 sessions per cell, standard errors over the replications), with the rankings of
-   Tables I/II from a Score grid (``grid`` size per grid cell).
-
-Screening uses the claims without rankings (:meth:`.claims.Targets.numeric`) at the
-``screen`` size; the ranking is by the total (:func:`.claims.total`), ties to more claims
-reproduced, then to fewer changes. The final order is by the confirmed total over every claim.
-Two sets whose screening outcomes are identical (the same sessions under other names, e.g. an
-option that changes nothing in the presence of another) count as one.
+The rest of this documentation: ``docs/modules.md``, "ccrl_ros.fit.search".
 """
 from __future__ import annotations
 
