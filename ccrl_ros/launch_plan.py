@@ -181,33 +181,54 @@ def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
     record = _flag('record', a['record'])
     common = dict(overrides)
     nodes = [NodeSpec('simulator', 'simulator', dict(common)),
-             NodeSpec('supervisor', 'supervisor', dict(common))]
-    if advisor == 'teleop':
-        nodes.append(NodeSpec('teleop_advisor', 'teleop_advisor', dict(common)))
-    elif n == 1:
-        nodes.append(NodeSpec('advisor', 'advisor', dict(common)))
-    else:
-        nodes += [NodeSpec('advisor', f'advisor_{i}', dict(common, index=i)) for i in range(n)]
-        notes.append(f'{n} advisors: ' + ', '.join(
-            f'advisor_{i} on {advice_service(i, n)}' for i in range(n)))
+             NodeSpec('supervisor', 'supervisor', dict(common)),
+             *_advisor_nodes(advisor, n, common, notes)]
     # The learner waits for a recorder only when one is started (the shipped file says
     # record: true, for ros2 run).
     learner = NodeSpec('learner', 'learner', dict(common, record=record))
     bag_path = ''
     if record:
-        bag_path = os.path.abspath(a['bag_path']) if a['bag_path'].strip() else \
-            default_bag_path()
-        if os.path.exists(bag_path) and (not os.path.isdir(bag_path) or os.listdir(bag_path)):
-            what = 'is not empty' if os.path.isdir(bag_path) else 'is not a folder'
-            raise _refuse('bag_path', f'{bag_path!r} exists and {what} (a recording is never '
-                          'overwritten): give another bag_path:=, or none for a new '
-                          'time-stamped folder')
+        bag_path = _new_bag_path(a['bag_path'])
         nodes.append(NodeSpec('recorder', 'recorder', {'bag_path': bag_path}))
         # The first step waits until the recorder is matched on the writers' side too
         # (discovery is asymmetric), as under ccrl launch: a complete bag from step 0.
         learner.parameters['readers'] = 2
         nodes[0].parameters['observation_readers'] = 2
     nodes.append(learner)
+    return LaunchPlan(params_file=params_file, namespace=ns, nodes=nodes, session=session,
+                      bag_path=bag_path,
+                      learner_delay=_seconds('learner_delay', a['learner_delay'], 0.0, 3600.0),
+                      end_grace=_seconds('end_grace', a['end_grace'], 0.0, 3600.0),
+                      env=_discovery_env(a), notes=notes)
+
+
+def _advisor_nodes(advisor: str, n: int, common: dict[str, Any], notes: list[str]
+                   ) -> list[NodeSpec]:
+    """The advisor nodes: one teleop advisor, one simulated advisor, or ``n`` of them (each
+    on its own service, named in ``notes``)."""
+    if advisor == 'teleop':
+        return [NodeSpec('teleop_advisor', 'teleop_advisor', dict(common))]
+    if n == 1:
+        return [NodeSpec('advisor', 'advisor', dict(common))]
+    notes.append(f'{n} advisors: ' + ', '.join(
+        f'advisor_{i} on {advice_service(i, n)}' for i in range(n)))
+    return [NodeSpec('advisor', f'advisor_{i}', dict(common, index=i)) for i in range(n)]
+
+
+def _new_bag_path(given: str) -> str:
+    """The recorder's bag folder: ``given`` (absolute) or a new time-stamped one; an
+    existing folder that is not empty is refused (a recording is never overwritten)."""
+    bag_path = os.path.abspath(given) if given.strip() else default_bag_path()
+    if os.path.exists(bag_path) and (not os.path.isdir(bag_path) or os.listdir(bag_path)):
+        what = 'is not empty' if os.path.isdir(bag_path) else 'is not a folder'
+        raise _refuse('bag_path', f'{bag_path!r} exists and {what} (a recording is never '
+                      'overwritten): give another bag_path:=, or none for a new '
+                      'time-stamped folder')
+    return bag_path
+
+
+def _discovery_env(a: Mapping[str, str]) -> dict[str, str]:
+    """The environment the ``discovery`` and ``static_peers`` arguments ask for."""
     env = {}
     discovery = a['discovery'].strip().lower()
     if discovery:
@@ -216,11 +237,7 @@ def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY[discovery]
     if a['static_peers'].strip():
         env['ROS_STATIC_PEERS'] = a['static_peers'].strip()
-    return LaunchPlan(params_file=params_file, namespace=ns, nodes=nodes, session=session,
-                      bag_path=bag_path,
-                      learner_delay=_seconds('learner_delay', a['learner_delay'], 0.0, 3600.0),
-                      end_grace=_seconds('end_grace', a['end_grace'], 0.0, 3600.0),
-                      env=env, notes=notes)
+    return env
 
 
 def signal_name(number: int) -> str:

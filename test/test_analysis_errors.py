@@ -210,3 +210,13 @@ def test_comparison_score_groups():
     assert np.isclose(paper.loc['d', 'score'], 1.0)      # alone at tau 1
     assert np.isclose(paper.loc['c', 'score'], 1.0)
     assert np.isclose(paper.loc['a, b', 'score'], 0.0)
+
+
+@pytest.mark.parametrize('value', ['0', '-3', 'many'])
+def test_audit_max_is_checked_on_the_command_line(value, good_bag):
+    # argparse exits 2 with its usage and the one error line naming the option and its range.
+    proc = subprocess.run([sys.executable, '-m', 'ccrl_ros.cli', 'audit', '--all', '--max',
+                           value, str(good_bag)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert f"argument --max: got '{value}', allowed an integer >= 1" in proc.stderr
+    assert 'Traceback' not in proc.stderr

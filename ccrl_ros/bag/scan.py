@@ -159,49 +159,10 @@ class FileScan:
                 start = end
                 continue
             pending_index = None
-            if isinstance(record, Header):
-                if self.header is not None:
-                    self.stray.append(f'a second header at byte {start}')
-                else:
-                    self.header = record
-                    if record.profile != 'ros2':
-                        raise BagError(f'{self.path}: MCAP profile {record.profile!r}, '
-                                       'not ros2')
-            elif isinstance(record, Chunk):
-                offset = end - record_size(record)
-                if offset != start:
-                    self.stray.append(f'{offset - start} bytes of unknown records before the '
-                                      f'chunk at byte {offset}')
-                chunk = ChunkScan(offset, end - offset, record)
-                items = self._chunk(chunk)
-                self.chunks.append(chunk)
-                if chunk.problem:
-                    self.dropped.append(chunk)
-                else:
-                    yield from items
-                pending_index = chunk
-            elif isinstance(record, (Schema, Channel, Message)):
-                item = self._item(record)
-                if item is not None:
-                    if isinstance(record, Message):
-                        self.loose_messages[record.channel_id] = \
-                            self.loose_messages.get(record.channel_id, 0) + 1
-                    yield item
-            elif isinstance(record, Metadata):
-                if record.name == RECORDING_METADATA and self.recording_id is None:
-                    self.recording_id = record.metadata.get('recording_id')
-            elif isinstance(record, DataEnd):
-                self.data_end = end - record_size(record)
-                self.data_end_record = record
-                in_summary = True
-            elif isinstance(record, Footer):
-                # A footer without a data end: the summary is the footer alone.
-                self._summary_record(record, end)
-                in_summary = True
-                self.data_end = end - record_size(record)
-            else:
-                self.stray.append(f'a {type(record).__name__} record at byte {start} in the '
-                                  'data section')
+            yield from self._data_record(record, start, end)
+            if isinstance(record, Chunk):
+                pending_index = self.chunks[-1]
+            in_summary = isinstance(record, (DataEnd, Footer))
             if not in_summary:
                 self.good_end = end
             start = end
@@ -212,6 +173,50 @@ class FileScan:
             return
         self.closed = True
         self.trailing = self.size - fobj.tell()
+
+    def _data_record(self, record: Any, start: int, end: int) -> Iterator[tuple[str, Any]]:
+        """One record of the data section (from byte ``start`` to ``end``): what it
+        tells is noted, the schemas, channels and messages it holds are yielded."""
+        if isinstance(record, Header):
+            if self.header is not None:
+                self.stray.append(f'a second header at byte {start}')
+            else:
+                self.header = record
+                if record.profile != 'ros2':
+                    raise BagError(f'{self.path}: MCAP profile {record.profile!r}, '
+                                   'not ros2')
+        elif isinstance(record, Chunk):
+            offset = end - record_size(record)
+            if offset != start:
+                self.stray.append(f'{offset - start} bytes of unknown records before the '
+                                  f'chunk at byte {offset}')
+            chunk = ChunkScan(offset, end - offset, record)
+            items = self._chunk(chunk)
+            self.chunks.append(chunk)
+            if chunk.problem:
+                self.dropped.append(chunk)
+            else:
+                yield from items
+        elif isinstance(record, (Schema, Channel, Message)):
+            item = self._item(record)
+            if item is not None:
+                if isinstance(record, Message):
+                    self.loose_messages[record.channel_id] = \
+                        self.loose_messages.get(record.channel_id, 0) + 1
+                yield item
+        elif isinstance(record, Metadata):
+            if record.name == RECORDING_METADATA and self.recording_id is None:
+                self.recording_id = record.metadata.get('recording_id')
+        elif isinstance(record, DataEnd):
+            self.data_end = end - record_size(record)
+            self.data_end_record = record
+        elif isinstance(record, Footer):
+            # A footer without a data end: the summary is the footer alone.
+            self._summary_record(record, end)
+            self.data_end = end - record_size(record)
+        else:
+            self.stray.append(f'a {type(record).__name__} record at byte {start} in the '
+                              'data section')
 
     def _summary_record(self, record: Any, end: int) -> None:
         if isinstance(record, Schema):
