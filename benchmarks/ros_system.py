@@ -29,7 +29,8 @@ the median rate with its range, the median CPU time per session of the learner, 
 recorder processes (start-up included), and whether every message reached the bag (actions
 and observations = episodes + steps, one summary and one decision per episode); then the
 paired ratios to ``off`` of each repetition (median and range), which is the number to
-compare on a machine shared with others. The ROS domain is one of 120-199 that no test suite
+compare on a machine shared with others (and of the learner and simulator CPU per session, less
+exposed to that load than the rate). The ROS domain is one of 120-199 that no test suite
 holds (test/conftest.py's lock files), so no other run on this machine talks into it.
 """
 from __future__ import annotations
@@ -245,12 +246,26 @@ def compare_recorder(args: argparse.Namespace) -> int:
                 continue
             ratios = [r['rate'] / o['rate'] for r, o in zip(rows[variant], rows[base])]
             print(f'{variant} / {base}: {spread(ratios)}')
+            # What the lockstep's own processes spend: less exposed to the machine's other
+            # load than the rate (a busy core slows a step, but does not add CPU time to it).
+            cpu = [lockstep_cpu(r) / lockstep_cpu(o) for r, o in zip(rows[variant], rows[base])
+                   if lockstep_cpu(r) and lockstep_cpu(o)]
+            if cpu:
+                print(f'{variant} / {base}, CPU of learner + simulator: {spread(cpu)}')
     for variant in variants:
         if specs[variant][0] != 'off':
             whole = sum(1 for r in rows[variant] if not r.get('lost', ['no bag']))
             print(f'{variant}: {whole}/{args.reps} bags with every message')
     print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end')
     return 0
+
+
+def lockstep_cpu(row: dict) -> float:
+    """CPU seconds of the learner and the simulator in one session (0 if not measured)."""
+    cpu = row.get('cpu_s', {})
+    if cpu.get('learner') is None or cpu.get('simulator') is None:
+        return 0.0
+    return float(cpu['learner'] + cpu['simulator'])
 
 
 def main() -> int:
