@@ -51,8 +51,12 @@ F_LAM, F_OMEGA, F_PSI, F_ALPHA, F_GAMMA, F_RHO, F_TRUST_A, F_TRUST_B, F_FORGET, 
     F_IMPORTANCE, F_STUDENT_IMP, F_QSCALE, N_FPAR = range(14)
 
 # Columns of the per-session, per-advisor integer parameters (apar [G, A, N_APAR]); the float
-# parameter is arho [G, A] and the keys akeys [G, A, 2] (main stream, second numbers).
+# parameter is arho [G, A] and the keys akeys [G, A, N_AK].
 A_LIM, A_TI, A_MODEL, A_DI, N_APAR = range(5)
+AK_MAIN, AK_AUX, N_AK = range(3)
+"""Columns of akeys: the advisor's main stream (its softmax draw u) and its second numbers."""
+K_LEARNER, K_ADVISOR, K_AUX, N_LK = range(4)
+"""Columns of a lane's stream keys (lkeys): the learner's, and its one advisor's two."""
 # Columns of a lane's per-advisor integer state (ls) and float state (lt), several advisors.
 S_ML = 0
 S_HELP = MAX_ADVISORS
@@ -210,11 +214,20 @@ def _softmax(q: np.ndarray, b: int, inv_temp: float, u: float, xs: np.ndarray, w
 
     * exp(x) is exactly 1.0 for x == 0 (the maximum and its ties) and exactly 0.0 below
       EXP_UNDERFLOW, so exp is called only for the other arguments, in one compact loop
-      (six data-dependent branches would mispredict often);
+      (six data-dependent branches would mispredict often): :func:`_softmax_weights`;
     * the running sums are nondecreasing, so the first a with u * total < sum_a is the number
-      of sums <= u * total, counted without branches. The test u * total < total guards the
-      reference's fallback (u * total rounded up to the total), which is then taken literally.
+      of sums <= u * total, counted without branches (:func:`_softmax_pick`).
     """
+    x0, x1, x2, x3, x4, x5 = _softmax_args(q, b, inv_temp)
+    w0, w1, w2, w3, w4, w5 = _softmax_weights(x0, x1, x2, x3, x4, x5, xs, w, idx, o)
+    return _softmax_pick(u, w0, w1, w2, w3, w4, w5)
+
+
+@njit(inline='always')
+def _softmax_args(q: np.ndarray, b: int, inv_temp: float
+                  ) -> tuple[float, float, float, float, float, float]:
+    """The softmax's exponents (q[b + a] - max) * inv_temp, the maximum found in the
+    reference's order."""
     q0 = q[_ix(b)]
     q1 = q[_ix(b + 1)]
     q2 = q[_ix(b + 2)]
@@ -232,12 +245,16 @@ def _softmax(q: np.ndarray, b: int, inv_temp: float, u: float, xs: np.ndarray, w
         m = q4
     if q5 > m:
         m = q5
-    x0 = (q0 - m) * inv_temp
-    x1 = (q1 - m) * inv_temp
-    x2 = (q2 - m) * inv_temp
-    x3 = (q3 - m) * inv_temp
-    x4 = (q4 - m) * inv_temp
-    x5 = (q5 - m) * inv_temp
+    return ((q0 - m) * inv_temp, (q1 - m) * inv_temp, (q2 - m) * inv_temp,
+            (q3 - m) * inv_temp, (q4 - m) * inv_temp, (q5 - m) * inv_temp)
+
+
+@njit(inline='always')
+def _softmax_weights(x0: float, x1: float, x2: float, x3: float, x4: float, x5: float,
+                     xs: np.ndarray, w: np.ndarray, idx: np.ndarray, o: int
+                     ) -> tuple[float, float, float, float, float, float]:
+    """The weights exp(x_a), with exp called only where it is neither exactly 1.0 (x == 0)
+    nor exactly 0.0 (x < EXP_UNDERFLOW); ``xs``, ``w``, ``idx`` [o:o + N_ACTIONS] scratch."""
     xs[_ix(o)] = x0
     xs[_ix(o + 1)] = x1
     xs[_ix(o + 2)] = x2
@@ -269,12 +286,18 @@ def _softmax(q: np.ndarray, b: int, inv_temp: float, u: float, xs: np.ndarray, w
     for i in range(n):
         a = idx[_ix(o + i)]
         w[_ix(o + a)] = math.exp(xs[_ix(o + a)])
-    w0 = w[_ix(o)]
-    w1 = w[_ix(o + 1)]
-    w2 = w[_ix(o + 2)]
-    w3 = w[_ix(o + 3)]
-    w4 = w[_ix(o + 4)]
-    w5 = w[_ix(o + 5)]
+    return (w[_ix(o)], w[_ix(o + 1)], w[_ix(o + 2)], w[_ix(o + 3)], w[_ix(o + 4)],
+            w[_ix(o + 5)])
+
+
+@njit(inline='always')
+def _softmax_pick(u: float, w0: float, w1: float, w2: float, w3: float, w4: float,
+                  w5: float) -> int:
+    """The action of draw u from the weights: the first a with u * total < w_0 + ... + w_a.
+
+    The test u * total < total guards the reference's fallback (u * total rounded up to the
+    total, or a NaN), which is then taken literally.
+    """
     # The reference starts its sums from 0.0; 0.0 + w0 == w0 exactly for w0 >= 0.
     a1 = w0 + w1
     a2 = a1 + w2
@@ -488,16 +511,16 @@ def _baseline_advice(kind: int, lane: int, li: np.ndarray, lf: np.ndarray, q: np
     if li[lane, L_LIM] != 0 and not in_view[s]:
         li[lane, L_UNAV] += 1
         return -1
-    u_adv = _uniform(lkeys[lane, 1], n, t)
+    u_adv = _uniform(lkeys[lane, K_ADVISOR], n, t)
     model = li[lane, L_MODEL]
     if model == MODEL_SOFTMAX:
         a = _advise(adv_cum, adv_last, li[lane, L_TI], s, u_adv)
     else:
         a = _advise_model(model, adv_cum, adv_last, li[lane, L_TI], s, u_adv, q_star,
-                          lf[lane, L_AINV], lf[lane, L_RHO], lkeys[lane, 2], n, t, xs, w, idx,
+                          lf[lane, L_AINV], lf[lane, L_RHO], lkeys[lane, K_AUX], n, t, xs, w, idx,
                           lane * SCRATCH)
     if kind == ASK_MISTAKE:
-        own = _softmax(q, b, lf[lane, L_INV], _uniform(lkeys[lane, 0], n, t), xs, w, idx,
+        own = _softmax(q, b, lf[lane, L_INV], _uniform(lkeys[lane, K_LEARNER], n, t), xs, w, idx,
                        lane * SCRATCH)
         if own == a:
             return own
@@ -506,7 +529,7 @@ def _baseline_advice(kind: int, lane: int, li: np.ndarray, lf: np.ndarray, q: np
     return a
 
 
-# Columns of a lane's integer state (li) and float state (lf); keys are in lkeys[lane, 0/1].
+# Columns of a lane's integer state (li) and float state (lf); its keys are lkeys (K_*).
 L_J, L_S, L_T, L_N, L_ASK, L_HELP, L_REQ, L_UNAV, L_LIM, L_TI, L_MODE, L_ML, L_REJ, L_CONV, \
     L_RUN_EQ, L_RUN_RE, L_MODEL, L_DI, L_BUDGET, L_LASTG, L_NADV, L_GEN, L_RULE, L_ARULE, \
     L_PEND, L_PS, L_PA, L_TRIEDW, L_RUNST, N_LI = range(30)
@@ -623,13 +646,13 @@ def _multi_advise(lane: int, j: int, li: np.ndarray, ls: np.ndarray, s: int, n: 
         i = ls[lane, S_ORD + r]
         if apar[j, i, A_LIM] != 0 and not in_view[s]:
             continue
-        u_adv = _uniform(akeys[j, i, 0], n, t)
+        u_adv = _uniform(akeys[j, i, AK_MAIN], n, t)
         model = apar[j, i, A_MODEL]
         if model == MODEL_SOFTMAX:
             a = _advise(adv_cum, adv_last, apar[j, i, A_TI], s, u_adv)
         else:
             a = _advise_model(model, adv_cum, adv_last, apar[j, i, A_TI], s, u_adv, q_star,
-                              dinv[apar[j, i, A_DI], n], arho[j, i], akeys[j, i, 1], n, t,
+                              dinv[apar[j, i, A_DI], n], arho[j, i], akeys[j, i, AK_AUX], n, t,
                               xs, w, idx, lane * SCRATCH)
         li[lane, L_HELP] += 1
         ls[lane, S_HELP + i] += 1
@@ -639,9 +662,8 @@ def _multi_advise(lane: int, j: int, li: np.ndarray, ls: np.ndarray, s: int, n: 
 
 
 @njit(inline='never')
-def _multi_record(lane: int, nadv: int, misled: bool, needs_help: bool, trusting: bool,
-                  omega: float, lam_t: float, threshold: float, n: int, li: np.ndarray,
-                  ls: np.ndarray, lt: np.ndarray) -> None:
+def _multi_record(lane: int, nadv: int, misled: bool, trusting: bool, omega: float,
+                  lam_t: float, n: int, li: np.ndarray, ls: np.ndarray, lt: np.ndarray) -> None:
     """Supervisor.record's judgement with several advisors: charged to the main advisor."""
     i = ls[lane, S_ORD]
     for r in range(ls[lane, S_NORD]):
@@ -659,6 +681,103 @@ def _multi_record(lane: int, nadv: int, misled: bool, needs_help: bool, trusting
             if not ls[lane, S_ML + i] > omega:
                 return
         li[lane, L_REJ] = n + 1
+
+
+@njit(inline='always')
+def _single_record(lane: int, misled: bool, trusting: bool, omega: float, lam_t: float, n: int,
+                   li: np.ndarray, lf: np.ndarray) -> None:
+    """Supervisor.record's judgement with one advisor: ML (and the rejection from the next
+    episode once ML > Omega), or the trust counts (the lane's T_A, T_B)."""
+    if misled:
+        li[lane, L_ML] += 1
+        if li[lane, L_ML] > omega and li[lane, L_REJ] == 0 and not trusting:
+            li[lane, L_REJ] = n + 1
+    if trusting:
+        lf[lane, L_TA] = lam_t * lf[lane, L_TA] + (0.0 if misled else 1.0)
+        lf[lane, L_TB] = lam_t * lf[lane, L_TB] + (1.0 if misled else 0.0)
+
+
+@njit(inline='always')
+def _record_episode(lane: int, j: int, n: int, steps: int, reached: bool, max_steps: int,
+                    co: int, ipar: np.ndarray, fpar: np.ndarray, li: np.ndarray,
+                    lf: np.ndarray, costs: np.ndarray, ls: np.ndarray, lt: np.ndarray) -> None:
+    """Supervisor.record() for episode n: its cost T_n into costs[co + n - 1], the mislead
+    judgement of a guided episode (eq. 3) with its effect on ML, trust and rejection, and the
+    runs of equal costs and of reached goals that _decide reads."""
+    e = n - 1
+    if reached or ipar[j, I_FAILED_STEPS] != 0:
+        cost = float(steps)
+    else:
+        cost = float(max_steps)
+    k = ipar[j, I_K]
+    # Eq. 3's reference ends before this episode, or before its run of guided ones.
+    r_end = e if ipar[j, I_MISLEAD_RUN] == 0 else li[lane, L_RUNST] - 1
+    if (li[lane, L_MODE] == MODE_GUIDED and r_end >= k
+            and (li[lane, L_HELP] > 0 or ipar[j, I_MISLEAD_NEEDS_HELP] == 0)):
+        # recent_mean: the mean of the K costs before r_end, summed in order (eq. 3).
+        ref = 0.0
+        for p in range(r_end - k, r_end):
+            ref += costs[co + p]
+        ref = ref / k
+        misled = cost > ref if ipar[j, I_MISLEAD_GE] == 0 else cost >= ref
+        trusting = ipar[j, I_TRUST] != 0
+        if li[lane, L_NADV] > 1:
+            _multi_record(lane, li[lane, L_NADV], misled, trusting, fpar[j, F_OMEGA],
+                          fpar[j, F_FORGET], n, li, ls, lt)
+        else:
+            _single_record(lane, misled, trusting, fpar[j, F_OMEGA], fpar[j, F_FORGET], n, li,
+                           lf)
+    if e > 0 and cost == costs[co + e - 1]:
+        li[lane, L_RUN_EQ] += 1
+    else:
+        li[lane, L_RUN_EQ] = 1
+    li[lane, L_RUN_RE] = li[lane, L_RUN_RE] + 1 if reached else 0
+    costs[co + e] = cost
+
+
+@njit(inline='always')
+def _write_episode(i: int, e: int, lane: int, steps: int, reached: bool, li: np.ndarray,
+                   ls: np.ndarray, out_steps: np.ndarray, out_reached: np.ndarray,
+                   out_mode: np.ndarray, out_helped: np.ndarray, out_requests: np.ndarray,
+                   out_unavailable: np.ndarray, out_ml: np.ndarray,
+                   out_helped_by: np.ndarray) -> None:
+    """Episode e's record (EpisodeRecord) into row i of the out arrays."""
+    helped = li[lane, L_HELP]
+    out_steps[i, e] = steps
+    out_reached[i, e] = reached
+    out_mode[i, e] = li[lane, L_MODE]
+    out_helped[i, e] = helped
+    out_requests[i, e] = li[lane, L_REQ]
+    out_unavailable[i, e] = li[lane, L_UNAV]
+    out_ml[i, e] = li[lane, L_ML]
+    if li[lane, L_NADV] == 1:
+        out_helped_by[i, e, 0] = helped
+    else:
+        for ai in range(li[lane, L_NADV]):
+            out_helped_by[i, e, ai] = ls[lane, S_HELP + ai]
+
+
+@njit(inline='never')
+def _write_session(i: int, lane: int, qo: int, keep_q: bool, li: np.ndarray, ls: np.ndarray,
+                   q: np.ndarray, nxt: np.ndarray, flags: np.ndarray, start: int,
+                   max_steps: int, out_rejected: np.ndarray, out_advisor_ml: np.ndarray,
+                   out_converged: np.ndarray, out_greedy: np.ndarray,
+                   out_q: np.ndarray) -> None:
+    """The session's results (SessionResult) into row i of the out arrays: the rejection and
+    convergence episodes, ML per advisor, the greedy path and, if kept, the Q table."""
+    out_rejected[i] = li[lane, L_REJ]
+    if li[lane, L_NADV] == 1:
+        out_advisor_ml[i, 0] = li[lane, L_ML]
+    else:
+        for ai in range(li[lane, L_NADV]):
+            out_advisor_ml[i, ai] = ls[lane, S_ML + ai]
+    out_converged[i] = li[lane, L_CONV]
+    out_greedy[i] = _greedy_length(q, qo, nxt, flags, start, max_steps)
+    if keep_q:
+        qi = out_q[i]
+        for st in range(nxt.shape[0] // N_ACTIONS):
+            for act in range(N_ACTIONS):
+                qi[st, act] = q[qo + st * N_ACTIONS + act]
 
 
 @njit(inline='never')
@@ -700,9 +819,9 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
         lf[lane, L_PSI] = fpar[j, F_PSI]
         li[lane, L_LIM] = ipar[j, I_LIMITED]
         li[lane, L_TI] = ipar[j, I_TAU]
-        lkeys[lane, 0] = lkey[j]
-        lkeys[lane, 1] = akey[j]
-        lkeys[lane, 2] = xkey[j]
+        lkeys[lane, K_LEARNER] = lkey[j]
+        lkeys[lane, K_ADVISOR] = akey[j]
+        lkeys[lane, K_AUX] = xkey[j]
         li[lane, L_MODEL] = ipar[j, I_MODEL]
         li[lane, L_DI] = ipar[j, I_DEGRADE]
         lf[lane, L_RHO] = fpar[j, F_RHO]
@@ -804,7 +923,7 @@ def _run_chunk(c: int, n_chunks: int, lanes: int, n_episodes: int, keep_q: bool,
     idx = np.zeros(lanes * SCRATCH, dtype=np.int64)
     li = np.zeros((lanes, N_LI), dtype=np.int64)
     lf = np.zeros((lanes, N_LF), dtype=np.float64)
-    lkeys = np.zeros((lanes, 3), dtype=np.uint64)
+    lkeys = np.zeros((lanes, N_LK), dtype=np.uint64)
     ls = np.zeros((lanes, N_LS), dtype=np.int64)
     lt = np.zeros((lanes, N_LT), dtype=np.float64)
     n_st = n_cells // N_ACTIONS
@@ -854,19 +973,19 @@ def _run_chunk(c: int, n_chunks: int, lanes: int, n_episodes: int, keep_q: bool,
                 if li[lane, L_LIM] != 0 and not in_view[s]:
                     li[lane, L_UNAV] += 1
                 else:
-                    u_adv = _uniform(lkeys[lane, 1], n, t)
+                    u_adv = _uniform(lkeys[lane, K_ADVISOR], n, t)
                     model = li[lane, L_MODEL]
                     if model == MODEL_SOFTMAX:
                         a = _advise(adv_cum, adv_last, li[lane, L_TI], s, u_adv)
                     else:
                         a = _advise_model(model, adv_cum, adv_last, li[lane, L_TI], s, u_adv,
                                           q_star, lf[lane, L_AINV], lf[lane, L_RHO],
-                                          lkeys[lane, 2], n, t, xs, w, idx, lane * SCRATCH)
+                                          lkeys[lane, K_AUX], n, t, xs, w, idx, lane * SCRATCH)
                     li[lane, L_HELP] += 1
                     advised = True
             if a < 0:
-                a = _softmax(q, b, lf[lane, L_INV], _uniform(lkeys[lane, 0], n, t), xs, w, idx,
-                             lane * SCRATCH)
+                a = _softmax(q, b, lf[lane, L_INV], _uniform(lkeys[lane, K_LEARNER], n, t), xs,
+                             w, idx, lane * SCRATCH)
             m = s * N_ACTIONS + a
             s2 = nxt[_ix(m)]
             f = flags[_ix(m)]
@@ -886,81 +1005,23 @@ def _run_chunk(c: int, n_chunks: int, lanes: int, n_episodes: int, keep_q: bool,
                 li[lane, L_S] = s2
                 li[lane, L_T] = t + 1
                 continue
-            # --- the episode is over: Supervisor.record()
-            steps = t + 1
+            # --- the episode is over: Supervisor.record() and the episode's record
             reached = (f >> FLAG_EVENT_SHIFT) == EVENT_GOAL
-            e = n - 1
-            co = lane * n_episodes
-            if reached or ipar[j, I_FAILED_STEPS] != 0:
-                cost = float(steps)
-            else:
-                cost = float(max_steps)
-            k = ipar[j, I_K]
-            helped = li[lane, L_HELP]
-            # Eq. 3's reference ends before this episode, or before its run of guided ones.
-            r_end = e if ipar[j, I_MISLEAD_RUN] == 0 else li[lane, L_RUNST] - 1
-            if (li[lane, L_MODE] == MODE_GUIDED and r_end >= k
-                    and (helped > 0 or ipar[j, I_MISLEAD_NEEDS_HELP] == 0)):
-                # recent_mean: the mean of the K costs before r_end, summed in order (eq. 3).
-                ref = 0.0
-                for p in range(r_end - k, r_end):
-                    ref += costs[co + p]
-                ref = ref / k
-                misled = cost > ref if ipar[j, I_MISLEAD_GE] == 0 else cost >= ref
-                trusting = ipar[j, I_TRUST] != 0
-                if li[lane, L_NADV] > 1:
-                    _multi_record(lane, li[lane, L_NADV], misled,
-                                  ipar[j, I_MISLEAD_NEEDS_HELP] != 0, trusting,
-                                  fpar[j, F_OMEGA], fpar[j, F_FORGET], fpar[j, F_TRUST_THR], n,
-                                  li, ls, lt)
-                elif misled:
-                    li[lane, L_ML] += 1
-                    if (li[lane, L_ML] > fpar[j, F_OMEGA] and li[lane, L_REJ] == 0
-                            and not trusting):
-                        li[lane, L_REJ] = n + 1
-                if trusting and li[lane, L_NADV] == 1:
-                    lam_t = fpar[j, F_FORGET]
-                    lf[lane, L_TA] = lam_t * lf[lane, L_TA] + (0.0 if misled else 1.0)
-                    lf[lane, L_TB] = lam_t * lf[lane, L_TB] + (1.0 if misled else 0.0)
-            if e > 0 and cost == costs[co + e - 1]:
-                li[lane, L_RUN_EQ] += 1
-            else:
-                li[lane, L_RUN_EQ] = 1
-            li[lane, L_RUN_RE] = li[lane, L_RUN_RE] + 1 if reached else 0
-            costs[co + e] = cost
+            _record_episode(lane, j, n, t + 1, reached, max_steps, lane * n_episodes, ipar,
+                            fpar, li, lf, costs, ls, lt)
             i = rows[j]
-            out_steps[i, e] = steps
-            out_reached[i, e] = reached
-            out_mode[i, e] = li[lane, L_MODE]
-            out_helped[i, e] = helped
-            out_requests[i, e] = li[lane, L_REQ]
-            out_unavailable[i, e] = li[lane, L_UNAV]
-            out_ml[i, e] = li[lane, L_ML]
-            if li[lane, L_NADV] == 1:
-                out_helped_by[i, e, 0] = helped
-            else:
-                for ai in range(li[lane, L_NADV]):
-                    out_helped_by[i, e, ai] = ls[lane, S_HELP + ai]
+            _write_episode(i, n - 1, lane, t + 1, reached, li, ls, out_steps, out_reached,
+                           out_mode, out_helped, out_requests, out_unavailable, out_ml,
+                           out_helped_by)
             if n < n_episodes:
                 li[lane, L_N] = n + 1
                 _begin_episode(lane, False, li, lf, lkeys, q, costs, n_cells, n_episodes,
                                start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt,
                                qkey, tried)
                 continue
-            # --- the session is over
-            out_rejected[i] = li[lane, L_REJ]
-            if li[lane, L_NADV] == 1:
-                out_advisor_ml[i, 0] = li[lane, L_ML]
-            else:
-                for ai in range(li[lane, L_NADV]):
-                    out_advisor_ml[i, ai] = ls[lane, S_ML + ai]
-            out_converged[i] = li[lane, L_CONV]
-            out_greedy[i] = _greedy_length(q, qo, nxt, flags, start, max_steps)
-            if keep_q:
-                qi = out_q[i]
-                for st in range(n_cells // N_ACTIONS):
-                    for act in range(N_ACTIONS):
-                        qi[st, act] = q[qo + st * N_ACTIONS + act]
+            # --- the session is over: its results, then the chunk's next session
+            _write_session(i, lane, qo, keep_q, li, ls, q, nxt, flags, start, max_steps,
+                           out_rejected, out_advisor_ml, out_converged, out_greedy, out_q)
             if next_pos < n_groups:
                 li[lane, L_J] = next_pos
                 next_pos += n_chunks
@@ -1052,7 +1113,7 @@ def advisor_params(configs: Sequence[SessionConfig], taus: list[float],
         raise ValueError(f'advisors: got {width} advisors, allowed at most {MAX_ADVISORS}')
     apar = np.zeros((g, width, N_APAR), dtype=np.int64)
     arho = np.zeros((g, width), dtype=np.float64)
-    akeys = np.zeros((g, width, 2), dtype=np.uint64)
+    akeys = np.zeros((g, width, N_AK), dtype=np.uint64)
     for j, cfg in enumerate(configs):
         if len(cfg.advisor_list) == 1:
             continue  # the lane's own copies of advisor 0 (session_params) are used
@@ -1063,8 +1124,10 @@ def advisor_params(configs: Sequence[SessionConfig], taus: list[float],
             if adv.model == 'degrading':
                 apar[j, i, A_DI] = _index_of(degrades, (adv.tau, adv.tau_end, cfg.episodes))
             arho[j, i] = adv.rho
-            akeys[j, i, 0] = rng.stream_key(cfg.seed, rng.advisor_stream(i, rng.STREAM_ADVISOR))
-            akeys[j, i, 1] = rng.stream_key(cfg.seed, rng.advisor_stream(i, STREAM_ADVISOR_AUX))
+            akeys[j, i, AK_MAIN] = rng.stream_key(cfg.seed,
+                                                  rng.advisor_stream(i, rng.STREAM_ADVISOR))
+            akeys[j, i, AK_AUX] = rng.stream_key(cfg.seed,
+                                                 rng.advisor_stream(i, STREAM_ADVISOR_AUX))
     return apar, arho, akeys
 
 
