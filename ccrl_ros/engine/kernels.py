@@ -780,6 +780,70 @@ def _write_session(i: int, lane: int, qo: int, keep_q: bool, li: np.ndarray, ls:
                 qi[st, act] = q[qo + st * N_ACTIONS + act]
 
 
+@njit(inline='always')
+def _initial_q(q: np.ndarray, qo: int, n_cells: int, qinit: int, scale: float,
+               key: np.uint64) -> None:
+    """The initial Q table (learner.initial_q) into q[qo:qo + n_cells]."""
+    if qinit == QI_ZERO:
+        q[qo:qo + n_cells] = 0.0
+    elif qinit == QI_OPTIMISTIC:
+        q[qo:qo + n_cells] = scale
+    elif qinit == QI_PESSIMISTIC:
+        q[qo:qo + n_cells] = -scale
+    else:  # learner.initial_q's noise, the same expression
+        for st in range(n_cells // N_ACTIONS):
+            for act in range(N_ACTIONS):
+                q[qo + st * N_ACTIONS + act] = scale * (2.0 * _uniform(key, st, act) - 1.0)
+
+
+@njit(inline='never')
+def _new_session(lane: int, j: int, li: np.ndarray, lf: np.ndarray, lkeys: np.ndarray,
+                 q: np.ndarray, n_cells: int, ipar: np.ndarray, fpar: np.ndarray,
+                 lkey: np.ndarray, akey: np.ndarray, xkey: np.ndarray, ls: np.ndarray,
+                 lt: np.ndarray, qkey: np.ndarray, tried: np.ndarray) -> None:
+    """A lane's fresh state for session j: the initial Q table and tried bits, the session's
+    parameters and keys in the lane's columns, the supervisor's counts at 0."""
+    _initial_q(q, lane * n_cells, n_cells, ipar[j, I_QINIT], fpar[j, F_QSCALE], qkey[j])
+    n_st = n_cells // N_ACTIONS
+    tried[lane * n_st:(lane + 1) * n_st] = 0
+    li[lane, L_RULE] = ipar[j, I_RULE]
+    li[lane, L_ARULE] = ipar[j, I_ARULE]
+    li[lane, L_TRIEDW] = ipar[j, I_TRIED]
+    li[lane, L_GEN] = (ipar[j, I_RULE] != RULE_Q or ipar[j, I_ARULE] != RULE_Q
+                       or ipar[j, I_TRIED] != 0)
+    li[lane, L_PEND] = 0
+    li[lane, L_RUNST] = 0
+    lf[lane, L_ALPHA] = fpar[j, F_ALPHA]
+    lf[lane, L_GAMMA] = fpar[j, F_GAMMA]
+    lf[lane, L_PSI] = fpar[j, F_PSI]
+    li[lane, L_LIM] = ipar[j, I_LIMITED]
+    li[lane, L_TI] = ipar[j, I_TAU]
+    lkeys[lane, K_LEARNER] = lkey[j]
+    lkeys[lane, K_ADVISOR] = akey[j]
+    lkeys[lane, K_AUX] = xkey[j]
+    li[lane, L_MODEL] = ipar[j, I_MODEL]
+    li[lane, L_DI] = ipar[j, I_DEGRADE]
+    lf[lane, L_RHO] = fpar[j, F_RHO]
+    lf[lane, L_TA] = fpar[j, F_TRUST_A]
+    lf[lane, L_TB] = fpar[j, F_TRUST_B]
+    lf[lane, L_IMP] = fpar[j, F_IMPORTANCE]
+    lf[lane, L_SIMP] = fpar[j, F_STUDENT_IMP]
+    li[lane, L_BUDGET] = ipar[j, I_BUDGET]
+    li[lane, L_LASTG] = 0
+    li[lane, L_NADV] = ipar[j, I_NADV]
+    if ipar[j, I_NADV] > 1:
+        for i in range(MAX_ADVISORS):
+            ls[lane, S_ML + i] = 0
+            lt[lane, T_A + i] = fpar[j, F_TRUST_A]
+            lt[lane, T_B + i] = fpar[j, F_TRUST_B]
+    li[lane, L_ML] = 0
+    li[lane, L_REJ] = 0
+    li[lane, L_CONV] = 0
+    li[lane, L_RUN_EQ] = 0
+    li[lane, L_RUN_RE] = 0
+    li[lane, L_N] = 1
+
+
 @njit(inline='never')
 def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
                    lkeys: np.ndarray, q: np.ndarray, costs: np.ndarray, n_cells: int,
@@ -792,57 +856,8 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
     state."""
     j = li[lane, L_J]
     if new_session:
-        qinit = ipar[j, I_QINIT]
-        if qinit == QI_ZERO:
-            q[lane * n_cells:(lane + 1) * n_cells] = 0.0
-        elif qinit == QI_OPTIMISTIC:
-            q[lane * n_cells:(lane + 1) * n_cells] = fpar[j, F_QSCALE]
-        elif qinit == QI_PESSIMISTIC:
-            q[lane * n_cells:(lane + 1) * n_cells] = -fpar[j, F_QSCALE]
-        else:  # learner.initial_q's noise, the same expression
-            scale = fpar[j, F_QSCALE]
-            for st in range(n_cells // N_ACTIONS):
-                for act in range(N_ACTIONS):
-                    q[lane * n_cells + st * N_ACTIONS + act] = scale * (
-                        2.0 * _uniform(qkey[j], st, act) - 1.0)
-        n_st = n_cells // N_ACTIONS
-        tried[lane * n_st:(lane + 1) * n_st] = 0
-        li[lane, L_RULE] = ipar[j, I_RULE]
-        li[lane, L_ARULE] = ipar[j, I_ARULE]
-        li[lane, L_TRIEDW] = ipar[j, I_TRIED]
-        li[lane, L_GEN] = (ipar[j, I_RULE] != RULE_Q or ipar[j, I_ARULE] != RULE_Q
-                           or ipar[j, I_TRIED] != 0)
-        li[lane, L_PEND] = 0
-        li[lane, L_RUNST] = 0
-        lf[lane, L_ALPHA] = fpar[j, F_ALPHA]
-        lf[lane, L_GAMMA] = fpar[j, F_GAMMA]
-        lf[lane, L_PSI] = fpar[j, F_PSI]
-        li[lane, L_LIM] = ipar[j, I_LIMITED]
-        li[lane, L_TI] = ipar[j, I_TAU]
-        lkeys[lane, K_LEARNER] = lkey[j]
-        lkeys[lane, K_ADVISOR] = akey[j]
-        lkeys[lane, K_AUX] = xkey[j]
-        li[lane, L_MODEL] = ipar[j, I_MODEL]
-        li[lane, L_DI] = ipar[j, I_DEGRADE]
-        lf[lane, L_RHO] = fpar[j, F_RHO]
-        lf[lane, L_TA] = fpar[j, F_TRUST_A]
-        lf[lane, L_TB] = fpar[j, F_TRUST_B]
-        lf[lane, L_IMP] = fpar[j, F_IMPORTANCE]
-        lf[lane, L_SIMP] = fpar[j, F_STUDENT_IMP]
-        li[lane, L_BUDGET] = ipar[j, I_BUDGET]
-        li[lane, L_LASTG] = 0
-        li[lane, L_NADV] = ipar[j, I_NADV]
-        if ipar[j, I_NADV] > 1:
-            for i in range(MAX_ADVISORS):
-                ls[lane, S_ML + i] = 0
-                lt[lane, T_A + i] = fpar[j, F_TRUST_A]
-                lt[lane, T_B + i] = fpar[j, F_TRUST_B]
-        li[lane, L_ML] = 0
-        li[lane, L_REJ] = 0
-        li[lane, L_CONV] = 0
-        li[lane, L_RUN_EQ] = 0
-        li[lane, L_RUN_RE] = 0
-        li[lane, L_N] = 1
+        _new_session(lane, j, li, lf, lkeys, q, n_cells, ipar, fpar, lkey, akey, xkey, ls, lt,
+                     qkey, tried)
     n = li[lane, L_N]
     tests = ipar[j, I_TESTS] != 0
     trusting = ipar[j, I_TRUST] != 0
@@ -895,6 +910,25 @@ def _begin_episode(lane: int, new_session: bool, li: np.ndarray, lf: np.ndarray,
     li[lane, L_UNAV] = 0
 
 
+@njit(inline='always')
+def _lane_arrays(lanes: int, n_cells: int, n_episodes: int) -> tuple:
+    """A chunk's working state, zeroed, a row or a slice per lane: the Q tables, the episode
+    costs, the softmax's scratch (xs, w, idx), the integer and float state li, lf (L_*), the
+    stream keys lkeys (K_*), the state of several advisors ls, lt (S_*, T_*) and the
+    tried-action bit masks."""
+    return (np.zeros(lanes * n_cells, dtype=np.float64),
+            np.zeros(lanes * n_episodes, dtype=np.float64),
+            np.zeros(lanes * SCRATCH, dtype=np.float64),
+            np.zeros(lanes * SCRATCH, dtype=np.float64),
+            np.zeros(lanes * SCRATCH, dtype=np.int64),
+            np.zeros((lanes, N_LI), dtype=np.int64),
+            np.zeros((lanes, N_LF), dtype=np.float64),
+            np.zeros((lanes, N_LK), dtype=np.uint64),
+            np.zeros((lanes, N_LS), dtype=np.int64),
+            np.zeros((lanes, N_LT), dtype=np.float64),
+            np.zeros(lanes * (n_cells // N_ACTIONS), dtype=np.int64))
+
+
 @njit(cache=True, error_model='numpy')
 def _run_chunk(c: int, n_chunks: int, lanes: int, n_episodes: int, keep_q: bool,
                world: WorldArrays, adv: AdvisorArrays, sess: SessionArrays,
@@ -916,18 +950,8 @@ def _run_chunk(c: int, n_chunks: int, lanes: int, n_episodes: int, keep_q: bool,
     n_groups = rows.shape[0]
     n_cells = nxt.shape[0]
     lanes = max(1, lanes)
-    q = np.zeros(lanes * n_cells, dtype=np.float64)
-    costs = np.zeros(lanes * n_episodes, dtype=np.float64)
-    xs = np.zeros(lanes * SCRATCH, dtype=np.float64)
-    w = np.zeros(lanes * SCRATCH, dtype=np.float64)
-    idx = np.zeros(lanes * SCRATCH, dtype=np.int64)
-    li = np.zeros((lanes, N_LI), dtype=np.int64)
-    lf = np.zeros((lanes, N_LF), dtype=np.float64)
-    lkeys = np.zeros((lanes, N_LK), dtype=np.uint64)
-    ls = np.zeros((lanes, N_LS), dtype=np.int64)
-    lt = np.zeros((lanes, N_LT), dtype=np.float64)
+    q, costs, xs, w, idx, li, lf, lkeys, ls, lt, tried = _lane_arrays(lanes, n_cells, n_episodes)
     n_st = n_cells // N_ACTIONS
-    tried = np.zeros(lanes * n_st, dtype=np.int64)
     next_pos = c
     active = 0
     for lane in range(lanes):
