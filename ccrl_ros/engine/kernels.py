@@ -967,7 +967,12 @@ def _run_chunk(c: int, n_chunks: int, lanes: int, n_episodes: int, keep_q: bool,
             j = li[lane, L_J]
             if j < 0:
                 continue
-            # --- one step of the episode (the hot path)
+            # --- one step of the episode (the hot path). It stays written out here: an inlined
+            # helper that takes arrays and branches keeps an NRT incref/decref per array in the
+            # loop (numba prunes them only in straight-line helpers such as _softmax), and one
+            # that takes the named tuples pays one per member (measured 0.2-0.7 of this speed).
+            # One advisor keeps its own inline path: sending it through _multi_advise measured
+            # 0.80 (benchmarks/engine_ab.py, 2026-12-18).
             qo = lane * n_cells
             s = li[lane, L_S]
             t = li[lane, L_T]
