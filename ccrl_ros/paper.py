@@ -86,6 +86,47 @@ FIG3_RANDOM_WHERE = ('III.F, discussion of Fig. 3: without advice assessment "ve
 
 
 @dataclass(frozen=True)
+class Quote:
+    """A statement of the paper, quoted as printed, and where."""
+
+    text: str
+    where: str
+
+
+QUOTES: dict[str, Quote] = {
+    'vicious_cycle': Quote('"vicious cycle"', 'III.F, discussion of Fig. 3'),
+    'fig3_random': Quote('"resulting in very low performance ... especially ... when advice '
+                         'is random"', 'III.F, discussion of Fig. 3'),
+    'fig3_random_short': Quote('"very low performance"', 'III.F, discussion of Fig. 3'),
+    'convergence': Quote('"if after 2K episodes the robot produces the same result ... it '
+                         'stops asking"', 'II, the convergence rule after eq. 2'),
+    'lambda_ar': Quote('"As Λ rises, high improvement is required and the robot asks for help '
+                       'more frequently"', 'III.F'),
+    'omega_skill': Quote('"When the advisor is skilled a use of high values of Ω achieves the '
+                         'best performance, while when the advisor has limited or no skills '
+                         'lower values of Ω result in better learning"', 'III.F'),
+    'ia_uncertain': Quote('"When introducing less competent advisors, IA suffers from the same '
+                          'problem ... bad advice leaves the robot uncertain, leading it to ask '
+                          'for more advice"', 'III.G'),
+    'combined_best': Quote('"Overall, the combined method achieves the best results"',
+                           'III.G'),
+    'ia_vs_ccrl': Quote('"IA performs better when assisted by skillful advisors (τ = 0.01, '
+                        '0.1) and in average in the full view cases, while CCRL achieves '
+                        'better results with lesser skilled advisors (τ = 0.3, 1) and in '
+                        'average in the limited cases"', 'III.G'),
+}
+"""The paper's statements the reproduction report checks, as printed."""
+
+FIG3_RANDOM_TEXT = 'very low'
+"""The paper's word for Fig. 3's random advisor (:data:`FIG3_RANDOM_WHERE`); the fit reads it
+as a bound: below Fig. 4's random SP (``PAPER_CLAIMS['fig4_random']``)."""
+SKILLFUL_TAUS = (0.01, 0.1)
+"""The advisors the paper calls skillful (III.G, ``QUOTES['ia_vs_ccrl']``)."""
+LESSER_SKILLED_TAUS = (0.3, 1.0)
+"""The advisors the paper calls lesser skilled (III.G, ``QUOTES['ia_vs_ccrl']``)."""
+
+
+@dataclass(frozen=True)
 class PaperRow:
     """One row of Table I or II (paper III.G)."""
 
