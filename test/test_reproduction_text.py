@@ -103,7 +103,7 @@ def test_convergence_off_shape_is_computed() -> None:
     high = fig_rows(context(inf_sp=(94.0, 92.0, 91.0)).main, 'limited')
     assert low is not None and high is not None
     shaped = figs_sections._convergence_off_text(ctx, fig, low)
-    assert "final-episode SP falls to 43.2 %" in shaped
+    assert 'final-episode SP falls to 43.2 %' in shaped
     assert "the shape of the paper's Fig. 3." in shaped
     assert 'Greedy SP falls too' in shaped  # the synthetic greedy SP equals the final one
     flat = figs_sections._convergence_off_text(ctx, fig, high)

@@ -69,8 +69,9 @@ def shape(fig: FigData, omega: float, col: str) -> str:
 
 
 def above(a: float | None, b: float | None, word_above: str = 'above',
-          word_below: str = 'below') -> str:
-    """``word_above`` if a > b, else ``word_below`` ('?' when either is missing)."""
+          word_below: str = 'below', word_equal: str = 'level with') -> str:
+    """``word_above`` if a > b, ``word_below`` if a < b, ``word_equal`` if they are equal
+    ('?' when either is missing)."""
     if a is None or b is None:
         return '?'
-    return word_above if a > b else word_below
+    return word_above if a > b else word_below if a < b else word_equal

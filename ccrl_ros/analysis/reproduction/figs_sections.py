@@ -140,8 +140,9 @@ def _convergence_off_text(ctx: Context, fig: FigData, off: FigData) -> str:
     inf_hi = fig.value(math.inf, hi, 'sp_final')
     inf_lo = fig.value(math.inf, lo, 'sp_final')
     worst = off.worst(math.inf, 'sp_final')
-    asks = above(o_ar, fig.value(math.inf, hi, 'ar'), 'keeps asking', 'asks no more')
-    falls = above(inf_hi, o_hi, 'falls to', 'stays at')
+    asks = above(o_ar, fig.value(math.inf, hi, 'ar'), 'keeps asking', 'asks no more',
+                 'asks no more')
+    falls = above(inf_hi, o_hi, 'falls to', 'rises to', 'stays at')
     keeps = 'keeps' if o_lo is not None and inf_lo is not None and o_lo >= inf_lo else 'has'
     low = o_hi is not None and o_hi < bound
     shaped = low and o_lo is not None and o_lo >= bound
@@ -295,9 +296,10 @@ def _expert_assessed_text(ctx: Context, fig: FigData) -> str:
     f4_lo = fig.value(fig.omega, lo, 'sp_final')
     inf_lo = fig.value(math.inf, lo, 'sp_final')
     p4, p3 = PAPER_CLAIMS['fig4_expert'].value, PAPER_CLAIMS['fig3_expert'].value
-    verdict = above(f4_lo, inf_lo, 'better', 'worse')
+    verdict = above(f4_lo, inf_lo, 'better', 'worse', 'no better')
+    paper = above(p4, p3, 'better', 'worse', 'no better')
     text = (f'With assessment the expert does {verdict} than without ({pct(f4_lo)} against '
-            f'{pct(inf_lo)}; the paper: {above(p4, p3, "better", "worse")}, {p4:g} against '
+            f'{pct(inf_lo)}; the paper: {paper}, {p4:g} against '
             f'{p3:g} %): it was rejected in {pct(fig.value(fig.omega, lo, "rejected"))} of the '
             'sessions')
     if verdict == 'worse':
@@ -330,7 +332,7 @@ def _mislead_text(fig: FigData, mis: FigData) -> str:
     m_ar = mis.value(mis.omega, lo, 'ar')
     ar = fig.value(fig.omega, lo, 'ar')
     f4_lo = fig.value(fig.omega, lo, 'sp_final')
-    sooner = above(ar, m_ar, 'sooner', 'no sooner')
+    sooner = above(ar, m_ar, 'sooner', 'no sooner', 'no sooner')
     nearer = ('nearer' if m_lo is not None and f4_lo is not None
               and abs(m_lo - paper) < abs(f4_lo - paper) else 'no nearer')
     return (f'With `mislead_needs_help: false` (unadvised guided episodes count as misleads '
