@@ -158,3 +158,15 @@ def test_cli(run_dir, tmp_path, capsys) -> None:
 
 def test_the_extras_run_are_the_extras_the_report_reads() -> None:
     assert tuple(e.name for e in study.EXTRAS) == reproduction.EXTRA_NAMES
+
+
+def test_a_relative_directory_stays_relative(run_dir, tmp_path, monkeypatch) -> None:
+    """Written from where the results lie, the report names them as given (docs/ must name
+    no directory of the machine it was made on)."""
+    monkeypatch.chdir(os.path.dirname(run_dir))
+    out = str(tmp_path / 'r.md')
+    reproduction.build_report('run', out, None, command='CMD')
+    with open(out, encoding='utf-8') as fh:
+        text = fh.read()
+    assert '--out run --engine reference`' in text
+    assert 'Outputs: `run` (' in text and '`run/extras/NAME`' in text

@@ -22,7 +22,7 @@ from ccrl_ros.analysis.stats import ALPHA
 from ccrl_ros.engine import sweep
 from ccrl_ros.engine.sweep import SWEPT_FIELDS
 from ccrl_ros.errors import CcrlError, ConfigError
-from ccrl_ros.paper import FIG_LAMBDA
+from ccrl_ros.paper import FIG4_OMEGA, FIG_LAMBDA
 
 
 @dataclass(frozen=True)
@@ -60,8 +60,9 @@ def _fig_variant(**method: Any) -> Callable[[Mapping[str, Any]], dict]:
     def build(main: Mapping[str, Any]) -> dict:
         out = _inherit(main)
         finite = [o for o in main['omega'] if o != 'inf']
-        omegas = (['inf'] if 'inf' in main['omega'] else []) + [
-            1 if 1 in finite else min(finite)] if finite else ['inf']
+        # Fig. 4's Omega as the main sweep spells it (or its smallest finite Omega).
+        fig4 = next((o for o in finite if o == FIG4_OMEGA), min(finite)) if finite else None
+        omegas = (['inf'] if 'inf' in main['omega'] else []) + [fig4] if finite else ['inf']
         out['method'] = {**out['method'], **method}
         worlds = [w for w in main['worlds'] if w == 'I'] or list(main['worlds'])[:1]
         out.update(description='Figs. 3/4 with ' + ', '.join(

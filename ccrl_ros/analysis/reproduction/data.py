@@ -40,6 +40,7 @@ class SweepData:
     """One sweep directory, analysed under both SP definitions."""
 
     path: str
+    """The directory as given to :func:`load_sweep_data` (normalised, not made absolute)."""
     info: dict
     final: measures.Analysis
     """SP = last episode optimal (the default)."""
@@ -83,7 +84,10 @@ def load_sweep_data(path: str, w1: float = 0.5) -> SweepData:
     combos['se_final'] = _se(final)
     combos['se_greedy'] = _se(greedy)
     combos = combos.join(extra)
-    return SweepData(path=os.path.abspath(path), info=_read_json(os.path.join(path, 'run.json')),
+    # The path as given (relative stays relative), so that a report written from the
+    # repository with `out/...` names no directory of the machine it ran on.
+    return SweepData(path=os.path.normpath(path),
+                     info=_read_json(os.path.join(path, 'run.json')),
                      final=final, greedy=greedy, combos=combos)
 
 

@@ -50,7 +50,7 @@ def write_figures(ctx: Context) -> list[str]:
         ax.axhline(PAPER_CLAIMS['auto_I'].value, color='k', ls=':', lw=0.8,
                    label='paper, autonomous')
         ax.set_xticks(range(len(fig_data.taus)), [f'{t:g}' for t in fig_data.taus])
-        ax.set_xlabel('advisor τ (0.01 expert … 1 random)')
+        ax.set_xlabel(f'advisor τ ({fig_data.taus[0]:g} expert … {fig_data.taus[-1]:g} random)')
         ax.set_title(title, fontsize=10)
         ax.set_ylim(-3, 103)
     axes[0].set_ylabel('SP, % of sessions')
