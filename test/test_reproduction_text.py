@@ -125,3 +125,33 @@ def test_expert_world_ii_reading_is_computed() -> None:
     final = ' '.join(baseline_sections._world_ii_text(ctx_with(95.0, 80.0), None))
     assert 'The difference is the exploration' not in final
     assert "Final-episode SP is the closer reading of the paper's 96 %." in final
+
+
+def test_no_paper_number_is_typed_into_the_report() -> None:
+    """The paper's numbers come from ccrl_ros/paper.py: none of them (ten and above, bar the
+    100 of percentages and the 60 of seconds per minute) is a literal of the report's code,
+    as a number or inside its text ('paper 72 %')."""
+    import ast
+    import pathlib
+    import re
+
+    from ccrl_ros.analysis import reproduction
+    from ccrl_ros.paper import PAPER_TABLES
+
+    paper = {c.value for c in PAPER_CLAIMS.values()}
+    paper |= {v for r in PAPER_TABLES for v in (r.sp, r.hs)}
+    paper = {float(v) for v in paper if v >= 10} - {60.0, 100.0}
+    number = re.compile(r'(?<![\w.])\d+(?:\.\d+)?(?![\w.]*\d)')
+    found = []
+    for path in pathlib.Path(reproduction.__file__).parent.glob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+            if not isinstance(node, ast.Constant) or isinstance(node.value, bool):
+                continue
+            if isinstance(node.value, (int, float)):
+                values = [float(node.value)]
+            elif isinstance(node.value, str):
+                values = [float(m) for m in number.findall(node.value)]
+            else:
+                continue
+            found += [f'{path.name}:{node.lineno}: {v:g}' for v in values if v in paper]
+    assert not found, found

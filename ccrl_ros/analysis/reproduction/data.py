@@ -139,11 +139,10 @@ class Context:
         """The main sweep's resolved sweep file (run.json 'sweep')."""
         return self.main.info.get('sweep', {})
 
-    def rules(self, kind: type, key: str) -> Any:
+    def rules(self, kind: Any, key: str) -> Any:
         """The main sweep's ``key`` section (env, learner, advisor, method) as ``kind``, the
         config dataclass: its defaults where the sweep sets nothing."""
-        build: Any = getattr(kind, 'from_mapping')
-        return build(self.sweep.get(key) or {}, 'run.json', f'{key}.')
+        return kind.from_mapping(self.sweep.get(key) or {}, 'run.json', f'{key}.')
 
     @property
     def episodes(self) -> int:

@@ -6,7 +6,7 @@ from the sweep and :mod:`ccrl_ros.paper`.
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -97,7 +97,7 @@ def section_figs(ctx: Context) -> list[str]:
     return lines
 
 
-def _rule(ctx: Context, kind: type, key: str):
+def _rule(ctx: Context, kind: Any, key: str) -> Any:
     try:
         return ctx.rules(kind, key)
     except CcrlError:
