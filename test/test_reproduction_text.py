@@ -3,6 +3,7 @@ comparison flips, the sentence flips with it (no sweep is run)."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pandas as pd
 
@@ -34,8 +35,9 @@ def context(inf_sp=(94.0, 93.0, 92.8), one_sp=(89.0, 78.8, 70.4), auto=64.0,
         rows.append(row(method='ccrl', tau=tau, sp_final=inf))
         rows.append(row(method='ccrl', tau=tau, omega=1.0, sp_final=one, ar=ar,
                         rejected=95.0, converged=1.0))
-    data = SweepData(path='synthetic', info={'sweep': {'episodes': 200}}, final=None,
-                     greedy=None, combos=pd.DataFrame(rows))  # type: ignore[arg-type]
+    none: Any = None  # the Figs. 3/4 text reads only the combinations
+    data = SweepData(path='synthetic', info={'sweep': {'episodes': 200}}, final=none,
+                     greedy=none, combos=pd.DataFrame(rows))
     return Context(main=data, extras=extras or {}, missing=[], alpha=0.05, fig_dir=None,
                    doc_dir='.', command='', figures=[], blocks={})
 
