@@ -157,3 +157,16 @@ def test_no_paper_number_is_typed_into_the_report() -> None:
                 continue
             found += [f'{path.name}:{node.lineno}: {v:g}' for v in values if v in paper]
     assert not found, found
+
+
+def test_ties_read_as_ties() -> None:
+    """Equal numbers give neither verdict: no 'closer' reading, no 'worse' expert."""
+    ctx = context()
+    extra = pd.DataFrame([row(method='ccrl', world='II', view='full', tau=0.01, omega=1.0,
+                              beta=0.7, sp_final=92.0, sp_greedy=100.0)])
+    ctx.main.combos = pd.concat([ctx.main.combos, extra], ignore_index=True)
+    text = ' '.join(baseline_sections._world_ii_text(ctx, None))
+    assert "Neither SP reading is closer to the paper's 96 %." in text
+    same = fig4(context(inf_sp=(89.0, 80.0, 70.0), auto=70.4))
+    assert 'the expert does no better than without (89.0 % against 89.0 %' in same
+    assert 'The random advisor ends level with the autonomous baseline' in same

@@ -264,8 +264,10 @@ def _world_ii_text(ctx: Context, w1: pd.Series | None) -> list[str]:
             f'(paper {paper:g} %).']
     if greedy > final:
         text.append(_temperature_text(ctx, w1, w2))
-    closer = 'Greedy' if abs(greedy - paper) < abs(final - paper) else 'Final-episode'
-    text[-1] += f" {closer} SP is the closer reading of the paper's {paper:g} %."
+    gaps = abs(greedy - paper), abs(final - paper)
+    text[-1] += (f" Neither SP reading is closer to the paper's {paper:g} %." if gaps[0] == gaps[1]
+                 else f" {'Greedy' if gaps[0] < gaps[1] else 'Final-episode'} SP is the closer "
+                 f"reading of the paper's {paper:g} %.")
     cand = expert_rows(ctx, 'II', 'full')
     worst = cand.sort_values('sp_greedy').iloc[0] if cand is not None else None
     if worst is not None and worst['sp_greedy'] < greedy - MUCH_WORSE:

@@ -316,10 +316,12 @@ def _random_assessed_text(fig: FigData) -> str:
     auto = get(fig.auto, 'sp_final')
     p4, pa = PAPER_CLAIMS['fig4_random'].value, PAPER_CLAIMS['auto_I'].value
     verdict = above(f4_hi, auto)
+    refused = fig.value(fig.omega, hi, 'rejected_episode')
+    when = ('never refused, in' if refused is None or math.isnan(refused) else
+            f'refused at episode {num(refused, 0)} on average, after')
     text = (f'The random advisor ends {verdict} the autonomous baseline ({pct(f4_hi)} against '
-            f'{pct(auto)}; the paper: {above(p4, pa)}, {p4:g} against {pa:g} %): it is '
-            f'refused at episode {num(fig.value(fig.omega, hi, "rejected_episode"), 0)} on '
-            f'average, after {num(fig.value(fig.omega, hi, "ar"))} guided episodes')
+            f'{pct(auto)}; the paper: {above(p4, pa)}, {p4:g} against {pa:g} %): it is {when} '
+            f'{num(fig.value(fig.omega, hi, "ar"))} guided episodes')
     if verdict == 'above':
         text += ', and those episodes were exploration that Q-learning uses (see Fig. 3)'
     return text + '.'
