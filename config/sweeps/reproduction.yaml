@@ -17,7 +17,8 @@
 # 1,131 combinations (CCRL 180, IA 50, Combined 900, autonomous 1) x 5 x 100 sessions of 200
 # episodes = 565,500 sessions, 7.84 G agent steps (13.9 k per session). Measured on the shared
 # 2-core machine with the numba engine: 7.1 min at 18.4 M steps/s, report 9 s; at the 10 M
-# steps/s of a busier machine it takes 13 min. The extras add 0.6 G steps (about 1 min).
+# steps/s of a busier machine it takes 13 min, at load 7-8 (nice 10) 18.4 min at 7.1 M steps/s.
+# The extras add 0.6 G steps (about 1 min).
 description: >-
   Reproduction of Tables I/II and Figs. 3/4 (world I, full and limited view): Lambda
   0.01-0.9, Omega 1, 7 and inf, Psi 0.1-1.3, tau 0.01 (expert), 0.1 (moderately expert),
