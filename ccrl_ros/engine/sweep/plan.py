@@ -17,7 +17,7 @@ from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from ccrl_ros.config import (ALL_METHODS, METHODS, AdvisorConfig,  # noqa: F401
+from ccrl_ros.config import (ALL_METHODS, MAX_ADVISORS, METHODS, AdvisorConfig,  # noqa: F401
                              EnvConfig, LearnerConfig, MethodConfig, SessionConfig,
                              check_value, count_meta, describe_range, paper_beta)
 from ccrl_ros.core import methods, rng
@@ -30,7 +30,11 @@ GRID_KEYS = ('methods', 'worlds', 'views', 'tau', 'lam', 'omega', 'psi', 'beta')
 SCALAR_KEYS = ('replications', 'sessions', 'episodes', 'seed', 'sp_definition', 'description')
 OVERRIDE_KEYS: dict[str, Any] = {'env': EnvConfig, 'learner': LearnerConfig,
                                  'advisor': AdvisorConfig, 'method': MethodConfig}
-ALL_KEYS = GRID_KEYS + SCALAR_KEYS + tuple(OVERRIDE_KEYS)
+VARIANT_KEYS = ('variants', 'advisors')
+"""Named method variants and advisor settings, instead of the grid's methods and skills."""
+ALL_KEYS = GRID_KEYS + SCALAR_KEYS + tuple(OVERRIDE_KEYS) + VARIANT_KEYS
+VARIANT_ENTRY_KEYS = ('label', 'method', 'grid', 'same')
+"""The keys of one entry of ``variants``."""
 
 PARAMS = methods.PARAMS
 """The collaboration parameters, in the order of the combination columns."""
@@ -42,11 +46,17 @@ them)."""
 SWEPT_FIELDS = {'learner': ('beta',), 'advisor': ('tau', 'view'),
                 'method': ('method', 'lam', 'omega', 'psi')}
 
-COMBO_COLUMNS = ('method', 'world', 'view', 'tau', 'lam', 'omega', 'psi', 'beta')
+COMBO_COLUMNS = ('method', 'world', 'view', 'tau', 'lam', 'omega', 'psi', 'beta', 'variant',
+                 'advisor')
+ADVISOR_COLUMNS = tuple(f'{name}_a{k}' for k in range(MAX_ADVISORS)
+                        for name in ('hs', 'refused', 'distrusted_at'))
+"""Per advisor k of a session with several advisors (``SessionConfig.advisors``): helped
+steps, refused at the end, first distrusted episode (empty for the other sessions)."""
 SESSION_COLUMNS = COMBO_COLUMNS + (
     'replication', 'session', 'seed', 'sp', 'sp_final', 'sp_greedy', 'hs', 'ar', 'requests',
-    'final_steps', 'greedy_length', 'rejected_at', 'converged_at')
-"""The columns of sessions.csv / sessions.parquet, in order."""
+    'final_steps', 'greedy_length', 'rejected_at', 'converged_at', 'guided_after',
+    'refused_after', 'last_helped') + ADVISOR_COLUMNS
+"""The columns of sessions.csv / sessions.parquet, in order (``docs/sweeps.md``)."""
 
 
 def _meta(cls: type, name: str) -> Mapping[str, Any]:
@@ -105,9 +115,22 @@ class Combination:
     lam: float | None = None
     omega: float | None = None
     psi: float | None = None
+    variant: str | None = None
+    """The label of its entry of ``variants`` (None: the classic grid)."""
+    advisor: str | None = None
+    """The label of its entry of ``advisors`` (None: the classic grid or a ``tau`` value)."""
+    method_fields: tuple[tuple[str, Any], ...] = ()
+    """A variant's MethodConfig fields (over the file's ``method`` override)."""
+    advisor_fields: tuple[tuple[str, Any], ...] = ()
+    """A variant's AdvisorConfig fields of its one advisor (over the ``advisor`` override)."""
+    team: tuple[tuple[tuple[str, Any], ...], ...] = ()
+    """A variant's several advisors (``SessionConfig.advisors``), each as AdvisorConfig
+    fields over the ``advisor`` override; empty: one advisor."""
 
     def session_config(self, base: SessionConfig, seed: int) -> SessionConfig:
         """The session of this combination with ``seed``; unused fields keep ``base``'s."""
+        if self.variant is not None:
+            return self._variant_config(base, seed)
         advisor = base.advisor
         if self.view is not None:
             advisor = dataclasses.replace(advisor, view=self.view)
@@ -122,7 +145,30 @@ class Combination:
                             learner=dataclasses.replace(base.learner, beta=self.beta),
                             method=dataclasses.replace(base.method, **changes))
 
+    def _variant_config(self, base: SessionConfig, seed: int) -> SessionConfig:
+        method = dataclasses.replace(base.method, **dict(self.method_fields))
+        learner = dataclasses.replace(base.learner, beta=self.beta)
+        if self.team:
+            advisors = tuple(dataclasses.replace(base.advisor, **dict(a)) for a in self.team)
+            return base.replace(world=self.world, seed=seed, advisors=advisors,
+                                learner=learner, method=method)
+        advisor = base.advisor
+        if self.view is not None:
+            advisor = dataclasses.replace(advisor, view=self.view)
+        advisor = dataclasses.replace(advisor, **dict(self.advisor_fields))
+        return base.replace(world=self.world, seed=seed, advisor=advisor, learner=learner,
+                            method=method)
+
     def label(self) -> str:
+        if self.variant is not None:
+            parts = [self.variant, f'world {self.world}']
+            if self.view is not None:
+                parts.append(f'{self.view} view')
+            if self.advisor is not None:
+                parts.append(f'advisor {self.advisor}')
+            elif self.tau is not None:
+                parts.append(f'tau={self.tau:g}')
+            return ', '.join(parts + [f'beta={self.beta:g}'])
         parts = [self.method, f'world {self.world}']
         if self.view is not None:
             parts.append(f'{self.view} view')
@@ -182,9 +228,10 @@ def read_sweep_file(path: str) -> dict[str, Any]:
     return data
 
 
-def _values(key: str, raw: Any, source: str, meta_key: str | None = None) -> list[Any]:
+def _values(key: str, raw: Any, source: str, meta_key: str | None = None,
+            meta: Mapping[str, Any] | None = None) -> list[Any]:
     """A grid key's values, each checked against the field metadata (of ``meta_key``)."""
-    meta = FIELD_META[meta_key or key]
+    meta = meta if meta is not None else FIELD_META[meta_key or key]
     items = raw if isinstance(raw, list) else [raw]
     if not items:
         raise ConfigError(key, 'empty list, give at least one value: '
@@ -247,7 +294,10 @@ def count_combinations(grid: Mapping[str, Sequence[Any]],
 def _check_size(grid: Mapping[str, Sequence[Any]], betas: Mapping[str, Sequence[float]],
                 scalars: Mapping[str, Any], source: str) -> None:
     """Refuse a sweep too large to hold, before any of it is built."""
-    combos = count_combinations(grid, betas)
+    _check_totals(count_combinations(grid, betas), scalars, source)
+
+
+def _check_totals(combos: int, scalars: Mapping[str, Any], source: str) -> None:
     sessions = combos * scalars['replications'] * scalars['sessions']
     cells = combos * scalars['episodes']
     if combos > MAX_COMBINATIONS:
@@ -270,7 +320,18 @@ def parse_sweep(data: Mapping[str, Any], source: str = '') -> SweepPlan:
     for key in data:
         if key not in ALL_KEYS:
             raise ConfigError(str(key), 'unknown key, allowed: ' + ', '.join(ALL_KEYS), source)
-    if 'methods' not in data:
+    with_variants = 'variants' in data
+    if with_variants:
+        for key in ('methods', 'lam', 'omega', 'psi') + (('tau',) if 'advisors' in data
+                                                           else ()):
+            if key in data:
+                other = 'advisors' if key == 'tau' else 'variants'
+                raise ConfigError(key, f'give {key} or {other}, not both (a variant sets its '
+                                  "method's fields, an advisor setting its tau)", source)
+    elif 'advisors' in data:
+        raise ConfigError('advisors', 'needs variants (the grid of methods takes its advisor '
+                          'skills from tau)', source)
+    elif 'methods' not in data:
         raise ConfigError('methods', 'missing, allowed a list of ' + ', '.join(ALL_METHODS),
                           source)
 
@@ -278,8 +339,11 @@ def parse_sweep(data: Mapping[str, Any], source: str = '') -> SweepPlan:
                 'lam': MethodConfig.lam, 'omega': MethodConfig.omega, 'psi': MethodConfig.psi}
     grid: dict[str, list[Any]] = {}
     for key in GRID_KEYS:
-        if key != 'beta':
-            grid[key] = _values(key, data.get(key, defaults.get(key)), source)
+        if key == 'beta' or (with_variants and key in ('methods', 'lam', 'omega', 'psi')):
+            continue
+        if key == 'tau' and 'advisors' in data:
+            continue
+        grid[key] = _values(key, data.get(key, defaults.get(key)), source)
     for i, world in enumerate(grid['worlds']):
         try:
             load_world(world)
@@ -306,13 +370,39 @@ def parse_sweep(data: Mapping[str, Any], source: str = '') -> SweepPlan:
         for name in SWEPT_FIELDS.get(key, ()):
             if name in sub:
                 top = {'method': 'methods', 'view': 'views'}.get(name, name)
+                if with_variants and key == 'method':
+                    top = 'variants'
                 raise ConfigError(f'{key}.{name}', f'is swept: set it with the top-level '
                                   f'{top} key', source)
         overrides[key] = cls.from_mapping(sub, source, key + '.')
     base = SessionConfig(episodes=scalars['episodes'], sp_definition=scalars['sp_definition'],
                          **overrides)
 
-    _check_size(grid, betas, scalars, source)
+    resolved: dict[str, Any] = {k: v for k, v in grid.items()}
+    resolved['beta'] = betas
+    resolved.update(scalars)
+    resolved.update({k: overrides[k].to_mapping() for k in OVERRIDE_KEYS})
+    if with_variants:
+        variants = _variants(data['variants'], base.method, source)
+        settings = (_advisor_settings(data['advisors'], base.advisor, source)
+                    if 'advisors' in data else
+                    [AdvisorSetting(None, (('tau', t),)) for t in grid['tau']])
+        _check_variant_size(variants, settings, grid, betas, scalars, source)
+        combos = _variant_combinations(variants, settings, grid, betas, base, source)
+        resolved['variants'] = [v.to_mapping() for v in variants]
+        if 'advisors' in data:
+            resolved['advisors'] = [a.to_mapping() for a in settings]
+    else:
+        _check_size(grid, betas, scalars, source)
+        combos = _grid_combinations(grid, betas)
+    return SweepPlan(combinations=tuple(combos), replications=scalars['replications'],
+                     sessions=scalars['sessions'], seed=scalars['seed'], base=base,
+                     mapping=_jsonable(resolved), source=source)
+
+
+def _grid_combinations(grid: Mapping[str, Sequence[Any]],
+                       betas: Mapping[str, Sequence[float]]) -> list[Combination]:
+    """The classic grid: per method, worlds x views x beta x the parameters it uses."""
     combos: list[Combination] = []
     for method in grid['methods']:
         uses = USES[method]
@@ -327,13 +417,240 @@ def parse_sweep(data: Mapping[str, Any], source: str = '') -> SweepPlan:
                                 for psi in axes['psi']:
                                     combos.append(Combination(method, world, view, beta, tau,
                                                               lam, omega, psi))
-    resolved: dict[str, Any] = {k: grid[k] for k in GRID_KEYS if k != 'beta'}
-    resolved['beta'] = betas
-    resolved.update(scalars)
-    resolved.update({k: overrides[k].to_mapping() for k in OVERRIDE_KEYS})
-    return SweepPlan(combinations=tuple(combos), replications=scalars['replications'],
-                     sessions=scalars['sessions'], seed=scalars['seed'], base=base,
-                     mapping=_jsonable(resolved), source=source)
+    return combos
+
+
+# --- named variants and advisor settings -----------------------------------------------------
+
+@dataclass(frozen=True)
+class Variant:
+    """One method variant of ``variants``: a label and MethodConfig fields (validated)."""
+
+    label: str
+    family: str
+    """The entry's label as written (with its placeholders): the variants one entry's grid
+    expanded to share it."""
+    fields: tuple[tuple[str, Any], ...]
+
+    @property
+    def method(self) -> str:
+        return str(dict(self.fields)['method'])
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {'label': self.label, 'family': self.family, 'method': dict(self.fields)}
+
+
+@dataclass(frozen=True)
+class AdvisorSetting:
+    """One entry of ``advisors``: one advisor's fields, or several advisors (``team``)."""
+
+    label: str | None
+    fields: tuple[tuple[str, Any], ...] = ()
+    team: tuple[tuple[tuple[str, Any], ...], ...] = ()
+
+    def to_mapping(self) -> dict[str, Any]:
+        if self.team:
+            return {'label': self.label, 'team': [dict(a) for a in self.team]}
+        return {'label': self.label, **dict(self.fields)}
+
+
+def _field_names(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
+def _label(raw: Any, where: str, source: str) -> str:
+    if not isinstance(raw, str) or not raw.strip():
+        raise ConfigError(f'{where}.label', f'got {short_repr(raw)}, allowed a non-empty text '
+                          'naming the entry', source)
+    return raw
+
+
+def _variants(raw: Any, base: MethodConfig, source: str) -> list[Variant]:
+    """The entries of ``variants``, each ``grid`` expanded (product of its lists, in order)."""
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError('variants', 'expected a non-empty list of mappings of '
+                          + ', '.join(VARIANT_ENTRY_KEYS), source)
+    names = _field_names(MethodConfig)
+    out: list[Variant] = []
+    seen: set[str] = set()
+    for i, entry in enumerate(raw):
+        where = f'variants[{i}]'
+        if not isinstance(entry, dict):
+            raise ConfigError(where, 'expected a mapping of ' + ', '.join(VARIANT_ENTRY_KEYS),
+                              source)
+        for key in entry:
+            if key not in VARIANT_ENTRY_KEYS:
+                raise ConfigError(f'{where}.{key}', 'unknown key, allowed: '
+                                  + ', '.join(VARIANT_ENTRY_KEYS), source)
+        label = _label(entry.get('label'), where, source)
+        fixed = entry.get('method')
+        if not isinstance(fixed, dict) or 'method' not in fixed:
+            raise ConfigError(f'{where}.method', 'expected a mapping of MethodConfig fields '
+                              'with at least method: ' + ', '.join(ALL_METHODS), source)
+        axes = _variant_grid(entry.get('grid', {}), fixed, names, where, source)
+        same = entry.get('same', {})
+        if not isinstance(same, dict):
+            raise ConfigError(f'{where}.same', 'expected a mapping field -> field whose value '
+                              'it takes (e.g. trust_b: trust_a)', source)
+        for dst, src in same.items():
+            if dst not in names or src not in names:
+                bad = dst if dst not in names else src
+                raise ConfigError(f'{where}.same.{dst}', f'{bad!r} is not a MethodConfig '
+                                  'field, allowed: ' + ', '.join(names), source)
+            if dst in fixed or dst in axes:
+                raise ConfigError(f'{where}.same.{dst}', 'is also given in method or grid: '
+                                  'give it in one place', source)
+            if src not in fixed and src not in axes:
+                raise ConfigError(f'{where}.same.{dst}', f'takes {src}, which neither method '
+                                  'nor grid gives', source)
+        for values in _product([tuple(v) for v in axes.values()]):
+            fields = {**fixed, **dict(zip(axes, values))}
+            for dst, src in same.items():
+                fields[dst] = fields[src]
+            cfg = MethodConfig.from_mapping({**base.to_mapping(), **fields}, source,
+                                            f'{where}.method.')
+            checked = {k: getattr(cfg, k) for k in fields}
+            try:
+                text = label.format(**checked)
+            except (KeyError, IndexError, ValueError) as err:
+                raise ConfigError(f'{where}.label', f'cannot fill {short_repr(label)}: {err} '
+                                  "(placeholders name the variant's method fields)",
+                                  source) from None
+            if text in seen:
+                raise ConfigError(f'{where}.label', f'{short_repr(text)} names two variants: '
+                                  'give each its own label ({field} placeholders for the '
+                                  'grid fields)', source)
+            seen.add(text)
+            out.append(Variant(text, label, tuple(checked.items())))
+    return out
+
+
+def _variant_grid(raw: Any, fixed: Mapping[str, Any], names: Sequence[str], where: str,
+                  source: str) -> dict[str, list[Any]]:
+    """A variant's ``grid``: MethodConfig field -> its values, each checked."""
+    if not isinstance(raw, dict):
+        raise ConfigError(f'{where}.grid', 'expected a mapping of MethodConfig fields -> '
+                          'lists of values', source)
+    out: dict[str, list[Any]] = {}
+    count = 1
+    for name, values in raw.items():
+        if name not in names:
+            raise ConfigError(f'{where}.grid.{name}', 'unknown key, allowed: '
+                              + ', '.join(names), source)
+        if name in fixed:
+            raise ConfigError(f'{where}.grid.{name}', 'is also given in method: give it in '
+                              'one place', source)
+        out[name] = _values(f'{where}.grid.{name}', values, source,
+                            meta=_meta(MethodConfig, name))
+        count *= len(out[name])
+        if count > MAX_COMBINATIONS:
+            raise ConfigError(f'{where}.grid', f'expands to more than {MAX_COMBINATIONS} '
+                              'variants: give fewer values', source)
+    return out
+
+
+def _advisor_settings(raw: Any, base: AdvisorConfig, source: str) -> list[AdvisorSetting]:
+    """The entries of ``advisors``: label and AdvisorConfig fields, or label and team."""
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError('advisors', 'expected a non-empty list of mappings of label and '
+                          'AdvisorConfig fields (or label and team: a list of those)', source)
+    names = _field_names(AdvisorConfig)
+    out: list[AdvisorSetting] = []
+    seen: set[str] = set()
+    for i, entry in enumerate(raw):
+        where = f'advisors[{i}]'
+        if not isinstance(entry, dict):
+            raise ConfigError(where, 'expected a mapping of label and AdvisorConfig fields, '
+                              'or of label and team', source)
+        label = _label(entry.get('label'), where, source)
+        if label in seen:
+            raise ConfigError(f'{where}.label', f'{short_repr(label)} names two advisor '
+                              'settings: give each its own', source)
+        seen.add(label)
+        fields = {k: v for k, v in entry.items() if k != 'label'}
+        if 'team' in fields:
+            team = fields.pop('team')
+            if fields:
+                raise ConfigError(f'{where}.{next(iter(fields))}', 'a team gives its fields '
+                                  'per member: allowed label and team only', source)
+            if not isinstance(team, list) or not 1 <= len(team) <= MAX_ADVISORS:
+                raise ConfigError(f'{where}.team', 'expected a list of 1 to '
+                                  f'{MAX_ADVISORS} mappings of AdvisorConfig fields', source)
+            members = []
+            for k, member in enumerate(team):
+                if not isinstance(member, dict):
+                    raise ConfigError(f'{where}.team[{k}]', 'expected a mapping of '
+                                      'AdvisorConfig fields: ' + ', '.join(names), source)
+                cfg = AdvisorConfig.from_mapping({**base.to_mapping(), **member}, source,
+                                                 f'{where}.team[{k}].')
+                members.append(tuple((n, getattr(cfg, n)) for n in member))
+            out.append(AdvisorSetting(label, team=tuple(members)))
+            continue
+        if 'view' in fields:
+            raise ConfigError(f'{where}.view', 'is swept: set it with the top-level views key '
+                              "(a team's members give their own)", source)
+        cfg = AdvisorConfig.from_mapping({**base.to_mapping(), **fields}, source, where + '.')
+        out.append(AdvisorSetting(label, tuple((n, getattr(cfg, n)) for n in fields)))
+    return out
+
+
+def _check_variant_size(variants: Sequence[Variant], settings: Sequence[AdvisorSetting],
+                        grid: Mapping[str, Sequence[Any]],
+                        betas: Mapping[str, Sequence[float]], scalars: Mapping[str, Any],
+                        source: str) -> None:
+    """:func:`_check_size` for variants: per variant, worlds' betas x (its advisor
+    settings, the single ones per view; one combination for a method without advisor)."""
+    per_world = sum(len(betas[w]) for w in grid['worlds'])
+    asking = sum(1 if s.team else len(grid['views']) for s in settings)
+    combos = sum(per_world * (asking if USES[v.method] else 1) for v in variants)
+    _check_totals(combos, scalars, source)
+
+
+def _variant_combinations(variants: Sequence[Variant], settings: Sequence[AdvisorSetting],
+                          grid: Mapping[str, Sequence[Any]],
+                          betas: Mapping[str, Sequence[float]], base: SessionConfig,
+                          source: str) -> list[Combination]:
+    """World-major: per world, variant, advisor setting (a single advisor once per view, a
+    team once) and beta; a method without advisor (autonomous) once per world and beta."""
+    combos: list[Combination] = []
+    for world in grid['worlds']:
+        for i, v in enumerate(variants):
+            uses = USES[v.method]
+            cells: list[tuple[str | None, AdvisorSetting | None]] = []
+            if not uses:
+                cells = [(None, None)]
+            else:
+                for setting in settings:
+                    cells += ([(None, setting)] if setting.team else
+                              [(view, setting) for view in grid['views']])
+            for view, s in cells:
+                for beta in betas[world]:
+                    c = Combination(
+                        v.method, world, view, beta, variant=v.label,
+                        advisor=None if s is None else s.label, method_fields=v.fields,
+                        advisor_fields=() if s is None else s.fields,
+                        team=() if s is None else s.team)
+                    try:
+                        cfg = c.session_config(base, 0)
+                    except ConfigError as err:
+                        where = f'variants[{i}]' + ('' if s is None or s.label is None
+                                                    else f' with advisors {s.label!r}')
+                        raise ConfigError(where, str(err), source) from None
+                    tau = None if c.team or s is None else cfg.advisor.tau
+                    combos.append(dataclasses.replace(
+                        c, tau=tau if 'tau' in uses else None,
+                        lam=cfg.method.lam if 'lam' in uses else None,
+                        omega=cfg.method.omega if 'omega' in uses else None,
+                        psi=cfg.method.psi if 'psi' in uses else None))
+    return combos
+
+
+def _product(axes: Sequence[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
+    """Every combination of the values of ``axes``, the last varying fastest."""
+    out: list[tuple[Any, ...]] = [()]
+    for values in axes:
+        out = [p + (v,) for p in out for v in values]
+    return out
 
 
 def load_sweep(path: str) -> SweepPlan:

@@ -17,10 +17,11 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ccrl_ros.config import check_value, count_meta
+from ccrl_ros.config import MAX_ADVISORS, check_value, count_meta
 from ccrl_ros.core import measures as core_measures
 from ccrl_ros.core import methods, rng
-from ccrl_ros.engine.batch import BatchResult, run_batch
+from ccrl_ros.core.selftests import MODE_GUIDED, MODE_REJECTED, Supervisor
+from ccrl_ros.engine.batch import BatchResult, WorldCache, run_batch
 from ccrl_ros.engine.sweep.plan import (BATCH_CELLS, SweepPlan, check_engine, chunk_tasks,
                                         plan_chunks, sessions_per_batch, world_digest)
 from ccrl_ros.engine.sweep.store import (ChunkResult, SweepSummary, _Assembler, _ResultWriter,
@@ -41,6 +42,85 @@ def session_measures(res: BatchResult) -> dict[str, np.ndarray]:
     out.update(greedy_length=res.greedy_length.astype(np.int32),
                rejected_at=res.rejected_at.astype(np.int32),
                converged_at=res.converged_at.astype(np.int32))
+    return out
+
+
+_CACHE = WorldCache()
+"""The worlds, transitions and Q* tables of this process's chunks."""
+
+
+def trust_replay(res: BatchResult, cache: WorldCache, rows: Sequence[int] | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Per session (of ``rows``, default all) and advisor under the trust assessment: the
+    first episode before which its posterior mean was below trust_threshold (int [B, A], 0:
+    never), and whether it is below it after the last episode (bool [B, A]).
+
+    The batch keeps no per-advisor posteriors, so each session's Supervisor is run again on
+    its recorded episodes (steps, reached, helped_by): its rules are deterministic given them.
+    The replayed modes are checked against the recorded ones."""
+    assert res.helped_by is not None
+    rows = range(len(res.configs)) if rows is None else rows
+    n_ep = res.steps.shape[1]
+    width = res.helped_by.shape[2]
+    first = np.zeros((len(rows), width), dtype=np.int32)
+    end = np.zeros((len(rows), width), dtype=bool)
+    for r, i in enumerate(rows):
+        cfg = res.configs[i]
+        n_adv = len(cfg.advisor_list)
+        sup = Supervisor(cfg.method, cache.transitions(cfg).max_steps, n_advisors=n_adv)
+        for j in range(n_ep):
+            for k in range(n_adv):
+                if not first[r, k] and sup.refused(k):
+                    first[r, k] = j + 1
+            decision = sup.decide()
+            if decision.mode != res.mode[i, j]:
+                raise RuntimeError(f'trust_replay: session {i} episode {j + 1}: mode '
+                                   f'{decision.mode}, recorded {res.mode[i, j]}')
+            sup.record(int(res.steps[i, j]), bool(res.reached[i, j]), int(res.helped[i, j]),
+                       [int(x) for x in res.helped_by[i, j, :n_adv]])
+        for k in range(n_adv):
+            end[r, k] = sup.refused(k)
+    return first, end
+
+
+def session_details(res: BatchResult, cache: WorldCache) -> dict[str, np.ndarray]:
+    """The columns after the measures (``docs/sweeps.md``): episodes after the first refusal
+    that ran guided / refused, the last episode with a helped step, and, for the sessions with
+    several advisors (``SessionConfig.advisors``), each advisor's helped steps, refusal at the
+    end (count: ML_i > Omega; trust: distrusted after the last episode) and first distrusted
+    episode (trust; 0: never). -1 stands for an empty field."""
+    b, n_ep = res.steps.shape
+    rej = res.rejected_at
+    after = (np.arange(1, n_ep + 1)[None, :] > rej[:, None]) & (rej > 0)[:, None]
+    helped = res.helped > 0
+    last = np.where(helped.any(axis=1), n_ep - np.argmax(helped[:, ::-1], axis=1), 0)
+    out = {'guided_after': ((res.mode == MODE_GUIDED) & after).sum(axis=1).astype(np.int32),
+           'refused_after': ((res.mode == MODE_REJECTED) & after).sum(axis=1).astype(np.int32),
+           'last_helped': last.astype(np.int32)}
+    team = np.zeros((b, MAX_ADVISORS), dtype=bool)
+    hs = np.full((b, MAX_ADVISORS), -1, dtype=np.int32)
+    refused = np.full((b, MAX_ADVISORS), -1, dtype=np.int32)
+    distrusted = np.full((b, MAX_ADVISORS), -1, dtype=np.int32)
+    rows = [i for i, c in enumerate(res.configs) if c.advisors]
+    if rows:
+        assert res.helped_by is not None and res.advisor_ml is not None
+        for i in rows:
+            team[i, :len(res.configs[i].advisors)] = True
+        width = res.helped_by.shape[2]
+        hs[:, :width] = res.helped_by.sum(axis=1)
+        omega = np.array([c.method.omega for c in res.configs])[:, None]
+        refused[:, :width] = res.advisor_ml > omega
+        trust = [i for i in rows if res.configs[i].method.assessment == 'trust']
+        if trust:
+            first, end = trust_replay(res, cache, trust)
+            refused[trust, :width] = end
+            distrusted[trust, :width] = first
+    for array in (hs, refused, distrusted):
+        array[~team] = -1
+    for k in range(MAX_ADVISORS):
+        out[f'hs_a{k}'] = hs[:, k]
+        out[f'refused_a{k}'] = refused[:, k]
+        out[f'distrusted_at_a{k}'] = distrusted[:, k]
     return out
 
 
@@ -68,7 +148,7 @@ def compute_chunk(plan: SweepPlan, start: int, stop: int, engine: str = 'numba',
                  for c in np.unique(combo).tolist()}
     configs = [dataclasses.replace(per_combo[c], seed=s)
                for c, s in zip(combo.tolist(), seeds.tolist())]
-    res = run_batch(configs, engine=engine)
+    res = run_batch(configs, engine=engine, cache=_CACHE)
     # Tasks are in combination-major order, so the chunk's combinations are contiguous and
     # each one's sessions form one run: sum them with reduceat (integers: exact).
     first = int(combo[0])
@@ -79,7 +159,9 @@ def compute_chunk(plan: SweepPlan, start: int, stop: int, engine: str = 'numba',
         return np.add.reduceat(values.astype(np.int64), offsets, axis=0)
 
     return ChunkResult(start=start, stop=stop, combo=combo, replication=rep, session=sess,
-                       seed=seeds, measures=session_measures(res), first_combo=first,
+                       seed=seeds, measures={**session_measures(res),
+                                             **session_details(res, _CACHE)},
+                       first_combo=first,
                        counts=counts, steps=sums(res.steps), helped=sums(res.helped),
                        reached=sums(res.reached),
                        agent_steps=int(res.steps.sum(dtype=np.int64)))

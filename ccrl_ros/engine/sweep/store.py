@@ -18,8 +18,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ccrl_ros.engine.sweep.plan import (COMBO_COLUMNS, SESSION_COLUMNS, SweepPlan, plan_chunks,
-                                        sessions_per_batch, world_digest)
+from ccrl_ros.engine.sweep.plan import (ADVISOR_COLUMNS, COMBO_COLUMNS, SESSION_COLUMNS,
+                                        SweepPlan, plan_chunks, sessions_per_batch,
+                                        world_digest)
 from ccrl_ros.errors import ConfigError
 
 # --- writing ---------------------------------------------------------------------------------
@@ -73,9 +74,10 @@ def _schema():
     import pyarrow as pa
     f64, i32 = pa.float64(), pa.int32()
     types = {'method': pa.string(), 'world': pa.string(), 'view': pa.string(), 'tau': f64,
-             'lam': f64, 'omega': f64, 'psi': f64, 'beta': f64, 'replication': i32,
-             'session': i32, 'seed': pa.int64(), 'sp': pa.bool_(), 'sp_final': pa.bool_(),
-             'sp_greedy': pa.bool_()}
+             'lam': f64, 'omega': f64, 'psi': f64, 'beta': f64, 'variant': pa.string(),
+             'advisor': pa.string(), 'replication': i32, 'session': i32, 'seed': pa.int64(),
+             'sp': pa.bool_(), 'sp_final': pa.bool_(), 'sp_greedy': pa.bool_()}
+    types.update({name: pa.bool_() for name in ADVISOR_COLUMNS if name.startswith('refused')})
     return pa.schema([(name, types.get(name, i32)) for name in SESSION_COLUMNS])
 
 
@@ -92,8 +94,9 @@ class _ResultWriter:
         self.paths = {ext: os.path.join(out_dir, f'sessions.{ext}') for ext in ('parquet', 'csv')}
         self.tmp = {ext: os.path.join(out_dir, f'.sessions.{ext}.partial') for ext in self.paths}
         self.parquet = pq.ParquetWriter(self.tmp['parquet'], self.schema, compression='zstd')
-        # Unquoted CSV reads best; quote only if a world path would need it.
-        needs_quotes = any(any(ch in c.world for ch in ',"\n\r') for c in plan.combinations)
+        # Unquoted CSV reads best; quote only if a world path or a label would need it.
+        needs_quotes = any(any(ch in text for ch in ',"\n\r') for c in plan.combinations
+                           for text in (c.world, c.variant or '', c.advisor or ''))
         # pyarrow always quotes the header, so it is written here and the rows appended.
         self.csv_file = open(self.tmp['csv'], 'wb')
         self.csv_file.write((','.join(SESSION_COLUMNS) + '\n').encode())
@@ -117,7 +120,13 @@ class _ResultWriter:
         columns['replication'] = res.replication.astype(np.int32)
         columns['session'] = res.session.astype(np.int32)
         columns['seed'] = res.seed.astype(np.int64)
-        columns.update(res.measures)
+        for name, values in res.measures.items():
+            if name in ADVISOR_COLUMNS:
+                # -1: empty (the session has one advisor): a null in Parquet, '' in CSV.
+                columns[name] = pa.array(values == 1 if name.startswith('refused') else values,
+                                         mask=values < 0, type=self.schema.field(name).type)
+            else:
+                columns[name] = values
         return pa.table(columns, schema=self.schema)
 
     def write(self, table) -> None:
@@ -276,6 +285,8 @@ def _write_curves(path: str, plan: SweepPlan, sums: Mapping[str, np.ndarray],
     np.savez_compressed(
         tmp,
         method=np.array([c.method for c in combos]), world=np.array([c.world for c in combos]),
+        variant=np.array([c.variant or '' for c in combos]),
+        advisor=np.array([c.advisor or '' for c in combos]),
         view=np.array([c.view or '' for c in combos]),
         tau=num('tau'), lam=num('lam'), omega=num('omega'), psi=num('psi'), beta=num('beta'),
         sessions=counts.astype(np.int64),
@@ -372,3 +383,24 @@ def _write_run_json(plan: SweepPlan, summary: SweepSummary) -> None:
     with open(os.path.join(summary.out_dir, 'run.json'), 'w', encoding='utf-8') as fh:
         json.dump(info, fh, indent=2)
         fh.write('\n')
+
+
+# --- reading ---------------------------------------------------------------------------------
+
+def read_results(out_dir: str, columns: Sequence[str] | None = None):
+    """A finished sweep's sessions (a pandas DataFrame of ``columns``, default all, in task
+    order) and its run.json; ConfigError (one line) when DIR holds no finished sweep."""
+    import pyarrow.parquet as pq
+    path = os.path.join(out_dir, 'sessions.parquet')
+    if not os.path.exists(path):
+        hint = (' (an interrupted sweep: continue it with --resume)'
+                if os.path.isdir(os.path.join(out_dir, PARTS_DIR)) else '')
+        raise ConfigError('results', f'no sessions.parquet in {out_dir}{hint}; run `ccrl '
+                          'sweep` first')
+    try:
+        with open(os.path.join(out_dir, 'run.json'), encoding='utf-8') as fh:
+            run = json.load(fh)
+    except (OSError, ValueError) as err:
+        raise ConfigError('results', f'{out_dir}/run.json unreadable: {err}') from None
+    table = pq.read_table(path, columns=None if columns is None else list(columns))
+    return table.to_pandas(), run
