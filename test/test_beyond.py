@@ -5,6 +5,7 @@ check the reference's rules themselves on small cases.
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import pytest
@@ -94,30 +95,41 @@ def test_trust_rule_distrusts_after_two_misleads_and_probes() -> None:
     assert sup.rejected_at == 7
 
 
-# --- the trust-parameter and importance-threshold sweeps of ccrl_ros.studies.beyond ----------
+# --- the beyond sweeps (config/sweeps/beyond_*.yaml) and their analysis ----------------------
 
 TINY: dict[str, Any] = {'sessions': 4, 'episodes': 40, 'seed': 7}
+TRUST = {'method': 'ccrl', 'omega': 'inf', 'assessment': 'trust'}
+REFS = [{'label': 'count Ω=1', 'method': {'method': 'ccrl', 'omega': 1}},
+        {'label': 'no assessment', 'method': {'method': 'ccrl', 'omega': 'inf'}}]
+SKILLS = [{'label': '0.01', 'tau': 0.01}, {'label': '1', 'tau': 1},
+          {'label': 'improving', 'model': 'degrading', 'tau': 1, 'tau_end': 0.01}]
 
 
-@pytest.fixture(scope='module')
-def cache():
-    from ccrl_ros.engine.batch import WorldCache
-    return WorldCache()
+def results(tmp_path, name: str, **sweep: Any):
+    """A small sweep (a mapping in the schema of the beyond files) run with the numba engine,
+    read back as :class:`ccrl_ros.analysis.beyond.Results`."""
+    from ccrl_ros.analysis.beyond import Results
+    from ccrl_ros.engine.sweep import parse_sweep, run_sweep
+    data = {'worlds': ['I'], 'views': ['full'], 'replications': 1, **TINY, **sweep}
+    out = str(tmp_path / name)
+    run_sweep(parse_sweep(data, source=name), out, progress=False)
+    return Results(out)
 
 
-def test_trust_sweep_threshold_extremes(cache) -> None:
+def test_trust_sweep_threshold_extremes(tmp_path) -> None:
     """Threshold 0 never distrusts (identical to no assessment); threshold 1 without probes
     distrusts in every session, from its first guided episode on, and never takes advice
     again."""
-    import math
-
-    from ccrl_ros.studies import beyond
-    methods = {'none': beyond.VARIANTS['CCRL, no assessment'],
-               'thr 0': beyond.trust_method(trust_threshold=0.0),
-               'thr 1': beyond.trust_method(trust_threshold=1.0, trust_probe=0),
-               'default': beyond.trust_method()}
-    rows = beyond.trust_rows(methods, ('full', 'limited'), (0.01, 1.0), cache=cache,
-                             improving=True, **TINY)
+    from ccrl_ros.analysis import beyond
+    variants: list[dict[str, Any]] = [
+        {'label': 'none', 'method': {'method': 'ccrl', 'omega': 'inf'}},
+        {'label': 'thr 0', 'method': {**TRUST, 'trust_threshold': 0.0}},
+        {'label': 'thr 1', 'method': {**TRUST, 'trust_threshold': 1.0, 'trust_probe': 0}},
+        {'label': 'default', 'method': TRUST}]
+    res = results(tmp_path, 'extremes', variants=variants, advisors=SKILLS,
+                  views=['full', 'limited'])
+    rows = beyond.trust_rows(res, [v['label'] for v in variants], ('full', 'limited'),
+                             (0.01, 1.0), improving=True)
     keys = {(v, t) for v in ('full', 'limited') for t in (0.01, 1.0, 'improving')}
     for label, cells in rows.items():
         assert set(cells) == keys, label
@@ -135,19 +147,23 @@ def test_trust_sweep_threshold_extremes(cache) -> None:
     assert rows['default'][('full', 0.01)]['rejected'] == 0.0
 
 
-def test_trust_method_and_label() -> None:
-    from ccrl_ros.studies import beyond
-    from ccrl_ros.config import MethodConfig
-    m = beyond.trust_method(trust_a=2.0, trust_forget=0.5)
-    cfg = MethodConfig(**m)
-    assert (cfg.assessment, cfg.trust_a, cfg.trust_b, cfg.trust_forget) == ('trust', 2, 2, 0.5)
-    assert beyond.trust_label(m) == 'thr 0.25, a=b 2, λ 0.5, probe 10'
-    with pytest.raises(ValueError):
-        beyond.trust_method(omega=1.0)
+def test_trust_label_and_the_symmetric_prior() -> None:
+    """A variant's ``same: {trust_b: trust_a}`` gives trust_b trust_a's value."""
+    from ccrl_ros.analysis import beyond
+    from ccrl_ros.engine.sweep import parse_sweep
+    plan = parse_sweep({'variants': [{'label': 'a={trust_a:g}', 'method': {
+        **TRUST, 'trust_forget': 0.5}, 'grid': {'trust_a': [2.0, 4.0]},
+        'same': {'trust_b': 'trust_a'}}], 'tau': 1, **TINY})
+    cfgs = [c.session_config(plan.base, 0).method for c in plan.combinations]
+    assert [(m.assessment, m.trust_a, m.trust_b, m.trust_forget) for m in cfgs] == [
+        ('trust', 2, 2, 0.5), ('trust', 4, 4, 0.5)]
+    assert [c.variant for c in plan.combinations] == ['a=2', 'a=4']
+    assert beyond.trust_label({**TRUST, 'trust_a': 2.0, 'trust_b': 2.0,
+                               'trust_forget': 0.5}) == 'thr 0.25, a=b 2, λ 0.5, probe 10'
 
 
 def test_meets_and_pareto() -> None:
-    from ccrl_ros.studies import beyond
+    from ccrl_ros.analysis import beyond
     nan = float('nan')
 
     def cell(sp, rejected, at):
@@ -165,12 +181,19 @@ def test_meets_and_pareto() -> None:
     assert beyond.pareto(points) == ['a', 'b', 'd', 'f']
 
 
-def test_trust_lines_tiny(cache) -> None:
-    from ccrl_ros.studies import beyond
-    grid = {'trust_threshold': (0.0, 1.0), 'trust_a': (1.0,), 'trust_forget': (0.9,),
-            'trust_probe': (0,)}
-    lines = beyond.trust_lines(cache=cache, views=('full',), taus=(0.01, 1.0),
-                               axes={'trust_probe': (0, 10)}, grid=grid, **TINY)
+GRID_LABEL = 'thr {trust_threshold:g}, a=b {trust_a:g}, λ {trust_forget:g}, probe {trust_probe}'
+
+
+def test_trust_lines_tiny(tmp_path) -> None:
+    from ccrl_ros.analysis import beyond
+    trust = results(tmp_path, 'trust', advisors=SKILLS, variants=REFS + [
+        {'label': 'trust_probe = {trust_probe:g}', 'method': TRUST,
+         'grid': {'trust_probe': [0, 10]}}])
+    grid = results(tmp_path, 'grid', tau=[0.01, 1], variants=[
+        {'label': GRID_LABEL, 'method': TRUST, 'same': {'trust_b': 'trust_a'},
+         'grid': {'trust_threshold': [0.0, 1.0], 'trust_a': [1.0], 'trust_forget': [0.9],
+                  'trust_probe': [0]}}])
+    lines = beyond.trust_lines(trust, grid, 'the command')
     text = '\n'.join(lines)
     assert lines[0] == '## Trust parameters'
     assert '| trust_probe = 10 (default) |' in text and '| trust_probe = 0 |' in text
@@ -179,15 +202,22 @@ def test_trust_lines_tiny(cache) -> None:
     assert '| thr 0, a=b 1, λ 0.9, probe 0' in text and '| thr 1, a=b 1, λ 0.9, probe 0' in text
     assert all(line.count('|') == 4 for line in lines if line.startswith('| thr '))
     assert not any(line.startswith(('### Limited', '#### Both')) for line in lines)
+    assert 'alone: `the command`' in lines[-2]
 
 
-def test_trust_lines_both_views_fill_the_other_taus(cache) -> None:
-    """The grid runs only the expert and random advisors; the rows shown get the other τ."""
-    from ccrl_ros.studies import beyond
-    grid = {'trust_threshold': (0.0, 0.5), 'trust_a': (1.0,), 'trust_forget': (0.5,),
-            'trust_probe': (10,)}
-    lines = beyond.trust_lines(cache=cache, views=('full', 'limited'), taus=(0.01, 0.3, 1.0),
-                               axes={'trust_threshold': (0.0,)}, grid=grid, **TINY)
+def test_trust_lines_both_views_show_the_other_taus(tmp_path) -> None:
+    """The criteria judge the expert and random advisors; the rows shown get every τ."""
+    from ccrl_ros.analysis import beyond
+    skills = [SKILLS[0], {'label': '0.3', 'tau': 0.3}] + SKILLS[1:]
+    views = ['full', 'limited']
+    trust = results(tmp_path, 'trust', advisors=skills, views=views, variants=REFS + [
+        {'label': 'trust_threshold = {trust_threshold:g}', 'method': TRUST,
+         'grid': {'trust_threshold': [0.0]}}])
+    grid = results(tmp_path, 'grid', tau=[0.01, 0.3, 1], views=views, variants=[
+        {'label': GRID_LABEL, 'method': TRUST, 'same': {'trust_b': 'trust_a'},
+         'grid': {'trust_threshold': [0.0, 0.5], 'trust_a': [1.0], 'trust_forget': [0.5],
+                  'trust_probe': [10]}}])
+    lines = beyond.trust_lines(trust, grid, 'the command')
     assert '#### Both views' in lines and '#### Limited view' in lines
     rows = [line for line in lines if line.startswith('| thr ') or ' (reference) |' in line]
     assert rows and all(line.count(' / ') >= 3 * 2 for line in rows)   # three τ cells each
@@ -195,29 +225,32 @@ def test_trust_lines_both_views_fill_the_other_taus(cache) -> None:
     assert any(line.startswith('Settings that keep SP') for line in lines[both:])
 
 
-def test_importance_thresholds_span_early_advising_to_autonomous(cache) -> None:
+def test_importance_thresholds_span_early_advising_to_autonomous(tmp_path) -> None:
     """Threshold 0: every state is important, as early advising; a threshold above every Q
     range: never advised, the autonomous learner."""
-    from ccrl_ros.studies import beyond
-    sweep = {'Importance advising': ('importance', 'importance', (0.0, 100.0)),
-             'Mistake correcting': ('mistake', 'importance', (100.0,)),
-             'Ask important': ('ask_important', 'student_importance', (100.0,))}
-    lines = beyond.importance_lines(cache=cache, views=('limited',), taus=(0.3,), sweep=sweep,
-                                    **TINY)
+    from ccrl_ros.analysis import beyond
+    res = results(tmp_path, 'importance', views=['limited'], tau=[0.3], variants=[
+        {'label': 'Autonomous', 'method': {'method': 'autonomous'}},
+        {'label': 'Early advising (reference)', 'method': {'method': 'early'}},
+        {'label': 'Importance advising, importance = {importance:g}',
+         'method': {'method': 'importance'}, 'grid': {'importance': [0.0, 100.0]}},
+        {'label': 'Mistake correcting, importance = {importance:g}',
+         'method': {'method': 'mistake'}, 'grid': {'importance': [100.0]}},
+        {'label': 'Ask important, student_importance = {student_importance:g}',
+         'method': {'method': 'ask_important'}, 'grid': {'student_importance': [100.0]}}])
+    lines = beyond.importance_lines(res)
     rows = {line.split(' | ')[0][2:]: line.split(' | ')[1].rstrip(' |')
             for line in lines if line.startswith('| ') and ' / ' in line}
     sp = {k: v.split(' / ') for k, v in rows.items()}
     assert sp['Importance advising, importance = 0'] == sp['Early advising (reference)']
-    auto = beyond._measure(beyond._configs({'method': 'autonomous'}, {'tau': 0.3}, 'limited',
-                                           TINY['sessions'], TINY['episodes'], TINY['seed']),
-                           cache)
+    auto = beyond.measure(res.cell('Autonomous', 'limited', 0.3))
     for k in ('Importance advising, importance = 100', 'Mistake correcting, importance = 100',
               'Ask important, student_importance = 100'):
         assert sp[k] == [f"{auto['sp']:.1f}", '0'], k
 
 
 def test_splice_keeps_hand_written_text_and_replaces_sections() -> None:
-    from ccrl_ros.studies import beyond
+    from ccrl_ros.analysis import beyond
     mark, bottom = beyond.GENERATED_MARK, beyond.BOTTOM_MARK
     old = '\n'.join(['# Hand title', 'findings', '', mark + ' x`', '', '## A', 'old a', '',
                      '## B', 'old b', '', bottom + ' 1 s)', ''])
@@ -233,56 +266,113 @@ def test_splice_keeps_hand_written_text_and_replaces_sections() -> None:
     assert beyond.splice('', full) == full
 
 
-def test_team_lines_tuned_trust_rows(cache) -> None:
+@pytest.fixture(scope='module')
+def beyond_results(tmp_path_factory) -> str:
+    """Every beyond sweep file at a tiny size, run by the study's runner."""
+    from ccrl_ros.studies import beyond
+    out = str(tmp_path_factory.mktemp('beyond'))
+    names = [n for n in beyond.analysis.SWEEPS if n != 'trust_grid']
+    beyond.run_sweeps(out, names, {'sessions': 3, 'episodes': 30, 'seed': 7}, progress=False)
+    return out
+
+
+def test_team_lines_tuned_trust_rows(beyond_results) -> None:
     """The several-advisors table has a row per team and method, the tuned trust setting
     included, with per-advisor distrust for the trust rows."""
-    from ccrl_ros.studies import beyond
-    lines = beyond._team_lines(cache=cache, **TINY)
+    import os
+
+    from ccrl_ros.analysis import beyond
+    res = beyond.Results(os.path.join(beyond_results, 'teams'))
+    lines = beyond.team_lines(res)
     rows = [line for line in lines if line.startswith('| ') and ' % |' in line]
-    assert len(rows) == len(beyond.TEAMS) * (len(beyond.TEAM_VARIANTS) + 2)
+    assert len(rows) == 3 * 6 == len(res.teams) * len(res.variants)
     assert all(line.count(' | ') == 6 for line in rows)
-    tuned = [line for line in rows if f'| {beyond.TEAM_TUNED_LABEL} |' in line]
-    assert [line.split(' | ')[0][2:] for line in tuned] == list(beyond.TEAMS)
+    tuned = 'CCRL, trust thr 0.45, λ 0.8, probe 10'
+    assert [line.split(' | ')[0][2:] for line in rows if f'| {tuned} |' in line] == list(
+        res.teams)
     for line in rows:
         refusal = line.split(' | ')[5]
         assert (refusal == '–') == ('no assessment' in line), line
-    assert beyond.trust_method(**beyond.TEAM_TUNED_TRUST)['trust_threshold'] == 0.45
 
 
-def test_trust_replay_matches_the_recorded_distrust(cache) -> None:
+def test_runner_reads_finished_sweeps_and_refuses_other_sizes(beyond_results) -> None:
+    """A second --run with the same sizes runs nothing; other sizes are refused (one line)."""
+    import os
+
+    from ccrl_ros.errors import ConfigError
+    from ccrl_ros.studies import beyond
+    stamp = os.path.getmtime(os.path.join(beyond_results, 'teams', 'sessions.parquet'))
+    beyond.run_sweeps(beyond_results, ['teams'], {'sessions': 3, 'episodes': 30, 'seed': 7},
+                      progress=False)
+    assert os.path.getmtime(os.path.join(beyond_results, 'teams', 'sessions.parquet')) == stamp
+    with pytest.raises(ConfigError, match=r'holds another sweep') as err:
+        beyond.run_sweeps(beyond_results, ['teams'], {'sessions': 4}, progress=False)
+    assert '\n' not in str(err.value)
+    assert beyond.main(['--results', beyond_results, '--sessions', '4', '--quiet']) == 2
+
+
+def test_budget_only_build_splices_one_section(beyond_results, tmp_path) -> None:
+    """--budget-only rebuilds just its section of an existing doc from the results."""
+    from ccrl_ros.studies import beyond
+    doc = tmp_path / 'beyond.md'
+    doc.write_text('# Hand\n\ntext\n\n## Baseline budget\n\nOLD TABLE\n\n## Other\n\nkept\n',
+                   encoding='utf-8')
+    assert beyond.main(['--results', beyond_results, '--budget-only', '--out', str(doc),
+                        '--quiet']) == 0
+    text = doc.read_text(encoding='utf-8')
+    assert 'OLD TABLE' not in text and '## Other\n\nkept' in text and '# Hand\n\ntext' in text
+    assert '### Limited view, τ = 1' in text and '--budget-only --out docs/beyond.md' in text
+
+
+def test_trust_replay_matches_the_recorded_distrust() -> None:
     """With one advisor the replayed posterior is below the threshold no later than the first
     distrusted episode the engine recorded (the replay itself checks every mode)."""
-    from ccrl_ros.studies import beyond
-    from ccrl_ros.engine.batch import run_batch
-    method = beyond.trust_method(**beyond.TEAM_TUNED_TRUST)
-    configs = beyond._team_configs(method, (beyond.NOVICE,), 6, 80, TINY['seed'])
-    res = run_batch(configs, engine='numba', cache=cache)
-    first, end = beyond.trust_replay(res, cache)
+    from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig
+    from ccrl_ros.core import rng
+    from ccrl_ros.engine.batch import WorldCache, run_batch
+    from ccrl_ros.engine.sweep.run import trust_replay
+    cache = WorldCache()
+    method = MethodConfig(method='ccrl', omega=math.inf, assessment='trust',
+                          trust_threshold=0.45, trust_forget=0.8, trust_probe=10)
+    expert, novice = AdvisorConfig(tau=0.01, view='limited'), AdvisorConfig(tau=1.0)
+
+    def configs(team: tuple[AdvisorConfig, ...], n: int, episodes: int) -> list[SessionConfig]:
+        return [SessionConfig(world='I', episodes=episodes, method=method, advisors=team,
+                              seed=rng.session_seed(TINY['seed'], 0, i)) for i in range(n)]
+    res = run_batch(configs((novice,), 6, 80), engine='numba', cache=cache)
+    first, end = trust_replay(res, cache)
     assert first.shape == end.shape == (6, 1)
     assert res.rejected_at.any()
     for i, rejected in enumerate(res.rejected_at):
         if rejected:
             assert 0 < first[i, 0] <= rejected
-    team = beyond._team_configs(method, beyond.TEAMS['expert (in view) + novice (everywhere)'],
-                                4, 60, TINY['seed'])
-    first2, end2 = beyond.trust_replay(run_batch(team, engine='numba', cache=cache), cache)
+    team = run_batch(configs((expert, novice), 4, 60), engine='numba', cache=cache)
+    first2, end2 = trust_replay(team, cache)
     assert first2.shape == (4, 2) and not (end2 & (first2 == 0)).any()
 
 
-def test_budget_section_spends_at_most_the_budget(cache) -> None:
+def test_budget_section_spends_at_most_the_budget(tmp_path) -> None:
     """Budget 0 is the autonomous learner; no session's HS exceeds its budget; early advising
     in the full view spends exactly its (small) budget in every session; every row is there."""
-    from ccrl_ros.studies import beyond
+    from ccrl_ros.analysis import beyond
+    methods = {'Early advising': {'method': 'early'},
+               'Ask uncertain (Ψ=1)': {'method': 'ask_uncertain', 'psi': 1}}
+
+    def sweep(name: str, budgets: list[int], views: list[str], taus: list[float]):
+        return results(tmp_path, name, views=views, tau=taus, variants=[
+            {'label': 'Autonomous', 'method': {'method': 'autonomous'}},
+            {'label': 'CCRL, no assessment', 'method': {'method': 'ccrl', 'omega': 'inf'}},
+            {'label': 'CCRL, count Ω=1', 'method': {'method': 'ccrl', 'omega': 1}}] + [
+            {'label': label + beyond.BUDGET_SUFFIX, 'method': m, 'grid': {'budget': budgets}}
+            for label, m in methods.items()])
     budgets = (0, 3, 40)
-    rows = beyond.budget_rows(cache=cache, views=('full', 'limited'), taus=(0.01, 1.0),
-                              budgets=budgets, **TINY)
+    res = sweep('budget', list(budgets), ['full', 'limited'], [0.01, 1.0])
+    rows = beyond.budget_rows(res)
     keys = {(ref, None) for ref in beyond.BUDGET_REFS} | {
-        (label, b) for label in beyond.BUDGET_METHODS for b in budgets}
+        (label, b) for label in methods for b in budgets}
     for (view, tau), block in rows.items():
         assert set(block) == keys, (view, tau)
-        auto = beyond._measure(beyond._configs({'method': 'autonomous'}, {'tau': tau}, view,
-                                               TINY['sessions'], TINY['episodes'],
-                                               TINY['seed']), cache)
+        auto = beyond.measure(res.cell('Autonomous', view, tau))
         for (label, b), r in block.items():
             assert 0.0 <= r['score'] <= 1.0
             if b is None:
@@ -294,11 +384,11 @@ def test_budget_section_spends_at_most_the_budget(cache) -> None:
             for b in (3, 40):
                 early = block[('Early advising', b)]
                 assert early['hs_min'] == early['hs_max'] == b
-    lines = beyond.budget_lines(cache=cache, views=('full',), taus=(0.01,),
-                                budgets=(0, 3, 10000), **TINY)
+    assert rows[('full', 0.01)][('Early advising', 40)]['last_advised'] == 0.0
+    lines = beyond.budget_lines(sweep('budget2', [0, 3, 10000], ['full'], [0.01]), 'cmd')
     assert lines[0] == '## Baseline budget' and '### Full view, τ = 0.01' in lines
     table = [line for line in lines if line.startswith('| ') and not line.startswith('| method')]
-    assert len(table) == len(beyond.BUDGET_REFS) + len(beyond.BUDGET_METHODS)
+    assert len(table) == len(beyond.BUDGET_REFS) + len(methods)
     assert all(line.count('|') == 3 + 4 for line in table)
     early_row = next(line for line in table if line.startswith('| Early advising |'))
     cells = [c.strip() for c in early_row.split('|')[1:-1]]
@@ -308,4 +398,3 @@ def test_budget_section_spends_at_most_the_budget(cache) -> None:
     # 3 leave the learner alone from the start
     assert cells[4].endswith('†') and not cells[2].endswith(('†', '‡'))
     assert not cells[3].endswith(('†', '‡'))
-    assert rows[('full', 0.01)][('Early advising', 40)]['last_advised'] == 0.0

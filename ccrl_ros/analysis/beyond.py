@@ -20,7 +20,7 @@ from ccrl_ros.engine.sweep.store import read_results
 
 TAUS = (0.01, 0.1, 0.3, 1.0)
 VIEWS = ('full', 'limited')
-SWEEPS = ('variants', 'models', 'teams', 'trust', 'trust_grid', 'importance', 'budget')
+SWEEPS = ('variants', 'models', 'teams', 'trust', 'importance', 'budget', 'trust_grid')
 """The beyond sweeps: config/sweeps/beyond_<name>.yaml, results in RESULTS/<name>."""
 
 Cells = dict[tuple[str, Any], dict[str, float]]

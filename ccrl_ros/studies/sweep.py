@@ -29,6 +29,12 @@ def run_sweep(plan: SweepPlan, out_dir: str, engine: str = 'numba', chunk: int |
     the report's time goes to run.json."""
     summary = sweep_run.run_sweep(plan, out_dir, engine=engine, chunk=chunk, progress=progress,
                                   force=force, scheduler=scheduler, resume=resume)
+    if report and 'variants' in plan.mapping:
+        # The Tables I/II report groups sessions by the grid's columns, which several
+        # variants share: its own analysis reads such a sweep (docs/sweeps.md).
+        print('ccrl sweep: a sweep of variants gets no Tables I/II report (docs/sweeps.md)',
+              file=sys.stderr)
+        report = False
     if report:
         t0 = time.perf_counter()
         tables.write_report(out_dir)
