@@ -398,3 +398,22 @@ def test_budget_section_spends_at_most_the_budget(tmp_path) -> None:
     # 3 leave the learner alone from the start
     assert cells[4].endswith('†') and not cells[2].endswith(('†', '‡'))
     assert not cells[3].endswith(('†', '‡'))
+
+
+def test_the_analysis_only_reads() -> None:
+    """analysis/beyond.py runs no session: it imports neither the batch engine nor the sweep
+    runner, only the store's reader (the runner is studies/beyond.py)."""
+    import ast
+
+    from ccrl_ros.analysis import beyond
+    with open(beyond.__file__, encoding='utf-8') as fh:
+        tree = ast.parse(fh.read())
+    names = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    names |= {a.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+              for a in node.names}
+    assert 'ccrl_ros.engine.sweep.store' in names
+    assert not {n for n in names if n and (n.startswith('ccrl_ros.engine.batch')
+                                           or n in ('ccrl_ros.engine.sweep',
+                                                    'ccrl_ros.engine.sweep.run'))}
+    assert not [node for node in ast.walk(tree)
+                if isinstance(node, ast.Name) and node.id in ('run_batch', 'run_sweep')]

@@ -106,10 +106,10 @@ def build(results: str, command: str, teams_only: bool = False, trust_only: bool
     return '\n'.join(lines)
 
 
-def command_line(results: str, sizes: dict[str, int], run: bool) -> str:
-    """The command named in the doc (its sizes: those of the results read)."""
-    text = 'python -m ccrl_ros.studies.beyond' + (' --run' if run else '')
-    text += f' --results {results} --out docs/beyond.md'
+def command_line(results: str, sizes: dict[str, int]) -> str:
+    """The command named in the doc: the one that runs the sweeps at the sizes of the results
+    read (sessions, episodes, seed) and builds the doc from them."""
+    text = f'python -m ccrl_ros.studies.beyond --run --results {results} --out docs/beyond.md'
     return text + ''.join(f' --{k} {v}' for k, v in sizes.items())
 
 
@@ -154,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             run_sweeps(args.results, names, sizes, force=args.force, progress=not args.quiet)
         first = Results(os.path.join(args.results, names[0]))
         shown = {'sessions': first.sessions, 'episodes': first.episodes, 'seed': first.seed}
-        text = build(args.results, command_line(args.results, shown, args.run), *flags)
+        text = build(args.results, command_line(args.results, shown), *flags)
     except CcrlError as err:
         print(f'beyond: error: {err}', file=sys.stderr)
         return 2
