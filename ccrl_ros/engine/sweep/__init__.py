@@ -1,26 +1,29 @@
 """Parameter sweeps: a sweep file -> a validated grid -> sessions in chunks -> result files.
 
 Split along its seams: :mod:`.plan` (the sweep file, the grid, counting, chunks), :mod:`.store`
-(the result files, DIR/parts and resuming), :mod:`.run` (chunks through the engine, here or on
-Dask). The command line ``ccrl sweep``, which also writes the report, is
+(the result files, DIR/parts, resuming, reading them back), :mod:`.run` (chunks through the
+engine, here or on Dask). The command line ``ccrl sweep``, which also writes the report, is
 :mod:`ccrl_ros.studies.sweep`. Every public name is re-exported here; the sweep file's keys,
 the result files and the choices: ``docs/sweeps.md``.
 """
-from ccrl_ros.engine.sweep.plan import (ALL_KEYS, ALL_METHODS, BATCH_CELLS, COMBO_COLUMNS,
-                                        FIELD_META, GRID_KEYS, MAX_COMBINATIONS,
+from ccrl_ros.engine.sweep.plan import (ADVISOR_COLUMNS, ALL_KEYS, ALL_METHODS, BATCH_CELLS,
+                                        COMBO_COLUMNS, FIELD_META, GRID_KEYS, MAX_COMBINATIONS,
                                         MAX_CURVE_CELLS, MAX_SESSIONS, METHODS, OVERRIDE_KEYS,
                                         PARAMS, SCALAR_KEYS, SESSION_COLUMNS, SWEPT_FIELDS,
-                                        USES, Combination, SweepPlan, check_engine,
+                                        USES, VARIANT_KEYS, AdvisorSetting, Combination,
+                                        SweepPlan, Variant, check_engine,
                                         chunk_tasks, count_combinations, load_sweep,
                                         parse_sweep, plan_chunks, read_sweep_file,
                                         sessions_per_batch, world_digest)
 from ccrl_ros.engine.sweep.run import (CONNECT_TIMEOUT, WORKER_WAIT, compute_chunk, run_sweep,
-                                       session_measures)
+                                       session_details, session_measures, trust_replay)
 from ccrl_ros.engine.sweep.store import (PARTS_DIR, PARTS_FORMAT, ROW_GROUP_ROWS, ChunkResult,
                                          SweepSummary, _Assembler, _Parts, _ResultWriter,
-                                         plan_fingerprint, prepare_parts)
+                                         plan_fingerprint, prepare_parts, read_results)
 
-__all__ = ['ALL_KEYS', 'ALL_METHODS', 'BATCH_CELLS', 'COMBO_COLUMNS', 'FIELD_META', 'GRID_KEYS',
+__all__ = ['ADVISOR_COLUMNS', 'VARIANT_KEYS', 'AdvisorSetting', 'Variant', 'session_details',
+           'trust_replay', 'read_results', 'ALL_KEYS', 'ALL_METHODS', 'BATCH_CELLS',
+           'COMBO_COLUMNS', 'FIELD_META', 'GRID_KEYS',
            'MAX_COMBINATIONS', 'MAX_CURVE_CELLS', 'MAX_SESSIONS', 'METHODS', 'OVERRIDE_KEYS',
            'PARAMS', 'SCALAR_KEYS', 'SESSION_COLUMNS', 'SWEPT_FIELDS', 'USES', 'Combination',
            'SweepPlan', 'check_engine', 'chunk_tasks', 'count_combinations', 'load_sweep',

@@ -1,7 +1,8 @@
 """Sweep plans: a sweep file (YAML) -> a validated grid of combinations -> chunks.
 
 :func:`load_sweep` reads and validates a sweep file (every value against the config fields'
-own metadata) and expands its grid into a :class:`SweepPlan`; :func:`count_combinations`
+own metadata) and expands its grid (methods x parameters, or named ``variants`` x
+``advisors``) into a :class:`SweepPlan`; :func:`count_combinations`
 sizes it by arithmetic first; :func:`plan_chunks` cuts its sessions into chunks that never mix
 worlds. The sweep file's keys and the choices behind them: ``docs/sweeps.md``.
 """
