@@ -17,12 +17,15 @@
 """
 from __future__ import annotations
 
+import functools
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
 import uuid
+from pathlib import Path
 from typing import Iterator
 
 import pytest
@@ -147,11 +150,27 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                      'their files or ids)')
 
 
+_MODULE_FIXTURE = re.compile(r"""scope=['"](module|package|session|class)['"]""")
+
+
+@functools.cache
+def shares_fixtures(path: Path) -> bool:
+    """Whether a test file defines a fixture wider than one test (a module fixture): its tests
+    then run on one xdist worker, so that the fixture is built once."""
+    return _MODULE_FIXTURE.search(path.read_text()) is not None
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    # Under ``-n 2 --dist loadgroup`` (make test) a file with a module fixture is one unit of
+    # work (its xdist_group); the tests of the other files are spread one by one, so that no
+    # long file (test_engine_exact.py: a fifth of the CPU time) leaves a worker idle.
+    group = config.pluginmanager.hasplugin('xdist')
     for item in items:
         name = getattr(item, 'originalname', item.name)
         if name in SLOW_TESTS.get(item.path.name, ()):
             item.add_marker(pytest.mark.slow)
+        if group and shares_fixtures(item.path):
+            item.add_marker(pytest.mark.xdist_group(item.path.name))
     if config.getoption('--slow') or config.option.file_or_dir:
         return
     slow = [item for item in items if item.get_closest_marker('slow') is not None]
@@ -244,20 +263,39 @@ def ros_domain() -> Iterator[int]:
         os.close(fd)
 
 
-@pytest.fixture
-def ros_env(ros_domain: int) -> Iterator[dict[str, str]]:
-    token = uuid.uuid4().hex
+def _ros_environment(domain: int) -> dict[str, str]:
+    """The environment of a test's ROS processes: loopback, ``domain``, a token of its own."""
     env = dict(os.environ)
     from ccrl_ros.dds import dds_profile_path
     env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', dds_profile_path())  # short DDS lease
-    env.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': str(ros_domain),
-                'CCRL_TEST_TOKEN': token, 'PYTHONUNBUFFERED': '1',
+    env.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': str(domain),
+                'CCRL_TEST_TOKEN': uuid.uuid4().hex, 'PYTHONUNBUFFERED': '1',
                 'PYTHONPATH': os.pathsep.join([REPO] + [p for p in env.get(
                     'PYTHONPATH', '').split(os.pathsep) if p])})
+    return env
+
+
+@pytest.fixture
+def ros_env(ros_domain: int) -> Iterator[dict[str, str]]:
+    env = _ros_environment(ros_domain)
     try:
         yield env
     finally:
-        kill_token(token)
+        kill_token(env['CCRL_TEST_TOKEN'])
+
+
+@pytest.fixture(scope='module')
+def module_ros_env() -> Iterator[dict[str, str]]:
+    """``ros_env`` of a module fixture: one recorded session that several tests of a module
+    assert different things about. A domain and a token of the module's own; at the module's
+    end every process carrying the token is stopped."""
+    domain, fd = _claim_domain()
+    env = _ros_environment(domain)
+    try:
+        yield env
+    finally:
+        kill_token(env['CCRL_TEST_TOKEN'])
+        os.close(fd)
 
 
 @pytest.fixture

@@ -81,12 +81,26 @@ def test_every_slow_name_is_a_test_of_its_file() -> None:
 
 
 def test_a_plain_run_leaves_the_slow_tests_out_and_make_test_runs_them() -> None:
+    # A run with no paths named, over one file (testpaths overridden: collecting the whole
+    # suite twice took half a minute, and the rule is the same for any file).
     def collected(*args: str) -> str:
-        run = subprocess.run([PYTHON, '-m', 'pytest', '--collect-only', '-q', *args],
+        run = subprocess.run([PYTHON, '-m', 'pytest', '--collect-only', '-q', '-p',
+                              'no:cacheprovider', '-o', 'testpaths=test/test_cli.py', *args],
                              cwd=REPO, capture_output=True, text=True, timeout=300)
         return run.stdout
     plain, everything = collected('-m', 'slow'), collected('-m', 'slow', '--slow')
     assert 'no tests collected' in plain or '0 selected' in plain, plain
-    assert 'test_engine_exact.py::test_engine_matches_reference' in everything, everything
+    assert 'test_cli.py::test_run_prints_measures' in everything, everything
     make = (Path(REPO) / 'Makefile').read_text().split('\ntest:', 1)[1].split('\n\n', 1)[0]
-    assert "pytest -q --slow -m 'not ros'" in make and 'pytest -q --slow -m ros' in make, make
+    assert "pytest -q --slow -m 'not ros' -n 2 --dist loadgroup" in make, make
+    assert 'pytest -q --slow -m ros' in make, make
+
+
+def test_a_file_with_a_module_fixture_is_one_unit_of_work_for_xdist() -> None:
+    """Under --dist loadgroup the tests of a file that defines a module fixture share one
+    xdist_group (one worker builds the fixture once); the others are spread one by one."""
+    from conftest import shares_fixtures
+    test = Path(REPO) / 'test'
+    assert shares_fixtures(test / 'test_analysis_bags.py')   # @pytest.fixture(scope='module')
+    assert shares_fixtures(test / 'test_bag_readers.py')     # scope='module' on its own line
+    assert not shares_fixtures(test / 'test_engine_exact.py')

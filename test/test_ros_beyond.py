@@ -66,10 +66,26 @@ CASES = {
 }
 
 
+@pytest.fixture(scope='module')
+def two_advisors_run(module_ros_env, tmp_path_factory):
+    """(session, launch, session folder) of the recorded two_advisors_count session, launched
+    once for the two tests about it (the exact run and the tampered copies)."""
+    from conftest import kill_token
+    session = pick_seed(*CASES['two_advisors_count'])
+    proc, run_dir = launch(tmp_path_factory.mktemp('two_advisors'), module_ros_env, session,
+                           record=True, timeout=180)
+    kill_token(module_ros_env['CCRL_TEST_TOKEN'])  # the launch has ended: nothing may stay
+    return session, proc, run_dir
+
+
 @pytest.mark.parametrize('case', sorted(CASES))
-def test_node_system_runs_the_beyond_methods_exactly(case, tmp_path, ros_env):
-    session = pick_seed(*CASES[case])
-    proc, run_dir = launch(tmp_path, ros_env, session, record=True, timeout=180)
+def test_node_system_runs_the_beyond_methods_exactly(case, tmp_path, request):
+    if case == 'two_advisors_count':
+        session, proc, run_dir = request.getfixturevalue('two_advisors_run')
+    else:
+        session = pick_seed(*CASES[case])
+        proc, run_dir = launch(tmp_path, request.getfixturevalue('ros_env'), session,
+                               record=True, timeout=180)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     got = json.loads((run_dir / 'results.json').read_text())
     cfg = SessionConfig.from_mapping(got['config'])
@@ -175,14 +191,14 @@ def test_supervisor_restarted_rebuilds_every_advisors_assessment(tmp_path, ros_e
     assert replays and all(',' in v['helped_by'] for v in replays)
 
 
-def test_audit_of_two_advisors_names_a_wrong_ranking_and_a_wrong_charge(tmp_path, ros_env):
+def test_audit_of_two_advisors_names_a_wrong_ranking_and_a_wrong_charge(tmp_path,
+                                                                       two_advisors_run):
     """Tampered copies of a real two-advisor bag: a decision whose ranking is not what the
     advisors' assessments give, and a summary whose helped_by charges the other advisor."""
     from test_analysis_bags import _set, _values, copy_bag
 
     from ccrl_ros.analysis.audit import audit
-    session = pick_seed(*CASES['two_advisors_count'])
-    proc, run_dir = launch(tmp_path, ros_env, session, record=True, timeout=180)
+    session, proc, run_dir = two_advisors_run
     assert proc.returncode == 0, proc.stdout + proc.stderr
     bag = run_dir / 'bag'
     assert audit(bag).conforms
