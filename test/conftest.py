@@ -14,6 +14,10 @@
 * ``ros_env`` is that environment plus a token unique to the test. At teardown every process
   whose environment carries the token is stopped (SIGINT, then SIGKILL): this reaches the
   grandchildren a launcher starts in sessions of their own, and nothing anybody else started.
+  ``module_ros_env`` is the same for a module fixture (one recorded session several tests of
+  the module assert different things about): a domain of the module's own, stopped likewise.
+* Under ``make test`` (``-n 2 --dist loadgroup``) the tests of a file that defines a module
+  fixture run on one worker (its ``xdist_group``), every other test wherever a worker is free.
 """
 from __future__ import annotations
 
