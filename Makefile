@@ -33,11 +33,10 @@ lint: $(STAMP)
 	$(PY) -m mypy
 
 # Everything (--slow): the tests that start no ROS process in two workers (pytest-xdist; a
-# file with a module fixture goes to one worker, so the fixture is built once, the other tests
-# one by one: test/conftest.py), then the ROS tests one at a time.
+# file per worker, so each module fixture is built once), then the ROS tests one at a time.
 test: $(STAMP) browser lint
 	@status=0; \
-	$(PY) -m pytest -q --slow -m 'not ros' -n 2 --dist loadgroup || status=$$?; \
+	$(PY) -m pytest -q --slow -m 'not ros' -n 2 --dist loadfile || status=$$?; \
 	$(PY) -m pytest -q --slow -m ros || status=$$?; \
 	exit $$status
 

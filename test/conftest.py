@@ -16,20 +16,15 @@
   grandchildren a launcher starts in sessions of their own, and nothing anybody else started.
   ``module_ros_env`` is the same for a module fixture (one recorded session several tests of
   the module assert different things about): a domain of the module's own, stopped likewise.
-* Under ``make test`` (``-n 2 --dist loadgroup``) the tests of a file that defines a module
-  fixture run on one worker (its ``xdist_group``), every other test wherever a worker is free.
 """
 from __future__ import annotations
 
-import functools
 import os
-import re
 import signal
 import subprocess
 import sys
 import time
 import uuid
-from pathlib import Path
 from typing import Iterator
 
 import pytest
@@ -154,27 +149,11 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                      'their files or ids)')
 
 
-_MODULE_FIXTURE = re.compile(r"""scope=['"](module|package|session|class)['"]""")
-
-
-@functools.cache
-def shares_fixtures(path: Path) -> bool:
-    """Whether a test file defines a fixture wider than one test (a module fixture): its tests
-    then run on one xdist worker, so that the fixture is built once."""
-    return _MODULE_FIXTURE.search(path.read_text()) is not None
-
-
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    # Under ``-n 2 --dist loadgroup`` (make test) a file with a module fixture is one unit of
-    # work (its xdist_group); the tests of the other files are spread one by one, so that no
-    # long file (test_engine_exact.py: a fifth of the CPU time) leaves a worker idle.
-    group = config.pluginmanager.hasplugin('xdist')
     for item in items:
         name = getattr(item, 'originalname', item.name)
         if name in SLOW_TESTS.get(item.path.name, ()):
             item.add_marker(pytest.mark.slow)
-        if group and shares_fixtures(item.path):
-            item.add_marker(pytest.mark.xdist_group(item.path.name))
     if config.getoption('--slow') or config.option.file_or_dir:
         return
     slow = [item for item in items if item.get_closest_marker('slow') is not None]

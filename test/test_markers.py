@@ -92,15 +92,5 @@ def test_a_plain_run_leaves_the_slow_tests_out_and_make_test_runs_them() -> None
     assert 'no tests collected' in plain or '0 selected' in plain, plain
     assert 'test_cli.py::test_run_prints_measures' in everything, everything
     make = (Path(REPO) / 'Makefile').read_text().split('\ntest:', 1)[1].split('\n\n', 1)[0]
-    assert "pytest -q --slow -m 'not ros' -n 2 --dist loadgroup" in make, make
+    assert "pytest -q --slow -m 'not ros' -n 2 --dist loadfile" in make, make
     assert 'pytest -q --slow -m ros' in make, make
-
-
-def test_a_file_with_a_module_fixture_is_one_unit_of_work_for_xdist() -> None:
-    """Under --dist loadgroup the tests of a file that defines a module fixture share one
-    xdist_group (one worker builds the fixture once); the others are spread one by one."""
-    from conftest import shares_fixtures
-    test = Path(REPO) / 'test'
-    assert shares_fixtures(test / 'test_analysis_bags.py')   # @pytest.fixture(scope='module')
-    assert shares_fixtures(test / 'test_bag_readers.py')     # scope='module' on its own line
-    assert not shares_fixtures(test / 'test_engine_exact.py')
