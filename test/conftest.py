@@ -14,6 +14,8 @@
 * ``ros_env`` is that environment plus a token unique to the test. At teardown every process
   whose environment carries the token is stopped (SIGINT, then SIGKILL): this reaches the
   grandchildren a launcher starts in sessions of their own, and nothing anybody else started.
+  ``module_ros_env`` is the same for a module fixture (one recorded session several tests of
+  the module assert different things about): a domain of the module's own, stopped likewise.
 """
 from __future__ import annotations
 
@@ -244,20 +246,39 @@ def ros_domain() -> Iterator[int]:
         os.close(fd)
 
 
-@pytest.fixture
-def ros_env(ros_domain: int) -> Iterator[dict[str, str]]:
-    token = uuid.uuid4().hex
+def _ros_environment(domain: int) -> dict[str, str]:
+    """The environment of a test's ROS processes: loopback, ``domain``, a token of its own."""
     env = dict(os.environ)
     from ccrl_ros.dds import dds_profile_path
     env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', dds_profile_path())  # short DDS lease
-    env.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': str(ros_domain),
-                'CCRL_TEST_TOKEN': token, 'PYTHONUNBUFFERED': '1',
+    env.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': str(domain),
+                'CCRL_TEST_TOKEN': uuid.uuid4().hex, 'PYTHONUNBUFFERED': '1',
                 'PYTHONPATH': os.pathsep.join([REPO] + [p for p in env.get(
                     'PYTHONPATH', '').split(os.pathsep) if p])})
+    return env
+
+
+@pytest.fixture
+def ros_env(ros_domain: int) -> Iterator[dict[str, str]]:
+    env = _ros_environment(ros_domain)
     try:
         yield env
     finally:
-        kill_token(token)
+        kill_token(env['CCRL_TEST_TOKEN'])
+
+
+@pytest.fixture(scope='module')
+def module_ros_env() -> Iterator[dict[str, str]]:
+    """``ros_env`` of a module fixture: one recorded session that several tests of a module
+    assert different things about. A domain and a token of the module's own; at the module's
+    end every process carrying the token is stopped."""
+    domain, fd = _claim_domain()
+    env = _ros_environment(domain)
+    try:
+        yield env
+    finally:
+        kill_token(env['CCRL_TEST_TOKEN'])
+        os.close(fd)
 
 
 @pytest.fixture
