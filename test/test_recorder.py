@@ -165,11 +165,13 @@ def read_in_subprocess(bag):
     return json.loads(out.stdout)
 
 
-# Both executors: the EventsExecutor takes what an event announces itself (take_batch 0), the
+# The default (take: poll) takes every 10 ms; with take: callback, both executors: the
+# EventsExecutor takes what an event announces itself (take_batch 0), the
 # SingleThreadedExecutor's callbacks take up to 64 queued messages more (take_batch -1 means
-# that choice); both run in the main loop's slices. take: poll takes every 10 ms instead.
-@pytest.mark.parametrize('mode', ['executor:=events', 'executor:=single_threaded',
-                                  'take:=poll'])
+# that choice); both run in the main loop's slices.
+@pytest.mark.parametrize('mode', [('take:=poll',), ('take:=callback', 'executor:=events'),
+                                  ('take:=callback', 'executor:=single_threaded')],
+                         ids=['poll', 'callback-events', 'callback-single_threaded'])
 def test_records_every_kind_of_topic_and_closes_on_sigterm(
         mode, tmp_path, procs, monkeypatch, ros_domain):
     peer = Peer(ros_domain, monkeypatch)
@@ -180,7 +182,7 @@ def test_records_every_kind_of_topic_and_closes_on_sigterm(
         markers.publish(MarkerArray(markers=[Marker(ns='walls', id=i, type=Marker.CUBE)
                                              for i in range(50)]))
         bag = tmp_path / 'bag'
-        rec = start_recorder(procs, ros_domain, bag, 'flush_period:=0.5', mode,
+        rec = start_recorder(procs, ros_domain, bag, 'flush_period:=0.5', *mode,
                              log=tmp_path / 'rec.log')
         chatter = node.create_publisher(String, 'chatter', DEFAULT)
         action = node.create_publisher(Int32MultiArray, 'action', LOCKSTEP)
@@ -447,7 +449,7 @@ rclpy.shutdown()
 """
 
 
-@pytest.mark.parametrize('freeze, take', [(1.5, 'callback'), (4.0, 'callback'), (1.5, 'poll')])
+@pytest.mark.parametrize('freeze, take', [(1.5, 'callback'), (1.5, 'poll'), (4.0, 'poll')])
 def test_a_starved_recorder_gets_everything_a_publisher_waits_for(
         freeze, take, tmp_path, procs, ros_domain):
     # The reported bug: summaries 21-30 of 30 missing from a bag recorded on a loaded

@@ -197,10 +197,10 @@ PARAMETERS = {
     'fsync': (False, fields.flag('fsync the bag on every flush (power-loss safety).')),
     'executor': ('events', fields.choice(
         'events (default, light on CPU) or single_threaded.', EXECUTORS)),
-    'take': ('callback', fields.choice(
-        'callback: the executor calls the recorder for every message; poll: no executor '
-        f'sees the subscriptions, every {POLL_PERIOD * 1000:g} ms the recorder takes '
-        "whatever is queued (log time: DDS's reception time).", TAKES)),
+    'take': ('poll', fields.choice(
+        f'poll (default): no executor sees the subscriptions, every {POLL_PERIOD * 1000:g} ms '
+        "the recorder takes whatever is queued (log time: DDS's reception time); callback: "
+        'the executor calls the recorder for every message.', TAKES)),
     'take_batch': (-1, fields.number(
         "Messages a callback takes at most from its subscription's queue after the one it was "
         f'called with; -1: by executor (0 with events, which takes them itself; {TAKE_BATCH} '
