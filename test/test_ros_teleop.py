@@ -45,9 +45,16 @@ def test_teleop_advisor_serves_requests_from_cmd_vel(tmp_path, ros_env, rclpy_co
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(node)
     try:
+        from std_msgs.msg import String
+
+        from ccrl_ros import protocol
+        from ccrl_ros.nodes.common import LATCHED
         client = node.create_client(SetParameters, 'request_advice')
         twist = node.create_publisher(Twist, 'cmd_vel', 10)
         stamped = node.create_publisher(TwistStamped, 'cmd_vel_stamped', 10)
+        prompts: list[str] = []
+        node.create_subscription(String, protocol.ADVICE_PROMPT,
+                                 lambda msg: prompts.append(msg.data), LATCHED)
 
         def spin_until(cond, timeout: float) -> bool:
             deadline = time.monotonic() + timeout
@@ -71,10 +78,13 @@ def test_teleop_advisor_serves_requests_from_cmd_vel(tmp_path, ros_env, rclpy_co
                  ('requester', 'test'), ('request_id', rid[0]))])
             return client.call_async(request), rid[0]
 
-        def answer_with(publish, delay: float = 0.3):
+        def answer_with(publish):
+            # As a person does: the command once the prompt shows the request (the node
+            # queues a request before it prompts, so the command cannot come too early, which
+            # a fixed delay could not promise on a loaded machine).
             future, r = ask()
-            t_end = time.monotonic() + delay
-            spin_until(lambda: time.monotonic() > t_end, delay + 1)
+            assert spin_until(lambda: any(f'request {r} from' in p for p in prompts), 15), \
+                log.read_text()
             publish()
             assert spin_until(future.done, 5), log.read_text()
             res = future.result().results[0]
