@@ -401,7 +401,14 @@ class Output:
         raise AssertionError(f'no {needle!r} in the output:\n' + self.text)
 
     def finish(self, timeout: float = 120.0) -> str:
-        self.proc.wait(timeout=timeout)
+        try:
+            self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            # Say where it stood (a bare TimeoutExpired hid a launch that hung after its
+            # session), then stop it.
+            self.proc.kill()
+            raise AssertionError(f'still running after {timeout:g} s; its output so far:\n'
+                                 + self.text) from None
         self.thread.join(timeout=5)
         return self.text
 

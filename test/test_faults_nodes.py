@@ -356,3 +356,35 @@ def test_a_hanging_rclpy_teardown_still_ends_the_node_with_its_code(tmp_path, ro
     text = log.read_text()
     assert 'rclpy teardown still running after 1 s: exiting with code 0' in text, text
     assert 'in destroy_node' in text, text  # the stack of the hang
+
+
+GUARDED = """
+import sys
+import time
+
+from ccrl_ros.nodes.common import guard_teardown
+
+disarm = guard_teardown('ccrl launch', 3, 0.3)
+if sys.argv[1] == 'disarm':
+    disarm()  # the teardown ended in time: what follows is not cut
+time.sleep(1.5)
+print('still here')
+"""
+
+
+@pytest.mark.parametrize('disarmed', [True, False])
+def test_the_teardown_guard_cuts_a_hang_and_not_what_follows_a_teardown(disarmed, tmp_path,
+                                                                        ros_env):
+    """``ccrl launch`` guards its own rclpy teardown and disarms the guard once it is over
+    (the summary is printed after it)."""
+    import subprocess
+    import sys
+    script = tmp_path / 'guarded.py'
+    script.write_text(GUARDED)
+    proc = subprocess.run([sys.executable, str(script), 'disarm' if disarmed else 'hang'],
+                          env=ros_env, capture_output=True, text=True, timeout=60)
+    if disarmed:
+        assert proc.returncode == 0 and 'still here' in proc.stdout, proc.stderr
+    else:
+        assert proc.returncode == 3 and 'still here' not in proc.stdout, proc.stderr
+        assert 'rclpy teardown still running after 0.3 s: exiting with code 3' in proc.stderr

@@ -47,6 +47,8 @@ again), and the launcher's own exit code then."""
 INTERRUPTED = 130
 POLL = 0.05
 """Seconds between two looks at the processes while a session runs."""
+TEARDOWN_TIMEOUT = 15.0
+"""Seconds the launcher's own rclpy teardown may take before it exits with its code anyway."""
 RECORDER_OWN = ('bag_path', 'topics')
 """Recorder parameters given on its command line, never from the shared parameter file."""
 
@@ -381,8 +383,14 @@ class SessionLoop:
                 self.launch.stop()
             rc = INTERRUPTED
         finally:
+            # The nodes' guard (nodes.common.guard_teardown): rclpy's teardown can hang (a
+            # launch alive 6 min after its session, every node stopped, was seen once); the
+            # sessions are saved and said by now.
+            from ccrl_ros.nodes.common import guard_teardown
+            disarm = guard_teardown('ccrl launch', rc, TEARDOWN_TIMEOUT)
             node.destroy_node()
             rclpy.try_shutdown()
+            disarm()
             signal.signal(signal.SIGTERM, old_term)
         return rc, self.summaries
 

@@ -511,8 +511,9 @@ def _on_signal(signum: int, _frame: Any) -> None:
     _STOP.append(signum)
 
 
-def guard_teardown(prog: str, code: int, timeout: float) -> None:
-    """Exit with ``code`` if this process is still alive ``timeout`` seconds from now.
+def guard_teardown(prog: str, code: int, timeout: float) -> Callable[[], None]:
+    """Exit with ``code`` if this process is still alive ``timeout`` seconds from now; the
+    function returned disarms the guard (for a process with more to do after the teardown).
 
     Why: the teardown of rclpy and of the DDS participant can hang (seen here once: a
     supervisor that had logged 'exiting' was still alive 170 s later; rclpy has open reports
@@ -531,6 +532,11 @@ def guard_teardown(prog: str, code: int, timeout: float) -> None:
     timer.daemon = True
     timer.start()
     faulthandler.dump_traceback_later(timeout + 10.0, exit=True)
+
+    def disarm() -> None:
+        timer.cancel()
+        faulthandler.cancel_dump_traceback_later()
+    return disarm
 
 
 def refuse(prog: str, err: BaseException | str) -> int:
