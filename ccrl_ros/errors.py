@@ -8,9 +8,12 @@ with :func:`short_repr`, and the message is cut where it would grow past that le
 """
 from __future__ import annotations
 
+import errno
+import os
 import re
 import reprlib
-from typing import Any
+from contextlib import contextmanager
+from typing import Any, Iterator
 
 MAX_MESSAGE = 400
 """Most characters of an error's text (the rest is cut, and its length said)."""
@@ -76,3 +79,30 @@ class BagError(CcrlError):
 
 class ProtocolError(CcrlError):
     """A peer in the ROS system broke the lockstep protocol or did not answer in time."""
+
+
+class OutputError(CcrlError):
+    """A result file cannot be written (the disk full, a file size limit, no permission): the
+    message names the file; the writer has removed its partial files and kept what was
+    finished."""
+
+    def __init__(self, path: str, err: OSError, hint: str = '') -> None:
+        self.path = path
+        reason = err.strerror or str(err).split('\n')[0] or type(err).__name__
+        if err.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+            reason += ' (the disk is full or a file size limit is set)'
+        super().__init__(f'cannot write {path}: {reason}' + (f'; {hint}' if hint else ''))
+
+
+@contextmanager
+def writing(path: str, partial: str | None = None, hint: str = '') -> Iterator[None]:
+    """Write ``path`` (through ``partial``, its temporary name, if given): an OSError becomes
+    one :class:`OutputError` naming ``path`` (and ``hint``), the partial file removed."""
+    try:
+        yield
+    except OSError as err:
+        try:
+            os.remove(partial or path)
+        except OSError:
+            pass
+        raise OutputError(path, err, hint) from None

@@ -5,18 +5,21 @@ The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.plots".
 from __future__ import annotations
 
 import argparse
+import collections
+import hashlib
 import json
 import math
 import os
+import re
 import sys
-from typing import Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 import pandas as pd
 
 from ccrl_ros.analysis import measures
 from ccrl_ros.config import AdvisorConfig, EnvConfig, paper_beta
-from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros.errors import CcrlError, ConfigError, writing
 
 METHOD_STYLE = {'autonomous': ('Autonomous', 'tab:gray'), 'ccrl': ('CCRL', 'tab:blue'),
                 'ia': ('IA', 'tab:orange'), 'combined': ('Combined', 'tab:green')}
@@ -27,9 +30,42 @@ def _figure(width: float = 6.4, height: float = 4.2):
     return Figure(figsize=(width, height), layout='constrained')
 
 
+REPORT_HINT = 'the sweep results are complete: write the report again with ccrl tables {dir}'
+"""What a report file that cannot be written leaves (its error's hint)."""
+MAX_ADVISOR_EPISODES = 100_000
+"""Most advisor-alone episodes per τ of Fig. 1: they are run at once, about 190 bytes each
+(1e6 held 189 MB and took 4.7 min per τ on this machine, loaded; 1e9 would need 190 GB)."""
+
+
+def check_advisor_episodes(episodes: int) -> int:
+    """``--advisor-episodes``, refused in one line outside [1, MAX_ADVISOR_EPISODES]."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or not (
+            1 <= episodes <= MAX_ADVISOR_EPISODES):
+        raise ConfigError('advisor-episodes', f'got {episodes!r}, allowed an integer in '
+                          f'[1, {MAX_ADVISOR_EPISODES}]')
+    return episodes
+
+
 def _save(fig, path: str) -> str:
-    fig.savefig(path, dpi=120)
+    with writing(path, hint=REPORT_HINT.format(dir=os.path.dirname(path) or '.')):
+        fig.savefig(path, dpi=120)
     return path
+
+
+_UNSAFE = re.compile(r'[^A-Za-z0-9_.-]+')
+
+
+def world_tags(worlds: Iterable[str]) -> dict[str, str]:
+    """A part of a file name for each world: its name (I, II) or its file's stem (a world
+    given by path: never the path itself), with characters outside [A-Za-z0-9_.-] replaced;
+    a digest of the world's text appended where two worlds would share a tag."""
+    stems = {}
+    for world in sorted(set(str(w) for w in worlds)):
+        stem = os.path.splitext(os.path.basename(world.rstrip('/')))[0]
+        stems[world] = _UNSAFE.sub('_', stem).strip('._') or 'world'
+    counts = collections.Counter(stems.values())
+    return {w: t if counts[t] == 1 else f'{t}-{hashlib.sha1(w.encode()).hexdigest()[:8]}'
+            for w, t in stems.items()}
 
 
 def _tau_name(tau: float) -> str:
@@ -139,13 +175,14 @@ def plot_ccrl_figures(analysis: measures.Analysis, out_dir: str) -> list[str]:
     c = analysis.combos
     ccrl = c[c['method'] == 'ccrl']
     paths: list[str] = []
+    tags = world_tags(c['world'].unique())
     for (world, view), group in ccrl.groupby(['world', 'view'], sort=True):
         lam = _nearest(sorted(group['lam'].unique()), 0.05)
         beta = _pick_beta(sorted(group['beta'].unique()), str(world))
         omegas = sorted(group.loc[(group['lam'] == lam) & (group['beta'] == beta),
                                   'omega'].unique())
         finite = [o for o in omegas if not math.isinf(o)]
-        tag = f'{world}_{view}'
+        tag = f'{tags[str(world)]}_{view}'
         where = f'world {world}, {view} view, Λ = {lam:g}, β = {beta:g}'
         if any(math.isinf(o) for o in omegas):
             p = plot_sp_vs_tau(analysis, str(world), str(view), lam, [math.inf], beta,
@@ -214,6 +251,7 @@ def plot_learning_curves(analysis: measures.Analysis, out_dir: str) -> list[str]
                                                        'beta')]))
 
     paths: list[str] = []
+    tags = world_tags(c['world'].unique())
     collab = c[c['method'].isin(measures.COLLABORATIVE)]
     for (world, view, tau), group in collab.groupby(['world', 'view', 'tau'], sort=True):
         best = measures.best_rows(group, ['method'])
@@ -246,7 +284,7 @@ def plot_learning_curves(analysis: measures.Analysis, out_dir: str) -> list[str]
                      '(best combination per method)', fontsize=9)
         ax2.set_ylabel('mean helped steps')
         ax2.set_xlabel('episode')
-        name = f'curves_{world}_{view}_tau{_tau_name(float(tau))}.png'
+        name = f'curves_{tags[str(world)]}_{view}_tau{_tau_name(float(tau))}.png'
         paths.append(_save(fig, os.path.join(out_dir, name)))
     return paths
 
@@ -257,6 +295,7 @@ def write_plots(out_dir: str, w1: float = 0.5, advisor_episodes: int = 500,
                 fig1: bool = True, analysis: measures.Analysis | None = None) -> list[str]:
     """Every figure of the module docstring; the PNG paths written. ``analysis`` (of this
     directory's sessions, with the same ``w1``) saves reading and analysing them again."""
+    check_advisor_episodes(advisor_episodes)
     if analysis is None:
         analysis = measures.analyse(measures.load_sessions(out_dir), w1)
     paths: list[str] = []
@@ -264,10 +303,11 @@ def write_plots(out_dir: str, w1: float = 0.5, advisor_episodes: int = 500,
         info = _run_info(out_dir).get('sweep', {})
         env = EnvConfig.from_mapping(info.get('env') or {}, 'run.json', 'env.')
         gamma = (info.get('advisor') or {}).get('gamma', AdvisorConfig.gamma)
+        tags = world_tags(analysis.combos['world'].unique())
         for world in sorted(analysis.combos['world'].unique()):
-            name = os.path.basename(str(world)).replace('.yaml', '')
             paths.append(plot_advisor_skill(str(world), os.path.join(
-                out_dir, f'fig1_advisor_skill_{name}.png'), env, gamma, advisor_episodes))
+                out_dir, f'fig1_advisor_skill_{tags[str(world)]}.png'), env, gamma,
+                advisor_episodes))
     paths += plot_ccrl_figures(analysis, out_dir)
     paths += plot_learning_curves(analysis, out_dir)
     return paths
@@ -286,9 +326,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_cli(args: argparse.Namespace) -> int:
     """Run ``ccrl plots``; an error prints one line and returns 2."""
     try:
-        if args.advisor_episodes < 1:
-            raise ConfigError('advisor-episodes', f'got {args.advisor_episodes}, allowed an '
-                              'integer in [1, inf)')
+        check_advisor_episodes(args.advisor_episodes)
         paths = write_plots(args.dir, args.w1, args.advisor_episodes, not args.no_fig1)
     except CcrlError as err:
         print(f'ccrl plots: error: {err}', file=sys.stderr)

@@ -16,7 +16,7 @@ import pandas as pd
 from ccrl_ros.analysis import measures
 from ccrl_ros.analysis.stats import ALPHA, Marking, mark_best
 from ccrl_ros.core import methods
-from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros.errors import CcrlError, ConfigError, writing
 
 METHOD_LABELS = {m.name: m.label for m in methods.ALL}
 """Method name -> its name in tables (``Method.label``)."""
@@ -189,28 +189,38 @@ def write_tables(out_dir: str, w1: float = 0.5, alpha: float = ALPHA,
     if analysis is None:
         analysis = measures.analyse(measures.load_sessions(out_dir), w1)
     tables = build_tables(analysis, alpha)
+    from ccrl_ros.analysis.plots import REPORT_HINT
+    hint = REPORT_HINT.format(dir=out_dir)
     path = os.path.join(out_dir, 'tables.md')
     text = render_markdown(tables, analysis, alpha, source=os.path.abspath(out_dir))
-    with open(path, 'w', encoding='utf-8') as fh:
-        fh.write(text)
+    with writing(path, path + '.partial', hint):
+        with open(path + '.partial', 'w', encoding='utf-8') as fh:
+            fh.write(text)
+        os.replace(path + '.partial', path)
     bounds = ('sp_min', 'sp_max', 'hs_min', 'hs_max')
     cols = [c for c in analysis.combos.columns if c not in bounds]
     # pandas writes an infinite Omega as inf, like sessions.csv.
-    analysis.combos[cols].to_csv(
-        os.path.join(out_dir, 'combinations.csv'), index=False, float_format='%.6g')
+    combos_path = os.path.join(out_dir, 'combinations.csv')
+    with writing(combos_path, combos_path + '.partial', hint):
+        analysis.combos[cols].to_csv(combos_path + '.partial', index=False,
+                                     float_format='%.6g')
+        os.replace(combos_path + '.partial', combos_path)
     return path
 
 
 def write_report(out_dir: str, w1: float = 0.5, alpha: float = ALPHA, plots: bool = True,
                  advisor_episodes: int = 500) -> list[str]:
-    """tables.md, combinations.csv and (``plots``) the figures, analysing the sessions once."""
+    """tables.md, combinations.csv and (``plots``) the figures, analysing the sessions once;
+    every option is checked first."""
+    from ccrl_ros.analysis import plots as figures
+    if plots:
+        figures.check_advisor_episodes(advisor_episodes)
+    measures.check_weight(w1)
+    if not 0.0 < alpha < 1.0:
+        raise ConfigError('alpha', f'got {alpha!r}, allowed a number in (0, 1)')
     analysis = measures.analyse(measures.load_sessions(out_dir), w1)
     paths = [write_tables(out_dir, w1, alpha, analysis)]
     if plots:
-        if advisor_episodes < 1:
-            raise ConfigError('advisor-episodes', f'got {advisor_episodes}, allowed an integer '
-                              'in [1, inf)')
-        from ccrl_ros.analysis import plots as figures
         paths += figures.write_plots(out_dir, w1, advisor_episodes, analysis=analysis)
     return paths
 

@@ -16,9 +16,9 @@ from typing import Sequence
 from ccrl_ros.analysis import tables
 from ccrl_ros.engine.batch import ENGINES
 from ccrl_ros.engine.sweep import (PARTS_DIR, SweepPlan, SweepSummary, check_engine,
-                                   load_sweep)
+                                   check_scheduler, load_sweep)
 from ccrl_ros.engine.sweep import run as sweep_run
-from ccrl_ros.engine.sweep.store import _write_run_json
+from ccrl_ros.engine.sweep.store import _write_run_json, sweep_lock
 from ccrl_ros.errors import CcrlError, ConfigError
 
 
@@ -26,7 +26,18 @@ def run_sweep(plan: SweepPlan, out_dir: str, engine: str = 'numba', chunk: int |
               progress: bool = True, report: bool = True, force: bool = False,
               scheduler: str | None = None, resume: bool = False) -> SweepSummary:
     """:func:`ccrl_ros.engine.sweep.run_sweep`, then (``report``) the tables and figures;
-    the report's time goes to run.json."""
+    the report's time goes to run.json. DIR stays locked until the report is written."""
+    check_engine(engine)
+    if scheduler is not None:
+        check_scheduler(scheduler)
+    with sweep_lock(out_dir, resume, force):
+        return _run_and_report(plan, out_dir, engine, chunk, progress, report, force,
+                               scheduler, resume)
+
+
+def _run_and_report(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None,
+                    progress: bool, report: bool, force: bool, scheduler: str | None,
+                    resume: bool) -> SweepSummary:
     summary = sweep_run.run_sweep(plan, out_dir, engine=engine, chunk=chunk, progress=progress,
                                   force=force, scheduler=scheduler, resume=resume)
     if report and 'variants' in plan.mapping:

@@ -13,6 +13,7 @@ import hashlib
 import importlib.util
 import json
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Iterator, Mapping, Sequence
 
@@ -677,6 +678,23 @@ def check_engine(engine: str) -> None:
     if engine == 'numba' and importlib.util.find_spec('ccrl_ros.engine.kernels') is None:
         raise ConfigError('engine', 'the numba engine (ccrl_ros.engine.kernels) is not '
                           'available; use --engine reference')
+
+
+SCHEDULER_PROTOCOLS = ('tcp', 'tls', 'ws', 'wss', 'ucx')
+"""The Dask comm protocols an address may name (none: tcp)."""
+_ADDRESS = re.compile(r'(?:(?P<proto>[a-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)'
+                      r':(?P<port>[0-9]{1,5})/?')
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse a malformed Dask scheduler address at once, before any work (given to the Dask
+    client, a malformed one fails and then hangs for a minute in its clean-up)."""
+    m = _ADDRESS.fullmatch(address) if isinstance(address, str) else None
+    if (m is None or (m['proto'] or 'tcp') not in SCHEDULER_PROTOCOLS
+            or not 1 <= int(m['port']) <= 65535):
+        raise ConfigError('scheduler', f'got {short_repr(address)}, allowed PROTOCOL://HOST:PORT '
+                          f'with PROTOCOL one of {", ".join(SCHEDULER_PROTOCOLS)} (or HOST:PORT, '
+                          'tcp), PORT in [1, 65535], e.g. tcp://127.0.0.1:8786')
 
 
 # --- chunks ----------------------------------------------------------------------------------

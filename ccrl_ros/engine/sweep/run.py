@@ -22,10 +22,12 @@ from ccrl_ros.core import measures as core_measures
 from ccrl_ros.core import methods, rng
 from ccrl_ros.core.selftests import MODE_GUIDED, MODE_REJECTED, Supervisor
 from ccrl_ros.engine.batch import BatchResult, WorldCache, run_batch
-from ccrl_ros.engine.sweep.plan import (BATCH_CELLS, SweepPlan, check_engine, chunk_tasks,
-                                        plan_chunks, sessions_per_batch, world_digest)
+from ccrl_ros.engine.sweep.plan import (BATCH_CELLS, SweepPlan, check_engine, check_scheduler,
+                                        chunk_tasks, plan_chunks, sessions_per_batch,
+                                        world_digest)
 from ccrl_ros.engine.sweep.store import (ChunkResult, SweepSummary, _Assembler, _ResultWriter,
-                                         _write_curves, _write_run_json, prepare_parts)
+                                         _write_curves, _write_run_json, prepare_parts,
+                                         sweep_lock, writing)
 from ccrl_ros.errors import ConfigError
 
 
@@ -174,8 +176,19 @@ def run_sweep(plan: SweepPlan, out_dir: str, engine: str = 'numba', chunk: int |
 
     ``scheduler`` (a Dask scheduler address such as ``tcp://host:8786``) runs the chunks on
     that cluster instead of in this process; ``resume`` continues the interrupted sweep in
-    ``out_dir``, running only the chunks it had not finished.
+    ``out_dir``, running only the chunks it had not finished. The options are checked
+    before anything is written; ``out_dir`` is locked (:func:`.store.sweep_lock`) throughout.
     """
+    check_engine(engine)
+    if scheduler is not None:
+        check_scheduler(scheduler)
+    with sweep_lock(out_dir, resume, force):
+        return _run_sweep(plan, out_dir, engine, chunk, progress, force, scheduler, resume)
+
+
+def _run_sweep(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None, progress: bool,
+               force: bool, scheduler: str | None, resume: bool) -> SweepSummary:
+    """:func:`run_sweep`, with ``out_dir`` locked."""
     check_engine(engine)
     if chunk is not None:
         check_value('chunk', chunk, count_meta(
@@ -219,26 +232,29 @@ def run_sweep(plan: SweepPlan, out_dir: str, engine: str = 'numba', chunk: int |
                 deliver(i, compute_chunk(plan, bounds[i][0], bounds[i][1], engine))
         if assembler.next != len(bounds):
             raise RuntimeError(f'sweep: {assembler.next} of {len(bounds)} chunks assembled')
+        run_seconds = time.perf_counter() - start
+        _write_curves(os.path.join(out_dir, 'curves.npz'), plan, assembler.sums,
+                      assembler.counts)
+        writer.close(commit=True)
         ok = True
     finally:
         bar.close()
         if not ok:
             writer.close(commit=False)
-    run_seconds = time.perf_counter() - start
-    _write_curves(os.path.join(out_dir, 'curves.npz'), plan, assembler.sums, assembler.counts)
-    writer.close(commit=True)
-    parts.remove()
     summary = SweepSummary(out_dir=out_dir, engine=engine, combinations=len(plan.combinations),
                            sessions=plan.n_sessions, agent_steps=assembler.agent_steps,
                            run_seconds=run_seconds, chunks=len(bounds), chunk_size=size,
                            chunks_resumed=len(done), computed_steps=computed[0],
                            scheduler=scheduler or '')
-    _write_run_json(plan, summary)
+    _write_run_json(plan, summary)  # the mark of a finished sweep, before the parts go
+    parts.remove()
     if plan.source and os.path.isfile(plan.source):
-        try:
-            shutil.copyfile(plan.source, os.path.join(out_dir, 'sweep.yaml'))
-        except shutil.SameFileError:
-            pass  # the sweep was run from DIR/sweep.yaml itself
+        copy = os.path.join(out_dir, 'sweep.yaml')
+        with writing(copy, hint='the results are complete'):
+            try:
+                shutil.copyfile(plan.source, copy)
+            except shutil.SameFileError:
+                pass  # the sweep was run from DIR/sweep.yaml itself
     return summary
 
 

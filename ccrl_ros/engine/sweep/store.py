@@ -5,6 +5,12 @@
 ``DIR/parts`` (what ``--resume`` reads back); :class:`_Assembler` appends chunks in order as they
 arrive; :func:`prepare_parts` checks the output directory and the manifest. Layout and
 guarantees: ``docs/sweeps.md``.
+
+What the sweep writes is marked (``DIR/parts/_manifest.json``, ``DIR/run.json``) and named
+(``chunk-NNNNNN.*``): it removes only such files, and refuses a DIR holding others where it
+would write (:func:`prepare_parts`). :func:`sweep_lock` keeps two sweeps out of one DIR; a
+file that cannot be written (a full disk) is an :class:`~ccrl_ros.errors.OutputError` naming
+it, its partial files removed and the finished chunks kept for ``--resume``.
 """
 from __future__ import annotations
 
@@ -12,16 +18,18 @@ import hashlib
 import json
 import math
 import os
-import shutil
+import re
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
 from ccrl_ros.engine.sweep.plan import (ADVISOR_COLUMNS, COMBO_COLUMNS, SESSION_COLUMNS,
                                         SweepPlan, plan_chunks, sessions_per_batch,
                                         world_digest)
-from ccrl_ros.errors import ConfigError
+from ccrl_ros.errors import ConfigError, OutputError
+from ccrl_ros.errors import writing as errors_writing
 
 # --- writing ---------------------------------------------------------------------------------
 
@@ -31,6 +39,29 @@ PARTS_FORMAT = 1
 ROW_GROUP_ROWS = 1 << 17
 """Rows per row group of sessions.parquet (small chunks are coalesced: fewer, larger row
 groups read faster)."""
+MANIFEST = '_manifest.json'
+WRITTEN_BY = 'ccrl_ros sweep'
+"""The mark in DIR/parts/_manifest.json and DIR/run.json: this program wrote the folder."""
+RESULT_FILES = ('sessions.parquet', 'sessions.csv', 'curves.npz')
+"""The result files a finished sweep leaves in DIR (removed by --force, when marked ours)."""
+RESUME_HINT = 'the finished chunks are kept: continue with --resume once there is room'
+_ROWS_NAME = re.compile(r'\.?chunk-[0-9]{6}\.parquet(\.partial)?')
+_CURVES_NAME = re.compile(r'\.?chunk-[0-9]{6}\.npz(\.partial)?')
+"""A chunk's file, or its temporary name, in DIR/parts and in DIR/parts/_curves."""
+
+
+def _remove_quietly(path: str) -> None:
+    try:
+        os.remove(path)
+    except OSError:
+        pass
+
+
+@contextmanager
+def writing(path: str, partial: str | None = None, hint: str = RESUME_HINT) -> Iterator[None]:
+    """:func:`ccrl_ros.errors.writing`, by default with the hint that the chunks are kept."""
+    with errors_writing(path, partial, hint):
+        yield
 
 
 def plan_fingerprint(plan: SweepPlan) -> str:
@@ -93,15 +124,27 @@ class _ResultWriter:
         self.plan = plan
         self.paths = {ext: os.path.join(out_dir, f'sessions.{ext}') for ext in ('parquet', 'csv')}
         self.tmp = {ext: os.path.join(out_dir, f'.sessions.{ext}.partial') for ext in self.paths}
-        self.parquet = pq.ParquetWriter(self.tmp['parquet'], self.schema, compression='zstd')
+        self.parquet: Any = None
+        self.csv: Any = None
+        self.csv_file: Any = None
+        with writing(self.tmp['parquet']):
+            self.parquet = pq.ParquetWriter(self.tmp['parquet'], self.schema,
+                                            compression='zstd')
         # Unquoted CSV reads best; quote only if a world path or a label would need it.
         needs_quotes = any(any(ch in text for ch in ',"\n\r') for c in plan.combinations
                            for text in (c.world, c.variant or '', c.advisor or ''))
         # pyarrow always quotes the header, so it is written here and the rows appended.
-        self.csv_file = open(self.tmp['csv'], 'wb')
-        self.csv_file.write((','.join(SESSION_COLUMNS) + '\n').encode())
-        self.csv = pacsv.CSVWriter(self.csv_file, self.schema, write_options=pacsv.WriteOptions(
-            include_header=False, quoting_style='needed' if needs_quotes else 'none'))
+        try:
+            with writing(self.tmp['csv']):
+                self.csv_file = open(self.tmp['csv'], 'wb')
+                self.csv_file.write((','.join(SESSION_COLUMNS) + '\n').encode())
+                self.csv = pacsv.CSVWriter(
+                    self.csv_file, self.schema, write_options=pacsv.WriteOptions(
+                        include_header=False,
+                        quoting_style='needed' if needs_quotes else 'none'))
+        except OutputError:
+            self.close(commit=False)
+            raise
         self.pending: list[Any] = []
         self.pending_rows = 0
         # The combination columns once per combination (None: null), taken per row.
@@ -131,7 +174,8 @@ class _ResultWriter:
 
     def write(self, table) -> None:
         """Append the next rows (CSV at once, Parquet in row groups of ROW_GROUP_ROWS)."""
-        self.csv.write_table(table)
+        with writing(self.tmp['csv']):
+            self.csv.write_table(table)
         self.pending.append(table)
         self.pending_rows += table.num_rows
         if self.pending_rows >= ROW_GROUP_ROWS:
@@ -140,57 +184,124 @@ class _ResultWriter:
     def _flush(self) -> None:
         import pyarrow as pa
         if self.pending:
-            self.parquet.write_table(pa.concat_tables(self.pending),
-                                     row_group_size=max(self.pending_rows, 1))
+            with writing(self.tmp['parquet']):
+                self.parquet.write_table(pa.concat_tables(self.pending),
+                                         row_group_size=max(self.pending_rows, 1))
         self.pending, self.pending_rows = [], 0
 
     def close(self, commit: bool) -> None:
-        if commit:
+        """Rename the files into place (``commit``), or remove them: never raises then, so
+        the error that stopped the sweep is the one reported."""
+        if not commit:
+            for closer in (self.parquet, self.csv, self.csv_file):
+                try:
+                    if closer is not None:
+                        closer.close()
+                except Exception:  # noqa: BLE001 (a full disk fails the close too; removed)
+                    pass
+            for tmp in self.tmp.values():
+                _remove_quietly(tmp)
+            return
+        try:
             self._flush()
-        self.parquet.close()
-        self.csv.close()
-        self.csv_file.close()
+            with writing(self.tmp['parquet']):
+                self.parquet.close()
+            with writing(self.tmp['csv']):
+                self.csv.close()
+                self.csv_file.close()
+        except OutputError:
+            self.close(commit=False)
+            raise
         for ext, tmp in self.tmp.items():
-            if commit:
-                os.replace(tmp, self.paths[ext])
-            elif os.path.exists(tmp):
-                os.remove(tmp)
+            os.replace(tmp, self.paths[ext])
 
 
 class _Parts:
     """DIR/parts: every finished chunk as ``chunk-NNNNNN.parquet`` (its rows) and
     ``_curves/chunk-NNNNNN.npz`` (its curve sums), both written under a temporary name and
     renamed, the Parquet file last: a chunk is finished when both exist and read back.
-    ``_manifest.json`` says which sweep, chunk size and engine the parts belong to. Names
-    starting with ``_`` or ``.`` are skipped by pyarrow, so DIR/parts is a Parquet dataset."""
+    ``_manifest.json`` says which sweep, chunk size and engine the parts belong to, and marks
+    the folder as this program's. Names starting with ``_`` or ``.`` are skipped by pyarrow,
+    so DIR/parts is a Parquet dataset. Only these names are ever removed."""
 
     def __init__(self, out_dir: str) -> None:
         self.dir = os.path.join(out_dir, PARTS_DIR)
         self.curves_dir = os.path.join(self.dir, '_curves')
-        self.manifest_path = os.path.join(self.dir, '_manifest.json')
+        self.manifest_path = os.path.join(self.dir, MANIFEST)
 
     def path(self, index: int, ext: str) -> str:
         folder = self.curves_dir if ext == 'npz' else self.dir
         return os.path.join(folder, f'chunk-{index:06d}.{ext}')
 
     def read_manifest(self) -> dict[str, Any] | None:
+        """The manifest; None when there is none; ConfigError when it cannot be read."""
+        if not os.path.lexists(self.manifest_path):
+            return None
         try:
             with open(self.manifest_path, encoding='utf-8') as fh:
                 data = json.load(fh)
-        except (OSError, ValueError):
-            return None
-        return data if isinstance(data, dict) else None
+        except (OSError, ValueError) as err:
+            raise ConfigError('manifest', str(err).split('\n')[0] or type(err).__name__)
+        if not isinstance(data, dict) or not {'format', 'fingerprint'} <= set(data):
+            raise ConfigError('manifest', 'not the manifest of a sweep')
+        return data
+
+    def chunk_files(self) -> int:
+        """How many finished chunks' rows DIR/parts holds (whatever their manifest)."""
+        if not os.path.isdir(self.dir):
+            return 0
+        return len([n for n in os.listdir(self.dir)
+                    if n.startswith('chunk-') and n.endswith('.parquet')])
+
+    def foreign(self) -> list[str]:
+        """What DIR/parts holds that this program does not write (it is never removed)."""
+        if not os.path.lexists(self.dir):
+            return []
+        if os.path.islink(self.dir) or not os.path.isdir(self.dir):
+            return [self.dir]
+
+        def ours(folder: str, name: str, pattern: re.Pattern) -> bool:
+            path = os.path.join(folder, name)
+            return (os.path.isfile(path) and not os.path.islink(path)
+                    and (pattern.fullmatch(name) is not None
+                         or (folder == self.dir and name in (MANIFEST, MANIFEST + '.partial'))))
+        out = []
+        for name in sorted(os.listdir(self.dir)):
+            path = os.path.join(self.dir, name)
+            if name == '_curves' and os.path.isdir(path) and not os.path.islink(path):
+                out += [os.path.join(path, n) for n in sorted(os.listdir(path))
+                        if not ours(path, n, _CURVES_NAME)]
+            elif not ours(self.dir, name, _ROWS_NAME):
+                out.append(path)
+        return out
+
+    def clear(self) -> None:
+        """Remove this program's files from DIR/parts (and the folders, once empty)."""
+        if not os.path.isdir(self.dir) or os.path.islink(self.dir):
+            return
+        if os.path.isdir(self.curves_dir) and not os.path.islink(self.curves_dir):
+            for name in os.listdir(self.curves_dir):
+                if _CURVES_NAME.fullmatch(name):
+                    _remove_quietly(os.path.join(self.curves_dir, name))
+        for name in os.listdir(self.dir):
+            if _ROWS_NAME.fullmatch(name) or name in (MANIFEST, MANIFEST + '.partial'):
+                _remove_quietly(os.path.join(self.dir, name))
+        for folder in (self.curves_dir, self.dir):
+            try:
+                os.rmdir(folder)
+            except OSError:
+                pass  # not empty: something else was put there, and it stays
 
     def start(self, manifest: Mapping[str, Any]) -> None:
         """A fresh, empty parts directory with ``manifest``."""
-        if os.path.isdir(self.dir):
-            shutil.rmtree(self.dir)
-        os.makedirs(self.curves_dir)
+        self.clear()
+        os.makedirs(self.curves_dir, exist_ok=True)
         tmp = self.manifest_path + '.partial'
-        with open(tmp, 'w', encoding='utf-8') as fh:
-            json.dump(manifest, fh, indent=2)
-            fh.write('\n')
-        os.replace(tmp, self.manifest_path)
+        with writing(self.manifest_path, tmp):
+            with open(tmp, 'w', encoding='utf-8') as fh:
+                json.dump({**manifest, 'written_by': WRITTEN_BY}, fh, indent=2)
+                fh.write('\n')
+            os.replace(tmp, self.manifest_path)
 
     def finished(self, bounds: Sequence[tuple[int, int]]) -> set[int]:
         """The chunks whose two files exist and are intact (the others are recomputed)."""
@@ -219,13 +330,15 @@ class _Parts:
         # Hidden temporary names: never taken for a part, nor read as one by pyarrow.
         tmp_npz, tmp_parquet = (os.path.join(os.path.dirname(p), '.' + os.path.basename(p)
                                              + '.partial') for p in (npz, parquet))
-        with open(tmp_npz, 'wb') as fh:
-            np.savez(fh, start=res.start, stop=res.stop, first_combo=res.first_combo,
-                     counts=res.counts, steps=res.steps, helped=res.helped,
-                     reached=res.reached, agent_steps=res.agent_steps)
-        os.replace(tmp_npz, npz)
-        pq.write_table(table, tmp_parquet, compression='zstd')
-        os.replace(tmp_parquet, parquet)
+        with writing(npz, tmp_npz):
+            with open(tmp_npz, 'wb') as fh:
+                np.savez(fh, start=res.start, stop=res.stop, first_combo=res.first_combo,
+                         counts=res.counts, steps=res.steps, helped=res.helped,
+                         reached=res.reached, agent_steps=res.agent_steps)
+            os.replace(tmp_npz, npz)
+        with writing(parquet, tmp_parquet):
+            pq.write_table(table, tmp_parquet, compression='zstd')
+            os.replace(tmp_parquet, parquet)
 
     def read_rows(self, index: int, schema):
         import pyarrow.parquet as pq
@@ -236,7 +349,7 @@ class _Parts:
             return {name: npz[name] for name in npz.files}
 
     def remove(self) -> None:
-        shutil.rmtree(self.dir, ignore_errors=True)
+        self.clear()
 
 
 class _Assembler:
@@ -274,6 +387,14 @@ class _Assembler:
 def _write_curves(path: str, plan: SweepPlan, sums: Mapping[str, np.ndarray],
                   counts: np.ndarray) -> None:
     """Mean learning curves per combination, with NaN for the parameters a method lacks."""
+    tmp = path + '.partial.npz'
+    with writing(path, tmp):
+        _save_curves(tmp, plan, sums, counts)
+        os.replace(tmp, path)
+
+
+def _save_curves(tmp: str, plan: SweepPlan, sums: Mapping[str, np.ndarray],
+                 counts: np.ndarray) -> None:
     combos = plan.combinations
     n = np.maximum(counts, 1)[:, None]
 
@@ -281,7 +402,6 @@ def _write_curves(path: str, plan: SweepPlan, sums: Mapping[str, np.ndarray],
         return np.array([math.nan if getattr(c, name) is None else getattr(c, name)
                          for c in combos], dtype=np.float64)
 
-    tmp = path + '.partial.npz'
     np.savez_compressed(
         tmp,
         method=np.array([c.method for c in combos]), world=np.array([c.world for c in combos]),
@@ -292,7 +412,6 @@ def _write_curves(path: str, plan: SweepPlan, sums: Mapping[str, np.ndarray],
         sessions=counts.astype(np.int64),
         steps_mean=sums['steps'] / n, helped_mean=sums['helped'] / n,
         reached_mean=sums['reached'] / n)
-    os.replace(tmp, path)
 
 
 @dataclass
@@ -320,33 +439,118 @@ class SweepSummary:
         return self.computed_steps / self.run_seconds if self.run_seconds > 0 else math.nan
 
 
-def prepare_parts(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None,
-                  resume: bool, force: bool) -> tuple[_Parts, int]:
-    """Check the output directory and open the parts store; it and the chunk size."""
+def check_out_dir(out_dir: str, resume: bool, force: bool) -> None:
+    """The refusals that need no look inside DIR (before it is created or locked)."""
     if resume and force:
         raise ConfigError('resume', '--resume continues an interrupted sweep, --force starts '
                           'it over: give one of them')
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise ConfigError('out', f'{out_dir} exists and is not a directory')
-    os.makedirs(out_dir, exist_ok=True)
+    if resume and not os.path.isdir(out_dir):
+        raise ConfigError('resume', f'{out_dir} does not exist: no sweep to resume; run '
+                          'without --resume to start it')
+
+
+_HELD: dict[str, list[int]] = {}
+"""Locks held by this process: DIR's real path -> [descriptor, depth]."""
+
+
+@contextmanager
+def sweep_lock(out_dir: str, resume: bool = False, force: bool = False) -> Iterator[None]:
+    """Hold DIR for one sweep: create it and take an exclusive lock on it (``flock`` on the
+    folder itself: no lock file, released by the system if the process dies); a second
+    sweep on DIR is refused in one line. Re-entrant in one process (``ccrl sweep`` holds it
+    over the sweep and its report)."""
+    check_out_dir(out_dir, resume, force)
+    import fcntl
+    with writing(out_dir, hint='give another --out'):
+        os.makedirs(out_dir, exist_ok=True)
+    key = os.path.realpath(out_dir)
+    if key in _HELD:
+        _HELD[key][1] += 1
+    else:
+        fd = os.open(out_dir, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise ConfigError('out', f'{out_dir} is in use by another ccrl sweep (it holds '
+                              "the folder's lock): wait for it to end, or give another "
+                              '--out') from None
+        _HELD[key] = [fd, 1]
+    try:
+        yield
+    finally:
+        _HELD[key][1] -= 1
+        if not _HELD[key][1]:
+            os.close(_HELD.pop(key)[0])
+
+
+def _run_info(out_dir: str) -> dict[str, Any] | None:
+    """DIR/run.json when it is a sweep's (None: missing, unreadable or someone else's)."""
+    try:
+        with open(os.path.join(out_dir, 'run.json'), encoding='utf-8') as fh:
+            data = json.load(fh)
+    except (OSError, ValueError):
+        return None
+    if isinstance(data, dict) and {'sweep', 'engine', 'sessions'} <= set(data):
+        return data
+    return None
+
+
+def prepare_parts(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None,
+                  resume: bool, force: bool) -> tuple[_Parts, int]:
+    """Check the output directory and open the parts store; it and the chunk size.
+
+    Refused, each in one line: a DIR/parts holding what this program did not write (even
+    with --force), result files not marked as a sweep's, a finished sweep without --force,
+    an unreadable manifest or an interrupted sweep without --resume or --force, --resume
+    where there is nothing to resume, and a resume of another sweep, chunk size or engine."""
+    check_out_dir(out_dir, resume, force)
+    with writing(out_dir, hint='give another --out'):
+        os.makedirs(out_dir, exist_ok=True)
     parts = _Parts(out_dir)
-    if not force and os.path.exists(os.path.join(out_dir, 'sessions.parquet')):
+    foreign = parts.foreign()
+    if foreign:
+        names = ', '.join(os.path.relpath(f, out_dir) for f in foreign[:3])
+        more = f' and {len(foreign) - 3} more' if len(foreign) > 3 else ''
+        raise ConfigError('out', f'{parts.dir} holds {names}{more}, which ccrl sweep did not '
+                          'write and never removes: move them away or give another --out')
+    results = [n for n in RESULT_FILES if os.path.lexists(os.path.join(out_dir, n))]
+    try:
+        old = parts.read_manifest()
+        bad = ''
+    except ConfigError as err:
+        old, bad = None, f'cannot be read ({err.reason})'
+    if old is None and not bad and parts.chunk_files():
+        bad = 'is missing'
+    if results and _run_info(out_dir) is None and old is None:
+        raise ConfigError('out', f'{out_dir} holds {", ".join(results)}, not marked as a '
+                          "sweep's (no run.json of ccrl sweep) and never removed: move them "
+                          'away or give another --out')
+    if 'sessions.parquet' in results and not force:
         if resume:
             raise ConfigError('resume', f'{out_dir} already holds a finished sweep '
                               '(sessions.parquet), nothing to resume; use --force to run it '
                               'again')
         raise ConfigError('out', f'{out_dir} already holds sessions.parquet; use --force to '
                           'overwrite it')
+    if bad and not force:
+        raise ConfigError('resume' if resume else 'out', f'{parts.manifest_path} {bad}, so '
+                          f'the {parts.chunk_files()} finished chunks in {parts.dir} cannot be '
+                          'checked against this sweep; use --force to start over (it removes '
+                          'them)')
+    if resume and old is None:
+        raise ConfigError('resume', f'{out_dir} holds no sweep to resume (no '
+                          f'{PARTS_DIR}/{MANIFEST}); run without --resume to start it')
     if force:
         # Starting over: an interrupted forced run must not leave the old result looking
         # complete next to the new run's parts.
-        for name in ('sessions.parquet', 'sessions.csv', 'curves.npz'):
-            path = os.path.join(out_dir, name)
-            if os.path.exists(path):
-                os.remove(path)
-    old = None if force else parts.read_manifest()
+        for name in results:
+            os.remove(os.path.join(out_dir, name))
+        old = None
     if old is not None and not resume:
-        done = len([n for n in os.listdir(parts.dir) if n.endswith('.parquet')])
+        done = parts.chunk_files()
         if done:
             raise ConfigError('out', f'{out_dir} holds an interrupted sweep ({done} of '
                               f'{old.get("chunks", "?")} chunks finished); use --resume to '
@@ -379,10 +583,14 @@ def _write_run_json(plan: SweepPlan, summary: SweepSummary) -> None:
         'report_seconds': round(summary.report_seconds, 3),
         'chunks': summary.chunks, 'chunk_size': summary.chunk_size,
         'chunks_resumed': summary.chunks_resumed, 'scheduler': summary.scheduler,
+        'written_by': WRITTEN_BY,
     }
-    with open(os.path.join(summary.out_dir, 'run.json'), 'w', encoding='utf-8') as fh:
-        json.dump(info, fh, indent=2)
-        fh.write('\n')
+    path = os.path.join(summary.out_dir, 'run.json')
+    with writing(path, path + '.partial', hint='the sessions files are complete'):
+        with open(path + '.partial', 'w', encoding='utf-8') as fh:
+            json.dump(info, fh, indent=2)
+            fh.write('\n')
+        os.replace(path + '.partial', path)
 
 
 # --- reading ---------------------------------------------------------------------------------
