@@ -508,10 +508,14 @@ def test_resume_refuses_a_different_sweep(tmp_path, monkeypatch) -> None:
     assert len(computed) == len(sweep.plan_chunks(other, 4))
     with pytest.raises(ConfigError, match=r'resume: .* already holds a finished sweep'):
         sweep_cli.run_sweep(other, out, engine=ENGINE, progress=False, report=False, resume=True)
-    # --resume without an interrupted sweep simply runs it.
+    # --resume without an interrupted sweep is refused: it would silently start one.
     fresh = str(tmp_path / 'fresh')
-    assert sweep_cli.run_sweep(plan, fresh, engine=ENGINE, chunk=4, progress=False, report=False,
-                               resume=True).chunks_resumed == 0
+    with pytest.raises(ConfigError, match=r'resume: .*fresh does not exist: no sweep to resume'):
+        sweep_cli.run_sweep(plan, fresh, engine=ENGINE, chunk=4, progress=False, report=False,
+                            resume=True)
+    assert not os.path.exists(fresh)
+    assert sweep_cli.run_sweep(plan, fresh, engine=ENGINE, chunk=4, progress=False,
+                               report=False).chunks_resumed == 0
     # An interrupted --force leaves no stale result next to its parts: it can be resumed.
     with monkeypatch.context() as m:
         stop_after(m, 1)

@@ -22,7 +22,7 @@ from ccrl_ros.analysis import beyond as analysis
 from ccrl_ros.analysis.beyond import Results, splice
 from ccrl_ros.engine.sweep import parse_sweep, read_sweep_file
 from ccrl_ros.engine.sweep import run as sweep_run
-from ccrl_ros.engine.sweep.store import PARTS_DIR, read_results
+from ccrl_ros.engine.sweep.store import MANIFEST, PARTS_DIR, read_results
 from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros.resources import config_path
 
@@ -62,7 +62,7 @@ def run_sweeps(results: str, names: Sequence[str], sizes: dict[str, int], force:
                 raise ConfigError('results', f'{out} holds another sweep than {plan.source} '
                                   'with these sizes: give another --results or --force')
             continue
-        resume = not force and os.path.isdir(os.path.join(out, PARTS_DIR))
+        resume = not force and os.path.isfile(os.path.join(out, PARTS_DIR, MANIFEST))
         if progress:
             print(f'beyond: {name}: {plan.n_sessions} sessions -> {out}', file=sys.stderr)
         sweep_run.run_sweep(plan, out, progress=progress, force=force, resume=resume)
