@@ -268,6 +268,72 @@ def test_cli_writes_results_and_splices_the_doc(tmp_path):
     assert doc.read_text(encoding='utf-8').count('## Which rules') == 1
 
 
+N_OPTIONS = sum(len(v) for v in DIMENSIONS.values())
+
+
+@pytest.mark.parametrize('options, message', [
+    (['--seed', '-1'], r'seed: got -1, allowed an integer in \[0, 9223372036854775807\]'),
+    (['--min-gain', 'nan'], r'min-gain: got nan, allowed a number in \[0, inf\)'),
+    (['--min-gain', 'inf'], r'min-gain: got inf, allowed a number in \[0, inf\)'),
+    (['--passes', '0'], r'passes: got 0, allowed an integer in \[1, 100\]'),
+    (['--dimensions', ''], r"dimensions: got '', empty: allowed all or a comma-separated"),
+    (['--dimensions', ' , '], r"dimensions: got ' , ', empty"),
+    (['--dimensions', 'update,,sp'], r"dimensions: got an empty name in 'update,,sp'"),
+    (['--dimensions', 'update,sp,update'], r"dimensions: 'update' given twice"),
+    (['--dimensions', 'colour'], r"dimensions: got 'colour' in 'colour', allowed all or"),
+    (['--triples-of', '1000000000'],
+     rf'triples-of: got 1000000000, allowed an integer in \[0, {N_OPTIONS}\]'),
+    (['--dimensions', 'update,sp', '--pairs-of', '3'],
+     r'pairs-of: got 3, allowed an integer in \[0, 2\] \(the options of the dimensions'),
+    (['--finalists', '-1'], r'finalists: got -1, allowed an integer in \[0, 20\]'),
+    (['--doc', '{tmp}'], r'doc: .* is a directory; expected the Markdown file'),
+    (['--doc', '{tmp}/no/such.md'], r'doc: .*no/such.md does not exist; expected an existing'),
+    (['--doc', '{tmp}/binary.md'], r'doc: .*binary.md cannot be read as UTF-8 text'),
+    (['--resume', '--force'], r'resume: --resume continues the fit in --out, --force starts'),
+    (['--resume'], r'resume: .*out holds no fit to resume \(no manifest.json or '
+                   r'measured.jsonl\); run without --resume'),
+    (['--out', '{tmp}/a_file'], r'out: .*a_file exists and is not a directory'),
+    (['--out', '{tmp}/a_file/out'], r'out: .*a_file/out cannot be made: .*a_file is not a'),
+])
+def test_cli_checks_every_option_before_any_work(tmp_path, monkeypatch, capsys, options,
+                                                 message):
+    """Each refusal is one line, exit 2, with nothing measured or written (issue 21, 20)."""
+    import re
+
+    from ccrl_ros.fit import cli
+    (tmp_path / 'a_file').write_text('mine')
+    (tmp_path / 'binary.md').write_bytes(b'\xff\xfe not text')
+    (tmp_path / 'out').mkdir()
+    (tmp_path / 'out' / 'notes.txt').write_text('mine')
+    before = sorted(str(p) for p in tmp_path.rglob('*'))
+
+    def no_work(self):
+        raise AssertionError('the fit started')
+    monkeypatch.setattr(Fit, 'run', no_work)
+    argv = ['--out', str(tmp_path / 'out')] + [o.format(tmp=tmp_path) for o in options]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('ccrl fit: error: '), err
+    assert re.search(message, err), err
+    assert sorted(str(p) for p in tmp_path.rglob('*')) == before
+    assert (tmp_path / 'a_file').read_text() == 'mine'
+
+
+def test_store_refuses_resume_where_no_fit_was(tmp_path):
+    out = tmp_path / 'fit'
+    with pytest.raises(ConfigError, match=r'resume: .*fit holds no fit to resume'):
+        Store(str(out)).open(resume=True, force=False, manifest={'code': 'a'})
+    assert not out.exists()
+    with pytest.raises(ConfigError, match=r'resume: --resume continues .* give one of them'):
+        Store(str(out)).open(resume=True, force=True, manifest={'code': 'a'})
+    (tmp_path / 'file').write_text('x')
+    with pytest.raises(ConfigError, match=r'out: .*file exists and is not a directory'):
+        Store(str(tmp_path / 'file')).open(resume=False, force=False, manifest={'code': 'a'})
+    # A fit stopped before its first measurement holds its manifest: that resumes.
+    assert Store(str(out)).open(resume=False, force=False, manifest={'code': 'a'}) == 0
+    assert Store(str(out)).open(resume=True, force=False, manifest={'code': 'a'}) == 0
+
+
 def test_reproduction_report_keeps_the_fit_section():
     from ccrl_ros.analysis.reproduction import FIT_BEGIN, FIT_END, _keep_fit
     old = f'# R\n\nold\n\n{FIT_BEGIN}\n## Which rules\nfit\n{FIT_END}\n\n## Regenerating\nx\n'

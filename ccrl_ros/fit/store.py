@@ -67,13 +67,22 @@ class Store:
         """Start the store in ``out_dir``: read back earlier measurements when resuming.
 
         Returns how many measurements were read back. Without ``resume`` or ``force`` a
-        directory that already holds measurements is refused (they are an hour's work)."""
+        directory that already holds measurements is refused (they are an hour's work);
+        ``resume`` with ``force``, or where no fit was ever started, is refused too."""
         if self.out_dir is None:
             return 0
-        os.makedirs(self.out_dir, exist_ok=True)
         man_path = os.path.join(self.out_dir, MANIFEST)
         path = self.path
         assert path is not None
+        if resume and force:
+            raise ConfigError('resume', '--resume continues the fit in --out, --force starts '
+                              'it over: give one of them')
+        if os.path.exists(self.out_dir) and not os.path.isdir(self.out_dir):
+            raise ConfigError('out', f'{self.out_dir} exists and is not a directory')
+        if resume and not (os.path.isfile(man_path) or os.path.isfile(path)):
+            raise ConfigError('resume', f'{self.out_dir} holds no fit to resume (no {MANIFEST} '
+                              f'or {MEASURED}); run without --resume to start one')
+        os.makedirs(self.out_dir, exist_ok=True)
         exists = os.path.exists(path) and os.path.getsize(path) > 0
         if exists and not (resume or force):
             raise ConfigError('out', f'{self.out_dir} holds the measurements of an earlier fit; '
