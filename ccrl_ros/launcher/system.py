@@ -195,6 +195,18 @@ def _static_peers(peers: Any, source: str) -> tuple[str, ...]:
     return tuple(p.strip() for p in peers)
 
 
+LAUNCHER_OWN: dict[str, dict[str, str]] = {
+    'recorder': {'bag_path': 'each session records into <out_dir>/<session>/bag (bag_2, ... '
+                             'on --resume): choose out_dir (--out-dir) instead',
+                 'topics': 'the recorder takes every topic of the session (a fleet: one '
+                           "recorder per robot's topics and one for the shared ones)"},
+    'learner': {'results_path': 'each session writes <out_dir>/<session>/results.json: '
+                                'choose out_dir (--out-dir) instead'},
+}
+"""Node parameters ccrl launch sets itself, per session: a system file's ``nodes`` giving
+one is refused (it could not be honoured), with the reason."""
+
+
 def _nodes(nodes: Any, source: str) -> dict[str, dict[str, Any]]:
     _check(isinstance(nodes, dict), 'nodes', 'expected a mapping node -> parameters', source)
     for name, params in nodes.items():
@@ -202,12 +214,31 @@ def _nodes(nodes: Any, source: str) -> dict[str, dict[str, Any]]:
                + ', '.join(NODE_MODULES), source)
         _check(isinstance(params, dict), f'nodes.{name}', 'expected a mapping of parameters',
                source)
+        for key, why in LAUNCHER_OWN.get(name, {}).items():
+            _check(key not in params, f'nodes.{name}.{key}', f'set by ccrl launch, not by a '
+                   f'system file: {why}', source)
     return {k: dict(v) for k, v in nodes.items()}
+
+
+def _check_out_dir(out_dir: str, source: str) -> None:
+    """``out_dir``: a folder, or a path where one can be made."""
+    _check(out_dir != '', 'out_dir', 'expected a folder path', source)
+    _check(not os.path.exists(out_dir) or os.path.isdir(out_dir), 'out_dir',
+           f"{out_dir!r} exists and is not a folder (--out-dir or the system file's out_dir)",
+           source)
+    parent = os.path.dirname(os.path.abspath(out_dir))
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    _check(os.path.isdir(parent), 'out_dir', f'{out_dir!r} cannot be made: {parent} is not a '
+           'folder', source)
+    existing = out_dir if os.path.isdir(out_dir) else parent
+    _check(os.access(existing, os.W_OK | os.X_OK), 'out_dir', f'{out_dir!r}: no permission to '
+           f'write in {existing}', source)
 
 
 def _check_names(values: Mapping[str, Any], source: str) -> None:
     """The folder and the ROS names a system gives."""
-    _check(values['out_dir'] != '', 'out_dir', 'expected a folder path', source)
+    _check_out_dir(values['out_dir'], source)
     namespace = values['namespace']
     _check(namespace == '/' or _is_ros_name(namespace), 'namespace',
            f'got {namespace!r}, expected an absolute ROS namespace like /ccrl', source)
