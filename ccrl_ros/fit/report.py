@@ -146,7 +146,9 @@ def section(result: Result, command: str, machine: str) -> list[str]:
               'continues an interrupted fit from there (the code must be the same), and the '
               'search, a pure function of the measurements, replays to where it stopped. '
               '`DIR/fit.json` holds every outcome of every rule set measured, `DIR/options.md` '
-              'the effect of each option (docs/choices.md).', FIT_END]
+              'the effect of each option (docs/choices.md). Every option is checked before any '
+              'work and refused in one line (`--doc` must name an existing file; `--resume` a '
+              'folder that holds a fit, and not with `--force`).', FIT_END]
     return lines
 
 
