@@ -132,6 +132,14 @@ SLOW_TESTS = {
         'test_local_path_does_not_import_dask', 'test_numba_engine_gives_the_same_rows',
         'test_resume_redoes_lost_or_damaged_parts', 'test_resume_refuses_a_different_sweep',
         'test_rows_match_the_reference_session', 'test_tables_cli_runs_separately'),
+    'test_sweep_output.py': (
+        'test_a_full_disk_is_one_line_naming_the_file_and_resume_works',
+        'test_a_second_sweep_on_a_locked_folder_is_refused',
+        'test_a_users_parts_folder_is_refused_and_kept',
+        'test_an_unreadable_manifest_keeps_the_chunks_and_offers_force',
+        'test_cli_malformed_scheduler_returns_at_once_without_dask',
+        'test_result_files_not_marked_as_a_sweeps_are_never_overwritten',
+        'test_worlds_given_by_path_name_the_figures_by_their_stem'),
     'test_sweep_dask.py': (
         'test_cli_scheduler_option', 'test_cluster_without_workers_is_one_line',
         'test_dask_gives_the_local_rows', 'test_dask_resumes_an_interrupted_sweep'),

@@ -203,6 +203,7 @@ def test_a_second_sweep_on_a_locked_folder_is_refused(tmp_path, monkeypatch, cap
          f'with sweep_lock({out!r}, resume=True):\n'
          '    print("locked", flush=True)\n    sys.stdin.read()\n'],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=ENV)
+    assert holder.stdout is not None
     try:
         assert holder.stdout.readline() == 'locked\n'
         with pytest.raises(ConfigError, match=r'out: .* is in use by another ccrl sweep'):
