@@ -240,7 +240,7 @@ def test_a_full_disk_is_one_line_naming_the_file_and_resume_works(tmp_path) -> N
         # (file size limit, the file named): a chunk's rows cannot be stored; the sessions
         # files cannot grow to their size; the first figure cannot be written.
         (4096, r'parts/chunk-000000\.parquet'),
-        (sizes['sessions.csv'] - 1, r'\.sessions\.csv\.partial'),
+        (sizes['sessions.csv'] - 1, r'/sessions\.csv: '),
         (results + 1, r'fig1_advisor_skill_I\.png'),
     ]
     assert sizes['sessions.csv'] - 1 > 4096 and max(sizes[f] for f in figures) > results + 1

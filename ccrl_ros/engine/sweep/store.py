@@ -127,7 +127,7 @@ class _ResultWriter:
         self.parquet: Any = None
         self.csv: Any = None
         self.csv_file: Any = None
-        with writing(self.tmp['parquet']):
+        with writing(self.paths['parquet'], self.tmp['parquet']):
             self.parquet = pq.ParquetWriter(self.tmp['parquet'], self.schema,
                                             compression='zstd')
         # Unquoted CSV reads best; quote only if a world path or a label would need it.
@@ -135,7 +135,7 @@ class _ResultWriter:
                            for text in (c.world, c.variant or '', c.advisor or ''))
         # pyarrow always quotes the header, so it is written here and the rows appended.
         try:
-            with writing(self.tmp['csv']):
+            with writing(self.paths['csv'], self.tmp['csv']):
                 self.csv_file = open(self.tmp['csv'], 'wb')
                 self.csv_file.write((','.join(SESSION_COLUMNS) + '\n').encode())
                 self.csv = pacsv.CSVWriter(
@@ -174,7 +174,7 @@ class _ResultWriter:
 
     def write(self, table) -> None:
         """Append the next rows (CSV at once, Parquet in row groups of ROW_GROUP_ROWS)."""
-        with writing(self.tmp['csv']):
+        with writing(self.paths['csv'], self.tmp['csv']):
             self.csv.write_table(table)
         self.pending.append(table)
         self.pending_rows += table.num_rows
@@ -184,7 +184,7 @@ class _ResultWriter:
     def _flush(self) -> None:
         import pyarrow as pa
         if self.pending:
-            with writing(self.tmp['parquet']):
+            with writing(self.paths['parquet'], self.tmp['parquet']):
                 self.parquet.write_table(pa.concat_tables(self.pending),
                                          row_group_size=max(self.pending_rows, 1))
         self.pending, self.pending_rows = [], 0
@@ -204,9 +204,9 @@ class _ResultWriter:
             return
         try:
             self._flush()
-            with writing(self.tmp['parquet']):
+            with writing(self.paths['parquet'], self.tmp['parquet']):
                 self.parquet.close()
-            with writing(self.tmp['csv']):
+            with writing(self.paths['csv'], self.tmp['csv']):
                 self.csv.close()
                 self.csv_file.close()
         except OutputError:
