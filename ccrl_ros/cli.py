@@ -22,6 +22,8 @@ COMMANDS = (
      'docs/reproduction.md from a sweep of config/sweeps/reproduction.yaml'),
     ('fit', 'ccrl_ros.fit.cli', 'fit the rules the paper leaves open to its published numbers'),
     ('launch', 'ccrl_ros.launcher.cli', 'start the ROS 2 node system as separate processes'),
+    ('study', 'ccrl_ros.studies.study', 'run a study: participants x conditions from one '
+     'protocol, session after session (--resume continues one)'),
     ('analyze', 'ccrl_ros.studies.analyze', 'measures, plots and a report from bags'),
     ('audit', 'ccrl_ros.analysis.audit', 'check a recorded run against the algorithm'),
     ('bag-repair', 'ccrl_ros.bag.salvage', 'repair a bag whose recorder was killed, or that is '

@@ -46,6 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--static-peers', default=None, metavar='HOST[;HOST...]',
                    help=doc('static_peers'))
     p.add_argument('--quiet', action='store_true', help='print only the final summary')
+    p.add_argument('--check', action='store_true',
+                   help='check the system file (with the options) and exit: 0 if it would '
+                   'run, 2 with the one-line error; starts nothing, needs no ROS')
     p.add_argument('--resume', metavar='SESSION_DIR', default=None,
                    help='continue the session in this folder, e.g. after the launcher was '
                    'killed: the same system (its system.yaml), the learners from their '
@@ -71,6 +74,15 @@ def resume_system(args: argparse.Namespace, overrides: dict) -> str:
 
 def run_cli(args: argparse.Namespace) -> int:
     from ccrl_ros.ros_entry import missing_ros_message, ros_missing
+    if getattr(args, 'check', False):
+        overrides = {key: getattr(args, key) for key in OVERRIDES}
+        resume_system(args, overrides)
+        system = load_system(args.system, overrides)
+        from ccrl_ros.core.world import load_world
+        load_world(system.session.world)   # what the nodes would refuse at their start
+        print(f'ccrl launch: {system.source}: ok ({system.seeds} session(s) of '
+              f'{system.session.method.method}, advisor {system.advisor})')
+        return 0
     if ros_missing():
         print(missing_ros_message('ccrl launch', ros_missing()), file=sys.stderr)
         return 2

@@ -13,20 +13,94 @@ from ccrl_ros.protocol.names import FRAME, SESSION_CONFIG
 
 # --- session_config and world (msg_docs/session_config.md, world.md) -----------------------
 
-def encode_session_config(cfg: Any) -> str:
-    """The ``session_config`` text of a SessionConfig: its mapping as YAML."""
-    return yaml_input.dump(cfg.to_mapping(), sort_keys=False)
+STUDY = 'study'
+"""The key of the session's place in a study in a ``session_config`` text (msg_docs)."""
+STUDY_KEYS = ('name', 'participant', 'condition', 'method', 'position', 'of')
+"""The fields of that place: the study's name, the participant's id, the condition's number
+in the protocol (from 1) and its method, its place in the participant's order (from 1) and
+the length of that order."""
+SAFE_NAME = re.compile(r'[A-Za-z0-9][A-Za-z0-9_.-]{0,63}\Z')
+"""A study name or participant id: a safe file name (letters, digits, ``_ . -``)."""
 
 
-def decode_session_config(text: str, source: str = SESSION_CONFIG) -> Any:
-    """The SessionConfig of a ``session_config`` text; CcrlError, TypeError or ValueError
-    if it is none (errors name ``source``)."""
-    from ccrl_ros.config import SessionConfig
+def is_safe_name(text: Any) -> bool:
+    return isinstance(text, str) and SAFE_NAME.match(text) is not None
+
+
+def check_study(data: Any) -> dict[str, Any]:
+    """The study fields of ``data`` (a mapping of :data:`STUDY_KEYS`), checked; ValueError
+    naming the field otherwise."""
+    if not isinstance(data, dict):
+        raise ValueError(f'study: expected a mapping of {", ".join(STUDY_KEYS)}')
+    unknown = sorted(str(k) for k in data if k not in STUDY_KEYS)
+    if unknown:
+        raise ValueError(f'study.{unknown[0]}: unknown key, allowed: ' + ', '.join(STUDY_KEYS))
+    out: dict[str, Any] = {}
+    for key in STUDY_KEYS:
+        value = data.get(key)
+        if key in ('name', 'participant'):
+            ok = is_safe_name(value)
+            allowed = 'a safe file name (letters, digits, _ . -; at most 64)'
+        elif key == 'method':
+            ok, allowed = isinstance(value, str) and value.isidentifier(), 'a method name'
+        else:
+            ok = isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= 10000
+            allowed = 'an integer in [1, 10000]'
+        if not ok:
+            raise ValueError(f'study.{key}: got {value!r}, allowed {allowed}')
+        out[key] = value
+    if out['position'] > out['of']:
+        raise ValueError(f'study.position: got {out["position"]}, allowed at most of '
+                         f'({out["of"]})')
+    return out
+
+
+def encode_study(study: Mapping[str, Any]) -> str:
+    """The learner's ``study`` parameter: the checked fields as one YAML flow mapping."""
+    return yaml_input.dump(check_study(dict(study)), default_flow_style=True,
+                           sort_keys=False).strip()
+
+
+def decode_study(text: str) -> dict[str, Any] | None:
+    """The study fields of the learner's ``study`` parameter ('' = none); ValueError."""
+    if not text.strip():
+        return None
+    from ccrl_ros.yaml_input import read_yaml_text
+    return check_study(read_yaml_text(text, 'study'))
+
+
+def encode_session_config(cfg: Any, study: Mapping[str, Any] | None = None) -> str:
+    """The ``session_config`` text of a SessionConfig: its mapping as YAML, with the
+    session's place in a study (``study``, :data:`STUDY_KEYS`) when it has one."""
+    doc = cfg.to_mapping()
+    if study:
+        doc[STUDY] = check_study(dict(study))
+    return yaml_input.dump(doc, sort_keys=False)
+
+
+def _config_mapping(text: str) -> dict[str, Any]:
     from ccrl_ros.yaml_input import read_yaml_text
     data = read_yaml_text(text, 'session_config')
     if not isinstance(data, dict):
         raise TypeError(f'expected a mapping, got {type(data).__name__}')
+    return data
+
+
+def decode_session_config(text: str, source: str = SESSION_CONFIG) -> Any:
+    """The SessionConfig of a ``session_config`` text (its ``study`` fields apart:
+    :func:`session_config_study`); CcrlError, TypeError or ValueError if it is none (errors
+    name ``source``)."""
+    from ccrl_ros.config import SessionConfig
+    data = _config_mapping(text)
+    data.pop(STUDY, None)
     return SessionConfig.from_mapping(data, source=source)
+
+
+def session_config_study(text: str) -> dict[str, Any] | None:
+    """The study fields of a ``session_config`` text (None: not part of a study);
+    CcrlError, TypeError or ValueError if they are malformed."""
+    data = _config_mapping(text)
+    return check_study(data[STUDY]) if STUDY in data else None
 
 
 MOVE_NAMES = ('+x forward', '-x backward', '+y left', '-y right', '+z up', '-z down')
@@ -221,7 +295,9 @@ START_LINES: dict[str, tuple[re.Pattern[str], tuple[str, ...]]] = {
 """The patterns of the lines above: kind -> (pattern, the keys of its groups)."""
 
 
-__all__ = ['encode_session_config', 'decode_session_config', 'MOVE_NAMES', 'STATE_INDEX',
+__all__ = ['STUDY', 'STUDY_KEYS', 'SAFE_NAME', 'is_safe_name', 'check_study', 'encode_study',
+           'decode_study', 'session_config_study', 'encode_session_config',
+           'decode_session_config', 'MOVE_NAMES', 'STATE_INDEX',
            'encode_world', 'decode_world', 'encode_matched', 'decode_matched',
            'SESSION_STATUS_NAME', 'LEARNER_ADVICE', 'LEARNER_SUPERVISOR', 'WAITING', 'RUNNING',
            'DONE', 'FAILED', 'STOPPED', 'SESSION_STATES', 'BEGUN', 'ENDED', 'new_session_id',
