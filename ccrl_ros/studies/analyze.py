@@ -4,18 +4,29 @@ The bag analysis (measures, plots, audit, the advisors' skill and human side) is
 ``analysis.bag_report``; this command adds, per advisor with answers to fit, the search of
 :mod:`ccrl_ros.studies.advisor_match` (the engine), into ``measures.json`` and the report.
 ``--match-sessions 0`` skips it; the defaults take 15-40 s per advisor on two loaded cores.
+One study folder (``ccrl study``) instead: :mod:`ccrl_ros.analysis.study_report`.
 """
 from __future__ import annotations
 
 import argparse
 import functools
+import os
+import sys
 
 from ccrl_ros.analysis import bag_report
+from ccrl_ros.errors import ConfigError
 from ccrl_ros.studies.advisor_match import MODELS, MatchOptions, match_section
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     bag_report.add_arguments(p)
+    for action in p._actions:   # a study folder (ccrl study) has a default: DIR/analysis
+        if action.dest == 'out':
+            action.required = False
+            action.help = 'output folder (created); for a study folder DIR: DIR/analysis'
+        elif action.dest == 'bags':
+            action.help = ('rosbag2 folders (or their .mcap files) recorded by ccrl launch, '
+                           'or one study folder of ccrl study')
     d = MatchOptions()
     g = p.add_argument_group('what suits each advisor (the engine, ccrl_ros.studies)')
     g.add_argument('--match-sessions', type=int, default=d.sessions, metavar='N',
@@ -42,7 +53,46 @@ def options(args: argparse.Namespace) -> MatchOptions:
                         model=args.match_model, grid=args.match_grid)
 
 
+def _study_folder(args: argparse.Namespace) -> str:
+    """The study folder ``ccrl analyze DIR`` names ('' for bags)."""
+    from ccrl_ros.analysis.study_data import is_study_folder
+    bags = getattr(args, 'bags', None) or []
+    return bags[0] if len(bags) == 1 and is_study_folder(bags[0]) else ''
+
+
+def run_study_cli(args: argparse.Namespace, folder: str) -> int:
+    """``ccrl analyze DIR`` of a study folder (docs/study.md): study.json and report.html."""
+    from ccrl_ros.analysis.study_report import analyze_study
+    result = analyze_study(folder, args.out, w1=args.w1, audit=not args.no_audit)
+    out = args.out or f'{folder.rstrip("/")}/analysis'
+    for w in result.warnings:
+        print(f'ccrl analyze: warning: {w}', file=sys.stderr)
+    for p in result.doc['participants']:
+        tau = p['tau']
+        where = (f'tau {tau["value"]:.3g} [{tau["low"]:.3g}, {tau["high"]:.3g}]' if tau
+                 else 'no answers to fit')
+        print(f'{p["id"]}: {where}, best model {p["best_model"] or "-"}, '
+              f'{len(p["sessions"])} sessions')
+    for c in result.doc['conditions']:
+        score = '-' if c['score'] != c['score'] else f'{c["score"]:.3f}'
+        print(f'condition {c["number"]} {c["method"]}: SP {c["sp"]:.0f} %, HS {c["hs"]:.1f}, '
+              f'AR {c["ar"]:.1f}, Score {score}')
+    for t in result.doc['tests']:
+        p = '-' if t['p'] is None else f'{t["p"]:.3g}'
+        print(f'{t["test"]} on {t["measure"]}: p {p}' + (f' ({t["note"]})' if t['note']
+                                                          else ''))
+    print(f'report: {os.path.join(out, "report.html")}; study.json: '
+          f'{os.path.join(out, "study.json")}')
+    return 0
+
+
 def run_cli(args: argparse.Namespace) -> int:
+    folder = _study_folder(args)
+    if folder:
+        return run_study_cli(args, folder)
+    if not args.out:
+        raise ConfigError('out', 'required for bags (--out DIR); only a study folder has a '
+                          'default (DIR/analysis)')
     opts = options(args)
     hook = functools.partial(match_section, options=opts) if opts.sessions else None
     return bag_report.run_cli(args, match=hook)
