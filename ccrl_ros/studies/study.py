@@ -326,7 +326,7 @@ def new_study(protocol_path: str, folder: str, domain_id: int | None) -> Protoco
     sessions = [{'participant': s.participant.id, 'kind': s.participant.kind,
                  'condition': s.condition.number, 'method': s.condition.method.method,
                  'position': s.position, 'of': s.of,
-                 'seed': proto.info.seed + s.participant.index, 'dir': s.folder,
+                 'seed': proto.seed(s.participant, s.condition), 'dir': s.folder,
                  'status': PENDING, 'launch_dir': '', 'cut': []} for s in plan(proto)]
     write_json(os.path.join(folder, STATE), {'version': STATE_VERSION,
                                              'study': proto.info.name, 'sessions': sessions})

@@ -32,6 +32,8 @@ SYSTEM_KEYS = ('nodes', 'ready_timeout', 'session_timeout', 'restart', 'max_rest
 """System-file keys a protocol may set for every session (the study sets the others)."""
 MAX_PARTICIPANTS = 1000
 MAX_CONDITIONS = 100
+SEED_STRIDE = 1000
+"""Seeds between two participants' sessions (more than MAX_CONDITIONS)."""
 
 
 @dataclass(frozen=True)
@@ -41,8 +43,8 @@ class StudyInfo:
     name: str = field(metadata=text(
         'The study: a safe file name (letters, digits, _ . -), recorded in every bag.'))
     seed: int = field(default=0, metadata=number(
-        "The study's seed: participant i's sessions have seed seed + i (from 0), the random "
-        'order draws from it.', 0, 2 ** 62, integer=True))
+        "The study's seed: participant i (from 0) in condition c (from 1) has session seed "
+        'seed + 1000 i + c; the random order draws from it.', 0, 2 ** 62, integer=True))
     person: str = field(default='station', metadata=choice(
         'How a person participant advises: station (the web station) or teleop (the teleop '
         'advisor and a teleop client).', PERSON_ADVISORS))
@@ -71,7 +73,7 @@ class Participant:
 
     id: str
     index: int
-    """Its place in the protocol's list, from 0 (its sessions' seed is study seed + index)."""
+    """Its place in the protocol's list, from 0 (:meth:`Protocol.seed`)."""
     simulated: dict[str, Any] | None = None
     """The advisor fields of a simulated participant, as given (None: a person)."""
 
@@ -93,9 +95,15 @@ class Protocol:
     participants: tuple[Participant, ...]
     source: str = ''
 
+    def seed(self, participant: Participant, condition: Condition) -> int:
+        """The session seed: study seed + 1000 x participant index + condition number, its
+        own for every session (a participant's answers in two conditions are two draws, not
+        one counted twice), whatever the order."""
+        return self.info.seed + SEED_STRIDE * participant.index + condition.number
+
     def config(self, participant: Participant, condition: Condition) -> SessionConfig:
         """The session of one participant in one condition."""
-        data = dict(self.session, seed=self.info.seed + participant.index,
+        data = dict(self.session, seed=self.seed(participant, condition),
                     method=dict(condition.given))
         if participant.simulated is not None:
             data['advisor'] = dict(data.get('advisor') or {}, **participant.simulated)

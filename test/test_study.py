@@ -1,0 +1,244 @@
+"""``ccrl study`` without ROS: the protocol's schema and its one-line refusals (nothing is
+started), the counterbalanced orders, the sessions' seeds and system files, the study fields
+of session_config, the pause's hook and the analysis' tests on hand-made tables."""
+from __future__ import annotations
+
+import itertools
+import os
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+import yaml
+
+from conftest import REPO
+
+from ccrl_ros import protocol
+from ccrl_ros.config import SessionConfig
+from ccrl_ros.errors import ConfigError
+from ccrl_ros.studies import study, study_protocol
+from ccrl_ros.studies.study_protocol import check_protocol, orders, plan, williams_square
+
+GOOD = {
+    'study': {'name': 'pilot', 'seed': 1, 'person': 'teleop'},
+    'session': {'world': 'I', 'view': 'full', 'episodes': 60},
+    'conditions': [{'method': 'ccrl', 'lam': 0.9, 'omega': 3}, {'method': 'ia', 'psi': 0.7},
+                   {'method': 'combined', 'lam': 0.3, 'omega': 1, 'psi': 1}],
+    'order': 'latin',
+    'participants': ['p01', {'id': 'p02'},
+                     {'id': 'sim-a', 'simulated': {'model': 'reliable', 'rho': 0.9}}],
+}
+
+
+def with_(**changes):
+    doc = yaml.safe_load(yaml.safe_dump(GOOD))
+    doc.update(changes)
+    return doc
+
+
+def test_the_issue_protocol_reads_as_written():
+    proto = check_protocol(GOOD, 'p.yaml')
+    assert [c.method.method for c in proto.conditions] == ['ccrl', 'ia', 'combined']
+    assert [p.kind for p in proto.participants] == ['person', 'person', 'simulated']
+    cfg = proto.config(proto.participants[2], proto.conditions[1])
+    assert isinstance(cfg, SessionConfig)
+    assert (cfg.advisor.model, cfg.advisor.rho, cfg.advisor.view) == ('reliable', 0.9, 'full')
+    assert cfg.method.psi == 0.7 and cfg.episodes == 60
+    assert cfg.learner.beta == 1.3          # the paper's decay of world I, as ccrl launch
+    # Every session has a seed of its own, whatever its place in the order.
+    seeds = {proto.seed(p, c) for p in proto.participants for c in proto.conditions}
+    assert len(seeds) == 9
+    assert proto.config(proto.participants[0], proto.conditions[0]).advisor.model == 'softmax'
+
+
+@pytest.mark.parametrize('doc, field, words', [
+    (with_(conditions=[{'method': 'ccrl', 'lamda': 0.9}]), 'conditions[0].lamda',
+     'unknown key'),
+    (with_(conditions=[]), 'conditions', 'at least one condition'),
+    (with_(conditions=[{'lam': 0.9}]), 'conditions[0].method', 'missing'),
+    (with_(conditions=[{'method': 'ccrl', 'lam': 7}]), 'conditions[0].lam', '(0, 1]'),
+    (with_(participants=['p01', {'id': 'p01'}]), 'participants[1].id', 'again'),
+    (with_(participants=['../etc']), 'participants[0].id', 'safe file name'),
+    (with_(participants=['a b']), 'participants[0].id', 'safe file name'),
+    (with_(participants=[{'id': '.hidden'}]), 'participants[0].id', 'safe file name'),
+    (with_(participants=[]), 'participants', 'at least one'),
+    (with_(participants=[{'id': 's', 'simulated': {'model': 'oracle'}}]),
+     'participants[0].simulated.model', 'allowed'),
+    (with_(participants=[{'id': 's', 'age': 3}]), 'participants[0].age', 'unknown key'),
+    (with_(study={'name': 'a/b'}), 'study.name', 'safe file name'),
+    (with_(study={'seed': 1}), 'study.name', 'missing'),
+    (with_(study={'name': 'x', 'person': 'robot'}), 'study.person', 'station, teleop'),
+    (with_(order='alphabetical'), 'order', 'latin, random, as_listed'),
+    (with_(extra=1), 'extra', 'unknown key'),
+    (with_(session={'world': 'I', 'seed': 3}), 'session.seed', 'set by the study'),
+    (with_(session={'world': 'I', 'method': {'method': 'ia'}}), 'session.method',
+     'set by the study'),
+    (with_(session={'world': 'nowhere'}), 'session.world', 'unknown world'),
+    (with_(system={'seeds': 3}), 'system.seeds', 'not set by a protocol'),
+    (with_(conditions=[{'method': 'importance'}]), 'conditions[0].method', 'a person'),
+])
+def test_a_bad_protocol_is_refused_in_one_line_naming_the_field(doc, field, words):
+    with pytest.raises(ConfigError) as err:
+        check_protocol(doc, 'p.yaml')
+    text = str(err.value)
+    assert '\n' not in text and text.startswith(f'p.yaml: {field}: '), text
+    assert words in text, text
+
+
+@pytest.mark.parametrize('bad', [
+    with_(conditions=[{'method': 'ccrl', 'lamda': 0.9}]), with_(participants=['p', 'p']),
+    with_(conditions=[]), with_(participants=['no/slash'])])
+def test_ccrl_study_with_a_bad_protocol_starts_nothing(tmp_path, bad):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump(bad))
+    out = tmp_path / 'study'
+    done = subprocess.run([sys.executable, '-m', 'ccrl_ros.cli', 'study', str(path), '--out',
+                           str(out)], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('ccrl study: error: '), done.stderr
+    assert not out.exists()           # no folder, no session, no process
+
+
+def test_a_session_ccrl_launch_would_refuse_is_refused_before_anything_starts(tmp_path):
+    # The system section reaches ccrl launch --check: a node it does not know.
+    doc = with_(system={'nodes': {'planner': {'x': 1}}})
+    path = tmp_path / 'p.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ConfigError) as err:
+        study.new_study(str(path), str(tmp_path / 'study'), None)
+    assert 'nodes.planner: unknown node' in str(err.value)
+    assert not (tmp_path / 'study').exists()
+
+
+@pytest.mark.parametrize('n', range(1, 8))
+def test_the_latin_orders_form_a_balanced_latin_square(n):
+    rows = williams_square(n)
+    assert len(rows) == (n if n % 2 == 0 or n == 1 else 2 * n)
+    for row in rows:
+        assert sorted(row) == list(range(n))                  # each row a permutation
+    for block in (rows[:n], rows[n:]):
+        if block:                                             # each a Latin square
+            for col in range(n):
+                assert sorted(r[col] for r in block) == list(range(n))
+    pairs: dict[tuple[int, int], int] = {}
+    for row in rows:
+        for a, b in zip(row, row[1:]):
+            pairs[(a, b)] = pairs.get((a, b), 0) + 1
+    if n > 1:   # every ordered pair of different conditions follows each other equally often
+        assert set(pairs) == set(itertools.permutations(range(n), 2))
+        assert len(set(pairs.values())) == 1
+
+
+def test_the_participants_orders_latin_random_and_as_listed():
+    doc = with_(participants=[f'p{i}' for i in range(6)])
+    latin = orders(check_protocol(doc))
+    assert [latin[f'p{i}'] for i in range(3)] == [[c + 1 for c in r]
+                                                  for r in williams_square(3)[:3]]
+    for col in range(3):   # the first three participants: every condition once per place
+        assert sorted(latin[f'p{i}'][col] for i in range(3)) == [1, 2, 3]
+    rnd = orders(check_protocol(with_(order='random', participants=doc['participants'])))
+    assert all(sorted(o) == [1, 2, 3] for o in rnd.values())
+    assert rnd == orders(check_protocol(with_(order='random',
+                                              participants=doc['participants'])))
+    other = with_(order='random', participants=doc['participants'],
+                  study={'name': 'pilot', 'seed': 2})
+    assert rnd != orders(check_protocol(other))                  # the seed decides
+    listed = orders(check_protocol(with_(order='as_listed')))
+    assert set(map(tuple, listed.values())) == {(1, 2, 3)}
+    slots = plan(check_protocol(GOOD))
+    assert [s.folder for s in slots[:3]] == ['sessions/p01/1-ccrl', 'sessions/p01/2-ia',
+                                             'sessions/p01/3-combined']
+    assert [(s.participant.id, s.position) for s in slots[3:6]] == [('p02', 1), ('p02', 2),
+                                                                    ('p02', 3)]
+
+
+def test_every_session_system_file_carries_its_place_in_the_study():
+    proto = check_protocol(GOOD)
+    slots = plan(proto)
+    person, sim = slots[4], slots[6]
+    doc = study.system_mapping(proto, person, '/tmp/x')
+    assert doc['advisor'] == 'teleop' and doc['seeds'] == 1 and doc['out_dir'] == '/tmp/x'
+    fields = protocol.decode_study(doc['nodes']['learner']['study'])
+    assert fields == {'name': 'pilot', 'participant': 'p02',
+                      'condition': person.condition.number,
+                      'method': person.condition.method.method, 'position': 2, 'of': 3}
+    assert study.system_mapping(proto, sim, '/tmp/x')['advisor'] == 'simulated'
+    assert doc['session']['seed'] == proto.seed(person.participant, person.condition)
+
+
+def test_the_study_fields_round_trip_through_session_config():
+    cfg = SessionConfig()
+    fields = {'name': 'pilot', 'participant': 'p02', 'condition': 3, 'method': 'combined',
+              'position': 1, 'of': 3}
+    text = protocol.encode_session_config(cfg, fields)
+    assert protocol.decode_session_config(text) == cfg
+    assert protocol.session_config_study(text) == fields
+    assert protocol.session_config_study(protocol.encode_session_config(cfg)) is None
+    assert protocol.decode_study(protocol.encode_study(fields)) == fields
+    assert protocol.decode_study('') is None
+    for bad, words in (({**fields, 'participant': '../x'}, 'study.participant'),
+                       ({**fields, 'position': 4}, 'study.position'),
+                       ({**fields, 'age': 3}, 'study.age: unknown key'),
+                       ({k: v for k, v in fields.items() if k != 'of'}, 'study.of')):
+        with pytest.raises(ValueError, match=words.replace('.', r'\.')):
+            protocol.check_study(bad)
+
+
+def test_the_pause_ends_with_the_go_file(tmp_path, monkeypatch):
+    monkeypatch.setattr(sys, 'stdin', open(os.devnull))     # no terminal: the file only
+    slot = plan(check_protocol(GOOD))[0]
+    done = threading.Event()
+    t = threading.Thread(target=lambda: (study.wait_for_go(slot, str(tmp_path)), done.set()))
+    t.start()
+    assert not done.wait(0.5)                              # waits for the experimenter
+    (tmp_path / 'go').write_text('')
+    assert done.wait(10)
+    t.join()
+    assert not (tmp_path / 'go').exists()                  # consumed: the next pause waits
+
+
+def test_the_pause_ends_with_enter(tmp_path, monkeypatch):
+    r, w = os.pipe()
+    monkeypatch.setattr(sys, 'stdin', os.fdopen(r))
+    slot = plan(check_protocol(GOOD))[0]
+    done = threading.Event()
+    t = threading.Thread(target=lambda: (study.wait_for_go(slot, str(tmp_path)), done.set()))
+    t.start()
+    assert not done.wait(0.5)
+    os.write(w, b'\n')
+    assert done.wait(10)
+    t.join()
+    os.close(w)
+
+
+def test_condition_tests_find_a_condition_that_matters_and_none_that_does_not():
+    from ccrl_ros.analysis.study_report import condition_tests
+    rng = __import__('numpy').random.default_rng(3)
+
+    def table(effect: float) -> dict:
+        out = {}
+        for p in range(8):
+            base = rng.normal(100, 30)
+            out[f'p{p}'] = {n: {'sp': 100.0 * (n > 1), 'hs': base + effect * n +
+                                rng.normal(0, 5), 'ar': 10.0, 'score': 0.5} for n in (1, 2, 3)}
+        return out
+    strong = {(t['test'], t['measure']): t for t in condition_tests(table(40.0), [1, 2, 3])}
+    assert strong[('friedman', 'hs')]['p'] < 0.01
+    assert strong[('mixed_model', 'hs')]['p'] < 0.01
+    assert strong[('friedman', 'ar')]['p'] is None and 'equal' in strong[('friedman', 'ar')][
+        'note']
+    null = {(t['test'], t['measure']): t for t in condition_tests(table(0.0), [1, 2, 3])}
+    assert null[('mixed_model', 'hs')]['p'] > 0.01
+    few = condition_tests({'p0': table(1.0)['p0']}, [1, 2, 3])
+    assert all(t['p'] is None for t in few)
+
+
+def test_the_study_verb_is_listed(capsys):
+    from ccrl_ros import cli
+    assert cli.main(['study']) == 2
+    assert 'protocol file and --out' in capsys.readouterr().err
+    assert study_protocol.ORDERS == ('latin', 'random', 'as_listed')
+    time.sleep(0)
