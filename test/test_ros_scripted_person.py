@@ -107,7 +107,8 @@ def person(argv: list[str]) -> None:
     from rclpy.utilities import remove_ros_args
     from std_msgs.msg import String
 
-    from ccrl_ros.config import EnvConfig, SessionConfig
+    from ccrl_ros import protocol
+    from ccrl_ros.config import EnvConfig
     from ccrl_ros.core.world import GridWorld, optimal_q
     from ccrl_ros.nodes import common
 
@@ -138,7 +139,7 @@ def person(argv: list[str]) -> None:
         ready()
 
     def on_config(msg) -> None:
-        state['gamma'] = SessionConfig.from_mapping(yaml.safe_load(msg.data)).advisor.gamma
+        state['gamma'] = protocol.decode_session_config(msg.data).advisor.gamma
         ready()
 
     def answer(rid: int, cell: list[int], move: int | None, timer) -> None:

@@ -102,7 +102,7 @@ def wait_for_go(slot: Slot, folder: str) -> None:
     go = os.path.join(folder, GO)
     watch = sys.stdin is not None and not sys.stdin.closed
     say_line(f'pause: next {slot.participant.id}, session {slot.position} of {slot.of}: '
-             f'{slot.condition.label}; press Enter (or the experimenter\'s page: {go}) to '
+             f"{slot.condition.label}; press Enter (or the experimenter's page: {go}) to "
              'start it')
     while True:
         if os.path.exists(go):

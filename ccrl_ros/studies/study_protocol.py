@@ -215,7 +215,7 @@ def _participants(data: Any, source: str) -> tuple[Participant, ...]:
         if unknown:
             raise _fail(f'{key}.{unknown[0]}', 'unknown key, allowed: id, simulated', source)
         pid = entry.get('id')
-        if not protocol.is_safe_name(pid):
+        if not isinstance(pid, str) or not protocol.is_safe_name(pid):
             raise _fail(f'{key}.id', f'got {pid!r}, allowed a safe file name (letters, digits, '
                         '_ . -; at most 64, not starting with . _ -)', source)
         if pid in seen:
