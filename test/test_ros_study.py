@@ -191,3 +191,32 @@ def test_a_person_at_the_teleop_advisor_after_the_experimenters_pause(tmp_path, 
     assert rho['low'] <= p <= rho['high'], rho
     extra = json.loads((folder / 'analysis' / 'study_extra.json').read_text())
     assert extra['participants'][0]['response']['response_s']['median'] < 0.6
+
+
+def test_ctrl_c_cuts_the_session_short_keeps_it_and_resume_runs_it_again(tmp_path, ros_env):
+    proto = {'study': {'name': 'ctrl-c', 'seed': 1},
+             'session': {'world': 'I', 'episodes': 40, 'env': {'max_steps': 60}},
+             'conditions': [CONDITIONS[1]],
+             'participants': [{'id': 'sim', 'simulated': {'model': 'reliable', 'rho': 0.9}}]}
+    path = tmp_path / 'protocol.yaml'
+    path.write_text(yaml.safe_dump(proto))
+    folder = tmp_path / 'study'
+    out = run_study(ros_env, str(path), '--out', str(folder))
+    deadline = time.monotonic() + 120
+    while not glob.glob(str(folder / 'sessions' / 'sim' / '1-ia' / '*' / 'checkpoint.bin')):
+        assert time.monotonic() < deadline and out.proc.poll() is None, out.text
+        time.sleep(0.05)
+    out.proc.send_signal(signal.SIGINT)
+    text = out.finish(timeout=60)
+    assert out.proc.returncode == 130, text
+    assert 'sessions/sim/1-ia was cut short (interrupted): kept as sessions/sim/1-ia.cut-1' \
+        in text
+    (entry,) = state(folder)['sessions']
+    assert entry['status'] == 'pending' and entry['cut'] == ['sessions/sim/1-ia.cut-1']
+    assert glob.glob(str(folder / 'sessions' / 'sim' / '1-ia.cut-1' / '*' / 'bag'))
+    assert json.loads((folder / 'status.json').read_text())['state'] == 'stopped'
+    resumed = run_study(ros_env, '--resume', str(folder))
+    text = resumed.finish(timeout=300)
+    assert resumed.proc.returncode == 0, text
+    (entry,) = state(folder)['sessions']
+    assert entry['status'] == 'done' and entry['cut'] == ['sessions/sim/1-ia.cut-1']

@@ -8,7 +8,6 @@ import os
 import subprocess
 import sys
 import threading
-import time
 
 import pytest
 import yaml
@@ -241,4 +240,15 @@ def test_the_study_verb_is_listed(capsys):
     assert cli.main(['study']) == 2
     assert 'protocol file and --out' in capsys.readouterr().err
     assert study_protocol.ORDERS == ('latin', 'random', 'as_listed')
-    time.sleep(0)
+
+
+def test_ccrl_launch_check_starts_nothing_and_says_ok_or_the_one_line(tmp_path):
+    ok = subprocess.run([sys.executable, '-m', 'ccrl_ros.cli', 'launch',
+                         os.path.join(REPO, 'config', 'system.yaml'), '--check'], cwd=tmp_path,
+                        capture_output=True, text=True, timeout=120)
+    assert ok.returncode == 0 and ': ok (1 session(s) of ccrl' in ok.stdout, ok.stderr
+    bad = subprocess.run([sys.executable, '-m', 'ccrl_ros.cli', 'launch',
+                          os.path.join(REPO, 'config', 'system.yaml'), '--check', '--world',
+                          'nowhere'], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.count('\n') == 1, bad.stderr
+    assert 'world' in bad.stderr and os.listdir(tmp_path) == []    # no ccrl_runs, no bag
