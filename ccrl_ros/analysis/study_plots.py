@@ -49,8 +49,10 @@ def write_plots(result: 'StudyAnalysis', out_dir: str) -> list[str]:
             y = np.array([cell[key] for cell in cells], dtype=float)
             ax.errorbar(x, y, xerr=[x - lo, hi - x], marker='o', capsize=3, alpha=0.8,
                         label=_condition_label(c))
+    from matplotlib.ticker import NullFormatter
     for ax, label in zip(axes, ('SP (%)', 'HS (helped steps)')):
         ax.set_xscale('log')
+        ax.xaxis.set_minor_formatter(NullFormatter())   # the labels of 2..9 x 10^k overlap
         ax.set_xlabel('tau^ of the participant (softmax fit)')
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
