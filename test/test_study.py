@@ -4,6 +4,7 @@ of session_config, the pause's hook and the analysis' tests on hand-made tables.
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import subprocess
 import sys
@@ -252,3 +253,27 @@ def test_ccrl_launch_check_starts_nothing_and_says_ok_or_the_one_line(tmp_path):
                           'nowhere'], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.count('\n') == 1, bad.stderr
     assert 'world' in bad.stderr and os.listdir(tmp_path) == []    # no ccrl_runs, no bag
+
+
+def test_resume_refuses_a_study_another_ccrl_study_still_runs(tmp_path):
+    doc = with_(conditions=[{'method': 'ia'}],
+                participants=[{'id': 's', 'simulated': {'tau': 0.1}}])
+    path = tmp_path / 'p.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    folder = tmp_path / 'study'
+    proto = study.new_study(str(path), str(folder), None)
+    assert study.resumed_study(str(folder)).info == proto.info
+    other = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)', 'ccrl',
+                              'study'])
+    try:
+        state = json.loads((folder / 'study_state.json').read_text())
+        state['study_pid'] = other.pid
+        (folder / 'study_state.json').write_text(json.dumps(state))
+        with pytest.raises(ConfigError, match=f'being run by ccrl study \\(pid {other.pid}\\)'):
+            study.StudyRun(str(folder), proto).run()
+    finally:
+        other.kill()
+        other.wait()
+    (folder / 'protocol.yaml').write_text(yaml.safe_dump(with_()))   # edited since
+    with pytest.raises(ConfigError, match='does not list the sessions'):
+        study.resumed_study(str(folder))

@@ -136,13 +136,15 @@ def _die_with_parent(parent: int) -> Callable[[], None]:
     return pre
 
 
-def _alive(pid: int) -> bool:
+def _alive(pid: int, verb: bytes = b'launch') -> bool:
+    """Whether ``pid`` is a live ``ccrl <verb>`` process."""
     try:
         with open(f'/proc/{pid}/cmdline', 'rb') as fh:
             cmd = fh.read().split(b'\0')
     except OSError:
         return False
-    return b'ccrl_ros.cli' in cmd and b'launch' in cmd
+    return pid != os.getpid() and verb in cmd and any(
+        a.endswith(b'ccrl') or a == b'ccrl_ros.cli' for a in cmd)
 
 
 class StudyRun:
@@ -196,6 +198,12 @@ class StudyRun:
         """Every session not done, in order; the exit code (0, 1 a session failed, 2
         refused, 130 interrupted)."""
         entries = self.state['sessions']
+        other = int(self.state.get('study_pid') or 0)
+        if other and _alive(other, b'study'):
+            raise ConfigError('resume', f'{self.folder} is being run by ccrl study (pid '
+                              f'{other}): stop it first')
+        self.state['study_pid'] = os.getpid()
+        self.save()
         for entry in entries:
             if entry['status'] == RUNNING:
                 self.cut(entry, 'the study stopped during it')
