@@ -277,3 +277,15 @@ def test_resume_refuses_a_study_another_ccrl_study_still_runs(tmp_path):
     (folder / 'protocol.yaml').write_text(yaml.safe_dump(with_()))   # edited since
     with pytest.raises(ConfigError, match='does not list the sessions'):
         study.resumed_study(str(folder))
+
+
+def test_ccrl_analyze_of_bags_still_needs_out_and_of_a_study_folder_its_state(tmp_path,
+                                                                              capsys):
+    from ccrl_ros import cli
+    assert cli.main(['analyze', str(tmp_path / 'some_bag')]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'out: required for bags' in err
+    (tmp_path / 'study_state.json').write_text('{"version": 99}')
+    assert cli.main(['analyze', str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'not a study state of version 1' in err

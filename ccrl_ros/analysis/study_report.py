@@ -260,6 +260,7 @@ def analyze_study(folder: str, out_dir: str | None = None, w1: float = 0.5,
                   audit: bool = True, plots: bool = True) -> StudyAnalysis:
     """Analyse the study in ``folder`` into ``out_dir`` (default ``folder/analysis``)."""
     w1 = paper_measures.check_weight(w1)
+    read_state(folder)     # a study folder, before anything is written
     out = Path(out_dir) if out_dir else Path(folder) / 'analysis'
     out.mkdir(parents=True, exist_ok=True)
     proto = read_yaml_mapping(os.path.join(folder, PROTOCOL_COPY), 'study protocol')

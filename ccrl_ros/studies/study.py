@@ -273,6 +273,7 @@ class StudyRun:
             raise KeyboardInterrupt
         old = signal.signal(signal.SIGTERM, on_term)
         interrupted, next_scan = False, 0.0
+        station = slot.participant.simulated is None and self.proto.info.person == 'station'
         try:
             while True:
                 try:
@@ -285,7 +286,7 @@ class StudyRun:
                     if line:
                         print(f'  {line.rstrip()}', flush=True)
                         self.note_url(line, slot)
-                    if not self.url and time.monotonic() > next_scan:
+                    if station and not self.url and time.monotonic() > next_scan:
                         next_scan = time.monotonic() + 1.0
                         self.scan_logs(where, slot)
                 except KeyboardInterrupt:
