@@ -110,6 +110,7 @@ def test_a_session_ccrl_launch_would_refuse_is_refused_before_anything_starts(tm
     with pytest.raises(ConfigError) as err:
         study.new_study(str(path), str(tmp_path / 'study'), None)
     assert 'nodes.planner: unknown node' in str(err.value)
+    assert 'ccrl_study_check' not in str(err.value)     # no temporary file named
     assert not (tmp_path / 'study').exists()
 
 

@@ -87,7 +87,7 @@ def check_systems(proto: Protocol, domain_id: int | None) -> None:
                                   stdin=subprocess.DEVNULL, capture_output=True, text=True)
             if done.returncode != 0:
                 lines = (done.stderr or done.stdout).strip().splitlines() or ['failed']
-                why = lines[-1].split('error: ', 1)[-1]
+                why = lines[-1].split('error: ', 1)[-1].removeprefix(f'{path}: ')
                 raise ConfigError(f'participants[{slot.participant.index}] in conditions['
                                   f'{slot.condition.number - 1}]', f'ccrl launch refuses the '
                                   f'session: {why}', proto.source)
