@@ -205,7 +205,8 @@ class StudyRun:
         self.state['study_pid'] = os.getpid()
         self.save()
         for entry in entries:
-            if entry['status'] == RUNNING:
+            if entry['status'] == RUNNING or (entry['status'] != DONE and os.path.exists(
+                    os.path.join(self.folder, entry['dir']))):   # begun, not recorded running
                 self.cut(entry, 'the study stopped during it')
         left = [(slot, e) for slot, e in zip(self.slots, entries) if e['status'] != DONE]
         if len(left) < len(entries):
