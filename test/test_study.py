@@ -290,3 +290,29 @@ def test_ccrl_analyze_of_bags_still_needs_out_and_of_a_study_folder_its_state(tm
     assert cli.main(['analyze', str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'not a study state of version 1' in err
+
+
+def test_the_stations_address_is_found_in_the_launch_output_or_the_node_logs(tmp_path,
+                                                                            capsys):
+    doc = with_(conditions=[{'method': 'ia'}], participants=['p01'],
+                study={'name': 'pilot', 'person': 'teleop'})
+    path = tmp_path / 'p.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    folder = tmp_path / 'study'
+    proto = study.new_study(str(path), str(folder), None)
+    run = study.StudyRun(str(folder), proto)
+    (slot,) = run.slots
+    logs = folder / slot.folder / 'I_ia_seed1001_x' / 'logs'
+    logs.mkdir(parents=True)
+    (logs / 'station.log').write_text('[INFO] [ccrl.station]: ready\n[INFO] [ccrl.station]: '
+                                      'station advisor: http://127.0.0.1:8765/\n')
+    run.scan_logs(str(folder / slot.folder), slot)
+    assert run.url == 'http://127.0.0.1:8765/'
+    assert 'p01 advises at http://127.0.0.1:8765/ (session 1 of 1' in capsys.readouterr().out
+    assert json.loads((folder / 'status.json').read_text())['url'] == run.url
+    run.url = ''
+    run.note_url('  [station-1] station advisor: http://[::1]:9000/ more', slot)
+    assert run.url == 'http://[::1]:9000/'
+    run.url = ''
+    run.note_url('station advisor ready, no address yet', slot)
+    assert run.url == ''
