@@ -31,7 +31,7 @@ from ccrl_ros.core.learner_session import (CONNECTING, DONE, WAIT_ADVICE, WAIT_M
 from ccrl_ros.core.selftests import MODE_NAMES
 from ccrl_ros.core.world import load_world
 from ccrl_ros.dds import RECORDER_LEASE
-from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros.errors import ConfigError
 from ccrl_ros.nodes import common
 from ccrl_ros.nodes.learner_peers import Peers
 
@@ -70,15 +70,15 @@ EXTRAS = {
         'If set, write the per-episode results of the session to this JSON file at the end.')),
     'requester': ('', fields.text(
         "Name sent with each advice request (empty: the node's full name).")),
+    'study': ('', fields.text(
+        "The session's place in a study, recorded in session_config (msg_docs/"
+        'session_config.md): a YAML mapping of name, participant, condition, method, position, '
+        'of; ccrl study sets it, empty = no study.')),
     'readers': (1, fields.number(
         'Readers (writer side) the action and episode_summary publishers must have matched '
         'before the session starts: 1 = the simulator / supervisor; ccrl launch sets 2 when '
         'it records, so the recorder cannot miss the first messages.', 1, 64,
         integer=True)),
-    'study': ('', fields.text(
-        "The session's place in a study, recorded in session_config (msg_docs/"
-        'session_config.md): a YAML mapping of name, participant, condition, method, position, '
-        'of; ccrl study sets it, empty = no study.')),
     'log_every': (25, fields.number(
         'Log a progress line every this many episodes (0: only at the end).', 0, 10 ** 6,
         integer=True, dynamic=True)),
@@ -139,7 +139,7 @@ class LearnerNode(common.CcrlNode):
             self.load_checkpoint()
         try:
             study = protocol.decode_study(self.opts['study'])
-        except (CcrlError, ValueError) as err:
+        except ValueError as err:      # a ConfigError of the YAML reader is one too
             raise ConfigError('study', ' '.join(str(err).split())) from None
         self.config_pub.publish(String(data=protocol.encode_session_config(self.cfg, study)))
         self.publish_status(protocol.WAITING)
