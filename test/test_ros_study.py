@@ -220,3 +220,13 @@ def test_ctrl_c_cuts_the_session_short_keeps_it_and_resume_runs_it_again(tmp_pat
     assert resumed.proc.returncode == 0, text
     (entry,) = state(folder)['sessions']
     assert entry['status'] == 'done' and entry['cut'] == ['sessions/sim/1-ia.cut-1']
+
+
+def test_the_learner_refuses_a_malformed_study_in_one_line(ros_env):
+    bad = '{name: a, participant: ../x, condition: 1, method: ccrl, position: 1, of: 1}'
+    done = subprocess.run([PYTHON, '-m', 'ccrl_ros.nodes.learner', '--ros-args', '-p',
+                           f'study:="{bad}"'], env=ros_env, cwd=REPO, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 2, done.stdout + done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith('learner: error: study.participant: got') and 'safe file' in line

@@ -140,7 +140,8 @@ class LearnerNode(common.CcrlNode):
         try:
             study = protocol.decode_study(self.opts['study'])
         except ValueError as err:      # a ConfigError of the YAML reader is one too
-            raise ConfigError('study', ' '.join(str(err).split())) from None
+            key, _, why = ' '.join(str(err).split()).partition(': ')
+            raise ConfigError(key if key.startswith('study') else 'study', why) from None
         self.config_pub.publish(String(data=protocol.encode_session_config(self.cfg, study)))
         self.publish_status(protocol.WAITING)
         self.create_timer(TICK, self.tick)
