@@ -70,6 +70,10 @@ EXTRAS = {
         'If set, write the per-episode results of the session to this JSON file at the end.')),
     'requester': ('', fields.text(
         "Name sent with each advice request (empty: the node's full name).")),
+    'study': ('', fields.text(
+        "The session's place in a study, recorded in session_config (msg_docs/"
+        'session_config.md): a YAML mapping of name, participant, condition, method, position, '
+        'of; ccrl study sets it, empty = no study.')),
     'readers': (1, fields.number(
         'Readers (writer side) the action and episode_summary publishers must have matched '
         'before the session starts: 1 = the simulator / supervisor; ccrl launch sets 2 when '
@@ -133,7 +137,12 @@ class LearnerNode(common.CcrlNode):
         self.action_msg = Int32MultiArray(layout=action_layout(), data=[0, 0, 0])
         if resume or self.opts['resume']:
             self.load_checkpoint()
-        self.config_pub.publish(String(data=protocol.encode_session_config(self.cfg)))
+        try:
+            study = protocol.decode_study(self.opts['study'])
+        except ValueError as err:      # a ConfigError of the YAML reader is one too
+            key, _, why = ' '.join(str(err).split()).partition(': ')
+            raise ConfigError(key if key.startswith('study') else 'study', why) from None
+        self.config_pub.publish(String(data=protocol.encode_session_config(self.cfg, study)))
         self.publish_status(protocol.WAITING)
         self.create_timer(TICK, self.tick)
         where = f'resuming after episode {self.session.episode}' \
