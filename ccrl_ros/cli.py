@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import sys
 
 from ccrl_ros.errors import CcrlError
@@ -60,7 +61,35 @@ def chosen_command(argv: list[str]) -> str:
     return first if first in names else ''
 
 
+EXIT_BROKEN_PIPE = 128 + 13
+"""The exit status when the reader of the output went away (``ccrl audit BAG | head -2``): a
+shell's for a process ended by SIGPIPE."""
+
+
+def _output_closed() -> int:
+    """Stop quietly after a BrokenPipeError: the rest of the output goes nowhere (also what
+    the interpreter flushes at exit, which would print its own traceback otherwise)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):   # no real stdout (a test's capture): nothing to silence
+        pass
+    return EXIT_BROKEN_PIPE
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the sub-command ``argv`` names; its exit status (2 for a ``CcrlError``)."""
+    try:
+        try:
+            return _main(argv)
+        finally:   # a closed pipe shows here, inside the guard (also after --help's exit)
+            sys.stdout.flush()
+    except BrokenPipeError:
+        return _output_closed()
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser(only=chosen_command(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
     if not getattr(args, '_run', None):

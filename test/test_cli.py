@@ -49,3 +49,31 @@ def test_demo_engine_part():
     rows = [line for line in out.stdout.splitlines() if line.startswith(('CCRL', 'IA', 'auto',
                                                                          'comb'))]
     assert len(rows) == 6
+
+
+def closed_pipe_run(*args, timeout=300):
+    """``ccrl ARGS`` writing into a pipe nobody reads any more (``ccrl ... | head -0``): the
+    read end is closed before the command starts, so its first write fails."""
+    import os
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        return subprocess.run([sys.executable, '-m', 'ccrl_ros.cli', *args], stdout=write,
+                              stderr=subprocess.PIPE, text=True, timeout=timeout)
+    finally:
+        os.close(write)
+
+
+def test_a_closed_output_pipe_ends_quietly_for_every_command(tmp_path):
+    from ccrl_ros.cli import COMMANDS, EXIT_BROKEN_PIPE
+    # Every sub-command's --help, the top-level help, and a real command's output.
+    runs = [('--help',)] + [(name, '--help') for name, _m, _h in COMMANDS]
+    runs.append(('run', '--method', 'ccrl', '--tau', '0.01', '--seeds', '2',
+                 '--episodes', '20'))
+    for args in runs:
+        out = closed_pipe_run(*args)
+        assert 'Traceback' not in out.stderr and 'BrokenPipe' not in out.stderr, (args,
+                                                                                  out.stderr)
+        # (argparse's help ignores a failed write itself: it ends with 0.)
+        allowed = (0, EXIT_BROKEN_PIPE) if '--help' in args else (EXIT_BROKEN_PIPE,)
+        assert out.returncode in allowed, (args, out.returncode, out.stderr)
