@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 
@@ -26,6 +26,9 @@ from ccrl_ros.errors import BagError, CcrlError
 from ccrl_ros.protocol import (ADVICE_EVENT, ADVICE_EVENTS, LOG, REQUIRED, STATUS,
                                STATUS_ARRAY, Action, Observation, decode_advice_reply,
                                get_bool, get_float, get_int, split_importance)
+
+if TYPE_CHECKING:
+    from ccrl_ros.bag.salvage import SalvageReport
 
 Cell = tuple[int, int, int]
 PARAMETER_STRING = 4
@@ -489,7 +492,10 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
             bag = open_bag(part)
         with bag:
             if reader is None:
-                ns = pick_namespace(path, bag.topics, namespace)
+                try:
+                    ns = pick_namespace(path, bag.topics, namespace)
+                except BagError as err:
+                    raise _not_a_run(part, bag.salvage, err) from None
                 reader = _Collector(path, ns)
             wanted = {f'{ns}/{t}': ty for t, ty in REQUIRED.items()}
             events = [f'{ns}/{t}' for t in ADVICE_EVENTS if f'{ns}/{t}' in bag.topics]
@@ -519,6 +525,25 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
         # Say why the bag lacks what the analysis needs (a dropped chunk, a lost tail).
         why = '; '.join(w.removeprefix(f'{path}: ') for w in warnings)
         raise BagError(f'{err.args[0] if err.args else err} ({why})') from None
+
+
+def _not_a_run(path: Path, report: SalvageReport | None, err: BagError) -> BagError:
+    """Why the bag at ``path`` holds no run: ``err``, unless it was read from a salvaged copy
+    (then it is damage, and what the salvage found is said instead)."""
+    if report is None:
+        return err
+    if report.messages:
+        return BagError(f'{err} (the bag is damaged: {report.summary()})')
+    what = 'a ccrl_ros recording' if report.recording_id else 'the bag'
+    expected = (f'; metadata.yaml counts {report.expected_messages}'
+                if report.expected_messages else '')
+    files = ', '.join(report.files)
+    if report.truncated:
+        return BagError(f'{path}: {what} is truncated before its first chunk: {files} holds '
+                        f'{report.bytes_total} bytes and none of its messages{expected} '
+                        f'({"; ".join(report.problems) or "no record after the header"})')
+    return BagError(f'{path}: {what} is damaged: none of its messages can be read{expected} '
+                    f'({"; ".join(report.problems) or report.summary()})')
 
 
 class _Collector:
@@ -652,6 +677,7 @@ class _Collector:
 
     def finish(self, warnings: list[str], has_events: bool,
                counts: dict[str, int]) -> RecordedRun:
+        damaged = list(warnings)   # the bag's own: what of it could not be read
         config = self._load_config()
         doc, world, env = self._load_world()
         calls: dict[int, AdviceCall] = {}
@@ -711,6 +737,9 @@ class _Collector:
             if inner:
                 text += (f'; episode{"s" if len(inner) > 1 else ""} {ranges(inner)} not in '
                          'the bag')
+                if damaged:
+                    text += (' (lost where the bag is damaged: the warning on its salvaged '
+                             'copy says where)')
             if tail:
                 text += f'; {len(tail)} more episode{"s" if len(tail) != 1 else ""} not in ' \
                         'the bag'

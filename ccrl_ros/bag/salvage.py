@@ -40,6 +40,7 @@ class SalvageReport:
     index_problems: list[str] = field(default_factory=list)
     """Why the bag's own index was not trusted (rebuilt from the data instead)."""
     recording_id: str | None = None
+    truncated: bool = False        # a file ends before its summary (not closed)
 
     @property
     def lost_messages(self) -> int | None:
@@ -113,25 +114,33 @@ def salvage_to(bag: Path | str, out: Path | str,
 def _salvage_file(scan: FileScan, writer: BagWriter, report: SalvageReport) -> bool:
     """Copy what can be read of ``scan.path`` into ``writer``; False if it had no MCAP
     header."""
-    # A closed file repeats its schemas and channels in the summary: they define the
-    # messages of a channel whose own record was in a chunk that is dropped.
-    schemas, channels = _summary_definitions(scan.path)
-    conns: dict[int, BagConnection | None] = {
-        cid: _connect(cid, channels, schemas, writer, report) for cid in sorted(channels)}
+    # The data section's own schemas and channels define its messages (its chunks carry
+    # CRCs). A closed file repeats them in its summary, which is used only for a channel
+    # whose own records were in a chunk that is lost, and only if its definition reads.
+    summary_schemas, summary_channels = _summary_definitions(scan.path)
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    conns: dict[int, BagConnection | None] = {}
+
+    def connect(cid: int) -> BagConnection | None:
+        if cid not in conns:
+            chan = channels.get(cid)
+            if chan is None and cid in summary_channels:
+                chan = channels[cid] = summary_channels[cid]
+            schema = None if chan is None else (
+                schemas.get(chan.schema_id) or summary_schemas.get(chan.schema_id))
+            conns[cid] = _connect(cid, chan, schema, writer, report)
+        return conns[cid]
+
     for kind, record in scan.items():
         if kind == 'schema':
-            schemas[record.id] = record
+            schemas.setdefault(record.id, record)
         elif kind == 'channel':
-            channels[record.id] = record
-            # Eagerly, so that a topic with no message yet still shows in the bag.
-            if record.id not in conns:
-                conns[record.id] = _connect(record.id, channels, schemas, writer, report)
+            channels.setdefault(record.id, record)
+            connect(record.id)   # at once: a topic with no message yet still shows
         else:
             msg: Message = record
-            if msg.channel_id not in conns:
-                conns[msg.channel_id] = _connect(msg.channel_id, channels, schemas, writer,
-                                                 report)
-            conn = conns[msg.channel_id]
+            conn = connect(msg.channel_id)
             if conn is None:
                 continue
             writer.write(conn, msg.log_time, msg.data, msg.publish_time)
@@ -140,12 +149,15 @@ def _salvage_file(scan: FileScan, writer: BagWriter, report: SalvageReport) -> b
                                  else min(report.first_time, msg.log_time))
             report.last_time = (msg.log_time if report.last_time is None
                                 else max(report.last_time, msg.log_time))
+    for cid in sorted(summary_channels):   # topics the summary names, none of whose
+        connect(cid)                       # records survived in the data
     report.bytes_total += scan.size
     name = scan.path.name
     if not scan.closed:
         report.complete = False
+        report.truncated = True
         report.bytes_lost += scan.bytes_lost
-    if scan.dropped or scan.stray:
+    if scan.lost or scan.stray:
         report.complete = False
     report.problems += [f'{name}: {p}' for p in scan.damage()]
     return scan.good_end > 0
@@ -156,31 +168,42 @@ def _summary_definitions(path: Path) -> tuple[dict[int, Schema], dict[int, Chann
     try:
         with path.open('rb') as fobj:
             summary = make_reader(fobj).get_summary()
-    except DAMAGE:
+    except (*DAMAGE, OSError):   # OSError: a file shorter than a footer
         return {}, {}
     if summary is None:
         return {}, {}
     return dict(summary.schemas), dict(summary.channels)
 
 
-def _connect(cid: int, channels: dict[int, Channel], schemas: dict[int, Schema],
-             writer: BagWriter, report: SalvageReport) -> BagConnection | None:
-    chan = channels.get(cid)
+def _connect(cid: int, chan: Channel | None, schema: Schema | None, writer: BagWriter,
+             report: SalvageReport) -> BagConnection | None:
+    """The writer's connection for channel ``cid``; None (and the reason in ``report``) if
+    its messages cannot be kept: no channel record, no schema, or one that does not read."""
     if chan is None:
         text = f'messages on unknown channel {cid} skipped'
         if text not in report.problems:
             report.problems.append(text)
         return None
-    schema = schemas.get(chan.schema_id)
     if schema is None or not schema.data:
         # Without a definition nobody can read the messages; say so instead of guessing.
         report.problems.append(f'{chan.topic}: no schema, its messages are skipped')
         return None
-    msgdef = schema.data.decode()
-    rihs01 = rihs01_from_msgdef(schema.name, msgdef)
+    try:
+        msgdef = schema.data.decode()
+        rihs01 = rihs01_from_msgdef(schema.name, msgdef)
+    except Exception as err:  # noqa: BLE001 - UnicodeDecodeError, the parsers' own errors
+        why = 'not UTF-8 text' if isinstance(err, UnicodeDecodeError) else \
+            f'does not parse ({_one_line(err)[:120]})'
+        report.problems.append(f'{chan.topic}: its schema {schema.name!r} {why}; its messages '
+                               'are skipped')
+        return None
     qos = parse_qos(chan.metadata.get('offered_qos_profiles', ''))
     return writer.add_connection(chan.topic, schema.name, qos=qos, msgdef=msgdef,
                                  rihs01=rihs01)
+
+
+def _one_line(err: BaseException) -> str:
+    return ' '.join(str(err).split()) or type(err).__name__
 
 
 def repair_bag(bag: Path | str, *, keep_damaged: bool = True) -> SalvageReport:

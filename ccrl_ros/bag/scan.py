@@ -12,6 +12,7 @@ from typing import Any, BinaryIO, Iterator
 
 from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
+from mcap.reader import make_reader
 from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Message,
                           MessageIndex, Metadata, Schema, Statistics)
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
@@ -65,6 +66,21 @@ class ChunkScan:
         return sum(self.counts.values())
 
 
+@dataclass
+class Skip:
+    """Bytes ``start`` to ``end`` of the data section, unreadable (``reason``): the walk went
+    on at ``end``, the next chunk that the summary's chunk index locates."""
+
+    start: int
+    end: int
+    reason: str
+    messages: int | None = None
+    """Messages lost with it, as the message indexes of the chunks it covered count them
+    (None: unknown)."""
+    times: tuple[int, int] | None = None
+    """Log times (ns) of the first and last message lost, from the chunk index."""
+
+
 class FileScan:
     """Walks one MCAP file; see the module docstring."""
 
@@ -86,6 +102,9 @@ class FileScan:
         self.first_time: int | None = None
         self.last_time: int | None = None
         self.stray: list[str] = []   # records of the data section that do not belong there
+        self.skipped: list[Skip] = []
+        """Unreadable stretches of the data section the walk went past, to the next chunk the
+        summary's chunk index locates."""
         # The summary section, as found.
         self.data_end_record: DataEnd | None = None
         self.summary_schemas: dict[int, Schema] = {}
@@ -139,9 +158,19 @@ class FileScan:
                     else f'unreadable record ({_one_line(err)})'
                 if in_summary:
                     self.summary_problem = f'summary: {what}'
-                else:
+                    return
+                skip = self._skip_to_next_chunk(start, what)
+                if skip is None:
                     self.problem = what
-                return
+                    return
+                # The summary's chunk index locates a later chunk: read on from there.
+                self.skipped.append(skip)
+                pending_index = None
+                fobj.seek(skip.end)
+                records = StreamReader(fobj, skip_magic=True, emit_chunks=True,
+                                       record_size_limit=max(self.size, 1)).records
+                start = skip.end
+                continue
             end = fobj.tell()
             if in_summary:
                 self._summary_record(record, end)
@@ -297,6 +326,23 @@ class FileScan:
             return 'message', record
         return None
 
+    def _skip_to_next_chunk(self, start: int, reason: str) -> Skip | None:
+        """Where to go on after an unreadable record at byte ``start``: the next chunk the
+        summary's chunk index locates (None if there is none, or no readable summary)."""
+        indexes = _summary_chunk_indexes(self.path)
+        later = sorted((ix for ix in indexes if ix.chunk_start_offset > start),
+                       key=lambda ix: ix.chunk_start_offset)
+        if not later:
+            return None
+        end = later[0].chunk_start_offset
+        lost = [ix for ix in indexes if start <= ix.chunk_start_offset < end]
+        counts = [_indexed_messages(self.path, ix) for ix in lost]
+        known = [n for n in counts if n is not None]
+        times = ((min(ix.message_start_time for ix in lost),
+                  max(ix.message_end_time for ix in lost)) if lost else None)
+        return Skip(start, end, reason,
+                    sum(known) if lost and len(known) == len(counts) else None, times)
+
     def run(self) -> FileScan:
         """Walk the whole file without keeping anything; returns self."""
         for _ in self.items():
@@ -304,6 +350,11 @@ class FileScan:
         return self
 
     # -- what the walk found ---------------------------------------------------------------
+
+    @property
+    def lost(self) -> bool:
+        """True if part of the data section could not be read (dropped or skipped)."""
+        return bool(self.dropped or self.skipped)
 
     @property
     def bytes_lost(self) -> int:
@@ -314,6 +365,12 @@ class FileScan:
         """Damage that loses data: dropped chunks and the reason the walk stopped early."""
         out = [f'chunk at byte {c.offset} {c.problem}: its {c.messages or "unknown number of"}'
                f' messages dropped' for c in self.dropped]
+        for k in self.skipped:
+            n = 'an unknown number of' if k.messages is None else str(k.messages)
+            when = '' if k.times is None else f', log times {k.times[0]}-{k.times[1]}'
+            out.append(f'bytes {k.start}-{k.end} unreadable ({k.reason}): {n} messages '
+                       f'lost{when}; read on at byte {k.end}, the next chunk in the '
+                       "summary's chunk index")
         if self.problem and self.bytes_lost:
             out.append(f'stopped at byte {self.good_end}: {self.problem}')
         return out
@@ -330,14 +387,14 @@ class FileScan:
         out += self._footer_problems()
         out += _cap(self._chunk_index_problems(), 'chunk index')
         out += _cap(self._message_index_problems(), 'message index')
-        if not self.dropped:   # a dropped chunk's messages are missing from every count
+        if not self.lost:   # a dropped chunk's messages are missing from every count
             out += self._statistics_problems()
         for kind, data, summary in (('schema', self.schemas, self.summary_schemas),
                                     ('channel', self.channels, self.summary_channels)):
             for key in sorted(set(data) | set(summary)):
                 if key in summary and key in data and summary[key] != data[key]:
                     out.append(f"the summary's {kind} {key} differs from the data's")
-                elif key in summary and key not in data and not self.dropped:
+                elif key in summary and key not in data and not self.lost:
                     out.append(f'the summary has a {kind} {key} that the data has not')
         return out
 
@@ -370,7 +427,7 @@ class FileScan:
                                    f'its bytes ({crc:#010x})')
             crc_rec = self.data_end_record
             # (A chunk that failed its own CRC fails the data section's too: said once.)
-            if crc_rec is not None and self.data_end is not None and not self.dropped and (
+            if crc_rec is not None and self.data_end is not None and not self.lost and (
                     crc_rec.data_section_crc or self.expects_crcs):
                 fobj.seek(0)
                 crc, left = 0, self.data_end
@@ -392,6 +449,9 @@ class FileScan:
         for ix in self.chunk_indexes:
             c = by_offset.get(ix.chunk_start_offset)
             where = f'the chunk index entry for byte {ix.chunk_start_offset}'
+            if c is None and any(k.start <= ix.chunk_start_offset < k.end
+                                 for k in self.skipped):
+                continue   # in a stretch that could not be read: said in damage()
             if c is None:
                 out.append(f'{where}: there is no chunk there')
                 continue
@@ -466,6 +526,34 @@ class FileScan:
                 out.append(f"the statistics' time range {st.message_start_time}-"
                            f"{st.message_end_time} differs from the messages' {first}-{last}")
         return out
+
+
+def _summary_chunk_indexes(path: Path) -> list[ChunkIndex]:
+    """The chunk index of the file's summary ([] if it has none that reads)."""
+    try:
+        with path.open('rb') as fobj:
+            summary = make_reader(fobj).get_summary()
+    except (*DAMAGE, OSError):
+        return []
+    return list(summary.chunk_indexes) if summary is not None else []
+
+
+def _indexed_messages(path: Path, ix: ChunkIndex) -> int | None:
+    """How many messages the message indexes after the chunk of ``ix`` list (None: they
+    cannot be read)."""
+    total = 0
+    try:
+        with path.open('rb') as fobj:
+            for offset in ix.message_index_offsets.values():
+                fobj.seek(offset)
+                record = next(StreamReader(fobj, skip_magic=True,
+                                           record_size_limit=1 << 30).records)
+                if not isinstance(record, MessageIndex):
+                    return None
+                total += len(record.records)
+    except (*DAMAGE, OSError, StopIteration):
+        return None
+    return total
 
 
 def _counts(records: list[Any]) -> dict[int, int]:
@@ -618,6 +706,6 @@ def check_bag(bag: Path | str) -> BagCheck:
         name = scan.path.name
         damage += [f'{name}: {p}' for p in scan.damage()]
         index += [f'{name}: {p}' for p in scan.index_problems()]
-    if has_meta and all(s.closed for s in scans) and not any(s.dropped for s in scans):
+    if has_meta and all(s.closed for s in scans) and not any(s.lost for s in scans):
         index += metadata_problems(bag, scans)
     return BagCheck(files, scans, has_meta, damage, index)
