@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 from rosbags.typesys import Stores, get_typestore
@@ -491,3 +492,25 @@ def test_audit_against_another_world_file(bags, tmp_path):
     assert not result.conforms
     assert result.departures[0].check == 'configuration'
     assert 'obstacles' in result.departures[0].message
+
+
+def test_a_bag_given_twice_or_through_an_alias_counts_once(bags, tmp_path, capsys):
+    from argparse import Namespace
+
+    import shutil
+    from ccrl_ros.analysis.bag_report import run_cli
+    a, b = bags['ia_expert'][0], bags['autonomous'][0]
+    shutil.copytree(a, tmp_path / 'copy_of_a')    # the same recording in another folder
+    given = [str(a), str(b), f'{a}/.', f'{a}/../{a.name}', str(a / f'{a.name}.mcap'),
+             str(tmp_path / 'copy_of_a'), str(b)]
+    analyses, comparison = analyze(given, str(tmp_path / 'out'), plots=False, html=False,
+                                   audit=False)
+    assert [x.run.path for x in analyses] == [a, b]
+    assert comparison is not None and comparison['sessions'].tolist() == [1, 1]
+    assert len(pd.read_csv(tmp_path / 'out' / 'runs.csv')) == 2
+    args = Namespace(bags=given, out=str(tmp_path / 'cli'), namespace=None, w1=0.5,
+                     group='all', no_audit=True)
+    assert run_cli(args) == 0
+    err = capsys.readouterr().err
+    assert f'{a}: given 5 times (also as {a}/., {a}/../{a.name}, ' in err, err
+    assert f'{b}: given 2 times (also as {b}); the same recording, counted once' in err, err

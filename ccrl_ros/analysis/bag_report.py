@@ -231,6 +231,45 @@ def _labels(paths: Sequence[str]) -> list[str]:
     return out
 
 
+def _bag_key(path: str) -> tuple[str, str | None]:
+    """What makes two arguments the same recording: the bag folder they resolve to (a bag's
+    .mcap names its folder; ``bag/.``, ``bag/../bag`` and links resolve alike), and the
+    recording id its writer put at the start of its file (a copy of the folder keeps it)."""
+    from ccrl_ros.bag.scan import recording_id
+    p = Path(path).resolve()
+    if p.is_file() and p.suffix == '.mcap':
+        p = p.parent
+    files = sorted(p.glob('*.mcap')) if p.is_dir() else []
+    rid = None
+    if files:
+        try:
+            rid = recording_id(files[0])
+        except OSError:
+            rid = None
+    return str(p), rid
+
+
+def distinct_bags(bags: Sequence[str]) -> tuple[list[str], list[str]]:
+    """``bags`` with each recording once (the first time it is given), and one line per
+    recording given more than once, naming how (``ccrl analyze`` prints them)."""
+    kept: list[str] = []
+    seen: dict[str, str] = {}      # resolved folder or recording id -> first argument
+    again: dict[str, list[str]] = {}
+    for bag in bags:
+        folder, rid = _bag_key(bag)
+        first = seen.get(folder) or (seen.get(f'id:{rid}') if rid else None)
+        if first is not None:
+            again.setdefault(first, []).append(bag)
+            continue
+        seen[folder] = bag
+        if rid:
+            seen[f'id:{rid}'] = bag
+        kept.append(bag)
+    notes = [f'{first}: given {len(more) + 1} times (also as {", ".join(more)}); the same '
+             'recording, counted once' for first, more in again.items()]
+    return kept, notes
+
+
 def analyze(bags: Sequence[str], out_dir: str, namespace: str | None = None, w1: float = 0.5,
             group: str = 'all', plots: bool = True, audit: bool = True,
             html: bool = True, match: MatchHook | None = None
@@ -240,6 +279,7 @@ def analyze(bags: Sequence[str], out_dir: str, namespace: str | None = None, w1:
     if out.exists() and not out.is_dir():
         raise ConfigError('out', f'{out} exists and is not a folder')
     w1 = paper_measures.check_weight(w1)
+    bags, _notes = distinct_bags(bags)   # a run given twice would count twice in every mean
     labels = _labels(bags)
     analyses = []
     for bag, label in zip(bags, labels):
@@ -274,6 +314,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_cli(args: argparse.Namespace, match: MatchHook | None = None) -> int:
     import warnings as _warnings
+    for note in distinct_bags(args.bags)[1]:
+        print(f'ccrl analyze: warning: {note}', file=sys.stderr)
     with _warnings.catch_warnings():
         _warnings.simplefilter('ignore')   # bag warnings are printed below, once
         analyses, comparison = analyze(args.bags, args.out, namespace=args.namespace,
