@@ -114,8 +114,16 @@ def test_mcap_readers_read_the_same_messages_with_valid_crcs(bag, ours):
     assert ordered(streaming) == ours
 
 
+def _same_fields(ref, msg, where) -> None:
+    for field in ('data', 'name', 'message', 'level', 'hardware_id'):
+        if hasattr(ref, field):
+            a, b = getattr(ref, field), getattr(msg, field)
+            same = a == b if isinstance(a, (str, int, float)) else list(a) == list(b)
+            assert same, (where, field, a, b)
+
+
 def test_mcap_ros2_support_decodes_every_message_as_rosbags_does(bag):
-    # mcap-ros2-support reads ros2msg schemas (not IDL: the service events are rosbags').
+    # mcap-ros2-support reads ros2msg schemas; the service events' ros2idl it leaves alone.
     from mcap_ros2.decoder import DecoderFactory
     with AnyReader([bag]) as reader:
         mine = {(c.topic, s): reader.deserialize(raw, c.msgtype)
@@ -125,19 +133,54 @@ def test_mcap_ros2_support_decodes_every_message_as_rosbags_does(bag):
     with mcap_file(bag).open('rb') as fobj:
         for schema, channel, message in make_reader(fobj).iter_messages():
             if schema.encoding != 'ros2msg':
+                assert schema.name.endswith('_Event'), schema.name
                 idl += 1
                 continue
             if channel.id not in decoders:
                 decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
             msg = decoders[channel.id](message.data)
-            ref = mine[(channel.topic, message.log_time)]
-            for field in ('data', 'name', 'message', 'level', 'hardware_id'):
-                if hasattr(ref, field):
-                    a, b = getattr(ref, field), getattr(msg, field)
-                    same = a == b if isinstance(a, (str, int, float)) else list(a) == list(b)
-                    assert same, (channel.topic, field, a, b)
+            _same_fields(mine[(channel.topic, message.log_time)], msg, channel.topic)
             decoded += 1
-    assert decoded and decoded + idl == len(mine)
+    assert decoded and idl and decoded + idl == len(mine)
+
+
+def test_mcap_with_our_decoder_factory_decodes_every_message_as_rosbags_does(bag):
+    # The mcap library's own decoding loop (iter_decoded_messages), with
+    # ccrl_ros.bag.decoder.DecoderFactory: every topic, the service events included.
+    from ccrl_ros.bag.decoder import DecoderFactory
+    with AnyReader([bag]) as reader:
+        mine = {(c.topic, s): reader.deserialize(raw, c.msgtype)
+                for c, s, raw in reader.messages()}
+    events = 0
+    with mcap_file(bag).open('rb') as fobj:
+        got = list(make_reader(fobj, decoder_factories=[DecoderFactory()])
+                   .iter_decoded_messages())
+    for schema, channel, message, msg in got:
+        ref = mine[(channel.topic, message.log_time)]
+        if schema.name.endswith('_Event'):
+            events += 1
+            assert int(msg.info.event_type) == int(ref.info.event_type)
+            assert [p.name for r in msg.request for p in r.parameters] == \
+                [p.name for r in ref.request for p in r.parameters]
+            assert [x.reason for r in msg.response for x in r.results] == \
+                [x.reason for r in ref.response for x in r.results]
+        else:
+            _same_fields(ref, msg, channel.topic)
+    assert events and len(got) == len(mine)
+
+
+def test_mcap_ros2_support_cannot_decode_a_service_event_in_any_encoding():
+    # Why the factory above exists: mcap-ros2-support's vendored rosidl_adapter rejects a
+    # message named ..._Event (it strips only _Request, _Response and the action suffixes),
+    # so no schema encoding, rosbag2's own ros2msg included, makes it decode a service
+    # event topic. If a release accepts the name, storing the events as ros2msg is worth
+    # trying again (docs/analysis.md, "Reading a bag with other tools").
+    from mcap_ros2._dynamic import generate_dynamic
+    from mcap_ros2._vendor.rosidl_adapter.parser import InvalidResourceName
+    text = ('service_msgs/ServiceEventInfo info\nstd_srvs/Trigger_Request[<=1] request\n'
+            'std_srvs/Trigger_Response[<=1] response\n')
+    with pytest.raises(InvalidResourceName, match="'Trigger_Event' is an invalid message"):
+        generate_dynamic('std_srvs/srv/Trigger_Event', text)
 
 
 def mcap_core() -> Path:
