@@ -257,6 +257,9 @@ class RecordedRun:
     """Episodes of the session of which the bag holds nothing."""
     session: str = ''
     """The session's identity (msg_docs/session_status.md; '' in older bags)."""
+    config_episodes: int | None = None
+    """The episode count session_config gives, when the run is read for another one (the
+    count the rest of the recording states: ``load_run(episodes=...)``); None otherwise."""
 
     # -- derived ---------------------------------------------------------------------------
 
@@ -473,10 +476,12 @@ def continuation_bags(path: Path) -> list[Path]:
     return out
 
 
-def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
+def load_run(path: Path | str, namespace: str | None = None,
+             episodes: int | None = None) -> RecordedRun:
     """Read the run in the bag at ``path`` (see the module docstring), with its continuation
     bags if the session was resumed; ``BagError`` lines for what cannot be analysed, warnings
-    for what is missing."""
+    for what is missing. ``episodes``: read the session as one of that many episodes instead
+    of session_config's count (a recording that disagrees with itself, bag_integrity)."""
     import warnings as _warnings
 
     from ccrl_ros.bag.reader import BagWarning, open_bag
@@ -518,7 +523,7 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
                 counts[t] = counts.get(t, 0) + bag.counts.get(t, 0)
     assert reader is not None
     try:
-        return reader.finish(warnings, has_events, counts)
+        return reader.finish(warnings, has_events, counts, episodes)
     except BagError as err:
         if not warnings:
             raise
@@ -675,10 +680,13 @@ class _Collector:
                            f'{" ".join(str(err).split())}') from None
         return doc, world, env
 
-    def finish(self, warnings: list[str], has_events: bool,
-               counts: dict[str, int]) -> RecordedRun:
+    def finish(self, warnings: list[str], has_events: bool, counts: dict[str, int],
+               n_episodes: int | None = None) -> RecordedRun:
         damaged = list(warnings)   # the bag's own: what of it could not be read
         config = self._load_config()
+        config_episodes = None
+        if n_episodes is not None and n_episodes != config.episodes:
+            config_episodes, config = config.episodes, config.replace(episodes=n_episodes)
         doc, world, env = self._load_world()
         calls: dict[int, AdviceCall] = {}
         for rid in set(self.requests) | set(self.server_requests):
@@ -755,4 +763,4 @@ class _Collector:
                            final_status=self.final_status, decisions=self.decisions,
                            summaries=self.summaries, message_counts=counts,
                            incomplete=incomplete, absent=absent, session=self.session,
-                           logs=self.logs)
+                           logs=self.logs, config_episodes=config_episodes)

@@ -94,12 +94,14 @@ def _world_name(cfg: SessionConfig) -> str:
     return name
 
 
-def config_claims(cfg: SessionConfig) -> dict[str, str]:
-    """The session_config's values, in the form the other sources state them."""
+def config_claims(cfg: SessionConfig, episodes: int | None = None) -> dict[str, str]:
+    """The session_config's values, in the form the other sources state them (``episodes``:
+    its episode count, where the run was read for another)."""
     world = _world_name(cfg)
     out = {'method': cfg.method.method, 'lam': _g(cfg.method.lam),
            'omega': _g(cfg.method.omega), 'k': str(cfg.method.k),
-           'episodes': str(cfg.episodes), 'seed': str(cfg.seed), 'world': world,
+           'episodes': str(cfg.episodes if episodes is None else episodes),
+           'seed': str(cfg.seed), 'world': world,
            'collision': str(cfg.env.collision), 'max_steps': str(cfg.env.max_steps)}
     for i, a in enumerate(cfg.advisor_list):
         out.update({f'advisor {i} model': a.model, f'advisor {i} tau': _g(a.tau),
@@ -137,26 +139,47 @@ def _world_findings(run: RecordedRun) -> list[str]:
     return []
 
 
+def recorded_episodes(run: RecordedRun) -> int | None:
+    """How many episodes the recording itself says the session had, where session_config
+    says otherwise (None if they agree): what the session's end states (the supervisor's final
+    status, the learner's session-done line) if that is one number, else the last episode
+    the bag holds decisions or summaries of, if beyond session_config's count."""
+    configured = _configured_episodes(run)
+    ends = {int(c.value) for c in end_claims(run)}
+    present = max([0] + list(run.decisions) + list(run.summaries))
+    if len(ends) == 1:
+        (n,) = ends
+        if n >= 1 and n >= present:
+            return None if n == configured else n
+    return present if present > configured else None
+
+
+def _configured_episodes(run: RecordedRun) -> int:
+    """session_config's episode count (the run may be read for another: ``load_run``)."""
+    return run.config_episodes if run.config_episodes is not None else run.config.episodes
+
+
 def check_run(run: RecordedRun) -> list[str]:
     """Every disagreement between the run's session_config and the other recorded facts
     (see the module docstring); empty if they all agree."""
     cfg = run.config
+    configured = _configured_episodes(run)
     out = _world_findings(run)
     # Episodes present beyond the configured count: the analysis would drop them silently.
     present = max([0] + list(run.decisions) + list(run.summaries))
-    if present > cfg.episodes:
+    if present > configured:
         out.append(f'the bag holds episodes up to {present} (decisions and summaries), but '
-                   f'session_config says the session has {cfg.episodes} episodes')
+                   f'session_config says the session has {configured} episodes')
     for claim in end_claims(run):
         n = int(claim.value)
-        if n != cfg.episodes:
+        if n != configured:
             out.append(f'{claim.source} says the session ran {n} episodes, session_config '
-                       f'says {cfg.episodes}')
+                       f'says {configured}')
         summaries = max([0] + list(run.summaries))
         if n > summaries and claim.source.startswith('the supervisor'):
             out.append(f'{claim.source} counts {n} episodes, but the bag holds episode '
                        f'summaries only up to {summaries}')
-    mine = config_claims(cfg)
+    mine = config_claims(cfg, configured)
     seen: set[tuple[str, str, str]] = set()
     for claim in log_claims(run):
         if claim.key not in mine or (claim.source, claim.key, claim.value) in seen:
@@ -189,6 +212,6 @@ def checked(run: RecordedRun) -> list[str]:
 
 def describe(run: RecordedRun) -> dict[str, Any]:
     """The claims, for a report or a test: ``{'config': ..., 'logs': ..., 'end': ...}``."""
-    return {'config': config_claims(run.config),
+    return {'config': config_claims(run.config, _configured_episodes(run)),
             'logs': [c.__dict__ for c in log_claims(run)],
             'end': [c.__dict__ for c in end_claims(run)]}

@@ -21,7 +21,7 @@ from ccrl_ros.analysis import measures as paper_measures
 from ccrl_ros.analysis.advisor_session import (NO_ADVICE, AdvisorSection, MatchHook,
                                                advisor_lines, advisor_section)
 from ccrl_ros.analysis.audit import AuditResult, audit_run
-from ccrl_ros.analysis.bag_integrity import check_run
+from ccrl_ros.analysis.bag_integrity import check_run, recorded_episodes
 from ccrl_ros.analysis.bag_episodes import (CSV_COLUMNS, Cell, EpisodeRow, RecordedRun,
                                             load_run, ranges, run_label)
 from ccrl_ros.core import measures as core_measures
@@ -75,6 +75,41 @@ def session_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length
     }
 
 
+MEASURE_LABELS = (('episodes', 'episodes analysed'), ('of_episodes', "the session's episodes"),
+                  ('complete', 'complete'), ('ar', 'AR'), ('hs', 'HS'),
+                  ('requests', 'requests'), ('sp', 'SP'), ('greedy_length', 'greedy path length'),
+                  ('final_steps', 'final episode steps'), ('rejected_at', 'rejected at'),
+                  ('converged_at', 'converged at'), ('total_steps', 'total steps'),
+                  ('unavailable', 'unavailable advice'))
+"""The measures of a session, as ``measure_sources`` names them."""
+
+
+def measure_sources(run: RecordedRun, m: dict[str, Any], configured: RecordedRun
+                    ) -> dict[str, Any]:
+    """Where the measures of a recording that disagrees with itself come from: ``run`` (read
+    for the episode count the recording states) against ``configured`` (read for
+    session_config's); per measure both values, and one line per measure that differs."""
+    rows = configured.rows()
+    q = configured.replay_q()
+    alt = session_measures(configured, rows, configured.greedy_path(q)[1])
+    n, n0 = run.config.episodes, configured.config.episodes
+    per = {key: {'used': m[key], 'session_config': alt[key]} for key, _l in MEASURE_LABELS}
+    notes = [f'every measure is computed from the {n} episodes the rest of the recording '
+             "states (decisions, summaries, the session's end), not from session_config's "
+             f'{n0}']
+    same = []
+    for key, label in MEASURE_LABELS:
+        if m[key] == alt[key]:
+            same.append(label)
+        else:
+            notes.append(f'{label} {m[key]} over episodes {m["analysed"]} as recorded; '
+                         f"{alt[key]} over session_config's {n0} episodes")
+    if same:
+        notes.append(f'{", ".join(same)}: the same from either source')
+    return {'episodes_from': 'recording', 'recorded_episodes': n,
+            'session_config_episodes': n0, 'per_measure': per, 'notes': notes}
+
+
 def _csv_value(v: Any) -> str:
     if v is None:
         return ''
@@ -109,7 +144,14 @@ def analyze_bag(path: Path | str, out_dir: Path | str, namespace: str | None = N
     advisors, measures)`` may add what suits each advisor (ccrl_ros.studies.advisor_match)."""
     run = load_run(path, namespace=namespace)
     # A session_config that disagrees with the rest of the recording (bag_integrity).
-    run.warnings += [f'{run.path}: inconsistent recording: {text}' for text in check_run(run)]
+    findings = check_run(run)
+    recorded = recorded_episodes(run) if findings else None
+    configured: RecordedRun | None = None
+    if recorded is not None:
+        # One source for every measure: the episodes the recording itself states (its
+        # decisions, summaries, final status and logs agree), not session_config's count.
+        configured, run = run, load_run(path, namespace=namespace, episodes=recorded)
+    run.warnings += [f'{run.path}: inconsistent recording: {text}' for text in findings]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = run.rows()
@@ -123,6 +165,10 @@ def analyze_bag(path: Path | str, out_dir: Path | str, namespace: str | None = N
     assert core_length == length, (core_length, length)  # one definition of the greedy path
     m = session_measures(run, rows, length)
     m['greedy_exact'] = exact or run.complete
+    if configured is not None:
+        m['consistency'] = measure_sources(run, m, configured)
+        run.warnings += [f'{run.path}: inconsistent recording: {text}'
+                         for text in m['consistency']['notes']]
     if result is not None:
         m['audit'] = result.verdict()
     write_episodes_csv(rows, out / 'episodes.csv')
