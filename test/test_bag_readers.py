@@ -73,6 +73,12 @@ def bag(request, tmp_path_factory) -> Path:
     return record_session(root, dict(SESSION, episodes=10)) / 'bag'
 
 
+def written(bag: Path) -> bool:
+    """Whether ``bag`` is the written one (whose session has advice calls; the recorded
+    10-episode one may have none)."""
+    return bag.parent.name.startswith('written')
+
+
 def mcap_file(bag: Path) -> Path:
     (path,) = sorted(bag.glob('*.mcap'))
     return path
@@ -141,7 +147,8 @@ def test_mcap_ros2_support_decodes_every_message_as_rosbags_does(bag):
             msg = decoders[channel.id](message.data)
             _same_fields(mine[(channel.topic, message.log_time)], msg, channel.topic)
             decoded += 1
-    assert decoded and idl and decoded + idl == len(mine)
+    assert decoded and decoded + idl == len(mine)
+    assert idl or not written(bag), 'the written session has service events'
 
 
 def test_mcap_with_our_decoder_factory_decodes_every_message_as_rosbags_does(bag):
@@ -166,7 +173,8 @@ def test_mcap_with_our_decoder_factory_decodes_every_message_as_rosbags_does(bag
                 [x.reason for r in ref.response for x in r.results]
         else:
             _same_fields(ref, msg, channel.topic)
-    assert events and len(got) == len(mine)
+    assert len(got) == len(mine)
+    assert events or not written(bag), 'the written session has service events'
 
 
 def test_mcap_ros2_support_cannot_decode_a_service_event_in_any_encoding():
