@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 
@@ -26,6 +26,9 @@ from ccrl_ros.errors import BagError, CcrlError
 from ccrl_ros.protocol import (ADVICE_EVENT, ADVICE_EVENTS, LOG, REQUIRED, STATUS,
                                STATUS_ARRAY, Action, Observation, decode_advice_reply,
                                get_bool, get_float, get_int, split_importance)
+
+if TYPE_CHECKING:
+    from ccrl_ros.bag.salvage import SalvageReport
 
 Cell = tuple[int, int, int]
 PARAMETER_STRING = 4
@@ -254,6 +257,9 @@ class RecordedRun:
     """Episodes of the session of which the bag holds nothing."""
     session: str = ''
     """The session's identity (msg_docs/session_status.md; '' in older bags)."""
+    config_episodes: int | None = None
+    """The episode count session_config gives, when the run is read for another one (the
+    count the rest of the recording states: ``load_run(episodes=...)``); None otherwise."""
 
     # -- derived ---------------------------------------------------------------------------
 
@@ -470,10 +476,12 @@ def continuation_bags(path: Path) -> list[Path]:
     return out
 
 
-def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
+def load_run(path: Path | str, namespace: str | None = None,
+             episodes: int | None = None) -> RecordedRun:
     """Read the run in the bag at ``path`` (see the module docstring), with its continuation
     bags if the session was resumed; ``BagError`` lines for what cannot be analysed, warnings
-    for what is missing."""
+    for what is missing. ``episodes``: read the session as one of that many episodes instead
+    of session_config's count (a recording that disagrees with itself, bag_integrity)."""
     import warnings as _warnings
 
     from ccrl_ros.bag.reader import BagWarning, open_bag
@@ -489,7 +497,10 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
             bag = open_bag(part)
         with bag:
             if reader is None:
-                ns = pick_namespace(path, bag.topics, namespace)
+                try:
+                    ns = pick_namespace(path, bag.topics, namespace)
+                except BagError as err:
+                    raise _not_a_run(part, bag.salvage, err) from None
                 reader = _Collector(path, ns)
             wanted = {f'{ns}/{t}': ty for t, ty in REQUIRED.items()}
             events = [f'{ns}/{t}' for t in ADVICE_EVENTS if f'{ns}/{t}' in bag.topics]
@@ -512,13 +523,32 @@ def load_run(path: Path | str, namespace: str | None = None) -> RecordedRun:
                 counts[t] = counts.get(t, 0) + bag.counts.get(t, 0)
     assert reader is not None
     try:
-        return reader.finish(warnings, has_events, counts)
+        return reader.finish(warnings, has_events, counts, episodes)
     except BagError as err:
         if not warnings:
             raise
         # Say why the bag lacks what the analysis needs (a dropped chunk, a lost tail).
         why = '; '.join(w.removeprefix(f'{path}: ') for w in warnings)
         raise BagError(f'{err.args[0] if err.args else err} ({why})') from None
+
+
+def _not_a_run(path: Path, report: SalvageReport | None, err: BagError) -> BagError:
+    """Why the bag at ``path`` holds no run: ``err``, unless it was read from a salvaged copy
+    (then it is damage, and what the salvage found is said instead)."""
+    if report is None:
+        return err
+    if report.messages:
+        return BagError(f'{err} (the bag is damaged: {report.summary()})')
+    what = 'a ccrl_ros recording' if report.recording_id else 'the bag'
+    expected = (f'; metadata.yaml counts {report.expected_messages}'
+                if report.expected_messages else '')
+    files = ', '.join(report.files)
+    if report.truncated:
+        return BagError(f'{path}: {what} is truncated before its first chunk: {files} holds '
+                        f'{report.bytes_total} bytes and none of its messages{expected} '
+                        f'({"; ".join(report.problems) or "no record after the header"})')
+    return BagError(f'{path}: {what} is damaged: none of its messages can be read{expected} '
+                    f'({"; ".join(report.problems) or report.summary()})')
 
 
 class _Collector:
@@ -650,9 +680,13 @@ class _Collector:
                            f'{" ".join(str(err).split())}') from None
         return doc, world, env
 
-    def finish(self, warnings: list[str], has_events: bool,
-               counts: dict[str, int]) -> RecordedRun:
+    def finish(self, warnings: list[str], has_events: bool, counts: dict[str, int],
+               n_episodes: int | None = None) -> RecordedRun:
+        damaged = list(warnings)   # the bag's own: what of it could not be read
         config = self._load_config()
+        config_episodes = None
+        if n_episodes is not None and n_episodes != config.episodes:
+            config_episodes, config = config.episodes, config.replace(episodes=n_episodes)
         doc, world, env = self._load_world()
         calls: dict[int, AdviceCall] = {}
         for rid in set(self.requests) | set(self.server_requests):
@@ -711,6 +745,9 @@ class _Collector:
             if inner:
                 text += (f'; episode{"s" if len(inner) > 1 else ""} {ranges(inner)} not in '
                          'the bag')
+                if damaged:
+                    text += (' (lost where the bag is damaged: the warning on its salvaged '
+                             'copy says where)')
             if tail:
                 text += f'; {len(tail)} more episode{"s" if len(tail) != 1 else ""} not in ' \
                         'the bag'
@@ -726,4 +763,4 @@ class _Collector:
                            final_status=self.final_status, decisions=self.decisions,
                            summaries=self.summaries, message_counts=counts,
                            incomplete=incomplete, absent=absent, session=self.session,
-                           logs=self.logs)
+                           logs=self.logs, config_episodes=config_episodes)
