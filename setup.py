@@ -99,7 +99,6 @@ setup(
     maintainer_email='dev@ccrl.invalid',
     description='Cognitive Collaborative Reinforcement Learning for ROS 2',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         # The node executables go through ros_entry: without rclpy (no `ros` extra) they
         # say so in one line instead of an ImportError traceback.

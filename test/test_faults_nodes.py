@@ -265,7 +265,7 @@ def test_a_killed_launcher_leaves_no_orphans_and_a_closed_bag(tmp_path, ros_env)
     assert wait_for_exit(token) == [], 'orphans left running'
     run = session_dir(tmp_path)
     recorder_log = (run / 'logs' / 'recorder.log').read_text()
-    assert 'is gone: closing the bag' in recorder_log and 'recorder: closed' in recorder_log
+    assert 'is gone: closing the bag' in recorder_log and 'recorder]: closed' in recorder_log
     assert (run / 'bag' / 'metadata.yaml').exists()
     from ccrl_ros.bag.reader import open_bag
     with open_bag(run / 'bag') as bag:

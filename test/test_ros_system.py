@@ -184,7 +184,7 @@ def test_ctrl_c_stops_everything_and_leaves_the_bag(tmp_path, ros_env):
         # In order: the learner stops first (no new step), the recorder last (it drains).
         assert stop_times(run_dir)['learner'] <= min(
             t for name, t in stop_times(run_dir).items() if name != 'learner')
-        assert 'recorder: closed' in (run_dir / 'logs' / 'recorder.log').read_text()
+        assert 'recorder]: closed' in (run_dir / 'logs' / 'recorder.log').read_text()
         if HAVE_RECORDER:
             assert (run_dir / 'bag' / 'metadata.yaml').exists()
             counts = bag_counts(run_dir / 'bag')

@@ -138,7 +138,8 @@ class AdvisorNode(common.CcrlNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(common.run_node('advisor', AdvisorNode, args))
+    sys.exit(common.run_node('advisor', AdvisorNode, args, help_text=lambda: common.usage(
+        'advisor', __doc__, common.node_parameters(SECTIONS, EXTRAS))))
 
 
 if __name__ == '__main__':

@@ -273,6 +273,61 @@ def declare_extras(node: Node, extras: Mapping[str, tuple[Any, Mapping[str, Any]
     return values
 
 
+# --- --help -------------------------------------------------------------------------------
+
+HELP_FLAGS = ('-h', '--help')
+WATCH_PARAMETER = ('exit_after_session', True, fields.flag(
+    'Exit (code 0) once the session this node served is over (the learner says so on '
+    'session_status); false: keep serving the next session. ccrl launch sets false and stops '
+    'the nodes itself.'))
+"""The parameter every node but the learner declares (:meth:`CcrlNode.watch_session`)."""
+
+
+def help_requested(argv: Sequence[str]) -> bool:
+    """Whether ``-h`` / ``--help`` is among the node's own arguments (before ``--ros-args``:
+    after it the arguments are rcl's)."""
+    end = list(argv).index('--ros-args') if '--ros-args' in argv else len(argv)
+    return any(a in HELP_FLAGS for a in list(argv)[1:end])
+
+
+def usage(prog: str, doc: str | None, parameters: Iterable[tuple[str, Any, Mapping[str, Any]]],
+          flags: str = '') -> str:
+    """The text of ``<node> --help``: how to start it, the shipped parameter file, and each
+    parameter with its default, allowed values and documentation (read from the fields the
+    node declares, so it cannot drift from what the node checks)."""
+    import textwrap
+    from ccrl_ros.resources import config_path
+    shipped = config_path('ccrl_nodes.yaml')
+    head = (doc or '').strip().splitlines()[0] if (doc or '').strip() else ''
+    lines = [f'usage: ros2 run ccrl_ros {prog} {flags + " " if flags else ""}[-h] '
+             '[--ros-args [--params-file FILE] [-p NAME:=VALUE ...] [-r __ns:=/NS]]', '',
+             head, '',
+             'Every node of a session reads the same parameter file, the shipped one:',
+             f'  {shipped}',
+             f'  ros2 run ccrl_ros {prog} --ros-args --params-file {shipped}',
+             'A -p after it wins. Without a file a node runs the built-in defaults below, '
+             "which are not the shipped file's session.", '',
+             'parameters (default; allowed values; read-only while running unless marked):']
+    for name, default, meta in parameters:
+        shown = ('.inf' if default == math.inf else repr(default)
+                 if isinstance(default, str) else str(default).lower()
+                 if isinstance(default, bool) else default)
+        settable = '; settable while running' if meta.get('dynamic') else ''
+        lines.append(f'  {name} = {shown}  ({describe_range(meta)}{settable})')
+        lines += textwrap.wrap(meta.get('doc', ''), 95, initial_indent=' ' * 6,
+                               subsequent_indent=' ' * 6)
+    return '\n'.join(lines)
+
+
+def node_parameters(sections: Iterable[str] = (),
+                    extras: Mapping[str, tuple[Any, Mapping[str, Any]]] | None = None,
+                    watches: bool = True) -> list[tuple[str, Any, Mapping[str, Any]]]:
+    """(name, default, metadata) of every parameter a node declares, for :func:`usage`."""
+    out = config_fields(sections)
+    out += [(name, default, meta) for name, (default, meta) in (extras or {}).items()]
+    return out + ([WATCH_PARAMETER] if watches else [])
+
+
 # --- diagnostic key/values -----------------------------------------------------------------
 
 def key_values(values: Mapping[str, Any]) -> list:
@@ -285,6 +340,14 @@ def kv_dict(pairs: Iterable[Any]) -> dict[str, str]:
 
 
 # --- process plumbing ----------------------------------------------------------------------
+
+SIM_TIME = 'use_sim_time'
+SIM_TIME_REFUSAL = ('false only: the ccrl_ros nodes run on wall time (the lockstep paces a '
+                    'session, its time-outs are wall seconds); on simulated time their timers '
+                    'would wait for a /clock that nothing publishes, and the session would '
+                    'freeze')
+"""Why ``use_sim_time`` true is refused, at start and when set while running."""
+
 
 class CcrlNode(Node):
     """Base of the ccrl_ros nodes: ``finished`` / ``exit_code`` end the main loop, and
@@ -311,6 +374,9 @@ class CcrlNode(Node):
 
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
+        if self.get_parameter(SIM_TIME).value is True:
+            raise ConfigError(SIM_TIME, f'got true (from the command line or a parameter '
+                              f'file), allowed {SIM_TIME_REFUSAL}')
         self.flush_publishers: list = []
         self.parameter_meta: dict[str, Mapping[str, Any]] = {}
         """Metadata of the parameters this node declared (name -> config metadata)."""
@@ -326,9 +392,12 @@ class CcrlNode(Node):
     def refuse_set(self, parameters: Iterable[Any]) -> SetParametersResult | None:
         """The failure result for the first parameter that may not take its new value."""
         for p in parameters:
+            if p.name == SIM_TIME and p.value is True:
+                return SetParametersResult(successful=False,
+                                           reason=f'{SIM_TIME}: allowed {SIM_TIME_REFUSAL}')
             meta = self.parameter_meta.get(p.name)
             if meta is None:
-                continue  # not ours (use_sim_time) or being declared: rclpy decides
+                continue  # not ours (use_sim_time false) or being declared: rclpy decides
             if not meta.get('dynamic'):
                 return SetParametersResult(successful=False, reason=f'{p.name}: '
                                            + READ_ONLY_NOTE.format(name=p.name))
@@ -374,10 +443,7 @@ class CcrlNode(Node):
     def watch_session(self) -> None:
         """Follow the learner's ``session_status``: when the session this node serves is over,
         the node ends (exit 0), unless ``exit_after_session`` is false."""
-        self.exit_after_session = declare(self, 'exit_after_session', True, fields.flag(
-            'Exit (code 0) once the session this node served is over (the learner says so '
-            'on session_status); false: keep serving the next session. ccrl launch sets '
-            'false and stops the nodes itself.'))
+        self.exit_after_session = declare(self, *WATCH_PARAMETER)
         self.session_tracker = protocol.SessionTracker(time.time_ns())
         self.create_subscription(DiagnosticStatus, protocol.SESSION_STATUS,
                                  self._on_session_status, LATCHED)
@@ -554,13 +620,17 @@ def use_command_line(argv: Sequence[str]) -> str:
 
 
 def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None = None,
-             spin_period: float = 0.1) -> int:
+             spin_period: float = 0.1, help_text: Callable[[], str] | None = None) -> int:
     """Init rclpy, build the node, spin until it finishes or a signal arrives; the exit code.
+    With ``-h`` / ``--help`` (and ``help_text``): print the usage and return 0, no node.
 
     Exit codes: 0 done or stopped by a signal, 1 the node failed (``exit_code``), 2 refused
     configuration (bad parameter, parameter file or world file).
     """
     argv = sys.argv if args is None else args
+    if help_text is not None and help_requested(argv):
+        print(help_text(), flush=True)
+        return EXIT_DONE
     bad = use_command_line(argv)
     if bad:
         return refuse(prog, bad)

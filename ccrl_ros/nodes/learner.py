@@ -514,7 +514,12 @@ class LearnerNode(common.CcrlNode):
 def main(args: list[str] | None = None) -> None:
     argv, resume = resume_flag(list(sys.argv if args is None else args))
     sys.exit(common.run_node('learner', lambda: LearnerNode(resume=resume), argv,
-                             spin_period=TICK))
+                             spin_period=TICK, help_text=help_text))
+
+
+def help_text() -> str:
+    return common.usage('learner', __doc__, common.node_parameters(SECTIONS, EXTRAS, False),
+                        '[--resume]')
 
 
 if __name__ == '__main__':

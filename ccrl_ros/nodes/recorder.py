@@ -495,7 +495,20 @@ class _Stop:
             signal.signal(sig, self)
 
 
+def help_text() -> str:
+    """``recorder --help``."""
+    lists = [(name, default, fields.text_list(doc)) for name, default, doc in (
+        ('topics', [], 'topics to record; empty: every topic'),
+        ('flush_on', [protocol.EPISODE_SUMMARY], 'flush after each message of these topics '
+         '(relative: any namespace)'))]
+    return common.usage('recorder', __doc__, common.node_parameters((), PARAMETERS)[:-1]
+                        + lists + [common.WATCH_PARAMETER])
+
+
 def main(args: list[str] | None = None) -> int:
+    if common.help_requested(list(sys.argv if args is None else args)):
+        print(help_text(), flush=True)
+        return common.EXIT_DONE
     stop = _Stop()
     stop.install()
     # A long lease: through a stall the other nodes keep what the recorder has not taken
@@ -542,7 +555,7 @@ def main(args: list[str] | None = None) -> int:
                 executor.spin_once(timeout_sec=0.02)
         summary = node.close_bag()
         if summary:
-            print(f'recorder: {summary}', file=sys.stderr, flush=True)
+            node.get_logger().info(summary)
         return 0
     finally:
         if node is not None:

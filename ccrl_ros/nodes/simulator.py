@@ -242,7 +242,8 @@ class SimulatorNode(common.CcrlNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(common.run_node('simulator', SimulatorNode, args))
+    sys.exit(common.run_node('simulator', SimulatorNode, args, help_text=lambda: common.usage(
+        'simulator', __doc__, common.node_parameters(SECTIONS, EXTRAS))))
 
 
 if __name__ == '__main__':

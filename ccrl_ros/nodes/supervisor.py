@@ -214,7 +214,8 @@ class SupervisorNode(common.CcrlNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(common.run_node('supervisor', SupervisorNode, args))
+    sys.exit(common.run_node('supervisor', SupervisorNode, args, help_text=lambda: common.usage(
+        'supervisor', __doc__, common.node_parameters(SECTIONS))))
 
 
 if __name__ == '__main__':

@@ -443,7 +443,10 @@ class TeleopAdvisorNode(common.CcrlNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(common.run_node('teleop_advisor', TeleopAdvisorNode, args))
+    sys.exit(common.run_node('teleop_advisor', TeleopAdvisorNode, args,
+                             help_text=lambda: common.usage(
+                                 'teleop_advisor', __doc__,
+                                 common.node_parameters(SECTIONS, EXTRAS))))
 
 
 if __name__ == '__main__':
