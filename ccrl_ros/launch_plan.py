@@ -185,7 +185,9 @@ def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
              *_advisor_nodes(advisor, n, common, notes)]
     # The learner waits for a recorder only when one is started (the shipped file says
     # record: true, for ros2 run).
-    learner = NodeSpec('learner', 'learner', dict(common, record=record))
+    # launched_by: while the learner waits, it names what it waits for without advising to
+    # start the nodes by hand (this launch starts them).
+    learner = NodeSpec('learner', 'learner', dict(common, record=record, launched_by=PROG))
     bag_path = ''
     if record:
         bag_path = _new_bag_path(a['bag_path'])
@@ -252,13 +254,18 @@ class ExitWatch:
     """What each node's exit means for the launch (see the module docstring).
 
     :meth:`exited` answers ``('finish', reason)`` (shut the launch down, success),
-    ``('fail', message)`` (raise: the launch stops everything and exits 1), ``('wait',
-    message)`` (call :meth:`grace_over` after ``end_grace`` seconds) or ``('ignore', '')``.
+    ``('fail', message)`` (raise: the launch stops everything and exits 1), ``('wait', '')``
+    (call :meth:`grace_over` after ``end_grace`` seconds), ``('log', message)`` or
+    ``('ignore', '')``. A node that exits 0 before the learner is not reported at once: on
+    Ctrl-C every node does, and the launch may not have been told (a launch started in the
+    background ignores SIGINT); only a learner still running ``end_grace`` later is.
     """
 
-    def __init__(self, learner: str = 'learner', end_grace: float = 20.0) -> None:
+    def __init__(self, learner: str = 'learner', end_grace: float = 20.0,
+                 bag_path: str = '') -> None:
         self.learner = learner
         self.end_grace = end_grace
+        self.bag_path = bag_path
         self.learner_rc: int | None = None
         self.stopping = ''
         self.interrupted = False
@@ -274,24 +281,34 @@ class ExitWatch:
         self.failure = f'{PROG}: {message}'
         return 'fail', self.failure
 
+    def unclosed_bag(self, name: str, returncode: int) -> str:
+        """For a recorder that did not close its bag (no metadata.yaml): what to do, else ''."""
+        bag = self.bag_path
+        if name != 'recorder' or returncode == 0 or not bag or not os.path.isdir(bag) or \
+                os.path.exists(os.path.join(bag, 'metadata.yaml')):
+            return ''
+        return (f'its bag {bag} was left without metadata.yaml: ccrl bag-repair {bag} '
+                'recovers every message it flushed')
+
     def exited(self, name: str, returncode: int) -> tuple[str, str]:
         if name == self.learner:
             self.learner_rc = returncode
+        unclosed = self.unclosed_bag(name, returncode)
         if self.interrupted or self.failure:
-            return 'ignore', ''
+            return ('log', f'{PROG}: recorder {unclosed}') if unclosed else ('ignore', '')
         if returncode != 0:
             when = (' while the launch was stopping' if self.stopping else
                     '' if name == self.learner else ' mid-session')
             how = (f'was killed by {signal_name(-returncode)}' if returncode < 0 else
                    f'exited with code {returncode} (its log above says why)')
             return self._fail(f'required node {name} {how}{when}; the session is not '
-                              'complete: stopping every node')
+                              'complete' + (f'; {unclosed}' if unclosed else '')
+                              + ': stopping every node')
         if name == self.learner:
             return ('ignore', '') if self.stopping else ('finish', 'session finished')
         if self.stopping or self.learner_rc is not None:
             return 'ignore', ''
-        return 'wait', (f'{name} finished (code 0) before the learner; the learner has '
-                        f'{self.end_grace:g} s to end the session')
+        return 'wait', ''
 
     def grace_over(self, name: str) -> str:
         """'' if the session ended in time, else the failure message."""

@@ -67,6 +67,8 @@
     results_path: ''
     readers: 1                # readers action and episode_summary need at least, besides record
     log_every: 25             # (settable)
+    launched_by: ''           # '': started by hand (the waiting learner says how to start the
+                              # others); a launch file sets its name (it starts them itself)
     # simulator:
     robot_marker_period: 0.1
     observation_readers: 1    # readers the first observation waits for at least

@@ -61,7 +61,7 @@ def launch_session(context, default_params):
     except CcrlError as err:
         # An exception is what makes ros2 launch exit 1; it logs this one line.
         raise RuntimeError(refusal(err)) from None
-    watch = ExitWatch('learner', plan.end_grace)
+    watch = ExitWatch('learner', plan.end_grace, plan.bag_path)
     actions = [LogInfo(msg=f'ccrl.launch.py: {note}') for note in plan.notes]
     if plan.bag_path:
         actions.append(LogInfo(msg=f'ccrl.launch.py: recording into {plan.bag_path}'))
@@ -81,9 +81,10 @@ def launch_session(context, default_params):
                     failure = watch.grace_over(name)
                     if failure:
                         raise RuntimeError(failure)
-                return [LogInfo(msg=f'ccrl.launch.py: {message}'),
-                        TimerAction(period=plan.end_grace,
+                return [TimerAction(period=plan.end_grace,
                                     actions=[OpaqueFunction(function=check)])]
+            if verdict == 'log':
+                return [LogInfo(msg=message)]
             return None
         return handler
 

@@ -127,7 +127,8 @@ def test_the_launch_file_starts_every_node_of_the_system(launch_module, tmp_path
     assert rec['bag_path'].startswith(str(tmp_path / 'ccrl_bag_')), rec
     # Recording: the first step waits for the recorder (a complete bag); the learner waits
     # for one only when one is started (record, which the shipped file sets for ros2 run).
-    assert params['learner'] == [{'record': True, 'readers': 2}]
+    assert params['learner'] == [{'record': True, 'readers': 2,
+                                  'launched_by': 'ccrl.launch.py'}]
     assert params['simulator'] == [{'observation_readers': 2}]
     assert params['advisor'] == params['supervisor'] == []  # the file's seed, n_advisors
     logged = [a.kwargs['msg'] for a in actions if kind(a) == 'LogInfo']
@@ -138,7 +139,8 @@ def test_the_launch_file_starts_every_node_of_the_system(launch_module, tmp_path
     assert [n.kwargs['name'] for n in teleop] == ['simulator', 'supervisor', 'teleop_advisor',
                                                   'learner']
     assert all(n.kwargs['parameters'][1:] == [dict(
-        {'seed': 7}, **({'record': False} if n.kwargs['name'] == 'learner' else {}))]
+        {'seed': 7}, **({'record': False, 'launched_by': 'ccrl.launch.py'}
+                        if n.kwargs['name'] == 'learner' else {}))]
         for n in teleop)
     delayed = session(launch_module, tmp_path, monkeypatch, learner_delay='2.5')
     (timer,) = [a for a in delayed if kind(a) == 'TimerAction']
@@ -255,15 +257,14 @@ def test_node_exits_end_the_launch_as_required_nodes(launch_module, tmp_path, mo
 
     # Another node exits 0 before the learner: fine if the learner ends within end_grace.
     actions = session(launch_module, tmp_path, monkeypatch, end_grace='4')
-    log, timer = exit_handler(actions, 'simulator')(event(0), ctx)
-    assert kind(log) == 'LogInfo' and 'simulator finished (code 0)' in log.kwargs['msg']
+    (timer,) = exit_handler(actions, 'simulator')(event(0), ctx)  # nothing said yet
     assert kind(timer) == 'TimerAction' and timer.kwargs['period'] == 4.0
     (check,) = timer.kwargs['actions']
     with pytest.raises(RuntimeError, match='simulator exited .code 0. and the learner has '
                        'not finished 4 s later'):
         check.kwargs['function'](ctx)
     actions = session(launch_module, tmp_path, monkeypatch, end_grace='4')
-    _log, timer = exit_handler(actions, 'recorder')(event(0), ctx)
+    (timer,) = exit_handler(actions, 'recorder')(event(0), ctx)
     assert kind(exit_handler(actions, 'learner')(event(0), ctx)[0]) == 'EmitEvent'
     assert timer.kwargs['actions'][0].kwargs['function'](ctx) is None
 
@@ -273,6 +274,52 @@ def test_node_exits_end_the_launch_as_required_nodes(launch_module, tmp_path, mo
                                                     due_to_sigint=True), ctx)
     for name in ('learner', 'recorder', 'advisor'):
         assert exit_handler(actions, name)(event(-2), ctx) is None
+
+
+def test_ctrl_c_the_launch_did_not_see_reports_no_node_as_finished_early(
+        launch_module, tmp_path, monkeypatch):
+    """Ctrl-C reached the nodes but not the launch (started in the background, it ignores
+    SIGINT; seen with the real ros2 launch): every node exits 0, the learner last. No node is
+    said to have finished before the learner (it was before #21), and the launch ends."""
+    ctx = object()
+    actions = session(launch_module, tmp_path, monkeypatch, end_grace='4')
+    timers = []
+    for name in ('advisor', 'supervisor', 'simulator', 'recorder'):
+        out = exit_handler(actions, name)(types.SimpleNamespace(returncode=0), ctx)
+        assert [kind(a) for a in out] == ['TimerAction'], out
+        timers += out
+    (emit,) = exit_handler(actions, 'learner')(types.SimpleNamespace(returncode=0), ctx)
+    assert kind(emit) == 'EmitEvent'
+    for timer in timers:
+        assert timer.kwargs['actions'][0].kwargs['function'](ctx) is None
+
+
+def test_a_killed_recorder_names_its_bag_and_bag_repair(launch_module, tmp_path, monkeypatch):
+    ctx = object()
+    actions = session(launch_module, tmp_path, monkeypatch, bag_path='bag')
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'bag_0.mcap').write_bytes(b'\x89MCAP0\r\n')  # what a killed recorder leaves
+    with pytest.raises(RuntimeError) as err:
+        exit_handler(actions, 'recorder')(types.SimpleNamespace(returncode=-9), ctx)
+    text = str(err.value)
+    assert 'required node recorder was killed by SIGKILL mid-session' in text, text
+    assert f'its bag {bag} was left without metadata.yaml: ccrl bag-repair {bag}' in text, text
+    assert '\n' not in text
+    # Killed while the launch stops after another failure: still said, as a log line.
+    actions = session(launch_module, tmp_path, monkeypatch, bag_path='bag2')
+    (tmp_path / 'bag2').mkdir()
+    with pytest.raises(RuntimeError):
+        exit_handler(actions, 'advisor')(types.SimpleNamespace(returncode=-9), ctx)
+    (log,) = exit_handler(actions, 'recorder')(types.SimpleNamespace(returncode=-9), ctx)
+    assert kind(log) == 'LogInfo' and 'ccrl bag-repair' in log.kwargs['msg']
+    # A recorder that closed its bag (metadata.yaml written) and then failed: no such hint.
+    actions = session(launch_module, tmp_path, monkeypatch, bag_path='bag3')
+    (tmp_path / 'bag3').mkdir()
+    (tmp_path / 'bag3' / 'metadata.yaml').write_text('x')
+    with pytest.raises(RuntimeError) as err:
+        exit_handler(actions, 'recorder')(types.SimpleNamespace(returncode=1), ctx)
+    assert 'bag-repair' not in str(err.value)
 
 
 def test_discovery_and_static_peers_reach_every_node(launch_module, tmp_path, monkeypatch):

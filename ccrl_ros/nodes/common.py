@@ -220,6 +220,16 @@ def launch_argv() -> list[str]:
     return list(_ARGV)
 
 
+def command_line() -> list[tuple[str, str, str]]:
+    """The ``-p`` rules of this process's command line: (node prefix, name, raw value)."""
+    return list(_COMMAND_LINE)
+
+
+def rule_applies(node: Node, prefix: str) -> bool:
+    """Whether a ``-p`` rule with node ``prefix`` ('' none) applies to ``node``."""
+    return _applies(node, prefix)
+
+
 def _applies(node: Node, prefix: str) -> bool:
     if prefix in ('', '/**', '**', '*'):
         return True
@@ -470,7 +480,8 @@ class CcrlNode(Node):
         """The session served is over: exit 0 (after the writers' last messages are
         acknowledged, up to the recorder's lease), or stay for the next one."""
         how = f'session {status.session} is over (learner: {status.state} after ' \
-              f'{status.episodes_done} of {status.episodes} episodes)'
+              f'{status.episodes_done} of {status.episodes} episodes' + (
+                  f': {status.reason}' if status.reason else '') + ')'
         if not self.exit_after_session:
             self.get_logger().info(f'{how}; serving the next session (exit_after_session '
                                    'false)')

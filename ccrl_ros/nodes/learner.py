@@ -33,7 +33,7 @@ from ccrl_ros.core.world import load_world
 from ccrl_ros.dds import RECORDER_LEASE
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.nodes import common
-from ccrl_ros.nodes.learner_peers import Peers
+from ccrl_ros.nodes.learner_peers import Peers, SettingsCheck
 
 SECTIONS = ('world', 'episodes', 'seed', 'sp_definition', 'env', 'learner', 'advisor',
             'advisors', 'method')
@@ -75,6 +75,10 @@ EXTRAS = {
         'before the session starts: 1 = the simulator / supervisor; ccrl launch sets 2 when '
         'it records, so the recorder cannot miss the first messages.', 1, 64,
         integer=True)),
+    'launched_by': ('', fields.text(
+        "Who started the session's nodes: empty = by hand (ros2 run): while waiting, the "
+        'learner says how to start each missing node; else the launch that starts them (the '
+        'launch file sets ccrl.launch.py): the learner only says what it waits for.')),
     'log_every': (25, fields.number(
         'Log a progress line every this many episodes (0: only at the end).', 0, 10 ** 6,
         integer=True, dynamic=True)),
@@ -83,6 +87,9 @@ TICK = 0.05
 """Seconds between two looks at the time-outs (and, at the start, at the peers)."""
 FIRST_REPORT = 1.0
 """Seconds before the first report of the peers still missing (they may just be starting)."""
+STATUS_PERIOD = 0.5
+"""Seconds between two session_status updates of a running session (each after an episode):
+every node parses each one, so not one per episode of a fast session."""
 FAULT_LOG_PERIOD = 1.0
 """Seconds between two log lines of one kind of advice fault."""
 
@@ -118,10 +125,15 @@ class LearnerNode(common.CcrlNode):
         self.wire()
         self.record = self.opts['record']
         self.peers = Peers(self, self.asks, self.record)
+        self.settings = SettingsCheck(self, self.asks, {
+            name: self.get_parameter(name).value for name, _d, _m in common.config_fields(
+                SECTIONS)})
         self.session: LearnerSession = LearnerSession(self.cfg, self.world, self,
                                                       protocol.new_session_id())
         self.core = self.session.core
         self.session_state = ''
+        self.status_at = 0.0
+        """When session_status was last published (monotonic)."""
         self.ending: tuple[str, float] | None = None
         """At the end: ('acks' | 'status', deadline) while the last messages, then the
         session's end, are being acknowledged."""
@@ -215,6 +227,12 @@ class LearnerNode(common.CcrlNode):
             response.message = 'waiting for ' + ', '.join(missing)
             return response
         self.start_requested = True
+        if self.settings.verdict != '':
+            # The tick starts the session once the peers' settings are checked (the caller
+            # calls again; the next reply says the session is under way).
+            response.success = False
+            response.message = "checking the peers' settings against this learner's"
+            return response
         self.begin_session()
         response.success, response.message = True, 'session started'
         return response
@@ -224,14 +242,15 @@ class LearnerNode(common.CcrlNode):
         self.report(protocol.SESSION_STATUS_NAME, DiagnosticStatus.ERROR, message)
         self.exit_code, self.finished = common.EXIT_FAILED, True
         self.session.phase = DONE
-        self.publish_status(protocol.FAILED)
+        self.publish_status(protocol.FAILED, message)
 
-    def publish_status(self, state: str) -> None:
-        """The session's state on session_status (latched): the other nodes end with it."""
-        self.session_state = state
+    def publish_status(self, state: str, reason: str = '') -> None:
+        """The session's state on session_status (latched): the other nodes end with it.
+        Published at each change of state and, running, after every episode."""
+        self.session_state, self.status_at = state, time.monotonic()
         status = protocol.SessionStatus(self.session_id, state, time.time_ns(),
                                         self.cfg.episodes, len(self.session.rows), self.record,
-                                        self.exit_code)
+                                        self.exit_code, reason)
         level = {protocol.FAILED: DiagnosticStatus.ERROR,
                  protocol.STOPPED: DiagnosticStatus.WARN}.get(state, DiagnosticStatus.OK)
         msg = DiagnosticStatus(level=level, name=protocol.SESSION_STATUS_NAME,
@@ -264,7 +283,14 @@ class LearnerNode(common.CcrlNode):
         missing = peers.peers_missing()
         waited = now - peers.created
         if not missing and self.start_requested:
-            self.begin_session()
+            verdict = self.settings.poll(now)
+            if verdict:
+                args = ' '.join(self.peers.session_args())
+                self.fail("the session's nodes were started with other settings than this "
+                          f'learner: {verdict}; start every node with the same parameter file '
+                          f'and -p values ({args}), this learner too')
+            elif verdict == '':
+                self.begin_session()
         elif waited > self.opts['peer_timeout']:
             what = ', '.join(dict.fromkeys(w for _n, w in missing)) if missing else \
                 'a ~/start call'
@@ -420,6 +446,9 @@ class LearnerNode(common.CcrlNode):
         # Checkpoint first: a supervisor never knows of an episode the checkpoint lacks.
         self.save_checkpoint()
         self.publish_summary(row)
+        if self.session_state == protocol.RUNNING and \
+                time.monotonic() - self.status_at >= STATUS_PERIOD:
+            self.publish_status(protocol.RUNNING)  # episodes_done as the run goes
         n, faults = row['episode'], self.session.faults
         if sum(faults.values()):
             self.report(protocol.LEARNER_ADVICE, DiagnosticStatus.WARN,

@@ -15,6 +15,8 @@ import os
 import time
 from typing import Any
 
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.parameter import parameter_value_to_python
 from std_srvs.srv import Trigger
 
 from ccrl_ros import protocol, ros_params
@@ -141,16 +143,31 @@ class Peers:
             return
         self.recorder_call = (client.call_async(Trigger.Request()), now)
 
-    def run_line(self, node: str) -> str:
-        """The command line that starts ``node`` ('simulator', 'advisor 1', ...) with this
-        learner's parameter files and namespace."""
+    def own_file(self) -> bool:
+        """Whether this learner was given a parameter file (else: its built-in defaults)."""
+        return bool(ros_params.params_files(common.launch_argv()))
+
+    def session_rules(self) -> list[str]:
+        """This learner's ``-p`` rules of session parameters, as ``-p name:=value`` for any
+        node (a rule given to this learner alone, ``learner:name:=...``, too)."""
+        import shlex
+        own = self.node.settings.own
+        return [f'-p {name}:={shlex.quote(raw)}' for prefix, name, raw in common.command_line()
+                if name in own and common.rule_applies(self.node, prefix)]
+
+    def session_args(self) -> list[str]:
+        """The ``--ros-args`` of this learner's session: its parameter files (the shipped one
+        if it has none) and its session ``-p`` rules."""
         from ccrl_ros.resources import config_path
-        executable, _, index = node.partition(' ')
-        argv = common.launch_argv()
-        files = [os.path.abspath(f) for f in ros_params.params_files(argv)] or [
+        files = [os.path.abspath(f) for f in ros_params.params_files(common.launch_argv())] or [
             config_path('ccrl_nodes.yaml')]
-        parts = ['ros2 run ccrl_ros', executable, '--ros-args']
-        parts += [f'--params-file {f}' for f in files]
+        return ['--ros-args'] + [f'--params-file {f}' for f in files] + self.session_rules()
+
+    def run_line(self, node: str) -> str:
+        """The command line that starts ``node`` ('simulator', 'advisor 1', 'learner', ...)
+        for this learner's session (:meth:`session_args`) in its namespace."""
+        executable, _, index = node.partition(' ')
+        parts = ['ros2 run ccrl_ros', executable] + self.session_args()
         if self.node.get_namespace() != '/':
             parts.append(f'-r __ns:={self.node.get_namespace()}')
         if index and self.n_advisors > 1:
@@ -169,8 +186,21 @@ class Peers:
         running = {n: w for n, w in missing if n == 'recorder' and w != 'recorder'}
         what = ', '.join(running.get(n, 'advisor' if n.startswith('advisor') and
                                      self.n_advisors == 1 else n) for n in nodes)
-        lines = [f'waiting for {what} ({waited:.0f} s of {self.node.opts["peer_timeout"]:g} s)'
-                 + ('; start in a terminal each:' if set(nodes) - set(running) else '')]
+        by_hand = set(nodes) - set(running)
+        launched = self.node.opts['launched_by']
+        head = f'waiting for {what} ({waited:.0f} s of {self.node.opts["peer_timeout"]:g} s)'
+        if launched:
+            # The launch starts the nodes: no advice to start them by hand.
+            self.node.get_logger().info(f'{head}; {launched} starts them')
+            return
+        if by_hand and not self.own_file():
+            # Built-in defaults are not the shipped file's session: the nodes started as the
+            # lines below say would run another one (200 episodes against 40).
+            lines = [f'{head}; this learner has no parameter file and runs its built-in '
+                     'defaults: stop it and start it, and each node below, in a terminal '
+                     'each, with the shipped one:', '  ' + self.run_line('learner')]
+        else:
+            lines = [head + ('; start in a terminal each:' if by_hand else '')]
         for node in nodes:
             if node in running:
                 continue
@@ -183,3 +213,135 @@ class Peers:
         lines.append('  or stop this learner and start the whole system with: '
                      'ros2 launch ccrl_ros ccrl.launch.py')
         self.node.get_logger().info('\n'.join(lines))
+
+
+# --- the peers' settings, checked before the first episode ---------------------------------
+
+CHECK_TIMEOUT = 10.0
+"""Seconds a peer's parameter services have to answer; then its settings are not checked (with
+a warning): a node that serves no parameters (another implementation) must not hold the
+session."""
+ADOPTED = frozenset({'seed'})
+"""Settings the learner gives to its peers, so a peer's own value is not compared: every advice
+request carries the learner's seed, and the advisor answers with that seed's streams (a fleet
+shares one advisor). docs/choices.md, "One session, one set of settings"."""
+
+
+def shown(value: Any) -> str:
+    """A parameter value as a parameter file writes it."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float) and math.isinf(value):
+        return '.inf' if value > 0 else '-.inf'
+    return str(list(value)) if isinstance(value, (list, tuple)) else str(value)
+
+
+def mismatch_line(own: dict[str, Any], peers: dict[str, dict[str, Any]]) -> str:
+    """'' if every peer runs this learner's settings (those both declare, ADOPTED aside), else
+    each differing setting with the learner's value and each differing node's, in one line."""
+    diffs = []
+    for name, mine in own.items():
+        if name in ADOPTED:
+            continue
+        theirs = [f'{node} {shown(values[name])}' for node, values in sorted(peers.items())
+                  if name in values and values[name] != mine]
+        if theirs:
+            diffs.append(f'{name}: learner {shown(mine)}, ' + ', '.join(theirs))
+    return '; '.join(diffs)
+
+
+class SettingsCheck:
+    """The session settings of the learner's peers against its own, before the first episode.
+
+    Each peer (the publishers of ``observation`` and ``mode``, the servers of the advice
+    services when the method asks) is asked, through its standard parameter services
+    (``list_parameters``, then ``get_parameters``), for the session parameters it declared:
+    exactly those it uses. :meth:`poll` is called from the tick and never blocks.
+    """
+
+    def __init__(self, node: Any, asks: bool, own: dict[str, Any]) -> None:
+        self.node, self.asks, self.own = node, asks, own
+        self.started = 0.0
+        self.pending: dict[str, tuple[str, Any, Any]] = {}
+        """Peer -> (stage 'list' | 'get', client, future or None)."""
+        self.values: dict[str, dict[str, Any]] = {}
+        self.asked: dict[str, list[str]] = {}
+        """Peer -> the session parameters it declared."""
+        self.verdict: str | None = None
+        """None while checking, '' passed, else the mismatch line."""
+
+    def peers(self) -> list[str]:
+        """The fully qualified names of the peer nodes the graph knows now."""
+        node, me = self.node, self.node.get_fully_qualified_name()
+        found = []
+        for topic in (protocol.OBSERVATION, protocol.MODE):
+            for info in node.get_publishers_info_by_topic(node.resolve_topic_name(topic)):
+                found.append(_fqn(info.node_namespace, info.node_name))
+        if self.asks:
+            services = {node.resolve_service_name(c.srv_name) for c in node.advice_clients}
+            for name, ns in node.get_node_names_and_namespaces():
+                try:
+                    served = node.get_service_names_and_types_by_node(name, ns)
+                except Exception:  # noqa: BLE001 - a node gone since the listing
+                    continue
+                if services & {s for s, _types in served}:
+                    found.append(_fqn(ns, name))
+        return [p for p in dict.fromkeys(found) if p != me]
+
+    def poll(self, now: float) -> str | None:
+        """None while the answers are due, then the verdict ('' or the mismatch line)."""
+        if self.verdict is not None:
+            return self.verdict
+        if not self.started:
+            self.started = now
+            for peer in self.peers():
+                client = self.node.create_client(ListParameters, f'{peer}/list_parameters')
+                self.pending[peer] = ('list', client, None)
+        for peer, (stage, client, future) in list(self.pending.items()):
+            self.advance(peer, stage, client, future)
+        if self.pending and now - self.started < CHECK_TIMEOUT:
+            return None
+        for peer, (_stage, client, _future) in self.pending.items():
+            self.node.get_logger().warning(
+                f"{peer}: no reply from its parameter services within {CHECK_TIMEOUT:g} s: "
+                "its settings are not checked against this learner's")
+            self.node.destroy_client(client)
+        self.pending.clear()
+        self.verdict = mismatch_line(self.own, self.values)
+        return self.verdict
+
+    def advance(self, peer: str, stage: str, client: Any, future: Any) -> None:
+        """Send the next call of ``peer``, or take its reply."""
+        if future is None:
+            if client.service_is_ready():
+                request = (ListParameters.Request() if stage == 'list' else
+                           GetParameters.Request(names=self.asked[peer]))
+                self.pending[peer] = (stage, client, client.call_async(request))
+            return
+        if not future.done():
+            return
+        try:
+            reply = future.result()
+        except Exception:  # noqa: BLE001 - a failed call: ask again
+            self.pending[peer] = (stage, client, None)
+            return
+        self.node.destroy_client(client)
+        if stage == 'list':
+            names = [n for n in reply.result.names if n in self.own]
+            if not names:
+                del self.pending[peer]
+                self.values[peer] = {}
+                return
+            self.asked[peer] = names
+            get = self.node.create_client(GetParameters, f'{peer}/get_parameters')
+            self.pending[peer] = ('get', get, None)
+            return
+        del self.pending[peer]
+        names = self.asked[peer]
+        if len(reply.values) == len(names):
+            self.values[peer] = {n: parameter_value_to_python(v)
+                                 for n, v in zip(names, reply.values)}
+
+
+def _fqn(namespace: str, name: str) -> str:
+    return ('' if namespace == '/' else namespace.rstrip('/')) + '/' + name

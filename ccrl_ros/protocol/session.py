@@ -95,18 +95,22 @@ class SessionStatus:
     """One ``session_status`` message, as values (``key_values`` of the node writes them)."""
 
     __slots__ = ('session', 'state', 'stamp_ns', 'episodes', 'episodes_done', 'record',
-                 'exit_code')
+                 'exit_code', 'reason')
 
     def __init__(self, session: str, state: str, stamp_ns: int, episodes: int = 0,
-                 episodes_done: int = 0, record: bool = False, exit_code: int = 0) -> None:
+                 episodes_done: int = 0, record: bool = False, exit_code: int = 0,
+                 reason: str = '') -> None:
         self.session, self.state, self.stamp_ns = session, state, stamp_ns
         self.episodes, self.episodes_done = episodes, episodes_done
         self.record, self.exit_code = record, exit_code
+        self.reason = reason
+        """Why the session failed (the learner's error line); '' otherwise."""
 
     def values(self) -> dict[str, Any]:
-        return {'session': self.session, 'state': self.state, 'stamp_ns': self.stamp_ns,
-                'episodes': self.episodes, 'episodes_done': self.episodes_done,
-                'record': self.record, 'exit_code': self.exit_code}
+        values = {'session': self.session, 'state': self.state, 'stamp_ns': self.stamp_ns,
+                  'episodes': self.episodes, 'episodes_done': self.episodes_done,
+                  'record': self.record, 'exit_code': self.exit_code}
+        return dict(values, reason=self.reason) if self.reason else values
 
     def message(self) -> str:
         return (f'session {self.session}: {self.state}, {self.episodes_done} of '
@@ -134,7 +138,7 @@ class SessionStatus:
                 raise ValueError(f'{key} {values.get(key)!r}') from None
         return cls(session, state, stamp, integer('episodes'), integer('episodes_done'),
                    values.get('record', 'false').strip().lower() == 'true',
-                   integer('exit_code'))
+                   integer('exit_code'), ' '.join(values.get('reason', '').split())[:2000])
 
 
 class SessionTracker:
