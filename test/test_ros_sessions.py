@@ -93,7 +93,7 @@ def test_the_learner_gives_the_seed(ros_env, tmp_path):
 
 def hint_lines(text: str) -> dict[str, str]:
     """node -> the 'ros2 run ccrl_ros <node> ...' line of a learner's waiting hint."""
-    out = {}
+    out: dict[str, str] = {}
     for line in text.splitlines():
         m = re.match(r'\s+(ros2 run ccrl_ros (\w+) --ros-args.*?)(   \(.*)?$', line)
         if m:
