@@ -199,3 +199,43 @@ def test_without_ros_the_rest_of_ccrl_works(no_ros, tmp_path):
                                                    '--engine', 'reference'],
                          env=no_ros, capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert run.returncode == 0, run.stderr[-2000:]
+
+
+REMOVED_SETUP_OPTIONS = {'tests_require', 'test_suite', 'test_loader', 'use_2to3',
+                         'convert_2to3_doctests', 'use_2to3_fixers', 'use_2to3_exclude_fixers'}
+"""setup() options of setuptools' removed ``test`` command and 2to3: setuptools >= 72 warns
+"Unknown distribution option" for each on stderr, which colcon reports on every build."""
+
+
+def test_setup_py_passes_no_option_setuptools_removed():
+    tree = ast.parse((Path(REPO) / 'setup.py').read_text())
+    (call,) = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
+               and getattr(n.func, 'id', '') == 'setup']
+    assert not {k.arg for k in call.keywords} & REMOVED_SETUP_OPTIONS
+
+
+def test_setup_py_writes_nothing_on_stderr(tmp_path):
+    """What colcon runs setup.py for (its metadata, egg_info) prints no warning, whatever the
+    setuptools here."""
+    for args in (['--name'], ['-q', 'egg_info', '--egg-base', str(tmp_path)]):
+        out = subprocess.run([PYTHON, 'setup.py', *args], cwd=REPO, capture_output=True,
+                             text=True, timeout=120)
+        assert out.returncode == 0 and out.stderr == '', (args, out.stderr)
+
+
+def test_colcon_build_reports_no_stderr_output(tmp_path):
+    """colcon build of the package (skipped where colcon is not installed). Without
+    PYTHONDONTWRITEBYTECODE, which some machines set: with it setuptools warns that it does
+    not byte-compile, on stderr, whatever the package."""
+    import shutil
+    colcon = shutil.which('colcon')
+    if colcon is None:
+        pytest.skip('colcon is not installed')
+    env = {k: v for k, v in os.environ.items() if k != 'PYTHONDONTWRITEBYTECODE'}
+    out = subprocess.run([colcon, 'build', '--paths', REPO, '--build-base',
+                          str(tmp_path / 'build'), '--install-base', str(tmp_path / 'install'),
+                          '--event-handlers', 'console_cohesion+'], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert 'stderr output' not in out.stdout + out.stderr, out.stdout[-3000:]
+    assert 'Finished <<< ccrl_ros' in out.stdout, out.stdout[-3000:]
