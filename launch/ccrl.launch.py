@@ -8,10 +8,11 @@
 
 Starts simulator, supervisor, advisor (or teleop_advisor), recorder and learner, all in
 namespace ``ns`` with one parameter file (default: the installed config/ccrl_nodes.yaml) and
-the launch's own parameters after it (``seed``, ``n_advisors``, ``index``, ``bag_path``, and,
-when recording, the learner's ``readers: 2`` and the simulator's ``observation_readers: 2``:
-the first step waits until the recorder is matched, so the bag is complete from the start).
-A launch runs exactly one session.
+the launch's own parameters after it (``seed``, ``n_advisors``, ``index``, ``bag_path``, the
+learner's ``launched_by``: while it waits it names what it waits for without advising to start
+nodes by hand, and, when recording, the learner's ``readers: 2`` and the simulator's
+``observation_readers: 2``: the first step waits until the recorder is matched, so the bag is
+complete from the start). A launch runs exactly one session.
 
 Before any node starts, the session is checked as the nodes will read it (ccrl_ros.
 launch_plan): a bad argument or parameter, a ``bag_path`` that exists, ``advisors:=N`` with
@@ -22,7 +23,11 @@ when any node dies (non-zero exit, a signal, a refused parameter), or another no
 and the learner has not finished ``end_grace`` seconds later, the launch stops every node and
 exits 1 with the reason in one line (``ros2 launch`` exits non-zero only for an exception in
 an event handler; see ccrl_ros/launch_plan.py). A recorder that dies ends the session: a
-session asked to record never runs unrecorded (``record:=false`` runs without a bag).
+session asked to record never runs unrecorded (``record:=false`` runs without a bag); if it
+left its bag without ``metadata.yaml``, the line names the bag and ``ccrl bag-repair``. A node
+that exits 0 before the learner is not reported unless the learner is still running
+``end_grace`` later (on Ctrl-C every node does, and a launch started in the background does
+not even see the SIGINT).
 
 Several advisors: ``advisors:=N`` (default: the file's ``n_advisors``) starts ``advisor_0`` ..
 ``advisor_<N-1>``, node i with ``index: i``, serving ``advisor_<i>/request_advice``; every node

@@ -142,4 +142,27 @@ def test_a_node_lost_mid_session_ends_the_launch_with_exit_1(
     assert not processes_with_token(ros_env['CCRL_TEST_TOKEN']), text[-2000:]
     if node != 'recorder':
         assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
+    else:  # the one line names the bag left without metadata and how to recover it
+        bag = tmp_path / 'bag'
+        assert f'its bag {bag} was left without metadata.yaml: ccrl bag-repair {bag}' in text
     assert took < 40, took
+
+
+def test_ctrl_c_the_launch_does_not_see_ends_it_without_a_false_report(ros2, ros_env, tmp_path):
+    """SIGINT to every node but not to the launch (a launch started in the background from a
+    shell script ignores SIGINT): no node is said to have finished before the learner."""
+    log = tmp_path / 'launch.log'
+    proc = launch(ros2, ros_env, tmp_path, log, f'params_file:={long_session(tmp_path)}',
+                  'bag_path:=bag')
+    wait_for_text(log, 'session started', 90)
+    text = log.read_text()
+    assert 'start in a terminal' not in text and 'ros2 run' not in text, text  # launched_by
+    token = ros_env['CCRL_TEST_TOKEN']
+    for name in ('advisor', 'supervisor', 'simulator', 'learner', 'recorder'):
+        os.kill(launched_node_pid(token, name), signal.SIGINT)
+    rc = wait_exit(proc, 60, log)
+    text = log.read_text()
+    assert rc == 0, text[-3000:]
+    assert 'before the learner' not in text and 'Caught exception' not in text, text[-3000:]
+    assert text.count('process has finished cleanly') == 5, text[-3000:]
+    assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
