@@ -568,6 +568,12 @@ def main(args: list[str] | None = None) -> int:
                 executor.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
+        # The bag is closed and we are exiting: a signal now (ros2 launch's SIGINT to a
+        # recorder that ends after the learner) would meet the default handler Python restores
+        # at its teardown and end the process with -SIGINT instead of 0 (seen under ros2
+        # launch: 'required node recorder was killed by SIGINT while the launch was stopping').
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, signal.SIG_IGN)
 
 
 if __name__ == '__main__':
