@@ -106,9 +106,24 @@ def test_ros2_param_set_and_get(env, tmp_path):
                                               'advice_timeout').stdout
         assert 'Double value is: 1.0' in ros2(env, 'param', 'get', '/learner',
                                               'learner.alpha').stdout
+        out = ros2(env, 'param', 'set', '/learner', 'use_sim_time', 'true')
+        assert 'Setting parameter failed: use_sim_time: allowed false only' in out.stdout, out
+        assert 'Boolean value is: False' in ros2(env, 'param', 'get', '/learner',
+                                                 'use_sim_time').stdout
     finally:
         os.killpg(proc.pid, signal.SIGINT)   # Ctrl-C: ros2 run does not forward signals
         assert proc.wait(timeout=30) == 0, log.read_text()
+
+
+def test_ros2_run_help_prints_the_usage_and_starts_no_node(env, tmp_path):
+    for node in ('learner', 'recorder', 'teleop_advisor'):
+        out = subprocess.run([ROS2, 'run', 'ccrl_ros', node, '--help'], env=env, cwd=tmp_path,
+                             capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0 and out.stderr == '', out
+        assert out.stdout.startswith(f'usage: ros2 run ccrl_ros {node} '), out.stdout
+        assert f'--params-file {env["CCRL_PARAMS"]}' in out.stdout, out.stdout
+        assert '[INFO]' not in out.stdout
+    assert list(tmp_path.iterdir()) == []  # no recorder started: no bag
 
 
 def test_ros2_topic_echo_late_in_a_session(env, tmp_path):
