@@ -199,6 +199,27 @@ def test_the_learner_alone_says_what_is_missing_then_gives_up(prefix, ros_env, t
     assert first < 7.0   # the first report well before the end (1 s after start, unloaded)
 
 
+def test_a_learner_with_other_settings_ends_the_session_before_episode_1(prefix, ros_env,
+                                                                          tmp_path):
+    """The others with the shipped file, the learner with ``-p episodes:=10 -p
+    advisor.tau:=0.5 -p method.method:=ia`` (issue 21: they ran as one session, every node
+    exit 0, the supervisor logging an ERROR per episode): exit 1 before episode 1, one line."""
+    others = {name: Node(prefix, ros_env, tmp_path, name)
+              for name in ('simulator', 'supervisor', 'advisor', 'recorder')}
+    for name, node in others.items():
+        node.wait_for(READY[name], 90)
+    learner = Node(prefix, ros_env, tmp_path, 'learner', '-p', 'episodes:=10', '-p',
+                   'advisor.tau:=0.5', '-p', 'method.method:=ia')
+    assert learner.wait(120) == 1, learner.text()
+    (line,) = [x for x in learner.text().splitlines() if 'other settings' in x]
+    assert 'episodes: learner 10, /advisor 40, /supervisor 40; advisor.tau: learner 0.5, ' \
+        '/advisor 0.01, /supervisor 0.01; method.method: learner ia, /supervisor ccrl' in line
+    assert 'session started' not in learner.text()
+    for name, node in others.items():
+        assert node.wait(60) == 0, (name, node.text())
+    assert (the_bag(tmp_path) / 'metadata.yaml').is_file()  # the recorder closed its bag
+
+
 def test_record_false_runs_a_session_without_a_recorder(prefix, ros_env, tmp_path):
     nodes = run_session(prefix, ros_env, tmp_path, ('simulator', 'supervisor', 'advisor',
                                                     'learner'), '-p', 'record:=false')
