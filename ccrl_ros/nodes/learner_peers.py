@@ -341,6 +341,10 @@ class SettingsCheck:
         if len(reply.values) == len(names):
             self.values[peer] = {n: parameter_value_to_python(v)
                                  for n, v in zip(names, reply.values)}
+        else:  # a parameter undeclared since it was listed: rclpy then answers none
+            self.node.get_logger().warning(f'{peer}: get_parameters answered {len(reply.values)}'
+                                           f' of {len(names)} values: its settings are not '
+                                           "checked against this learner's")
 
 
 def _fqn(namespace: str, name: str) -> str:
