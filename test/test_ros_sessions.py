@@ -139,14 +139,17 @@ def test_a_learner_without_a_file_is_told_to_use_the_shipped_one(ros_env):
 
 
 def test_under_a_launch_the_learner_does_not_advise_starting_nodes(ros_env):
-    learner = node('learner', ros_env, '-p', 'launched_by:=ccrl.launch.py')
+    learner = node('learner', ros_env, '-p', 'launched_by:=ccrl.launch.py', '-p',
+                   'peer_timeout:=3.0')
     text = learner.wait_for('waiting for simulator', 60)
     line = text.splitlines()[-1]
     assert line.endswith('; ccrl.launch.py starts them'), line
-    learner.proc.send_signal(2)
-    text = learner.finish(30)
+    text = learner.finish(60)
+    assert learner.proc.returncode == 1, text
     assert 'ros2 run' not in text and 'start in a terminal' not in text, text
-    assert 'ros2 launch' not in text, text
+    assert 'ros2 launch' not in text and '-p record' not in text, text
+    assert text.rstrip().endswith('to run without a bag: the launch argument record:=false of '
+                                  'ccrl.launch.py'), text
 
 
 def test_use_sim_time_true_is_refused_by_every_node_at_start(ros_env, tmp_path):

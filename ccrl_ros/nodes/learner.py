@@ -294,7 +294,9 @@ class LearnerNode(common.CcrlNode):
         elif waited > self.opts['peer_timeout']:
             what = ', '.join(dict.fromkeys(w for _n, w in missing)) if missing else \
                 'a ~/start call'
-            hint = ('; to run without a bag: -p record:=false'
+            no_bag = (f'the launch argument record:=false of {self.opts["launched_by"]}'
+                      if self.opts['launched_by'] else '-p record:=false')
+            hint = (f'; to run without a bag: {no_bag}'
                     if any(n == 'recorder' for n, _w in missing) else '')
             self.fail(f'gave up after {self.opts["peer_timeout"]:g} s waiting for '
                       f'{what}{hint}')
