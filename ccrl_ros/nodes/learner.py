@@ -5,7 +5,8 @@ a :class:`~ccrl_ros.core.learner_session.LearnerSession`, which runs the core ``
 exactly as the reference loop does and tells the node what to send (the node is its
 ``Ports``). The node measures the time-outs, checkpoints every episode before its summary
 (``core/checkpoint.py``), waits for its peers before the session starts
-(``learner_peers.py``, or ``~/start`` under ``ccrl launch``) and announces the session's
+(``learner_peers.py``, or ``~/start`` under ``ccrl launch``), checks their settings against
+its own before episode 1 (``SettingsCheck``) and announces the session's
 state on ``session_status``. Nothing here blocks: every stage continues from a callback or
 the 20 Hz tick. The wire: msg_docs/ (README.md, "Start" and the protocol picture); what it
 does when a peer fails, hangs or answers garbage: docs/reliability.md.
@@ -246,7 +247,8 @@ class LearnerNode(common.CcrlNode):
 
     def publish_status(self, state: str, reason: str = '') -> None:
         """The session's state on session_status (latched): the other nodes end with it.
-        Published at each change of state and, running, after every episode."""
+        Published at each change of state and, running, after an episode once STATUS_PERIOD
+        has passed."""
         self.session_state, self.status_at = state, time.monotonic()
         status = protocol.SessionStatus(self.session_id, state, time.time_ns(),
                                         self.cfg.episodes, len(self.session.rows), self.record,
