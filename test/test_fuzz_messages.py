@@ -326,8 +326,11 @@ def test_pool_survived_and_still_runs_the_reference_session(pool, wired):
     wired['config'].publish(String(data=yaml.safe_dump(pool.cfg.to_mapping())))
     start = pool.node.create_client(Trigger, 'learner/start')
     assert pool.spin_until(start.service_is_ready, 20)
-    reply = pool.call(start, Trigger.Request())
-    assert reply.success, reply.message
+    # Called again while the learner checks its peers' settings (msg_docs/control.md).
+    deadline = time.monotonic() + 30
+    while not (reply := pool.call(start, Trigger.Request())).success:
+        assert time.monotonic() < deadline and 'checking' in reply.message, reply.message
+        pool.spin(0.1)
     assert pool.spin_until(pool.results.exists, 120), pool.logs['learner'].read_text()[-2000:]
     got = json.loads(pool.results.read_text())
     ref = run_session(pool.cfg)

@@ -284,16 +284,20 @@ class LearnerNode(common.CcrlNode):
         peers.poll_recorder(now)
         missing = peers.peers_missing()
         waited = now - peers.created
-        if not missing and self.start_requested:
+        if not missing:
+            # Checked as soon as the peers are there, so that ~/start (ccrl launch) usually
+            # finds it done; the session begins once it passed and the start is requested.
             verdict = self.settings.poll(now)
             if verdict:
                 args = ' '.join(self.peers.session_args())
                 self.fail("the session's nodes were started with other settings than this "
                           f'learner: {verdict}; start every node with the same parameter file '
                           f'and -p values ({args}), this learner too')
-            elif verdict == '':
+                return
+            if verdict == '' and self.start_requested:
                 self.begin_session()
-        elif waited > self.opts['peer_timeout']:
+                return
+        if waited > self.opts['peer_timeout'] and (missing or not self.start_requested):
             what = ', '.join(dict.fromkeys(w for _n, w in missing)) if missing else \
                 'a ~/start call'
             no_bag = (f'the launch argument record:=false of {self.opts["launched_by"]}'
