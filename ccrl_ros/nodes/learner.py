@@ -5,7 +5,8 @@ a :class:`~ccrl_ros.core.learner_session.LearnerSession`, which runs the core ``
 exactly as the reference loop does and tells the node what to send (the node is its
 ``Ports``). The node measures the time-outs, checkpoints every episode before its summary
 (``core/checkpoint.py``), waits for its peers before the session starts
-(``learner_peers.py``, or ``~/start`` under ``ccrl launch``) and announces the session's
+(``learner_peers.py``, or ``~/start`` under ``ccrl launch``), checks their settings against
+its own before episode 1 (``SettingsCheck``) and announces the session's
 state on ``session_status``. Nothing here blocks: every stage continues from a callback or
 the 20 Hz tick. The wire: msg_docs/ (README.md, "Start" and the protocol picture); what it
 does when a peer fails, hangs or answers garbage: docs/reliability.md.
@@ -33,7 +34,7 @@ from ccrl_ros.core.world import load_world
 from ccrl_ros.dds import RECORDER_LEASE
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.nodes import common
-from ccrl_ros.nodes.learner_peers import Peers
+from ccrl_ros.nodes.learner_peers import Peers, SettingsCheck
 
 SECTIONS = ('world', 'episodes', 'seed', 'sp_definition', 'env', 'learner', 'advisor',
             'advisors', 'method')
@@ -79,6 +80,10 @@ EXTRAS = {
         'before the session starts: 1 = the simulator / supervisor; ccrl launch sets 2 when '
         'it records, so the recorder cannot miss the first messages.', 1, 64,
         integer=True)),
+    'launched_by': ('', fields.text(
+        "Who started the session's nodes: empty = by hand (ros2 run): while waiting, the "
+        'learner says how to start each missing node; else the launch that starts them (the '
+        'launch file sets ccrl.launch.py): the learner only says what it waits for.')),
     'log_every': (25, fields.number(
         'Log a progress line every this many episodes (0: only at the end).', 0, 10 ** 6,
         integer=True, dynamic=True)),
@@ -87,6 +92,9 @@ TICK = 0.05
 """Seconds between two looks at the time-outs (and, at the start, at the peers)."""
 FIRST_REPORT = 1.0
 """Seconds before the first report of the peers still missing (they may just be starting)."""
+STATUS_PERIOD = 0.5
+"""Seconds between two session_status updates of a running session (each after an episode):
+every node parses each one, so not one per episode of a fast session."""
 FAULT_LOG_PERIOD = 1.0
 """Seconds between two log lines of one kind of advice fault."""
 
@@ -122,10 +130,15 @@ class LearnerNode(common.CcrlNode):
         self.wire()
         self.record = self.opts['record']
         self.peers = Peers(self, self.asks, self.record)
+        self.settings = SettingsCheck(self, self.asks, {
+            name: self.get_parameter(name).value for name, _d, _m in common.config_fields(
+                SECTIONS)})
         self.session: LearnerSession = LearnerSession(self.cfg, self.world, self,
                                                       protocol.new_session_id())
         self.core = self.session.core
         self.session_state = ''
+        self.status_at = 0.0
+        """When session_status was last published (monotonic)."""
         self.ending: tuple[str, float] | None = None
         """At the end: ('acks' | 'status', deadline) while the last messages, then the
         session's end, are being acknowledged."""
@@ -224,6 +237,12 @@ class LearnerNode(common.CcrlNode):
             response.message = 'waiting for ' + ', '.join(missing)
             return response
         self.start_requested = True
+        if self.settings.verdict != '':
+            # The tick starts the session once the peers' settings are checked (the caller
+            # calls again; the next reply says the session is under way).
+            response.success = False
+            response.message = "checking the peers' settings against this learner's"
+            return response
         self.begin_session()
         response.success, response.message = True, 'session started'
         return response
@@ -233,14 +252,16 @@ class LearnerNode(common.CcrlNode):
         self.report(protocol.SESSION_STATUS_NAME, DiagnosticStatus.ERROR, message)
         self.exit_code, self.finished = common.EXIT_FAILED, True
         self.session.phase = DONE
-        self.publish_status(protocol.FAILED)
+        self.publish_status(protocol.FAILED, message)
 
-    def publish_status(self, state: str) -> None:
-        """The session's state on session_status (latched): the other nodes end with it."""
-        self.session_state = state
+    def publish_status(self, state: str, reason: str = '') -> None:
+        """The session's state on session_status (latched): the other nodes end with it.
+        Published at each change of state and, running, after an episode once STATUS_PERIOD
+        has passed."""
+        self.session_state, self.status_at = state, time.monotonic()
         status = protocol.SessionStatus(self.session_id, state, time.time_ns(),
                                         self.cfg.episodes, len(self.session.rows), self.record,
-                                        self.exit_code)
+                                        self.exit_code, reason)
         level = {protocol.FAILED: DiagnosticStatus.ERROR,
                  protocol.STOPPED: DiagnosticStatus.WARN}.get(state, DiagnosticStatus.OK)
         msg = DiagnosticStatus(level=level, name=protocol.SESSION_STATUS_NAME,
@@ -272,12 +293,25 @@ class LearnerNode(common.CcrlNode):
         peers.poll_recorder(now)
         missing = peers.peers_missing()
         waited = now - peers.created
-        if not missing and self.start_requested:
-            self.begin_session()
-        elif waited > self.opts['peer_timeout']:
+        if not missing:
+            # Checked as soon as the peers are there, so that ~/start (ccrl launch) usually
+            # finds it done; the session begins once it passed and the start is requested.
+            verdict = self.settings.poll(now)
+            if verdict:
+                args = ' '.join(self.peers.session_args())
+                self.fail("the session's nodes were started with other settings than this "
+                          f'learner: {verdict}; start every node with the same parameter file '
+                          f'and -p values ({args}), this learner too')
+                return
+            if verdict == '' and self.start_requested:
+                self.begin_session()
+                return
+        if waited > self.opts['peer_timeout'] and (missing or not self.start_requested):
             what = ', '.join(dict.fromkeys(w for _n, w in missing)) if missing else \
                 'a ~/start call'
-            hint = ('; to run without a bag: -p record:=false'
+            no_bag = (f'the launch argument record:=false of {self.opts["launched_by"]}'
+                      if self.opts['launched_by'] else '-p record:=false')
+            hint = (f'; to run without a bag: {no_bag}'
                     if any(n == 'recorder' for n, _w in missing) else '')
             self.fail(f'gave up after {self.opts["peer_timeout"]:g} s waiting for '
                       f'{what}{hint}')
@@ -429,6 +463,9 @@ class LearnerNode(common.CcrlNode):
         # Checkpoint first: a supervisor never knows of an episode the checkpoint lacks.
         self.save_checkpoint()
         self.publish_summary(row)
+        if self.session_state == protocol.RUNNING and \
+                time.monotonic() - self.status_at >= STATUS_PERIOD:
+            self.publish_status(protocol.RUNNING)  # episodes_done as the run goes
         n, faults = row['episode'], self.session.faults
         if sum(faults.values()):
             self.report(protocol.LEARNER_ADVICE, DiagnosticStatus.WARN,
@@ -523,7 +560,12 @@ class LearnerNode(common.CcrlNode):
 def main(args: list[str] | None = None) -> None:
     argv, resume = resume_flag(list(sys.argv if args is None else args))
     sys.exit(common.run_node('learner', lambda: LearnerNode(resume=resume), argv,
-                             spin_period=TICK))
+                             spin_period=TICK, help_text=help_text))
+
+
+def help_text() -> str:
+    return common.usage('learner', __doc__, common.node_parameters(SECTIONS, EXTRAS, False),
+                        '[--resume]')
 
 
 if __name__ == '__main__':
