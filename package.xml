@@ -38,6 +38,7 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-lz4-pip</exec_depend>
+  <exec_depend>python3-nicegui-pip</exec_depend>
   <exec_depend>python3-ruamel.yaml</exec_depend>
   <exec_depend>python3-backports.zstd-pip</exec_depend>  <!-- Python < 3.14; Jazzy has 3.12 -->
 
@@ -48,6 +49,7 @@
   <test_depend>python3-mypy</test_depend>
   <test_depend>python3-distributed-pip</test_depend>
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
+  <test_depend>python3-selenium-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -69,6 +69,19 @@ python3-mcap-ros2-support-pip:
   ubuntu:
     pip:
       packages: [mcap-ros2-support]
+python3-nicegui-pip:
+  debian:
+    pip:
+      packages: [nicegui]
+  fedora:
+    pip:
+      packages: [nicegui]
+  osx:
+    pip:
+      packages: [nicegui]
+  ubuntu:
+    pip:
+      packages: [nicegui]
 python3-pyarrow-pip:
   debian:
     pip:
@@ -108,6 +121,19 @@ python3-ruff-pip:
   ubuntu:
     pip:
       packages: [ruff]
+python3-selenium-pip:
+  debian:
+    pip:
+      packages: [selenium]
+  fedora:
+    pip:
+      packages: [selenium]
+  osx:
+    pip:
+      packages: [selenium]
+  ubuntu:
+    pip:
+      packages: [selenium]
 python3-statsmodels-pip:
   debian:
     pip:

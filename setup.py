@@ -42,6 +42,7 @@ RUNTIME = {
     'lz4': 'python3-lz4-pip',
     'ruamel.yaml': 'python3-ruamel.yaml',
     'backports.zstd; python_version < "3.14"': 'python3-backports.zstd-pip',
+    'nicegui>=3.19': 'python3-nicegui-pip',  # the advisor station's pages (nodes/station*)
 }
 """pip requirement -> rosdep key of every runtime dependency."""
 ROS = {
@@ -62,6 +63,7 @@ TEST = {
     'mypy==2.4.1': 'python3-mypy',
     'distributed>=2024.1': 'python3-distributed-pip',
     'mcap-ros2-support': 'python3-mcap-ros2-support-pip',  # a second CDR decoder, bag tests
+    'selenium': 'python3-selenium-pip',  # the station's pages in a real headless Chromium
 }
 """The ``test`` extra -> test_depend keys."""
 
@@ -73,7 +75,8 @@ data_files = [
 ] + tree('config', 'share/' + package_name + '/config')
 
 # The ROS nodes: console scripts, and `ros2 run ccrl_ros <node>` looks in <prefix>/lib/ccrl_ros.
-NODES = ('simulator', 'learner', 'advisor', 'teleop_advisor', 'supervisor', 'recorder')
+NODES = ('simulator', 'learner', 'advisor', 'teleop_advisor', 'station', 'supervisor',
+         'recorder')
 # colcon (setup.py install/develop) honours setup.cfg and puts the console scripts themselves
 # in lib/ccrl_ros; pip (a wheel, also for -e) ignores that and puts them in <prefix>/bin, so
 # only then add small sh wrappers in lib/ccrl_ros that exec them (a data_files script keeps its

@@ -33,7 +33,8 @@ ARGUMENTS: tuple[tuple[str, str, str], ...] = (
     ('params_file', '', 'node parameter file (ros__parameters of the nodes)'),
     ('ns', 'ccrl', 'namespace of every node'),
     ('seed', '', "session seed (default: the parameter file's)"),
-    ('advisor', 'simulated', 'simulated or teleop (a person at a teleop station)'),
+    ('advisor', 'simulated', 'simulated, teleop (a person at a teleop station) or station (a '
+     'person at the web station, one per advisor)'),
     ('advisors', '', 'simulated advisor nodes, 1..4 (default: n_advisors of the parameter '
      'file); sections advisor_1 .. missing from the file are the default advisor'),
     ('record', 'true', 'start the recorder (true or false)'),
@@ -154,8 +155,8 @@ def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
     if a['seed'].strip():
         overrides['seed'] = _integer('seed', a['seed'], 0, 2 ** 63 - 1)
     advisor = a['advisor'].strip()
-    if advisor not in ('simulated', 'teleop'):
-        raise _refuse('advisor', f'got {advisor!r}, allowed simulated or teleop')
+    if advisor not in ('simulated', 'teleop', 'station'):
+        raise _refuse('advisor', f'got {advisor!r}, allowed simulated, teleop or station')
     n_file = file_session.get('n_advisors', 1)
     if a['advisors'].strip():
         n = _integer('advisors', a['advisors'], 1, MAX_ADVISORS)
@@ -174,8 +175,8 @@ def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
     if advisor == 'teleop' and n > 1:
         raise _refuse('advisor', f'got teleop, but the session has {n} advisors: only '
                       'simulated advisors can be started as several')
-    if advisor == 'teleop' and methods.method(session.method.method).watches:
-        raise _refuse('advisor', f'got teleop, but method {session.method.method} shows the '
+    if advisor != 'simulated' and methods.method(session.method.method).watches:
+        raise _refuse('advisor', f'got {advisor}, but method {session.method.method} shows the '
                       'teacher every state and needs its importance (max Q* - min Q*), which '
                       'a person does not send (use the simulated advisor)')
     record = _flag('record', a['record'])
@@ -204,10 +205,16 @@ def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
 
 def _advisor_nodes(advisor: str, n: int, common: dict[str, Any], notes: list[str]
                    ) -> list[NodeSpec]:
-    """The advisor nodes: one teleop advisor, one simulated advisor, or ``n`` of them (each
-    on its own service, named in ``notes``)."""
+    """The advisor nodes: one teleop advisor, one simulated advisor or station, or ``n`` of
+    them (each on its own service, named in ``notes``)."""
     if advisor == 'teleop':
         return [NodeSpec('teleop_advisor', 'teleop_advisor', dict(common))]
+    if advisor == 'station':
+        if n == 1:
+            return [NodeSpec('station', 'station', dict(common))]
+        notes.append(f'{n} stations: ' + ', '.join(
+            f'station_{i} on {advice_service(i, n)}' for i in range(n)))
+        return [NodeSpec('station', f'station_{i}', dict(common, index=i)) for i in range(n)]
     if n == 1:
         return [NodeSpec('advisor', 'advisor', dict(common))]
     notes.append(f'{n} advisors: ' + ', '.join(

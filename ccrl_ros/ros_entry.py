@@ -60,6 +60,10 @@ def teleop_advisor() -> None:
     run_node('teleop_advisor')
 
 
+def station() -> None:
+    run_node('station')
+
+
 def supervisor() -> None:
     run_node('supervisor')
 

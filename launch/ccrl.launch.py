@@ -2,13 +2,14 @@
 
     ros2 launch ccrl_ros ccrl.launch.py
     ros2 launch ccrl_ros ccrl.launch.py advisor:=teleop bag_path:=/tmp/ccrl_bag
+    ros2 launch ccrl_ros ccrl.launch.py advisor:=station   (a web page per advisor)
     ros2 launch ccrl_ros ccrl.launch.py params_file:=/path/to/my_nodes.yaml record:=false
     ros2 launch ccrl_ros ccrl.launch.py advisors:=2 seed:=3
     ros2 launch ccrl_ros ccrl.launch.py --show-args
 
-Starts simulator, supervisor, advisor (or teleop_advisor), recorder and learner, all in
-namespace ``ns`` with one parameter file (default: the installed config/ccrl_nodes.yaml) and
-the launch's own parameters after it (``seed``, ``n_advisors``, ``index``, ``bag_path``, and,
+Starts simulator, supervisor, advisor (or teleop_advisor, or station), recorder and learner,
+all in namespace ``ns`` with one parameter file (default: the installed
+config/ccrl_nodes.yaml) and the launch's own parameters after it (``seed``, ``n_advisors``, ``index``, ``bag_path``, and,
 when recording, the learner's ``readers: 2`` and the simulator's ``observation_readers: 2``:
 the first step waits until the recorder is matched, so the bag is complete from the start).
 A launch runs exactly one session.

@@ -32,13 +32,14 @@ from ccrl_ros.launcher.system import (ADVISORS, NODE_MODULES, SESSION_SYSTEM, Sy
                                       discovery_notes, next_bag_name, node_params, resolve,
                                       session_name, session_system)
 
-STOP_ORDER = (('learner',), ('supervisor', 'advisor', 'teleop_advisor', 'simulator'),
+STOP_ORDER = (('learner',), ('supervisor', 'advisor', 'teleop_advisor', 'station',
+                              'simulator'),
               ('recorder',))
 """Stopped wave by wave: the learners first (no new step), the recorder last (it drains)."""
 GRACE = 3.0
 RECORDER_GRACE = 5.0
 """Seconds each stop signal waits (the recorder's: it drains its queues and closes the bag)."""
-RESTARTABLE = ('advisor', 'teleop_advisor', 'supervisor', 'learner')
+RESTARTABLE = ('advisor', 'teleop_advisor', 'station', 'supervisor', 'learner')
 """Nodes the launcher restarts when they die mid-session (the learner with --resume); a dead
 simulator or recorder ends the session (exit 1)."""
 REFUSED = 2
@@ -182,9 +183,10 @@ class Launch:
             argv = node_argv(self.advisor, params, shared, remap, node_name=key)
             if n > 1:
                 argv += ['-p', f'index:={i}']
-            # The teleop advisor talks to a person: its log goes to the terminal.
-            self.add(self.advisor, None, argv, env, log=self.advisor != 'teleop_advisor',
-                     key=key)
+            # The teleop advisor and the station talk to a person: their output (the prompt,
+            # the station's page URL) goes to the terminal.
+            self.add(self.advisor, None, argv, env,
+                     log=self.advisor not in ('teleop_advisor', 'station'), key=key)
 
     def add(self, name: str, robot: Robot | None, argv: list[str], env: dict[str, str],
             log: bool = True, key: str = '') -> None:

@@ -30,11 +30,15 @@ NODE_MODULES = {
     'learner': 'ccrl_ros.nodes.learner',
     'advisor': 'ccrl_ros.nodes.advisor',
     'teleop_advisor': 'ccrl_ros.nodes.teleop_advisor',
+    'station': 'ccrl_ros.nodes.station',
     'supervisor': 'ccrl_ros.nodes.supervisor',
     'recorder': 'ccrl_ros.nodes.recorder',
 }
-ADVISORS = {'simulated': 'advisor', 'teleop': 'teleop_advisor', 'external': ''}
+ADVISORS = {'simulated': 'advisor', 'teleop': 'teleop_advisor', 'station': 'station',
+            'external': ''}
 """A system's ``advisor`` -> the node started for it ('' none)."""
+PERSONS = ('teleop', 'station')
+"""The advisors that are a person: no importance, a timeout of their own."""
 FLEET_NAMESPACE = '/fleet'
 """Namespace of a fleet's shared advisor and of its recorder."""
 SESSION_SYSTEM = 'system.yaml'
@@ -53,8 +57,9 @@ class SystemConfig:
         'Sessions to run, seeds seed, seed+1, ... (a fleet: seed + robots, ...): one set of '
         'processes and one bag each.', 1, 10000))
     advisor: str = field(default='simulated', metadata=choice(
-        'Who advises: simulated (the advisor node), teleop (teleop_advisor: a person) or '
-        'external (none started: someone else serves advisor_service).', tuple(ADVISORS)))
+        'Who advises: simulated (the advisor node), teleop (teleop_advisor: a person), '
+        'station (a person at the web station: one page per advisor) or external (none '
+        'started: someone else serves advisor_service).', tuple(ADVISORS)))
     record: bool = field(default=True, metadata=flag(
         'Start the recorder: <out_dir>/<session>/bag.'))
     out_dir: str = field(default='ccrl_runs', metadata=text(
@@ -222,14 +227,14 @@ def _check_advisors(values: Mapping[str, Any], cfg: SessionConfig, source: str) 
     advisor, service = values['advisor'], values['advisor_service']
     _check(advisor != 'external' or service != '', 'advisor_service',
            'required with advisor: external (the service someone else serves)', source)
-    _check(advisor != 'teleop' or cfg.method.method not in TEACHER_WATCHES,
+    _check(advisor not in PERSONS or cfg.method.method not in TEACHER_WATCHES,
            'advisor', f'got {advisor!r}, but method {cfg.method.method} shows the teacher every '
            'state and needs its importance (max Q* - min Q*), which a person does not send '
            '(use the simulated advisor)', source)
     several = len(cfg.advisor_list)
-    _check(several == 1 or advisor == 'simulated', 'advisor',
+    _check(several == 1 or advisor in ('simulated', 'station'), 'advisor',
            f'got {advisor!r}, but the session has {several} advisors: only simulated advisors '
-           'can be started as several (one advisor node per index)', source)
+           'and stations can be started as several (one node per index)', source)
     _check(several == 1 or service == '', 'advisor_service',
            f'names one service, but the session has {several} advisors (they serve '
            "advisor_<i>/request_advice in the robot's namespace, or /fleet for a fleet)",
@@ -253,9 +258,10 @@ def node_params(system: SystemConfig, cfg: SessionConfig, session_dir: str) -> d
         # (its own "matched" is the reader's side; discovery is asymmetric).
         learner.setdefault('readers', 2)
         extras.setdefault('simulator', {}).setdefault('observation_readers', 2)
-    if system.advisor == 'teleop':
-        teleop_timeout = float(extras.get('teleop_advisor', {}).get('timeout', 30.0))
-        learner.setdefault('advice_timeout', teleop_timeout + 10.0)
+    if system.advisor in PERSONS:
+        node = ADVISORS[system.advisor]
+        person_timeout = float(extras.get(node, {}).get('timeout', 30.0))
+        learner.setdefault('advice_timeout', person_timeout + 10.0)
     else:
         # A simulated advisor answers in milliseconds: a few seconds means it is gone or hung.
         learner.setdefault('advice_timeout', 5.0)

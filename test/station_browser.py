@@ -1,0 +1,189 @@
+"""The real headless browser of the station tests and benchmark: Debian's chromium and
+chromium-driver (``make browser`` installs them), named explicitly, with SE_OFFLINE=true so
+that Selenium Manager never tries the network; and a scripted person who reads the page."""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import tempfile
+import time
+from typing import Any, Callable
+
+CHROMIUM = '/usr/bin/chromium'
+CHROMEDRIVER = '/usr/bin/chromedriver'
+START_LINE = re.compile(r'^station (\S+): (http://\S+)$')
+"""The station's start line: ``station <advisor name>: <url>``."""
+
+
+def why_no_browser() -> str:
+    """Why the browser tests cannot run here ('' if they can)."""
+    try:
+        import selenium  # noqa: F401
+    except ImportError:
+        return 'selenium is not installed (pip install -e .[test])'
+    for path, package in ((CHROMIUM, 'chromium'), (CHROMEDRIVER, 'chromium-driver')):
+        if not os.access(path, os.X_OK):
+            return f"no {path}: install Debian's {package} (make browser, as root)"
+    return ''
+
+
+class Browser:
+    """One headless Chromium (its own empty profile) driven by selenium."""
+
+    def __init__(self, width: int = 1300, height: int = 900) -> None:
+        os.environ['SE_OFFLINE'] = 'true'
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+        self.profile = tempfile.mkdtemp(prefix='ccrl-chromium-')
+        options = webdriver.ChromeOptions()
+        options.binary_location = CHROMIUM
+        for arg in ('--headless', '--no-sandbox', '--disable-gpu',
+                    '--disable-background-networking', '--disable-component-update',
+                    '--disable-sync', '--no-first-run',
+                    '--autoplay-policy=no-user-gesture-required',
+                    f'--window-size={width},{height}', f'--user-data-dir={self.profile}'):
+            options.add_argument(arg)
+        self.driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+
+    def close(self) -> None:
+        try:
+            self.driver.quit()
+        finally:
+            shutil.rmtree(self.profile, ignore_errors=True)
+
+    def open(self, url: str) -> None:
+        self.driver.get(url)
+        self.wait(lambda: self.request_element() is not None, 30.0, 'the page loaded')
+
+    def request_element(self) -> Any:
+        from selenium.webdriver.common.by import By
+        found = self.driver.find_elements(By.CSS_SELECTOR, '[data-request-id]')
+        return found[0] if found else None
+
+    def request_id(self) -> str:
+        el = self.request_element()
+        return (el.get_attribute('data-request-id') or '') if el is not None else ''
+
+    def request_info(self) -> dict[str, Any]:
+        """The waiting request as the page shows it (id, key, the move buttons' texts)."""
+        return self.driver.execute_script(
+            "const r = document.querySelector('[data-request-id]');"
+            "const moves = {};"
+            "document.querySelectorAll('[data-move]').forEach(b => {"
+            "  moves[b.dataset.move] = {text: b.innerText, disabled: b.disabled}; });"
+            "return {id: r.dataset.requestId, key: r.dataset.requestKey, text: r.innerText,"
+            "        cell: r.dataset.cell,"
+            "        moves: moves, waiting: document.body.classList.contains("
+            "'station-waiting'), shown: window.stationShown};")
+
+    def click_move(self, move: int | str) -> None:
+        from selenium.webdriver.common.by import By
+        self.driver.find_element(By.CSS_SELECTOR, f'button[data-move="{move}"]').click()
+
+    def press(self, key: str) -> None:
+        from selenium.webdriver.common.action_chains import ActionChains
+        ActionChains(self.driver).send_keys(key).perform()
+
+    def send(self, message: dict[str, Any]) -> None:
+        """A raw answer message, as the page's script sends it (for forged ones)."""
+        import json
+        self.driver.execute_script(
+            f"emitEvent('station_answer', {json.dumps(message)});")
+
+    def wait(self, cond: Callable[[], Any], timeout: float, what: str) -> Any:
+        deadline = time.monotonic() + timeout
+        while True:
+            value = cond()
+            if value:
+                return value
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
+            time.sleep(0.02)
+
+    def wait_request(self, other_than: str = '', timeout: float = 30.0) -> str:
+        return self.wait(lambda: (lambda r: r if r and r != other_than else '')(
+            self.request_id()), timeout, f'a request other than {other_than!r}')
+
+
+def start_line(log_path: str, timeout: float = 60.0, proc: Any = None) -> tuple[str, str]:
+    """(advisor name, URL) of the station's start line in its log."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            text = open(log_path, encoding='utf-8', errors='replace').read()
+        except FileNotFoundError:
+            text = ''
+        for line in text.splitlines():
+            m = START_LINE.match(line.strip())
+            if m:
+                return m.group(1), m.group(2)
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f'the station exited ({proc.returncode}):\n{text}')
+        time.sleep(0.05)
+    raise AssertionError(f'no start line within {timeout:g} s:\n{text}')
+
+
+class Asker:
+    """The learner's side of request_advice, in the caller's rclpy context: asks and waits
+    (spinning its own executor) for the replies and the station's service events."""
+
+    def __init__(self, context: Any, namespace: str, service: str = 'request_advice') -> None:
+        import rclpy
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.executors import SingleThreadedExecutor
+
+        from ccrl_ros.nodes import common
+        self.node = rclpy.create_node('asker', namespace=namespace, context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.client = self.node.create_client(SetParameters, service, qos_profile=common.ADVICE)
+        self.events: list[Any] = []
+        self.node.create_subscription(SetParameters.Event, service + '/_service_event',
+                                      self.events.append, common.INTROSPECTION)
+        self.rid = 0
+        self.spin_until(self.client.service_is_ready, 60.0, "the station's service")
+
+    def spin_until(self, cond: Callable[[], Any], timeout: float, what: str) -> Any:
+        deadline = time.monotonic() + timeout
+        while True:
+            value = cond()
+            if value:
+                return value
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def ask(self, cell: Any, episode: int = 1, step: int = 0, requester: str = 'asker'
+            ) -> tuple[Any, int, float]:
+        """(future, request id, time sent) of a request for ``cell``."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+        self.rid += 1
+        x, y, z = (int(c) for c in cell)
+        request = SetParameters.Request(parameters=[
+            Parameter(k, value=v).to_parameter_msg() for k, v in
+            (('episode', episode), ('step', step), ('x', x), ('y', y), ('z', z),
+             ('requester', requester), ('request_id', self.rid))])
+        sent = time.time()
+        return self.client.call_async(request), self.rid, sent
+
+    def reply(self, future: Any, timeout: float = 60.0) -> tuple[bool, str]:
+        self.spin_until(future.done, timeout, 'the reply')
+        (result,) = future.result().results
+        return bool(result.successful), str(result.reason)
+
+    def response_stamp(self, rid: int, timeout: float = 10.0) -> float:
+        """When the station sent its reply to request ``rid`` (event 2's stamp, seconds)."""
+        def find() -> float:
+            for ev in self.events:
+                if int(ev.info.event_type) == 2 and ev.response and (
+                        ev.response[0].results and ev.response[0].results[0].reason.startswith(
+                            f'request_id={rid} ')):
+                    return ev.info.stamp.sec + ev.info.stamp.nanosec * 1e-9
+            return 0.0
+        return self.spin_until(find, timeout, f'the reply event of request {rid}')
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
