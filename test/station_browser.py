@@ -42,6 +42,12 @@ class Browser:
                     '--disable-background-networking', '--disable-component-update',
                     '--disable-sync', '--no-first-run',
                     '--autoplay-policy=no-user-gesture-required',
+                    # A headless window counts as in the background: Chromium then renices
+                    # its renderer (seen: nice 5, starved on a loaded machine, selenium's
+                    # commands waiting seconds) and throttles its timers. A person's window
+                    # is in the foreground.
+                    '--disable-renderer-backgrounding', '--disable-background-timer-throttling',
+                    '--disable-backgrounding-occluded-windows',
                     f'--window-size={width},{height}', f'--user-data-dir={self.profile}'):
             options.add_argument(arg)
         self.driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)

@@ -20,6 +20,9 @@ pytest.importorskip('rclpy')
 
 pytestmark = pytest.mark.ros
 
+FPS = 3
+"""The scene's frame rate in the tests: a GPU-less machine shared with others draws each frame
+on the CPU, and at 15 fps selenium's commands waited seconds for the busy page (seen here)."""
 NO_ADVICE_EVERY = 17
 """Every 17th request the person answers "no advice" (the button), the rest a move."""
 
@@ -62,7 +65,7 @@ def test_a_scripted_expert_advises_a_whole_session_through_the_page(tmp_path, ro
                           'method': {'method': 'ccrl', 'k': 2, 'lam': 1.0,
                                      'omega': float('inf'), 'warmup': 'guided',
                                      'convergence': 'off'}},
-              'advisor': 'station', 'nodes': {'station': {'timeout': 20.0}}}
+              'advisor': 'station', 'nodes': {'station': {'timeout': 20.0, 'fps': FPS}}}
     out = start_launch(tmp_path, ros_env, system)
     url = wait_start_line(out)
     assert re.fullmatch(r'http://127\.0\.0\.1:\d+/', url), url

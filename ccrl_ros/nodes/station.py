@@ -58,6 +58,10 @@ EXTRAS = {
     'token': ('', fields.text(
         'The secret the page URLs carry (?token=...). Empty: none on loopback, a random one '
         'otherwise.')),
+    'fps': (15, fields.number(
+        'Frames per second the page\'s 3D scene is drawn at (it redraws continuously: '
+        'without a GPU each frame costs the browser\'s CPU; NiceGUI\'s default is 20).',
+        1, 60, integer=True)),
     'outside_view': ('no_advice', fields.choice(
         'A limited-view request for a cell outside the field of view: no_advice (answered '
         'at once, as the simulated advisor does) or ask (shown to the person, marked).',
@@ -100,7 +104,7 @@ class StationNode(common.CcrlNode):
         name = advisor_name(self.index, len(advisors))
         self.web = StationServer(self.desk, self.world, self.view_box, f'station {name}',
                                  {'lam': cfg.method.lam, 'omega': cfg.method.omega},
-                                 lambda line: self.get_logger().warning(line))
+                                 lambda line: self.get_logger().warning(line), self.opts['fps'])
         service = protocol.advice_service(self.index, len(advisors))
         self.srv = self.create_service(SetParameters, service, self.on_request,
                                        qos_profile=common.ADVICE,

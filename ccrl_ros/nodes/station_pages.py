@@ -24,9 +24,6 @@ ANSWER_EVENT = 'station_answer'
 COLOURS = {'free': '#2e7d32', 'BLOCKED': '#c62828', 'wall': '#757575', 'GOAL': '#f9a825'}
 MODE_NAMES = {0: 'autonomous', 1: 'guided', 2: 'advice refused', 3: 'converged',
               4: 'warm-up'}
-SCENE_FPS = 12
-"""The scene's frame rate: it redraws continuously, and on a machine without a GPU each frame
-is the browser's CPU (20, NiceGUI's default, doubled the request -> shown time, measured)."""
 ROBOT_PERIOD = 0.1
 """Seconds between two pushes of the robot's position to the pages (it moves fast)."""
 
@@ -100,8 +97,10 @@ class StationServer:
     """The web server of one station: its pages, its thread and loop (module doc)."""
 
     def __init__(self, desk: Desk, world: GridWorld, view_box: tuple[Any, Any] | None,
-                 title: str, limits: dict[str, float], log: Callable[[str], None]) -> None:
+                 title: str, limits: dict[str, float], log: Callable[[str], None],
+                 fps: int = 15) -> None:
         self.desk, self.world, self.view_box = desk, world, view_box
+        self.fps = fps
         self.title, self.limits, self.log = title, limits, log
         self.token = ''
         self.loop: asyncio.AbstractEventLoop | None = None
@@ -315,7 +314,7 @@ class StationServer:
         w, n = self.world, self.world.size
         box = self.view_box
         with ui.scene(width=820, height=620, grid=False, background_color='#f4f6f8',
-                      fps=SCENE_FPS) as scene:
+                      fps=self.fps) as scene:
             scene.box(n, n, n, True).move(n / 2, n / 2, n / 2).material('#90a4ae')
             for cell in sorted(w.obstacles):
                 seen = box is None or w.in_view(cell)
