@@ -20,12 +20,16 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/ccrl demo
 
-# The report test renders report.html in a real headless Chromium (Debian's package). As root
-# it is installed when missing; otherwise that one test says why it skipped.
+# The report test renders report.html, and the station tests drive its pages, in a real
+# headless Chromium (Debian's chromium and chromium-driver; selenium names both explicitly and
+# never downloads a driver). As root they are installed when missing; otherwise those tests
+# say why they skipped.
 browser:
-	@command -v chromium >/dev/null 2>&1 || [ "$$(id -u)" != 0 ] || \
+	@{ command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1; } || \
+	  [ "$$(id -u)" != 0 ] || \
 	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium \
-	    >/dev/null; } || echo 'warning: could not install chromium; the report test will skip'
+	    chromium-driver >/dev/null; } || \
+	  echo 'warning: could not install chromium and chromium-driver; the browser tests will skip'
 
 # The linter (ruff.toml) and the type checker (setup.cfg [mypy]), both pinned in the test extra.
 lint: $(STAMP)
