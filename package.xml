@@ -39,6 +39,8 @@
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-lz4-pip</exec_depend>
   <exec_depend>python3-nicegui-pip</exec_depend>
+  <exec_depend>python3-fastapi-pip</exec_depend>
+  <exec_depend>python3-uvicorn-pip</exec_depend>
   <exec_depend>python3-ruamel.yaml</exec_depend>
   <exec_depend>python3-backports.zstd-pip</exec_depend>  <!-- Python < 3.14; Jazzy has 3.12 -->
 

@@ -30,6 +30,19 @@ python3-distributed-pip:
   ubuntu:
     pip:
       packages: [distributed]
+python3-fastapi-pip:
+  debian:
+    pip:
+      packages: [fastapi]
+  fedora:
+    pip:
+      packages: [fastapi]
+  osx:
+    pip:
+      packages: [fastapi]
+  ubuntu:
+    pip:
+      packages: [fastapi]
 python3-lz4-pip:
   debian:
     pip:
@@ -147,3 +160,16 @@ python3-statsmodels-pip:
   ubuntu:
     pip:
       packages: [statsmodels]
+python3-uvicorn-pip:
+  debian:
+    pip:
+      packages: [uvicorn]
+  fedora:
+    pip:
+      packages: [uvicorn]
+  osx:
+    pip:
+      packages: [uvicorn]
+  ubuntu:
+    pip:
+      packages: [uvicorn]

@@ -43,6 +43,9 @@ RUNTIME = {
     'ruamel.yaml': 'python3-ruamel.yaml',
     'backports.zstd; python_version < "3.14"': 'python3-backports.zstd-pip',
     'nicegui>=3.19': 'python3-nicegui-pip',  # the advisor station's pages (nodes/station*)
+    # ... served by uvicorn on a FastAPI app of the station's own (both NiceGUI's dependencies)
+    'fastapi': 'python3-fastapi-pip',
+    'uvicorn': 'python3-uvicorn-pip',
 }
 """pip requirement -> rosdep key of every runtime dependency."""
 ROS = {

@@ -172,10 +172,24 @@ def test_advisors_n_works_with_the_shipped_file(launch_module, tmp_path, monkeyp
     assert nodes['advisor'].kwargs['parameters'][1:] == [{'n_advisors': 1}]
 
 
+def test_advisor_station_starts_one_station_per_advisor(launch_module, tmp_path, monkeypatch):
+    nodes = {n.kwargs['name']: n for n in nodes_of(session(
+        launch_module, tmp_path, monkeypatch, advisor='station'))}
+    assert nodes['station'].kwargs['executable'] == 'station'
+    assert not any(k.startswith('advisor') for k in nodes)
+    actions = session(launch_module, tmp_path, monkeypatch, advisor='station', advisors='2')
+    nodes = {n.kwargs['name']: n for n in nodes_of(actions)}
+    for i in range(2):
+        assert nodes[f'station_{i}'].kwargs['executable'] == 'station'
+        assert nodes[f'station_{i}'].kwargs['parameters'][1] == {'n_advisors': 2, 'index': i}
+    logged = ' '.join(a.kwargs['msg'] for a in actions if kind(a) == 'LogInfo')
+    assert 'station_1 on advisor_1/request_advice' in logged
+
+
 @pytest.mark.parametrize('args, words', [
     ({'advisors': '5'}, 'advisors: got 5, allowed an integer in [1, 4]'),
     ({'advisors': 'two'}, "advisors: got 'two'"),
-    ({'advisor': 'person'}, "advisor: got 'person', allowed simulated or teleop"),
+    ({'advisor': 'person'}, "advisor: got 'person', allowed simulated, teleop or station"),
     ({'advisor': 'teleop', 'advisors': '2'}, 'only simulated advisors can be started as'),
     ({'seed': 'abc'}, "seed: got 'abc'"),
     ({'record': 'maybe'}, "record: got 'maybe', allowed true or false"),
