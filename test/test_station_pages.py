@@ -157,7 +157,7 @@ def test_the_limited_view(tmp_path, ros_env, rclpy_context, browsers):
         # Inside: the person is asked, and the page says where the robot is.
         future, rid, _ = asker.ask(inside, step=1)
         page.wait_request()
-        view = page.driver.execute_script("return document.body.innerText;")
+        view = page.driver.execute_script('return document.body.innerText;')
         assert 'Limited view: you see only the blue box. The robot is inside your view.' in view
         page.click_move(5)
         assert asker.reply(future) == (True, f'request_id={rid} action=5')
