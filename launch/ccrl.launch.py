@@ -10,8 +10,9 @@
 Starts simulator, supervisor, advisor (or teleop_advisor, or station), recorder and learner,
 all in namespace ``ns`` with one parameter file (default: the installed
 config/ccrl_nodes.yaml) and the launch's own parameters after it (``seed``, ``n_advisors``,
-``index``, ``bag_path``, and, when recording, the learner's ``readers: 2`` and the simulator's ``observation_readers: 2``:
-the first step waits until the recorder is matched, so the bag is complete from the start).
+``index``, ``bag_path``, and, when recording, the learner's ``readers: 2`` and the
+simulator's ``observation_readers: 2``: the first step waits until the recorder is matched,
+so the bag is complete from the start).
 A launch runs exactly one session.
 
 Before any node starts, the session is checked as the nodes will read it (ccrl_ros.
