@@ -89,17 +89,22 @@ def main() -> int:
             arrived_ms.append(marks[2] * 1000.0 - sent * 1000.0)
             replied = asker.response_stamp(rid)
             shown_ms.append(marks[0] - sent * 1000.0)
+            if (i + 1) % 20 == 0:
+                print(f'{i + 1} requests: request -> shown median '
+                      f'{statistics.median(shown_ms):.1f} ms so far', flush=True)
             reply_ms.append(replied * 1000.0 - marks[1])
-        print('sent -> arrived at the station (ms):', sorted(round(a) for a in arrived_ms))
         result = {'requests': args.requests, 'station_start_s': round(started, 2),
                   'request_to_shown_ms': {'median': statistics.median(shown_ms),
                                           'p95': percentile(shown_ms, 0.95),
                                           'max': max(shown_ms)},
+                  'sent_to_station_ms': {'median': statistics.median(arrived_ms),
+                                         'p95': percentile(arrived_ms, 0.95),
+                                         'max': max(arrived_ms)},
                   'click_to_reply_ms': {'median': statistics.median(reply_ms),
                                         'p95': percentile(reply_ms, 0.95),
                                         'max': max(reply_ms)},
                   'load_average': os.getloadavg()[0]}
-        for key in ('request_to_shown_ms', 'click_to_reply_ms'):
+        for key in ('request_to_shown_ms', 'sent_to_station_ms', 'click_to_reply_ms'):
             r = result[key]
             print(f'{key}: median {r["median"]:.1f}, p95 {r["p95"]:.1f}, max {r["max"]:.1f} '
                   f'over {args.requests}')

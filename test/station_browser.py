@@ -68,8 +68,10 @@ class Browser:
         return found[0] if found else None
 
     def request_id(self) -> str:
-        el = self.request_element()
-        return (el.get_attribute('data-request-id') or '') if el is not None else ''
+        """The waiting request's id as the page shows it ('' none); one round trip."""
+        return self.driver.execute_script(
+            "const r = document.querySelector('[data-request-id]');"
+            "return r ? r.dataset.requestId : '';") or ''
 
     def request_info(self) -> dict[str, Any]:
         """The waiting request as the page shows it (id, key, the move buttons' texts)."""

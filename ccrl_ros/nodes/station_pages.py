@@ -10,6 +10,7 @@ at once (``call_soon_threadsafe``), never polled. Every answer a page sends is t
 from __future__ import annotations
 
 import asyncio
+import math
 import secrets
 import socket
 import threading
@@ -390,7 +391,7 @@ class StationServer:
         tally = ui.label().classes('text-base').props('data-experimenter=tally')
         times = ui.label().classes('text-base').props('data-experimenter=times')
         charts = ui.echart(self.chart_options([], [])).classes('w-full').style(
-            'height: 520px')
+            'height: 700px')
 
         def update(snap: dict[str, Any]) -> None:
             head.text = self.head_text(snap)
@@ -425,39 +426,37 @@ class StationServer:
                 + (f', last: {"yes" if sp and sp[-1] is eps[-1] else "no"}' if eps else ''))
 
     def chart_options(self, eps: list[dict[str, Any]], rt: list[float]) -> dict[str, Any]:
+        """Four charts: steps per episode, IR against Λ, ML against Ω, response times."""
         xs = [e['episode'] for e in eps]
         ir = [None if (e['ir'] is None or e['ir'] != e['ir']) else e['ir'] for e in eps]
-        return {
-            'animation': False,
-            'grid': [{'top': 30, 'height': '24%'}, {'top': '38%', 'height': '24%'},
-                     {'top': '72%', 'height': '22%'}],
-            'title': [{'text': 'steps per episode', 'textStyle': {'fontSize': 12}},
-                      {'text': 'IR vs Λ, ML vs Ω', 'top': '33%',
-                       'textStyle': {'fontSize': 12}},
-                      {'text': 'response time (s)', 'top': '67%',
-                       'textStyle': {'fontSize': 12}}],
-            'tooltip': {'trigger': 'axis'},
-            'xAxis': [{'type': 'category', 'data': xs, 'gridIndex': 0},
-                      {'type': 'category', 'data': xs, 'gridIndex': 1},
-                      {'type': 'category', 'data': list(range(1, len(rt) + 1)),
-                       'gridIndex': 2}],
-            'yAxis': [{'type': 'value', 'gridIndex': 0}, {'type': 'value', 'gridIndex': 1},
-                      {'type': 'value', 'gridIndex': 1, 'position': 'right'},
-                      {'type': 'value', 'gridIndex': 2}],
-            'series': [
-                {'type': 'line', 'name': 'steps', 'data': [e['steps'] for e in eps],
-                 'xAxisIndex': 0, 'yAxisIndex': 0, 'showSymbol': False},
-                {'type': 'line', 'name': 'IR', 'data': ir, 'xAxisIndex': 1, 'yAxisIndex': 1,
-                 'showSymbol': False,
-                 'markLine': {'data': [{'yAxis': self.limits['lam'], 'name': 'Λ'}],
-                              'symbol': 'none'}},
-                {'type': 'line', 'name': 'ML', 'data': [e['ml'] for e in eps],
-                 'xAxisIndex': 1, 'yAxisIndex': 2, 'step': 'end', 'showSymbol': False,
-                 'markLine': {'data': [{'yAxis': self.limits['omega'], 'name': 'Ω'}],
-                              'symbol': 'none'}},
-                {'type': 'bar', 'name': 'response time', 'data': [round(t, 3) for t in rt],
-                 'xAxisIndex': 2, 'yAxisIndex': 3}],
-        }
+        lam, omega = self.limits['lam'], self.limits['omega']
+        rows = (('steps per episode', [e['steps'] for e in eps], None),
+                (f'IR (line: Λ = {lam:g})', ir, lam),
+                (f'ML (line: Ω = {omega:g})', [e['ml'] for e in eps],
+                 omega if math.isfinite(omega) else None),
+                ('response time (s), answer by answer', [round(t, 3) for t in rt], None))
+        options: dict[str, Any] = {'animation': False, 'tooltip': {'trigger': 'axis'},
+                                   'grid': [], 'title': [], 'xAxis': [], 'yAxis': [],
+                                   'series': []}
+        for i, (name, data, limit) in enumerate(rows):
+            top = 4 + 24 * i
+            options['grid'].append({'top': f'{top + 3}%', 'height': '16%'})
+            options['title'].append({'text': name, 'top': f'{top}%',
+                                     'textStyle': {'fontSize': 12}})
+            options['xAxis'].append({'type': 'category', 'gridIndex': i,
+                                     'data': xs if i < 3 else list(range(1, len(rt) + 1))})
+            axis: dict[str, Any] = {'type': 'value', 'gridIndex': i, 'scale': i == 1}
+            if limit is not None and i == 2:  # Ω on the axis even while ML is far below it
+                axis['max'] = max([limit] + [v for v in data if v is not None]) + 1
+            options['yAxis'].append(axis)
+            series: dict[str, Any] = {'type': 'bar' if i == 3 else 'line', 'name': name,
+                                      'data': data, 'xAxisIndex': i, 'yAxisIndex': i,
+                                      'showSymbol': False, 'connectNulls': False}
+            if limit is not None:
+                series['markLine'] = {'data': [{'yAxis': limit}], 'symbol': 'none',
+                                      'lineStyle': {'color': '#c62828'}}
+            options['series'].append(series)
+        return options
 
 
 def median(sorted_values: list[float]) -> float:
