@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-NODES = ('simulator', 'learner', 'advisor', 'teleop_advisor', 'supervisor', 'recorder')
+NODES = ('simulator', 'learner', 'advisor', 'teleop_advisor', 'station', 'supervisor',
+         'recorder')
 
 
 @dataclass

@@ -152,7 +152,7 @@ def test_the_install_is_the_non_editable_copy(prefix, ros_env):
     lines = out.stdout.split()
     assert lines[0].startswith(str(prefix.site)), out
     assert lines[1] == str(prefix.params.parent), out
-    for node in ('simulator', 'learner', 'advisor', 'teleop_advisor', 'supervisor',
+    for node in ('simulator', 'learner', 'advisor', 'teleop_advisor', 'station', 'supervisor',
                  'recorder'):
         assert os.access(prefix.exe(node), os.X_OK), node
 
