@@ -62,7 +62,8 @@ def wait_log(log, text: str, timeout: float = 20.0) -> None:
 
 def test_two_pages_a_reload_and_every_refused_answer(tmp_path, ros_env, rclpy_context,
                                                      browsers):
-    proc, log, name, url = station(tmp_path, ros_env, 'timeout:=6.0')
+    # A long timeout: a reload under load takes seconds (the timeout: test_the_limited_view).
+    proc, log, name, url = station(tmp_path, ros_env, 'timeout:=120.0')
     assert name == 'advisor' and url.startswith('http://127.0.0.1:') and url.endswith('/')
     asker = Asker(rclpy_context, '/st')
     a, b = browsers(), browsers()
@@ -116,17 +117,15 @@ def test_two_pages_a_reload_and_every_refused_answer(tmp_path, ros_env, rclpy_co
         b.click_move('none')
         assert asker.reply(future) == (
             False, f'request_id={rid3} no advice: the operator sent a zero command')
-        # A newer request of the same requester supersedes the waiting one; nobody answers
-        # the newer: "no advice" after the timeout.
+        # A newer request of the same requester supersedes the waiting one.
         f4, rid4, _ = asker.ask((6, 4, 9), step=3)
         a.wait_request(str(rid3))
         f5, rid5, _ = asker.ask((6, 4, 8), step=4)
         assert asker.reply(f4) == (False, f'request_id={rid4} no advice: superseded by '
                                           f'request {rid5}')
         assert a.wait_request(str(rid4)) == str(rid5)
-        assert asker.reply(f5, timeout=30) == (
-            False, f'request_id={rid5} no advice: no command within 6 s')
-        a.wait(lambda: a.request_id() == '', 10, 'the timed-out request cleared')
+        a.click_move(1)
+        assert asker.reply(f5) == (True, f'request_id={rid5} action=1')
         # Every reply went out through introspection (events 1 and 2 per request): the path
         # into the bag.
         asker.spin_until(lambda: sum(int(e.info.event_type) == 2 for e in asker.events) >= 5,
@@ -136,7 +135,7 @@ def test_two_pages_a_reload_and_every_refused_answer(tmp_path, ros_env, rclpy_co
         proc.terminate()
         proc.wait(timeout=30)
     text = log.read_text()
-    assert 'station done: 2 advised, 1 declined, 1 timed out, 1 superseded' in text, text
+    assert 'station done: 3 advised, 1 declined, 0 timed out, 1 superseded' in text, text
 
 
 def test_the_limited_view(tmp_path, ros_env, rclpy_context, browsers):
@@ -144,7 +143,8 @@ def test_the_limited_view(tmp_path, ros_env, rclpy_context, browsers):
     world = load_world('I')
     inside = (8, 2, 3)
     assert world.in_view(inside) and not world.in_view(world.start)
-    proc, log, _name, url = station(tmp_path, ros_env, 'advisor.view:=limited')
+    proc, log, _name, url = station(tmp_path, ros_env, 'advisor.view:=limited',
+                                    'timeout:=8.0')
     asker = Asker(rclpy_context, '/st')
     page = browsers()
     page.open(url)
@@ -161,11 +161,17 @@ def test_the_limited_view(tmp_path, ros_env, rclpy_context, browsers):
         assert 'Limited view: you see only the blue box. The robot is inside your view.' in view
         page.click_move(5)
         assert asker.reply(future) == (True, f'request_id={rid} action=5')
+        # Nobody answers: "no advice" after the timeout, and the page clears the request.
+        future, rid, _ = asker.ask(inside, step=2)
+        page.wait_request(str(rid - 1))
+        assert asker.reply(future, timeout=40) == (
+            False, f'request_id={rid} no advice: no command within 8 s')
+        page.wait(lambda: page.request_id() == '', 20, 'the timed-out request cleared')
     finally:
         asker.close()
         proc.terminate()
         proc.wait(timeout=30)
-    assert 'station done: 1 advised, 0 declined, 0 timed out, 0 superseded, 1 outside' in \
+    assert 'station done: 1 advised, 0 declined, 1 timed out, 0 superseded, 1 outside' in \
         log.read_text()
 
 

@@ -65,7 +65,7 @@ def test_a_scripted_expert_advises_a_whole_session_through_the_page(tmp_path, ro
                           'method': {'method': 'ccrl', 'k': 2, 'lam': 1.0,
                                      'omega': float('inf'), 'warmup': 'guided',
                                      'convergence': 'off'}},
-              'advisor': 'station', 'nodes': {'station': {'timeout': 20.0, 'fps': FPS}}}
+              'advisor': 'station', 'nodes': {'station': {'timeout': 60.0, 'fps': FPS}}}
     out = start_launch(tmp_path, ros_env, system)
     url = wait_start_line(out)
     assert re.fullmatch(r'http://127\.0\.0\.1:\d+/', url), url
