@@ -30,6 +30,19 @@ python3-distributed-pip:
   ubuntu:
     pip:
       packages: [distributed]
+python3-fastapi-pip:
+  debian:
+    pip:
+      packages: [fastapi]
+  fedora:
+    pip:
+      packages: [fastapi]
+  osx:
+    pip:
+      packages: [fastapi]
+  ubuntu:
+    pip:
+      packages: [fastapi]
 python3-lz4-pip:
   debian:
     pip:
@@ -69,6 +82,19 @@ python3-mcap-ros2-support-pip:
   ubuntu:
     pip:
       packages: [mcap-ros2-support]
+python3-nicegui-pip:
+  debian:
+    pip:
+      packages: [nicegui]
+  fedora:
+    pip:
+      packages: [nicegui]
+  osx:
+    pip:
+      packages: [nicegui]
+  ubuntu:
+    pip:
+      packages: [nicegui]
 python3-pyarrow-pip:
   debian:
     pip:
@@ -108,6 +134,19 @@ python3-ruff-pip:
   ubuntu:
     pip:
       packages: [ruff]
+python3-selenium-pip:
+  debian:
+    pip:
+      packages: [selenium]
+  fedora:
+    pip:
+      packages: [selenium]
+  osx:
+    pip:
+      packages: [selenium]
+  ubuntu:
+    pip:
+      packages: [selenium]
 python3-statsmodels-pip:
   debian:
     pip:
@@ -121,3 +160,16 @@ python3-statsmodels-pip:
   ubuntu:
     pip:
       packages: [statsmodels]
+python3-uvicorn-pip:
+  debian:
+    pip:
+      packages: [uvicorn]
+  fedora:
+    pip:
+      packages: [uvicorn]
+  osx:
+    pip:
+      packages: [uvicorn]
+  ubuntu:
+    pip:
+      packages: [uvicorn]
