@@ -3,7 +3,9 @@
 ``run_batch(configs, engine=...)`` is the one entry point the sweeps, the benchmarks and the
 tests use. ``engine='reference'`` runs the readable core loop (:mod:`ccrl_ros.core.session`)
 session by session; ``engine='numba'`` runs the compiled kernels of
-:mod:`ccrl_ros.engine.kernels`, which are tested to give identical sessions.
+:mod:`ccrl_ros.engine.kernels`, which are tested to give identical sessions;
+``engine='fast'`` runs :mod:`ccrl_ros.engine.fast`, the same algorithm computed in another
+order, tested to agree in distribution with the kernels (``docs/performance.md``).
 """
 from __future__ import annotations
 
@@ -16,7 +18,10 @@ from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.session import run_session
 from ccrl_ros.core.world import GridWorld, Transitions, load_world, optimal_q
 
-ENGINES = ('numba', 'reference')
+ENGINES = ('numba', 'fast', 'reference')
+"""The engines: the exact kernels, the fast kernel, the reference loop."""
+EXACT_ENGINES = ('numba', 'reference')
+"""The engines that give the reference's sessions bit for bit."""
 
 
 @dataclass
@@ -127,6 +132,10 @@ def run_batch(configs: Sequence[SessionConfig], engine: str = 'numba', keep_q: b
     if engine == 'numba':
         from ccrl_ros.engine.kernels import run_into
         run_into(out, cache)
+        return out
+    if engine == 'fast':
+        from ccrl_ros.engine.fast import run_into as run_fast
+        run_fast(out, cache)
         return out
     assert out.helped_by is not None and out.advisor_ml is not None  # empty_result's
     for i, cfg in enumerate(configs):

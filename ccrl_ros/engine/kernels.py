@@ -5,7 +5,7 @@ The rest of this documentation: ``docs/modules.md``, "ccrl_ros.engine.kernels".
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, NamedTuple, Sequence
+from typing import TYPE_CHECKING, Iterator, NamedTuple, Sequence
 
 import numba
 import numpy as np
@@ -1249,17 +1249,14 @@ def group_sessions(configs: Sequence[SessionConfig]) -> dict[tuple, list[int]]:
     return groups
 
 
-def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES,
-             threads: int | None = None) -> None:
-    """Run the batch ``out.configs`` with the kernels, filling every array of ``out``.
-
-    ``lanes`` sessions are interleaved per thread. Each group is split into ``threads`` chunks
-    (default ``numba.get_num_threads()``), one per ``prange`` iteration; the threads that run
-    them are numba's (``numba.set_num_threads``). Neither changes any result.
-    """
+def group_arrays(out: 'BatchResult', cache: 'WorldCache'
+                 ) -> Iterator[tuple[np.ndarray, WorldArrays, AdvisorArrays, SessionArrays,
+                                     OutArrays]]:
+    """Per compiled world of the batch ``out.configs``: its session rows and the kernel
+    arguments (world, advisors, sessions, the ``out`` arrays to fill); sets
+    ``out.optimal_length`` of those rows. Shared by :func:`run_into` and the fast engine."""
     configs = out.configs
     n_episodes = out.steps.shape[1]
-    keep_q = out.q is not None
     assert out.helped_by is not None and out.advisor_ml is not None  # empty_result's
     for indices in group_sessions(configs).values():
         first = configs[indices[0]]
@@ -1284,19 +1281,33 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
                               dtype=np.float64)
         rows = np.asarray(indices, dtype=np.int64)
         q_out = out.q if out.q is not None else np.zeros((1, 1, N_ACTIONS), dtype=np.float64)
-        n_threads = threads or numba.get_num_threads()
-        # No more chunks than needed to fill every lane of every thread.
-        n_chunks = max(1, min(n_threads, -(-len(indices) // max(1, lanes))))
-        run_group(n_chunks, lanes, n_episodes, keep_q,
-                  WorldArrays(nxt, flags, rew_event, in_view, trans.start, trans.max_steps),
-                  AdvisorArrays(adv_cum, adv_last, dinv, q_star.reshape(-1), importance, apar,
-                                arho, akeys),
-                  SessionArrays(rows, inv_temps, ipar, fpar, lkey, akey, xkey, qkey),
-                  OutArrays(out.steps, out.reached, out.mode, out.helped, out.requests,
-                            out.unavailable, out.ml, out.rejected_at, out.converged_at,
-                            out.greedy_length, q_out, out.helped_by, out.advisor_ml))
         out.optimal_length[rows] = world.optimal_length
+        yield (rows,
+               WorldArrays(nxt, flags, rew_event, in_view, trans.start, trans.max_steps),
+               AdvisorArrays(adv_cum, adv_last, dinv, q_star.reshape(-1), importance, apar,
+                             arho, akeys),
+               SessionArrays(rows, inv_temps, ipar, fpar, lkey, akey, xkey, qkey),
+               OutArrays(out.steps, out.reached, out.mode, out.helped, out.requests,
+                         out.unavailable, out.ml, out.rejected_at, out.converged_at,
+                         out.greedy_length, q_out, out.helped_by, out.advisor_ml))
 
 
-__all__ = ['run_into', 'run_group', 'advisor_tables', 'pack_transitions', 'session_params',
+def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES,
+             threads: int | None = None) -> None:
+    """Run the batch ``out.configs`` with the kernels, filling every array of ``out``.
+
+    ``lanes`` sessions are interleaved per thread. Each group is split into ``threads`` chunks
+    (default ``numba.get_num_threads()``), one per ``prange`` iteration; the threads that run
+    them are numba's (``numba.set_num_threads``). Neither changes any result.
+    """
+    n_episodes = out.steps.shape[1]
+    keep_q = out.q is not None
+    n_threads = threads or numba.get_num_threads()
+    for rows, world, adv, sess, outs in group_arrays(out, cache):
+        # No more chunks than needed to fill every lane of every thread.
+        n_chunks = max(1, min(n_threads, -(-len(rows) // max(1, lanes))))
+        run_group(n_chunks, lanes, n_episodes, keep_q, world, adv, sess, outs)
+
+
+__all__ = ['run_into', 'group_arrays', 'run_group', 'advisor_tables', 'pack_transitions', 'session_params',
            'group_sessions', 'METHOD_CODES', 'CONVERGENCE_CODES']
