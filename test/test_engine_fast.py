@@ -1,0 +1,231 @@
+"""The fast engine (ccrl_ros.engine.fast) agrees in distribution with the exact one.
+
+Each cell (a method x world x view x advisor model, or a rule option of docs/choices.md that
+changes the kernel) runs the same sessions -- the same seeds, so common random numbers -- in
+both engines, and compares per session SP, HS, AR, the greedy path's length and the learning
+curve (mean steps in each of CURVE_BLOCKS blocks of episodes). Each measure's paired
+differences get a two-sided z test; the p values of the whole family are Bonferroni-corrected
+(ALPHA over the number of tests). The sample size comes from :func:`sessions_needed`: 90 %
+power to detect an SP difference of 2 points (the paired differences' variance of an
+alternative whose discordant sessions are DISCORDANCE x 2 points), and every cell also shows
+that its HS test detects a 5 % difference with 90 % power (:func:`detectable`). The same
+tests must catch planted one-line bugs of the fast kernel (gamma 0.9 -> 0.89, and eq. 7's
+episode count off by one): ``test_planted_bugs_are_caught``.
+"""
+from __future__ import annotations
+
+import math
+from statistics import NormalDist
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ccrl_ros.config import ADVISOR_MODELS, METHODS, VIEWS
+from ccrl_ros.core import methods as core_methods
+from ccrl_ros.core import rng
+from ccrl_ros.engine import fast
+from ccrl_ros.engine.batch import BatchResult, WorldCache, empty_result, run_batch
+from ccrl_ros.engine.sweep import session_measures
+from test_engine_exact import RULE_SETTINGS, make_config
+
+CACHE = WorldCache()
+EPISODES = 40
+CURVE_BLOCKS = 5
+ALPHA = 0.05
+POWER = 0.90
+SP_DELTA = 0.02
+HS_RELATIVE = 0.05
+DISCORDANCE = 2.0
+"""The design alternative: sessions whose SP differs between the engines make up twice the
+net difference (three in one direction for one in the other)."""
+MEASURES = ('sp', 'hs', 'ar', 'greedy_length') + tuple(f'curve_{b}' for b in range(CURVE_BLOCKS))
+
+ALL_METHODS = tuple(m.name for m in core_methods.ALL)
+# The quick cells: the paper's methods, both worlds and views, the softmax advisor.
+QUICK_CELLS = [(f'{m}/{w}/{v}/softmax', {'world': w, 'method': m, 'view': v})
+               for m in METHODS for w in ('I', 'II') for v in VIEWS]
+# Every method x world x view x advisor model (autonomous asks no advisor: softmax only), and
+# every rule option with CCRL and combined (world I, full view).
+FULL_CELLS = [(f'{m}/{w}/{v}/{model}',
+               {'world': w, 'method': m, 'view': v, 'advisor': {'model': model}})
+              for m in ALL_METHODS for w in ('I', 'II') for v in VIEWS
+              for model in (ADVISOR_MODELS if m != 'autonomous' else ('softmax',))]
+FULL_CELLS += [(f'{m}/rule {name}', {'method': m, 'view': 'full', **overrides})
+               for name, (_episodes, overrides) in sorted(RULE_SETTINGS.items())
+               for m in ('ccrl', 'combined')]
+
+
+def z_quantile(p: float) -> float:
+    return NormalDist().inv_cdf(p)
+
+
+def sessions_needed(n_tests: int, delta: float = SP_DELTA, discordance: float = DISCORDANCE,
+                    alpha: float = ALPHA, power: float = POWER) -> int:
+    """Sessions per cell for a paired two-sided z test of SP at level alpha / n_tests to
+    detect a difference ``delta`` with ``power``, the paired differences' variance being that
+    of ``discordance * delta`` discordant sessions: n = (z_a + z_b)^2 var / delta^2."""
+    z = z_quantile(1 - alpha / (2 * n_tests)) + z_quantile(power)
+    var = discordance * delta - delta ** 2
+    return math.ceil(z * z * var / delta ** 2)
+
+
+def detectable(sd: float, n: int, n_tests: int, alpha: float = ALPHA,
+               power: float = POWER) -> float:
+    """The difference a paired z test on n sessions with differences of SD ``sd`` detects with
+    ``power`` at level alpha / n_tests."""
+    return (z_quantile(1 - alpha / (2 * n_tests)) + z_quantile(power)) * sd / math.sqrt(n)
+
+
+def measures(res: BatchResult) -> dict[str, np.ndarray]:
+    """Per session: SP, HS, AR, greedy length and the learning curve's blocks."""
+    ms = session_measures(res)
+    out = {name: ms[name].astype(np.float64) for name in ('sp', 'hs', 'ar', 'greedy_length')}
+    for b, block in enumerate(np.array_split(np.arange(res.steps.shape[1]), CURVE_BLOCKS)):
+        out[f'curve_{b}'] = res.steps[:, block].mean(axis=1)
+    return out
+
+
+def paired_p(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """(two-sided p of a paired z test of equal means, SD of the differences)."""
+    d = x - y
+    sd = float(d.std(ddof=1)) if d.size > 1 else 0.0
+    if sd == 0.0:
+        return (1.0 if d.mean() == 0.0 else 0.0), 0.0
+    z = abs(float(d.mean())) / (sd / math.sqrt(d.size))
+    return 2.0 * (1.0 - NormalDist().cdf(z)), sd
+
+
+def build(cells: list[tuple[str, dict[str, Any]]], n: int, base_seed: int) -> list:
+    configs = []
+    for _name, overrides in cells:
+        o = dict(overrides)
+        method = o.pop('method')
+        view = o.pop('view')
+        # A rule setting's own method fields arrive under 'method_fields'.
+        rule_method = o.pop('method_fields', {})
+        o = {key: (dict(value) if isinstance(value, dict) else value) for key, value in o.items()}
+        learner = dict(o.get('learner', {}))
+        learner.setdefault('beta', 1.3 if o.get('world', 'I') == 'I' else 0.7)
+        o['learner'] = learner
+        if rule_method:
+            o['method'] = rule_method
+        configs += [make_config(EPISODES, o, method, view, rng.session_seed(base_seed, 0, i))
+                    for i in range(n)]
+    return configs
+
+
+def run_fast(configs: list, bug: str | None = None) -> BatchResult:
+    out = empty_result(configs, EPISODES, CACHE.world(configs[0].world).n_states, False)
+    if len({c.world for c in configs}) > 1:  # one world per Q array: run per world
+        raise AssertionError('run_fast: one world per call')
+    fast.run_into(out, CACHE, bug=bug)
+    return out
+
+
+def compare(cells: list[tuple[str, dict[str, Any]]], n: int, base_seed: int,
+            bug: str | None = None) -> list[tuple[str, str, float, float, float]]:
+    """Run every cell's n sessions in both engines; per cell and measure (cell, measure, p,
+    SD of the differences, the exact engine's mean)."""
+    configs = build(cells, n, base_seed)
+    exact = _by_world(configs, lambda cfgs: run_batch(cfgs, engine='numba', cache=CACHE))
+    quick = _by_world(configs, lambda cfgs: run_fast(cfgs, bug))
+    results = []
+    for c, (name, _overrides) in enumerate(cells):
+        rows = slice(c * n, (c + 1) * n)
+        me = {k: v[rows] for k, v in exact.items()}
+        mf = {k: v[rows] for k, v in quick.items()}
+        for key in MEASURES:
+            p, sd = paired_p(mf[key], me[key])
+            results.append((name, key, p, sd, float(me[key].mean())))
+    return results
+
+
+def _by_world(configs: list, run: Any) -> dict[str, np.ndarray]:
+    """The measures of every session, each world's sessions run in one batch."""
+    out: dict[str, np.ndarray] = {}
+    order = np.arange(len(configs))
+    parts = []
+    for world in sorted({c.world for c in configs}):
+        idx = order[[c.world == world for c in configs]]
+        parts.append((idx, measures(run([configs[i] for i in idx]))))
+    for key in MEASURES:
+        column = np.zeros(len(configs))
+        for idx, ms in parts:
+            column[idx] = ms[key]
+        out[key] = column
+    return out
+
+
+def cells_with_rules(cells: list[tuple[str, dict[str, Any]]]) -> list:
+    """The cells with a rule setting's 'method' mapping moved to 'method_fields'."""
+    out = []
+    for name, overrides in cells:
+        o = dict(overrides)
+        if '/rule ' in name:
+            rule = RULE_SETTINGS[name.split('/rule ')[1]][1]
+            o = {'method': overrides['method'], 'view': 'full'}
+            for key, value in rule.items():
+                if key == 'method':
+                    o['method_fields'] = value
+                else:
+                    o[key] = value
+        out.append((name, o))
+    return out
+
+
+def check_agreement(cells: list[tuple[str, dict[str, Any]]], base_seed: int) -> None:
+    """No measure of any cell differs at the corrected level, and every HS test of a cell
+    with advice detects a 5 % difference of its HS."""
+    cells = cells_with_rules(cells)
+    n_tests = len(cells) * len(MEASURES)
+    n = sessions_needed(n_tests)
+    results = compare(cells, n, base_seed)
+    assert len(results) == n_tests
+    level = ALPHA / n_tests
+    failed = [(name, key, p) for name, key, p, _sd, _mean in results if p < level]
+    assert not failed, f'fast and exact engines differ (p < {level:.2g}): {failed[:5]}'
+    for name, key, _p, sd, mean in results:
+        if key == 'hs' and mean > 0:
+            assert detectable(sd, n, n_tests) <= HS_RELATIVE * mean, (name, sd, mean)
+
+
+def test_sample_size_formula() -> None:
+    """The power computation: 90 % power for 2 points at one test needs (1.96 + 1.28)^2 x
+    0.0396 / 0.0004 sessions; more tests, more sessions."""
+    assert sessions_needed(1) == math.ceil((z_quantile(0.975) + z_quantile(0.9)) ** 2
+                                           * 0.0396 / 0.0004)
+    assert sessions_needed(100) > sessions_needed(10) > sessions_needed(1)
+    assert detectable(1.0, 100, 1) == pytest.approx((1.959964 + 1.281552) / 10, rel=1e-5)
+
+
+def test_fast_engine_is_deterministic() -> None:
+    configs = build(cells_with_rules(QUICK_CELLS[:4]), 20, 7)
+    first = [run_fast([c for c in configs if c.world == 'I'])]
+    again = run_fast([c for c in configs if c.world == 'I'])
+    for name in ('steps', 'reached', 'mode', 'helped', 'requests', 'ml', 'greedy_length'):
+        assert np.array_equal(getattr(first[0], name), getattr(again, name)), name
+
+
+def test_common_path_agrees_with_exact() -> None:
+    """The paper's methods, both worlds and views, the softmax advisor."""
+    check_agreement(QUICK_CELLS, 2012)
+
+
+@pytest.mark.slow
+def test_every_method_model_and_rule_agrees_with_exact() -> None:
+    """Every method x world x view x advisor model, and every rule option (CCRL, combined)."""
+    check_agreement(FULL_CELLS, 2013)
+
+
+@pytest.mark.parametrize('bug', sorted(fast.BUGS))
+def test_planted_bugs_are_caught(bug: str) -> None:
+    """The same tests, on the fast kernel with a planted one-line bug, reject equality."""
+    cells = cells_with_rules([c for c in QUICK_CELLS if '/I/full/' in c[0]])
+    n_tests = len(QUICK_CELLS) * len(MEASURES)  # the quick test's family and level
+    n = sessions_needed(n_tests)
+    results = compare(cells, n, 2012, bug=bug)
+    level = ALPHA / n_tests
+    caught = [(name, key, p) for name, key, p, _sd, _mean in results if p < level]
+    assert caught, (f'planted bug {bug!r} not caught: smallest p '
+                    f'{min(r[2] for r in results):.3g} (level {level:.2g})')
