@@ -1,5 +1,10 @@
 """Agent-steps per second of the numba engine against the reference loop, in one process.
 
+``--engine fast`` times the fast engine instead, and also, in the same run, the exact engine
+on the same batch, a plain numba loop of the autonomous learner (:func:`plain_autonomous`)
+and the reference loop, and prints the ratios; its sessions are compared with the exact
+engine's (how many are identical), not required to be identical.
+
 Both engines run the same kind of sessions (every method, both views, the paper's world I
 settings, common random numbers); the reference, at ~0.2 M steps/s, runs only an evenly spread
 subset and its rate is per step, so the two rates compare directly. The subset is also checked
@@ -8,6 +13,7 @@ than absolute figures across runs (the load average is printed for context).
 
     python benchmarks/engine.py                       # 1000 sessions, 200 episodes
     python benchmarks/engine.py --sessions 500 --threads 1 --lanes 1
+    python benchmarks/engine.py --engine fast         # fast engine, with its ratios
 """
 from __future__ import annotations
 
@@ -22,14 +28,18 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+import math
+
 import numba
 import numpy as np
+from numba import njit, prange
 
 from ccrl_ros.config import (METHODS, VIEWS, AdvisorConfig, LearnerConfig,
                              MethodConfig, SessionConfig, paper_beta)
 from ccrl_ros.core import rng
 from ccrl_ros.engine.batch import WorldCache, empty_result, run_batch
-from ccrl_ros.engine.kernels import DEFAULT_LANES, run_into
+from ccrl_ros.engine import fast
+from ccrl_ros.engine.kernels import DEFAULT_LANES, pack_transitions, run_into
 
 FIELDS = ('steps', 'reached', 'mode', 'helped', 'requests', 'unavailable', 'ml', 'rejected_at',
           'converged_at', 'greedy_length', 'optimal_length')
@@ -49,11 +59,102 @@ def make_sessions(n: int, episodes: int, world: str, base_seed: int) -> list[Ses
     return configs
 
 
-def run_engine(configs: list[SessionConfig], cache: WorldCache, lanes: int, threads: int):
+def run_engine(configs: list[SessionConfig], cache: WorldCache, lanes: int, threads: int,
+               engine: str = 'numba'):
     out = empty_result(configs, configs[0].episodes,
                        cache.world(configs[0].world).n_states, keep_q=False)
-    run_into(out, cache, lanes=lanes, threads=threads)
+    if engine == 'fast':
+        fast.run_into(out, cache, threads=threads)
+    else:
+        run_into(out, cache, lanes=lanes, threads=threads)
     return out
+
+
+@njit(inline='always')
+def _draw(key: np.uint64, episode: int, step: int) -> float:
+    """The counter stream's uniform draw (rng.uniform)."""
+    z = key + ((np.uint64(episode) << np.uint64(20)) | np.uint64(step)) * \
+        np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return np.float64(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(parallel=True, cache=True)
+def plain_autonomous(keys: np.ndarray, nxt: np.ndarray, flags: np.ndarray,
+                     rew_event: np.ndarray, start: int, max_steps: int, episodes: int,
+                     beta: float, alpha: float, gamma: float) -> int:
+    """The autonomous learner as a plain numba loop (one session per prange iteration,
+    softmax by a loop of math.exp and a running sum): the baseline an RL researcher writes.
+    Returns the agent-steps it ran."""
+    n_cells = nxt.shape[0]
+    total = 0
+    for j in prange(keys.shape[0]):
+        q = np.zeros(n_cells)
+        w = np.zeros(6)
+        steps = 0
+        for n in range(1, episodes + 1):
+            inv_temp = float(n) ** beta
+            s = start
+            for t in range(max_steps):
+                b = s * 6
+                m = q[b]
+                for a in range(1, 6):
+                    m = max(m, q[b + a])
+                acc = 0.0
+                for a in range(6):
+                    w[a] = math.exp((q[b + a] - m) * inv_temp)
+                    acc += w[a]
+                x = _draw(keys[j], n, t) * acc
+                a = 5
+                run = 0.0
+                for c in range(6):
+                    run += w[c]
+                    if x < run:
+                        a = c
+                        break
+                s2 = nxt[b + a]
+                f = flags[b + a]
+                r = rew_event[f >> 2]
+                if f & 2:
+                    target = r
+                else:
+                    mx = q[s2 * 6]
+                    for c in range(1, 6):
+                        mx = max(mx, q[s2 * 6 + c])
+                    target = r + gamma * mx
+                q[b + a] += alpha * (target - q[b + a])
+                steps += 1
+                if f & 1:
+                    break
+                s = s2
+        total += steps
+    return total
+
+
+def run_plain(configs: list[SessionConfig], cache: WorldCache) -> int:
+    """:func:`plain_autonomous` on the autonomous sessions of ``configs``; its agent-steps."""
+    auto = [c for c in configs if c.method.method == 'autonomous']
+    nxt, flags, rew_event, _in_view = pack_transitions(cache.transitions(auto[0]))
+    trans = cache.transitions(auto[0])
+    keys = np.array([rng.stream_key(c.seed, rng.STREAM_LEARNER) for c in auto],
+                    dtype=np.uint64)
+    lc = auto[0].learner
+    return int(plain_autonomous(keys, nxt, flags, rew_event, trans.start, trans.max_steps,
+                                auto[0].episodes, lc.beta, lc.alpha, lc.gamma))
+
+
+def timed(run, repeats: int) -> tuple[list[float], list[float], object]:
+    """Wall and CPU seconds of ``repeats`` calls of ``run``, and its last result."""
+    walls, cpus = [], []
+    result = None
+    for _ in range(repeats):
+        w0, c0 = time.perf_counter(), time.process_time()
+        result = run()
+        walls.append(time.perf_counter() - w0)
+        cpus.append(time.process_time() - c0)
+    return walls, cpus, result
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -67,6 +168,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--threads', type=int, default=numba.get_num_threads())
     parser.add_argument('--lanes', type=int, default=DEFAULT_LANES)
     parser.add_argument('--repeats', type=int, default=5, help='timed engine runs')
+    parser.add_argument('--engine', choices=('numba', 'fast'), default='numba',
+                        help='the engine timed against the reference (fast: also against '
+                        'the exact engine and a plain numba loop, in the same run)')
     args = parser.parse_args(argv)
     numba.set_num_threads(args.threads)
     cache = WorldCache()
@@ -76,24 +180,23 @@ def main(argv: list[str] | None = None) -> int:
           f'{load[2]:.2f}; numba {numba.__version__}, threading layer after first call below')
 
     t0 = time.perf_counter()
-    run_engine(configs[:8], cache, args.lanes, args.threads)  # compile, or load the cache
+    run_engine(configs[:8], cache, args.lanes, args.threads, args.engine)  # compile/load
+    if args.engine == 'fast':
+        run_engine(configs[:8], cache, args.lanes, args.threads)
+        run_plain(configs[:8], cache)
     print(f'kernel compile/load: {time.perf_counter() - t0:.1f} s '
           f'(threading layer {numba.threading_layer()})')
 
-    walls, cpus = [], []
-    out = None
-    for _ in range(args.repeats):
-        w0, c0 = time.perf_counter(), time.process_time()
-        out = run_engine(configs, cache, args.lanes, args.threads)
-        walls.append(time.perf_counter() - w0)
-        cpus.append(time.process_time() - c0)
-    assert out is not None
+    walls, cpus, out = timed(
+        lambda: run_engine(configs, cache, args.lanes, args.threads, args.engine),
+        args.repeats)
     steps = int(out.steps.sum())
     best = steps / min(walls)
     median = steps / statistics.median(walls)
     per_cpu = steps / statistics.median(cpus)
-    print(f'engine:    {len(configs)} sessions x {args.episodes} episodes, {steps} agent-steps, '
-          f'{args.threads} threads x {args.lanes} lanes')
+    lanes = fast.LANES if args.engine == 'fast' else args.lanes
+    print(f'engine:    {args.engine}, {len(configs)} sessions x {args.episodes} episodes, '
+          f'{steps} agent-steps, {args.threads} threads x {lanes} lanes')
     print(f'           best {best / 1e6:.1f} M steps/s, median {median / 1e6:.1f} M steps/s '
           f'(wall), {per_cpu / 1e6:.1f} M steps/s per CPU-second')
 
@@ -107,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
     ref_rate = ref_steps / ref_wall
     print(f'reference: {len(subset)} of the sessions, {ref_steps} agent-steps in '
           f'{ref_wall:.1f} s, {ref_rate / 1e6:.3f} M steps/s')
+    if args.engine == 'fast':
+        return compare_fast(args, configs, cache, out, ref, rows, best, median, ref_rate)
     for name in FIELDS:
         if not np.array_equal(getattr(ref, name), getattr(out, name)[rows]):
             print(f'MISMATCH: engine and reference differ in {name}')
@@ -114,6 +219,37 @@ def main(argv: list[str] | None = None) -> int:
     print(f'identical: the {len(subset)} reference sessions match the engine rows')
     print(f'ratio:     {best / ref_rate:.0f}x (best), {median / ref_rate:.0f}x (median) '
           'engine / reference')
+    return 0
+
+
+def compare_fast(args: argparse.Namespace, configs: list[SessionConfig], cache: WorldCache,
+                 out, ref, rows: list[int], best: float, median: float,
+                 ref_rate: float) -> int:
+    """The fast engine's ratios to the exact engine (same batch), to a plain numba loop of
+    the autonomous learner, and to the reference, all timed in this run."""
+    steps = int(out.steps.sum())
+    same_ref = int(sum(all(np.array_equal(getattr(ref, f)[k], getattr(out, f)[r])
+                           for f in FIELDS) for k, r in enumerate(rows)))
+    print(f'identical: {same_ref} of the {len(rows)} reference sessions equal the fast rows '
+          '(the fast engine agrees in distribution, test/test_engine_fast.py)')
+    print(f'ratio:     {best / ref_rate:.0f}x (best), {median / ref_rate:.0f}x (median) '
+          'engine / reference')
+    walls, cpus, exact = timed(lambda: run_engine(configs, cache, args.lanes, args.threads),
+                               args.repeats)
+    same = int(np.all(exact.steps == out.steps, axis=1).sum())
+    e_best, e_med = steps / min(walls), steps / statistics.median(walls)
+    print(f'exact:     best {e_best / 1e6:.1f} M steps/s, median {e_med / 1e6:.1f} M steps/s, '
+          f'{steps / statistics.median(cpus) / 1e6:.1f} M steps/s per CPU-second; '
+          f'{same} of {len(configs)} sessions with the same steps in every episode')
+    print(f'ratio:     {best / e_best:.2f}x (best), {median / e_med:.2f}x (median) '
+          'fast / exact')
+    walls, cpus, plain_steps = timed(lambda: run_plain(configs, cache), args.repeats)
+    p_best = plain_steps / min(walls)
+    p_med = plain_steps / statistics.median(walls)
+    print(f'plain:     numba loop of the autonomous learner, {plain_steps} agent-steps, best '
+          f'{p_best / 1e6:.1f} M steps/s, median {p_med / 1e6:.1f} M steps/s')
+    print(f'ratio:     {best / p_best:.2f}x (best), {median / p_med:.2f}x (median) '
+          'fast / plain loop')
     return 0
 
 
