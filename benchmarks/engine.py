@@ -29,6 +29,7 @@ os.environ.setdefault('OMP_NUM_THREADS', '1')
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -145,7 +146,7 @@ def run_plain(configs: list[SessionConfig], cache: WorldCache) -> int:
                                 auto[0].episodes, lc.beta, lc.alpha, lc.gamma))
 
 
-def timed(run, repeats: int) -> tuple[list[float], list[float], object]:
+def timed(run: Any, repeats: int) -> tuple[list[float], list[float], Any]:
     """Wall and CPU seconds of ``repeats`` calls of ``run``, and its last result."""
     walls, cpus = [], []
     result = None

@@ -1,25 +1,15 @@
 """The fast engine (``engine='fast'``): the kernels' algorithm, its softmax vectorised.
 
-:mod:`ccrl_ros.engine.kernels` must round every max, sum and exp as the reference does, so
-its learner's softmax is a chain of scalar steps and glibc ``exp`` calls. This kernel runs
-the same sessions' algorithm -- every method, advisor model and rule, through the kernels'
-own helpers for the supervisor, the advisors, the baselines, the rules beyond Q-learning and
-the bookkeeping -- and computes the learner's Boltzmann choice differently:
-
-* ``LANES`` (8) sessions advance together on each thread, one step each per round. Their
-  Q rows are gathered into a [6, LANES] block and their softmax choices computed in one loop
-  over the lanes that LLVM vectorises (AVX2: four lanes per instruction): the maximum and the
-  exponents as a tree, exp by :func:`_exp` (a polynomial, no call), the running sums as a
-  tree, and the choice counted without branches. The rest of a step (advice, the move, the
-  backup, an episode's end) stays per lane.
-* exp(x) is computed as (e^(x/64))^64 with e^(x/64) by a degree-12 polynomial (relative
-  error below 2e-8 on [-60, 0]); an exponent below ``NEGLIGIBLE`` is raised to it (a weight of
-  e^-60 = 8.8e-27 of the largest instead of a smaller one).
-
-The random streams are the kernels' (same seed, same draws), so the fast engine is
-deterministic per seed, and its sessions equal the exact engine's except where a weight's
-different rounding moves a draw across a boundary. ``test/test_engine_fast.py`` tests that
-the two agree in distribution; ``docs/performance.md`` has the speed.
+The exact kernels round every max, sum and exp as the reference does. This kernel runs the same
+algorithm -- every method, advisor model and rule, through the kernels' own helpers -- and
+computes the learner's Boltzmann choice differently: ``LANES`` sessions advance together per
+thread, their Q rows gathered into a [6, LANES] block whose softmax choices one loop computes
+and LLVM vectorises (tree maxima and sums, exp by the polynomial :func:`_exp`, a branch-free
+count). Exponents below ``NEGLIGIBLE`` are raised to it (a weight of e^-60 of the largest).
+The random streams are the kernels', so it is deterministic per seed and its sessions equal the
+exact engine's except where a weight's rounding moves a draw across a boundary;
+``test/test_engine_fast.py`` tests that they agree in distribution, ``docs/performance.md``
+has the speed ("The fast engine").
 """
 from __future__ import annotations
 

@@ -1309,5 +1309,5 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES
         run_group(n_chunks, lanes, n_episodes, keep_q, world, adv, sess, outs)
 
 
-__all__ = ['run_into', 'group_arrays', 'run_group', 'advisor_tables', 'pack_transitions', 'session_params',
-           'group_sessions', 'METHOD_CODES', 'CONVERGENCE_CODES']
+__all__ = ['run_into', 'group_arrays', 'run_group', 'advisor_tables', 'pack_transitions',
+           'session_params', 'group_sessions', 'METHOD_CODES', 'CONVERGENCE_CODES']

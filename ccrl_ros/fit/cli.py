@@ -15,6 +15,7 @@ import platform
 import sys
 from typing import Sequence
 
+from ccrl_ros.engine.batch import ENGINES
 from ccrl_ros.errors import ConfigError
 
 SIZE_HELP = 'REPLICATIONSxSESSIONS per cell'
@@ -61,7 +62,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--dimensions', default='all', metavar='LIST',
                         help='comma-separated dimensions to search (default all: '
                              + ', '.join(DIMENSIONS) + ')')
-    parser.add_argument('--engine', default='numba', choices=('numba', 'reference'))
+    parser.add_argument('--engine', default='numba', choices=ENGINES,
+                        help='the engine of the sessions (default numba, the exact one)')
 
 
 def _command(args: argparse.Namespace) -> str:

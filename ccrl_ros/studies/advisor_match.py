@@ -20,7 +20,7 @@ from ccrl_ros.analysis.tables import METHOD_LABELS, params_text
 from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig, check_value
 from ccrl_ros.core import methods, rng
 from ccrl_ros.core.world import GridWorld
-from ccrl_ros.engine.batch import WorldCache, run_batch
+from ccrl_ros.engine.batch import ENGINES, WorldCache, run_batch
 from ccrl_ros.engine.sweep import read_sweep_file, session_measures
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.resources import config_path
@@ -49,6 +49,8 @@ class MatchOptions:
     """softmax: the advisor at tau^ and its interval; best: the best-fitting model."""
     grid: str = ''
     """A sweep file whose lam, omega and psi lists make the grid ('' = the paper's)."""
+    engine: str = 'numba'
+    """The engine of the sessions (``engine.batch.ENGINES``)."""
 
     def __post_init__(self) -> None:
         for name, lo, hi in (('sessions', 0, 100000), ('confirm', 1, 100000),
@@ -58,6 +60,9 @@ class MatchOptions:
                 raise ConfigError(f'match_{name}', f'got {value!r}, allowed an integer in '
                                   f'[{lo}, {hi}]')
         paper_measures.check_weight(self.w1)
+        if self.engine not in ENGINES:
+            raise ConfigError('match_engine', f'got {self.engine!r}, allowed one of '
+                              + ', '.join(ENGINES))
         if self.model not in MODELS:
             raise ConfigError('match_model', f'got {self.model!r}, allowed one of '
                               + ', '.join(MODELS))
@@ -177,10 +182,10 @@ def skill_points(estimate: SkillEstimate, view: str, gamma: float, model: str = 
 
 
 def evaluate(base: SessionConfig, world: GridWorld, combos: Sequence[Combo],
-             points: Sequence[SkillPoint], sessions: int, replication: int, seed: int
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """(SP %, mean HS, mean AR) [combo, point] of ``sessions`` engine sessions each, and the
-    number of agent steps run."""
+             points: Sequence[SkillPoint], sessions: int, replication: int, seed: int,
+             engine: str = 'numba') -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(SP %, mean HS, mean AR) [combo, point] of ``sessions`` sessions each of ``engine``,
+    and the number of agent steps run."""
     seeds = [rng.session_seed(seed, replication, s) for s in range(sessions)]
     cache = _RecordedWorld(world)
     configs = []
@@ -194,7 +199,7 @@ def evaluate(base: SessionConfig, world: GridWorld, combos: Sequence[Combo],
     ar = np.zeros(len(configs))
     steps = 0
     for start in range(0, len(configs), CHUNK):
-        res = run_batch(configs[start:start + CHUNK], cache=cache)
+        res = run_batch(configs[start:start + CHUNK], engine=engine, cache=cache)
         m = session_measures(res)
         stop = start + len(res)
         sp[start:stop], hs[start:stop], ar[start:stop] = m['sp'], m['hs'], m['ar']
@@ -224,7 +229,7 @@ def match_advisor(base: SessionConfig, world: GridWorld, estimate: SkillEstimate
     own = Combo.of(base.method)
     grid = grid_combos(options.grid)
     sp1, hs1, _ar1, steps1 = evaluate(base, world, grid, points, options.sessions, 0,
-                                      options.seed)
+                                      options.seed, options.engine)
     bounds = _bounds(sp1, hs1)
 
     def scores(sp: np.ndarray, hs: np.ndarray) -> np.ndarray:
@@ -248,7 +253,7 @@ def match_advisor(base: SessionConfig, world: GridWorld, estimate: SkillEstimate
         finalists.append(own)
     alone = Combo('autonomous')
     sp2, hs2, ar2, steps2 = evaluate(base, world, finalists + [alone], points,
-                                     options.confirm, 1, options.seed)
+                                     options.confirm, 1, options.seed, options.engine)
     sp_alone = float(sp2[-1, 0])
     sp2, hs2, ar2 = sp2[:-1], hs2[:-1], ar2[:-1]
     # The group of eq. 8 at a skill point: every measured combination (stage one's means and

@@ -11,6 +11,7 @@ import argparse
 import functools
 
 from ccrl_ros.analysis import bag_report
+from ccrl_ros.engine.batch import ENGINES
 from ccrl_ros.studies.advisor_match import MODELS, MatchOptions, match_section
 
 
@@ -34,12 +35,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument('--match-grid', default=d.grid, metavar='SWEEP.yaml',
                    help='a sweep file whose lam, omega, psi lists make the grid (default: '
                    'config/sweeps/paper.yaml)')
+    g.add_argument('--match-engine', choices=ENGINES, default=d.engine,
+                   help=f'the engine of the search (default {d.engine}; fast: '
+                   'docs/performance.md)')
 
 
 def options(args: argparse.Namespace) -> MatchOptions:
     return MatchOptions(sessions=args.match_sessions, confirm=args.match_confirm,
                         finalists=args.match_finalists, seed=args.match_seed, w1=args.w1,
-                        model=args.match_model, grid=args.match_grid)
+                        model=args.match_model, grid=args.match_grid,
+                        engine=args.match_engine)
 
 
 def run_cli(args: argparse.Namespace) -> int:
