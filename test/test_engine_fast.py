@@ -51,9 +51,8 @@ FULL_CELLS = [(f'{m}/{w}/{v}/{model}',
                {'world': w, 'method': m, 'view': v, 'advisor': {'model': model}})
               for m in ALL_METHODS for w in ('I', 'II') for v in VIEWS
               for model in (ADVISOR_MODELS if m != 'autonomous' else ('softmax',))]
-FULL_CELLS += [(f'{m}/rule {name}', {'method': m, 'view': 'full', **overrides})
-               for name, (_episodes, overrides) in sorted(RULE_SETTINGS.items())
-               for m in ('ccrl', 'combined')]
+FULL_CELLS += [(f'{m}/rule {name}', {'method': m, 'view': 'full'})  # cells_with_rules adds
+               for name in sorted(RULE_SETTINGS) for m in ('ccrl', 'combined')]  # the rule
 
 
 def z_quantile(p: float) -> float:
