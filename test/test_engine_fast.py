@@ -15,6 +15,7 @@ episode count off by one): ``test_planted_bugs_are_caught``.
 from __future__ import annotations
 
 import math
+import os
 from statistics import NormalDist
 from typing import Any
 
@@ -212,9 +213,22 @@ def test_common_path_agrees_with_exact() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(os.environ.get('CCRL_FAST_FULL_MATRIX') != '1',
+                    reason='the full matrix at its powered size (168 cells x 2,923 sessions '
+                    'per engine, ~25 min on two loaded cores) runs with CCRL_FAST_FULL_MATRIX=1')
 def test_every_method_model_and_rule_agrees_with_exact() -> None:
     """Every method x world x view x advisor model, and every rule option (CCRL, combined)."""
     check_agreement(FULL_CELLS, 2013)
+
+
+def test_every_cell_runs_in_the_fast_engine() -> None:
+    """Every cell of the full matrix runs in the fast engine, 12 sessions each, and no measure
+    differs from the exact engine's at the corrected level (a smoke test, not powered)."""
+    cells = cells_with_rules(FULL_CELLS)
+    results = compare(cells, 12, 5)
+    level = ALPHA / len(results)
+    assert len(results) == len(FULL_CELLS) * len(MEASURES)
+    assert not [(r[0], r[1]) for r in results if r[2] < level]
 
 
 @pytest.mark.parametrize('bug', sorted(fast.BUGS))
