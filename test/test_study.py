@@ -264,17 +264,24 @@ def test_resume_refuses_a_study_another_ccrl_study_still_runs(tmp_path):
     folder = tmp_path / 'study'
     proto = study.new_study(str(path), str(folder), None)
     assert study.resumed_study(str(folder)).info == proto.info
-    other = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)', 'ccrl',
-                              'study'])
+    # Another ccrl study holds the folder (a lock, not a pid mark: two resumes that both read
+    # the state before either writes it cannot both pass).
+    holder = subprocess.Popen(
+        [sys.executable, '-c', 'import sys\nfrom ccrl_ros.studies import study\n'
+         'from ccrl_ros.folder_lock import folder_lock\n'
+         f'with folder_lock({str(folder)!r}, "resume", "busy"):\n'
+         '    print("locked", flush=True)\n    sys.stdin.read()\n'],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert holder.stdout is not None
+    before = (folder / 'study_state.json').read_text()
     try:
-        state = json.loads((folder / 'study_state.json').read_text())
-        state['study_pid'] = other.pid
-        (folder / 'study_state.json').write_text(json.dumps(state))
-        with pytest.raises(ConfigError, match=f'being run by ccrl study \\(pid {other.pid}\\)'):
+        assert holder.stdout.readline() == 'locked\n'
+        with pytest.raises(ConfigError, match='is being run by another ccrl study'):
             study.StudyRun(str(folder), proto).run()
+        assert (folder / 'study_state.json').read_text() == before      # nothing touched
     finally:
-        other.kill()
-        other.wait()
+        holder.communicate('', timeout=60)
+    assert holder.returncode == 0
     (folder / 'protocol.yaml').write_text(yaml.safe_dump(with_()))   # edited since
     with pytest.raises(ConfigError, match='does not list the sessions'):
         study.resumed_study(str(folder))

@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from ccrl_ros.engine import sweep
+from ccrl_ros import folder_lock
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.resources import config_path
 from ccrl_ros.studies import sweep as sweep_cli
@@ -223,7 +224,7 @@ def test_a_second_sweep_on_a_locked_folder_is_refused(tmp_path, monkeypatch, cap
     with sweep.sweep_lock(out):
         with sweep.sweep_lock(out):
             pass
-    assert not sweep.store._HELD
+    assert not folder_lock._HELD
 
 
 # --- 10: a full disk ------------------------------------------------------------------------

@@ -30,6 +30,7 @@ from ccrl_ros import protocol, yaml_input
 from ccrl_ros.analysis.study_data import (DONE, GO, PENDING, PROTOCOL_COPY, RUNNING, STATE,
                                           STATE_VERSION, STATUS, read_state, write_json)
 from ccrl_ros.errors import ConfigError
+from ccrl_ros.folder_lock import folder_lock
 from ccrl_ros.studies.study_protocol import Protocol, Slot, load_protocol, plan
 
 SYSTEM_FILE = 'study_system.yaml'
@@ -197,13 +198,14 @@ class StudyRun:
     def run(self) -> int:
         """Every session not done, in order; the exit code (0, 1 a session failed, 2
         refused, 130 interrupted)."""
+        with folder_lock(self.folder, 'resume', 'is being run by another ccrl study (it '
+                         "holds the folder's lock): stop it first"):
+            self.state = read_state(self.folder)   # as the holder before us left it
+            return self._run()
+
+    def _run(self) -> int:
         entries = self.state['sessions']
-        other = int(self.state.get('study_pid') or 0)
-        if other and _alive(other, b'study'):
-            raise ConfigError('resume', f'{self.folder} is being run by ccrl study (pid '
-                              f'{other}): stop it first')
-        self.state['study_pid'] = os.getpid()
-        self.save()
+        self.state.pop('study_pid', None)      # older state files
         for entry in entries:
             if entry['status'] == RUNNING or (entry['status'] != DONE and os.path.exists(
                     os.path.join(self.folder, entry['dir']))):   # begun, not recorded running

@@ -30,6 +30,7 @@ from ccrl_ros.engine.sweep.plan import (ADVISOR_COLUMNS, COMBO_COLUMNS, SESSION_
                                         world_digest)
 from ccrl_ros.errors import ConfigError, OutputError
 from ccrl_ros.errors import writing as errors_writing
+from ccrl_ros.folder_lock import folder_lock
 
 # --- writing ---------------------------------------------------------------------------------
 
@@ -451,39 +452,18 @@ def check_out_dir(out_dir: str, resume: bool, force: bool) -> None:
                           'without --resume to start it')
 
 
-_HELD: dict[str, list[int]] = {}
-"""Locks held by this process: DIR's real path -> [descriptor, depth]."""
-
-
 @contextmanager
 def sweep_lock(out_dir: str, resume: bool = False, force: bool = False) -> Iterator[None]:
-    """Hold DIR for one sweep: create it and take an exclusive lock on it (``flock`` on the
-    folder itself: no lock file, released by the system if the process dies); a second
-    sweep on DIR is refused in one line. Re-entrant in one process (``ccrl sweep`` holds it
-    over the sweep and its report)."""
+    """Hold DIR for one sweep: create it and take its :func:`~ccrl_ros.folder_lock.folder_lock`
+    (released by the system if the process dies); a second sweep on DIR is refused in one
+    line. Re-entrant in one process (``ccrl sweep`` holds it over the sweep and its
+    report)."""
     check_out_dir(out_dir, resume, force)
-    import fcntl
     with writing(out_dir, hint='give another --out'):
         os.makedirs(out_dir, exist_ok=True)
-    key = os.path.realpath(out_dir)
-    if key in _HELD:
-        _HELD[key][1] += 1
-    else:
-        fd = os.open(out_dir, os.O_RDONLY)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            raise ConfigError('out', f'{out_dir} is in use by another ccrl sweep (it holds '
-                              "the folder's lock): wait for it to end, or give another "
-                              '--out') from None
-        _HELD[key] = [fd, 1]
-    try:
+    with folder_lock(out_dir, 'out', "is in use by another ccrl sweep (it holds the folder's "
+                     'lock): wait for it to end, or give another --out'):
         yield
-    finally:
-        _HELD[key][1] -= 1
-        if not _HELD[key][1]:
-            os.close(_HELD.pop(key)[0])
 
 
 def _run_info(out_dir: str) -> dict[str, Any] | None:
