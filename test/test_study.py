@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 
 import pytest
 import yaml
@@ -323,3 +324,83 @@ def test_the_stations_address_is_found_in_the_launch_output_or_the_node_logs(tmp
     run.url = ''
     run.note_url('station advisor ready, no address yet', slot)
     assert run.url == ''
+
+
+def begun_study(tmp_path):
+    """A one-session study whose session folder exists (the study was killed in it)."""
+    doc = with_(conditions=[{'method': 'ia'}],
+                participants=[{'id': 's', 'simulated': {'tau': 0.1}}])
+    path = tmp_path / 'p.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    folder = tmp_path / 'study'
+    proto = study.new_study(str(path), str(folder), None)
+    (slot,) = plan(proto)
+    where = folder / slot.folder
+    where.mkdir(parents=True)
+    (where / study.SYSTEM_FILE).write_text('{}\n')
+    return folder, proto, where
+
+
+def old_launch(system_file):
+    """A process with the command line of the killed study's launch; ends when stdin closes.
+    Returned once /proc shows its command line (empty for a moment after the exec)."""
+    proc = subprocess.Popen([sys.executable, '-c', 'import sys; sys.stdin.read()',
+                             'ccrl_ros.cli', 'launch', str(system_file)],
+                            stdin=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while proc.pid not in study.launches_of(str(system_file)):
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.01)
+    return proc
+
+
+def test_resume_never_overlaps_the_killed_studys_launch_still_running(tmp_path, monkeypatch):
+    # Killed between starting the launch and saving RUNNING: no launch_pid in the state; the
+    # launch is found by its command line, and a resume that cannot outwait it is refused.
+    folder, proto, where = begun_study(tmp_path)
+    started = []
+    monkeypatch.setattr(study.StudyRun, 'session', lambda self, slot, entry: started.append(1))
+    monkeypatch.setattr(study, 'STALE_WAIT', 0.5)
+    launch = old_launch(where / study.SYSTEM_FILE)
+    try:
+        with pytest.raises(ConfigError, match=f'the launch of the killed study \\(pid '
+                           f'{launch.pid}\\) still runs'):
+            study.StudyRun(str(folder), proto, say=lambda _t: None).run()
+    finally:
+        launch.communicate('', timeout=60)
+    assert started == [] and sorted(os.listdir(where.parent)) == [where.name]   # no rename
+
+
+def test_resume_waits_for_the_old_launch_and_never_repeats_a_finished_session(tmp_path,
+                                                                             monkeypatch):
+    # Killed after the launch wrote results.json and closed its bag, before DONE was saved.
+    folder, proto, where = begun_study(tmp_path)
+    (where / 'I_ia_seed1_x' / 'bag').mkdir(parents=True)
+    (where / 'I_ia_seed1_x' / 'results.json').write_text('{}')
+    (where / 'I_ia_seed1_x' / 'bag' / 'metadata.yaml').write_text('{}')
+    started = []
+    monkeypatch.setattr(study.StudyRun, 'session', lambda self, slot, entry: started.append(1))
+    launch = old_launch(where / study.SYSTEM_FILE)
+    said = []
+
+    def say(text):
+        said.append(text)
+        if text.startswith('waiting') and launch.stdin:
+            launch.stdin.close()        # the old launch ends while the study waits for it
+    try:
+        assert study.StudyRun(str(folder), proto, say=say).run() == 0
+    finally:
+        launch.kill()
+        launch.wait(timeout=60)
+    assert said[0] == f'waiting (up to 60 s) for the launch of the killed study (pid ' \
+        f'{launch.pid}) to stop'
+    assert started == [] and sorted(os.listdir(where.parent)) == [where.name]
+    (entry,) = json.loads((folder / 'study_state.json').read_text())['sessions']
+    assert (entry['status'], entry['launch_dir'], entry['cut']) == ('done', 'I_ia_seed1_x', [])
+    # A bag left open (no metadata.yaml) is no finished session: cut, kept, run again.
+    (entry,) = (state := json.loads((folder / 'study_state.json').read_text()))['sessions']
+    entry['status'] = 'running'
+    (folder / 'study_state.json').write_text(json.dumps(state))
+    (where / 'I_ia_seed1_x' / 'bag' / 'metadata.yaml').unlink()
+    assert study.StudyRun(str(folder), proto, say=lambda _t: None).run() == 0
+    assert started == [1] and (where.parent / f'{where.name}.cut-1').is_dir()

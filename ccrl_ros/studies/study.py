@@ -137,15 +137,34 @@ def _die_with_parent(parent: int) -> Callable[[], None]:
     return pre
 
 
-def _alive(pid: int, verb: bytes = b'launch') -> bool:
-    """Whether ``pid`` is a live ``ccrl <verb>`` process."""
+def launches_of(system_file: str) -> list[int]:
+    """The live ``ccrl launch`` processes of ``system_file`` (its absolute path, unique to one
+    session of one study folder, in their command line; read from /proc)."""
+    target = os.fsencode(os.path.abspath(system_file))
+    found = []
+    for name in os.listdir('/proc'):
+        if not name.isdigit() or int(name) == os.getpid():
+            continue
+        try:
+            with open(f'/proc/{name}/cmdline', 'rb') as fh:
+                cmd = fh.read().split(b'\0')
+        except OSError:
+            continue
+        if target in cmd and b'launch' in cmd:
+            found.append(int(name))
+    return sorted(found)
+
+
+def finished_launches(where: str) -> list[str]:
+    """The launch folders in a session's folder that finished: results.json written and the
+    bag closed (its metadata.yaml written)."""
     try:
-        with open(f'/proc/{pid}/cmdline', 'rb') as fh:
-            cmd = fh.read().split(b'\0')
+        names = os.listdir(where)
     except OSError:
-        return False
-    return pid != os.getpid() and verb in cmd and any(
-        a.endswith(b'ccrl') or a == b'ccrl_ros.cli' for a in cmd)
+        return []
+    return sorted(d for d in names
+                  if os.path.isfile(os.path.join(where, d, 'results.json'))
+                  and os.path.isfile(os.path.join(where, d, 'bag', 'metadata.yaml')))
 
 
 class StudyRun:
@@ -177,10 +196,7 @@ class StudyRun:
 
     def cut(self, entry: dict[str, Any], why: str) -> None:
         """A session cut short: its folder renamed and kept, the session pending again."""
-        pid = entry.pop('launch_pid', 0)
-        deadline = time.monotonic() + STALE_WAIT
-        while pid and _alive(pid) and time.monotonic() < deadline:
-            time.sleep(POLL)   # the launch of a killed study still stopping its nodes
+        entry.pop('launch_pid', None)
         src = os.path.join(self.folder, entry['dir'])
         if os.path.exists(src):
             n = len(entry['cut']) + 1
@@ -207,8 +223,17 @@ class StudyRun:
         entries = self.state['sessions']
         self.state.pop('study_pid', None)      # older state files
         for entry in entries:
+            where = os.path.join(self.folder, entry['dir'])
             if entry['status'] == RUNNING or (entry['status'] != DONE and os.path.exists(
-                    os.path.join(self.folder, entry['dir']))):   # begun, not recorded running
+                    where)):   # begun (perhaps not yet recorded running)
+                self.wait_for_old_launch(where)
+                found = finished_launches(where)
+                if len(found) == 1:     # killed after the session ended, before it was saved
+                    entry.pop('launch_pid', None)
+                    entry['status'], entry['launch_dir'] = DONE, found[0]
+                    self.save()
+                    self.say(f'{entry["dir"]} had finished ({found[0]}): counted as done')
+                    continue
                 self.cut(entry, 'the study stopped during it')
         left = [(slot, e) for slot, e in zip(self.slots, entries) if e['status'] != DONE]
         if len(left) < len(entries):
@@ -227,6 +252,24 @@ class StudyRun:
         self.say(f'{self.proto.info.name}: {len(entries)} sessions done -> {self.folder}; '
                  f'analyse it with: ccrl analyze {self.folder}')
         return 0
+
+    def wait_for_old_launch(self, where: str) -> None:
+        """The launch of a killed study, if one still runs this session (its nodes stopping,
+        its bag closing), waited for; still running after STALE_WAIT: ConfigError (nothing
+        renamed, nothing started on its domain)."""
+        system_file = os.path.join(where, SYSTEM_FILE)
+        pids = launches_of(system_file)
+        if not pids:
+            return
+        self.say(f'waiting (up to {STALE_WAIT:g} s) for the launch of the killed study (pid '
+                 f'{pids[0]}) to stop')
+        deadline = time.monotonic() + STALE_WAIT
+        while pids and time.monotonic() < deadline:
+            time.sleep(POLL)
+            pids = launches_of(system_file)
+        if pids:
+            raise ConfigError('resume', f'the launch of the killed study (pid {pids[0]}) still '
+                              f'runs {system_file}: stop it, then --resume again')
 
     def session(self, slot: Slot, entry: dict[str, Any]) -> int:
         where = os.path.join(self.folder, entry['dir'])
