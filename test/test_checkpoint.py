@@ -126,8 +126,8 @@ def test_an_older_checkpoint_version_is_refused(saved, tmp_path):
         checkpoint.read(str(path))
 
 
-def test_ccrl_launch_resume_refuses_a_corrupt_checkpoint_before_any_node(saved, tmp_path):
-    pytest.importorskip('rclpy')
+def resumable_folder(saved: dict[str, Any], tmp_path: Path) -> Path:
+    """A ccrl launch session folder (system.yaml) holding the untouched checkpoint."""
     from ccrl_ros.launcher.system import load_system, session_system
     folder = tmp_path / 'session'
     folder.mkdir()
@@ -137,12 +137,40 @@ def test_ccrl_launch_resume_refuses_a_corrupt_checkpoint_before_any_node(saved, 
                                 saved['cfg'], str(tmp_path))
     (folder / 'system.yaml').write_text(yaml.safe_dump(system_doc, sort_keys=False))
     shutil.copy(saved['path'], folder / 'checkpoint.bin')
+    return folder
+
+
+def launch(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'ccrl_ros.cli', 'launch', *args], cwd=REPO,
+                          capture_output=True, text=True, timeout=120, env=env)
+
+
+NAN_LINE = 'corrupt checkpoint: the Q table holds 1 values that are not finite'
+
+
+def test_ccrl_launch_check_resume_refuses_a_corrupt_checkpoint(saved, tmp_path):
+    # --check went its own way: it said ok for this checkpoint (review 5); no ROS needed.
+    folder = resumable_folder(saved, tmp_path)
+    ok = launch('--check', '--resume', str(folder))
+    assert ok.returncode == 0 and ': ok (1 session(s)' in ok.stdout, ok.stderr
+    spoilt(saved, folder, _set_q(float('nan')))
+    out = launch('--check', '--resume', str(folder))
+    assert out.returncode == 2, out.stdout + out.stderr
+    (line,) = out.stderr.strip().splitlines()
+    assert line.startswith(f'ccrl launch: error: resume: {folder}/checkpoint.bin: '
+                           f'{NAN_LINE}'), line
+    assert sorted(p.name for p in folder.iterdir()) == ['checkpoint.bin', 'system.yaml']
+
+
+@pytest.mark.ros
+def test_ccrl_launch_resume_refuses_a_corrupt_checkpoint_before_any_node(saved, tmp_path,
+                                                                         ros_env):
+    from ccrl_ros.launcher.system import load_system
+    folder = resumable_folder(saved, tmp_path)
     from ccrl_ros.launcher.cli import check_checkpoints
     check_checkpoints(load_system(str(folder / 'system.yaml'), {}), str(folder))   # accepted
     spoilt(saved, folder, _set_q(float('nan')))
-    out = subprocess.run([sys.executable, '-m', 'ccrl_ros.cli', 'launch', '--resume',
-                          str(folder), '--domain-id', '209'], cwd=REPO, capture_output=True,
-                         text=True, timeout=120)
+    out = launch('--resume', str(folder), '--domain-id', ros_env['ROS_DOMAIN_ID'], env=ros_env)
     assert out.returncode == 2, out.stdout + out.stderr
     (line,) = out.stderr.strip().splitlines()
     assert line.startswith(f'ccrl launch: error: resume: {folder}/checkpoint.bin: corrupt '

@@ -97,24 +97,23 @@ def check_checkpoints(system: SystemConfig, resume_dir: str) -> None:
 
 
 def run_cli(args: argparse.Namespace) -> int:
+    from ccrl_ros.core.world import load_world
     from ccrl_ros.ros_entry import missing_ros_message, ros_missing
+    # One path for --check and a run: what --check calls ok is what a run would accept (a
+    # damaged checkpoint included), and a bad system file is named as such without ROS.
+    overrides = {key: getattr(args, key) for key in OVERRIDES}
+    resume_dir = resume_system(args, overrides)
+    system = load_system(args.system, overrides)
+    load_world(system.session.world)   # what the nodes would refuse at their start
+    if resume_dir:
+        check_checkpoints(system, resume_dir)
     if getattr(args, 'check', False):
-        overrides = {key: getattr(args, key) for key in OVERRIDES}
-        resume_system(args, overrides)
-        system = load_system(args.system, overrides)
-        from ccrl_ros.core.world import load_world
-        load_world(system.session.world)   # what the nodes would refuse at their start
         print(f'ccrl launch: {system.source}: ok ({system.seeds} session(s) of '
               f'{system.session.method.method}, advisor {system.advisor})')
         return 0
     if ros_missing():
         print(missing_ros_message('ccrl launch', ros_missing()), file=sys.stderr)
         return 2
-    overrides = {key: getattr(args, key) for key in OVERRIDES}
-    resume_dir = resume_system(args, overrides)
-    system = load_system(args.system, overrides)
-    if resume_dir:
-        check_checkpoints(system, resume_dir)
     domain_id = args.domain_id if args.domain_id is not None else default_domain_id()
     lo, hi = DOMAIN_IDS
     if not lo <= domain_id <= hi:
