@@ -238,6 +238,33 @@ def test_condition_tests_find_a_condition_that_matters_and_none_that_does_not():
     assert all(t['p'] is None for t in few)
 
 
+def test_the_mixed_model_drops_a_one_session_participant_and_gives_no_p_unconverged(
+        monkeypatch):
+    # Review 8a: one participant with a single session skipped the model for everyone;
+    # 8c: a fit that did not converge still reported its p.
+    from ccrl_ros.analysis.study_report import mixed_model
+    rng = __import__('numpy').random.default_rng(4)
+    table = {}
+    for p in range(6):
+        base = rng.normal(100, 30)
+        table[f'p{p}'] = {n: {'hs': base + 40.0 * n + rng.normal(0, 5)} for n in (1, 2, 3)}
+    table['late'] = {1: {'hs': 90.0}}
+    rec = mixed_model(table, [1, 2, 3], 'hs')
+    assert rec['p'] is not None and rec['p'] < 0.01 and rec['participants'] == 6
+    assert 'left out (fewer than 2 sessions): late' in rec['note']
+    import statsmodels.regression.mixed_linear_model as mlm
+    fit = mlm.MixedLM.fit
+
+    def unconverged(self, *args, **kwargs):
+        result = fit(self, *args, **kwargs)
+        result.converged = False
+        return result
+    monkeypatch.setattr(mlm.MixedLM, 'fit', unconverged)
+    rec = mixed_model(table, [1, 2, 3], 'hs')
+    assert rec['p'] is None and rec['converged'] is False and rec['p_unconverged'] < 0.01
+    assert rec['note'].startswith('the fit did not converge: no p')
+
+
 def test_the_study_verb_is_listed(capsys):
     from ccrl_ros import cli
     assert cli.main(['study']) == 2

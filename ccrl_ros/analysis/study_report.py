@@ -38,6 +38,10 @@ from ccrl_ros.yaml_input import read_yaml_mapping
 MIN_MIXED = 3
 """Participants a mixed model needs (a random effect estimated from fewer is no estimate)."""
 MEASURES = ('sp', 'hs', 'ar', 'score')
+SCORE_NOTE = ("conditions[].score is the mean over participants of each participant's eq. 8 "
+              'score (normalised over their own sessions; what the Friedman test compares); '
+              'conditions[].score_of_means is eq. 8 over the condition means')
+"""What ``conditions[].score`` of study.json is (written into it)."""
 MIXED_MEASURES = ('hs', 'ar')
 """The continuous measures of the mixed model (SP is 0 or 100 per session: Friedman only)."""
 
@@ -198,12 +202,19 @@ def mixed_model(table: dict[str, dict[int, dict[str, Any]]], numbers: list[int],
                            'participants': len(table), 'conditions': len(numbers),
                            'statistic': None, 'p': None, 'effects': {}, 'converged': None,
                            'note': ''}
-    rows = [(p, n, table[p][n][measure]) for p in table for n in numbers if n in table[p]]
-    per = [sum(1 for r in rows if r[0] == p) for p in table]
-    if len(table) < MIN_MIXED or len(numbers) < 2 or min(per, default=0) < 2:
-        rec['note'] = (f'{len(table)} participant(s), {len(numbers)} condition(s): a mixed '
-                       f'model needs at least {MIN_MIXED} participants with 2 sessions each')
+    # A participant with fewer than 2 sessions tells nothing about the condition within a
+    # participant: left out, not a reason to skip the model for everyone.
+    kept = [p for p in table if sum(n in table[p] for n in numbers) >= 2]
+    rows = [(p, n, table[p][n][measure]) for p in kept for n in numbers if n in table[p]]
+    rec['participants'] = len(kept)
+    if len(kept) < MIN_MIXED or len(numbers) < 2:
+        rec['note'] = (f'{len(kept)} participant(s) with 2 sessions or more, {len(numbers)} '
+                       f'condition(s): a mixed model needs at least {MIN_MIXED} participants '
+                       'with 2 sessions each')
         return rec
+    if len(kept) < len(table):
+        rec['note'] = (f'left out (fewer than 2 sessions): '
+                       f'{", ".join(p for p in table if p not in kept)}')
     y = np.array([r[2] for r in rows], dtype=float)
     if np.all(y == y[0]):
         rec['note'] = f'{measure} the same in every session: nothing to model'
@@ -227,8 +238,12 @@ def mixed_model(table: dict[str, dict[int, dict[str, Any]]], numbers: list[int],
     rec['converged'] = bool(full.converged and null.converged)
     rec['effects'] = {name: float(v) for name, v in full.fe_params.items()}
     rec['group_variance'] = float(full.cov_re.iloc[0, 0])
-    if caught:
-        rec['note'] = '; '.join(sorted({str(w.message).splitlines()[0][:100] for w in caught}))
+    notes = [rec['note']] if rec['note'] else []
+    notes += sorted({str(w.message).splitlines()[0][:100] for w in caught})
+    if not rec['converged']:     # a likelihood ratio of fits that did not converge means nothing
+        rec['p_unconverged'], rec['p'] = rec['p'], None
+        notes.insert(0, 'the fit did not converge: no p (p_unconverged is its value)')
+    rec['note'] = '; '.join(notes)
     return rec
 
 
@@ -337,9 +352,16 @@ def build(result: StudyAnalysis, state: dict[str, Any], w1: float) -> None:
                           'participants': len(vals),
                           'cells': [{'participant': pid, **{k: row[n][k] for k in MEASURES}}
                                     for pid, row in table.items() if n in row]})
+    # score: the mean over participants of each one's eq. 8 cell score (what the Friedman
+    # test compares); score_of_means: eq. 8 over the condition means, as the paper's tables.
     _scores(cond_docs, w1)
+    for doc in cond_docs:
+        doc['score_of_means'] = doc['score']
+        blocks: list[dict[str, Any]] = doc['cells']  # type: ignore[assignment]
+        cell_scores = [c['score'] for c in blocks if not math.isnan(c['score'])]
+        doc['score'] = float(np.mean(cell_scores)) if cell_scores else math.nan
     result.doc = {'study': result.name, 'order': result.protocol.get('order', 'latin'),
-                  'w1': w1, 'participants': people, 'conditions': cond_docs,
+                  'w1': w1, 'score': SCORE_NOTE, 'participants': people, 'conditions': cond_docs,
                   'tests': condition_tests(table, numbers)}
     result.extra = {'study': result.name, 'participants': extra_people,
                     'cut_sessions': [c for e in state['sessions'] for c in e.get('cut', [])],
