@@ -97,12 +97,15 @@ class OutputError(CcrlError):
 @contextmanager
 def writing(path: str, partial: str | None = None, hint: str = '') -> Iterator[None]:
     """Write ``path`` (through ``partial``, its temporary name, if given): an OSError becomes
-    one :class:`OutputError` naming ``path`` (and ``hint``), the partial file removed."""
+    one :class:`OutputError` naming ``path`` (and ``hint``), the partial file removed. Only
+    ``partial`` is ever removed, never ``path`` (it may be a good file from before: write
+    through a partial and ``os.replace`` to keep it whole)."""
     try:
         yield
     except OSError as err:
-        try:
-            os.remove(partial or path)
-        except OSError:
-            pass
+        if partial:
+            try:
+                os.remove(partial)
+            except OSError:
+                pass
         raise OutputError(path, err, hint) from None

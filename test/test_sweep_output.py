@@ -229,6 +229,39 @@ def test_a_second_sweep_on_a_locked_folder_is_refused(tmp_path, monkeypatch, cap
 
 # --- 10: a full disk ------------------------------------------------------------------------
 
+def test_a_failed_rewrite_never_deletes_the_good_file_before_it(tmp_path) -> None:
+    # errors.writing removed the path itself when given no partial, and the figure writer
+    # wrote in place: a failed re-render deleted the previous good figure (review 6).
+    import errno
+
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    from ccrl_ros.analysis import plots
+    from ccrl_ros.errors import OutputError, writing
+    good = tmp_path / 'fig.png'
+    fig = plt.figure()
+    assert plots._save(fig, str(good)) == str(good)
+    before = good.read_bytes()
+    assert before.startswith(b'\x89PNG')
+
+    def full(*_args, **_kwargs):
+        with open(tmp_path / 'fig.partial.png', 'wb') as fh:
+            fh.write(b'\x89PNG half')
+        raise OSError(errno.ENOSPC, 'No space left on device')
+    fig.savefig = full  # type: ignore[method-assign]
+    with pytest.raises(OutputError, match=r'cannot write .*fig\.png: No space left on device '
+                       r'\(the disk is full'):
+        plots._save(fig, str(good))
+    plt.close(fig)
+    assert good.read_bytes() == before and sorted(os.listdir(tmp_path)) == ['fig.png']
+    with pytest.raises(OutputError):
+        with writing(str(good)):
+            raise OSError(errno.EFBIG, 'File too large')
+    assert good.read_bytes() == before
+
+
 def test_a_full_disk_is_one_line_naming_the_file_and_resume_works(tmp_path) -> None:
     mapping = {**SMALL, 'sessions': 20}  # 160 sessions: sessions.csv outgrows a chunk's file
     whole = tmp_path / 'whole'

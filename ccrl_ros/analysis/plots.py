@@ -47,8 +47,11 @@ def check_advisor_episodes(episodes: int) -> int:
 
 
 def _save(fig, path: str) -> str:
-    with writing(path, hint=REPORT_HINT.format(dir=os.path.dirname(path) or '.')):
-        fig.savefig(path, dpi=120)
+    root, ext = os.path.splitext(path)
+    partial = f'{root}.partial{ext}'      # a failed write leaves the figure from before whole
+    with writing(path, partial, hint=REPORT_HINT.format(dir=os.path.dirname(path) or '.')):
+        fig.savefig(partial, dpi=120, format=ext.lstrip('.') or 'png')
+        os.replace(partial, path)
     return path
 
 

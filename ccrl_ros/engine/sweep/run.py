@@ -250,11 +250,12 @@ def _run_sweep(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None, pr
     parts.remove()
     if plan.source and os.path.isfile(plan.source):
         copy = os.path.join(out_dir, 'sweep.yaml')
-        with writing(copy, hint='the results are complete'):
-            try:
-                shutil.copyfile(plan.source, copy)
-            except shutil.SameFileError:
-                pass  # the sweep was run from DIR/sweep.yaml itself
+        # Not when the sweep was run from DIR/sweep.yaml itself; through a partial, so that a
+        # failed copy never removes a good one.
+        if not (os.path.exists(copy) and os.path.samefile(plan.source, copy)):
+            with writing(copy, copy + '.partial', hint='the results are complete'):
+                shutil.copyfile(plan.source, copy + '.partial')
+                os.replace(copy + '.partial', copy)
     return summary
 
 
