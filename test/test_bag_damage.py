@@ -198,3 +198,34 @@ def test_a_chunk_of_impossible_length_loses_only_its_own_episodes(session, tmp_p
     assert analyses[0].audit is not None and 'departure' not in analyses[0].audit.verdict()
     out = ccrl('bag-repair', str(bag))
     assert out.returncode == 0 and f'{lost} of 14691 messages lost' in out.stdout, out.stdout
+
+
+def test_episodes_missing_from_a_bag_whose_damage_lost_nothing_are_not_blamed_on_it(session,
+                                                                                  tmp_path):
+    # Review 9: any warning (here a summary schema read from the data instead, nothing lost)
+    # made every gap "lost where the bag is damaged".
+    with open_bag(session['bag']) as bag:
+        types = bag.topics
+        stamps = [stamp for _topic, stamp, _raw in bag.raw_messages()]
+    lo, hi = stamps[len(stamps) * 2 // 5], stamps[len(stamps) * 3 // 5]
+    gap = tmp_path / 'gap'
+    writer = BagWriter(gap, flush_period=None).open()
+    conns = {}
+    with open_bag(session['bag']) as bag:
+        for topic, stamp, raw in bag.raw_messages():
+            if lo < stamp < hi and topic not in ('/session_config', '/world'):
+                continue
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, types[topic])
+            writer.write(conns[topic], stamp, raw)
+    writer.close()
+    bag = damaged(gap, tmp_path / 'bag', _not_utf8)
+    with pytest.warns(BagWarning, match=r"summary's schema \d+ differs from the data's"):
+        with open_bag(bag) as opened:
+            assert opened.salvage is not None and not opened.salvage.problems
+    analyses, _ = analyze([str(bag)], str(tmp_path / 'out'), plots=False, html=False,
+                          audit=False)
+    run = analyses[0].run
+    text = ' '.join(run.warnings)
+    assert run.absent and 'not in the bag' in text, text
+    assert 'differs from the data' in text and 'lost where the bag is damaged' not in text, text

@@ -476,6 +476,14 @@ def continuation_bags(path: Path) -> list[Path]:
     return out
 
 
+def lost_data(salvage: Any) -> bool:
+    """Whether a bag's salvage report (None for an intact bag) says messages were lost: damage
+    that dropped data, messages short of its metadata's count, or an incomplete tail."""
+    if salvage is None:
+        return False
+    return bool(salvage.problems or (salvage.lost_messages or 0) > 0 or salvage.bytes_lost)
+
+
 def load_run(path: Path | str, namespace: str | None = None,
              episodes: int | None = None) -> RecordedRun:
     """Read the run in the bag at ``path`` (see the module docstring), with its continuation
@@ -490,6 +498,7 @@ def load_run(path: Path | str, namespace: str | None = None,
     warnings: list[str] = []
     counts: dict[str, int] = {}
     has_events = False
+    lost = False     # some part's salvage lost messages (a warning alone need not: an index)
     ns = ''
     for part in [path] + continuation_bags(path):
         with _warnings.catch_warnings():
@@ -519,11 +528,12 @@ def load_run(path: Path | str, namespace: str | None = None,
                 own = topic in (protocol.DIAGNOSTICS, protocol.ROSOUT)
                 reader.take(topic if own else topic[len(ns):], msg)
             warnings += list(bag.warnings)
+            lost = lost or lost_data(bag.salvage)
             for t in wanted:
                 counts[t] = counts.get(t, 0) + bag.counts.get(t, 0)
     assert reader is not None
     try:
-        return reader.finish(warnings, has_events, counts, episodes)
+        return reader.finish(warnings, has_events, counts, episodes, lost=lost)
     except BagError as err:
         if not warnings:
             raise
@@ -681,8 +691,9 @@ class _Collector:
         return doc, world, env
 
     def finish(self, warnings: list[str], has_events: bool, counts: dict[str, int],
-               n_episodes: int | None = None) -> RecordedRun:
-        damaged = list(warnings)   # the bag's own: what of it could not be read
+               n_episodes: int | None = None, lost: bool = False) -> RecordedRun:
+        """``lost``: the bag's salvage lost messages (only then are missing episodes blamed on
+        its damage; a rebuilt index, say, loses nothing)."""
         config = self._load_config()
         config_episodes = None
         if n_episodes is not None and n_episodes != config.episodes:
@@ -745,7 +756,7 @@ class _Collector:
             if inner:
                 text += (f'; episode{"s" if len(inner) > 1 else ""} {ranges(inner)} not in '
                          'the bag')
-                if damaged:
+                if lost:
                     text += (' (lost where the bag is damaged: the warning on its salvaged '
                              'copy says where)')
             if tail:
