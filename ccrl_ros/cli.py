@@ -88,7 +88,21 @@ def main(argv: list[str] | None = None) -> int:
         finally:   # a closed pipe shows here, inside the guard (also after --help's exit)
             sys.stdout.flush()
     except BrokenPipeError:
+        if not _stdout_broken():
+            raise    # another pipe (a child's, a socket): a real error, not our reader gone
         return _output_closed()
+
+
+def _stdout_broken() -> bool:
+    """Whether stdout is a pipe whose reader is gone (POLLERR on its write end); True where
+    stdout has no descriptor to ask (a test's capture)."""
+    import select
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+    except (OSError, ValueError, AttributeError):
+        return True
+    return any(ev & (select.POLLERR | select.POLLHUP) for _fd, ev in poller.poll(0))
 
 
 def _main(argv: list[str] | None) -> int:

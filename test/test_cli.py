@@ -77,3 +77,18 @@ def test_a_closed_output_pipe_ends_quietly_for_every_command(tmp_path):
         # (argparse's help ignores a failed write itself: it ends with 0.)
         allowed = (0, EXIT_BROKEN_PIPE) if '--help' in args else (EXIT_BROKEN_PIPE,)
         assert out.returncode in allowed, (args, out.returncode, out.stderr)
+
+
+def test_a_broken_pipe_that_is_not_stdout_is_no_closed_output(tmp_path):
+    # Review LOW: every BrokenPipeError was taken for a closed stdout and ended quietly.
+    code = ('from ccrl_ros import cli\n'
+            'def fail(argv):\n    raise BrokenPipeError(32, "Broken pipe")\n'
+            'cli._main = fail\nraise SystemExit(cli.main([]))\n')
+    with open(tmp_path / 'out.txt', 'w') as out:
+        done = subprocess.run([sys.executable, '-c', code], stdout=out, stderr=subprocess.PIPE,
+                              text=True, timeout=120)
+    assert done.returncode == 1 and 'BrokenPipeError' in done.stderr, done.stderr
+    closed = closed_pipe_run('run', '--method', 'ccrl', '--tau', '0.01', '--seeds', '2',
+                             '--episodes', '20')
+    from ccrl_ros.cli import EXIT_BROKEN_PIPE
+    assert closed.returncode == EXIT_BROKEN_PIPE and 'Traceback' not in closed.stderr
