@@ -188,8 +188,7 @@ def run_sweep(plan: SweepPlan, out_dir: str, engine: str = 'numba', chunk: int |
 
 def _run_sweep(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None, progress: bool,
                force: bool, scheduler: str | None, resume: bool) -> SweepSummary:
-    """:func:`run_sweep`, with ``out_dir`` locked."""
-    check_engine(engine)
+    """:func:`run_sweep`, with ``out_dir`` locked (and ``engine`` checked)."""
     if chunk is not None:
         check_value('chunk', chunk, count_meta(
             f'Sessions per batch (at most {BATCH_CELLS} session-episodes).', 1,
