@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 
 import pytest
 import yaml
@@ -237,6 +238,33 @@ def test_condition_tests_find_a_condition_that_matters_and_none_that_does_not():
     assert all(t['p'] is None for t in few)
 
 
+def test_the_mixed_model_drops_a_one_session_participant_and_gives_no_p_unconverged(
+        monkeypatch):
+    # Review 8a: one participant with a single session skipped the model for everyone;
+    # 8c: a fit that did not converge still reported its p.
+    from ccrl_ros.analysis.study_report import mixed_model
+    rng = __import__('numpy').random.default_rng(4)
+    table = {}
+    for p in range(6):
+        base = rng.normal(100, 30)
+        table[f'p{p}'] = {n: {'hs': base + 40.0 * n + rng.normal(0, 5)} for n in (1, 2, 3)}
+    table['late'] = {1: {'hs': 90.0}}
+    rec = mixed_model(table, [1, 2, 3], 'hs')
+    assert rec['p'] is not None and rec['p'] < 0.01 and rec['participants'] == 6
+    assert 'left out (fewer than 2 sessions): late' in rec['note']
+    import statsmodels.regression.mixed_linear_model as mlm
+    fit = mlm.MixedLM.fit
+
+    def unconverged(self, *args, **kwargs):
+        result = fit(self, *args, **kwargs)
+        result.converged = False
+        return result
+    monkeypatch.setattr(mlm.MixedLM, 'fit', unconverged)
+    rec = mixed_model(table, [1, 2, 3], 'hs')
+    assert rec['p'] is None and rec['converged'] is False and rec['p_unconverged'] < 0.01
+    assert rec['note'].startswith('the fit did not converge: no p')
+
+
 def test_the_study_verb_is_listed(capsys):
     from ccrl_ros import cli
     assert cli.main(['study']) == 2
@@ -264,17 +292,24 @@ def test_resume_refuses_a_study_another_ccrl_study_still_runs(tmp_path):
     folder = tmp_path / 'study'
     proto = study.new_study(str(path), str(folder), None)
     assert study.resumed_study(str(folder)).info == proto.info
-    other = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)', 'ccrl',
-                              'study'])
+    # Another ccrl study holds the folder (a lock, not a pid mark: two resumes that both read
+    # the state before either writes it cannot both pass).
+    holder = subprocess.Popen(
+        [sys.executable, '-c', 'import sys\nfrom ccrl_ros.studies import study\n'
+         'from ccrl_ros.folder_lock import folder_lock\n'
+         f'with folder_lock({str(folder)!r}, "resume", "busy"):\n'
+         '    print("locked", flush=True)\n    sys.stdin.read()\n'],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert holder.stdout is not None
+    before = (folder / 'study_state.json').read_text()
     try:
-        state = json.loads((folder / 'study_state.json').read_text())
-        state['study_pid'] = other.pid
-        (folder / 'study_state.json').write_text(json.dumps(state))
-        with pytest.raises(ConfigError, match=f'being run by ccrl study \\(pid {other.pid}\\)'):
+        assert holder.stdout.readline() == 'locked\n'
+        with pytest.raises(ConfigError, match='is being run by another ccrl study'):
             study.StudyRun(str(folder), proto).run()
+        assert (folder / 'study_state.json').read_text() == before      # nothing touched
     finally:
-        other.kill()
-        other.wait()
+        holder.communicate('', timeout=60)
+    assert holder.returncode == 0
     (folder / 'protocol.yaml').write_text(yaml.safe_dump(with_()))   # edited since
     with pytest.raises(ConfigError, match='does not list the sessions'):
         study.resumed_study(str(folder))
@@ -316,3 +351,83 @@ def test_the_stations_address_is_found_in_the_launch_output_or_the_node_logs(tmp
     run.url = ''
     run.note_url('station advisor ready, no address yet', slot)
     assert run.url == ''
+
+
+def begun_study(tmp_path):
+    """A one-session study whose session folder exists (the study was killed in it)."""
+    doc = with_(conditions=[{'method': 'ia'}],
+                participants=[{'id': 's', 'simulated': {'tau': 0.1}}])
+    path = tmp_path / 'p.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    folder = tmp_path / 'study'
+    proto = study.new_study(str(path), str(folder), None)
+    (slot,) = plan(proto)
+    where = folder / slot.folder
+    where.mkdir(parents=True)
+    (where / study.SYSTEM_FILE).write_text('{}\n')
+    return folder, proto, where
+
+
+def old_launch(system_file):
+    """A process with the command line of the killed study's launch; ends when stdin closes.
+    Returned once /proc shows its command line (empty for a moment after the exec)."""
+    proc = subprocess.Popen([sys.executable, '-c', 'import sys; sys.stdin.read()',
+                             'ccrl_ros.cli', 'launch', str(system_file)],
+                            stdin=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while proc.pid not in study.launches_of(str(system_file)):
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.01)
+    return proc
+
+
+def test_resume_never_overlaps_the_killed_studys_launch_still_running(tmp_path, monkeypatch):
+    # Killed between starting the launch and saving RUNNING: no launch_pid in the state; the
+    # launch is found by its command line, and a resume that cannot outwait it is refused.
+    folder, proto, where = begun_study(tmp_path)
+    started = []
+    monkeypatch.setattr(study.StudyRun, 'session', lambda self, slot, entry: started.append(1))
+    monkeypatch.setattr(study, 'STALE_WAIT', 0.5)
+    launch = old_launch(where / study.SYSTEM_FILE)
+    try:
+        with pytest.raises(ConfigError, match=f'the launch of the killed study \\(pid '
+                           f'{launch.pid}\\) still runs'):
+            study.StudyRun(str(folder), proto, say=lambda _t: None).run()
+    finally:
+        launch.communicate('', timeout=60)
+    assert started == [] and sorted(os.listdir(where.parent)) == [where.name]   # no rename
+
+
+def test_resume_waits_for_the_old_launch_and_never_repeats_a_finished_session(tmp_path,
+                                                                             monkeypatch):
+    # Killed after the launch wrote results.json and closed its bag, before DONE was saved.
+    folder, proto, where = begun_study(tmp_path)
+    (where / 'I_ia_seed1_x' / 'bag').mkdir(parents=True)
+    (where / 'I_ia_seed1_x' / 'results.json').write_text('{}')
+    (where / 'I_ia_seed1_x' / 'bag' / 'metadata.yaml').write_text('{}')
+    started = []
+    monkeypatch.setattr(study.StudyRun, 'session', lambda self, slot, entry: started.append(1))
+    launch = old_launch(where / study.SYSTEM_FILE)
+    said = []
+
+    def say(text):
+        said.append(text)
+        if text.startswith('waiting') and launch.stdin:
+            launch.stdin.close()        # the old launch ends while the study waits for it
+    try:
+        assert study.StudyRun(str(folder), proto, say=say).run() == 0
+    finally:
+        launch.kill()
+        launch.wait(timeout=60)
+    assert said[0] == f'waiting (up to 60 s) for the launch of the killed study (pid ' \
+        f'{launch.pid}) to stop'
+    assert started == [] and sorted(os.listdir(where.parent)) == [where.name]
+    (entry,) = json.loads((folder / 'study_state.json').read_text())['sessions']
+    assert (entry['status'], entry['launch_dir'], entry['cut']) == ('done', 'I_ia_seed1_x', [])
+    # A bag left open (no metadata.yaml) is no finished session: cut, kept, run again.
+    (entry,) = (state := json.loads((folder / 'study_state.json').read_text()))['sessions']
+    entry['status'] = 'running'
+    (folder / 'study_state.json').write_text(json.dumps(state))
+    (where / 'I_ia_seed1_x' / 'bag' / 'metadata.yaml').unlink()
+    assert study.StudyRun(str(folder), proto, say=lambda _t: None).run() == 0
+    assert started == [1] and (where.parent / f'{where.name}.cut-1').is_dir()
