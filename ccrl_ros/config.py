@@ -15,9 +15,10 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+from ccrl_ros import paper
 from ccrl_ros.core import methods
 from ccrl_ros.errors import ConfigError
-from ccrl_ros.fields import (Field, check_value, choice, count, describe_range,  # noqa: F401
+from ccrl_ros.fields import (Field, check_value, choice, count, describe_range,
                              flag, number, text)
 
 METHODS = methods.PAPER
@@ -478,6 +479,14 @@ def from_parameters(data: Mapping[str, Any], source: str = '') -> SessionConfig:
     return SessionConfig.from_mapping(data, source)
 
 
-def paper_beta(world: str) -> float:
-    """The paper's best autonomous temperature decay for a world (III.F)."""
-    return {'I': 1.3, 'II': 0.7}.get(world, 1.3)
+def paper_beta(world: str, field: str = 'learner.beta', source: str = '') -> float:
+    """The paper's best autonomous temperature decay for world I or II (``paper.WORLDS``).
+    Any other world (a world file of one's own) has none: a ConfigError naming ``field``,
+    the missing beta, rather than a silent guess (docs/choices.md)."""
+    known = paper.WORLDS.get(world)
+    if known is None:
+        allowed = describe_range(LearnerConfig.field_meta('beta'))
+        raise ConfigError(field, f"missing, and world {world!r} is not one of the paper's "
+                          f"worlds ({', '.join(paper.WORLDS)}), so it has no paper beta: "
+                          f'give beta, {allowed}', source)
+    return known.beta

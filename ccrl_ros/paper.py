@@ -24,6 +24,28 @@ K = 5
 
 
 @dataclass(frozen=True)
+class PaperWorld:
+    """One of the paper's two grid worlds, as its text describes it: the one home of these
+    numbers (``config.paper_beta``, ``engine/calibrate.py`` and the claims below read them)."""
+
+    obstacles: int
+    """Obstacle cells (III.D)."""
+    path_length: int
+    """Steps of the shortest path from start to goal (III.D)."""
+    beta: float
+    """The best temperature decay of the autonomous learner, T = 1/n^beta (III.F)."""
+    sp: float
+    """The autonomous learner's SP (%) at that beta (III.F)."""
+
+
+WORLDS: dict[str, PaperWorld] = {
+    'I': PaperWorld(obstacles=60, path_length=13, beta=1.3, sp=63.0),
+    'II': PaperWorld(obstacles=100, path_length=16, beta=0.7, sp=37.0),
+}
+"""The paper's worlds by name; any other world has no paper beta (``config.paper_beta``)."""
+
+
+@dataclass(frozen=True)
 class Claim:
     """One number the paper states, and where."""
 
@@ -32,10 +54,11 @@ class Claim:
 
 
 PAPER_CLAIMS: dict[str, Claim] = {
-    'beta_I': Claim(1.3, 'III.F, 1st paragraph: best beta 1.3 (world I) and 0.7 (world II)'),
-    'beta_II': Claim(0.7, 'III.F, 1st paragraph'),
-    'auto_I': Claim(63.0, 'III.F, 1st paragraph: autonomous SP 63 % (world I)'),
-    'auto_II': Claim(37.0, 'III.F, 1st paragraph: autonomous SP 37 % (world II)'),
+    'beta_I': Claim(WORLDS['I'].beta, 'III.F, 1st paragraph: best beta 1.3 (world I) and 0.7 '
+                    '(world II)'),
+    'beta_II': Claim(WORLDS['II'].beta, 'III.F, 1st paragraph'),
+    'auto_I': Claim(WORLDS['I'].sp, 'III.F, 1st paragraph: autonomous SP 63 % (world I)'),
+    'auto_II': Claim(WORLDS['II'].sp, 'III.F, 1st paragraph: autonomous SP 37 % (world II)'),
     'expert_I': Claim(99.0, 'III.F, 1st paragraph: expert (tau = 0.01) CCRL 99 % (world I, '
                       'full view)'),
     'expert_II': Claim(96.0, 'III.F, 1st paragraph: expert CCRL 96 % (world II, full view)'),
@@ -55,8 +78,9 @@ PAPER_CLAIMS: dict[str, Claim] = {
                                'of 178 steps"'),
     'fig1_random_optimal': Claim(0.0, 'III.B, Fig. 1: random action selections "do not '
                                  'achieve the optimal solution at all"'),
-    'optimal_I': Claim(13.0, 'III.D: shortest paths 13 (world I) and 16 (world II) steps'),
-    'optimal_II': Claim(16.0, 'III.D'),
+    'optimal_I': Claim(float(WORLDS['I'].path_length), 'III.D: shortest paths 13 (world I) '
+                       'and 16 (world II) steps'),
+    'optimal_II': Claim(float(WORLDS['II'].path_length), 'III.D'),
 }
 """Single numbers from the paper's text, with their place."""
 

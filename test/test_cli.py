@@ -31,7 +31,10 @@ def test_bad_values_are_one_line_errors(tmp_path):
     assert out.returncode == 2
     assert out.stderr.strip() == ('ccrl run: error: command line: method.lam: got 0.0, '
                                   'allowed a number in (0, 1]')
-    out = ccrl('run', '--world', 'III')
+    out = ccrl('run', '--world', 'III')     # no paper beta for it: a one-line error, no guess
+    assert out.returncode == 2 and "learner.beta: missing, and world 'III'" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    out = ccrl('run', '--world', 'III', '--beta', '1')
     assert out.returncode == 2 and 'unknown world' in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     bad = tmp_path / 'cfg.yaml'

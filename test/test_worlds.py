@@ -50,3 +50,29 @@ def test_field_of_view_covers_only_part_of_the_path():
                 break
             s = int(t.next_state[s, a])
         assert not seen[0] and any(seen) and not all(seen)
+
+
+def test_the_paper_world_numbers_have_one_home():
+    """paper.WORLDS is the one home: the calibration, the claims and paper_beta are views."""
+    from ccrl_ros import paper
+    from ccrl_ros.config import paper_beta
+    for name, world in paper.WORLDS.items():
+        assert PAPER[name] == {'obstacles': world.obstacles, 'path_length': world.path_length,
+                               'beta': world.beta, 'sp': world.sp}
+        assert paper_beta(name) == world.beta == paper.PAPER_CLAIMS[f'beta_{name}'].value
+        assert paper.PAPER_CLAIMS[f'auto_{name}'].value == world.sp
+        assert paper.PAPER_CLAIMS[f'optimal_{name}'].value == world.path_length
+    assert (paper_beta('I'), paper_beta('II')) == (1.3, 0.7)
+
+
+def test_a_world_of_ones_own_without_beta_is_a_one_line_error():
+    from ccrl_ros.config import paper_beta
+    from ccrl_ros.errors import ConfigError
+    with pytest.raises(ConfigError) as err:
+        paper_beta('worlds/mine.yaml', source='run.yaml')
+    assert err.value.field == 'learner.beta'
+    assert '\n' not in str(err.value)
+    assert str(err.value).startswith("run.yaml: learner.beta: missing, and world "
+                                     "'worlds/mine.yaml' is not one of the paper's worlds")
+    with pytest.raises(ConfigError, match='^beta: '):
+        paper_beta('III', field='beta')

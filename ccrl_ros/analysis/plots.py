@@ -18,8 +18,9 @@ import numpy as np
 import pandas as pd
 
 from ccrl_ros.analysis import measures
-from ccrl_ros.config import AdvisorConfig, EnvConfig, paper_beta
+from ccrl_ros.config import AdvisorConfig, EnvConfig
 from ccrl_ros.errors import CcrlError, ConfigError, writing
+from ccrl_ros.paper import WORLDS
 
 METHOD_STYLE = {'autonomous': ('Autonomous', 'tab:gray'), 'ccrl': ('CCRL', 'tab:blue'),
                 'ia': ('IA', 'tab:orange'), 'combined': ('Combined', 'tab:green')}
@@ -117,8 +118,8 @@ def _nearest(values: Sequence[float], target: float) -> float:
 
 
 def _pick_beta(values: Sequence[float], world: str) -> float:
-    paper = paper_beta(world)
-    return paper if paper in values else min(values)
+    known = WORLDS.get(world)   # a world of one's own has no paper beta: the smallest one
+    return known.beta if known is not None and known.beta in values else min(values)
 
 
 def _sp_by_tau(analysis: measures.Analysis, combos: pd.DataFrame) -> pd.DataFrame:

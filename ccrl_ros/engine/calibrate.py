@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -26,11 +27,9 @@ from ccrl_ros.core import rng
 from ccrl_ros.core.world import GridWorld
 from ccrl_ros.core.worldgen import generate_layout
 from ccrl_ros.engine.batch import WorldCache, run_batch
+from ccrl_ros.paper import WORLDS
 
-PAPER: dict[str, dict[str, Any]] = {
-    'I': {'obstacles': 60, 'path_length': 13, 'beta': 1.3, 'sp': 63.0},
-    'II': {'obstacles': 100, 'path_length': 16, 'beta': 0.7, 'sp': 37.0},
-}
+PAPER: dict[str, dict[str, Any]] = {name: asdict(w) for name, w in WORLDS.items()}
 
 
 class _FixedWorldCache(WorldCache):

@@ -176,7 +176,10 @@ def _session(data: Any, source: str) -> dict[str, Any]:
         session['advisor'] = dict(advisor, view=view)
     learner = _mapping(session.get('learner'), 'session.learner', source)
     if 'beta' not in learner:   # the same default as ccrl launch: the paper's best decay
-        session['learner'] = dict(learner, beta=paper_beta(str(session.get('world', 'I'))))
+        world = str(session.get('world', 'I'))
+        _check_world(world, source)     # an unknown world is named as such, before its beta
+        session['learner'] = dict(learner, beta=paper_beta(world, 'session.learner.beta',
+                                                           source))
     SessionConfig.from_mapping(session, source, 'session.')
     return session
 
@@ -263,12 +266,16 @@ def check_protocol(data: Mapping[str, Any], source: str = '') -> Protocol:
                             'the teacher every state and needs its importance, which a person '
                             f'does not send (participant {p.id})', source)
             proto.config(p, c)
+    _check_world(str(session.get('world', 'I')), source)
+    return proto
+
+
+def _check_world(world: str, source: str) -> None:
     from ccrl_ros.core.world import load_world
     try:
-        load_world(str(session.get('world', 'I')))
+        load_world(world)
     except CcrlError as err:
         raise _fail('session.world', str(err).split(': ', 1)[-1], source) from None
-    return proto
 
 
 def load_protocol(path: str) -> Protocol:
