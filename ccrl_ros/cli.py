@@ -18,7 +18,7 @@ COMMANDS = (
     ('run', 'ccrl_ros.engine.single', 'run one learning session and print its measures'),
     ('demo', 'ccrl_ros.demo', 'the embedded default: a short end-to-end run with results'),
     ('sweep', 'ccrl_ros.studies.sweep', 'run a parameter sweep from a YAML file'),
-    ('tables', 'ccrl_ros.analysis.tables', 'tables and plots from a sweep directory'),
+    ('tables', 'ccrl_ros.analysis.sweeps.tables', 'tables and plots from a sweep directory'),
     ('reproduction', 'ccrl_ros.studies.reproduction',
      'docs/reproduction.md from a sweep of config/sweeps/reproduction.yaml'),
     ('fit', 'ccrl_ros.fit.cli', 'fit the rules the paper leaves open to its published numbers'),
@@ -26,7 +26,7 @@ COMMANDS = (
     ('study', 'ccrl_ros.studies.study', 'run a study: participants x conditions from one '
      'protocol, session after session (--resume continues one)'),
     ('analyze', 'ccrl_ros.studies.analyze', 'measures, plots and a report from bags'),
-    ('audit', 'ccrl_ros.analysis.audit', 'check a recorded run against the algorithm'),
+    ('audit', 'ccrl_ros.analysis.runs.audit', 'check a recorded run against the algorithm'),
     ('bag-repair', 'ccrl_ros.bag.salvage', 'repair a bag whose recorder was killed, or that is '
      'damaged or whose index disagrees with its data'),
 )

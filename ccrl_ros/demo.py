@@ -70,7 +70,7 @@ def ros_part(args: argparse.Namespace) -> int:
 
 def report_bag(bag: str, cfg: SessionConfig) -> int:
     """The session's measures computed from the bag alone, beside the engine's for the seed."""
-    from ccrl_ros.analysis.bag_episodes import load_run
+    from ccrl_ros.analysis.runs.bag_episodes import load_run
     run = load_run(bag)
     for warning in run.warnings:
         print(f'warning: {warning}')

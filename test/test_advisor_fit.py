@@ -1,4 +1,4 @@
-"""The advisor's skill from its answers (ccrl_ros.analysis.advisor_fit), against the core's
+"""The advisor's skill from its answers (ccrl_ros.analysis.advisor.advisor_fit), against the core's
 simulated advisors: the fitted models are the simulated ones, and the 95 % intervals hold the
 true parameter in at least 90 % of simulated sessions."""
 from __future__ import annotations
@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from ccrl_ros.analysis.advisor_fit import (ONE_SIDED_DROP, TAU_RANGE, Answer, AnswerData,
-                                           estimate_skill, fit_model, nearest_level,
-                                           probabilities, scale_text)
+from ccrl_ros.analysis.advisor.advisor_fit import (ONE_SIDED_DROP, TAU_RANGE, Answer, AnswerData,
+                                                   estimate_skill, fit_model, nearest_level,
+                                                   probabilities, scale_text)
 from ccrl_ros.config import AdvisorConfig, EnvConfig
 from ccrl_ros.core.advisor import SimulatedAdvisor
 from ccrl_ros.core.world import load_world, optimal_q
@@ -191,7 +191,7 @@ def test_answers_outside_the_view_no_advice_and_timeouts_are_counted_not_fitted(
 
 
 def test_the_paper_scale():
-    from ccrl_ros.analysis.advisor_fit import Estimate
+    from ccrl_ros.analysis.advisor.advisor_fit import Estimate
     assert nearest_level(0.12) == (0.1, 'moderately expert')
     assert nearest_level(0.2) == (0.3, 'limited skills')
     assert nearest_level(0.02)[1] == 'expert'

@@ -13,9 +13,9 @@ import yaml
 
 from advisor_bags import write_advisor_bag
 from ccrl_ros import cli
-from ccrl_ros.analysis import measures as paper_measures
-from ccrl_ros.analysis.advisor_session import advisor_section
-from ccrl_ros.analysis.bag_episodes import load_run
+from ccrl_ros.analysis.sweeps import measures as paper_measures
+from ccrl_ros.analysis.runs.advisor_session import advisor_section
+from ccrl_ros.analysis.runs.bag_episodes import load_run
 from ccrl_ros.config import AdvisorConfig
 from ccrl_ros.core import rng
 from ccrl_ros.engine.batch import run_batch
@@ -40,11 +40,12 @@ def _imports(path: Path) -> set[str]:
 
 def test_layers_the_engine_and_the_analysis_never_import_the_studies():
     for layer in ('core', 'engine', 'analysis', 'nodes', 'bag'):
-        for path in (ROOT / layer).glob('*.py'):
+        for path in (ROOT / layer).rglob('*.py'):
             bad = [m for m in _imports(path) if m.startswith('ccrl_ros.studies')]
             assert not bad, (path, bad)
     # The advisor's analysis reads bags and fits; it runs no engine.
-    for name in ('advisor_fit', 'advisor_session', 'advisor_plots', 'advisor_html'):
+    for name in ('advisor/advisor_fit', 'runs/advisor_session', 'runs/advisor_plots',
+                 'runs/advisor_html'):
         mods = _imports(ROOT / 'analysis' / f'{name}.py')
         assert not [m for m in mods if m.startswith('ccrl_ros.engine')], (name, mods)
 

@@ -1,4 +1,4 @@
-"""The advisor of a recorded session (ccrl_ros.analysis.advisor_session) from synthetic bags:
+"""The advisor of a recorded session (ccrl_ros.analysis.runs.advisor_session) from synthetic bags:
 one estimate per advisor, answers counted by kind, the human side and its trends."""
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from advisor_bags import simulated, write_advisor_bag
-from ccrl_ros.analysis.advisor_session import NO_ADVICE, advisor_section, categorise
-from ccrl_ros.analysis.bag_episodes import AdviceCall, load_run
+from ccrl_ros.analysis.runs.advisor_session import NO_ADVICE, advisor_section, categorise
+from ccrl_ros.analysis.runs.bag_episodes import AdviceCall, load_run
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.world import load_world, optimal_q
 from test_analysis_bags import session, write_session_bag

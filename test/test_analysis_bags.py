@@ -19,8 +19,8 @@ import yaml
 from rosbags.typesys import Stores, get_typestore
 
 from ccrl_ros.protocol import kv_text
-from ccrl_ros.analysis.audit import audit
-from ccrl_ros.analysis.bag_report import analyze, read_episodes_csv
+from ccrl_ros.analysis.runs.audit import audit
+from ccrl_ros.analysis.runs.bag_report import analyze, read_episodes_csv
 from ccrl_ros.bag.types import shipped_defs, types_from_msgdef
 from ccrl_ros.bag.writer import BagWriter
 from ccrl_ros.config import SessionConfig
@@ -352,7 +352,7 @@ def test_analyze_equals_the_engine_and_the_audit_conforms(case, bags, tmp_path):
 
 
 def test_greedy_path_is_the_replayed_q_tables(bags):
-    from ccrl_ros.analysis.bag_episodes import load_run
+    from ccrl_ros.analysis.runs.bag_episodes import load_run
     path, cfg, ref = bags['ia_expert']
     run = load_run(path)
     q = run.replay_q()
@@ -431,7 +431,7 @@ def test_audit_names_a_changed_observation_cell(bags, tmp_path):
 
 def test_audit_names_an_advised_move_not_executed(bags, tmp_path):
     path, cfg, ref = bags['ia_expert']
-    from ccrl_ros.analysis.bag_episodes import load_run
+    from ccrl_ros.analysis.runs.bag_episodes import load_run
     run = load_run(path)
     call = next(c for ep in run.episodes for cs in ep.calls.values() for c in cs
                 if c.move is not None)
@@ -498,7 +498,7 @@ def test_a_bag_given_twice_or_through_an_alias_counts_once(bags, tmp_path, capsy
     from argparse import Namespace
 
     import shutil
-    from ccrl_ros.analysis.bag_report import run_cli
+    from ccrl_ros.analysis.runs.bag_report import run_cli
     a, b = bags['ia_expert'][0], bags['autonomous'][0]
     shutil.copytree(a, tmp_path / 'copy_of_a')    # the same recording in another folder
     given = [str(a), str(b), f'{a}/.', f'{a}/../{a.name}', str(a / f'{a.name}.mcap'),

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from ccrl_ros import cli
-from ccrl_ros.analysis.bag_report import read_episodes_csv
+from ccrl_ros.analysis.runs.bag_report import read_episodes_csv
 from ccrl_ros.bag.writer import BagWriter
 from test_analysis_bags import CASES, T0, assert_equals_engine, store, write_session_bag
 
@@ -186,7 +186,7 @@ def test_several_bags_get_a_comparison_with_the_score(good_bag, tmp_path, capsys
 def test_comparison_score_groups():
     import pandas as pd
 
-    from ccrl_ros.analysis.bag_report import comparison_table
+    from ccrl_ros.analysis.runs.bag_report import comparison_table
     nan = float('nan')
     base = {'world': 'I', 'view': 'full', 'omega': 1.0, 'psi': nan, 'beta': 1.3,
             'method': 'ccrl', 'lam': 0.05}

@@ -1,7 +1,7 @@
 """report.html renders in a real headless Chromium with every plot present.
 
-The page is rendered to a PNG (``ccrl_ros.analysis.browser``) and the pixels are analysed: each
-plot is a pure-white region (matplotlib's figure background inside its white frame) on the
+The page is rendered to a PNG (``ccrl_ros.analysis.runs.browser``) and the pixels are analysed:
+each plot is a pure-white region (matplotlib's figure background inside its white frame) on the
 non-white page, so the outermost white regions of the screenshot are the plots. There must be
 one per embedded PNG, in the order of the page, as wide as the PNG, with drawn content (ink
 and coloured lines) inside. The DOM after load must show every image decoded.
@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ccrl_ros.analysis import browser
-from ccrl_ros.analysis.advisor_session import PLOT_FILES as ADVISOR_PLOTS
-from ccrl_ros.analysis.bag_plots import PLOT_FILES
-from ccrl_ros.analysis.bag_report import analyze
-from ccrl_ros.analysis.report_html import PAGE_BG
+from ccrl_ros.analysis.runs import browser
+from ccrl_ros.analysis.runs.advisor_session import PLOT_FILES as ADVISOR_PLOTS
+from ccrl_ros.analysis.runs.bag_plots import PLOT_FILES
+from ccrl_ros.analysis.runs.bag_report import analyze
+from ccrl_ros.analysis.runs.report_html import PAGE_BG
 from test_analysis_bags import CASES, write_session_bag
 
 CHROMIUM = browser.find_chromium()

@@ -27,8 +27,8 @@ from conftest import PYTHON, REPO, _claim_domain, kill_token
 
 pytest.importorskip('rclpy')
 
-from ccrl_ros.analysis.audit import audit
-from ccrl_ros.analysis.bag_report import analyze, read_episodes_csv
+from ccrl_ros.analysis.runs.audit import audit
+from ccrl_ros.analysis.runs.bag_report import analyze, read_episodes_csv
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.selftests import MODE_GUIDED
 from ccrl_ros.core.session import run_session

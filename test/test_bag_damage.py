@@ -19,8 +19,8 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from ccrl_ros.analysis.audit import audit
-from ccrl_ros.analysis.bag_report import analyze
+from ccrl_ros.analysis.runs.audit import audit
+from ccrl_ros.analysis.runs.bag_report import analyze
 from ccrl_ros.bag.reader import BagWarning, open_bag
 from ccrl_ros.bag.scan import check_bag
 from ccrl_ros.bag.writer import BagWriter

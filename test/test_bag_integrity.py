@@ -29,8 +29,8 @@ from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
 from conftest import PYTHON, REPO, _claim_domain, kill_token
-from ccrl_ros.analysis.audit import audit
-from ccrl_ros.analysis.bag_report import analyze
+from ccrl_ros.analysis.runs.audit import audit
+from ccrl_ros.analysis.runs.bag_report import analyze
 from ccrl_ros.bag import salvage
 from ccrl_ros.bag.reader import BagWarning, open_bag
 from ccrl_ros.bag.scan import check_bag
@@ -481,7 +481,7 @@ def test_a_recording_that_disagrees_with_itself_is_measured_from_one_source(tmp_
     # the final status still say 25. Every measure comes from those 25, the analysis says
     # so per measure, and the audit still names the disagreement.
     from test_analysis_bags import CASES, write_session_bag
-    from ccrl_ros.analysis.bag_report import MEASURE_LABELS, read_episodes_csv
+    from ccrl_ros.analysis.runs.bag_report import MEASURE_LABELS, read_episodes_csv
     write_session_bag(CASES['ccrl_limited'], tmp_path / 'orig')
     (good,), _ = analyze([str(tmp_path / 'orig')], str(tmp_path / 'a0'), plots=False,
                          html=False)

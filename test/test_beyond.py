@@ -107,8 +107,8 @@ SKILLS = [{'label': '0.01', 'tau': 0.01}, {'label': '1', 'tau': 1},
 
 def results(tmp_path, name: str, **sweep: Any):
     """A small sweep (a mapping in the schema of the beyond files) run with the numba engine,
-    read back as :class:`ccrl_ros.analysis.beyond.Results`."""
-    from ccrl_ros.analysis.beyond import Results
+    read back as :class:`ccrl_ros.analysis.sweeps.beyond.Results`."""
+    from ccrl_ros.analysis.sweeps.beyond import Results
     from ccrl_ros.engine.sweep import parse_sweep, run_sweep
     data = {'worlds': ['I'], 'views': ['full'], 'replications': 1, **TINY, **sweep}
     out = str(tmp_path / name)
@@ -120,7 +120,7 @@ def test_trust_sweep_threshold_extremes(tmp_path) -> None:
     """Threshold 0 never distrusts (identical to no assessment); threshold 1 without probes
     distrusts in every session, from its first guided episode on, and never takes advice
     again."""
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.analysis.sweeps import beyond
     variants: list[dict[str, Any]] = [
         {'label': 'none', 'method': {'method': 'ccrl', 'omega': 'inf'}},
         {'label': 'thr 0', 'method': {**TRUST, 'trust_threshold': 0.0}},
@@ -149,7 +149,7 @@ def test_trust_sweep_threshold_extremes(tmp_path) -> None:
 
 def test_trust_label_and_the_symmetric_prior() -> None:
     """A variant's ``same: {trust_b: trust_a}`` gives trust_b trust_a's value."""
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.analysis.sweeps import beyond
     from ccrl_ros.engine.sweep import parse_sweep
     plan = parse_sweep({'variants': [{'label': 'a={trust_a:g}', 'method': {
         **TRUST, 'trust_forget': 0.5}, 'grid': {'trust_a': [2.0, 4.0]},
@@ -163,7 +163,7 @@ def test_trust_label_and_the_symmetric_prior() -> None:
 
 
 def test_meets_and_pareto() -> None:
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.analysis.sweeps import beyond
     nan = float('nan')
 
     def cell(sp, rejected, at):
@@ -185,7 +185,7 @@ GRID_LABEL = 'thr {trust_threshold:g}, a=b {trust_a:g}, λ {trust_forget:g}, pro
 
 
 def test_trust_lines_tiny(tmp_path) -> None:
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.analysis.sweeps import beyond
     trust = results(tmp_path, 'trust', advisors=SKILLS, variants=REFS + [
         {'label': 'trust_probe = {trust_probe:g}', 'method': TRUST,
          'grid': {'trust_probe': [0, 10]}}])
@@ -207,7 +207,7 @@ def test_trust_lines_tiny(tmp_path) -> None:
 
 def test_trust_lines_both_views_show_the_other_taus(tmp_path) -> None:
     """The criteria judge the expert and random advisors; the rows shown get every τ."""
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.analysis.sweeps import beyond
     skills = [SKILLS[0], {'label': '0.3', 'tau': 0.3}] + SKILLS[1:]
     views = ['full', 'limited']
     trust = results(tmp_path, 'trust', advisors=skills, views=views, variants=REFS + [
@@ -228,7 +228,7 @@ def test_trust_lines_both_views_show_the_other_taus(tmp_path) -> None:
 def test_importance_thresholds_span_early_advising_to_autonomous(tmp_path) -> None:
     """Threshold 0: every state is important, as early advising; a threshold above every Q
     range: never advised, the autonomous learner."""
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.analysis.sweeps import beyond
     res = results(tmp_path, 'importance', views=['limited'], tau=[0.3], variants=[
         {'label': 'Autonomous', 'method': {'method': 'autonomous'}},
         {'label': 'Early advising (reference)', 'method': {'method': 'early'}},
@@ -250,7 +250,7 @@ def test_importance_thresholds_span_early_advising_to_autonomous(tmp_path) -> No
 
 
 def test_splice_keeps_hand_written_text_and_replaces_sections() -> None:
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.analysis.sweeps import beyond
     mark, bottom = beyond.GENERATED_MARK, beyond.BOTTOM_MARK
     old = '\n'.join(['# Hand title', 'findings', '', mark + ' x`', '', '## A', 'old a', '',
                      '## B', 'old b', '', bottom + ' 1 s)', ''])
@@ -281,7 +281,7 @@ def test_team_lines_tuned_trust_rows(beyond_results) -> None:
     included, with per-advisor distrust for the trust rows."""
     import os
 
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.analysis.sweeps import beyond
     res = beyond.Results(os.path.join(beyond_results, 'teams'))
     lines = beyond.team_lines(res)
     rows = [line for line in lines if line.startswith('| ') and ' % |' in line]
@@ -354,7 +354,7 @@ def test_trust_replay_matches_the_recorded_distrust() -> None:
 def test_budget_section_spends_at_most_the_budget(tmp_path) -> None:
     """Budget 0 is the autonomous learner; no session's HS exceeds its budget; early advising
     in the full view spends exactly its (small) budget in every session; every row is there."""
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.analysis.sweeps import beyond
     methods = {'Early advising': {'method': 'early'},
                'Ask uncertain (Ψ=1)': {'method': 'ask_uncertain', 'psi': 1}}
 
@@ -401,11 +401,11 @@ def test_budget_section_spends_at_most_the_budget(tmp_path) -> None:
 
 
 def test_the_analysis_only_reads() -> None:
-    """analysis/beyond.py runs no session: it imports neither the batch engine nor the sweep
+    """analysis/sweeps/beyond.py runs no session: it imports neither the batch engine nor the sweep
     runner, only the store's reader (the runner is studies/beyond.py)."""
     import ast
 
-    from ccrl_ros.analysis import beyond
+    from ccrl_ros.analysis.sweeps import beyond
     with open(beyond.__file__, encoding='utf-8') as fh:
         tree = ast.parse(fh.read())
     names = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}

@@ -301,8 +301,8 @@ def test_a_killed_launchers_session_resumes_to_the_uninterrupted_one(tmp_path, r
     assert res['modes'] == [e.mode for e in ref.episodes]
     assert res['helped'] == [e.helped for e in ref.episodes]
     assert (run / 'bag_2' / 'metadata.yaml').exists()
-    from ccrl_ros.analysis.audit import audit
-    from ccrl_ros.analysis.bag_episodes import load_run
+    from ccrl_ros.analysis.runs.audit import audit
+    from ccrl_ros.analysis.runs.bag_episodes import load_run
     recorded = load_run(run / 'bag')
     assert recorded.complete and [int(e.summary['steps']) for e in recorded.episodes] == \
         ref.steps

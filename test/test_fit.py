@@ -335,7 +335,7 @@ def test_store_refuses_resume_where_no_fit_was(tmp_path):
 
 
 def test_reproduction_report_keeps_the_fit_section():
-    from ccrl_ros.analysis.reproduction import FIT_BEGIN, FIT_END, _keep_fit
+    from ccrl_ros.analysis.sweeps.reproduction import FIT_BEGIN, FIT_END, _keep_fit
     old = f'# R\n\nold\n\n{FIT_BEGIN}\n## Which rules\nfit\n{FIT_END}\n\n## Regenerating\nx\n'
     new = '# R\n\nnew\n\n## Regenerating\ny\n'
     kept = _keep_fit(old, new)

@@ -117,15 +117,15 @@ def test_imports_point_down_and_pure_modules_import_no_ros() -> None:
 def test_the_check_sees_upward_sideways_function_level_and_ros_imports() -> None:
     sources = package_sources()
     sources['ccrl_ros.engine.bad'] = (
-        'def f():\n    from ccrl_ros.analysis import tables\n', False)
+        'def f():\n    from ccrl_ros.analysis.sweeps import tables\n', False)
     sources['ccrl_ros.nodes.bad'] = ('from ..engine import batch\n', False)
     sources['ccrl_ros.core.bad'] = ('import rclpy\nfrom std_msgs.msg import String\n', False)
-    sources['ccrl_ros.analysis.ok'] = ('from ccrl_ros.engine import batch\n'
-                                       'from . import measures\n', False)
+    sources['ccrl_ros.analysis.sweeps.ok'] = ('from ccrl_ros.engine import batch\n'
+                                              'from . import measures\n', False)
     assert violations(sources) == [
         'ccrl_ros.core.bad imports rclpy: a pure module imports ROS',
         'ccrl_ros.core.bad imports std_msgs.msg: a pure module imports ROS',
-        'ccrl_ros.engine.bad (layer 3, engine) imports ccrl_ros.analysis.tables '
+        'ccrl_ros.engine.bad (layer 3, engine) imports ccrl_ros.analysis.sweeps.tables '
         '(layer 4, analysis)',
         'ccrl_ros.nodes.bad (layer 3, nodes) imports ccrl_ros.engine.batch (layer 3, engine)',
     ]

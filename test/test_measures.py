@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from ccrl_ros.analysis import measures
-from ccrl_ros.analysis.stats import anova, mark_best, tukey_different
+from ccrl_ros.analysis.sweeps import measures
+from ccrl_ros.analysis.sweeps.stats import anova, mark_best, tukey_different
 from ccrl_ros.errors import ConfigError
 
 SPREAD = np.array([-0.02, -0.01, 0.0, 0.01, 0.02])

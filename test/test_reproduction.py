@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from ccrl_ros.analysis import reproduction
+from ccrl_ros.analysis.sweeps import reproduction
 from ccrl_ros.engine import sweep
 from ccrl_ros.resources import config_path
 from ccrl_ros.studies import reproduction as study

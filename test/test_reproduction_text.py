@@ -7,9 +7,9 @@ from typing import Any
 
 import pandas as pd
 
-from ccrl_ros.analysis.reproduction import baseline_sections, figs_sections
-from ccrl_ros.analysis.reproduction.data import Context, SweepData
-from ccrl_ros.analysis.reproduction.fig_data import fig_rows
+from ccrl_ros.analysis.sweeps.reproduction import baseline_sections, figs_sections
+from ccrl_ros.analysis.sweeps.reproduction.data import Context, SweepData
+from ccrl_ros.analysis.sweeps.reproduction.fig_data import fig_rows
 from ccrl_ros.paper import PAPER_CLAIMS
 
 TAUS = (0.01, 0.3, 1.0)
@@ -137,7 +137,7 @@ def test_no_paper_number_is_typed_into_the_report() -> None:
     import pathlib
     import re
 
-    from ccrl_ros.analysis import reproduction
+    from ccrl_ros.analysis.sweeps import reproduction
     from ccrl_ros.paper import PAPER_TABLES
 
     paper = {c.value for c in PAPER_CLAIMS.values()}

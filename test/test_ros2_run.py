@@ -331,7 +331,7 @@ def analyzed(bag: Path, out: Path) -> dict:
 
 
 def test_a_bag_without_its_head(recorded, tmp_path):
-    from ccrl_ros.analysis.bag_episodes import load_run
+    from ccrl_ros.analysis.runs.bag_episodes import load_run
     _nodes, bag = recorded
     first = load_run(bag).episodes[0]
     n1 = len(first.actions)
@@ -378,7 +378,7 @@ def test_a_bag_without_a_middle_part(recorded, tmp_path):
     cut(bag, middle, lambda topic, i, stamp, msg: not lo < stamp < hi)
     code, lines, err = audit_lines(middle)
     assert code == 3, lines
-    from ccrl_ros.analysis.bag_episodes import load_run
+    from ccrl_ros.analysis.runs.bag_episodes import load_run
     run = load_run(middle)
     gap = sorted(list(run.incomplete) + run.absent)
     assert gap == list(range(gap[0], gap[-1] + 1)) and 1 < gap[0] <= gap[-1] < 40, gap

@@ -109,8 +109,8 @@ def test_node_system_runs_the_beyond_methods_exactly(case, tmp_path, request):
 
     # From the bag alone: the audit re-executes ranking, requests and moves, and the
     # episode table carries the helped steps per advisor.
-    from ccrl_ros.analysis.audit import audit
-    from ccrl_ros.analysis.bag_episodes import load_run
+    from ccrl_ros.analysis.runs.audit import audit
+    from ccrl_ros.analysis.runs.bag_episodes import load_run
     result = audit(run_dir / 'bag')
     assert result.conforms, result.report()
     run = load_run(run_dir / 'bag')
@@ -197,7 +197,7 @@ def test_audit_of_two_advisors_names_a_wrong_ranking_and_a_wrong_charge(tmp_path
     advisors' assessments give, and a summary whose helped_by charges the other advisor."""
     from test_analysis_bags import _set, _values, copy_bag
 
-    from ccrl_ros.analysis.audit import audit
+    from ccrl_ros.analysis.runs.audit import audit
     session, proc, run_dir = two_advisors_run
     assert proc.returncode == 0, proc.stdout + proc.stderr
     bag = run_dir / 'bag'

@@ -70,7 +70,7 @@ def test_a_scripted_person_is_estimated_as_reliable_with_rho_p(tmp_path, ros_env
     skill, human = adv['skill'], adv['human']
     counts = skill['counts']
     # Answer by answer: what the bag recorded is what the person sent.
-    from ccrl_ros.analysis.bag_episodes import load_run
+    from ccrl_ros.analysis.runs.bag_episodes import load_run
     run = load_run(bag)
     calls = [c for ep in run.episodes for cs in ep.calls.values() for c in cs]
     moved = [c for c in calls if c.move is not None]

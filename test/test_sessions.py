@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from ccrl_ros import protocol
-from ccrl_ros.analysis.bag_episodes import Episode, describe_missing, ranges
+from ccrl_ros.analysis.runs.bag_episodes import Episode, describe_missing, ranges
 from ccrl_ros.protocol import RESET
 from ccrl_ros.protocol import SessionStatus, SessionTracker
 

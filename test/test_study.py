@@ -216,7 +216,7 @@ def test_the_pause_ends_with_enter(tmp_path, monkeypatch):
 
 
 def test_condition_tests_find_a_condition_that_matters_and_none_that_does_not():
-    from ccrl_ros.analysis.study_report import condition_tests
+    from ccrl_ros.analysis.study.study_report import condition_tests
     rng = __import__('numpy').random.default_rng(3)
 
     def table(effect: float) -> dict:

@@ -17,7 +17,7 @@ import pytest
 import yaml
 
 import ccrl_ros
-from ccrl_ros.analysis import tables
+from ccrl_ros.analysis.sweeps import tables
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core import rng
 from ccrl_ros.core.session import run_session

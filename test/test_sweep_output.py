@@ -260,7 +260,7 @@ def test_a_full_disk_is_one_line_naming_the_file_and_resume_works(tmp_path) -> N
                 in line
             assert not [n for n in left if n.endswith('.png')]
             same_rows(str(whole), str(out))
-            again = subprocess.run([PYTHON, '-m', 'ccrl_ros.analysis.tables', str(out)],
+            again = subprocess.run([PYTHON, '-m', 'ccrl_ros.analysis.sweeps.tables', str(out)],
                                    capture_output=True, text=True, env=ENV, timeout=600)
             assert again.returncode == 0, again.stderr
             assert sorted(listing(str(out))) == sorted(sizes)
@@ -333,7 +333,7 @@ def test_worlds_given_by_path_name_the_figures_by_their_stem(tmp_path) -> None:
         assert len(figures) == 3 * 4
         for name in figures:
             os.remove(out / name)
-        tables = subprocess.run([PYTHON, '-m', 'ccrl_ros.analysis.tables', str(out)],
+        tables = subprocess.run([PYTHON, '-m', 'ccrl_ros.analysis.sweeps.tables', str(out)],
                                 capture_output=True, text=True, env=ENV, timeout=600)
         assert tables.returncode == 0, tables.stderr
         assert sorted(n for n in os.listdir(out) if n.endswith('.png')) == figures
@@ -342,13 +342,13 @@ def test_worlds_given_by_path_name_the_figures_by_their_stem(tmp_path) -> None:
 
 
 def sweep_figure_tags(worlds):
-    from ccrl_ros.analysis.plots import world_tags
+    from ccrl_ros.analysis.sweeps.plots import world_tags
     return world_tags(worlds)
 
 
 def test_tables_refuses_a_huge_advisor_episodes_before_reading(tmp_path, capsys) -> None:
-    from ccrl_ros.analysis import tables
-    from ccrl_ros.analysis.plots import MAX_ADVISOR_EPISODES
+    from ccrl_ros.analysis.sweeps import tables
+    from ccrl_ros.analysis.sweeps.plots import MAX_ADVISOR_EPISODES
     # No sweep in the folder: the option is checked first, before any reading.
     for bad in (0, MAX_ADVISOR_EPISODES + 1, 1_000_000_000):
         assert tables.main([str(tmp_path), '--advisor-episodes', str(bad)]) == 2

@@ -1,7 +1,8 @@
-"""Measures, statistics, tables and plots of sweep results (paper III.E-G).
+"""Offline analysis, in four wings, each a sub-package that imports only the wings before it
+(test/test_layering.py checks the order and that no modules import each other in a circle):
 
-Everything here reads a sweep's ``sessions.parquet`` (and ``curves.npz`` for the learning
-curves) and needs no ROS: :mod:`.measures` (SP, HS, AR, the Score of eq. 8), :mod:`.stats`
-(ANOVA and Tukey's HSD, the "marked in gray" rule), :mod:`.tables` (``tables.md``, the
-analogues of Tables I and II) and :mod:`.plots` (Figs. 1, 3, 4 and learning curves).
+* :mod:`.sweeps`  sweep results: measures, statistics, tables, plots, reproduction, beyond
+* :mod:`.advisor`  an advisor's skill estimated from its answers
+* :mod:`.runs`  recorded runs (bags): episodes, integrity, audit, advisors, the report
+* :mod:`.study`  a study with people: its folder, statistics, plots and page
 """

@@ -2,10 +2,10 @@
 
 The reference (:class:`ccrl_ros.core.session.SessionResult`), the sweeps
 (:func:`ccrl_ros.engine.sweep.session_measures`) and the bag analysis
-(:func:`ccrl_ros.analysis.bag_report.session_measures`) all call :func:`session_measures`.
-Arrays are [sessions, episodes] (one session: [episodes]); the per-combination aggregates (SP %,
-the Score of eq. 8) are :mod:`ccrl_ros.analysis.measures`. Definitions: ``docs/architecture.md``
-("Measures").
+(:func:`ccrl_ros.analysis.runs.bag_report.session_measures`) all call
+:func:`session_measures`. Arrays are [sessions, episodes] (one session: [episodes]); the
+per-combination aggregates (SP %, the Score of eq. 8) are :mod:`ccrl_ros.analysis.sweeps.measures`.
+Definitions: ``docs/architecture.md`` ("Measures").
 """
 from __future__ import annotations
 

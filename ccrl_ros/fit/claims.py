@@ -12,7 +12,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ccrl_ros import paper
-from ccrl_ros.analysis import measures
+from ccrl_ros.analysis.sweeps import measures
 from ccrl_ros.core import methods
 
 HS_RATIO = 1.5

@@ -10,8 +10,8 @@ import os
 from typing import Sequence
 
 from ccrl_ros import yaml_input
-from ccrl_ros.analysis.markdown import markdown_table
-from ccrl_ros.analysis.reproduction import FIT_BEGIN, FIT_END
+from ccrl_ros.analysis.sweeps.markdown import markdown_table
+from ccrl_ros.analysis.sweeps.reproduction import FIT_BEGIN, FIT_END
 from ccrl_ros.fit import claims as cl
 from ccrl_ros.fit.search import Result, Scored
 

@@ -248,7 +248,7 @@ class SessionTracker:
         return ''
 
 
-# --- the nodes' start and end lines on /rosout (checked by analysis/bag_integrity) ----------
+# --- the nodes' start and end lines on /rosout (checked by analysis/runs/bag_integrity) ---
 
 def learner_ready_line(world: str, method: str, episodes: int, seed: int, where: str) -> str:
     return f'learner ready: world {world}, method {method}, {episodes} episodes, seed {seed}; ' \

@@ -14,9 +14,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ccrl_ros.analysis import measures as paper_measures
-from ccrl_ros.analysis.advisor_fit import Estimate, SkillEstimate
-from ccrl_ros.analysis.tables import METHOD_LABELS, params_text
+from ccrl_ros.analysis.sweeps import measures as paper_measures
+from ccrl_ros.analysis.advisor.advisor_fit import Estimate, SkillEstimate
+from ccrl_ros.analysis.sweeps.tables import METHOD_LABELS, params_text
 from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig, check_value
 from ccrl_ros.core import methods, rng
 from ccrl_ros.core.world import GridWorld
@@ -323,7 +323,7 @@ def match_text(estimate: SkillEstimate, m: dict[str, Any], model: str = 'softmax
 def match_section(run: Any, section: Any, measures: dict[str, Any],
                   options: MatchOptions | None = None) -> None:
     """Fill ``report.match`` for every advisor of ``section`` with an estimate (the hook
-    ``ccrl analyze`` passes to ``analysis.bag_report.analyze``)."""
+    ``ccrl analyze`` passes to ``analysis.runs.bag_report.analyze``)."""
     options = options or MatchOptions()
     if options.sessions == 0:
         return

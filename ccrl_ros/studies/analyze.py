@@ -1,10 +1,10 @@
-"""``ccrl analyze``: :mod:`ccrl_ros.analysis.bag_report`, plus what suits each advisor.
+"""``ccrl analyze``: :mod:`ccrl_ros.analysis.runs.bag_report`, plus what suits each advisor.
 
 The bag analysis (measures, plots, audit, the advisors' skill and human side) is
-``analysis.bag_report``; this command adds, per advisor with answers to fit, the search of
+``analysis.runs.bag_report``; this command adds, per advisor with answers to fit, the search of
 :mod:`ccrl_ros.studies.advisor_match` (the engine), into ``measures.json`` and the report.
 ``--match-sessions 0`` skips it; the defaults take 15-40 s per advisor on two loaded cores.
-One study folder (``ccrl study``) instead: :mod:`ccrl_ros.analysis.study_report`.
+One study folder (``ccrl study``) instead: :mod:`ccrl_ros.analysis.study.study_report`.
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import functools
 import os
 import sys
 
-from ccrl_ros.analysis import bag_report
+from ccrl_ros.analysis.runs import bag_report
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.studies.advisor_match import MODELS, MatchOptions, match_section
 
@@ -55,14 +55,14 @@ def options(args: argparse.Namespace) -> MatchOptions:
 
 def _study_folder(args: argparse.Namespace) -> str:
     """The study folder ``ccrl analyze DIR`` names ('' for bags)."""
-    from ccrl_ros.analysis.study_data import is_study_folder
+    from ccrl_ros.analysis.study.study_data import is_study_folder
     bags = getattr(args, 'bags', None) or []
     return bags[0] if len(bags) == 1 and is_study_folder(bags[0]) else ''
 
 
 def run_study_cli(args: argparse.Namespace, folder: str) -> int:
     """``ccrl analyze DIR`` of a study folder (docs/study.md): study.json and report.html."""
-    from ccrl_ros.analysis.study_report import analyze_study
+    from ccrl_ros.analysis.study.study_report import analyze_study
     result = analyze_study(folder, args.out, w1=args.w1, audit=not args.no_audit)
     out = args.out or f'{folder.rstrip("/")}/analysis'
     for w in result.warnings:

@@ -7,7 +7,7 @@
 Each experiment of docs/beyond.md is a sweep file that ``ccrl sweep FILE --out DIR/NAME`` runs
 (resumable); ``--run`` runs the ones DIR lacks (or continues an interrupted one) with the
 sizes given, the files' own by default. The tables are then read from DIR alone by
-:mod:`ccrl_ros.analysis.beyond`. ``--out`` keeps the hand-written text above the generated
+:mod:`ccrl_ros.analysis.sweeps.beyond`. ``--out`` keeps the hand-written text above the generated
 part, and a ``--*-only`` build replaces just its own section in place (``splice``).
 """
 from __future__ import annotations
@@ -18,8 +18,8 @@ import sys
 import time
 from typing import Any, Sequence
 
-from ccrl_ros.analysis import beyond as analysis
-from ccrl_ros.analysis.beyond import Results, splice
+from ccrl_ros.analysis.sweeps import beyond as analysis
+from ccrl_ros.analysis.sweeps.beyond import Results, splice
 from ccrl_ros.engine.sweep import parse_sweep, read_sweep_file
 from ccrl_ros.engine.sweep import run as sweep_run
 from ccrl_ros.engine.sweep.store import MANIFEST, PARTS_DIR, read_results

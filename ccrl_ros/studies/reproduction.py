@@ -3,7 +3,7 @@
 Runs the extra sweeps the report needs (:data:`EXTRAS`: world II and the alternative rules
 that bear on Figs. 3/4, each derived from DIR's resolved sweep, so their sessions are paired
 with DIR's) into ``DIR/extras/NAME``, then writes the report with
-:func:`ccrl_ros.analysis.reproduction.build_report`, which only reads results. ``ccrl
+:func:`ccrl_ros.analysis.sweeps.reproduction.build_report`, which only reads results. ``ccrl
 reproduction`` is the same command.
 """
 from __future__ import annotations
@@ -16,9 +16,9 @@ from typing import Any, Callable, Mapping, Sequence
 
 
 from ccrl_ros import yaml_input
-from ccrl_ros.analysis import measures
-from ccrl_ros.analysis.reproduction import EXTRAS_DIR, _nearest, _read_json, build_report
-from ccrl_ros.analysis.stats import ALPHA
+from ccrl_ros.analysis.sweeps import measures
+from ccrl_ros.analysis.sweeps.reproduction import EXTRAS_DIR, _nearest, _read_json, build_report
+from ccrl_ros.analysis.sweeps.stats import ALPHA
 from ccrl_ros.engine import sweep
 from ccrl_ros.engine.sweep import SWEPT_FIELDS
 from ccrl_ros.errors import CcrlError, ConfigError
@@ -82,7 +82,7 @@ EXTRAS: tuple[Extra, ...] = (
           _fig_variant(mislead_needs_help=False)),
 )
 """The extra sweeps: world II, and the documented alternative rules that bear on Figs. 3/4
-(named as in :data:`ccrl_ros.analysis.reproduction.EXTRA_NAMES`, which the report reads)."""
+(named as in :data:`ccrl_ros.analysis.sweeps.reproduction.EXTRA_NAMES`, which the report reads)."""
 
 
 def run_extras(main_dir: str, engine: str | None = None, force: bool = False,

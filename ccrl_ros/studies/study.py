@@ -27,8 +27,8 @@ import time
 from typing import Any, Callable
 
 from ccrl_ros import protocol, yaml_input
-from ccrl_ros.analysis.study_data import (DONE, GO, PENDING, PROTOCOL_COPY, RUNNING, STATE,
-                                          STATE_VERSION, STATUS, read_state, write_json)
+from ccrl_ros.analysis.study.study_data import (DONE, GO, PENDING, PROTOCOL_COPY, RUNNING, STATE,
+                                                STATE_VERSION, STATUS, read_state, write_json)
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.studies.study_protocol import Protocol, Slot, load_protocol, plan
 

@@ -1,5 +1,5 @@
 """``ccrl sweep CONFIG.yaml --out DIR``: run a sweep (:mod:`ccrl_ros.engine.sweep`), then write
-its report (:mod:`ccrl_ros.analysis.tables`: ``DIR/tables.md`` and the figures).
+its report (:mod:`ccrl_ros.analysis.sweeps.tables`: ``DIR/tables.md`` and the figures).
 
 The engine runs the sessions and writes the result files; the report is written here, above
 both the engine and the analysis, so that neither imports the other's layer above it. The
@@ -13,7 +13,7 @@ import sys
 import time
 from typing import Sequence
 
-from ccrl_ros.analysis import tables
+from ccrl_ros.analysis.sweeps import tables
 from ccrl_ros.engine.batch import ENGINES
 from ccrl_ros.engine.sweep import (PARTS_DIR, SweepPlan, SweepSummary, check_engine,
                                    check_scheduler, load_sweep)

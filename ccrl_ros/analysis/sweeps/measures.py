@@ -1,0 +1,174 @@
+"""The paper's performance measures (III.E) and the weighted normalised Score (eq. 8).
+
+The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.sweeps.measures".
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike
+
+from ccrl_ros.core import methods
+from ccrl_ros.errors import ConfigError
+
+COMBO_COLUMNS = ('method', 'world', 'view', 'tau', 'lam', 'omega', 'psi', 'beta')
+"""The columns that identify a combination of parameters (NaN/None where unused)."""
+GROUP_COLUMNS = ('world', 'view', 'tau')
+"""A Score normalisation group: one world, view and advisor skill."""
+LEVEL_COLUMNS = ('world', 'view', 'method', 'lam', 'omega', 'psi', 'beta')
+"""A combination across advisor skills (the 'all levels' row)."""
+COLLABORATIVE = methods.COLLABORATIVE
+"""The methods that take advice and are scored against each other (the paper's three, then
+the budgeted action-advising baselines; a sweep without the baselines scores as before)."""
+MEASURE_COLUMNS = ('sp', 'hs', 'ar', 'requests')
+READ_COLUMNS = COMBO_COLUMNS + ('replication',) + MEASURE_COLUMNS + ('final_steps',)
+
+
+def sessions_path(path: str) -> str:
+    """``path`` itself, or ``path/sessions.parquet`` for a sweep directory."""
+    return os.path.join(path, 'sessions.parquet') if os.path.isdir(path) else path
+
+
+def load_sessions(path: str, columns: Sequence[str] = READ_COLUMNS) -> pd.DataFrame:
+    """Read the sessions table (only the columns the analysis needs: fast at millions)."""
+    import pyarrow.parquet as pq
+    file = sessions_path(path)
+    if not os.path.exists(file):
+        raise ConfigError('results', f'no sessions.parquet at {file}; run `ccrl sweep` first')
+    return pq.read_table(file, columns=list(columns)).to_pandas()
+
+
+def check_weight(w1: float) -> float:
+    """W1 must lie in [0, 1] (W2 = 1 - W1)."""
+    if isinstance(w1, bool) or not isinstance(w1, (int, float)) or not 0.0 <= w1 <= 1.0:
+        raise ConfigError('w1', f'got {w1!r}, allowed a number in [0, 1] (W2 = 1 - W1)')
+    return float(w1)
+
+
+def normalised(values: ArrayLike, lo: ArrayLike, hi: ArrayLike,
+               higher_is_better: bool) -> np.ndarray:
+    """(x - min) / (max - min), or (max - x) / (max - min); 1 where max == min."""
+    values, lo, hi = (np.asarray(v, dtype=np.float64) for v in (values, lo, hi))
+    span = hi - lo
+    gain = values - lo if higher_is_better else hi - values
+    with np.errstate(divide='ignore', invalid='ignore'):
+        out = gain / span
+    return np.where(span == 0, 1.0, out)
+
+
+def score(sp: ArrayLike, hs: ArrayLike, sp_min: ArrayLike, sp_max: ArrayLike,
+          hs_min: ArrayLike, hs_max: ArrayLike, w1: float = 0.5) -> np.ndarray:
+    """Eq. 8 with W2 = 1 - W1 (vectorised; see the module docstring for max == min)."""
+    w1 = check_weight(w1)
+    return (w1 * normalised(sp, sp_min, sp_max, True)
+            + (1.0 - w1) * normalised(hs, hs_min, hs_max, False))
+
+
+@dataclass
+class Analysis:
+    """Every table the reports need, computed once from the sessions."""
+
+    combos: pd.DataFrame
+    """One row per combination (index ``combo``): COMBO_COLUMNS, sp (%), hs, ar, requests,
+    final_steps, sessions, replications; for collaborative methods also score and the group's
+    sp_min, sp_max, hs_min, hs_max."""
+    replications: pd.DataFrame
+    """One row per (combo, replication): sp (%), hs, ar and (collaborative) score."""
+    levels: pd.DataFrame
+    """One row per 'all levels' combination (index ``level``): LEVEL_COLUMNS, sp, hs, ar,
+    score (means over tau), n_tau."""
+    level_replications: pd.DataFrame
+    """One row per (level, replication): the mean over tau of the replication scores."""
+    w1: float
+
+
+def _combo_ids(df: pd.DataFrame) -> pd.Series:
+    return df.groupby(list(COMBO_COLUMNS), dropna=False, sort=True).ngroup()
+
+
+def analyse(sessions: pd.DataFrame, w1: float = 0.5) -> Analysis:
+    """Per-combination and per-replication measures and scores (module docstring)."""
+    w1 = check_weight(w1)
+    df = sessions.copy()
+    df['combo'] = _combo_ids(df)
+    df['sp'] = df['sp'].astype(np.float64) * 100.0
+    per_rep = df.groupby(['combo', 'replication'], sort=True).agg(
+        sp=('sp', 'mean'), hs=('hs', 'mean'), ar=('ar', 'mean'), requests=('requests', 'mean'),
+        final_steps=('final_steps', 'mean'), sessions=('sp', 'size')).reset_index()
+    keys = df.groupby('combo', sort=True)[list(COMBO_COLUMNS)].first()
+    means = per_rep.groupby('combo', sort=True).agg(
+        sp=('sp', 'mean'), hs=('hs', 'mean'), ar=('ar', 'mean'), requests=('requests', 'mean'),
+        final_steps=('final_steps', 'mean'), sessions=('sessions', 'sum'),
+        replications=('replication', 'size'))
+    combos = keys.join(means)
+
+    collab = combos['method'].isin(COLLABORATIVE)
+    group = combos[collab].groupby(list(GROUP_COLUMNS), dropna=False)
+    for name, col, fn in (('sp_min', 'sp', 'min'), ('sp_max', 'sp', 'max'),
+                          ('hs_min', 'hs', 'min'), ('hs_max', 'hs', 'max')):
+        combos[name] = np.nan
+        combos.loc[collab, name] = group[col].transform(fn)
+    combos['score'] = np.nan
+    c = combos[collab]
+    combos.loc[collab, 'score'] = score(c['sp'], c['hs'], c['sp_min'], c['sp_max'],
+                                        c['hs_min'], c['hs_max'], w1)
+
+    bounds = combos.loc[per_rep['combo'], ['sp_min', 'sp_max', 'hs_min', 'hs_max']].to_numpy()
+    per_rep['score'] = score(per_rep['sp'], per_rep['hs'], bounds[:, 0], bounds[:, 1],
+                             bounds[:, 2], bounds[:, 3], w1)
+    per_rep.loc[~per_rep['combo'].map(collab).to_numpy(dtype=bool), 'score'] = np.nan
+
+    levels, level_reps = _all_levels(combos[collab], per_rep)
+    return Analysis(combos=combos, replications=per_rep, levels=levels,
+                    level_replications=level_reps, w1=w1)
+
+
+def _all_levels(combos: pd.DataFrame, per_rep: pd.DataFrame
+                ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Means over tau of the collaborative combinations present at every tau of their
+    (world, view)."""
+    cols = list(LEVEL_COLUMNS)
+    if combos.empty:
+        empty = pd.DataFrame(columns=cols + ['sp', 'hs', 'ar', 'score', 'n_tau'])
+        return empty, pd.DataFrame(columns=['level', 'replication', 'score'])
+    frame = combos.reset_index()
+    frame['level'] = frame.groupby(cols, dropna=False, sort=True).ngroup()
+    frame['group_tau'] = frame.groupby(['world', 'view'], dropna=False)['tau'].transform(
+        'nunique')
+    levels = frame.groupby('level', sort=True).agg(
+        **{k: (k, 'first') for k in cols}, sp=('sp', 'mean'), hs=('hs', 'mean'),
+        ar=('ar', 'mean'), score=('score', 'mean'), n_tau=('tau', 'nunique'),
+        group_tau=('group_tau', 'first'))
+    levels = levels[levels['n_tau'] == levels['group_tau']].drop(columns='group_tau')
+    level_of = frame.set_index('combo')['level']
+    reps = per_rep[per_rep['combo'].isin(level_of.index)].copy()
+    reps['level'] = level_of.loc[reps['combo']].to_numpy()
+    reps = reps[reps['level'].isin(levels.index)]
+    level_reps = reps.groupby(['level', 'replication'], sort=True)['score'].mean().reset_index()
+    return levels, level_reps
+
+
+def best_rows(frame: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
+    """The best-scoring row per ``by`` group: highest Score, then SP, then lowest HS; a
+    remaining tie goes to the first combination in sweep order (sorted parameters)."""
+    ranked = frame.assign(_neg_score=-frame['score'], _neg_sp=-frame['sp'])
+    ranked = ranked.sort_values(['_neg_score', '_neg_sp', 'hs'], kind='mergesort')
+    return ranked.groupby(list(by), dropna=False, sort=False).head(1).drop(
+        columns=['_neg_score', '_neg_sp'])
+
+
+def replication_samples(analysis: Analysis, combo_ids: Sequence[int]) -> list[np.ndarray]:
+    """The replication scores of each combination, in the order given."""
+    reps = analysis.replications
+    return [reps.loc[reps['combo'] == c, 'score'].to_numpy(dtype=np.float64) for c in combo_ids]
+
+
+def level_samples(analysis: Analysis, level_ids: Sequence[int]) -> list[np.ndarray]:
+    """The all-levels replication scores of each 'all levels' combination."""
+    reps = analysis.level_replications
+    return [reps.loc[reps['level'] == lv, 'score'].to_numpy(dtype=np.float64)
+            for lv in level_ids]

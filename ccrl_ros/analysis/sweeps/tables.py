@@ -1,0 +1,261 @@
+"""The analogues of the paper's Tables I and II, written to ``DIR/tables.md``.
+
+The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.sweeps.tables".
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import pandas as pd
+
+from ccrl_ros.analysis.sweeps import measures
+from ccrl_ros.analysis.sweeps.stats import ALPHA, Marking, mark_best
+from ccrl_ros.core import methods
+from ccrl_ros.errors import CcrlError, ConfigError, writing
+
+METHOD_LABELS = {m.name: m.label for m in methods.ALL}
+"""Method name -> its name in tables (``Method.label``)."""
+SKILL_LABELS = {0.01: 'Expert', 0.1: 'Moderately expert', 0.3: 'Limited skills',
+                0.9: 'Novice', 1.0: 'Random'}
+"""The paper's names for its advisor temperatures (III.B, Tables I-II)."""
+
+
+@dataclass
+class Row:
+    """One method's best combination in a block."""
+
+    method: str
+    params: str
+    sp: float
+    hs: float
+    ar: float
+    score: float
+    marked: bool = False
+
+
+@dataclass
+class Block:
+    """One advisor skill (tau) or 'All levels' (tau None) of a table."""
+
+    tau: float | None
+    rows: list[Row]
+    marking: Marking | None = None
+
+
+@dataclass
+class Table:
+    """One world and view."""
+
+    world: str
+    view: str
+    blocks: list[Block] = field(default_factory=list)
+
+
+def skill_label(tau: float | None) -> str:
+    if tau is None:
+        return 'All levels (average)'
+    name = SKILL_LABELS.get(round(tau, 6))
+    return f'{name} ({tau:g})' if name else f'τ = {tau:g}'
+
+
+def _fmt_param(symbol: str, value: float) -> str:
+    return f'{symbol}=∞' if math.isinf(value) else f'{symbol}={value:g}'
+
+
+def params_text(row: pd.Series, show_beta: bool) -> str:
+    """'Λ=0.05, Ω=1' (CCRL), 'Ψ=0.7' (IA), 'Λ=0.3, Ω=1, Ψ=1' (Combined)."""
+    parts = []
+    for col, symbol in (('lam', 'Λ'), ('omega', 'Ω'), ('psi', 'Ψ')):
+        value = row[col]
+        if value is not None and not (isinstance(value, float) and math.isnan(value)):
+            parts.append(_fmt_param(symbol, float(value)))
+    if show_beta:
+        parts.append(_fmt_param('β', float(row['beta'])))
+    return ', '.join(parts) or '—'
+
+
+def _block(frame: pd.DataFrame, samples_of, tau: float | None, show_beta: bool,
+           alpha: float) -> Block:
+    """Best row per method of ``frame`` (one group), with the significance marks."""
+    best = measures.best_rows(frame, ['method'])
+    order = [m for m in measures.COLLABORATIVE if m in set(best['method'])]
+    best = best.set_index('method').loc[order]
+    samples = dict(zip(order, samples_of(list(best['_id']))))
+    marking = mark_best(samples, alpha)
+    rows = [Row(method=m, params=params_text(r, show_beta), sp=float(r['sp']),
+                hs=float(r['hs']), ar=float(r['ar']), score=float(r['score']),
+                marked=m in marking.marked) for m, r in best.iterrows()]
+    return Block(tau=tau, rows=rows, marking=marking)
+
+
+def build_tables(analysis: measures.Analysis, alpha: float = ALPHA) -> list[Table]:
+    """One Table per (world, view) with collaborative methods in the sweep."""
+    combos = analysis.combos
+    collab = combos[combos['method'].isin(measures.COLLABORATIVE)].copy()
+    collab['_id'] = collab.index
+    levels = analysis.levels.copy()
+    levels['_id'] = levels.index
+    tables: list[Table] = []
+    for (world, view), group in collab.groupby(['world', 'view'], sort=True):
+        show_beta = group['beta'].nunique() > 1
+        table = Table(world=str(world), view=str(view))
+        for tau, sub in group.groupby('tau', sort=True):
+            table.blocks.append(_block(sub, lambda ids: measures.replication_samples(
+                analysis, ids), float(tau), show_beta, alpha))
+        lv = levels[(levels['world'] == world) & (levels['view'] == view)]
+        if not lv.empty and group['tau'].nunique() > 1:
+            table.blocks.append(_block(lv, lambda ids: measures.level_samples(analysis, ids),
+                                       None, show_beta, alpha))
+        tables.append(table)
+    return tables
+
+
+def baseline_text(analysis: measures.Analysis, world: str) -> str:
+    """The autonomous baseline line of a world."""
+    combos = analysis.combos
+    auto = combos[(combos['method'] == 'autonomous') & (combos['world'] == world)]
+    if auto.empty:
+        return 'Autonomous baseline: not in this sweep.'
+    parts = [f'β={r["beta"]:g}: SP **{r["sp"]:.1f}%**, mean final-episode steps '
+             f'{r["final_steps"]:.1f} ({int(r["sessions"])} sessions)'
+             for _, r in auto.sort_values('beta').iterrows()]
+    return 'Autonomous baseline (no advice), ' + '; '.join(parts) + '.'
+
+
+def _p_text(marking: Marking | None) -> str:
+    if marking is None or marking.note:
+        return f'— ({marking.note})' if marking is not None else '—'
+    if math.isnan(marking.p_anova):
+        return '—'
+    return '<0.001' if marking.p_anova < 0.001 else f'{marking.p_anova:.3f}'
+
+
+def render_markdown(tables: Sequence[Table], analysis: measures.Analysis, alpha: float,
+                    source: str = '') -> str:
+    """The text of tables.md."""
+    combos = analysis.combos
+    reps = int(combos['replications'].max()) if not combos.empty else 0
+    per_rep = (int(round(float((combos['sessions'] / combos['replications']).max())))
+               if not combos.empty else 0)
+    w1 = analysis.w1
+    lines = [
+        '# CCRL sweep: best scores per method (analogues of Tables I and II)', '',
+        f'Source: `{source}`.' if source else '', '',
+        f'Score = eq. 8 with W1 = {w1:g} (SP), W2 = {1 - w1:g} (HS), normalised over all '
+        'parameter combinations of CCRL, IA and Combined at the same world, view and advisor '
+        'temperature τ; "All levels" is the mean Score over τ. SP = % of sessions reaching the '
+        'optimum, HS = mean helped steps per session, AR = mean advice requests (guided '
+        'episodes; for IA, episodes with a request).', '',
+        f'**Bold**: significantly best by one-way ANOVA and Tukey HSD at '
+        f'{100 * (1 - alpha):g} % over the {reps} replications ({per_rep} sessions each) of '
+        "each method's best combination; two bold rows are both better than the third but "
+        'not different from each other; none bold: no significant difference. p = ANOVA p '
+        'value of the block.', '',
+    ]
+    if not tables:
+        lines += ['No collaborative method (ccrl, ia, combined) in this sweep.', '']
+        for world in sorted(combos['world'].unique()):
+            lines += [f'## World {world}', '', baseline_text(analysis, world), '']
+    for table in tables:
+        lines += [f'## World {table.world}, {table.view} view', '',
+                  baseline_text(analysis, table.world), '',
+                  '| Advisor (τ) | Method | Parameters | SP | HS | AR | Score | p |',
+                  '|---|---|---|---:|---:|---:|---:|---:|']
+        for block in table.blocks:
+            for i, row in enumerate(block.rows):
+                cells = [METHOD_LABELS[row.method], row.params, f'{row.sp:.1f}%',
+                         f'{row.hs:.1f}', f'{row.ar:.1f}', f'{row.score:.2f}']
+                if row.marked:
+                    cells = [f'**{c}**' for c in cells]
+                first = i == 0
+                lines.append('| ' + ' | '.join(
+                    [skill_label(block.tau) if first else ''] + cells
+                    + [_p_text(block.marking) if first else '']) + ' |')
+        lines.append('')
+    return '\n'.join(lines) + '\n'
+
+
+def write_tables(out_dir: str, w1: float = 0.5, alpha: float = ALPHA,
+                 analysis: measures.Analysis | None = None) -> str:
+    """Write DIR/tables.md and DIR/combinations.csv from DIR/sessions.parquet; the .md path.
+    ``analysis`` (of this directory's sessions, with the same ``w1``) saves re-reading them."""
+    if not 0.0 < alpha < 1.0:
+        raise ConfigError('alpha', f'got {alpha!r}, allowed a number in (0, 1)')
+    if analysis is None:
+        analysis = measures.analyse(measures.load_sessions(out_dir), w1)
+    tables = build_tables(analysis, alpha)
+    from ccrl_ros.analysis.sweeps.plots import REPORT_HINT
+    hint = REPORT_HINT.format(dir=out_dir)
+    path = os.path.join(out_dir, 'tables.md')
+    text = render_markdown(tables, analysis, alpha, source=os.path.abspath(out_dir))
+    with writing(path, path + '.partial', hint):
+        with open(path + '.partial', 'w', encoding='utf-8') as fh:
+            fh.write(text)
+        os.replace(path + '.partial', path)
+    bounds = ('sp_min', 'sp_max', 'hs_min', 'hs_max')
+    cols = [c for c in analysis.combos.columns if c not in bounds]
+    # pandas writes an infinite Omega as inf, like sessions.csv.
+    combos_path = os.path.join(out_dir, 'combinations.csv')
+    with writing(combos_path, combos_path + '.partial', hint):
+        analysis.combos[cols].to_csv(combos_path + '.partial', index=False,
+                                     float_format='%.6g')
+        os.replace(combos_path + '.partial', combos_path)
+    return path
+
+
+def write_report(out_dir: str, w1: float = 0.5, alpha: float = ALPHA, plots: bool = True,
+                 advisor_episodes: int = 500) -> list[str]:
+    """tables.md, combinations.csv and (``plots``) the figures, analysing the sessions once;
+    every option is checked first."""
+    from ccrl_ros.analysis.sweeps import plots as figures
+    if plots:
+        figures.check_advisor_episodes(advisor_episodes)
+    measures.check_weight(w1)
+    if not 0.0 < alpha < 1.0:
+        raise ConfigError('alpha', f'got {alpha!r}, allowed a number in (0, 1)')
+    analysis = measures.analyse(measures.load_sessions(out_dir), w1)
+    paths = [write_tables(out_dir, w1, alpha, analysis)]
+    if plots:
+        paths += figures.write_plots(out_dir, w1, advisor_episodes, analysis=analysis)
+    return paths
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``ccrl tables`` (tables.md, combinations.csv and the plots)."""
+    parser.add_argument('dir', metavar='DIR', help='a sweep output directory')
+    parser.add_argument('--w1', type=float, default=0.5,
+                        help='weight of SP in the Score (eq. 8); W2 = 1 - W1 (default 0.5)')
+    parser.add_argument('--alpha', type=float, default=ALPHA,
+                        help='significance level of ANOVA and Tukey HSD (default 0.05)')
+    parser.add_argument('--no-plots', action='store_true',
+                        help='write tables.md and combinations.csv only')
+    parser.add_argument('--advisor-episodes', type=int, default=500, metavar='N',
+                        help='advisor-alone episodes per τ for Fig. 1 (default 500)')
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    """Run ``ccrl tables``; an error prints one line and returns 2."""
+    try:
+        paths = write_report(args.dir, args.w1, args.alpha, not args.no_plots,
+                             args.advisor_episodes)
+    except CcrlError as err:
+        print(f'ccrl tables: error: {err}', file=sys.stderr)
+        return 2
+    for path in paths:
+        print(path)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog='ccrl tables', description=__doc__.split('\n')[0])
+    add_arguments(parser)
+    return run_cli(parser.parse_args(argv))
+
+
+if __name__ == '__main__':
+    sys.exit(main())
