@@ -76,7 +76,7 @@ def test_the_grid_is_the_papers():
 
 def test_the_match_is_the_engines_best(bag, small_grid):
     run = load_run(bag)
-    section = advisor_section(run, plots=False)
+    section = advisor_section(run)
     (report,) = section.advisors
     opts = MatchOptions(sessions=4, confirm=12, finalists=3, seed=5, grid=small_grid)
     measures = {'sp': True, 'hs': 77, 'hs_by_advisor': [77]}
@@ -122,7 +122,7 @@ def test_the_match_is_the_engines_best(bag, small_grid):
         assert per['score'] == pytest.approx(float(want[0]))
         assert nb['sp_min'] <= nb['sp_max'] and nb['hs_min'] <= nb['hs_max']
     # Same seed, same answer.
-    section2 = advisor_section(run, plots=False)
+    section2 = advisor_section(run)
     match_section(run, section2, measures, opts)
     again = section2.advisors[0].match
     assert again['best']['text'] == b['text'] and again['best']['sp'] == b['sp']

@@ -1,5 +1,5 @@
-"""The advisor of a recorded session (ccrl_ros.analysis.runs.advisor_session) from synthetic bags:
-one estimate per advisor, answers counted by kind, the human side and its trends."""
+"""The advisor of a recorded session (ccrl_ros.analysis.runs.advisor_session) from synthetic
+bags: one estimate per advisor, answers counted by kind, the human side and its trends."""
 from __future__ import annotations
 
 import math
@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from advisor_bags import simulated, write_advisor_bag
+from ccrl_ros.analysis.runs.advisor_plots import write_plots
 from ccrl_ros.analysis.runs.advisor_session import NO_ADVICE, advisor_section, categorise
 from ccrl_ros.analysis.runs.bag_episodes import AdviceCall, load_run
 from ccrl_ros.config import SessionConfig
@@ -18,12 +19,19 @@ WORLD = load_world('I')
 Q = optimal_q(WORLD.compile(SessionConfig().env), 0.9)
 
 
+def _with_plots(run, out):
+    """The section with its plots drawn, as ``ccrl analyze`` draws them."""
+    sec = advisor_section(run)
+    sec.plots = write_plots(sec, str(out))
+    return sec
+
+
 def test_one_advisor_tau_and_counts(tmp_path):
     cfg = session(seed=3, episodes=40, advisor={'tau': 0.1},
                   method={'method': 'ccrl', 'k': 3, 'omega': 'inf'})
     write_advisor_bag(cfg, tmp_path / 'b')
     run = load_run(tmp_path / 'b')
-    sec = advisor_section(run, tmp_path, plots=True)
+    sec = _with_plots(run, tmp_path)
     assert sec.status == 'estimated'
     (a,) = sec.advisors
     assert a.kind == 'simulated advisor'   # its replies carry the importance
@@ -59,7 +67,7 @@ def test_limited_view_outside_answers_are_counted_not_fitted(tmp_path):
         return move, f'action={move}', 1.0
     write_advisor_bag(cfg, tmp_path / 'b', blind_person)
     run = load_run(tmp_path / 'b')
-    (a,) = advisor_section(run, plots=False).advisors
+    (a,) = advisor_section(run).advisors
     outside = sum(1 for c in a.calls if not c.in_view)
     assert outside > 0 and a.estimate.counts['outside_view'] == outside
     assert a.estimate.n == len(a.calls) - outside
@@ -74,7 +82,7 @@ def test_two_advisors_one_estimate_each(tmp_path):
         'method': {'method': 'ccrl', 'k': 3, 'omega': 'inf'}})
     write_advisor_bag(cfg, tmp_path / 'b')
     run = load_run(tmp_path / 'b')
-    sec = advisor_section(run, tmp_path, plots=True)
+    sec = _with_plots(run, tmp_path)
     expert, novice = sec.advisors
     assert (expert.index, novice.index) == (0, 1)
     assert expert.estimate.n > 0 and novice.estimate.n > 0
@@ -139,7 +147,7 @@ def test_human_side_a_tiring_person(tmp_path):
         return move, f'action={move}', float(rng.lognormal(math.log(1.0 + 3 * f), 0.3))
     write_advisor_bag(cfg, tmp_path / 'b', tiring)
     run = load_run(tmp_path / 'b')
-    sec = advisor_section(run, tmp_path, plots=True)
+    sec = _with_plots(run, tmp_path)
     (a,) = sec.advisors
     h = a.human
     assert h.by_why['timed out'] == a.estimate.counts['timeout'] > 0
@@ -169,7 +177,7 @@ def test_human_side_a_steady_person(tmp_path):
         move = int(np.argmax(row)) if rng.random() < 0.8 else int(rng.integers(6))
         return move, f'action={move}', float(rng.lognormal(0.0, 0.3))
     write_advisor_bag(cfg, tmp_path / 'b', steady)
-    (a,) = advisor_section(load_run(tmp_path / 'b'), plots=False).advisors
+    (a,) = advisor_section(load_run(tmp_path / 'b')).advisors
     speed, unanswered, skill = a.human.trends
     assert not speed.significant
     assert unanswered.note.startswith('0 of')

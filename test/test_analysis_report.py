@@ -18,7 +18,7 @@ from ccrl_ros.analysis.runs import browser
 from ccrl_ros.analysis.runs.advisor_session import PLOT_FILES as ADVISOR_PLOTS
 from ccrl_ros.analysis.runs.bag_plots import PLOT_FILES
 from ccrl_ros.analysis.runs.bag_report import analyze
-from ccrl_ros.analysis.runs.report_html import PAGE_BG
+from ccrl_ros.analysis.runs.page import PAGE_BG
 from test_analysis_bags import CASES, write_session_bag
 
 CHROMIUM = browser.find_chromium()

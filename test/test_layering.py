@@ -1,9 +1,11 @@
-"""Imports point down: every module's imports (function-level ones too) against the layers of
-docs/architecture.md, and no pure module imports rclpy or a ROS message package."""
+"""Imports point down: every module's imports (function-level ones, and modules named to
+importlib, too) against the layers of docs/architecture.md and the order of analysis' wings; no
+pure module imports rclpy or a ROS message package; no modules import each other in a circle."""
 from __future__ import annotations
 
 import ast
 import os
+import re
 
 import ccrl_ros
 
@@ -11,7 +13,8 @@ PACKAGE = os.path.dirname(os.path.abspath(ccrl_ros.__file__))
 
 BASE = ('ccrl_ros', 'ccrl_ros.errors', 'ccrl_ros.yaml_input', 'ccrl_ros.fields',
         'ccrl_ros.resources', 'ccrl_ros.paper', 'ccrl_ros.dds', 'ccrl_ros.procwatch',
-        'ccrl_ros.ros_params', 'ccrl_ros.ros_entry', 'ccrl_ros.config', 'ccrl_ros.core.methods')
+        'ccrl_ros.ros_params', 'ccrl_ros.ros_available', 'ccrl_ros.config',
+        'ccrl_ros.core.methods')
 """Layer 0: modules that every layer may import (they import only each other)."""
 LAYERS: tuple[tuple[str, ...], ...] = (
     ('core',),
@@ -19,10 +22,25 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ('engine', 'nodes', 'gym_env', 'launch_plan'),
     ('analysis',),
     ('studies', 'fit', 'launcher'),
-    ('demo', 'cli'),
+    ('demo', 'ros_entry'),
+    ('cli',),
 )
 """Layers 1.. by group (the first name under ccrl_ros): a module may import its own group and
 the layers below its own; groups of one layer do not import each other."""
+ANALYSIS_WINGS = ('sweeps', 'advisor', 'runs', 'study')
+"""The wings of ``analysis`` (its sub-packages), in order: a wing imports only itself and the
+wings before it."""
+KNOWN_CYCLES = [
+    # engine/kernels.py holds the plain-Python packing that engine/batch.py also uses, and
+    # imports batch back; the fast-engine work (issue 25) moves the packing into a module of its
+    # own. Remove this exception when that is merged.
+    frozenset({'ccrl_ros.engine.batch', 'ccrl_ros.engine.kernels'}),
+]
+"""Import circles known and about to be removed: every other circle fails the test."""
+DYNAMIC_IMPORTS = ('import_module', 'find_spec', '__import__')
+"""Calls that import a module by its name: in a module that makes one, every string that is a
+ccrl_ros module's name (or an f-string beginning with one) counts as an import of it."""
+_MODULE_NAME = re.compile(r'ccrl_ros(\.\w+)*\.?')
 ROS_GROUPS = ('nodes', 'launcher')
 """The only groups that may import rclpy and the ROS message packages."""
 
@@ -46,9 +64,11 @@ def is_ros(name: str) -> bool:
 
 
 def imports(module: str, source: str, is_package: bool) -> list[str]:
-    """Every module ``source`` imports, anywhere in it (absolute names)."""
+    """Every module ``source`` imports, anywhere in it (absolute names), importlib's too."""
     out = []
-    for node in ast.walk(ast.parse(source)):
+    tree = ast.parse(source)
+    out += _named_to_importlib(tree)
+    for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             out += [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -62,6 +82,24 @@ def imports(module: str, source: str, is_package: bool) -> list[str]:
             out += [f'{name}.{a.name}' if name.startswith('ccrl_ros') else name
                     for a in node.names]
     return out
+
+
+def _named_to_importlib(tree: ast.AST) -> list[str]:
+    """The ccrl_ros modules named in strings of a module that imports by name (DYNAMIC_IMPORTS):
+    ``COMMANDS = (('run', 'ccrl_ros.engine.single'), ...)``, ``f'ccrl_ros.nodes.{name}'``."""
+    calls = [n.func for n in ast.walk(tree) if isinstance(n, ast.Call)]
+    if not any((f.attr if isinstance(f, ast.Attribute) else getattr(f, 'id', '')) in
+               DYNAMIC_IMPORTS for f in calls):
+        return []
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.JoinedStr) and node.values and \
+                isinstance(node.values[0], ast.Constant):
+            node = node.values[0]
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) \
+                and _MODULE_NAME.fullmatch(node.value):
+            out.append(node.value.rstrip('.'))
+    return list(dict.fromkeys(out))    # an f-string's first part is also walked on its own
 
 
 def _resolve(name: str, known: set[str]) -> str | None:
@@ -92,7 +130,53 @@ def violations(sources: dict[str, tuple[str, bool]]) -> list[str]:
             if their_group != group and their_rank >= rank:
                 bad.append(f'{module} (layer {rank}, {group}) imports {target} '
                            f'(layer {their_rank}, {their_group})')
+            elif group == their_group == 'analysis' and wing_of(target) > wing_of(module):
+                bad.append(f'{module} (wing {wing_of(module)}) imports {target} '
+                           f'(wing {wing_of(target)}): a wing imports only the wings before it')
     return bad
+
+
+def wing_of(module: str) -> int:
+    """The rank of an analysis module's wing in ANALYSIS_WINGS (-1: the analysis package)."""
+    parts = module.split('.')
+    if len(parts) < 3:
+        return -1
+    assert parts[2] in ANALYSIS_WINGS, f'{module}: in no wing of ANALYSIS_WINGS (add it)'
+    return ANALYSIS_WINGS.index(parts[2])
+
+
+def cycles(sources: dict[str, tuple[str, bool]]) -> list[frozenset[str]]:
+    """Every set of modules that import each other in a circle (strongly connected components
+    of the import graph, every import counted: function-level, type-checking, importlib)."""
+    known = set(sources)
+    graph = {m: {t for n in imports(m, s, p) if n.startswith('ccrl_ros')
+                 for t in [_resolve(n, known)] if t is not None and t != m}
+             for m, (s, p) in sources.items()}
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    out = []
+
+    def visit(v: str) -> None:     # Tarjan's algorithm
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp: set[str] = set()
+            while not comp or v not in comp:
+                comp.add(stack.pop())
+            if len(comp) > 1:
+                out.append(frozenset(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
 
 
 def package_sources() -> dict[str, tuple[str, bool]]:
@@ -112,6 +196,32 @@ def package_sources() -> dict[str, tuple[str, bool]]:
 
 def test_imports_point_down_and_pure_modules_import_no_ros() -> None:
     assert violations(package_sources()) == []
+
+
+def test_no_modules_import_each_other_in_a_circle() -> None:
+    found = cycles(package_sources())
+    assert [sorted(c) for c in found if c not in KNOWN_CYCLES] == []
+
+
+def test_the_check_sees_circles_in_a_group_and_importlib_arrows() -> None:
+    sources = package_sources()
+    sources['ccrl_ros.analysis.runs.a'] = ('def f():\n    from . import b\n', False)
+    sources['ccrl_ros.analysis.runs.b'] = (
+        'from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n'
+        '    from ccrl_ros.analysis.runs.a import X\n', False)
+    sources['ccrl_ros.core.dyn'] = (
+        'import importlib\nNAMES = ("ccrl_ros.studies.sweep",)\n'
+        'def f(n):\n    return importlib.import_module(f"ccrl_ros.nodes.{n}")\n', False)
+    sources['ccrl_ros.analysis.sweeps.up'] = ('from ccrl_ros.analysis.study import study_data\n',
+                                              False)
+    assert frozenset({'ccrl_ros.analysis.runs.a', 'ccrl_ros.analysis.runs.b'}) in \
+        cycles(sources)
+    assert violations(sources) == [
+        'ccrl_ros.analysis.sweeps.up (wing 0) imports ccrl_ros.analysis.study.study_data '
+        '(wing 3): a wing imports only the wings before it',
+        'ccrl_ros.core.dyn (layer 1, core) imports ccrl_ros.studies.sweep (layer 5, studies)',
+        'ccrl_ros.core.dyn (layer 1, core) imports ccrl_ros.nodes (layer 3, nodes)',
+    ]
 
 
 def test_the_check_sees_upward_sideways_function_level_and_ros_imports() -> None:

@@ -97,7 +97,7 @@ def check_checkpoints(system: SystemConfig, resume_dir: str) -> None:
 
 
 def run_cli(args: argparse.Namespace) -> int:
-    from ccrl_ros.ros_entry import missing_ros_message, ros_missing
+    from ccrl_ros.ros_available import missing_ros_message, ros_missing
     if getattr(args, 'check', False):
         overrides = {key: getattr(args, key) for key in OVERRIDES}
         resume_system(args, overrides)

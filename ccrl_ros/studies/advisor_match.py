@@ -16,7 +16,8 @@ import numpy as np
 
 from ccrl_ros.analysis.sweeps import measures as paper_measures
 from ccrl_ros.analysis.advisor.advisor_fit import Estimate, SkillEstimate
-from ccrl_ros.analysis.sweeps.tables import METHOD_LABELS, params_text
+from ccrl_ros.analysis.sweeps.labels import params_text
+from ccrl_ros.analysis.sweeps.tables import METHOD_LABELS
 from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig, check_value
 from ccrl_ros.core import methods, rng
 from ccrl_ros.core.world import GridWorld

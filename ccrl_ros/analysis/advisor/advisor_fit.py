@@ -12,7 +12,7 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy import optimize, stats
 
-from ccrl_ros.analysis.sweeps.tables import SKILL_LABELS
+from ccrl_ros.analysis.sweeps.labels import SKILL_LABELS
 from ccrl_ros.core.advisor import degrading_inv_tau
 from ccrl_ros.core.learner import N_ACTIONS
 from ccrl_ros.core.world import Transitions, optimal_q

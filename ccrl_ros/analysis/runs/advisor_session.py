@@ -11,7 +11,6 @@ without answered advice gives ``no advice recorded`` and no estimate.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -372,9 +371,9 @@ def _kind(run: RecordedRun, index: int) -> str:
     return 'mixed: some replies from a simulated advisor'
 
 
-def advisor_section(run: RecordedRun, out_dir: str | os.PathLike | None = None,
-                    plots: bool = True) -> AdvisorSection:
-    """Every advisor's skill and human side (module docstring); plots into ``out_dir``."""
+def advisor_section(run: RecordedRun) -> AdvisorSection:
+    """Every advisor's skill and human side (module docstring); its plots are
+    :func:`ccrl_ros.analysis.runs.advisor_plots.write_plots` (below this module's records)."""
     if not run.has_advice_events:
         return AdvisorSection(NO_ADVICE, 'no advice recorded: the bag has no request_advice '
                               'service events, so no answer of an advisor can be read')
@@ -401,7 +400,4 @@ def advisor_section(run: RecordedRun, out_dir: str | os.PathLike | None = None,
     section.message = '; '.join(
         f'advisor {a.index} {a.estimate.summary()}' for a in fitted) or \
         "answers only outside the advisors' field of view: counted, not fitted"
-    if plots and out_dir is not None:
-        from ccrl_ros.analysis.runs.advisor_plots import write_plots
-        section.plots = write_plots(section, str(out_dir))
     return section

@@ -10,7 +10,6 @@ import json
 import math
 import os
 import sys
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -18,11 +17,13 @@ import numpy as np
 import pandas as pd
 
 from ccrl_ros.analysis.sweeps import measures as paper_measures
-from ccrl_ros.analysis.runs.advisor_session import (NO_ADVICE, AdvisorSection, MatchHook,
+from ccrl_ros.analysis.runs.advisor_plots import write_plots as write_advisor_plots
+from ccrl_ros.analysis.runs.advisor_session import (NO_ADVICE, MatchHook,
                                                     advisor_lines, advisor_section)
-from ccrl_ros.analysis.runs.audit import AuditResult, audit_run
+from ccrl_ros.analysis.runs.audit import audit_run
+from ccrl_ros.analysis.runs.bag_analysis import BagAnalysis
 from ccrl_ros.analysis.runs.bag_integrity import check_run, recorded_episodes
-from ccrl_ros.analysis.runs.bag_episodes import (CSV_COLUMNS, Cell, EpisodeRow, RecordedRun,
+from ccrl_ros.analysis.runs.bag_episodes import (CSV_COLUMNS, EpisodeRow, RecordedRun,
                                                  load_run, ranges, run_label)
 from ccrl_ros.core import measures as core_measures
 from ccrl_ros.core import methods
@@ -31,21 +32,6 @@ from ccrl_ros.core.session import greedy_path_length
 from ccrl_ros.errors import ConfigError
 
 GROUPS = ('all', 'paper')
-
-
-@dataclass
-class BagAnalysis:
-    """One analysed run: its records, measures, greedy path, audit and output files."""
-
-    run: RecordedRun
-    rows: list[EpisodeRow]
-    measures: dict[str, Any]
-    greedy_cells: list[Cell]
-    audit: AuditResult | None
-    out_dir: Path
-    plots: list[str] = field(default_factory=list)
-    advisors: AdvisorSection | None = None
-    """The advisors' skill, human side and match (ccrl_ros.analysis.runs.advisor_session)."""
 
 
 def session_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length: int
@@ -172,7 +158,9 @@ def analyze_bag(path: Path | str, out_dir: Path | str, namespace: str | None = N
     if result is not None:
         m['audit'] = result.verdict()
     write_episodes_csv(rows, out / 'episodes.csv')
-    advisors = advisor_section(run, out, plots=plots)
+    advisors = advisor_section(run)
+    if plots and advisors.advisors:
+        advisors.plots = write_advisor_plots(advisors, str(out))
     if match is not None and advisors.status != NO_ADVICE:
         match(run, advisors, m)
     doc = {'bag': str(run.path), 'namespace': run.namespace, 'label': run.label,
@@ -232,7 +220,7 @@ def runs_table(analyses: Sequence[BagAnalysis]) -> pd.DataFrame:
 
 
 def _params_text(r: pd.Series) -> str:
-    from ccrl_ros.analysis.sweeps.tables import params_text
+    from ccrl_ros.analysis.sweeps.labels import params_text
     return params_text(r, show_beta=True)
 
 

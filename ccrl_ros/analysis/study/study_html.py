@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from ccrl_ros.analysis.runs.report_html import CSS, SCRIPT, _table, esc, figure_html, fmt
+from ccrl_ros.analysis.runs.page import CSS, SCRIPT, _table, esc, figure_html, fmt
 from ccrl_ros.analysis.study.study_plots import CAPTIONS, PLOT_TITLES, _condition_label
 
 if TYPE_CHECKING:
-    from ccrl_ros.analysis.study.study_report import StudyAnalysis
+    from ccrl_ros.analysis.study.study_result import StudyAnalysis
 
 
 def _interval(iv: dict[str, Any] | None) -> str:

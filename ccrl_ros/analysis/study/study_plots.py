@@ -10,7 +10,7 @@ import numpy as np
 from ccrl_ros.analysis.sweeps.plots import _figure, _save
 
 if TYPE_CHECKING:
-    from ccrl_ros.analysis.study.study_report import StudyAnalysis
+    from ccrl_ros.analysis.study.study_result import StudyAnalysis
 
 PLOT_TITLES = {'study_tau.png': "Participants' skill against SP and HS, per condition",
                'study_learning.png': 'Learning curves per condition'}

@@ -19,7 +19,6 @@ import json
 import math
 import os
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -29,7 +28,8 @@ from ccrl_ros import protocol
 from ccrl_ros.analysis.sweeps import measures as paper_measures
 from ccrl_ros.analysis.advisor.advisor_fit import Answer, SkillEstimate, estimate_skill
 from ccrl_ros.analysis.runs.advisor_session import Call, human_side
-from ccrl_ros.analysis.runs.bag_report import BagAnalysis, analyze_bag
+from ccrl_ros.analysis.runs.bag_report import analyze_bag
+from ccrl_ros.analysis.study.study_result import StudyAnalysis, StudySession
 from ccrl_ros.analysis.study.study_data import DONE, PROTOCOL_COPY, read_state, session_bag
 from ccrl_ros.core.world import optimal_q
 from ccrl_ros.errors import BagError
@@ -40,40 +40,6 @@ MIN_MIXED = 3
 MEASURES = ('sp', 'hs', 'ar', 'score')
 MIXED_MEASURES = ('hs', 'ar')
 """The continuous measures of the mixed model (SP is 0 or 100 per session: Friedman only)."""
-
-
-@dataclass
-class StudySession:
-    """One finished session of the study, analysed."""
-
-    entry: dict[str, Any]
-    """Its record in study_state.json."""
-    analysis: BagAnalysis
-    study: dict[str, Any] | None
-    """The study fields its bag records (session_config)."""
-
-    @property
-    def calls(self) -> list[Call]:
-        adv = self.analysis.advisors
-        return list(adv.advisors[0].calls) if adv is not None and adv.advisors else []
-
-    @property
-    def estimate(self) -> SkillEstimate | None:
-        adv = self.analysis.advisors
-        return adv.advisors[0].estimate if adv is not None and adv.advisors else None
-
-
-@dataclass
-class StudyAnalysis:
-    """Everything ``study.json`` and the report say."""
-
-    name: str
-    protocol: dict[str, Any]
-    sessions: list[StudySession]
-    doc: dict[str, Any] = field(default_factory=dict)
-    extra: dict[str, Any] = field(default_factory=dict)
-    plots: list[str] = field(default_factory=list)
-    warnings: list[str] = field(default_factory=list)
 
 
 def clean(value: Any) -> Any:

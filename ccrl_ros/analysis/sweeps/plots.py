@@ -272,7 +272,7 @@ def plot_learning_curves(analysis: measures.Analysis, out_dir: str) -> list[str]
             cur = curve_of(row)
             if cur is None:
                 continue
-            from ccrl_ros.analysis.sweeps.tables import params_text
+            from ccrl_ros.analysis.sweeps.labels import params_text
             name, color = METHOD_STYLE[m]
             episodes = np.arange(1, len(cur['steps']) + 1)
             label = f'{name} ({params_text(row, False)})'

@@ -14,15 +14,13 @@ from typing import Sequence
 import pandas as pd
 
 from ccrl_ros.analysis.sweeps import measures
+from ccrl_ros.analysis.sweeps.labels import params_text, skill_label
 from ccrl_ros.analysis.sweeps.stats import ALPHA, Marking, mark_best
 from ccrl_ros.core import methods
 from ccrl_ros.errors import CcrlError, ConfigError, writing
 
 METHOD_LABELS = {m.name: m.label for m in methods.ALL}
 """Method name -> its name in tables (``Method.label``)."""
-SKILL_LABELS = {0.01: 'Expert', 0.1: 'Moderately expert', 0.3: 'Limited skills',
-                0.9: 'Novice', 1.0: 'Random'}
-"""The paper's names for its advisor temperatures (III.B, Tables I-II)."""
 
 
 @dataclass
@@ -54,29 +52,6 @@ class Table:
     world: str
     view: str
     blocks: list[Block] = field(default_factory=list)
-
-
-def skill_label(tau: float | None) -> str:
-    if tau is None:
-        return 'All levels (average)'
-    name = SKILL_LABELS.get(round(tau, 6))
-    return f'{name} ({tau:g})' if name else f'τ = {tau:g}'
-
-
-def _fmt_param(symbol: str, value: float) -> str:
-    return f'{symbol}=∞' if math.isinf(value) else f'{symbol}={value:g}'
-
-
-def params_text(row: pd.Series, show_beta: bool) -> str:
-    """'Λ=0.05, Ω=1' (CCRL), 'Ψ=0.7' (IA), 'Λ=0.3, Ω=1, Ψ=1' (Combined)."""
-    parts = []
-    for col, symbol in (('lam', 'Λ'), ('omega', 'Ω'), ('psi', 'Ψ')):
-        value = row[col]
-        if value is not None and not (isinstance(value, float) and math.isnan(value)):
-            parts.append(_fmt_param(symbol, float(value)))
-    if show_beta:
-        parts.append(_fmt_param('β', float(row['beta'])))
-    return ', '.join(parts) or '—'
 
 
 def _block(frame: pd.DataFrame, samples_of, tau: float | None, show_beta: bool,

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-from ccrl_ros.analysis.sweeps import tables
+from ccrl_ros.analysis.sweeps import labels
 from ccrl_ros.analysis.sweeps.markdown import num, pct, table_block
 from ccrl_ros.analysis.sweeps.reproduction.data import (Context, auto_row, calibration,
                                                         expert_best, expert_rows, get, one, span)
@@ -223,9 +223,9 @@ def _expert_row(ctx: Context, w: str, view: str) -> list[str]:
     lam, omega = _table_expert_ccrl()
     fix = one(cand, lam=lam, omega=omega) if cand is not None else None
     return [f'world {w}, {view}', paper,
-            f'{tables.params_text(best, False)}: {pct(best["sp_final"], best["se_final"])}',
+            f'{labels.params_text(best, False)}: {pct(best["sp_final"], best["se_final"])}',
             f'(greedy {pct(best["sp_greedy"])})',
-            f'{tables.params_text(best_g, False)}: '
+            f'{labels.params_text(best_g, False)}: '
             f'{pct(best_g["sp_greedy"], best_g["se_greedy"])}',
             f'(final {pct(best_g["sp_final"])})',
             '—' if fix is None else f'{pct(fix["sp_final"])} / {pct(fix["sp_greedy"])}',
@@ -296,7 +296,7 @@ def _much_worse_text(ctx: Context, worst: pd.Series) -> str:
         gamma = LearnerConfig().gamma
     late = float(worst['converged_episode']) > ctx.episodes / 2
     return (f'Some Λ do much worse (greedy {pct(worst["sp_greedy"])} at '
-            f'{tables.params_text(worst, False)}, {num(worst["ar"])} guided episodes): a '
+            f'{labels.params_text(worst, False)}, {num(worst["ar"])} guided episodes): a '
             'full-view expert that guides whole episodes leaves the other moves untried, '
             'their Q stays at the initial 0 while the advised moves far from the goal have '
             f'negative values (γ = {gamma:g}, {PAPER_CLAIMS["optimal_II"].value:g} steps), and '

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ccrl_ros.analysis.sweeps import measures, tables
+from ccrl_ros.analysis.sweeps import labels, measures, tables
 from ccrl_ros.analysis.sweeps.markdown import num, pct, table_block
 from ccrl_ros.analysis.sweeps.reproduction.data import Context, SweepData, select
 from ccrl_ros.config import LearnerConfig
@@ -130,7 +130,7 @@ def _table_rows(ctx: Context, view: str) -> list[list[str]]:
             best = _best_combo('I', view, tau, r.method, analysis)
             greedy = _greedy_of(ctx.main, best, tau) if best is not None else None
             score = f'**{r.score:.2f}**' if r.marked else f'{r.score:.2f}'
-            rows.append([tables.skill_label(tau) if i == 0 else '',
+            rows.append([labels.skill_label(tau) if i == 0 else '',
                          tables.METHOD_LABELS[r.method],
                          paper.params if paper else '—',
                          pct(paper.sp) if paper else '—',
@@ -220,7 +220,7 @@ def _winners_text(blocks) -> str | None:
             winner = _winner(blocks, view, tau)
             if winner is None:
                 continue
-            wins.append(f'{view} {tables.skill_label(tau)}: paper '
+            wins.append(f'{view} {labels.skill_label(tau)}: paper '
                         f'{tables.METHOD_LABELS[_paper_winner(view, tau)]}, ours '
                         f'{tables.METHOD_LABELS[winner]}')
     if not wins:
