@@ -13,9 +13,9 @@ import yaml
 
 from advisor_bags import write_advisor_bag
 from ccrl_ros import cli
-from ccrl_ros.analysis import measures as paper_measures
-from ccrl_ros.analysis.advisor_session import advisor_section
-from ccrl_ros.analysis.bag_episodes import load_run
+from ccrl_ros.analysis.sweeps import measures as paper_measures
+from ccrl_ros.analysis.runs.advisor_session import advisor_section
+from ccrl_ros.analysis.runs.bag_episodes import load_run
 from ccrl_ros.config import AdvisorConfig
 from ccrl_ros.core import rng
 from ccrl_ros.engine.batch import run_batch
@@ -40,11 +40,12 @@ def _imports(path: Path) -> set[str]:
 
 def test_layers_the_engine_and_the_analysis_never_import_the_studies():
     for layer in ('core', 'engine', 'analysis', 'nodes', 'bag'):
-        for path in (ROOT / layer).glob('*.py'):
+        for path in (ROOT / layer).rglob('*.py'):
             bad = [m for m in _imports(path) if m.startswith('ccrl_ros.studies')]
             assert not bad, (path, bad)
     # The advisor's analysis reads bags and fits; it runs no engine.
-    for name in ('advisor_fit', 'advisor_session', 'advisor_plots', 'advisor_html'):
+    for name in ('advisor/advisor_fit', 'runs/advisor_session', 'runs/advisor_plots',
+                 'runs/advisor_html'):
         mods = _imports(ROOT / 'analysis' / f'{name}.py')
         assert not [m for m in mods if m.startswith('ccrl_ros.engine')], (name, mods)
 
@@ -75,7 +76,7 @@ def test_the_grid_is_the_papers():
 
 def test_the_match_is_the_engines_best(bag, small_grid):
     run = load_run(bag)
-    section = advisor_section(run, plots=False)
+    section = advisor_section(run)
     (report,) = section.advisors
     opts = MatchOptions(sessions=4, confirm=12, finalists=3, seed=5, grid=small_grid)
     measures = {'sp': True, 'hs': 77, 'hs_by_advisor': [77]}
@@ -121,7 +122,7 @@ def test_the_match_is_the_engines_best(bag, small_grid):
         assert per['score'] == pytest.approx(float(want[0]))
         assert nb['sp_min'] <= nb['sp_max'] and nb['hs_min'] <= nb['hs_max']
     # Same seed, same answer.
-    section2 = advisor_section(run, plots=False)
+    section2 = advisor_section(run)
     match_section(run, section2, measures, opts)
     again = section2.advisors[0].match
     assert again['best']['text'] == b['text'] and again['best']['sp'] == b['sp']

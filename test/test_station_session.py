@@ -102,7 +102,7 @@ def test_a_scripted_expert_advises_a_whole_session_through_the_page(tmp_path, ro
     assert len(given) > 40, (len(given), text)
     bag = session_dir(tmp_path) / 'bag'
     assert cli.main(['audit', str(bag)]) == 0
-    from ccrl_ros.analysis.bag_episodes import load_run
+    from ccrl_ros.analysis.runs.bag_episodes import load_run
     calls = [c for ep in load_run(bag).episodes for cs in ep.calls.values() for c in cs]
     by_id = {c.request_id: c for c in calls}
     # Every answer the person gave is in the bag, as given (the last may have been cut by the

@@ -217,7 +217,7 @@ def test_the_pause_ends_with_enter(tmp_path, monkeypatch):
 
 
 def test_condition_tests_find_a_condition_that_matters_and_none_that_does_not():
-    from ccrl_ros.analysis.study_report import condition_tests
+    from ccrl_ros.analysis.study.study_report import condition_tests
     rng = __import__('numpy').random.default_rng(3)
 
     def table(effect: float) -> dict:
@@ -242,7 +242,7 @@ def test_the_mixed_model_drops_a_one_session_participant_and_gives_no_p_unconver
         monkeypatch):
     # Review 8a: one participant with a single session skipped the model for everyone;
     # 8c: a fit that did not converge still reported its p.
-    from ccrl_ros.analysis.study_report import mixed_model
+    from ccrl_ros.analysis.study.study_report import mixed_model
     rng = __import__('numpy').random.default_rng(4)
     table = {}
     for p in range(6):

@@ -98,7 +98,7 @@ def check_checkpoints(system: SystemConfig, resume_dir: str) -> None:
 
 def run_cli(args: argparse.Namespace) -> int:
     from ccrl_ros.core.world import load_world
-    from ccrl_ros.ros_entry import missing_ros_message, ros_missing
+    from ccrl_ros.ros_available import missing_ros_message, ros_missing
     # One path for --check and a run: what --check calls ok is what a run would accept (a
     # damaged checkpoint included), and a bad system file is named as such without ROS.
     overrides = {key: getattr(args, key) for key in OVERRIDES}
