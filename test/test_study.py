@@ -313,6 +313,14 @@ def test_the_stations_address_is_found_in_the_launch_output_or_the_node_logs(tmp
     run.url = ''
     run.note_url('  [station-1] station advisor: http://[::1]:9000/ more', slot)
     assert run.url == 'http://[::1]:9000/'
+    # A station the launch restarted (port 0) serves at a new address: the latest line wins.
+    capsys.readouterr()
+    run.note_url('station advisor: http://127.0.0.1:9001/', slot)
+    assert run.url == 'http://127.0.0.1:9001/'
+    assert json.loads((folder / 'status.json').read_text())['url'] == run.url
+    assert 'p01 advises at http://127.0.0.1:9001/' in capsys.readouterr().out
+    run.note_url('station advisor: http://127.0.0.1:9001/', slot)   # the same: said once
+    assert capsys.readouterr().out == ''
     run.url = ''
     run.note_url('station advisor ready, no address yet', slot)
     assert run.url == ''

@@ -302,7 +302,8 @@ class StudyRun:
 
     def note_url(self, line: str, slot: Slot) -> None:
         m = URL_LINE.search(line)
-        if m and not self.url:
+        # The latest line wins: a station restarted by the launch with port 0 serves anew.
+        if m and m.group(2) != self.url:
             self.url = m.group(2)
             self.say(f'{slot.participant.id} advises at {self.url} (session {slot.position} of '
                      f'{slot.of}, {slot.condition.label})')
