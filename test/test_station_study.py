@@ -30,6 +30,9 @@ DELAY = 0.3
 """Seconds the person looks at a request before answering (measured from when the page shows
 it, so the response time is this plus the page's own latency)."""
 FPS = 3
+TIMEOUT = 30.0
+"""The station's wait for an answer: at 5 s a loaded machine drew some requests too late
+(70 of 161 timed out in one run, and the session took 8 minutes instead of 2)."""
 """The scene's frame rate (test_station_session.py says why it is low)."""
 
 
@@ -89,7 +92,7 @@ def test_a_person_at_the_station_advises_a_study_through_the_browser(tmp_path, r
     max_steps = 60
     proto = {'study': {'name': 'web', 'seed': 3, 'person': 'station'},
              'session': {'world': 'I', 'episodes': 5, 'env': {'max_steps': max_steps}},
-             'system': {'nodes': {'station': {'timeout': 5.0, 'fps': FPS}}},
+             'system': {'nodes': {'station': {'timeout': TIMEOUT, 'fps': FPS}}},
              'conditions': [CONDITIONS[0]], 'participants': ['p01']}
     path = tmp_path / 'protocol.yaml'
     path.write_text(yaml.safe_dump(proto))
@@ -136,8 +139,8 @@ def test_a_person_at_the_station_advises_a_study_through_the_browser(tmp_path, r
     assert rho['low'] <= P <= rho['high'], rho
     extra = json.loads((folder / 'analysis' / 'study_extra.json').read_text())
     median = extra['participants'][0]['response']['response_s']['median']
-    # The page's own latency (a request shown, a click sent) was ~0.8 s here at 3 fps on a
-    # loaded machine (median 1.13 s for a delay of 0.3 s).
+    # The page's own latency (a request shown, a click sent) was 0.6-0.8 s here at 3 fps on
+    # a loaded machine (medians 0.88 s and 1.13 s for a delay of 0.3 s).
     assert DELAY <= median < DELAY + 1.5, median
     (bag,) = glob.glob(str(folder / 'sessions' / 'p01' / '1-ccrl' / '*' / 'bag'))
     (config,) = [m.data for _t, _s, m in iter_messages(bag, ['/ccrl/session_config'])]
