@@ -23,7 +23,7 @@ from conftest import PYTHON, REPO
 from station_browser import Browser, why_no_browser
 from test_ros_study import CONDITIONS, analyse, run_study
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = pytest.mark.ros  # as test_station_session.py: `slow` is for tests without ROS
 
 P = 0.8
 DELAY = 0.3
