@@ -32,12 +32,17 @@ lint: $(STAMP)
 	$(PY) -m ruff check ccrl_ros test benchmarks launch setup.py
 	$(PY) -m mypy
 
-# Everything (--slow): the tests that start no ROS process in two workers (pytest-xdist; a
-# file per worker, so each module fixture is built once), then the ROS tests one at a time.
+# Everything (--slow): the tests that start no ROS process, then the ROS tests, each phase in
+# two workers (pytest-xdist; a file per worker, so each module fixture is built once; every
+# ROS test claims a domain of its own, so the two workers never share one). WORKERS=0 runs
+# them one at a time in one process (`make test WORKERS=0`); --durations lists the slowest.
+WORKERS ?= 2
 test: $(STAMP) browser lint
 	@status=0; \
-	$(PY) -m pytest -q --slow -m 'not ros' -n 2 --dist loadfile || status=$$?; \
-	$(PY) -m pytest -q --slow -m ros || status=$$?; \
+	$(PY) -m pytest -q --slow -m 'not ros' -n $(WORKERS) --dist loadfile --durations=15 \
+	  || status=$$?; \
+	$(PY) -m pytest -q --slow -m ros -n $(WORKERS) --dist loadfile --durations=15 \
+	  || status=$$?; \
 	exit $$status
 
 bench: $(STAMP)

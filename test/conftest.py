@@ -25,7 +25,8 @@ import subprocess
 import sys
 import time
 import uuid
-from typing import Iterator
+from pathlib import Path
+from typing import Callable, Iterator, TypeVar
 
 import pytest
 
@@ -239,9 +240,8 @@ def kill_token(token: str, grace: float = 3.0) -> list[int]:
                 os.kill(pid, sig)
             except ProcessLookupError:
                 pass
-        deadline = time.monotonic() + wait
-        while time.monotonic() < deadline and processes_with_token(token):
-            time.sleep(0.05)
+        wait_until(lambda: not processes_with_token(token), wait,
+                   f'the processes of token {token} to end', fail=False)
     return found
 
 
@@ -337,27 +337,103 @@ def node_pids(token: str, module: str, namespace: str | None = None,
     return pids
 
 
+T = TypeVar('T')
+
+
+class WaitTimeout(AssertionError):
+    """What a test waited for did not happen in time (or what it depended on ended first)."""
+
+
+def wait_until(condition: Callable[[], T], timeout: float, what: str, *,
+               seen: Callable[[], object] | None = None,
+               give_up: Callable[[], object] | None = None,
+               step: Callable[[float], object] = time.sleep, every: float = 0.05,
+               fail: bool = True) -> T:
+    """The suite's one wait: poll ``condition`` until it returns something true and return
+    that. ``step(s)`` passes the time between polls (``time.sleep``, or an executor's
+    ``spin_once`` so an rclpy node keeps working); ``give_up()`` true ends the wait early
+    (the process it watches has exited). On a timeout, WaitTimeout (an AssertionError)
+    says what was awaited, for how long, and what was last seen (``seen()``, else the last
+    value of ``condition``); with ``fail=False`` that last value is returned instead."""
+    t0 = time.monotonic()
+    deadline = t0 + timeout
+    ended = None
+    while True:
+        value = condition()
+        if value:
+            return value
+        if give_up is not None:
+            ended = give_up()
+        if ended or time.monotonic() >= deadline:
+            break
+        step(max(0.0, min(every, deadline - time.monotonic())))
+    value = condition()  # one last look: it may have come with the end
+    if value or not fail:
+        return value
+    last = seen() if seen is not None else value
+    why = 'it ended first' if ended else f'{time.monotonic() - t0:.1f} s (timeout {timeout:g} s)'
+    raise WaitTimeout(f'waited for {what}: {why}; last seen:\n{last}')
+
+
 def wait_for_file(path, timeout: float = 30.0) -> bool:
     """Until ``path`` exists (False if it does not within ``timeout`` s)."""
-    deadline = time.monotonic() + timeout
-    while not os.path.exists(path) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return os.path.exists(path)
+    return wait_until(lambda: os.path.exists(path), timeout, f'{path} to exist', fail=False)
 
 
 def wait_for_exit(token: str, timeout: float = 20.0) -> list[int]:
     """Until every process of the test has ended; the pids still alive after ``timeout`` s."""
-    deadline = time.monotonic() + timeout
-    while processes_with_token(token) and time.monotonic() < deadline:
-        time.sleep(0.1)
+    wait_until(lambda: not processes_with_token(token), timeout,
+               'every process of the test to end', every=0.1, fail=False)
     return processes_with_token(token)
 
 
+def wait_for_text(path, needle: str, timeout: float = 60.0,
+                  proc: subprocess.Popen | None = None) -> str:
+    """The text of the log file ``path`` once it holds ``needle`` (WaitTimeout with the text
+    if ``timeout`` passes first, or ``proc`` exits without writing it)."""
+    def text() -> str:
+        try:
+            with open(path, errors='replace') as fh:
+                return fh.read()
+        except FileNotFoundError:
+            return ''
+    return wait_until(lambda: (lambda t: t if needle in t else '')(text()), timeout,
+                      f'{needle!r} in {path}', seen=text,
+                      give_up=None if proc is None else (lambda: proc.poll() is not None))
+
+
+def checkpoint_progress(checkpoint) -> tuple[int, int]:
+    """(episodes, steps) a learner's checkpoint file holds; (0, 0) while it has none."""
+    from ccrl_ros.core import checkpoint as ckpt
+    from ccrl_ros.errors import ConfigError
+    try:
+        state = ckpt.read(str(checkpoint))
+    except ConfigError:  # not written yet (it is replaced atomically, never torn)
+        return 0, 0
+    return state.episode, sum(int(row['steps']) for row in state.rows)
+
+
+def wait_for_episodes(checkpoint, episodes: int = 1, steps: int = 0,
+                      timeout: float = 90.0) -> tuple[int, int]:
+    """Until the learner's checkpoint holds ``episodes`` finished episodes and ``steps``
+    steps: the session is under way (what a fixed sleep after 'session running' stood for).
+    Returns (episodes, steps) as then read."""
+    def done() -> tuple[int, int] | None:
+        have = checkpoint_progress(checkpoint)
+        return have if have[0] >= episodes and have[1] >= steps else None
+    have = wait_until(done, timeout, f'{episodes} episodes and {steps} steps in {checkpoint}',
+                      seen=lambda: f'(episodes, steps) {checkpoint_progress(checkpoint)}',
+                      every=0.1)
+    assert have is not None  # wait_until returns only what is true
+    return have
+
+
 def kill_learner_after_checkpoint(token: str, checkpoint, settle: float = 0.3) -> None:
-    """SIGKILL the test's learner once its first checkpoint exists (and ``settle`` s more)."""
+    """SIGKILL the test's learner once its first checkpoint exists (and ``settle`` s more:
+    the kill lands at a random point of a later episode, which is what the tests exercise)."""
     import signal as _signal
-    wait_for_file(checkpoint)
-    time.sleep(settle)
+    wait_for_episodes(checkpoint, 1)
+    time.sleep(settle)  # not a condition: where in the session the kill lands
     (pid,) = node_pids(token, 'learner')
     os.kill(pid, _signal.SIGKILL)
 
@@ -398,15 +474,15 @@ class Output:
     def wait_for(self, needle: str, timeout: float = 60.0) -> str:
         """Everything read up to the first line holding ``needle``; AssertionError (with the
         output) if the process ends or ``timeout`` passes first."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for i, line in enumerate(list(self.lines)):
+        def upto() -> str:
+            lines = list(self.lines)
+            for i, line in enumerate(lines):
                 if needle in line:
-                    return ''.join(self.lines[:i + 1])
-            if self.proc.poll() is not None and not self.thread.is_alive():
-                break
-            time.sleep(0.05)
-        raise AssertionError(f'no {needle!r} in the output:\n' + self.text)
+                    return ''.join(lines[:i + 1])
+            return ''
+        return wait_until(upto, timeout, f'{needle!r} in the output', seen=lambda: self.text,
+                          give_up=lambda: self.proc.poll() is not None
+                          and not self.thread.is_alive())
 
     def finish(self, timeout: float = 120.0) -> str:
         try:
@@ -421,7 +497,7 @@ class Output:
         return self.text
 
 
-def session_dir(tmp) -> 'os.PathLike':
+def session_dir(tmp) -> Path:
     """The (only) session folder of a launch into ``tmp / 'runs'``."""
     dirs = sorted((tmp / 'runs').glob('*'))
     assert len(dirs) == 1, dirs

@@ -27,7 +27,7 @@ import pytest
 from typing import Any
 import yaml
 
-from conftest import PYTHON, REPO, node_pids
+from conftest import PYTHON, REPO, node_pids, wait_until
 
 FASTDDS_NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
 
@@ -64,20 +64,21 @@ def recorder_pid(token: str, out: Path) -> int | None:
 def starve_recorder(token: str, out: Path, log_line: str, seconds: float,
                     done: threading.Event, report: dict) -> None:
     """SIGSTOP the session's recorder for ``seconds`` once the learner logged ``log_line``."""
-    while not done.is_set():
+    def logged() -> bool:
         logs = glob.glob(str(out / '*' / 'logs' / 'learner.log'))
-        if logs and log_line in Path(logs[0]).read_text(errors='replace'):
-            pid = recorder_pid(token, out)
-            if pid is None:
-                break
-            os.kill(pid, signal.SIGSTOP)
-            try:
-                done.wait(seconds)
-            finally:
-                os.kill(pid, signal.SIGCONT)
-            report['frozen'] = seconds
-            return
-        time.sleep(0.01)
+        return bool(logs) and log_line in Path(logs[0]).read_text(errors='replace')
+    if not wait_until(logged, 600, f'{log_line!r} in the learner log', give_up=done.is_set,
+                      every=0.01, fail=False):
+        return  # the session ended first: report stays empty and the test says so
+    pid = recorder_pid(token, out)
+    if pid is None:
+        return
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        done.wait(seconds)  # not a condition: the starvation itself, what the test is about
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    report['frozen'] = seconds
 
 
 def bag_messages(bag: Path) -> dict:
@@ -180,14 +181,19 @@ class GatedSimulator:
 
     def wait_matched(self, sub) -> None:
         """Until the simulator matched our action writer and ``sub`` its observation."""
-        assert self.spin_until(lambda: self.action.get_subscription_count() == 1
-                               and sub.get_publisher_count() == 1, 30)
+        wait_until(lambda: self.action.get_subscription_count() == 1
+                   and sub.get_publisher_count() == 1, 30,
+                   'the simulator to match our action writer and the observation reader',
+                   step=self.spin, seen=lambda: (self.action.get_subscription_count(),
+                                                 sub.get_publisher_count()))
+
+    def spin(self, seconds: float) -> None:
+        self.executor.spin_once(timeout_sec=seconds)
 
     def spin_until(self, cond, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while not cond() and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-        return bool(cond())
+        """Spin until ``cond()``; False if not within ``timeout`` s (some checks want that)."""
+        return bool(wait_until(cond, timeout, 'a condition', step=self.spin, every=0.02,
+                               fail=False))
 
     def close(self) -> str:
         self.node.destroy_node()

@@ -73,7 +73,7 @@ def test_flush_period_is_applied_on_write(tmp_path):
         conn = writer.add_connection('/obs', FLOATS)
         before = writer.flush_count
         writer.write(conn, T0, floats(store, 0))
-        time.sleep(0.06)
+        time.sleep(0.06)  # the flush period passing is what is under test, not a wait
         writer.write(conn, T0 + 1, floats(store, 1))
         assert writer.flush_count == before + 1 and writer.flushed_messages == 2
 
@@ -99,7 +99,7 @@ for i in range(int(sys.argv[2])):
     if i % 100 == 99:
         w.flush()
 print('ready', flush=True)
-time.sleep(60)
+time.sleep(60)  # hold the bag open until the test's SIGKILL (the fault), not a wait
 """
 
 

@@ -19,7 +19,8 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from conftest import PYTHON, REPO, node_pids, session_dir, start, start_launch
+from conftest import PYTHON, REPO, node_pids, session_dir, start, start_launch, \
+    wait_for_episodes
 
 pytestmark = pytest.mark.ros  # every test here starts ROS processes
 
@@ -68,8 +69,10 @@ def test_advisor_hung_then_killed_then_restarted(tmp_path, ros_env):
     out = start_launch(tmp_path, ros_env, system)
     out.wait_for('session running')
     token = ros_env['CCRL_TEST_TOKEN']
-    time.sleep(0.5)
+    wait_for_episodes(session_dir(tmp_path) / 'checkpoint.bin', 1)  # the advisor answers
     (advisor,) = node_pids(token, 'advisor')
+    # The sleeps are the faults under test (how long the advisor is hung, then answering),
+    # not waits: each is several times the 0.25 s advice timeout.
     os.kill(advisor, signal.SIGSTOP)          # hung: requests time out
     time.sleep(1.5)
     os.kill(advisor, signal.SIGCONT)          # answers again
@@ -171,7 +174,7 @@ def serve(service: str) -> None:
         ok = SetParametersResult(successful=True, reason=protocol.advice_reason(
             rid, f'action={move}'))
         if kind == 'slow':
-            time.sleep(SLOW_S)
+            time.sleep(SLOW_S)  # the late answer under test, not a wait
             response.results = [ok]
         elif kind == 'good':
             response.results = [ok]

@@ -22,8 +22,8 @@ import pytest
 pytest.importorskip('rclpy')
 
 from conftest import kill_learner_after_checkpoint, node_cmd, node_pids, \
-    processes_with_token, session_dir, start, start_launch, wait_for_exit, \
-    wait_for_file
+    processes_with_token, session_dir, start, start_launch, wait_for_episodes, wait_for_exit, \
+    wait_for_text, wait_until
 
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.selftests import MODE_AUTONOMOUS, Supervisor
@@ -63,9 +63,16 @@ def replay_decisions(cfg: SessionConfig, rows: list[dict]) -> Supervisor:
     return sup
 
 
-def kill_when_running(out, token: str, module: str, delay: float) -> None:
+def logged_steps(log) -> int:
+    """The steps of the episodes a learner logged (``log_every`` 1: 'episode N/M: S steps')."""
+    import re
+    return sum(int(m) for m in re.findall(r'episode \d+/\d+: (\d+) steps', log.read_text()))
+
+
+def kill_when_running(out, tmp, token: str, module: str, episodes: int = 1) -> None:
+    """SIGKILL the session's ``module`` once its learner has finished ``episodes``."""
     out.wait_for('session running')
-    time.sleep(delay)
+    wait_for_episodes(session_dir(tmp) / 'checkpoint.bin', episodes)
     (pid,) = node_pids(token, module)
     os.kill(pid, signal.SIGKILL)
 
@@ -74,7 +81,7 @@ def test_supervisor_killed_learner_falls_back_then_follows_again(tmp_path, ros_e
     system = {'session': dict(MIXED, episodes=50),
               'nodes': {'learner': {'supervisor_timeout': 1.0}}}
     out = start_launch(tmp_path, ros_env, system)
-    kill_when_running(out, ros_env['CCRL_TEST_TOKEN'], 'supervisor', 0.7)
+    kill_when_running(out, tmp_path, ros_env['CCRL_TEST_TOKEN'], 'supervisor', 2)
     text = out.finish(timeout=120)
     assert out.proc.returncode == 0, text
     assert 'supervisor exited with code -9; restarting it' in text
@@ -107,7 +114,7 @@ def test_supervisor_restarted_in_time_leaves_the_session_exact(tmp_path, ros_env
     system = {'session': dict(MIXED, episodes=30),
               'nodes': {'learner': {'supervisor_timeout': 30.0}}}
     out = start_launch(tmp_path, ros_env, system)
-    kill_when_running(out, ros_env['CCRL_TEST_TOKEN'], 'supervisor', 0.5)
+    kill_when_running(out, tmp_path, ros_env['CCRL_TEST_TOKEN'], 'supervisor', 1)
     text = out.finish(timeout=120)
     assert out.proc.returncode == 0, text
     res = json.loads((session_dir(tmp_path) / 'results.json').read_text())
@@ -164,22 +171,21 @@ def test_simulator_killed_learner_times_out_and_the_bag_closes(tmp_path, ros_env
     params = tmp_path / 'params.yaml'
     params.write_text('/**:\n  ros__parameters:\n    episodes: 100000\n    method:\n'
                       '      method: autonomous\n/**/learner:\n  ros__parameters:\n'
-                      '    step_timeout: 1.0\n')
+                      '    step_timeout: 1.0\n    log_every: 1\n')
     ns = ['-r', '__ns:=/sk']
     bag = tmp_path / 'bag'
     recorder = start(node_cmd('recorder', *ns, '-p', f'bag_path:={bag}'), ros_env,
                      str(tmp_path / 'recorder.log'))
-    time.sleep(1.0)
+    wait_for_text(tmp_path / 'recorder.log', 'recording into', 60, proc=recorder)
     simulator = start(node_cmd('simulator', *ns, params=str(params)), ros_env)
     supervisor = start(node_cmd('supervisor', *ns, params=str(params)), ros_env)
     learner = start(node_cmd('learner', *ns, params=str(params)), ros_env,
                     str(tmp_path / 'learner.log'))
     try:
-        deadline = time.monotonic() + 60
-        while 'session started' not in (tmp_path / 'learner.log').read_text():
-            assert time.monotonic() < deadline and learner.poll() is None
-            time.sleep(0.1)
-        time.sleep(1.0)
+        # Mid-session: over 200 steps logged ('episode N/100000: S steps, ...').
+        wait_until(lambda: logged_steps(tmp_path / 'learner.log') > 200, 90,
+                   'the learner to log 200 steps', give_up=lambda: learner.poll() is not None,
+                   seen=lambda: (tmp_path / 'learner.log').read_text(), every=0.1)
         simulator.kill()
         t0 = time.monotonic()
         learner.wait(timeout=30)
@@ -208,7 +214,7 @@ def test_simulator_killed_learner_times_out_and_the_bag_closes(tmp_path, ros_env
 def test_launch_ends_with_the_simulator_and_leaves_nothing(tmp_path, ros_env):
     system = {'session': {'world': 'I', 'episodes': 100000, 'method': {'method': 'autonomous'}}}
     out = start_launch(tmp_path, ros_env, system)
-    kill_when_running(out, ros_env['CCRL_TEST_TOKEN'], 'simulator', 0.5)
+    kill_when_running(out, tmp_path, ros_env['CCRL_TEST_TOKEN'], 'simulator', 1)
     text = out.finish(timeout=60)
     assert out.proc.returncode == 1, text
     assert 'simulator exited with code -9' in text
@@ -256,7 +262,7 @@ def test_a_killed_launcher_leaves_no_orphans_and_a_closed_bag(tmp_path, ros_env)
                           'method': {'method': 'ccrl'}}}
     out = start_launch(tmp_path, ros_env, system)
     out.wait_for('session running')
-    time.sleep(1.0)
+    wait_for_episodes(session_dir(tmp_path) / 'checkpoint.bin', 1, steps=200)
     token = ros_env['CCRL_TEST_TOKEN']
     nodes = [p for p in processes_with_token(token) if p != out.proc.pid]
     assert len(nodes) >= 5, nodes
@@ -284,8 +290,7 @@ def test_a_killed_launchers_session_resumes_to_the_uninterrupted_one(tmp_path, r
     out = start_launch(tmp_path, ros_env, system)
     out.wait_for('session running')
     run = session_dir(tmp_path)
-    assert wait_for_file(run / 'checkpoint.bin')
-    time.sleep(0.5)
+    wait_for_episodes(run / 'checkpoint.bin', 2)  # killed mid-session
     out.proc.kill()
     out.finish(timeout=30)
     assert wait_for_exit(ros_env['CCRL_TEST_TOKEN']) == []
@@ -326,7 +331,7 @@ class Hanging(simulator.SimulatorNode):
     teardown_timeout = 1.0
 
     def destroy_node(self):
-        time.sleep(120)  # a teardown that never ends, as rclpy's has been seen to
+        time.sleep(120)  # a teardown that never ends, as rclpy's has been seen to (the fault)
 
 
 sys.exit(common.run_node('simulator', Hanging, sys.argv))
@@ -345,10 +350,7 @@ def test_a_hanging_rclpy_teardown_still_ends_the_node_with_its_code(tmp_path, ro
         proc = subprocess.Popen([sys.executable, str(script)], env=ros_env, stdout=out,
                                 stderr=subprocess.STDOUT)
     try:
-        deadline = time.monotonic() + 60
-        while 'simulator ready' not in log.read_text() and time.monotonic() < deadline:
-            assert proc.poll() is None, log.read_text()
-            time.sleep(0.1)
+        wait_for_text(log, 'simulator ready', 60, proc=proc)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0, log.read_text()
     finally:
@@ -367,7 +369,7 @@ from ccrl_ros.nodes.common import guard_teardown
 disarm = guard_teardown('ccrl launch', 3, 0.3)
 if sys.argv[1] == 'disarm':
     disarm()  # the teardown ended in time: what follows is not cut
-time.sleep(1.5)
+time.sleep(1.5)  # what follows the teardown: longer than the guard's 0.3 s, not a wait
 print('still here')
 """
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import time
 import uuid
 
 import pytest
@@ -23,7 +22,7 @@ pytest.importorskip('rclpy')
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import REPO, _claim_domain, kill_token, node_cmd, start
+from conftest import REPO, _claim_domain, kill_token, node_cmd, start, wait_until
 
 pytestmark = pytest.mark.ros  # every test here starts ROS processes
 
@@ -82,23 +81,26 @@ class Pool:
         self.executor.add_node(self.node)
 
     def spin(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
+        """Spin for ``seconds``: only to order events (a request before its command)."""
+        wait_until(lambda: False, seconds, 'time to pass', step=self.spin_once, every=0.01,
+                   fail=False)
+
+    def spin_once(self, seconds: float) -> None:
+        self.executor.spin_once(timeout_sec=seconds)
 
     def spin_until(self, cond, timeout: float = 30.0) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not cond():
-            self.executor.spin_once(timeout_sec=0.02)
-        return bool(cond())
+        return bool(wait_until(cond, timeout, 'a condition', step=self.spin_once, every=0.02,
+                               fail=False))
 
     def call(self, client, request, timeout: float = 10.0):
         future = client.call_async(request)
-        assert self.spin_until(future.done, timeout), 'no reply'
+        wait_until(future.done, timeout, f'a reply of {client.srv_name}', step=self.spin_once)
         return future.result()
 
-    def alive(self) -> None:
-        for name, proc in self.procs.items():
+    def alive(self, *names: str) -> None:
+        """Every node of ``names`` (all without) is still running."""
+        for name in names or tuple(self.procs):
+            proc = self.procs[name]
             assert proc.poll() is None, (name, self.logs[name].read_text()[-2000:])
 
     def close(self) -> None:
@@ -168,60 +170,108 @@ def summary_could_count(values: dict[str, str]) -> bool:
 
 
 # --- topics ----------------------------------------------------------------------------------
+# A topic has no reply, so each example checks what the node can show: the message was taken
+# (every subscriber acknowledged it) and the node that took it is still running; after the
+# examples, that node has logged its refusal (its log lines are throttled to one a second, so
+# the line is counted once per test, not once per example).
 
-@SETTINGS
-@given(data=st.lists(int32, max_size=6))
-def test_fuzzed_actions(pool, wired, data):
+def delivered(pool, pub, *nodes: str) -> None:
+    """``pub``'s messages were all taken by its subscribers, and ``nodes`` still run."""
+    from rclpy.duration import Duration
+    assert pub.wait_for_all_acked(Duration(seconds=30)), f'{pub.topic_name} not acknowledged'
+    pool.alive(*nodes)
+
+
+def refusal_logged(pool, node: str, *lines: str) -> None:
+    """Within 10 s the log of ``node`` holds one of ``lines``, and the node still runs."""
+    log = pool.logs[node]
+    wait_until(lambda: any(line in log.read_text(errors='replace') for line in lines), 10,
+               f'{node} to log one of {lines}', seen=lambda: log.read_text()[-2000:])
+    pool.alive(node)
+
+
+def test_fuzzed_actions(pool, wired):
     from std_msgs.msg import Int32MultiArray
-    wired['action'].publish(Int32MultiArray(data=data))
+
+    @SETTINGS
+    @given(data=st.lists(int32, max_size=6))
+    def publish(data):
+        wired['action'].publish(Int32MultiArray(data=data))
+        delivered(pool, wired['action'], 'simulator')
+    publish()
+    refusal_logged(pool, 'simulator', 'action refused')
 
 
-@SETTINGS
-@given(data=st.lists(floats, max_size=12))
-def test_fuzzed_observations(pool, wired, data):
+def test_fuzzed_observations(pool, wired):
     from std_msgs.msg import Float64MultiArray
-    wired['observation'].publish(Float64MultiArray(data=data))
+
+    @SETTINGS
+    @given(data=st.lists(floats, max_size=12))
+    def publish(data):
+        wired['observation'].publish(Float64MultiArray(data=data))
+        delivered(pool, wired['observation'], 'learner')
+    publish()
+    refusal_logged(pool, 'learner', 'malformed observation ignored')
 
 
 keys = st.sampled_from(['episode', 'mode', 'episodes_done', 'instance', 'steps', 'reached',
                         'helped', 'fallback', 'replay', 'x'])
 
 
-@SETTINGS
-@given(values=st.dictionaries(keys, text, max_size=6).filter(
-    lambda v: not decision_is_valid(v)))
-def test_fuzzed_mode_decisions(pool, wired, values):
-    wired['mode'].publish(status(values))
+def test_fuzzed_mode_decisions(pool, wired):
+    @SETTINGS
+    @given(values=st.dictionaries(keys, text, max_size=6).filter(
+        lambda v: not decision_is_valid(v)))
+    def publish(values):
+        wired['mode'].publish(status(values))
+        delivered(pool, wired['mode'], 'learner')
+    publish()
+    refusal_logged(pool, 'learner', 'malformed mode message ignored', 'mode message for episode')
 
 
-@SETTINGS
-@given(values=st.dictionaries(keys, text, max_size=7).filter(
-    lambda v: not summary_could_count(v)))
-def test_fuzzed_episode_summaries(pool, wired, values):
-    wired['summary'].publish(status(values))
+def test_fuzzed_episode_summaries(pool, wired):
+    @SETTINGS
+    @given(values=st.dictionaries(keys, text, max_size=7).filter(
+        lambda v: not summary_could_count(v)))
+    def publish(values):
+        wired['summary'].publish(status(values))
+        delivered(pool, wired['summary'], 'supervisor')
+    publish()
+    refusal_logged(pool, 'supervisor', 'episode summary', 'refused')
 
 
-@SETTINGS
-@given(doc=st.one_of(text, st.text(max_size=200), st.sampled_from([
-    '[1, 2]', 'episodes: x', '{method: {method: nope}}', 'world: {a: 1}', '!!binary AAAA',
-    'seed: .nan', '? [a]\n: 1'])))
-def test_fuzzed_session_configs(pool, wired, doc):
+def test_fuzzed_session_configs(pool, wired):
     from std_msgs.msg import String
-    wired['config'].publish(String(data=doc))
+
+    @SETTINGS
+    @given(doc=st.one_of(text, st.text(max_size=200), st.sampled_from([
+        '[1, 2]', 'episodes: x', '{method: {method: nope}}', 'world: {a: 1}', '!!binary AAAA',
+        'seed: .nan', '? [a]\n: 1'])))
+    def publish(doc):
+        wired['config'].publish(String(data=doc))
+        delivered(pool, wired['config'], 'supervisor')
+    publish()
+    refusal_logged(pool, 'supervisor', 'unreadable session_config')
 
 
-@SETTINGS
-@given(v=st.tuples(floats, floats, floats), frame=st.sampled_from(['', 'map', 'base_link']),
-       sec=int32, nanosec=st.integers(0, 2 ** 32 - 1))
-def test_fuzzed_teleop_commands(pool, wired, v, frame, sec, nanosec):
+def test_fuzzed_teleop_commands(pool, wired):
     from geometry_msgs.msg import Twist, TwistStamped
-    twist = Twist()
-    twist.linear.x, twist.linear.y, twist.linear.z = v
-    wired['twist'].publish(twist)
-    stamped = TwistStamped(twist=twist)
-    stamped.header.frame_id = frame
-    stamped.header.stamp.sec, stamped.header.stamp.nanosec = sec, nanosec
-    wired['stamped'].publish(stamped)
+
+    @SETTINGS
+    @given(v=st.tuples(floats, floats, floats), frame=st.sampled_from(['', 'map', 'base_link']),
+           sec=int32, nanosec=st.integers(0, 2 ** 32 - 1))
+    def publish(v, frame, sec, nanosec):
+        twist = Twist()
+        twist.linear.x, twist.linear.y, twist.linear.z = v
+        wired['twist'].publish(twist)
+        stamped = TwistStamped(twist=twist)
+        stamped.header.frame_id = frame
+        stamped.header.stamp.sec, stamped.header.stamp.nanosec = sec, nanosec
+        wired['stamped'].publish(stamped)
+        delivered(pool, wired['twist'], 'teleop_advisor')
+        delivered(pool, wired['stamped'], 'teleop_advisor')
+    publish()
+    refusal_logged(pool, 'teleop_advisor', 'ignored')
 
 
 # --- advice requests --------------------------------------------------------------------------
@@ -303,15 +353,14 @@ def test_pool_survived_and_still_runs_the_reference_session(pool, wired):
     from std_srvs.srv import Trigger
 
     from ccrl_ros.core.session import run_session
-    pool.spin(1.0)
-    pool.alive()
+    pool.alive()  # every fuzzed message was acknowledged by its test
     # The teleop advisor takes a fresh command in its frame, and only that.
     request = SetParameters.Request(parameters=[
         Parameter(k, value=v).to_parameter_msg() for k, v in
         (('episode', 1), ('step', 0), ('x', 0), ('y', 0), ('z', 0), ('requester', 't'),
          ('request_id', 77))])
     future = wired['teleop'].call_async(request)
-    pool.spin(0.05)
+    pool.spin(0.05)  # the request reaches the node before the commands (order, not a wait)
     for frame, y in (('map', -1.0), ('base_link', 1.0)):
         msg = TwistStamped()
         msg.header.frame_id = frame

@@ -92,5 +92,6 @@ def test_a_plain_run_leaves_the_slow_tests_out_and_make_test_runs_them() -> None
     assert 'no tests collected' in plain or '0 selected' in plain, plain
     assert 'test_cli.py::test_run_prints_measures' in everything, everything
     make = (Path(REPO) / 'Makefile').read_text().split('\ntest:', 1)[1].split('\n\n', 1)[0]
-    assert "pytest -q --slow -m 'not ros' -n 2 --dist loadfile" in make, make
-    assert 'pytest -q --slow -m ros' in make, make
+    assert "pytest -q --slow -m 'not ros' -n $(WORKERS) --dist loadfile" in make, make
+    assert 'pytest -q --slow -m ros -n $(WORKERS) --dist loadfile' in make, make
+    assert '\nWORKERS ?= 2\n' in (Path(REPO) / 'Makefile').read_text()

@@ -34,6 +34,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from ccrl_ros.bag import salvage  # noqa: E402
 from ccrl_ros.bag.reader import BagWarning, open_bag  # noqa: E402
+from conftest import wait_until  # noqa: E402
 
 pytestmark = pytest.mark.ros  # every test here starts ROS processes
 
@@ -79,11 +80,11 @@ class Peer:
     def call(self, client, request, timeout=10.0):
         assert client.wait_for_service(timeout_sec=timeout)
         future = client.call_async(request)
-        end = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
-        assert future.done(), 'service call timed out'
+        wait_until(future.done, timeout, f'the reply of {client.srv_name}', step=self.spin_once)
         return future.result()
+
+    def spin_once(self, seconds):
+        self.executor.spin_once(timeout_sec=seconds)
 
     def recorder_topics(self):
         reply = self.call(self.status, Trigger.Request())
@@ -91,14 +92,12 @@ class Peer:
         return set(filter(None, reply.message.split('\n')))
 
     def wait_recorded(self, topics, timeout=30.0):
-        end = time.monotonic() + timeout
-        have = set()
-        while time.monotonic() < end:
+        """The recorder's topics once it has matched all of ``topics``."""
+        def matched():
             have = self.recorder_topics()
-            if set(topics) <= have:
-                return have
-            self.spin(0.1)
-        raise AssertionError(f'recorder never matched {set(topics) - have}; has {have}')
+            return have if set(topics) <= have else set()
+        return wait_until(matched, timeout, f'the recorder to match {sorted(topics)}',
+                          seen=self.recorder_topics, step=self.spin, every=0.1)
 
     def close(self):
         self.node.destroy_node()
@@ -230,7 +229,8 @@ def test_records_every_kind_of_topic_and_closes_on_sigterm(
         # nodes do; then the recorder must have everything.
         for pub in (action, observation, chatter, summary):
             assert pub.wait_for_all_acked(Duration(seconds=30))
-        peer.spin(0.3)
+        peer.spin(0.3)  # let the recorder's callbacks take what DDS acknowledged (not a wait
+        # on a condition the test can see: the recorder's status says topics, not counts)
         rec.send_signal(signal.SIGTERM)
         assert rec.wait(timeout=20) == 0, (tmp_path / 'rec.log').read_text()
     finally:
@@ -268,7 +268,7 @@ def test_status_lists_matched_topics_and_topics_param_selects(tmp_path, procs, m
         assert peer.recorder_topics() == {f'{NS}/wanted'}
         wanted.publish(String(data='a'))
         other.publish(String(data='b'))
-        peer.spin(0.3)
+        assert wanted.wait_for_all_acked(Duration(seconds=20))  # 'a' is in the recorder
         procs[0].send_signal(signal.SIGINT)
         assert procs[0].wait(timeout=20) == 0
     finally:
@@ -338,7 +338,7 @@ def ticker_run(tmp_path, procs, monkeypatch, domain, flush_period, seconds, epis
             if episode_every and i % episode_every == 0:
                 summary.publish(DiagnosticStatus(name='episode', values=[
                     KeyValue(key='ticks', value=str(i))]))
-            time.sleep(0.005)
+            time.sleep(0.005)  # the publishing rate (~200 Hz) under test, not a wait
         killed = time.monotonic()
         os.kill(rec.pid, signal.SIGKILL)
         rec.wait(timeout=10)
@@ -413,7 +413,7 @@ while time.monotonic() < end:
         rclpy.spin_until_future_complete(node, future, timeout_sec=2.0)
         if future.done() and want <= set(future.result().message.split('\n')):
             break
-    time.sleep(0.1)
+    time.sleep(0.1)  # a poll between status calls (this script cannot import conftest)
 else:
     sys.exit('the recorder never matched ' + str(want))
 i = episodes = 0
@@ -436,7 +436,7 @@ while True:
         episodes += 1
         pubs[2].publish(DiagnosticStatus(name='episode', values=[
             KeyValue(key='steps', value=str(episodes))]))
-    time.sleep(0.001)
+    time.sleep(0.001)  # the rate (~1 kHz) under test, not a wait
 t_end = time.monotonic()
 acked = []
 for pub in pubs:

@@ -17,10 +17,11 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+
+from conftest import wait_for_text
 
 ROS2 = shutil.which('ros2') or ''
 pytestmark = [pytest.mark.ros,  # every test here starts ROS processes
@@ -57,13 +58,7 @@ def ros2_run(env: dict, cwd: Path, node: str, *args: str) -> tuple[subprocess.Po
 
 
 def wait_text(log: Path, needle: str, timeout: float = 90.0) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        text = log.read_text(errors='replace')
-        if needle in text:
-            return text
-        time.sleep(0.1)
-    raise AssertionError(f'no {needle!r} in {log}:\n{log.read_text()}')
+    return wait_for_text(log, needle, timeout)
 
 
 def ros2(env: dict, *args: str, timeout: float = 60) -> subprocess.CompletedProcess:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, processes_with_token
+from conftest import REPO, processes_with_token, wait_for_text
 
 pytestmark = pytest.mark.ros  # every test here starts ROS processes
 
@@ -56,15 +56,6 @@ def wait_exit(proc: subprocess.Popen, timeout: float, log: Path) -> int:
                              + log.read_text()[-3000:])
 
 
-def wait_for_text(log: Path, text: str, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if text in log.read_text():
-            return
-        time.sleep(0.1)
-    raise AssertionError(f'{text!r} not in the launch output:\n' + log.read_text()[-3000:])
-
-
 def launched_node_pid(token: str, name: str) -> int:
     """The pid of the node ``name`` ros2 launch started (``-r __node:=<name>``)."""
     for pid in processes_with_token(token):
@@ -80,7 +71,8 @@ def launched_node_pid(token: str, name: str) -> int:
 
 def long_session(tmp_path: Path, episodes: int = 3000) -> str:
     path = tmp_path / 'long.yaml'
-    path.write_text(Path(SHIPPED).read_text().replace('episodes: 40', f'episodes: {episodes}'))
+    path.write_text(Path(SHIPPED).read_text().replace('episodes: 40', f'episodes: {episodes}')
+                    .replace('log_every: 25', 'log_every: 1'))  # 'episode 1/...' is logged
     return str(path)
 
 
@@ -128,8 +120,7 @@ def test_a_node_lost_mid_session_ends_the_launch_with_exit_1(
     log = tmp_path / 'launch.log'
     proc = launch(ros2, ros_env, tmp_path, log, f'params_file:={long_session(tmp_path)}',
                   'end_grace:=2', 'bag_path:=bag')
-    wait_for_text(log, 'session started', 90)
-    time.sleep(1.0)
+    wait_for_text(log, 'episode 1/3000', 120)  # mid-session: an episode is done
     os.kill(launched_node_pid(ros_env['CCRL_TEST_TOKEN'], node), sig)
     t0 = time.monotonic()
     rc = wait_exit(proc, 60, log)

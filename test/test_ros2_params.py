@@ -13,10 +13,10 @@
 from __future__ import annotations
 
 import subprocess
-import time
 
 import pytest
 
+from conftest import wait_for_text, wait_until
 from installed import installed
 
 pytestmark = pytest.mark.ros  # every test here starts ROS processes
@@ -50,11 +50,10 @@ class Client:
         self.get_cli = self.node.create_client(GetParameters, f'{fqn}/get_parameters')
         self.describe_cli = self.node.create_client(DescribeParameters,
                                                     f'{fqn}/describe_parameters')
-        deadline = time.monotonic() + 60
-        while not (self.set_cli.service_is_ready() and self.get_cli.service_is_ready()
-                   and self.describe_cli.service_is_ready()):
-            assert time.monotonic() < deadline, f'no parameter services of {fqn}'
-            self.executor.spin_once(timeout_sec=0.05)
+        wait_until(lambda: self.set_cli.service_is_ready() and self.get_cli.service_is_ready()
+                   and self.describe_cli.service_is_ready(), 60,
+                   f'the parameter services of {fqn}',
+                   step=lambda s: self.executor.spin_once(timeout_sec=s))
 
     def call(self, client, request):
         future = client.call_async(request)
@@ -204,10 +203,7 @@ def test_a_parameter_the_node_does_not_have_is_named(prefix, ros_env, tmp_path):
     proc = start(prefix, ros_env, 'supervisor', '-r', '__ns:=/typo', '-p', 'episode:=3',
                  log=tmp_path / 'sup.log')
     try:
-        deadline = time.monotonic() + 60
-        while 'supervisor ready' not in (tmp_path / 'sup.log').read_text():
-            assert time.monotonic() < deadline and proc.poll() is None
-            time.sleep(0.1)
+        wait_for_text(tmp_path / 'sup.log', 'supervisor ready', 60, proc=proc)
     finally:
         stop(proc)
     assert '-p episode:=3: this node has no parameter episode (ignored)' in (
@@ -227,10 +223,8 @@ def test_a_late_joiner_gets_the_current_decision(prefix, ros_env, rclpy_context,
     executor.add_node(node)
 
     def spin_until(cond, timeout=30.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while not cond() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
-        return bool(cond())
+        return bool(wait_until(cond, timeout, 'a condition', every=0.02, fail=False,
+                               step=lambda s: executor.spin_once(timeout_sec=s)))
     early: list = []
     node.create_subscription(DiagnosticStatus, 'mode', lambda m: early.append(
         common.kv_dict(m.values)), common.DECISIONS)

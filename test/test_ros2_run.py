@@ -28,7 +28,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import _claim_domain, kill_token, processes_with_token
+from conftest import _claim_domain, kill_token, processes_with_token, wait_for_text
 from installed import installed
 
 pytestmark = pytest.mark.ros  # every test here starts ROS processes
@@ -77,15 +77,7 @@ class Node:
         return self.log.read_text(errors='replace')
 
     def wait_for(self, needle: str, timeout: float = 60.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            text = self.text()
-            if needle in text:
-                return text
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        raise AssertionError(f'{self.name}: no {needle!r} in\n{self.text()}')
+        return wait_for_text(self.log, needle, timeout, proc=self.proc)
 
     def wait(self, timeout: float) -> int:
         try:

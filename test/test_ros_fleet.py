@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from conftest import processes_with_token, session_dir, start_launch
+from conftest import processes_with_token, session_dir, start_launch, wait_for_episodes
 
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core.session import run_session
@@ -86,7 +86,8 @@ def test_ctrl_c_stops_a_fleet_in_order_within_seconds(tmp_path, ros_env):
               'robots': 2, 'ready_timeout': 120.0}
     out = start_launch(tmp_path, ros_env, system)
     out.wait_for('session running', timeout=120)
-    time.sleep(1.0)
+    for robot in (1, 2):  # both robots are stepping
+        wait_for_episodes(session_dir(tmp_path) / f'robot_{robot}' / 'checkpoint.bin', 1)
     t0 = time.monotonic()
     out.proc.send_signal(signal.SIGINT)
     text = out.finish(timeout=60)

@@ -6,11 +6,10 @@ from __future__ import annotations
 import importlib.util
 import os
 import subprocess
-import time
 
 import pytest
 
-from conftest import REPO, node_cmd, start
+from conftest import REPO, node_cmd, start, wait_for_text
 
 pytestmark = pytest.mark.ros  # every test here starts ROS processes
 
@@ -89,24 +88,32 @@ def check_descriptors(context) -> None:
         node.destroy_node()
 
 
-def test_every_node_accepts_the_packaged_parameter_file(ros_env, rclpy_context):
+def test_every_node_accepts_the_packaged_parameter_file(ros_env, rclpy_context, tmp_path):
     names = ['simulator', 'advisor', 'supervisor', 'teleop_advisor', 'learner']
-    procs = [start(node_cmd(n, '-r', '__ns:=/good', params=PARAMS), ros_env) for n in names]
+    ready = {'simulator': 'simulator ready', 'advisor': 'ready on',
+             'supervisor': 'supervisor ready', 'teleop_advisor': 'teleop advisor ready',
+             'learner': 'learner ready'}
+    logs = {n: tmp_path / f'{n}.log' for n in names}
+    procs = [start(node_cmd(n, '-r', '__ns:=/good', params=PARAMS), ros_env, str(logs[n]))
+             for n in names]
     try:
-        time.sleep(6.0)
+        # A node that refuses the file exits before its ready line; each one says it.
+        for name, proc in zip(names, procs):
+            wait_for_text(logs[name], ready[name], 90, proc=proc)
         for name, proc in zip(names, procs):
             # The learner may already have run the file's whole session (and exited 0).
             if name != 'learner' or proc.poll() not in (0, None):
-                assert proc.poll() is None, (name, proc.communicate()[1])
+                assert proc.poll() is None, (name, logs[name].read_text())
         check_descriptors(rclpy_context)
     finally:
         for proc in procs:
             proc.send_signal(2)
         for name, proc in zip(names, procs):
             try:
-                out, err = proc.communicate(timeout=15)
+                proc.wait(timeout=15)
             except subprocess.TimeoutExpired:
                 proc.kill()
-                out, err = proc.communicate()
-            assert proc.returncode == 0, (name, err)
-            assert 'Traceback' not in out + err, (name, err)
+                proc.wait()
+            text = logs[name].read_text()
+            assert proc.returncode == 0, (name, text)
+            assert 'Traceback' not in text, (name, text)

@@ -17,7 +17,7 @@ import pytest
 from typing import Any
 import yaml
 
-from conftest import PYTHON, REPO, processes_with_token
+from conftest import PYTHON, REPO, processes_with_token, session_dir, wait_for_episodes
 
 pytest.importorskip('rclpy')
 
@@ -170,7 +170,7 @@ def test_ctrl_c_stops_everything_and_leaves_the_bag(tmp_path, ros_env):
             if 'session running' in line or not line:
                 break
         assert 'session running' in lines[-1], ''.join(lines)
-        time.sleep(1.0)
+        wait_for_episodes(session_dir(tmp_path) / 'checkpoint.bin', 1)  # mid-session
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=30)

@@ -7,7 +7,6 @@ for a real cluster; the sweep talks to it through its scheduler address, as ``cc
 from __future__ import annotations
 
 import os
-import time
 from typing import Iterator
 
 import pytest
@@ -16,6 +15,7 @@ import yaml
 from ccrl_ros.engine import sweep
 from ccrl_ros.studies import sweep as sweep_cli
 from ccrl_ros.errors import ConfigError
+from conftest import wait_until
 
 distributed = pytest.importorskip('distributed')
 
@@ -60,10 +60,9 @@ def test_dask_gives_the_local_rows(scheduler, local_run, tmp_path) -> None:
     assert not os.path.exists(os.path.join(out, 'parts'))
     # The sweep's client closed and released its chunks: none is left on the cluster.
     with distributed.Client(scheduler, set_as_default=False) as client:
-        deadline = time.monotonic() + 10
-        while [k for k in client.who_has() if 'ccrl-chunk' in str(k)]:
-            assert time.monotonic() < deadline, 'chunks left on the cluster'
-            time.sleep(0.05)
+        def left() -> list:
+            return [k for k in client.who_has() if 'ccrl-chunk' in str(k)]
+        wait_until(lambda: not left(), 10, 'no chunk left on the cluster', seen=left)
 
 
 @pytest.mark.parametrize('first', ['dask', 'local'])
