@@ -170,16 +170,18 @@ def summary_could_count(values: dict[str, str]) -> bool:
 
 
 # --- topics ----------------------------------------------------------------------------------
-# A topic has no reply, so each example checks what the node can show: the message was taken
-# (every subscriber acknowledged it) and the node that took it is still running; after the
-# examples, that node has logged its refusal (its log lines are throttled to one a second, so
-# the line is counted once per test, not once per example).
+# A topic has no reply, so each example checks that the node it is for still runs; after the
+# examples, every message was taken (each subscriber acknowledged all of them: once per test,
+# as the test process's DDS acknowledges at Fast DDS' default 3 s heartbeat) and that node
+# has logged its refusal (its lines are throttled to one a second: once per test too).
 
-def delivered(pool, pub, *nodes: str) -> None:
-    """``pub``'s messages were all taken by its subscribers, and ``nodes`` still run."""
+def delivered(pool, *pubs_and_node) -> None:
+    """The publishers' messages were all taken by their subscribers; the node still runs."""
     from rclpy.duration import Duration
-    assert pub.wait_for_all_acked(Duration(seconds=30)), f'{pub.topic_name} not acknowledged'
-    pool.alive(*nodes)
+    *pubs, node = pubs_and_node
+    for pub in pubs:
+        assert pub.wait_for_all_acked(Duration(seconds=30)), f'{pub.topic_name} not acked'
+    pool.alive(node)
 
 
 def refusal_logged(pool, node: str, *lines: str) -> None:
@@ -197,8 +199,9 @@ def test_fuzzed_actions(pool, wired):
     @given(data=st.lists(int32, max_size=6))
     def publish(data):
         wired['action'].publish(Int32MultiArray(data=data))
-        delivered(pool, wired['action'], 'simulator')
+        pool.alive('simulator')
     publish()
+    delivered(pool, wired['action'], 'simulator')
     refusal_logged(pool, 'simulator', 'action refused')
 
 
@@ -209,8 +212,9 @@ def test_fuzzed_observations(pool, wired):
     @given(data=st.lists(floats, max_size=12))
     def publish(data):
         wired['observation'].publish(Float64MultiArray(data=data))
-        delivered(pool, wired['observation'], 'learner')
+        pool.alive('learner')
     publish()
+    delivered(pool, wired['observation'], 'learner')
     refusal_logged(pool, 'learner', 'malformed observation ignored')
 
 
@@ -224,8 +228,9 @@ def test_fuzzed_mode_decisions(pool, wired):
         lambda v: not decision_is_valid(v)))
     def publish(values):
         wired['mode'].publish(status(values))
-        delivered(pool, wired['mode'], 'learner')
+        pool.alive('learner')
     publish()
+    delivered(pool, wired['mode'], 'learner')
     refusal_logged(pool, 'learner', 'malformed mode message ignored', 'mode message for episode')
 
 
@@ -235,8 +240,9 @@ def test_fuzzed_episode_summaries(pool, wired):
         lambda v: not summary_could_count(v)))
     def publish(values):
         wired['summary'].publish(status(values))
-        delivered(pool, wired['summary'], 'supervisor')
+        pool.alive('supervisor')
     publish()
+    delivered(pool, wired['summary'], 'supervisor')
     refusal_logged(pool, 'supervisor', 'episode summary', 'refused')
 
 
@@ -249,8 +255,9 @@ def test_fuzzed_session_configs(pool, wired):
         'seed: .nan', '? [a]\n: 1'])))
     def publish(doc):
         wired['config'].publish(String(data=doc))
-        delivered(pool, wired['config'], 'supervisor')
+        pool.alive('supervisor')
     publish()
+    delivered(pool, wired['config'], 'supervisor')
     refusal_logged(pool, 'supervisor', 'unreadable session_config')
 
 
@@ -268,9 +275,9 @@ def test_fuzzed_teleop_commands(pool, wired):
         stamped.header.frame_id = frame
         stamped.header.stamp.sec, stamped.header.stamp.nanosec = sec, nanosec
         wired['stamped'].publish(stamped)
-        delivered(pool, wired['twist'], 'teleop_advisor')
-        delivered(pool, wired['stamped'], 'teleop_advisor')
+        pool.alive('teleop_advisor')
     publish()
+    delivered(pool, wired['twist'], wired['stamped'], 'teleop_advisor')
     refusal_logged(pool, 'teleop_advisor', 'ignored')
 
 
