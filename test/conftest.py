@@ -16,6 +16,13 @@
   grandchildren a launcher starts in sessions of their own, and nothing anybody else started.
   ``module_ros_env`` is the same for a module fixture (one recorded session several tests of
   the module assert different things about): a domain of the module's own, stopped likewise.
+* A test waits on a condition, never for a fixed time: ``wait_until(condition, timeout,
+  what)`` is the suite's one wait (it polls, or spins an rclpy executor, and on a timeout says
+  what it waited for and what it last saw); ``wait_for_text``, ``wait_for_file``,
+  ``wait_for_exit``, ``wait_for_episodes`` and ``Output.wait_for`` are named uses of it. A
+  ``time.sleep`` left in a test is the behaviour under test (a freeze, a rate) and says so.
+* ``make test`` runs each phase (no ROS, then ROS) in two pytest-xdist workers, a file per
+  worker; ``make test WORKERS=0`` runs them one at a time.
 """
 from __future__ import annotations
 
