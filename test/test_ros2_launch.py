@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, processes_with_token, wait_for_text
+from conftest import REPO, processes_with_token, wait_for_text, wait_until
 
 pytestmark = pytest.mark.ros  # every test here starts ROS processes
 
@@ -47,13 +47,16 @@ def launch(ros2: str, env: dict, cwd: Path, log: Path, *args: str) -> subprocess
 
 
 def wait_exit(proc: subprocess.Popen, timeout: float, log: Path) -> int:
+    """ros2 launch's exit code; if it is still running after ``timeout`` s, it is stopped
+    (SIGINT) and the wait's WaitTimeout shows the end of its log."""
     try:
-        return proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
+        wait_until(lambda: proc.poll() is not None, timeout, 'ros2 launch to exit',
+                   seen=lambda: log.read_text()[-3000:], every=0.1)
+    except AssertionError:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=30)
-        raise AssertionError(f'ros2 launch still running after {timeout} s:\n'
-                             + log.read_text()[-3000:])
+        raise
+    return proc.returncode
 
 
 def launched_node_pid(token: str, name: str) -> int:

@@ -28,7 +28,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import _claim_domain, kill_token, processes_with_token, wait_for_text
+from conftest import _claim_domain, kill_token, processes_with_token, wait_for_text, \
+    wait_until
 from installed import installed
 
 pytestmark = pytest.mark.ros  # every test here starts ROS processes
@@ -80,11 +81,9 @@ class Node:
         return wait_for_text(self.log, needle, timeout, proc=self.proc)
 
     def wait(self, timeout: float) -> int:
-        try:
-            return self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            raise AssertionError(f'{self.name} still running after {timeout:g} s:\n'
-                                 + self.text()) from None
+        wait_until(lambda: self.proc.poll() is not None, timeout, f'{self.name} to exit',
+                   seen=self.text, every=0.1)
+        return self.proc.returncode
 
 
 def run_session(prefix, env: dict, cwd: Path, order: tuple[str, ...], *args: str,
