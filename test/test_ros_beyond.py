@@ -171,12 +171,12 @@ def test_supervisor_restarted_rebuilds_every_advisors_assessment(tmp_path, ros_e
     from conftest import session_dir, start_launch
     from test_faults_nodes import kill_when_running
     session = pick_seed(*CASES['two_advisors_count'])
-    # Longer than the case (its first 30 episodes are the same): the kill at 2.5 s must come
-    # well before the end, also on a fast machine.
+    # Longer than the case (its first 30 episodes are the same): the kill after episode 10
+    # comes well before the end, with episodes of both advisors to rebuild.
     session = dict(session, learner={'beta': 1.3}, episodes=90)
     system = {'session': session, 'nodes': {'learner': {'supervisor_timeout': 30.0}}}
     out = start_launch(tmp_path, ros_env, system)
-    kill_when_running(out, ros_env['CCRL_TEST_TOKEN'], 'supervisor', 2.5)
+    kill_when_running(out, tmp_path, ros_env['CCRL_TEST_TOKEN'], 'supervisor', 10)
     text = out.finish(timeout=180)
     assert out.proc.returncode == 0, text
     assert 'supervisor exited with code -9; restarting it' in text
