@@ -171,7 +171,9 @@ def test_simulator_killed_learner_times_out_and_the_bag_closes(tmp_path, ros_env
     params = tmp_path / 'params.yaml'
     params.write_text('/**:\n  ros__parameters:\n    episodes: 100000\n    method:\n'
                       '      method: autonomous\n/**/learner:\n  ros__parameters:\n'
-                      '    step_timeout: 1.0\n    log_every: 1\n')
+                      '    step_timeout: 3.0\n    log_every: 1\n')
+    # step_timeout 3 s, not 1: at load 19 (ROS tests in two workers) the learner's first step
+    # came before discovery had matched it with the simulator and it gave up at 1 s.
     ns = ['-r', '__ns:=/sk']
     bag = tmp_path / 'bag'
     recorder = start(node_cmd('recorder', *ns, '-p', f'bag_path:={bag}'), ros_env,
@@ -190,9 +192,9 @@ def test_simulator_killed_learner_times_out_and_the_bag_closes(tmp_path, ros_env
         t0 = time.monotonic()
         learner.wait(timeout=30)
         assert learner.returncode == 1
-        assert time.monotonic() - t0 < 5
+        assert time.monotonic() - t0 < 8  # step_timeout and slack on a loaded machine
         log = (tmp_path / 'learner.log').read_text()
-        assert 'within 1 s: the simulator' in log and 'Traceback' not in log, log
+        assert 'within 3 s: the simulator' in log and 'Traceback' not in log, log
         assert recorder.poll() is None
         recorder.send_signal(signal.SIGINT)
         recorder.wait(timeout=20)

@@ -53,7 +53,9 @@ def test_every_node_refuses_bad_parameters(ros_env):
         cmd = node_cmd(name, '-r', f'__ns:=/bad{len(procs)}', *args)
         procs.append(start(cmd, ros_env))
     for (name, args, needle), proc in zip(BAD, procs):
-        out, err = proc.communicate(timeout=60)
+        # A bound, not a wait (it returns at the exit): all of them start at once, and at
+        # load 19 with the ROS tests in two workers one took over 60 s to refuse.
+        out, err = proc.communicate(timeout=180)
         text = (out + err).strip()
         assert proc.returncode == 2, (name, args, text)
         assert 'Traceback' not in text, (name, args, text)
