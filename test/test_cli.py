@@ -31,11 +31,16 @@ def test_bad_values_are_one_line_errors(tmp_path):
     assert out.returncode == 2
     assert out.stderr.strip() == ('ccrl run: error: command line: method.lam: got 0.0, '
                                   'allowed a number in (0, 1]')
-    out = ccrl('run', '--world', 'III')     # no paper beta for it: a one-line error, no guess
-    assert out.returncode == 2 and "learner.beta: missing, and world 'III'" in out.stderr
-    assert len(out.stderr.strip().splitlines()) == 1
-    out = ccrl('run', '--world', 'III', '--beta', '1')
-    assert out.returncode == 2 and 'unknown world' in out.stderr
+    for extra in ((), ('--beta', '1')):     # an unknown world is named as such, beta or not
+        out = ccrl('run', '--world', 'III', *extra)
+        assert out.returncode == 2 and "unknown world 'III'" in out.stderr
+        assert len(out.stderr.strip().splitlines()) == 1
+    own = tmp_path / 'own.yaml'             # a world of one's own has no paper beta: no guess
+    own.write_text('name: own\nsize: 4\nstart: [0, 0, 0]\ngoal: [3, 3, 3]\n'
+                   'optimal_length: 9\nfield_of_view: {min: [0, 0, 0], max: [3, 3, 3]}\n'
+                   'obstacles: []\n')
+    out = ccrl('run', '--world', str(own))
+    assert out.returncode == 2 and 'learner.beta: missing' in out.stderr, out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     bad = tmp_path / 'cfg.yaml'
     bad.write_text('method: {tau: 0.1}\n')

@@ -12,6 +12,7 @@ from typing import Any
 
 from ccrl_ros.config import SessionConfig, check_value, count_meta, paper_beta
 from ccrl_ros.core.selftests import MODE_NAMES
+from ccrl_ros.core.world import load_world
 from ccrl_ros.engine.batch import ENGINES, run_batch
 from ccrl_ros.engine.sweep import session_measures, sessions_per_batch
 from ccrl_ros.errors import ConfigError
@@ -64,7 +65,9 @@ def config_from_args(args: argparse.Namespace) -> SessionConfig:
         target[name] = value
     learner = _section(data, 'learner', args.config)
     if 'beta' not in learner:
-        learner['beta'] = paper_beta(str(data.get('world', 'I')))
+        world = str(data.get('world', 'I'))
+        load_world(world)   # a world that cannot be read is named as such, before its beta
+        learner['beta'] = paper_beta(world)
     return SessionConfig.from_mapping(data, source=args.config or 'command line')
 
 
