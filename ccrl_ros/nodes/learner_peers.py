@@ -262,6 +262,7 @@ class SettingsCheck:
     def __init__(self, node: Any, asks: bool, own: dict[str, Any]) -> None:
         self.node, self.asks, self.own = node, asks, own
         self.started = 0.0
+        self.first_seen = 0.0
         self.pending: dict[str, tuple[str, Any, Any]] = {}
         """Peer -> (stage 'list' | 'get', client, future or None)."""
         self.values: dict[str, dict[str, Any]] = {}
@@ -270,10 +271,11 @@ class SettingsCheck:
         self.verdict: str | None = None
         """None while checking, '' passed, else the mismatch line."""
 
-    def peers(self) -> list[str]:
-        """The fully qualified names of the peer nodes the graph knows now."""
+    def peers(self) -> tuple[list[str], int]:
+        """The fully qualified names of the peer nodes the graph knows now, and how many of
+        them serve an advice service."""
         node, me = self.node, self.node.get_fully_qualified_name()
-        found = []
+        found, advisors = [], 0
         for topic in (protocol.OBSERVATION, protocol.MODE):
             for info in node.get_publishers_info_by_topic(node.resolve_topic_name(topic)):
                 found.append(_fqn(info.node_namespace, info.node_name))
@@ -286,15 +288,23 @@ class SettingsCheck:
                     continue
                 if services & {s for s, _types in served}:
                     found.append(_fqn(ns, name))
-        return [p for p in dict.fromkeys(found) if p != me]
+                    advisors += 1
+        return [p for p in dict.fromkeys(found) if p != me], advisors
 
     def poll(self, now: float) -> str | None:
         """None while the answers are due, then the verdict ('' or the mismatch line)."""
         if self.verdict is not None:
             return self.verdict
         if not self.started:
+            found, advisors = self.peers()
+            # The advice client may see its server before the graph lists the server's node
+            # by its services: wait for an advisor node (at most CHECK_TIMEOUT), so that the
+            # advisor's settings are never left out of the check (seen under load).
+            self.first_seen = self.first_seen or now
+            if self.asks and not advisors and now - self.first_seen < CHECK_TIMEOUT:
+                return None
             self.started = now
-            for peer in self.peers():
+            for peer in found:
                 client = self.node.create_client(ListParameters, f'{peer}/list_parameters')
                 self.pending[peer] = ('list', client, None)
         for peer, (stage, client, future) in list(self.pending.items()):
