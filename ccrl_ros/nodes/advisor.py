@@ -62,6 +62,15 @@ def request_id_of(request: Any) -> int:
     return 0
 
 
+def refuse_bad_request(request: Any, response: Any, err: AdviceError) -> Any:
+    """``response`` as the reply to a malformed request: one failed result naming the field
+    (msg_docs/request_advice.md, "bad request"); shared by every advisor node."""
+    response.results = [SetParametersResult(
+        successful=False,
+        reason=protocol.advice_reason(request_id_of(request), protocol.bad_request(err)))]
+    return response
+
+
 class AdvisorNode(common.CcrlNode):
     def __init__(self) -> None:
         super().__init__('advisor')
@@ -104,9 +113,7 @@ class AdvisorNode(common.CcrlNode):
             self.refused += 1
             self.get_logger().warning(f'bad advice request refused: {err}',
                                       throttle_duration_sec=1.0)
-            response.results = [SetParametersResult(
-                successful=False, reason=protocol.advice_reason(request_id_of(request),
-                                                                protocol.bad_request(err)))]
+            refuse_bad_request(request, response, err)
             return response
         advisor = self.advisor_for(f.get('seed'))
         move = advisor.advise(f['state'], f['episode'], f['step'])

@@ -32,7 +32,7 @@ from ccrl_ros import fields, protocol
 from ccrl_ros.core.world import load_world
 from ccrl_ros.errors import AdviceError, ConfigError
 from ccrl_ros.nodes import common
-from ccrl_ros.nodes.advisor import parse_request, request_id_of
+from ccrl_ros.nodes.advisor import parse_request, refuse_bad_request
 from ccrl_ros.nodes.station_desk import Desk, Request
 from ccrl_ros.nodes.station_pages import LOOPBACK, StationServer
 from ccrl_ros.nodes.teleop_advisor import neighbours
@@ -190,10 +190,7 @@ class StationNode(common.CcrlNode):
             f = parse_request(request, self.world)
         except AdviceError as err:
             self.get_logger().warning(f'bad advice request refused: {err}')
-            response.results = [SetParametersResult(
-                successful=False,
-                reason=protocol.advice_reason(request_id_of(request), protocol.bad_request(err)))]
-            return response
+            return refuse_bad_request(request, response, err)
         rid, state = f['request_id'], f['state']
         cell = self.world.cell(state)
         req = Request(rid=rid, requester=str(f.get('requester', '')), episode=f['episode'],

@@ -38,7 +38,7 @@ from ccrl_ros.core.world import (ACTION_NAMES, EVENT_COLLISION, EVENT_GOAL, Grid
                                  MOVES, Transitions, load_world)
 from ccrl_ros.errors import AdviceError
 from ccrl_ros.nodes import common
-from ccrl_ros.nodes.advisor import parse_request, request_id_of
+from ccrl_ros.nodes.advisor import parse_request, refuse_bad_request
 
 SECTIONS = ('world', 'env', 'advisor.view')
 PROMPT = protocol.ADVICE_PROMPT
@@ -352,10 +352,7 @@ class TeleopAdvisorNode(common.CcrlNode):
             f = parse_request(request, self.world)
         except AdviceError as err:
             self.get_logger().warning(f'bad advice request refused: {err}')
-            response.results = [SetParametersResult(
-                successful=False,
-                reason=protocol.advice_reason(request_id_of(request), protocol.bad_request(err)))]
-            return response
+            return refuse_bad_request(request, response, err)
         slot = Pending(self.get_clock().now())
         slot.requester = str(f.get('requester', ''))
         with self.lock:
