@@ -439,3 +439,13 @@ def test_resume_waits_for_the_old_launch_and_never_repeats_a_finished_session(tm
     (where / 'I_ia_seed1_x' / 'bag' / 'metadata.yaml').unlink()
     assert study.StudyRun(str(folder), proto, say=lambda _t: None).run() == 0
     assert started == [1] and (where.parent / f'{where.name}.cut-1').is_dir()
+
+
+def test_an_empty_simulated_block_is_a_stand_in_with_the_advisors_defaults_not_a_person():
+    from ccrl_ros.analysis.study.study_html import _truth
+    proto = check_protocol(with_(participants=['p01', {'id': 'sim', 'simulated': {}}]),
+                           'p.yaml')
+    assert [p.kind for p in proto.participants] == ['person', 'simulated']
+    cfg = proto.config(proto.participants[1], proto.conditions[0])
+    assert cfg.advisor.model == 'softmax'
+    assert _truth({}) == 'simulated, advisor defaults' and _truth(None) == 'a person'

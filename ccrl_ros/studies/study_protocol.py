@@ -107,7 +107,7 @@ class Protocol:
                     method=dict(condition.given))
         if participant.simulated is not None:
             data['advisor'] = dict(data.get('advisor') or {}, **participant.simulated)
-        prefix = f'participants[{participant.index}].' if participant.simulated else ''
+        prefix = f'participants[{participant.index}].' if participant.simulated is not None else ''
         return SessionConfig.from_mapping(data, self.source, prefix)
 
 

@@ -22,9 +22,10 @@ def _interval(iv: dict[str, Any] | None) -> str:
 
 
 def _truth(sim: dict[str, Any] | None) -> str:
-    if not sim:
+    if sim is None:
         return 'a person'
-    return ', '.join(f'{k} {fmt(v)}' for k, v in sim.items())
+    # `simulated: {}` is a stand-in with the advisor's defaults, not a person.
+    return ', '.join(f'{k} {fmt(v)}' for k, v in sim.items()) or 'simulated, advisor defaults'
 
 
 def _participants(doc: dict[str, Any], extra: dict[str, Any]) -> str:

@@ -294,7 +294,8 @@ def build(result: StudyAnalysis, state: dict[str, Any], w1: float) -> None:
             doc['score'] = cell['score']
         table[p['id']] = {c['condition']: c for c in cells}
         sk = skill_doc(est)
-        people.append({'id': p['id'], 'kind': 'simulated' if p.get('simulated') else 'person',
+        kind = 'simulated' if p.get('simulated') is not None else 'person'
+        people.append({'id': p['id'], 'kind': kind,
                        'simulated': p.get('simulated'), 'tau': sk['tau'],
                        'best_model': sk['best_model'], 'best_params': sk['best_params'],
                        'drift_p': sk['drift_p'], 'answers': sk['answers'],
