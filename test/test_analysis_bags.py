@@ -18,7 +18,7 @@ import pytest
 import yaml
 from rosbags.typesys import Stores, get_typestore
 
-from ccrl_ros.protocol import kv_text
+from ccrl_ros.protocol import encode_session_config, kv_text
 from ccrl_ros.analysis.runs.audit import audit
 from ccrl_ros.analysis.runs.bag_report import analyze, read_episodes_csv
 from ccrl_ros.bag.types import shipped_defs, types_from_msgdef
@@ -142,9 +142,11 @@ def decision_values(d, sup: Supervisor) -> dict[str, Any]:
             'converged_at': sup.converged_at, 'episodes_done': len(sup.costs)}
 
 
-def write_session_bag(cfg: SessionConfig, path: Path, events: bool = True) -> SessionResult:
+def write_session_bag(cfg: SessionConfig, path: Path, events: bool = True,
+                      study: dict[str, Any] | None = None) -> SessionResult:
     """Run ``cfg`` with the core and record it as the node system would (flushed after each
-    episode, like the recorder); ``events=False`` leaves out the advice service events.
+    episode, like the recorder); ``events=False`` leaves out the advice service events;
+    ``study``: the session's place in a study, in its session_config as the learner writes it.
     Returns the reference result of the session."""
     world = load_world(cfg.world)
     trans = world.compile(cfg.env)
@@ -153,7 +155,7 @@ def write_session_bag(cfg: SessionConfig, path: Path, events: bool = True) -> Se
     if not events:
         del topics['request_advice/_service_event']
     rec = Recorder(path, topics)
-    rec.put('session_config', rec.string(yaml.safe_dump(cfg.to_mapping(), sort_keys=False)))
+    rec.put('session_config', rec.string(encode_session_config(cfg, study)))
     doc = {'world': world.to_mapping(), 'env': cfg.env.to_mapping(), 'frame_id': 'grid',
            'state_index': '(x * size + y) * size + z'}
     rec.put('world', rec.string(yaml.safe_dump(doc, sort_keys=False)))
