@@ -20,7 +20,7 @@ from ccrl_ros.config import (AdvisorConfig, LearnerConfig, MethodConfig, Session
                              check_value, count_meta)
 from ccrl_ros.core import rng
 from ccrl_ros.engine.batch import run_batch
-from ccrl_ros.engine.sweep import session_measures
+from ccrl_ros.engine.sweep import batch_measures
 
 CASES: tuple[tuple[str, str, dict[str, Any], float], ...] = (
     ('autonomous', 'autonomous', {}, 0.01),
@@ -43,7 +43,7 @@ def engine_part(sessions: int, seed: int) -> None:
         t0 = time.perf_counter()
         res = run_batch(cfgs)
         dt = time.perf_counter() - t0
-        m = session_measures(res)
+        m = batch_measures(res)
         refused = int(np.sum(m['rejected_at'] > 0))
         print(f'{label:<28} {100 * m["sp"].mean():6.1f} {m["hs"].mean():8.1f} '
               f'{m["ar"].mean():6.1f} {refused:>8} {res.steps.sum() / dt:10.3g}')

@@ -19,7 +19,7 @@ from ccrl_ros.analysis.runs.bag_episodes import load_run
 from ccrl_ros.config import AdvisorConfig
 from ccrl_ros.core import rng
 from ccrl_ros.engine.batch import run_batch
-from ccrl_ros.engine.sweep import session_measures
+from ccrl_ros.engine.sweep import batch_measures
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.studies.advisor_match import (Combo, MatchOptions, grid_combos, match_section,
                                             skill_points)
@@ -104,7 +104,7 @@ def test_the_match_is_the_engines_best(bag, small_grid):
     cfgs = [base.replace(advisor=AdvisorConfig(tau=tau.value), advisors=(),
                          method=combo.method_config(base.method),
                          seed=rng.session_seed(5, 1, i)) for i in range(12)]
-    res = session_measures(run_batch(cfgs))
+    res = batch_measures(run_batch(cfgs))
     assert b['sp'] == pytest.approx(100 * np.mean(res['sp']))
     assert b['hs'] == pytest.approx(np.mean(res['hs']))
     assert 0 <= m['autonomous_sp'] <= 100

@@ -481,14 +481,15 @@ def test_a_recording_that_disagrees_with_itself_is_measured_from_one_source(tmp_
     # the final status still say 25. Every measure comes from those 25, the analysis says
     # so per measure, and the audit still names the disagreement.
     from test_analysis_bags import CASES, write_session_bag
-    from ccrl_ros.analysis.runs.bag_report import MEASURE_LABELS, read_episodes_csv
+    from ccrl_ros.analysis.runs.bag_report import measure_labels, read_episodes_csv
     write_session_bag(CASES['ccrl_limited'], tmp_path / 'orig')
     (good,), _ = analyze([str(tmp_path / 'orig')], str(tmp_path / 'a0'), plots=False,
                          html=False)
     bag = rewrite(tmp_path / 'orig', tmp_path / 'bag', _set('episodes', episodes))
     (a,), _ = analyze([str(bag)], str(tmp_path / 'a1'), plots=False, html=False)
     m = a.measures
-    keys = [k for k, _label in MEASURE_LABELS] + ['greedy_length', 'hs_by_advisor']
+    labels = measure_labels()
+    keys = [k for k, _label in labels] + ['greedy_length', 'hs_by_advisor']
     assert {k: m[k] for k in keys} == {k: good.measures[k] for k in keys}
     df = read_episodes_csv(tmp_path / 'a1' / 'episodes.csv')
     assert len(df) == m['episodes'] == 25 and df['helped'].sum() == m['hs']
@@ -496,12 +497,12 @@ def test_a_recording_that_disagrees_with_itself_is_measured_from_one_source(tmp_
     sources = m['consistency']
     assert sources['recorded_episodes'] == 25 and sources['session_config_episodes'] == \
         episodes
-    assert set(sources['per_measure']) == {k for k, _label in MEASURE_LABELS}
+    assert set(sources['per_measure']) == {k for k, _label in labels}
     text = ' '.join(a.run.warnings)
     assert "every measure is computed from the 25 episodes the rest of the recording " \
         f"states (decisions, summaries, the session's end), not from session_config's " \
         f'{episodes}' in text
-    for key, label in MEASURE_LABELS:
+    for key, label in labels:
         both = sources['per_measure'][key]
         if both['used'] != both['session_config']:
             assert f"{label} {both['used']} over episodes 1-25 as recorded; " \

@@ -3,6 +3,7 @@ import math
 import os
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 import pytest
@@ -522,21 +523,57 @@ def test_method_records_are_the_one_list_every_layer_reads() -> None:
 
 
 def test_core_measures_on_hand_worked_episodes() -> None:
-    from ccrl_ros.core.measures import session_measures
+    from ccrl_ros.core.measures import SessionArrays, compute_measures
     steps = [[20, 13, 13], [20, 13, 14]]
     reached = [[True, True, True], [False, True, True]]
-    mode = [[MODE_GUIDED, MODE_AUTONOMOUS, MODE_GUIDED], [MODE_WARMUP] * 3]
+    mode = [[MODE_GUIDED, MODE_AUTONOMOUS, MODE_GUIDED], [MODE_WARMUP, MODE_REJECTED,
+                                                        MODE_GUIDED]]
     helped = [[3, 0, 2], [1, 1, 0]]
     requests = [[3, 0, 2], [2, 1, 0]]
-    m = session_measures(steps, reached, mode, helped, requests, per_step=[False, True],
-                         optimal_length=13, greedy_length=[13, 15], greedy_sp=[False, True])
+    unavailable = [[0, 0, 0], [1, 0, 0]]
+    m = compute_measures(SessionArrays(
+        steps, reached, mode, helped, requests, unavailable, per_step=[False, True],
+        optimal_length=13, greedy_length=[13, 15], greedy_sp=[False, True],
+        rejected_at=[0, 2], converged_at=[3, 0]))
     assert m['hs'].tolist() == [5, 2] and m['requests'].tolist() == [5, 3]
     assert m['ar'].tolist() == [2, 2]   # guided episodes; episodes with a request
     assert m['sp_final'].tolist() == [True, False] and m['sp_greedy'].tolist() == [True, False]
     assert m['sp'].tolist() == [True, False] and m['final_steps'].tolist() == [13, 14]
-    one = session_measures(steps[0], reached[0], mode[0], helped[0], requests[0],
-                           per_step=True, optimal_length=13, greedy_length=-1, greedy_sp=True)
+    assert m['total_steps'].tolist() == [46, 47] and m['unavailable'].tolist() == [0, 1]
+    assert m['rejected_at'].tolist() == [0, 2] and m['converged_at'].tolist() == [3, 0]
+    # After the refusal at episode 2 of session 1: episode 3 ran guided (a probe).
+    assert m['guided_after'].tolist() == [0, 1] and m['refused_after'].tolist() == [0, 0]
+    assert m['last_helped'].tolist() == [3, 2]
+    assert m['sp'].dtype == np.bool_ and m['hs'].dtype == np.int32
+    one = compute_measures(SessionArrays(
+        steps[0], reached[0], mode[0], helped[0], requests[0], unavailable[0], per_step=True,
+        optimal_length=13, greedy_length=-1, greedy_sp=True, rejected_at=0, converged_at=0))
     assert int(one['ar']) == 2 and not bool(one['sp']) and bool(one['sp_final'])
+    # A recording that lacks episode 2: the last helped episode is named by its number.
+    gap = compute_measures(SessionArrays(
+        [20, 13], [True, True], [MODE_GUIDED] * 2, [0, 4], [1, 4], [0, 0], per_step=False,
+        optimal_length=13, greedy_length=13, greedy_sp=False, rejected_at=1, converged_at=0,
+        episode=[1, 3]))
+    assert int(gap['last_helped']) == 3 and int(gap['guided_after']) == 1
+
+
+def test_the_measure_table_refuses_a_malformed_record() -> None:
+    from ccrl_ros.core.measures import Measure, measure, names
+
+    def compute(_arrays):
+        return 0
+    for changes, pattern in (({'name': 'Two Words'}, 'name'), ({'dtype': 'float'}, 'dtype'),
+                             ({'summary': 'median'}, 'summary'),
+                             ({'summary': 'percent'}, 'percent needs dtype bool'),
+                             ({'in_tables': True}, 'needs a summary and a caption')):
+        fields: dict[str, Any] = dict(name='x', dtype='int32', label='X', text='x', unit='',
+                                      compute=compute)
+        fields.update(changes)
+        with pytest.raises(ValueError, match=pattern):
+            Measure(**fields)
+    assert names()[:3] == ('sp', 'sp_final', 'sp_greedy') and measure('hs').label == 'HS'
+    with pytest.raises(KeyError, match="'nope': not a measure"):
+        measure('nope')
 
 
 @pytest.mark.parametrize('method', ['ccrl', 'ia', 'mistake'])

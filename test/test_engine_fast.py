@@ -27,7 +27,7 @@ from ccrl_ros.core import methods as core_methods
 from ccrl_ros.core import rng
 from ccrl_ros.engine import fast
 from ccrl_ros.engine.batch import BatchResult, WorldCache, empty_result, run_batch
-from ccrl_ros.engine.sweep import session_measures
+from ccrl_ros.engine.sweep import batch_measures
 from test_engine_exact import RULE_SETTINGS, make_config
 
 CACHE = WorldCache()
@@ -79,7 +79,7 @@ def detectable(sd: float, n: int, n_tests: int, alpha: float = ALPHA,
 
 def measures(res: BatchResult) -> dict[str, np.ndarray]:
     """Per session: SP, HS, AR, greedy length and the learning curve's blocks."""
-    ms = session_measures(res)
+    ms = batch_measures(res)
     out = {name: ms[name].astype(np.float64) for name in ('sp', 'hs', 'ar', 'greedy_length')}
     for b, block in enumerate(np.array_split(np.arange(res.steps.shape[1]), CURVE_BLOCKS)):
         out[f'curve_{b}'] = res.steps[:, block].mean(axis=1)

@@ -202,11 +202,11 @@ def test_packaged_sweeps_are_valid(name) -> None:
 def test_csv_and_parquet_columns_and_rows(tiny_run) -> None:
     plan = sweep.load_sweep(TINY)
     table = pq.read_table(os.path.join(tiny_run, 'sessions.parquet'))
-    assert tuple(table.column_names) == sweep.SESSION_COLUMNS
+    assert tuple(table.column_names) == sweep.session_columns()
     assert table.num_rows == plan.n_sessions == 84
     with open(os.path.join(tiny_run, 'sessions.csv'), newline='') as fh:
         rows = list(csv.DictReader(fh))
-    assert tuple(rows[0]) == sweep.SESSION_COLUMNS and len(rows) == 84
+    assert tuple(rows[0]) == sweep.session_columns() and len(rows) == 84
     auto = [r for r in rows if r['method'] == 'autonomous']
     assert len(auto) == 4 and all(r['view'] == r['tau'] == r['lam'] == r['omega'] == r['psi']
                                   == '' for r in auto)

@@ -118,7 +118,7 @@ def test_store_adds_the_detail_and_team_columns(tmp_path) -> None:
     out = str(tmp_path / 'run')
     sweep.run_sweep(p, out, progress=False)
     df = pq.read_table(os.path.join(out, 'sessions.parquet')).to_pandas()
-    assert tuple(df.columns) == sweep.SESSION_COLUMNS
+    assert tuple(df.columns) == sweep.session_columns()
     team = df['advisor'] == 'pair'
     assert df.loc[~team, 'hs_a0'].isna().all() and df.loc[team, 'hs_a0'].notna().all()
     assert df.loc[team, 'hs_a2'].isna().all()
@@ -132,4 +132,4 @@ def test_store_adds_the_detail_and_team_columns(tmp_path) -> None:
     assert (df.loc[~rejected, ['guided_after', 'refused_after']] == 0).all().all()
     assert (df['guided_after'] + df['refused_after'] <= 40 - df['rejected_at']).all()
     with open(os.path.join(out, 'sessions.csv'), encoding='utf-8') as fh:
-        assert fh.readline().strip().split(',') == list(sweep.SESSION_COLUMNS)
+        assert fh.readline().strip().split(',') == list(sweep.session_columns())

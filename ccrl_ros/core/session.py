@@ -84,15 +84,21 @@ class SessionResult:
     def steps(self) -> list[int]:
         return [e.steps for e in self.episodes]
 
-    def measures(self) -> dict[str, np.ndarray]:
-        """The session's measures (:func:`ccrl_ros.core.measures.session_measures`)."""
+    def arrays(self) -> measures.SessionArrays:
+        """What the measures are computed from (:class:`ccrl_ros.core.measures.SessionArrays`)."""
         e = self.episodes
-        return measures.session_measures(
-            [r.steps for r in e], [r.reached for r in e], [r.mode for r in e],
-            [r.helped for r in e], [r.requests for r in e],
+        return measures.SessionArrays(
+            steps=[r.steps for r in e], reached=[r.reached for r in e],
+            mode=[r.mode for r in e], helped=[r.helped for r in e],
+            requests=[r.requests for r in e], unavailable=[r.unavailable for r in e],
             per_step=methods.method(self.config.method.method).per_step,
             optimal_length=self.optimal_length, greedy_length=self.greedy_length,
-            greedy_sp=self.config.sp_definition == 'greedy')
+            greedy_sp=self.config.sp_definition == 'greedy', rejected_at=self.rejected_at,
+            converged_at=self.converged_at, episode=[r.episode for r in e])
+
+    def measures(self) -> dict[str, np.ndarray]:
+        """Every measure of the table (:func:`ccrl_ros.core.measures.compute_measures`)."""
+        return measures.compute_measures(self.arrays())
 
     @property
     def hs(self) -> int:

@@ -14,7 +14,7 @@ from ccrl_ros.config import SessionConfig, check_value, count_meta, paper_beta
 from ccrl_ros.core.selftests import MODE_NAMES
 from ccrl_ros.core.world import load_world
 from ccrl_ros.engine.batch import ENGINES, run_batch
-from ccrl_ros.engine.sweep import session_measures, sessions_per_batch
+from ccrl_ros.engine.sweep import batch_measures, sessions_per_batch
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.yaml_input import read_yaml_mapping
 
@@ -101,7 +101,7 @@ def run_cli(args: argparse.Namespace) -> int:
         # One batch at a time, printed as it ends: memory stays that of one batch.
         cfgs = [cfg.replace(seed=cfg.seed + i) for i in range(first, min(n_seeds, first + batch))]
         res = run_batch(cfgs, engine=args.engine)
-        ms = session_measures(res)
+        ms = batch_measures(res)
         for i, c in enumerate(cfgs):
             print(f'{c.seed:>6} {"yes" if ms["sp"][i] else "no":>3} {ms["greedy_length"][i]:>6} '
                   f'{ms["final_steps"][i]:>5} {ms["hs"][i]:>6} {ms["ar"][i]:>4} '

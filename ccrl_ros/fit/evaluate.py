@@ -4,7 +4,7 @@ Every cell of every rule set runs the same session seeds, ``rng.session_seed(see
 replication r and session i (common random numbers), so two rule sets differ only by their
 rules, and a small size is a prefix of a larger one. Sessions run through
 :func:`ccrl_ros.engine.batch.run_batch` (numba) in batches of at most ``BATCH`` sessions, and
-are measured by :func:`ccrl_ros.engine.sweep.session_measures`, the sweeps' own measures. The
+are measured by :func:`ccrl_ros.engine.sweep.batch_measures`, the sweeps' own measures. The
 advisor alone (Fig. 1) is :func:`ccrl_ros.engine.advisor_skill.advisor_skill` on the rule
 set's world rules and advisor discount.
 """
@@ -63,7 +63,7 @@ def measure_cells(cells: Sequence[Cell], rules: RuleSet, size: Size, engine: str
                   cache=None) -> tuple[dict[str, CellStats], int]:
     """Statistics of every cell under ``rules`` at ``size``, and the agent steps it took."""
     from ccrl_ros.engine.batch import run_batch
-    from ccrl_ros.engine.sweep import session_measures
+    from ccrl_ros.engine.sweep import batch_measures
     seeds = [rng.session_seed(size.seed, r, i) for r in range(size.replications)
              for i in range(size.sessions)]
     bases = [cell_config(c, rules, size.episodes) for c in cells]
@@ -77,7 +77,7 @@ def measure_cells(cells: Sequence[Cell], rules: RuleSet, size: Size, engine: str
         chunk = tasks[lo:lo + BATCH]
         configs = [_with_seed(bases[ci], seeds[k]) for ci, k in chunk]
         res = run_batch(configs, engine=engine, cache=cache)
-        m = session_measures(res)
+        m = batch_measures(res)
         steps += int(res.steps.sum())
         rows = np.array([ci for ci, _ in chunk])
         cols = np.array([k for _, k in chunk])

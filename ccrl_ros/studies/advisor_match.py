@@ -22,7 +22,7 @@ from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig, check_va
 from ccrl_ros.core import methods, rng
 from ccrl_ros.core.world import GridWorld
 from ccrl_ros.engine.batch import ENGINES, WorldCache, run_batch
-from ccrl_ros.engine.sweep import read_sweep_file, session_measures
+from ccrl_ros.engine.sweep import batch_measures, read_sweep_file
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.resources import config_path
 
@@ -201,7 +201,7 @@ def evaluate(base: SessionConfig, world: GridWorld, combos: Sequence[Combo],
     steps = 0
     for start in range(0, len(configs), CHUNK):
         res = run_batch(configs[start:start + CHUNK], engine=engine, cache=cache)
-        m = session_measures(res)
+        m = batch_measures(res)
         stop = start + len(res)
         sp[start:stop], hs[start:stop], ar[start:stop] = m['sp'], m['hs'], m['ar']
         steps += int(res.steps.sum())

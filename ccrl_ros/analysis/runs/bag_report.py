@@ -34,40 +34,42 @@ from ccrl_ros.errors import ConfigError
 GROUPS = ('all', 'paper')
 
 
-def session_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length: int
-                     ) -> dict[str, Any]:
-    """AR, HS, SP and friends of one session, defined as in ``core.session.SessionResult``."""
+RUN_FACTS = (('episodes', 'episodes analysed'), ('of_episodes', "the session's episodes"),
+             ('complete', 'complete'))
+"""What a recording is, beside the measures: (key, label), as ``measure_sources`` names
+them."""
+
+
+def run_measures(run: RecordedRun, rows: Sequence[EpisodeRow], greedy_length: int
+                 ) -> dict[str, Any]:
+    """The facts of a recorded session's episodes and every measure of the table
+    (``core.measures``), as plain values; rejected_at and converged_at are the first
+    recorded episodes of those modes."""
     cfg = run.config
     optimal = run.world.optimal_length
-    last = rows[-1]
-    m = core_measures.session_measures(
-        [r.steps for r in rows], [r.reached for r in rows], [r.mode for r in rows],
-        [r.helped for r in rows], [r.requests for r in rows],
-        per_step=methods.method(cfg.method.method).per_step, optimal_length=optimal,
-        greedy_length=greedy_length, greedy_sp=cfg.sp_definition == 'greedy')
     rejected = next((r.episode for r in rows if r.mode == MODE_REJECTED), 0)
     converged = next((r.episode for r in rows if r.mode == MODE_CONVERGED), 0)
+    arrays = core_measures.SessionArrays(
+        steps=[r.steps for r in rows], reached=[r.reached for r in rows],
+        mode=[r.mode for r in rows], helped=[r.helped for r in rows],
+        requests=[r.requests for r in rows], unavailable=[r.advice_unavailable for r in rows],
+        per_step=methods.method(cfg.method.method).per_step, optimal_length=optimal,
+        greedy_length=greedy_length, greedy_sp=cfg.sp_definition == 'greedy',
+        rejected_at=rejected, converged_at=converged, episode=[r.episode for r in rows])
+    values = core_measures.compute_measures(arrays)
     return {
         'episodes': len(rows), 'of_episodes': cfg.episodes, 'complete': run.complete,
         'analysed': ranges(r.episode for r in rows), 'missing': run.missing_text(),
-        'ar': int(m['ar']), 'hs': int(m['hs']), 'requests': int(m['requests']),
-        'sp': bool(m['sp']), 'sp_definition': cfg.sp_definition,
-        'sp_final': bool(m['sp_final']), 'sp_greedy': bool(m['sp_greedy']),
-        'greedy_length': greedy_length, 'optimal_length': optimal,
-        'final_steps': last.steps, 'rejected_at': rejected, 'converged_at': converged,
-        'total_steps': sum(r.steps for r in rows),
-        'unavailable': sum(r.advice_unavailable for r in rows),
+        'sp_definition': cfg.sp_definition, 'optimal_length': optimal,
+        **{m.name: m.python(values[m.name]) for m in core_measures.table()},
         'hs_by_advisor': [int(sum(col)) for col in zip(*run.helped_by())],
     }
 
 
-MEASURE_LABELS = (('episodes', 'episodes analysed'), ('of_episodes', "the session's episodes"),
-                  ('complete', 'complete'), ('ar', 'AR'), ('hs', 'HS'),
-                  ('requests', 'requests'), ('sp', 'SP'), ('greedy_length', 'greedy path length'),
-                  ('final_steps', 'final episode steps'), ('rejected_at', 'rejected at'),
-                  ('converged_at', 'converged at'), ('total_steps', 'total steps'),
-                  ('unavailable', 'unavailable advice'))
-"""The measures of a session, as ``measure_sources`` names them."""
+def measure_labels() -> tuple[tuple[str, str], ...]:
+    """The facts and the measures of a session (key, short label), as ``measure_sources``
+    names them."""
+    return RUN_FACTS + tuple((m.name, m.label) for m in core_measures.table())
 
 
 def measure_sources(run: RecordedRun, m: dict[str, Any], configured: RecordedRun
@@ -77,14 +79,15 @@ def measure_sources(run: RecordedRun, m: dict[str, Any], configured: RecordedRun
     session_config's); per measure both values, and one line per measure that differs."""
     rows = configured.rows()
     q = configured.replay_q()
-    alt = session_measures(configured, rows, configured.greedy_path(q)[1])
+    alt = run_measures(configured, rows, configured.greedy_path(q)[1])
     n, n0 = run.config.episodes, configured.config.episodes
-    per = {key: {'used': m[key], 'session_config': alt[key]} for key, _l in MEASURE_LABELS}
+    labels = measure_labels()
+    per = {key: {'used': m[key], 'session_config': alt[key]} for key, _l in labels}
     notes = [f'every measure is computed from the {n} episodes the rest of the recording '
              "states (decisions, summaries, the session's end), not from session_config's "
              f'{n0}']
     same = []
-    for key, label in MEASURE_LABELS:
+    for key, label in labels:
         if m[key] == alt[key]:
             same.append(label)
         else:
@@ -149,7 +152,7 @@ def analyze_bag(path: Path | str, out_dir: Path | str, namespace: str | None = N
     cells, length = run.greedy_path(q)
     core_length = greedy_path_length(q, run.transitions())
     assert core_length == length, (core_length, length)  # one definition of the greedy path
-    m = session_measures(run, rows, length)
+    m = run_measures(run, rows, length)
     m['greedy_exact'] = exact or run.complete
     if configured is not None:
         m['consistency'] = measure_sources(run, m, configured)
@@ -205,16 +208,14 @@ def combo_of(run: RecordedRun) -> dict[str, Any]:
 
 
 def runs_table(analyses: Sequence[BagAnalysis]) -> pd.DataFrame:
+    """One row per run (runs.csv): its label, bag, combination, seed, the facts of its
+    episodes, every measure of the table, the optimal length and the audit's verdict."""
+    names = ('episodes', 'of_episodes') + core_measures.names() + ('optimal_length',)
     rows = []
     for a in analyses:
         m = a.measures
         rows.append({'label': a.run.label, 'bag': str(a.run.path), **combo_of(a.run),
-                     'seed': a.run.config.seed, 'episodes': m['episodes'],
-                     'of_episodes': m['of_episodes'], 'ar': m['ar'], 'hs': m['hs'],
-                     'requests': m['requests'], 'sp': m['sp'], 'sp_final': m['sp_final'],
-                     'sp_greedy': m['sp_greedy'], 'greedy_length': m['greedy_length'],
-                     'optimal_length': m['optimal_length'], 'final_steps': m['final_steps'],
-                     'rejected_at': m['rejected_at'], 'converged_at': m['converged_at'],
+                     'seed': a.run.config.seed, **{k: m[k] for k in names},
                      'audit': m.get('audit', '')})
     return pd.DataFrame(rows)
 
@@ -225,16 +226,20 @@ def _params_text(r: pd.Series) -> str:
 
 
 def comparison_table(runs: pd.DataFrame, w1: float = 0.5, group: str = 'all') -> pd.DataFrame:
-    """Combinations of the runs with SP %, HS, AR and the Score of eq. (8)."""
+    """Combinations of the runs with the measures shown in tables (SP %, HS, AR:
+    ``core.measures.in_tables``) and the Score of eq. (8)."""
     w1 = paper_measures.check_weight(w1)
     if group not in GROUPS:
         raise ConfigError('group', f'got {group!r}, allowed one of {", ".join(GROUPS)}')
     keys = list(paper_measures.COMBO_COLUMNS)
     frame = runs.copy()
-    frame['sp'] = frame['sp'].astype(np.float64) * 100.0
+    shown = core_measures.in_tables()
+    for m in shown:
+        if m.summary == 'percent':
+            frame[m.name] = frame[m.name].astype(np.float64) * 100.0
     combos = frame.groupby(keys, dropna=False, sort=False).agg(
-        sp=('sp', 'mean'), hs=('hs', 'mean'), ar=('ar', 'mean'),
-        sessions=('sp', 'size'), runs=('label', lambda s: ', '.join(s))).reset_index()
+        **{m.name: (m.name, 'mean') for m in shown}, sessions=('label', 'size'),
+        runs=('label', lambda s: ', '.join(s))).reset_index()
     combos['parameters'] = combos.apply(_params_text, axis=1)
     collab = combos['method'].isin(paper_measures.COLLABORATIVE)
     combos['score'] = np.nan

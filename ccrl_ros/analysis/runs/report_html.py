@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 from ccrl_ros.analysis.runs.advisor_html import advisor_html
 from ccrl_ros.analysis.runs.bag_plots import PLOT_TITLES
 from ccrl_ros.analysis.runs.page import CSS, SCRIPT, _table, esc, figure_html
+from ccrl_ros.core import measures as core_measures
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -52,21 +53,14 @@ def _config_rows(config: dict[str, Any]) -> list[tuple[str, Any]]:
     return rows
 
 
-MEASURE_LABELS = (
-    ('episodes', 'episodes analysed'),
-    ('ar', 'AR: advice requests (guided episodes; IA: episodes with a request)'),
-    ('hs', 'HS: helped steps (moves executed on advice)'),
-    ('requests', 'step-level advice requests'),
-    ('sp', 'SP: reached the optimal solution'),
-    ('sp_final', 'last episode optimal'),
-    ('sp_greedy', 'final greedy path optimal'),
-    ('greedy_length', 'final greedy path length (−1: does not reach the goal)'),
-    ('optimal_length', 'optimal path length'),
-    ('final_steps', 'steps of the last episode'),
-    ('rejected_at', 'advice refused from episode (0: never)'),
-    ('converged_at', 'converged from episode (0: never)'),
-    ('total_steps', 'total steps'),
-)
+RUN_FACT_LABELS = (('episodes', 'episodes analysed'), ('optimal_length', 'optimal path length'))
+"""The facts of a run shown before its measures (whose labels are the table's,
+``core.measures.Measure.text``)."""
+
+
+def measure_labels() -> tuple[tuple[str, str], ...]:
+    """(key, label) of every row of a run's measures table: its facts, then the table's."""
+    return RUN_FACT_LABELS + tuple((m.name, m.text) for m in core_measures.table())
 
 
 def _bag_section(a: 'BagAnalysis', index: int) -> str:
@@ -87,7 +81,7 @@ def _bag_section(a: 'BagAnalysis', index: int) -> str:
     out.append(_table(('field', 'value'), _config_rows(run.config.to_mapping())))
     out.append('</div><div><h3>Measures</h3>')
     out.append(_table(('measure', 'value'), [(label, m.get(key)) for key, label in
-                                             MEASURE_LABELS if key in m]))
+                                             measure_labels() if key in m]))
     out.append('<h3>World</h3>')
     world = run.world
     out.append(_table(('', ''), [
@@ -117,22 +111,24 @@ def _comparison_section(comparison: 'pd.DataFrame', runs: 'pd.DataFrame', w1: fl
            + '; 1 where every run has the same value. Runs with the same configuration and '
            'different seeds are one combination (SP in % of its sessions). The autonomous '
            'baseline asks for nothing and is not scored.</p>']
-    header = ('method', 'world', 'view', 'τ', 'parameters', 'sessions', 'SP %', 'HS', 'AR',
-              'Score')
+    shown = core_measures.in_tables()
+    header = (('method', 'world', 'view', 'τ', 'parameters', 'sessions')
+              + tuple(m.summary_label for m in shown) + ('Score',))
     rows, classes = [], []
     best = comparison['score'].max() if comparison['score'].notna().any() else None
     for _, r in comparison.iterrows():
         rows.append((r['method'], r['world'], r['view'] or '—', r['tau'], r['parameters'],
-                     int(r['sessions']), float(r['sp']), float(r['hs']), float(r['ar']),
+                     int(r['sessions']), *(float(r[m.name]) for m in shown),
                      float(r['score'])))
         classes.append('best' if best is not None and r['score'] == best else '')
     out.append(_table(header, rows, classes, ' id="comparison-table"'))
     out.append('<h3>Runs</h3>')
-    cols = ('label', 'method', 'seed', 'episodes', 'ar', 'hs', 'sp', 'greedy_length',
-            'rejected_at', 'audit')
-    out.append(_table(('run', 'method', 'seed', 'episodes', 'AR', 'HS', 'SP',
-                       'greedy path', 'refused from', 'audit'),
-                      [[r[c] for c in cols] for _, r in runs.iterrows()]))
+    # The measures of the tables, then the two that say how a run ended.
+    ended = [core_measures.measure(name) for name in ('greedy_length', 'rejected_at')]
+    listed = [m for m in shown if m not in ended] + ended
+    cols = ('label', 'method', 'seed', 'episodes') + tuple(m.name for m in listed) + ('audit',)
+    out.append(_table(('run', 'method', 'seed', 'episodes') + tuple(m.label for m in listed)
+                      + ('audit',), [[r[c] for c in cols] for _, r in runs.iterrows()]))
     out.append('</section>')
     return '\n'.join(out)
 

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 
+from ccrl_ros.core import measures as core_measures
 from ccrl_ros.core import methods
 from ccrl_ros.errors import ConfigError
 
@@ -24,8 +25,12 @@ LEVEL_COLUMNS = ('world', 'view', 'method', 'lam', 'omega', 'psi', 'beta')
 COLLABORATIVE = methods.COLLABORATIVE
 """The methods that take advice and are scored against each other (the paper's three, then
 the budgeted action-advising baselines; a sweep without the baselines scores as before)."""
-MEASURE_COLUMNS = ('sp', 'hs', 'ar', 'requests')
-READ_COLUMNS = COMBO_COLUMNS + ('replication',) + MEASURE_COLUMNS + ('final_steps',)
+
+
+def read_columns() -> tuple[str, ...]:
+    """The columns the analysis reads: the combination, the replication and the measures
+    the table summarises (``core.measures.summarised``)."""
+    return COMBO_COLUMNS + ('replication',) + tuple(m.name for m in core_measures.summarised())
 
 
 def sessions_path(path: str) -> str:
@@ -33,13 +38,26 @@ def sessions_path(path: str) -> str:
     return os.path.join(path, 'sessions.parquet') if os.path.isdir(path) else path
 
 
-def load_sessions(path: str, columns: Sequence[str] = READ_COLUMNS) -> pd.DataFrame:
-    """Read the sessions table (only the columns the analysis needs: fast at millions)."""
+def load_sessions(path: str, columns: Sequence[str] | None = None) -> pd.DataFrame:
+    """Read the sessions table: ``columns`` (default :func:`read_columns`; only what the
+    analysis needs, fast at millions). A measure of the table that the file lacks (a sweep
+    run before the measure was added) reads as NaN in every row."""
     import pyarrow.parquet as pq
     file = sessions_path(path)
     if not os.path.exists(file):
         raise ConfigError('results', f'no sessions.parquet at {file}; run `ccrl sweep` first')
-    return pq.read_table(file, columns=list(columns)).to_pandas()
+    wanted = list(read_columns() if columns is None else columns)
+    present = set(pq.read_schema(file).names)
+    known = set(core_measures.names())
+    for name in wanted:
+        if name not in present and name not in known:
+            raise ConfigError('results', f'{file} has no column {name!r}: not the sessions '
+                              'file of a ccrl sweep')
+    frame = pq.read_table(file, columns=[c for c in wanted if c in present]).to_pandas()
+    for name in wanted:
+        if name not in present:
+            frame[name] = np.nan
+    return frame[wanted]
 
 
 def check_weight(w1: float) -> float:
@@ -73,14 +91,16 @@ class Analysis:
     """Every table the reports need, computed once from the sessions."""
 
     combos: pd.DataFrame
-    """One row per combination (index ``combo``): COMBO_COLUMNS, sp (%), hs, ar, requests,
-    final_steps, sessions, replications; for collaborative methods also score and the group's
-    sp_min, sp_max, hs_min, hs_max."""
+    """One row per combination (index ``combo``): COMBO_COLUMNS, the summarised measures
+    (``core.measures.summarised``: sp in %, hs, ar, requests, final_steps), sessions,
+    replications; for collaborative methods also score and the group's sp_min, sp_max,
+    hs_min, hs_max."""
     replications: pd.DataFrame
-    """One row per (combo, replication): sp (%), hs, ar and (collaborative) score."""
+    """One row per (combo, replication): the summarised measures, sessions and
+    (collaborative) score."""
     levels: pd.DataFrame
-    """One row per 'all levels' combination (index ``level``): LEVEL_COLUMNS, sp, hs, ar,
-    score (means over tau), n_tau."""
+    """One row per 'all levels' combination (index ``level``): LEVEL_COLUMNS, the measures
+    shown in the tables (``core.measures.in_tables``) and score (means over tau), n_tau."""
     level_replications: pd.DataFrame
     """One row per (level, replication): the mean over tau of the replication scores."""
     w1: float
@@ -95,15 +115,22 @@ def analyse(sessions: pd.DataFrame, w1: float = 0.5) -> Analysis:
     w1 = check_weight(w1)
     df = sessions.copy()
     df['combo'] = _combo_ids(df)
-    df['sp'] = df['sp'].astype(np.float64) * 100.0
-    per_rep = df.groupby(['combo', 'replication'], sort=True).agg(
-        sp=('sp', 'mean'), hs=('hs', 'mean'), ar=('ar', 'mean'), requests=('requests', 'mean'),
-        final_steps=('final_steps', 'mean'), sessions=('sp', 'size')).reset_index()
+    summarised = core_measures.summarised()
+    for m in summarised:
+        if m.name not in df:
+            df[m.name] = np.nan          # sessions of before the measure was added
+        elif m.summary == 'percent':
+            df[m.name] = df[m.name].astype(np.float64) * 100.0
+    names = [m.name for m in summarised]
+    grouped = df.groupby(['combo', 'replication'], sort=True)
+    per_rep = grouped[names].mean()
+    per_rep['sessions'] = grouped.size()
+    per_rep = per_rep.reset_index()
     keys = df.groupby('combo', sort=True)[list(COMBO_COLUMNS)].first()
-    means = per_rep.groupby('combo', sort=True).agg(
-        sp=('sp', 'mean'), hs=('hs', 'mean'), ar=('ar', 'mean'), requests=('requests', 'mean'),
-        final_steps=('final_steps', 'mean'), sessions=('sessions', 'sum'),
-        replications=('replication', 'size'))
+    by_combo = per_rep.groupby('combo', sort=True)
+    means = by_combo[names].mean()
+    means['sessions'] = by_combo['sessions'].sum()
+    means['replications'] = by_combo.size()
     combos = keys.join(means)
 
     collab = combos['method'].isin(COLLABORATIVE)
@@ -132,16 +159,17 @@ def _all_levels(combos: pd.DataFrame, per_rep: pd.DataFrame
     """Means over tau of the collaborative combinations present at every tau of their
     (world, view)."""
     cols = list(LEVEL_COLUMNS)
+    shown = [m.name for m in core_measures.in_tables()]
     if combos.empty:
-        empty = pd.DataFrame(columns=cols + ['sp', 'hs', 'ar', 'score', 'n_tau'])
+        empty = pd.DataFrame(columns=cols + shown + ['score', 'n_tau'])
         return empty, pd.DataFrame(columns=['level', 'replication', 'score'])
     frame = combos.reset_index()
     frame['level'] = frame.groupby(cols, dropna=False, sort=True).ngroup()
     frame['group_tau'] = frame.groupby(['world', 'view'], dropna=False)['tau'].transform(
         'nunique')
     levels = frame.groupby('level', sort=True).agg(
-        **{k: (k, 'first') for k in cols}, sp=('sp', 'mean'), hs=('hs', 'mean'),
-        ar=('ar', 'mean'), score=('score', 'mean'), n_tau=('tau', 'nunique'),
+        **{k: (k, 'first') for k in cols}, **{k: (k, 'mean') for k in shown},
+        score=('score', 'mean'), n_tau=('tau', 'nunique'),
         group_tau=('group_tau', 'first'))
     levels = levels[levels['n_tau'] == levels['group_tau']].drop(columns='group_tau')
     level_of = frame.set_index('combo')['level']

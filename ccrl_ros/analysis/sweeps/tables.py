@@ -16,6 +16,7 @@ import pandas as pd
 from ccrl_ros.analysis.sweeps import measures
 from ccrl_ros.analysis.sweeps.labels import params_text, skill_label
 from ccrl_ros.analysis.sweeps.stats import ALPHA, Marking, mark_best
+from ccrl_ros.core import measures as core_measures
 from ccrl_ros.core import methods
 from ccrl_ros.errors import CcrlError, ConfigError, writing
 
@@ -29,11 +30,23 @@ class Row:
 
     method: str
     params: str
-    sp: float
-    hs: float
-    ar: float
+    values: dict[str, float]
+    """The summaries of the measures shown in tables (``core.measures.in_tables``)."""
     score: float
     marked: bool = False
+
+    @property
+    def sp(self) -> float:
+        """SP in % (the paper's measures, which the reproduction compares by name)."""
+        return self.values['sp']
+
+    @property
+    def hs(self) -> float:
+        return self.values['hs']
+
+    @property
+    def ar(self) -> float:
+        return self.values['ar']
 
 
 @dataclass
@@ -62,8 +75,9 @@ def _block(frame: pd.DataFrame, samples_of, tau: float | None, show_beta: bool,
     best = best.set_index('method').loc[order]
     samples = dict(zip(order, samples_of(list(best['_id']))))
     marking = mark_best(samples, alpha)
-    rows = [Row(method=m, params=params_text(r, show_beta), sp=float(r['sp']),
-                hs=float(r['hs']), ar=float(r['ar']), score=float(r['score']),
+    shown = core_measures.in_tables()
+    rows = [Row(method=m, params=params_text(r, show_beta),
+                values={k.name: float(r[k.name]) for k in shown}, score=float(r['score']),
                 marked=m in marking.marked) for m, r in best.iterrows()]
     return Block(tau=tau, rows=rows, marking=marking)
 
@@ -102,6 +116,14 @@ def baseline_text(analysis: measures.Analysis, world: str) -> str:
     return 'Autonomous baseline (no advice), ' + '; '.join(parts) + '.'
 
 
+def cell_text(m: core_measures.Measure, value: float) -> str:
+    """A summarised measure in a table: one decimal, % for a share; — where the sessions
+    lack it (a sweep run before the measure was added)."""
+    if math.isnan(value):
+        return '—'
+    return f'{value:.1f}%' if m.summary == 'percent' else f'{value:.1f}'
+
+
 def _p_text(marking: Marking | None) -> str:
     if marking is None or marking.note:
         return f'— ({marking.note})' if marking is not None else '—'
@@ -118,14 +140,14 @@ def render_markdown(tables: Sequence[Table], analysis: measures.Analysis, alpha:
     per_rep = (int(round(float((combos['sessions'] / combos['replications']).max())))
                if not combos.empty else 0)
     w1 = analysis.w1
+    shown = core_measures.in_tables()
     lines = [
         '# CCRL sweep: best scores per method (analogues of Tables I and II)', '',
         f'Source: `{source}`.' if source else '', '',
         f'Score = eq. 8 with W1 = {w1:g} (SP), W2 = {1 - w1:g} (HS), normalised over all '
         'parameter combinations of CCRL, IA and Combined at the same world, view and advisor '
-        'temperature τ; "All levels" is the mean Score over τ. SP = % of sessions reaching the '
-        'optimum, HS = mean helped steps per session, AR = mean advice requests (guided '
-        'episodes; for IA, episodes with a request).', '',
+        'temperature τ; "All levels" is the mean Score over τ. '
+        + ', '.join(f'{m.label} = {m.caption}' for m in shown) + '.', '',
         f'**Bold**: significantly best by one-way ANOVA and Tukey HSD at '
         f'{100 * (1 - alpha):g} % over the {reps} replications ({per_rep} sessions each) of '
         "each method's best combination; two bold rows are both better than the third but "
@@ -139,12 +161,14 @@ def render_markdown(tables: Sequence[Table], analysis: measures.Analysis, alpha:
     for table in tables:
         lines += [f'## World {table.world}, {table.view} view', '',
                   baseline_text(analysis, table.world), '',
-                  '| Advisor (τ) | Method | Parameters | SP | HS | AR | Score | p |',
-                  '|---|---|---|---:|---:|---:|---:|---:|']
+                  '| Advisor (τ) | Method | Parameters | '
+                  + ''.join(f'{m.label} | ' for m in shown) + 'Score | p |',
+                  '|---|---|---|' + '---:|' * len(shown) + '---:|---:|']
         for block in table.blocks:
             for i, row in enumerate(block.rows):
-                cells = [METHOD_LABELS[row.method], row.params, f'{row.sp:.1f}%',
-                         f'{row.hs:.1f}', f'{row.ar:.1f}', f'{row.score:.2f}']
+                cells = ([METHOD_LABELS[row.method], row.params]
+                         + [cell_text(m, row.values[m.name]) for m in shown]
+                         + [f'{row.score:.2f}'])
                 if row.marked:
                     cells = [f'**{c}**' for c in cells]
                 first = i == 0

@@ -9,28 +9,30 @@ the result files and the choices: ``docs/sweeps.md``.
 from ccrl_ros.engine.sweep.plan import (ADVISOR_COLUMNS, ALL_KEYS, ALL_METHODS, BATCH_CELLS,
                                         COMBO_COLUMNS, FIELD_META, GRID_KEYS, MAX_COMBINATIONS,
                                         MAX_CURVE_CELLS, MAX_SESSIONS, METHODS, OVERRIDE_KEYS,
-                                        PARAMS, SCALAR_KEYS, SESSION_COLUMNS, SWEPT_FIELDS,
+                                        INDEX_COLUMNS, PARAMS, SCALAR_KEYS, SWEPT_FIELDS,
                                         USES, VARIANT_KEYS, AdvisorSetting, Combination,
                                         SweepPlan, Variant, check_engine,
                                         check_scheduler, chunk_tasks, count_combinations,
                                         load_sweep, parse_sweep, plan_chunks, read_sweep_file,
-                                        sessions_per_batch, world_digest)
-from ccrl_ros.engine.sweep.run import (CONNECT_TIMEOUT, WORKER_WAIT, compute_chunk, run_sweep,
-                                       session_details, session_measures, trust_replay)
+                                        session_columns, sessions_per_batch, world_digest)
+from ccrl_ros.engine.sweep.run import (CONNECT_TIMEOUT, WORKER_WAIT, advisor_details,
+                                       batch_arrays, batch_measures, compute_chunk, run_sweep,
+                                       trust_replay)
 from ccrl_ros.engine.sweep.store import (MANIFEST, PARTS_DIR, PARTS_FORMAT, ROW_GROUP_ROWS,
                                          ChunkResult, SweepSummary, _Assembler, _Parts,
                                          _ResultWriter, plan_fingerprint, prepare_parts,
                                          read_results, sweep_lock)
 
-__all__ = ['ADVISOR_COLUMNS', 'VARIANT_KEYS', 'AdvisorSetting', 'Variant', 'session_details',
+__all__ = ['ADVISOR_COLUMNS', 'VARIANT_KEYS', 'AdvisorSetting', 'Variant', 'advisor_details',
            'trust_replay', 'read_results', 'ALL_KEYS', 'ALL_METHODS', 'BATCH_CELLS',
            'COMBO_COLUMNS', 'FIELD_META', 'GRID_KEYS',
            'MAX_COMBINATIONS', 'MAX_CURVE_CELLS', 'MAX_SESSIONS', 'METHODS', 'OVERRIDE_KEYS',
-           'PARAMS', 'SCALAR_KEYS', 'SESSION_COLUMNS', 'SWEPT_FIELDS', 'USES', 'Combination',
+           'INDEX_COLUMNS', 'PARAMS', 'SCALAR_KEYS', 'SWEPT_FIELDS', 'USES', 'Combination',
            'SweepPlan', 'check_engine', 'check_scheduler', 'chunk_tasks',
            'count_combinations', 'load_sweep',
            'parse_sweep', 'plan_chunks', 'read_sweep_file', 'sessions_per_batch',
            'world_digest', 'CONNECT_TIMEOUT', 'WORKER_WAIT', 'compute_chunk', 'run_sweep',
-           'session_measures', 'PARTS_DIR', 'PARTS_FORMAT', 'ROW_GROUP_ROWS', 'ChunkResult',
+           'batch_arrays', 'batch_measures', 'session_columns', 'PARTS_DIR', 'PARTS_FORMAT',
+           'ROW_GROUP_ROWS', 'ChunkResult',
            'SweepSummary', '_Assembler', '_Parts', '_ResultWriter', 'plan_fingerprint',
            'prepare_parts', 'MANIFEST', 'sweep_lock']

@@ -22,6 +22,7 @@ import numpy as np
 from ccrl_ros.config import (ALL_METHODS, MAX_ADVISORS, METHODS, AdvisorConfig,  # noqa: F401
                              EnvConfig, LearnerConfig, MethodConfig, SessionConfig,
                              check_value, count_meta, describe_range, paper_beta)
+from ccrl_ros.core import measures as core_measures
 from ccrl_ros.core import methods, rng
 from ccrl_ros.core.world import load_world
 from ccrl_ros.engine.batch import ENGINES
@@ -54,11 +55,16 @@ ADVISOR_COLUMNS = tuple(f'{name}_a{k}' for k in range(MAX_ADVISORS)
                         for name in ('hs', 'refused', 'distrusted_at'))
 """Per advisor k of a session with several advisors (``SessionConfig.advisors``): helped
 steps, refused at the end, first distrusted episode (empty for the other sessions)."""
-SESSION_COLUMNS = COMBO_COLUMNS + (
-    'replication', 'session', 'seed', 'sp', 'sp_final', 'sp_greedy', 'hs', 'ar', 'requests',
-    'final_steps', 'greedy_length', 'rejected_at', 'converged_at', 'guided_after',
-    'refused_after', 'last_helped') + ADVISOR_COLUMNS
-"""The columns of sessions.csv / sessions.parquet, in order (``docs/sweeps.md``)."""
+INDEX_COLUMNS = ('replication', 'session', 'seed')
+"""The columns that place a session in the sweep, after the combination's."""
+
+
+def session_columns() -> tuple[str, ...]:
+    """The columns of sessions.csv / sessions.parquet, in order (``docs/sweeps.md``): the
+    combination, the index, the stored measures of the table (``core.measures``), then
+    :data:`ADVISOR_COLUMNS`."""
+    return (COMBO_COLUMNS + INDEX_COLUMNS + tuple(m.name for m in core_measures.stored())
+            + ADVISOR_COLUMNS)
 
 
 def _meta(cls: type, name: str) -> Mapping[str, Any]:

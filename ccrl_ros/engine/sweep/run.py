@@ -20,7 +20,7 @@ import numpy as np
 from ccrl_ros.config import MAX_ADVISORS, check_value, count_meta
 from ccrl_ros.core import measures as core_measures
 from ccrl_ros.core import methods, rng
-from ccrl_ros.core.selftests import MODE_GUIDED, MODE_REJECTED, Supervisor
+from ccrl_ros.core.selftests import Supervisor
 from ccrl_ros.engine.batch import BatchResult, WorldCache, run_batch
 from ccrl_ros.engine.sweep.plan import (BATCH_CELLS, SweepPlan, check_engine, check_scheduler,
                                         chunk_tasks, plan_chunks, sessions_per_batch,
@@ -31,20 +31,22 @@ from ccrl_ros.engine.sweep.store import (ChunkResult, SweepSummary, _Assembler, 
 from ccrl_ros.errors import ConfigError
 
 
-def session_measures(res: BatchResult) -> dict[str, np.ndarray]:
-    """The measure columns of every session of a batch (:data:`SESSION_COLUMNS`' int32
-    and bool): :func:`ccrl_ros.core.measures.session_measures` on the batch arrays, with the
-    greedy length and the rejection and convergence episodes."""
-    m = core_measures.session_measures(
-        res.steps, res.reached, res.mode, res.helped, res.requests,
+def batch_arrays(res: BatchResult) -> core_measures.SessionArrays:
+    """What the measures of a batch's sessions are computed from."""
+    return core_measures.SessionArrays(
+        steps=res.steps, reached=res.reached, mode=res.mode, helped=res.helped,
+        requests=res.requests, unavailable=res.unavailable,
         per_step=np.array([methods.method(c.method.method).per_step for c in res.configs]),
         optimal_length=res.optimal_length, greedy_length=res.greedy_length,
-        greedy_sp=np.array([c.sp_definition == 'greedy' for c in res.configs]))
-    out = {k: (v if v.dtype == np.bool_ else v.astype(np.int32)) for k, v in m.items()}
-    out.update(greedy_length=res.greedy_length.astype(np.int32),
-               rejected_at=res.rejected_at.astype(np.int32),
-               converged_at=res.converged_at.astype(np.int32))
-    return out
+        greedy_sp=np.array([c.sp_definition == 'greedy' for c in res.configs]),
+        rejected_at=res.rejected_at, converged_at=res.converged_at)
+
+
+def batch_measures(res: BatchResult, which: Sequence[core_measures.Measure] | None = None
+                   ) -> dict[str, np.ndarray]:
+    """Every measure of the table (or of ``which``) for every session of a batch: arrays
+    [B] in each measure's dtype (:func:`ccrl_ros.core.measures.compute_measures`)."""
+    return core_measures.compute_measures(batch_arrays(res), which)
 
 
 _CACHE = WorldCache()
@@ -85,20 +87,13 @@ def trust_replay(res: BatchResult, cache: WorldCache, rows: Sequence[int] | None
     return first, end
 
 
-def session_details(res: BatchResult, cache: WorldCache) -> dict[str, np.ndarray]:
-    """The columns after the measures (``docs/sweeps.md``): episodes after the first refusal
-    that ran guided / refused, the last episode with a helped step, and, for the sessions with
+def advisor_details(res: BatchResult, cache: WorldCache) -> dict[str, np.ndarray]:
+    """The columns of :data:`ADVISOR_COLUMNS` (``docs/sweeps.md``): for the sessions with
     several advisors (``SessionConfig.advisors``), each advisor's helped steps, refusal at the
     end (count: ML_i > Omega; trust: distrusted after the last episode) and first distrusted
     episode (trust; 0: never). -1 stands for an empty field."""
-    b, n_ep = res.steps.shape
-    rej = res.rejected_at
-    after = (np.arange(1, n_ep + 1)[None, :] > rej[:, None]) & (rej > 0)[:, None]
-    helped = res.helped > 0
-    last = np.where(helped.any(axis=1), n_ep - np.argmax(helped[:, ::-1], axis=1), 0)
-    out = {'guided_after': ((res.mode == MODE_GUIDED) & after).sum(axis=1).astype(np.int32),
-           'refused_after': ((res.mode == MODE_REJECTED) & after).sum(axis=1).astype(np.int32),
-           'last_helped': last.astype(np.int32)}
+    b = len(res.configs)
+    out: dict[str, np.ndarray] = {}
     team = np.zeros((b, MAX_ADVISORS), dtype=bool)
     hs = np.full((b, MAX_ADVISORS), -1, dtype=np.int32)
     refused = np.full((b, MAX_ADVISORS), -1, dtype=np.int32)
@@ -161,8 +156,8 @@ def compute_chunk(plan: SweepPlan, start: int, stop: int, engine: str = 'numba',
         return np.add.reduceat(values.astype(np.int64), offsets, axis=0)
 
     return ChunkResult(start=start, stop=stop, combo=combo, replication=rep, session=sess,
-                       seed=seeds, measures={**session_measures(res),
-                                             **session_details(res, _CACHE)},
+                       seed=seeds, measures={**batch_measures(res, core_measures.stored()),
+                                             **advisor_details(res, _CACHE)},
                        first_combo=first,
                        counts=counts, steps=sums(res.steps), helped=sums(res.helped),
                        reached=sums(res.reached),

@@ -25,9 +25,9 @@ from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from ccrl_ros.engine.sweep.plan import (ADVISOR_COLUMNS, COMBO_COLUMNS, SESSION_COLUMNS,
-                                        SweepPlan, plan_chunks, sessions_per_batch,
-                                        world_digest)
+from ccrl_ros.core import measures as core_measures
+from ccrl_ros.engine.sweep.plan import (ADVISOR_COLUMNS, COMBO_COLUMNS, SweepPlan, plan_chunks,
+                                        session_columns, sessions_per_batch, world_digest)
 from ccrl_ros.errors import ConfigError, OutputError
 from ccrl_ros.errors import writing as errors_writing
 from ccrl_ros.folder_lock import folder_lock
@@ -88,7 +88,8 @@ class ChunkResult:
     seed: np.ndarray
     """int64 [n]: the session seeds."""
     measures: dict[str, np.ndarray]
-    """The measure columns (:func:`session_measures`)."""
+    """The stored measures (``core.measures.stored``, :func:`.run.batch_measures`) and
+    :data:`ADVISOR_COLUMNS` (:func:`.run.advisor_details`)."""
     first_combo: int
     """The combinations of the chunk are first_combo .. first_combo + k - 1."""
     counts: np.ndarray
@@ -102,15 +103,20 @@ class ChunkResult:
     agent_steps: int
 
 
+ARROW_TYPES = {'bool': 'bool_', 'int32': 'int32'}
+"""A measure's dtype (``core.measures.DTYPES``) -> its pyarrow type's name."""
+
+
 def _schema():
+    """The sessions files' schema: :func:`session_columns`, each measure typed by its dtype."""
     import pyarrow as pa
     f64, i32 = pa.float64(), pa.int32()
     types = {'method': pa.string(), 'world': pa.string(), 'view': pa.string(), 'tau': f64,
              'lam': f64, 'omega': f64, 'psi': f64, 'beta': f64, 'variant': pa.string(),
-             'advisor': pa.string(), 'replication': i32, 'session': i32, 'seed': pa.int64(),
-             'sp': pa.bool_(), 'sp_final': pa.bool_(), 'sp_greedy': pa.bool_()}
+             'advisor': pa.string(), 'replication': i32, 'session': i32, 'seed': pa.int64()}
+    types.update({m.name: getattr(pa, ARROW_TYPES[m.dtype])() for m in core_measures.stored()})
     types.update({name: pa.bool_() for name in ADVISOR_COLUMNS if name.startswith('refused')})
-    return pa.schema([(name, types.get(name, i32)) for name in SESSION_COLUMNS])
+    return pa.schema([(name, types.get(name, i32)) for name in session_columns()])
 
 
 class _ResultWriter:
@@ -138,7 +144,7 @@ class _ResultWriter:
         try:
             with writing(self.paths['csv'], self.tmp['csv']):
                 self.csv_file = open(self.tmp['csv'], 'wb')
-                self.csv_file.write((','.join(SESSION_COLUMNS) + '\n').encode())
+                self.csv_file.write((','.join(self.schema.names) + '\n').encode())
                 self.csv = pacsv.CSVWriter(
                     self.csv_file, self.schema, write_options=pacsv.WriteOptions(
                         include_header=False,
@@ -155,7 +161,7 @@ class _ResultWriter:
                            for name in COMBO_COLUMNS}
 
     def table(self, res: ChunkResult):
-        """The rows of a chunk as an Arrow table of :data:`SESSION_COLUMNS`."""
+        """The rows of a chunk as an Arrow table of :func:`session_columns`."""
         import pyarrow as pa
         columns: dict[str, Any] = {}
         index = pa.array(res.combo, type=pa.int64())
@@ -540,11 +546,14 @@ def prepare_parts(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None,
         plan.episodes, 4096 if engine == 'numba' else 32)
     manifest = {'format': PARTS_FORMAT, 'fingerprint': plan_fingerprint(plan), 'chunk': size,
                 'chunks': len(plan_chunks(plan, size)), 'sessions': plan.n_sessions,
-                'engine': engine}
+                'engine': engine, 'columns': list(session_columns())}
     if old is not None:
         for key, what in (('format', 'the parts format'), ('fingerprint', 'the sweep'),
-                          ('chunk', 'the chunk size'), ('engine', 'the engine')):
-            if old.get(key) != manifest[key]:
+                          ('chunk', 'the chunk size'), ('engine', 'the engine'),
+                          ('columns', "the sessions files' columns (the measure table)")):
+            # A manifest of before 'columns' was recorded: its parts have the columns of
+            # the table of then, which are this version's.
+            if (key in old or key != 'columns') and old.get(key) != manifest[key]:
                 mine = f' ({manifest[key]})' if key in ('chunk', 'engine') else ''
                 theirs = f' ({old.get(key)})' if key in ('chunk', 'engine') else ''
                 raise ConfigError('resume', f'{what}{mine} differs from the interrupted '

@@ -62,8 +62,8 @@ def _se(analysis: measures.Analysis) -> pd.Series:
 
 def load_sweep_data(path: str, w1: float = 0.5) -> SweepData:
     """Read and analyse one sweep directory (see :class:`SweepData`)."""
-    cols = tuple(measures.READ_COLUMNS) + ('sp_final', 'sp_greedy', 'rejected_at',
-                                           'converged_at', 'greedy_length')
+    cols = measures.read_columns() + ('sp_final', 'sp_greedy', 'rejected_at',
+                                      'converged_at', 'greedy_length')
     df = measures.load_sessions(path, cols)
     final = measures.analyse(df.assign(sp=df['sp_final']), w1)
     greedy = measures.analyse(df.assign(sp=df['sp_greedy']), w1)

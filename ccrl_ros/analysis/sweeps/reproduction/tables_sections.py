@@ -27,7 +27,7 @@ def table_analyses(data: SweepData) -> tuple[measures.Analysis, measures.Analysi
     """The analyses behind our Tables I/II: the paper's design, Omega finite (Omega = inf is
     Fig. 3's "without assessment", not a table parameter), every tau; and the same restricted
     to the tables' advisor levels (for 'All levels')."""
-    sessions = measures.load_sessions(data.path, tuple(measures.READ_COLUMNS) + ('sp_final',))
+    sessions = measures.load_sessions(data.path, measures.read_columns() + ('sp_final',))
     collab = sessions['method'].isin(measures.COLLABORATIVE)
     if not collab.any():
         return None
