@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -62,6 +63,12 @@ class SessionArrays:
             if name == 'episode' and value is None:
                 value = np.arange(1, np.shape(self.steps)[-1] + 1)
             object.__setattr__(self, name, np.asarray(value))
+
+    @cached_property
+    def after_refusal(self) -> np.ndarray:
+        """[.., E]: the episode comes after the first refused one (two measures read it)."""
+        rejected = self.rejected_at[..., None]
+        return (self.episode > rejected) & (rejected > 0)
 
 
 NAME = re.compile(r'[a-z][a-z0-9_]*')
@@ -128,14 +135,12 @@ def _sp_greedy(a: SessionArrays) -> np.ndarray:
     return a.greedy_length == a.optimal_length
 
 
-def _after_refusal(a: SessionArrays) -> np.ndarray:
-    """[.., E]: the episode comes after the first refused one."""
-    rejected = a.rejected_at[..., None]
-    return (a.episode > rejected) & (rejected > 0)
-
-
 def _last_helped(a: SessionArrays) -> np.ndarray:
-    return np.where(a.helped > 0, a.episode, 0).max(axis=-1)
+    helped = a.helped > 0
+    last = helped.shape[-1] - 1 - np.argmax(helped[..., ::-1], axis=-1)
+    number = np.take_along_axis(np.broadcast_to(a.episode, helped.shape), last[..., None],
+                                axis=-1)[..., 0]
+    return np.where(helped.any(axis=-1), number, 0)
 
 
 MEASURES: tuple[Measure, ...] = (
@@ -168,11 +173,11 @@ MEASURES: tuple[Measure, ...] = (
             'episode number', lambda a: a.converged_at, summary='none'),
     Measure('guided_after', 'int32', 'guided after refusal',
             'episodes after the first refused one that ran guided (probes)', 'episodes',
-            lambda a: ((a.mode == MODE_GUIDED) & _after_refusal(a)).sum(axis=-1),
+            lambda a: ((a.mode == MODE_GUIDED) & a.after_refusal).sum(axis=-1),
             summary='none'),
     Measure('refused_after', 'int32', 'refused after refusal',
             'episodes after the first refused one that ran refused', 'episodes',
-            lambda a: ((a.mode == MODE_REJECTED) & _after_refusal(a)).sum(axis=-1),
+            lambda a: ((a.mode == MODE_REJECTED) & a.after_refusal).sum(axis=-1),
             summary='none'),
     Measure('last_helped', 'int32', 'last helped episode',
             'last episode with a helped step (0: none)', 'episode number', _last_helped,
