@@ -166,3 +166,27 @@ def test_a_resume_under_another_measure_table_is_refused(monkeypatch, tmp_path) 
     run(small_plan(), out, chunk=10, resume=True)
     table = pq.read_table(os.path.join(out, 'sessions.parquet'))
     assert table.num_rows == small_plan().n_sessions and 'slow_episodes' not in table.schema.names
+
+
+FILES_OF_BEFORE_THE_TABLE = (
+    'method', 'world', 'view', 'tau', 'lam', 'omega', 'psi', 'beta', 'variant', 'advisor',
+    'replication', 'session', 'seed', 'sp', 'sp_final', 'sp_greedy', 'hs', 'ar', 'requests',
+    'final_steps', 'greedy_length', 'rejected_at', 'converged_at', 'guided_after',
+    'refused_after', 'last_helped')
+"""The sessions files' columns before the measure table (then a literal in plan.py): the
+table's must begin with them, in this order, for existing results to read the same."""
+
+
+def test_the_table_writes_the_sessions_files_of_before_it() -> None:
+    from ccrl_ros.engine.sweep.store import _schema
+    schema = _schema()
+    names = schema.names
+    assert tuple(names[:len(FILES_OF_BEFORE_THE_TABLE)]) == FILES_OF_BEFORE_THE_TABLE
+    assert tuple(names[len(FILES_OF_BEFORE_THE_TABLE):]) == sweep.ADVISOR_COLUMNS
+    bools = {'sp', 'sp_final', 'sp_greedy'} | {f'refused_a{k}' for k in range(4)}
+    for field in schema:
+        if field.name in core_measures.names() or field.name in sweep.ADVISOR_COLUMNS:
+            assert field.type == (pa.bool_() if field.name in bools else pa.int32()), field
+    # The per-combination columns of before: combinations.csv keeps its columns.
+    assert sweep_measures.read_columns()[-5:] == ('sp', 'hs', 'ar', 'requests', 'final_steps')
+    assert [m.name for m in core_measures.in_tables()] == ['sp', 'hs', 'ar']

@@ -46,7 +46,7 @@ def load_sessions(path: str, columns: Sequence[str] | None = None) -> pd.DataFra
     file = sessions_path(path)
     if not os.path.exists(file):
         raise ConfigError('results', f'no sessions.parquet at {file}; run `ccrl sweep` first')
-    wanted = list(read_columns() if columns is None else columns)
+    wanted = list(dict.fromkeys(read_columns() if columns is None else columns))
     present = set(pq.read_schema(file).names)
     known = set(core_measures.names())
     for name in wanted:

@@ -103,10 +103,6 @@ class ChunkResult:
     agent_steps: int
 
 
-ARROW_TYPES = {'bool': 'bool_', 'int32': 'int32'}
-"""A measure's dtype (``core.measures.DTYPES``) -> its pyarrow type's name."""
-
-
 def _schema():
     """The sessions files' schema: :func:`session_columns`, each measure typed by its dtype."""
     import pyarrow as pa
@@ -114,7 +110,9 @@ def _schema():
     types = {'method': pa.string(), 'world': pa.string(), 'view': pa.string(), 'tau': f64,
              'lam': f64, 'omega': f64, 'psi': f64, 'beta': f64, 'variant': pa.string(),
              'advisor': pa.string(), 'replication': i32, 'session': i32, 'seed': pa.int64()}
-    types.update({m.name: getattr(pa, ARROW_TYPES[m.dtype])() for m in core_measures.stored()})
+    # A measure's dtype (core.measures.DTYPES) -> its Arrow type.
+    arrow = {'bool': pa.bool_(), 'int32': i32}
+    types.update({m.name: arrow[m.dtype] for m in core_measures.stored()})
     types.update({name: pa.bool_() for name in ADVISOR_COLUMNS if name.startswith('refused')})
     return pa.schema([(name, types.get(name, i32)) for name in session_columns()])
 
