@@ -12,49 +12,61 @@ was run with the real clients.
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import signal
 import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-import yaml
-
 from ccrl_ros.config import ADVISOR_SECTIONS, MAX_ADVISORS, SessionConfig, from_parameters
 from ccrl_ros.core import methods
 from ccrl_ros.dds import DISCOVERY
 from ccrl_ros.errors import CcrlError, ConfigError
+from ccrl_ros.fields import Field, choice, count, flag, from_text, number, text
 from ccrl_ros.protocol import advice_service
 from ccrl_ros.ros_params import node_parameters
+from ccrl_ros.yaml_input import read_yaml
 
 PROG = 'ccrl.launch.py'
-ARGUMENTS: tuple[tuple[str, str, str], ...] = (
-    ('params_file', '', 'node parameter file (ros__parameters of the nodes)'),
-    ('ns', 'ccrl', 'namespace of every node'),
-    ('seed', '', "session seed (default: the parameter file's)"),
-    ('advisor', 'simulated', 'simulated, teleop (a person at a teleop station) or station (a '
-     'person at the web station, one per advisor)'),
-    ('advisors', '', 'simulated advisor nodes, 1..4 (default: n_advisors of the parameter '
-     'file); sections advisor_1 .. missing from the file are the default advisor'),
-    ('record', 'true', 'start the recorder (true or false)'),
-    ('bag_path', '', 'rosbag2 folder the recorder creates; must not exist (default: a new '
-     'ccrl_bag_<date>-<time> in the current folder)'),
-    ('learner_delay', '0.0', 'seconds before the learner starts (it waits for its peers, and '
-     'for the recorder when recording, on its own)'),
-    ('end_grace', '20.0', 'seconds the learner may take to finish after another node exited '
-     'with code 0; then that node was lost mid-session and the launch fails'),
-    ('discovery', '', 'DDS discovery of every node: localhost or subnet (default: '
-     'ROS_AUTOMATIC_DISCOVERY_RANGE if set, else localhost); see docs/reliability.md'),
-    ('static_peers', '', 'ROS_STATIC_PEERS of every node: addresses separated by ; '
-     "(default: the environment's)"),
-)
+ADVISOR_KINDS = ('simulated', 'teleop', 'station')
+SECONDS = 3600.0
+"""Longest delay or grace a launch argument may give (an hour)."""
+ARGUMENT_FIELDS: dict[str, Field] = {
+    'params_file': text('node parameter file (ros__parameters of the nodes)'),
+    'ns': text('namespace of every node'),
+    'seed': number("session seed (default: the parameter file's)", 0, 2 ** 63 - 1,
+                   integer=True),
+    'advisor': choice('simulated, teleop (a person at a teleop station) or station (a person '
+                      'at the web station, one per advisor)', ADVISOR_KINDS),
+    'advisors': count('simulated advisor nodes, 1..4 (default: n_advisors of the parameter '
+                      'file); sections advisor_1 .. missing from the file are the default '
+                      'advisor', 1, MAX_ADVISORS),
+    'record': flag('start the recorder (true or false)'),
+    'bag_path': text('rosbag2 folder the recorder creates; must not exist (default: a new '
+                     'ccrl_bag_<date>-<time> in the current folder)'),
+    'learner_delay': number('seconds before the learner starts (it waits for its peers, and '
+                            'for the recorder when recording, on its own)', 0.0, SECONDS),
+    'end_grace': number('seconds the learner may take to finish after another node exited '
+                        'with code 0; then that node was lost mid-session and the launch '
+                        'fails', 0.0, SECONDS),
+    'discovery': choice('DDS discovery of every node: localhost or subnet (default: '
+                        'ROS_AUTOMATIC_DISCOVERY_RANGE if set, else localhost); see '
+                        'docs/reliability.md', tuple(DISCOVERY)),
+    'static_peers': text("ROS_STATIC_PEERS of every node: addresses separated by ; "
+                         "(default: the environment's)"),
+}
+"""Every launch argument as a field (:mod:`ccrl_ros.fields`): its documentation and the values
+it may take, read from its text by :func:`ccrl_ros.fields.from_text`."""
+DEFAULTS = {'ns': 'ccrl', 'advisor': 'simulated', 'record': 'true', 'learner_delay': '0.0',
+            'end_grace': '20.0'}
+"""The text of each launch argument not given ('' for the others: the default is computed)."""
+ARGUMENTS: tuple[tuple[str, str, str], ...] = tuple(
+    (name, DEFAULTS.get(name, ''), f.doc) for name, f in ARGUMENT_FIELDS.items())
 """(name, default, description) of each launch argument."""
 SESSION_KEYS = frozenset(
     [f.name for f in dataclasses.fields(SessionConfig) if f.name != 'advisors']
     + ['n_advisors'] + list(ADVISOR_SECTIONS[1:]))
 """Parameter names that belong to the session (the rest are node-only parameters)."""
-TRUE, FALSE = ('true', '1', 'yes', 'on'), ('false', '0', 'no', 'off')
 
 
 @dataclass
@@ -86,15 +98,14 @@ def _refuse(name: str, message: str) -> ConfigError:
 
 
 def read_params_file(path: str) -> dict[str, Any]:
-    """The parameter file as a mapping; ConfigError in one line if it cannot be one."""
+    """The parameter file as a mapping, read by the one YAML reader with rcl's rules
+    (:func:`ccrl_ros.yaml_input.read_yaml`, ``ros_params``: what rcl reads otherwise, such as
+    ``yes`` or ``010``, is refused as the nodes refuse it); ConfigError in one line."""
     try:
-        with open(path, encoding='utf-8') as fh:
-            doc = yaml.safe_load(fh)
-    except OSError as err:
-        raise _refuse('params_file', f'cannot read {path!r}: {err.strerror}') from None
-    except (yaml.YAMLError, UnicodeDecodeError) as err:
-        first = ' '.join(str(err).split())
-        raise _refuse('params_file', f'{path!r} is not a YAML parameter file: {first}') from None
+        doc = read_yaml(path, 'parameter', ros_params=True)
+    except ConfigError as err:
+        where = f'{err.source}: ' if err.source else ''
+        raise _refuse('params_file', f'{where}{err.reason}') from None
     if not isinstance(doc, dict) or not all(isinstance(v, dict) and 'ros__parameters' in v
                                             for v in doc.values()):
         raise _refuse('params_file', f'{path!r} is not a ROS parameter file (expected '
@@ -102,32 +113,9 @@ def read_params_file(path: str) -> dict[str, Any]:
     return doc
 
 
-def _flag(name: str, text: str) -> bool:
-    if text.strip().lower() in TRUE:
-        return True
-    if text.strip().lower() in FALSE:
-        return False
-    raise _refuse(name, f'got {text!r}, allowed true or false')
-
-
-def _seconds(name: str, text: str, lo: float, hi: float) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not lo <= value <= hi:
-        raise _refuse(name, f'got {text!r}, allowed a number of seconds in [{lo:g}, {hi:g}]')
-    return value
-
-
-def _integer(name: str, text: str, lo: int, hi: int) -> int:
-    try:
-        value = int(text.strip())
-    except ValueError:
-        raise _refuse(name, f'got {text!r}, allowed an integer in [{lo}, {hi}]') from None
-    if not lo <= value <= hi:
-        raise _refuse(name, f'got {value}, allowed an integer in [{lo}, {hi}]')
-    return value
+def _argument(name: str, given: Mapping[str, str]) -> Any:
+    """The checked value of launch argument ``name`` (its field: :data:`ARGUMENT_FIELDS`)."""
+    return from_text(name, given[name], ARGUMENT_FIELDS[name], PROG)
 
 
 def default_bag_path(now: float | None = None) -> str:
@@ -153,13 +141,11 @@ def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
     overrides: dict[str, Any] = {}
     notes: list[str] = []
     if a['seed'].strip():
-        overrides['seed'] = _integer('seed', a['seed'], 0, 2 ** 63 - 1)
-    advisor = a['advisor'].strip()
-    if advisor not in ('simulated', 'teleop', 'station'):
-        raise _refuse('advisor', f'got {advisor!r}, allowed simulated, teleop or station')
+        overrides['seed'] = _argument('seed', a)
+    advisor = _argument('advisor', a)
     n_file = file_session.get('n_advisors', 1)
     if a['advisors'].strip():
-        n = _integer('advisors', a['advisors'], 1, MAX_ADVISORS)
+        n = _argument('advisors', a)
         if n != n_file:
             overrides['n_advisors'] = n
             missing = [ADVISOR_SECTIONS[i] for i in range(1, n)
@@ -179,7 +165,7 @@ def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
         raise _refuse('advisor', f'got {advisor}, but method {session.method.method} shows the '
                       'teacher every state and needs its importance (max Q* - min Q*), which '
                       'a person does not send (use the simulated advisor)')
-    record = _flag('record', a['record'])
+    record = _argument('record', a)
     common = dict(overrides)
     nodes = [NodeSpec('simulator', 'simulator', dict(common)),
              NodeSpec('supervisor', 'supervisor', dict(common)),
@@ -200,8 +186,8 @@ def plan_launch(args: Mapping[str, str], default_params: str) -> LaunchPlan:
     nodes.append(learner)
     return LaunchPlan(params_file=params_file, namespace=ns, nodes=nodes, session=session,
                       bag_path=bag_path,
-                      learner_delay=_seconds('learner_delay', a['learner_delay'], 0.0, 3600.0),
-                      end_grace=_seconds('end_grace', a['end_grace'], 0.0, 3600.0),
+                      learner_delay=_argument('learner_delay', a),
+                      end_grace=_argument('end_grace', a),
                       env=_discovery_env(a), notes=notes)
 
 
@@ -239,10 +225,8 @@ def _new_bag_path(given: str) -> str:
 def _discovery_env(a: Mapping[str, str]) -> dict[str, str]:
     """The environment the ``discovery`` and ``static_peers`` arguments ask for."""
     env = {}
-    discovery = a['discovery'].strip().lower()
-    if discovery:
-        if discovery not in DISCOVERY:
-            raise _refuse('discovery', f'got {discovery!r}, allowed localhost or subnet')
+    if a['discovery'].strip():
+        discovery = _argument('discovery', dict(a, discovery=a['discovery'].lower()))
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY[discovery]
     if a['static_peers'].strip():
         env['ROS_STATIC_PEERS'] = a['static_peers'].strip()

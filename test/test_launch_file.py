@@ -189,15 +189,17 @@ def test_advisor_station_starts_one_station_per_advisor(launch_module, tmp_path,
 
 
 @pytest.mark.parametrize('args, words', [
-    ({'advisors': '5'}, 'advisors: got 5, allowed an integer in [1, 4]'),
+    ({'advisors': '5'}, "advisors: got '5', allowed an integer in [1, 4]"),
     ({'advisors': 'two'}, "advisors: got 'two'"),
-    ({'advisor': 'person'}, "advisor: got 'person', allowed simulated, teleop or station"),
+    ({'advisor': 'person'}, "advisor: got 'person', allowed one of simulated, teleop, station"),
     ({'advisor': 'teleop', 'advisors': '2'}, 'only simulated advisors can be started as'),
     ({'seed': 'abc'}, "seed: got 'abc'"),
     ({'record': 'maybe'}, "record: got 'maybe', allowed true or false"),
-    ({'discovery': 'internet'}, "discovery: got 'internet', allowed localhost or subnet"),
-    ({'end_grace': '-1'}, "end_grace: got '-1'"),
-    ({'params_file': '/nonexistent/p.yaml'}, 'params_file: cannot read'),
+    ({'discovery': 'internet'}, "discovery: got 'internet', allowed one of localhost, subnet"),
+    ({'end_grace': '-1'}, "end_grace: got '-1', allowed a number in [0, 3600]"),
+    ({'learner_delay': 'soon'}, "learner_delay: got 'soon', allowed a number in [0, 3600]"),
+    ({'params_file': '/nonexistent/p.yaml'},
+     'params_file: no parameter file at /nonexistent/p.yaml'),
 ])
 def test_bad_arguments_are_refused_before_any_node_in_one_line(
         launch_module, tmp_path, monkeypatch, args, words):
@@ -220,7 +222,12 @@ def test_the_session_is_refused_as_a_node_would(launch_module, tmp_path, monkeyp
     with pytest.raises(RuntimeError, match='method early takes one advisor'):
         session(launch_module, tmp_path, monkeypatch, params_file=str(bad), advisors='2')
     bad.write_text('[1, 2')
-    with pytest.raises(RuntimeError, match='not a YAML parameter file'):
+    with pytest.raises(RuntimeError, match='params_file: .*bad.yaml: malformed YAML at line'):
+        session(launch_module, tmp_path, monkeypatch, params_file=str(bad))
+    # Read with rcl's rules, as the nodes read it: rcl takes 010 for 8, YAML 1.2 for 10.
+    doc['/**']['ros__parameters']['method']['method'] = 'ccrl'
+    bad.write_text(yaml.safe_dump(doc).replace('episodes: ', 'episodes: 0', 1))
+    with pytest.raises(RuntimeError, match='params_file: .*bad.yaml: line .* to rcl'):
         session(launch_module, tmp_path, monkeypatch, params_file=str(bad))
 
 

@@ -4,6 +4,7 @@ The rest of this documentation: ``docs/modules.md``, "ccrl_ros.core.world".
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections import deque
@@ -14,6 +15,8 @@ import numpy as np
 
 from ccrl_ros.config import EnvConfig
 from ccrl_ros.errors import WorldError, short_repr
+from ccrl_ros.fields import (Field, check_fields, check_keys, check_value, count, int_list,
+                             items, mapping, text)
 from ccrl_ros.resources import config_path
 from ccrl_ros.yaml_input import read_yaml
 
@@ -53,6 +56,60 @@ class Transitions:
     """Goal state index."""
     max_steps: int
     """Step limit per episode."""
+
+
+MAX_SIZE = 64
+"""Most cells along an axis (64^3 = 262,144 states; the paper's worlds have 10)."""
+WORLD_KEYS = ('name', 'size', 'start', 'goal', 'obstacles', 'optimal_length', 'field_of_view',
+              'generator', 'calibration')
+"""The keys of a world file, in the order it is written."""
+REQUIRED_KEYS = ('size', 'start', 'goal', 'obstacles', 'optimal_length', 'field_of_view')
+FOV_KEYS = ('min', 'max')
+SIZE = count('Cells along each axis of the cubic grid (the paper: 10).', 2, MAX_SIZE)
+
+
+def world_fields(size: int) -> dict[str, Field]:
+    """The fields of a world file whose grid has ``size`` cells along each axis (a cell's
+    coordinates lie in [0, size - 1]): the one declaration :meth:`GridWorld.from_mapping`
+    checks a world file with (:mod:`ccrl_ros.fields`)."""
+    cell = int_list('A cell [x, y, z] of the grid.', 3, 0, size - 1)
+    return {
+        'name': text("The world's name (default: the file's name without .yaml)."),
+        'size': SIZE,
+        'start': dataclasses.replace(cell, doc="The robot's start cell [x, y, z]."),
+        'goal': dataclasses.replace(cell, doc='The goal cell [x, y, z] (not the start).'),
+        'obstacles': items('The obstacle cells, each [x, y, z], each once (not the start or '
+                           'the goal).', cell),
+        'optimal_length': count('The moves of a shortest path from start to goal (checked '
+                                'by BFS on load).', 1, size ** 3),
+        'field_of_view': mapping('The box {min: [x, y, z], max: [x, y, z]} (inclusive) in which '
+                                 'a remote advisor sees the robot (the limited view).'),
+        'generator': mapping('How the layout was made (free-form; core/worldgen.py).'),
+        'calibration': mapping('How the world was calibrated against the paper '
+                               '(free-form; engine/calibrate.py).'),
+    }
+
+
+def fov_fields(spec: Mapping[str, Field]) -> dict[str, Field]:
+    """The fields of ``field_of_view``: its lowest and highest corner cells."""
+    return {'min': dataclasses.replace(spec['start'], doc="The box's lowest corner cell."),
+            'max': dataclasses.replace(spec['start'], doc="The box's highest corner cell.")}
+
+
+def _obstacles(cells: list[list[int]], start: tuple[int, ...], goal: tuple[int, ...],
+               source: str) -> set[tuple[int, int, int]]:
+    """The obstacle set: each cell once, neither the start nor the goal."""
+    out: set[tuple[int, int, int]] = set()
+    for i, value in enumerate(cells):
+        c = (value[0], value[1], value[2])
+        if c in out:
+            raise WorldError(f'obstacles[{i}]', f'cell {list(c)} is listed twice', source)
+        if c == start:
+            raise WorldError(f'obstacles[{i}]', 'the start cell must be free', source)
+        if c == goal:
+            raise WorldError(f'obstacles[{i}]', 'the goal cell must be free', source)
+        out.add(c)
+    return out
 
 
 @dataclass(frozen=True)
@@ -107,77 +164,39 @@ class GridWorld:
     @classmethod
     def from_mapping(cls, data: Any, source: str = '', check_optimal: bool = True
                      ) -> 'GridWorld':
-        """Validate a world mapping; raise WorldError naming the first bad field."""
-        if not isinstance(data, dict):
-            raise WorldError('world', 'expected a mapping with size, start, goal, obstacles, '
-                             'optimal_length, field_of_view', source)
-        known = {'name', 'size', 'start', 'goal', 'obstacles', 'optimal_length',
-                 'field_of_view', 'generator', 'calibration'}
-        for key in data:
-            if key not in known:
-                raise WorldError(str(key), 'unknown key, allowed: ' + ', '.join(sorted(known)),
+        """Validate a world mapping (its fields: :func:`world_fields`); raise WorldError
+        naming the first bad field and its allowed range, or the rule a layout breaks."""
+        given = check_keys(data, WORLD_KEYS, 'world', source, error=WorldError)
+        for key in REQUIRED_KEYS:
+            if key not in given:
+                raise WorldError(key, 'missing: a world file gives ' + ', '.join(REQUIRED_KEYS),
                                  source)
-        for key in ('size', 'start', 'goal', 'obstacles', 'optimal_length', 'field_of_view'):
-            if key not in data:
-                raise WorldError(key, 'missing', source)
-        size = data['size']
-        if isinstance(size, bool) or not isinstance(size, int) or not 2 <= size <= 64:
-            raise WorldError('size', f'got {short_repr(size)}, allowed an integer in [2, 64]',
-                             source)
-
-        def cell_of(name: str, value: Any) -> tuple[int, int, int]:
-            if (not isinstance(value, (list, tuple)) or len(value) != 3
-                    or any(isinstance(c, bool) or not isinstance(c, int) for c in value)):
-                raise WorldError(name, f'got {short_repr(value)}, expected [x, y, z] integers',
-                                 source)
-            if not all(0 <= c < size for c in value):
-                raise WorldError(name, f'cell {list(value)} is outside the grid, allowed '
-                                 f'coordinates in [0, {size - 1}]', source)
-            return (int(value[0]), int(value[1]), int(value[2]))
-
-        start = cell_of('start', data['start'])
-        goal = cell_of('goal', data['goal'])
+        if given.get('generator') is None:
+            given['generator'] = {}  # written empty
+        size = check_value('size', given['size'], SIZE, source, WorldError)
+        spec = world_fields(size)
+        v = check_fields(given, spec, 'world', source, error=WorldError)
+        view = check_fields(v['field_of_view'], fov_fields(spec), 'field_of_view', source,
+                            'field_of_view.', tuple(FOV_KEYS), WorldError)
+        start, goal = tuple(v['start']), tuple(v['goal'])
+        fov_min, fov_max = tuple(view['min']), tuple(view['max'])
         if start == goal:
             raise WorldError('goal', 'must differ from start', source)
-        raw_obstacles = data['obstacles']
-        if not isinstance(raw_obstacles, list):
-            raise WorldError('obstacles', 'expected a list of [x, y, z]', source)
-        obstacles: set[tuple[int, int, int]] = set()
-        for i, value in enumerate(raw_obstacles):
-            c = cell_of(f'obstacles[{i}]', value)
-            if c in obstacles:
-                raise WorldError(f'obstacles[{i}]', f'cell {list(c)} is listed twice', source)
-            if c == start:
-                raise WorldError(f'obstacles[{i}]', 'the start cell must be free', source)
-            if c == goal:
-                raise WorldError(f'obstacles[{i}]', 'the goal cell must be free', source)
-            obstacles.add(c)
-        fov = data['field_of_view']
-        if not isinstance(fov, dict) or set(fov) != {'min', 'max'}:
-            raise WorldError('field_of_view', 'expected {min: [x, y, z], max: [x, y, z]}',
-                             source)
-        fov_min = cell_of('field_of_view.min', fov['min'])
-        fov_max = cell_of('field_of_view.max', fov['max'])
+        obstacles = _obstacles(v['obstacles'], start, goal, source)
         if any(lo > hi for lo, hi in zip(fov_min, fov_max)):
             raise WorldError('field_of_view', f'min {list(fov_min)} exceeds max {list(fov_max)}'
                              ' on some axis', source)
-        optimal = data['optimal_length']
-        if isinstance(optimal, bool) or not isinstance(optimal, int) or optimal < 1:
-            raise WorldError('optimal_length', f'got {short_repr(optimal)}, allowed a positive '
-                             'integer', source)
-        name = data.get('name', os.path.splitext(os.path.basename(source))[0] or 'world')
-        generator = data.get('generator') or {}
-        if not isinstance(generator, dict):
-            raise WorldError('generator', 'expected a mapping', source)
-        world = cls(name=str(name), size=size, start=start, goal=goal,
-                    obstacles=frozenset(obstacles), optimal_length=optimal, fov_min=fov_min,
-                    fov_max=fov_max, generator=dict(generator), source=source)
+        name = v.get('name', os.path.splitext(os.path.basename(source))[0] or 'world')
+        world = cls(name=name, size=size, start=start, goal=goal,  # type: ignore[arg-type]
+                    obstacles=frozenset(obstacles), optimal_length=v['optimal_length'],
+                    fov_min=fov_min, fov_max=fov_max,  # type: ignore[arg-type]
+                    generator=dict(v['generator']), source=source)
         dist = world.shortest_path_length()
         if dist is None:
             raise WorldError('goal', 'is not reachable from the start', source)
-        if check_optimal and dist != optimal:
-            raise WorldError('optimal_length', f'is {optimal} but the shortest path (BFS) is '
-                             f'{dist}', source)
+        if check_optimal and dist != world.optimal_length:
+            raise WorldError('optimal_length', f'is {world.optimal_length} but the shortest '
+                             f'path (BFS) is {dist}', source)
         return world
 
     def to_mapping(self) -> dict[str, Any]:

@@ -26,6 +26,7 @@ from ccrl_ros.core import methods, rng
 from ccrl_ros.core.world import load_world
 from ccrl_ros.engine.batch import ENGINES
 from ccrl_ros.errors import ConfigError, short_repr
+from ccrl_ros.fields import check_keys, check_values
 from ccrl_ros.yaml_input import read_yaml
 
 GRID_KEYS = ('methods', 'worlds', 'views', 'tau', 'lam', 'omega', 'psi', 'beta')
@@ -230,26 +231,6 @@ def read_sweep_file(path: str) -> dict[str, Any]:
     return data
 
 
-def _values(key: str, raw: Any, source: str, meta_key: str | None = None,
-            meta: Mapping[str, Any] | None = None) -> list[Any]:
-    """A grid key's values, each checked against the field metadata (of ``meta_key``)."""
-    meta = meta if meta is not None else FIELD_META[meta_key or key]
-    items = raw if isinstance(raw, list) else [raw]
-    if not items:
-        raise ConfigError(key, 'empty list, give at least one value: '
-                          + describe_range(meta), source)
-    out: list[Any] = []
-    seen: set[Any] = set()
-    for i, item in enumerate(items):
-        name = f'{key}[{i}]' if isinstance(raw, list) else key
-        value = check_value(name, item, meta, source)
-        if value in seen:
-            raise ConfigError(name, f'duplicate value {short_repr(item)}', source)
-        seen.add(value)
-        out.append(value)
-    return out
-
-
 def _betas(raw: Any, worlds: Sequence[str], source: str) -> dict[str, list[float]]:
     """beta per world: ``paper``, a number or list, or a mapping world -> number or list."""
     if raw == 'paper':
@@ -267,13 +248,13 @@ def _betas(raw: Any, worlds: Sequence[str], source: str) -> dict[str, list[float
             if given[w] == 'paper':
                 out[w] = [paper_beta(w)]
             else:
-                out[w] = _values(f'beta.{w}', given[w], source, meta_key='beta')
+                out[w] = check_values(f'beta.{w}', given[w], FIELD_META['beta'], source)
         return out
     if isinstance(raw, str):
         allowed = describe_range(FIELD_META['beta'])
         raise ConfigError('beta', f'got {raw!r}, allowed paper, {allowed}, a list of those or '
                           'a mapping world -> beta', source)
-    values = _values('beta', raw, source)
+    values = check_values('beta', raw, FIELD_META['beta'], source)
     return {w: list(values) for w in worlds}
 
 
@@ -315,91 +296,118 @@ def _check_totals(combos: int, scalars: Mapping[str, Any], source: str) -> None:
                           source)
 
 
+GRID_DEFAULTS: dict[str, Any] = {
+    'worlds': 'I', 'views': 'full', 'tau': AdvisorConfig.tau, 'lam': MethodConfig.lam,
+    'omega': MethodConfig.omega, 'psi': MethodConfig.psi}
+"""The value of a grid key the file leaves out (``methods`` has none: it is required)."""
+SCALAR_DEFAULTS: dict[str, Any] = {
+    'replications': 5, 'sessions': 100, 'episodes': 200, 'seed': 0,
+    'sp_definition': SessionConfig.sp_definition, 'description': ''}
+"""The value of a scalar key the file leaves out."""
+EXCLUSIVE: tuple[tuple[str, str], ...] = (
+    ('methods', 'variants'), ('lam', 'variants'), ('omega', 'variants'), ('psi', 'variants'),
+    ('tau', 'advisors'))
+"""Keys a sweep with ``variants`` (and ``advisors``) may not give: a variant sets its
+method's fields, an advisor setting its tau."""
+SWEPT_BY = {'method': 'methods', 'view': 'views'}
+"""The top-level key of a swept override field whose name differs from it."""
+
+
 def parse_sweep(data: Mapping[str, Any], source: str = '') -> SweepPlan:
-    """Validate a sweep mapping and expand its grid; ConfigError names the first bad key."""
-    if not isinstance(data, Mapping):
-        raise ConfigError('sweep', 'expected a mapping of ' + ', '.join(ALL_KEYS), source)
-    for key in data:
-        if key not in ALL_KEYS:
-            raise ConfigError(str(key), 'unknown key, allowed: ' + ', '.join(ALL_KEYS), source)
-    with_variants = 'variants' in data
-    if with_variants:
-        for key in ('methods', 'lam', 'omega', 'psi') + (('tau',) if 'advisors' in data
-                                                           else ()):
-            if key in data:
-                other = 'advisors' if key == 'tau' else 'variants'
-                raise ConfigError(key, f'give {key} or {other}, not both (a variant sets its '
-                                  "method's fields, an advisor setting its tau)", source)
-    elif 'advisors' in data:
-        raise ConfigError('advisors', 'needs variants (the grid of methods takes its advisor '
-                          'skills from tau)', source)
-    elif 'methods' not in data:
-        raise ConfigError('methods', 'missing, allowed a list of ' + ', '.join(ALL_METHODS),
-                          source)
+    """Validate a sweep mapping and expand its grid; ConfigError names the first bad key.
 
-    defaults = {'worlds': 'I', 'views': 'full', 'tau': AdvisorConfig.tau,
-                'lam': MethodConfig.lam, 'omega': MethodConfig.omega, 'psi': MethodConfig.psi}
-    grid: dict[str, list[Any]] = {}
-    for key in GRID_KEYS:
-        if key == 'beta' or (with_variants and key in ('methods', 'lam', 'omega', 'psi')):
-            continue
-        if key == 'tau' and 'advisors' in data:
-            continue
-        grid[key] = _values(key, data.get(key, defaults.get(key)), source)
-    for i, world in enumerate(grid['worlds']):
-        try:
-            load_world(world)
-        except ConfigError as err:
-            name = f'worlds[{i}]' if isinstance(data.get('worlds'), list) else 'worlds'
-            raise ConfigError(name, str(err).split(': ', 1)[-1], source) from None
+    Every key is read by its field (:data:`FIELD_META`, through :mod:`ccrl_ros.fields`), with
+    the defaults :data:`GRID_DEFAULTS` and :data:`SCALAR_DEFAULTS`; the form rules (which
+    keys go together) are :func:`_check_form`'s."""
+    data = check_keys(data, ALL_KEYS, 'sweep', source)
+    with_variants = _check_form(data, source)
+    grid = {key: check_values(key, data.get(key, GRID_DEFAULTS.get(key)), FIELD_META[key],
+                              source) for key in _grid_keys(data)}
+    _check_worlds(grid['worlds'], isinstance(data.get('worlds'), list), source)
     betas = _betas(data.get('beta', 'paper'), grid['worlds'], source)
-
-    scalars: dict[str, Any] = {}
-    for key, default in (('replications', 5), ('sessions', 100), ('episodes', 200),
-                         ('seed', 0), ('sp_definition', SessionConfig.sp_definition),
-                         ('description', '')):
-        scalars[key] = check_value(key, data.get(key, default), FIELD_META[key], source)
-
-    overrides: dict[str, Any] = {}
-    for key, cls in OVERRIDE_KEYS.items():
-        sub = data.get(key)
-        if sub is None:
-            overrides[key] = cls()
-            continue
-        if not isinstance(sub, dict):
-            raise ConfigError(key, 'expected a mapping of ' + ', '.join(
-                f.name for f in dataclasses.fields(cls)), source)
-        for name in SWEPT_FIELDS.get(key, ()):
-            if name in sub:
-                top = {'method': 'methods', 'view': 'views'}.get(name, name)
-                if with_variants and key == 'method':
-                    top = 'variants'
-                raise ConfigError(f'{key}.{name}', f'is swept: set it with the top-level '
-                                  f'{top} key', source)
-        overrides[key] = cls.from_mapping(sub, source, key + '.')
+    scalars = {key: check_value(key, data.get(key, default), FIELD_META[key], source)
+               for key, default in SCALAR_DEFAULTS.items()}
+    overrides = {key: _override(key, cls, data.get(key), with_variants, source)
+                 for key, cls in OVERRIDE_KEYS.items()}
     base = SessionConfig(episodes=scalars['episodes'], sp_definition=scalars['sp_definition'],
                          **overrides)
-
-    resolved: dict[str, Any] = {k: v for k, v in grid.items()}
-    resolved['beta'] = betas
-    resolved.update(scalars)
-    resolved.update({k: overrides[k].to_mapping() for k in OVERRIDE_KEYS})
+    resolved: dict[str, Any] = {**grid, 'beta': betas, **scalars,
+                                **{k: overrides[k].to_mapping() for k in OVERRIDE_KEYS}}
     if with_variants:
-        variants = _variants(data['variants'], base.method, source)
-        settings = (_advisor_settings(data['advisors'], base.advisor, source)
-                    if 'advisors' in data else
-                    [AdvisorSetting(None, (('tau', t),)) for t in grid['tau']])
-        _check_variant_size(variants, settings, grid, betas, scalars, source)
-        combos = _variant_combinations(variants, settings, grid, betas, base, source)
-        resolved['variants'] = [v.to_mapping() for v in variants]
-        if 'advisors' in data:
-            resolved['advisors'] = [a.to_mapping() for a in settings]
+        combos = _variant_plan(data, grid, betas, scalars, base, resolved, source)
     else:
         _check_size(grid, betas, scalars, source)
         combos = _grid_combinations(grid, betas)
     return SweepPlan(combinations=tuple(combos), replications=scalars['replications'],
                      sessions=scalars['sessions'], seed=scalars['seed'], base=base,
                      mapping=_jsonable(resolved), source=source)
+
+
+def _check_form(data: Mapping[str, Any], source: str) -> bool:
+    """Refuse keys that do not go together (:data:`EXCLUSIVE`); whether it has variants."""
+    if 'variants' in data:
+        for key, other in EXCLUSIVE:
+            if key in data and other in data:
+                raise ConfigError(key, f'give {key} or {other}, not both (a variant sets its '
+                                  "method's fields, an advisor setting its tau)", source)
+        return True
+    if 'advisors' in data:
+        raise ConfigError('advisors', 'needs variants (the grid of methods takes its advisor '
+                          'skills from tau)', source)
+    if 'methods' not in data:
+        raise ConfigError('methods', 'missing, allowed a list of ' + ', '.join(ALL_METHODS),
+                          source)
+    return False
+
+
+def _grid_keys(data: Mapping[str, Any]) -> tuple[str, ...]:
+    """The grid keys the sweep expands: beta aside (:func:`_betas`), and those its variants
+    or advisor settings give instead (:data:`EXCLUSIVE`)."""
+    instead = {key for key, other in EXCLUSIVE if other in data}
+    return tuple(k for k in GRID_KEYS if k != 'beta' and k not in instead)
+
+
+def _check_worlds(worlds: Sequence[str], listed: bool, source: str) -> None:
+    """Refuse a world that cannot be loaded, named as the ``worlds`` entry."""
+    for i, world in enumerate(worlds):
+        try:
+            load_world(world)
+        except ConfigError as err:
+            raise ConfigError(f'worlds[{i}]' if listed else 'worlds',
+                              str(err).split(': ', 1)[-1], source) from None
+
+
+def _override(key: str, cls: Any, sub: Any, with_variants: bool, source: str) -> Any:
+    """The config of an override section (``env``, ``learner``, ``advisor``, ``method``),
+    refusing a field the grid sweeps (:data:`SWEPT_FIELDS`)."""
+    if sub is None:
+        return cls()
+    if not isinstance(sub, dict):
+        raise ConfigError(key, 'expected a mapping of ' + ', '.join(
+            f.name for f in dataclasses.fields(cls)), source)
+    for name in SWEPT_FIELDS.get(key, ()):
+        if name in sub:
+            top = 'variants' if with_variants and key == 'method' else SWEPT_BY.get(name, name)
+            raise ConfigError(f'{key}.{name}', f'is swept: set it with the top-level {top} '
+                              'key', source)
+    return cls.from_mapping(sub, source, key + '.')
+
+
+def _variant_plan(data: Mapping[str, Any], grid: Mapping[str, Sequence[Any]],
+                  betas: Mapping[str, Sequence[float]], scalars: Mapping[str, Any],
+                  base: SessionConfig, resolved: dict[str, Any],
+                  source: str) -> list[Combination]:
+    """The combinations of a sweep with ``variants`` (recorded in ``resolved``)."""
+    variants = _variants(data['variants'], base.method, source)
+    settings = (_advisor_settings(data['advisors'], base.advisor, source)
+                if 'advisors' in data else
+                [AdvisorSetting(None, (('tau', t),)) for t in grid['tau']])
+    _check_variant_size(variants, settings, grid, betas, scalars, source)
+    combos = _variant_combinations(variants, settings, grid, betas, base, source)
+    resolved['variants'] = [v.to_mapping() for v in variants]
+    if 'advisors' in data:
+        resolved['advisors'] = [a.to_mapping() for a in settings]
+    return combos
 
 
 def _grid_combinations(grid: Mapping[str, Sequence[Any]],
@@ -542,8 +550,8 @@ def _variant_grid(raw: Any, fixed: Mapping[str, Any], names: Sequence[str], wher
         if name in fixed:
             raise ConfigError(f'{where}.grid.{name}', 'is also given in method: give it in '
                               'one place', source)
-        out[name] = _values(f'{where}.grid.{name}', values, source,
-                            meta=_meta(MethodConfig, name))
+        out[name] = check_values(f'{where}.grid.{name}', values, _meta(MethodConfig, name),
+                                 source)
         count *= len(out[name])
         if count > MAX_COMBINATIONS:
             raise ConfigError(f'{where}.grid', f'expands to more than {MAX_COMBINATIONS} '
