@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed-stamp
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 100 + 101 )))
 
-.PHONY: venv demo test lint bench clean browser
+.PHONY: venv demo test lint bench clean browser modules-doc
 
 $(STAMP): setup.py package.xml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -33,7 +33,7 @@ browser:
 
 # The linter (ruff.toml) and the type checker (setup.cfg [mypy]), both pinned in the test extra.
 lint: $(STAMP)
-	$(PY) -m ruff check ccrl_ros test benchmarks launch setup.py
+	$(PY) -m ruff check ccrl_ros test benchmarks launch tools setup.py
 	$(PY) -m mypy
 
 # Everything (--slow): the tests that start no ROS process, then the ROS tests, each phase in
@@ -48,6 +48,10 @@ test: $(STAMP) browser lint
 	$(PY) -m pytest -q --slow -m ros -n $(WORKERS) --dist loadfile --durations=15 \
 	  || status=$$?; \
 	exit $$status
+
+# docs/modules.md from the module docstrings (test/test_modules_doc.py checks it is current).
+modules-doc:
+	python3 tools/modules_doc.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/engine.py

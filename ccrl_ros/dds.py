@@ -1,6 +1,19 @@
 """The Fast DDS profile every ccrl_ros process uses, and its default discovery (no rclpy here).
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.dds".
+``ccrl launch`` gives it to every node through ``FASTRTPS_DEFAULT_PROFILES_FILE``; a node
+started any other way (``ros2 run``, ``ros2 launch``, by hand) sets that variable itself before
+rclpy starts (``use_profile``, called by ``nodes.common.run_node``). A user's own profile
+(the variable already set) always wins.
+
+The profile sets only the participant lease and the writer heartbeat: no transport, locator,
+initial peer or interface list. So it never narrows nor widens discovery: rmw_fastrtps loads
+it as the default participant QoS and then applies ``ROS_AUTOMATIC_DISCOVERY_RANGE`` and
+``ROS_STATIC_PEERS`` on top (``rmw_fastrtps_shared_cpp/src/participant.cpp``, jazzy), so
+``subnet`` and static peers work with it (test/test_ros_discovery.py, two network
+namespaces). Discovery itself: loopback unless the user chose otherwise — a node whose
+environment names no range (``ROS_AUTOMATIC_DISCOVERY_RANGE`` and the deprecated
+``ROS_LOCALHOST_ONLY`` unset, where ROS 2 would use the whole subnet) gets ``LOCALHOST``
+(``use_default_discovery``); a range that is set is the user's choice and is kept.
 """
 from __future__ import annotations
 

@@ -5,7 +5,24 @@
     env = gym.make('ccrl_ros/GridWorld-I-v0')          # or GridWorld-II-v0, or GridWorld-v0
     obs, info = env.reset(seed=0)                     # with world='path/to/world.yaml'
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.gym_env".
+    import gymnasium as gym
+    import ccrl_ros.gym_env  # registers the ids
+    env = gym.make('ccrl_ros/GridWorld-I-v0')          # or GridWorld-II-v0, or GridWorld-v0
+    obs, info = env.reset(seed=0)                     # with world='path/to/world.yaml'
+
+Observation: ``Discrete(size**3)``, the robot's state index ``(x * size + y) * size + z``
+(``info['cell']`` gives the coordinates). Action: ``Discrete(6)`` — 0 +x forward, 1 -x
+backward, 2 +y left, 3 -y right, 4 +z up, 5 -z down. Reward: +1.5 at the goal, -1.0 for a
+collision, -0.1 otherwise (``EnvConfig``). ``terminated`` at the goal (or at a collision with
+``collision='terminate'``); ``truncated`` after ``max_steps`` steps (200). With the default
+``collision='restart'`` a collision puts the robot back on the start and the episode goes on,
+as in ccrl_ros's reproduction of the paper (docs/choices.md).
+
+The dynamics are the compiled transition arrays of ``ccrl_ros.core.world`` — the very same
+as the engine's and the simulator node's. ``info['in_view']`` says whether a remote advisor
+could see the robot (the limited-view field of view); ``info['advice']`` is the simulated
+advisor's suggestion when the environment is built with ``advisor_tau`` (None outside the view
+when ``advisor_view='limited'``).
 """
 from __future__ import annotations
 

@@ -1,6 +1,25 @@
 """Every number Gil, Stern & Edan publish, as data, each with the place in the paper it is from.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.paper".
+This module is the one home of the paper's numbers: the reproduction report
+(``ccrl_ros.analysis.sweeps.reproduction``) and the fit of the open rules (``ccrl_ros.fit``)
+read them from here. It imports nothing of the project, so every layer may use it.
+
+What our copy of the paper gives (the text of the paper the project was given; its figures are
+not in it):
+
+* III.F: autonomous SP 63 % (world I, beta = 1.3) and 37 % (world II, beta = 0.7); expert
+  (tau = 0.01) CCRL 99 % and 96 % (worlds I and II, full view; Lambda and Omega not given).
+* III.B, Fig. 1 (the advisor alone, per tau): the figure itself is not in the text; the text
+  says that tau = 0.01 reaches the goal in the optimal 13 steps in 100 % of the cases, and that
+  tau = 1 (random) never reaches the optimal solution and needs 178 steps on average.
+* III.F, Figs. 3 and 4 (world I, limited view, Lambda = 0.05; Fig. 3 without advice assessment,
+  Fig. 4 with Omega = 1): the figures are not in the text; the text gives the expert's SP, 82 %
+  without and 72 % with assessment, 53 % for the random advisor with assessment, that SP is
+  lowest at tau = 0.3 with assessment, and "very low performance" without assessment,
+  "especially ... when advice is random".
+* III.G, Tables I (full view) and II (limited view), world I: per advisor level and method the
+  best-scoring parameters, SP, HS and Score (eq. 8, W1 = W2 = 0.5). The gray marks of
+  significance are not in the text.
 """
 from __future__ import annotations
 

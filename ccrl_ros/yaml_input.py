@@ -3,7 +3,33 @@ world files, system files, ROS parameter files, bag metadata) and every YAML tex
 goes through :func:`read_yaml` / :func:`read_yaml_text`, with the same limits and one reading of
 every scalar. No rclpy.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.yaml_input".
+Limits, checked while the file is parsed, before anything beyond them is built:
+
+* at most ``MAX_BYTES`` bytes, checked before parsing (a text: characters);
+* UTF-8 text with none of the characters YAML forbids (a NUL byte, other C0/C1 controls);
+* nesting at most ``MAX_DEPTH`` deep (counted as lists and mappings inside each other);
+* at most ``MAX_VALUES`` values, and at most ``MAX_ALIASES`` aliases adding at most
+  ``MAX_ALIAS_VALUES`` values in all: an alias is a copy of what its anchor holds (the
+  result is always a tree, never two names for one object), and the size of that copy is
+  known from the anchor before it is made, so a "billion laughs" file is refused at the alias
+  that would exceed the bound, in milliseconds;
+* one document; mapping keys are scalars, each at most once in a mapping (the error names the
+  key and both lines); no merge keys (``<<``, a YAML 1.1 feature), no tags beyond the core
+  schema's (``!!str``, ``!!int``, ``!!float``, ``!!bool``, ``!!null``, ``!!seq``, ``!!map``).
+
+Scalars are read by the YAML 1.2 core schema, restricted so that no accepted number means one
+thing here and another to a YAML 1.1 reader (PyYAML's default, ROS's rcl parser); see
+docs/reliability.md (Bad input). ``true``/``false`` (and their capitalised forms) are the
+booleans, ``null``, ``~`` and nothing are null, decimal integers without leading zeros
+(``-3``, ``200``) are integers, decimal numbers with a point or an exponent (``0.5``,
+``1e-3``, ``.5``) and ``.inf``, ``-.inf``, ``.nan`` are floats; everything else is text. So
+``1:30`` (90 in YAML 1.1), ``0x10``, ``010`` (8 in YAML 1.1), ``1_000``, ``yes`` and ``on``
+are text, which a numeric or boolean field then refuses naming the field and its range
+(``yaml11_reading`` says what a YAML 1.1 reader would have made of it); a number too
+large for a float is refused here.
+
+Every error is one ``ccrl_ros.errors.ConfigError`` line (or the subclass the caller
+names) with the file, the line and what was wrong.
 """
 from __future__ import annotations
 

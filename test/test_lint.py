@@ -91,11 +91,14 @@ def test_docs_name_no_paths_of_a_development_machine() -> None:
 
 
 MAX_DOCSTRING_LINES = 15
-"""A docstring says what a thing is in a few lines; the reasons, rules and choices live in
-docs/ (docs/modules.md for the modules), where a docstring points."""
+"""A function's or a class's docstring says what it is in a few lines; the reasons, rules and
+choices live in its module's docstring or in docs/."""
+MAX_MODULE_DOCSTRING_LINES = 100
+"""A module's docstring is its contract (docs/modules.md is generated from them: test_modules_doc),
+so it may be longer; at 100 lines a module says too much in one place (the longest: 75)."""
 
 
-def test_docstrings_are_short_and_point_to_the_docs() -> None:
+def test_docstrings_are_short_and_modules_hold_their_contract() -> None:
     import ast
     long = []
     for path in sorted((Path(REPO) / 'ccrl_ros').rglob('*.py')):
@@ -104,13 +107,12 @@ def test_docstrings_are_short_and_point_to_the_docs() -> None:
             node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)))]
         for node in nodes:
             doc = ast.get_docstring(node, clean=False)
-            if doc and len(doc.splitlines()) > MAX_DOCSTRING_LINES:
+            limit = MAX_MODULE_DOCSTRING_LINES if node is tree else MAX_DOCSTRING_LINES
+            if doc and len(doc.splitlines()) > limit:
                 name = getattr(node, 'name', '<module>')
                 long.append(f'{path.relative_to(REPO)}: {name}: {len(doc.splitlines())} lines')
+        # docs/modules.md is made from the docstrings: a docstring that sends its reader there
+        # for the rest of its contract points at itself.
+        if re.search(r'``docs/modules\.md``, "', path.read_text()):
+            long.append(f'{path.relative_to(REPO)}: points to docs/modules.md for its contract')
     assert not long, '\n'.join(long)
-    modules = (Path(REPO) / 'docs' / 'modules.md').read_text()
-    for path in sorted((Path(REPO) / 'ccrl_ros').rglob('*.py')):
-        doc = ast.get_docstring(ast.parse(path.read_text())) or ''
-        for name in re.findall(r'``docs/modules\.md``, "([\w.]+)"', doc):
-            assert f'\n## {name}\n' in modules, f'{path.relative_to(REPO)} points to a missing ' \
-                                                 f'section of docs/modules.md: {name}'

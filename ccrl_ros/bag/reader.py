@@ -9,7 +9,38 @@
         for topic, stamp_ns, msg in bag.messages(['action', 'observation']):
             ...
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.bag.reader".
+
+
+    from ccrl_ros.bag.reader import open_bag, iter_messages
+
+    with open_bag('bags/run1', topics={'action': 'std_msgs/msg/Int32MultiArray'}) as bag:
+        print(bag.warnings, bag.counts)
+        for topic, stamp_ns, msg in bag.messages(['action', 'observation']):
+            ...
+
+    for topic, stamp_ns, msg in iter_messages('bags/run1', ['episode_summary']):
+        ...
+
+Messages are rosbags objects (fields as in the ROS type; numeric arrays are numpy arrays),
+yielded in timestamp order (the recorder's receive time, ns since the epoch).
+
+Topic names: a name starting with ``/`` must match exactly; a relative name matches every
+recorded topic that ends with it on a ``/`` boundary, so ``'action'`` finds ``/ccrl/action``
+and, in a fleet bag, ``/robot_1/action`` and ``/robot_2/action`` (the full name is yielded).
+
+Everything that goes wrong is one ``BagError`` line: not a bag folder, a metadata.yaml from a
+newer rosbag2 than this reader supports, a requested topic missing or of the wrong type, an
+unreadable file, several ``.mcap`` files of different recordings without a metadata.yaml.
+
+An MCAP bag is read through its index (rosbags' ``AnyReader``) only if
+``ccrl_ros.bag.scan.check_bag`` finds it closed, its chunk CRCs right and its index (chunk
+indexes, statistics, message indexes, summary CRC, metadata.yaml) in agreement with its
+data: a reader that trusts a wrong index reads a shorter bag without a word. Any other bag
+is not an error: a killed recorder's (no metadata.yaml, no footer), a truncated one, one
+with a damaged chunk or a lying index is read from its data instead -- salvaged into a
+temporary folder (``ccrl_ros.bag.salvage``; the original is not touched) -- and
+``bag.warnings`` (also issued as a ``BagWarning``) says why and how much was recovered or
+lost. ``repair=False`` refuses such a bag instead, with the reasons.
 """
 from __future__ import annotations
 

@@ -1,6 +1,41 @@
 """Repair a bag whose recorder was killed, whose file was damaged, or whose index lies.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.bag.salvage".
+A killed recorder (``kill -9``, power loss, a full disk) leaves a ``.mcap`` with a valid
+prefix of complete records (everything up to the writer's last flush, see
+``ccrl_ros.bag.writer``), then perhaps a torn record, and no summary, footer or
+``metadata.yaml``. A copied or edited bag may have a chunk whose bytes changed (its CRC no
+longer matches), a chunk copied twice or cut out, or a summary whose index disagrees with the
+data. The repair:
+
+1. walks the MCAP data section record by record with ``ccrl_ros.bag.scan.FileScan`` (on
+   ``mcap.stream_reader.StreamReader``), stopping at the first record that is torn (its
+   length runs past the end of the file) or does not parse (garbage after a crash, a chunk
+   whose framing is damaged) -- unless the file's summary reads and its chunk index locates
+   a later chunk: then the walk goes on there, and the report names the bytes skipped, the
+   messages lost with them (counted from the message indexes after the lost chunks) and
+   their log times; everything read is kept, except chunks that fail
+   their CRC, lack the CRC their writer writes, or repeat an earlier chunk byte for byte
+   (each is dropped and named in the report);
+2. rewrites the schemas, channels and messages found into a fresh bag through
+   ``ccrl_ros.bag.writer.BagWriter``, so the result is an ordinary indexed MCAP with a
+   summary and a ``metadata.yaml`` (with the type hashes, recomputed from the definitions
+   found in the file, which is what every reader checks them against) -- the index is
+   rebuilt from the data, never copied. The definitions are the data section's own (its
+   chunks carry CRCs); the summary's serve only a channel whose own records were lost, and
+   only if they read: a schema that is not UTF-8 or does not parse loses its topic, said in
+   one line of the report, never a traceback;
+3. ``repair_bag`` swaps the result into the original folder, keeping the damaged file as
+   ``NAME.mcap.damaged`` unless told otherwise; ``salvage_to`` writes elsewhere (the reader
+   uses it with a temporary folder and leaves the original untouched).
+
+The same code handles a complete bag whose ``.mcap`` was cut short afterwards (a failed
+copy): then ``metadata.yaml`` tells how many messages there should have been, and the report
+says how many were lost. A bag is left alone only if ``ccrl_ros.bag.scan.check_bag`` finds
+it closed, intact and its index true to its data; the reader reads exactly those bags
+directly. Several ``.mcap`` files without a ``metadata.yaml`` are one recording only if they
+carry the same recording id; otherwise the repair refuses to mix them.
+
+``ccrl bag-repair BAG`` is ``add_arguments`` / ``run_cli`` below. No rclpy import.
 """
 from __future__ import annotations
 

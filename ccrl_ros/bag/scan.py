@@ -1,6 +1,30 @@
 """Read an MCAP file record by record and check that its index tells the truth.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.bag.scan".
+``FileScan(path).items()`` walks the file with ``mcap.stream_reader.StreamReader`` (chunks
+are broken up with the library's ``breakup_chunk``, their CRCs checked) and yields the
+schemas, channels and messages of every chunk that is intact, in file order. While it walks,
+it records what it finds, so that afterwards
+
+* ``good_end`` is the offset after the last complete record of the data section and
+  ``problem`` says why the walk stopped early (a torn record, garbage, a damaged chunk whose
+  framing is gone);
+* ``dropped`` lists the chunks that were read but not trusted (a CRC that does not match, no
+  CRC in a file whose writer writes them, a byte-identical copy of an earlier chunk), with the
+  number of messages each held;
+* ``skipped`` lists the stretches that could not be read at all (a chunk whose length is
+  impossible), each with where the walk went on: the next chunk in the summary's chunk
+  index;
+* ``closed`` says whether the file has its data end, summary and footer, and
+  ``index_problems()`` lists every way the summary disagrees with the data: the chunk
+  indexes (offset, length, time range, sizes, channels), the statistics (message counts per
+  channel, time range, chunk count), the repeated schemas and channels, the message indexes
+  after each chunk, the summary CRC, the data section CRC and the footer's offsets.
+
+Nothing here trusts the index: a reader that did (rosbags' ``AnyReader``, ``mcap``'s
+``make_reader``) reads a bag whose chunk index was changed as a shorter bag without a word,
+which is why ``ccrl_ros.bag.reader`` and ``ccrl bag-repair`` check with this first.
+
+``mcap_files`` / ``recording_id`` / ``check_bag`` work on a bag folder. No rclpy import.
 """
 from __future__ import annotations
 

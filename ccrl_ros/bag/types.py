@@ -1,6 +1,24 @@
 """Message definitions for the bag writer, usable on a machine without ROS.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.bag.types".
+A rosbag2 connection needs the type's message definition (``msgdef``, embedded in the MCAP
+schema so that any reader can deserialize without ROS) and its RIHS01 hash (stored in
+``metadata.yaml``; ``AnyReader`` recomputes it from the msgdef and refuses a mismatch).
+
+* Message types (``pkg/msg/Name``) come from the rosbags ROS 2 Jazzy typestore, whose hashes
+  equal the official ones.
+* Service event types (``pkg/srv/Name_Event``, the topics ``*/_service_event`` of service
+  introspection) are not in that store, and rosbags' ``.msg`` parser cannot express a
+  ``pkg/srv/..`` name. They are written in the IDL format instead: one block per ``.idl``
+  file (the service's Request/Response, a synthesised ``Name_Event`` struct, and every
+  included message), with the ``//`` and ``#include`` lines removed because rosbags' IDL
+  parser rejects them. These definitions ship inside the package (``_srv_event_defs.py``,
+  generated once from the installed ``.idl`` files by ``python -m ccrl_ros.bag.types``) with
+  the official hash from the installed ``.json`` type description; ``verify_shipped()``
+  rehashes each one, and the tests compare against the ``.json`` files when ROS is present.
+* Any other type (a custom package on a real ROS install) falls back to the installed
+  ``.idl`` files at run time, if they can be found.
+
+No rclpy import here: the analysis side and the salvage tool use this on machines without ROS.
 """
 from __future__ import annotations
 

@@ -1,6 +1,43 @@
 """A crash-tolerant rosbag2 (MCAP) writer on the ``mcap`` library's public API.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.bag.writer".
+Bag layout (what ``ccrl_ros`` bags look like on disk):
+
+    BAG/                     the folder given as ``bag_path``
+      BAG.mcap               one MCAP file, profile ros2, uncompressed chunks with CRCs
+      metadata.yaml          rosbag2 version 9, storage mcap; written by ``close()`` only
+
+The ``.mcap`` is written by ``mcap.writer.Writer`` (profile ``ros2``, schemas ``ros2msg`` or
+``ros2idl``, channels ``cdr`` with the ``offered_qos_profiles`` metadata rosbag2 writes), with
+every chunk's CRC (``enable_crcs``) and the data section's CRC (``enable_data_crcs``), so that
+``ccrl_ros.bag.verify`` notices any byte changed after the fact. Its first record after the
+header is an MCAP metadata record ``ccrl_ros.recording`` holding a random ``recording_id``:
+the salvage uses it to refuse mixing the files of two recordings. ``close()`` adds the
+``rosbag2`` metadata record (the serialized ``metadata.yaml``, as rosbag2 does), then the
+summary and footer, then writes ``metadata.yaml`` (type hashes and QoS as rosbag2 Jazzy).
+
+Why one file and not one file per episode: a single ``.mcap`` is what rosbag2, Foxglove and
+``AnyReader`` expect, and crash tolerance does not need rotation. The MCAP data section is a
+sequence of self-delimiting records (schemas, channels, chunks of messages), so a file that
+was cut off anywhere still has a valid prefix. ``flush()`` makes sure that prefix reaches the
+file: it calls the library's ``Writer.flush()``, which finishes the chunk in progress (the
+writer buffers up to ``CHUNK_SIZE`` bytes of messages, and every new schema and channel
+record, in memory), writes it and flushes the file object. After ``kill -9`` the file
+therefore holds every record written before the last flush, followed by perhaps a torn
+record, and has no summary, footer or ``metadata.yaml``. (A channel registered after the last
+flush that never carried a message is not in such a file: the library writes schema and
+channel records with the first chunk that holds a message.)
+
+``ccrl_ros.bag.salvage`` turns such a file back into a complete bag (it rewrites the valid
+prefix through this writer, so the result has a summary, an index and a ``metadata.yaml``
+with the type hashes), and ``ccrl_ros.bag.reader.open_bag`` does the same into a temporary
+folder on the fly, with a warning saying what was recovered.
+
+Flush policy: ``flush_period`` seconds (checked on every ``write()`` and by the caller's
+timer via ``maybe_flush()``), plus an explicit ``flush()`` whenever the caller knows a unit
+of work ended (the recorder flushes after every episode summary). A flush costs one chunk
+(about 100 bytes of index overhead) and one ``write(2)``; ``fsync=True`` adds an
+``fsync(2)``, which only matters for power loss, not for a killed process (the page cache
+survives the process).
 """
 from __future__ import annotations
 

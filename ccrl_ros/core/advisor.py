@@ -1,6 +1,25 @@
 """The simulated advisor of paper III.B, and the advisor models beyond it.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.core.advisor".
+The advisor knows Q* (value iteration on the same world and rules). Asked in state s, the
+paper's advisor (``model: softmax``) suggests an action drawn from
+Prob(a) = exp(Q*(s,a)/tau) / sum_i exp(Q*(s,i)/tau) (eq. 6), using its own random stream (one
+draw u per answer, indexed by the learner's episode and step). tau = 0.01 is an expert, tau = 1
+nearly random. The other models (``AdvisorConfig.model``):
+
+* ``reliable``: if u < rho the best move by Q* (argmax, ties to the lowest action), else a
+  uniformly random move int(6 * v);
+* ``degrading``: softmax at tau_n = tau + (tau_end - tau) * (n - 1) / (N - 1) in episode n of
+  N (tau for a one-episode session), so an expert turns into a poor advisor over the session;
+* ``adversarial``: if u < rho the worst move by Q* (argmin, ties to the lowest action), else the
+  softmax answer at tau with draw v.
+
+v is the answer's second number, from the same counter-based function with another stream id
+(``STREAM_ADVISOR_AUX``), drawn only when it is used. In the limited view every model
+answers only while the robot is inside the field of view; elsewhere it returns None.
+
+A session with several advisors (``SessionConfig.advisors``) builds one per index: advisor i
+draws u and v from the stream ids ``rng.advisor_stream(i, STREAM_ADVISOR)`` and
+``rng.advisor_stream(i, STREAM_ADVISOR_AUX)``, which are the single advisor's for i = 0.
 """
 from __future__ import annotations
 

@@ -5,6 +5,45 @@ the bookkeeping of one episode); :class:`GridSimulator` is the world's side of t
 owns the robot's cell and the step counter). The reference loop in :mod:`ccrl_ros.core.session`
 drives them directly; the learner and simulator nodes drive the very same classes from
 messages, which is what makes the node system reproduce the reference session exactly.
+
+The learner (:class:`Learner`). Per episode: ``begin_episode(n, guided)``; per step:
+``wants_advice(s, importance)``, then ``act(s, t, advice)`` with the advisor's answer (None if
+not asked or not answered), then ``learn(s, a, outcome)``. ``episode_counts()`` gives
+(helped, requests, unavailable).
+
+The action-advising baselines (``Method.budgeted``) spend a per-session budget of advised
+steps (``budget_left``); while it lasts, a step is a request when
+
+* early: always (the teacher advises from the first step until the budget is spent);
+* importance: the teacher's importance of the state, max Q* - min Q* (the ``importance``
+  argument, from ``SimulatedAdvisor.importance``), exceeds ``MethodConfig.importance``;
+* mistake: as importance; the learner first makes its own softmax draw, exactly as when
+  acting alone, and the teacher's answer replaces it only if it differs (only a corrected
+  step is a helped step and costs budget, so an uncorrected step is the autonomous one);
+* ask_uncertain: the learner's Q range in the state is below ``psi`` (IA's test, budgeted);
+* ask_important: the learner's Q range exceeds ``student_importance`` (Amir et al. 2016).
+
+The teacher's answer is the advisor model's (softmax at tau by default); a request outside a
+limited view is unanswered (counted unavailable), for the teacher-initiated methods too:
+the teacher cannot advise a robot it cannot see.
+
+With several advisors (``SessionConfig.advisors``) the caller picks who answers
+(``ccrl_ros.core.advisor.pick_advisor`` over the Supervisor's ranking) and passes its
+index to ``act``; ``helped_by[i]`` counts the steps advisor i's answer was executed.
+
+The learning rules the paper leaves open (``docs/choices.md``, "The learner" and "The rules
+the fit searched"):
+
+* ``learn`` backs a move up with the learner's ``update`` rule, or, for a move executed on
+  advice, with ``advised_update`` (``same``: the learner's own rule; ``none``: no update).
+  A SARSA backup needs the next move: it is kept pending and applied in the next ``act``,
+  once that move is chosen (so the width test and the choice of that step see Q without
+  it, as in textbook SARSA); a move that ends the episode, or does not bootstrap, is backed
+  up at once (at the step limit with max Q(s'), there being no next move).
+* A collision does not bootstrap with ``env.collision_update: terminal``.
+* ``ia_width: tried``: the width tests use the range over the actions updated so far in
+  the state (``tried``, a bit mask per state).
+* ``q_init`` and ``temperature_episode``: the initial Q table and eq. (7)'s n.
 """
 from __future__ import annotations
 
@@ -70,10 +109,8 @@ TEACHER_INITIATED = tuple(m.name for m in methods.ALL if m.teacher_initiated)
 
 
 class Learner:
-    """Q-learning with Boltzmann exploration, and the per-step advice test of its method.
-
-    The rest of this documentation: ``docs/modules.md``, "ccrl_ros.core.agent.Learner".
-    """
+    """Q-learning with Boltzmann exploration, and the per-step advice test of its method
+    (its contract: the module docstring)."""
 
     def __init__(self, cfg: SessionConfig, n_states: int, q: np.ndarray | None = None) -> None:
         self.method = cfg.method.method

@@ -1,6 +1,78 @@
 """CCRL's self-tests (paper II, eqs. 1-4): when to ask for advice and whether to keep taking it.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.core.selftests".
+``Supervisor`` holds the per-session state the tests need (episode results T_i, the
+mislead count ML, whether advice was refused or the learner converged) and decides, before each
+episode, its mode. The same class runs in the reference loop, in the supervisor node and in the
+offline audit, so the decisions exist in one place; the numba kernels repeat it and are tested
+against it.
+
+Definitions (K is the window, n the episode about to run, episodes numbered from 1):
+
+    T_c = mean(T_{n-K} .. T_{n-1})        T_p = mean(T_{n-2K} .. T_{n-K-1})
+    IR  = (T_p - T_c) / T_p                                                  (1)
+    ask for the whole episode n  if  IR < Lambda                            (2)
+    after a guided episode n:  ML += 1  if  T_a(n) > mean(T_{n-K} .. T_{n-1})   (3)
+    refuse advice for the rest of the session once  ML > Omega              (4)
+
+Choices where the paper is silent (documented in docs/choices.md, each a MethodConfig field):
+  * n <= 2K, IR undefined: ``warmup`` (default: learn autonomously).
+  * convergence, "2K episodes with the same result": ``convergence`` = goal (default: the last
+    2K results are equal *and* all reached the goal; taken literally the rule fires after the
+    first 2K time-outs), literal, or off; ``convergence_sticky`` (default: stop for good).
+  * T_i of an episode that missed the goal: ``failed_cost`` (default: the step limit).
+  * ML judges only guided episodes in which advice was executed (``mislead_needs_help``).
+  * eq. (3)'s reference (``mislead_reference``): the K episodes just before the judged one
+    (default), or ``before_run``: the K episodes before the run of consecutive guided
+    episodes it belongs to (``run_start``, its first episode) -- the paper's "the K episodes
+    previous to the assisted episodes"; and its test (``mislead_compare``): worse (T_a > the
+    mean, default) or ``not_better`` (T_a >= the mean).
+
+Beyond the paper, ``assessment = trust`` replaces the permanent rejection of eq. (4) by a
+reliability estimate that can recover (ML is still counted, for the record):
+
+    after each judged guided episode (the episodes eq. 3 judges), with x = 1 if it was no worse
+    than the recent mean (cost <= mean(T_{n-K} .. T_{n-1})) and x = 0 if it misled:
+        a <- lambda * a + x        b <- lambda * b + (1 - x)          (a, b from trust_a, trust_b)
+    before episode n, if the tests above say "guided" but a / (a + b) < trust_threshold, the
+    advisor is distrusted: the episode runs without advice (mode rejected; ``rejected_at`` is
+    the first such episode) -- unless it is a probe: trust_probe > 0 and the last guided
+    episode is at least trust_probe episodes ago. A probe is an ordinary guided episode, judged
+    like any other, so an advisor whose advice has become good earns its trust back (a few good
+    probes lift the mean over the threshold; forgetting lets recent outcomes outweigh old ones).
+
+With the defaults (a = b = 1, lambda = 0.9, threshold 0.25) two misleads in a row give
+a / (a + b) = 0.23: distrust, as early as Omega = 1's rejection; one mislead (0.32), or two with
+a good episode between them (0.39), do not.
+
+Several advisors (``SessionConfig.advisors``, ``n_advisors`` here): each advisor i has its own
+assessment -- its own count ML_i (count) or posterior (a_i, b_i) (trust) -- and is judged only
+on the guided episodes it advised:
+
+    advisor i is refused   (count) if ML_i > Omega;   (trust) if a_i / (a_i + b_i) < threshold
+    before episode n, if the tests say "guided":
+        count: if every advisor is refused the episode is rejected (as eq. 4 for one advisor:
+               ``rejected_at`` is the episode after the guided one that refused the last one);
+        trust: if every advisor is distrusted the episode is rejected, unless it is a probe
+               (trust_probe > 0 and the last guided episode >= trust_probe episodes ago); a
+               probe asks all advisors;
+        the episode's ranking ``order`` = the advisors not refused (a probe: all), most trusted
+        first: highest a_i / (a_i + b_i) under trust, fewest misleads ML_i under count; ties to
+        the lower index.
+    each step that asks goes to the first advisor of ``order`` that can answer now (in a
+    limited view: that sees the robot); if none can, the request is unanswered (unavailable).
+    after a guided episode that eq. (3) judges, the outcome x (misled or not) is charged to one
+    advisor, the episode's main advisor: the one whose answers were executed most often in it
+    (ties to the one ranked first; no answer executed, with mislead_needs_help = false:
+    order[0], the one asked first). Only its ML_i, or its posterior, changes.
+
+So in a limited view an expert that sees the robot only in the field of view and a novice that
+sees it everywhere share an episode: the more trusted one answers where it can, the other fills
+in elsewhere, and the episode is charged to whichever gave most of its advice (splitting the
+blame of one episode outcome between them would make them indistinguishable). A refused
+advisor is never asked, so once the novice is refused the expert advises alone, is charged
+with the episodes it advises, and is judged on its own merits. Methods without the episode
+tests (ia, autonomous) rank all advisors by index (no assessment). With one advisor all of this
+reduces to the rules above (``ml`` is then ML_0; with several it is the sum of the ML_i).
 """
 from __future__ import annotations
 

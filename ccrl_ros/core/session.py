@@ -11,7 +11,11 @@
             terminating collision); otherwise s = s'
         supervisor.record(steps, reached goal, helped steps, helped steps per advisor)
 
-The tests per method and the rest: ``docs/modules.md``, "ccrl_ros.core.session".
+This readable loop *is* the specification of ccrl_ros: the numba engine and the ROS node
+system are tested to reproduce its sessions exactly for the same seed. Each method's per-step
+test (``wants_advice``) follows its record in :mod:`ccrl_ros.core.methods` (the baselines: the
+module docstring of :mod:`ccrl_ros.core.agent`). A guided step executes the advised move and
+updates Q as if the learner had chosen it (paper II.A).
 """
 from __future__ import annotations
 

@@ -1,6 +1,29 @@
 """The 3-D grid world of the paper (III.D), loaded from a world file and compiled once.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.core.world".
+A world is a ``size`` x ``size`` x ``size`` grid (10 in the paper) with obstacle cells, a start
+cell and a goal cell. The robot occupies one free cell; the state is its cell. Six moves:
+
+    0 +x (forward)   1 -x (backward)   2 +y (left)   3 -y (right)   4 +z (up)   5 -z (down)
+
+A move into a free cell is a plain step (reward ``reward_step``, -0.1). A move into the goal
+ends the episode (``reward_goal``, +1.5). A move into an obstacle is a collision
+(``reward_collision``, -1.0): with ``collision: restart`` (default) the robot is put back on
+the start cell and the episode goes on; with ``terminate`` the episode ends. A move off the
+grid leaves the robot where it is (``wall: stay``, a plain step) or counts as a collision
+(``wall: collide``). An episode also ends after ``max_steps`` steps.
+
+States are numbered ``(x * size + y) * size + z``. ``compile`` turns a world and its rules into
+transition arrays ``next_state[s, a]``, ``reward[s, a]`` and ``event[s, a]`` (see ``EVENT_*``),
+which the reference loop, the numba kernels and the simulator node all use, so the dynamics
+exist in exactly one place.
+
+World file (YAML) keys: ``name``, ``size``, ``start``, ``goal``, ``obstacles`` (list of
+``[x, y, z]``), ``optimal_length`` (BFS shortest path, checked on load), ``field_of_view``
+(``{min: [x, y, z], max: [x, y, z]}``, an inclusive axis-aligned box where a remote advisor
+can see the robot), ``generator`` (how the layout was made) and ``calibration`` (free-form
+mappings). Each is a declared field (:func:`world_fields`, its range following ``size``),
+read by :mod:`ccrl_ros.fields`; :meth:`GridWorld.from_mapping` adds the rules between them
+(start and goal differ and are free, each obstacle once, min <= max, the goal reachable).
 """
 from __future__ import annotations
 

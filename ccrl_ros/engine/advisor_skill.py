@@ -1,6 +1,24 @@
 """The advisor alone (paper Fig. 1): how well a softmax advisor of temperature tau walks a world.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.engine.advisor_skill".
+The simulated advisor of ``ccrl_ros.core.advisor`` is put in charge of the robot: from the
+start it takes every step it suggests, on the compiled world (so the collision and wall rules of
+``ccrl_ros.config.EnvConfig`` apply: with ``collision: restart`` a collision puts the
+robot back on the start and the episode goes on, with ``terminate`` it ends the episode as a
+failure), until it reaches the goal or the step limit. Nothing is learned. For each tau this
+gives the advisor's average steps and the percentage of episodes on an optimal path, the two
+curves of Fig. 1 (13 steps and 100 % at tau = 0.01 for world I; about 178 steps and 0 % at
+tau = 1 in the paper).
+
+Choices (collected into docs/choices.md):
+
+* An episode that misses the goal costs the step limit in the average, as T_i of a failed
+  episode does for the learner's self-tests (``MethodConfig.failed_cost`` default); with
+  ``collision: restart`` failed episodes use the whole limit anyway.
+* Episode n of the advisor-alone run uses the advisor's random stream of session ``seed`` at
+  (n, step), the same draws the advisor would make for a learner, so the curves describe the
+  very advisor the sweeps use. ``advisor_episode`` drives one episode through
+  ``SimulatedAdvisor.advise``; ``advisor_episodes`` runs all episodes at once with the
+  same arithmetic (tested identical), since Fig. 1 is drawn at the end of every sweep.
 """
 from __future__ import annotations
 

@@ -1,6 +1,41 @@
 """Compiled numba kernels that run many learning sessions at once, exactly like the reference.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.engine.kernels".
+The kernels repeat ``ccrl_ros.core.session.run_session`` operation for operation, so a
+session run here is identical to the reference one for the same seed: every episode's steps,
+result, mode and counts, the rejection and convergence episodes, the greedy path and the final Q
+table bit for bit. The rules that make this hold:
+
+* the random draws are the same SplitMix64 counter-based function of (key, episode, step),
+  computed in ``np.uint64`` throughout (mixing uint64 with int64 in numba gives float64);
+* the floating-point operations of the softmax, the Q backup and the improvement rate are the
+  same operations in the same order; no ``fastmath`` (it would reassociate sums and contract
+  multiply-adds into FMAs);
+* ``1/T = n ** beta`` and the advisor's weights are computed outside the per-step path, with the
+  same expressions the reference uses;
+* the supervisor's decision logic mirrors ``ccrl_ros.core.selftests.Supervisor`` branch for
+  branch, including that ``decide()`` records ``converged_at`` on first detection and that a
+  rejection takes effect from the episode after the guided one;
+* the learning rules beyond Q-learning over all six actions (``update``, ``advised_update``,
+  ``ia_width``; see ``ccrl_ros.core.agent.Learner``) take a separate, non-inlined path
+  (``_general_move``), so the default rules' hot loop is the one it always was; the other
+  rules (collision backup, Q initialisation, eq. 7's n, eq. 3's reference) are per-session
+  parameters outside the per-step path.
+
+``run_into`` is the entry point of ``ccrl_ros.engine.batch.run_batch``: it groups the
+batch's sessions by compiled world (world, env rules, advisor gamma), packs the per-session
+parameters into arrays and makes one parallel kernel call per group: ``prange`` over chunks of
+sessions, one per thread, each thread interleaving a few sessions ("lanes") step by step so the
+core overlaps their dependency chains. Performance notes: ``docs/performance.md``.
+
+Why the compiled code stays in one file of about 1,300 lines: numba's on-disk cache
+(``cache=True``) is keyed by the file that defines a kernel, so a helper moved to another module
+and changed there would leave a stale compiled kernel in every developer's cache; and the
+per-step code stays inside ``_run_chunk`` (about 130 lines) because passing arrays, or tuples
+of them, into inlined helpers that branch added reference counting to every step (measured
+0.2-0.7 of today's speed; the comment in ``_run_chunk`` has the numbers). One advisor keeps its
+own path beside ``_multi_advise`` for the same reason: through ``_multi_advise`` it ran at 0.80.
+The Python side (packing configs into the parameter arrays, ``run_into``) shares the kernels'
+column constants, which is why it lives here too.
 """
 from __future__ import annotations
 

@@ -1,7 +1,41 @@
 """The fit's targets: every claim of :mod:`ccrl_ros.paper`, the sessions each needs, and how far
 a measured value is from it.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.fit.claims".
+A **cell** is one parameter combination the paper reports (world, view, method, tau, Lambda,
+Omega, Psi; beta is the paper's per world). A **claim** is one published number (or bound, or
+ranking) and the cells it is measured on. Kinds and distances (``distance``):
+
+```
+========== ==================================================== ============ ==============
+kind       measured                                             distance d   reproduced
+========== ==================================================== ============ ==============
+sp         SP (%) of the cell, or the mean over the cells        |ours - paper| d <= tol_sp
+           (a table's "All levels" row: the four tau)            points
+hs         HS of the cell (mean over cells)                      |log ratio|  ratio <= 1.5
+steps      the advisor alone: mean steps at tau (Fig. 1)         |log ratio|  ratio <= 1.1
+optimal    the advisor alone: % of optimal episodes (Fig. 1)     points       d <= tol_sp
+sp_at_most SP (%) that the paper bounds from above (Fig. 3's     max(0, ours  d <= tol_sp
+           "very low" random advisor: below Fig. 4's 53 %)       - bound)
+worst_tau  the tau of lowest SP among the cells (Fig. 4)         SP(paper's   d == 0
+                                                                 tau) - min
+best       the method with the best Score of a table block       0 or 1       d == 0
+           (eq. 8 over a grid of parameters, ``best_method``)
+========== ==================================================== ============ ==============
+```
+
+tol_sp = max(5, 2 sqrt(p (1 - p) / N + q (1 - q) / N)) points, with p the paper's and q our
+proportion and N the paper's sessions behind the number (500 per cell): "within 2 standard
+errors of the paper's sample size, or 5 points". At N = 500 the two standard errors of a
+difference exceed 5 points for proportions between about 20 and 80 % (6.3 points at 50 %);
+near 0 or 100 % the 5 points decide.
+
+HS of 0 (no advice at all) is taken as 0.5 in the log ratio, so the distance stays finite.
+
+The **total** of a rule set is the sum over claims of d / tol, each claim's distance in units of
+its own tolerance (tol = tol_sp, log 1.5, log 1.1, 5 points for worst_tau, 1 for best): a claim
+just reproduced adds 1, an exact one 0. Rankings (kind best) need a grid of every parameter
+combination to normalise the Score, so the search screens without them and the confirmation
+adds them (``ccrl_ros.fit.search``).
 """
 from __future__ import annotations
 

@@ -1,6 +1,38 @@
 """The search for the rule set under which the paper's numbers come out.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.fit.search".
+Stages (each rule set is measured once; ``.store`` keeps every measurement, so a rerun
+replays the stages from the store and continues where the last run stopped):
+
+1. **default**: today's rules, screened.
+2. **singles**: every option of every dimension alone (``.space.DIMENSIONS``).
+3. **pairs**: every pair of the ``pairs_of`` best single options (by total, from different
+   dimensions); **triples**: every triple of the ``triples_of`` best.
+4. **descent**: coordinate descent from the best set so far: for each dimension in turn, the
+   set with each of its options (and with its default) is measured, and the best replaces the
+   current set if it lowers the total by more than ``min_gain`` -- or if it drops an option
+   at a cost of at most ``min_gain`` (so an option whose gain is within the screening noise
+   does not stay); passes repeat until one changes nothing (at most ``passes``).
+5. **confirm**: the finalists -- the best set found, then the best single option, then the
+   best pair, ... while distinct, ``finalists`` in all -- and the default, at the paper's size
+   (5 x 100 sessions per cell, standard errors over the replications), with the rankings of
+   Tables I/II from a Score grid (``grid`` size per grid cell).
+
+Screening uses the claims without rankings (``.claims.Targets.numeric``) at the
+``screen`` size; the ranking is by the total (``.claims.total``), ties to more claims
+reproduced, then to fewer changes. The final order is by the confirmed total over every claim.
+Two sets whose screening outcomes are identical (the same sessions under other names, e.g. an
+option that changes nothing in the presence of another) count as one.
+
+``ccrl fit`` (``ccrl_ros/fit/cli.py``, ``check_options``) checks every option before any work, as
+``ccrl sweep`` does, each refusal one line naming the option and what is allowed: ``--seed`` in
+the session seed's range; ``--min-gain`` a finite number >= 0; ``--passes`` 1-100 (the descent
+ends earlier once a pass changes nothing; 0 would skip it); ``--dimensions`` ``all`` or known,
+distinct names (an empty list or item is refused); ``--pairs-of`` and ``--triples-of`` at most the
+number of options of the dimensions searched (more pairs or triples do not exist); ``--finalists``
+0-20 (each is a run at the confirmation size); ``--doc`` an existing, writable UTF-8 file (the
+section is spliced into it after the run: a typo must not cost the run, and must not create a
+new file); ``--out`` a folder or a path where one can be made; ``--resume`` not with ``--force``,
+and only where a fit was started (``manifest.json`` or ``measured.jsonl``).
 """
 from __future__ import annotations
 

@@ -1,7 +1,32 @@
 """What suits this advisor: the method and Λ, Ω, Ψ that work best with an advisor of the
 recorded skill, found with the engine and scored with the paper's measures.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.studies.advisor_match".
+For one advisor of a recorded run (its skill from
+``ccrl_ros.analysis.runs.advisor_session``), sessions of the recorded world, rules, learner and
+session length are run by the engine (``ccrl_ros.engine.batch.run_batch``) with a
+simulated advisor of that skill -- softmax at tau^ and at the ends of its 95 % interval (the
+"skill points"); ``model='best'`` uses the best-fitting model instead (reliable: rho^ and
+its interval; adversarial: rho^ and its interval at tau^; degrading: its two estimates) --
+for every combination of the grid (default: the paper's, ``config/sweeps/paper.yaml``:
+CCRL Λ x Ω, IA Ψ, combined Λ x Ω x Ψ; 455 combinations) and for the session's own
+combination. Per skill point SP (% of sessions), HS and the Score of eq. 8
+(``ccrl_ros.analysis.sweeps.measures.score``, normalised over the grid at that point, as the
+paper's tables are per advisor skill: over every combination measured at that point) are
+computed.
+
+Two stages, so that the pick is not the luckiest of 455 small samples: every combination
+gets ``sessions`` sessions per skill point; the ``finalists`` best by Score at tau^ (and the
+two best of each method, the best by mean Score over the points and by SP) get ``confirm``
+fresh sessions (other seeds: the second replication of ``ccrl_ros.core.rng.session_seed``
+of ``seed``) per point, and the picks come from those. Stage two's Scores are normalised
+over stage one's means of the whole grid and the finalists' fresh means together.
+
+Run time: (455 x sessions + (finalists + 1 + about 7) x confirm) x points sessions; the
+defaults (8, 100, 12, 3 points) are 16 000-17 000 sessions of 200 episodes: 15-40 s on the
+2-core machine at load 7-8 (measured: docs/choices.md, "Knowing the advisor").
+``sessions=0`` skips the match.
+
+Layering: this module imports the engine and the analysis and neither imports it.
 """
 from __future__ import annotations
 

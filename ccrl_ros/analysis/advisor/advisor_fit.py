@@ -1,6 +1,45 @@
 """Know the advisor: its skill estimated from its answers by maximum likelihood (paper eq. 6).
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.advisor.advisor_fit".
+Pure numpy/scipy over the core's world and advisor models (no rclpy, no bag code). Given the
+compiled world, the gamma of the advisor's Q* (``ccrl_ros.core.world.optimal_q``, the
+table the simulated advisor uses) and the answered requests (state, move, episode, in or out
+of the advisor's field of view), ``estimate_skill`` fits every advisor model of
+``ccrl_ros.core.advisor`` (``AdvisorConfig.model``):
+
+- ``softmax`` (tau):
+  P(a | s) = exp(Q*(s,a)/tau) / sum_b exp(Q*(s,b)/tau) (eq. 6).
+- ``reliable`` (rho):
+  the best move with probability rho, else a uniformly random one:
+  P(a | s) = rho [a optimal] / k(s) + (1 - rho) / 6, k(s) the number of optimal moves.
+- ``adversarial`` (rho, tau):
+  the worst move with probability rho, else softmax at tau:
+  P(a | s) = rho [a worst] / w(s) + (1 - rho) softmax_tau(a | s).
+- ``degrading`` (tau_start, tau_end):
+  softmax at tau_n = tau_start + (tau_end - tau_start) (n - 1) / (N - 1) in episode n of N
+  (``ccrl_ros.core.advisor.degrading_inv_tau``).
+
+Each parameter gets its maximum-likelihood estimate and a 95 % profile-likelihood interval,
+{x : 2 (l(x^) - max_others l(x, others)) <= chi2_1(0.95) = 3.84}. At the end of the allowed
+range (an expert whose answers are all optimal has its softmax MLE at the lowest tau allowed,
+a person who always gives the best move has rho^ = 1) the MLE is that end and the interval is
+one-sided, {x : l(x^) - l(x) <= ln 20}: for a sample of only optimal answers this bound is
+exact, the tau (or rho) at which a sample that good has probability 5 %
+(l(x^) - l(x) = -ln P_x(every answer optimal)). The models are compared by AIC (Akaike
+weights); the likelihood-ratio test of degrading against softmax tells whether the skill
+changed over the session.
+
+Choices (collected into docs/choices.md):
+
+* Moves tied in Q* (within ``OPTIMAL_TOL``) are equally good: the reliable advisor's best move
+  and the adversarial advisor's worst move are shared among the tied moves. The simulated
+  advisors break ties to the lowest action; a person has no such rule. The likelihood of rho
+  depends on an answer only through "was it optimal" (given an optimal answer, which of the
+  tied moves is 1/k whatever rho), so the estimate is the same under either tie rule.
+* tau is searched in ``TAU_RANGE`` = [0.001, 1000] (the upper end is AdvisorConfig's; at
+  0.001 every Q* gap of the packaged worlds is hundreds of tau wide: a greedy advisor).
+* Answers outside the advisor's field of view (a limited-view advisor cannot see the robot
+  there: a guess, or a person answering blind) are counted, not fitted; so are "no advice"
+  replies and timeouts (``Answer`` ``outcome``).
 """
 from __future__ import annotations
 

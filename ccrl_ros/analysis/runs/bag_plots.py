@@ -1,6 +1,21 @@
 """The plots of one recorded run (``ccrl analyze``), as PNGs; matplotlib Agg, no pyplot.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.runs.bag_plots".
+- ``learning_curve.png``:
+  steps per episode, guided episodes shaded, the episode from which advice was refused
+  marked, the world's optimal path length drawn.
+- ``improvement_rate.png``:
+  IR of each decision (eq. 1) with the Lambda line: below it the episode is guided (eq. 2).
+- ``mislead_count.png``:
+  ML before each episode (eq. 3) with the Omega line: advice is refused once ML > Omega.
+- ``advice.png``:
+  advice per episode (moves executed on advice, requests left unanswered, answers not
+  executed) and the cumulative share of requests answered with an executed move.
+- ``greedy_path_3d.png``:
+  the final greedy path (argmax of the Q table replayed from the recorded transitions) in
+  the world, with the obstacles, the start, the goal and the advisor's field of view.
+
+Cells are unit cubes ``[x, x+1] x [y, y+1] x [z, z+1]``, as in the ``grid`` frame of the
+recorded markers (msg_docs/world_markers.md).
 """
 from __future__ import annotations
 

@@ -1,6 +1,40 @@
 """``ccrl analyze BAG [BAG ...] --out DIR``: measures, plots and a report from recorded runs.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.runs.bag_report".
+Reads rosbag2 (MCAP) folders with rosbags only -- no rclpy, no ROS installation -- and writes
+
+``DIR/episodes.csv``
+    one line per episode (columns: ``ccrl_ros.analysis.runs.bag_episodes``): steps, reached,
+    mode, guided, helped steps, requests, advice answered / unavailable / ignored / rejected,
+    IR, T_c, T_p, ML (before the episode) and ML after it. Floats are exact (``repr``).
+``DIR/measures.json``
+    the session measures of the paper (III.E): AR, HS, SP (under the session's
+    ``sp_definition``; both variants too), the final greedy path length (the Q table
+    replayed from the recorded transitions through ``core.learner.q_update``, argmax from
+    the start), requests, rejection and convergence episodes, and the audit's verdict.
+    ``advisor_skill`` holds each advisor's skill estimated from its answers, its human side
+    and (``ccrl analyze``, ``ccrl_ros.studies.advisor_match``) the collaboration that
+    suits it (``ccrl_ros.analysis.runs.advisor_session``); "no advice recorded" without one.
+``DIR/*.png``
+    the plots of ``ccrl_ros.analysis.runs.bag_plots`` and ``advisor_*.png``.
+``DIR/report.html``
+    one self-contained page (``ccrl_ros.analysis.runs.report_html``).
+
+With several bags each run's files go to ``DIR/<run>/`` (``<run>``: the bag folder's name,
+or the session folder's for launcher bags named ``bag``), and ``DIR/runs.csv`` lists the
+runs with their measures, ``DIR/comparison.csv`` the combinations (runs of equal
+configuration but different seeds form one) with SP in %, mean HS and AR and the Score of
+eq. (8) (``--w1``; normalised over all collaborative runs, or per world, view and tau with
+``--group paper`` as in the sweep tables). One bag alone also gets ``DIR/runs.csv``.
+
+Bad input is one line on stderr and exit status 2: not a bag, a bag of a newer rosbag2, a bag
+without the run's topics (or with other types), no complete episode. A bag that misses
+messages -- its head (a recorder started late), its tail (a recorder killed, a session
+interrupted) or a middle part -- is analysed on every complete episode, with a warning on
+stderr saying exactly which episodes or messages are missing; ``measures.json`` then says
+``complete: false``, the episodes analysed and what is missing, and the measures are those of
+the complete episodes. The final greedy path comes from the audit's Q table when the audit
+could replay every transition (unrecorded actions rebuilt, see ``ccrl audit``), else from the
+complete episodes' transitions alone (``greedy_exact: false``).
 """
 from __future__ import annotations
 

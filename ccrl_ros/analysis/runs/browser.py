@@ -3,7 +3,19 @@
     python -m ccrl_ros.analysis.runs.browser              # prints the browser found, or why not
     python -m ccrl_ros.analysis.runs.browser out/report.html shot.png --size 1400x5000
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.runs.browser".
+Used by the tests of ``report.html`` and handy by hand:
+
+    python -m ccrl_ros.analysis.runs.browser          # prints the browser found, or why not
+    python -m ccrl_ros.analysis.runs.browser out/report.html shot.png --size 1400x5000
+
+Where the browser comes from: ``$CCRL_CHROMIUM`` if set, else the first of ``chromium``,
+``chromium-browser``, ``google-chrome``, ``google-chrome-stable`` on ``PATH``, else the usual
+install paths (Debian's package ``chromium`` puts it in ``/usr/bin/chromium``). Nothing here
+depends on the Makefile or on a virtual environment.
+
+Every run uses a fresh, temporary profile and the flags that keep a headless browser quiet
+and local: no sandbox (it runs as root in CI), no GPU, no QUIC, no first-run UI, no background
+networking, component updates or sync.
 """
 from __future__ import annotations
 

@@ -1,6 +1,41 @@
 """The paper's performance measures (III.E) and the weighted normalised Score (eq. 8).
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.sweeps.measures".
+Per session the sweep records ``sp`` (the session reached the optimum), ``hs`` (steps executed
+on advice) and ``ar`` (advice requests: guided episodes; for IA, episodes with a request).
+From those, per combination of parameters:
+
+    SP  = percentage of sessions with sp, HS = mean hs, AR = mean ar
+
+computed as the mean over replications of the per-replication values (the paper reports
+averages over its 5 replications of 100 sessions; with equal replications this is the plain
+mean over sessions).
+
+Score (eq. 8), for combination i of a group G:
+
+    Score_i = W1 (SP_i - min_G SP) / (max_G SP - min_G SP)
+            + W2 (max_G HS - HS_i) / (max_G HS - min_G HS),        W1 + W2 = 1
+
+Choices (collected into docs/choices.md):
+
+* The group G is one (world, view, tau): all parameter combinations of all three collaborative
+  methods (ccrl, ia, combined) at that advisor skill. The methods are normalised together, as
+  the paper's tables compare them on one scale (Table I: the combined method's 100 % SP at the
+  lowest HS scores 1.00). The autonomous baseline is not in G: it has no tau and HS = 0 would
+  pin the HS scale to a method that never asks.
+* max == min: every combination of G has the same value of that measure, so it ranks none
+  above another; its normalised term is 1 for all (each attains the best value), which keeps
+  a lone combination's Score at 1 = "best of its group" and changes no ranking.
+* 'All levels' (the paper's robustness row): the Score of a combination (method and its
+  parameters except tau) is the mean of its Scores over the tau levels of its (world, view);
+  SP, HS and AR in that row are the means over tau too. A combination that lacks some tau level
+  of the group is left out of 'all levels', since its mean would cover other advisors.
+* Replication scores (the samples of the ANOVA/Tukey tests, ``.stats``): each replication's
+  SP% and HS are scored with the *same* group min/max as the combination means (normalising
+  per replication would rescale every replication to [0, 1] and hide the differences the test
+  is about). Eq. 8 is affine in SP and HS, so the mean of a combination's replication scores
+  equals its Score exactly; single replications may fall outside [0, 1]. The all-levels sample
+  of replication r is the mean over tau of replication r's scores (replication r uses the same
+  seeds at every tau: common random numbers).
 """
 from __future__ import annotations
 

@@ -1,6 +1,41 @@
 """The paper's figures, as PNGs in a sweep directory (matplotlib, Agg, no display needed).
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.sweeps.plots".
+``ccrl plots DIR`` (also run at the end of ``ccrl sweep``) writes
+
+- ``fig1_advisor_skill_W.png``:
+  Fig. 1: the advisor alone (``ccrl_ros.engine.advisor_skill``) on world W under the
+  sweep's environment rules: average steps and % optimal episodes vs tau from 0.01 to 1.
+- ``fig3_ccrl_no_assessment_W_V.png`` / ``fig4_ccrl_assessment_W_V.png``:
+  Figs. 3 and 4: CCRL's SP vs tau without (Omega = inf) and with (Omega = 1) advice
+  assessment at Lambda = 0.05, for every world W and view V of the sweep (the paper shows
+  world I, limited view), with the autonomous baseline.
+- ``ccrl_omega_W_V.png``:
+  CCRL's SP vs tau for every Omega of the sweep at that Lambda (the trade-off of III.F).
+- ``curves_W_V_tauT.png``:
+  mean learning curves (steps and helped steps per episode) of each method's best-scoring
+  combination at advisor skill T, with the autonomous baseline.
+
+W in a file name is the world's tag (``world_tags``): its name (``I``, ``II``), or for a world
+given by path its file's stem with characters outside ``[A-Za-z0-9_.-]`` replaced by ``_``
+(``worlds: [maps/my world.yaml]`` gives ``fig1_advisor_skill_my_world.png``), never the path
+itself; two worlds with the same stem get 8 hex digits of a digest of their paths appended.
+``--advisor-episodes`` (Fig. 1) is at most ``MAX_ADVISOR_EPISODES`` = 100,000 per τ: the
+episodes run at once, about 190 bytes each (10^6 held 189 MB and took minutes; the
+10^9 of issue 21 would need 190 GB). A figure that cannot be written (a full disk) is one
+line naming it (``OutputError``), the partial PNG removed; ``ccrl tables DIR`` writes the report
+again.
+
+Choices (collected into docs/choices.md):
+
+* "Or whatever of that the sweep contains": Lambda is the sweep's value nearest 0.05; Fig. 4
+  uses Omega = 1, or the smallest finite Omega if 1 was not swept; Fig. 3 is skipped when
+  Omega = inf was not swept; with several beta values the paper's beta of the world is used
+  if present, else the smallest.
+* Error bars are one standard error of the mean over the replications' SP (the spread the
+  significance tests see); tau is drawn on evenly spaced category positions, as the paper's
+  levels (0.01, 0.1, 0.3, 0.9, 1) are far from evenly spaced.
+* The pyplot state machine is not used (Figure objects only), so importing this module
+  changes no global matplotlib backend.
 """
 from __future__ import annotations
 

@@ -1,6 +1,28 @@
 """Which methods are significantly best: one-way ANOVA and Tukey's HSD at 95 % (paper III.G).
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.sweeps.stats".
+The samples are the replication scores of each method's best combination in a group (see
+``.measures`` for how they are computed). The paper's rule for its tables, "significant best
+scores are marked in gray. When two scores are marked it means they are significantly better
+than the third, but there is no significance between them. When none is marked it means there
+is no significant difference", becomes ``mark_best``:
+
+1. one-way ANOVA (``scipy.stats.f_oneway``) over the methods; p >= alpha: none is marked;
+2. Tukey's HSD (``statsmodels`` ``pairwise_tukeyhsd``, family-wise alpha) between every pair;
+3. with the methods ranked by mean score, the marked set is the smallest top-k (k < number of
+   methods) whose every member is significantly different from (and, being ranked above,
+   better than) every method outside it. k = 1: the top method beats all others; k = 2: the
+   top two both beat the third but, k = 1 having failed, do not differ from each other. No
+   such k: none is marked.
+
+Choices (collected into docs/choices.md):
+
+* A test needs at least two methods and at least two replications per method (a within-group
+  variance); otherwise nothing is marked, rather than guessing.
+* Zero within-group variance (every replication of every method scores the same, which happens
+  in degenerate grids): the F and Tukey statistics are undefined; the decision is then exact —
+  means that differ are different — instead of a NaN test.
+* Tukey's HSD is run even when the design is unbalanced; with equal replications (always the
+  case in a sweep) the marked set is exactly the paper's rule.
 """
 from __future__ import annotations
 

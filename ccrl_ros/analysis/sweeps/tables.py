@@ -1,6 +1,27 @@
 """The analogues of the paper's Tables I and II, written to ``DIR/tables.md``.
 
-The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.sweeps.tables".
+``ccrl tables DIR [--w1 0.5] [--alpha 0.05] [--no-plots] [--advisor-episodes N]`` checks its
+options first (``--w1`` in [0, 1], ``--alpha`` in (0, 1), N in [1, 100000]), then reads
+``DIR/sessions.parquet`` and
+writes, for every world and view of the sweep, a table with one block per advisor skill tau
+and one 'All levels' block: for each of CCRL, IA and Combined, its best-scoring parameters
+(eq. 8, see ``.measures``), SP, HS, AR and Score. The methods whose scores are
+significantly best by one-way ANOVA and Tukey's HSD over the replications (the paper's gray
+cells, ``.stats``) are in bold; the block's ANOVA p value is in the last column. Above each
+table: the autonomous baseline SP of the world. It also writes ``DIR/combinations.csv`` (every
+combination's SP, HS, AR and Score, for analyses beyond the best rows) and, unless
+``--no-plots``, the figures of ``.plots``.
+
+Choices (collected into docs/choices.md):
+
+* The autonomous baseline has no view (its advisor is never consulted), so the same baseline
+  heads both view tables of a world.
+* Best combination per method: highest Score, ties broken by higher SP, then lower HS, then
+  sweep order. The significance test compares the methods' best combinations only, as the
+  paper's tables do; picking the best of many combinations favours methods with more
+  combinations a little (a selection effect the paper shares).
+* When the sweep has several beta values for a world, beta is shown as one of the parameters
+  of a combination (it is then swept like Lambda or Psi).
 """
 from __future__ import annotations
 
