@@ -210,9 +210,9 @@ class GridWorld:
             raise WorldError('field_of_view', f'min {list(fov_min)} exceeds max {list(fov_max)}'
                              ' on some axis', source)
         name = v.get('name', os.path.splitext(os.path.basename(source))[0] or 'world')
-        world = cls(name=name, size=size, start=start, goal=goal,  # type: ignore[arg-type]
+        world = cls(name=name, size=size, start=start, goal=goal,
                     obstacles=frozenset(obstacles), optimal_length=v['optimal_length'],
-                    fov_min=fov_min, fov_max=fov_max,  # type: ignore[arg-type]
+                    fov_min=fov_min, fov_max=fov_max,
                     generator=dict(v['generator']), source=source)
         dist = world.shortest_path_length()
         if dist is None:

@@ -485,34 +485,14 @@ def _variants(raw: Any, base: MethodConfig, source: str) -> list[Variant]:
     seen: set[str] = set()
     for i, entry in enumerate(raw):
         where = f'variants[{i}]'
-        if not isinstance(entry, dict):
-            raise ConfigError(where, 'expected a mapping of ' + ', '.join(VARIANT_ENTRY_KEYS),
-                              source)
-        for key in entry:
-            if key not in VARIANT_ENTRY_KEYS:
-                raise ConfigError(f'{where}.{key}', 'unknown key, allowed: '
-                                  + ', '.join(VARIANT_ENTRY_KEYS), source)
+        check_keys(entry, VARIANT_ENTRY_KEYS, where, source, where + '.')
         label = _label(entry.get('label'), where, source)
         fixed = entry.get('method')
         if not isinstance(fixed, dict) or 'method' not in fixed:
             raise ConfigError(f'{where}.method', 'expected a mapping of MethodConfig fields '
                               'with at least method: ' + ', '.join(ALL_METHODS), source)
         axes = _variant_grid(entry.get('grid', {}), fixed, names, where, source)
-        same = entry.get('same', {})
-        if not isinstance(same, dict):
-            raise ConfigError(f'{where}.same', 'expected a mapping field -> field whose value '
-                              'it takes (e.g. trust_b: trust_a)', source)
-        for dst, src in same.items():
-            if dst not in names or src not in names:
-                bad = dst if dst not in names else src
-                raise ConfigError(f'{where}.same.{dst}', f'{bad!r} is not a MethodConfig '
-                                  'field, allowed: ' + ', '.join(names), source)
-            if dst in fixed or dst in axes:
-                raise ConfigError(f'{where}.same.{dst}', 'is also given in method or grid: '
-                                  'give it in one place', source)
-            if src not in fixed and src not in axes:
-                raise ConfigError(f'{where}.same.{dst}', f'takes {src}, which neither method '
-                                  'nor grid gives', source)
+        same = _variant_same(entry.get('same', {}), fixed, axes, names, where, source)
         for values in _product([tuple(v) for v in axes.values()]):
             fields = {**fixed, **dict(zip(axes, values))}
             for dst, src in same.items():
@@ -535,6 +515,26 @@ def _variants(raw: Any, base: MethodConfig, source: str) -> list[Variant]:
     return out
 
 
+def _variant_same(same: Any, fixed: Mapping[str, Any], axes: Mapping[str, Any],
+                  names: Sequence[str], where: str, source: str) -> dict[str, str]:
+    """A variant's ``same``: MethodConfig field -> the field (of method or grid) it copies."""
+    if not isinstance(same, dict):
+        raise ConfigError(f'{where}.same', 'expected a mapping field -> field whose value '
+                          'it takes (e.g. trust_b: trust_a)', source)
+    for dst, src in same.items():
+        if dst not in names or src not in names:
+            bad = dst if dst not in names else src
+            raise ConfigError(f'{where}.same.{dst}', f'{bad!r} is not a MethodConfig '
+                              'field, allowed: ' + ', '.join(names), source)
+        if dst in fixed or dst in axes:
+            raise ConfigError(f'{where}.same.{dst}', 'is also given in method or grid: '
+                              'give it in one place', source)
+        if src not in fixed and src not in axes:
+            raise ConfigError(f'{where}.same.{dst}', f'takes {src}, which neither method '
+                              'nor grid gives', source)
+    return same
+
+
 def _variant_grid(raw: Any, fixed: Mapping[str, Any], names: Sequence[str], where: str,
                   source: str) -> dict[str, list[Any]]:
     """A variant's ``grid``: MethodConfig field -> its values, each checked."""
@@ -543,10 +543,8 @@ def _variant_grid(raw: Any, fixed: Mapping[str, Any], names: Sequence[str], wher
                           'lists of values', source)
     out: dict[str, list[Any]] = {}
     count = 1
+    check_keys(raw, names, f'{where}.grid', source, f'{where}.grid.')
     for name, values in raw.items():
-        if name not in names:
-            raise ConfigError(f'{where}.grid.{name}', 'unknown key, allowed: '
-                              + ', '.join(names), source)
         if name in fixed:
             raise ConfigError(f'{where}.grid.{name}', 'is also given in method: give it in '
                               'one place', source)
