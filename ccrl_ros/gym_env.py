@@ -5,11 +5,6 @@
     env = gym.make('ccrl_ros/GridWorld-I-v0')          # or GridWorld-II-v0, or GridWorld-v0
     obs, info = env.reset(seed=0)                     # with world='path/to/world.yaml'
 
-    import gymnasium as gym
-    import ccrl_ros.gym_env  # registers the ids
-    env = gym.make('ccrl_ros/GridWorld-I-v0')          # or GridWorld-II-v0, or GridWorld-v0
-    obs, info = env.reset(seed=0)                     # with world='path/to/world.yaml'
-
 Observation: ``Discrete(size**3)``, the robot's state index ``(x * size + y) * size + z``
 (``info['cell']`` gives the coordinates). Action: ``Discrete(6)`` — 0 +x forward, 1 -x
 backward, 2 +y left, 3 -y right, 4 +z up, 5 -z down. Reward: +1.5 at the goal, -1.0 for a

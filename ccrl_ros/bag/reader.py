@@ -9,15 +9,6 @@
         for topic, stamp_ns, msg in bag.messages(['action', 'observation']):
             ...
 
-
-
-    from ccrl_ros.bag.reader import open_bag, iter_messages
-
-    with open_bag('bags/run1', topics={'action': 'std_msgs/msg/Int32MultiArray'}) as bag:
-        print(bag.warnings, bag.counts)
-        for topic, stamp_ns, msg in bag.messages(['action', 'observation']):
-            ...
-
     for topic, stamp_ns, msg in iter_messages('bags/run1', ['episode_summary']):
         ...
 

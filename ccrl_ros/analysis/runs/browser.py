@@ -3,10 +3,7 @@
     python -m ccrl_ros.analysis.runs.browser              # prints the browser found, or why not
     python -m ccrl_ros.analysis.runs.browser out/report.html shot.png --size 1400x5000
 
-Used by the tests of ``report.html`` and handy by hand:
-
-    python -m ccrl_ros.analysis.runs.browser          # prints the browser found, or why not
-    python -m ccrl_ros.analysis.runs.browser out/report.html shot.png --size 1400x5000
+Used by the tests of ``report.html``, and handy by hand (above).
 
 Where the browser comes from: ``$CCRL_CHROMIUM`` if set, else the first of ``chromium``,
 ``chromium-browser``, ``google-chrome``, ``google-chrome-stable`` on ``PATH``, else the usual
