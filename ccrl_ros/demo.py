@@ -9,15 +9,12 @@ are computed back from the bag alone and compared with the engine's session for 
 """
 from __future__ import annotations
 
-import argparse
-import importlib.util
 import time
 from typing import Any
 
 import numpy as np
 
-from ccrl_ros.config import (AdvisorConfig, LearnerConfig, MethodConfig, SessionConfig,
-                             check_value, count_meta)
+from ccrl_ros.config import AdvisorConfig, LearnerConfig, MethodConfig, SessionConfig
 from ccrl_ros.core import rng
 from ccrl_ros.engine.batch import run_batch
 from ccrl_ros.engine.sweep import session_measures
@@ -49,19 +46,19 @@ def engine_part(sessions: int, seed: int) -> None:
               f'{m["ar"].mean():6.1f} {refused:>8} {res.steps.sum() / dt:10.3g}')
 
 
-def ros_part(args: argparse.Namespace) -> int:
+def ros_part(out: str) -> int:
     """Run the default node system, then check it against the engine from the bag alone."""
     from ccrl_ros.launcher.processes import default_domain_id
     from ccrl_ros.launcher.sessions import run_system
     from ccrl_ros.launcher.system import load_system
-    system = load_system(None, {'out_dir': args.out})
+    system = load_system(None, {'out_dir': out})
     cfg = system.session
     print(f'\n== ROS 2 system: {system.source}: world {cfg.world}, {cfg.method.method}, '
           f'tau {cfg.advisor.tau:g}, {cfg.episodes} episodes, seed {cfg.seed}; simulator, '
           'learner, advisor, supervisor and recorder as separate processes')
     rc, summaries = run_system(system, default_domain_id(), say=print)
     if rc != 0 or not summaries:
-        print(f'ccrl demo: the ROS 2 run failed (exit {rc}); logs are under {args.out}')
+        print(f'ccrl demo: the ROS 2 run failed (exit {rc}); logs are under {out}')
         return rc or 1
     bag = summaries[0]['bag']
     print(f'\nbag: {bag}')
@@ -89,28 +86,3 @@ def report_bag(bag: str, cfg: SessionConfig) -> int:
     print('the numba engine, same seed: '
           + ('identical session' if same else 'DIFFERENT session (a bug: see ccrl audit)'))
     return 0 if same else 1
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('--sessions', type=int, default=100)
-    p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--no-ros', action='store_true', help='skip the ROS 2 part')
-    p.add_argument('--out', default='out/demo', help='where the ROS part leaves its bag')
-
-
-def run_cli(args: argparse.Namespace) -> int:
-    check_value('sessions', args.sessions, count_meta('Sessions per row.', 1, 10000),
-                'command line')
-    check_value('seed', args.seed, SessionConfig.field_meta('seed'), 'command line')
-    engine_part(args.sessions, args.seed)
-    if args.no_ros:
-        return 0
-    if importlib.util.find_spec('rclpy') is None:
-        print('\n(rclpy is not installed: the ROS 2 part is skipped)')
-        return 0
-    try:
-        import ccrl_ros.launcher.sessions  # noqa: F401
-    except ModuleNotFoundError:
-        print('\n(this build has no ROS 2 launcher yet: the ROS 2 part is skipped)')
-        return 0
-    return ros_part(args)

@@ -150,7 +150,7 @@ def test_cli(run_dir, tmp_path, capsys) -> None:
     assert study.main([run_dir, '--out', out, '--quiet']) == 0
     with open(out, encoding='utf-8') as fh:
         text = fh.read()
-    assert f'python -m ccrl_ros.studies.reproduction {run_dir} --out {out}' in text
+    assert f'ccrl reproduction {run_dir} --out {out}' in text
     assert os.path.exists(tmp_path / 'figures' / 'reproduction_fig34_I_limited.png')
     assert study.main([str(tmp_path / 'nothing'), '--out', out]) == 2
     assert 'reproduction: error: results: no sessions.parquet' in capsys.readouterr().err

@@ -4,7 +4,6 @@ The rest of this documentation: ``docs/modules.md``, "ccrl_ros.bag.salvage".
 """
 from __future__ import annotations
 
-import argparse
 import shutil
 import tempfile
 from dataclasses import dataclass, field
@@ -245,21 +244,3 @@ def repair_bag(bag: Path | str, *, keep_damaged: bool = True) -> SalvageReport:
     finally:
         shutil.rmtree(tmp_root, ignore_errors=True)
     return report
-
-
-# -- ccrl bag-repair -------------------------------------------------------------------------
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('bags', nargs='+', type=Path, help='bag folders to repair')
-    parser.add_argument('--discard-damaged', action='store_true',
-                        help='delete the damaged .mcap instead of keeping NAME.mcap.damaged')
-
-
-def run_cli(args: argparse.Namespace) -> int:
-    for bag in args.bags:
-        report = repair_bag(bag, keep_damaged=not args.discard_damaged)
-        if report.complete:
-            print(f'{bag}: complete, nothing to repair ({report.messages} messages)')
-        else:
-            print(f'{bag}: repaired: {report.summary()}')
-    return 0

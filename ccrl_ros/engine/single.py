@@ -7,13 +7,12 @@ The session comes from a YAML file of :class:`~ccrl_ros.config.SessionConfig` fi
 """
 from __future__ import annotations
 
-import argparse
-from typing import Any
+from typing import Any, Mapping
 
 from ccrl_ros.config import SessionConfig, check_value, count_meta, paper_beta
 from ccrl_ros.core.selftests import MODE_NAMES
 from ccrl_ros.core.world import load_world
-from ccrl_ros.engine.batch import ENGINES, run_batch
+from ccrl_ros.engine.batch import run_batch
 from ccrl_ros.engine.sweep import session_measures, sessions_per_batch
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.yaml_input import read_yaml_mapping
@@ -50,10 +49,12 @@ def _section(data: dict[str, Any], name: str, source: str | None) -> dict[str, A
     return section
 
 
-def config_from_args(args: argparse.Namespace) -> SessionConfig:
-    data: dict[str, Any] = load_yaml_mapping(args.config, 'config') if args.config else {}
+def config_from_flags(config: str | None, flags: Mapping[str, Any]) -> SessionConfig:
+    """The session of ``ccrl run``: the YAML file ``config`` (if any) with the FLAGS given
+    (``flags``: flag -> value, None where not given) on top; beta the world's if unset."""
+    data: dict[str, Any] = load_yaml_mapping(config, 'config') if config else {}
     for flag, section, name in FLAGS:
-        value = getattr(args, flag)
+        value = flags.get(flag)
         if value is None:
             continue
         if flag == 'omega':
@@ -61,31 +62,20 @@ def config_from_args(args: argparse.Namespace) -> SessionConfig:
                 value = float(value)
             except ValueError:
                 pass  # left as text: the config check names the allowed range
-        target = data if section is None else _section(data, section, args.config)
+        target = data if section is None else _section(data, section, config)
         target[name] = value
-    learner = _section(data, 'learner', args.config)
+    learner = _section(data, 'learner', config)
     if 'beta' not in learner:
         world = str(data.get('world', 'I'))
         load_world(world)   # a world that cannot be read is named as such, before its beta
         learner['beta'] = paper_beta(world)
-    return SessionConfig.from_mapping(data, source=args.config or 'command line')
+    return SessionConfig.from_mapping(data, source=config or 'command line')
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('--config', help='YAML file of SessionConfig fields')
-    for flag, _section, _name in FLAGS:
-        kind = {'episodes': int, 'seed': int, 'k': int, 'lam': float, 'psi': float,
-                'tau': float, 'alpha': float, 'gamma': float, 'beta': float}.get(flag, str)
-        p.add_argument('--' + flag, type=kind, default=None)
-    p.add_argument('--seeds', type=int, default=1,
-                   help='run this many sessions, seeds seed .. seed+N-1 (1 to 10^7, run and '
-                   'printed in batches)')
-    p.add_argument('--engine', choices=ENGINES, default='numba')
-
-
-def run_cli(args: argparse.Namespace) -> int:
-    cfg = config_from_args(args)
-    n_seeds = check_value('seeds', args.seeds, SEEDS_META, 'command line')
+def run_sessions(cfg: SessionConfig, seeds: int, engine: str) -> int:
+    """Run ``seeds`` sessions of ``cfg`` (seeds cfg.seed ..) on ``engine`` in batches, printing
+    each batch's measures as it ends (the first episodes' curve for one session); exit 0."""
+    n_seeds = check_value('seeds', seeds, SEEDS_META, 'command line')
     largest = SessionConfig.field_meta('seed')['hi']
     if cfg.seed + n_seeds - 1 > largest:
         raise ConfigError('seeds', f'seed {cfg.seed} + seeds {n_seeds} - 1 exceeds the '
@@ -93,14 +83,14 @@ def run_cli(args: argparse.Namespace) -> int:
     m = cfg.method
     print(f'world {cfg.world}, {cfg.advisor.view} view, method {m.method}, tau '
           f'{cfg.advisor.tau:g}, lambda {m.lam:g}, omega {m.omega:g}, psi {m.psi:g}, beta '
-          f'{cfg.learner.beta:g}, {cfg.episodes} episodes, engine {args.engine}')
+          f'{cfg.learner.beta:g}, {cfg.episodes} episodes, engine {engine}')
     print(f'{"seed":>6} {"SP":>3} {"greedy":>6} {"final":>5} {"HS":>6} {"AR":>4} '
           f'{"rejected":>8} {"converged":>9}', flush=True)
     batch = sessions_per_batch(cfg.episodes, 4096)
     for first in range(0, n_seeds, batch):
         # One batch at a time, printed as it ends: memory stays that of one batch.
         cfgs = [cfg.replace(seed=cfg.seed + i) for i in range(first, min(n_seeds, first + batch))]
-        res = run_batch(cfgs, engine=args.engine)
+        res = run_batch(cfgs, engine=engine)
         ms = session_measures(res)
         for i, c in enumerate(cfgs):
             print(f'{c.seed:>6} {"yes" if ms["sp"][i] else "no":>3} {ms["greedy_length"][i]:>6} '

@@ -354,3 +354,27 @@ def discovery_notes(system: SystemConfig, environ: Mapping[str, str]) -> list[st
                      + f': {reach} on the same domain can read, publish and advise '
                      '(docs/reliability.md)')
     return notes
+
+
+def check_checkpoints(system: SystemConfig, resume_dir: str) -> None:
+    """Refuse ``--resume`` in one line before any node starts if a learner's checkpoint in
+    ``resume_dir`` is damaged or corrupt (``core.checkpoint``: its checksum, the ranges of
+    what it restores, the session it belongs to). A missing one is the learner's to report."""
+    from ccrl_ros.core import checkpoint
+    from ccrl_ros.core.learner import N_ACTIONS
+    from ccrl_ros.core.world import load_world
+    own = system.nodes.get('learner', {}).get('checkpoint_path')
+    cfg = system.session
+    n_states = load_world(cfg.world).n_states
+    for i, _ns in enumerate(system.namespaces(), start=1):
+        folder = os.path.join(resume_dir, f'robot_{i}') if system.robots > 1 else resume_dir
+        path = str(own) if own else os.path.join(folder, 'checkpoint.bin')
+        if not os.path.exists(path):
+            continue
+        robot = cfg.replace(seed=cfg.seed + i - 1)
+        try:
+            ckpt = checkpoint.read(path)
+            checkpoint.check_resumable(ckpt, robot.to_mapping(), (n_states, N_ACTIONS), path)
+        except ConfigError as err:
+            raise ConfigError('resume', err.reason if err.reason.startswith(path) else
+                              f'{path}: {err.reason}') from None

@@ -4,12 +4,9 @@ The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.runs.bag
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
-import os
-import sys
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -19,7 +16,7 @@ import pandas as pd
 from ccrl_ros.analysis.sweeps import measures as paper_measures
 from ccrl_ros.analysis.runs.advisor_plots import write_plots as write_advisor_plots
 from ccrl_ros.analysis.runs.advisor_session import (NO_ADVICE, MatchHook,
-                                                    advisor_lines, advisor_section)
+                                                    advisor_section)
 from ccrl_ros.analysis.runs.audit import audit_run
 from ccrl_ros.analysis.runs.bag_analysis import BagAnalysis
 from ccrl_ros.analysis.runs.bag_integrity import check_run, recorded_episodes
@@ -331,47 +328,3 @@ def analyze(bags: Sequence[str], out_dir: str, namespace: str | None = None, w1:
         (out / 'report.html').write_text(render(analyses, comparison, runs, w1, group),
                                          encoding='utf-8')
     return analyses, comparison
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('bags', nargs='+', metavar='BAG',
-                   help='rosbag2 folders (or their .mcap files) recorded by ccrl launch')
-    p.add_argument('--out', required=True, help='output folder (created)')
-    p.add_argument('--namespace', help='the run to read in bags of several (e.g. /robot_1)')
-    p.add_argument('--w1', type=float, default=0.5,
-                   help='weight of SP in the Score of eq. 8 (W2 = 1 - W1; default 0.5)')
-    p.add_argument('--group', choices=GROUPS, default='all',
-                   help='Score normalisation: over all runs given (default), or per world, '
-                   "view and tau as in the paper's tables")
-    p.add_argument('--no-audit', action='store_true', help='skip the audit of each run')
-
-
-def run_cli(args: argparse.Namespace, match: MatchHook | None = None) -> int:
-    import warnings as _warnings
-    for note in distinct_bags(args.bags)[1]:
-        print(f'ccrl analyze: warning: {note}', file=sys.stderr)
-    with _warnings.catch_warnings():
-        _warnings.simplefilter('ignore')   # bag warnings are printed below, once
-        analyses, comparison = analyze(args.bags, args.out, namespace=args.namespace,
-                                       w1=args.w1, group=args.group,
-                                       audit=not args.no_audit, match=match)
-    for a in analyses:
-        for w in a.run.warnings:
-            print(f'ccrl analyze: warning: {w}', file=sys.stderr)
-        m = a.measures
-        gl = m['greedy_length']
-        print(f'{a.run.label}: {m["episodes"]} episodes, AR {m["ar"]}, HS {m["hs"]}, SP '
-              f'{"yes" if m["sp"] else "no"} ({m["sp_definition"]}), final greedy path '
-              f'{gl if gl > 0 else "does not reach the goal"} (optimal {m["optimal_length"]})'
-              + (f' (by advisor: {"/".join(str(h) for h in m["hs_by_advisor"])})'
-                 if len(m['hs_by_advisor']) > 1 else '')
-              + (f', audit: {m["audit"]}' if 'audit' in m else '') + f' -> {a.out_dir}')
-        for line in advisor_lines(a.advisors):
-            print(f'  {line}')
-    if comparison is not None:
-        for _, r in comparison.iterrows():
-            score = '—' if math.isnan(r['score']) else f'{r["score"]:.3f}'
-            print(f'  {r["method"]} {r["parameters"]}: {int(r["sessions"])} session(s), '
-                  f'SP {r["sp"]:.0f} %, HS {r["hs"]:.1f}, Score {score}')
-    print(f'report: {os.path.join(args.out, "report.html")}')
-    return 0

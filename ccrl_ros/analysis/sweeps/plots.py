@@ -4,14 +4,12 @@ The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.sweeps.p
 """
 from __future__ import annotations
 
-import argparse
 import collections
 import hashlib
 import json
 import math
 import os
 import re
-import sys
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -19,7 +17,7 @@ import pandas as pd
 
 from ccrl_ros.analysis.sweeps import measures
 from ccrl_ros.config import AdvisorConfig, EnvConfig
-from ccrl_ros.errors import CcrlError, ConfigError, writing
+from ccrl_ros.errors import ConfigError, writing
 from ccrl_ros.paper import WORLDS
 
 METHOD_STYLE = {'autonomous': ('Autonomous', 'tab:gray'), 'ccrl': ('CCRL', 'tab:blue'),
@@ -315,36 +313,3 @@ def write_plots(out_dir: str, w1: float = 0.5, advisor_episodes: int = 500,
     paths += plot_ccrl_figures(analysis, out_dir)
     paths += plot_learning_curves(analysis, out_dir)
     return paths
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The arguments of ``ccrl plots``."""
-    parser.add_argument('dir', metavar='DIR', help='a sweep output directory')
-    parser.add_argument('--w1', type=float, default=0.5,
-                        help='weight of SP in the Score that picks the best combinations')
-    parser.add_argument('--advisor-episodes', type=int, default=500, metavar='N',
-                        help='advisor-alone episodes per τ for Fig. 1 (default 500)')
-    parser.add_argument('--no-fig1', action='store_true', help='skip Fig. 1')
-
-
-def run_cli(args: argparse.Namespace) -> int:
-    """Run ``ccrl plots``; an error prints one line and returns 2."""
-    try:
-        check_advisor_episodes(args.advisor_episodes)
-        paths = write_plots(args.dir, args.w1, args.advisor_episodes, not args.no_fig1)
-    except CcrlError as err:
-        print(f'ccrl plots: error: {err}', file=sys.stderr)
-        return 2
-    for p in paths:
-        print(p)
-    return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='ccrl plots', description=__doc__.split('\n')[0])
-    add_arguments(parser)
-    return run_cli(parser.parse_args(argv))
-
-
-if __name__ == '__main__':
-    sys.exit(main())

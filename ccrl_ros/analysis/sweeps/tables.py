@@ -4,10 +4,8 @@ The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.sweeps.t
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
-import sys
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -17,7 +15,7 @@ from ccrl_ros.analysis.sweeps import measures
 from ccrl_ros.analysis.sweeps.labels import params_text, skill_label
 from ccrl_ros.analysis.sweeps.stats import ALPHA, Marking, mark_best
 from ccrl_ros.core import methods
-from ccrl_ros.errors import CcrlError, ConfigError, writing
+from ccrl_ros.errors import ConfigError, writing
 
 METHOD_LABELS = {m.name: m.label for m in methods.ALL}
 """Method name -> its name in tables (``Method.label``)."""
@@ -198,39 +196,3 @@ def write_report(out_dir: str, w1: float = 0.5, alpha: float = ALPHA, plots: boo
     if plots:
         paths += figures.write_plots(out_dir, w1, advisor_episodes, analysis=analysis)
     return paths
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The arguments of ``ccrl tables`` (tables.md, combinations.csv and the plots)."""
-    parser.add_argument('dir', metavar='DIR', help='a sweep output directory')
-    parser.add_argument('--w1', type=float, default=0.5,
-                        help='weight of SP in the Score (eq. 8); W2 = 1 - W1 (default 0.5)')
-    parser.add_argument('--alpha', type=float, default=ALPHA,
-                        help='significance level of ANOVA and Tukey HSD (default 0.05)')
-    parser.add_argument('--no-plots', action='store_true',
-                        help='write tables.md and combinations.csv only')
-    parser.add_argument('--advisor-episodes', type=int, default=500, metavar='N',
-                        help='advisor-alone episodes per τ for Fig. 1 (default 500)')
-
-
-def run_cli(args: argparse.Namespace) -> int:
-    """Run ``ccrl tables``; an error prints one line and returns 2."""
-    try:
-        paths = write_report(args.dir, args.w1, args.alpha, not args.no_plots,
-                             args.advisor_episodes)
-    except CcrlError as err:
-        print(f'ccrl tables: error: {err}', file=sys.stderr)
-        return 2
-    for path in paths:
-        print(path)
-    return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='ccrl tables', description=__doc__.split('\n')[0])
-    add_arguments(parser)
-    return run_cli(parser.parse_args(argv))
-
-
-if __name__ == '__main__':
-    sys.exit(main())

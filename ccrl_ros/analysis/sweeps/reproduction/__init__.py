@@ -1,6 +1,6 @@
 """The reproduction report ``docs/reproduction.md``: our numbers beside the paper's (issue 2).
 
-Only reads results; ``python -m ccrl_ros.studies.reproduction`` runs the extra sweeps and
+Only reads results; ``ccrl reproduction`` (studies/reproduction.py) runs the extra sweeps and
 calls :func:`build_report`. The modules, in the order of the report:
 
 * :mod:`.data`  the sweep directories, the shared lookups, the run's rules (:class:`Context`)

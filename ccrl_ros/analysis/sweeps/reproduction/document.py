@@ -67,7 +67,7 @@ def build_report(main_dir: str, out: str, figures_dir: str | None = None, w1: fl
     """Write the report for the sweep in ``main_dir`` (and its extras) to ``out``."""
     doc_dir = os.path.dirname(os.path.abspath(out))
     ctx = load_context(main_dir, doc_dir, figures_dir, w1, alpha,
-                       command or f'python -m ccrl_ros.studies.reproduction {main_dir} '
+                       command or f'ccrl reproduction {main_dir} '
                        f'--out {out}')
     ctx.figures = write_figures(ctx)
     text = render(ctx)

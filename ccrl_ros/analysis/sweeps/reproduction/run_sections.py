@@ -109,7 +109,7 @@ def section_provenance(ctx: Context) -> list[str]:
 def section_regenerate(ctx: Context) -> list[str]:
     return ['## Regenerating', '', '```',
             sweep_command(ctx.main).replace(ctx.main.path, 'DIR'),
-            'python -m ccrl_ros.studies.reproduction DIR --run-extras --out '
+            'ccrl reproduction DIR --run-extras --out '
             'docs/reproduction.md', '```', '',
             '`--run-extras` runs the extra sweeps that are missing (`ccrl_ros/studies/'
             'reproduction.py`, `EXTRAS`) into DIR/extras; the figures go to docs/figures.', '']

@@ -17,8 +17,10 @@ import platform
 import sys
 from typing import Sequence
 
-from ccrl_ros.engine.batch import ENGINES
 from ccrl_ros.errors import ConfigError, short_repr
+
+NAME = 'fit'
+HELP = 'fit the rules the paper leaves open to its published numbers'
 
 SIZE_HELP = 'REPLICATIONSxSESSIONS per cell'
 MAX_FINALISTS = 20
@@ -38,6 +40,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ccrl_ros.engine.batch import ENGINES
     from ccrl_ros.fit.space import DIMENSIONS
     parser.add_argument('--out', required=True, metavar='DIR',
                         help='where the measurements and results go')

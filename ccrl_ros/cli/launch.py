@@ -1,4 +1,5 @@
-"""``ccrl launch [SYSTEM.yaml]``: the command line (docs/launcher.md; README's recipe).
+"""``ccrl launch [SYSTEM.yaml]``: the verb (docs/launcher.md; README's recipe); the work is
+the launcher package's.
 
 The flags override the system file's keys (their help is the keys' documentation, from
 ``system.SystemConfig``); ``--resume`` continues a session folder with its own system file.
@@ -11,11 +12,10 @@ import argparse
 import os
 import sys
 
-from ccrl_ros.dds import DISCOVERY
 from ccrl_ros.errors import ConfigError
-from ccrl_ros.launcher.processes import DOMAIN_IDS, default_domain_id
-from ccrl_ros.launcher.sessions import run_system
-from ccrl_ros.launcher.system import ADVISORS, SESSION_SYSTEM, SystemConfig, load_system
+
+NAME = 'launch'
+HELP = 'start the ROS 2 node system as separate processes'
 
 OVERRIDES = ('seed', 'episodes', 'world', 'method', 'seeds', 'advisor', 'record', 'out_dir',
              'robots', 'restart', 'discovery', 'static_peers')
@@ -23,6 +23,8 @@ OVERRIDES = ('seed', 'episodes', 'world', 'method', 'seeds', 'advisor', 'record'
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ccrl_ros.dds import DISCOVERY
+    from ccrl_ros.launcher.system import ADVISORS, SystemConfig
     doc = SystemConfig.doc
     p.add_argument('system', nargs='?', default=None,
                    help='system YAML file (default: the packaged config/system.yaml)')
@@ -58,6 +60,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def resume_system(args: argparse.Namespace, overrides: dict) -> str:
     """The session folder ``--resume`` names ('' without it); its system file becomes
     ``args.system``."""
+    from ccrl_ros.launcher.system import SESSION_SYSTEM
     if not args.resume:
         return ''
     resume_dir = args.resume.rstrip('/')
@@ -72,32 +75,11 @@ def resume_system(args: argparse.Namespace, overrides: dict) -> str:
     return resume_dir
 
 
-def check_checkpoints(system: SystemConfig, resume_dir: str) -> None:
-    """Refuse ``--resume`` in one line before any node starts if a learner's checkpoint in
-    ``resume_dir`` is damaged or corrupt (``core.checkpoint``: its checksum, the ranges of
-    what it restores, the session it belongs to). A missing one is the learner's to report."""
-    from ccrl_ros.core import checkpoint
-    from ccrl_ros.core.learner import N_ACTIONS
-    from ccrl_ros.core.world import load_world
-    own = system.nodes.get('learner', {}).get('checkpoint_path')
-    cfg = system.session
-    n_states = load_world(cfg.world).n_states
-    for i, _ns in enumerate(system.namespaces(), start=1):
-        folder = os.path.join(resume_dir, f'robot_{i}') if system.robots > 1 else resume_dir
-        path = str(own) if own else os.path.join(folder, 'checkpoint.bin')
-        if not os.path.exists(path):
-            continue
-        robot = cfg.replace(seed=cfg.seed + i - 1)
-        try:
-            ckpt = checkpoint.read(path)
-            checkpoint.check_resumable(ckpt, robot.to_mapping(), (n_states, N_ACTIONS), path)
-        except ConfigError as err:
-            raise ConfigError('resume', err.reason if err.reason.startswith(path) else
-                              f'{path}: {err.reason}') from None
-
-
 def run_cli(args: argparse.Namespace) -> int:
     from ccrl_ros.core.world import load_world
+    from ccrl_ros.launcher.processes import DOMAIN_IDS, default_domain_id
+    from ccrl_ros.launcher.sessions import run_system
+    from ccrl_ros.launcher.system import check_checkpoints, load_system
     from ccrl_ros.ros_available import missing_ros_message, ros_missing
     # One path for --check and a run: what --check calls ok is what a run would accept (a
     # damaged checkpoint included), and a bad system file is named as such without ROS.

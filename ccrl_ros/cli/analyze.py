@@ -1,4 +1,4 @@
-"""``ccrl analyze``: :mod:`ccrl_ros.analysis.runs.bag_report`, plus what suits each advisor.
+"""``ccrl analyze``: the verb; the bag analysis plus what suits each advisor (studies).
 
 The bag analysis (measures, plots, audit, the advisors' skill and human side) is
 ``analysis.runs.bag_report``; this command adds, per advisor with answers to fit, the search of
@@ -12,15 +12,22 @@ import argparse
 import functools
 import os
 import sys
+from typing import TYPE_CHECKING
 
-from ccrl_ros.analysis.runs import bag_report
-from ccrl_ros.engine.batch import ENGINES
 from ccrl_ros.errors import ConfigError
-from ccrl_ros.studies.advisor_match import MODELS, MatchOptions, match_section
+
+if TYPE_CHECKING:
+    from ccrl_ros.analysis.runs.advisor_session import MatchHook
+    from ccrl_ros.studies.advisor_match import MatchOptions
+
+NAME = 'analyze'
+HELP = 'measures, plots and a report from bags'
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    bag_report.add_arguments(p)
+    from ccrl_ros.engine.batch import ENGINES
+    from ccrl_ros.studies.advisor_match import MODELS, MatchOptions
+    add_bag_arguments(p)
     for action in p._actions:   # a study folder (ccrl study) has a default: DIR/analysis
         if action.dest == 'out':
             action.required = False
@@ -52,6 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def options(args: argparse.Namespace) -> MatchOptions:
+    from ccrl_ros.studies.advisor_match import MatchOptions
     return MatchOptions(sessions=args.match_sessions, confirm=args.match_confirm,
                         finalists=args.match_finalists, seed=args.match_seed, w1=args.w1,
                         model=args.match_model, grid=args.match_grid,
@@ -92,6 +100,7 @@ def run_study_cli(args: argparse.Namespace, folder: str) -> int:
 
 
 def run_cli(args: argparse.Namespace) -> int:
+    from ccrl_ros.studies.advisor_match import match_section
     folder = _study_folder(args)
     if folder:
         return run_study_cli(args, folder)
@@ -100,4 +109,55 @@ def run_cli(args: argparse.Namespace) -> int:
                           'default (DIR/analysis)')
     opts = options(args)
     hook = functools.partial(match_section, options=opts) if opts.sessions else None
-    return bag_report.run_cli(args, match=hook)
+    return run_bags(args, match=hook)
+
+
+def add_bag_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of the bag analysis (analysis/runs/bag_report.py's ``analyze``)."""
+    from ccrl_ros.analysis.runs.bag_report import GROUPS
+    p.add_argument('bags', nargs='+', metavar='BAG',
+                   help='rosbag2 folders (or their .mcap files) recorded by ccrl launch')
+    p.add_argument('--out', required=True, help='output folder (created)')
+    p.add_argument('--namespace', help='the run to read in bags of several (e.g. /robot_1)')
+    p.add_argument('--w1', type=float, default=0.5,
+                   help='weight of SP in the Score of eq. 8 (W2 = 1 - W1; default 0.5)')
+    p.add_argument('--group', choices=GROUPS, default='all',
+                   help='Score normalisation: over all runs given (default), or per world, '
+                   "view and tau as in the paper's tables")
+    p.add_argument('--no-audit', action='store_true', help='skip the audit of each run')
+
+
+def run_bags(args: argparse.Namespace, match: MatchHook | None = None) -> int:
+    """``ccrl analyze BAG...``: analyse the bags, print each run's measures and the report."""
+    import math
+    import warnings as _warnings
+
+    from ccrl_ros.analysis.runs.advisor_session import advisor_lines
+    from ccrl_ros.analysis.runs.bag_report import analyze, distinct_bags
+    for note in distinct_bags(args.bags)[1]:
+        print(f'ccrl analyze: warning: {note}', file=sys.stderr)
+    with _warnings.catch_warnings():
+        _warnings.simplefilter('ignore')   # bag warnings are printed below, once
+        analyses, comparison = analyze(args.bags, args.out, namespace=args.namespace,
+                                       w1=args.w1, group=args.group,
+                                       audit=not args.no_audit, match=match)
+    for a in analyses:
+        for w in a.run.warnings:
+            print(f'ccrl analyze: warning: {w}', file=sys.stderr)
+        m = a.measures
+        gl = m['greedy_length']
+        print(f'{a.run.label}: {m["episodes"]} episodes, AR {m["ar"]}, HS {m["hs"]}, SP '
+              f'{"yes" if m["sp"] else "no"} ({m["sp_definition"]}), final greedy path '
+              f'{gl if gl > 0 else "does not reach the goal"} (optimal {m["optimal_length"]})'
+              + (f' (by advisor: {"/".join(str(h) for h in m["hs_by_advisor"])})'
+                 if len(m['hs_by_advisor']) > 1 else '')
+              + (f', audit: {m["audit"]}' if 'audit' in m else '') + f' -> {a.out_dir}')
+        for line in advisor_lines(a.advisors):
+            print(f'  {line}')
+    if comparison is not None:
+        for _, r in comparison.iterrows():
+            score = '—' if math.isnan(r['score']) else f'{r["score"]:.3f}'
+            print(f'  {r["method"]} {r["parameters"]}: {int(r["sessions"])} session(s), '
+                  f'SP {r["sp"]:.0f} %, HS {r["hs"]:.1f}, Score {score}')
+    print(f'report: {os.path.join(args.out, "report.html")}')
+    return 0

@@ -1,64 +1,46 @@
-"""The ``ccrl`` command line: one entry point, one sub-command per job.
+"""The ``ccrl`` command line: one entry point, one verb per file (as rosbag2's ``ros2bag/verb/``).
 
-Each sub-command lives in its own module exposing ``add_arguments(parser)`` and
-``run_cli(args) -> int``; they are imported only when used, so ``ccrl sweep`` never imports
-rclpy and ``ccrl launch`` is the only one that starts ROS.
+Each verb is a module of this package, ``cli/<verb>.py``, with ``NAME``, ``HELP``,
+``add_arguments(parser)`` and ``run_cli(args) -> int``: the verb's options and its call into the
+library, whose modules take no argparse. VERBS imports them all, normally (test_layering sees
+every arrow); they import the library only inside their functions, so ``ccrl --help`` costs no
+numpy and ``ccrl sweep`` no rclpy; ``ccrl launch`` is the only one that starts ROS.
 """
 from __future__ import annotations
 
 import argparse
-import importlib
-import importlib.util
 import os
 import sys
+from types import ModuleType
 
+from ccrl_ros.cli import (analyze, audit, bag_repair, demo, fit, launch, reproduction, run,
+                          study, sweep, tables)
 from ccrl_ros.errors import CcrlError
 
-COMMANDS = (
-    ('run', 'ccrl_ros.engine.single', 'run one learning session and print its measures'),
-    ('demo', 'ccrl_ros.demo', 'the embedded default: a short end-to-end run with results'),
-    ('sweep', 'ccrl_ros.studies.sweep', 'run a parameter sweep from a YAML file'),
-    ('tables', 'ccrl_ros.analysis.sweeps.tables', 'tables and plots from a sweep directory'),
-    ('reproduction', 'ccrl_ros.studies.reproduction',
-     'docs/reproduction.md from a sweep of config/sweeps/reproduction.yaml'),
-    ('fit', 'ccrl_ros.fit.cli', 'fit the rules the paper leaves open to its published numbers'),
-    ('launch', 'ccrl_ros.launcher.cli', 'start the ROS 2 node system as separate processes'),
-    ('study', 'ccrl_ros.studies.study', 'run a study: participants x conditions from one '
-     'protocol, session after session (--resume continues one)'),
-    ('analyze', 'ccrl_ros.studies.analyze', 'measures, plots and a report from bags'),
-    ('audit', 'ccrl_ros.analysis.runs.audit', 'check a recorded run against the algorithm'),
-    ('bag-repair', 'ccrl_ros.bag.salvage', 'repair a bag whose recorder was killed, or that is '
-     'damaged or whose index disagrees with its data'),
-)
+VERBS: tuple[ModuleType, ...] = (run, demo, sweep, tables, reproduction, fit, launch, study,
+                                 analyze, audit, bag_repair)
+"""Every verb of ``ccrl``, in the order ``ccrl --help`` lists them."""
+COMMANDS = tuple((verb.NAME, verb, verb.HELP) for verb in VERBS)
+"""(name, module, help) of every verb."""
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    """Every sub-command; with ``only``, just that one's module is imported (the others are
-    listed, with no options: ``ccrl run`` then costs no scipy, ``ccrl --help`` no numba)."""
+    """Every verb; with ``only``, just that one's options are added (the others are listed,
+    with no options: ``ccrl run`` then costs no scipy, ``ccrl --help`` no numba)."""
     parser = argparse.ArgumentParser(
         prog='ccrl', description='Cognitive Collaborative Reinforcement Learning (CCRL).')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
-    for name, module_name, help_text in COMMANDS:
-        module = None
-        if only is None or name == only:
-            try:
-                module = importlib.import_module(module_name)
-            except ModuleNotFoundError as err:
-                if err.name and err.name.startswith('ccrl_ros'):
-                    continue  # a sub-command whose module is not part of this build
-                raise
-        elif importlib.util.find_spec(module_name) is None:
-            continue
-        p = sub.add_parser(name, help=help_text, description=help_text)
-        if module is not None:
-            module.add_arguments(p)
-            p.set_defaults(_run=module.run_cli)
+    for verb in VERBS:
+        p = sub.add_parser(verb.NAME, help=verb.HELP, description=verb.HELP)
+        if only is None or verb.NAME == only:
+            verb.add_arguments(p)
+            p.set_defaults(_run=verb.run_cli)
     return parser
 
 
 def chosen_command(argv: list[str]) -> str:
     """The sub-command ``argv`` names ('' if none: then no sub-command module is imported)."""
-    names = {name for name, _module, _help in COMMANDS}
+    names = {verb.NAME for verb in VERBS}
     first = next((a for a in argv if not a.startswith('-')), '')
     return first if first in names else ''
 
@@ -119,7 +101,3 @@ def _main(argv: list[str] | None) -> int:
     except KeyboardInterrupt:
         print(f'ccrl {args.command}: interrupted', file=sys.stderr)
         return 130
-
-
-if __name__ == '__main__':
-    sys.exit(main())
