@@ -308,12 +308,13 @@ def test_runner_reads_finished_sweeps_and_refuses_other_sizes(beyond_results) ->
     with pytest.raises(ConfigError, match=r'holds another sweep') as err:
         beyond.run_sweeps(beyond_results, ['teams'], {'sessions': 4}, progress=False)
     assert '\n' not in str(err.value)
-    assert beyond.main(['--results', beyond_results, '--sessions', '4', '--quiet']) == 2
+    from ccrl_ros.cli import beyond as beyond_cli
+    assert beyond_cli.main(['--results', beyond_results, '--sessions', '4', '--quiet']) == 2
 
 
 def test_budget_only_build_splices_one_section(beyond_results, tmp_path) -> None:
     """--budget-only rebuilds just its section of an existing doc from the results."""
-    from ccrl_ros.studies import beyond
+    from ccrl_ros.cli import beyond
     doc = tmp_path / 'beyond.md'
     doc.write_text('# Hand\n\ntext\n\n## Baseline budget\n\nOLD TABLE\n\n## Other\n\nkept\n',
                    encoding='utf-8')

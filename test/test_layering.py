@@ -6,6 +6,8 @@ from __future__ import annotations
 import ast
 import os
 import re
+import subprocess
+import sys
 
 import ccrl_ros
 
@@ -43,6 +45,10 @@ ccrl_ros module's name (or an f-string beginning with one) counts as an import o
 _MODULE_NAME = re.compile(r'ccrl_ros(\.\w+)*\.?')
 ROS_GROUPS = ('nodes', 'launcher')
 """The only groups that may import rclpy and the ROS message packages."""
+ARGPARSE_GROUPS = ('cli',)
+"""The only group that may import argparse: the command line, one file per verb (the library
+modules take plain values; the nodes read their own ``--help`` and ``--ros-args`` in
+nodes/common.py without argparse)."""
 
 
 def layer_of(module: str) -> tuple[int, str]:
@@ -239,3 +245,71 @@ def test_the_check_sees_upward_sideways_function_level_and_ros_imports() -> None
         '(layer 4, analysis)',
         'ccrl_ros.nodes.bad (layer 3, nodes) imports ccrl_ros.engine.batch (layer 3, engine)',
     ]
+
+
+def argparse_imports(sources: dict[str, tuple[str, bool]]) -> list[str]:
+    """Every module outside ARGPARSE_GROUPS that imports argparse (anywhere in it)."""
+    return [f'{module} imports argparse: only cli/ parses a command line'
+            for module, (source, is_package) in sorted(sources.items())
+            if layer_of(module)[1] not in ARGPARSE_GROUPS
+            and any(n.split('.')[0] == 'argparse' for n in imports(module, source, is_package))]
+
+
+def test_only_the_command_line_imports_argparse() -> None:
+    assert argparse_imports(package_sources()) == []
+
+
+def test_the_check_sees_argparse_in_a_library_module() -> None:
+    sources = package_sources()
+    sources['ccrl_ros.engine.bad'] = ('def f():\n    from argparse import Namespace\n', False)
+    sources['ccrl_ros.studies.bad'] = ('import argparse as ap\n', False)
+    sources['ccrl_ros.cli.fine'] = ('import argparse\n', False)
+    assert argparse_imports(sources) == [
+        'ccrl_ros.engine.bad imports argparse: only cli/ parses a command line',
+        'ccrl_ros.studies.bad imports argparse: only cli/ parses a command line']
+
+
+def test_the_verb_list_is_what_ccrl_help_lists_and_holds_every_verb_file() -> None:
+    from ccrl_ros import cli
+    done = subprocess.run([sys.executable, '-m', 'ccrl_ros.cli', '--help'], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    listed = re.findall(r'^ {4}(\S+)', done.stdout, re.M)
+    assert listed == [verb.NAME for verb in cli.VERBS] and len(listed) >= 11, done.stdout
+    sources = package_sources()
+    verb_files = sorted(m for m, (src, _p) in sources.items()
+                        if m.startswith('ccrl_ros.cli.') and re.search(r'^NAME = ', src, re.M))
+    assert verb_files == sorted(verb.__name__ for verb in cli.VERBS)
+    for verb in cli.VERBS:
+        assert verb.HELP and callable(verb.add_arguments) and callable(verb.run_cli), verb
+
+
+def test_ccrl_help_loads_the_verbs_and_no_library_module() -> None:
+    """The verb files import the library only inside their functions: ``ccrl --help`` costs
+    the verbs' files and the base, no numpy."""
+    code = ('import sys\nfrom ccrl_ros import cli\ncli.build_parser(\'\')\n'
+            'print(" ".join(sorted(m for m in sys.modules if m.startswith(("ccrl_ros", '
+            '"numpy")))))\n')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120, check=True)
+    loaded = done.stdout.split()
+    from ccrl_ros import cli
+    assert sorted(loaded) == sorted({'ccrl_ros', 'ccrl_ros.cli', 'ccrl_ros.errors'}
+                                    | {verb.__name__ for verb in cli.VERBS}), loaded
+
+
+def test_every_node_executable_imports_its_node_by_statement() -> None:
+    """setup.py's NODES are ros_entry's functions, each importing ccrl_ros.nodes.<name>."""
+    with open(os.path.join(os.path.dirname(PACKAGE), 'setup.py'), encoding='utf-8') as fh:
+        tree = ast.parse(fh.read())
+    nodes = next(ast.literal_eval(n.value) for n in ast.walk(tree) if isinstance(n, ast.Assign)
+                 and any(getattr(t, 'id', '') == 'NODES' for t in n.targets))
+    source, _ = package_sources()['ccrl_ros.ros_entry']
+    entry = ast.parse(source)
+    functions = {f.name: f for f in entry.body if isinstance(f, ast.FunctionDef)
+                 and not f.name.startswith('_')}
+    assert sorted(functions) == sorted(nodes)
+    assert not _named_to_importlib(entry)     # no import by name left
+    for name, function in functions.items():
+        assert imports('ccrl_ros.ros_entry', ast.unparse(function), False) == [
+            f'ccrl_ros.nodes.{name}'], name

@@ -10,18 +10,15 @@ layouts, and picking the first of many candidates that happens to land near the 
 sessions (standard error about 2 points) would favour lucky estimates. The world file records
 the seed, the candidates tried and the measured SP.
 
-    python -m ccrl_ros.engine.calibrate I --out config/worlds/world_I.yaml
+    python -m ccrl_ros.cli.calibrate I --out config/worlds/world_I.yaml
 """
 from __future__ import annotations
 
-import argparse
-import sys
 from dataclasses import asdict
 from typing import Any
 
 import numpy as np
 
-from ccrl_ros import yaml_input
 from ccrl_ros.config import LearnerConfig, MethodConfig, SessionConfig
 from ccrl_ros.core import rng
 from ccrl_ros.core.world import GridWorld
@@ -71,28 +68,3 @@ def calibrate(name: str, sessions: int = 4000, tolerance: float = 2.0, max_seeds
             return world, calib
     raise RuntimeError(f'no layout of world {name} within {tolerance} points in '
                        f'{max_seeds} seeds')
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('world', choices=sorted(PAPER))
-    parser.add_argument('--out', required=True, help='world file to write')
-    parser.add_argument('--sessions', type=int, default=4000)
-    parser.add_argument('--tolerance', type=float, default=2.0)
-    parser.add_argument('--engine', default='numba', choices=('numba', 'reference'))
-    args = parser.parse_args(argv)
-    world, calib = calibrate(args.world, args.sessions, args.tolerance, engine=args.engine)
-    data = world.to_mapping()
-    data['calibration'] = calib
-    header = (f'# World {args.world} of the paper: generated and calibrated by\n'
-              f'#   python -m ccrl_ros.engine.calibrate {args.world} --out {args.out}\n'
-              f'# (see ccrl_ros/core/worldgen.py and ccrl_ros/engine/calibrate.py).\n')
-    with open(args.out, 'w', encoding='utf-8') as fh:
-        fh.write(header)
-        yaml_input.dump(data, fh, sort_keys=False, default_flow_style=None)
-    print(f'wrote {args.out}: seed {world.generator["seed"]}, SP {calib["measured_sp"]} %')
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -1,5 +1,5 @@
 # World I of the paper: generated and calibrated by
-#   python -m ccrl_ros.engine.calibrate I --out config/worlds/world_I.yaml
+#   python -m ccrl_ros.cli.calibrate I --out config/worlds/world_I.yaml
 # (see ccrl_ros/core/worldgen.py and ccrl_ros/engine/calibrate.py).
 name: I
 size: 10

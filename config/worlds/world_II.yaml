@@ -1,5 +1,5 @@
 # World II of the paper: generated and calibrated by
-#   python -m ccrl_ros.engine.calibrate II --out config/worlds/world_II.yaml
+#   python -m ccrl_ros.cli.calibrate II --out config/worlds/world_II.yaml
 # (see ccrl_ros/core/worldgen.py and ccrl_ros/engine/calibrate.py).
 name: II
 size: 10

@@ -1,17 +1,15 @@
 """Find a headless Chromium and let it render a page: screenshots and the DOM after load.
 
-    python -m ccrl_ros.analysis.runs.browser              # prints the browser found, or why not
-    python -m ccrl_ros.analysis.runs.browser out/report.html shot.png --size 1400x5000
+    python -m ccrl_ros.cli.browser                       # prints the browser found, or why not
+    python -m ccrl_ros.cli.browser out/report.html shot.png --size 1400x5000
 
 The rest of this documentation: ``docs/modules.md``, "ccrl_ros.analysis.runs.browser".
 """
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -89,27 +87,3 @@ def dump_dom(page: Path | str, timeout: float = 120.0) -> str:
         tail = ' '.join(proc.stderr.split())[-300:]
         raise BrowserError(f'--dump-dom failed (exit {proc.returncode}): {tail}')
     return proc.stdout
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog='python -m ccrl_ros.analysis.runs.browser',
-                                description='find Chromium; optionally screenshot a page')
-    p.add_argument('page', nargs='?')
-    p.add_argument('png', nargs='?')
-    p.add_argument('--size', default='1400x4000', help='WIDTHxHEIGHT of the window')
-    args = p.parse_args(argv)
-    exe = find_chromium()
-    if args.page is None:
-        print(exe or why_not_found())
-        return 0 if exe else 1
-    try:
-        w, h = (int(v) for v in args.size.lower().split('x'))
-        print(screenshot(args.page, args.png or 'screenshot.png', w, h))
-    except (BrowserError, ValueError) as err:
-        print(f'browser: {err}', file=sys.stderr)
-        return 1
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
