@@ -37,37 +37,37 @@ def _ros_needed(name: str) -> Iterator[None]:
 def simulator() -> None:
     with _ros_needed('simulator'):
         from ccrl_ros.nodes import simulator as node
-    sys.exit(node.main())
+    node.main()
 
 
 def learner() -> None:
     with _ros_needed('learner'):
         from ccrl_ros.nodes import learner as node
-    sys.exit(node.main())
+    node.main()
 
 
 def advisor() -> None:
     with _ros_needed('advisor'):
         from ccrl_ros.nodes import advisor as node
-    sys.exit(node.main())
+    node.main()
 
 
 def teleop_advisor() -> None:
     with _ros_needed('teleop_advisor'):
         from ccrl_ros.nodes import teleop_advisor as node
-    sys.exit(node.main())
+    node.main()
 
 
 def station() -> None:
     with _ros_needed('station'):
         from ccrl_ros.nodes import station as node
-    sys.exit(node.main())
+    node.main()
 
 
 def supervisor() -> None:
     with _ros_needed('supervisor'):
         from ccrl_ros.nodes import supervisor as node
-    sys.exit(node.main())
+    node.main()
 
 
 def recorder() -> None:

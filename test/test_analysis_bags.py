@@ -498,7 +498,7 @@ def test_a_bag_given_twice_or_through_an_alias_counts_once(bags, tmp_path, capsy
     from argparse import Namespace
 
     import shutil
-    from ccrl_ros.analysis.runs.bag_report import run_cli
+    from ccrl_ros.cli.analyze import run_bags as run_cli
     a, b = bags['ia_expert'][0], bags['autonomous'][0]
     shutil.copytree(a, tmp_path / 'copy_of_a')    # the same recording in another folder
     given = [str(a), str(b), f'{a}/.', f'{a}/../{a.name}', str(a / f'{a.name}.mcap'),

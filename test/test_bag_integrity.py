@@ -32,6 +32,7 @@ from conftest import PYTHON, REPO, _claim_domain, kill_token
 from ccrl_ros.analysis.runs.audit import audit
 from ccrl_ros.analysis.runs.bag_report import analyze
 from ccrl_ros.bag import salvage
+from ccrl_ros.cli import bag_repair
 from ccrl_ros.bag.reader import BagWarning, open_bag
 from ccrl_ros.bag.scan import check_bag
 from ccrl_ros.errors import BagError
@@ -129,7 +130,7 @@ def repair_cli(bag: Path) -> str:
     """What ``ccrl bag-repair BAG`` prints (its run_cli, in this process)."""
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        assert salvage.run_cli(Namespace(bags=[bag], discard_damaged=False)) == 0
+        assert bag_repair.run_cli(Namespace(bags=[bag], discard_damaged=False)) == 0
     return out.getvalue()
 
 
@@ -467,7 +468,7 @@ def test_bag_repair_command_reports_the_rebuilt_index(recorded, tmp_path, capsys
         at = bytes(data).rindex(old)
         data[at + 8:at + 16] = struct.pack('<Q', ix.message_start_time)
     bag = altered(recorded, tmp_path / 'bag', retime)
-    assert salvage.run_cli(Namespace(bags=[bag], discard_damaged=False)) == 0
+    assert bag_repair.run_cli(Namespace(bags=[bag], discard_damaged=False)) == 0
     text = capsys.readouterr().out
     assert 'repaired' in text and 'index rebuilt from the data' in text
     assert (bag / 'metadata.yaml.damaged').is_file()

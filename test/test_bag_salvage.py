@@ -12,6 +12,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from ccrl_ros.bag import salvage
+from ccrl_ros.cli import bag_repair
 from ccrl_ros.bag.reader import BagWarning, open_bag
 from ccrl_ros.bag.writer import BagWriter
 from ccrl_ros.errors import BagError
@@ -180,7 +181,7 @@ def test_repair_refuses_what_is_not_a_bag(tmp_path):
 
 def test_bag_repair_command(tmp_path, capsys):
     bag = killed_bag(tmp_path, 250)
-    assert salvage.run_cli(Namespace(bags=[bag], discard_damaged=False)) == 0
+    assert bag_repair.run_cli(Namespace(bags=[bag], discard_damaged=False)) == 0
     assert 'repaired: recovered 200 messages' in capsys.readouterr().out
-    assert salvage.run_cli(Namespace(bags=[bag], discard_damaged=False)) == 0
+    assert bag_repair.run_cli(Namespace(bags=[bag], discard_damaged=False)) == 0
     assert 'complete, nothing to repair (200 messages)' in capsys.readouterr().out

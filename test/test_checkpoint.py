@@ -167,7 +167,7 @@ def test_ccrl_launch_resume_refuses_a_corrupt_checkpoint_before_any_node(saved, 
                                                                          ros_env):
     from ccrl_ros.launcher.system import load_system
     folder = resumable_folder(saved, tmp_path)
-    from ccrl_ros.launcher.cli import check_checkpoints
+    from ccrl_ros.launcher.system import check_checkpoints
     check_checkpoints(load_system(str(folder / 'system.yaml'), {}), str(folder))   # accepted
     spoilt(saved, folder, _set_q(float('nan')))
     out = launch('--resume', str(folder), '--domain-id', ros_env['ROS_DOMAIN_ID'], env=ros_env)

@@ -300,7 +300,7 @@ def test_cli_checks_every_option_before_any_work(tmp_path, monkeypatch, capsys, 
     """Each refusal is one line, exit 2, with nothing measured or written (issue 21, 20)."""
     import re
 
-    from ccrl_ros.fit import cli
+    from ccrl_ros.cli import fit as cli
     (tmp_path / 'a_file').write_text('mine')
     (tmp_path / 'binary.md').write_bytes(b'\xff\xfe not text')
     (tmp_path / 'out').mkdir()

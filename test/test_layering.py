@@ -287,7 +287,7 @@ def test_the_verb_list_is_what_ccrl_help_lists_and_holds_every_verb_file() -> No
 def test_ccrl_help_loads_the_verbs_and_no_library_module() -> None:
     """The verb files import the library only inside their functions: ``ccrl --help`` costs
     the verbs' files and the base, no numpy."""
-    code = ('import sys\nfrom ccrl_ros import cli\ncli.build_parser(\'\')\n'
+    code = ('import sys\nfrom ccrl_ros import cli\ncli.build_parser("")\n'
             'print(" ".join(sorted(m for m in sys.modules if m.startswith(("ccrl_ros", '
             '"numpy")))))\n')
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

@@ -12,6 +12,7 @@ import yaml
 from ccrl_ros.analysis.sweeps import reproduction
 from ccrl_ros.engine import sweep
 from ccrl_ros.resources import config_path
+from ccrl_ros.cli import reproduction as verb
 from ccrl_ros.studies import reproduction as study
 
 SECTIONS = ('# Reproduction report', '## The run', '## Summary', '## Autonomous baseline',
@@ -147,12 +148,12 @@ def test_missing_extras_are_named(run_dir, tmp_path) -> None:
 
 def test_cli(run_dir, tmp_path, capsys) -> None:
     out = str(tmp_path / 'doc.md')
-    assert study.main([run_dir, '--out', out, '--quiet']) == 0
+    assert verb.main([run_dir, '--out', out, '--quiet']) == 0
     with open(out, encoding='utf-8') as fh:
         text = fh.read()
     assert f'ccrl reproduction {run_dir} --out {out}' in text
     assert os.path.exists(tmp_path / 'figures' / 'reproduction_fig34_I_limited.png')
-    assert study.main([str(tmp_path / 'nothing'), '--out', out]) == 2
+    assert verb.main([str(tmp_path / 'nothing'), '--out', out]) == 2
     assert 'reproduction: error: results: no sessions.parquet' in capsys.readouterr().err
 
 

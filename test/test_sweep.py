@@ -17,7 +17,8 @@ import pytest
 import yaml
 
 import ccrl_ros
-from ccrl_ros.analysis.sweeps import tables
+from ccrl_ros.cli import sweep as sweep_verb
+from ccrl_ros.cli import tables as tables_verb
 from ccrl_ros.config import SessionConfig
 from ccrl_ros.core import rng
 from ccrl_ros.core.session import run_session
@@ -118,7 +119,7 @@ def test_malformed_yaml_is_one_line(tmp_path) -> None:
 def test_cli_prints_one_line_and_returns_2(tmp_path, capsys) -> None:
     bad = tmp_path / 'bad.yaml'
     bad.write_text('methods: [ccrl]\nomega: -2\n')
-    assert sweep_cli.main([str(bad), '--out', str(tmp_path / 'o'), '--engine', 'reference']) == 2
+    assert sweep_verb.main([str(bad), '--out', str(tmp_path / 'o'), '--engine', 'reference']) == 2
     err = capsys.readouterr().err.strip()
     assert err.count('\n') == 0 and 'omega: got -2' in err
     assert not (tmp_path / 'o').exists()
@@ -311,14 +312,14 @@ def test_advisor_skill_fast_path_matches_the_advisor() -> None:
 def test_tables_cli_runs_separately(tiny_run, capsys) -> None:
     os.remove(os.path.join(tiny_run, 'tables.md'))
     parser = argparse.ArgumentParser()
-    tables.add_arguments(parser)
-    assert tables.run_cli(parser.parse_args([tiny_run, '--w1', '0.7', '--no-plots'])) == 0
+    tables_verb.add_arguments(parser)
+    assert tables_verb.run_cli(parser.parse_args([tiny_run, '--w1', '0.7', '--no-plots'])) == 0
     assert capsys.readouterr().out.strip().endswith('tables.md')
     with open(os.path.join(tiny_run, 'tables.md'), encoding='utf-8') as fh:
         assert 'W1 = 0.7 (SP), W2 = 0.3 (HS)' in fh.read()
-    assert tables.run_cli(parser.parse_args([tiny_run, '--w1', '2', '--no-plots'])) == 2
+    assert tables_verb.run_cli(parser.parse_args([tiny_run, '--w1', '2', '--no-plots'])) == 2
     assert 'w1: got 2' in capsys.readouterr().err
-    assert tables.run_cli(parser.parse_args([os.path.dirname(tiny_run) + '/none'])) == 2
+    assert tables_verb.run_cli(parser.parse_args([os.path.dirname(tiny_run) + '/none'])) == 2
 
 
 # --- chunks, parts and --resume --------------------------------------------------------------
@@ -535,11 +536,11 @@ def test_cli_ctrl_c_keeps_the_chunks_for_resume(tmp_path, monkeypatch, capsys) -
             '--no-report']
     with monkeypatch.context() as m:
         stop_after(m, 2, KeyboardInterrupt)
-        assert sweep_cli.main(args) == 130
+        assert sweep_verb.main(args) == 130
     assert 'interrupted; the finished chunks are kept in' in capsys.readouterr().err
-    assert sweep_cli.main(args) == 2
+    assert sweep_verb.main(args) == 2
     assert 'use --resume to continue it' in capsys.readouterr().err
-    assert sweep_cli.main(args + ['--resume']) == 0
+    assert sweep_verb.main(args + ['--resume']) == 0
     assert '2 of 9 chunks resumed' in capsys.readouterr().out
     assert pq.read_table(os.path.join(out, 'sessions.parquet')).num_rows == 42
 

@@ -18,6 +18,7 @@ from ccrl_ros.engine import sweep
 from ccrl_ros import folder_lock
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.resources import config_path
+from ccrl_ros.cli import sweep as sweep_verb
 from ccrl_ros.studies import sweep as sweep_cli
 from conftest import PYTHON, REPO
 
@@ -114,7 +115,7 @@ def test_a_users_parts_folder_is_refused_and_kept(tmp_path, monkeypatch, capsys)
         assert listing(str(out)) == before
     config = tmp_path / 's.yaml'
     config.write_text(yaml.safe_dump(SMALL))
-    assert sweep_cli.main([str(config), '--out', str(out), '--force', '--quiet',
+    assert sweep_verb.main([str(config), '--out', str(out), '--force', '--quiet',
                            '--engine', 'reference', '--no-report']) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'Traceback' not in err and 'notes.txt' in err
@@ -211,7 +212,7 @@ def test_a_second_sweep_on_a_locked_folder_is_refused(tmp_path, monkeypatch, cap
             run(out, resume=True)
         config = tmp_path / 's.yaml'
         config.write_text(yaml.safe_dump(SMALL))
-        assert sweep_cli.main([str(config), '--out', out, '--resume', '--quiet', '--engine',
+        assert sweep_verb.main([str(config), '--out', out, '--resume', '--quiet', '--engine',
                                'reference', '--no-report']) == 2
         err = capsys.readouterr().err
         assert err.count('\n') == 1 and 'is in use by another ccrl sweep' in err
@@ -294,7 +295,7 @@ def test_a_full_disk_is_one_line_naming_the_file_and_resume_works(tmp_path) -> N
                 in line
             assert not [n for n in left if n.endswith('.png')]
             same_rows(str(whole), str(out))
-            again = subprocess.run([PYTHON, '-m', 'ccrl_ros.analysis.sweeps.tables', str(out)],
+            again = subprocess.run([PYTHON, '-m', 'ccrl_ros.cli', 'tables', str(out)],
                                    capture_output=True, text=True, env=ENV, timeout=600)
             assert again.returncode == 0, again.stderr
             assert sorted(listing(str(out))) == sorted(sizes)
@@ -327,7 +328,7 @@ def test_well_formed_scheduler_addresses_pass_the_check(address) -> None:
 
 def test_cli_malformed_scheduler_returns_at_once_without_dask(tmp_path) -> None:
     out = tmp_path / 'o'
-    code = ('import sys\nfrom ccrl_ros.studies import sweep\n'
+    code = ('import sys\nfrom ccrl_ros.cli import sweep\n'
             f'rc = sweep.main({[str(tmp_path / "s.yaml"), "--out", str(out), "--quiet"]!r} '
             '+ ["--scheduler", "foo:bar:baz"])\n'
             'assert "distributed" not in sys.modules, "the Dask client was started"\n'
@@ -367,7 +368,7 @@ def test_worlds_given_by_path_name_the_figures_by_their_stem(tmp_path) -> None:
         assert len(figures) == 3 * 4
         for name in figures:
             os.remove(out / name)
-        tables = subprocess.run([PYTHON, '-m', 'ccrl_ros.analysis.sweeps.tables', str(out)],
+        tables = subprocess.run([PYTHON, '-m', 'ccrl_ros.cli', 'tables', str(out)],
                                 capture_output=True, text=True, env=ENV, timeout=600)
         assert tables.returncode == 0, tables.stderr
         assert sorted(n for n in os.listdir(out) if n.endswith('.png')) == figures
@@ -381,7 +382,7 @@ def sweep_figure_tags(worlds):
 
 
 def test_tables_refuses_a_huge_advisor_episodes_before_reading(tmp_path, capsys) -> None:
-    from ccrl_ros.analysis.sweeps import tables
+    from ccrl_ros.cli import tables
     from ccrl_ros.analysis.sweeps.plots import MAX_ADVISOR_EPISODES
     # No sweep in the folder: the option is checked first, before any reading.
     for bad in (0, MAX_ADVISOR_EPISODES + 1, 1_000_000_000):
