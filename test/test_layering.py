@@ -313,3 +313,21 @@ def test_every_node_executable_imports_its_node_by_statement() -> None:
     for name, function in functions.items():
         assert imports('ccrl_ros.ros_entry', ast.unparse(function), False) == [
             f'ccrl_ros.nodes.{name}'], name
+
+
+MOVED_FORMS = {'ccrl_ros.studies.sweep': 'ccrl sweep', 'ccrl_ros.studies.reproduction':
+               'ccrl reproduction', 'ccrl_ros.analysis.sweeps.tables': 'ccrl tables',
+               'ccrl_ros.studies.beyond': 'python -m ccrl_ros.cli.beyond',
+               'ccrl_ros.engine.calibrate': 'python -m ccrl_ros.cli.calibrate',
+               'ccrl_ros.analysis.sweeps.plots': 'python -m ccrl_ros.cli.plots',
+               'ccrl_ros.analysis.runs.browser': 'python -m ccrl_ros.cli.browser'}
+"""The ``python -m`` forms of library modules before their command lines moved to cli/."""
+
+
+def test_an_old_python_m_form_says_where_its_command_moved() -> None:
+    for module, now in MOVED_FORMS.items():
+        done = subprocess.run([sys.executable, '-m', module, '--help'], capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 1 and done.stdout == '', (module, done)
+        assert done.stderr.startswith(f'python -m {module} is now {now}'), done.stderr
+        assert done.stderr.count('\n') == 1, done.stderr

@@ -90,7 +90,7 @@ def cli(tmp_path, *args: str, limit: int | None = None, report: bool = False,
     (``limit``: the bytes any file may reach, as ``ulimit -f`` sets)."""
     config = tmp_path / 'small.yaml'
     config.write_text(yaml.safe_dump(mapping or SMALL))
-    argv = [PYTHON, '-m', 'ccrl_ros.studies.sweep', str(config), '--engine', 'reference',
+    argv = [PYTHON, '-m', 'ccrl_ros.cli', 'sweep', str(config), '--engine', 'reference',
             '--chunk', '8', '--quiet'] + ([] if report else ['--no-report']) + list(args)
 
     def set_limit() -> None:

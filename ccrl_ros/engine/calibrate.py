@@ -68,3 +68,8 @@ def calibrate(name: str, sessions: int = 4000, tolerance: float = 2.0, max_seeds
             return world, calib
     raise RuntimeError(f'no layout of world {name} within {tolerance} points in '
                        f'{max_seeds} seeds')
+
+
+if __name__ == '__main__':   # the command line moved to ccrl_ros/cli/ (issue 25)
+    raise SystemExit('python -m ccrl_ros.engine.calibrate is now '
+                     'python -m ccrl_ros.cli.calibrate')

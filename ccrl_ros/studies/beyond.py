@@ -113,3 +113,8 @@ def command_line(results: str, sizes: dict[str, int]) -> str:
 
 
 __all__ = ['build', 'run_sweeps', 'plan_of', 'sweep_file', 'splice', 'SECTIONS']
+
+
+if __name__ == '__main__':   # the command line moved to ccrl_ros/cli/ (issue 25)
+    raise SystemExit('python -m ccrl_ros.studies.beyond is now '
+                     'python -m ccrl_ros.cli.beyond')

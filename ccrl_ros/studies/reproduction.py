@@ -105,3 +105,8 @@ def run_extras(main_dir: str, engine: str | None = None, force: bool = False,
                         force=True)
         done.append(out)
     return done
+
+
+if __name__ == '__main__':   # the command line moved to ccrl_ros/cli/ (issue 25)
+    raise SystemExit('python -m ccrl_ros.studies.reproduction is now '
+                     'ccrl reproduction (python -m ccrl_ros.cli reproduction)')

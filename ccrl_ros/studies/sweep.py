@@ -47,3 +47,8 @@ def _run_and_report(plan: SweepPlan, out_dir: str, engine: str, chunk: int | Non
         summary.report_seconds = time.perf_counter() - t0
         _write_run_json(plan, summary)
     return summary
+
+
+if __name__ == '__main__':   # the command line moved to ccrl_ros/cli/ (issue 25)
+    raise SystemExit('python -m ccrl_ros.studies.sweep is now '
+                     'ccrl sweep (python -m ccrl_ros.cli sweep)')

@@ -87,3 +87,8 @@ def dump_dom(page: Path | str, timeout: float = 120.0) -> str:
         tail = ' '.join(proc.stderr.split())[-300:]
         raise BrowserError(f'--dump-dom failed (exit {proc.returncode}): {tail}')
     return proc.stdout
+
+
+if __name__ == '__main__':   # the command line moved to ccrl_ros/cli/ (issue 25)
+    raise SystemExit('python -m ccrl_ros.analysis.runs.browser is now '
+                     'python -m ccrl_ros.cli.browser')

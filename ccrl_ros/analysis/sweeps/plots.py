@@ -313,3 +313,8 @@ def write_plots(out_dir: str, w1: float = 0.5, advisor_episodes: int = 500,
     paths += plot_ccrl_figures(analysis, out_dir)
     paths += plot_learning_curves(analysis, out_dir)
     return paths
+
+
+if __name__ == '__main__':   # the command line moved to ccrl_ros/cli/ (issue 25)
+    raise SystemExit('python -m ccrl_ros.analysis.sweeps.plots is now '
+                     'python -m ccrl_ros.cli.plots')

@@ -196,3 +196,8 @@ def write_report(out_dir: str, w1: float = 0.5, alpha: float = ALPHA, plots: boo
     if plots:
         paths += figures.write_plots(out_dir, w1, advisor_episodes, analysis=analysis)
     return paths
+
+
+if __name__ == '__main__':   # the command line moved to ccrl_ros/cli/ (issue 25)
+    raise SystemExit('python -m ccrl_ros.analysis.sweeps.tables is now '
+                     'ccrl tables (python -m ccrl_ros.cli tables)')
