@@ -40,7 +40,8 @@ from ccrl_ros.config import (METHODS, VIEWS, AdvisorConfig, LearnerConfig,
 from ccrl_ros.core import rng
 from ccrl_ros.engine.batch import WorldCache, empty_result, run_batch
 from ccrl_ros.engine import fast
-from ccrl_ros.engine.kernels import DEFAULT_LANES, pack_transitions, run_into
+from ccrl_ros.engine.kernels import DEFAULT_LANES
+from ccrl_ros.engine.packing import pack_transitions, run_into
 
 FIELDS = ('steps', 'reached', 'mode', 'helped', 'requests', 'unavailable', 'ml', 'rejected_at',
           'converged_at', 'greedy_length', 'optimal_length')

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import os
 import re
 import statistics
@@ -81,15 +82,18 @@ def main(argv: list[str] | None = None) -> int:
         for label, pkg in (('base', 'ccrl_base'), ('new', 'ccrl_ros')):
             batch = importlib.import_module(f'{pkg}.engine.batch')
             kernels = importlib.import_module(f'{pkg}.engine.kernels')
-            sides[label] = (batch, kernels, sessions(pkg, args.sessions, args.episodes,
-                                                     args.seed), batch.WorldCache())
+            # run_into moved from kernels to packing (issue 25); a base before it has none.
+            runner = (importlib.import_module(f'{pkg}.engine.packing')
+                      if importlib.util.find_spec(f'{pkg}.engine.packing') else kernels)
+            sides[label] = (batch, kernels, runner, sessions(pkg, args.sessions, args.episodes,
+                                                             args.seed), batch.WorldCache())
         clock = time.thread_time if args.threads == 1 else time.process_time
 
         def run(label: str):
-            batch, kernels, configs, cache = sides[label]
+            batch, kernels, runner, configs, cache = sides[label]
             out = batch.empty_result(configs, args.episodes, 1000, keep_q=False)
             t0 = clock()
-            kernels.run_into(out, cache, lanes=kernels.DEFAULT_LANES, threads=args.threads)
+            runner.run_into(out, cache, lanes=kernels.DEFAULT_LANES, threads=args.threads)
             return int(out.steps.sum()), clock() - t0, out
         first = {label: run(label) for label in sides}  # compile (or load) both, not timed
         if not np.array_equal(first['base'][2].steps, first['new'][2].steps):

@@ -504,7 +504,7 @@ def test_method_records_are_the_one_list_every_layer_reads() -> None:
     from ccrl_ros.core import methods
     from ccrl_ros.core.agent import TEACHER_INITIATED
     from ccrl_ros.core.session import STEP_METHODS
-    from ccrl_ros.engine import kernels, sweep
+    from ccrl_ros.engine import kernels, packing, sweep
     assert [m.code for m in methods.ALL] == list(range(len(methods.ALL)))
     assert config.ALL_METHODS == methods.NAMES == tuple(kernels.METHOD_CODES)
     assert MethodConfig.field_meta('method')['choices'] == methods.NAMES
@@ -516,7 +516,7 @@ def test_method_records_are_the_one_list_every_layer_reads() -> None:
     assert STEP_METHODS == ('ia',) + config.ADVISING_METHODS
     assert TEACHER_INITIATED == ('early', 'importance', 'mistake')
     # Every method maps to one kernel request kind; only ccrl and combined run the tests.
-    kinds = {m.name: kernels.ask_kind(m) for m in methods.ALL}
+    kinds = {m.name: packing.ask_kind(m) for m in methods.ALL}
     assert len(set(kinds.values())) == len(kinds) - 1  # ia and combined share ASK_UNSURE
     assert [m.name for m in methods.ALL if m.episode_tests] == ['ccrl', 'combined']
 

@@ -326,7 +326,7 @@ def test_exp_underflow_shortcut_is_exact() -> None:
 def test_lanes_and_threads_change_nothing(lanes: int, threads: int) -> None:
     """Interleaving sessions on a thread, and the split over threads, are invisible."""
     from ccrl_ros.engine.batch import empty_result
-    from ccrl_ros.engine.kernels import run_into
+    from ccrl_ros.engine.packing import run_into
     configs = [SessionConfig(episodes=40, seed=seed, method=MethodConfig(method=method),
                              advisor=AdvisorConfig(view=VIEWS[seed % 2]))
                for method in METHODS for seed in range(5)]

@@ -30,13 +30,6 @@ the layers below its own; groups of one layer do not import each other."""
 ANALYSIS_WINGS = ('sweeps', 'advisor', 'runs', 'study')
 """The wings of ``analysis`` (its sub-packages), in order: a wing imports only itself and the
 wings before it."""
-KNOWN_CYCLES = [
-    # engine/kernels.py holds the plain-Python packing (run_into, group_arrays) that
-    # engine/batch.py and engine/fast.py use, and imports batch back; issue 25 moves the packing
-    # into a module of its own. Remove this exception when that is done.
-    frozenset({'ccrl_ros.engine.batch', 'ccrl_ros.engine.fast', 'ccrl_ros.engine.kernels'}),
-]
-"""Import circles known and about to be removed: every other circle fails the test."""
 DYNAMIC_IMPORTS = ('import_module', 'find_spec', '__import__')
 """Calls that import a module by its name: in a module that makes one, every string that is a
 ccrl_ros module's name (or an f-string beginning with one) counts as an import of it."""
@@ -200,7 +193,7 @@ def test_imports_point_down_and_pure_modules_import_no_ros() -> None:
 
 def test_no_modules_import_each_other_in_a_circle() -> None:
     found = cycles(package_sources())
-    assert [sorted(c) for c in found if c not in KNOWN_CYCLES] == []
+    assert [sorted(c) for c in found] == []
 
 
 def test_the_check_sees_circles_in_a_group_and_importlib_arrows() -> None:

@@ -24,6 +24,7 @@ from numba import njit, prange
 from ccrl_ros.core.advisor import MODEL_SOFTMAX
 from ccrl_ros.core.world import EVENT_GOAL
 from ccrl_ros.engine import kernels as K
+from ccrl_ros.engine import packing
 from ccrl_ros.engine.kernels import (ASK_ALWAYS, ASK_NEVER, ASK_UNSURE, FLAG_EVENT_SHIFT,
                                      FLAG_NO_BOOTSTRAP, FLAG_TERMINAL, I_BETA, K_ADVISOR,
                                      K_AUX, K_LEARNER, L_AINV, L_ALPHA, L_ASK, L_GAMMA, L_GEN,
@@ -32,8 +33,8 @@ from ccrl_ros.engine.kernels import (ASK_ALWAYS, ASK_NEVER, ASK_UNSURE, FLAG_EVE
                                      SCRATCH, AdvisorArrays, OutArrays, SessionArrays,
                                      WorldArrays)
 
-if TYPE_CHECKING:  # pragma: no cover - imported for annotations only (avoids an import cycle)
-    from ccrl_ros.engine.batch import BatchResult, WorldCache
+if TYPE_CHECKING:  # pragma: no cover - imported for annotations only
+    from ccrl_ros.engine.batch_data import BatchResult, WorldCache
 
 LANES = 8
 """Sessions advanced together per thread (two AVX2 vectors of four doubles)."""
@@ -382,14 +383,14 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', threads: int | None = None
              bug: str | None = None) -> None:
     """Run the batch ``out.configs`` with the fast kernel, filling every array of ``out``.
 
-    The parameter packing is the kernels' (:func:`kernels.group_arrays`). ``threads``
+    The parameter packing is the kernels' (:func:`packing.group_arrays`). ``threads``
     (default ``numba.get_num_threads()``) bounds the chunks per group, each of LANES
     sessions or more; ``bug`` plants one of :data:`BUGS` (the statistical tests' own check)."""
     if bug is not None and bug not in BUGS:
         raise ValueError(f'bug: got {bug!r}, allowed one of {", ".join(BUGS)}')
     bug_code = BUG_NONE if bug is None else BUGS[bug]
     n_threads = threads or numba.get_num_threads()
-    for rows, world, adv, sess, outs in K.group_arrays(out, cache):
+    for rows, world, adv, sess, outs in packing.group_arrays(out, cache):
         n_chunks = max(1, min(n_threads, -(-len(rows) // LANES)))
         run_group_fast(n_chunks, out.steps.shape[1], out.q is not None, bug_code, world, adv,
                        sess, outs)

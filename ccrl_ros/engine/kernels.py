@@ -5,23 +5,17 @@ The rest of this documentation: ``docs/modules.md``, "ccrl_ros.engine.kernels".
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Iterator, NamedTuple, Sequence
+from typing import NamedTuple
 
-import numba
 import numpy as np
 from numba import njit, prange
 
-from ccrl_ros.config import MAX_ADVISORS, SessionConfig
+from ccrl_ros.config import MAX_ADVISORS
 from ccrl_ros.core import methods, rng
-from ccrl_ros.core.advisor import (MODEL_CODES, MODEL_DEGRADING, MODEL_RELIABLE,
-                                   MODEL_SOFTMAX, STREAM_ADVISOR_AUX, degrading_inv_tau)
-from ccrl_ros.core.learner import inverse_temperature, row_width
+from ccrl_ros.core.advisor import MODEL_DEGRADING, MODEL_RELIABLE, MODEL_SOFTMAX
 from ccrl_ros.core.selftests import (MODE_AUTONOMOUS, MODE_CONVERGED, MODE_GUIDED,
                                      MODE_REJECTED, MODE_WARMUP)
-from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, Transitions
-
-if TYPE_CHECKING:  # pragma: no cover - imported for annotations only (avoids an import cycle)
-    from ccrl_ros.engine.batch import BatchResult, WorldCache
+from ccrl_ros.core.world import EVENT_GOAL
 
 N_ACTIONS = 6
 SCRATCH = 8
@@ -90,24 +84,12 @@ ASK_STUDENT = 7
 """ask_important: where the learner's Q range exceeds its threshold."""
 
 
-def ask_kind(m: methods.Method) -> int:
-    """The ASK_* kind of a method's request test (``Method.request``, ``budgeted``)."""
-    if m.request == methods.WIDTH:
-        return ASK_UNCERTAIN if m.budgeted else ASK_UNSURE
-    if m.request == methods.GUIDED_WIDTH:
-        return ASK_UNSURE
-    if m.request == methods.TEACHER:
-        return ASK_MISTAKE if m.corrects_mistakes else ASK_TEACHER
-    return {methods.NEVER: ASK_NEVER, methods.GUIDED: ASK_ALWAYS, methods.ALWAYS: ASK_EARLY,
-            methods.STUDENT: ASK_STUDENT}[m.request]
-
-
 DEFAULT_LANES = 2
 """Sessions interleaved per thread (see _run_chunk)."""
 
 
 class WorldArrays(NamedTuple):
-    """A compiled world, flat (:func:`pack_transitions`): ``nxt`` int32 [S * 6] next state,
+    """A compiled world, flat (``packing.pack_transitions``): ``nxt`` int32 [S * 6] next state,
     ``flags`` uint8 [S * 6] (event << FLAG_EVENT_SHIFT | FLAG_TERMINAL | FLAG_NO_BOOTSTRAP),
     ``rew_event`` the reward by event, ``in_view`` bool [S], and the start state and step
     limit."""
@@ -124,7 +106,7 @@ class AdvisorArrays(NamedTuple):
     """The advisors of a group: softmax tables ``adv_cum`` / ``adv_last`` [tau index, ...]
     (:func:`advisor_tables`), the degrading advisors' 1/tau_n ``dinv`` [degrade index, n],
     ``q_star`` flat [S * 6], the teacher's ``importance`` [S], and per session and advisor
-    ``apar`` [G, A, N_APAR], ``arho`` [G, A], ``akeys`` [G, A, 2] (:func:`advisor_params`)."""
+    ``apar`` [G, A, N_APAR], ``arho`` [G, A], ``akeys`` [G, A, 2] (``packing.advisor_params``)."""
 
     adv_cum: np.ndarray
     adv_last: np.ndarray
@@ -139,7 +121,7 @@ class AdvisorArrays(NamedTuple):
 class SessionArrays(NamedTuple):
     """The group's sessions: their rows in the batch, ``inv_temps`` [(beta, offset) index, n],
     the parameter columns ``ipar`` (I_*) and ``fpar`` (F_*), and the stream keys of the
-    learner, the advisor, its second numbers and the Q init (:func:`session_params`)."""
+    learner, the advisor, its second numbers and the Q init (``packing.session_params``)."""
 
     rows: np.ndarray
     inv_temps: np.ndarray
@@ -1097,217 +1079,4 @@ def run_group(n_chunks: int, lanes: int, n_episodes: int, keep_q: bool, world: W
         _run_chunk(c, n_chunks, lanes, n_episodes, keep_q, world, adv, sess, out)
 
 
-def pack_transitions(trans: Transitions) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                  np.ndarray]:
-    """Flat kernel arrays of a compiled world: (next state, flags, reward by event, in view).
-
-    The reward of a move depends only on its event (step, goal, collision), so the kernels
-    look it up in a 3-entry table instead of an [S * 6] float array (less cache traffic).
-    """
-    nxt = np.ascontiguousarray(trans.next_state.reshape(-1), dtype=np.int32)
-    event = trans.event.reshape(-1).astype(np.int64)
-    reward = trans.reward.reshape(-1)
-    n_events = max(EVENT_GOAL, EVENT_COLLISION, EVENT_STEP) + 1
-    rew_event = np.zeros(n_events, dtype=np.float64)
-    for code in range(n_events):
-        values = np.unique(reward[event == code])
-        if values.size > 1:
-            raise ValueError(f'compiled world: event {code} has several rewards {values}; '
-                             'the kernels assume one reward per event')
-        if values.size:
-            rew_event[code] = values[0]
-    flags = (trans.terminal.reshape(-1).astype(np.int64) * FLAG_TERMINAL
-             | trans.no_bootstrap.reshape(-1).astype(np.int64) * FLAG_NO_BOOTSTRAP
-             | event << FLAG_EVENT_SHIFT).astype(np.uint8)
-    in_view = np.ascontiguousarray(trans.in_view, dtype=np.bool_)
-    return nxt, flags, rew_event, in_view
-
-
-def _index_of(values: list, value: object) -> int:
-    """Position of ``value`` in ``values``, appending it first if new (a tiny interner)."""
-    try:
-        return values.index(value)
-    except ValueError:
-        values.append(value)
-        return len(values) - 1
-
-
-def advisor_params(configs: Sequence[SessionConfig], taus: list[float],
-                   degrades: list[tuple[float, float, int]]
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-advisor arrays of one group (apar, arho, akeys), interning taus and degradations."""
-    g = len(configs)
-    width = max(len(cfg.advisor_list) for cfg in configs)
-    if width > MAX_ADVISORS:  # SessionConfig refuses this already
-        raise ValueError(f'advisors: got {width} advisors, allowed at most {MAX_ADVISORS}')
-    apar = np.zeros((g, width, N_APAR), dtype=np.int64)
-    arho = np.zeros((g, width), dtype=np.float64)
-    akeys = np.zeros((g, width, N_AK), dtype=np.uint64)
-    for j, cfg in enumerate(configs):
-        if len(cfg.advisor_list) == 1:
-            continue  # the lane's own copies of advisor 0 (session_params) are used
-        for i, adv in enumerate(cfg.advisor_list):
-            apar[j, i, A_LIM] = adv.view == 'limited'
-            apar[j, i, A_TI] = _index_of(taus, adv.tau)
-            apar[j, i, A_MODEL] = MODEL_CODES[adv.model]
-            if adv.model == 'degrading':
-                apar[j, i, A_DI] = _index_of(degrades, (adv.tau, adv.tau_end, cfg.episodes))
-            arho[j, i] = adv.rho
-            akeys[j, i, AK_MAIN] = rng.stream_key(cfg.seed,
-                                                  rng.advisor_stream(i, rng.STREAM_ADVISOR))
-            akeys[j, i, AK_AUX] = rng.stream_key(cfg.seed,
-                                                 rng.advisor_stream(i, STREAM_ADVISOR_AUX))
-    return apar, arho, akeys
-
-
-def session_params(configs: Sequence[SessionConfig], n_episodes: int
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                              list[float], np.ndarray, np.ndarray, tuple, np.ndarray]:
-    """Per-session parameter arrays of one group: (ipar, fpar, learner keys, advisor keys,
-    inverse temperatures [(beta, temperature_episode) index, episode], the distinct advisor
-    taus, the advisors' second-number keys, the degrading advisors' 1/tau_n [degrade index,
-    episode], the per-advisor arrays (apar, arho, akeys) of :func:`advisor_params`, and the
-    Q-init keys)."""
-    g = len(configs)
-    ipar = np.zeros((g, N_IPAR), dtype=np.int64)
-    fpar = np.zeros((g, N_FPAR), dtype=np.float64)
-    lkey = np.zeros(g, dtype=np.uint64)
-    akey = np.zeros(g, dtype=np.uint64)
-    xkey = np.zeros(g, dtype=np.uint64)
-    qkey = np.zeros(g, dtype=np.uint64)
-    taus: list[float] = []
-    degrades: list[tuple[float, float, int]] = [(1.0, 1.0, 1)]  # index 0: unused
-    betas: list[tuple[float, int]] = []
-    for j, cfg in enumerate(configs):
-        m = cfg.method
-        traits = methods.method(m.method)
-        ipar[j, I_ASK] = ask_kind(traits)
-        ipar[j, I_TESTS] = traits.episode_tests
-        ipar[j, I_K] = m.k
-        ipar[j, I_WARMUP_GUIDED] = m.warmup == 'guided'
-        ipar[j, I_CONVERGENCE] = CONVERGENCE_CODES[m.convergence]
-        ipar[j, I_STICKY] = m.convergence_sticky
-        ipar[j, I_MISLEAD_NEEDS_HELP] = m.mislead_needs_help
-        ipar[j, I_FAILED_STEPS] = m.failed_cost == 'steps'
-        ipar[j, I_LIMITED] = cfg.advisor.view == 'limited'
-        ipar[j, I_TAU] = _index_of(taus, cfg.advisor.tau)
-        lc = cfg.learner
-        offset = 1 if lc.temperature_episode == 'performed' else 0
-        ipar[j, I_BETA] = _index_of(betas, (lc.beta, offset))
-        ipar[j, I_RULE] = RULE_CODES[lc.update]
-        ipar[j, I_ARULE] = RULE_CODES[lc.update if lc.advised_update == 'same'
-                                      else lc.advised_update]
-        ipar[j, I_TRIED] = m.ia_width == 'tried'
-        ipar[j, I_QINIT] = Q_INIT_CODES[lc.q_init]
-        fpar[j, F_QSCALE] = lc.q_init_scale
-        ipar[j, I_MISLEAD_RUN] = m.mislead_reference == 'before_run'
-        ipar[j, I_MISLEAD_GE] = m.mislead_compare == 'not_better'
-        qkey[j] = rng.stream_key(cfg.seed, rng.STREAM_Q_INIT)
-        adv = cfg.advisor
-        ipar[j, I_MODEL] = MODEL_CODES[adv.model]
-        if adv.model == 'degrading':
-            ipar[j, I_DEGRADE] = _index_of(degrades, (adv.tau, adv.tau_end, cfg.episodes))
-        fpar[j, F_RHO] = adv.rho
-        ipar[j, I_TRUST] = m.assessment == 'trust'
-        ipar[j, I_PROBE] = m.trust_probe
-        ipar[j, I_BUDGET] = m.budget
-        ipar[j, I_NADV] = len(cfg.advisor_list)
-        fpar[j, F_TRUST_A] = m.trust_a
-        fpar[j, F_TRUST_B] = m.trust_b
-        fpar[j, F_FORGET] = m.trust_forget
-        fpar[j, F_TRUST_THR] = m.trust_threshold
-        fpar[j, F_IMPORTANCE] = m.importance
-        fpar[j, F_STUDENT_IMP] = m.student_importance
-        fpar[j, F_LAM] = m.lam
-        fpar[j, F_OMEGA] = m.omega
-        fpar[j, F_PSI] = m.psi
-        fpar[j, F_ALPHA] = cfg.learner.alpha
-        fpar[j, F_GAMMA] = cfg.learner.gamma
-        lkey[j] = rng.stream_key(cfg.seed, rng.STREAM_LEARNER)
-        akey[j] = rng.stream_key(cfg.seed, rng.STREAM_ADVISOR)
-        xkey[j] = rng.stream_key(cfg.seed, STREAM_ADVISOR_AUX)
-    per_advisor = advisor_params(configs, taus, degrades)
-    # 1/T by the reference's own expression, so the exponentiation cannot differ.
-    inv_temps = np.zeros((len(betas), n_episodes + 1), dtype=np.float64)
-    for bi, (beta, offset) in enumerate(betas):
-        for n in range(1, n_episodes + 1):
-            inv_temps[bi, n] = inverse_temperature(n - offset, beta)
-    # The degrading advisor's 1/tau_n by the reference's own function.
-    dinv = np.ones((len(degrades), n_episodes + 1), dtype=np.float64)
-    for di, (tau, tau_end, episodes) in enumerate(degrades):
-        if di:
-            for n in range(1, n_episodes + 1):
-                dinv[di, n] = degrading_inv_tau(tau, tau_end, n, episodes)
-    return ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv, per_advisor, qkey
-
-
-def group_sessions(configs: Sequence[SessionConfig]) -> dict[tuple, list[int]]:
-    """Session indices by compiled world: (world, env rules, advisor gamma)."""
-    groups: dict[tuple, list[int]] = {}
-    for i, cfg in enumerate(configs):
-        groups.setdefault((cfg.world, cfg.env, cfg.advisor.gamma), []).append(i)
-    return groups
-
-
-def group_arrays(out: 'BatchResult', cache: 'WorldCache'
-                 ) -> Iterator[tuple[np.ndarray, WorldArrays, AdvisorArrays, SessionArrays,
-                                     OutArrays]]:
-    """Per compiled world of the batch ``out.configs``: its session rows and the kernel
-    arguments (world, advisors, sessions, the ``out`` arrays to fill); sets
-    ``out.optimal_length`` of those rows. Shared by :func:`run_into` and the fast engine."""
-    configs = out.configs
-    n_episodes = out.steps.shape[1]
-    assert out.helped_by is not None and out.advisor_ml is not None  # empty_result's
-    for indices in group_sessions(configs).values():
-        first = configs[indices[0]]
-        world = cache.world(first.world)
-        trans = cache.transitions(first)
-        q_star = np.ascontiguousarray(cache.q_star(first), dtype=np.float64)
-        if out.q is not None and out.q.shape[1] != world.n_states:
-            raise ValueError(f'run_batch: world {first.world!r} has {world.n_states} states '
-                             f'but the Q array has {out.q.shape[1]}')
-        group = [configs[i] for i in indices]
-        ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv, (apar, arho, akeys), qkey = \
-            session_params(group, n_episodes)
-        n_states = q_star.shape[0]
-        adv_cum = np.zeros((len(taus), n_states, N_ACTIONS), dtype=np.float64)
-        adv_last = np.zeros((len(taus), n_states), dtype=np.int64)
-        for ti, tau in enumerate(taus):
-            # The reference's 1/tau (SimulatedAdvisor.build).
-            adv_cum[ti], adv_last[ti] = advisor_tables(q_star, 1.0 / tau)
-        nxt, flags, rew_event, in_view = pack_transitions(trans)
-        # The teacher's importance per state, by the reference's own row_width.
-        importance = np.array([row_width(q_star[st]) for st in range(n_states)],
-                              dtype=np.float64)
-        rows = np.asarray(indices, dtype=np.int64)
-        q_out = out.q if out.q is not None else np.zeros((1, 1, N_ACTIONS), dtype=np.float64)
-        out.optimal_length[rows] = world.optimal_length
-        yield (rows,
-               WorldArrays(nxt, flags, rew_event, in_view, trans.start, trans.max_steps),
-               AdvisorArrays(adv_cum, adv_last, dinv, q_star.reshape(-1), importance, apar,
-                             arho, akeys),
-               SessionArrays(rows, inv_temps, ipar, fpar, lkey, akey, xkey, qkey),
-               OutArrays(out.steps, out.reached, out.mode, out.helped, out.requests,
-                         out.unavailable, out.ml, out.rejected_at, out.converged_at,
-                         out.greedy_length, q_out, out.helped_by, out.advisor_ml))
-
-
-def run_into(out: 'BatchResult', cache: 'WorldCache', lanes: int = DEFAULT_LANES,
-             threads: int | None = None) -> None:
-    """Run the batch ``out.configs`` with the kernels, filling every array of ``out``.
-
-    ``lanes`` sessions are interleaved per thread. Each group is split into ``threads`` chunks
-    (default ``numba.get_num_threads()``), one per ``prange`` iteration; the threads that run
-    them are numba's (``numba.set_num_threads``). Neither changes any result.
-    """
-    n_episodes = out.steps.shape[1]
-    keep_q = out.q is not None
-    n_threads = threads or numba.get_num_threads()
-    for rows, world, adv, sess, outs in group_arrays(out, cache):
-        # No more chunks than needed to fill every lane of every thread.
-        n_chunks = max(1, min(n_threads, -(-len(rows) // max(1, lanes))))
-        run_group(n_chunks, lanes, n_episodes, keep_q, world, adv, sess, outs)
-
-
-__all__ = ['run_into', 'group_arrays', 'run_group', 'advisor_tables', 'pack_transitions',
-           'session_params', 'group_sessions', 'METHOD_CODES', 'CONVERGENCE_CODES']
+__all__ = ['run_group', 'advisor_tables', 'METHOD_CODES', 'CONVERGENCE_CODES']
