@@ -16,7 +16,9 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from ccrl_ros import paper
-from ccrl_ros.core import methods
+from ccrl_ros.core import advisor_models, methods
+# TAU_MIN, the lowest advisor temperature, is the advisor models' (re-exported here).
+from ccrl_ros.core.advisor_models import TAU_MIN as TAU_MIN
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.fields import (Field, check_value, choice, count, describe_range,
                              flag, number, text)
@@ -27,7 +29,8 @@ ADVISING_METHODS = methods.BUDGETED
 """Action-advising baselines with an advice budget (Torrey & Taylor 2013; Amir et al. 2016)."""
 ALL_METHODS = methods.NAMES
 VIEWS = ('full', 'limited')
-ADVISOR_MODELS = ('softmax', 'reliable', 'degrading', 'adversarial')
+ADVISOR_MODELS = advisor_models.NAMES
+"""The advisor models (the traits of each: :mod:`ccrl_ros.core.advisor_models`)."""
 UPDATE_RULES = ('q_learning', 'sarsa')
 """The learner's backup of a move it chose (LearnerConfig.update)."""
 ADVISED_UPDATES = ('same', 'q_learning', 'sarsa', 'none')
@@ -42,12 +45,6 @@ MULTI_ADVISOR_METHODS = methods.MULTI_ADVISOR
 
 # Numeric ranges: each field's range is one in which every computation of the core and the
 # kernels is defined (finite), for every combination of the other fields' allowed values.
-TAU_MIN = 1e-6
-"""Lowest softmax temperature of an advisor. The softmax weighs exp((Q - max Q) / tau) as
-``(Q - max Q) * (1 / tau)``; below ~5.6e-309, 1 / tau is inf and the best action's weight
-0 * inf = NaN (an advisor answering garbage). At 1e-6 the softmax is already exactly greedy
-in both paper worlds (their smallest Q* gap within a state, 0.022, gives exp(-22157) = 0), so
-nothing below it is lost."""
 REWARD_BOUND = 1e6
 """Largest reward magnitude. Q values then stay finite whatever the other fields allow: a
 Q-learning backup grows |Q| by at most one reward, and a session makes at most 1e6 episodes x
@@ -221,9 +218,7 @@ class LearnerConfig(_Checked):
 class AdvisorConfig(_Checked):
     """The simulated advisor: softmax over the optimal Q table at temperature tau (eq. 6)."""
 
-    tau: float = field(default=0.01, metadata=_num(
-        'Advisor skill: softmax temperature over Q* (0.01 expert ... 1 random); at least '
-        '1e-6 (TAU_MIN, already greedy in both paper worlds).', TAU_MIN, 1000.0))
+    tau: float = field(default=0.01, metadata=advisor_models.FIELDS['tau'])
     """Advisor skill as softmax temperature over Q* (0.01 expert, 1 random)."""
     view: str = field(default='full', metadata=_choice(
         'full = the advisor answers everywhere; limited = only inside the field of view.',
@@ -232,20 +227,12 @@ class AdvisorConfig(_Checked):
     gamma: float = field(default=0.9, metadata=_num(
         "Discount used by value iteration for the advisor's Q* table.", 0.0, 1.0))
     """Discount of the value iteration that gives the advisor's Q*."""
-    model: str = field(default='softmax', metadata=_choice(
-        'How the advisor answers: softmax = over Q* at tau (eq. 6); reliable = the best move '
-        'by Q* with probability rho, else a uniformly random move; degrading = softmax whose '
-        'tau rises linearly over the session from tau (episode 1) to tau_end (last episode); '
-        'adversarial = the worst move by Q* with probability rho, else softmax at tau.',
-        ADVISOR_MODELS))
+    model: str = field(default='softmax', metadata=_choice(advisor_models.MODEL_DOC,
+                                                            ADVISOR_MODELS))
     """softmax (paper), reliable, degrading or adversarial; all respect the view."""
-    rho: float = field(default=0.8, metadata=_num(
-        'reliable: probability of the best move; adversarial: probability of the worst move.',
-        0.0, 1.0))
+    rho: float = field(default=0.8, metadata=advisor_models.FIELDS['rho'])
     """The reliable advisor's hit rate, or the adversarial advisor's attack rate."""
-    tau_end: float = field(default=1.0, metadata=_num(
-        'degrading: the softmax temperature at the last episode of the session (at least '
-        '1e-6, as tau).', TAU_MIN, 1000.0))
+    tau_end: float = field(default=1.0, metadata=advisor_models.FIELDS['tau_end'])
     """The degrading advisor's final temperature."""
 
 

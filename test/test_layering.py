@@ -14,7 +14,7 @@ PACKAGE = os.path.dirname(os.path.abspath(ccrl_ros.__file__))
 BASE = ('ccrl_ros', 'ccrl_ros.errors', 'ccrl_ros.yaml_input', 'ccrl_ros.fields',
         'ccrl_ros.resources', 'ccrl_ros.paper', 'ccrl_ros.dds', 'ccrl_ros.procwatch',
         'ccrl_ros.ros_params', 'ccrl_ros.ros_available', 'ccrl_ros.config',
-        'ccrl_ros.core.methods', 'ccrl_ros.folder_lock')
+        'ccrl_ros.core.methods', 'ccrl_ros.core.advisor_models', 'ccrl_ros.folder_lock')
 """Layer 0: modules that every layer may import (they import only each other)."""
 LAYERS: tuple[tuple[str, ...], ...] = (
     ('core',),

@@ -4,23 +4,26 @@ The rest of this documentation: ``docs/modules.md``, "ccrl_ros.core.advisor".
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Sequence
 
 import numpy as np
 
 from ccrl_ros.config import AdvisorConfig
-from ccrl_ros.core import rng
+from ccrl_ros.core import advisor_models, rng
+# The models' codes and the degrading schedule are the records' (re-exported here).
+from ccrl_ros.core.advisor_models import MODEL_ADVERSARIAL as MODEL_ADVERSARIAL
+from ccrl_ros.core.advisor_models import MODEL_CODES as MODEL_CODES
+from ccrl_ros.core.advisor_models import MODEL_DEGRADING as MODEL_DEGRADING
+from ccrl_ros.core.advisor_models import MODEL_RELIABLE as MODEL_RELIABLE
+from ccrl_ros.core.advisor_models import MODEL_SOFTMAX as MODEL_SOFTMAX
+from ccrl_ros.core.advisor_models import degrading_inv_tau as degrading_inv_tau
 from ccrl_ros.core.learner import N_ACTIONS, greedy_action, row_width, softmax_choice
 from ccrl_ros.core.world import Transitions, optimal_q
 
 STREAM_ADVISOR_AUX = 4
 """Stream id of an answer's second number (reliable: the random move; adversarial: the softmax
 draw). rng's ids are 1-3."""
-
-MODEL_SOFTMAX, MODEL_RELIABLE, MODEL_DEGRADING, MODEL_ADVERSARIAL = 0, 1, 2, 3
-MODEL_CODES = {'softmax': MODEL_SOFTMAX, 'reliable': MODEL_RELIABLE,
-               'degrading': MODEL_DEGRADING, 'adversarial': MODEL_ADVERSARIAL}
 
 
 def worst_action(q_row: np.ndarray) -> int:
@@ -32,16 +35,10 @@ def worst_action(q_row: np.ndarray) -> int:
     return worst
 
 
-def degrading_inv_tau(tau: float, tau_end: float, episode: int, episodes: int) -> float:
-    """1/tau_n of the degrading advisor in ``episode`` (from 1) of ``episodes``."""
-    if episodes <= 1:
-        return 1.0 / tau
-    return 1.0 / (tau + (tau_end - tau) * ((episode - 1) / (episodes - 1)))
-
-
 @dataclass
 class SimulatedAdvisor:
-    """An advisor of skill tau over a fixed Q* table."""
+    """An advisor of skill tau over a fixed Q* table; its model's record
+    (:mod:`ccrl_ros.core.advisor_models`) gives its answer."""
 
     q_star: np.ndarray
     """Q* [S, 6] from value iteration."""
@@ -53,14 +50,20 @@ class SimulatedAdvisor:
     """Answer only inside the field of view."""
     key: int
     """The advisor's random-stream key (from the session seed)."""
-    model: str = 'softmax'
-    rho: float = 0.8
-    tau: float = 0.01
-    tau_end: float = 1.0
+    config: AdvisorConfig = field(default_factory=AdvisorConfig)
+    """Its settings: the model and the model's parameters."""
     episodes: int = 1
     """Session length (the degrading model's time axis)."""
     aux_key: int = 0
     """The key of the answers' second numbers."""
+    n_actions: int = N_ACTIONS
+
+    def __post_init__(self) -> None:
+        self._answer = advisor_models.model(self.config.model).answer
+
+    @property
+    def model(self) -> str:
+        return self.config.model
 
     @classmethod
     def build(cls, trans: Transitions, cfg: AdvisorConfig, seed: int,
@@ -72,9 +75,8 @@ class SimulatedAdvisor:
         key = rng.stream_key(seed, rng.advisor_stream(index, rng.STREAM_ADVISOR))
         aux_key = rng.stream_key(seed, rng.advisor_stream(index, STREAM_ADVISOR_AUX))
         return cls(q_star=q_star, in_view=trans.in_view, inv_tau=1.0 / cfg.tau,
-                   limited=cfg.view == 'limited', key=key,
-                   model=cfg.model, rho=cfg.rho, tau=cfg.tau, tau_end=cfg.tau_end,
-                   episodes=episodes, aux_key=aux_key)
+                   limited=cfg.view == 'limited', key=key, config=cfg, episodes=episodes,
+                   aux_key=aux_key)
 
     def can_see(self, state: int) -> bool:
         return not self.limited or bool(self.in_view[state])
@@ -87,20 +89,22 @@ class SimulatedAdvisor:
         """The suggested move for the learner at ``state``, or None outside the view."""
         if not self.can_see(state):
             return None
-        u = rng.uniform(self.key, episode, step)
-        row = self.q_star[state]
-        if self.model == 'softmax':
-            return softmax_choice(row, self.inv_tau, u)
-        if self.model == 'degrading':
-            inv = degrading_inv_tau(self.tau, self.tau_end, episode, self.episodes)
-            return softmax_choice(row, inv, u)
-        if self.model == 'reliable':
-            if u < self.rho:
-                return greedy_action(row)
-            return int(rng.uniform(self.aux_key, episode, step) * N_ACTIONS)
-        if u < self.rho:  # adversarial
-            return worst_action(row)
-        return softmax_choice(row, self.inv_tau, rng.uniform(self.aux_key, episode, step))
+        return self._answer(self, self.q_star[state], rng.uniform(self.key, episode, step),
+                            episode, step)
+
+    # The words a model's answer is written in (advisor_models.Answering).
+    def aux(self, episode: int, step: int) -> float:
+        """The answer's second uniform number (stream STREAM_ADVISOR_AUX)."""
+        return rng.uniform(self.aux_key, episode, step)
+
+    def softmax(self, row: Any, inv_tau: float, u: float) -> int:
+        return softmax_choice(row, inv_tau, u)
+
+    def best(self, row: Any) -> int:
+        return greedy_action(row)
+
+    def worst(self, row: Any) -> int:
+        return worst_action(row)
 
 
 def pick_advisor(order: Sequence[int], advisors: Sequence[SimulatedAdvisor],

@@ -8,14 +8,14 @@ them (:func:`run_into`, ``run_batch(engine='numba')``). The fast engine
 """
 from __future__ import annotations
 
-from typing import Iterator, Sequence
+from typing import Any, Iterator, Sequence
 
 import numba
 import numpy as np
 
 from ccrl_ros.config import MAX_ADVISORS, SessionConfig
-from ccrl_ros.core import methods, rng
-from ccrl_ros.core.advisor import MODEL_CODES, STREAM_ADVISOR_AUX, degrading_inv_tau
+from ccrl_ros.core import advisor_models, methods, rng
+from ccrl_ros.core.advisor import MODEL_CODES, STREAM_ADVISOR_AUX
 from ccrl_ros.core.learner import inverse_temperature, row_width
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, Transitions
 from ccrl_ros.engine.batch_data import BatchResult, WorldCache
@@ -83,9 +83,10 @@ def _index_of(values: list, value: object) -> int:
 
 
 def advisor_params(configs: Sequence[SessionConfig], taus: list[float],
-                   degrades: list[tuple[float, float, int]]
+                   degrades: list[tuple[Any, int]]
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-advisor arrays of one group (apar, arho, akeys), interning taus and degradations."""
+    """Per-advisor arrays of one group (apar, arho, akeys), interning taus and schedules (the
+    (advisor, episodes) of a model with a per-episode 1/tau, ``AdvisorModel.schedule``)."""
     g = len(configs)
     width = max(len(cfg.advisor_list) for cfg in configs)
     if width > MAX_ADVISORS:  # SessionConfig refuses this already
@@ -100,9 +101,10 @@ def advisor_params(configs: Sequence[SessionConfig], taus: list[float],
             apar[j, i, A_LIM] = adv.view == 'limited'
             apar[j, i, A_TI] = _index_of(taus, adv.tau)
             apar[j, i, A_MODEL] = MODEL_CODES[adv.model]
-            if adv.model == 'degrading':
-                apar[j, i, A_DI] = _index_of(degrades, (adv.tau, adv.tau_end, cfg.episodes))
-            arho[j, i] = adv.rho
+            model = advisor_models.model(adv.model)
+            if model.schedule is not None:
+                apar[j, i, A_DI] = _index_of(degrades, (adv, cfg.episodes))
+            arho[j, i] = getattr(adv, model.kernel_number)
             akeys[j, i, AK_MAIN] = rng.stream_key(cfg.seed,
                                                   rng.advisor_stream(i, rng.STREAM_ADVISOR))
             akeys[j, i, AK_AUX] = rng.stream_key(cfg.seed,
@@ -126,7 +128,7 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
     xkey = np.zeros(g, dtype=np.uint64)
     qkey = np.zeros(g, dtype=np.uint64)
     taus: list[float] = []
-    degrades: list[tuple[float, float, int]] = [(1.0, 1.0, 1)]  # index 0: unused
+    degrades: list[tuple[Any, int]] = [(None, 1)]  # index 0: unused
     betas: list[tuple[float, int]] = []
     for j, cfg in enumerate(configs):
         m = cfg.method
@@ -155,9 +157,10 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
         qkey[j] = rng.stream_key(cfg.seed, rng.STREAM_Q_INIT)
         adv = cfg.advisor
         ipar[j, I_MODEL] = MODEL_CODES[adv.model]
-        if adv.model == 'degrading':
-            ipar[j, I_DEGRADE] = _index_of(degrades, (adv.tau, adv.tau_end, cfg.episodes))
-        fpar[j, F_RHO] = adv.rho
+        model = advisor_models.model(adv.model)
+        if model.schedule is not None:
+            ipar[j, I_DEGRADE] = _index_of(degrades, (adv, cfg.episodes))
+        fpar[j, F_RHO] = getattr(adv, model.kernel_number)
         ipar[j, I_TRUST] = m.assessment == 'trust'
         ipar[j, I_PROBE] = m.trust_probe
         ipar[j, I_BUDGET] = m.budget
@@ -182,12 +185,13 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
     for bi, (beta, offset) in enumerate(betas):
         for n in range(1, n_episodes + 1):
             inv_temps[bi, n] = inverse_temperature(n - offset, beta)
-    # The degrading advisor's 1/tau_n by the reference's own function.
+    # A scheduled advisor's 1/tau_n (the degrading one's) by the reference's own function.
     dinv = np.ones((len(degrades), n_episodes + 1), dtype=np.float64)
-    for di, (tau, tau_end, episodes) in enumerate(degrades):
-        if di:
+    for di, (scheduled, episodes) in enumerate(degrades):
+        schedule = advisor_models.model(scheduled.model).schedule if di else None
+        if schedule is not None:
             for n in range(1, n_episodes + 1):
-                dinv[di, n] = degrading_inv_tau(tau, tau_end, n, episodes)
+                dinv[di, n] = schedule(scheduled, n, episodes)
     return ipar, fpar, lkey, akey, inv_temps, taus, xkey, dinv, per_advisor, qkey
 
 

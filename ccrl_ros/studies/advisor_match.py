@@ -19,7 +19,7 @@ from ccrl_ros.analysis.advisor.advisor_fit import Estimate, SkillEstimate
 from ccrl_ros.analysis.sweeps.labels import params_text
 from ccrl_ros.analysis.sweeps.tables import METHOD_LABELS
 from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig, check_value
-from ccrl_ros.core import methods, rng
+from ccrl_ros.core import advisor_models, methods, rng
 from ccrl_ros.core.world import GridWorld
 from ccrl_ros.engine.batch import ENGINES, WorldCache, run_batch
 from ccrl_ros.engine.sweep import read_sweep_file, session_measures
@@ -143,14 +143,10 @@ class SkillPoint:
 
     @property
     def text(self) -> str:
+        """The advisor in a phrase (its model's ``AdvisorModel.text``)."""
         a = self.advisor
-        if a.model == 'softmax':
-            return f'τ = {a.tau:.3g}'
-        if a.model == 'reliable':
-            return f'reliable ρ = {a.rho:.3g}'
-        if a.model == 'adversarial':
-            return f'adversarial ρ = {a.rho:.3g}, τ = {a.tau:.3g}'
-        return f'degrading τ {a.tau:.3g} → {a.tau_end:.3g}'
+        model = advisor_models.model(a.model)
+        return model.text.format(**{name: getattr(a, name) for name in model.uses})
 
 
 def _ends(est: Estimate) -> list[tuple[str, float]]:
@@ -163,23 +159,18 @@ def _ends(est: Estimate) -> list[tuple[str, float]]:
 
 def skill_points(estimate: SkillEstimate, view: str, gamma: float, model: str = 'softmax'
                  ) -> list[SkillPoint]:
-    """The advisors to simulate: the estimate and the ends of its interval."""
+    """The advisors to simulate: the estimate and the ends of the interval of the model's
+    ``AdvisorModel.spans`` parameter (the others at their estimate)."""
     name = estimate.best if model == 'best' else 'softmax'
     fit = estimate.fits[name]
-    base = AdvisorConfig(view=view, gamma=gamma)
-    if name == 'softmax':
-        return [SkillPoint(lb, dataclasses.replace(base, tau=t))
-                for lb, t in _ends(fit.params['tau'])]
-    if name == 'reliable':
-        return [SkillPoint(lb, dataclasses.replace(base, model='reliable', rho=r))
-                for lb, r in _ends(fit.params['rho'])]
-    if name == 'adversarial':
-        tau = fit.params['tau'].value
-        return [SkillPoint(lb, dataclasses.replace(base, model='adversarial', rho=r, tau=tau))
-                for lb, r in _ends(fit.params['rho'])]
-    p = fit.params
-    return [SkillPoint('estimate', dataclasses.replace(
-        base, model='degrading', tau=p['tau_start'].value, tau_end=p['tau_end'].value))]
+    record = advisor_models.model(name)
+    point: dict[str, Any] = {p.field: fit.params[p.name].value for p in record.fit}
+    base = AdvisorConfig(view=view, gamma=gamma, model=name)
+    if record.spans is None:
+        return [SkillPoint('estimate', dataclasses.replace(base, **point))]
+    span = next(p for p in record.fit if p.name == record.spans)
+    return [SkillPoint(lb, dataclasses.replace(base, **{**point, span.field: x}))
+            for lb, x in _ends(fit.params[span.name])]
 
 
 def evaluate(base: SessionConfig, world: GridWorld, combos: Sequence[Combo],

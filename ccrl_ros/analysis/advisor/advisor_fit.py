@@ -13,7 +13,7 @@ import numpy as np
 from scipy import optimize, stats
 
 from ccrl_ros.analysis.sweeps.labels import SKILL_LABELS
-from ccrl_ros.core.advisor import degrading_inv_tau
+from ccrl_ros.core import advisor_models
 from ccrl_ros.core.learner import N_ACTIONS
 from ccrl_ros.core.world import Transitions, optimal_q
 from ccrl_ros.errors import ConfigError
@@ -34,7 +34,8 @@ CHI2_HALF = float(stats.chi2.ppf(LEVEL, 1)) / 2.0
 """Half the chi2_1 quantile: the drop in log-likelihood that bounds a two-sided interval."""
 ONE_SIDED_DROP = math.log(1.0 / (1.0 - LEVEL))
 """ln 20: the drop that bounds the one-sided interval of an estimate at the end of its range."""
-MODELS = ('softmax', 'reliable', 'adversarial', 'degrading')
+MODELS = advisor_models.NAMES
+"""The models fitted (the records of :mod:`ccrl_ros.core.advisor_models`, in their order)."""
 PAPER_SCALE = tuple((tau, name.lower()) for tau, name in sorted(SKILL_LABELS.items()))
 """The paper's advisor levels (III.B, Tables I-II): expert 0.01, moderately expert 0.1,
 limited skills 0.3, novice 0.9, random 1."""
@@ -293,6 +294,27 @@ class AnswerData:
         """[answer worst] / w(s): the adversarial advisor's worst-move mass on the answer."""
         return self.chosen(self.worst) / self.worst.sum(axis=1)
 
+    # The words the models' likelihoods are written in (advisor_models.Answers).
+    @property
+    def n_actions(self) -> int:
+        return N_ACTIONS
+
+    def softmax_logp(self, inv_tau: np.ndarray | float) -> np.ndarray:
+        return softmax_logp(self, inv_tau)
+
+    def softmax_probs(self, inv_tau: np.ndarray | float) -> np.ndarray:
+        return softmax_probs(self, inv_tau)
+
+    def per_episode(self, f: Callable[[int, int], float]) -> np.ndarray:
+        """f(episode, episodes) of each group's episode, computed once per distinct one."""
+        per = np.array([f(int(n), self.episodes) for n in self.episode_values],
+                       dtype=np.float64)
+        return per[self.episode_index]
+
+    def floored_loglik(self, p: np.ndarray) -> float:
+        """sum count * log p, p floored at PROB_FLOOR (a model that rules an answer out)."""
+        return float(self.count @ np.log(np.maximum(p, PROB_FLOOR)))
+
 
 # -- the models' probabilities of the answers given ------------------------------------------
 
@@ -313,67 +335,32 @@ def softmax_probs(data: AnswerData, inv_tau: np.ndarray | float) -> np.ndarray:
     return w / w.sum(axis=1, keepdims=True)
 
 
-def reliable_probs(data: AnswerData, rho: float) -> np.ndarray:
-    k = data.optimal.sum(axis=1, keepdims=True)
-    return rho * data.optimal / k + (1.0 - rho) / N_ACTIONS
-
-
-def adversarial_probs(data: AnswerData, rho: float, tau: float) -> np.ndarray:
-    w = data.worst.sum(axis=1, keepdims=True)
-    return rho * data.worst / w + (1.0 - rho) * softmax_probs(data, 1.0 / tau)
-
-
-def degrading_inv(data: AnswerData, tau_start: float, tau_end: float) -> np.ndarray:
-    """1/tau_n of each group's episode, from the core's rule."""
-    per_episode = np.array([degrading_inv_tau(tau_start, tau_end, int(n), data.episodes)
-                            for n in data.episode_values], dtype=np.float64)
-    return per_episode[data.episode_index]
+def _record(model: str) -> advisor_models.AdvisorModel:
+    if model not in advisor_models.BY_NAME:
+        raise ConfigError('model', f'got {model!r}, allowed one of {", ".join(MODELS)}')
+    return advisor_models.model(model)
 
 
 def probabilities(data: AnswerData, model: str, params: dict[str, float]) -> np.ndarray:
     """P(a | s) [m, 6] of ``model`` with ``params`` (names as in :data:`PARAMS`)."""
-    if model == 'softmax':
-        return softmax_probs(data, 1.0 / params['tau'])
-    if model == 'reliable':
-        return reliable_probs(data, params['rho'])
-    if model == 'adversarial':
-        return adversarial_probs(data, params['rho'], params['tau'])
-    if model == 'degrading':
-        return softmax_probs(data, degrading_inv(data, params['tau_start'], params['tau_end']))
-    raise ConfigError('model', f'got {model!r}, allowed one of {", ".join(MODELS)}')
+    return _record(model).probs(data, params)
 
 
 def loglik(data: AnswerData, model: str, params: dict[str, float]) -> float:
-    """Log-likelihood of the answers under ``model``."""
-    if model == 'softmax':
-        return float(data.count @ softmax_logp(data, 1.0 / params['tau']))
-    if model == 'degrading':
-        inv = degrading_inv(data, params['tau_start'], params['tau_end'])
-        return float(data.count @ softmax_logp(data, inv))
-    # The answers' probabilities only (the same formulas as ``probabilities``, cheaper). A
-    # floor instead of log 0 (rho = 1 and an answer that is not the best move): the
-    # likelihood stays finite, so the searches see a steep slope rather than -inf.
-    rho = params['rho']
-    if model == 'reliable':
-        p = rho * data.best_share + (1.0 - rho) / N_ACTIONS
-    elif model == 'adversarial':
-        p = rho * data.worst_share + (1.0 - rho) * np.exp(
-            softmax_logp(data, 1.0 / params['tau']))
-    else:
-        raise ConfigError('model', f'got {model!r}, allowed one of {", ".join(MODELS)}')
-    return float(data.count @ np.log(np.maximum(p, PROB_FLOOR)))
+    """Log-likelihood of the answers under ``model`` (its record's ``loglik``)."""
+    return _record(model).loglik(data, params)
 
 
-PARAMS = {'softmax': ('tau',), 'reliable': ('rho',), 'adversarial': ('rho', 'tau'),
-          'degrading': ('tau_start', 'tau_end')}
+PARAMS = {m.name: tuple(p.name for p in m.fit) for m in advisor_models.ALL}
 """Each model's parameters, in order."""
+_FIT_PARAMS = {m.name: m.fit for m in advisor_models.ALL}
 
 
 # -- maximisation and profile intervals ------------------------------------------------------
 
-def _axis(name: str, tau_range: tuple[float, float]) -> tuple[float, float, bool]:
-    """(lo, hi, log scale) of a parameter's search axis."""
-    if name == 'rho':
+def _axis(log: bool, tau_range: tuple[float, float]) -> tuple[float, float, bool]:
+    """(lo, hi, log scale) of a parameter's search axis (``FitParam.log``)."""
+    if not log:
         return RHO_RANGE[0], RHO_RANGE[1], False
     return math.log(tau_range[0]), math.log(tau_range[1]), True
 
@@ -431,7 +418,7 @@ def _interval(profile: Callable[[float], float], x_hat: float, l_hat: float, lo:
 def _estimate(name: str, x_hat: float, low: float, high: float, at: str, log: bool,
               tau_range: tuple[float, float]) -> Estimate:
     bounds = tau_range if log else RHO_RANGE
-    lo, hi = _axis(name, tau_range)[:2]
+    lo, hi = _axis(log, tau_range)[:2]
 
     def conv(x: float) -> float:      # the ends exactly (exp(log(0.001)) is not 0.001)
         if x <= lo:
@@ -445,16 +432,16 @@ def _estimate(name: str, x_hat: float, low: float, high: float, at: str, log: bo
 
 def _params_of(model: str, xs: Sequence[float]) -> dict[str, float]:
     out = {}
-    for name, x in zip(PARAMS[model], xs):
-        out[name] = float(x) if name == 'rho' else math.exp(x)
+    for p, x in zip(_FIT_PARAMS[model], xs):
+        out[p.name] = math.exp(x) if p.log else float(x)
     return out
 
 
 def fit_model(data: AnswerData, model: str, tau_range: tuple[float, float] = TAU_RANGE
               ) -> ModelFit:
     """MLE and profile intervals of ``model``'s parameters."""
-    names = PARAMS[model]
-    axes = [_axis(n, tau_range) for n in names]
+    names = PARAMS[_record(model).name]
+    axes = [_axis(p.log, tau_range) for p in _FIT_PARAMS[model]]
 
     def ll(*xs: float) -> float:
         return loglik(data, model, _params_of(model, xs))
@@ -551,7 +538,7 @@ def estimate_skill(trans: Transitions, gamma: float, answers: Sequence[Answer],
                             [a.episode for a in fitted], n_episodes)
     est.n_optimal = int(data.count @ data.answer_optimal)
     if len(data.episode_values) < 2:   # no time axis: the degrading model is softmax
-        models = [m for m in models if m != 'degrading']
+        models = [m for m in models if not advisor_models.model(m).over_time]
     est.fits = fit_models(data, models, tau_range)
     est.best = min(est.fits.values(), key=lambda f: f.aic).model
     if 'softmax' in est.fits and 'degrading' in est.fits:
