@@ -12,7 +12,8 @@ from numba import njit, prange
 
 from ccrl_ros.config import MAX_ADVISORS
 from ccrl_ros.core import methods, rng
-from ccrl_ros.core.advisor import MODEL_DEGRADING, MODEL_RELIABLE, MODEL_SOFTMAX
+from ccrl_ros.core.advisor import (MODEL_ADVERSARIAL, MODEL_DEGRADING, MODEL_RELIABLE,
+                                   MODEL_SOFTMAX)
 from ccrl_ros.core.selftests import (MODE_AUTONOMOUS, MODE_CONVERGED, MODE_GUIDED,
                                      MODE_REJECTED, MODE_WARMUP)
 from ccrl_ros.core.world import EVENT_GOAL
@@ -21,6 +22,9 @@ N_ACTIONS = 6
 SCRATCH = 8
 """Per-lane width of the softmax's scratch arrays (xs, w, idx): N_ACTIONS padded to 8."""
 
+ADVISOR_MODEL_CODES = (MODEL_SOFTMAX, MODEL_RELIABLE, MODEL_DEGRADING, MODEL_ADVERSARIAL)
+"""The advisor models (``core.advisor_models`` codes) whose answer _advise_model computes; the
+packing refuses any other (a new model adds its branch there and its code here)."""
 METHOD_CODES = {m.name: m.code for m in methods.ALL}
 """Method name -> kernel code (``Method.code``)."""
 CONVERGENCE_CODES = {'goal': 0, 'literal': 1, 'off': 2}
@@ -368,7 +372,7 @@ def _advise_model(model: int, adv_cum: np.ndarray, adv_last: np.ndarray, ti: int
                     best = a
             return best
         return int(_uniform(aux_key, n, t) * N_ACTIONS)
-    # MODEL_ADVERSARIAL
+    # MODEL_ADVERSARIAL (the packing lets no other code through: ADVISOR_MODEL_CODES)
     if u < rho:
         worst = 0
         for a in range(1, N_ACTIONS):

@@ -19,20 +19,21 @@ from ccrl_ros.core.advisor import MODEL_CODES, STREAM_ADVISOR_AUX
 from ccrl_ros.core.learner import inverse_temperature, row_width
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, Transitions
 from ccrl_ros.engine.batch_data import BatchResult, WorldCache
-from ccrl_ros.engine.kernels import (AK_AUX, AK_MAIN, ASK_ALWAYS, ASK_EARLY, ASK_MISTAKE,
-                                     ASK_NEVER, ASK_STUDENT, ASK_TEACHER, ASK_UNCERTAIN,
-                                     ASK_UNSURE, A_DI, A_LIM, A_MODEL, A_TI, CONVERGENCE_CODES,
-                                     DEFAULT_LANES, FLAG_EVENT_SHIFT, FLAG_NO_BOOTSTRAP,
-                                     FLAG_TERMINAL, F_ALPHA, F_FORGET, F_GAMMA, F_IMPORTANCE,
-                                     F_LAM, F_OMEGA, F_PSI, F_QSCALE, F_RHO, F_STUDENT_IMP,
-                                     F_TRUST_A, F_TRUST_B, F_TRUST_THR, I_ARULE, I_ASK, I_BETA,
-                                     I_BUDGET, I_CONVERGENCE, I_DEGRADE, I_FAILED_STEPS, I_K,
-                                     I_LIMITED, I_MISLEAD_GE, I_MISLEAD_NEEDS_HELP, I_MISLEAD_RUN,
-                                     I_MODEL, I_NADV, I_PROBE, I_QINIT, I_RULE, I_STICKY, I_TAU,
-                                     I_TESTS, I_TRIED, I_TRUST, I_WARMUP_GUIDED, N_ACTIONS, N_AK,
-                                     N_APAR, N_FPAR, N_IPAR, Q_INIT_CODES, RULE_CODES,
-                                     AdvisorArrays, OutArrays, SessionArrays, WorldArrays,
-                                     advisor_tables, run_group)
+from ccrl_ros.engine.kernels import (ADVISOR_MODEL_CODES, AK_AUX, AK_MAIN, ASK_ALWAYS, ASK_EARLY,
+                                     ASK_MISTAKE, ASK_NEVER, ASK_STUDENT, ASK_TEACHER,
+                                     ASK_UNCERTAIN, ASK_UNSURE, A_DI, A_LIM, A_MODEL, A_TI,
+                                     CONVERGENCE_CODES, DEFAULT_LANES, FLAG_EVENT_SHIFT,
+                                     FLAG_NO_BOOTSTRAP, FLAG_TERMINAL, F_ALPHA, F_FORGET, F_GAMMA,
+                                     F_IMPORTANCE, F_LAM, F_OMEGA, F_PSI, F_QSCALE, F_RHO,
+                                     F_STUDENT_IMP, F_TRUST_A, F_TRUST_B, F_TRUST_THR, I_ARULE,
+                                     I_ASK, I_BETA, I_BUDGET, I_CONVERGENCE, I_DEGRADE,
+                                     I_FAILED_STEPS, I_K, I_LIMITED, I_MISLEAD_GE,
+                                     I_MISLEAD_NEEDS_HELP, I_MISLEAD_RUN, I_MODEL, I_NADV, I_PROBE,
+                                     I_QINIT, I_RULE, I_STICKY, I_TAU, I_TESTS, I_TRIED, I_TRUST,
+                                     I_WARMUP_GUIDED, N_ACTIONS, N_AK, N_APAR, N_FPAR, N_IPAR,
+                                     Q_INIT_CODES, RULE_CODES, AdvisorArrays, OutArrays,
+                                     SessionArrays, WorldArrays, advisor_tables, run_group)
+from ccrl_ros.errors import ConfigError
 
 
 def ask_kind(m: methods.Method) -> int:
@@ -82,6 +83,17 @@ def _index_of(values: list, value: object) -> int:
         return len(values) - 1
 
 
+def model_code(name: str) -> int:
+    """The kernel code of the advisor model ``name``; a ConfigError for a model the compiled
+    kernels have no branch for (``kernels.ADVISOR_MODEL_CODES``)."""
+    code = MODEL_CODES[name]
+    if code not in ADVISOR_MODEL_CODES:
+        implemented = [m.name for m in advisor_models.ALL if m.code in ADVISOR_MODEL_CODES]
+        raise ConfigError('advisor.model', f'got {name!r}: the compiled kernels answer only '
+                          f'as {", ".join(implemented)} (engine reference runs every model)')
+    return code
+
+
 def advisor_params(configs: Sequence[SessionConfig], taus: list[float],
                    degrades: list[tuple[Any, int]]
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -100,7 +112,7 @@ def advisor_params(configs: Sequence[SessionConfig], taus: list[float],
         for i, adv in enumerate(cfg.advisor_list):
             apar[j, i, A_LIM] = adv.view == 'limited'
             apar[j, i, A_TI] = _index_of(taus, adv.tau)
-            apar[j, i, A_MODEL] = MODEL_CODES[adv.model]
+            apar[j, i, A_MODEL] = model_code(adv.model)
             model = advisor_models.model(adv.model)
             if model.schedule is not None:
                 apar[j, i, A_DI] = _index_of(degrades, (adv, cfg.episodes))
@@ -156,7 +168,7 @@ def session_params(configs: Sequence[SessionConfig], n_episodes: int
         ipar[j, I_MISLEAD_GE] = m.mislead_compare == 'not_better'
         qkey[j] = rng.stream_key(cfg.seed, rng.STREAM_Q_INIT)
         adv = cfg.advisor
-        ipar[j, I_MODEL] = MODEL_CODES[adv.model]
+        ipar[j, I_MODEL] = model_code(adv.model)
         model = advisor_models.model(adv.model)
         if model.schedule is not None:
             ipar[j, I_DEGRADE] = _index_of(degrades, (adv, cfg.episodes))
