@@ -8,6 +8,7 @@ from typing import Any
 from ccrl_ros.analysis.runs.advisor_plots import CAPTIONS
 from ccrl_ros.analysis.runs.advisor_session import NO_ADVICE, PLOT_TITLES, AdvisorSection
 from ccrl_ros.analysis.runs.page import _table, esc, figure_html
+from ccrl_ros.core import advisor_models
 
 
 def _match_html(m: dict[str, Any]) -> str:
@@ -75,8 +76,9 @@ def _advisor_html(a: Any) -> str:
         fit_rows: list[tuple[Any, ...]] = []
         classes: list[str] = []
         for name, f in est.fits.items():
-            fit_rows.append((name, ', '.join(v.labelled() for v in f.params.values()),
-                         f.loglik, f.aic, f.weight, 100 * f.expected_optimal))
+            fit_rows.append((advisor_models.model(name).label,
+                             ', '.join(v.labelled() for v in f.params.values()),
+                             f.loglik, f.aic, f.weight, 100 * f.expected_optimal))
             classes.append('best' if name == est.best else '')
         out.append(_table(('model', 'parameters (95 %)', 'log-lik', 'AIC', 'weight',
                            'predicted % optimal'), fit_rows, classes))
