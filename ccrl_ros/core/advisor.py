@@ -58,9 +58,6 @@ class SimulatedAdvisor:
     """The key of the answers' second numbers."""
     n_actions: int = N_ACTIONS
 
-    def __post_init__(self) -> None:
-        self._answer = advisor_models.model(self.config.model).answer
-
     @property
     def model(self) -> str:
         return self.config.model
@@ -89,8 +86,9 @@ class SimulatedAdvisor:
         """The suggested move for the learner at ``state``, or None outside the view."""
         if not self.can_see(state):
             return None
-        return self._answer(self, self.q_star[state], rng.uniform(self.key, episode, step),
-                            episode, step)
+        answer = advisor_models.BY_NAME[self.config.model].answer
+        return answer(self, self.q_star[state], rng.uniform(self.key, episode, step), episode,
+                      step)
 
     # The words a model's answer is written in (advisor_models.Answering).
     def aux(self, episode: int, step: int) -> float:
