@@ -50,6 +50,8 @@ class Browser:
                     '--disable-backgrounding-occluded-windows',
                     f'--window-size={width},{height}', f'--user-data-dir={self.profile}'):
             options.add_argument(arg)
+        # The page's console (why NiceGUI reloaded a page, a script's error) for console().
+        options.set_capability('goog:loggingPrefs', {'browser': 'ALL'})
         self.driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
 
     def close(self) -> None:
@@ -60,7 +62,15 @@ class Browser:
 
     def open(self, url: str) -> None:
         self.driver.get(url)
-        self.wait(lambda: self.request_element() is not None, 30.0, 'the page loaded')
+        # Connected, not only drawn: a page whose first connection times out reloads itself.
+        self.wait(lambda: self.request_element() is not None and self.driver.execute_script(
+            'return window.did_handshake === true && window.socket.connected;'), 60.0,
+            'the page loaded and connected')
+
+    def console(self) -> list[str]:
+        """The page's console messages since the last call (warnings, errors, NiceGUI's
+        reasons for reloading)."""
+        return [m['message'] for m in self.driver.get_log('browser')]
 
     def request_element(self) -> Any:
         from selenium.webdriver.common.by import By

@@ -25,15 +25,19 @@ ANSWER_EVENT = 'station_answer'
 COLOURS = {'free': '#2e7d32', 'BLOCKED': '#c62828', 'wall': '#757575', 'GOAL': '#f9a825'}
 MODE_NAMES = {0: 'autonomous', 1: 'guided', 2: 'advice refused', 3: 'converged',
               4: 'warm-up'}
+PANEL_WIDTH = 400
+"""Pixels of the column beside the scene: a move's button with what it meets on one line."""
 ROBOT_PERIOD = 0.1
 """Seconds between two pushes of the robot's position to the pages (it moves fast)."""
 
-# The page's own script: keys, sound and the visible change, the countdown. Served inline:
-# nothing comes from outside the node.
+# The page's own script: keys, sound and the visible change, the countdown, the scene's pick
+# and drawing the scene on demand. Served inline: nothing comes from outside the node.
 PAGE_JS = """
 <script>
 window.stationShown = {};
 window.stationSent = {};
+window.stationFrames = 0;
+window.stationTicks = 0;
 function stationBeep() {
   try {
     const C = window.AudioContext || window.webkitAudioContext;
@@ -43,26 +47,48 @@ function stationBeep() {
     o.start(); o.stop(ctx.currentTime + 0.25);
   } catch (e) {}
 }
+// The answer names the request the page shows at the moment of the click or key; each page
+// answers a request once (a second click or key is not sent).
+window.stationAnswered = {};
 function stationAnswer(move) {
   const r = document.querySelector('[data-request-id]');
-  if (!r || !r.dataset.requestId) return;
+  if (!r || !r.dataset.requestId || r.dataset.requestKey in window.stationAnswered) return;
+  window.stationAnswered[r.dataset.requestKey] = true;
   window.stationSent[r.dataset.requestId] = Date.now();
   emitEvent('station_answer', {request_id: Number(r.dataset.requestId),
                                key: r.dataset.requestKey, move: move,
                                sent: Date.now()});
+}
+// A click in the scene answers only on a move's ball while the moves are drawn.
+function stationPick(e) {
+  const r = document.querySelector('[data-request-id]');
+  if (!r || r.dataset.moves !== 'shown') return;
+  const hit = (e.hits || []).find(h => String(h.object_name || '').startsWith('move-'));
+  if (hit) stationAnswer(Number(hit.object_name.slice(5)));
 }
 document.addEventListener('keydown', (ev) => {
   if (ev.ctrlKey || ev.altKey || ev.metaKey) return;
   const b = document.querySelector('[data-key="' + ev.key.toLowerCase() + '"]');
   if (b) { ev.preventDefault(); b.click(); }
 });
+function stationCountdown() {
+  const r = document.querySelector('[data-request-id]'),
+        t = document.getElementById('station-time-left');
+  if (!r || !t) return;
+  const d = Number(r.dataset.deadline || 0);
+  t.textContent = r.dataset.requestId ? Math.max(0, Math.ceil(d - Date.now() / 1000)) + ' s'
+                                      : '';
+}
 function stationWatch() {
   const r = document.querySelector('[data-request-id]');
   if (!r) { setTimeout(stationWatch, 50); return; }
+  let shownKey = '';
   const seen = () => {
-    const id = r.dataset.requestId;
+    const id = r.dataset.requestId, key = r.dataset.requestKey;
     document.body.classList.toggle('station-waiting', !!id);
-    if (id && !(id in window.stationShown)) {
+    stationCountdown();
+    if (id && key !== shownKey) {
+      shownKey = key;
       window.stationShown[id] = Date.now();
       stationBeep();
     }
@@ -70,21 +96,55 @@ function stationWatch() {
   new MutationObserver(seen).observe(r, {attributes: true});
   seen();
 }
-setInterval(() => {
-  const r = document.querySelector('[data-request-id]'),
-        t = document.getElementById('station-time-left');
-  if (!r || !t) return;
-  const d = Number(r.dataset.deadline || 0);
-  t.textContent = r.dataset.requestId ? Math.max(0, Math.ceil(d - Date.now() / 1000)) + ' s'
-                                      : '';
-}, 250);
+// NiceGUI's scene draws a frame fps times a second; without a GPU each frame is the CPU's.
+// Draw one only when something drawn changed: the camera (the person turns or zooms), the
+// canvas, or an object's place, visibility, colour or points.
+function stationOnDemand(id) {
+  const s = getElement(id);
+  if (!s || !s.renderer || !s.scene || !s.camera) {
+    setTimeout(() => stationOnDemand(id), 50); return;
+  }
+  // Rounded: the orbit controls move the camera by rounding errors in every frame.
+  const round = (values) => Array.from(values, (v) => Math.round(v * 1e4));
+  const state = () => {
+    const c = s.camera, el = s.renderer.domElement;
+    const parts = [round(c.position.toArray()), round(c.quaternion.toArray()),
+                   round(c.projectionMatrix.elements), el.width, el.height];
+    s.scene.traverse((o) => {
+      const m = o.material, g = o.geometry, p = g && g.attributes && g.attributes.position;
+      parts.push(o.id, o.visible, o.position.toArray(), o.quaternion.toArray(),
+                 o.scale.toArray(), m && m.color ? m.color.getHex() : '', m ? m.opacity : '');
+      if (o.isPoints && p) {
+        let sum = 0;
+        for (let i = 0; i < p.array.length; i++) sum += p.array[i] * (i % 7 + 1);
+        parts.push(p.count, sum);
+      }
+    });
+    return parts.join();
+  };
+  window.stationState = state;
+  let drawn = null, changed = true;
+  const gl = s.renderer.render.bind(s.renderer);
+  s.renderer.render = (scene, camera) => {
+    window.stationTicks += 1;
+    const now = state();
+    changed = now !== drawn;
+    if (changed) { drawn = now; gl(scene, camera); window.stationFrames += 1; }
+  };
+  for (const t of [s.text_renderer, s.text3d_renderer]) {
+    const draw = t.render.bind(t);
+    t.render = (scene, camera) => { if (changed) draw(scene, camera); };
+  }
+}
 document.addEventListener('DOMContentLoaded', stationWatch);
+setInterval(stationCountdown, 250);
 </script>
 <style>
 body.station-waiting .station-banner { background: #f9a825 !important; color: #000 !important;
   animation: station-pulse 1s ease-in-out infinite alternate; }
 @keyframes station-pulse { from { opacity: 1; } to { opacity: 0.7; } }
-.station-banner { background: #37474f; color: #fff; padding: 8px 16px; font-size: 1.3em; }
+.station-banner { background: #37474f; color: #fff; padding: 8px 16px; font-size: 1.3em;
+  white-space: nowrap; overflow: hidden; text-overflow: ellipsis; }
 </style>
 """
 
@@ -208,19 +268,22 @@ class StationServer:
         banner = ui.label('No request waiting').classes('station-banner w-full')
         with ui.row().classes('w-full no-wrap items-start'):
             scene, objects = self.build_scene()
-            with ui.column().classes('gap-1').style('min-width: 360px'):
-                request = ui.html('', sanitize=False).props(
-                    'data-request-id="" data-request-key="" data-deadline="0"')
-                ui.label().props('id=station-time-left').classes('text-2xl font-bold')
+            # The moves' buttons never move: above them only the banner and the countdown,
+            # both of a fixed height; what varies (the request, the view) is below them. (The
+            # countdown once appeared 250 ms after the request and pushed the buttons a row
+            # down: a quick click meant for move 5 landed on 4.)
+            with ui.column().classes('gap-1').style(f'width: {PANEL_WIDTH}px'):
+                ui.label().props('id=station-time-left').classes('text-2xl font-bold').style(
+                    'height: 2.5rem; line-height: 2.5rem')
                 buttons = []
                 for a in range(6):
                     b = ui.button(f'{KEYS[a].upper()}  {ACTION_NAMES[a]} ({SIGNS[a]})').props(
-                        f'data-move="{a}" data-key="{KEYS[a]}" no-caps align=left'
+                        f'data-move="{a}" data-key="{KEYS[a]}" no-caps no-wrap align=left'
                     ).classes('w-full')
                     b.on('click', js_handler=f'() => stationAnswer({a})')
                     buttons.append(b)
                 none = ui.button(f'{NO_ADVICE_KEY.upper()}  no advice').props(
-                    f'data-move="{NONE}" data-key="{NO_ADVICE_KEY}" no-caps align=left '
+                    f'data-move="{NONE}" data-key="{NO_ADVICE_KEY}" no-caps no-wrap align=left '
                     'color=grey-7').classes('w-full')
                 none.on('click', js_handler=f'() => stationAnswer("{NONE}")')
                 buttons.append(none)
@@ -228,30 +291,27 @@ class StationServer:
                                               zip(KEYS, ACTION_NAMES))
                          + f", {NO_ADVICE_KEY.upper()} no advice. Click a move's ball in "
                          'the scene, too. Drag to turn, scroll to zoom.').classes('text-sm')
+                request = ui.html('', sanitize=False).props(
+                    'data-request-id="" data-request-key="" data-deadline="0" data-moves=""')
                 view = ui.label().classes('text-base')
                 robot = ui.label().classes('text-sm')
                 outcome = ui.label().classes('text-sm text-grey-8')
         limited = self.view_box is not None
-
-        def on_scene_click(event: Any) -> None:
-            for hit in event.hits:
-                if hit.object_name.startswith('move-'):
-                    r = self.desk.current()
-                    if r is not None:
-                        self.desk.answer({'request_id': r.rid, 'key': r.key,
-                                          'move': int(hit.object_name[5:])}, page)
-                    return
-        scene.on_click(on_scene_click)
-        state: dict[str, Any] = {'rid': None, 'robot': None, 'path': None}
+        # The scene's pick and its drawing on demand are the page's (PAGE_JS): a click on a
+        # move's ball answers the request the page shows, as a button does.
+        scene.on('click3d', js_handler='(e) => stationPick(e)')
+        scene.on('init', js_handler=f'() => stationOnDemand({scene.id})')
+        state: dict[str, Any] = {'key': None, 'robot': None, 'path': None}
         arrows = self.build_arrows(scene)
 
         def update(snap: dict[str, Any]) -> None:
             req = snap['request']
-            rid = req['request_id'] if req else None
             outcome.text = snap['last_outcome']
-            if rid != state['rid']:
-                state['rid'] = rid
+            # A request is told by its key (two requesters may use the same id).
+            if (req['key'] if req else None) != state['key']:
+                state['key'] = req['key'] if req else None
                 if req:
+                    rid = req['request_id']
                     request.props['data-request-id'] = str(rid)
                     banner.text = (f'ADVICE WANTED: request {rid} (episode {req["episode"]}, '
                                    f'step {req["step"]})')
@@ -276,7 +336,7 @@ class StationServer:
                         b.props['color'] = 'primary'
                 for b in buttons:
                     b.set_enabled(req is not None)
-                self.draw_arrows(arrows, req)
+                request.props['data-moves'] = 'shown' if self.draw_arrows(arrows, req) else ''
             self.draw_robot(objects, state, snap['robot'], req)
             cell = req['cell'] if req else snap['robot']['cell']
             if limited:
@@ -367,16 +427,19 @@ class StationServer:
             group.visible(False)
         return {'group': group, 'lines': lines, 'balls': balls}
 
-    def draw_arrows(self, arrows: dict[str, Any], req: dict[str, Any] | None) -> None:
+    def draw_arrows(self, arrows: dict[str, Any], req: dict[str, Any] | None) -> bool:
+        """Draw the six moves around the request's cell (hidden outside a limited view or
+        with no request); whether they are drawn."""
         if req is None or (self.view_box is not None and not self.world.in_view(req['cell'])):
             arrows['group'].visible(False)
-            return
+            return False
         arrows['group'].move(*centre(req['cell']))
         for a in range(6):
             colour = COLOURS.get(req['moves'][a], '#000')
             arrows['lines'][a].material(colour)
             arrows['balls'][a].material(colour)
         arrows['group'].visible(True)
+        return True
 
     # --- the experimenter's page ------------------------------------------------------------
 
