@@ -8,7 +8,7 @@ import re
 import shutil
 import tempfile
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 CHROMIUM = '/usr/bin/chromium'
 CHROMEDRIVER = '/usr/bin/chromedriver'
@@ -26,6 +26,20 @@ def why_no_browser() -> str:
         if not os.access(path, os.X_OK):
             return f"no {path}: install Debian's {package} (make browser, as root)"
     return ''
+
+
+def browser_or_skip() -> Iterator[Browser]:
+    """A test's browser (a fixture's body: ``yield from browser_or_skip()``), or the test
+    skipped saying why there is none."""
+    import pytest
+    why = why_no_browser()
+    if why:
+        pytest.skip(f'no browser for the station tests: {why}')
+    b = Browser()
+    try:
+        yield b
+    finally:
+        b.close()
 
 
 class Browser:
@@ -99,6 +113,25 @@ class Browser:
         from selenium.webdriver.common.by import By
         self.driver.find_element(By.CSS_SELECTOR, f'button[data-move="{move}"]').click()
 
+    def click_ball(self, move: int) -> None:
+        """Click the centre of the move's ball in the 3D scene, as a person does."""
+        from selenium.webdriver.common.action_chains import ActionChains
+        from selenium.webdriver.common.by import By
+        x, y = self.driver.execute_script(BALL_JS, move)
+        canvas = self.driver.find_element(By.CSS_SELECTOR, '.nicegui-scene canvas')
+        size = canvas.size
+        ActionChains(self.driver).move_to_element_with_offset(
+            canvas, int(x - size['width'] / 2), int(y - size['height'] / 2)).click().perform()
+
+    def watch_layout(self) -> None:
+        """Note the move buttons' places each time the request shown or the countdown
+        changes (``layouts()``)."""
+        self.driver.execute_script(LAYOUT_JS)
+
+    def layouts(self) -> list[list[Any]]:
+        """[what changed, the buttons' 'left,top' each] since watch_layout()."""
+        return self.driver.execute_script('return window.stationLayouts;')
+
     def press(self, key: str) -> None:
         from selenium.webdriver.common.action_chains import ActionChains
         ActionChains(self.driver).send_keys(key).perform()
@@ -108,6 +141,36 @@ class Browser:
         import json
         self.driver.execute_script(
             f"emitEvent('station_answer', {json.dumps(message)});")
+
+    def click_while_waiting(self, rid: str, move: int | str) -> bool:
+        """Click ``move`` for request ``rid``; False if the page moved on meanwhile (a button
+        redrawn under the click is clicked again while ``rid`` waits)."""
+        from selenium.common.exceptions import StaleElementReferenceException
+        for _ in range(5):
+            if self.request_id() != rid:
+                return False
+            try:
+                self.click_move(move)
+                return True
+            except StaleElementReferenceException:
+                continue
+        return False
+
+    def requests(self, running: Callable[[], bool]) -> Iterator[tuple[str, list[int]]]:
+        """(id, the robot's cell) of each new request the page shows while ``running()``:
+        a scripted person's eyes. The caller answers each before asking for the next."""
+        last = ''
+        while running():
+            try:
+                rid = self.wait_request(last, timeout=3.0)
+            except AssertionError:
+                continue  # nothing new: the caller's running() says whether more may come
+            info = self.request_info()
+            if info['id'] != rid or not info['cell']:
+                continue  # the page moved on while it was read
+            assert info['waiting'], info  # the visible change
+            yield rid, [int(c) for c in info['cell'].split(',')]
+            last = rid
 
     def wait(self, cond: Callable[[], Any], timeout: float, what: str) -> Any:
         deadline = time.monotonic() + timeout
@@ -122,6 +185,44 @@ class Browser:
     def wait_request(self, other_than: str = '', timeout: float = 30.0) -> str:
         return self.wait(lambda: (lambda r: r if r and r != other_than else '')(
             self.request_id()), timeout, f'a request other than {other_than!r}')
+
+
+BALL_JS = """
+const el = document.querySelector('.nicegui-scene'), s = getElement(el);
+const ball = s.scene.getObjectByName('move-' + arguments[0]);
+const v = ball.position.clone().applyMatrix4(ball.parent.matrixWorld).project(s.camera);
+const c = s.renderer.domElement;
+return [(v.x + 1) / 2 * c.clientWidth, (1 - v.y) / 2 * c.clientHeight];
+"""
+"""The pixel (from the canvas' top left) of a move's ball's centre, by the scene's camera."""
+LAYOUT_JS = """
+window.stationLayouts = [];
+const places = () => Array.from(document.querySelectorAll('button[data-move]'), (b) => {
+  const r = b.getBoundingClientRect(); return Math.round(r.left) + ',' + Math.round(r.top); });
+const note = (what) => window.stationLayouts.push([what, places()]);
+const r = document.querySelector('[data-request-id]'),
+      t = document.getElementById('station-time-left');
+new MutationObserver(() => note('request ' + r.dataset.requestId)).observe(
+  r, {attributes: true, attributeFilter: ['data-request-id']});
+new MutationObserver(() => note('countdown ' + t.textContent)).observe(
+  t, {childList: true, characterData: true, subtree: true});
+note('start');
+"""
+
+
+def expert(max_steps: int) -> Callable[[list[int]], list[int]]:
+    """The optimal moves (by Q*, ties all kept) of a cell of world I: a scripted expert."""
+    import numpy as np
+
+    from ccrl_ros.config import AdvisorConfig, EnvConfig
+    from ccrl_ros.core.world import load_world, optimal_q
+    world = load_world('I')
+    q = optimal_q(world.compile(EnvConfig(max_steps=max_steps)), AdvisorConfig().gamma)
+
+    def best(cell: list[int]) -> list[int]:
+        row = q[world.index(cell)]
+        return [int(a) for a in np.flatnonzero(row >= row.max() - 1e-9)]
+    return best
 
 
 def start_line(log_path: str, timeout: float = 60.0, proc: Any = None) -> tuple[str, str]:

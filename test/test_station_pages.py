@@ -11,13 +11,12 @@ import time
 import pytest
 
 from conftest import node_cmd, start
+from ccrl_ros.nodes.station_desk import KEYS
 from station_browser import Asker, Browser, start_line, why_no_browser
 
 pytest.importorskip('rclpy')
 
 pytestmark = pytest.mark.ros
-
-FPS = '3'  # see test_station_session.FPS
 
 
 @pytest.fixture
@@ -39,7 +38,7 @@ def browsers():
 
 def station(tmp_path, ros_env, *params: str):
     log = tmp_path / 'station.log'
-    args = ['-r', '__ns:=/st', '-p', f'fps:={FPS}']
+    args = ['-r', '__ns:=/st']
     for p in params:
         args += ['-p', p]
     proc = start(node_cmd('station', *args), ros_env, str(log))
@@ -51,6 +50,16 @@ def outcome(b: Browser) -> str:
     return b.driver.execute_script(
         "return Array.from(document.querySelectorAll('.text-grey-8')).map(e => e.innerText)"
         ".join(' ');")
+
+
+def drawn(page: Browser, ticks_after: int) -> list[int]:
+    """[frames drawn, loop ticks] of the page's scene once its loop has ticked ``ticks_after``
+    more times."""
+    def counts() -> list[int]:
+        return page.driver.execute_script('return [window.stationFrames, window.stationTicks];')
+    start = counts()[1]
+    return page.wait(lambda: (lambda c: c if c[1] >= start + ticks_after else None)(counts()),
+                     60, f'{ticks_after} ticks of the scene')
 
 
 def wait_log(log, text: str, timeout: float = 20.0) -> None:
@@ -136,6 +145,56 @@ def test_two_pages_a_reload_and_every_refused_answer(tmp_path, ros_env, rclpy_co
         proc.wait(timeout=30)
     text = log.read_text()
     assert 'station done: 3 advised, 1 declined, 0 timed out, 1 superseded' in text, text
+
+
+QUICK = 36
+"""Requests in test_quick_requests: each of the six moves four times by a button's click, and
+twice each by its key and by its ball in the scene."""
+
+
+def test_quick_requests_each_answer_is_the_move_clicked_or_typed(tmp_path, ros_env,
+                                                                 rclpy_context, browsers):
+    # As benchmarks/station.py: answered the moment the page shows the request. The move
+    # buttons once moved a row down when the countdown appeared (250 ms after the request),
+    # and a quick click meant for move 5 sent move 4 (request_id=66 action=4).
+    from ccrl_ros.core.world import load_world
+    world = load_world('I')
+    free = [c for c in ((x, y, z) for x in range(1, 9) for y in range(1, 9) for z in range(1, 9))
+            if c not in world.obstacles and c != world.goal]
+    proc, log, _name, url = station(tmp_path, ros_env, 'timeout:=60.0')
+    asker = Asker(rclpy_context, '/st')
+    page = browsers()
+    page.open(url)
+    page.watch_layout()
+    try:
+        for i in range(QUICK):
+            move, how = i % 6, ('click', 'click', 'key', 'click', 'click', 'ball')[i // 6]
+            future, rid, _ = asker.ask(free[i * 7 % len(free)], step=i)
+            page.wait(lambda: page.request_id() == str(rid), 30, f'request {rid} shown')
+            if how == 'click':
+                page.click_move(move)
+            elif how == 'key':
+                page.press(KEYS[move])
+            else:
+                page.wait(lambda: page.driver.execute_script(
+                    "return document.querySelector('[data-request-id]').dataset.moves;"),
+                    30, 'the moves drawn')
+                page.click_ball(move)
+            assert asker.reply(future) == (True, f'request_id={rid} action={move}'), (i, how)
+        layouts = page.layouts()
+        # Nothing changes now: the scene's loop ticks on, and draws no frame.
+        page.wait(lambda: page.request_id() == '', 30, 'the last request cleared')
+        idle = drawn(page, ticks_after=5)
+        assert drawn(page, ticks_after=20)[0] == idle[0], idle
+    finally:
+        asker.close()
+        proc.terminate()
+        proc.wait(timeout=30)
+    # The buttons stayed where they were, with a request shown or not, before and after the
+    # countdown started.
+    assert len({tuple(places) for _what, places in layouts}) == 1, layouts
+    assert sum(what.startswith('countdown ') and what != 'countdown ' for what, _ in layouts)
+    assert f'station done: {QUICK} advised, 0 declined' in log.read_text()
 
 
 def test_the_limited_view(tmp_path, ros_env, rclpy_context, browsers):

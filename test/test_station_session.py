@@ -10,33 +10,22 @@ from __future__ import annotations
 import json
 import re
 
-import numpy as np
 import pytest
 
 from conftest import session_dir, start_launch
-from station_browser import START_LINE, Browser, why_no_browser
+from station_browser import START_LINE, browser_or_skip, expert
 
 pytest.importorskip('rclpy')
 
 pytestmark = pytest.mark.ros
 
-FPS = 3
-"""The scene's frame rate in the tests: a GPU-less machine shared with others draws each frame
-on the CPU, and at 15 fps selenium's commands waited seconds for the busy page (seen here)."""
 NO_ADVICE_EVERY = 17
 """Every 17th request the person answers "no advice" (the button), the rest a move."""
 
 
 @pytest.fixture
 def browser():
-    why = why_no_browser()
-    if why:
-        pytest.skip(f'no browser for the station tests: {why}')
-    b = Browser()
-    try:
-        yield b
-    finally:
-        b.close()
+    yield from browser_or_skip()
 
 
 def wait_start_line(out, timeout: float = 120.0) -> str:
@@ -57,46 +46,31 @@ def wait_start_line(out, timeout: float = 120.0) -> str:
 def test_a_scripted_expert_advises_a_whole_session_through_the_page(tmp_path, ros_env,
                                                                     browser):
     from ccrl_ros import cli
-    from ccrl_ros.config import AdvisorConfig, EnvConfig
-    from ccrl_ros.core.world import load_world, optimal_q
     episodes, max_steps = 4, 40
     system = {'session': {'world': 'I', 'episodes': episodes, 'seed': 3,
                           'env': {'max_steps': max_steps},
                           'method': {'method': 'ccrl', 'k': 2, 'lam': 1.0,
                                      'omega': float('inf'), 'warmup': 'guided',
                                      'convergence': 'off'}},
-              'advisor': 'station', 'nodes': {'station': {'timeout': 60.0, 'fps': FPS}}}
+              'advisor': 'station', 'nodes': {'station': {'timeout': 60.0}}}
     out = start_launch(tmp_path, ros_env, system)
     url = wait_start_line(out)
     assert re.fullmatch(r'http://127\.0\.0\.1:\d+/', url), url
-    world = load_world('I')
-    q = optimal_q(world.compile(EnvConfig(max_steps=max_steps)), AdvisorConfig().gamma)
+    best = expert(max_steps)
     browser.open(url)
     given: dict[int, int | None] = {}
-    last = ''
-    while out.proc.poll() is None:
-        try:
-            rid = browser.wait_request(last, timeout=3.0)
-        except AssertionError:
-            continue  # the session may be over: the loop's test says so
-        info = browser.request_info()
-        if info['id'] != rid or not info['cell']:
-            continue
-        assert info['waiting'], info  # the visible change
-        cell = [int(c) for c in info['cell'].split(',')]
-        row = q[world.index(cell)]
+    for rid, cell in browser.requests(lambda: out.proc.poll() is None):
         n = len(given) + 1
         if n % NO_ADVICE_EVERY == 0:
             move: int | None = None
             browser.click_move('none')
         else:
-            move = int(np.flatnonzero(row >= row.max() - 1e-9)[0])
+            move = best(cell)[0]
             if n % 3 == 0:
                 browser.press('wsadeq'[move])
             else:
                 browser.click_move(move)
         given[int(rid)] = move
-        last = rid
     text = out.finish(timeout=60)
     assert out.proc.returncode == 0, text
     assert len(given) > 40, (len(given), text)

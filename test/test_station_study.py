@@ -20,7 +20,7 @@ import yaml
 pytest.importorskip('rclpy')
 
 from conftest import PYTHON, REPO
-from station_browser import Browser, why_no_browser
+from station_browser import browser_or_skip, expert
 from test_ros_study import CONDITIONS, analyse, run_study
 
 pytestmark = pytest.mark.ros  # as test_station_session.py: `slow` is for tests without ROS
@@ -29,23 +29,14 @@ P = 0.8
 DELAY = 0.3
 """Seconds the person looks at a request before answering (measured from when the page shows
 it, so the response time is this plus the page's own latency)."""
-FPS = 3
 TIMEOUT = 30.0
 """The station's wait for an answer: at 5 s a loaded machine drew some requests too late
 (70 of 161 timed out in one run, and the session took 8 minutes instead of 2)."""
-"""The scene's frame rate (test_station_session.py says why it is low)."""
 
 
 @pytest.fixture
 def browser():
-    why = why_no_browser()
-    if why:
-        pytest.skip(f'no browser for the station tests: {why}')
-    b = Browser()
-    try:
-        yield b
-    finally:
-        b.close()
+    yield from browser_or_skip()
 
 
 def wait_until(cond, timeout: float, what: str, out) -> object:
@@ -57,21 +48,6 @@ def wait_until(cond, timeout: float, what: str, out) -> object:
         assert out.proc.poll() is None, f'the study exited before {what}:\n{out.text}'
         assert time.monotonic() < deadline, f'timed out waiting for {what}:\n{out.text}'
         time.sleep(0.05)
-
-
-def click(browser: Browser, rid: str, move: int) -> bool:
-    """Click ``move`` for request ``rid``; False if the page moved on meanwhile (the page
-    redraws its buttons when a request ends: a stale button is retried while ``rid`` waits)."""
-    from selenium.common.exceptions import StaleElementReferenceException
-    for _ in range(5):
-        if browser.request_id() != rid:
-            return False
-        try:
-            browser.click_move(move)
-            return True
-        except StaleElementReferenceException:
-            continue
-    return False
 
 
 def status(folder) -> dict:
@@ -87,12 +63,10 @@ def test_a_person_at_the_station_advises_a_study_through_the_browser(tmp_path, r
 
     from ccrl_ros import protocol
     from ccrl_ros.bag.reader import iter_messages
-    from ccrl_ros.config import AdvisorConfig, EnvConfig
-    from ccrl_ros.core.world import load_world, optimal_q
     max_steps = 60
     proto = {'study': {'name': 'web', 'seed': 3, 'person': 'station'},
              'session': {'world': 'I', 'episodes': 5, 'env': {'max_steps': max_steps}},
-             'system': {'nodes': {'station': {'timeout': TIMEOUT, 'fps': FPS}}},
+             'system': {'nodes': {'station': {'timeout': TIMEOUT}}},
              'conditions': [CONDITIONS[0]], 'participants': ['p01']}
     path = tmp_path / 'protocol.yaml'
     path.write_text(yaml.safe_dump(proto))
@@ -107,27 +81,15 @@ def test_a_person_at_the_station_advises_a_study_through_the_browser(tmp_path, r
     assert re.fullmatch(r'http://127\.0\.0\.1:\d+/', url), url
     assert status(folder)['url'] == url and status(folder)['state'] == 'running'
 
-    world = load_world('I')
-    q = optimal_q(world.compile(EnvConfig(max_steps=max_steps)), AdvisorConfig().gamma)
+    best = expert(max_steps)
     rng = np.random.default_rng(5)
     browser.open(url)
     given: dict[int, int] = {}
-    last = ''
-    while out.proc.poll() is None:
-        try:
-            rid = browser.wait_request(last, timeout=3.0)
-        except AssertionError:
-            continue  # the session may be over: the loop's test says so
-        info = browser.request_info()
-        if info['id'] != rid or not info['cell']:
-            continue
-        row = q[world.index([int(c) for c in info['cell'].split(',')])]
-        best = np.flatnonzero(row >= row.max() - 1e-9)
-        move = int(rng.choice(best) if rng.random() < P else rng.integers(6))
+    for rid, cell in browser.requests(lambda: out.proc.poll() is None):
+        move = int(rng.choice(best(cell)) if rng.random() < P else rng.integers(6))
         time.sleep(DELAY)
-        if click(browser, rid, move):
+        if browser.click_while_waiting(rid, move):
             given[int(rid)] = move
-        last = rid
     text = out.finish(timeout=120)
     assert out.proc.returncode == 0, text
     assert len(given) > 50, (len(given), text)

@@ -59,8 +59,9 @@ EXTRAS = {
         'The secret the page URLs carry (?token=...). Empty: none on loopback, a random one '
         'otherwise.')),
     'fps': (15, fields.number(
-        "Frames per second the page's 3D scene is drawn at (it redraws continuously: "
-        "without a GPU each frame costs the browser's CPU; NiceGUI's default is 20).",
+        "Frames per second at most of the page's 3D scene: it is drawn only when something "
+        'in it changes (the person turns or zooms it, the robot moves, a request comes), '
+        "so this bounds the browser's CPU while the scene changes (NiceGUI's default 20).",
         1, 60, integer=True)),
     'outside_view': ('no_advice', fields.choice(
         'A limited-view request for a cell outside the field of view: no_advice (answered '
