@@ -114,6 +114,12 @@ def main() -> int:
             with open(args.json, 'w', encoding='utf-8') as f:
                 json.dump(result, f, indent=1)
         return 0
+    except Exception:
+        if browser is not None:  # why the page failed, if it says (e.g. NiceGUI reloaded it)
+            for line in browser.console():
+                if 'ReadPixels' not in line:
+                    print(f'page console: {line}', file=sys.stderr)
+        raise
     finally:
         if asker is not None:
             asker.close()

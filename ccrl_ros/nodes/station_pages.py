@@ -25,6 +25,8 @@ ANSWER_EVENT = 'station_answer'
 COLOURS = {'free': '#2e7d32', 'BLOCKED': '#c62828', 'wall': '#757575', 'GOAL': '#f9a825'}
 MODE_NAMES = {0: 'autonomous', 1: 'guided', 2: 'advice refused', 3: 'converged',
               4: 'warm-up'}
+RECONNECT_TIMEOUT = 30.0
+"""Seconds a page's lost connection may take to come back before NiceGUI drops the page."""
 PANEL_WIDTH = 400
 """Pixels of the column beside the scene: a move's button with what it meets on one line."""
 ROBOT_PERIOD = 0.1
@@ -184,7 +186,11 @@ class StationServer:
         app = FastAPI()
         ui.page('/')(self.person_page)
         ui.page('/experimenter')(self.experimenter_page)
-        ui.run_with(app, title=self.title, show_welcome_message=False, reconnect_timeout=5.0)
+        # NiceGUI pings every 0.8 and waits 0.4 reconnect timeouts for the answer; at 5 s a
+        # loaded machine (load 19) missed the 2 s and the page reloaded itself mid-request
+        # ("implicit handshake failed"), its buttons gone under the person's click.
+        ui.run_with(app, title=self.title, show_welcome_message=False,
+                    reconnect_timeout=RECONNECT_TIMEOUT)
         family = socket.AF_INET6 if ':' in host else socket.AF_INET
         sock = socket.socket(family, socket.SOCK_STREAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
