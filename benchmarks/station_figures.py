@@ -4,20 +4,21 @@ scripted expert at the person's page and the experimenter's page beside it.
     python benchmarks/station_figures.py --out docs/figures        # domain 222
 
 Runs ``ccrl launch --advisor station`` (world I, CCRL guided from the start, advisor 0 with
-``view: limited``), answers every request on the page with the optimal move, takes
-``station_person.png`` while request ``--shot-at`` (of those the person is asked) waits, and
-``station_experimenter.png`` two requests later.
+``view: limited``), answers every request on the page with the optimal move, and once the
+experimenter's page shows an IR (episode ``--shot-from`` on, after 2K episodes) and charts
+two episodes of it, takes both pages at one moment while a request inside the view waits:
+``station_person.png`` and ``station_experimenter.png``.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import subprocess
 import sys
 import tempfile
 import time
 
-import numpy as np
 import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -28,20 +29,18 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--out', default=os.path.join(REPO, 'docs', 'figures'))
     ap.add_argument('--domain', type=int, default=222)
-    ap.add_argument('--episodes', type=int, default=8)
-    ap.add_argument('--shot-at', type=int, default=6)
+    ap.add_argument('--episodes', type=int, default=10)
+    ap.add_argument('--shot-from', type=int, default=7)
     args = ap.parse_args()
-    from ccrl_ros.config import AdvisorConfig, EnvConfig
-    from ccrl_ros.core.world import load_world, optimal_q
-    from station_browser import START_LINE, Browser
+    from station_browser import START_LINE, Browser, expert
     tmp = tempfile.mkdtemp(prefix='ccrl-figures-')
     system = {'session': {'world': 'I', 'episodes': args.episodes, 'seed': 5,
                           'env': {'max_steps': 60},
                           'advisor': {'view': 'limited'},
-                          'method': {'method': 'ccrl', 'k': 2, 'lam': 0.05, 'omega': 3.0,
+                          'method': {'method': 'ccrl', 'k': 2, 'lam': 0.5, 'omega': 3.0,
                                      'warmup': 'guided', 'convergence': 'off'}},
               'advisor': 'station', 'out_dir': os.path.join(tmp, 'runs'),
-              'nodes': {'station': {'timeout': 30.0, 'fps': 5}}}
+              'nodes': {'station': {'timeout': 30.0}}}
     path = os.path.join(tmp, 'system.yaml')
     with open(path, 'w', encoding='utf-8') as f:
         yaml.safe_dump(system, f)
@@ -62,31 +61,28 @@ def main() -> int:
             if proc.poll() is not None:
                 raise SystemExit(open(log).read())
             time.sleep(0.1)
-        world = load_world('I')
-        q = optimal_q(world.compile(EnvConfig(max_steps=60)), AdvisorConfig().gamma)
+        best = expert(60)
         person, experimenter = Browser(1400, 900), Browser(1300, 1050)
         person.open(url)
         experimenter.driver.get(url + 'experimenter')
-        asked, last = 0, ''
-        while proc.poll() is None:
-            try:
-                rid = person.wait_request(last, timeout=2.0)
-            except AssertionError:
-                continue
-            info = person.request_info()
-            if info['id'] != rid or not info['cell']:
-                continue
+        asked, shot = 0, False
+
+        def later_in_session() -> bool:
+            head = experimenter.driver.execute_script(
+                "const h = document.querySelector('[data-experimenter=head]');"
+                "return h ? h.innerText : '';")
+            m = re.match(r'episode (\d+): .*\| IR (\S+) ', head)
+            return bool(m) and int(m.group(1)) >= args.shot_from and m.group(2) != 'undefined'
+        for rid, cell in person.requests(lambda: proc.poll() is None):
             asked += 1
-            if asked == args.shot_at:
+            if not shot and later_in_session():
+                shot = True
                 time.sleep(1.5)  # the beep's pulse and the scene settled
                 person.driver.save_screenshot(os.path.join(args.out, 'station_person.png'))
-            if asked == args.shot_at + 2:
                 experimenter.driver.save_screenshot(os.path.join(args.out,
                                                                  'station_experimenter.png'))
-            cell = [int(c) for c in info['cell'].split(',')]
-            row = q[world.index(cell)]
-            person.click_move(int(np.flatnonzero(row >= row.max() - 1e-9)[0]))
-            last = rid
+                print(f'screenshots at request {rid} (cell {cell})', flush=True)
+            person.click_while_waiting(rid, best(cell)[0])
         print(f'{asked} requests asked of the person; screenshots in {args.out}; '
               f'session in {tmp}')
         return proc.wait()
