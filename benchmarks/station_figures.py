@@ -72,7 +72,9 @@ def main() -> int:
                 "const h = document.querySelector('[data-experimenter=head]');"
                 "return h ? h.innerText : '';")
             m = re.match(r'episode (\d+): .*\| IR (\S+) ', head)
-            return bool(m) and int(m.group(1)) >= args.shot_from and m.group(2) != 'undefined'
+            if m is None:
+                return False
+            return int(m.group(1)) >= args.shot_from and m.group(2) != 'undefined'
         for rid, cell in person.requests(lambda: proc.poll() is None):
             asked += 1
             if not shot and later_in_session():
