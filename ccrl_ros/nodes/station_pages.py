@@ -366,7 +366,8 @@ class StationServer:
         cell, goal = req['cell'], list(self.world.goal)
         off = ', '.join(f'{g - c:+d} {axis}' for g, c, axis in zip(goal, cell, 'xyz'))
         rows = ''.join(
-            f'<tr><td><b>{KEYS[a].upper()}</b></td><td>{ACTION_NAMES[a]} ({SIGNS[a]})</td>'
+            f'<tr><td style="padding-right:6px"><b>{KEYS[a].upper()}</b></td>'
+            f'<td style="padding-right:10px">{ACTION_NAMES[a]} ({SIGNS[a]})</td>'
             f'<td style="color:{COLOURS.get(w, "#000")}"><b>{w}</b></td></tr>'
             for a, w in enumerate(req['moves']))
         return (f'<div style="font-size:1.1em"><b>Request {req["request_id"]}</b> from '
