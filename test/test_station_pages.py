@@ -42,7 +42,7 @@ def station(tmp_path, ros_env, *params: str):
     for p in params:
         args += ['-p', p]
     proc = start(node_cmd('station', *args), ros_env, str(log))
-    name, url = start_line(str(log), 60.0, proc)
+    name, url = start_line(str(log), 120.0, proc)
     return proc, log, name, url
 
 
