@@ -185,3 +185,15 @@ def test_human_side_a_steady_person(tmp_path):
     assert a.estimate.best == 'reliable'
     rho = a.estimate.fits['reliable'].params['rho']
     assert rho.contains(0.8)
+
+
+@pytest.mark.filterwarnings('ignore')
+def test_a_person_who_lets_nearly_every_request_time_out_gets_no_trend_not_a_crash():
+    # Quasi-separation: the logistic fit runs off to a slope whose odds overflowed a float
+    # (OverflowError in ccrl analyze of a study whose person answered 0 of 504).
+    from ccrl_ros.analysis.runs.advisor_session import unanswered_trend
+    unanswered = np.ones(504, bool)
+    unanswered[:2] = False
+    tr = unanswered_trend(np.arange(1, 505), unanswered)
+    assert 'did not converge' in tr.note and math.isnan(tr.p) and math.isnan(tr.slope)
+    assert tr.first < tr.last == 1.0   # the halves are still reported

@@ -240,11 +240,23 @@ def unanswered_trend(episodes: np.ndarray, unanswered: np.ndarray) -> Trend:
         tr.note = (f'{tr.first:.3g} in the first half, {tr.last:.3g} in the second (no '
                    f'logistic fit: {str(err).splitlines()[0][:60]})')
         return tr
+    if not fit.mle_retvals.get('converged', True) or not all(
+            math.isfinite(v) for v in (beta, p, lo, hi)):
+        # Quasi-separation (nearly every request unanswered, as a person who let them time
+        # out): the fit runs off to huge slopes whose odds overflow; no test, the halves.
+        tr.note = (f'{tr.first:.3g} in the first half, {tr.last:.3g} in the second (the '
+                   'logistic fit did not converge)')
+        return tr
     tr.statistic, tr.p = beta, p
-    tr.slope, tr.slope_ci = math.exp(10 * beta), (math.exp(10 * lo), math.exp(10 * hi))
+    tr.slope, tr.slope_ci = _odds(beta), (_odds(lo), _odds(hi))
     tr.detail = (f'logistic regression on the episode: odds x{tr.slope:.3g} per 10 episodes '
                  f'[{tr.slope_ci[0]:.3g}, {tr.slope_ci[1]:.3g}]')
     return tr
+
+
+def _odds(beta: float) -> float:
+    """The odds ratio over 10 episodes; inf past the float range, never OverflowError."""
+    return math.exp(10 * beta) if 10 * beta < 709 else math.inf
 
 
 def skill_trend(optimal: np.ndarray, drift_p: float) -> Trend:
