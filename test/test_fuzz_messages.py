@@ -352,6 +352,38 @@ def test_fuzzed_advice_requests_get_a_reply(pool, wired, parameters):
 
 # --- afterwards ---------------------------------------------------------------------------------
 
+def one_bad_input_on_every_channel(pool, wired) -> None:
+    """One input of each kind the fuzz tests send, each refused (a log line or a failure
+    reply): the last test makes its own, so it holds alone or on a worker of its own (xdist
+    splits a file), and not only after the fuzz tests of its process. Their acknowledgement
+    also says every channel is matched both ways: alone, without it, the teleop command
+    below was lost to a half-matched reader and its 0.3 s answer timed out."""
+    from geometry_msgs.msg import Twist, TwistStamped
+    from rcl_interfaces.srv import SetParameters
+    from std_msgs.msg import Float64MultiArray, Int32MultiArray, String
+    wired['action'].publish(Int32MultiArray(data=[]))
+    wired['observation'].publish(Float64MultiArray(data=[math.nan]))
+    wired['mode'].publish(status({'x': '1'}))
+    wired['summary'].publish(status({'episode': 'x'}))
+    wired['config'].publish(String(data='[1, 2]'))
+    wired['twist'].publish(Twist())
+    wired['stamped'].publish(TwistStamped())   # frame '' where base_link is expected
+    for name in ('advisor', 'teleop'):
+        (result,) = pool.call(wired[name], SetParameters.Request()).results
+        assert not result.successful and 'bad request' in result.reason, result.reason
+    delivered(pool, wired['action'], 'simulator')
+    delivered(pool, wired['observation'], wired['mode'], 'learner')
+    delivered(pool, wired['summary'], wired['config'], 'supervisor')
+    delivered(pool, wired['twist'], wired['stamped'], 'teleop_advisor')
+    refusal_logged(pool, 'simulator', 'action refused')
+    refusal_logged(pool, 'learner', 'malformed observation ignored')
+    refusal_logged(pool, 'learner', 'malformed mode message ignored')
+    refusal_logged(pool, 'supervisor', 'malformed episode summary refused')
+    refusal_logged(pool, 'supervisor', 'unreadable session_config')
+    refusal_logged(pool, 'teleop_advisor', 'ignored')
+    refusal_logged(pool, 'advisor', 'bad advice request refused')
+
+
 def test_pool_survived_and_still_runs_the_reference_session(pool, wired):
     import yaml
     from geometry_msgs.msg import TwistStamped
@@ -361,7 +393,8 @@ def test_pool_survived_and_still_runs_the_reference_session(pool, wired):
     from std_srvs.srv import Trigger
 
     from ccrl_ros.core.session import run_session
-    pool.alive()  # every fuzzed message was acknowledged by its test
+    one_bad_input_on_every_channel(pool, wired)
+    pool.alive()  # every fuzzed message was acknowledged (by its test, and by the line above)
     # The teleop advisor takes a fresh command in its frame, and only that.
     request = SetParameters.Request(parameters=[
         Parameter(k, value=v).to_parameter_msg() for k, v in
