@@ -36,18 +36,18 @@ lint: $(STAMP)
 	$(PY) -m ruff check ccrl_ros test benchmarks launch setup.py
 	$(PY) -m mypy
 
-# Everything (--slow): the tests that start no ROS process, then the ROS tests, each phase in
-# two workers (pytest-xdist; a file per worker, so each module fixture is built once; every
-# ROS test claims a domain of its own, so the two workers never share one). WORKERS=0 runs
-# them one at a time in one process (`make test WORKERS=0`); --durations lists the slowest.
-WORKERS ?= 2
+# Everything (--slow), in one pytest run of three workers (pytest-xdist; a file per worker,
+# so each module fixture is built once; every ROS test claims a domain of its own, so the
+# workers never share one). --no-loadscope-reorder keeps conftest's order, the longest files
+# first (LONGEST_FILES), so no worker is left with a long file at the end. Three workers on
+# two cores: the ROS tests spend much of their time waiting on other processes (the fresh-clone
+# run of fb9bb74 used 1.45 cores on average), so a third keeps both cores busy.
+# WORKERS=0 runs everything one test at a time in one process (`make test WORKERS=0`);
+# --durations lists the slowest.
+WORKERS ?= 3
 test: $(STAMP) browser lint
-	@status=0; \
-	$(PY) -m pytest -q --slow -m 'not ros' -n $(WORKERS) --dist loadfile --durations=15 \
-	  || status=$$?; \
-	$(PY) -m pytest -q --slow -m ros -n $(WORKERS) --dist loadfile --durations=15 \
-	  || status=$$?; \
-	exit $$status
+	$(PY) -m pytest -q --slow -n $(WORKERS) --dist loadfile --no-loadscope-reorder \
+	  --durations=15
 
 bench: $(STAMP)
 	$(PY) benchmarks/engine.py

@@ -21,8 +21,9 @@
   what it waited for and what it last saw); ``wait_for_text``, ``wait_for_file``,
   ``wait_for_exit``, ``wait_for_episodes`` and ``Output.wait_for`` are named uses of it. A
   ``time.sleep`` left in a test is the behaviour under test (a freeze, a rate) and says so.
-* ``make test`` runs each phase (no ROS, then ROS) in two pytest-xdist workers, a file per
-  worker; ``make test WORKERS=0`` runs them one at a time.
+* ``make test`` runs every test, ROS or not, in one run of three pytest-xdist workers, a file
+  per worker, the files of ``LONGEST_FILES`` first; ``make test WORKERS=0`` runs them one at
+  a time.
 """
 from __future__ import annotations
 
@@ -129,7 +130,8 @@ SLOW_TESTS = {
     'test_lint.py': (
         'test_every_noqa_names_a_rule_the_linter_runs',),
     'test_markers.py': (
-        'test_unmarked_tests_cannot_start_ros',),
+        'test_the_longest_files_are_files_and_come_first',
+        'test_unmarked_tests_cannot_start_ros'),
     'test_reproduction.py': (
         'test_cli', 'test_missing_extras_are_named', 'test_sections_provenance_and_paper_numbers'),
     'test_sweep.py': (
@@ -159,6 +161,27 @@ SLOW_TESTS = {
 }
 
 
+# The files that take longest, longest first (whole-file seconds, both kinds of test; from
+# the fresh-clone run of fb9bb74 and the --durations=0 run of the tests without ROS on main
+# at 00:22 on 2026-12-24, scaled to one machine). `make test` runs every test in one pytest
+# run of three workers with --dist loadfile --no-loadscope-reorder: a file goes to the next
+# free worker in this order, so the long files start first and the short ones fill the gaps
+# at the end (xdist's own order is by number of tests). A stale entry costs time, not
+# correctness; test_markers.py checks that every name is a file.
+LONGEST_FILES = (
+    'test_ros_study.py', 'test_ros2_run.py', 'test_engine_fast.py', 'test_faults_nodes.py',
+    'test_analysis_ros.py', 'test_engine_exact.py', 'test_ros_beyond.py',
+    'test_sweep_output.py', 'test_station_study.py', 'test_bag_integrity.py',
+    'test_station_pages.py', 'test_station_session.py', 'test_recorder.py',
+    'test_analysis_bags.py', 'test_analysis_errors.py', 'test_faults_advisor.py',
+    'test_ros_teleop.py', 'test_fuzz_messages.py', 'test_ros_sessions.py', 'test_bag_damage.py',
+    'test_ros_scripted_person.py', 'test_advisor_fit.py', 'test_ros2_params.py',
+    'test_checkpoint.py', 'test_bag_readers.py', 'test_ros_discovery.py',
+    'test_advisor_session.py', 'test_cli.py', 'test_reproduction.py', 'test_advisor_match.py',
+    'test_field_ranges.py',
+)
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption('--slow', action='store_true',
                      help='also run the tests marked slow (make test does; so does naming '
@@ -166,6 +189,10 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FILES)}
+    # A stable sort: the files of LONGEST_FILES first in its order, the rest as collected;
+    # the tests of a file keep their order (module fixtures, a file's own sequence).
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
     for item in items:
         name = getattr(item, 'originalname', item.name)
         if name in SLOW_TESTS.get(item.path.name, ()):

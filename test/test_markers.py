@@ -92,6 +92,27 @@ def test_a_plain_run_leaves_the_slow_tests_out_and_make_test_runs_them() -> None
     assert 'no tests collected' in plain or '0 selected' in plain, plain
     assert 'test_cli.py::test_run_prints_measures' in everything, everything
     make = (Path(REPO) / 'Makefile').read_text().split('\ntest:', 1)[1].split('\n\n', 1)[0]
-    assert "pytest -q --slow -m 'not ros' -n $(WORKERS) --dist loadfile" in make, make
-    assert 'pytest -q --slow -m ros -n $(WORKERS) --dist loadfile' in make, make
-    assert '\nWORKERS ?= 2\n' in (Path(REPO) / 'Makefile').read_text()
+    assert 'pytest -q --slow -n $(WORKERS) --dist loadfile --no-loadscope-reorder' in make, make
+    assert "-m 'not ros'" not in make and '-m ros' not in make, make  # one run of both
+    assert '\nWORKERS ?= 3\n' in (Path(REPO) / 'Makefile').read_text()
+
+
+def test_the_longest_files_are_files_and_come_first() -> None:
+    from conftest import LONGEST_FILES
+    assert len(set(LONGEST_FILES)) == len(LONGEST_FILES)
+    for name in LONGEST_FILES:
+        assert (Path(REPO) / 'test' / name).is_file(), name
+    # The order a run collects: those files first, in that order, each file's tests in theirs.
+    run = subprocess.run([PYTHON, '-m', 'pytest', '--collect-only', '-q', '--slow', '-p',
+                          'no:cacheprovider', 'test/test_sweep_variants.py', 'test/test_core.py',
+                          'test/test_engine_exact.py', 'test/test_ros_study.py'],
+                         cwd=REPO, capture_output=True, text=True, timeout=300)
+    ids = [line for line in run.stdout.splitlines() if '::' in line]
+    files = list(dict.fromkeys(i.split('::')[0] for i in ids))
+    assert files == ['test/test_ros_study.py', 'test/test_engine_exact.py',
+                     'test/test_sweep_variants.py', 'test/test_core.py'], run.stdout
+    plain = subprocess.run([PYTHON, '-m', 'pytest', '--collect-only', '-q', '--slow', '-p',
+                            'no:cacheprovider', 'test/test_engine_exact.py'],
+                           cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert [i for i in ids if 'engine_exact' in i] == [
+        line for line in plain.stdout.splitlines() if '::' in line]
