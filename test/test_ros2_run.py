@@ -87,9 +87,11 @@ class Node:
 
 
 def run_session(prefix, env: dict, cwd: Path, order: tuple[str, ...], *args: str,
-                timeout: float = 180.0) -> dict[str, Node]:
+                timeout: float = 600.0) -> dict[str, Node]:
     """Start the nodes in ``order``, each once the one before it is up (the recorder, when
-    last, once the learner waits for nothing else), then wait until all have exited."""
+    last, once the learner waits for nothing else), then wait until all have exited (a
+    40-episode session took 179 s at load 30 in a fresh-clone run, past the 180 s this
+    waited before; the wait ends as soon as they have)."""
     cwd.mkdir(parents=True, exist_ok=True)
     nodes: dict[str, Node] = {}
     for name in order:
