@@ -14,6 +14,10 @@ than absolute figures across runs (the load average is printed for context).
     python benchmarks/engine.py                       # 1000 sessions, 200 episodes
     python benchmarks/engine.py --sessions 500 --threads 1 --lanes 1
     python benchmarks/engine.py --engine fast         # fast engine, with its ratios
+    python benchmarks/engine.py --engine fast --matrix --sessions 200   # per method/world/view
+
+``--matrix`` times the two engines on each method x world x view alone (``--sessions`` each,
+the order of the two engines alternating between repeats) and prints one ratio per cell.
 """
 from __future__ import annotations
 
@@ -46,13 +50,16 @@ FIELDS = ('steps', 'reached', 'mode', 'helped', 'requests', 'unavailable', 'ml',
           'converged_at', 'greedy_length', 'optimal_length')
 
 
-def make_sessions(n: int, episodes: int, world: str, base_seed: int) -> list[SessionConfig]:
-    """``n`` sessions cycling through every method x view (paper settings, tau 0.01 and 0.3)."""
+def make_sessions(n: int, episodes: int, world: str, base_seed: int,
+                  methods: tuple[str, ...] = METHODS,
+                  views: tuple[str, ...] = VIEWS) -> list[SessionConfig]:
+    """``n`` sessions cycling through ``methods`` x ``views`` (paper settings, tau 0.01 and
+    0.3)."""
     configs = []
     for i in range(n):
-        method = METHODS[i % len(METHODS)]
-        view = VIEWS[(i // len(METHODS)) % len(VIEWS)]
-        tau = (0.01, 0.3)[(i // (len(METHODS) * len(VIEWS))) % 2]
+        method = methods[i % len(methods)]
+        view = views[(i // len(methods)) % len(views)]
+        tau = (0.01, 0.3)[(i // (len(methods) * len(views))) % 2]
         configs.append(SessionConfig(
             world=world, episodes=episodes, seed=rng.session_seed(base_seed, 0, i),
             learner=LearnerConfig(beta=paper_beta(world)),
@@ -172,9 +179,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--engine', choices=('numba', 'fast'), default='numba',
                         help='the engine timed against the reference (fast: also against '
                         'the exact engine and a plain numba loop, in the same run)')
+    parser.add_argument('--matrix', action='store_true',
+                        help='fast / exact per method x world x view (--sessions each)')
     args = parser.parse_args(argv)
     numba.set_num_threads(args.threads)
     cache = WorldCache()
+    if args.matrix:
+        return matrix(args, cache)
     configs = make_sessions(args.sessions, args.episodes, args.world, args.seed)
     load = os.getloadavg()
     print(f'machine: {os.cpu_count()} CPUs, load average {load[0]:.2f} {load[1]:.2f} '
@@ -251,6 +262,41 @@ def compare_fast(args: argparse.Namespace, configs: list[SessionConfig], cache: 
           f'{p_best / 1e6:.1f} M steps/s, median {p_med / 1e6:.1f} M steps/s')
     print(f'ratio:     {best / p_best:.2f}x (best), {median / p_med:.2f}x (median) '
           'fast / plain loop')
+    return 0
+
+
+def matrix(args: argparse.Namespace, cache: WorldCache) -> int:
+    """fast / exact on each method x world x view alone, the engines' order alternating
+    between the ``--repeats`` rounds; the ratio of the median wall times of one cell's runs
+    (the same batch, so the same agent-steps up to the fast engine's own draws)."""
+    load = os.getloadavg()
+    print(f'machine: {os.cpu_count()} CPUs, load average {load[0]:.2f} {load[1]:.2f} '
+          f'{load[2]:.2f}; {args.threads} threads; {args.sessions} sessions x '
+          f'{args.episodes} episodes per cell, {args.repeats} alternating rounds')
+    print(f'{"world":5} {"view":7} {"method":10} {"exact M/s":>9} {"fast M/s":>8} '
+          f'{"fast/exact":>10}')
+    worst = math.inf
+    for world in ('I', 'II'):
+        for view in VIEWS:
+            for method in METHODS:
+                configs = make_sessions(args.sessions, args.episodes, world, args.seed,
+                                        (method,), (view,))
+                for engine in ('numba', 'fast'):  # compile or load, warm the caches
+                    run_engine(configs[:8], cache, args.lanes, args.threads, engine)
+                walls: dict[str, list[float]] = {'numba': [], 'fast': []}
+                steps = {}
+                for r in range(args.repeats):
+                    for engine in (('numba', 'fast') if r % 2 == 0 else ('fast', 'numba')):
+                        w0 = time.perf_counter()
+                        res = run_engine(configs, cache, args.lanes, args.threads, engine)
+                        walls[engine].append(time.perf_counter() - w0)
+                        steps[engine] = int(res.steps.sum())
+                e_rate = steps['numba'] / statistics.median(walls['numba'])
+                f_rate = steps['fast'] / statistics.median(walls['fast'])
+                worst = min(worst, f_rate / e_rate)
+                print(f'{world:5} {view:7} {method:10} {e_rate / 1e6:9.1f} '
+                      f'{f_rate / 1e6:8.1f} {f_rate / e_rate:9.2f}x', flush=True)
+    print(f'lowest fast / exact: {worst:.2f}x')
     return 0
 
 

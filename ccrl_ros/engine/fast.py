@@ -108,6 +108,24 @@ def _max(a: float, b: float) -> float:
 
 
 @njit(inline='always', fastmath=FASTMATH)
+def _min(a: float, b: float) -> float:
+    """a or b, the smaller (a select LLVM vectorises)."""
+    return a if a < b else b
+
+
+@njit(inline='always')
+def _uniform_f(key: np.uint64, episode: int, step: int) -> float:
+    """K._uniform, its 53-bit integer converted through int64 (the top 11 bits are 0, so the
+    value is the same), which vectorises without AVX-512's unsigned conversion."""
+    c = (np.uint64(episode) << K._STEP_BITS) | np.uint64(step)
+    z = key + c * K._GOLDEN
+    z = (z ^ (z >> K._S30)) * K._MIX1
+    z = (z ^ (z >> K._S27)) * K._MIX2
+    z = z ^ (z >> K._S31)
+    return np.float64(np.int64(z >> K._S11)) * K._UNIT
+
+
+@njit(inline='always', fastmath=FASTMATH)
 def _row_max(q: np.ndarray, b: int) -> float:
     """max Q[b:b + 6] as a tree (a maximum's value does not depend on the order)."""
     return _max(_max(_max(q[K._ix(b)], q[K._ix(b + 1)]), _max(q[K._ix(b + 2)], q[K._ix(b + 3)])),
@@ -369,6 +387,258 @@ def _run_lanes(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
                 active -= 1
 
 
+# Rows of the lean kernel's per-lane state (:func:`_run_lean`): integers and floats.
+G_S, G_T, G_N, G_J, G_ASK, G_LIM, G_TI, G_REQ, G_HELP, G_UNAV, G_QO, G_ADV, G_VIEW, G_ACT, \
+    G_END, G_F, N_G = range(17)
+GF_INV, GF_ALPHA, GF_GAMMA, GF_PSI, N_GF = range(5)
+GK_LEARNER, GK_ADVISOR, N_GK = range(3)
+
+
+def lean_sessions(ipar: np.ndarray) -> np.ndarray:
+    """Which sessions of a group (rows of its ``ipar``) the lean kernel runs: one advisor of
+    the softmax model, Q-learning for every move over all six actions, and a request test of
+    the paper's methods (never, every guided step, or eq. 5's width)."""
+    return ((ipar[:, K.I_NADV] == 1) & (ipar[:, K.I_MODEL] == MODEL_SOFTMAX)
+            & (ipar[:, K.I_RULE] == K.RULE_Q) & (ipar[:, K.I_ARULE] == K.RULE_Q)
+            & (ipar[:, K.I_TRIED] == 0)
+            & np.isin(ipar[:, K.I_ASK], (ASK_NEVER, ASK_ALWAYS, ASK_UNSURE)))
+
+
+@njit(inline='always')
+def _load_lean(lane: int, bug: int, li: np.ndarray, lf: np.ndarray, lkeys: np.ndarray,
+               inv_temps: np.ndarray, ipar: np.ndarray, start: int, n_cells: int,
+               q: np.ndarray, g: np.ndarray, gf: np.ndarray, gk: np.ndarray,
+               qrows: np.ndarray) -> None:
+    """Copy the lane's episode (after _begin_episode) into its columns of the lean state:
+    ``g`` [N_G, LANES] integers (G_*), ``gf`` [N_GF, LANES] floats, ``gk`` the two keys,
+    and the start state's Q row into ``qrows``."""
+    j = li[lane, L_J]
+    n = li[lane, L_N]
+    g[G_S, lane] = start
+    g[G_T, lane] = 0
+    g[G_N, lane] = n
+    g[G_J, lane] = j
+    g[G_ASK, lane] = li[lane, L_ASK]
+    g[G_LIM, lane] = li[lane, L_LIM]
+    g[G_TI, lane] = li[lane, L_TI]
+    g[G_REQ, lane] = 0
+    g[G_HELP, lane] = 0
+    g[G_UNAV, lane] = 0
+    g[G_QO, lane] = lane * n_cells
+    inv = lf[lane, L_INV]
+    if bug == BUG_TEMPERATURE:
+        inv = inv_temps[ipar[j, I_BETA], n - 1]
+        lf[lane, L_INV] = inv
+    gf[GF_INV, lane] = inv
+    gf[GF_ALPHA, lane] = lf[lane, L_ALPHA]
+    gamma = lf[lane, L_GAMMA]
+    if bug == BUG_GAMMA:
+        gamma = gamma - 0.01
+    gf[GF_GAMMA, lane] = gamma
+    gf[GF_PSI, lane] = lf[lane, L_PSI]
+    gk[GK_LEARNER, lane] = lkeys[lane, K_LEARNER]
+    gk[GK_ADVISOR, lane] = lkeys[lane, K_ADVISOR]
+    b = lane * n_cells + start * N_ACTIONS
+    for a in range(N_ACTIONS):
+        qrows[a, lane] = q[K._ix(b + a)]
+
+
+@njit(cache=True, error_model='numpy')
+def _run_chunk_lean(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
+                    world: WorldArrays, adv: AdvisorArrays, sess: SessionArrays,
+                    out: OutArrays, cum: np.ndarray, last: np.ndarray) -> None:
+    """Allocate a lean chunk's working arrays and run it (:func:`_run_lean`)."""
+    n_cells = world.nxt.shape[0]
+    q, costs, xs, w, idx, li, lf, lkeys, ls, lt, tried = K._lane_arrays(LANES, n_cells,
+                                                                         n_episodes)
+    _run_lean(c, n_chunks, n_episodes, keep_q, bug, world, adv, sess, out, cum, last, q,
+              costs, li, lf, lkeys, ls, lt, tried,
+              np.zeros((N_G, LANES), dtype=np.int64),
+              np.zeros((N_GF, LANES), dtype=np.float64),
+              np.zeros((N_GK, LANES), dtype=np.uint64),
+              np.zeros((N_ACTIONS, LANES), dtype=np.float64))
+
+
+@njit(cache=True, error_model='numpy', fastmath=FASTMATH)
+def _run_lean(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
+              world: WorldArrays, adv: AdvisorArrays, sess: SessionArrays, out: OutArrays,
+              cum: np.ndarray, last: np.ndarray, q: np.ndarray, costs: np.ndarray,
+              li: np.ndarray, lf: np.ndarray, lkeys: np.ndarray, ls: np.ndarray,
+              lt: np.ndarray, tried: np.ndarray, g: np.ndarray, gf: np.ndarray,
+              gk: np.ndarray, qrows: np.ndarray) -> None:
+    """The sessions of :func:`lean_sessions` at positions c, c + n_chunks, ..., LANES at a
+    time, every step's state in rows of ``g``/``gf``/``gk`` (one row per field, a column per
+    lane). Each round: per lane, the advisor's answer from its flat running sums ``cum``
+    [(tau, state) * 6] and ``last``; for all lanes in one branch-free loop, the learner's
+    draw, eq. 5's width test, the softmax choice and the request counts; per lane, the move,
+    its backup and the next Q row. Episode ends go through the kernels' helpers."""
+    nxt, flags, rew_event, in_view, start, max_steps = world
+    adv_cum, adv_last, dinv, q_star, importance, apar, arho, akeys = adv
+    rows, inv_temps, ipar, fpar, lkey, akey, xkey, qkey = sess
+    out_steps, out_reached, out_mode, out_helped, out_requests, out_unavailable, out_ml, \
+        out_rejected, out_converged, out_greedy, out_q, out_helped_by, out_advisor_ml = out
+    n_groups = rows.shape[0]
+    n_cells = nxt.shape[0]
+    n_st = n_cells // N_ACTIONS
+    gs = g[G_S]
+    gt = g[G_T]
+    gn = g[G_N]
+    gj = g[G_J]
+    gask = g[G_ASK]
+    glim = g[G_LIM]
+    gti = g[G_TI]
+    greq = g[G_REQ]
+    ghelp = g[G_HELP]
+    gunav = g[G_UNAV]
+    gadv = g[G_ADV]
+    gview = g[G_VIEW]
+    gact = g[G_ACT]
+    gend = g[G_END]
+    ginv = gf[GF_INV]
+    gpsi = gf[GF_PSI]
+    gkl = gk[GK_LEARNER]
+    gka = gk[GK_ADVISOR]
+    next_pos = np.int64(c)
+    active = 0
+    for lane in range(LANES):
+        li[lane, L_J] = -1
+        g[G_J, lane] = -1
+        if next_pos < n_groups:
+            li[lane, L_J] = next_pos
+            next_pos += n_chunks
+            active += 1
+            K._begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes, start,
+                             inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt, qkey, tried)
+            _load_lean(lane, bug, li, lf, lkeys, inv_temps, ipar, start, n_cells, q, g, gf,
+                       gk, qrows)
+    while active > 0:
+        # --- per lane that may ask this episode: the advisor's answer and the view
+        for lane in range(LANES):
+            k = K._ix(lane)
+            if gask[k] == ASK_NEVER:
+                continue
+            s = gs[k]
+            ua = K._uniform(gka[k], gn[k], gt[k])
+            cb = (gti[k] * n_st + s) * N_ACTIONS
+            x = ua * cum[K._ix(cb + 5)]
+            cnt = (np.int64(cum[K._ix(cb)] <= x) + np.int64(cum[K._ix(cb + 1)] <= x)
+                   + np.int64(cum[K._ix(cb + 2)] <= x) + np.int64(cum[K._ix(cb + 3)] <= x)
+                   + np.int64(cum[K._ix(cb + 4)] <= x) + np.int64(cum[K._ix(cb + 5)] <= x))
+            gadv[k] = cnt if cnt < N_ACTIONS else last[K._ix(gti[k] * n_st + s)]
+            gview[k] = np.int64(in_view[K._ix(s)])
+        # --- every lane at once, branch-free: the draw, the request test, the choice
+        for k in range(LANES):
+            q0 = qrows[0, k]
+            q1 = qrows[1, k]
+            q2 = qrows[2, k]
+            q3 = qrows[3, k]
+            q4 = qrows[4, k]
+            q5 = qrows[5, k]
+            m = _max(_max(_max(q0, q1), _max(q2, q3)), _max(q4, q5))
+            lo = _min(_min(_min(q0, q1), _min(q2, q3)), _min(q4, q5))
+            it = ginv[k]
+            w0 = _exp(_max((q0 - m) * it, NEGLIGIBLE))
+            w1 = _exp(_max((q1 - m) * it, NEGLIGIBLE))
+            w2 = _exp(_max((q2 - m) * it, NEGLIGIBLE))
+            w3 = _exp(_max((q3 - m) * it, NEGLIGIBLE))
+            w4 = _exp(_max((q4 - m) * it, NEGLIGIBLE))
+            w5 = _exp(_max((q5 - m) * it, NEGLIGIBLE))
+            c1 = w0 + w1
+            c3 = c1 + (w2 + w3)
+            c5 = c3 + (w4 + w5)
+            x = _uniform_f(gkl[k], gn[k], gt[k]) * c5
+            own = (np.int64(w0 <= x) + np.int64(c1 <= x) + np.int64(c1 + w2 <= x)
+                   + np.int64(c3 <= x) + np.int64(c3 + w4 <= x))
+            kind = gask[k]
+            ask = np.int64(kind == ASK_ALWAYS) | (np.int64(kind == ASK_UNSURE)
+                                                 & np.int64(m - lo < gpsi[k]))
+            avail = ask & (np.int64(glim[k] == 0) | gview[k])
+            gact[k] = gadv[k] if avail != 0 else own
+            greq[k] += ask
+            ghelp[k] += avail
+            gunav[k] += ask - avail
+        # --- per lane: the move, its backup, the next Q row
+        for lane in range(LANES):
+            k = K._ix(lane)
+            if gj[k] < 0:
+                continue
+            s = gs[k]
+            t = gt[k]
+            qo = lane * n_cells
+            a = gact[k]
+            mi = s * N_ACTIONS + a
+            s2 = nxt[K._ix(mi)]
+            f = flags[K._ix(mi)]
+            r = rew_event[f >> FLAG_EVENT_SHIFT]
+            b2 = qo + s2 * N_ACTIONS
+            if (f & FLAG_NO_BOOTSTRAP) != 0:
+                target = r
+            else:
+                target = r + gf[GF_GAMMA, k] * _row_max(q, b2)
+            qa = K._ix(qo + mi)
+            q[qa] = q[qa] + gf[GF_ALPHA, k] * (target - q[qa])
+            gs[k] = s2
+            gt[k] = t + 1
+            for a2 in range(N_ACTIONS):
+                qrows[a2, k] = q[K._ix(b2 + a2)]
+            gend[k] = np.int64((f & FLAG_TERMINAL) != 0 or t + 1 >= max_steps)
+            g[G_F, k] = f
+        # --- per lane whose episode ended: its record, the next episode or session
+        for lane in range(LANES):
+            k = K._ix(lane)
+            if gend[k] == 0:
+                continue
+            gend[k] = 0
+            j = gj[k]
+            steps = gt[k]
+            f = g[G_F, k]
+            qo = lane * n_cells
+            n = gn[k]
+            li[lane, L_HELP] = ghelp[k]
+            li[lane, L_REQ] = greq[k]
+            li[lane, L_UNAV] = gunav[k]
+            reached = (f >> FLAG_EVENT_SHIFT) == EVENT_GOAL
+            K._record_episode(lane, j, n, steps, reached, max_steps, lane * n_episodes, ipar,
+                              fpar, li, lf, costs, ls, lt)
+            i = rows[j]
+            K._write_episode(i, n - 1, lane, steps, reached, li, ls, out_steps, out_reached,
+                             out_mode, out_helped, out_requests, out_unavailable, out_ml,
+                             out_helped_by)
+            if n < n_episodes:
+                li[lane, L_N] = n + 1
+                K._begin_episode(lane, False, li, lf, lkeys, q, costs, n_cells, n_episodes,
+                                 start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt,
+                                 qkey, tried)
+                _load_lean(lane, bug, li, lf, lkeys, inv_temps, ipar, start, n_cells, q, g,
+                           gf, gk, qrows)
+                continue
+            K._write_session(i, lane, qo, keep_q, li, ls, q, nxt, flags, start, max_steps,
+                             out_rejected, out_advisor_ml, out_converged, out_greedy, out_q)
+            if next_pos < n_groups:
+                li[lane, L_J] = next_pos
+                next_pos += n_chunks
+                K._begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes,
+                                 start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt,
+                                 qkey, tried)
+                _load_lean(lane, bug, li, lf, lkeys, inv_temps, ipar, start, n_cells, q, g,
+                           gf, gk, qrows)
+            else:
+                li[lane, L_J] = -1
+                gj[k] = -1
+                gask[k] = ASK_NEVER
+                active -= 1
+
+
+@njit(parallel=True, cache=True, error_model='numpy')
+def run_group_lean(n_chunks: int, n_episodes: int, keep_q: bool, bug: int, world: WorldArrays,
+                   adv: AdvisorArrays, sess: SessionArrays, out: OutArrays, cum: np.ndarray,
+                   last: np.ndarray) -> None:
+    """Run the lean sessions of one compiled world in ``n_chunks`` parallel chunks."""
+    for c in prange(n_chunks):
+        _run_chunk_lean(c, n_chunks, n_episodes, keep_q, bug, world, adv, sess, out, cum,
+                        last)
+
+
 @njit(parallel=True, cache=True, error_model='numpy')
 def run_group_fast(n_chunks: int, n_episodes: int, keep_q: bool, bug: int, world: WorldArrays,
                    adv: AdvisorArrays, sess: SessionArrays, out: OutArrays) -> None:
@@ -389,10 +659,36 @@ def run_into(out: 'BatchResult', cache: 'WorldCache', threads: int | None = None
         raise ValueError(f'bug: got {bug!r}, allowed one of {", ".join(BUGS)}')
     bug_code = BUG_NONE if bug is None else BUGS[bug]
     n_threads = threads or numba.get_num_threads()
-    for rows, world, adv, sess, outs in K.group_arrays(out, cache):
-        n_chunks = max(1, min(n_threads, -(-len(rows) // LANES)))
-        run_group_fast(n_chunks, out.steps.shape[1], out.q is not None, bug_code, world, adv,
-                       sess, outs)
+    n_episodes = out.steps.shape[1]
+    keep_q = out.q is not None
+    for _rows, world, adv, sess, outs in K.group_arrays(out, cache):
+        lean = lean_sessions(sess.ipar)
+        for part, runs_lean in ((np.flatnonzero(lean), True), (np.flatnonzero(~lean), False)):
+            if part.size == 0:
+                continue
+            psess, padv = _subset(sess, adv, part)
+            n_chunks = max(1, min(n_threads, -(-part.size // LANES)))
+            if runs_lean:
+                run_group_lean(n_chunks, n_episodes, keep_q, bug_code, world, padv, psess,
+                               outs, np.ascontiguousarray(adv.adv_cum.reshape(-1)),
+                               np.ascontiguousarray(adv.adv_last.reshape(-1)))
+            else:
+                run_group_fast(n_chunks, n_episodes, keep_q, bug_code, world, padv, psess,
+                               outs)
+
+
+def _subset(sess: SessionArrays, adv: AdvisorArrays, part: np.ndarray
+            ) -> tuple[SessionArrays, AdvisorArrays]:
+    """The group's sessions at positions ``part``: their per-session arrays (the shared
+    tables unchanged)."""
+    if part.size == sess.rows.shape[0]:
+        return sess, adv
+    return (sess._replace(rows=sess.rows[part], ipar=sess.ipar[part], fpar=sess.fpar[part],
+                          lkey=sess.lkey[part], akey=sess.akey[part], xkey=sess.xkey[part],
+                          qkey=sess.qkey[part]),
+            adv._replace(apar=np.ascontiguousarray(adv.apar[part]),
+                         arho=np.ascontiguousarray(adv.arho[part]),
+                         akeys=np.ascontiguousarray(adv.akeys[part])))
 
 
 __all__ = ['run_into', 'run_group_fast', 'BUGS', 'LANES', 'NEGLIGIBLE']
