@@ -267,13 +267,14 @@ def compare_fast(args: argparse.Namespace, configs: list[SessionConfig], cache: 
 
 def matrix(args: argparse.Namespace, cache: WorldCache) -> int:
     """fast / exact on each method x world x view alone, the engines' order alternating
-    between the ``--repeats`` rounds; the ratio of the median wall times of one cell's runs
-    (the same batch, so the same agent-steps up to the fast engine's own draws)."""
+    between the ``--repeats`` rounds: agent-steps per median CPU-second of each engine's runs
+    (CPU time, not wall: on a shared machine the wall time measures the neighbours; with
+    ``--threads 1`` no worker thread spins)."""
     load = os.getloadavg()
     print(f'machine: {os.cpu_count()} CPUs, load average {load[0]:.2f} {load[1]:.2f} '
           f'{load[2]:.2f}; {args.threads} threads; {args.sessions} sessions x '
           f'{args.episodes} episodes per cell, {args.repeats} alternating rounds')
-    print(f'{"world":5} {"view":7} {"method":10} {"exact M/s":>9} {"fast M/s":>8} '
+    print(f'{"world":5} {"view":7} {"method":10} {"exact M/cpu-s":>13} {"fast M/cpu-s":>12} '
           f'{"fast/exact":>10}')
     worst = math.inf
     for world in ('I', 'II'):
@@ -283,19 +284,19 @@ def matrix(args: argparse.Namespace, cache: WorldCache) -> int:
                                         (method,), (view,))
                 for engine in ('numba', 'fast'):  # compile or load, warm the caches
                     run_engine(configs[:8], cache, args.lanes, args.threads, engine)
-                walls: dict[str, list[float]] = {'numba': [], 'fast': []}
+                cpus: dict[str, list[float]] = {'numba': [], 'fast': []}
                 steps = {}
                 for r in range(args.repeats):
                     for engine in (('numba', 'fast') if r % 2 == 0 else ('fast', 'numba')):
-                        w0 = time.perf_counter()
+                        c0 = time.process_time()
                         res = run_engine(configs, cache, args.lanes, args.threads, engine)
-                        walls[engine].append(time.perf_counter() - w0)
+                        cpus[engine].append(time.process_time() - c0)
                         steps[engine] = int(res.steps.sum())
-                e_rate = steps['numba'] / statistics.median(walls['numba'])
-                f_rate = steps['fast'] / statistics.median(walls['fast'])
+                e_rate = steps['numba'] / statistics.median(cpus['numba'])
+                f_rate = steps['fast'] / statistics.median(cpus['fast'])
                 worst = min(worst, f_rate / e_rate)
-                print(f'{world:5} {view:7} {method:10} {e_rate / 1e6:9.1f} '
-                      f'{f_rate / 1e6:8.1f} {f_rate / e_rate:9.2f}x', flush=True)
+                print(f'{world:5} {view:7} {method:10} {e_rate / 1e6:13.1f} '
+                      f'{f_rate / 1e6:12.1f} {f_rate / e_rate:9.2f}x', flush=True)
     print(f'lowest fast / exact: {worst:.2f}x')
     return 0
 

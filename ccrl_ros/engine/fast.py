@@ -113,18 +113,6 @@ def _min(a: float, b: float) -> float:
     return a if a < b else b
 
 
-@njit(inline='always')
-def _uniform_f(key: np.uint64, episode: int, step: int) -> float:
-    """K._uniform, its 53-bit integer converted through int64 (the top 11 bits are 0, so the
-    value is the same), which vectorises without AVX-512's unsigned conversion."""
-    c = (np.uint64(episode) << K._STEP_BITS) | np.uint64(step)
-    z = key + c * K._GOLDEN
-    z = (z ^ (z >> K._S30)) * K._MIX1
-    z = (z ^ (z >> K._S27)) * K._MIX2
-    z = z ^ (z >> K._S31)
-    return np.float64(np.int64(z >> K._S11)) * K._UNIT
-
-
 @njit(inline='always', fastmath=FASTMATH)
 def _row_max(q: np.ndarray, b: int) -> float:
     """max Q[b:b + 6] as a tree (a maximum's value does not depend on the order)."""
@@ -145,6 +133,38 @@ def _choose_lanes(rows: np.ndarray, inv_temp: np.ndarray, u: np.ndarray, act: np
         q4 = rows[4, k]
         q5 = rows[5, k]
         m = _max(_max(_max(q0, q1), _max(q2, q3)), _max(q4, q5))
+        it = inv_temp[k]
+        w0 = _exp(_max((q0 - m) * it, NEGLIGIBLE))
+        w1 = _exp(_max((q1 - m) * it, NEGLIGIBLE))
+        w2 = _exp(_max((q2 - m) * it, NEGLIGIBLE))
+        w3 = _exp(_max((q3 - m) * it, NEGLIGIBLE))
+        w4 = _exp(_max((q4 - m) * it, NEGLIGIBLE))
+        w5 = _exp(_max((q5 - m) * it, NEGLIGIBLE))
+        c1 = w0 + w1
+        c3 = c1 + (w2 + w3)
+        c5 = c3 + (w4 + w5)
+        x = u[k] * c5
+        act[k] = (np.int64(w0 <= x) + np.int64(c1 <= x) + np.int64(c1 + w2 <= x)
+                  + np.int64(c3 <= x) + np.int64(c3 + w4 <= x))
+
+
+@njit(cache=True, error_model='numpy', fastmath=FASTMATH)
+def _choose_lanes_width(rows: np.ndarray, inv_temp: np.ndarray, u: np.ndarray,
+                        psi: np.ndarray, act: np.ndarray, narrow: np.ndarray,
+                        lanes: int) -> None:
+    """:func:`_choose_lanes`, and narrow[k] = 1 where the row's width (max - min, eq. 5) is
+    below psi[k]. Not inlined, and ``lanes`` not a constant: inlined into the step loop with
+    a known trip count, LLVM left it scalar (seen in the assembly); alone it vectorises."""
+    for k in range(lanes):
+        q0 = rows[0, k]
+        q1 = rows[1, k]
+        q2 = rows[2, k]
+        q3 = rows[3, k]
+        q4 = rows[4, k]
+        q5 = rows[5, k]
+        m = _max(_max(_max(q0, q1), _max(q2, q3)), _max(q4, q5))
+        lo = _min(_min(_min(q0, q1), _min(q2, q3)), _min(q4, q5))
+        narrow[k] = np.int64(m - lo < psi[k])
         it = inv_temp[k]
         w0 = _exp(_max((q0 - m) * it, NEGLIGIBLE))
         w1 = _exp(_max((q1 - m) * it, NEGLIGIBLE))
@@ -389,8 +409,8 @@ def _run_lanes(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
 
 # Rows of the lean kernel's per-lane state (:func:`_run_lean`): integers and floats.
 G_S, G_T, G_N, G_J, G_ASK, G_LIM, G_TI, G_REQ, G_HELP, G_UNAV, G_QO, G_ADV, G_VIEW, G_ACT, \
-    G_END, G_F, N_G = range(17)
-GF_INV, GF_ALPHA, GF_GAMMA, GF_PSI, N_GF = range(5)
+    G_END, G_F, G_NARROW, N_G = range(18)
+GF_INV, GF_ALPHA, GF_GAMMA, GF_PSI, GF_U, N_GF = range(6)
 GK_LEARNER, GK_ADVISOR, N_GK = range(3)
 
 
@@ -494,7 +514,9 @@ def _run_lean(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
     gview = g[G_VIEW]
     gact = g[G_ACT]
     gend = g[G_END]
+    gnarrow = g[G_NARROW]
     ginv = gf[GF_INV]
+    gu = gf[GF_U]
     gpsi = gf[GF_PSI]
     gkl = gk[GK_LEARNER]
     gka = gk[GK_ADVISOR]
@@ -512,9 +534,10 @@ def _run_lean(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
             _load_lean(lane, bug, li, lf, lkeys, inv_temps, ipar, start, n_cells, q, g, gf,
                        gk, qrows)
     while active > 0:
-        # --- per lane that may ask this episode: the advisor's answer and the view
+        # --- per lane: the learner's draw; if it may ask this episode, the advisor's answer
         for lane in range(LANES):
             k = K._ix(lane)
+            gu[k] = K._uniform(gkl[k], gn[k], gt[k])
             if gask[k] == ASK_NEVER:
                 continue
             s = gs[k]
@@ -526,37 +549,8 @@ def _run_lean(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
                    + np.int64(cum[K._ix(cb + 4)] <= x) + np.int64(cum[K._ix(cb + 5)] <= x))
             gadv[k] = cnt if cnt < N_ACTIONS else last[K._ix(gti[k] * n_st + s)]
             gview[k] = np.int64(in_view[K._ix(s)])
-        # --- every lane at once, branch-free: the draw, the request test, the choice
-        for k in range(LANES):
-            q0 = qrows[0, k]
-            q1 = qrows[1, k]
-            q2 = qrows[2, k]
-            q3 = qrows[3, k]
-            q4 = qrows[4, k]
-            q5 = qrows[5, k]
-            m = _max(_max(_max(q0, q1), _max(q2, q3)), _max(q4, q5))
-            lo = _min(_min(_min(q0, q1), _min(q2, q3)), _min(q4, q5))
-            it = ginv[k]
-            w0 = _exp(_max((q0 - m) * it, NEGLIGIBLE))
-            w1 = _exp(_max((q1 - m) * it, NEGLIGIBLE))
-            w2 = _exp(_max((q2 - m) * it, NEGLIGIBLE))
-            w3 = _exp(_max((q3 - m) * it, NEGLIGIBLE))
-            w4 = _exp(_max((q4 - m) * it, NEGLIGIBLE))
-            w5 = _exp(_max((q5 - m) * it, NEGLIGIBLE))
-            c1 = w0 + w1
-            c3 = c1 + (w2 + w3)
-            c5 = c3 + (w4 + w5)
-            x = _uniform_f(gkl[k], gn[k], gt[k]) * c5
-            own = (np.int64(w0 <= x) + np.int64(c1 <= x) + np.int64(c1 + w2 <= x)
-                   + np.int64(c3 <= x) + np.int64(c3 + w4 <= x))
-            kind = gask[k]
-            ask = np.int64(kind == ASK_ALWAYS) | (np.int64(kind == ASK_UNSURE)
-                                                 & np.int64(m - lo < gpsi[k]))
-            avail = ask & (np.int64(glim[k] == 0) | gview[k])
-            gact[k] = gadv[k] if avail != 0 else own
-            greq[k] += ask
-            ghelp[k] += avail
-            gunav[k] += ask - avail
+        # --- every lane at once, branch-free: the softmax choice and eq. 5's width test
+        _choose_lanes_width(qrows, ginv, gu, gpsi, gact, gnarrow, LANES)
         # --- per lane: the move, its backup, the next Q row
         for lane in range(LANES):
             k = K._ix(lane)
@@ -565,7 +559,13 @@ def _run_lean(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
             s = gs[k]
             t = gt[k]
             qo = lane * n_cells
-            a = gact[k]
+            kind = gask[k]
+            ask = np.int64(kind == ASK_ALWAYS) | (np.int64(kind == ASK_UNSURE) & gnarrow[k])
+            avail = ask & (np.int64(glim[k] == 0) | gview[k])
+            a = gadv[k] if avail != 0 else gact[k]
+            greq[k] += ask
+            ghelp[k] += avail
+            gunav[k] += ask - avail
             mi = s * N_ACTIONS + a
             s2 = nxt[K._ix(mi)]
             f = flags[K._ix(mi)]
