@@ -1,13 +1,14 @@
 """The fast engine (``engine='fast'``): the kernels' algorithm, its softmax vectorised.
 
-The exact kernels round every max, sum and exp as the reference does. This kernel runs the same
-algorithm -- every method, advisor model and rule, through the kernels' own helpers -- and
-computes the learner's Boltzmann choice differently: ``LANES`` sessions advance together per
-thread, their Q rows gathered into a [6, LANES] block whose softmax choices one loop computes
-and LLVM vectorises (tree maxima and sums, exp by the polynomial :func:`_exp`, a branch-free
-count). Exponents below ``NEGLIGIBLE`` are raised to it (a weight of e^-60 of the largest).
-The random streams are the kernels', so it is deterministic per seed and its sessions equal the
-exact engine's except where a weight's rounding moves a draw across a boundary;
+The exact kernels round every max, sum and exp as the reference does. This engine runs the
+same algorithm and computes the learner's Boltzmann choice differently: ``LANES`` sessions
+advance together per thread, and one loop over their Q rows, which LLVM vectorises, takes the
+softmax choices (tree maxima and sums, exp by the polynomial :func:`_exp`, a branch-free
+count; exponents below ``NEGLIGIBLE`` raised to it). Sessions of :func:`lean_sessions` (one
+softmax advisor, Q-learning, the paper's request tests) run in :func:`_run_lean`, their step
+state in 1-D rows; every other session in :func:`_run_lanes`, through the kernels' helpers.
+The random streams are the kernels', so it is deterministic per seed and its sessions equal
+the exact engine's except where a weight's rounding moves a draw across a boundary;
 ``test/test_engine_fast.py`` tests that they agree in distribution, ``docs/performance.md``
 has the speed ("The fast engine").
 """
