@@ -242,3 +242,50 @@ def test_planted_bugs_are_caught(bug: str) -> None:
     caught = [(name, key, p) for name, key, p, _sd, _mean in results if p < level]
     assert caught, (f'planted bug {bug!r} not caught: smallest p '
                     f'{min(r[2] for r in results):.3g} (level {level:.2g})')
+
+
+def _jitted(path: str) -> dict[str, tuple[bool, bool, set[str]]]:
+    """Per numba function of ``path``: (inlined into its callers, fast-math, names it calls)."""
+    import ast
+    tree = ast.parse(open(path, encoding='utf-8').read())
+    out = {}
+    for node in tree.body:
+        if not isinstance(node, ast.FunctionDef):
+            continue
+        for dec in node.decorator_list:
+            if isinstance(dec, ast.Call) and getattr(dec.func, 'id', '') == 'njit':
+                kw = {k.arg: k.value for k in dec.keywords}
+                inlined = isinstance(kw.get('inline'), ast.Constant) \
+                    and kw['inline'].value == 'always'
+                calls = {n.func.attr if isinstance(n.func, ast.Attribute) else n.func.id
+                         for n in ast.walk(node) if isinstance(n, ast.Call)
+                         and isinstance(n.func, (ast.Attribute, ast.Name))}
+                out[node.name] = (inlined, 'fastmath' in kw, calls)
+    return out
+
+
+def test_fast_kernels_share_no_fast_math_helper() -> None:
+    # numba compiles a separately compiled callee with the flags of the first caller that
+    # needs it (numba/numba#7168): a fast-math kernel of fast.py that reaches a helper of
+    # kernels.py compiled on its own would make the exact engine's results depend on which
+    # engine ran first in the process (it did: Q tables off in their last bits).
+    from ccrl_ros.engine import kernels
+    exact, mine = _jitted(kernels.__file__), _jitted(fast.__file__)
+    both = {**exact, **mine}
+    offenders = []
+    for name, (_inlined, fastmath, _calls) in mine.items():
+        if not fastmath:
+            continue
+        seen, todo = set(), [name]
+        while todo:
+            f = todo.pop()
+            for callee in both.get(f, (False, False, set()))[2]:
+                if callee in seen or callee not in both:
+                    continue
+                seen.add(callee)
+                if callee in exact and not exact[callee][0]:
+                    offenders.append(f'{name} -> {callee}')
+                elif both[callee][0]:
+                    todo.append(callee)
+    assert not offenders, offenders
+    assert any(fm for _i, fm, _c in mine.values())    # the check has fast-math code to check

@@ -229,7 +229,13 @@ def _run_chunk_fast(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: i
                np.zeros(lanes, dtype=np.bool_), np.zeros(lanes, dtype=np.int64))
 
 
-@njit(cache=True, error_model='numpy', fastmath=FASTMATH)
+# No fast-math here: this kernel calls the exact kernels' separately compiled helpers
+# (inline='never': _begin_episode, _write_session, ...), and numba compiles a callee with the
+# flags of the caller that first needs it (numba/numba#7168). Run before the exact engine in
+# one process, a fast-math caller left those helpers fast-math for the exact engine too, whose
+# Q tables then differed from the reference in their last bits (test_fast_kernels_share_no_
+# fast_math_helper; the vectorised choice keeps its flags in _choose_lanes_width).
+@njit(cache=True, error_model='numpy')
 def _run_lanes(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
                world: WorldArrays, adv: AdvisorArrays, sess: SessionArrays, out: OutArrays,
                lanes: int, q: np.ndarray, costs: np.ndarray, xs: np.ndarray, w: np.ndarray,
@@ -481,7 +487,8 @@ def _run_chunk_lean(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: i
               np.zeros((N_ACTIONS, LANES), dtype=np.float64))
 
 
-@njit(cache=True, error_model='numpy', fastmath=FASTMATH)
+# No fast-math here either (it calls the exact kernels' helpers: see _run_lanes).
+@njit(cache=True, error_model='numpy')
 def _run_lean(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
               world: WorldArrays, adv: AdvisorArrays, sess: SessionArrays, out: OutArrays,
               cum: np.ndarray, last: np.ndarray, q: np.ndarray, costs: np.ndarray,
