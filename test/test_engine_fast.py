@@ -255,8 +255,8 @@ def _jitted(path: str) -> dict[str, tuple[bool, bool, set[str]]]:
         for dec in node.decorator_list:
             if isinstance(dec, ast.Call) and getattr(dec.func, 'id', '') == 'njit':
                 kw = {k.arg: k.value for k in dec.keywords}
-                inlined = isinstance(kw.get('inline'), ast.Constant) \
-                    and kw['inline'].value == 'always'
+                inline = kw.get('inline')
+                inlined = isinstance(inline, ast.Constant) and inline.value == 'always'
                 calls = {n.func.attr if isinstance(n.func, ast.Attribute) else n.func.id
                          for n in ast.walk(node) if isinstance(n, ast.Call)
                          and isinstance(n.func, (ast.Attribute, ast.Name))}
