@@ -16,21 +16,21 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from ccrl_ros import paper
-from ccrl_ros.core import advisor_models, methods
+from ccrl_ros.records import advisor_models, methods
 # TAU_MIN, the lowest advisor temperature, is the advisor models' (re-exported here).
-from ccrl_ros.core.advisor_models import TAU_MIN as TAU_MIN
+from ccrl_ros.records.advisor_models import TAU_MIN as TAU_MIN
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.fields import (Field, check_value, choice, count, describe_range,
                              flag, number, text)
 
 METHODS = methods.PAPER
-"""The paper's methods (the traits of every method: :mod:`ccrl_ros.core.methods`)."""
+"""The paper's methods (the traits of every method: :mod:`ccrl_ros.records.methods`)."""
 ADVISING_METHODS = methods.BUDGETED
 """Action-advising baselines with an advice budget (Torrey & Taylor 2013; Amir et al. 2016)."""
 ALL_METHODS = methods.NAMES
 VIEWS = ('full', 'limited')
 ADVISOR_MODELS = advisor_models.NAMES
-"""The advisor models (the traits of each: :mod:`ccrl_ros.core.advisor_models`)."""
+"""The advisor models (the traits of each: :mod:`ccrl_ros.records.advisor_models`)."""
 UPDATE_RULES = ('q_learning', 'sarsa')
 """The learner's backup of a move it chose (LearnerConfig.update)."""
 ADVISED_UPDATES = ('same', 'q_learning', 'sarsa', 'none')

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from ccrl_ros.config import ADVISOR_SECTIONS, MAX_ADVISORS, SessionConfig, from_parameters
-from ccrl_ros.core import methods
+from ccrl_ros.records import methods
 from ccrl_ros.dds import DISCOVERY
 from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros.fields import Field, choice, count, flag, from_text, number, text

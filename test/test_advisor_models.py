@@ -1,4 +1,4 @@
-"""The advisor-model records (ccrl_ros.core.advisor_models) are the one list every layer reads:
+"""The advisor-model records (ccrl_ros.records.advisor_models) are the one list every layer reads:
 the config, the reference advisor, the kernels' packing, the skill fit and the collaboration
 search. A dummy model written into the record file alone is accepted, answers, is fitted and
 simulated; the compiled kernels refuse it until it has their branch."""
@@ -14,7 +14,8 @@ import textwrap
 from ccrl_ros import config
 from ccrl_ros.analysis.advisor import advisor_fit
 from ccrl_ros.config import AdvisorConfig
-from ccrl_ros.core import advisor, advisor_models
+from ccrl_ros.core import advisor
+from ccrl_ros.records import advisor_models
 from ccrl_ros.engine import kernels, packing
 from ccrl_ros.studies import advisor_match
 
@@ -58,7 +59,7 @@ DUMMY_RECORD = """
 SCRIPT = textwrap.dedent('''
     import importlib.util, json, sys
     import ccrl_ros.core
-    spec = importlib.util.find_spec('ccrl_ros.core.advisor_models')
+    spec = importlib.util.find_spec('ccrl_ros.records.advisor_models')
     src = open(spec.origin, encoding='utf-8').read()
     marker = ')\\n"""Every model, in kernel-code order'
     assert src.count(marker) == 1
@@ -66,7 +67,7 @@ SCRIPT = textwrap.dedent('''
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
     exec(compile(src, spec.origin, 'exec'), module.__dict__)
-    ccrl_ros.core.advisor_models = module
+    ccrl_ros.records.advisor_models = module
 
     from ccrl_ros.analysis.advisor.advisor_fit import MODELS, Answer, estimate_skill
     from ccrl_ros.config import ADVISOR_MODELS, AdvisorConfig, SessionConfig

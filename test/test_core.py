@@ -496,13 +496,13 @@ def test_new_rule_fields_refuse_bad_values():
         assert f'{section}.{key}' in str(err.value)
 
 
-# --- the method records (ccrl_ros.core.methods) and the measures (ccrl_ros.core.measures) ---
+# --- the method records (ccrl_ros.records.methods) and the measures (ccrl_ros.core.measures) ---
 
 def test_method_records_are_the_one_list_every_layer_reads() -> None:
     from ccrl_ros import config
     from ccrl_ros.analysis.sweeps import measures as paper_measures
     from ccrl_ros.analysis.sweeps.tables import METHOD_LABELS
-    from ccrl_ros.core import methods
+    from ccrl_ros.records import methods
     from ccrl_ros.core.agent import TEACHER_INITIATED
     from ccrl_ros.core.session import STEP_METHODS
     from ccrl_ros.engine import kernels, packing, sweep

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from ccrl_ros.config import ADVISOR_MODELS, METHODS, VIEWS
-from ccrl_ros.core import methods as core_methods
+from ccrl_ros.records import methods as core_methods
 from ccrl_ros.core import rng
 from ccrl_ros.engine import fast
 from ccrl_ros.engine.batch import BatchResult, WorldCache, empty_result, run_batch

@@ -16,7 +16,8 @@ PACKAGE = os.path.dirname(os.path.abspath(ccrl_ros.__file__))
 BASE = ('ccrl_ros', 'ccrl_ros.errors', 'ccrl_ros.yaml_input', 'ccrl_ros.fields',
         'ccrl_ros.resources', 'ccrl_ros.paper', 'ccrl_ros.dds', 'ccrl_ros.procwatch',
         'ccrl_ros.ros_params', 'ccrl_ros.ros_available', 'ccrl_ros.config',
-        'ccrl_ros.core.methods', 'ccrl_ros.core.advisor_models', 'ccrl_ros.folder_lock')
+        'ccrl_ros.records', 'ccrl_ros.records.methods', 'ccrl_ros.records.advisor_models',
+        'ccrl_ros.folder_lock')
 """Layer 0: modules that every layer may import (they import only each other)."""
 LAYERS: tuple[tuple[str, ...], ...] = (
     ('core',),
@@ -77,7 +78,7 @@ def imports(module: str, source: str, is_package: bool) -> list[str]:
                 name = '.'.join(base + ([node.module] if node.module else []))
             else:
                 name = node.module or ''
-            # ``from ccrl_ros.core import methods`` imports the module ccrl_ros.core.methods.
+            # ``from ccrl_ros.records import methods`` imports the module ccrl_ros.records.methods.
             out += [f'{name}.{a.name}' if name.startswith('ccrl_ros') else name
                     for a in node.names]
     return out

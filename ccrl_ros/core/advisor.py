@@ -29,14 +29,15 @@ from typing import Any, Sequence
 import numpy as np
 
 from ccrl_ros.config import AdvisorConfig
-from ccrl_ros.core import advisor_models, rng
+from ccrl_ros.core import rng
+from ccrl_ros.records import advisor_models
 # The models' codes and the degrading schedule are the records' (re-exported here).
-from ccrl_ros.core.advisor_models import MODEL_ADVERSARIAL as MODEL_ADVERSARIAL
-from ccrl_ros.core.advisor_models import MODEL_CODES as MODEL_CODES
-from ccrl_ros.core.advisor_models import MODEL_DEGRADING as MODEL_DEGRADING
-from ccrl_ros.core.advisor_models import MODEL_RELIABLE as MODEL_RELIABLE
-from ccrl_ros.core.advisor_models import MODEL_SOFTMAX as MODEL_SOFTMAX
-from ccrl_ros.core.advisor_models import degrading_inv_tau as degrading_inv_tau
+from ccrl_ros.records.advisor_models import MODEL_ADVERSARIAL as MODEL_ADVERSARIAL
+from ccrl_ros.records.advisor_models import MODEL_CODES as MODEL_CODES
+from ccrl_ros.records.advisor_models import MODEL_DEGRADING as MODEL_DEGRADING
+from ccrl_ros.records.advisor_models import MODEL_RELIABLE as MODEL_RELIABLE
+from ccrl_ros.records.advisor_models import MODEL_SOFTMAX as MODEL_SOFTMAX
+from ccrl_ros.records.advisor_models import degrading_inv_tau as degrading_inv_tau
 from ccrl_ros.core.learner import N_ACTIONS, greedy_action, row_width, softmax_choice
 from ccrl_ros.core.world import Transitions, optimal_q
 
@@ -57,7 +58,7 @@ def worst_action(q_row: np.ndarray) -> int:
 @dataclass
 class SimulatedAdvisor:
     """An advisor of skill tau over a fixed Q* table; its model's record
-    (:mod:`ccrl_ros.core.advisor_models`) gives its answer."""
+    (:mod:`ccrl_ros.records.advisor_models`) gives its answer."""
 
     q_star: np.ndarray
     """Q* [S, 6] from value iteration."""

@@ -52,7 +52,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ccrl_ros.config import SessionConfig
-from ccrl_ros.core import methods, rng
+from ccrl_ros.core import rng
+from ccrl_ros.records import methods
 from ccrl_ros.core.learner import (initial_q, inverse_temperature, q_update, row_width,
                                    sarsa_update, softmax_choice, tried_width)
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, Transitions
@@ -115,7 +116,7 @@ class Learner:
     def __init__(self, cfg: SessionConfig, n_states: int, q: np.ndarray | None = None) -> None:
         self.method = cfg.method.method
         self.traits = methods.method(self.method)
-        """The method's record (:mod:`ccrl_ros.core.methods`)."""
+        """The method's record (:mod:`ccrl_ros.records.methods`)."""
         self.psi = cfg.method.psi
         self.alpha = cfg.learner.alpha
         self.gamma = cfg.learner.gamma

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from ccrl_ros.core import methods
+from ccrl_ros.records import methods
 from ccrl_ros.core.selftests import MODE_NAMES
 from ccrl_ros.errors import ConfigError
 

@@ -81,7 +81,7 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 from ccrl_ros.config import MethodConfig
-from ccrl_ros.core import methods
+from ccrl_ros.records import methods
 
 MODE_AUTONOMOUS = 0
 """The learner acts alone this episode."""

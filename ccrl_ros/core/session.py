@@ -3,7 +3,7 @@
     for episode n = 1 .. episodes:
         decision = supervisor.decide()                 # CCRL tests (ccrl, combined)
         s = start; for step t = 0 .. max_steps-1:
-            ask = learner.wants_advice(s)              # the method's test (core/methods.py)
+            ask = learner.wants_advice(s)              # the method's test (records/methods.py)
             i = first advisor of decision.order that sees s     # several advisors
             a = advisor[i].advise(s, n, t) if ask else None   # None outside a limited view
             if a is None: a = softmax(Q[s], 1/T = n^beta, u = learner draw (n, t))
@@ -13,7 +13,7 @@
 
 This readable loop *is* the specification of ccrl_ros: the numba engine and the ROS node
 system are tested to reproduce its sessions exactly for the same seed. Each method's per-step
-test (``wants_advice``) follows its record in :mod:`ccrl_ros.core.methods` (the baselines: the
+test (``wants_advice``) follows its record in :mod:`ccrl_ros.records.methods` (the baselines: the
 module docstring of :mod:`ccrl_ros.core.agent`). A guided step executes the advised move and
 updates Q as if the learner had chosen it (paper II.A).
 """
@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ccrl_ros.config import SessionConfig
-from ccrl_ros.core import measures, methods
+from ccrl_ros.core import measures
+from ccrl_ros.records import methods
 from ccrl_ros.core.advisor import SimulatedAdvisor, pick_advisor
 from ccrl_ros.core.agent import GridSimulator, Learner
 from ccrl_ros.core.learner import greedy_action

@@ -123,10 +123,28 @@ def _row_max(q: np.ndarray, b: int) -> float:
 
 
 @njit(inline='always', fastmath=FASTMATH)
+def _choose_lane(q0: float, q1: float, q2: float, q3: float, q4: float, q5: float, m: float,
+                 it: float, u: float) -> int:
+    """The softmax choice of one lane from its Q row (largest m, 1/T it, draw u): the first
+    action whose running weight sum exceeds u * total."""
+    w0 = _exp(_max((q0 - m) * it, NEGLIGIBLE))
+    w1 = _exp(_max((q1 - m) * it, NEGLIGIBLE))
+    w2 = _exp(_max((q2 - m) * it, NEGLIGIBLE))
+    w3 = _exp(_max((q3 - m) * it, NEGLIGIBLE))
+    w4 = _exp(_max((q4 - m) * it, NEGLIGIBLE))
+    w5 = _exp(_max((q5 - m) * it, NEGLIGIBLE))
+    c1 = w0 + w1
+    c3 = c1 + (w2 + w3)
+    c5 = c3 + (w4 + w5)
+    x = u * c5
+    return int(np.int64(w0 <= x) + np.int64(c1 <= x) + np.int64(c1 + w2 <= x)
+               + np.int64(c3 <= x) + np.int64(c3 + w4 <= x))
+
+
+@njit(inline='always', fastmath=FASTMATH)
 def _choose_lanes(rows: np.ndarray, inv_temp: np.ndarray, u: np.ndarray, act: np.ndarray,
                   lanes: int) -> None:
-    """The softmax choice of every lane: ``rows`` [6, lanes] their Q rows, 1/T and the draw u;
-    act[k] = the first action whose running weight sum exceeds u * total."""
+    """The softmax choice of every lane: ``rows`` [6, lanes] their Q rows, 1/T and the draw u."""
     for k in range(lanes):
         q0 = rows[0, k]
         q1 = rows[1, k]
@@ -135,19 +153,7 @@ def _choose_lanes(rows: np.ndarray, inv_temp: np.ndarray, u: np.ndarray, act: np
         q4 = rows[4, k]
         q5 = rows[5, k]
         m = _max(_max(_max(q0, q1), _max(q2, q3)), _max(q4, q5))
-        it = inv_temp[k]
-        w0 = _exp(_max((q0 - m) * it, NEGLIGIBLE))
-        w1 = _exp(_max((q1 - m) * it, NEGLIGIBLE))
-        w2 = _exp(_max((q2 - m) * it, NEGLIGIBLE))
-        w3 = _exp(_max((q3 - m) * it, NEGLIGIBLE))
-        w4 = _exp(_max((q4 - m) * it, NEGLIGIBLE))
-        w5 = _exp(_max((q5 - m) * it, NEGLIGIBLE))
-        c1 = w0 + w1
-        c3 = c1 + (w2 + w3)
-        c5 = c3 + (w4 + w5)
-        x = u[k] * c5
-        act[k] = (np.int64(w0 <= x) + np.int64(c1 <= x) + np.int64(c1 + w2 <= x)
-                  + np.int64(c3 <= x) + np.int64(c3 + w4 <= x))
+        act[k] = _choose_lane(q0, q1, q2, q3, q4, q5, m, inv_temp[k], u[k])
 
 
 @njit(cache=True, error_model='numpy', fastmath=FASTMATH)
@@ -167,19 +173,7 @@ def _choose_lanes_width(rows: np.ndarray, inv_temp: np.ndarray, u: np.ndarray,
         m = _max(_max(_max(q0, q1), _max(q2, q3)), _max(q4, q5))
         lo = _min(_min(_min(q0, q1), _min(q2, q3)), _min(q4, q5))
         narrow[k] = np.int64(m - lo < psi[k])
-        it = inv_temp[k]
-        w0 = _exp(_max((q0 - m) * it, NEGLIGIBLE))
-        w1 = _exp(_max((q1 - m) * it, NEGLIGIBLE))
-        w2 = _exp(_max((q2 - m) * it, NEGLIGIBLE))
-        w3 = _exp(_max((q3 - m) * it, NEGLIGIBLE))
-        w4 = _exp(_max((q4 - m) * it, NEGLIGIBLE))
-        w5 = _exp(_max((q5 - m) * it, NEGLIGIBLE))
-        c1 = w0 + w1
-        c3 = c1 + (w2 + w3)
-        c5 = c3 + (w4 + w5)
-        x = u[k] * c5
-        act[k] = (np.int64(w0 <= x) + np.int64(c1 <= x) + np.int64(c1 + w2 <= x)
-                  + np.int64(c3 <= x) + np.int64(c3 + w4 <= x))
+        act[k] = _choose_lane(q0, q1, q2, q3, q4, q5, m, inv_temp[k], u[k])
 
 
 @njit(inline='always')

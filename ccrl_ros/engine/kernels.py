@@ -48,7 +48,8 @@ import numpy as np
 from numba import njit, prange
 
 from ccrl_ros.config import MAX_ADVISORS
-from ccrl_ros.core import methods, rng
+from ccrl_ros.core import rng
+from ccrl_ros.records import methods
 from ccrl_ros.core.advisor import (MODEL_ADVERSARIAL, MODEL_DEGRADING, MODEL_RELIABLE,
                                    MODEL_SOFTMAX)
 from ccrl_ros.core.selftests import (MODE_AUTONOMOUS, MODE_CONVERGED, MODE_GUIDED,
@@ -60,7 +61,7 @@ SCRATCH = 8
 """Per-lane width of the softmax's scratch arrays (xs, w, idx): N_ACTIONS padded to 8."""
 
 ADVISOR_MODEL_CODES = (MODEL_SOFTMAX, MODEL_RELIABLE, MODEL_DEGRADING, MODEL_ADVERSARIAL)
-"""The advisor models (``core.advisor_models`` codes) whose answer _advise_model computes; the
+"""The advisor models (``records.advisor_models`` codes) whose answer _advise_model computes; the
 packing refuses any other (a new model adds its branch there and its code here)."""
 METHOD_CODES = {m.name: m.code for m in methods.ALL}
 """Method name -> kernel code (``Method.code``)."""

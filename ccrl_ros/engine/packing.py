@@ -14,7 +14,8 @@ import numba
 import numpy as np
 
 from ccrl_ros.config import MAX_ADVISORS, SessionConfig
-from ccrl_ros.core import advisor_models, methods, rng
+from ccrl_ros.core import rng
+from ccrl_ros.records import advisor_models, methods
 from ccrl_ros.core.advisor import MODEL_CODES, STREAM_ADVISOR_AUX
 from ccrl_ros.core.learner import inverse_temperature, row_width
 from ccrl_ros.core.world import EVENT_COLLISION, EVENT_GOAL, EVENT_STEP, Transitions

@@ -47,7 +47,7 @@ import numpy as np
 
 from ccrl_ros import paper
 from ccrl_ros.analysis.sweeps import measures
-from ccrl_ros.core import methods
+from ccrl_ros.records import methods
 
 HS_RATIO = 1.5
 """HS is reproduced within this factor of the paper's."""

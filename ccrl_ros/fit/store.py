@@ -28,7 +28,7 @@ FORMAT = 1
 _CODE = ('config.py', 'paper.py', 'core/advisor.py', 'core/agent.py', 'core/learner.py',
          'core/rng.py', 'core/selftests.py', 'core/session.py', 'core/world.py',
          'engine/advisor_skill.py', 'engine/batch.py', 'engine/kernels.py', 'engine/sweep/plan.py',
-         'engine/sweep/run.py', 'core/methods.py', 'core/measures.py',
+         'engine/sweep/run.py', 'records/methods.py', 'core/measures.py',
          'fit/claims.py', 'fit/evaluate.py', 'fit/space.py')
 """The modules whose code decides a measurement (relative to the package)."""
 

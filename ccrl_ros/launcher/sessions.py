@@ -22,7 +22,7 @@ from typing import Any, Callable
 from ccrl_ros import yaml_input
 from ccrl_ros import protocol
 from ccrl_ros.config import SessionConfig
-from ccrl_ros.core import methods
+from ccrl_ros.records import methods
 from ccrl_ros.core.selftests import MODE_GUIDED
 from ccrl_ros.dds import RECORDER_LEASE
 from ccrl_ros.errors import ProtocolError

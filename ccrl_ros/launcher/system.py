@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 from ccrl_ros import protocol
 from ccrl_ros.config import SessionConfig, paper_beta, to_parameters
-from ccrl_ros.core import methods
+from ccrl_ros.records import methods
 from ccrl_ros.core.world import load_world
 from ccrl_ros.dds import DISCOVERY
 from ccrl_ros.errors import ConfigError

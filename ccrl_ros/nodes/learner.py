@@ -26,7 +26,8 @@ from std_msgs.msg import Float64MultiArray, Int32MultiArray, String
 from std_srvs.srv import Trigger
 
 from ccrl_ros import fields, protocol
-from ccrl_ros.core import checkpoint, methods
+from ccrl_ros.core import checkpoint
+from ccrl_ros.records import methods
 from ccrl_ros.core.learner_session import (CONNECTING, DONE, WAIT_ADVICE, WAIT_MODE,
                                            WAIT_OBS, WAIT_RESET, Assignment, LearnerSession)
 from ccrl_ros.core.selftests import MODE_NAMES

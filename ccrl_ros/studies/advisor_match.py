@@ -44,7 +44,8 @@ from ccrl_ros.analysis.advisor.advisor_fit import Estimate, SkillEstimate
 from ccrl_ros.analysis.sweeps.labels import params_text
 from ccrl_ros.analysis.sweeps.tables import METHOD_LABELS
 from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig, check_value
-from ccrl_ros.core import advisor_models, methods, rng
+from ccrl_ros.core import rng
+from ccrl_ros.records import advisor_models, methods
 from ccrl_ros.core.world import GridWorld
 from ccrl_ros.engine.batch import ENGINES, WorldCache, run_batch
 from ccrl_ros.engine.sweep import batch_measures, read_sweep_file

@@ -17,7 +17,7 @@ import numpy as np
 
 from ccrl_ros import protocol
 from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig, paper_beta
-from ccrl_ros.core import methods
+from ccrl_ros.records import methods
 from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros.fields import check_value, choice, number, text
 from ccrl_ros.yaml_input import read_yaml_mapping

@@ -52,7 +52,7 @@ import numpy as np
 from scipy import optimize, stats
 
 from ccrl_ros.analysis.sweeps.labels import SKILL_LABELS
-from ccrl_ros.core import advisor_models
+from ccrl_ros.records import advisor_models
 from ccrl_ros.core.learner import N_ACTIONS
 from ccrl_ros.core.world import Transitions, optimal_q
 from ccrl_ros.errors import ConfigError
@@ -74,7 +74,7 @@ CHI2_HALF = float(stats.chi2.ppf(LEVEL, 1)) / 2.0
 ONE_SIDED_DROP = math.log(1.0 / (1.0 - LEVEL))
 """ln 20: the drop that bounds the one-sided interval of an estimate at the end of its range."""
 MODELS = advisor_models.NAMES
-"""The models fitted (the records of :mod:`ccrl_ros.core.advisor_models`, in their order)."""
+"""The models fitted (the records of :mod:`ccrl_ros.records.advisor_models`, in their order)."""
 PAPER_SCALE = tuple((tau, name.lower()) for tau, name in sorted(SKILL_LABELS.items()))
 """The paper's advisor levels (III.B, Tables I-II): expert 0.01, moderately expert 0.1,
 limited skills 0.3, novice 0.9, random 1."""

@@ -8,7 +8,7 @@ from typing import Any
 from ccrl_ros.analysis.runs.advisor_plots import CAPTIONS
 from ccrl_ros.analysis.runs.advisor_session import NO_ADVICE, PLOT_TITLES, AdvisorSection
 from ccrl_ros.analysis.runs.page import _table, esc, figure_html
-from ccrl_ros.core import advisor_models
+from ccrl_ros.records import advisor_models
 
 
 def _match_html(m: dict[str, Any]) -> str:

@@ -25,7 +25,8 @@ from ccrl_ros.analysis.runs.bag_episodes import Episode, RecordedRun, load_run
 from ccrl_ros import protocol
 from ccrl_ros.analysis.runs.bag_integrity import check_run, checked
 from ccrl_ros.protocol import RESET, Action, Observation, get_float, get_int, recorded_order
-from ccrl_ros.core import methods, rng
+from ccrl_ros.core import rng
+from ccrl_ros.records import methods
 from ccrl_ros.core.agent import Learner
 from ccrl_ros.core.learner import inverse_temperature, q_update, row_width, softmax_choice
 from ccrl_ros.core.selftests import (MODE_CONVERGED, MODE_GUIDED, MODE_NAMES, MODE_REJECTED,

@@ -16,7 +16,7 @@ from typing import Any
 
 from ccrl_ros.analysis.runs.bag_episodes import RecordedRun
 from ccrl_ros.config import SessionConfig
-from ccrl_ros.core import methods
+from ccrl_ros.records import methods
 from ccrl_ros.core.world import load_world
 from ccrl_ros.errors import CcrlError
 from ccrl_ros.protocol import START_LINES

@@ -61,7 +61,7 @@ from ccrl_ros.analysis.runs.bag_integrity import check_run, recorded_episodes
 from ccrl_ros.analysis.runs.bag_episodes import (CSV_COLUMNS, EpisodeRow, RecordedRun,
                                                  load_run, ranges, run_label)
 from ccrl_ros.core import measures as core_measures
-from ccrl_ros.core import methods
+from ccrl_ros.records import methods
 from ccrl_ros.core.selftests import MODE_CONVERGED, MODE_REJECTED
 from ccrl_ros.core.session import greedy_path_length
 from ccrl_ros.errors import ConfigError

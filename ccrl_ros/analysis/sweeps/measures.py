@@ -48,7 +48,7 @@ import pandas as pd
 from numpy.typing import ArrayLike
 
 from ccrl_ros.core import measures as core_measures
-from ccrl_ros.core import methods
+from ccrl_ros.records import methods
 from ccrl_ros.errors import ConfigError
 
 COMBO_COLUMNS = ('method', 'world', 'view', 'tau', 'lam', 'omega', 'psi', 'beta')

@@ -36,7 +36,7 @@ from ccrl_ros.analysis.sweeps import measures
 from ccrl_ros.analysis.sweeps.labels import params_text, skill_label
 from ccrl_ros.analysis.sweeps.stats import ALPHA, Marking, mark_best
 from ccrl_ros.core import measures as core_measures
-from ccrl_ros.core import methods
+from ccrl_ros.records import methods
 from ccrl_ros.errors import ConfigError, writing
 
 METHOD_LABELS = {m.name: m.label for m in methods.ALL}

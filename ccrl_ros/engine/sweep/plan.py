@@ -23,7 +23,8 @@ from ccrl_ros.config import (ALL_METHODS, MAX_ADVISORS, METHODS, AdvisorConfig, 
                              EnvConfig, LearnerConfig, MethodConfig, SessionConfig,
                              check_value, count_meta, describe_range, paper_beta)
 from ccrl_ros.core import measures as core_measures
-from ccrl_ros.core import methods, rng
+from ccrl_ros.core import rng
+from ccrl_ros.records import methods
 from ccrl_ros.core.world import load_world
 from ccrl_ros.engine.batch import ENGINES
 from ccrl_ros.errors import ConfigError, short_repr

@@ -19,7 +19,8 @@ import numpy as np
 
 from ccrl_ros.config import MAX_ADVISORS, check_value, count_meta
 from ccrl_ros.core import measures as core_measures
-from ccrl_ros.core import methods, rng
+from ccrl_ros.core import rng
+from ccrl_ros.records import methods
 from ccrl_ros.core.selftests import Supervisor
 from ccrl_ros.engine.batch import BatchResult, WorldCache, run_batch
 from ccrl_ros.engine.sweep.plan import (BATCH_CELLS, SweepPlan, check_engine, check_scheduler,
