@@ -195,7 +195,9 @@ def test_a_person_at_the_teleop_advisor_after_the_experimenters_pause(tmp_path, 
 
 def test_ctrl_c_cuts_the_session_short_keeps_it_and_resume_runs_it_again(tmp_path, ros_env):
     proto = {'study': {'name': 'ctrl-c', 'seed': 1},
-             'session': {'world': 'I', 'episodes': 40, 'env': {'max_steps': 60}},
+             # Long enough that the Ctrl-C after episode 1 always lands in the session (40
+             # episodes ended first once, at 328 steps/s).
+             'session': {'world': 'I', 'episodes': 200, 'env': {'max_steps': 60}},
              'conditions': [CONDITIONS[1]],
              'participants': [{'id': 'sim', 'simulated': {'model': 'reliable', 'rho': 0.9}}]}
     path = tmp_path / 'protocol.yaml'

@@ -271,16 +271,20 @@ class SettingsCheck:
         self.verdict: str | None = None
         """None while checking, '' passed, else the mismatch line."""
 
-    def peers(self) -> tuple[list[str], int]:
-        """The fully qualified names of the peer nodes the graph knows now, and how many of
-        them serve an advice service."""
+    def peers(self) -> tuple[list[str], bool]:
+        """The fully qualified names of the peer nodes the graph knows now, and whether it
+        lists every kind of peer yet (a publisher of each of ``observation`` and ``mode``,
+        and a server of an advice service when the method asks)."""
         node, me = self.node, self.node.get_fully_qualified_name()
-        found, advisors = [], 0
+        found, complete = [], True
         for topic in (protocol.OBSERVATION, protocol.MODE):
-            for info in node.get_publishers_info_by_topic(node.resolve_topic_name(topic)):
+            infos = node.get_publishers_info_by_topic(node.resolve_topic_name(topic))
+            complete = complete and bool(infos)
+            for info in infos:
                 found.append(_fqn(info.node_namespace, info.node_name))
         if self.asks:
             services = {node.resolve_service_name(c.srv_name) for c in node.advice_clients}
+            advisors = 0
             for name, ns in node.get_node_names_and_namespaces():
                 try:
                     served = node.get_service_names_and_types_by_node(name, ns)
@@ -289,19 +293,21 @@ class SettingsCheck:
                 if services & {s for s, _types in served}:
                     found.append(_fqn(ns, name))
                     advisors += 1
-        return [p for p in dict.fromkeys(found) if p != me], advisors
+            complete = complete and advisors > 0
+        return [p for p in dict.fromkeys(found) if p != me], complete
 
     def poll(self, now: float) -> str | None:
         """None while the answers are due, then the verdict ('' or the mismatch line)."""
         if self.verdict is not None:
             return self.verdict
         if not self.started:
-            found, advisors = self.peers()
-            # The advice client may see its server before the graph lists the server's node
-            # by its services: wait for an advisor node (at most CHECK_TIMEOUT), so that the
-            # advisor's settings are never left out of the check (seen under load).
+            found, complete = self.peers()
+            # The learner's readers and clients may match a peer before the graph lists that
+            # peer's node: wait until it lists every kind of peer (at most CHECK_TIMEOUT), so
+            # that no peer's settings are left out of the check (the advisor, then the
+            # supervisor were, under load).
             self.first_seen = self.first_seen or now
-            if self.asks and not advisors and now - self.first_seen < CHECK_TIMEOUT:
+            if not complete and now - self.first_seen < CHECK_TIMEOUT:
                 return None
             self.started = now
             for peer in found:
