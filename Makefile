@@ -36,15 +36,15 @@ lint: $(STAMP)
 	$(PY) -m ruff check ccrl_ros test benchmarks launch tools setup.py
 	$(PY) -m mypy
 
-# Everything (--slow), in one pytest run of three workers (pytest-xdist; a file per worker,
+# Everything (--slow), in one pytest run of two workers (pytest-xdist; a file per worker,
 # so each module fixture is built once; every ROS test claims a domain of its own, so the
 # workers never share one). --no-loadscope-reorder keeps conftest's order, the longest files
-# first (LONGEST_FILES), so no worker is left with a long file at the end. Three workers on
-# two cores: the ROS tests spend much of their time waiting on other processes (the fresh-clone
-# run of fb9bb74 used 1.45 cores on average), so a third keeps both cores busy.
+# first (LONGEST_FILES), so no worker is left with a long file at the end. Three workers ran
+# 15 min 37 s on a fresh clone but starved the tests that time a stop (two Ctrl-C tests timed
+# out, passing alone): two, one per core (docs/performance.md, "The test suite").
 # WORKERS=0 runs everything one test at a time in one process (`make test WORKERS=0`);
 # --durations lists the slowest.
-WORKERS ?= 3
+WORKERS ?= 2
 test: $(STAMP) browser lint
 	$(PY) -m pytest -q --slow -n $(WORKERS) --dist loadfile --no-loadscope-reorder \
 	  --durations=15

@@ -229,3 +229,31 @@ def test_episodes_missing_from_a_bag_whose_damage_lost_nothing_are_not_blamed_on
     text = ' '.join(run.warnings)
     assert run.absent and 'not in the bag' in text, text
     assert 'differs from the data' in text and 'lost where the bag is damaged' not in text, text
+
+
+def test_garbage_after_a_killed_recorders_last_chunk_that_parses_as_a_message_is_not_read(
+        session, tmp_path):
+    # The disk's bytes after a killed writer's last chunk once parsed as a loose Message
+    # record of a real channel (test_bag_integrity's 5000 random bytes): a file that keeps
+    # its messages in chunks never writes one outside them, so it is the torn tail.
+    import struct
+    last = chunk_offsets(session['bag'])[-1]
+    body = struct.pack('<HIQQ', 1, 7, 10**18, 10**18) + b'garbage that parses'
+    loose = bytes([0x05]) + struct.pack('<Q', len(body)) + body
+
+    def cut(data: bytearray) -> bytes:
+        with mcap_of(session['bag']).open('rb') as fobj:
+            summary = make_reader(fobj).get_summary()
+        assert summary is not None
+        (ix,) = [c for c in summary.chunk_indexes if c.chunk_start_offset == last]
+        end = ix.chunk_start_offset + ix.chunk_length + ix.message_index_length
+        return bytes(data[:end]) + loose + bytes(64)
+    bag = damaged(session['bag'], tmp_path / 'bag', cut)
+    (bag / 'metadata.yaml').unlink()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('always')
+        with open_bag(bag) as reader:
+            messages = list(reader.raw_messages())
+    assert messages and messages == session['messages'][:len(messages)]
+    assert any('outside any chunk' in str(w.message) or 'tail' in str(w.message)
+               for w in caught), [str(w.message) for w in caught]

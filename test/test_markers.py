@@ -94,7 +94,7 @@ def test_a_plain_run_leaves_the_slow_tests_out_and_make_test_runs_them() -> None
     make = (Path(REPO) / 'Makefile').read_text().split('\ntest:', 1)[1].split('\n\n', 1)[0]
     assert 'pytest -q --slow -n $(WORKERS) --dist loadfile --no-loadscope-reorder' in make, make
     assert "-m 'not ros'" not in make and '-m ros' not in make, make  # one run of both
-    assert '\nWORKERS ?= 3\n' in (Path(REPO) / 'Makefile').read_text()
+    assert '\nWORKERS ?= 2\n' in (Path(REPO) / 'Makefile').read_text()
 
 
 def test_the_longest_files_are_files_and_come_first() -> None:

@@ -179,7 +179,17 @@ def test_quick_requests_each_answer_is_the_move_clicked_or_typed(tmp_path, ros_e
                 page.wait(lambda: page.driver.execute_script(
                     "return document.querySelector('[data-request-id]').dataset.moves;"),
                     30, 'the moves drawn')
-                page.click_ball(move)
+                # The scene draws on demand: a ball's place read before the frame that
+                # moved it is the last request's, and the click misses (no answer), as a
+                # person's first click on a ball still moving would. Click again, as they
+                # would; a page answers a request once, so a second hit is never sent.
+                for _attempt in range(5):
+                    page.click_ball(move)
+                    try:
+                        asker.spin_until(future.done, 3.0, 'the ball answered')
+                        break
+                    except AssertionError:
+                        continue
             assert asker.reply(future) == (True, f'request_id={rid} action={move}'), (i, how)
         layouts = page.layouts()
         # Nothing changes now: the scene's loop ticks on, and draws no frame.

@@ -212,6 +212,13 @@ class FileScan:
                 start = end
                 continue
             pending_index = None
+            if isinstance(record, (Schema, Channel, Message)) and self.chunks:
+                # A file that holds its messages in chunks never writes one outside them
+                # after: such a record is the disk's garbage after a killed writer's last
+                # chunk (5000 random bytes once parsed as an observation), not data.
+                self.problem = f'a {type(record).__name__} record outside any chunk at byte ' \
+                    f'{start}, after the chunks: read as garbage'
+                return
             yield from self._data_record(record, start, end)
             if isinstance(record, Chunk):
                 pending_index = self.chunks[-1]
