@@ -36,18 +36,22 @@ lint: $(STAMP)
 	$(PY) -m ruff check ccrl_ros test benchmarks launch tools setup.py
 	$(PY) -m mypy
 
-# Everything (--slow), in one pytest run of two workers (pytest-xdist; a file per worker,
-# so each module fixture is built once; every ROS test claims a domain of its own, so the
-# workers never share one). --no-loadscope-reorder keeps conftest's order, the longest files
-# first (LONGEST_FILES), so no worker is left with a long file at the end. Three workers ran
-# 15 min 37 s on a fresh clone but starved the tests that time a stop (two Ctrl-C tests timed
-# out, passing alone): two, one per core (docs/performance.md, "The test suite").
-# WORKERS=0 runs everything one test at a time in one process (`make test WORKERS=0`);
+# Everything (--slow): the tests that start no ROS process, then the ROS tests, each phase in
+# two workers (pytest-xdist; a file per worker, so each module fixture is built once; every
+# ROS test claims a domain of its own, so the workers never share one). --no-loadscope-reorder
+# keeps conftest's order, the longest files first (LONGEST_FILES). Two phases, not one run:
+# in one run the ROS tests' Ctrl-C tests failed in both fresh-clone runs (a `ccrl launch`
+# started by a worker that had run the other tests ignored SIGINT; each passes in a fresh
+# process), and three workers starved the tests that time a stop (docs/performance.md).
+# WORKERS=0 runs them one test at a time in one process (`make test WORKERS=0`);
 # --durations lists the slowest.
 WORKERS ?= 2
+PYTEST := $(PY) -m pytest -q --slow -n $(WORKERS) --dist loadfile --no-loadscope-reorder
 test: $(STAMP) browser lint
-	$(PY) -m pytest -q --slow -n $(WORKERS) --dist loadfile --no-loadscope-reorder \
-	  --durations=15
+	@status=0; \
+	$(PYTEST) -m 'not ros' --durations=15 || status=$$?; \
+	$(PYTEST) -m ros --durations=15 || status=$$?; \
+	exit $$status
 
 # docs/modules.md from the module docstrings (test/test_modules_doc.py checks it is current).
 modules-doc:

@@ -91,10 +91,12 @@ def test_a_plain_run_leaves_the_slow_tests_out_and_make_test_runs_them() -> None
     plain, everything = collected('-m', 'slow'), collected('-m', 'slow', '--slow')
     assert 'no tests collected' in plain or '0 selected' in plain, plain
     assert 'test_cli.py::test_run_prints_measures' in everything, everything
-    make = (Path(REPO) / 'Makefile').read_text().split('\ntest:', 1)[1].split('\n\n', 1)[0]
-    assert 'pytest -q --slow -n $(WORKERS) --dist loadfile --no-loadscope-reorder' in make, make
-    assert "-m 'not ros'" not in make and '-m ros' not in make, make  # one run of both
-    assert '\nWORKERS ?= 2\n' in (Path(REPO) / 'Makefile').read_text()
+    makefile = (Path(REPO) / 'Makefile').read_text()
+    make = makefile.split('\ntest:', 1)[1].split('\n\n', 1)[0]
+    assert 'pytest -q --slow -n $(WORKERS) --dist loadfile --no-loadscope-reorder' in makefile
+    # Two phases, each in fresh workers: the ROS tests never run in a worker that ran others.
+    assert "$(PYTEST) -m 'not ros'" in make and '$(PYTEST) -m ros' in make, make
+    assert '\nWORKERS ?= 2\n' in makefile
 
 
 def test_the_longest_files_are_files_and_come_first() -> None:
