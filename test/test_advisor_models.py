@@ -43,10 +43,11 @@ def test_config_the_fit_and_the_kernels_list_every_record_and_nothing_else() -> 
 
 
 # A model the house does not have, written as a developer would add it to the record file:
-# the best move by Q* with probability rho, else the worst.
+# the best move by Q* with probability rho, else the worst. Its code is the next index, so the
+# test still holds once a real model has been added after adversarial.
 DUMMY_RECORD = """
     AdvisorModel(
-        'lazy', 'Lazy', 4, 'the best move by Q* with probability rho, else the worst move',
+        'lazy', 'Lazy', NEXT_CODE, 'the best move by Q* with probability rho, else the worst move',
         ('rho',), answer=lambda a, row, u, episode, step: (a.best(row) if u < a.config.rho
                                                            else a.worst(row)),
         fit=(_RHO,), loglik=lambda d, p: d.floored_loglik(
@@ -112,7 +113,8 @@ SCRIPT = textwrap.dedent('''
 
 
 def test_a_dummy_model_from_its_record_alone_is_accepted_answers_and_is_fitted() -> None:
-    out = subprocess.run([sys.executable, '-c', SCRIPT, DUMMY_RECORD], capture_output=True,
+    record = DUMMY_RECORD.replace('NEXT_CODE', str(len(advisor_models.ALL)))
+    out = subprocess.run([sys.executable, '-c', SCRIPT, record], capture_output=True,
                          text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     got = json.loads(out.stdout.strip().splitlines()[-1])
@@ -130,5 +132,6 @@ def test_a_dummy_model_from_its_record_alone_is_accepted_answers_and_is_fitted()
     assert got['points'][0][3] == f'lazy ρ = {value:.3g}'
     # The reference session runs with it; the compiled kernels, without its branch, refuse it.
     assert got['helped'] > 0
+    compiled = [m.name for m in advisor_models.ALL if m.code in kernels.ADVISOR_MODEL_CODES]
     assert got['refused'].startswith("advisor.model: got 'lazy': the compiled kernels answer "
-                                     'only as softmax, reliable, degrading, adversarial')
+                                     'only as ' + ', '.join(compiled)), got['refused']
