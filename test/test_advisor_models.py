@@ -36,8 +36,13 @@ def test_config_the_fit_and_the_kernels_list_every_record_and_nothing_else() -> 
         assert m.spans is None or m.spans in advisor_fit.PARAMS[m.name], m.name
         assert f'{m.name} = {m.describe}' in AdvisorConfig.field_meta('model')['doc']
         # The phrase of a simulated advisor gives the value of every parameter it reads.
-        text = advisor_match.SkillPoint('x', AdvisorConfig(model=m.name)).text
-        assert len(re.findall(r'\d+(?:\.\d+)?', text)) == len(m.uses), text
+        point = advisor_match.SkillPoint('x', AdvisorConfig(model=m.name))
+        assert len(re.findall(r'\d+(?:\.\d+)?', point.text)) == len(m.uses), point.text
+        # match.json's point holds every parameter the model reads (it once listed them by
+        # hand: a new model's own parameter would have been left out).
+        written = point.as_dict()
+        assert {'model', 'view', *m.uses} <= set(written), (m.name, written)
+        assert all(written[k] == getattr(point.advisor, k) for k in m.uses), m.name
     for name, spec in advisor_models.FIELDS.items():
         assert dict(AdvisorConfig.field_meta(name)) == dict(spec)
 

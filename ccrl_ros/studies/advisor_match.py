@@ -174,6 +174,14 @@ class SkillPoint:
         model = advisor_models.model(a.model)
         return model.text.format(**{name: getattr(a, name) for name in model.uses})
 
+    def as_dict(self) -> dict[str, Any]:
+        """The point in match.json: its label, its phrase, the model, every model parameter
+        (``advisor_models.FIELDS``, so a new model's own parameter is written too) and the
+        view."""
+        fields = ('model', *advisor_models.FIELDS, 'view')
+        return {'label': self.label, 'advisor': self.text,
+                **{k: getattr(self.advisor, k) for k in fields}}
+
 
 def _ends(est: Estimate) -> list[tuple[str, float]]:
     pts = [('estimate', est.value)]
@@ -303,9 +311,7 @@ def match_advisor(base: SessionConfig, world: GridWorld, estimate: SkillEstimate
     n_sessions = (len(grid) * options.sessions + (len(finalists) + 1) * options.confirm) \
         * len(points)
     out = {
-        'model': points[0].advisor.model, 'points': [
-            {'label': p.label, 'advisor': p.text, **{k: getattr(p.advisor, k) for k in (
-                'model', 'tau', 'rho', 'tau_end', 'view')}} for p in points],
+        'model': points[0].advisor.model, 'points': [p.as_dict() for p in points],
         'best': entry(best_k), 'best_sp': entry(best_sp_k), 'robust': entry(robust_k),
         'by_method': by_method, 'session': {**entry(own_k), 'recorded': recorded},
         'autonomous_sp': sp_alone,
