@@ -9,7 +9,7 @@ Bag layout (what ``ccrl_ros`` bags look like on disk):
 The ``.mcap`` is written by ``mcap.writer.Writer`` (profile ``ros2``, schemas ``ros2msg`` or
 ``ros2idl``, channels ``cdr`` with the ``offered_qos_profiles`` metadata rosbag2 writes), with
 every chunk's CRC (``enable_crcs``) and the data section's CRC (``enable_data_crcs``), so that
-``ccrl_ros.bag.verify`` notices any byte changed after the fact. Its first record after the
+``bag.scan.check_bag`` notices any byte changed after the fact. Its first record after the
 header is an MCAP metadata record ``ccrl_ros.recording`` holding a random ``recording_id``:
 the salvage uses it to refuse mixing the files of two recordings. ``close()`` adds the
 ``rosbag2`` metadata record (the serialized ``metadata.yaml``, as rosbag2 does), then the

@@ -23,7 +23,7 @@ reproduced, then to fewer changes. The final order is by the confirmed total ove
 Two sets whose screening outcomes are identical (the same sessions under other names, e.g. an
 option that changes nothing in the presence of another) count as one.
 
-``ccrl fit`` (``ccrl_ros/fit/cli.py``, ``check_options``) checks every option before any work, as
+``ccrl fit`` (``cli/fit.py``; ``fit/options.py``, ``check_options``) checks every option first, as
 ``ccrl sweep`` does, each refusal one line naming the option and what is allowed: ``--seed`` in
 the session seed's range; ``--min-gain`` a finite number >= 0; ``--passes`` 1-100 (the descent
 ends earlier once a pass changes nothing; 0 would skip it); ``--dimensions`` ``all`` or known,
