@@ -1,6 +1,7 @@
 """Imports point down: every module's imports (function-level ones, and modules named to
 importlib, too) against the layers of docs/architecture.md and the order of analysis' wings; no
-pure module imports rclpy or a ROS message package; no modules import each other in a circle."""
+pure module imports rclpy or a ROS message package; no modules import each other in a circle;
+no import by a name the check cannot read."""
 from __future__ import annotations
 
 import ast
@@ -33,9 +34,19 @@ the layers below its own; groups of one layer do not import each other."""
 ANALYSIS_WINGS = ('sweeps', 'advisor', 'runs', 'study')
 """The wings of ``analysis`` (its sub-packages), in order: a wing imports only itself and the
 wings before it."""
-DYNAMIC_IMPORTS = ('import_module', 'find_spec', '__import__')
-"""Calls that import a module by its name: in a module that makes one, every string that is a
-ccrl_ros module's name (or an f-string beginning with one) counts as an import of it."""
+DYNAMIC_IMPORTS = ('import_module', 'find_spec', '__import__', 'run_module', 'resolve_name')
+"""Calls that import a module by its name (importlib's, runpy's, pkgutil's, under any name they
+are imported as): in a module that makes one, every string that is a ccrl_ros module's name
+(or an f-string beginning with one, or ``module:attribute``) counts as an import of it, and a
+name given as a string of a ROS package imports ROS (``find_spec`` only looks one up)."""
+OPAQUE_IMPORTS = {
+    'ccrl_ros.nodes.recorder': "the message package of a recorded topic's type (pkg.msg): a "
+                               'ROS package, never a ccrl_ros module',
+    'ccrl_ros.launcher.sessions': "find_spec of the recorder node's module, named in "
+                                  "launcher/system.py's NODE_MODULES: is it installed",
+}
+"""The modules that import by a name the check cannot read (built at run time), and what they
+load; any other such call fails the check (name the module in a string instead)."""
 _MODULE_NAME = re.compile(r'ccrl_ros(\.\w+)*\.?')
 ROS_GROUPS = ('nodes', 'launcher')
 """The only groups that may import rclpy and the ROS message packages."""
@@ -84,21 +95,72 @@ def imports(module: str, source: str, is_package: bool) -> list[str]:
     return out
 
 
+def dynamic_calls(tree: ast.AST) -> list[tuple[str, ast.Call]]:
+    """(function, call) of every call of DYNAMIC_IMPORTS in ``tree``, by attribute
+    (``importlib.import_module``) or by a name imported from its module, under any alias
+    (``from importlib import import_module as load``)."""
+    aliases = {a.asname or a.name: a.name for n in ast.walk(tree)
+               if isinstance(n, ast.ImportFrom) for a in n.names if a.name in DYNAMIC_IMPORTS}
+    out = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Call):
+            continue
+        f = node.func
+        name = f.attr if isinstance(f, ast.Attribute) else \
+            aliases.get(f.id, f.id) if isinstance(f, ast.Name) else ''
+        if name in DYNAMIC_IMPORTS:
+            out.append((name, node))
+    return out
+
+
+def _name_argument(call: ast.Call) -> ast.expr | None:
+    """The module-name argument of an import call (its first, or ``name=``)."""
+    if call.args:
+        return call.args[0]
+    return next((k.value for k in call.keywords if k.arg == 'name'), None)
+
+
+def _readable(arg: ast.expr | None) -> bool:
+    """The name is a string the check reads: an absolute constant, an f-string beginning with
+    one, or a variable (whose strings are the module's own constants)."""
+    if isinstance(arg, ast.JoinedStr):
+        return bool(arg.values) and isinstance(arg.values[0], ast.Constant)
+    if isinstance(arg, ast.Constant):
+        return isinstance(arg.value, str) and not arg.value.startswith('.')
+    return isinstance(arg, (ast.Name, ast.Attribute))
+
+
+def opaque_imports(sources: dict[str, tuple[str, bool]]) -> list[str]:
+    """Every module outside OPAQUE_IMPORTS that imports by a name the check cannot read
+    (concatenated, joined, relative to a package, looked up in a mapping)."""
+    return [f'{module} line {call.lineno}: {function} of a name the layering check cannot '
+            'read (give the module its name in a string)'
+            for module, (source, _p) in sorted(sources.items()) if module not in OPAQUE_IMPORTS
+            for function, call in dynamic_calls(ast.parse(source))
+            if not _readable(_name_argument(call))]
+
+
 def _named_to_importlib(tree: ast.AST) -> list[str]:
     """The ccrl_ros modules named in strings of a module that imports by name (DYNAMIC_IMPORTS):
-    ``COMMANDS = (('run', 'ccrl_ros.engine.single'), ...)``, ``f'ccrl_ros.nodes.{name}'``."""
-    calls = [n.func for n in ast.walk(tree) if isinstance(n, ast.Call)]
-    if not any((f.attr if isinstance(f, ast.Attribute) else getattr(f, 'id', '')) in
-               DYNAMIC_IMPORTS for f in calls):
+    ``COMMANDS = (('run', 'ccrl_ros.engine.single'), ...)``, ``f'ccrl_ros.nodes.{name}'``,
+    ``'ccrl_ros.studies.sweep:main'``; and the ROS packages it imports by a string."""
+    calls = dynamic_calls(tree)
+    if not calls:
         return []
     out = []
     for node in ast.walk(tree):
         if isinstance(node, ast.JoinedStr) and node.values and \
                 isinstance(node.values[0], ast.Constant):
             node = node.values[0]
-        if isinstance(node, ast.Constant) and isinstance(node.value, str) \
-                and _MODULE_NAME.fullmatch(node.value):
-            out.append(node.value.rstrip('.'))
+        if isinstance(node, ast.Constant) and isinstance(node.value, str):
+            name = node.value.partition(':')[0]
+            if _MODULE_NAME.fullmatch(name):
+                out.append(name.rstrip('.'))
+    for function, call in calls:
+        arg = _name_argument(call)
+        if function != 'find_spec' and isinstance(arg, ast.Constant) and \
+                isinstance(arg.value, str) and is_ros(arg.value):
+            out.append(arg.value)
     return list(dict.fromkeys(out))    # an f-string's first part is also walked on its own
 
 
@@ -222,6 +284,44 @@ def test_the_check_sees_circles_in_a_group_and_importlib_arrows() -> None:
         'ccrl_ros.core.dyn (layer 1, core) imports ccrl_ros.studies.sweep (layer 5, studies)',
         'ccrl_ros.core.dyn (layer 1, core) imports ccrl_ros.nodes (layer 3, nodes)',
     ]
+
+
+def test_every_import_by_name_is_one_the_check_reads() -> None:
+    sources = package_sources()
+    assert opaque_imports(sources) == []
+    for module in OPAQUE_IMPORTS:     # each entry still stands for such a call
+        source, _p = sources[module]
+        assert any(not _readable(_name_argument(c)) for _f, c in
+                   dynamic_calls(ast.parse(source))), f'{module}: not opaque any more'
+
+
+def test_the_check_sees_imports_by_name_under_other_names_and_refuses_unreadable_ones(
+        ) -> None:
+    sources = package_sources()
+    sources['ccrl_ros.core.alias'] = (
+        'from importlib import import_module as load\n'
+        'def f():\n    return load("ccrl_ros.studies.sweep")\n', False)
+    sources['ccrl_ros.core.runner'] = (
+        'import pkgutil, runpy\ndef f():\n    runpy.run_module("ccrl_ros.launcher.system")\n'
+        '    return pkgutil.resolve_name("ccrl_ros.fit.search:run")\n', False)
+    sources['ccrl_ros.engine.rosbyname'] = (
+        'import importlib\ndef f():\n    return importlib.import_module("rclpy.node")\n',
+        False)
+    sources['ccrl_ros.core.glued'] = (
+        'import importlib\ndef f(n):\n    importlib.import_module("ccrl_ros" + ".studies")\n'
+        '    importlib.import_module(".sweep", "ccrl_ros.studies")\n'
+        '    return importlib.import_module(f"{n}.x")\n', False)
+    assert violations(sources) == [
+        'ccrl_ros.core.alias (layer 1, core) imports ccrl_ros.studies.sweep (layer 5, studies)',
+        'ccrl_ros.core.glued (layer 1, core) imports ccrl_ros.studies (layer 5, studies)',
+        'ccrl_ros.core.runner (layer 1, core) imports ccrl_ros.launcher.system '
+        '(layer 5, launcher)',
+        'ccrl_ros.core.runner (layer 1, core) imports ccrl_ros.fit.search (layer 5, fit)',
+        'ccrl_ros.engine.rosbyname imports rclpy.node: a pure module imports ROS',
+    ]
+    assert opaque_imports(sources) == [
+        f'ccrl_ros.core.glued line {n}: import_module of a name the layering check cannot '
+        'read (give the module its name in a string)' for n in (3, 4, 5)]
 
 
 def test_the_check_sees_upward_sideways_function_level_and_ros_imports() -> None:
