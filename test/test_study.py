@@ -9,12 +9,11 @@ import os
 import subprocess
 import sys
 import threading
-import time
 
 import pytest
 import yaml
 
-from conftest import REPO
+from conftest import REPO, wait_until
 
 from ccrl_ros import protocol
 from ccrl_ros.config import SessionConfig
@@ -382,10 +381,10 @@ def old_launch(system_file):
     proc = subprocess.Popen([sys.executable, '-c', 'import sys; sys.stdin.read()',
                              'ccrl_ros.cli', 'launch', str(system_file)],
                             stdin=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while proc.pid not in study.launches_of(str(system_file)):
-        assert time.monotonic() < deadline and proc.poll() is None
-        time.sleep(0.01)
+    wait_until(lambda: proc.pid in study.launches_of(str(system_file)), 60,
+               f'pid {proc.pid} among the launches of {system_file}', every=0.01,
+               give_up=lambda: proc.poll() is not None,
+               seen=lambda: study.launches_of(str(system_file)))
     return proc
 
 
