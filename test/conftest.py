@@ -238,6 +238,44 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
             os.environ['ROS_DOMAIN_ID'] = before
 
 
+def _signal_state() -> list[str]:
+    """How this process's signal state differs from a fresh Python's: SIGINT not at
+    ``default_int_handler``, SIGTERM or SIGHUP not at SIG_DFL, any signal blocked."""
+    wrong = []
+    for sig, want in ((signal.SIGINT, signal.default_int_handler),
+                      (signal.SIGTERM, signal.SIG_DFL), (signal.SIGHUP, signal.SIG_DFL)):
+        have = signal.getsignal(sig)
+        if have is not want:
+            wrong.append(f'{signal.Signals(sig).name} handler {have!r} (not {want!r})')
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    if blocked:
+        wrong.append(f'signals blocked: {sorted(signal.Signals(s).name for s in blocked)}')
+    return wrong
+
+
+def _restore_signal_state() -> None:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_SETMASK, [])
+
+
+@pytest.fixture(autouse=True)
+def _signals_left_as_found() -> Iterator[None]:
+    """The suite's guard: a test must leave the test process's signal handlers and mask as a
+    fresh Python has them. A child inherits an ignored SIGINT and a blocked mask across exec,
+    so one test that left SIGINT ignored (a node's main run in-process once did) made every
+    later ``ccrl launch`` of its worker deaf to Ctrl-C. The test that leaks fails here, and
+    the state is put back so that the tests after it are not blamed (a module fixture's
+    teardown is seen by the test after it)."""
+    yield
+    after = _signal_state()
+    if after:
+        _restore_signal_state()
+        pytest.fail('the test left the signal state changed: ' + '; '.join(after),
+                    pytrace=False)
+
+
 def _require_ros_marker() -> None:
     if _running and _running[-1].get_closest_marker('ros') is None:
         pytest.fail(f'{_running[-1].nodeid} starts ROS but is not marked ros '

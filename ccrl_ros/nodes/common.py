@@ -588,6 +588,25 @@ def _on_signal(signum: int, _frame: Any) -> None:
     _STOP.append(signum)
 
 
+def save_handlers(signals: Sequence[int]) -> dict[int, Any]:
+    """The Python handlers of ``signals`` now, for :func:`end_handlers`."""
+    return {sig: signal.getsignal(sig) for sig in signals}
+
+
+def end_handlers(saved: Mapping[int, Any], own_process: bool) -> None:
+    """At a node main's end. The process's own main is exiting: ignore the signals (one during
+    the interpreter's teardown, DDS participants take a while to go, would meet the default
+    handler Python restores there and end the process with -SIGINT instead of its exit code).
+    A main run inside another program (a test, an embedding) puts back what it found: an
+    ignored SIGINT would leave that program deaf to Ctrl-C, and every child it starts too (a
+    child inherits SIG_IGN across exec: a pytest worker's ``ccrl launch`` once did)."""
+    for sig, handler in saved.items():
+        if own_process:
+            signal.signal(sig, signal.SIG_IGN)
+        elif handler is not None:  # None: set outside Python, nothing to put back
+            signal.signal(sig, handler)
+
+
 def guard_teardown(prog: str, code: int, timeout: float) -> Callable[[], None]:
     """Exit with ``code`` if this process is still alive ``timeout`` seconds from now; the
     function returned disarms the guard (for a process with more to do after the teardown).
@@ -631,9 +650,13 @@ def use_command_line(argv: Sequence[str]) -> str:
 
 
 def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None = None,
-             spin_period: float = 0.1, help_text: Callable[[], str] | None = None) -> int:
+             spin_period: float = 0.1, help_text: Callable[[], str] | None = None,
+             own_process: bool | None = None) -> int:
     """Init rclpy, build the node, spin until it finishes or a signal arrives; the exit code.
     With ``-h`` / ``--help`` (and ``help_text``): print the usage and return 0, no node.
+    ``own_process`` (default: ``args is None``, the process's own command line): the node is
+    the process's main, which ignores SIGINT and SIGTERM once done; otherwise the handlers
+    found are put back (:func:`end_handlers`).
 
     Exit codes: 0 done or stopped by a signal, 1 the node failed (``exit_code``), 2 refused
     configuration (bad parameter, parameter file or world file).
@@ -652,6 +675,7 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
     except Exception as err:  # noqa: BLE001 - rcl reports a bad --params-file as RCLError
         rclpy.try_shutdown()
         return refuse(prog, str(err).strip().splitlines()[0] if str(err).strip() else err)
+    saved = save_handlers((signal.SIGINT, signal.SIGTERM))
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
     node: CcrlNode | None = None
@@ -693,8 +717,4 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
                 executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
         rclpy.try_shutdown()
-        # We are exiting: a signal during the interpreter's teardown (DDS participants take
-        # a while to go) would otherwise meet the default handler Python restores there and
-        # end the process with -SIGINT instead of our exit code.
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, signal.SIG_IGN)
+        end_handlers(saved, args is None if own_process is None else own_process)

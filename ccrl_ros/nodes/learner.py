@@ -561,7 +561,8 @@ class LearnerNode(common.CcrlNode):
 def main(args: list[str] | None = None) -> None:
     argv, resume = resume_flag(list(sys.argv if args is None else args))
     sys.exit(common.run_node('learner', lambda: LearnerNode(resume=resume), argv,
-                             spin_period=TICK, help_text=help_text))
+                             spin_period=TICK, help_text=help_text,
+                             own_process=args is None))
 
 
 def help_text() -> str:

@@ -505,7 +505,26 @@ def help_text() -> str:
                         + lists + [common.WATCH_PARAMETER])
 
 
+_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
 def main(args: list[str] | None = None) -> int:
+    """The recorder on ``args`` (default: the process's own command line); the exit code.
+    Run as the process's main (``args`` None) it ignores its signals once the bag is closed;
+    run inside another program it puts back the handlers it found (common.end_handlers)."""
+    saved = common.save_handlers(_SIGNALS)
+    try:
+        return _run(args)
+    finally:
+        # The bag is closed and, as the process's main, we are exiting: a signal now (ros2
+        # launch's SIGINT to a recorder that ends after the learner) would meet the default
+        # handler Python restores at its teardown and end the process with -SIGINT instead of
+        # 0 (seen under ros2 launch: 'required node recorder was killed by SIGINT while the
+        # launch was stopping').
+        common.end_handlers(saved, own_process=args is None)
+
+
+def _run(args: list[str] | None) -> int:
     if common.help_requested(list(sys.argv if args is None else args)):
         print(help_text(), flush=True)
         return common.EXIT_DONE
@@ -568,13 +587,7 @@ def main(args: list[str] | None = None) -> int:
                 executor.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
-        # The bag is closed and we are exiting: a signal now (ros2 launch's SIGINT to a
-        # recorder that ends after the learner) would meet the default handler Python restores
-        # at its teardown and end the process with -SIGINT instead of 0 (seen under ros2
-        # launch: 'required node recorder was killed by SIGINT while the launch was stopping').
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-            signal.signal(sig, signal.SIG_IGN)
 
 
 if __name__ == '__main__':
-    sys.exit(main(sys.argv))
+    sys.exit(main())
