@@ -11,11 +11,13 @@ checks the library itself, in a Python of its own so that its rclpy stays out of
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 
 import pytest
+import yaml
 
-from conftest import PYTHON, REPO
+from conftest import PYTHON, REPO, Output, session_dir, wait_for_episodes, wait_for_exit
 
 pytestmark = pytest.mark.ros
 
@@ -43,7 +45,13 @@ def state():
             'hup': name(signal.SIGHUP), 'child': json.loads(child)}
 
 
+during = []
+
+
 def refused():
+    # Called once the main has taken the signals: what the node runs with.
+    during.append({'int': name(signal.SIGINT), 'term': name(signal.SIGTERM),
+                   'blocked': sorted(signal.pthread_sigmask(signal.SIG_BLOCK, []))})
     raise ConfigError('world', 'refused by the test')
 
 
@@ -52,6 +60,15 @@ out['run_node_code'] = common.run_node('simulator', refused, ['simulator'])
 out['run_node'] = state()
 out['recorder_code'] = recorder.main(['recorder', '--ros-args', '-p', 'flush_period:=0.0'])
 out['recorder'] = state()
+# A parent that left SIGINT ignored and SIGINT and SIGTERM blocked (both are inherited across
+# exec): the node still stops on them while it runs, and gets them back as they were.
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGINT, signal.SIGTERM])
+out['deaf_code'] = common.run_node('simulator', refused, ['simulator'])
+out['deaf_after'] = [name(signal.SIGINT), sorted(signal.pthread_sigmask(signal.SIG_BLOCK, []))]
+out['during'] = list(during)
+signal.signal(signal.SIGINT, signal.default_int_handler)
+signal.pthread_sigmask(signal.SIG_SETMASK, [])
 sys.argv = ['simulator']
 out['own_code'] = common.run_node('simulator', refused)
 out['own'] = state()
@@ -72,7 +89,43 @@ def test_a_node_main_run_in_process_puts_the_handlers_back(ros_env):
     assert out['run_node_code'] == 2 and out['recorder_code'] == 2, done.stderr
     assert out['run_node'] == fresh, 'run_node left the handlers changed'
     assert out['recorder'] == fresh, 'the recorder left the handlers changed'
+    # Taken: the node's own handler on both, none blocked, also under a deaf parent; then
+    # that parent's state back (SIG_IGN, SIGINT and SIGTERM blocked).
+    assert out['deaf_code'] == 2
+    assert len(out['during']) == 2
+    for seen in out['during']:
+        assert '_on_signal' in seen['int'] and '_on_signal' in seen['term'], seen
+        assert seen['blocked'] == [], seen
+    assert out['deaf_after'] == ['SIG_IGN', [2, 15]]
     # The process's own main (no args: its own command line) is exiting: it ignores SIGINT
     # and SIGTERM, so a signal in the interpreter's teardown cannot change its exit code.
     assert out['own_code'] == 2
     assert out['own']['int'] == out['own']['term'] == 'SIG_IGN'
+
+
+# Execs its arguments with SIGINT ignored and SIGINT and SIGTERM blocked: a deaf parent's
+# state, which exec passes on.
+DEAF = ('import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); '
+        'signal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGINT, signal.SIGTERM]); '
+        'os.execv(sys.executable, [sys.executable] + sys.argv[1:])')
+
+
+def test_ccrl_launch_from_a_deaf_parent_still_stops_on_ctrl_c(tmp_path, ros_env):
+    """Python leaves an inherited SIG_IGN in place, so such a launch once ran on through the
+    Ctrl-C (test_ros_system's, test_ros_fleet's and test_ros_study's in a shared worker)."""
+    system = {'session': {'world': 'I', 'episodes': 100000, 'seed': 1,
+                          'method': {'method': 'autonomous'}},
+              'out_dir': str(tmp_path / 'runs'), 'record': False}
+    path = tmp_path / 'system.yaml'
+    path.write_text(yaml.safe_dump(system))
+    out = Output(subprocess.Popen(
+        [PYTHON, '-c', DEAF, '-m', 'ccrl_ros.cli', 'launch', str(path), '--domain-id',
+         ros_env['ROS_DOMAIN_ID']], env=ros_env, cwd=REPO, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True))
+    out.wait_for('session running', timeout=120)
+    wait_for_episodes(session_dir(tmp_path) / 'checkpoint.bin', 1)
+    out.proc.send_signal(signal.SIGINT)
+    text = out.finish(timeout=60)
+    assert out.proc.returncode == 130, text
+    assert 'interrupted, stopping the nodes' in text
+    assert wait_for_exit(ros_env['CCRL_TEST_TOKEN']) == []

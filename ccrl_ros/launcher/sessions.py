@@ -369,7 +369,12 @@ class SessionLoop:
         def on_term(_signum: int, _frame: Any) -> None:
             raise KeyboardInterrupt
 
+        # Ctrl-C and SIGTERM stop the nodes in order, also when the launch inherited SIGINT
+        # ignored or either blocked (a parent's state passes across exec; Python leaves an
+        # inherited SIG_IGN in place): ccrl launch is a supervisor, the user's stop must reach it.
+        old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
         old_term = signal.signal(signal.SIGTERM, on_term)
+        old_mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT, signal.SIGTERM])
         rclpy.init(args=['ccrl_launch'], signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node('ccrl_launch', namespace=self.system.shared_namespace(),
                                  start_parameter_services=False)
@@ -394,6 +399,9 @@ class SessionLoop:
             rclpy.try_shutdown()
             disarm()
             signal.signal(signal.SIGTERM, old_term)
+            if old_int is not None:  # None: set outside Python
+                signal.signal(signal.SIGINT, old_int)
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         return rc, self.summaries
 
     def folder(self, cfg: SessionConfig) -> str:

@@ -588,23 +588,35 @@ def _on_signal(signum: int, _frame: Any) -> None:
     _STOP.append(signum)
 
 
-def save_handlers(signals: Sequence[int]) -> dict[int, Any]:
-    """The Python handlers of ``signals`` now, for :func:`end_handlers`."""
-    return {sig: signal.getsignal(sig) for sig in signals}
+class SavedSignals:
+    """The Python handlers of ``signals`` and the blocked mask when a node's main began.
+    :meth:`take` installs the main's handler and unblocks the signals: a node stops on
+    SIGINT and SIGTERM whatever its parent left ignored or blocked (both are inherited across
+    exec; subprocess's ``restore_signals`` resets only SIGPIPE, SIGXFZ and SIGXFSZ)."""
 
+    def __init__(self, signals: Sequence[int]) -> None:
+        self.handlers = {sig: signal.getsignal(sig) for sig in signals}
+        self.mask = signal.pthread_sigmask(signal.SIG_BLOCK, [])
 
-def end_handlers(saved: Mapping[int, Any], own_process: bool) -> None:
-    """At a node main's end. The process's own main is exiting: ignore the signals (one during
-    the interpreter's teardown, DDS participants take a while to go, would meet the default
-    handler Python restores there and end the process with -SIGINT instead of its exit code).
-    A main run inside another program (a test, an embedding) puts back what it found: an
-    ignored SIGINT would leave that program deaf to Ctrl-C, and every child it starts too (a
-    child inherits SIG_IGN across exec: a pytest worker's ``ccrl launch`` once did)."""
-    for sig, handler in saved.items():
-        if own_process:
-            signal.signal(sig, signal.SIG_IGN)
-        elif handler is not None:  # None: set outside Python, nothing to put back
+    def take(self, handler: Callable[[int, Any], None]) -> None:
+        for sig in self.handlers:
             signal.signal(sig, handler)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, list(self.handlers))
+
+    def end(self, own_process: bool) -> None:
+        """At the main's end. The process's own main is exiting: ignore the signals (one
+        during the interpreter's teardown, DDS participants take a while to go, would meet the
+        default handler Python restores there and end the process with -SIGINT instead of its
+        exit code). A main run inside another program (a test, an embedding) puts back what
+        it found: an ignored SIGINT would leave that program deaf to Ctrl-C, and every child it
+        starts too (a pytest worker's later ``ccrl launch`` once was)."""
+        for sig, handler in self.handlers.items():
+            if own_process:
+                signal.signal(sig, signal.SIG_IGN)
+            elif handler is not None:  # None: set outside Python, nothing to put back
+                signal.signal(sig, handler)
+        if not own_process:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self.mask)
 
 
 def guard_teardown(prog: str, code: int, timeout: float) -> Callable[[], None]:
@@ -656,7 +668,7 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
     With ``-h`` / ``--help`` (and ``help_text``): print the usage and return 0, no node.
     ``own_process`` (default: ``args is None``, the process's own command line): the node is
     the process's main, which ignores SIGINT and SIGTERM once done; otherwise the handlers
-    found are put back (:func:`end_handlers`).
+    found are put back (:class:`SavedSignals`).
 
     Exit codes: 0 done or stopped by a signal, 1 the node failed (``exit_code``), 2 refused
     configuration (bad parameter, parameter file or world file).
@@ -675,9 +687,8 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
     except Exception as err:  # noqa: BLE001 - rcl reports a bad --params-file as RCLError
         rclpy.try_shutdown()
         return refuse(prog, str(err).strip().splitlines()[0] if str(err).strip() else err)
-    saved = save_handlers((signal.SIGINT, signal.SIGTERM))
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
+    saved = SavedSignals((signal.SIGINT, signal.SIGTERM))
+    saved.take(_on_signal)
     node: CcrlNode | None = None
     executor = None
     try:
@@ -717,4 +728,4 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
                 executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
         rclpy.try_shutdown()
-        end_handlers(saved, args is None if own_process is None else own_process)
+        saved.end(args is None if own_process is None else own_process)

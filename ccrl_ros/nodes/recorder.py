@@ -490,10 +490,6 @@ class _Stop:
     def __call__(self, signum: int, _frame: Any) -> None:
         self.count += 1
 
-    def install(self) -> None:
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-            signal.signal(sig, self)
-
 
 def help_text() -> str:
     """``recorder --help``."""
@@ -511,25 +507,25 @@ _SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 def main(args: list[str] | None = None) -> int:
     """The recorder on ``args`` (default: the process's own command line); the exit code.
     Run as the process's main (``args`` None) it ignores its signals once the bag is closed;
-    run inside another program it puts back the handlers it found (common.end_handlers)."""
-    saved = common.save_handlers(_SIGNALS)
+    run inside another program it puts back the handlers it found (common.SavedSignals)."""
+    saved = common.SavedSignals(_SIGNALS)
     try:
-        return _run(args)
+        return _run(args, saved)
     finally:
         # The bag is closed and, as the process's main, we are exiting: a signal now (ros2
         # launch's SIGINT to a recorder that ends after the learner) would meet the default
         # handler Python restores at its teardown and end the process with -SIGINT instead of
         # 0 (seen under ros2 launch: 'required node recorder was killed by SIGINT while the
         # launch was stopping').
-        common.end_handlers(saved, own_process=args is None)
+        saved.end(own_process=args is None)
 
 
-def _run(args: list[str] | None) -> int:
+def _run(args: list[str] | None, saved: common.SavedSignals) -> int:
     if common.help_requested(list(sys.argv if args is None else args)):
         print(help_text(), flush=True)
         return common.EXIT_DONE
     stop = _Stop()
-    stop.install()
+    saved.take(stop)
     # A long lease: through a stall the other nodes keep what the recorder has not taken
     # (dds.RECORDER_LEASE), unless the user set a Fast DDS profile of their own.
     use_profile(RECORDER_LEASE)
