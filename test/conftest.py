@@ -250,6 +250,12 @@ def _signal_state() -> list[str]:
     blocked = signal.pthread_sigmask(signal.SIG_BLOCK, [])
     if blocked:
         wrong.append(f'signals blocked: {sorted(signal.Signals(s).name for s in blocked)}')
+    # Set below Python (a C library's sigaction): what the kernel says is ignored.
+    with open('/proc/self/status') as fh:
+        ignored = int(next(line for line in fh if line.startswith('SigIgn:')).split()[1], 16)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        if ignored >> (sig - 1) & 1 and signal.getsignal(sig) is not signal.SIG_IGN:
+            wrong.append(f'{signal.Signals(sig).name} ignored below Python')
     return wrong
 
 
