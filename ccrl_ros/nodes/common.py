@@ -588,6 +588,37 @@ def _on_signal(signum: int, _frame: Any) -> None:
     _STOP.append(signum)
 
 
+class SavedSignals:
+    """The Python handlers of ``signals`` and the blocked mask when a node's main began.
+    :meth:`take` installs the main's handler and unblocks the signals: a node stops on
+    SIGINT and SIGTERM whatever its parent left ignored or blocked (both are inherited across
+    exec; subprocess's ``restore_signals`` resets only SIGPIPE, SIGXFZ and SIGXFSZ)."""
+
+    def __init__(self, signals: Sequence[int]) -> None:
+        self.handlers = {sig: signal.getsignal(sig) for sig in signals}
+        self.mask = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+
+    def take(self, handler: Callable[[int, Any], None]) -> None:
+        for sig in self.handlers:
+            signal.signal(sig, handler)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, list(self.handlers))
+
+    def end(self, own_process: bool) -> None:
+        """At the main's end. The process's own main is exiting: ignore the signals (one
+        during the interpreter's teardown, DDS participants take a while to go, would meet the
+        default handler Python restores there and end the process with -SIGINT instead of its
+        exit code). A main run inside another program (a test, an embedding) puts back what
+        it found: an ignored SIGINT would leave that program deaf to Ctrl-C, and every child it
+        starts too (a pytest worker's later ``ccrl launch`` once was)."""
+        for sig, handler in self.handlers.items():
+            if own_process:
+                signal.signal(sig, signal.SIG_IGN)
+            elif handler is not None:  # None: set outside Python, nothing to put back
+                signal.signal(sig, handler)
+        if not own_process:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self.mask)
+
+
 def guard_teardown(prog: str, code: int, timeout: float) -> Callable[[], None]:
     """Exit with ``code`` if this process is still alive ``timeout`` seconds from now; the
     function returned disarms the guard (for a process with more to do after the teardown).
@@ -631,9 +662,13 @@ def use_command_line(argv: Sequence[str]) -> str:
 
 
 def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None = None,
-             spin_period: float = 0.1, help_text: Callable[[], str] | None = None) -> int:
+             spin_period: float = 0.1, help_text: Callable[[], str] | None = None,
+             own_process: bool | None = None) -> int:
     """Init rclpy, build the node, spin until it finishes or a signal arrives; the exit code.
     With ``-h`` / ``--help`` (and ``help_text``): print the usage and return 0, no node.
+    ``own_process`` (default: ``args is None``, the process's own command line): the node is
+    the process's main, which ignores SIGINT and SIGTERM once done; otherwise the handlers
+    found are put back (:class:`SavedSignals`).
 
     Exit codes: 0 done or stopped by a signal, 1 the node failed (``exit_code``), 2 refused
     configuration (bad parameter, parameter file or world file).
@@ -652,8 +687,8 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
     except Exception as err:  # noqa: BLE001 - rcl reports a bad --params-file as RCLError
         rclpy.try_shutdown()
         return refuse(prog, str(err).strip().splitlines()[0] if str(err).strip() else err)
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
+    saved = SavedSignals((signal.SIGINT, signal.SIGTERM))
+    saved.take(_on_signal)
     node: CcrlNode | None = None
     executor = None
     try:
@@ -693,8 +728,4 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
                 executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
         rclpy.try_shutdown()
-        # We are exiting: a signal during the interpreter's teardown (DDS participants take
-        # a while to go) would otherwise meet the default handler Python restores there and
-        # end the process with -SIGINT instead of our exit code.
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, signal.SIG_IGN)
+        saved.end(args is None if own_process is None else own_process)
