@@ -1,6 +1,7 @@
 """The field checker (ccrl_ros/fields.py) reading whole input formats: the kinds a world file
 needs (cells, lists of cells, free mappings), a declared set of fields (``check_fields``), a
-sweep's grid axis (``check_values``) and a launch argument's text (``from_text``). Pure."""
+sweep's grid axis (``check_values``), a launch argument's text (``from_text``) and a system
+file's keys (``check_keys``). Pure."""
 from __future__ import annotations
 
 import math
@@ -111,3 +112,17 @@ def test_every_sweep_default_is_a_value_of_its_field():
     for key, default in {**GRID_DEFAULTS, **SCALAR_DEFAULTS}.items():
         value = check_values(key, default, FIELD_META[key])
         assert value and not any(isinstance(v, float) and math.isnan(v) for v in value)
+
+
+def test_a_system_file_key_is_refused_by_the_one_key_check(tmp_path):
+    from ccrl_ros.launcher.system import FIELDS, load_system
+    path = tmp_path / 'system.yaml'
+    path.write_text('sesion: {}\n')
+    with pytest.raises(ConfigError) as err:
+        load_system(str(path))
+    assert str(err.value) == (f'{path}: sesion: unknown key, allowed: '
+                              + ', '.join(sorted(FIELDS)))
+    path.write_text('- session\n')
+    with pytest.raises(ConfigError, match=r': system: expected a mapping') as err:
+        load_system(str(path))
+    assert '\n' not in str(err.value)

@@ -22,7 +22,7 @@ from ccrl_ros.records import methods
 from ccrl_ros.core.world import load_world
 from ccrl_ros.dds import DISCOVERY
 from ccrl_ros.errors import ConfigError
-from ccrl_ros.fields import check_value, choice, count, flag, number, text, text_list
+from ccrl_ros.fields import check_keys, check_value, choice, count, flag, number, text, text_list
 from ccrl_ros.resources import config_path
 from ccrl_ros.yaml_input import read_yaml_mapping
 
@@ -148,10 +148,7 @@ def load_system(path: str | None, overrides: Mapping[str, Any] | None = None) ->
     """Read and check a system file (None: the packaged default); ``overrides`` on top (the
     keys of the file, and ``seed``, ``episodes``, ``world``, ``method`` of its session)."""
     source = path or config_path('system.yaml')
-    data = read_yaml_mapping(source, 'system')
-    for key in data:
-        _check(key in FIELDS, str(key), 'unknown key, allowed: ' + ', '.join(sorted(FIELDS)),
-               source)
+    data = check_keys(read_yaml_mapping(source, 'system'), sorted(FIELDS), 'system', source)
     _check(isinstance(data.get('session', {}) or {}, dict), 'session', 'expected a mapping',
            source)
     session = dict(data.get('session') or {})
