@@ -349,9 +349,11 @@ class StudyRun:
         # The latest line wins: a station restarted by the launch with port 0 serves anew.
         if m and m.group(2) != self.url:
             self.url = m.group(2)
+            # status.json first: whoever reads the line (an experimenter, a test) finds the
+            # address there too (the other order once showed the line with status url '').
+            self.status('running', slot)
             self.say(f'{slot.participant.id} advises at {self.url} (session {slot.position} of '
                      f'{slot.of}, {slot.condition.label})')
-            self.status('running', slot)
 
     def scan_logs(self, where: str, slot: Slot) -> None:
         """The station's line in the session's node logs (when its output goes there)."""
