@@ -6,11 +6,9 @@ persons (browsers); the station is its own process, as ``ros2 run ccrl_ros stati
 """
 from __future__ import annotations
 
-import time
-
 import pytest
 
-from conftest import node_cmd, start
+from conftest import node_cmd, start, wait_for_text
 from ccrl_ros.nodes.station_desk import KEYS
 from station_browser import Asker, Browser, start_line, why_no_browser
 
@@ -63,10 +61,8 @@ def drawn(page: Browser, ticks_after: int) -> list[int]:
 
 
 def wait_log(log, text: str, timeout: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout
-    while text not in log.read_text():
-        assert time.monotonic() < deadline, f'{text!r} not in the log:\n{log.read_text()}'
-        time.sleep(0.05)
+    """Until the station's log holds ``text`` (the suite's one wait)."""
+    wait_for_text(log, text, timeout)
 
 
 def test_two_pages_a_reload_and_every_refused_answer(tmp_path, ros_env, rclpy_context,

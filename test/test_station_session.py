@@ -12,7 +12,7 @@ import re
 
 import pytest
 
-from conftest import session_dir, start_launch
+from conftest import session_dir, start_launch, wait_until
 from station_browser import START_LINE, browser_or_skip, expert
 
 pytest.importorskip('rclpy')
@@ -29,18 +29,14 @@ def browser():
 
 
 def wait_start_line(out, timeout: float = 120.0) -> str:
-    import time
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        for line in list(out.lines):
-            m = START_LINE.match(line.strip())
-            if m:
-                assert m.group(1) == 'advisor', line
-                return m.group(2)
-        if out.proc.poll() is not None:
-            break
-        time.sleep(0.05)
-    raise AssertionError('no station start line:\n' + out.text)
+    """The URL of the station's start line, once the launch has printed it."""
+    def found():
+        return next((m for m in map(START_LINE.match, (ln.strip() for ln in list(out.lines)))
+                     if m), None)
+    m = wait_until(found, timeout, 'the station start line', seen=lambda: out.text,
+                   give_up=lambda: out.proc.poll() is not None)
+    assert m.group(1) == 'advisor', m.group(0)
+    return m.group(2)
 
 
 def test_a_scripted_expert_advises_a_whole_session_through_the_page(tmp_path, ros_env,

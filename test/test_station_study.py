@@ -19,7 +19,7 @@ import yaml
 
 pytest.importorskip('rclpy')
 
-from conftest import PYTHON, REPO
+from conftest import PYTHON, REPO, wait_until
 from station_browser import browser_or_skip, expert
 from test_ros_study import CONDITIONS, analyse, run_study
 
@@ -39,15 +39,10 @@ def browser():
     yield from browser_or_skip()
 
 
-def wait_until(cond, timeout: float, what: str, out) -> object:
-    deadline = time.monotonic() + timeout
-    while True:
-        value = cond()
-        if value:
-            return value
-        assert out.proc.poll() is None, f'the study exited before {what}:\n{out.text}'
-        assert time.monotonic() < deadline, f'timed out waiting for {what}:\n{out.text}'
-        time.sleep(0.05)
+def wait_for(cond, timeout: float, what: str, out) -> object:
+    """Until ``cond()`` holds while the study runs (the suite's one wait)."""
+    return wait_until(cond, timeout, what, seen=lambda: out.text,
+                      give_up=lambda: out.proc.poll() is not None)
 
 
 def status(folder) -> dict:
@@ -72,11 +67,11 @@ def test_a_person_at_the_station_advises_a_study_through_the_browser(tmp_path, r
     path.write_text(yaml.safe_dump(proto))
     folder = tmp_path / 'study'
     out = run_study(ros_env, str(path), '--out', str(folder))
-    wait_until(lambda: status(folder).get('state') == 'paused', 120, 'the pause', out)
+    wait_for(lambda: status(folder).get('state') == 'paused', 120, 'the pause', out)
     assert not glob.glob(str(folder / 'sessions' / 'p01' / '*' / '*'))   # nothing started
     (folder / 'go').write_text('')                       # the experimenter's page
     line = re.compile(r'^ccrl study: p01 advises at (http://\S+) ', re.M)
-    shown = wait_until(lambda: line.search(out.text), 120, "the station's address", out)
+    shown = wait_for(lambda: line.search(out.text), 120, "the station's address", out)
     url = shown.group(1)
     assert re.fullmatch(r'http://127\.0\.0\.1:\d+/', url), url
     assert status(folder)['url'] == url and status(folder)['state'] == 'running'
