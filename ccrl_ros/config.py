@@ -229,7 +229,8 @@ class AdvisorConfig(_Checked):
     """Discount of the value iteration that gives the advisor's Q*."""
     model: str = field(default='softmax', metadata=_choice(advisor_models.MODEL_DOC,
                                                             ADVISOR_MODELS))
-    """softmax (paper), reliable, degrading or adversarial; all respect the view."""
+    """A record of ``records/advisor_models.py`` by name (softmax: the paper's); every model
+    respects the view."""
     rho: float = field(default=0.8, metadata=advisor_models.FIELDS['rho'])
     """The reliable advisor's hit rate, or the adversarial advisor's attack rate."""
     tau_end: float = field(default=1.0, metadata=advisor_models.FIELDS['tau_end'])
