@@ -4,12 +4,10 @@ Supervisor does, refuses out-of-order summaries, and reports itself through self
 """
 from __future__ import annotations
 
-import time
-
 import pytest
 import yaml
 
-from conftest import node_cmd, start
+from conftest import node_cmd, start, wait_until
 
 pytest.importorskip('rclpy')
 
@@ -44,10 +42,9 @@ def test_supervisor_node_follows_the_core(tmp_path, ros_env, rclpy_context):
     client = node.create_client(SelfTest, 'self_test')
 
     def spin_until(cond, timeout: float = 20.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not cond():
-            executor.spin_once(timeout_sec=0.02)
-        return cond()
+        """The suite's one wait, spinning the judge's executor between looks."""
+        return bool(wait_until(cond, timeout, 'the supervisor', every=0.02, fail=False,
+                               step=lambda s: executor.spin_once(timeout_sec=s)))
 
     def send(episode: int, steps: int, reached: bool, helped: int) -> None:
         summary.publish(DiagnosticStatus(values=[

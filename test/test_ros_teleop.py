@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from conftest import node_cmd, start
+from conftest import node_cmd, start, wait_until
 
 pytest.importorskip('rclpy')
 
@@ -57,12 +57,9 @@ def test_teleop_advisor_serves_requests_from_cmd_vel(tmp_path, ros_env, rclpy_co
                                  lambda msg: prompts.append(msg.data), LATCHED)
 
         def spin_until(cond, timeout: float) -> bool:
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                if cond():
-                    return True
-                executor.spin_once(timeout_sec=0.02)
-            return cond()
+            """The suite's one wait, spinning this test's executor between looks."""
+            return bool(wait_until(cond, timeout, 'the teleop advisor', every=0.02,
+                                   fail=False, step=lambda s: executor.spin_once(timeout_sec=s)))
 
         assert spin_until(lambda: client.service_is_ready() and twist.get_subscription_count()
                           and stamped.get_subscription_count(), 30), log.read_text()
@@ -279,12 +276,9 @@ class Station:
         self.texts.append(msg.data)
 
     def spin_until(self, cond, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if cond():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return cond()
+        """The suite's one wait, spinning this asker's executor between looks."""
+        return bool(wait_until(cond, timeout, 'the teleop advisor', every=0.02, fail=False,
+                               step=lambda s: self.executor.spin_once(timeout_sec=s)))
 
     def ask(self, cell):
         from rcl_interfaces.srv import SetParameters
