@@ -20,12 +20,11 @@ import re
 import shlex
 import subprocess
 import threading
-import time
 
 import pytest
 import yaml
 
-from conftest import PYTHON, REPO, Output, node_cmd
+from conftest import PYTHON, REPO, Output, node_cmd, wait_until
 
 pytestmark = pytest.mark.ros  # every test here starts ROS processes
 
@@ -203,10 +202,8 @@ def test_use_sim_time_set_while_running_is_refused_and_help_lists_every_paramete
     assert value.bool_value is False
     # Still on wall time: its tick goes on (the next report of the peers it waits for).
     reports = learner.text.count('waiting for simulator')
-    deadline = time.monotonic() + 30
-    while learner.text.count('waiting for simulator') == reports:
-        assert time.monotonic() < deadline, learner.text
-        time.sleep(0.05)
+    wait_until(lambda: learner.text.count('waiting for simulator') > reports, 30,
+               "the learner's next report of its peers", seen=lambda: learner.text)
     declared = call(rclpy_context, ListParameters, '/learner/list_parameters',
                     ListParameters.Request()).result.names
     learner.proc.send_signal(2)
@@ -268,10 +265,8 @@ def test_session_status_reports_the_episodes_done_as_it_runs(ros_env, rclpy_cont
         assert learner.proc.returncode == 0, text
         for out in others:
             out.finish(60)
-        deadline = time.monotonic() + 20
-        while not seen or seen[-1][0] != 'done':
-            assert time.monotonic() < deadline, seen
-            time.sleep(0.05)
+        wait_until(lambda: seen and seen[-1][0] == 'done', 20, "session_status 'done'",
+                   seen=lambda: seen)
     finally:
         stop.set()
         spinner.join()
