@@ -11,6 +11,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 from ccrl_ros import config
 from ccrl_ros.analysis.advisor import advisor_fit
 from ccrl_ros.config import AdvisorConfig
@@ -140,3 +142,19 @@ def test_a_dummy_model_from_its_record_alone_is_accepted_answers_and_is_fitted()
     compiled = [m.name for m in advisor_models.ALL if m.code in kernels.ADVISOR_MODEL_CODES]
     assert got['refused'].startswith("advisor.model: got 'lazy': the compiled kernels answer "
                                      'only as ' + ', '.join(compiled)), got['refused']
+
+
+def test_a_record_numbered_like_another_or_named_twice_is_refused() -> None:
+    from ccrl_ros.records import check_codes, methods
+    check_codes(advisor_models.ALL, 'AdvisorModel')
+    check_codes(methods.ALL, 'Method')
+    n = len(advisor_models.ALL)
+    # A new model given the last one's code would run as that one in the compiled kernels.
+    copy = dataclasses.replace(advisor_models.ALL[-1], name='lazy', code=n - 1)
+    with pytest.raises(ValueError) as err:
+        check_codes(advisor_models.ALL + (copy,), 'AdvisorModel')
+    assert str(err.value) == (f"AdvisorModel.code of 'lazy': got {n - 1}, expected {n} "
+                              '(its index in ALL)')
+    twice = dataclasses.replace(methods.ALL[0], code=len(methods.ALL))
+    with pytest.raises(ValueError, match=r"^Method.name: 'autonomous' twice in ALL$"):
+        check_codes(methods.ALL + (twice,), 'Method')

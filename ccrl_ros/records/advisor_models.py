@@ -20,6 +20,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from ccrl_ros.fields import Field, number
+from ccrl_ros.records import check_codes
 
 TAU_MIN = 1e-6
 """Lowest softmax temperature of an advisor. The softmax weighs exp((Q - max Q) / tau) as
@@ -249,6 +250,7 @@ ALL: tuple[AdvisorModel, ...] = (
         text='adversarial ρ = {rho:.3g}, τ = {tau:.3g}', spans='rho'),
 )
 """Every model, in kernel-code order: the paper's softmax first."""
+check_codes(ALL, 'AdvisorModel')
 
 BY_NAME: dict[str, AdvisorModel] = {m.name: m for m in ALL}
 """Model name -> record."""

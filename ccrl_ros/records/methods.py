@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ccrl_ros.records import check_codes
+
 PARAMS = ('tau', 'lam', 'omega', 'psi')
 """The collaboration parameters a sweep expands, in the order of the combination columns."""
 
@@ -97,6 +99,7 @@ ALL: tuple[Method, ...] = (
            budgeted=True),
 )
 """Every method, in kernel-code order: the paper's four, then the budgeted baselines."""
+check_codes(ALL, 'Method')
 
 BY_NAME: dict[str, Method] = {m.name: m for m in ALL}
 """Method name -> record."""
