@@ -239,17 +239,17 @@ def test_a_node_started_by_hand_gets_the_short_lease(ros_env, rclpy_context):
     executor = rclpy.executors.SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(node)
     try:
-        deadline = time.monotonic() + 30
-        while sub.get_publisher_count() < 1 and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        assert sub.get_publisher_count() == 1, 'the simulator never appeared'
+        def spin(seconds: float) -> None:
+            executor.spin_once(timeout_sec=seconds)
+        wait_until(lambda: sub.get_publisher_count() >= 1, 30, "the simulator's publisher",
+                   step=spin, seen=sub.get_publisher_count)
+        assert sub.get_publisher_count() == 1
         proc.kill()
         proc.wait()
         t0 = time.monotonic()
-        while sub.get_publisher_count() > 0 and time.monotonic() - t0 < 30:
-            executor.spin_once(timeout_sec=0.05)
+        wait_until(lambda: sub.get_publisher_count() == 0, 30, "the killed node's endpoints "
+                   'to vanish', step=spin, seen=sub.get_publisher_count)
         gone = time.monotonic() - t0
-        assert sub.get_publisher_count() == 0
         assert gone < 10.0, f"the killed node's endpoints lived {gone:.1f} s"
     finally:
         node.destroy_node()
