@@ -35,6 +35,9 @@ BAD = [
     ('teleop_advisor', ['-p', 'twist_type:=joystick'], 'twist_type'),
     ('teleop_advisor', ['-p', 'timeout:=0.0'], 'timeout'),
     ('learner', ['--params-file', '/nonexistent/params.yaml'], 'params'),
+    # A world file has no paper beta: the learner is given one or says so.
+    ('learner', ['-p', f"world:={os.path.join(REPO, 'config', 'worlds', 'world_II.yaml')}"],
+     'learner.beta'),
     # Several advisors: the node's index must name one of the session's advisors.
     ('advisor', ['-p', 'index:=1'], 'index'),
     ('advisor', ['-p', 'n_advisors:=2', '-p', 'index:=4'], 'index'),
@@ -63,6 +66,25 @@ def test_every_node_refuses_bad_parameters(ros_env):
         assert len(lines) == 1, (name, args, err)
         assert lines[0].startswith(f'{name}: error:'), lines[0]
         assert needle in lines[0], (name, args, lines[0])
+
+
+def test_the_learner_gives_world_ii_the_papers_beta_unless_told(rclpy_context):
+    """Without learner.beta from the file or a -p, the learner's is the paper's for its world
+    (0.7 for world II, as ccrl run and ccrl launch give it); a given one wins."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from ccrl_ros.nodes import common, learner
+    for overrides, want in (({'world': 'II'}, 0.7), ({}, 1.3),
+                            ({'world': 'II', 'learner.beta': 1.1}, 1.1)):
+        node = rclpy.create_node('learner', context=rclpy_context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in overrides.items()])
+        try:
+            cfg = common.declare_session(node, learner.SECTIONS)
+            assert cfg.learner.beta == want, overrides
+            assert node.get_parameter('learner.beta').value == want, overrides
+        finally:
+            node.destroy_node()
 
 
 def check_descriptors(context) -> None:

@@ -36,7 +36,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from ccrl_ros.config import EnvConfig
+from ccrl_ros.config import EnvConfig, paper_beta
 from ccrl_ros.errors import WorldError, short_repr
 from ccrl_ros.fields import (Field, check_fields, check_keys, check_value, count, int_list,
                              items, mapping, text)
@@ -322,3 +322,12 @@ def load_world(name_or_path: str, check_optimal: bool = True) -> GridWorld:
                              + ', '.join(known) + ' or a path to a world file')
     data = read_yaml(path, 'world', error=WorldError)
     return GridWorld.from_mapping(data, source=path, check_optimal=check_optimal)
+
+
+def world_beta(world: str, field: str = 'learner.beta', source: str = '') -> float:
+    """The learner's beta when a session gives none: the paper's best for world I or II
+    (``paper.WORLDS``; docs/choices.md). The world is loaded first, so one that cannot be read
+    is named as such before its beta; a readable world of one's own has no paper beta (a
+    ConfigError naming ``field``). ``ccrl run``, ``ccrl launch``, a study and the nodes use it."""
+    load_world(world)
+    return paper_beta(world, field, source)

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-from ccrl_ros.config import SessionConfig, check_value, count_meta, paper_beta
+from ccrl_ros.config import SessionConfig, check_value, count_meta
 from ccrl_ros.core.selftests import MODE_NAMES
-from ccrl_ros.core.world import load_world
+from ccrl_ros.core.world import world_beta
 from ccrl_ros.engine.batch import run_batch
 from ccrl_ros.engine.sweep import batch_measures, sessions_per_batch
 from ccrl_ros.errors import ConfigError
@@ -66,9 +66,7 @@ def config_from_flags(config: str | None, flags: Mapping[str, Any]) -> SessionCo
         target[name] = value
     learner = _section(data, 'learner', config)
     if 'beta' not in learner:
-        world = str(data.get('world', 'I'))
-        load_world(world)   # a world that cannot be read is named as such, before its beta
-        learner['beta'] = paper_beta(world)
+        learner['beta'] = world_beta(str(data.get('world', 'I')))
     return SessionConfig.from_mapping(data, source=config or 'command line')
 
 

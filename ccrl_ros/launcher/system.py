@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from ccrl_ros import protocol
-from ccrl_ros.config import SessionConfig, paper_beta, to_parameters
+from ccrl_ros.config import SessionConfig, to_parameters
 from ccrl_ros.records import methods
-from ccrl_ros.core.world import load_world
+from ccrl_ros.core.world import world_beta
 from ccrl_ros.dds import DISCOVERY
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.fields import check_keys, check_value, choice, count, flag, number, text, text_list
@@ -184,9 +184,7 @@ def _session(session: dict[str, Any], source: str) -> SessionConfig:
     learner = session.get('learner') or {}
     if isinstance(learner, dict) and 'beta' not in learner:
         # Same default as ``ccrl run``: the paper's best decay for the world.
-        world = str(session.get('world', 'I'))
-        load_world(world)   # a world that cannot be read is named as such, before its beta
-        session['learner'] = dict(learner, beta=paper_beta(world))
+        session['learner'] = dict(learner, beta=world_beta(str(session.get('world', 'I'))))
     return SessionConfig.from_mapping(session, source, prefix='session.')
 
 

@@ -32,6 +32,7 @@ from rclpy.signals import SignalHandlerOptions
 from ccrl_ros.config import (ADVISOR_SECTIONS, N_ADVISORS_META, AdvisorConfig, SessionConfig,
                              check_value, describe_range, from_parameters)
 from ccrl_ros import fields, protocol, ros_params
+from ccrl_ros.core.world import world_beta
 from ccrl_ros.dds import RECORDER_LEASE, use_profile
 from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros.procwatch import ParentWatch
@@ -256,13 +257,25 @@ def declare(node: Node, name: str, default: Any, meta: Mapping[str, Any]) -> Any
     return value
 
 
+def given(node: Node, name: str) -> bool:
+    """Whether the parameter file or a ``-p`` gives ``name`` to ``node``: rclpy keeps both in
+    the node's parameter overrides and has no public query for them."""
+    return name in getattr(node, '_parameter_overrides', {})
+
+
 def declare_session(node: Node, sections: Iterable[str]) -> SessionConfig:
     """Declare the SessionConfig fields of ``sections`` and build the config from them.
 
-    Fields not declared keep their defaults: a node only depends on what it uses.
+    Fields not declared keep their defaults: a node only depends on what it uses. A
+    ``learner.beta`` neither the file nor a ``-p`` gives is the paper's for the world
+    (:func:`ccrl_ros.core.world.world_beta`: 0.7 for world II; a world file must give one).
     """
     data: dict[str, Any] = {}
     for name, default, meta in config_fields(sections):
+        if name == 'learner.beta' and not given(node, name):
+            # As ccrl run and ccrl launch: the paper's beta for the session's world (declared
+            # before the learner's section), and none for a world of one's own.
+            default = world_beta(str(data.get('world', SessionConfig().world)), name)
         value = declare(node, name, default, meta)
         head, _, leaf = name.partition('.')
         if leaf:

@@ -16,7 +16,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from ccrl_ros import protocol
-from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig, paper_beta
+from ccrl_ros.config import AdvisorConfig, MethodConfig, SessionConfig
+from ccrl_ros.core.world import world_beta
 from ccrl_ros.records import methods
 from ccrl_ros.errors import CcrlError, ConfigError
 from ccrl_ros.fields import check_value, choice, number, text
@@ -178,7 +179,7 @@ def _session(data: Any, source: str) -> dict[str, Any]:
     if 'beta' not in learner:   # the same default as ccrl launch: the paper's best decay
         world = str(session.get('world', 'I'))
         _check_world(world, source)     # an unknown world is named as such, before its beta
-        session['learner'] = dict(learner, beta=paper_beta(world, 'session.learner.beta',
+        session['learner'] = dict(learner, beta=world_beta(world, 'session.learner.beta',
                                                            source))
     SessionConfig.from_mapping(session, source, 'session.')
     return session
