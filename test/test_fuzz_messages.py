@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import time
 import uuid
 
 import pytest
@@ -80,11 +79,6 @@ class Pool:
         self.node = rclpy.create_node('fuzzer', namespace=NS, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-
-    def spin(self, seconds: float) -> None:
-        """Spin for ``seconds``: only to order events (a request before its command)."""
-        wait_until(lambda: False, seconds, 'time to pass', step=self.spin_once, every=0.01,
-                   fail=False)
 
     def spin_once(self, seconds: float) -> None:
         self.executor.spin_once(timeout_sec=seconds)
@@ -401,14 +395,17 @@ def test_pool_survived_and_still_runs_the_reference_session(pool, wired):
         (('episode', 1), ('step', 0), ('x', 0), ('y', 0), ('z', 0), ('requester', 't'),
          ('request_id', 77))])
     future = wired['teleop'].call_async(request)
-    pool.spin(0.05)  # the request reaches the node before the commands (order, not a wait)
+    # The commands must come after the request has reached the node (its log line follows
+    # the request's slot): a command before it answers nothing.
+    teleop_log = pool.logs['teleop_advisor']
+    assert pool.spin_until(lambda: 'advice request 77 ' in teleop_log.read_text(), 30), \
+        teleop_log.read_text()[-2000:]
     for frame, y in (('map', -1.0), ('base_link', 1.0)):
         msg = TwistStamped()
         msg.header.frame_id = frame
         msg.header.stamp = pool.node.get_clock().now().to_msg()
         msg.twist.linear.y = y
-        wired['stamped'].publish(msg)
-        pool.spin(0.02)
+        wired['stamped'].publish(msg)   # one writer: in order, map's first
     assert pool.spin_until(future.done, 10)
     result = future.result().results[0]
     assert (result.successful, result.reason) == (True, 'request_id=77 action=2'), result
@@ -417,10 +414,12 @@ def test_pool_survived_and_still_runs_the_reference_session(pool, wired):
     start = pool.node.create_client(Trigger, 'learner/start')
     assert pool.spin_until(start.service_is_ready, 20)
     # Called again while the learner checks its peers' settings (msg_docs/control.md).
-    deadline = time.monotonic() + 30
-    while not (reply := pool.call(start, Trigger.Request())).success:
-        assert time.monotonic() < deadline and 'checking' in reply.message, reply.message
-        pool.spin(0.1)
+
+    def started() -> bool:
+        reply = pool.call(start, Trigger.Request())
+        assert reply.success or 'checking' in reply.message, reply.message
+        return reply.success
+    wait_until(started, 30, 'learner/start to succeed', step=pool.spin_once, every=0.1)
     assert pool.spin_until(pool.results.exists, 120), pool.logs['learner'].read_text()[-2000:]
     got = json.loads(pool.results.read_text())
     ref = run_session(pool.cfg)

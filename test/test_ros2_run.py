@@ -274,25 +274,27 @@ def test_every_node_ends_with_its_session_not_an_old_one(prefix, ros_env, rclpy_
         pub.publish(DiagnosticStatus(name='ccrl learner: session',
                                      values=common.key_values(status.values())))
 
-    def spin(seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.02)
+    def spin_until_every_node_says(needle: str) -> None:
+        wait_until(lambda: all(needle in p.text() for p in nodes.values()), 60,
+                   f'every node to log {needle!r}', step=lambda s: executor.spin_once(
+                       timeout_sec=s), give_up=lambda: any(
+                       p.proc.poll() is not None for p in nodes.values()),
+                   seen=lambda: {n: p.text()[-300:] for n, p in nodes.items()})
     try:
-        say('old0session', 'done')     # over before the nodes start
-        spin(0.2)
+        say('old0session', 'done')     # over before the nodes start (latched: they get it)
         names = ('simulator', 'supervisor', 'advisor', 'teleop_advisor', 'recorder')
         nodes = {n: Node(prefix, ros_env, tmp_path, n, '-r', '__ns:=/end') for n in names}
         for n, proc in nodes.items():
             proc.wait_for(READY.get(n, 'ready'))
-        spin(3.0)
+        # One writer's samples arrive in order: a node serving new1session has taken the
+        # latched old0session first, and must not have ended on it.
+        say('new1session', 'waiting')
+        spin_until_every_node_says('serving session new1session')
         for n, proc in nodes.items():
             assert proc.proc.poll() is None, (n, proc.text())
             assert 'is over' not in proc.text(), (n, proc.text())
-        say('new1session', 'waiting')
-        spin(1.0)
         say('new1session', 'done')
-        spin(1.0)
+        spin_until_every_node_says('session new1session is over')
         node.destroy_publisher(pub)     # the learner exits after its end is acknowledged
         for n, proc in nodes.items():
             assert proc.wait(30) == 0, (n, proc.text())
