@@ -25,7 +25,7 @@ from numba import njit, prange
 from ccrl_ros.core.advisor import MODEL_SOFTMAX
 from ccrl_ros.core.world import EVENT_GOAL
 from ccrl_ros.engine import kernels as K
-from ccrl_ros.engine import packing
+from ccrl_ros.engine import native, packing
 from ccrl_ros.engine.kernels import (ASK_ALWAYS, ASK_NEVER, ASK_UNSURE, FLAG_EVENT_SHIFT,
                                      FLAG_NO_BOOTSTRAP, FLAG_TERMINAL, I_BETA, K_ADVISOR,
                                      K_AUX, K_LEARNER, L_AINV, L_ALPHA, L_ASK, L_GAMMA, L_GEN,
@@ -38,7 +38,10 @@ if TYPE_CHECKING:  # pragma: no cover - imported for annotations only
     from ccrl_ros.engine.batch_data import BatchResult, WorldCache
 
 LANES = 8
-"""Sessions advanced together per thread (two AVX2 vectors of four doubles)."""
+"""Sessions advanced together per thread by :func:`_run_lanes` (two AVX2 vectors of four
+doubles)."""
+C_LANES = 4
+"""Sessions the C kernel interleaves per thread."""
 NEGLIGIBLE = -60.0
 """Softmax exponents below this are raised to it: e^-60 = 8.8e-27 of the row's largest."""
 
@@ -652,30 +655,35 @@ def run_group_fast(n_chunks: int, n_episodes: int, keep_q: bool, bug: int, world
 
 
 def run_into(out: 'BatchResult', cache: 'WorldCache', threads: int | None = None,
-             bug: str | None = None) -> None:
-    """Run the batch ``out.configs`` with the fast kernel, filling every array of ``out``.
+             bug: str | None = None, lanes: int = C_LANES) -> None:
+    """Run the batch ``out.configs`` with the fast engine, filling every array of ``out``.
 
-    The parameter packing is the kernels' (:func:`packing.group_arrays`). ``threads``
-    (default ``numba.get_num_threads()``) bounds the chunks per group, each of LANES
-    sessions or more; ``bug`` plants one of :data:`BUGS` (the statistical tests' own check)."""
+    The parameter packing is the kernels' (:func:`packing.group_arrays`). Sessions of
+    :func:`lean_sessions` run in the C kernel (``native``, ``lanes`` interleaved per
+    thread), the others in :func:`_run_lanes`. ``threads`` (default
+    ``numba.get_num_threads()``) bounds the chunks per group; ``bug`` plants one of
+    :data:`BUGS` (the statistical tests' own check)."""
     if bug is not None and bug not in BUGS:
         raise ValueError(f'bug: got {bug!r}, allowed one of {", ".join(BUGS)}')
     bug_code = BUG_NONE if bug is None else BUGS[bug]
     n_threads = threads or numba.get_num_threads()
     n_episodes = out.steps.shape[1]
     keep_q = out.q is not None
+    lib = None
     for _rows, world, adv, sess, outs in packing.group_arrays(out, cache):
         lean = lean_sessions(sess.ipar)
         for part, runs_lean in ((np.flatnonzero(lean), True), (np.flatnonzero(~lean), False)):
             if part.size == 0:
                 continue
             psess, padv = _subset(sess, adv, part)
-            n_chunks = max(1, min(n_threads, -(-part.size // LANES)))
             if runs_lean:
-                run_group_lean(n_chunks, n_episodes, keep_q, bug_code, world, padv, psess,
-                               outs, np.ascontiguousarray(adv.adv_cum.reshape(-1)),
-                               np.ascontiguousarray(adv.adv_last.reshape(-1)))
+                lib = lib or native.library(BUGS)
+                n_chunks = max(1, min(n_threads, -(-part.size // max(1, lanes))))
+                native.run_group(lib, n_chunks, lanes, n_episodes, keep_q, bug_code, world,
+                                 np.ascontiguousarray(adv.adv_cum.reshape(-1)),
+                                 np.ascontiguousarray(adv.adv_last.reshape(-1)), psess, outs)
             else:
+                n_chunks = max(1, min(n_threads, -(-part.size // LANES)))
                 run_group_fast(n_chunks, n_episodes, keep_q, bug_code, world, padv, psess,
                                outs)
 

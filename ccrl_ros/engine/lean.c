@@ -1,0 +1,460 @@
+/* The fast engine's lean kernel in C (ccrl_ros/engine/native.py compiles and loads it).
+ *
+ * It runs the sessions that ccrl_ros.engine.fast.lean_sessions selects (one softmax advisor,
+ * Q-learning over all six actions for every move, the paper's request tests) with the
+ * algorithm of ccrl_ros/engine/kernels.py's _run_chunk, operation for operation except the
+ * learner's softmax: its exp is a polynomial (relative error ~1e-15, exponents below
+ * CCRL_LOW raised to it) and its row maximum a tree, on two AVX2 vectors per Q row (rows
+ * padded to 8 doubles, the padding -inf). The random draws are the kernels' SplitMix64 of
+ * (key, episode, step), so a session is deterministic per seed and differs from the exact
+ * engine's only where a weight's rounding moves a draw across a boundary.
+ *
+ * The column numbers and codes (CCRL_I_*, CCRL_F_*, modes, flags, ask kinds, the RNG's
+ * constants) are #defines that native.py writes from the Python modules in front of this
+ * file, so the two cannot drift apart. One call runs chunk c of n_chunks (the sessions at
+ * positions c, c + n_chunks, ...) with `lanes` sessions interleaved; ctypes releases the GIL,
+ * so Python threads run the chunks in parallel.
+ */
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#ifdef __AVX2__
+#include <immintrin.h>
+#endif
+
+#ifndef CCRL_I_ASK
+#error "native.py defines the CCRL_* constants in front of this file"
+#endif
+
+#define NA 6          /* actions */
+#define ROW 8         /* a Q row, padded */
+#define MAX_LANES 16
+#define CCRL_LOW (-700.0)
+
+typedef struct {
+    /* the compiled world */
+    const int32_t *nxt;
+    const uint8_t *flags;
+    const double *rew_event;
+    const uint8_t *in_view;
+    int64_t n_cells, start, max_steps;
+    /* the advisor's running sums [(tau index * n_states + s) * 6 + a] and fallback action */
+    const double *cum;
+    const int64_t *last;
+    /* the group's sessions (position j) */
+    int64_t n_groups, n_episodes, n_ipar, n_fpar, n_temps;
+    const int64_t *rows;
+    const double *inv_temps;
+    const int64_t *ipar;
+    const double *fpar;
+    const uint64_t *lkey, *akey, *qkey;
+    /* the batch's result arrays (row rows[j]): [B, E] and [B] */
+    int64_t out_episodes, hb_width, aml_width, keep_q;
+    int32_t *out_steps;
+    uint8_t *out_reached;
+    int8_t *out_mode;
+    int32_t *out_helped, *out_requests, *out_unavailable, *out_ml;
+    int32_t *out_rejected, *out_converged, *out_greedy;
+    double *out_q;
+    int32_t *out_helped_by, *out_advisor_ml;
+    int64_t bug;
+} Batch;
+
+typedef struct {
+    int64_t j, s, t, n, ask, lim, ti, help, req, unav, mode, ml, rej, conv, run_eq, run_re;
+    int64_t lastg, runst;
+    double inv, alpha, gamma, psi, ta, tb;
+    uint64_t kl, ka;
+    double *q;      /* the lane's Q table, n_states rows of ROW doubles */
+    double *costs;  /* T of each episode */
+} Lane;
+
+static inline double uniform(uint64_t key, int64_t episode, int64_t step) {
+    uint64_t c = ((uint64_t)episode << CCRL_STEP_BITS) | (uint64_t)step;
+    uint64_t z = key + c * CCRL_GOLDEN;
+    z = (z ^ (z >> 30)) * CCRL_MIX1;
+    z = (z ^ (z >> 27)) * CCRL_MIX2;
+    z = z ^ (z >> 31);
+    return (double)(z >> 11) * CCRL_UNIT;
+}
+
+#define IP(j, col) (B->ipar[(j) * B->n_ipar + (col)])
+#define FP(j, col) (B->fpar[(j) * B->n_fpar + (col)])
+
+/* ---- the learner's softmax and the row's extremes ------------------------------------- */
+
+#ifdef __AVX2__
+/* e^x, x in [CCRL_LOW, 0]: x = k ln2 + f, e^f by its Taylor polynomial (degree 12, Horner),
+ * times 2^k built in the exponent bits. */
+static inline __m256d exp4(__m256d x) {
+    const __m256d log2e = _mm256_set1_pd(1.4426950408889634);
+    const __m256d ln2hi = _mm256_set1_pd(6.93147180369123816490e-01);
+    const __m256d ln2lo = _mm256_set1_pd(1.90821492927058770002e-10);
+    __m256d k = _mm256_round_pd(_mm256_mul_pd(x, log2e),
+                                _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    __m256d f = _mm256_fnmadd_pd(k, ln2hi, x);
+    f = _mm256_fnmadd_pd(k, ln2lo, f);
+    __m256d p = _mm256_set1_pd(1.0 / 479001600.0);
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 39916800.0));
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 3628800.0));
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 362880.0));
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 40320.0));
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 5040.0));
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 720.0));
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 120.0));
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 24.0));
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 6.0));
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(0.5));
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0));
+    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0));
+    __m256i e = _mm256_cvtepi32_epi64(_mm256_cvtpd_epi32(k));
+    e = _mm256_slli_epi64(_mm256_add_epi64(e, _mm256_set1_epi64x(1023)), 52);
+    return _mm256_mul_pd(p, _mm256_castsi256_pd(e));
+}
+
+static inline double hmax(__m256d v) {
+    v = _mm256_max_pd(v, _mm256_permute2f128_pd(v, v, 1));
+    v = _mm256_max_pd(v, _mm256_permute_pd(v, 5));
+    return _mm256_cvtsd_f64(v);
+}
+
+static inline double row_max(const double *r) {
+    return hmax(_mm256_max_pd(_mm256_load_pd(r), _mm256_load_pd(r + 4)));
+}
+
+/* max - min of a row (eq. 5's width); the padding (-inf) is left out of the minimum. */
+static inline double row_width(const double *r) {
+    __m256d a = _mm256_load_pd(r), b = _mm256_load_pd(r + 4);
+    __m256d hi = _mm256_max_pd(a, b);
+    __m256d b6 = _mm256_blend_pd(b, _mm256_set1_pd(INFINITY), 12);
+    __m256d lo = _mm256_min_pd(a, b6);
+    lo = _mm256_min_pd(lo, _mm256_permute2f128_pd(lo, lo, 1));
+    lo = _mm256_min_pd(lo, _mm256_permute_pd(lo, 5));
+    return hmax(hi) - _mm256_cvtsd_f64(lo);
+}
+
+/* The first action whose running weight sum exceeds u * total. */
+static inline int64_t softmax(const double *r, double inv, double u) {
+    __m256d a = _mm256_load_pd(r), b = _mm256_load_pd(r + 4);
+    __m256d v = _mm256_max_pd(a, b);
+    v = _mm256_max_pd(v, _mm256_permute2f128_pd(v, v, 1));
+    __m256d m = _mm256_max_pd(v, _mm256_permute_pd(v, 5));
+    __m256d it = _mm256_set1_pd(inv), low = _mm256_set1_pd(CCRL_LOW);
+    /* max(x, low) second operand low: a NaN (-inf * 0, the padding at 1/T = 0) gives low */
+    __m256d xa = _mm256_max_pd(_mm256_mul_pd(_mm256_sub_pd(a, m), it), low);
+    __m256d xb = _mm256_max_pd(_mm256_mul_pd(_mm256_sub_pd(b, m), it), low);
+    __m256d wa = exp4(xa), wb = exp4(xb);
+    /* running sums: wa = (w0, w1, w2, w3) -> (c0, c1, c2, c3); wb's w4, w5 after c3 */
+    __m256d s1 = _mm256_add_pd(wa, _mm256_permute4x64_pd(
+        _mm256_blend_pd(wa, _mm256_setzero_pd(), 8), 0x90 /* 0,0,1,2 */));
+    s1 = _mm256_blend_pd(s1, wa, 1);
+    __m256d s2 = _mm256_add_pd(s1, _mm256_blend_pd(
+        _mm256_permute4x64_pd(s1, 0x40 /* 0,0,0,1 */), _mm256_setzero_pd(), 3));
+    double cs[4], wbs[4];
+    _mm256_storeu_pd(cs, s2);
+    _mm256_storeu_pd(wbs, wb);
+    double c4 = cs[3] + wbs[0];
+    double c5 = c4 + wbs[1];
+    double x = u * c5;
+    __m256d xv = _mm256_set1_pd(x);
+    int mask = _mm256_movemask_pd(_mm256_cmp_pd(s2, xv, _CMP_LE_OQ));
+    return (int64_t)__builtin_popcount(mask) + (int64_t)(c4 <= x);
+}
+#else
+static inline double row_max(const double *r) {
+    double m = r[0];
+    for (int a = 1; a < NA; a++) m = r[a] > m ? r[a] : m;
+    return m;
+}
+
+static inline double row_width(const double *r) {
+    double hi = r[0], lo = r[0];
+    for (int a = 1; a < NA; a++) {
+        hi = r[a] > hi ? r[a] : hi;
+        lo = r[a] < lo ? r[a] : lo;
+    }
+    return hi - lo;
+}
+
+static inline int64_t softmax(const double *r, double inv, double u) {
+    double m = row_max(r), w[NA], c = 0.0, cs[NA];
+    for (int a = 0; a < NA; a++) {
+        double x = (r[a] - m) * inv;
+        w[a] = exp(x > CCRL_LOW ? x : CCRL_LOW);
+    }
+    for (int a = 0; a < NA; a++) {
+        c += w[a];
+        cs[a] = c;
+    }
+    double x = u * cs[NA - 1];
+    int64_t k = 0;
+    for (int a = 0; a < NA - 1; a++) k += cs[a] <= x;
+    return k;
+}
+#endif
+
+/* ---- the supervisor and the records (kernels.py's helpers, one advisor) ---------------- */
+
+/* Supervisor.decide() for episode n (kernels._decide); *conv updated. */
+static int64_t decide(const Batch *B, const Lane *ln, int64_t j, int64_t n, int64_t rejected_at,
+                      int64_t *conv) {
+    int64_t done_eps = n - 1, k = IP(j, CCRL_I_K), window = 2 * k;
+    if (IP(j, CCRL_I_TESTS) == 0) return CCRL_MODE_AUTONOMOUS;
+    if (rejected_at != 0) return CCRL_MODE_REJECTED;
+    if (*conv != 0 && IP(j, CCRL_I_STICKY) != 0) return CCRL_MODE_CONVERGED;
+    int64_t rule = IP(j, CCRL_I_CONVERGENCE);
+    if (rule != CCRL_C_OFF && done_eps >= window && ln->run_eq >= window
+        && (rule == CCRL_C_LITERAL || ln->run_re >= window)) {
+        if (*conv == 0) *conv = n;
+        return CCRL_MODE_CONVERGED;
+    }
+    if (done_eps < window)
+        return IP(j, CCRL_I_WARMUP_GUIDED) != 0 ? CCRL_MODE_GUIDED : CCRL_MODE_WARMUP;
+    double t_c = 0.0, t_p = 0.0;
+    for (int64_t e = done_eps - k; e < done_eps; e++) t_c += ln->costs[e];
+    t_c = t_c / (double)k;
+    for (int64_t e = done_eps - window; e < done_eps - k; e++) t_p += ln->costs[e];
+    t_p = t_p / (double)k;
+    double ir = (t_p - t_c) / t_p;
+    return ir < FP(j, CCRL_F_LAM) ? CCRL_MODE_GUIDED : CCRL_MODE_AUTONOMOUS;
+}
+
+/* A lane's fresh state for session j (kernels._new_session, _initial_q). */
+static void new_session(const Batch *B, Lane *ln, int64_t j) {
+    int64_t n_st = B->n_cells / NA, qinit = IP(j, CCRL_I_QINIT);
+    double scale = FP(j, CCRL_F_QSCALE);
+    for (int64_t st = 0; st < n_st; st++) {
+        double *r = ln->q + st * ROW;
+        for (int a = 0; a < NA; a++) {
+            double v = 0.0;
+            if (qinit == CCRL_QI_OPTIMISTIC) v = scale;
+            else if (qinit == CCRL_QI_PESSIMISTIC) v = -scale;
+            else if (qinit == CCRL_QI_NOISE)
+                v = scale * (2.0 * uniform(B->qkey[j], st, a) - 1.0);
+            r[a] = v;
+        }
+        r[6] = -INFINITY;
+        r[7] = -INFINITY;
+    }
+    ln->alpha = FP(j, CCRL_F_ALPHA);
+    ln->gamma = FP(j, CCRL_F_GAMMA);
+    if (B->bug == CCRL_BUG_GAMMA) ln->gamma = ln->gamma - 0.01;
+    ln->psi = FP(j, CCRL_F_PSI);
+    ln->lim = IP(j, CCRL_I_LIMITED);
+    ln->ti = IP(j, CCRL_I_TAU);
+    ln->kl = B->lkey[j];
+    ln->ka = B->akey[j];
+    ln->ta = FP(j, CCRL_F_TRUST_A);
+    ln->tb = FP(j, CCRL_F_TRUST_B);
+    ln->lastg = 0;
+    ln->runst = 0;
+    ln->ml = 0;
+    ln->rej = 0;
+    ln->conv = 0;
+    ln->run_eq = 0;
+    ln->run_re = 0;
+    ln->n = 1;
+}
+
+/* Set a lane up for episode ln->n (kernels._begin_episode, one advisor). */
+static void begin_episode(const Batch *B, Lane *ln) {
+    int64_t j = ln->j, n = ln->n;
+    int trusting = IP(j, CCRL_I_TRUST) != 0, tests = IP(j, CCRL_I_TESTS) != 0;
+    int64_t conv = ln->conv;
+    int64_t mode = decide(B, ln, j, n, trusting ? 0 : ln->rej, &conv);
+    if (mode == CCRL_MODE_GUIDED && trusting
+        && ln->ta / (ln->ta + ln->tb) < FP(j, CCRL_F_TRUST_THR)) {
+        int64_t probe = IP(j, CCRL_I_PROBE);
+        if (!(probe > 0 && n - ln->lastg >= probe)) {
+            mode = CCRL_MODE_REJECTED;
+            if (ln->rej == 0) ln->rej = n;
+        }
+    }
+    if (mode == CCRL_MODE_GUIDED) {
+        if (n == 1 || ln->lastg != n - 1) ln->runst = n;
+        ln->lastg = n;
+    }
+    ln->mode = mode;
+    ln->conv = conv;
+    ln->ask = (mode == CCRL_MODE_GUIDED || !tests) ? IP(j, CCRL_I_ASK) : CCRL_ASK_NEVER;
+    int64_t beta = IP(j, CCRL_I_BETA);
+    ln->inv = B->inv_temps[beta * B->n_temps + n - (B->bug == CCRL_BUG_TEMPERATURE ? 1 : 0)];
+    ln->s = B->start;
+    ln->t = 0;
+    ln->help = 0;
+    ln->req = 0;
+    ln->unav = 0;
+}
+
+/* Supervisor.record() for the episode that just ended (kernels._record_episode with one
+ * advisor's _single_record), then its record into the out arrays (kernels._write_episode). */
+static void end_episode(const Batch *B, Lane *ln, int64_t steps, int reached) {
+    int64_t j = ln->j, n = ln->n, e = n - 1, k = IP(j, CCRL_I_K);
+    double cost = (reached || IP(j, CCRL_I_FAILED_STEPS) != 0) ? (double)steps
+                                                               : (double)B->max_steps;
+    int64_t r_end = IP(j, CCRL_I_MISLEAD_RUN) == 0 ? e : ln->runst - 1;
+    if (ln->mode == CCRL_MODE_GUIDED && r_end >= k
+        && (ln->help > 0 || IP(j, CCRL_I_MISLEAD_NEEDS_HELP) == 0)) {
+        double ref = 0.0;
+        for (int64_t p = r_end - k; p < r_end; p++) ref += ln->costs[p];
+        ref = ref / (double)k;
+        int misled = IP(j, CCRL_I_MISLEAD_GE) == 0 ? cost > ref : cost >= ref;
+        int trusting = IP(j, CCRL_I_TRUST) != 0;
+        double omega = FP(j, CCRL_F_OMEGA), lam_t = FP(j, CCRL_F_FORGET);
+        if (misled) {
+            ln->ml += 1;
+            if ((double)ln->ml > omega && ln->rej == 0 && !trusting) ln->rej = n + 1;
+        }
+        if (trusting) {
+            ln->ta = lam_t * ln->ta + (misled ? 0.0 : 1.0);
+            ln->tb = lam_t * ln->tb + (misled ? 1.0 : 0.0);
+        }
+    }
+    if (e > 0 && cost == ln->costs[e - 1]) ln->run_eq += 1;
+    else ln->run_eq = 1;
+    ln->run_re = reached ? ln->run_re + 1 : 0;
+    ln->costs[e] = cost;
+    int64_t o = B->rows[j] * B->out_episodes + e;
+    B->out_steps[o] = (int32_t)steps;
+    B->out_reached[o] = (uint8_t)reached;
+    B->out_mode[o] = (int8_t)ln->mode;
+    B->out_helped[o] = (int32_t)ln->help;
+    B->out_requests[o] = (int32_t)ln->req;
+    B->out_unavailable[o] = (int32_t)ln->unav;
+    B->out_ml[o] = (int32_t)ln->ml;
+    B->out_helped_by[o * B->hb_width] = (int32_t)ln->help;
+}
+
+/* session.greedy_path_length (kernels._greedy_length): argmax, ties to the lowest action. */
+static int64_t greedy_length(const Batch *B, const double *q) {
+    int64_t s = B->start;
+    for (int64_t t = 0; t < B->max_steps; t++) {
+        const double *r = q + s * ROW;
+        int best = 0;
+        for (int a = 1; a < NA; a++)
+            if (r[a] > r[best]) best = a;
+        uint8_t f = B->flags[s * NA + best];
+        if ((f >> CCRL_FLAG_EVENT_SHIFT) == CCRL_EVENT_GOAL) return t + 1;
+        if ((f & CCRL_FLAG_TERMINAL) != 0) return -1;
+        s = B->nxt[s * NA + best];
+    }
+    return -1;
+}
+
+/* The session's results (kernels._write_session, one advisor). */
+static void write_session(const Batch *B, const Lane *ln) {
+    int64_t i = B->rows[ln->j];
+    B->out_rejected[i] = (int32_t)ln->rej;
+    B->out_advisor_ml[i * B->aml_width] = (int32_t)ln->ml;
+    B->out_converged[i] = (int32_t)ln->conv;
+    B->out_greedy[i] = (int32_t)greedy_length(B, ln->q);
+    if (B->keep_q) {
+        int64_t n_st = B->n_cells / NA;
+        double *qi = B->out_q + i * B->n_cells;
+        for (int64_t st = 0; st < n_st; st++)
+            for (int a = 0; a < NA; a++) qi[st * NA + a] = ln->q[st * ROW + a];
+    }
+}
+
+/* ---- the chunk ------------------------------------------------------------------------ */
+
+/* Run the sessions at positions c, c + n_chunks, ... of the group, `lanes` at a time.
+ * Returns 0, or -1 if the working memory could not be allocated (nothing written then). */
+int ccrl_run_lean(const Batch *B, int64_t c, int64_t n_chunks, int64_t lanes) {
+    if (lanes < 1) lanes = 1;
+    if (lanes > MAX_LANES) lanes = MAX_LANES;
+    int64_t n_st = B->n_cells / NA;
+    size_t q_bytes = (size_t)(lanes * n_st * ROW) * sizeof(double);
+    q_bytes = (q_bytes + 63) / 64 * 64;
+    double *qmem = aligned_alloc(64, q_bytes);
+    double *cmem = malloc((size_t)(lanes * (B->n_episodes + 1)) * sizeof(double));
+    if (qmem == NULL || cmem == NULL) {
+        free(qmem);
+        free(cmem);
+        return -1;
+    }
+    Lane lane[MAX_LANES];
+    int64_t next_pos = c, active = 0;
+    for (int64_t L = 0; L < lanes; L++) {
+        Lane *ln = &lane[L];
+        memset(ln, 0, sizeof(*ln));
+        ln->q = qmem + L * n_st * ROW;
+        ln->costs = cmem + L * (B->n_episodes + 1);
+        ln->j = -1;
+        if (next_pos < B->n_groups) {
+            ln->j = next_pos;
+            next_pos += n_chunks;
+            active += 1;
+            new_session(B, ln, ln->j);
+            begin_episode(B, ln);
+        }
+    }
+    const int32_t *nxt = B->nxt;
+    const uint8_t *flags = B->flags;
+    const double *rew = B->rew_event;
+    const int64_t max_steps = B->max_steps;
+    while (active > 0) {
+        for (int64_t L = 0; L < lanes; L++) {
+            Lane *ln = &lane[L];
+            if (ln->j < 0) continue;
+            int64_t s = ln->s, t = ln->t, n = ln->n;
+            double *r = ln->q + s * ROW;
+            int64_t a = -1, kind = ln->ask;
+            if (kind != CCRL_ASK_NEVER) {
+                int ask = kind == CCRL_ASK_ALWAYS
+                          || (kind == CCRL_ASK_UNSURE && row_width(r) < ln->psi);
+                if (ask) {
+                    ln->req += 1;
+                    if (ln->lim != 0 && !B->in_view[s]) {
+                        ln->unav += 1;
+                    } else {
+                        const double *cb = B->cum + (ln->ti * n_st + s) * NA;
+                        double x = uniform(ln->ka, n, t) * cb[NA - 1];
+                        a = B->last[ln->ti * n_st + s];
+                        for (int k = 0; k < NA; k++) {
+                            if (x < cb[k]) {
+                                a = k;
+                                break;
+                            }
+                        }
+                        ln->help += 1;
+                    }
+                }
+            }
+            if (a < 0) a = softmax(r, ln->inv, uniform(ln->kl, n, t));
+            int64_t mi = s * NA + a;
+            int64_t s2 = nxt[mi];
+            uint8_t f = flags[mi];
+            double target = rew[f >> CCRL_FLAG_EVENT_SHIFT];
+            if ((f & CCRL_FLAG_NO_BOOTSTRAP) == 0)
+                target = target + ln->gamma * row_max(ln->q + s2 * ROW);
+            r[a] = r[a] + ln->alpha * (target - r[a]);
+            if ((f & CCRL_FLAG_TERMINAL) == 0 && t + 1 < max_steps) {
+                ln->s = s2;
+                ln->t = t + 1;
+                continue;
+            }
+            /* the episode is over: its record, then the next episode or session */
+            end_episode(B, ln, t + 1, (f >> CCRL_FLAG_EVENT_SHIFT) == CCRL_EVENT_GOAL);
+            if (n < B->n_episodes) {
+                ln->n = n + 1;
+                begin_episode(B, ln);
+                continue;
+            }
+            write_session(B, ln);
+            if (next_pos < B->n_groups) {
+                ln->j = next_pos;
+                next_pos += n_chunks;
+                new_session(B, ln, ln->j);
+                begin_episode(B, ln);
+            } else {
+                ln->j = -1;
+                active -= 1;
+            }
+        }
+    }
+    free(qmem);
+    free(cmem);
+    return 0;
+}
