@@ -3,9 +3,10 @@
  * It runs the sessions that ccrl_ros.engine.fast.lean_sessions selects (one softmax advisor,
  * Q-learning over all six actions for every move, the paper's request tests) with the
  * algorithm of ccrl_ros/engine/kernels.py's _run_chunk, operation for operation except the
- * learner's softmax: its exp is a polynomial (relative error ~1e-15, exponents below
- * CCRL_LOW raised to it) and its row maximum a tree, on two AVX2 vectors per Q row (rows
- * padded to 8 doubles, the padding -inf). The random draws are the kernels' SplitMix64 of
+ * learner's softmax: its exponents are rounded to single precision (raised to -87 if lower)
+ * and exp is a polynomial (relative error ~1e-7) on one AVX2 vector of eight floats; the
+ * running sums and the draw's comparison stay in double. Q rows are padded to 8 doubles (the
+ * padding -inf), and the row maximum found for the backup is reused by the next step. The random draws are the kernels' SplitMix64 of
  * (key, episode, step), so a session is deterministic per seed and differs from the exact
  * engine's only where a weight's rounding moves a draw across a boundary.
  *
@@ -30,7 +31,7 @@
 #define NA 6          /* actions */
 #define ROW 8         /* a Q row, padded */
 #define MAX_LANES 16
-#define CCRL_LOW (-700.0)
+#define CCRL_LOW (-87.0) /* softmax exponents below it are raised to it */
 
 typedef struct {
     /* the compiled world */
@@ -65,6 +66,8 @@ typedef struct {
     int64_t j, s, t, n, ask, lim, ti, help, req, unav, mode, ml, rej, conv, run_eq, run_re;
     int64_t lastg, runst;
     double inv, alpha, gamma, psi, ta, tb;
+    double m;       /* max of the Q row of state s (valid if m_ok) */
+    int64_t m_ok;
     uint64_t kl, ka;
     double *q;      /* the lane's Q table, n_states rows of ROW doubles */
     double *costs;  /* T of each episode */
@@ -85,32 +88,26 @@ static inline double uniform(uint64_t key, int64_t episode, int64_t step) {
 /* ---- the learner's softmax and the row's extremes ------------------------------------- */
 
 #ifdef __AVX2__
-/* e^x, x in [CCRL_LOW, 0]: x = k ln2 + f, e^f by its Taylor polynomial (degree 12, Horner),
- * times 2^k built in the exponent bits. */
-static inline __m256d exp4(__m256d x) {
-    const __m256d log2e = _mm256_set1_pd(1.4426950408889634);
-    const __m256d ln2hi = _mm256_set1_pd(6.93147180369123816490e-01);
-    const __m256d ln2lo = _mm256_set1_pd(1.90821492927058770002e-10);
-    __m256d k = _mm256_round_pd(_mm256_mul_pd(x, log2e),
-                                _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-    __m256d f = _mm256_fnmadd_pd(k, ln2hi, x);
-    f = _mm256_fnmadd_pd(k, ln2lo, f);
-    __m256d p = _mm256_set1_pd(1.0 / 479001600.0);
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 39916800.0));
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 3628800.0));
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 362880.0));
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 40320.0));
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 5040.0));
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 720.0));
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 120.0));
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 24.0));
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0 / 6.0));
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(0.5));
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0));
-    p = _mm256_fmadd_pd(p, f, _mm256_set1_pd(1.0));
-    __m256i e = _mm256_cvtepi32_epi64(_mm256_cvtpd_epi32(k));
-    e = _mm256_slli_epi64(_mm256_add_epi64(e, _mm256_set1_epi64x(1023)), 52);
-    return _mm256_mul_pd(p, _mm256_castsi256_pd(e));
+/* e^x in single precision, x in [-87, 0] (lower x raised to -87): x = k ln2 + f (k rounded
+ * by the 1.5 * 2^23 shift, whose low bits then hold k + 127, 2^k's exponent field), e^f by
+ * its Taylor polynomial of degree 6 in Estrin's scheme (relative error ~1e-7 on
+ * |f| <= ln2 / 2). One vector holds a row's six weights. */
+static inline __m256 exp8f(__m256 x) {
+    x = _mm256_max_ps(x, _mm256_set1_ps((float)CCRL_LOW));
+    const __m256 shift = _mm256_set1_ps(12582912.0f + 127.0f);
+    __m256 kd = _mm256_fmadd_ps(x, _mm256_set1_ps(1.44269504f), shift);
+    __m256 k = _mm256_sub_ps(kd, shift);
+    __m256 f = _mm256_fnmadd_ps(k, _mm256_set1_ps(0.693359375f), x);
+    f = _mm256_fnmadd_ps(k, _mm256_set1_ps(-2.12194440e-4f), f);
+    __m256 f2 = _mm256_mul_ps(f, f), f4 = _mm256_mul_ps(f2, f2);
+    __m256 p01 = _mm256_add_ps(f, _mm256_set1_ps(1.0f));
+    __m256 p23 = _mm256_fmadd_ps(f, _mm256_set1_ps(1.0f / 6.0f), _mm256_set1_ps(0.5f));
+    __m256 p45 = _mm256_fmadd_ps(f, _mm256_set1_ps(1.0f / 120.0f), _mm256_set1_ps(1.0f / 24.0f));
+    __m256 q0 = _mm256_fmadd_ps(p23, f2, p01);
+    __m256 q1 = _mm256_fmadd_ps(_mm256_set1_ps(1.0f / 720.0f), f2, p45);
+    __m256 p = _mm256_fmadd_ps(q1, f4, q0);
+    __m256i e = _mm256_slli_epi32(_mm256_castps_si256(kd), 23);
+    return _mm256_mul_ps(p, _mm256_castsi256_ps(e));
 }
 
 static inline double hmax(__m256d v) {
@@ -123,28 +120,28 @@ static inline double row_max(const double *r) {
     return hmax(_mm256_max_pd(_mm256_load_pd(r), _mm256_load_pd(r + 4)));
 }
 
-/* max - min of a row (eq. 5's width); the padding (-inf) is left out of the minimum. */
-static inline double row_width(const double *r) {
+/* The row's minimum; the padding (-inf) is left out. */
+static inline double row_min(const double *r) {
     __m256d a = _mm256_load_pd(r), b = _mm256_load_pd(r + 4);
-    __m256d hi = _mm256_max_pd(a, b);
     __m256d b6 = _mm256_blend_pd(b, _mm256_set1_pd(INFINITY), 12);
     __m256d lo = _mm256_min_pd(a, b6);
     lo = _mm256_min_pd(lo, _mm256_permute2f128_pd(lo, lo, 1));
     lo = _mm256_min_pd(lo, _mm256_permute_pd(lo, 5));
-    return hmax(hi) - _mm256_cvtsd_f64(lo);
+    return _mm256_cvtsd_f64(lo);
 }
 
-/* The first action whose running weight sum exceeds u * total. */
-static inline int64_t softmax(const double *r, double inv, double u) {
+/* The first action whose running weight sum exceeds u * total (mx: the row's maximum). */
+static inline int64_t softmax(const double *r, double mx, double inv, double u) {
     __m256d a = _mm256_load_pd(r), b = _mm256_load_pd(r + 4);
-    __m256d v = _mm256_max_pd(a, b);
-    v = _mm256_max_pd(v, _mm256_permute2f128_pd(v, v, 1));
-    __m256d m = _mm256_max_pd(v, _mm256_permute_pd(v, 5));
-    __m256d it = _mm256_set1_pd(inv), low = _mm256_set1_pd(CCRL_LOW);
-    /* max(x, low) second operand low: a NaN (-inf * 0, the padding at 1/T = 0) gives low */
-    __m256d xa = _mm256_max_pd(_mm256_mul_pd(_mm256_sub_pd(a, m), it), low);
-    __m256d xb = _mm256_max_pd(_mm256_mul_pd(_mm256_sub_pd(b, m), it), low);
-    __m256d wa = exp4(xa), wb = exp4(xb);
+    __m256d m = _mm256_set1_pd(mx);
+    __m256d it = _mm256_set1_pd(inv);
+    /* exp8f's max(x, -87) has -87 second: a NaN (-inf * 0, the padding at 1/T = 0) gives it */
+    __m256d xa = _mm256_mul_pd(_mm256_sub_pd(a, m), it);
+    __m256d xb = _mm256_mul_pd(_mm256_sub_pd(b, m), it);
+    __m256 w8 = exp8f(_mm256_insertf128_ps(_mm256_castps128_ps256(_mm256_cvtpd_ps(xa)),
+                                           _mm256_cvtpd_ps(xb), 1));
+    __m256d wa = _mm256_cvtps_pd(_mm256_castps256_ps128(w8));
+    __m256d wb = _mm256_cvtps_pd(_mm256_extractf128_ps(w8, 1));
     /* running sums: wa = (w0, w1, w2, w3) -> (c0, c1, c2, c3); wb's w4, w5 after c3 */
     __m256d s1 = _mm256_add_pd(wa, _mm256_permute4x64_pd(
         _mm256_blend_pd(wa, _mm256_setzero_pd(), 8), 0x90 /* 0,0,1,2 */));
@@ -168,17 +165,14 @@ static inline double row_max(const double *r) {
     return m;
 }
 
-static inline double row_width(const double *r) {
-    double hi = r[0], lo = r[0];
-    for (int a = 1; a < NA; a++) {
-        hi = r[a] > hi ? r[a] : hi;
-        lo = r[a] < lo ? r[a] : lo;
-    }
-    return hi - lo;
+static inline double row_min(const double *r) {
+    double lo = r[0];
+    for (int a = 1; a < NA; a++) lo = r[a] < lo ? r[a] : lo;
+    return lo;
 }
 
-static inline int64_t softmax(const double *r, double inv, double u) {
-    double m = row_max(r), w[NA], c = 0.0, cs[NA];
+static inline int64_t softmax(const double *r, double m, double inv, double u) {
+    double w[NA], c = 0.0, cs[NA];
     for (int a = 0; a < NA; a++) {
         double x = (r[a] - m) * inv;
         w[a] = exp(x > CCRL_LOW ? x : CCRL_LOW);
@@ -282,6 +276,7 @@ static void begin_episode(const Batch *B, Lane *ln) {
     ln->inv = B->inv_temps[beta * B->n_temps + n - (B->bug == CCRL_BUG_TEMPERATURE ? 1 : 0)];
     ln->s = B->start;
     ln->t = 0;
+    ln->m_ok = 0;
     ln->help = 0;
     ln->req = 0;
     ln->unav = 0;
@@ -400,10 +395,11 @@ int ccrl_run_lean(const Batch *B, int64_t c, int64_t n_chunks, int64_t lanes) {
             if (ln->j < 0) continue;
             int64_t s = ln->s, t = ln->t, n = ln->n;
             double *r = ln->q + s * ROW;
+            double m = ln->m_ok ? ln->m : row_max(r);
             int64_t a = -1, kind = ln->ask;
             if (kind != CCRL_ASK_NEVER) {
                 int ask = kind == CCRL_ASK_ALWAYS
-                          || (kind == CCRL_ASK_UNSURE && row_width(r) < ln->psi);
+                          || (kind == CCRL_ASK_UNSURE && m - row_min(r) < ln->psi);
                 if (ask) {
                     ln->req += 1;
                     if (ln->lim != 0 && !B->in_view[s]) {
@@ -422,14 +418,17 @@ int ccrl_run_lean(const Batch *B, int64_t c, int64_t n_chunks, int64_t lanes) {
                     }
                 }
             }
-            if (a < 0) a = softmax(r, ln->inv, uniform(ln->kl, n, t));
+            if (a < 0) a = softmax(r, m, ln->inv, uniform(ln->kl, n, t));
             int64_t mi = s * NA + a;
             int64_t s2 = nxt[mi];
             uint8_t f = flags[mi];
             double target = rew[f >> CCRL_FLAG_EVENT_SHIFT];
-            if ((f & CCRL_FLAG_NO_BOOTSTRAP) == 0)
-                target = target + ln->gamma * row_max(ln->q + s2 * ROW);
+            /* the next row's maximum, kept for the next step unless this backup changes it */
+            double m2 = row_max(ln->q + s2 * ROW);
+            if ((f & CCRL_FLAG_NO_BOOTSTRAP) == 0) target = target + ln->gamma * m2;
             r[a] = r[a] + ln->alpha * (target - r[a]);
+            ln->m = m2;
+            ln->m_ok = s2 != s;
             if ((f & CCRL_FLAG_TERMINAL) == 0 && t + 1 < max_steps) {
                 ln->s = s2;
                 ln->t = t + 1;
