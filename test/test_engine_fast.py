@@ -289,3 +289,83 @@ def test_fast_kernels_share_no_fast_math_helper() -> None:
                     todo.append(callee)
     assert not offenders, offenders
     assert any(fm for _i, fm, _c in mine.values())    # the check has fast-math code to check
+
+
+def test_c_kernel_sessions_equal_the_exact_engines() -> None:
+    """The C kernel is the exact engine's algorithm: with the same draws, nearly every session
+    of the quick cells is the exact one, steps, modes, counts and Q table (a weight's rounding
+    may move a draw across a boundary in a few)."""
+    configs = build(cells_with_rules(QUICK_CELLS), 8, 31)
+    same = total = 0
+    for world in ('I', 'II'):
+        group = [c for c in configs if c.world == world]
+        n_states = CACHE.world(world).n_states
+        mine = empty_result(group, EPISODES, n_states, True)
+        fast.run_into(mine, CACHE)
+        exact = run_batch(group, engine='numba', cache=CACHE, keep_q=True)
+        assert exact.q is not None and mine.q is not None
+        for i in range(len(group)):
+            total += 1
+            same += all(np.array_equal(getattr(mine, f)[i], getattr(exact, f)[i])
+                        for f in ('steps', 'reached', 'mode', 'helped', 'requests',
+                                  'unavailable', 'ml', 'rejected_at', 'converged_at',
+                                  'greedy_length', 'helped_by', 'advisor_ml', 'q'))
+    assert total == 16 * 8
+    assert same >= 0.95 * total, f'{same} of {total} sessions identical'
+
+
+def test_c_kernel_without_avx2_agrees(monkeypatch: pytest.MonkeyPatch,
+                                      tmp_path: Any) -> None:
+    """lean.c's portable path (compiled for plain x86-64 or any CPU without AVX2) gives the
+    same sessions as the exact engine too."""
+    from ccrl_ros.engine import native
+    import platform
+    if platform.machine() not in ('x86_64', 'AMD64'):
+        pytest.skip('-march=x86-64 is an x86 flag')
+    monkeypatch.setenv('CCRL_CACHE_DIR', str(tmp_path))
+    monkeypatch.setattr(native, 'FLAGS', tuple('-march=x86-64' if f == '-march=native' else f
+                                              for f in native.FLAGS))
+    configs = build(cells_with_rules([c for c in QUICK_CELLS if '/I/' in c[0]]), 6, 41)
+    mine = run_fast(configs)
+    exact = run_batch(configs, engine='numba', cache=CACHE)
+    same = int(np.all(mine.steps == exact.steps, axis=1).sum())
+    assert same >= 0.9 * len(configs), f'{same} of {len(configs)}'
+    assert len(list(tmp_path.glob('lean-*.so'))) == 1
+
+
+def test_fast_engine_without_a_compiler_says_so(monkeypatch: pytest.MonkeyPatch,
+                                                tmp_path: Any) -> None:
+    """No C compiler (a bad $CC, or no gcc on PATH): one ConfigError line naming the engine
+    field, what --engine fast needs, and that --engine numba is the exact engine."""
+    from ccrl_ros.engine import native
+    from ccrl_ros.errors import ConfigError
+    monkeypatch.setenv('CCRL_CACHE_DIR', str(tmp_path))
+    configs = build(QUICK_CELLS[:1], 2, 3)
+    for env in ({'CC': '/no/such/cc'}, {'CC': '', 'PATH': str(tmp_path)}):
+        for key, value in env.items():
+            monkeypatch.setenv(key, value)
+        with pytest.raises(ConfigError) as err:
+            run_fast(configs)
+        text = str(err.value)
+        assert '\n' not in text and text.startswith('engine: --engine fast needs a C compiler')
+        assert '--engine numba is the exact engine' in text
+    assert list(tmp_path.iterdir()) == []  # nothing half-written
+    monkeypatch.undo()
+    assert native.compiler()  # the machine's own compiler again
+
+
+def test_c_kernel_compiles_once_atomically(tmp_path: Any) -> None:
+    """Two processes that compile the kernel into an empty cache at once both load it, and
+    leave one library (named by the source, compiler and CPU key) and no temporary file."""
+    import subprocess
+    import sys
+    code = ('from ccrl_ros.engine import fast, native; '
+            'print(native.library(fast.BUGS)._name)')
+    env = {**os.environ, 'CCRL_CACHE_DIR': str(tmp_path)}
+    procs = [subprocess.Popen([sys.executable, '-c', code], env=env, stdout=subprocess.PIPE,
+                              text=True) for _ in range(2)]
+    names = [p.communicate(timeout=300)[0].strip() for p in procs]
+    assert [p.returncode for p in procs] == [0, 0]
+    files = sorted(f.name for f in tmp_path.iterdir())
+    assert len(files) == 1 and files[0].startswith('lean-') and files[0].endswith('.so'), files
+    assert names == [str(tmp_path / files[0])] * 2

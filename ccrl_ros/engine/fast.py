@@ -1,14 +1,15 @@
-"""The fast engine (``engine='fast'``): the kernels' algorithm, its softmax vectorised.
+"""The fast engine (``engine='fast'``): the kernels' algorithm, free of their exact rounding.
 
 The exact kernels round every max, sum and exp as the reference does. This engine runs the
-same algorithm and computes the learner's Boltzmann choice differently: ``LANES`` sessions
-advance together per thread, and one loop over their Q rows, which LLVM vectorises, takes the
-softmax choices (tree maxima and sums, exp by the polynomial :func:`_exp`, a branch-free
-count; exponents below ``NEGLIGIBLE`` raised to it). Sessions of :func:`lean_sessions` (one
-softmax advisor, Q-learning, the paper's request tests) run in :func:`_run_lean`, their step
-state in 1-D rows; every other session in :func:`_run_lanes`, through the kernels' helpers.
-The random streams are the kernels', so it is deterministic per seed and its sessions equal
-the exact engine's except where a weight's rounding moves a draw across a boundary;
+same algorithm and computes the learner's Boltzmann choice differently. Sessions of
+:func:`lean_sessions` (one softmax advisor, Q-learning, the paper's request tests: the
+paper's four methods) run in the C kernel ``lean.c`` (:mod:`ccrl_ros.engine.native`
+compiles and loads it): exp in single precision on one AVX2 vector per Q row. Every other
+session runs in :func:`_run_lanes` (numba): ``LANES`` sessions per thread, their softmax
+choices in one loop LLVM vectorises (exp by the polynomial :func:`_exp`; exponents below
+``NEGLIGIBLE`` raised to it), the rest through the kernels' helpers. Both draw the kernels'
+random streams, so the engine is deterministic per seed and its sessions equal the exact
+engine's except where a weight's rounding moves a draw across a boundary;
 ``test/test_engine_fast.py`` tests that they agree in distribution, ``docs/performance.md``
 has the speed ("The fast engine").
 """
@@ -159,26 +160,6 @@ def _choose_lanes(rows: np.ndarray, inv_temp: np.ndarray, u: np.ndarray, act: np
         act[k] = _choose_lane(q0, q1, q2, q3, q4, q5, m, inv_temp[k], u[k])
 
 
-@njit(cache=True, error_model='numpy', fastmath=FASTMATH)
-def _choose_lanes_width(rows: np.ndarray, inv_temp: np.ndarray, u: np.ndarray,
-                        psi: np.ndarray, act: np.ndarray, narrow: np.ndarray,
-                        lanes: int) -> None:
-    """:func:`_choose_lanes`, and narrow[k] = 1 where the row's width (max - min, eq. 5) is
-    below psi[k]. Not inlined, and ``lanes`` not a constant: inlined into the step loop with
-    a known trip count, LLVM left it scalar (seen in the assembly); alone it vectorises."""
-    for k in range(lanes):
-        q0 = rows[0, k]
-        q1 = rows[1, k]
-        q2 = rows[2, k]
-        q3 = rows[3, k]
-        q4 = rows[4, k]
-        q5 = rows[5, k]
-        m = _max(_max(_max(q0, q1), _max(q2, q3)), _max(q4, q5))
-        lo = _min(_min(_min(q0, q1), _min(q2, q3)), _min(q4, q5))
-        narrow[k] = np.int64(m - lo < psi[k])
-        act[k] = _choose_lane(q0, q1, q2, q3, q4, q5, m, inv_temp[k], u[k])
-
-
 @njit(inline='always')
 def _load_episode(lane: int, bug: int, li: np.ndarray, lf: np.ndarray, lkeys: np.ndarray,
                   inv_temps: np.ndarray, ipar: np.ndarray, start: int, hi: np.ndarray,
@@ -231,7 +212,7 @@ def _run_chunk_fast(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: i
 # flags of the caller that first needs it (numba/numba#7168). Run before the exact engine in
 # one process, a fast-math caller left those helpers fast-math for the exact engine too, whose
 # Q tables then differed from the reference in their last bits (test_fast_kernels_share_no_
-# fast_math_helper; the vectorised choice keeps its flags in _choose_lanes_width).
+# fast_math_helper; the vectorised choice keeps its flags in _choose_lanes, inlined).
 @njit(cache=True, error_model='numpy')
 def _run_lanes(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
                world: WorldArrays, adv: AdvisorArrays, sess: SessionArrays, out: OutArrays,
@@ -412,237 +393,14 @@ def _run_lanes(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
                 active -= 1
 
 
-# Rows of the lean kernel's per-lane state (:func:`_run_lean`): integers and floats.
-G_S, G_T, G_N, G_J, G_ASK, G_LIM, G_TI, G_REQ, G_HELP, G_UNAV, G_QO, G_ADV, G_VIEW, G_ACT, \
-    G_END, G_F, G_NARROW, N_G = range(18)
-GF_INV, GF_ALPHA, GF_GAMMA, GF_PSI, GF_U, N_GF = range(6)
-GK_LEARNER, GK_ADVISOR, N_GK = range(3)
-
-
 def lean_sessions(ipar: np.ndarray) -> np.ndarray:
-    """Which sessions of a group (rows of its ``ipar``) the lean kernel runs: one advisor of
+    """Which sessions of a group (rows of its ``ipar``) the C kernel runs: one advisor of
     the softmax model, Q-learning for every move over all six actions, and a request test of
     the paper's methods (never, every guided step, or eq. 5's width)."""
     return ((ipar[:, K.I_NADV] == 1) & (ipar[:, K.I_MODEL] == MODEL_SOFTMAX)
             & (ipar[:, K.I_RULE] == K.RULE_Q) & (ipar[:, K.I_ARULE] == K.RULE_Q)
             & (ipar[:, K.I_TRIED] == 0)
             & np.isin(ipar[:, K.I_ASK], (ASK_NEVER, ASK_ALWAYS, ASK_UNSURE)))
-
-
-@njit(inline='always')
-def _load_lean(lane: int, bug: int, li: np.ndarray, lf: np.ndarray, lkeys: np.ndarray,
-               inv_temps: np.ndarray, ipar: np.ndarray, start: int, n_cells: int,
-               q: np.ndarray, g: np.ndarray, gf: np.ndarray, gk: np.ndarray,
-               qrows: np.ndarray) -> None:
-    """Copy the lane's episode (after _begin_episode) into its columns of the lean state:
-    ``g`` [N_G, LANES] integers (G_*), ``gf`` [N_GF, LANES] floats, ``gk`` the two keys,
-    and the start state's Q row into ``qrows``."""
-    j = li[lane, L_J]
-    n = li[lane, L_N]
-    g[G_S, lane] = start
-    g[G_T, lane] = 0
-    g[G_N, lane] = n
-    g[G_J, lane] = j
-    g[G_ASK, lane] = li[lane, L_ASK]
-    g[G_LIM, lane] = li[lane, L_LIM]
-    g[G_TI, lane] = li[lane, L_TI]
-    g[G_REQ, lane] = 0
-    g[G_HELP, lane] = 0
-    g[G_UNAV, lane] = 0
-    g[G_QO, lane] = lane * n_cells
-    inv = lf[lane, L_INV]
-    if bug == BUG_TEMPERATURE:
-        inv = inv_temps[ipar[j, I_BETA], n - 1]
-        lf[lane, L_INV] = inv
-    gf[GF_INV, lane] = inv
-    gf[GF_ALPHA, lane] = lf[lane, L_ALPHA]
-    gamma = lf[lane, L_GAMMA]
-    if bug == BUG_GAMMA:
-        gamma = gamma - 0.01
-    gf[GF_GAMMA, lane] = gamma
-    gf[GF_PSI, lane] = lf[lane, L_PSI]
-    gk[GK_LEARNER, lane] = lkeys[lane, K_LEARNER]
-    gk[GK_ADVISOR, lane] = lkeys[lane, K_ADVISOR]
-    b = lane * n_cells + start * N_ACTIONS
-    for a in range(N_ACTIONS):
-        qrows[a, lane] = q[K._ix(b + a)]
-
-
-@njit(cache=True, error_model='numpy')
-def _run_chunk_lean(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
-                    world: WorldArrays, adv: AdvisorArrays, sess: SessionArrays,
-                    out: OutArrays, cum: np.ndarray, last: np.ndarray) -> None:
-    """Allocate a lean chunk's working arrays and run it (:func:`_run_lean`)."""
-    n_cells = world.nxt.shape[0]
-    q, costs, xs, w, idx, li, lf, lkeys, ls, lt, tried = K._lane_arrays(LANES, n_cells,
-                                                                         n_episodes)
-    _run_lean(c, n_chunks, n_episodes, keep_q, bug, world, adv, sess, out, cum, last, q,
-              costs, li, lf, lkeys, ls, lt, tried,
-              np.zeros((N_G, LANES), dtype=np.int64),
-              np.zeros((N_GF, LANES), dtype=np.float64),
-              np.zeros((N_GK, LANES), dtype=np.uint64),
-              np.zeros((N_ACTIONS, LANES), dtype=np.float64))
-
-
-# No fast-math here either (it calls the exact kernels' helpers: see _run_lanes).
-@njit(cache=True, error_model='numpy')
-def _run_lean(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
-              world: WorldArrays, adv: AdvisorArrays, sess: SessionArrays, out: OutArrays,
-              cum: np.ndarray, last: np.ndarray, q: np.ndarray, costs: np.ndarray,
-              li: np.ndarray, lf: np.ndarray, lkeys: np.ndarray, ls: np.ndarray,
-              lt: np.ndarray, tried: np.ndarray, g: np.ndarray, gf: np.ndarray,
-              gk: np.ndarray, qrows: np.ndarray) -> None:
-    """The sessions of :func:`lean_sessions` at positions c, c + n_chunks, ..., LANES at a
-    time, every step's state in rows of ``g``/``gf``/``gk`` (one row per field, a column per
-    lane). Each round: per lane, the advisor's answer from its flat running sums ``cum``
-    [(tau, state) * 6] and ``last``; for all lanes in one branch-free loop, the learner's
-    draw, eq. 5's width test, the softmax choice and the request counts; per lane, the move,
-    its backup and the next Q row. Episode ends go through the kernels' helpers."""
-    nxt, flags, rew_event, in_view, start, max_steps = world
-    adv_cum, adv_last, dinv, q_star, importance, apar, arho, akeys = adv
-    rows, inv_temps, ipar, fpar, lkey, akey, xkey, qkey = sess
-    out_steps, out_reached, out_mode, out_helped, out_requests, out_unavailable, out_ml, \
-        out_rejected, out_converged, out_greedy, out_q, out_helped_by, out_advisor_ml = out
-    n_groups = rows.shape[0]
-    n_cells = nxt.shape[0]
-    n_st = n_cells // N_ACTIONS
-    gs = g[G_S]
-    gt = g[G_T]
-    gn = g[G_N]
-    gj = g[G_J]
-    gask = g[G_ASK]
-    glim = g[G_LIM]
-    gti = g[G_TI]
-    greq = g[G_REQ]
-    ghelp = g[G_HELP]
-    gunav = g[G_UNAV]
-    gadv = g[G_ADV]
-    gview = g[G_VIEW]
-    gact = g[G_ACT]
-    gend = g[G_END]
-    gnarrow = g[G_NARROW]
-    ginv = gf[GF_INV]
-    gu = gf[GF_U]
-    gpsi = gf[GF_PSI]
-    gkl = gk[GK_LEARNER]
-    gka = gk[GK_ADVISOR]
-    next_pos = np.int64(c)
-    active = 0
-    for lane in range(LANES):
-        li[lane, L_J] = -1
-        g[G_J, lane] = -1
-        if next_pos < n_groups:
-            li[lane, L_J] = next_pos
-            next_pos += n_chunks
-            active += 1
-            K._begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes, start,
-                             inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt, qkey, tried)
-            _load_lean(lane, bug, li, lf, lkeys, inv_temps, ipar, start, n_cells, q, g, gf,
-                       gk, qrows)
-    while active > 0:
-        # --- per lane: the learner's draw; if it may ask this episode, the advisor's answer
-        for lane in range(LANES):
-            k = K._ix(lane)
-            gu[k] = K._uniform(gkl[k], gn[k], gt[k])
-            if gask[k] == ASK_NEVER:
-                continue
-            s = gs[k]
-            ua = K._uniform(gka[k], gn[k], gt[k])
-            cb = (gti[k] * n_st + s) * N_ACTIONS
-            x = ua * cum[K._ix(cb + 5)]
-            cnt = (np.int64(cum[K._ix(cb)] <= x) + np.int64(cum[K._ix(cb + 1)] <= x)
-                   + np.int64(cum[K._ix(cb + 2)] <= x) + np.int64(cum[K._ix(cb + 3)] <= x)
-                   + np.int64(cum[K._ix(cb + 4)] <= x) + np.int64(cum[K._ix(cb + 5)] <= x))
-            gadv[k] = cnt if cnt < N_ACTIONS else last[K._ix(gti[k] * n_st + s)]
-            gview[k] = np.int64(in_view[K._ix(s)])
-        # --- every lane at once, branch-free: the softmax choice and eq. 5's width test
-        _choose_lanes_width(qrows, ginv, gu, gpsi, gact, gnarrow, LANES)
-        # --- per lane: the move, its backup, the next Q row
-        for lane in range(LANES):
-            k = K._ix(lane)
-            if gj[k] < 0:
-                continue
-            s = gs[k]
-            t = gt[k]
-            qo = lane * n_cells
-            kind = gask[k]
-            ask = np.int64(kind == ASK_ALWAYS) | (np.int64(kind == ASK_UNSURE) & gnarrow[k])
-            avail = ask & (np.int64(glim[k] == 0) | gview[k])
-            a = gadv[k] if avail != 0 else gact[k]
-            greq[k] += ask
-            ghelp[k] += avail
-            gunav[k] += ask - avail
-            mi = s * N_ACTIONS + a
-            s2 = nxt[K._ix(mi)]
-            f = flags[K._ix(mi)]
-            r = rew_event[f >> FLAG_EVENT_SHIFT]
-            b2 = qo + s2 * N_ACTIONS
-            if (f & FLAG_NO_BOOTSTRAP) != 0:
-                target = r
-            else:
-                target = r + gf[GF_GAMMA, k] * _row_max(q, b2)
-            qa = K._ix(qo + mi)
-            q[qa] = q[qa] + gf[GF_ALPHA, k] * (target - q[qa])
-            gs[k] = s2
-            gt[k] = t + 1
-            for a2 in range(N_ACTIONS):
-                qrows[a2, k] = q[K._ix(b2 + a2)]
-            gend[k] = np.int64((f & FLAG_TERMINAL) != 0 or t + 1 >= max_steps)
-            g[G_F, k] = f
-        # --- per lane whose episode ended: its record, the next episode or session
-        for lane in range(LANES):
-            k = K._ix(lane)
-            if gend[k] == 0:
-                continue
-            gend[k] = 0
-            j = gj[k]
-            steps = gt[k]
-            f = g[G_F, k]
-            qo = lane * n_cells
-            n = gn[k]
-            li[lane, L_HELP] = ghelp[k]
-            li[lane, L_REQ] = greq[k]
-            li[lane, L_UNAV] = gunav[k]
-            reached = (f >> FLAG_EVENT_SHIFT) == EVENT_GOAL
-            K._record_episode(lane, j, n, steps, reached, max_steps, lane * n_episodes, ipar,
-                              fpar, li, lf, costs, ls, lt)
-            i = rows[j]
-            K._write_episode(i, n - 1, lane, steps, reached, li, ls, out_steps, out_reached,
-                             out_mode, out_helped, out_requests, out_unavailable, out_ml,
-                             out_helped_by)
-            if n < n_episodes:
-                li[lane, L_N] = n + 1
-                K._begin_episode(lane, False, li, lf, lkeys, q, costs, n_cells, n_episodes,
-                                 start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt,
-                                 qkey, tried)
-                _load_lean(lane, bug, li, lf, lkeys, inv_temps, ipar, start, n_cells, q, g,
-                           gf, gk, qrows)
-                continue
-            K._write_session(i, lane, qo, keep_q, li, ls, q, nxt, flags, start, max_steps,
-                             out_rejected, out_advisor_ml, out_converged, out_greedy, out_q)
-            if next_pos < n_groups:
-                li[lane, L_J] = next_pos
-                next_pos += n_chunks
-                K._begin_episode(lane, True, li, lf, lkeys, q, costs, n_cells, n_episodes,
-                                 start, inv_temps, ipar, fpar, lkey, akey, xkey, dinv, ls, lt,
-                                 qkey, tried)
-                _load_lean(lane, bug, li, lf, lkeys, inv_temps, ipar, start, n_cells, q, g,
-                           gf, gk, qrows)
-            else:
-                li[lane, L_J] = -1
-                gj[k] = -1
-                gask[k] = ASK_NEVER
-                active -= 1
-
-
-@njit(parallel=True, cache=True, error_model='numpy')
-def run_group_lean(n_chunks: int, n_episodes: int, keep_q: bool, bug: int, world: WorldArrays,
-                   adv: AdvisorArrays, sess: SessionArrays, out: OutArrays, cum: np.ndarray,
-                   last: np.ndarray) -> None:
-    """Run the lean sessions of one compiled world in ``n_chunks`` parallel chunks."""
-    for c in prange(n_chunks):
-        _run_chunk_lean(c, n_chunks, n_episodes, keep_q, bug, world, adv, sess, out, cum,
-                        last)
 
 
 @njit(parallel=True, cache=True, error_model='numpy')
