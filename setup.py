@@ -92,6 +92,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    # the fast engine's C kernel, compiled at first use (ccrl_ros/engine/native.py)
+    package_data={'ccrl_ros.engine': ['lean.c']},
     data_files=data_files,
     python_requires='>=3.10',
     install_requires=list(RUNTIME),

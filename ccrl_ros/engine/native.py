@@ -163,7 +163,7 @@ def library(bug_codes: dict[str, int]) -> ctypes.CDLL:
         return _loaded[target]
 
 
-def _ptr(a: np.ndarray, dtype: type, name: str) -> int:
+def _ptr(a: np.ndarray, dtype: 'type[np.generic]', name: str) -> int:
     """The address of ``a``'s data, checked to be C-contiguous with the given dtype (the C
     kernel reads and writes it as such)."""
     if a.dtype != np.dtype(dtype) or not a.flags['C_CONTIGUOUS']:
@@ -188,18 +188,20 @@ def run_group(lib: ctypes.CDLL, n_threads: int, lanes: int, n_episodes: int, kee
     b.n_groups, b.n_episodes = sess.rows.shape[0], n_episodes
     b.n_ipar, b.n_fpar = sess.ipar.shape[1], sess.fpar.shape[1]
     b.n_temps = sess.inv_temps.shape[1]
-    for name, dtype in (('rows', np.int64), ('inv_temps', np.float64), ('ipar', np.int64),
-                        ('fpar', np.float64), ('lkey', np.uint64), ('akey', np.uint64),
-                        ('qkey', np.uint64)):
+    fields: list[tuple[str, type[np.generic]]] = [
+        ('rows', np.int64), ('inv_temps', np.float64), ('ipar', np.int64),
+        ('fpar', np.float64), ('lkey', np.uint64), ('akey', np.uint64), ('qkey', np.uint64)]
+    for name, dtype in fields:
         setattr(b, name, _ptr(getattr(sess, name), dtype, name))
     b.out_episodes = out.steps.shape[1]
     b.hb_width, b.aml_width = out.helped_by.shape[2], out.advisor_ml.shape[1]
     b.keep_q = int(keep_q)
-    for name, dtype in (('steps', np.int32), ('reached', np.bool_), ('mode', np.int8),
-                        ('helped', np.int32), ('requests', np.int32),
-                        ('unavailable', np.int32), ('ml', np.int32), ('rejected', np.int32),
-                        ('converged', np.int32), ('greedy', np.int32), ('q', np.float64),
-                        ('helped_by', np.int32), ('advisor_ml', np.int32)):
+    outs: list[tuple[str, type[np.generic]]] = [
+        ('steps', np.int32), ('reached', np.bool_), ('mode', np.int8), ('helped', np.int32),
+        ('requests', np.int32), ('unavailable', np.int32), ('ml', np.int32),
+        ('rejected', np.int32), ('converged', np.int32), ('greedy', np.int32),
+        ('q', np.float64), ('helped_by', np.int32), ('advisor_ml', np.int32)]
+    for name, dtype in outs:
         setattr(b, 'out_' + name, _ptr(getattr(out, name), dtype, 'out.' + name))
     b.bug = bug
     ref = ctypes.byref(b)
