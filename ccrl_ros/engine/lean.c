@@ -29,7 +29,7 @@
 #endif
 
 #define NA 6          /* actions */
-#define ROW 8         /* a Q row, padded */
+#define ROW 8         /* a Q row, padded (6-wide rows with overlapping loads ran alike) */
 #define MAX_LANES 16
 #define CCRL_LOW (-87.0) /* softmax exponents below it are raised to it */
 
@@ -123,8 +123,8 @@ static inline double row_max(const double *r) {
 /* The row's minimum; the padding (-inf) is left out. */
 static inline double row_min(const double *r) {
     __m256d a = _mm256_load_pd(r), b = _mm256_load_pd(r + 4);
-    __m256d b6 = _mm256_blend_pd(b, _mm256_set1_pd(INFINITY), 12);
-    __m256d lo = _mm256_min_pd(a, b6);
+    b = _mm256_blend_pd(b, _mm256_set1_pd(INFINITY), 12);
+    __m256d lo = _mm256_min_pd(a, b);
     lo = _mm256_min_pd(lo, _mm256_permute2f128_pd(lo, lo, 1));
     lo = _mm256_min_pd(lo, _mm256_permute_pd(lo, 5));
     return _mm256_cvtsd_f64(lo);
@@ -142,21 +142,14 @@ static inline int64_t softmax(const double *r, double mx, double inv, double u) 
                                            _mm256_cvtpd_ps(xb), 1));
     __m256d wa = _mm256_cvtps_pd(_mm256_castps256_ps128(w8));
     __m256d wb = _mm256_cvtps_pd(_mm256_extractf128_ps(w8, 1));
-    /* running sums: wa = (w0, w1, w2, w3) -> (c0, c1, c2, c3); wb's w4, w5 after c3 */
-    __m256d s1 = _mm256_add_pd(wa, _mm256_permute4x64_pd(
-        _mm256_blend_pd(wa, _mm256_setzero_pd(), 8), 0x90 /* 0,0,1,2 */));
-    s1 = _mm256_blend_pd(s1, wa, 1);
-    __m256d s2 = _mm256_add_pd(s1, _mm256_blend_pd(
-        _mm256_permute4x64_pd(s1, 0x40 /* 0,0,0,1 */), _mm256_setzero_pd(), 3));
-    double cs[4], wbs[4];
-    _mm256_storeu_pd(cs, s2);
-    _mm256_storeu_pd(wbs, wb);
-    double c4 = cs[3] + wbs[0];
-    double c5 = c4 + wbs[1];
-    double x = u * c5;
-    __m256d xv = _mm256_set1_pd(x);
-    int mask = _mm256_movemask_pd(_mm256_cmp_pd(s2, xv, _CMP_LE_OQ));
-    return (int64_t)__builtin_popcount(mask) + (int64_t)(c4 <= x);
+    /* the sums as a tree (a short dependency chain), the comparisons with u * total */
+    double w[8];
+    _mm256_storeu_pd(w, wa);
+    _mm256_storeu_pd(w + 4, wb);
+    double c1 = w[0] + w[1], c3 = c1 + (w[2] + w[3]);
+    double x = u * (c3 + (w[4] + w[5]));
+    return (int64_t)(w[0] <= x) + (int64_t)(c1 <= x) + (int64_t)(c1 + w[2] <= x)
+           + (int64_t)(c3 <= x) + (int64_t)(c3 + w[4] <= x);
 }
 #else
 static inline double row_max(const double *r) {
@@ -228,8 +221,7 @@ static void new_session(const Batch *B, Lane *ln, int64_t j) {
                 v = scale * (2.0 * uniform(B->qkey[j], st, a) - 1.0);
             r[a] = v;
         }
-        r[6] = -INFINITY;
-        r[7] = -INFINITY;
+        for (int a = NA; a < ROW; a++) r[a] = -INFINITY;
     }
     ln->alpha = FP(j, CCRL_F_ALPHA);
     ln->gamma = FP(j, CCRL_F_GAMMA);
@@ -396,29 +388,28 @@ int ccrl_run_lean(const Batch *B, int64_t c, int64_t n_chunks, int64_t lanes) {
             int64_t s = ln->s, t = ln->t, n = ln->n;
             double *r = ln->q + s * ROW;
             double m = ln->m_ok ? ln->m : row_max(r);
-            int64_t a = -1, kind = ln->ask;
-            if (kind != CCRL_ASK_NEVER) {
-                int ask = kind == CCRL_ASK_ALWAYS
-                          || (kind == CCRL_ASK_UNSURE && m - row_min(r) < ln->psi);
-                if (ask) {
-                    ln->req += 1;
-                    if (ln->lim != 0 && !B->in_view[s]) {
-                        ln->unav += 1;
-                    } else {
-                        const double *cb = B->cum + (ln->ti * n_st + s) * NA;
-                        double x = uniform(ln->ka, n, t) * cb[NA - 1];
-                        a = B->last[ln->ti * n_st + s];
-                        for (int k = 0; k < NA; k++) {
-                            if (x < cb[k]) {
-                                a = k;
-                                break;
-                            }
-                        }
-                        ln->help += 1;
-                    }
-                }
+            int64_t a, kind = ln->ask;
+            if (kind == CCRL_ASK_NEVER) {
+                a = softmax(r, m, ln->inv, uniform(ln->kl, n, t));
+            } else {
+                /* the request test, the advisor's answer (a count over its running sums) and
+                 * the learner's own choice, without branches on their outcomes */
+                int64_t ask = kind == CCRL_ASK_ALWAYS
+                              || (kind == CCRL_ASK_UNSURE && m - row_min(r) < ln->psi);
+                int64_t avail = ask & (ln->lim == 0 || B->in_view[s]);
+                int64_t ti = ln->ti * n_st + s;
+                const double *cb = B->cum + ti * NA;
+                double x = uniform(ln->ka, n, t) * cb[NA - 1];
+                int64_t cnt = (cb[0] <= x) + (cb[1] <= x) + (cb[2] <= x) + (cb[3] <= x)
+                              + (cb[4] <= x) + (cb[5] <= x);
+                int64_t adv = cnt < NA ? cnt : B->last[ti];
+                ln->req += ask;
+                ln->help += avail;
+                ln->unav += ask - avail;
+                /* the learner's choice even when advised: no branch to mispredict */
+                int64_t own = softmax(r, m, ln->inv, uniform(ln->kl, n, t));
+                a = avail ? adv : own;
             }
-            if (a < 0) a = softmax(r, m, ln->inv, uniform(ln->kl, n, t));
             int64_t mi = s * NA + a;
             int64_t s2 = nxt[mi];
             uint8_t f = flags[mi];
