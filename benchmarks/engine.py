@@ -207,9 +207,10 @@ def main(argv: list[str] | None = None) -> int:
     best = steps / min(walls)
     median = steps / statistics.median(walls)
     per_cpu = steps / statistics.median(cpus)
-    lanes = fast.LANES if args.engine == 'fast' else args.lanes
+    lanes = (f'{fast.C_LANES} lanes (C kernel)' if args.engine == 'fast'
+             else f'{args.lanes} lanes')
     print(f'engine:    {args.engine}, {len(configs)} sessions x {args.episodes} episodes, '
-          f'{steps} agent-steps, {args.threads} threads x {lanes} lanes')
+          f'{steps} agent-steps, {args.threads} threads x {lanes}')
     print(f'           best {best / 1e6:.1f} M steps/s, median {median / 1e6:.1f} M steps/s '
           f'(wall), {per_cpu / 1e6:.1f} M steps/s per CPU-second')
 

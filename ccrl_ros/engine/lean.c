@@ -394,9 +394,10 @@ int ccrl_run_lean(const Batch *B, int64_t c, int64_t n_chunks, int64_t lanes) {
             } else {
                 /* the request test, the advisor's answer (a count over its running sums) and
                  * the learner's own choice, without branches on their outcomes */
-                int64_t ask = kind == CCRL_ASK_ALWAYS
-                              || (kind == CCRL_ASK_UNSURE && m - row_min(r) < ln->psi);
-                int64_t avail = ask & (ln->lim == 0 || B->in_view[s]);
+                int64_t ask = (int64_t)(kind == CCRL_ASK_ALWAYS)
+                              | ((int64_t)(kind == CCRL_ASK_UNSURE)
+                                 & (int64_t)(m - row_min(r) < ln->psi));
+                int64_t avail = ask & ((int64_t)(ln->lim == 0) | (int64_t)B->in_view[s]);
                 int64_t ti = ln->ti * n_st + s;
                 const double *cb = B->cum + ti * NA;
                 double x = uniform(ln->ka, n, t) * cb[NA - 1];
