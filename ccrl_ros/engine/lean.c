@@ -79,7 +79,7 @@ static inline double uniform(uint64_t key, int64_t episode, int64_t step) {
     z = (z ^ (z >> 30)) * CCRL_MIX1;
     z = (z ^ (z >> 27)) * CCRL_MIX2;
     z = z ^ (z >> 31);
-    return (double)(z >> 11) * CCRL_UNIT;
+    return (double)(int64_t)(z >> 11) * CCRL_UNIT; /* < 2^53: a signed convert is exact */
 }
 
 #define IP(j, col) (B->ipar[(j) * B->n_ipar + (col)])
@@ -407,9 +407,14 @@ int ccrl_run_lean(const Batch *B, int64_t c, int64_t n_chunks, int64_t lanes) {
                 ln->req += ask;
                 ln->help += avail;
                 ln->unav += ask - avail;
-                /* the learner's choice even when advised: no branch to mispredict */
-                int64_t own = softmax(r, m, ln->inv, uniform(ln->kl, n, t));
-                a = avail ? adv : own;
+                if (kind == CCRL_ASK_UNSURE) {
+                    /* the learner's choice even when advised: no branch to mispredict on
+                     * eq. 5's outcome */
+                    int64_t own = softmax(r, m, ln->inv, uniform(ln->kl, n, t));
+                    a = avail ? adv : own;
+                } else {  /* every step asks: in full view, every step is advised */
+                    a = avail ? adv : softmax(r, m, ln->inv, uniform(ln->kl, n, t));
+                }
             }
             int64_t mi = s * NA + a;
             int64_t s2 = nxt[mi];
