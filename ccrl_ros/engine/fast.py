@@ -395,11 +395,9 @@ def _run_lanes(c: int, n_chunks: int, n_episodes: int, keep_q: bool, bug: int,
 
 def lean_sessions(ipar: np.ndarray) -> np.ndarray:
     """Which sessions of a group (rows of its ``ipar``) the C kernel runs: one advisor of
-    the softmax model, Q-learning for every move over all six actions, and a request test of
-    the paper's methods (never, every guided step, or eq. 5's width)."""
+    the softmax model and a request test of the paper's methods (never, every guided step, or
+    eq. 5's width, over all actions or the tried ones), under any learning rule."""
     return ((ipar[:, K.I_NADV] == 1) & (ipar[:, K.I_MODEL] == MODEL_SOFTMAX)
-            & (ipar[:, K.I_RULE] == K.RULE_Q) & (ipar[:, K.I_ARULE] == K.RULE_Q)
-            & (ipar[:, K.I_TRIED] == 0)
             & np.isin(ipar[:, K.I_ASK], (ASK_NEVER, ASK_ALWAYS, ASK_UNSURE)))
 
 

@@ -69,6 +69,12 @@ typedef struct {
     double m;       /* max of the Q row of state s (valid if m_ok) */
     int64_t m_ok;
     uint64_t kl, ka;
+    /* the learning rules beyond Q-learning (kernels._general_move): the rule of the
+     * learner's own moves and of advised ones (RULE_*), eq. 5 over the tried actions, and a
+     * SARSA backup waiting for the next move (pend: of move pa in ps, reward pr) */
+    int64_t rule, arule, triedw, gen, pend, ps, pa;
+    double pr;
+    uint8_t *tried; /* per state, the bit mask of the actions tried */
     double *q;      /* the lane's Q table, n_states rows of ROW doubles */
     double *costs;  /* T of each episode */
 } Lane;
@@ -181,6 +187,58 @@ static inline int64_t softmax(const double *r, double m, double inv, double u) {
 }
 #endif
 
+/* learner.tried_width: max - min over the tried actions (bit mask), 0 if none. */
+static inline double tried_width(const double *r, uint8_t mask) {
+    double lo = 0.0, hi = 0.0;
+    int first = 1;
+    for (int a = 0; a < NA; a++) {
+        if ((mask >> a) & 1) {
+            double v = r[a];
+            if (first) {
+                lo = v;
+                hi = v;
+                first = 0;
+            } else {
+                hi = v > hi ? v : hi;
+                lo = v < lo ? v : lo;
+            }
+        }
+    }
+    return hi - lo;
+}
+
+/* The backups of move a in s (to s2, flags f) under the rules beyond Q-learning
+ * (kernels._general_move and _flush_pending): first a pending SARSA backup of the previous
+ * move, now that a is known, then this move's rule (its own or the advised one), a SARSA
+ * backup kept pending unless the move ends the episode or does not bootstrap, and the
+ * tried-action bits. */
+static void general_move(const Batch *B, Lane *ln, int64_t s, int64_t a, int64_t s2, uint8_t f,
+                         int at_limit, int advised) {
+    if (ln->pend != 0) {
+        double target = ln->pr + ln->gamma * ln->q[s * ROW + a];
+        double *qa = ln->q + ln->ps * ROW + ln->pa;
+        *qa = *qa + ln->alpha * (target - *qa);
+        if (ln->triedw != 0) ln->tried[ln->ps] |= (uint8_t)(1u << ln->pa);
+        ln->pend = 0;
+    }
+    double r = B->rew_event[f >> CCRL_FLAG_EVENT_SHIFT];
+    int no_bootstrap = (f & CCRL_FLAG_NO_BOOTSTRAP) != 0;
+    int ends = (f & CCRL_FLAG_TERMINAL) != 0 || at_limit;
+    int64_t rule = advised ? ln->arule : ln->rule;
+    if (rule == CCRL_RULE_NONE) return;
+    if (rule == CCRL_RULE_SARSA && !no_bootstrap && !ends) {
+        ln->pend = 1;
+        ln->ps = s;
+        ln->pa = a;
+        ln->pr = r;
+        return;
+    }
+    double target = no_bootstrap ? r : r + ln->gamma * row_max(ln->q + s2 * ROW);
+    double *qa = ln->q + s * ROW + a;
+    *qa = *qa + ln->alpha * (target - *qa);
+    if (ln->triedw != 0) ln->tried[s] |= (uint8_t)(1u << a);
+}
+
 /* ---- the supervisor and the records (kernels.py's helpers, one advisor) ---------------- */
 
 /* Supervisor.decide() for episode n (kernels._decide); *conv updated. */
@@ -231,6 +289,12 @@ static void new_session(const Batch *B, Lane *ln, int64_t j) {
     ln->ti = IP(j, CCRL_I_TAU);
     ln->kl = B->lkey[j];
     ln->ka = B->akey[j];
+    ln->rule = IP(j, CCRL_I_RULE);
+    ln->arule = IP(j, CCRL_I_ARULE);
+    ln->triedw = IP(j, CCRL_I_TRIED);
+    ln->gen = ln->rule != CCRL_RULE_Q || ln->arule != CCRL_RULE_Q || ln->triedw != 0;
+    ln->pend = 0;
+    memset(ln->tried, 0, (size_t)n_st);
     ln->ta = FP(j, CCRL_F_TRUST_A);
     ln->tb = FP(j, CCRL_F_TRUST_B);
     ln->lastg = 0;
@@ -356,9 +420,11 @@ int ccrl_run_lean(const Batch *B, int64_t c, int64_t n_chunks, int64_t lanes) {
     q_bytes = (q_bytes + 63) / 64 * 64;
     double *qmem = aligned_alloc(64, q_bytes);
     double *cmem = malloc((size_t)(lanes * (B->n_episodes + 1)) * sizeof(double));
-    if (qmem == NULL || cmem == NULL) {
+    uint8_t *tmem = malloc((size_t)(lanes * n_st));
+    if (qmem == NULL || cmem == NULL || tmem == NULL) {
         free(qmem);
         free(cmem);
+        free(tmem);
         return -1;
     }
     Lane lane[MAX_LANES];
@@ -368,6 +434,7 @@ int ccrl_run_lean(const Batch *B, int64_t c, int64_t n_chunks, int64_t lanes) {
         memset(ln, 0, sizeof(*ln));
         ln->q = qmem + L * n_st * ROW;
         ln->costs = cmem + L * (B->n_episodes + 1);
+        ln->tried = tmem + L * n_st;
         ln->j = -1;
         if (next_pos < B->n_groups) {
             ln->j = next_pos;
@@ -388,16 +455,16 @@ int ccrl_run_lean(const Batch *B, int64_t c, int64_t n_chunks, int64_t lanes) {
             int64_t s = ln->s, t = ln->t, n = ln->n;
             double *r = ln->q + s * ROW;
             double m = ln->m_ok ? ln->m : row_max(r);
-            int64_t a, kind = ln->ask;
+            int64_t a, kind = ln->ask, avail = 0;
             if (kind == CCRL_ASK_NEVER) {
                 a = softmax(r, m, ln->inv, uniform(ln->kl, n, t));
             } else {
                 /* the request test, the advisor's answer (a count over its running sums) and
                  * the learner's own choice, without branches on their outcomes */
+                double width = ln->triedw == 0 ? m - row_min(r) : tried_width(r, ln->tried[s]);
                 int64_t ask = (int64_t)(kind == CCRL_ASK_ALWAYS)
-                              | ((int64_t)(kind == CCRL_ASK_UNSURE)
-                                 & (int64_t)(m - row_min(r) < ln->psi));
-                int64_t avail = ask & ((int64_t)(ln->lim == 0) | (int64_t)B->in_view[s]);
+                              | ((int64_t)(kind == CCRL_ASK_UNSURE) & (int64_t)(width < ln->psi));
+                avail = ask & ((int64_t)(ln->lim == 0) | (int64_t)B->in_view[s]);
                 int64_t ti = ln->ti * n_st + s;
                 const double *cb = B->cum + ti * NA;
                 double x = uniform(ln->ka, n, t) * cb[NA - 1];
@@ -419,13 +486,19 @@ int ccrl_run_lean(const Batch *B, int64_t c, int64_t n_chunks, int64_t lanes) {
             int64_t mi = s * NA + a;
             int64_t s2 = nxt[mi];
             uint8_t f = flags[mi];
-            double target = rew[f >> CCRL_FLAG_EVENT_SHIFT];
-            /* the next row's maximum, kept for the next step unless this backup changes it */
-            double m2 = row_max(ln->q + s2 * ROW);
-            if ((f & CCRL_FLAG_NO_BOOTSTRAP) == 0) target = target + ln->gamma * m2;
-            r[a] = r[a] + ln->alpha * (target - r[a]);
-            ln->m = m2;
-            ln->m_ok = s2 != s;
+            if (ln->gen == 0) {
+                double target = rew[f >> CCRL_FLAG_EVENT_SHIFT];
+                /* the next row's maximum, kept for the next step unless this backup changes
+                 * it */
+                double m2 = row_max(ln->q + s2 * ROW);
+                if ((f & CCRL_FLAG_NO_BOOTSTRAP) == 0) target = target + ln->gamma * m2;
+                r[a] = r[a] + ln->alpha * (target - r[a]);
+                ln->m = m2;
+                ln->m_ok = s2 != s;
+            } else {
+                general_move(B, ln, s, a, s2, f, t + 1 >= max_steps, (int)avail);
+                ln->m_ok = 0;
+            }
             if ((f & CCRL_FLAG_TERMINAL) == 0 && t + 1 < max_steps) {
                 ln->s = s2;
                 ln->t = t + 1;
@@ -452,5 +525,6 @@ int ccrl_run_lean(const Batch *B, int64_t c, int64_t n_chunks, int64_t lanes) {
     }
     free(qmem);
     free(cmem);
+    free(tmem);
     return 0;
 }

@@ -63,7 +63,8 @@ def defines(bug_codes: dict[str, int]) -> str:
                  'I_MISLEAD_NEEDS_HELP', 'I_FAILED_STEPS', 'I_LIMITED', 'I_TAU', 'I_BETA',
                  'I_TRUST', 'I_PROBE', 'I_QINIT', 'I_MISLEAD_RUN', 'I_MISLEAD_GE', 'I_TESTS',
                  'F_LAM', 'F_OMEGA', 'F_PSI', 'F_ALPHA', 'F_GAMMA', 'F_TRUST_A', 'F_TRUST_B',
-                 'F_FORGET', 'F_TRUST_THR', 'F_QSCALE', 'C_OFF', 'C_LITERAL',
+                 'F_FORGET', 'F_TRUST_THR', 'F_QSCALE', 'C_OFF', 'C_LITERAL', 'I_RULE',
+                 'I_ARULE', 'I_TRIED', 'RULE_Q', 'RULE_SARSA', 'RULE_NONE',
                  'QI_OPTIMISTIC', 'QI_PESSIMISTIC', 'QI_NOISE', 'ASK_NEVER', 'ASK_ALWAYS',
                  'ASK_UNSURE', 'FLAG_TERMINAL', 'FLAG_NO_BOOTSTRAP', 'FLAG_EVENT_SHIFT'):
         values[name] = int(getattr(K, name))
@@ -136,10 +137,18 @@ def _compile(cc: list[str], text: str, target: str) -> None:
 
 _lock = threading.Lock()
 _loaded: dict[str, ctypes.CDLL] = {}
+_by_setting: dict[tuple, ctypes.CDLL] = {}
 
 
 def library(bug_codes: dict[str, int]) -> ctypes.CDLL:
-    """The compiled kernel (compiled on first use per source, compiler and CPU)."""
+    """The compiled kernel (compiled on first use per source, compiler and CPU; found again
+    without a subprocess while $CC, $PATH, the flags and the cache directory stay)."""
+    setting = (os.environ.get('CC', ''), os.environ.get('PATH', ''), FLAGS, cache_dir(),
+               tuple(sorted(bug_codes.items())))
+    with _lock:
+        known = _by_setting.get(setting)
+    if known is not None:
+        return known
     cc = compiler()
     with open(SOURCE, encoding='utf-8') as f:
         text = defines(bug_codes) + f.read()
@@ -160,6 +169,7 @@ def library(bug_codes: dict[str, int]) -> ctypes.CDLL:
             lib.ccrl_run_lean.argtypes = [ctypes.POINTER(Batch), _I, _I, _I]
             lib.ccrl_run_lean.restype = ctypes.c_int
             _loaded[target] = lib
+        _by_setting[setting] = _loaded[target]
         return _loaded[target]
 
 
