@@ -685,9 +685,13 @@ def _jsonable(value: Any) -> Any:
 
 
 def check_engine(engine: str) -> None:
-    """Refuse an unknown engine, or numba while its kernels are not installed, before work."""
+    """Refuse an unknown engine, numba while its kernels are not installed, or fast without a
+    C compiler, before work."""
     if engine not in ENGINES:
         raise ConfigError('engine', f'got {engine!r}, allowed one of {", ".join(ENGINES)}')
+    if engine == 'fast':
+        from ccrl_ros.engine import native
+        native.compiler()
     if engine == 'numba' and importlib.util.find_spec('ccrl_ros.engine.kernels') is None:
         raise ConfigError('engine', 'the numba engine (ccrl_ros.engine.kernels) is not '
                           'available; use --engine reference')

@@ -541,7 +541,7 @@ def prepare_parts(plan: SweepPlan, out_dir: str, engine: str, chunk: int | None,
                               'continue it or --force to start over')
         old = None  # stopped before its first chunk: nothing to keep
     size = chunk or (old or {}).get('chunk') or sessions_per_batch(
-        plan.episodes, 4096 if engine == 'numba' else 32)
+        plan.episodes, 4096 if engine in ('numba', 'fast') else 32)
     manifest = {'format': PARTS_FORMAT, 'fingerprint': plan_fingerprint(plan), 'chunk': size,
                 'chunks': len(plan_chunks(plan, size)), 'sessions': plan.n_sessions,
                 'engine': engine, 'columns': list(session_columns())}
