@@ -154,6 +154,19 @@ def run_plain(configs: list[SessionConfig], cache: WorldCache) -> int:
                                 auto[0].episodes, lc.beta, lc.alpha, lc.gamma))
 
 
+def alternating(runs: dict[str, Any], repeats: int
+                ) -> dict[str, tuple[list[float], list[float], Any]]:
+    """:func:`timed` of every run of ``runs``, one call each per round, the order reversed
+    every other round, so a change of the machine's load falls on all of them alike."""
+    out: dict[str, tuple[list[float], list[float], Any]] = {k: ([], [], None) for k in runs}
+    names = list(runs)
+    for r in range(repeats):
+        for name in (names if r % 2 == 0 else names[::-1]):
+            walls, cpus, result = timed(runs[name], 1)
+            out[name] = (out[name][0] + walls, out[name][1] + cpus, result)
+    return out
+
+
 def timed(run: Any, repeats: int) -> tuple[list[float], list[float], Any]:
     """Wall and CPU seconds of ``repeats`` calls of ``run``, and its last result."""
     walls, cpus = [], []
@@ -200,9 +213,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f'kernel compile/load: {time.perf_counter() - t0:.1f} s '
           f'(threading layer {numba.threading_layer()})')
 
-    walls, cpus, out = timed(
-        lambda: run_engine(configs, cache, args.lanes, args.threads, args.engine),
-        args.repeats)
+    runs = {'engine': lambda: run_engine(configs, cache, args.lanes, args.threads, args.engine)}
+    if args.engine == 'fast':  # timed in alternating rounds: the load drifts by the minute
+        runs['exact'] = lambda: run_engine(configs, cache, args.lanes, args.threads)
+        runs['plain'] = lambda: run_plain(configs, cache)
+    timings = alternating(runs, args.repeats)
+    walls, cpus, out = timings['engine']
     steps = int(out.steps.sum())
     best = steps / min(walls)
     median = steps / statistics.median(walls)
@@ -225,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f'reference: {len(subset)} of the sessions, {ref_steps} agent-steps in '
           f'{ref_wall:.1f} s, {ref_rate / 1e6:.3f} M steps/s')
     if args.engine == 'fast':
-        return compare_fast(args, configs, cache, out, ref, rows, best, median, ref_rate)
+        return compare_fast(configs, out, ref, rows, best, median, ref_rate, timings)
     for name in FIELDS:
         if not np.array_equal(getattr(ref, name), getattr(out, name)[rows]):
             print(f'MISMATCH: engine and reference differ in {name}')
@@ -236,11 +252,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def compare_fast(args: argparse.Namespace, configs: list[SessionConfig], cache: WorldCache,
-                 out, ref, rows: list[int], best: float, median: float,
-                 ref_rate: float) -> int:
+def compare_fast(configs: list[SessionConfig], out, ref, rows: list[int], best: float,
+                 median: float, ref_rate: float,
+                 timings: dict[str, tuple[list[float], list[float], Any]]) -> int:
     """The fast engine's ratios to the exact engine (same batch), to a plain numba loop of
-    the autonomous learner, and to the reference, all timed in this run."""
+    the autonomous learner (both timed in the rounds of the fast engine's, ``timings``) and
+    to the reference."""
     steps = int(out.steps.sum())
     same_ref = int(sum(all(np.array_equal(getattr(ref, f)[k], getattr(out, f)[r])
                            for f in FIELDS) for k, r in enumerate(rows)))
@@ -248,8 +265,7 @@ def compare_fast(args: argparse.Namespace, configs: list[SessionConfig], cache: 
           '(the fast engine agrees in distribution, test/test_engine_fast.py)')
     print(f'ratio:     {best / ref_rate:.0f}x (best), {median / ref_rate:.0f}x (median) '
           'engine / reference')
-    walls, cpus, exact = timed(lambda: run_engine(configs, cache, args.lanes, args.threads),
-                               args.repeats)
+    walls, cpus, exact = timings['exact']
     same = int(np.all(exact.steps == out.steps, axis=1).sum())
     e_best, e_med = steps / min(walls), steps / statistics.median(walls)
     print(f'exact:     best {e_best / 1e6:.1f} M steps/s, median {e_med / 1e6:.1f} M steps/s, '
@@ -257,7 +273,7 @@ def compare_fast(args: argparse.Namespace, configs: list[SessionConfig], cache: 
           f'{same} of {len(configs)} sessions with the same steps in every episode')
     print(f'ratio:     {best / e_best:.2f}x (best), {median / e_med:.2f}x (median) '
           'fast / exact')
-    walls, cpus, plain_steps = timed(lambda: run_plain(configs, cache), args.repeats)
+    walls, cpus, plain_steps = timings['plain']
     p_best = plain_steps / min(walls)
     p_med = plain_steps / statistics.median(walls)
     print(f'plain:     numba loop of the autonomous learner, {plain_steps} agent-steps, best '
