@@ -53,8 +53,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument('--match-grid', default=d.grid, metavar='SWEEP.yaml',
                    help='a sweep file whose lam, omega, psi lists make the grid (default: '
                    'config/sweeps/paper.yaml)')
-    g.add_argument('--match-engine', choices=ENGINES, default=d.engine,
-                   help=f'the engine of the search (default {d.engine}; fast: '
+    g.add_argument('--match-engine', choices=ENGINES, default='fast',
+                   help='the engine of the search (default fast; numba is the exact one: '
                    'docs/performance.md)')
 
 

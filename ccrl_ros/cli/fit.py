@@ -65,8 +65,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--dimensions', default='all', metavar='LIST',
                         help='comma-separated dimensions to search (default all: '
                              + ', '.join(DIMENSIONS) + ')')
-    parser.add_argument('--engine', default='numba', choices=ENGINES,
-                        help='the engine of the sessions (default numba, the exact one)')
+    parser.add_argument('--engine', default='fast', choices=ENGINES,
+                        help='the engine of the sessions (default fast; numba is the exact '
+                        'one)')
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -74,7 +75,7 @@ def _command(args: argparse.Namespace) -> str:
     parts = ['nice -n 10 ccrl fit --out DIR']
     defaults = {'screen': (1, 100), 'confirm': (5, 100), 'grid': (1, 50), 'seed': 2012,
                 'pairs_of': 8, 'triples_of': 5, 'finalists': 3, 'passes': 2, 'min_gain': 2.0,
-                'dimensions': 'all', 'engine': 'numba'}
+                'dimensions': 'all', 'engine': 'fast'}
     for name, default in defaults.items():
         value = getattr(args, name)
         if value != default:

@@ -19,12 +19,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', metavar='DIR',
                         help='directory for sessions.parquet/.csv, curves.npz, tables, plots '
                         '(required unless --dry-run)')
-    parser.add_argument('--engine', choices=ENGINES, default='numba',
-                        help='numba (compiled, default) or reference (the readable core loop, '
-                        'slow)')
+    parser.add_argument('--engine', choices=ENGINES, default='fast',
+                        help='fast (default: a C kernel, the same algorithm, agreeing in '
+                        'distribution; needs gcc), numba (compiled, exact against the '
+                        'reference) or reference (the readable core loop, slow)')
     parser.add_argument('--chunk', type=int, default=None, metavar='N',
-                        help='sessions per batch (default 4096 numba, 32 reference; a resumed '
-                        'sweep keeps its own)')
+                        help='sessions per batch (default 4096 fast and numba, 32 reference; '
+                        'a resumed sweep keeps its own)')
     parser.add_argument('--scheduler', metavar='ADDRESS', default=None,
                         help='run the chunks on a Dask distributed cluster, e.g. '
                         'tcp://HOST:8786 (default: in this process)')
