@@ -338,6 +338,7 @@ def test_fast_engine_without_a_compiler_says_so(monkeypatch: pytest.MonkeyPatch,
     """No C compiler (a bad $CC, or no gcc on PATH): one ConfigError line naming the engine
     field, what --engine fast needs, and that --engine numba is the exact engine."""
     from ccrl_ros.engine import native
+    from ccrl_ros.engine.sweep.plan import check_engine
     from ccrl_ros.errors import ConfigError
     monkeypatch.setenv('CCRL_CACHE_DIR', str(tmp_path))
     configs = build(QUICK_CELLS[:1], 2, 3)
@@ -349,6 +350,8 @@ def test_fast_engine_without_a_compiler_says_so(monkeypatch: pytest.MonkeyPatch,
         text = str(err.value)
         assert '\n' not in text and text.startswith('engine: --engine fast needs a C compiler')
         assert '--engine numba is the exact engine' in text
+        with pytest.raises(ConfigError, match='--engine fast needs a C compiler'):
+            check_engine('fast')  # ccrl sweep's check, before any work
     assert list(tmp_path.iterdir()) == []  # nothing half-written
     monkeypatch.undo()
     assert native.compiler()  # the machine's own compiler again

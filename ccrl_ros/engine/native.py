@@ -187,8 +187,7 @@ def run_group(lib: ctypes.CDLL, n_threads: int, lanes: int, n_episodes: int, kee
               sess: K.SessionArrays, out: K.OutArrays) -> None:
     """Run the lean sessions ``sess`` of one compiled world in ``n_threads`` chunks (chunk c:
     positions c, c + n_threads, ...), ``lanes`` interleaved per chunk."""
-    keep = [cum, last]  # the arrays whose addresses the Batch holds stay alive through the call
-    b = Batch()
+    b = Batch()  # addresses of arrays that the caller's references keep alive through the call
     b.nxt = _ptr(world.nxt, np.int32, 'nxt')
     b.flags = _ptr(world.flags, np.uint8, 'flags')
     b.rew_event = _ptr(world.rew_event, np.float64, 'rew_event')
@@ -225,7 +224,6 @@ def run_group(lib: ctypes.CDLL, n_threads: int, lanes: int, n_episodes: int, kee
     else:
         with ThreadPoolExecutor(max_workers=n_chunks) as pool:
             codes = list(pool.map(chunk, range(n_chunks)))
-    del keep
     if any(code != 0 for code in codes):
         raise MemoryError('fast engine: the C kernel could not allocate its working memory')
 
