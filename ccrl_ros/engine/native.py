@@ -20,13 +20,14 @@ import subprocess
 import tempfile
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ccrl_ros.core import rng, selftests
-from ccrl_ros.core.world import EVENT_GOAL
-from ccrl_ros.engine import kernels as K
 from ccrl_ros.errors import ConfigError
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only; the kernels (numba) load in defines()
+    from ccrl_ros.engine import kernels as K
 
 SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'lean.c')
 """The C kernel's source (package data)."""
@@ -58,6 +59,9 @@ class Batch(ctypes.Structure):
 def defines(bug_codes: dict[str, int]) -> str:
     """The ``#define`` lines lean.c reads: kernels.py's columns and codes, the modes, the
     event, the RNG's constants and the planted bugs' codes (``bug_codes``, fast.BUGS)."""
+    from ccrl_ros.core import rng, selftests
+    from ccrl_ros.core.world import EVENT_GOAL
+    from ccrl_ros.engine import kernels as K
     values: dict[str, object] = {}
     for name in ('I_ASK', 'I_K', 'I_WARMUP_GUIDED', 'I_CONVERGENCE', 'I_STICKY',
                  'I_MISLEAD_NEEDS_HELP', 'I_FAILED_STEPS', 'I_LIMITED', 'I_TAU', 'I_BETA',
