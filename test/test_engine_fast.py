@@ -342,6 +342,7 @@ def test_fast_engine_without_a_compiler_says_so(monkeypatch: pytest.MonkeyPatch,
     from ccrl_ros.errors import ConfigError
     monkeypatch.setenv('CCRL_CACHE_DIR', str(tmp_path))
     configs = build(QUICK_CELLS[:1], 2, 3)
+    path = os.environ['PATH']
     for env in ({'CC': '/no/such/cc'}, {'CC': '', 'PATH': str(tmp_path)}):
         for key, value in env.items():
             monkeypatch.setenv(key, value)
@@ -353,6 +354,18 @@ def test_fast_engine_without_a_compiler_says_so(monkeypatch: pytest.MonkeyPatch,
         with pytest.raises(ConfigError, match='--engine fast needs a C compiler'):
             check_engine('fast')  # ccrl sweep's check, before any work
     assert list(tmp_path.iterdir()) == []  # nothing half-written
+    monkeypatch.setenv('PATH', path)
+    monkeypatch.setenv('CC', 'false')  # a compiler that fails
+    with pytest.raises(ConfigError, match=r'^engine: --engine fast: false could not compile '
+                       r'lean\.c .*; --engine numba is the exact engine$'):
+        run_fast(configs)
+    assert list(tmp_path.iterdir()) == []  # its temporary files removed
+    monkeypatch.setenv('CC', '')
+    (tmp_path / 'file').write_text('')
+    monkeypatch.setenv('CCRL_CACHE_DIR', str(tmp_path / 'file' / 'cache'))  # cannot be made
+    with pytest.raises(ConfigError, match=r'^engine: --engine fast cannot keep its compiled '
+                       r'kernel in .*file/cache .*CCRL_CACHE_DIR'):
+        run_fast(configs)
     monkeypatch.undo()
     assert native.compiler()  # the machine's own compiler again
 

@@ -120,8 +120,13 @@ def _compile(cc: list[str], text: str, target: str) -> None:
     """Compile ``text`` into the shared library ``target`` (through a temporary file in its
     directory, then a rename)."""
     folder = os.path.dirname(target)
-    os.makedirs(folder, exist_ok=True)
-    fd, src = tempfile.mkstemp(suffix='.c', dir=folder)
+    try:
+        os.makedirs(folder, exist_ok=True)
+        fd, src = tempfile.mkstemp(suffix='.c', dir=folder)
+    except OSError as err:
+        raise ConfigError('engine', f'--engine fast cannot keep its compiled kernel in '
+                          f'{folder} ({err.strerror}); set CCRL_CACHE_DIR to a writable '
+                          'directory, or use --engine numba (the exact engine)') from None
     tmp = src[:-2] + '.so'
     try:
         with os.fdopen(fd, 'w', encoding='utf-8') as f:
