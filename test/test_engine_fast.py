@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
+import sys
 from statistics import NormalDist
 from typing import Any
 
@@ -385,3 +387,17 @@ def test_c_kernel_compiles_once_atomically(tmp_path: Any) -> None:
     files = sorted(f.name for f in tmp_path.iterdir())
     assert len(files) == 1 and files[0].startswith('lean-') and files[0].endswith('.so'), files
     assert names == [str(tmp_path / files[0])] * 2
+
+
+def test_ccrl_run_without_a_compiler_prints_only_the_error(tmp_path: Any) -> None:
+    """``ccrl run --engine fast`` with a compiler that fails: exit 2 and one line, no table
+    header before it."""
+    env = dict(os.environ, CC='false', CCRL_CACHE_DIR=str(tmp_path))
+    done = subprocess.run([sys.executable, '-m', 'ccrl_ros.cli', 'run', '--engine', 'fast',
+                           '--seeds', '1'], env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 2, done.stderr
+    assert done.stdout == ''
+    assert done.stderr.strip().splitlines() == [
+        'ccrl run: error: engine: --engine fast: false could not compile lean.c (no message); '
+        '--engine numba is the exact engine']

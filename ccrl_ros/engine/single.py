@@ -14,6 +14,7 @@ from ccrl_ros.core.selftests import MODE_NAMES
 from ccrl_ros.core.world import world_beta
 from ccrl_ros.engine.batch import run_batch
 from ccrl_ros.engine.sweep import batch_measures, sessions_per_batch
+from ccrl_ros.engine.sweep.plan import check_engine
 from ccrl_ros.errors import ConfigError
 from ccrl_ros.yaml_input import read_yaml_mapping
 
@@ -73,6 +74,10 @@ def config_from_flags(config: str | None, flags: Mapping[str, Any]) -> SessionCo
 def run_sessions(cfg: SessionConfig, seeds: int, engine: str) -> int:
     """Run ``seeds`` sessions of ``cfg`` (seeds cfg.seed ..) on ``engine`` in batches, printing
     each batch's measures as it ends (the first episodes' curve for one session); exit 0."""
+    check_engine(engine)
+    if engine == 'fast':  # built (or found built) before the header: a failure is one line
+        from ccrl_ros.engine import fast, native
+        native.library(fast.BUGS)
     n_seeds = check_value('seeds', seeds, SEEDS_META, 'command line')
     largest = SessionConfig.field_meta('seed')['hi']
     if cfg.seed + n_seeds - 1 > largest:
