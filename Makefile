@@ -36,21 +36,27 @@ lint: $(STAMP)
 	$(PY) -m ruff check ccrl_ros test benchmarks launch tools setup.py
 	$(PY) -m mypy
 
-# Everything (--slow): the tests that start no ROS process, then the ROS tests, each phase in
-# two workers (pytest-xdist; a file per worker, so each module fixture is built once; every
-# ROS test claims a domain of its own, so the workers never share one). --no-loadscope-reorder
-# keeps conftest's order, the longest files first (LONGEST_FILES). Two phases, not one run:
-# in one run the ROS tests' Ctrl-C tests failed in both fresh-clone runs (a `ccrl launch`
-# started by a worker that had run the other tests ignored SIGINT; each passes in a fresh
-# process), and three workers starved the tests that time a stop (docs/performance.md).
-# WORKERS=0 runs them one test at a time in one process (`make test WORKERS=0`);
-# --durations lists the slowest.
-WORKERS ?= 2
+# Everything (--slow), ROS or not, in one pytest run of three workers (pytest-xdist; a file
+# per worker, so each module fixture is built once; every ROS test claims a domain of its own,
+# so the workers never share one). --no-loadscope-reorder keeps conftest's order, the longest
+# files first (LONGEST_FILES). The linter and the type checker run beside pytest (their
+# output follows pytest's; either failing fails `make test`): the ROS tests wait much of
+# their time on other processes and leave CPU for them. One run and three workers became
+# possible once the Ctrl-C tests stopped failing in a shared worker: a node main run
+# in-process had left SIGINT ignored, which every later `ccrl launch` inherited (conftest's
+# guard now fails such a test; docs/performance.md). WORKERS=0 runs the tests one at a time
+# in one process (`make test WORKERS=0`); --durations lists the slowest.
+WORKERS ?= 3
 PYTEST := $(PY) -m pytest -q --slow -n $(WORKERS) --dist loadfile --no-loadscope-reorder
-test: $(STAMP) browser lint
-	@status=0; \
-	$(PYTEST) -m 'not ros' --durations=15 || status=$$?; \
-	$(PYTEST) -m ros --durations=15 || status=$$?; \
+LINT_LOG := $(VENV)/lint.log
+test: $(STAMP) browser
+	@{ $(MAKE) --no-print-directory lint >$(LINT_LOG) 2>&1; echo $$? >$(LINT_LOG).rc; } & \
+	status=0; \
+	$(PYTEST) --durations=25 || status=$$?; \
+	wait; \
+	echo '--- make lint (run beside pytest):'; cat $(LINT_LOG); \
+	lint=$$(cat $(LINT_LOG).rc); \
+	[ "$$lint" = 0 ] || { echo "make lint failed ($$lint)"; status=1; }; \
 	exit $$status
 
 # docs/modules.md from the module docstrings (test/test_modules_doc.py checks it is current).

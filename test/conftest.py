@@ -21,6 +21,11 @@
   what it waited for and what it last saw); ``wait_for_text``, ``wait_for_file``,
   ``wait_for_exit``, ``wait_for_episodes`` and ``Output.wait_for`` are named uses of it. A
   ``time.sleep`` left in a test is the behaviour under test (a freeze, a rate) and says so.
+* Every test leaves the process's signal state as a fresh Python has it (SIGINT at
+  ``default_int_handler``, SIGTERM and SIGHUP at SIG_DFL, nothing blocked, nothing ignored
+  below Python): ``_signals_left_as_found`` fails a test that does not, since a child
+  inherits an ignored or blocked signal across exec and a later ``ccrl launch`` of the worker
+  would not stop on Ctrl-C.
 * ``make test`` runs every test, ROS or not, in one run of three pytest-xdist workers, a file
   per worker, the files of ``LONGEST_FILES`` first; ``make test WORKERS=0`` runs them one at
   a time.

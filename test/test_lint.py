@@ -71,7 +71,10 @@ def test_make_test_runs_the_pinned_linter_and_type_checker() -> None:
     makefile = (Path(REPO) / 'Makefile').read_text()
     lint = makefile.split('\nlint:', 1)[1].split('\n\n', 1)[0]
     assert '-m ruff check' in lint and '-m mypy' in lint
-    assert re.search(r'^test: .*\blint\b', makefile, re.M)
+    # make test runs `make lint` beside pytest, and its status counts.
+    make = makefile.split('\ntest:', 1)[1].split('\n\n', 1)[0]
+    assert re.search(r'\$\(MAKE\)[^\n]* lint >\$\(LINT_LOG\)', make), make
+    assert '[ "$$lint" = 0 ] ||' in make and 'status=1' in make, make
     assert (Path(REPO) / '.ci' / 'run').read_text().rstrip().endswith('\nmake test')
 
 

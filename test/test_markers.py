@@ -94,9 +94,10 @@ def test_a_plain_run_leaves_the_slow_tests_out_and_make_test_runs_them() -> None
     makefile = (Path(REPO) / 'Makefile').read_text()
     make = makefile.split('\ntest:', 1)[1].split('\n\n', 1)[0]
     assert 'pytest -q --slow -n $(WORKERS) --dist loadfile --no-loadscope-reorder' in makefile
-    # Two phases, each in fresh workers: the ROS tests never run in a worker that ran others.
-    assert "$(PYTEST) -m 'not ros'" in make and '$(PYTEST) -m ros' in make, make
-    assert '\nWORKERS ?= 2\n' in makefile
+    # One run of both kinds (the ROS tests share workers with the others: conftest's signal
+    # guard keeps a worker fit to start them), no marker selecting a part.
+    assert '$(PYTEST) --durations' in make and ' -m ' not in make, make
+    assert '\nWORKERS ?= 3\n' in makefile
 
 
 def test_the_longest_files_are_files_and_come_first() -> None:
