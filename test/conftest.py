@@ -191,6 +191,14 @@ LONGEST_FILES = (
 )
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    # A run started as a background job of a non-interactive shell (`make test &`, a CI
+    # script's `cmd &`) inherits SIGINT ignored, and Python keeps an inherited SIG_IGN: every
+    # `ccrl launch` and `ccrl study` the tests start would then inherit it too and run on
+    # through the Ctrl-C under test. The tests' processes start from a fresh Python's state.
+    _restore_signal_state()
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption('--slow', action='store_true',
                      help='also run the tests marked slow (make test does; so does naming '

@@ -40,8 +40,12 @@ SIMULATED = {
 }
 
 
-def run_study(env: dict[str, str], *args: str) -> Output:
-    return Output(subprocess.Popen([PYTHON, '-m', 'ccrl_ros.cli', 'study', *args,
+def run_study(env: dict[str, str], *args: str, deaf: bool = False) -> Output:
+    """``ccrl study`` with ``args``; ``deaf``: exec'd from a parent that ignores and blocks
+    SIGINT (test_node_signals.DEAF), as a script's background job starts it."""
+    from test_node_signals import DEAF
+    wrapper = ['-c', DEAF] if deaf else []
+    return Output(subprocess.Popen([PYTHON, *wrapper, '-m', 'ccrl_ros.cli', 'study', *args,
                                     '--domain-id', env['ROS_DOMAIN_ID']], env=env, cwd=REPO,
                                    stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True))
@@ -203,7 +207,9 @@ def test_ctrl_c_cuts_the_session_short_keeps_it_and_resume_runs_it_again(tmp_pat
     path = tmp_path / 'protocol.yaml'
     path.write_text(yaml.safe_dump(proto))
     folder = tmp_path / 'study'
-    out = run_study(ros_env, str(path), '--out', str(folder))
+    # Started deaf to SIGINT (ignored and blocked, as a script's `ccrl study &`): the study
+    # takes Ctrl-C all the same.
+    out = run_study(ros_env, str(path), '--out', str(folder), deaf=True)
     deadline = time.monotonic() + 120
     while not glob.glob(str(folder / 'sessions' / 'sim' / '1-ia' / '*' / 'checkpoint.bin')):
         assert time.monotonic() < deadline and out.proc.poll() is None, out.text

@@ -213,10 +213,20 @@ class StudyRun:
     def run(self) -> int:
         """Every session not done, in order; the exit code (0, 1 a session failed, 2
         refused, 130 interrupted)."""
-        with folder_lock(self.folder, 'resume', 'is being run by another ccrl study (it '
-                         "holds the folder's lock): stop it first"):
-            self.state = read_state(self.folder)   # as the holder before us left it
-            return self._run()
+        # As ccrl launch (launcher/sessions.py): Ctrl-C reaches the study even when it was
+        # started with SIGINT ignored or blocked (a script's background job; both pass across
+        # exec and Python keeps an inherited SIG_IGN), and so reaches its launches.
+        old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+        old_mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT, signal.SIGTERM])
+        try:
+            with folder_lock(self.folder, 'resume', 'is being run by another ccrl study (it '
+                             "holds the folder's lock): stop it first"):
+                self.state = read_state(self.folder)   # as the holder before us left it
+                return self._run()
+        finally:
+            if old_int is not None:  # None: set outside Python
+                signal.signal(signal.SIGINT, old_int)
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
 
     def _run(self) -> int:
         entries = self.state['sessions']
