@@ -41,11 +41,12 @@ lint: $(STAMP)
 # so the workers never share one). --no-loadscope-reorder keeps conftest's order, the longest
 # files first (LONGEST_FILES). The linter and the type checker run beside pytest (their
 # output follows pytest's; either failing fails `make test`): the ROS tests wait much of
-# their time on other processes and leave CPU for them. One run and three workers became
-# possible once the Ctrl-C tests stopped failing in a shared worker: a node main run
-# in-process had left SIGINT ignored, which every later `ccrl launch` inherited (conftest's
-# guard now fails such a test; docs/performance.md). WORKERS=0 runs the tests one at a time
-# in one process (`make test WORKERS=0`); --durations lists the slowest.
+# their time on other processes and leave CPU for them. The Ctrl-C tests that failed in
+# earlier one-run tries fail whenever pytest starts with SIGINT ignored (a background job of a
+# non-interactive shell: `sh -c 'make test &'`), since every `ccrl launch` then inherited it;
+# conftest now gives the test processes a fresh signal state, and a guard fails a test that
+# leaves it changed (docs/performance.md). WORKERS=0 runs the tests one at a time in one
+# process (`make test WORKERS=0`); --durations lists the slowest.
 WORKERS ?= 3
 PYTEST := $(PY) -m pytest -q --slow -n $(WORKERS) --dist loadfile --no-loadscope-reorder
 LINT_LOG := $(VENV)/lint.log

@@ -283,8 +283,8 @@ def _restore_signal_state() -> None:
 def _signals_left_as_found() -> Iterator[None]:
     """The suite's guard: a test must leave the test process's signal handlers and mask as a
     fresh Python has them. A child inherits an ignored SIGINT and a blocked mask across exec,
-    so one test that left SIGINT ignored (a node's main run in-process once did) made every
-    later ``ccrl launch`` of its worker deaf to Ctrl-C. The test that leaks fails here, and
+    so one test that left SIGINT ignored (a node's main run in-process would have) would make
+    every later ``ccrl launch`` of its worker deaf to Ctrl-C. The test that leaks fails here, and
     the state is put back so that the tests after it are not blamed (a module fixture's
     teardown is seen by the test after it)."""
     yield

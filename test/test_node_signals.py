@@ -2,11 +2,12 @@
 found them; run as the process's own main it ignores its signals once done.
 
 The leak this guards against: run_node and the recorder set SIGINT to SIG_IGN at their end
-(right for the process's own main, which is exiting), also when a test ran them in-process; a
-child inherits SIG_IGN across exec, so every ``ccrl launch`` that process started afterwards
-ignored Ctrl-C (three Ctrl-C tests failed in one pytest run of both kinds of test). The
-suite's guard (conftest ``_signals_left_as_found``) catches a test that leaks; this file
-checks the library itself, in a Python of its own so that its rclpy stays out of pytest.
+(right for the process's own main, which is exiting), also when run in-process; a child
+inherits SIG_IGN across exec, so every ``ccrl launch`` that process started afterwards would
+ignore Ctrl-C. The same inherited SIG_IGN, from a pytest started as a shell's background job,
+is what failed three Ctrl-C tests in earlier runs; ``ccrl launch`` (and ``ccrl study``,
+test_ros_study) now take SIGINT whatever they inherit. Run in a Python of its own so that its
+rclpy stays out of pytest.
 """
 from __future__ import annotations
 

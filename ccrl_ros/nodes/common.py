@@ -609,7 +609,7 @@ class SavedSignals:
         default handler Python restores there and end the process with -SIGINT instead of its
         exit code). A main run inside another program (a test, an embedding) puts back what
         it found: an ignored SIGINT would leave that program deaf to Ctrl-C, and every child it
-        starts too (a pytest worker's later ``ccrl launch`` once was)."""
+        starts too (a pytest worker's later ``ccrl launch`` would be)."""
         for sig, handler in self.handlers.items():
             if own_process:
                 signal.signal(sig, signal.SIG_IGN)
