@@ -53,7 +53,7 @@ LINT_LOG := $(VENV)/lint.log
 test: $(STAMP) browser
 	@{ $(MAKE) --no-print-directory lint >$(LINT_LOG) 2>&1; echo $$? >$(LINT_LOG).rc; } & \
 	status=0; \
-	$(PYTEST) --durations=25 || status=$$?; \
+	$(PYTEST) --durations=25 --file-durations=40 || status=$$?; \
 	wait; \
 	echo '--- make lint (run beside pytest):'; cat $(LINT_LOG); \
 	lint=$$(cat $(LINT_LOG).rc); \

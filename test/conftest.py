@@ -203,6 +203,28 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption('--slow', action='store_true',
                      help='also run the tests marked slow (make test does; so does naming '
                      'their files or ids)')
+    parser.addoption('--file-durations', type=int, default=0, metavar='N',
+                     help='list the N files whose tests took longest, setup, call and '
+                     'teardown summed (make test: 40; what LONGEST_FILES is ordered by)')
+
+
+_FILE_SECONDS: dict[str, float] = {}
+"""Test file -> seconds of its tests' setup, call and teardown reported so far."""
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    path = report.nodeid.split('::', 1)[0]
+    _FILE_SECONDS[path] = _FILE_SECONDS.get(path, 0.0) + report.duration
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Config) -> None:
+    most = config.getoption('--file-durations')
+    if not most or not _FILE_SECONDS:
+        return
+    total = sum(_FILE_SECONDS.values())
+    terminalreporter.write_sep('=', f'slowest {most} files (of {total:.0f} test-seconds)')
+    for path, seconds in sorted(_FILE_SECONDS.items(), key=lambda kv: -kv[1])[:most]:
+        terminalreporter.write_line(f'{seconds:8.1f}s {path}')
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
