@@ -27,8 +27,8 @@
   inherits an ignored or blocked signal across exec and a later ``ccrl launch`` of the worker
   would not stop on Ctrl-C.
 * ``make test`` runs every test, ROS or not, in one run of three pytest-xdist workers, a file
-  per worker, the files of ``LONGEST_FILES`` first; ``make test WORKERS=0`` runs them one at
-  a time.
+  per worker, the files of ``LONGEST_FILES`` first, and lists the longest files
+  (``--file-durations``); ``make test WORKERS=0`` runs them one at a time.
 """
 from __future__ import annotations
 
