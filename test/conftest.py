@@ -21,9 +21,14 @@
   what it waited for and what it last saw); ``wait_for_text``, ``wait_for_file``,
   ``wait_for_exit``, ``wait_for_episodes`` and ``Output.wait_for`` are named uses of it. A
   ``time.sleep`` left in a test is the behaviour under test (a freeze, a rate) and says so.
+* Every test leaves the process's signal state as a fresh Python has it (SIGINT at
+  ``default_int_handler``, SIGTERM and SIGHUP at SIG_DFL, nothing blocked, nothing ignored
+  below Python): ``_signals_left_as_found`` fails a test that does not, since a child
+  inherits an ignored or blocked signal across exec and a later ``ccrl launch`` of the worker
+  would not stop on Ctrl-C.
 * ``make test`` runs every test, ROS or not, in one run of three pytest-xdist workers, a file
-  per worker, the files of ``LONGEST_FILES`` first; ``make test WORKERS=0`` runs them one at
-  a time.
+  per worker, the files of ``LONGEST_FILES`` first, and lists the longest files
+  (``--file-durations``); ``make test WORKERS=0`` runs them one at a time.
 """
 from __future__ import annotations
 
@@ -186,10 +191,40 @@ LONGEST_FILES = (
 )
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    # A run started as a background job of a non-interactive shell (`make test &`, a CI
+    # script's `cmd &`) inherits SIGINT ignored, and Python keeps an inherited SIG_IGN: every
+    # `ccrl launch` and `ccrl study` the tests start would then inherit it too and run on
+    # through the Ctrl-C under test. The tests' processes start from a fresh Python's state.
+    _restore_signal_state()
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption('--slow', action='store_true',
                      help='also run the tests marked slow (make test does; so does naming '
                      'their files or ids)')
+    parser.addoption('--file-durations', type=int, default=0, metavar='N',
+                     help='list the N files whose tests took longest, setup, call and '
+                     'teardown summed (make test: 40; what LONGEST_FILES is ordered by)')
+
+
+_FILE_SECONDS: dict[str, float] = {}
+"""Test file -> seconds of its tests' setup, call and teardown reported so far."""
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    path = report.nodeid.split('::', 1)[0]
+    _FILE_SECONDS[path] = _FILE_SECONDS.get(path, 0.0) + report.duration
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Config) -> None:
+    most = config.getoption('--file-durations')
+    if not most or not _FILE_SECONDS:
+        return
+    total = sum(_FILE_SECONDS.values())
+    terminalreporter.write_sep('=', f'slowest {most} files (of {total:.0f} test-seconds)')
+    for path, seconds in sorted(_FILE_SECONDS.items(), key=lambda kv: -kv[1])[:most]:
+        terminalreporter.write_line(f'{seconds:8.1f}s {path}')
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
@@ -270,8 +305,8 @@ def _restore_signal_state() -> None:
 def _signals_left_as_found() -> Iterator[None]:
     """The suite's guard: a test must leave the test process's signal handlers and mask as a
     fresh Python has them. A child inherits an ignored SIGINT and a blocked mask across exec,
-    so one test that left SIGINT ignored (a node's main run in-process once did) made every
-    later ``ccrl launch`` of its worker deaf to Ctrl-C. The test that leaks fails here, and
+    so one test that left SIGINT ignored (a node's main run in-process would have) would make
+    every later ``ccrl launch`` of its worker deaf to Ctrl-C. The test that leaks fails here, and
     the state is put back so that the tests after it are not blamed (a module fixture's
     teardown is seen by the test after it)."""
     yield
