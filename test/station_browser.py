@@ -173,14 +173,9 @@ class Browser:
             last = rid
 
     def wait(self, cond: Callable[[], Any], timeout: float, what: str) -> Any:
-        deadline = time.monotonic() + timeout
-        while True:
-            value = cond()
-            if value:
-                return value
-            if time.monotonic() > deadline:
-                raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
-            time.sleep(0.02)
+        """conftest.wait_until, polled every 20 ms (a page changes within a frame)."""
+        from conftest import wait_until
+        return wait_until(cond, timeout, what, every=0.02)
 
     def wait_request(self, other_than: str = '', timeout: float = 30.0) -> str:
         return self.wait(lambda: (lambda r: r if r and r != other_than else '')(
@@ -190,11 +185,16 @@ class Browser:
 BALL_JS = """
 const el = document.querySelector('.nicegui-scene'), s = getElement(el);
 const ball = s.scene.getObjectByName('move-' + arguments[0]);
+// The world matrices are brought up to date by a drawn frame; a request's moves shown before
+// that frame would be aimed at with the last request's places while the pick already used the
+// new ones (ball 5 hit where ball 1 had been). Updated here, the aim and the pick agree.
+ball.updateWorldMatrix(true, false);
 const v = ball.position.clone().applyMatrix4(ball.parent.matrixWorld).project(s.camera);
 const c = s.renderer.domElement;
 return [(v.x + 1) / 2 * c.clientWidth, (1 - v.y) / 2 * c.clientHeight];
 """
-"""The pixel (from the canvas' top left) of a move's ball's centre, by the scene's camera."""
+"""The pixel (from the canvas' top left) of a move's ball's centre, by the scene's camera, from
+the objects' current places (not the last drawn frame's)."""
 LAYOUT_JS = """
 window.stationLayouts = [];
 const places = () => Array.from(document.querySelectorAll('button[data-move]'), (b) => {
@@ -227,20 +227,25 @@ def expert(max_steps: int) -> Callable[[list[int]], list[int]]:
 
 def start_line(log_path: str, timeout: float = 60.0, proc: Any = None) -> tuple[str, str]:
     """(advisor name, URL) of the station's start line in its log."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    from conftest import wait_until
+
+    def text() -> str:
         try:
-            text = open(log_path, encoding='utf-8', errors='replace').read()
+            return open(log_path, encoding='utf-8', errors='replace').read()
         except FileNotFoundError:
-            text = ''
-        for line in text.splitlines():
+            return ''
+
+    def found() -> tuple[str, str] | None:
+        for line in text().splitlines():
             m = START_LINE.match(line.strip())
             if m:
                 return m.group(1), m.group(2)
-        if proc is not None and proc.poll() is not None:
-            raise AssertionError(f'the station exited ({proc.returncode}):\n{text}')
-        time.sleep(0.05)
-    raise AssertionError(f'no start line within {timeout:g} s:\n{text}')
+        return None
+
+    exited = (lambda: proc.poll() is not None) if proc is not None else None
+    line = wait_until(found, timeout, "the station's start line", seen=text, give_up=exited)
+    assert line is not None  # wait_until returns only a found one (or raises)
+    return line
 
 
 class Asker:
@@ -264,14 +269,10 @@ class Asker:
         self.spin_until(self.client.service_is_ready, 60.0, "the station's service")
 
     def spin_until(self, cond: Callable[[], Any], timeout: float, what: str) -> Any:
-        deadline = time.monotonic() + timeout
-        while True:
-            value = cond()
-            if value:
-                return value
-            if time.monotonic() > deadline:
-                raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.01)
+        """conftest.wait_until, the node spun between polls."""
+        from conftest import wait_until
+        return wait_until(cond, timeout, what, every=0.01,
+                          step=lambda s: self.executor.spin_once(timeout_sec=s))
 
     def ask(self, cell: Any, episode: int = 1, step: int = 0, requester: str = 'asker'
             ) -> tuple[Any, int, float]:

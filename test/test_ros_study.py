@@ -10,14 +10,13 @@ import json
 import os
 import signal
 import subprocess
-import time
 
 import pytest
 import yaml
 
 pytest.importorskip('rclpy')
 
-from conftest import PYTHON, REPO, Output, start, wait_for_exit
+from conftest import PYTHON, REPO, Output, start, wait_for_exit, wait_until
 
 pytestmark = pytest.mark.ros  # every test here starts ROS processes
 
@@ -123,20 +122,20 @@ def test_kill_9_in_a_session_then_resume_gives_the_uninterrupted_study_json(
     folder = tmp_path / 'killed'
     out = run_study(module_ros_env, str(path), '--out', str(folder))
     # In the middle of the fifth session: four done, the fifth recording.
-    deadline = time.monotonic() + 600
-    victim, index = None, -1
-    while time.monotonic() < deadline and out.proc.poll() is None:
-        if (folder / 'study_state.json').exists():
-            st = state(folder)
-            running = [e for e in st['sessions'] if e['status'] == 'running']
-            done = sum(e['status'] == 'done' for e in st['sessions'])
-            if done >= 4 and running and glob.glob(str(folder / running[0]['dir'] / '*' /
-                                                       'checkpoint.bin')):
-                victim = running[0]['dir']
-                index = st['sessions'].index(running[0])
-                break
-        time.sleep(0.05)
-    assert victim, out.text
+
+    def fifth_recording() -> tuple[str, int] | None:
+        if not (folder / 'study_state.json').exists():
+            return None
+        st = state(folder)
+        running = [e for e in st['sessions'] if e['status'] == 'running']
+        done = sum(e['status'] == 'done' for e in st['sessions'])
+        if done >= 4 and running and glob.glob(str(folder / running[0]['dir'] / '*' /
+                                                   'checkpoint.bin')):
+            return running[0]['dir'], st['sessions'].index(running[0])
+        return None
+
+    victim, index = wait_until(fifth_recording, 600, 'the fifth session recording',
+                               seen=lambda: out.text, give_up=lambda: out.proc.poll() is not None)
     os.kill(out.proc.pid, signal.SIGKILL)
     out.proc.wait(timeout=10)
     # The launch of the killed study stops its nodes by itself (PR_SET_PDEATHSIG).
@@ -210,10 +209,9 @@ def test_ctrl_c_cuts_the_session_short_keeps_it_and_resume_runs_it_again(tmp_pat
     # Started deaf to SIGINT (ignored and blocked, as a script's `ccrl study &`): the study
     # takes Ctrl-C all the same.
     out = run_study(ros_env, str(path), '--out', str(folder), deaf=True)
-    deadline = time.monotonic() + 120
-    while not glob.glob(str(folder / 'sessions' / 'sim' / '1-ia' / '*' / 'checkpoint.bin')):
-        assert time.monotonic() < deadline and out.proc.poll() is None, out.text
-        time.sleep(0.05)
+    wait_until(lambda: glob.glob(str(folder / 'sessions' / 'sim' / '1-ia' / '*' /
+                                     'checkpoint.bin')), 120, "the session's first checkpoint",
+               seen=lambda: out.text, give_up=lambda: out.proc.poll() is not None)
     out.proc.send_signal(signal.SIGINT)
     text = out.finish(timeout=60)
     assert out.proc.returncode == 130, text

@@ -175,10 +175,12 @@ def test_quick_requests_each_answer_is_the_move_clicked_or_typed(tmp_path, ros_e
                 page.wait(lambda: page.driver.execute_script(
                     "return document.querySelector('[data-request-id]').dataset.moves;"),
                     30, 'the moves drawn')
-                # The scene draws on demand: a ball's place read before the frame that
-                # moved it is the last request's, and the click misses (no answer), as a
-                # person's first click on a ball still moving would. Click again, as they
-                # would; a page answers a request once, so a second hit is never sent.
+                # The scene draws on demand and the pick uses the objects' world matrices,
+                # which a drawn frame brings up to date: click_ball aims from matrices it
+                # updates itself (aimed from the last frame's, a quick click once hit ball 5
+                # where ball 1 had been). A click before the page moved the moves misses
+                # (no answer), as a person's on a ball still moving would: click again, as
+                # they would; a page answers a request once, so a second hit is never sent.
                 for _attempt in range(5):
                     page.click_ball(move)
                     try:
