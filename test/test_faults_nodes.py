@@ -323,6 +323,7 @@ def test_a_killed_launchers_session_resumes_to_the_uninterrupted_one(tmp_path, r
 
 
 HANGING_TEARDOWN = """
+import ctypes
 import sys
 import time
 
@@ -333,23 +334,29 @@ class Hanging(simulator.SimulatorNode):
     teardown_timeout = 1.0
 
     def destroy_node(self):
-        time.sleep(120)  # a teardown that never ends, as rclpy's has been seen to (the fault)
+        # A teardown that never ends, as rclpy's has been seen to (the fault): in Python, or
+        # in C that holds the interpreter's lock, as rclpy's destroy_node once did.
+        if sys.argv[1] == 'gil':
+            ctypes.PyDLL(None).sleep(120)
+        time.sleep(120)
 
 
-sys.exit(common.run_node('simulator', Hanging, sys.argv))
+sys.exit(common.run_node('simulator', Hanging, sys.argv[:1] + sys.argv[2:]))
 """
 
 
-def test_a_hanging_rclpy_teardown_still_ends_the_node_with_its_code(tmp_path, ros_env):
+@pytest.mark.parametrize('hang', ['python', 'gil'])
+def test_a_hanging_rclpy_teardown_still_ends_the_node_with_its_code(hang, tmp_path, ros_env):
     """Once the node's work is done, a teardown that hangs is cut after teardown_timeout:
-    the process exits with the node's code (0 on a signal) and says where it hung."""
+    the process exits with the node's code (0 on a signal) and says where it hung, also when
+    the hang holds the GIL (no Python thread runs: the old guard exited with 1, 11 s on)."""
     import subprocess
     import sys
     script = tmp_path / 'hanging.py'
     script.write_text(HANGING_TEARDOWN)
     log = tmp_path / 'out.txt'
     with open(log, 'w') as out:
-        proc = subprocess.Popen([sys.executable, str(script)], env=ros_env, stdout=out,
+        proc = subprocess.Popen([sys.executable, str(script), hang], env=ros_env, stdout=out,
                                 stderr=subprocess.STDOUT)
     try:
         wait_for_text(log, 'simulator ready', 60, proc=proc)
@@ -358,7 +365,10 @@ def test_a_hanging_rclpy_teardown_still_ends_the_node_with_its_code(tmp_path, ro
     finally:
         proc.kill()
     text = log.read_text()
-    assert 'rclpy teardown still running after 1 s: exiting with code 0' in text, text
+    if hang == 'python':
+        assert 'rclpy teardown still running after 1 s: exiting with code 0' in text, text
+    else:  # only faulthandler's thread could speak
+        assert 'Timeout (0:00:01.500000)!' in text, text
     assert 'in destroy_node' in text, text  # the stack of the hang
 
 

@@ -16,6 +16,7 @@ PACKAGE = os.path.dirname(os.path.abspath(ccrl_ros.__file__))
 
 BASE = ('ccrl_ros', 'ccrl_ros.errors', 'ccrl_ros.yaml_input', 'ccrl_ros.fields',
         'ccrl_ros.resources', 'ccrl_ros.paper', 'ccrl_ros.dds', 'ccrl_ros.procwatch',
+        'ccrl_ros.exit_timer',
         'ccrl_ros.ros_params', 'ccrl_ros.ros_available', 'ccrl_ros.config',
         'ccrl_ros.records', 'ccrl_ros.records.methods', 'ccrl_ros.records.advisor_models',
         'ccrl_ros.folder_lock')

@@ -60,12 +60,22 @@ def test_unmarked_tests_cannot_start_ros(tmp_path: Path) -> None:
     assert '2 failed, 2 passed, 1 error' in out, out  # the fixture's refusal is an error
 
 
+RCLPY_WITHOUT_ROS = {
+    'test_learner_peers.py': 'the settings check on a stand-in node: no rclpy.init, no DDS',
+}
+"""Files that import rclpy's modules but start nothing of ROS, and why."""
+
+
 def test_every_module_that_imports_rclpy_at_the_top_marks_its_tests() -> None:
-    """A module-level rclpy import is a strong hint: such a module marks all or some tests."""
+    """A module-level rclpy import is a strong hint: such a module marks all or some tests
+    (or says in RCLPY_WITHOUT_ROS why none starts ROS)."""
     for path in sorted((Path(REPO) / 'test').glob('test_*.py')):
         text = path.read_text()
         if "importorskip('rclpy')\n" in text.split('\ndef ', 1)[0]:
-            assert 'pytest.mark.ros' in text, path.name
+            assert path.name in RCLPY_WITHOUT_ROS or 'pytest.mark.ros' in text, path.name
+    for name in RCLPY_WITHOUT_ROS:
+        text = (Path(REPO) / 'test' / name).read_text()
+        assert 'pytest.mark.ros' not in text and 'rclpy.init' not in text, name
 
 
 def test_every_slow_name_is_a_test_of_its_file() -> None:

@@ -66,11 +66,11 @@ def test_nodes_with_other_settings_end_the_session_before_episode_1(ros_env, tmp
                   'method.method: learner ia, /supervisor ccrl',
                   f'(--ros-args --params-file {PARAMS} -p episodes:=10 -p advisor.tau:=0.5 '
                   '-p method.method:=ia)'):
-        assert words in line, line
+        assert words in line, text
     assert 'seed' not in line.split('; start')[0] and 'session started' not in text, text
     for name, out in others.items():
         log = out.finish(60)
-        assert out.proc.returncode == 0, (name, log)
+        assert out.proc.returncode == 0, f'{name} exited {out.proc.returncode}:\n{log}'
         assert 'Traceback' not in log, log
         if name != 'recorder':
             assert 'failed after 0 of 10 episodes: the session' in log, (name, log)

@@ -31,7 +31,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from ccrl_ros.config import (ADVISOR_SECTIONS, N_ADVISORS_META, AdvisorConfig, SessionConfig,
                              check_value, describe_range, from_parameters)
-from ccrl_ros import fields, protocol, ros_params
+from ccrl_ros import exit_timer, fields, protocol, ros_params
 from ccrl_ros.core.world import world_beta
 from ccrl_ros.dds import RECORDER_LEASE, use_profile
 from ccrl_ros.errors import CcrlError, ConfigError
@@ -639,8 +639,11 @@ def guard_teardown(prog: str, code: int, timeout: float) -> Callable[[], None]:
     Why: the teardown of rclpy and of the DDS participant can hang (seen here once: a
     supervisor that had logged 'exiting' was still alive 170 s later; rclpy has open reports
     of shutdown deadlocks). The node's work is saved by then, so a hang there must not keep
-    a session's node alive. The stacks are printed first, to say where it hung; should the
-    hang hold the interpreter's lock, faulthandler's own thread exits (code 1) 10 s later.
+    a session's node alive. The stacks are printed first, to say where it hung. Should the
+    hang hold the interpreter's lock (seen: rclpy's ``destroy_node``), no Python thread can
+    run: faulthandler's thread then prints the stacks ("Timeout") half a second later and
+    libc's timer (ccrl_ros.exit_timer) exits with ``code`` a second later; where that timer
+    cannot be made, faulthandler's thread exits (code 1) 10 s later.
     """
     def force_exit() -> None:
         print(f'{prog}: rclpy teardown still running after {timeout:g} s: exiting with code '
@@ -652,11 +655,17 @@ def guard_teardown(prog: str, code: int, timeout: float) -> Callable[[], None]:
     timer = threading.Timer(timeout, force_exit)
     timer.daemon = True
     timer.start()
-    faulthandler.dump_traceback_later(timeout + 10.0, exit=True)
+    exit_later = exit_timer.arm(code, timeout + 1.0)
+    if exit_later is None:
+        faulthandler.dump_traceback_later(timeout + 10.0, exit=True)
+    else:
+        faulthandler.dump_traceback_later(timeout + 0.5, exit=False)
 
     def disarm() -> None:
         timer.cancel()
         faulthandler.cancel_dump_traceback_later()
+        if exit_later is not None:
+            exit_later()
     return disarm
 
 

@@ -221,6 +221,8 @@ CHECK_TIMEOUT = 10.0
 """Seconds a peer's parameter services have to answer; then its settings are not checked (with
 a warning): a node that serves no parameters (another implementation) must not hold the
 session."""
+UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
+"""The name rmw gives a graph endpoint whose node it does not know yet (rmw_dds_common)."""
 ADOPTED = frozenset({'seed'})
 """Settings the learner gives to its peers, so a peer's own value is not compared: every advice
 request carries the learner's seed, and the advisor answers with that seed's streams (a fleet
@@ -279,8 +281,13 @@ class SettingsCheck:
         found, complete = [], True
         for topic in (protocol.OBSERVATION, protocol.MODE):
             infos = node.get_publishers_info_by_topic(node.resolve_topic_name(topic))
-            complete = complete and bool(infos)
-            for info in infos:
+            named = [info for info in infos if info.node_name != UNKNOWN_NODE_NAME]
+            # An endpoint the graph knows before it knows its node (the peer's node
+            # information not yet received) is listed under rmw's placeholder name, which has
+            # no parameter services: the check waits for its name (the supervisor's settings
+            # were once left out so, under load).
+            complete = complete and bool(named) and len(named) == len(infos)
+            for info in named:
                 found.append(_fqn(info.node_namespace, info.node_name))
         if self.asks:
             services = {node.resolve_service_name(c.srv_name) for c in node.advice_clients}
