@@ -171,9 +171,12 @@ def test_simulator_killed_learner_times_out_and_the_bag_closes(tmp_path, ros_env
     params = tmp_path / 'params.yaml'
     params.write_text('/**:\n  ros__parameters:\n    episodes: 100000\n    method:\n'
                       '      method: autonomous\n/**/learner:\n  ros__parameters:\n'
-                      '    step_timeout: 3.0\n    log_every: 1\n')
+                      '    step_timeout: 3.0\n    log_every: 1\n    record: true\n')
     # step_timeout 3 s, not 1: at load 19 (ROS tests in two workers) the learner's first step
-    # came before discovery had matched it with the simulator and it gave up at 1 s.
+    # came before discovery had matched it with the simulator and it gave up at 1 s. record:
+    # true (as the shipped file says): the learner starts once the recorder has subscribed
+    # to every topic; without it a fresh-clone run's learner ran two episodes before the
+    # recorder had discovered action, and the bag held 18 of their 400 actions.
     ns = ['-r', '__ns:=/sk']
     bag = tmp_path / 'bag'
     recorder = start(node_cmd('recorder', *ns, '-p', f'bag_path:={bag}'), ros_env,
