@@ -328,10 +328,18 @@ def cut(src: Path, dst: Path, keep) -> None:
         writer.close()
 
 
-def span(bag: Path) -> tuple[int, int]:
-    from ccrl_ros.bag.reader import open_bag
-    with open_bag(bag) as opened:
-        return opened.start_time, opened.end_time
+def action_stamp(bag: Path, fraction: float) -> int:
+    """The stamp of the action at ``fraction`` of the session's actions. By actions, not by
+    the bag's time span: the span includes the wait for the session's start, and the first
+    episodes are the longest, so 60 % of the span once fell in episode 4 of 40."""
+    from ccrl_ros.bag.reader import iter_messages
+    stamps = [stamp for _topic, stamp, _msg in iter_messages(bag, ['/action'])]
+    return stamps[int(fraction * (len(stamps) - 1))]
+
+
+def episodes_text(first: int, last: int) -> str:
+    """A range of episodes as the audit writes it ('3', '3-7')."""
+    return f'{first}' if first == last else f'{first}-{last}'
 
 
 def audit_lines(bag: Path) -> tuple[int, list[str], str]:
@@ -371,9 +379,9 @@ def test_a_bag_without_its_head(recorded, tmp_path):
 
 def test_a_bag_without_its_tail(recorded, tmp_path):
     _nodes, bag = recorded
-    t0, t1 = span(bag)
+    end = action_stamp(bag, 0.6)
     tail = tmp_path / 'tail'
-    cut(bag, tail, lambda topic, i, stamp, msg: stamp < t0 + 0.6 * (t1 - t0))
+    cut(bag, tail, lambda topic, i, stamp, msg: stamp < end)
     code, lines, err = audit_lines(tail)
     assert code == 3, lines
     match = re.match(rf'{re.escape(str(tail))}: conforms on episodes 1-(\d+); (.*)$', lines[0])
@@ -388,8 +396,7 @@ def test_a_bag_without_its_tail(recorded, tmp_path):
 
 def test_a_bag_without_a_middle_part(recorded, tmp_path):
     _nodes, bag = recorded
-    t0, t1 = span(bag)
-    lo, hi = t0 + 0.5 * (t1 - t0), t0 + 0.56 * (t1 - t0)
+    lo, hi = action_stamp(bag, 0.5), action_stamp(bag, 0.56)
     middle = tmp_path / 'middle'
     cut(bag, middle, lambda topic, i, stamp, msg: not lo < stamp < hi)
     code, lines, err = audit_lines(middle)
@@ -399,14 +406,15 @@ def test_a_bag_without_a_middle_part(recorded, tmp_path):
     gap = sorted(list(run.incomplete) + run.absent)
     assert gap == list(range(gap[0], gap[-1] + 1)) and 1 < gap[0] <= gap[-1] < 40, gap
     assert run.numbers == list(range(1, gap[0])) + list(range(gap[-1] + 1, 41))
-    assert lines[0].startswith(f'{middle}: conforms on episodes 1-{gap[0] - 1}, '
-                               f'{gap[-1] + 1}-40 (episodes {gap[-1] + 1}-40 in part: '), lines
+    kept = f'{episodes_text(1, gap[0] - 1)}, {episodes_text(gap[-1] + 1, 40)}'
+    assert lines[0].startswith(f'{middle}: conforms on episodes {kept} (episodes '
+                               f'{episodes_text(gap[-1] + 1, 40)} in part: '), lines
     assert "the learner's moves not checked, its Q table unknown after episode" in lines[0]
     assert lines[0].endswith(f'); {run.missing_text()}'), lines
     for n in run.incomplete:
         assert f'episode {n} incomplete (' in lines[0]
     m = analyzed(middle, tmp_path / 'out')['measures']
-    assert m['analysed'] == f'1-{gap[0] - 1}, {gap[-1] + 1}-40' and not m['greedy_exact']
+    assert m['analysed'] == kept and not m['greedy_exact']
     assert m['missing'] == run.missing_text()
 
 
