@@ -314,8 +314,8 @@ def test_a_killed_launchers_session_resumes_to_the_uninterrupted_one(tmp_path, r
     from ccrl_ros.analysis.runs.audit import audit
     from ccrl_ros.analysis.runs.bag_episodes import load_run
     recorded = load_run(run / 'bag')
-    assert recorded.complete and [int(e.summary['steps']) for e in recorded.episodes] == \
-        ref.steps
+    assert recorded.complete, (recorded.missing_text(), recorded.warnings)
+    assert [int(e.summary['steps']) for e in recorded.episodes] == ref.steps
     result = audit(run / 'bag')
     assert result.conforms, result.report()
     # A folder that is no session of ccrl launch is refused in one line.
