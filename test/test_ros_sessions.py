@@ -258,15 +258,25 @@ def test_session_status_reports_the_episodes_done_as_it_runs(ros_env, rclpy_cont
     spinner.start()
     try:
         params = short_file(tmp_path, 150, record=False)
+        # The learner first, its peers once this watcher has its 'waiting' status: so the
+        # watcher is matched before the session runs (started last, the learner once ran
+        # its 150 episodes before discovery matched the watcher, which saw only 'done').
+        learner = node('learner', ros_env, params=params)
+        wait_until(lambda: seen, 60, "the learner's first session_status",
+                   seen=lambda: learner.text)
         others = [node(n, ros_env, params=params) for n in ('simulator', 'supervisor',
                                                             'advisor')]
-        learner = node('learner', ros_env, params=params)
         text = learner.finish(180)
         assert learner.proc.returncode == 0, text
         for out in others:
             out.finish(60)
         wait_until(lambda: seen and seen[-1][0] == 'done', 20, "session_status 'done'",
                    seen=lambda: seen)
+        # The watcher is destroyed once the graph has let the nodes go: Fast DDS 2.14 once
+        # deadlocked deleting its writer while it removed a departing participant (the
+        # receive, event and deleting threads waiting on each other, seen with gdb).
+        wait_until(lambda: watcher.get_node_names() == ['status_watcher'], 30,
+                   'the nodes gone from the graph', fail=False)
     finally:
         stop.set()
         spinner.join()
