@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 import shutil
 import struct
 import subprocess
@@ -138,7 +139,11 @@ def read_with_warning(bag: Path, pattern: str):
     with pytest.warns(BagWarning, match=pattern) as caught:
         with open_bag(bag) as opened:
             messages = list(opened.raw_messages())
-    return messages, str(caught[0].message)
+    # The bag's warning, not the first caught: a file another test left to the garbage
+    # collector once warned first ("unclosed file ...", a ResourceWarning).
+    (first, *_rest) = [w for w in caught if issubclass(w.category, BagWarning)
+                       and re.search(pattern, str(w.message))]
+    return messages, str(first.message)
 
 
 def assert_repaired(bag: Path, expect_messages: list | None = None) -> str:
