@@ -613,12 +613,18 @@ class _Collector:
                     # The episode again from its start: a resumed learner re-runs the episode
                     # it was killed in (the first run's part is in the bag before).
                     self.actions[act.episode] = []
-                    self.observations[act.episode] = []
                 self.actions.setdefault(act.episode, []).append(act)
         elif rel == protocol.OBSERVATION:
             obs = protocol.decode_observation(msg.data)
             if obs is not None:
-                self.observations.setdefault(int(obs.episode), []).append(obs)
+                episode = int(obs.episode)
+                if obs.step == 0 and self.observations.get(episode):
+                    # The re-run's start (the reset's reply), found in the observations'
+                    # own order: the recorder can take the simulator's reply before the
+                    # learner's reset it answers (two writers; seen in a resumed run, whose
+                    # reset then cleared its own first observation).
+                    self.observations[episode] = []
+                self.observations.setdefault(episode, []).append(obs)
         elif advisor is not None:
             self.take_event(msg, advisor)
         elif rel == protocol.MODE:
