@@ -713,11 +713,14 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
     saved.take(_on_signal)
     node: CcrlNode | None = None
     executor = None
+    refused = EXIT_DONE
+    own = args is None if own_process is None else own_process
     try:
         try:
             node = factory()
         except (CcrlError, ParameterException) as err:
-            return refuse(prog, err)
+            refused = refuse(prog, err)
+            return refused
         for prefix, name, raw in _COMMAND_LINE:
             if _applies(node, prefix) and not node.has_parameter(name):
                 node.get_logger().warning(f'-p {name}:={raw}: this node has no parameter '
@@ -745,9 +748,15 @@ def run_node(prog: str, factory: Callable[[], CcrlNode], args: list[str] | None 
                     time.sleep(node.linger)
             except (KeyboardInterrupt, ExternalShutdownException):
                 pass
-            guard_teardown(prog, node.exit_code, node.teardown_timeout)
+            disarm = guard_teardown(prog, node.exit_code, node.teardown_timeout)
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
+        else:
+            # A refused node's context is shut down too, and can hang as a teardown can (a
+            # learner refusing a bad -p ran on 180 s in a fresh-clone run): bounded alike.
+            disarm = guard_teardown(prog, refused, CcrlNode.teardown_timeout)
         rclpy.try_shutdown()
-        saved.end(args is None if own_process is None else own_process)
+        if not own:
+            disarm()  # the program that ran this main goes on: its exit is not ours
+        saved.end(own)
