@@ -139,7 +139,7 @@ def test_advisor_answering_garbage_or_late(tmp_path, ros_env):
     assert 'Traceback' not in log
     # The bag has the garbage as it was sent (server side) and the learner's counts.
     events = event_counts(run / 'bag', service + '/_service_event')
-    assert events[0] == asked and events[2] == asked
+    assert events[0] == asked and events[2] == asked, (events, asked)
     summaries = bag_statuses(run / 'bag', '/ccrl/episode_summary')
     assert sum(int(s['values']['advice_bad_replies']) for s in summaries) == \
         res['advice_faults']['advice_bad_replies']
