@@ -15,6 +15,7 @@ and the caller keeps its other means. No rclpy here.
 from __future__ import annotations
 
 import ctypes
+import functools
 import math
 from typing import Callable
 
@@ -48,7 +49,9 @@ class _ITimerSpec(ctypes.Structure):
     _fields_ = [('it_interval', _TimeSpec), ('it_value', _TimeSpec)]
 
 
+@functools.cache
 def _libc() -> ctypes.CDLL | None:
+    """libc with the timer calls' signatures, loaded once (a process arms a guard or two)."""
     for name in (None, 'librt.so.1'):  # glibc >= 2.34 has the timers in libc itself
         try:
             lib = ctypes.CDLL(name, use_errno=True)
